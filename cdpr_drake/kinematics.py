@@ -1,0 +1,281 @@
+"""Wire geometry, structure matrix, inverse and forward kinematics, null-space tracking.
+
+Pure functions, no Drake systems. Conventions (see also :mod:`cdpr_drake.rig`):
+
+* A pose is the world position ``p`` of the body origin O' and the rotation
+  ``R`` = ^W R_B (body to world). ``R`` may be a 3x3 array, a
+  :class:`pydrake.math.RotationMatrix`, a :class:`pydrake.math.RollPitchYaw`
+  (R = Rz(yaw) Ry(pitch) Rx(roll), the paper's Eq. 1), a
+  :class:`pydrake.common.eigen_geometry.Quaternion`, or a plain 3-vector of
+  roll-pitch-yaw angles.
+* Wire i: ``r_i = R P_i`` (attachment vector, world), ``L_i = B_i - p - r_i``
+  points from the attachment to the pulley, ``l_i = |L_i|``, ``u_i = L_i / l_i``.
+* Structure matrix ``J = [u_i ; r_i x u_i]`` (6 x m): the wrench of tensions t
+  on the body, about O' in world coordinates (force, then moment), is ``J t``;
+  static equilibrium with an external wrench F is ``J t + F = 0``.
+* Spatial velocity ``V = [v_WO ; w_WB]`` (world), true angular velocity, and
+  ``l_dot = -J^T V``.
+
+The functions accept float or AutoDiffXd (object) arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RollPitchYaw, RotationMatrix
+
+__all__ = [
+    "WireGeometry",
+    "as_rotation_matrix",
+    "wire_geometry",
+    "structure_matrix_derivative",
+    "WireKinematics",
+    "inverse_kinematics",
+    "angular_velocity_from_rpy_rates",
+    "ForwardKinematicsResult",
+    "ForwardKinematicsError",
+    "forward_kinematics",
+    "null_space_basis",
+    "NullSpaceTracker",
+    "skew",
+]
+
+
+def skew(v) -> np.ndarray:
+    """The cross-product matrix [v]x, so that skew(a) @ b == a x b."""
+    x, y, z = v
+    zero = 0.0 * x
+    return np.array([[zero, -z, y], [z, zero, -x], [-y, x, zero]])
+
+
+def as_rotation_matrix(R) -> np.ndarray:
+    """Return ^W R_B as a 3x3 array from any of the accepted rotation forms."""
+    if isinstance(R, RotationMatrix):
+        return R.matrix()
+    if isinstance(R, RollPitchYaw):
+        return R.ToRotationMatrix().matrix()
+    if isinstance(R, Quaternion):
+        return RotationMatrix(R).matrix()
+    if hasattr(R, "matrix") and callable(R.matrix):  # RotationMatrix_[AutoDiffXd]
+        return R.matrix()
+    arr = np.asarray(R)
+    if arr.shape == (3, 3):
+        return arr
+    if arr.shape == (3,) and arr.dtype != object:
+        return RollPitchYaw(arr.astype(float)).ToRotationMatrix().matrix()
+    raise ValueError(f"rotation has shape {arr.shape}; pass a 3x3 matrix, a RotationMatrix, "
+                     f"a RollPitchYaw, a Quaternion or 3 roll-pitch-yaw angles [rad]")
+
+
+def _as_position(p) -> np.ndarray:
+    arr = np.asarray(p)
+    if arr.shape != (3,):
+        raise ValueError(f"position p has shape {arr.shape}; pass the 3 world coordinates "
+                         f"[m] of the body origin O'")
+    return arr if arr.dtype == object else arr.astype(float)
+
+
+@dataclass(frozen=True)
+class WireGeometry:
+    """Wire geometry at one pose (m wires). All vectors in world coordinates.
+
+    Attributes:
+        position: (3,) p of O'.  rotation: (3, 3) R.
+        attachment_vectors: (m, 3) r_i = R P_i.
+        vectors: (m, 3) L_i, attachment to pulley.  lengths: (m,) l_i.
+        unit_vectors: (m, 3) u_i, from the aircraft to the pulley.
+        J: (6, m) structure matrix, wrench of the wires about O' is ``J t``.
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    attachment_vectors: np.ndarray
+    vectors: np.ndarray
+    lengths: np.ndarray
+    unit_vectors: np.ndarray
+    J: np.ndarray
+
+    @property
+    def moment_arms(self) -> np.ndarray:
+        """(m, 3) r_i x u_i, the lower half of J transposed."""
+        return self.J[3:].T
+
+
+def wire_geometry(rig, p, R) -> WireGeometry:
+    """Wire vectors, lengths, unit vectors and structure matrix J at pose (p, R)."""
+    p = _as_position(p)
+    Rm = as_rotation_matrix(R)
+    r = rig.attachments @ Rm.T
+    L = rig.pulleys - p - r
+    lengths = np.sqrt((L * L).sum(axis=1))
+    u = L / lengths[:, None]
+    J = np.vstack([u.T, np.cross(r, u).T])
+    return WireGeometry(p, Rm, r, L, lengths, u, J)
+
+
+def structure_matrix_derivative(geo: WireGeometry, V) -> np.ndarray:
+    """dJ/dt (6 x m) along spatial velocity V = [v_WO; w_WB] (world)."""
+    V = np.asarray(V)
+    v, w = V[:3], V[3:]
+    r, u, lengths = geo.attachment_vectors, geo.unit_vectors, geo.lengths
+    r_dot = np.cross(w, r)
+    L_dot = -(v + r_dot)
+    u_dot = (L_dot - u * (u * L_dot).sum(axis=1)[:, None]) / lengths[:, None]
+    moment_dot = np.cross(r_dot, u) + np.cross(r, u_dot)
+    return np.vstack([u_dot.T, moment_dot.T])
+
+
+@dataclass(frozen=True)
+class WireKinematics:
+    """Wire lengths and their first two time derivatives at one instant."""
+
+    geometry: WireGeometry
+    lengths: np.ndarray
+    length_rates: np.ndarray
+    length_accelerations: np.ndarray
+
+
+def inverse_kinematics(rig, p, R, V=None, V_dot=None) -> WireKinematics:
+    """l, l_dot = -J^T V and l_ddot = -J^T V_dot - J_dot^T V for a pose trajectory sample.
+
+    Args:
+        p, R: pose (see module docstring).
+        V: (6,) spatial velocity [v_WO; w_WB] in world (true angular velocity, not
+            RPY rates; convert with :func:`angular_velocity_from_rpy_rates`).
+        V_dot: (6,) its time derivative [a_WO; alpha_WB] in world.
+    """
+    geo = wire_geometry(rig, p, R)
+    V = np.zeros(6) if V is None else _as_twist(V, "V")
+    V_dot = np.zeros(6) if V_dot is None else _as_twist(V_dot, "V_dot")
+    l_dot = -(geo.J.T @ V)
+    l_ddot = -(geo.J.T @ V_dot) - structure_matrix_derivative(geo, V).T @ V
+    return WireKinematics(geo, geo.lengths, l_dot, l_ddot)
+
+
+def angular_velocity_from_rpy_rates(rpy, rpy_dot) -> np.ndarray:
+    """World-frame angular velocity from roll-pitch-yaw angles and their rates."""
+    return RollPitchYaw(np.asarray(rpy, float)).CalcAngularVelocityInParentFromRpyDt(
+        np.asarray(rpy_dot, float))
+
+
+def _as_twist(V, name):
+    arr = np.asarray(V)
+    if arr.shape != (6,):
+        raise ValueError(f"{name} has shape {arr.shape}; pass 6 numbers [linear (3), angular (3)] "
+                         f"in world coordinates")
+    return arr
+
+
+class ForwardKinematicsError(RuntimeError):
+    """Forward kinematics did not converge; ``.residual`` holds the last residual [m]."""
+
+    def __init__(self, message, residual):
+        super().__init__(message)
+        self.residual = residual
+
+
+@dataclass(frozen=True)
+class ForwardKinematicsResult:
+    position: np.ndarray
+    rotation: np.ndarray
+    iterations: int
+    residual: float  # max |l_i(pose) - l_measured_i| [m]
+
+
+def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations=50,
+                       ) -> ForwardKinematicsResult:
+    """Pose from measured wire lengths by damped Gauss-Newton (Levenberg-Marquardt).
+
+    Starts at (p0, R0), the home pose by default. The residual e = l(pose) - l_meas
+    has Jacobian -J^T with respect to [dp; d_theta] (world small rotation); each
+    step solves (J J^T + mu I) delta = J e and updates p += dp, R = exp(d_theta) R.
+
+    Raises:
+        ForwardKinematicsError: no pose within ``tol`` [m] after ``max_iterations``.
+    """
+    lengths = np.asarray(lengths, float)
+    if lengths.shape != (rig.num_wires,):
+        raise ValueError(f"lengths has shape {lengths.shape}; pass one length per wire "
+                         f"({rig.num_wires}) in m")
+    p = np.array(rig.home_position if p0 is None else _as_position(p0), float)
+    Rm = rig.home_rotation() if R0 is None else as_rotation_matrix(R0).astype(float)
+    mu = 1e-9
+    geo = wire_geometry(rig, p, Rm)
+    e = geo.lengths - lengths
+    cost = e @ e
+    for it in range(1, max_iterations + 1):
+        A = geo.J @ geo.J.T
+        g = geo.J @ e
+        while True:
+            delta = np.linalg.solve(A + mu * np.eye(6), g)
+            p_new = p + delta[:3]
+            R_new = _exp_so3(delta[3:]) @ Rm
+            geo_new = wire_geometry(rig, p_new, R_new)
+            e_new = geo_new.lengths - lengths
+            cost_new = e_new @ e_new
+            if cost_new <= cost or mu > 1e8:
+                break
+            mu *= 10.0
+        p, Rm, geo, e, cost = p_new, R_new, geo_new, e_new, cost_new
+        mu = max(mu / 10.0, 1e-12)
+        residual = float(np.max(np.abs(e)))
+        if residual <= tol:
+            # Re-orthonormalise the rotation accumulated from many small updates.
+            u_, _, vt = np.linalg.svd(Rm)
+            return ForwardKinematicsResult(p, u_ @ vt, it, residual)
+    raise ForwardKinematicsError(
+        f"forward kinematics did not converge: residual {residual:.3e} m > tol {tol:.1e} m after "
+        f"{max_iterations} iterations; pass a seed pose (p0, R0) nearer the answer or check the "
+        f"lengths are reachable", residual)
+
+
+def _exp_so3(w) -> np.ndarray:
+    angle = float(np.sqrt(w @ w))
+    if angle < 1e-300:
+        return np.eye(3)
+    k = w / angle
+    K = skew(k)
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def null_space_basis(J, previous: Optional[np.ndarray] = None) -> np.ndarray:
+    """Orthonormal basis N (m x (m-6)) of the null space of J (6 x m).
+
+    With ``previous`` (the basis at a nearby pose) the new basis is rotated within
+    the null space to be the closest to it (orthogonal Procrustes: N <- N Q with Q
+    the polar factor of N^T N_prev), so that lambda keeps its meaning along a
+    trajectory instead of flipping sign or rotating as a bare SVD basis can.
+    """
+    J = np.asarray(J, float)
+    m = J.shape[1]
+    _, s, vt = np.linalg.svd(J)
+    if s[-1] < 1e-12 * s[0]:
+        raise ValueError(f"J has rank < 6 (smallest singular value {s[-1]:.3e}): the pose is "
+                         f"singular and the null space is not (m - 6)-dimensional")
+    N = vt[6:].T
+    if previous is not None:
+        previous = np.asarray(previous, float)
+        if previous.shape != (m, m - 6):
+            raise ValueError(f"previous basis has shape {previous.shape}; expected ({m}, {m - 6})")
+        u_, _, vt_ = np.linalg.svd(N.T @ previous)
+        N = N @ (u_ @ vt_)
+    return N
+
+
+class NullSpaceTracker:
+    """Keeps a continuous null-space basis along a sequence of nearby poses.
+
+    Not a System: a plain helper for offline analysis of a trajectory. Inside a
+    Drake diagram the previous basis lives in discrete state instead.
+    """
+
+    def __init__(self):
+        self._previous = None
+
+    def __call__(self, J) -> np.ndarray:
+        self._previous = null_space_basis(J, self._previous)
+        return self._previous

@@ -1,0 +1,116 @@
+"""Stiffness of the suspended body, reels locked: K = K_e + K_g (MODEL-NOTES 1).
+
+Convention: K = -d(J t)/dX with the reel angles held (each wire keeps its
+unstretched length l0_i), where X = [dx, dy, dz, small rotation about world x,
+y, z] of the body about O'. So an external wrench dF (force, moment about O',
+world) deflects the body by dX = K^-1 dF near equilibrium. K_beta_beta (pitch)
+is K[4, 4].
+
+* Elastic part: K_e = sum_i k_i J_i J_i^T with k_i = EA / l0_i and
+  l0_i = l_i EA / (EA + t_i), i.e. k_i = (EA + t_i) / l_i (the paper's Eq. 7).
+* Geometric part, with P_i = I - u_i u_i^T and r_i = R P_i:
+  K_g = sum_i t_i [[P_i / l_i, -P_i [r_i]x / l_i],
+                   [[r_i]x P_i / l_i, -[r_i]x P_i [r_i]x / l_i - [u_i]x [r_i]x]].
+  The paper's printed tension term in Eq. 9 and in K_XX, K_ZZ has the wrong
+  sign; tension always adds translational stiffness here.
+
+Both parts are affine in t, so every diagonal element is affine in the
+null-space coordinates lambda of T = T_bar + N lambda: that is what makes
+the stiffness criterion a linear program.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cdpr_drake.kinematics import WireGeometry, skew, wire_geometry
+
+__all__ = [
+    "stiffness_matrix",
+    "stiffness_from_geometry",
+    "elastic_stiffness",
+    "geometric_stiffness",
+    "geometric_stiffness_per_wire",
+    "DiagonalStiffness",
+    "diagonal_stiffness_model",
+    "AXIS_INDEX",
+]
+
+AXIS_INDEX = {"xx": 0, "yy": 1, "zz": 2, "phi_phi": 3, "beta_beta": 4, "psi_psi": 5}
+
+
+def _tensions(rig, t):
+    t = np.asarray(t, float)
+    if t.shape != (rig.num_wires,):
+        raise ValueError(f"tensions t has shape {t.shape}; pass one tension per wire "
+                         f"({rig.num_wires}) in N")
+    return t
+
+
+def stiffness_matrix(rig, p, R, t) -> np.ndarray:
+    """6x6 stiffness K = K_e + K_g at pose (p, R) under wire tensions t [N]."""
+    return stiffness_from_geometry(rig, wire_geometry(rig, p, R), _tensions(rig, t))
+
+
+def stiffness_from_geometry(rig, geo: WireGeometry, t) -> np.ndarray:
+    t = np.asarray(t, float)
+    k = (rig.ea + t) / geo.lengths
+    return elastic_stiffness(geo, k) + geometric_stiffness(geo, t)
+
+
+def elastic_stiffness(geo: WireGeometry, k) -> np.ndarray:
+    """K_e = J diag(k) J^T for wire stiffnesses k [N/m]."""
+    return (geo.J * k) @ geo.J.T
+
+
+def geometric_stiffness_per_wire(geo: WireGeometry) -> np.ndarray:
+    """(m, 6, 6) G_i such that K_g = sum_i t_i G_i."""
+    m = geo.lengths.shape[0]
+    G = np.empty((m, 6, 6))
+    eye = np.eye(3)
+    for i in range(m):
+        u, r, l = geo.unit_vectors[i], geo.attachment_vectors[i], geo.lengths[i]
+        P = eye - np.outer(u, u)
+        rx = skew(r)
+        G[i, :3, :3] = P / l
+        G[i, :3, 3:] = -P @ rx / l
+        G[i, 3:, :3] = rx @ P / l
+        G[i, 3:, 3:] = -rx @ P @ rx / l - skew(u) @ rx
+    return G
+
+
+def geometric_stiffness(geo: WireGeometry, t) -> np.ndarray:
+    """K_g = sum_i t_i G_i (not symmetric away from equilibrium)."""
+    return np.tensordot(np.asarray(t, float), geometric_stiffness_per_wire(geo), axes=1)
+
+
+@dataclass(frozen=True)
+class DiagonalStiffness:
+    """diag(K(t)) = offset + slope @ t at one pose (reels locked).
+
+    offset: (6,) the elastic stiffness with zero tension, sum_i EA/l_i J_ji^2.
+    slope: (6, m) d diag(K) / d t_i = J_ji^2 / l_i + diag(G_i)_j.
+    In lambda (T = T_bar + N lambda): value = offset + slope @ (T_bar + N lambda),
+    gradient = slope @ N.
+    """
+
+    offset: np.ndarray
+    slope: np.ndarray
+
+    def values(self, t) -> np.ndarray:
+        return self.offset + self.slope @ t
+
+    def gradient_lambda(self, N) -> np.ndarray:
+        """(6, m-6) d diag(K) / d lambda."""
+        return self.slope @ N
+
+
+def diagonal_stiffness_model(rig, geo: WireGeometry) -> DiagonalStiffness:
+    """The affine map from tensions to the diagonal of K, for the stiffness LP."""
+    J2 = geo.J**2
+    offset = J2 @ (rig.ea / geo.lengths)
+    G = geometric_stiffness_per_wire(geo)
+    slope = J2 / geo.lengths + np.einsum("ijj->ji", G)
+    return DiagonalStiffness(offset, slope)
