@@ -194,19 +194,36 @@ def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations
     has Jacobian -J^T with respect to [dp; d_theta] (world small rotation); each
     step solves (J J^T + mu I) delta = J e and updates p += dp, R = exp(d_theta) R.
 
+    Returns at once (``iterations == 0``) if the seed already fits within ``tol``.
+
     Raises:
-        ForwardKinematicsError: no pose within ``tol`` [m] after ``max_iterations``.
+        ForwardKinematicsError: no pose within ``tol`` [m] after ``max_iterations``,
+            or the iteration stalls at a local minimum of the length error (the
+            lengths are unreachable), or the lengths are not finite and > 0.
+        ValueError: ``lengths`` has the wrong shape or ``max_iterations`` < 1.
     """
     lengths = np.asarray(lengths, float)
     if lengths.shape != (rig.num_wires,):
         raise ValueError(f"lengths has shape {lengths.shape}; pass one length per wire "
                          f"({rig.num_wires}) in m")
+    if not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
+        raise ForwardKinematicsError(f"measured lengths {lengths.tolist()} must be finite and "
+                                     f"> 0 m", float("nan"))
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) \
+            or max_iterations < 1:
+        raise ValueError(f"max_iterations is {max_iterations!r}; pass an integer >= 1")
     p = np.array(rig.home_position if p0 is None else _as_position(p0), float)
     Rm = rig.home_rotation() if R0 is None else as_rotation_matrix(R0).astype(float)
     mu = 1e-9
     geo = wire_geometry(rig, p, Rm)
     e = geo.lengths - lengths
     cost = e @ e
+    residual = float(np.max(np.abs(e)))
+    if not np.isfinite(residual):
+        raise ForwardKinematicsError("forward kinematics: the seed pose (p0, R0) puts an "
+                                     "attachment on its pulley; pass another seed", residual)
+    if residual <= tol:
+        return ForwardKinematicsResult(p, Rm, 0, residual)
     for it in range(1, max_iterations + 1):
         A = geo.J @ geo.J.T
         g = geo.J @ e
@@ -217,8 +234,16 @@ def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations
             geo_new = wire_geometry(rig, p_new, R_new)
             e_new = geo_new.lengths - lengths
             cost_new = e_new @ e_new
-            if cost_new <= cost or mu > 1e8:
+            if np.isfinite(cost_new) and cost_new <= cost:
                 break
+            if mu > 1e8:
+                # No step, however short, lowers the error: a local minimum of the
+                # length misfit with a non-zero residual.
+                raise ForwardKinematicsError(
+                    f"forward kinematics stalled after {it} iterations at residual "
+                    f"{residual:.3e} m > tol {tol:.1e} m (a local minimum of the length "
+                    f"error): the lengths are probably unreachable, or pass a seed pose "
+                    f"(p0, R0) nearer the answer", residual)
             mu *= 10.0
         p, Rm, geo, e, cost = p_new, R_new, geo_new, e_new, cost_new
         mu = max(mu / 10.0, 1e-12)

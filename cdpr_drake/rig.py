@@ -27,13 +27,16 @@ Conventions (the whole library follows them):
 
 
 import dataclasses
+import difflib
 import os
+import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Optional
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
+import yaml
+from pydrake.common.yaml import yaml_load_file, yaml_load_typed
 
 __all__ = [
     "RigError",
@@ -103,7 +106,7 @@ class BodySpec:
     3x3 in kg m^2, body frame, about the point ``inertia_about`` names:
     ``origin`` (O') or ``com``."""
 
-    mass: float = 0.0
+    mass: Optional[float] = None
     com: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     inertia: list[list[float]] = field(default_factory=list)
     inertia_about: str = "origin"
@@ -196,14 +199,39 @@ class Rig:
         return RollPitchYaw(self.home_rpy).ToRotationMatrix().matrix()
 
     def replace(self, **changes) -> "Rig":
-        """A copy with some fields changed (re-validated); e.g. ``rig.replace(ea=...)``."""
+        """A copy with some fields changed (re-validated); e.g. ``rig.replace(ea=...)``.
+
+        The two inertia tensors are kept consistent by the parallel-axis theorem:
+        changing ``mass``, ``com`` or ``inertia_origin`` recomputes ``inertia_com``
+        (the tensor about O' is the one kept); changing only ``inertia_com``
+        recomputes ``inertia_origin``. Giving both checks that they agree.
+        """
+        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
+        if unknown:
+            raise RigError(f"Rig.replace: unknown field(s) {unknown}; the fields are "
+                           f"{[f.name for f in dataclasses.fields(self)]}")
         values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         values.update(changes)
-        if "inertia_origin" in changes and "inertia_com" not in changes:
-            values["inertia_com"] = _shift_inertia(
-                np.asarray(values["inertia_origin"], float), values["mass"],
-                np.asarray(values["com"], float), to_com=True)
-        return _validated(Rig(**{k: _frozen(v) for k, v in values.items()}))
+        for key, v in values.items():
+            if key not in ("name", "mass", "wire_names"):
+                values[key] = np.array(v, dtype=float)
+        values["mass"] = float(values["mass"])
+        values["wire_names"] = tuple(values["wire_names"])
+        if values["com"].shape != (3,):
+            raise RigError(f"Rig.replace: com has shape {values['com'].shape}; give 3 numbers [m]")
+        mass, com = values["mass"], values["com"]
+        if "inertia_com" in changes and "inertia_origin" not in changes:
+            values["inertia_origin"] = _shift_inertia(values["inertia_com"], mass, com,
+                                                      to_com=False)
+        elif "inertia_com" in changes:
+            expect = _shift_inertia(values["inertia_origin"], mass, com, to_com=True)
+            if not np.allclose(expect, values["inertia_com"], rtol=1e-9, atol=1e-12):
+                raise RigError("Rig.replace: inertia_origin and inertia_com disagree with the "
+                               "parallel-axis theorem for this mass and com; give only one")
+        elif {"mass", "com", "inertia_origin"} & set(changes):
+            values["inertia_com"] = _shift_inertia(values["inertia_origin"], mass, com,
+                                                   to_com=True)
+        return _validated(Rig(**{k: _frozen(v) for k, v in values.items()}), "Rig.replace")
 
 
 SEED_RIG_PATH = "wind_tunnel_8wire.yaml"
@@ -227,10 +255,63 @@ def load_rig(path: "Optional[str | os.PathLike]" = None) -> Rig:
         raise RigError(f"rig file {path!r} does not exist; pass the path of a rig YAML file "
                        f"or call load_rig() for the seed rig")
     try:
+        raw = yaml_load_file(path)
+    except yaml.YAMLError as e:
+        raise RigError(f"rig file {path!r} is not valid YAML: {e}") from None
+    _check_schema(raw, RigFile, "", f"rig file {path!r}")
+    try:
         data = yaml_load_typed(schema=RigFile, filename=path)
     except (RuntimeError, AssertionError, KeyError, TypeError, ValueError) as e:
         raise RigError(f"rig file {path!r}: {e}") from None
     return rig_from_file_data(data, source=path)
+
+
+def _check_schema(raw, cls, path, where):
+    """Walk raw YAML data against the schema dataclass ``cls``; raise a RigError
+    naming the field for unknown keys (with a spelling suggestion) and values of
+    the wrong kind, before Drake's loader gives a less specific message."""
+    if raw is None and path == "":
+        raise RigError(f"{where} is empty; it needs at least body and wires")
+    if not isinstance(raw, dict):
+        raise RigError(f"{where}: {path or 'the file'} is {raw!r}; it must be a mapping "
+                       f"(key: value lines) of {cls.__name__}")
+    hints = typing.get_type_hints(cls)
+    for key, value in raw.items():
+        name = f"{path}.{key}" if path else str(key)
+        if key not in hints:
+            close = difflib.get_close_matches(str(key), list(hints), n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            raise RigError(f"{where}: {name} is not a known key; {hint}the keys of "
+                           f"{path or 'the top level'} are {sorted(hints)}")
+        _check_value(value, hints[key], name, where)
+
+
+def _check_value(value, hint, name, where):
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is typing.Union:  # Optional[X]
+        if value is None:
+            return
+        hint = next(a for a in args if a is not type(None))
+        origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if dataclasses.is_dataclass(hint):
+        _check_schema(value, hint, name, where)
+    elif hint is float:
+        if isinstance(value, str):  # YAML 1.1 reads 1e5 (no dot) as a string; Drake accepts it
+            try:
+                float(value)
+                return
+            except ValueError:
+                pass
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise RigError(f"{where}: {name} is {value!r}; give a number")
+    elif hint is str:
+        if not isinstance(value, str):
+            raise RigError(f"{where}: {name} is {value!r}; give a string")
+    elif origin is list:
+        if not isinstance(value, list):
+            raise RigError(f"{where}: {name} is {value!r}; give a list")
+        for i, item in enumerate(value):
+            _check_value(item, args[0], f"{name}[{i}]", where)
 
 
 def rig_from_file_data(data: RigFile, source: str = "<rig>") -> Rig:
@@ -287,6 +368,8 @@ def rig_from_file_data(data: RigFile, source: str = "<rig>") -> Rig:
     inertia = np.asarray(body.inertia, dtype=float)
     if inertia.shape != (3, 3):
         raise RigError(f"{where}: body.inertia has shape {inertia.shape}; give a 3x3 list of rows")
+    if body.mass is None:
+        raise RigError(f"{where}: body.mass is not set; give the body's mass in kg")
     mass = float(body.mass)
     if not mass > 0:
         raise RigError(f"{where}: body.mass is {body.mass}; it must be > 0 kg")
@@ -329,16 +412,37 @@ def _frozen(value):
 
 
 def _validated(rig: Rig, where: str = "rig") -> Rig:
+    for key in ("pulleys", "attachments"):
+        arr = getattr(rig, key)
+        if arr.ndim != 2 or arr.shape[1] != 3 or not np.all(np.isfinite(arr)):
+            raise RigError(f"{where}: {key} has shape {arr.shape}; it needs one finite row "
+                           f"[x, y, z] per wire")
     m = rig.num_wires
+    if m < 7:
+        raise RigError(f"{where}: the rig has {m} wires; a redundantly actuated 6-DOF rig "
+                       f"needs at least 7")
+    if rig.attachments.shape != (m, 3):
+        raise RigError(f"{where}: attachments has shape {rig.attachments.shape}; pulleys has "
+                       f"{rig.pulleys.shape}: give one attachment per pulley")
     names = rig.wire_names
+    if len(names) != m:
+        raise RigError(f"{where}: wire_names has {len(names)} names for {m} wires")
+    if not (np.isfinite(rig.mass) and rig.mass > 0):
+        raise RigError(f"{where}: body mass is {rig.mass}; it must be > 0 kg")
+    for key, shape in (("com", (3,)), ("gravity", (3,)), ("home_position", (3,)),
+                       ("home_rpy", (3,)), ("inertia_origin", (3, 3)), ("inertia_com", (3, 3))):
+        arr = getattr(rig, key)
+        if arr.shape != shape or not np.all(np.isfinite(arr)):
+            raise RigError(f"{where}: {key} is {arr.tolist()}; it needs shape {shape}, finite")
     for key in ("ea", "t_min", "t_max", "damping", "a", "c", "r", "tau_min", "tau_max"):
         arr = getattr(rig, key)
         if arr.shape != (m,):
             raise RigError(f"{where}: {key} has shape {arr.shape}; it needs one value per wire ({m})")
         if not np.all(np.isfinite(arr)):
             raise RigError(f"{where}: {key} has a non-finite value {arr}")
-    for key, what in (("ea", "EA [N]"), ("r", "winch radius / reducer ratio"),
-                      ("a", "drive inertia")):
+    for key, what in (("ea", "wire EA [N], wire.ea or wire_defaults.ea"),
+                      ("r", "winch radius / reducer ratio [m/rad]"),
+                      ("a", "drive inertia a = motor_inertia + winch_inertia / n^2")):
         bad = np.flatnonzero(~(getattr(rig, key) > 0))
         if bad.size:
             i = bad[0]
@@ -377,17 +481,22 @@ def _validated(rig: Rig, where: str = "rig") -> Rig:
     # The structure matrix must have full rank at home, else the rig is not controllable there.
     from cdpr_drake.kinematics import wire_geometry  # late: kinematics imports this module
 
-    geo = wire_geometry(rig, rig.home_position, rig.home_rotation())
-    if np.any(geo.lengths <= 0):
-        i = int(np.argmin(geo.lengths))
+    R_home = rig.home_rotation()
+    home_lengths = np.linalg.norm(
+        rig.pulleys - rig.home_position - rig.attachments @ R_home.T, axis=1)
+    if np.any(home_lengths <= 1e-9):
+        i = int(np.argmin(home_lengths))
         raise RigError(f"{where}: wire {names[i]} has zero length at the home pose (its "
-                       f"attachment coincides with its pulley)")
+                       f"attachment coincides with its pulley); move the pulley or home pose")
+    geo = wire_geometry(rig, rig.home_position, R_home)
     sv = np.linalg.svd(geo.J, compute_uv=False)
     if sv[-1] < 1e-9 * sv[0]:
         dup = [(names[i], names[j]) for i in range(m) for j in range(i + 1, m)
                if np.allclose(rig.pulleys[i], rig.pulleys[j])
                and np.allclose(rig.attachments[i], rig.attachments[j])]
         hint = f" (wires {dup} share both pulley and attachment)" if dup else ""
-        raise RigError(f"{where}: the structure matrix J has rank < 6 at the home pose{hint}; "
+        rank = int(np.sum(sv > 1e-9 * sv[0]))
+        raise RigError(f"{where}: the structure matrix J has rank {rank} < 6 at the home "
+                       f"pose{hint}; "
                        f"move pulleys or attachments so the wires span all 6 directions")
     return rig

@@ -6,7 +6,7 @@ description: >-
 length_unit: mm          # every length below (pulley, attachment, com, position, winch_radius)
 gravity: [0, 0, -9.81]    # m/s^2 always (length_unit does not apply to gravity)
 body:
-  mass: 1.0703           # kg, weight 10.5 N / 9.81
+  mass: 1.0703363914373087   # kg, weight 10.5 N / 9.81 m/s^2
   com: [-25, 0, 0]       # C in the body frame
   inertia:               # kg m^2, the paper's I_o, body frame, about O' (the paper's Eq. 10 reference point)
     - [1.0726e-2, 0, -1.8748e-9]
