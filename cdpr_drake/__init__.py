@@ -3,31 +3,60 @@
 The public API (stable names)::
 
     import cdpr_drake as cd
-    rig = cd.load_rig()
-    geo = cd.wire_geometry(rig, p, R)
-    K = cd.stiffness_matrix(rig, p, R, t)
+    rig = cd.load_rig()                                   # the seed rig (Liu, Qiu & Duan 2011)
+    geo = cd.wire_geometry(rig, p, R)                     # lengths, unit vectors, J (6 x m)
+    K = cd.stiffness_matrix(rig, p, R, t)                 # 6x6, reels locked
     res = cd.distribute_tensions(rig, p, R, F, criterion="stiffness")
+    scenario = cd.load_scenario()                         # the paper's Section 6 scenario
+    built = cd.build_diagram(scenario)                    # Drake Diagram + handles
+    results = cd.simulate(scenario)                       # time + named logged signals
+
+Conventions: SI units; world frame z up; wrenches are [force; moment about O'] in
+world coordinates; J t is the wires' wrench on the body, so J t + F = 0 in statics.
+The Drake-facing names (load_scenario, build_diagram, simulate) are imported on
+first use, so the numerical core loads without building any System.
 """
 
-from cdpr_drake.rig import Rig, RigError, load_rig
 from cdpr_drake.kinematics import (
+    ForwardKinematicsError,
     WireGeometry,
     forward_kinematics,
     inverse_kinematics,
     null_space_basis,
     wire_geometry,
 )
+from cdpr_drake.rig import Rig, RigError, load_rig
 from cdpr_drake.stiffness import stiffness_matrix
+from cdpr_drake.tension import (
+    TensionResult,
+    distribute_tensions,
+    make_tension_solver,
+    minimum_norm_tensions,
+    tension_bounds,
+)
 
 __all__ = [
-    "Rig",
-    "RigError",
-    "load_rig",
-    "WireGeometry",
-    "wire_geometry",
-    "inverse_kinematics",
-    "forward_kinematics",
-    "null_space_basis",
+    "Rig", "RigError", "load_rig",
+    "WireGeometry", "wire_geometry", "inverse_kinematics", "forward_kinematics",
+    "ForwardKinematicsError", "null_space_basis",
     "stiffness_matrix",
+    "TensionResult", "distribute_tensions", "make_tension_solver", "minimum_norm_tensions",
+    "tension_bounds",
+    "load_scenario", "build_diagram", "simulate",
 ]
 __version__ = "0.1.0"
+
+_LAZY = {
+    "load_scenario": ("cdpr_drake.scenario", "load_scenario"),
+    "build_diagram": ("cdpr_drake.diagram", "build_diagram"),
+    "simulate": ("cdpr_drake.simulate", "simulate"),
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'cdpr_drake' has no attribute {name!r}")
