@@ -1,0 +1,188 @@
+"""The m motor-reducer-winch drive units (the paper's Eq. 12).
+
+Drive i, on the motor shaft (SI)::
+
+    a_i theta_dd_i + c_i theta_d_i + r_i t_i = tau_i,sat
+    tau_i,sat = clip(tau_i, tau_min_i, tau_max_i)
+
+``theta_i`` [rad] is the motor angle, growing when wire i is reeled in (the
+wire's unstretched length is ``l0_i = l0_ref_i - r_i theta_i``, see
+:mod:`cdpr_drake.systems.wires`), ``t_i`` [N] the wire tension, ``a_i``
+[kg m^2] the equivalent inertia, ``c_i`` [N m s] the equivalent viscosity and
+``r_i`` [m/rad] the wire length per motor radian (winch radius / reducer
+ratio). The commanded torque ``tau_i`` [N m] saturates at the rig's motor
+limits inside the block: that is a physical limit, not a controller choice.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.symbolic import Expression, if_then_else
+import pydrake.math as _pm
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+__all__ = ["DriveUnits", "DriveUnits_", "drive_state_vector", "saturate_torque"]
+
+
+def saturate_torque(tau, tau_min, tau_max):
+    """``(tau_sat, saturated)``: the torques clipped to [tau_min, tau_max] and
+    1.0 where the command was outside the limits, else 0.0 (element-wise).
+
+    Float arrays are vectorised; AutoDiffXd and Expression arrays work element
+    by element (Expression gives ``if_then_else`` expressions).
+    """
+    tau = np.asarray(tau)
+    if tau.dtype != object:
+        tau_sat = np.minimum(np.maximum(tau, tau_min), tau_max)
+        return tau_sat, ((tau < tau_min) | (tau > tau_max)).astype(float)
+    sat = np.empty(tau.shape, dtype=object)
+    flag = np.empty(tau.shape, dtype=object)
+    for i, (x, lo, hi) in enumerate(zip(tau, tau_min, tau_max)):
+        if isinstance(x, Expression):
+            sat[i] = _pm.min(_pm.max(x, lo), hi)
+            flag[i] = if_then_else(x < lo, Expression(1.0),
+                                   if_then_else(x > hi, Expression(1.0), Expression(0.0)))
+        else:
+            sat[i] = lo + 0.0 * x if x < lo else (hi + 0.0 * x if x > hi else x)
+            flag[i] = 1.0 if (x < lo or x > hi) else 0.0
+            flag[i] = type(x)(flag[i])
+    return sat, flag
+
+
+def drive_state_vector(theta, theta_dot=None) -> np.ndarray:
+    """The 2m drive state ``[theta (m), theta_dot (m)]`` (float)."""
+    theta = np.asarray(theta, float).ravel()
+    theta_dot = np.zeros_like(theta) if theta_dot is None else np.asarray(theta_dot, float).ravel()
+    if theta_dot.shape != theta.shape:
+        raise ValueError(f"theta_dot has {theta_dot.size} values but theta has {theta.size}; "
+                         f"pass one motor rate [rad/s] per motor angle")
+    return np.concatenate([theta, theta_dot])
+
+
+def _drive_arrays(rig):
+    arrays = {}
+    m = rig.num_wires
+    for key in ("a", "c", "r", "tau_min", "tau_max"):
+        arr = np.array(getattr(rig, key), float)
+        if arr.shape != (m,):
+            raise ValueError(f"DriveUnits: rig.{key} has shape {arr.shape}; it needs one value "
+                             f"per wire ({m})")
+        arrays[key] = arr
+    if np.any(arrays["a"] <= 0):
+        raise ValueError(f"DriveUnits: rig.a (drive inertia) is {arrays['a']}; every entry must be "
+                         f"> 0 kg m^2")
+    if np.any(arrays["tau_min"] >= arrays["tau_max"]):
+        raise ValueError(f"DriveUnits: rig.tau_min {arrays['tau_min']} is not below rig.tau_max "
+                         f"{arrays['tau_max']}; fix the torque limits")
+    return arrays
+
+
+@TemplateSystem.define("DriveUnits_", T_list=[float, AutoDiffXd, Expression])
+def DriveUnits_(T):
+    """Template over the scalar type; use :data:`DriveUnits` (float)."""
+
+    class Impl(LeafSystem_[T]):
+        """The m drive units of Eq. 12 with torque saturation.
+
+        .. pydrake_system::
+
+            name: DriveUnits
+            input_ports:
+            - torque
+            - wire_tension
+            output_ports:
+            - state
+            - applied_torque
+            - torque_saturated
+
+        Inputs:
+            torque (m): commanded motor torques [N m].
+            wire_tension (m): wire tensions [N] (from ElasticWires).
+        Outputs:
+            state (2m): ``[theta (m) [rad], theta_dot (m) [rad/s]]``; no direct
+                feedthrough.
+            applied_torque (m): the saturated torque [N m] actually applied;
+                direct feedthrough from ``torque`` only.
+            torque_saturated (m): 1.0 where the command is outside
+                [tau_min, tau_max], else 0.0 (log it to count saturation);
+                direct feedthrough from ``torque`` only.
+
+        Continuous state: m generalized positions theta, m velocities
+        theta_dot; default zero. Constructor: ``DriveUnits(rig)``, using
+        ``rig.a, rig.c, rig.r, rig.tau_min, rig.tau_max``.
+        """
+
+        def _construct(self, rig, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not hasattr(rig, "num_wires"):
+                raise TypeError("DriveUnits: rig has no attribute 'num_wires'; pass the Rig from "
+                                "cdpr_drake.load_rig()")
+            self._rig = rig
+            p = _drive_arrays(rig)
+            self._m = m = rig.num_wires
+            self._inv_a = 1.0 / p["a"]
+            self._c = p["c"]
+            self._r = p["r"]
+            self._tau_min = p["tau_min"]
+            self._tau_max = p["tau_max"]
+
+            self._torque = self.DeclareVectorInputPort("torque", m)
+            self._tension = self.DeclareVectorInputPort("wire_tension", m)
+            index = self.DeclareContinuousState(m, m, 0)
+            self._state = self.DeclareStateOutputPort("state", index)
+            only_torque = {self._torque.ticket()}
+            self._applied = self.DeclareVectorOutputPort(
+                "applied_torque", m, self._calc_applied_torque, prerequisites_of_calc=only_torque)
+            self._saturated = self.DeclareVectorOutputPort(
+                "torque_saturated", m, self._calc_saturated, prerequisites_of_calc=only_torque)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._rig, converter=converter)
+
+        @property
+        def rig(self):
+            return self._rig
+
+        @property
+        def num_drives(self):
+            return self._m
+
+        def set_drive_state(self, context, theta, theta_dot=None):
+            """Write motor angles [rad] and rates [rad/s] into ``context``."""
+            x = drive_state_vector(theta, theta_dot)
+            if x.size != 2 * self._m:
+                raise ValueError(f"DriveUnits: theta has {x.size // 2} values; pass {self._m}")
+            self.GetMyMutableContextFromRoot(context).SetContinuousState(x)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            if T is Expression:
+                # numpy's object loops report spurious floating-point flags for
+                # Expression arithmetic; they are not errors here.
+                with np.errstate(invalid="ignore"):
+                    return self._calc_time_derivatives(context, derivatives)
+            return self._calc_time_derivatives(context, derivatives)
+
+        def _calc_time_derivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            m = self._m
+            theta_dot = x[m:]
+            tau, _ = saturate_torque(self._torque.Eval(context), self._tau_min, self._tau_max)
+            t = self._tension.Eval(context)
+            theta_dd = (tau - self._c * theta_dot - self._r * t) * self._inv_a
+            derivatives.get_mutable_vector().SetFromVector(np.concatenate([theta_dot, theta_dd]))
+
+        def _calc_applied_torque(self, context, output):
+            tau, _ = saturate_torque(self._torque.Eval(context), self._tau_min, self._tau_max)
+            output.SetFromVector(tau)
+
+        def _calc_saturated(self, context, output):
+            _, flag = saturate_torque(self._torque.Eval(context), self._tau_min, self._tau_max)
+            output.SetFromVector(flag)
+
+    return Impl
+
+
+DriveUnits = DriveUnits_[None]
+"""The float instantiation of :data:`DriveUnits_`."""
