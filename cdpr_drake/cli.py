@@ -1,0 +1,98 @@
+"""The ``cdpr-drake`` command.
+
+    cdpr-drake run [--output results] [--quick]   the paper's Section 6 experiment, both criteria
+    cdpr-drake analyze [--rig FILE]               home-pose analysis of a rig
+    cdpr-drake simulate SCENARIO.yaml [--output DIR]
+    cdpr-drake diagrams [--output diagrams]       write the block diagrams (.dot, .svg)
+"""
+
+import argparse
+import os
+import sys
+import time
+
+__all__ = ["main", "ProgressBar"]
+
+
+class ProgressBar:
+    """A one-line text progress bar on stderr (a callable ``(done, total)``)."""
+
+    def __init__(self, label, stream=None, width=30):
+        self.label = label
+        self.stream = sys.stderr if stream is None else stream
+        self.width = width
+        self.start = time.perf_counter()
+
+    def __call__(self, done, total):
+        frac = 0.0 if total <= 0 else min(1.0, done / total)
+        n = int(round(frac * self.width))
+        elapsed = time.perf_counter() - self.start
+        end = "\n" if frac >= 1.0 else ""
+        self.stream.write(f"\r{self.label:<28} [{'#' * n}{'.' * (self.width - n)}] "
+                          f"{100 * frac:5.1f}%  {elapsed:6.1f} s{end}")
+        self.stream.flush()
+
+
+def _cmd_analyze(args):
+    from cdpr_drake.analysis import format_pose_analysis, pose_analysis
+    from cdpr_drake.rig import load_rig
+
+    rig = load_rig(args.rig)
+    print(format_pose_analysis(pose_analysis(rig), rig.wire_names))
+    return 0
+
+
+def _cmd_simulate(args):
+    from cdpr_drake.scenario import load_scenario
+    from cdpr_drake.simulate import simulate
+
+    scenario = load_scenario(args.scenario)
+    results = simulate(scenario, progress=ProgressBar(scenario.name))
+    folder = results.save(args.output)
+    print(f"logs written to {os.path.abspath(folder)}")
+    return 0
+
+
+def _cmd_diagrams(args):
+    from cdpr_drake.graphviz import write_diagrams
+
+    for path in write_diagrams(args.output, svg=not args.no_svg):
+        print(path)
+    return 0
+
+
+def _cmd_run(args):
+    from cdpr_drake.experiment import run_paper_experiment
+
+    run_paper_experiment(args.output, quick=args.quick, progress_factory=ProgressBar)
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="cdpr-drake", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("run", help="the paper's Section 6 experiment, both tension criteria")
+    p.add_argument("--output", default="results", help="results folder (default: results)")
+    p.add_argument("--quick", action="store_true", help="skip the sensitivity study")
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("analyze", help="home-pose analysis of a rig")
+    p.add_argument("--rig", default=None, help="rig YAML file (default: the seed rig)")
+    p.set_defaults(func=_cmd_analyze)
+    p = sub.add_parser("simulate", help="simulate one scenario file and save its logs")
+    p.add_argument("scenario")
+    p.add_argument("--output", default="results/simulation")
+    p.set_defaults(func=_cmd_simulate)
+    p = sub.add_parser("diagrams", help="write the example diagrams as Graphviz .dot and .svg")
+    p.add_argument("--output", default="diagrams")
+    p.add_argument("--no-svg", action="store_true", help="only .dot (no Graphviz needed)")
+    p.set_defaults(func=_cmd_diagrams)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"cdpr-drake {args.command}: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,29 @@
+# The paper's Section 6 experiment (Liu, Qiu & Duan 2011): home position, pitch ramp
+# beta_d = pi/30 - (pi/45) t for 4 s, 30 m/s wind, the paper's gains and weights.
+# Tags (!Name) choose the block for each Union field; see cdpr_drake/scenario.py.
+name: paper_section6_stiffness
+rig: ""                       # "" = the seed rig shipped with the package
+duration: 4.0
+random_seed: 0
+log_period: 0.002
+simulator_config:
+  integration_scheme: runge_kutta3
+  accuracy: 1.0e-4
+  max_step_size: 0.002
+  use_error_control: true
+trajectory: !PitchRampTrajectory
+  beta_start: 0.10471975511965977    # pi/30 rad
+  beta_rate: -0.06981317007977318    # -pi/45 rad/s
+wind: !QuasiSteadyWind
+  airspeed: 30.0
+tension:
+  period: 0.01
+  criterion: !StiffnessCriterion
+    weights: [0.3, 0.3, 0.4]
+    normalization: elastic
+  infeasible_policy: keep_nearest
+  include_wind_estimate: false
+controller: !PdFeedforwardConfig
+  kp: [10, 10, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5]
+  kd: [0.25, 0.25, 0.15, 0.15, 0.15, 0.15, 0.15, 0.15]
+  servo_period: 0.0            # continuous; a sampled servo needs <= 1 ms (MODEL-NOTES 4)

@@ -1,0 +1,205 @@
+"""``build_diagram(scenario)``: the only place that wires the blocks together.
+
+The closed loop (data flows left to right; every name is a stable subsystem name)::
+
+    desired_trajectory --desired_motion--> tension_optimizer --desired_tension--+
+            |                                                                    |
+            +------------desired_motion---> joint_reference <-------------------+
+                                                  | joint_reference              |
+    drives --state--> controller <----------------+  <------desired_tension-----+
+      ^                   | torque
+      +-------------------+
+    drives --state--> wires <--state-- aircraft <--wire_wrench-- wires
+    wires --wire_tension--> drives;  aircraft --state--> wind --aero_wrench--> aircraft
+
+Exported diagram outputs (stable): ``aircraft_state``, ``aircraft_rpy``, ``drive_state``,
+``wire_tension``, ``desired_tension``, ``torque``, ``aero_wrench``, ``desired_motion``.
+
+Swapping blocks: each Union-typed scenario field is turned into a system by a
+factory looked up by the config's type in :data:`TRAJECTORY_FACTORIES`,
+:data:`CONTROLLER_FACTORIES`, ...; register a factory there to add a block type.
+"""
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+
+from cdpr_drake.rig import Rig, load_rig
+from cdpr_drake.scenario import (
+    PdConfig, PdFeedforwardConfig, PitchRampTrajectory, Scenario, SplineTrajectory)
+from cdpr_drake.systems.aircraft import AircraftPlant
+from cdpr_drake.systems.controller import PdController, PdFeedforwardController
+from cdpr_drake.systems.drives import DriveUnits
+from cdpr_drake.systems.reference import DesiredTrajectorySource, JointSpaceReference
+from cdpr_drake.systems.tension_optimizer import TensionOptimizer
+from cdpr_drake.systems.wind import WindLoad, add_turbulence
+from cdpr_drake.systems.wires import ElasticWires
+from cdpr_drake.trajectory import PiecewisePolynomialPose, PitchRamp
+
+__all__ = ["WindTunnelDiagram", "build_diagram", "TRAJECTORY_FACTORIES", "CONTROLLER_FACTORIES",
+           "LOGGED_SIGNALS"]
+
+
+def _pitch_ramp(config: PitchRampTrajectory, rig: Rig):
+    position = rig.home_position if config.position is None else config.position
+    return PitchRamp(position, config.beta_start, config.beta_rate)
+
+
+def _spline(config: SplineTrajectory, rig: Rig):
+    return PiecewisePolynomialPose(config.times, config.positions, config.rpy)
+
+
+TRAJECTORY_FACTORIES: dict[type, Callable] = {
+    PitchRampTrajectory: _pitch_ramp,
+    SplineTrajectory: _spline,
+}
+
+CONTROLLER_FACTORIES: dict[type, Callable] = {
+    PdFeedforwardConfig: lambda c, rig: PdFeedforwardController(rig, c.kp, c.kd, c.servo_period),
+    PdConfig: lambda c, rig: PdController(rig, c.kp, c.kd, c.servo_period),
+}
+
+# Logged signal name -> (subsystem name, output port name).
+LOGGED_SIGNALS = {
+    "aircraft_state": ("aircraft", "state"),
+    "aircraft_rpy": ("aircraft", "rpy"),
+    "desired_motion": ("desired_trajectory", "desired_motion"),
+    "desired_rpy": ("desired_trajectory", "desired_rpy"),
+    "drive_state": ("drives", "state"),
+    "joint_reference": ("joint_reference", "joint_reference"),
+    "wire_tension": ("wires", "wire_tension"),
+    "wire_length": ("wires", "wire_length"),
+    "wire_slack": ("wires", "slack"),
+    "desired_tension": ("tension_optimizer", "desired_tension"),
+    "tension_status": ("tension_optimizer", "tension_status"),
+    "torque_command": ("controller", "torque"),
+    "torque_applied": ("drives", "applied_torque"),
+    "torque_saturated": ("drives", "torque_saturated"),
+    "aero_wrench": ("wind", "aero_wrench"),
+}
+
+_EXPORTED = {
+    "aircraft_state": ("aircraft", "state"),
+    "aircraft_rpy": ("aircraft", "rpy"),
+    "drive_state": ("drives", "state"),
+    "wire_tension": ("wires", "wire_tension"),
+    "desired_tension": ("tension_optimizer", "desired_tension"),
+    "torque": ("controller", "torque"),
+    "aero_wrench": ("wind", "aero_wrench"),
+    "desired_motion": ("desired_trajectory", "desired_motion"),
+}
+
+
+@dataclass
+class WindTunnelDiagram:
+    """The built diagram with handles to its parts (all owned by ``diagram``)."""
+
+    diagram: Diagram
+    rig: Rig
+    scenario: Scenario
+    systems: dict
+    loggers: dict[str, VectorLogSink] = field(default_factory=dict)
+
+    def __getattr__(self, name):
+        systems = self.__dict__.get("systems", {})
+        if name in systems:
+            return systems[name]
+        raise AttributeError(name)
+
+    def set_initial_conditions(self, diagram_context) -> None:
+        """A consistent start at the context's time: the body at the trajectory's pose and
+        velocity, the tension block solved there, the drives at theta_d and theta_dot_d, so
+        the wires are pre-stretched to exactly the desired tensions (Eq. 16) and their
+        wrench balances gravity and inertia (Eq. 19)."""
+        s = self.systems
+        sample = s["desired_trajectory"].trajectory(diagram_context.get_time())
+        s["aircraft"].set_aircraft_state(
+            diagram_context, sample.position, sample.rotation, sample.velocity[:3], sample.velocity[3:])
+        optimizer = s["tension_optimizer"]
+        optimizer.initialize_state(optimizer.GetMyMutableContextFromRoot(diagram_context))
+        reference = s["joint_reference"]
+        joint_ref = reference.GetOutputPort("joint_reference").Eval(
+            reference.GetMyContextFromRoot(diagram_context))
+        m = self.rig.num_wires
+        s["drives"].GetMyMutableContextFromRoot(diagram_context).SetContinuousState(
+            joint_ref[:2 * m])
+
+
+def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> WindTunnelDiagram:
+    """Build the wind-tunnel closed loop of ``scenario`` (the paper's Fig. 3).
+
+    ``rig`` overrides ``scenario.rig``; ``log=False`` leaves out the loggers (for drawing).
+    """
+    if rig is None:
+        rig = load_rig(scenario.rig) if scenario.rig else load_rig()
+    builder = DiagramBuilder()
+    add = builder.AddNamedSystem
+    trajectory = _factory(TRAJECTORY_FACTORIES, scenario.trajectory, "trajectory")(
+        scenario.trajectory, rig)
+    systems = {
+        "desired_trajectory": add("desired_trajectory", DesiredTrajectorySource(trajectory)),
+        "tension_optimizer": add("tension_optimizer", TensionOptimizer(rig, scenario.tension)),
+        "joint_reference": add("joint_reference", JointSpaceReference(rig)),
+        "controller": add("controller", _factory(CONTROLLER_FACTORIES, scenario.controller,
+                                                 "controller")(scenario.controller, rig)),
+        "drives": add("drives", DriveUnits(rig)),
+        "wires": add("wires", ElasticWires(rig)),
+        "aircraft": add("aircraft", AircraftPlant(rig)),
+    }
+    systems["wind"] = add("wind", WindLoad(scenario.wind))
+    if systems["wind"].turbulence_enabled():
+        systems["turbulence_source"] = add_turbulence(builder, systems["wind"])
+    s = systems
+    c = builder.Connect
+    c(s["desired_trajectory"].GetOutputPort("desired_motion"),
+      s["tension_optimizer"].GetInputPort("desired_motion"))
+    c(s["desired_trajectory"].GetOutputPort("desired_motion"),
+      s["joint_reference"].GetInputPort("desired_motion"))
+    c(s["tension_optimizer"].GetOutputPort("desired_tension"),
+      s["joint_reference"].GetInputPort("desired_tension"))
+    c(s["joint_reference"].GetOutputPort("joint_reference"),
+      s["controller"].GetInputPort("joint_reference"))
+    c(s["tension_optimizer"].GetOutputPort("desired_tension"),
+      s["controller"].GetInputPort("desired_tension"))
+    c(s["drives"].GetOutputPort("state"),
+      s["controller"].GetInputPort("drive_state"))
+    c(s["controller"].GetOutputPort("torque"),
+      s["drives"].GetInputPort("torque"))
+    c(s["wires"].GetOutputPort("wire_tension"),
+      s["drives"].GetInputPort("wire_tension"))
+    c(s["drives"].GetOutputPort("state"),
+      s["wires"].GetInputPort("drive_state"))
+    c(s["aircraft"].GetOutputPort("state"),
+      s["wires"].GetInputPort("aircraft_state"))
+    c(s["wires"].GetOutputPort("wire_wrench"),
+      s["aircraft"].GetInputPort("wire_wrench"))
+    c(s["aircraft"].GetOutputPort("state"),
+      s["wind"].GetInputPort("aircraft_state"))
+    c(s["wind"].GetOutputPort("aero_wrench"),
+      s["aircraft"].GetInputPort("aero_wrench"))
+    if scenario.tension.include_wind_estimate:
+        c(s["wind"].GetOutputPort("aero_wrench"),
+          s["tension_optimizer"].GetInputPort("wind_estimate"))
+
+    for name, (system, port) in _EXPORTED.items():
+        builder.ExportOutput(s[system].GetOutputPort(port), name)
+    loggers = {}
+    for name, (system, port) in (LOGGED_SIGNALS.items() if log else ()):
+        logger = LogVectorOutput(s[system].GetOutputPort(port), builder,
+                                 scenario.log_period)
+        logger.set_name(f"log_{name}")
+        loggers[name] = logger
+    diagram = builder.Build()
+    diagram.set_name("wind_tunnel")
+    return WindTunnelDiagram(diagram, rig, scenario, systems, loggers)
+
+
+def _factory(table, config, field_name):
+    try:
+        return table[type(config)]
+    except KeyError:
+        raise TypeError(f"scenario.{field_name} is a {type(config).__name__}; no block is "
+                        f"registered for it (known: {[t.__name__ for t in table]})") from None

@@ -1,0 +1,197 @@
+"""``simulate(scenario)``: run a scenario with Drake's integrators; save and load the logs.
+
+:class:`Results` holds the time vector and every logged signal as a named
+(n_samples, width) array, with column names, the scenario that produced it and the
+simulator's statistics. ``Results.save(folder)`` writes ``logs.npz`` (arrays),
+``logs_columns.json`` and ``scenario.yaml`` atomically (temporary file, then
+rename), so an interrupted save never leaves a half-written log.
+
+A run that fails part-way raises :class:`SimulationError` whose ``partial``
+attribute holds the results logged up to the failure.
+"""
+
+import json
+import os
+import tempfile
+import time as _time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+from cdpr_drake.diagram import LOGGED_SIGNALS, WindTunnelDiagram, build_diagram
+from cdpr_drake.scenario import Scenario, load_scenario, scenario_from_yaml, scenario_to_yaml
+
+__all__ = ["Results", "SimulationError", "simulate", "run_diagram", "signal_columns"]
+
+
+def signal_columns(rig) -> dict[str, list[str]]:
+    """Column names of each logged signal, e.g. ``wire_tension`` -> ["w1", ..., "w8"]."""
+    w = list(rig.wire_names)
+    state = ["x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz"]
+    wrench = ["fx", "fy", "fz", "mx", "my", "mz"]
+    motion = ["x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz",
+              "ax", "ay", "az", "alphax", "alphay", "alphaz"]
+    return {
+        "aircraft_state": state,
+        "aircraft_rpy": ["roll", "pitch", "yaw"],
+        "desired_motion": motion,
+        "desired_rpy": ["roll", "pitch", "yaw"],
+        "drive_state": [f"theta_{n}" for n in w] + [f"theta_dot_{n}" for n in w],
+        "joint_reference": [f"theta_d_{n}" for n in w] + [f"theta_dot_d_{n}" for n in w]
+        + [f"theta_ddot_d_{n}" for n in w],
+        "wire_tension": w, "wire_length": w, "wire_slack": w, "desired_tension": w,
+        "tension_status": ["feasible", "infeasible_count", "violation", "objective"]
+        + [f"lambda_{j + 1}" for j in range(rig.num_redundant)],
+        "torque_command": w, "torque_applied": w, "torque_saturated": w,
+        "aero_wrench": wrench,
+    }
+
+
+@dataclass
+class Results:
+    """Logged signals of one run. ``results["wire_tension"]`` is an (n, m) array."""
+
+    time: np.ndarray
+    signals: dict
+    columns: dict
+    scenario_yaml: str
+    stats: dict = field(default_factory=dict)
+
+    def __getitem__(self, name) -> np.ndarray:
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no logged signal {name!r}; logged: {sorted(self.signals)}") from None
+
+    @property
+    def scenario(self) -> Scenario:
+        return scenario_from_yaml(self.scenario_yaml)
+
+    def column(self, signal: str, name: str) -> np.ndarray:
+        """One column by name, e.g. ``results.column("aircraft_rpy", "pitch")``."""
+        cols = self.columns[signal]
+        if name not in cols:
+            raise KeyError(f"signal {signal!r} has no column {name!r}; columns: {cols}")
+        return self.signals[signal][:, cols.index(name)]
+
+    def save(self, folder) -> str:
+        """Write logs.npz, logs_columns.json, scenario.yaml and stats.json into ``folder``."""
+        os.makedirs(folder, exist_ok=True)
+        arrays = {"time": self.time, **{k: v for k, v in self.signals.items()}}
+        _atomic_write(os.path.join(folder, "logs.npz"),
+                      lambda f: np.savez_compressed(f, **arrays), binary=True)
+        _atomic_write(os.path.join(folder, "logs_columns.json"),
+                      lambda f: json.dump(self.columns, f, indent=1))
+        _atomic_write(os.path.join(folder, "scenario.yaml"), lambda f: f.write(self.scenario_yaml))
+        _atomic_write(os.path.join(folder, "stats.json"),
+                      lambda f: json.dump(self.stats, f, indent=1, default=float))
+        return folder
+
+    def save_csv(self, path, signals=None) -> str:
+        """One CSV with a ``time`` column and ``signal.column`` headers (all signals by default)."""
+        names = sorted(self.signals) if signals is None else list(signals)
+        header = ["time"] + [f"{s}.{c}" for s in names for c in self.columns[s]]
+        data = np.column_stack([self.time] + [self.signals[s] for s in names])
+        _atomic_write(path, lambda f: np.savetxt(f, data, delimiter=",", header=",".join(header),
+                                                 comments=""))
+        return path
+
+    @classmethod
+    def load(cls, folder) -> "Results":
+        with np.load(os.path.join(folder, "logs.npz")) as z:
+            arrays = {k: z[k] for k in z.files}
+        with open(os.path.join(folder, "logs_columns.json")) as f:
+            columns = json.load(f)
+        with open(os.path.join(folder, "scenario.yaml")) as f:
+            scenario_yaml = f.read()
+        stats_path = os.path.join(folder, "stats.json")
+        stats = json.load(open(stats_path)) if os.path.exists(stats_path) else {}
+        time = arrays.pop("time")
+        return cls(time, arrays, columns, scenario_yaml, stats)
+
+
+class SimulationError(RuntimeError):
+    """The simulation failed; ``partial`` holds the Results logged until then."""
+
+    def __init__(self, message, partial: Optional[Results]):
+        super().__init__(message)
+        self.partial = partial
+
+
+def _atomic_write(path, write, binary=False):
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, "wb" if binary else "w") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _collect(built: WindTunnelDiagram, context, stats) -> Results:
+    signals, time = {}, None
+    for name, logger in built.loggers.items():
+        log = logger.FindLog(context)
+        t = log.sample_times()
+        data = log.data().T.copy()
+        if time is None:
+            time = t.copy()
+        n = min(len(time), len(t))
+        time, data = time[:n], data[:n]
+        signals = {k: v[:n] for k, v in signals.items()}
+        signals[name] = data
+    return Results(time, signals, signal_columns(built.rig), scenario_to_yaml(built.scenario),
+                   stats)
+
+
+def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, float], None]] = None,
+                chunks: int = 40) -> Results:
+    """Simulate a built diagram for its scenario's duration and return its logs."""
+    scenario = built.scenario
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    context = simulator.get_mutable_context()
+    context.SetTime(scenario.simulator_config.start_time)
+    built.set_initial_conditions(context)
+    wall0 = _time.perf_counter()
+    t_end = scenario.simulator_config.start_time + scenario.duration
+    stats = {}
+    try:
+        simulator.Initialize()
+        for k in range(1, chunks + 1):
+            simulator.AdvanceTo(scenario.simulator_config.start_time + scenario.duration * k / chunks)
+            if progress is not None:
+                progress(context.get_time(), t_end)
+    except Exception as e:  # keep what was computed so far
+        stats = _stats(simulator, wall0)
+        partial = _collect(built, context, stats)
+        raise SimulationError(f"simulation of {scenario.name!r} failed at t = "
+                              f"{context.get_time():.6f} s: {e}", partial) from e
+    stats = _stats(simulator, wall0)
+    return _collect(built, context, stats)
+
+
+def _stats(simulator, wall0):
+    integrator = simulator.get_integrator()
+    wall = _time.perf_counter() - wall0
+    sim_time = simulator.get_context().get_time()
+    return {
+        "wall_time": wall,
+        "simulated_time": sim_time,
+        "realtime_factor": sim_time / wall if wall > 0 else float("inf"),
+        "steps": integrator.get_num_steps_taken(),
+        "derivative_evaluations": integrator.get_num_derivative_evaluations(),
+        "integrator": type(integrator).__name__,
+    }
+
+
+def simulate(scenario: Optional[Scenario] = None, *, rig=None, progress=None) -> Results:
+    """Build and run ``scenario`` (the paper's Section 6 scenario by default)."""
+    if scenario is None:
+        scenario = load_scenario()
+    return run_diagram(build_diagram(scenario, rig=rig), progress=progress)

@@ -1,0 +1,127 @@
+"""Joint-space controllers of the drive motors.
+
+:class:`PdFeedforwardController` is the paper's Eq. 17,
+
+    tau = A theta_ddot_d + C theta_dot_d + r T_d + Kp (theta_d - theta) + Kd (theta_dot_d - theta_dot),
+
+and :class:`PdController` the same servo without the feed-forward terms (a baseline).
+Both are continuous (``servo_period = 0``, direct feedthrough) or sampled with a
+zero-order hold every ``servo_period`` seconds, with the torque held in discrete state
+(no direct feedthrough). MODEL-NOTES 4: with the paper's gains a 100 Hz sampled
+servo is unstable on these drives (spectral radius 1.5-2.9), so sampled servos
+must run at 1 kHz or faster; the constructor refuses slower ones.
+
+Ports (m wires): ``joint_reference`` (3m) [theta_d, theta_dot_d, theta_ddot_d] rad,
+rad/s, rad/s^2; ``desired_tension`` (m) N; ``drive_state`` (2m) [theta, theta_dot];
+output ``torque`` (m) N m at the motor shafts, before the drives' saturation.
+"""
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+__all__ = ["PdFeedforwardController", "PdController", "MAX_SERVO_PERIOD"]
+
+MAX_SERVO_PERIOD = 1e-3  # s; see MODEL-NOTES 4
+
+
+class _JointServo(LeafSystem):
+    def __init__(self, rig, kp, kd, servo_period, feedforward):
+        super().__init__()
+        m = rig.num_wires
+        self._kp = _gain(kp, m, "kp")
+        self._kd = _gain(kd, m, "kd")
+        servo_period = float(servo_period)
+        if servo_period < 0 or servo_period > MAX_SERVO_PERIOD:
+            raise ValueError(
+                f"servo_period is {servo_period} s; use 0 (continuous) or a period <= "
+                f"{MAX_SERVO_PERIOD} s: a PD servo sampled at 100 Hz with these gains is unstable "
+                f"on the drives (MODEL-NOTES 4)")
+        self._servo_period = servo_period
+        self._feedforward = feedforward
+        self._a, self._c, self._r = rig.a, rig.c, rig.r
+        self._m = m
+        self._reference = self.DeclareVectorInputPort("joint_reference", 3 * m)
+        self._tension = self.DeclareVectorInputPort("desired_tension", m)
+        self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
+        inputs = {self._reference.ticket(), self._drive.ticket()}
+        if feedforward:
+            inputs.add(self._tension.ticket())
+        if servo_period == 0.0:
+            self.DeclareVectorOutputPort("torque", m, self._calc_torque_output,
+                                         prerequisites_of_calc=inputs)
+        else:
+            state = self.DeclareDiscreteState(m)
+            self.DeclarePeriodicDiscreteUpdateEvent(servo_period, 0.0, self._sample)
+            self.DeclareStateOutputPort("torque", state)
+
+    @property
+    def servo_period(self) -> float:
+        return self._servo_period
+
+    def torque(self, joint_reference, desired_tension, drive_state) -> np.ndarray:
+        """The control law, as a pure function of the three inputs."""
+        m = self._m
+        ref = np.asarray(joint_reference)
+        theta_d, theta_dot_d, theta_ddot_d = ref[:m], ref[m:2 * m], ref[2 * m:]
+        x = np.asarray(drive_state)
+        tau = self._kp * (theta_d - x[:m]) + self._kd * (theta_dot_d - x[m:])
+        if self._feedforward:
+            tau = tau + self._a * theta_ddot_d + self._c * theta_dot_d + self._r * desired_tension
+        return tau
+
+    def _evaluate(self, context):
+        return self.torque(self._reference.Eval(context), self._tension.Eval(context),
+                           self._drive.Eval(context))
+
+    def _calc_torque_output(self, context, output):
+        output.SetFromVector(self._evaluate(context))
+
+    def _sample(self, context, discrete_state):
+        discrete_state.get_mutable_vector().SetFromVector(self._evaluate(context))
+
+
+class PdFeedforwardController(_JointServo):
+    """Eq. 17: PD servo plus the drives' inverse dynamics and the desired tension.
+
+    .. pydrake_system::
+
+        name: PdFeedforwardController
+        input_ports:
+        - joint_reference
+        - desired_tension
+        - drive_state
+        output_ports:
+        - torque
+    """
+
+    def __init__(self, rig, kp, kd, servo_period=0.0):
+        super().__init__(rig, kp, kd, servo_period, feedforward=True)
+
+
+class PdController(_JointServo):
+    """PD servo without feed-forward (baseline); ``desired_tension`` is accepted and unused.
+
+    .. pydrake_system::
+
+        name: PdController
+        input_ports:
+        - joint_reference
+        - desired_tension
+        - drive_state
+        output_ports:
+        - torque
+    """
+
+    def __init__(self, rig, kp, kd, servo_period=0.0):
+        super().__init__(rig, kp, kd, servo_period, feedforward=False)
+
+
+def _gain(value, m, name):
+    arr = np.asarray(value, float)
+    if arr.ndim == 0:
+        arr = np.full(m, float(arr))
+    if arr.shape != (m,):
+        raise ValueError(f"{name} has {arr.size} entries; give one gain per drive ({m}) or a scalar")
+    if np.any(arr < 0) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} = {arr.tolist()}; gains must be finite and >= 0")
+    return arr

@@ -1,0 +1,148 @@
+"""The discrete tension block: Eq. 19-21 at a fixed rate (100 Hz by default).
+
+At each sample it reads the desired motion, forms
+
+* the wire geometry and a null-space basis N aligned with the previous sample's
+  (so lambda keeps its meaning, MODEL-NOTES 7),
+* the feed-forward external wrench of Eq. 19, F = W_g - (M A + N(V) V) (plus the
+  wind estimate when ``include_wind_estimate``; MODEL-NOTES 8),
+* the bounds eta <= T <= phi of Eq. 20 with theta_dot_d = -l_dot_d / r and
+  theta_ddot_d = -l_ddot_d / r (rigid-wire rates; the elastic correction is of
+  relative size T/EA < 1.3 %),
+
+and solves the configured criterion with the :mod:`cdpr_drake.tension` library.
+The result is held in discrete state, so ``desired_tension`` has no direct
+feedthrough and the block breaks no loop.
+
+Infeasible samples follow ``infeasible_policy``: "keep_nearest" (the
+least-violating tensions clipped into [eta, phi]), "hold_previous", or "fail"
+(raise, naming the time). Every infeasible sample is counted in ``tension_status``.
+
+The solver object (a MathematicalProgram built once and updated in place) is
+scratch storage, not state: every coefficient is rewritten from the context at
+each solve, so outputs are functions of the context alone.
+"""
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from cdpr_drake.dynamics import feedforward_external_wrench
+from cdpr_drake.kinematics import inverse_kinematics, null_space_basis
+from cdpr_drake.scenario import (
+    MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion,
+    TensionOptimizerConfig)
+from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
+from cdpr_drake.tension import make_tension_solver, tension_bounds
+
+__all__ = ["TensionOptimizer", "solver_for_criterion", "STATUS_FIELDS"]
+
+STATUS_FIELDS = ("feasible", "infeasible_count", "violation", "objective")
+
+
+def solver_for_criterion(rig, criterion):
+    """The tension solver object for a criterion config dataclass (see scenario.py)."""
+    if isinstance(criterion, StiffnessCriterion):
+        return make_tension_solver(rig, "stiffness", weights=tuple(criterion.weights),
+                                   normalization=criterion.normalization,
+                                   epsilon=criterion.max_tension_step)
+    if isinstance(criterion, MinTensionCriterion):
+        W = None if criterion.weights is None else np.asarray(criterion.weights, float)
+        return make_tension_solver(rig, "min_tension", W=W)
+    if isinstance(criterion, PaperCriterion):
+        return make_tension_solver(rig, "paper", weights=tuple(criterion.weights),
+                                   normalization=criterion.normalization,
+                                   epsilon=criterion.epsilon)
+    if isinstance(criterion, PolygonCriterion):
+        return make_tension_solver(rig, "polygon", weights=tuple(criterion.weights),
+                                   normalization=criterion.normalization)
+    raise TypeError(f"tension criterion config is a {type(criterion).__name__}; use "
+                    f"StiffnessCriterion, MinTensionCriterion, PaperCriterion or PolygonCriterion")
+
+
+class TensionOptimizer(LeafSystem):
+    """Desired wire tensions from the desired motion (Eq. 18-21), sampled and held.
+
+    .. pydrake_system::
+
+        name: TensionOptimizer
+        input_ports:
+        - desired_motion
+        - wind_estimate (only with include_wind_estimate)
+        output_ports:
+        - desired_tension
+        - tension_status
+
+    ``desired_motion`` (19) is [p, quaternion wxyz, V, A] in world (see reference.py);
+    ``wind_estimate`` (6) an aerodynamic wrench about O' in world; ``desired_tension``
+    (m) N; ``tension_status`` (4 + m - 6): [feasible (1/0), infeasible samples so far,
+    bound violation of the last sample N, objective of the last sample, lambda].
+    """
+
+    def __init__(self, rig, config: TensionOptimizerConfig = None):
+        super().__init__()
+        config = TensionOptimizerConfig() if config is None else config
+        if not config.period > 0:
+            raise ValueError(f"TensionOptimizerConfig.period is {config.period}; give a positive "
+                             f"sampling period [s] (the paper: 0.01)")
+        if config.infeasible_policy not in ("keep_nearest", "hold_previous", "fail"):
+            raise ValueError(f"infeasible_policy is {config.infeasible_policy!r}; use "
+                             f"keep_nearest, hold_previous or fail")
+        self._rig = rig
+        self._config = config
+        self._solver = solver_for_criterion(rig, config.criterion)
+        m, k = rig.num_wires, rig.num_redundant
+        self._m, self._k = m, k
+        self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
+        self._wind = (self.DeclareVectorInputPort("wind_estimate", 6)
+                      if config.include_wind_estimate else None)
+        self._tension_state = self.DeclareDiscreteState(m)
+        self._basis_state = self.DeclareDiscreteState(m * k)
+        self._status_state = self.DeclareDiscreteState(len(STATUS_FIELDS) + k)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
+        self.DeclareStateOutputPort("desired_tension", self._tension_state)
+        self.DeclareStateOutputPort("tension_status", self._status_state)
+
+    @property
+    def config(self) -> TensionOptimizerConfig:
+        return self._config
+
+    def initialize_state(self, context) -> None:
+        """Solve at the context's time and store the result (what Initialize() also does)."""
+        self._update(context, context.get_mutable_discrete_state())
+
+    def _update(self, context, discrete_state):
+        rig, m, k = self._rig, self._m, self._k
+        prev_T = context.get_discrete_state(self._tension_state).get_value().copy()
+        prev_N = context.get_discrete_state(self._basis_state).get_value().reshape(m, k)
+        status = context.get_discrete_state(self._status_state).get_value().copy()
+        have_previous = bool(np.any(prev_N))
+
+        p, R, V, A = unpack_motion(self._motion.Eval(context))
+        ik = inverse_kinematics(rig, p, R, V, A)
+        N = null_space_basis(ik.geometry.J, prev_N if have_previous else None)
+        wind = None if self._wind is None else self._wind.Eval(context)
+        F = feedforward_external_wrench(rig, R, V, A, wind)
+        eta, phi = tension_bounds(rig, -ik.length_rates / rig.r, -ik.length_accelerations / rig.r)
+        result = self._solver.solve(ik.geometry, F, eta, phi, N,
+                                    prev_T if have_previous else None)
+        T = result.tensions
+        infeasible_count = status[1]
+        if not result.feasible:
+            infeasible_count += 1
+            policy = self._config.infeasible_policy
+            if policy == "fail":
+                raise RuntimeError(
+                    f"TensionOptimizer: no feasible tensions at t = {context.get_time():.4f} s "
+                    f"(violation {result.violation:.3g} N on wires "
+                    f"{[rig.wire_names[i] for i in result.violated_wires]}); set "
+                    f"infeasible_policy to keep_nearest or hold_previous to continue")
+            if policy == "hold_previous" and have_previous:
+                T = prev_T
+            else:
+                T = np.clip(T, eta, np.maximum(eta, phi))
+        discrete_state.get_mutable_vector(self._tension_state).SetFromVector(T)
+        discrete_state.get_mutable_vector(self._basis_state).SetFromVector(N.ravel())
+        discrete_state.get_mutable_vector(self._status_state).SetFromVector(np.concatenate([
+            [1.0 if result.feasible else 0.0, infeasible_count, result.violation,
+             result.objective], result.lam]))
