@@ -1,0 +1,51 @@
+"""The cdpr-drake command line."""
+
+import io
+import os
+
+import pytest
+
+from cdpr_drake.cli import ProgressBar, main
+
+
+def test_analyze_prints_the_home_pose_analysis(capsys):
+    assert main(["analyze"]) == 0
+    out = capsys.readouterr().out
+    assert "rank 6" in out
+    for name in ("w1", "w8", "stiffness", "min_tension"):
+        assert name in out
+
+
+def test_analyze_with_a_missing_rig_file_fails_cleanly(capsys):
+    assert main(["analyze", "--rig", "/no/such/rig.yaml"]) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err and "Traceback" not in err
+
+
+def test_simulate_a_scenario_file(tmp_path, capsys):
+    path = tmp_path / "short.yaml"
+    path.write_text("name: short\nduration: 0.02\n")
+    assert main(["simulate", str(path), "--output", str(tmp_path / "out")]) == 0
+    assert os.path.exists(tmp_path / "out" / "logs.npz")
+
+
+def test_diagrams_without_svg(tmp_path):
+    assert main(["diagrams", "--output", str(tmp_path), "--no-svg"]) == 0
+    assert sorted(os.listdir(tmp_path)) == ["wind_tunnel_min_tension.dot",
+                                            "wind_tunnel_pd_only.dot", "wind_tunnel_stiffness.dot"]
+
+
+def test_progress_bar_draws_to_the_end():
+    stream = io.StringIO()
+    bar = ProgressBar("run", stream=stream, width=10)
+    bar(0.5, 1.0)
+    bar(1.0, 1.0)
+    text = stream.getvalue()
+    assert "#####....." in text and "##########" in text and text.endswith("\n")
+    assert "100.0%" in text
+
+
+def test_unknown_command_exits_with_usage():
+    with pytest.raises(SystemExit) as info:
+        main(["frobnicate"])
+    assert info.value.code == 2

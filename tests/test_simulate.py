@@ -1,0 +1,83 @@
+"""simulate(): results layout, saving and loading, progress, failures that keep their logs."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from cdpr_drake.scenario import load_scenario
+from cdpr_drake.scenario import scenario_from_yaml
+from cdpr_drake.simulate import Results, SimulationError, simulate
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    s = load_scenario()
+    s.duration = 0.1
+    return simulate(s)
+
+
+def test_results_have_named_signals_on_one_time_grid(short_run):
+    r = short_run
+    np.testing.assert_allclose(r.time, np.arange(0, 0.1 + 1e-9, 0.002), atol=1e-12)
+    for name, data in r.signals.items():
+        assert data.shape == (len(r.time), len(r.columns[name])), name
+    assert r.columns["wire_tension"] == ["w1", "w2", "w3", "w4", "w5", "w6", "w7", "w8"]
+    np.testing.assert_array_equal(r.column("aircraft_rpy", "pitch"), r["aircraft_rpy"][:, 1])
+    with pytest.raises(KeyError, match="logged"):
+        r["no_such_signal"]
+    assert r.stats["steps"] > 0 and r.stats["derivative_evaluations"] >= r.stats["steps"]
+    assert r.scenario.duration == pytest.approx(0.1)
+
+
+def test_save_and_load_round_trip(short_run, tmp_path):
+    folder = short_run.save(tmp_path / "run")
+    names = sorted(os.listdir(folder))
+    assert names == ["logs.npz", "logs_columns.json", "scenario.yaml", "stats.json"]
+    back = Results.load(folder)
+    np.testing.assert_array_equal(back.time, short_run.time)
+    for k in short_run.signals:
+        np.testing.assert_array_equal(back[k], short_run[k])
+    assert back.columns == short_run.columns
+    assert back.scenario.tension.period == pytest.approx(0.01)
+    # No temporary files are left behind by the atomic writes.
+    assert not [n for n in os.listdir(folder) if n.startswith(".tmp")]
+
+
+def test_csv_has_column_names(short_run, tmp_path):
+    path = short_run.save_csv(tmp_path / "run.csv", signals=["wire_tension", "aircraft_rpy"])
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    assert header == ["time"] + [f"wire_tension.w{i}" for i in range(1, 9)] + [
+        "aircraft_rpy.roll", "aircraft_rpy.pitch", "aircraft_rpy.yaw"]
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(data[:, 1:9], short_run["wire_tension"])
+
+
+def test_progress_is_reported_to_the_end():
+    calls = []
+    s = load_scenario()
+    s.duration = 0.02
+    simulate(s, progress=lambda done, total: calls.append((done, total)))
+    assert calls[-1] == (pytest.approx(0.02), pytest.approx(0.02))
+    assert all(a[0] <= b[0] for a, b in zip(calls, calls[1:]))
+
+
+def test_a_failing_run_keeps_what_it_computed(tmp_path):
+    """A gust of 5 kN after 50 ms makes the tension problem infeasible; with the 'fail'
+    policy the run stops there, and the error carries the logs up to the failure."""
+    csv = tmp_path / "gust.csv"
+    csv.write_text("time,fx,fy,fz,mx,my,mz\n0,0,0,0,0,0,0\n0.049,0,0,0,0,0,0\n"
+                   "0.05,0,0,5000,0,0,0\n1,0,0,5000,0,0,0\n")
+    s = scenario_from_yaml(
+        f"duration: 0.2\nwind: !ReplayWind {{csv_path: '{csv}'}}\n"
+        "tension: {include_wind_estimate: true, infeasible_policy: fail}\n")
+    with pytest.raises(SimulationError, match="no feasible tensions") as info:
+        simulate(s)
+    partial = info.value.partial
+    assert partial is not None
+    assert 0.04 <= partial.time[-1] <= 0.07
+    assert np.all(partial.column("tension_status", "feasible")[partial.time < 0.045] == 1)
+    partial.save(tmp_path / "partial")
+    assert json.load(open(tmp_path / "partial" / "stats.json"))["simulated_time"] < 0.2
