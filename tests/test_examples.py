@@ -1,0 +1,34 @@
+"""The example scripts run and show what they claim."""
+
+import importlib.util
+import os
+
+import numpy as np
+
+EXAMPLES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples")
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, os.path.join(EXAMPLES, f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_swap_blocks_runs_every_variant(capsys):
+    rows = _load("swap_blocks").main(["--duration", "0.05"])
+    assert len(rows) == 5
+    lp, mt, paper = (rows[k] for k in ("stiffness LP + PD feed-forward",
+                                       "min tension + PD feed-forward",
+                                       "paper Steps 1-4 + PD feed-forward"))
+    assert mt[3] < lp[3]  # the baseline keeps tensions lower
+    np.testing.assert_allclose(paper, lp, rtol=1e-4)  # same optimum, two algorithms
+    assert "variant" in capsys.readouterr().out
+
+
+def test_another_rig_has_twelve_wires_and_six_redundant_directions():
+    rig, analysis = _load("another_rig").main()
+    assert rig.num_wires == 12
+    assert analysis.null_basis.shape == (12, 6)
+    assert analysis.rank == 6
+    assert all(res.feasible for res in analysis.tensions.values())
