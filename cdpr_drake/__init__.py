@@ -13,8 +13,6 @@ The public API (stable names)::
 
 Conventions: SI units; world frame z up; wrenches are [force; moment about O'] in
 world coordinates; J t is the wires' wrench on the body, so J t + F = 0 in statics.
-The Drake-facing names (load_scenario, build_diagram, simulate) are imported on
-first use, so the numerical core loads without building any System.
 """
 
 from cdpr_drake.kinematics import (
@@ -35,6 +33,11 @@ from cdpr_drake.tension import (
     tension_bounds,
 )
 
+# Imported after the core; ``simulate`` the function shadows the module of the same name.
+from cdpr_drake.scenario import load_scenario  # noqa: E402
+from cdpr_drake.diagram import build_diagram  # noqa: E402
+from cdpr_drake.simulate import simulate  # noqa: E402
+
 __all__ = [
     "Rig", "RigError", "load_rig",
     "WireGeometry", "wire_geometry", "inverse_kinematics", "forward_kinematics",
@@ -45,18 +48,3 @@ __all__ = [
     "load_scenario", "build_diagram", "simulate",
 ]
 __version__ = "0.1.0"
-
-_LAZY = {
-    "load_scenario": ("cdpr_drake.scenario", "load_scenario"),
-    "build_diagram": ("cdpr_drake.diagram", "build_diagram"),
-    "simulate": ("cdpr_drake.simulate", "simulate"),
-}
-
-
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        module, attr = _LAZY[name]
-        return getattr(importlib.import_module(module), attr)
-    raise AttributeError(f"module 'cdpr_drake' has no attribute {name!r}")
