@@ -20,12 +20,13 @@ file on top of the dataclass defaults.
 import dataclasses
 import math
 import os
+import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Optional, Union
 
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.systems.wind import QuasiSteadyWind, WindConfig
 
@@ -35,6 +36,7 @@ __all__ = [
     "TensionOptimizerConfig",
     "PdFeedforwardConfig", "PdConfig",
     "Scenario", "ScenarioError", "load_scenario", "save_scenario", "scenario_to_yaml",
+    "scenario_from_yaml", "validate_scenario",
     "PAPER_SCENARIO",
 ]
 
@@ -196,7 +198,7 @@ def load_scenario(path: "Optional[str | os.PathLike]" = None, *, defaults: Optio
         scenario = yaml_load_typed(schema=Scenario, filename=path,
                                    defaults=defaults if defaults is not None else Scenario())
     except (RuntimeError, AssertionError, KeyError, TypeError, ValueError) as e:
-        raise ScenarioError(f"scenario file {path!r}: {e}") from None
+        raise ScenarioError(f"scenario file {path!r}: {_locate(e, filename=path)}") from None
     validate_scenario(scenario, where=f"scenario {path!r}")
     return scenario
 
@@ -207,9 +209,76 @@ def scenario_from_yaml(text: str, defaults: Optional[Scenario] = None) -> Scenar
         scenario = yaml_load_typed(schema=Scenario, data=text,
                                    defaults=defaults if defaults is not None else Scenario())
     except (RuntimeError, AssertionError, KeyError, TypeError, ValueError) as e:
-        raise ScenarioError(f"scenario: {e}") from None
+        raise ScenarioError(f"scenario: {_locate(e, data=text)}") from None
     validate_scenario(scenario)
     return scenario
+
+
+def _locate(error, data=None, filename=None) -> str:
+    """The loader's message, prefixed with the dotted path of the offending field when it
+    can be found (pydrake's loader does not always say which field failed)."""
+    try:
+        document = yaml_load(data=data, filename=filename)
+        where = _find_bad_field(Scenario, document, "")
+    except Exception:  # the document itself does not parse: keep the loader's message
+        where = None
+    return f"field {where!r}: {error}" if where else str(error)
+
+
+def _find_bad_field(schema, node, path):
+    """Dotted path of the first value in ``node`` (untyped YAML) that ``schema`` rejects."""
+    origin = typing.get_origin(schema)
+    if origin is Union:
+        options = [a for a in typing.get_args(schema) if a is not type(None)]
+        if node is None and len(options) < len(typing.get_args(schema)):
+            return None
+        if isinstance(node, dict) and "_tag" in node:
+            tag = node["_tag"].lstrip("!")
+            match = [a for a in options if getattr(a, "__name__", None) == tag]
+            if not match:
+                return path or "<root>"
+            node = {k: v for k, v in node.items() if k != "_tag"}
+            return _find_bad_field(match[0], node, path)
+        return _find_bad_field(options[0], node, path)
+    if origin in (list, typing.List):
+        if not isinstance(node, list):
+            return path
+        (item,) = typing.get_args(schema) or (typing.Any,)
+        for i, x in enumerate(node):
+            bad = _find_bad_field(item, x, f"{path}[{i}]")
+            if bad:
+                return bad
+        return None
+    if schema in (float, int):
+        if isinstance(node, bool) or not isinstance(node, (int, float, str)):
+            return path
+        try:
+            value = schema(node)
+        except (TypeError, ValueError):
+            return path
+        return path if schema is int and isinstance(node, float) and value != node else None
+    if schema is bool:
+        return None if isinstance(node, bool) or node in ("true", "false") else path
+    if schema is str:
+        return None if isinstance(node, str) else path
+    if dataclasses.is_dataclass(schema):
+        types = typing.get_type_hints(schema)
+    elif hasattr(schema, "__fields__"):
+        types = {f.name: f.type for f in schema.__fields__}
+    else:
+        return None
+    if not isinstance(node, dict):
+        return path or "<root>"
+    for key, value in node.items():
+        if key == "_tag":
+            continue
+        sub = f"{path}.{key}" if path else key
+        if key not in types:
+            return sub
+        bad = _find_bad_field(types[key], value, sub)
+        if bad:
+            return bad
+    return None
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
@@ -222,28 +291,91 @@ def save_scenario(scenario: Scenario, path) -> None:
 
 
 def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
-    """Check values the dataclass types cannot; raise ScenarioError naming the field."""
-    if not s.duration > 0:
-        raise ScenarioError(f"{where}: duration is {s.duration}; give a positive time [s]")
-    if not s.log_period > 0:
-        raise ScenarioError(f"{where}: log_period is {s.log_period}; give a positive period [s]")
-    if not s.tension.period > 0:
-        raise ScenarioError(f"{where}: tension.period is {s.tension.period}; give a positive "
-                            f"period [s] (the paper: 0.01)")
-    if s.tension.infeasible_policy not in ("keep_nearest", "hold_previous", "fail"):
-        raise ScenarioError(f"{where}: tension.infeasible_policy is "
-                            f"{s.tension.infeasible_policy!r}; use keep_nearest, hold_previous "
-                            f"or fail")
-    crit = s.tension.criterion
+    """Check values the dataclass types cannot; raise ScenarioError naming the field.
+
+    Rig-dependent sizes (one gain per drive) are checked when the blocks are built.
+    """
+    def fail(field_name, message):
+        raise ScenarioError(f"{where}: {field_name} {message}")
+
+    def finite(x):
+        return isinstance(x, (int, float)) and math.isfinite(x)
+
+    if not (finite(s.duration) and s.duration > 0):
+        fail("duration", f"is {s.duration}; give a positive time [s]")
+    if not (finite(s.log_period) and s.log_period > 0):
+        fail("log_period", f"is {s.log_period}; give a positive period [s]")
+
+    traj = s.trajectory
+    if isinstance(traj, PitchRampTrajectory):
+        if traj.position is not None and (len(traj.position) != 3 or not all(
+                finite(x) for x in traj.position)):
+            fail("trajectory.position", f"is {traj.position}; give 3 coordinates [m] or null "
+                                        f"for the rig's home position")
+        for name in ("beta_start", "beta_rate"):
+            if not finite(getattr(traj, name)):
+                fail(f"trajectory.{name}", f"is {getattr(traj, name)}; give a finite number")
+    elif isinstance(traj, SplineTrajectory):
+        from cdpr_drake.trajectory import PiecewisePolynomialPose
+
+        try:
+            PiecewisePolynomialPose(traj.times, traj.positions, traj.rpy)
+        except ValueError as e:
+            fail("trajectory", f"(SplineTrajectory) is invalid: {e}")
+
+    try:
+        from cdpr_drake.systems.wind import WindLoad
+
+        WindLoad(s.wind)
+    except ValueError as e:
+        fail("wind", f"({type(s.wind).__name__}) is invalid: {e}")
+
+    t = s.tension
+    if not (finite(t.period) and t.period > 0):
+        fail("tension.period", f"is {t.period}; give a positive period [s] (the paper: 0.01)")
+    if t.infeasible_policy not in ("keep_nearest", "hold_previous", "fail"):
+        fail("tension.infeasible_policy", f"is {t.infeasible_policy!r}; use keep_nearest, "
+                                          f"hold_previous or fail")
+    crit = t.criterion
     if hasattr(crit, "normalization") and crit.normalization not in ("elastic", "none"):
-        raise ScenarioError(f"{where}: tension.criterion.normalization is {crit.normalization!r}; "
-                            f"use 'elastic' or 'none'")
-    if hasattr(crit, "weights") and crit.weights is not None and not isinstance(
-            crit, MinTensionCriterion) and len(crit.weights) != 3:
-        raise ScenarioError(f"{where}: tension.criterion.weights {crit.weights} must be 3 "
-                            f"numbers (g1 for K_XX, g2 for K_ZZ, g3 for K_beta_beta)")
-    if s.simulator_config.integration_scheme == "" :
-        raise ScenarioError(f"{where}: simulator_config.integration_scheme is empty")
+        fail("tension.criterion.normalization", f"is {crit.normalization!r}; use 'elastic' or "
+                                                f"'none'")
+    if isinstance(crit, MinTensionCriterion):
+        if crit.weights is not None and not all(finite(w) and w > 0 for w in crit.weights):
+            fail("tension.criterion.weights", f"is {crit.weights}; give positive weights (one "
+                                              f"per wire, diag(W)) or null for the identity")
+    elif len(crit.weights) != 3 or not all(finite(w) and w >= 0 for w in crit.weights):
+        fail("tension.criterion.weights", f"is {crit.weights}; give 3 numbers >= 0 (g1 for "
+                                          f"K_XX, g2 for K_ZZ, g3 for K_beta_beta)")
+    for name in ("max_tension_step", "epsilon"):
+        value = getattr(crit, name, None)
+        if value is not None and not (finite(value) and value > 0):
+            fail(f"tension.criterion.{name}", f"is {value}; give a positive tension step [N] "
+                                              f"or null")
+
+    c = s.controller
+    for name in ("kp", "kd"):
+        gains = getattr(c, name)
+        if not gains or not all(finite(g) and g >= 0 for g in gains):
+            fail(f"controller.{name}", f"is {gains}; give finite gains >= 0, one per drive")
+    if len(c.kp) != len(c.kd):
+        fail("controller.kd", f"has {len(c.kd)} gains but controller.kp has {len(c.kp)}; give "
+                              f"one of each per drive")
+    from cdpr_drake.systems.controller import MAX_SERVO_PERIOD
+
+    if not (c.servo_period == 0 or (finite(c.servo_period)
+                                     and 0 < c.servo_period <= MAX_SERVO_PERIOD)):
+        fail("controller.servo_period", f"is {c.servo_period}; use 0 (continuous) or a period "
+                                        f"<= {MAX_SERVO_PERIOD} s (MODEL-NOTES 4: a 100 Hz "
+                                        f"sampled servo is unstable)")
+
+    sc = s.simulator_config
+    if sc.integration_scheme not in GetIntegrationSchemes():
+        fail("simulator_config.integration_scheme", f"is {sc.integration_scheme!r}; use one of "
+                                                    f"{GetIntegrationSchemes()}")
+    for name in ("accuracy", "max_step_size"):
+        if not (finite(getattr(sc, name)) and getattr(sc, name) > 0):
+            fail(f"simulator_config.{name}", f"is {getattr(sc, name)}; give a positive number")
     return s
 
 

@@ -58,11 +58,11 @@ class PitchRamp:
     """beta(t) = beta_start + beta_rate * t at fixed position (the paper: pi/30, -pi/45 rad/s)."""
 
     def __init__(self, position, beta_start=np.pi / 30, beta_rate=-np.pi / 45):
-        self.position = np.asarray(position, float)
+        self.position = _finite_array(position, "PitchRamp position", "3 coordinates [m]")
         if self.position.shape != (3,):
             raise ValueError(f"PitchRamp position {position!r}: give 3 coordinates [m]")
-        self.beta_start = float(beta_start)
-        self.beta_rate = float(beta_rate)
+        self.beta_start = _finite_scalar(beta_start, "PitchRamp beta_start", "[rad]")
+        self.beta_rate = _finite_scalar(beta_rate, "PitchRamp beta_rate", "[rad/s]")
 
     def __call__(self, t) -> PoseSample:
         beta = self.beta_start + self.beta_rate * t
@@ -76,15 +76,17 @@ class PitchRamp:
 class PiecewisePolynomialPose:
     """Cubic splines through pose knots: ``times`` (k,), ``positions`` (k, 3) [m], ``rpy`` (k, 3) [rad].
 
-    End velocities are zero (clamped spline) unless ``periodic``-free defaults are
-    changed; outside [t0, tf] the end pose is held.
+    Each coordinate (x, y, z, roll, pitch, yaw) is a C2 cubic spline with zero rate
+    at both ends (clamped). Outside [t0, tf] the end pose is held at rest (V = A = 0).
+    Angular velocity and acceleration are the true ones (world frame), converted
+    from the RPY rates; the spline must stay away from pitch = +-pi/2.
     """
 
     def __init__(self, times, positions, rpy):
-        times = np.asarray(times, float)
-        positions = np.asarray(positions, float)
-        rpy = np.asarray(rpy, float)
-        k = times.shape[0]
+        times = _finite_array(times, "trajectory times", "strictly increasing times [s]")
+        positions = _finite_array(positions, "trajectory positions", "rows of 3 coordinates [m]")
+        rpy = _finite_array(rpy, "trajectory rpy", "rows of roll, pitch, yaw [rad]")
+        k = times.shape[0] if times.ndim == 1 else 0
         if k < 2 or np.any(np.diff(times) <= 0):
             raise ValueError(f"trajectory times {times.tolist()} must be >= 2 strictly increasing values")
         for name, arr in (("positions", positions), ("rpy", rpy)):
@@ -118,15 +120,53 @@ class CallablePose:
     """Wraps ``f(t) -> (position (3,), rpy (3,))``; derivatives by central differences (step h)."""
 
     def __init__(self, f: Callable, h: float = 1e-4):
+        if not callable(f):
+            raise ValueError(f"CallablePose f is {f!r}; give a function t -> (position (3,), "
+                             f"rpy (3,))")
         self._f = f
-        self._h = float(h)
+        self._h = _finite_scalar(h, "CallablePose h", "[s]")
+        if not self._h > 0:
+            raise ValueError(f"CallablePose h is {h!r}; give a positive difference step [s] "
+                             f"(default 1e-4)")
+
+    def _pose(self, t):
+        out = self._f(t)
+        try:
+            p, r = (np.asarray(x, float) for x in out)
+        except (TypeError, ValueError):
+            raise ValueError(f"CallablePose f({t}) returned {out!r}; it must return "
+                             f"(position (3,), rpy (3,))") from None
+        for name, x in (("position", p), ("rpy", r)):
+            if x.shape != (3,) or not np.all(np.isfinite(x)):
+                raise ValueError(f"CallablePose f({t}) returned {name} {x.tolist()}; give 3 "
+                                 f"finite numbers")
+        return p, r
 
     def __call__(self, t) -> PoseSample:
         h = self._h
-        (p0, r0), (p1, r1), (pm, rm) = (
-            [np.asarray(x, float) for x in self._f(s)] for s in (t, t + h, t - h))
+        (p0, r0), (p1, r1), (pm, rm) = (self._pose(s) for s in (t, t + h, t - h))
         v, a = (p1 - pm) / (2 * h), (p1 - 2 * p0 + pm) / h**2
         rd, rdd = (r1 - rm) / (2 * h), (r1 - 2 * r0 + rm) / h**2
         w, alpha = rpy_motion_to_spatial(r0, rd, rdd)
         R = RollPitchYaw(r0).ToRotationMatrix().matrix()
         return PoseSample(p0, R, np.concatenate([v, w]), np.concatenate([a, alpha]), r0)
+
+
+def _finite_array(value, name, what):
+    try:
+        arr = np.asarray(value, float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} is {value!r}; give {what}") from None
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has non-finite entries {arr.tolist()}; give {what}")
+    return arr
+
+
+def _finite_scalar(value, name, unit):
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} is {value!r}; give a number {unit}") from None
+    if not np.isfinite(x):
+        raise ValueError(f"{name} is {value!r}; give a finite number {unit}")
+    return x

@@ -6,10 +6,11 @@
 
 and :class:`PdController` the same servo without the feed-forward terms (a baseline).
 Both are continuous (``servo_period = 0``, direct feedthrough) or sampled with a
-zero-order hold every ``servo_period`` seconds, with the torque held in discrete state
-(no direct feedthrough). MODEL-NOTES 4: with the paper's gains a 100 Hz sampled
-servo is unstable on these drives (spectral radius 1.5-2.9), so sampled servos
-must run at 1 kHz or faster; the constructor refuses slower ones.
+zero-order hold every ``servo_period`` seconds (samples at t = 0, T, 2T, ... and at
+initialization), with the torque held in discrete state (no direct feedthrough).
+MODEL-NOTES 4: with the paper's gains a 100 Hz sampled servo is unstable on these
+drives (spectral radius 1.5-2.9), so sampled servos must run at 1 kHz or faster;
+the constructor refuses slower ones.
 
 Ports (m wires): ``joint_reference`` (3m) [theta_d, theta_dot_d, theta_ddot_d] rad,
 rad/s, rad/s^2; ``desired_tension`` (m) N; ``drive_state`` (2m) [theta, theta_dot];
@@ -30,8 +31,12 @@ class _JointServo(LeafSystem):
         m = rig.num_wires
         self._kp = _gain(kp, m, "kp")
         self._kd = _gain(kd, m, "kd")
-        servo_period = float(servo_period)
-        if servo_period < 0 or servo_period > MAX_SERVO_PERIOD:
+        try:
+            servo_period = float(servo_period)
+        except (TypeError, ValueError):
+            raise ValueError(f"servo_period is {servo_period!r}; use 0 (continuous) or a period "
+                             f"<= {MAX_SERVO_PERIOD} s (MODEL-NOTES 4)") from None
+        if not (servo_period == 0.0 or 0.0 < servo_period <= MAX_SERVO_PERIOD):
             raise ValueError(
                 f"servo_period is {servo_period} s; use 0 (continuous) or a period <= "
                 f"{MAX_SERVO_PERIOD} s: a PD servo sampled at 100 Hz with these gains is unstable "
@@ -51,6 +56,8 @@ class _JointServo(LeafSystem):
                                          prerequisites_of_calc=inputs)
         else:
             state = self.DeclareDiscreteState(m)
+            # The held torque is the control law at the initial time too (not zero).
+            self.DeclareInitializationDiscreteUpdateEvent(self._sample)
             self.DeclarePeriodicDiscreteUpdateEvent(servo_period, 0.0, self._sample)
             self.DeclareStateOutputPort("torque", state)
 
@@ -59,7 +66,8 @@ class _JointServo(LeafSystem):
         return self._servo_period
 
     def torque(self, joint_reference, desired_tension, drive_state) -> np.ndarray:
-        """The control law, as a pure function of the three inputs."""
+        """The control law, as a pure function of the three inputs (``desired_tension`` is
+        ignored, and may be None, without feed-forward)."""
         m = self._m
         ref = np.asarray(joint_reference)
         theta_d, theta_dot_d, theta_ddot_d = ref[:m], ref[m:2 * m], ref[2 * m:]
@@ -70,8 +78,10 @@ class _JointServo(LeafSystem):
         return tau
 
     def _evaluate(self, context):
-        return self.torque(self._reference.Eval(context), self._tension.Eval(context),
-                           self._drive.Eval(context))
+        # Without feed-forward the law does not use desired_tension: do not read it (it is
+        # not a prerequisite of the output and may be left unconnected).
+        tension = self._tension.Eval(context) if self._feedforward else None
+        return self.torque(self._reference.Eval(context), tension, self._drive.Eval(context))
 
     def _calc_torque_output(self, context, output):
         output.SetFromVector(self._evaluate(context))

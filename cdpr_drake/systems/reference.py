@@ -96,9 +96,11 @@ class JointSpaceReference(LeafSystem):
         m = rig.num_wires
         l0_ref = home_unstretched_lengths(rig) if unstretched_length_at_zero is None else \
             np.asarray(unstretched_length_at_zero, float)
-        if l0_ref.shape != (m,):
-            raise ValueError(f"unstretched_length_at_zero has shape {l0_ref.shape}; give {m} "
-                             f"lengths [m]")
+        if l0_ref.shape != (m,) or not np.all(np.isfinite(l0_ref)) or np.any(l0_ref <= 0):
+            raise ValueError(f"unstretched_length_at_zero is {l0_ref.tolist()}; give {m} "
+                             f"finite lengths > 0 [m] (the unstretched wire lengths at theta = 0, "
+                             f"the same as the ElasticWires block's) or None for the home-pose "
+                             f"lengths")
         self._l0_ref = l0_ref
         self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
         self._tension = self.DeclareVectorInputPort("desired_tension", m)

@@ -76,6 +76,10 @@ class TensionOptimizer(LeafSystem):
     ``wind_estimate`` (6) an aerodynamic wrench about O' in world; ``desired_tension``
     (m) N; ``tension_status`` (4 + m - 6): [feasible (1/0), infeasible samples so far,
     bound violation of the last sample N, objective of the last sample, lambda].
+
+    Discrete state groups, in order: 0 tensions (m), 1 null-space basis N (m (m - 6),
+    row-major), 2 status (as the output), 3 time of the last sample [s] (NaN before
+    the first; a re-solve at the same instant is not counted twice as infeasible).
     """
 
     def __init__(self, rig, config: TensionOptimizerConfig = None):
@@ -98,6 +102,10 @@ class TensionOptimizer(LeafSystem):
         self._tension_state = self.DeclareDiscreteState(m)
         self._basis_state = self.DeclareDiscreteState(m * k)
         self._status_state = self.DeclareDiscreteState(len(STATUS_FIELDS) + k)
+        # Time of the last sample (NaN before the first): a repeated solve at the same instant
+        # (initialization event, initialize_state(), the periodic event at t = 0) is not
+        # counted again as an infeasible sample.
+        self._sample_time_state = self.DeclareDiscreteState(np.array([np.nan]))
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
         self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
         self.DeclareStateOutputPort("desired_tension", self._tension_state)
@@ -128,8 +136,10 @@ class TensionOptimizer(LeafSystem):
                                     prev_T if have_previous else None)
         T = result.tensions
         infeasible_count = status[1]
+        last_time = context.get_discrete_state(self._sample_time_state).get_value()[0]
         if not result.feasible:
-            infeasible_count += 1
+            if context.get_time() != last_time:
+                infeasible_count += 1
             policy = self._config.infeasible_policy
             if policy == "fail":
                 raise RuntimeError(
@@ -146,3 +156,5 @@ class TensionOptimizer(LeafSystem):
         discrete_state.get_mutable_vector(self._status_state).SetFromVector(np.concatenate([
             [1.0 if result.feasible else 0.0, infeasible_count, result.violation,
              result.objective], result.lam]))
+        discrete_state.get_mutable_vector(self._sample_time_state).SetFromVector(
+            [context.get_time()])
