@@ -14,9 +14,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from cdpr_drake.kinematics import inverse_kinematics
+from cdpr_drake.systems.wires import home_wire_lengths
 
-__all__ = ["DesiredTrajectorySource", "JointSpaceReference", "MOTION_SIZE", "unpack_motion",
-           "home_unstretched_lengths"]
+__all__ = ["DesiredTrajectorySource", "JointSpaceReference", "MOTION_SIZE", "unpack_motion"]
 
 MOTION_SIZE = 19
 
@@ -27,14 +27,6 @@ def unpack_motion(x):
     q = x[3:7]
     R = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
     return x[:3], R, x[7:13], x[13:19]
-
-
-def home_unstretched_lengths(rig) -> np.ndarray:
-    """l0_ref: the reel-angle origin theta = 0 is the unstretched wire length equal to the
-    geometric length at the rig's home pose."""
-    from cdpr_drake.kinematics import wire_geometry
-
-    return wire_geometry(rig, rig.home_position, rig.home_rotation()).lengths
 
 
 class DesiredTrajectorySource(LeafSystem):
@@ -94,7 +86,7 @@ class JointSpaceReference(LeafSystem):
         super().__init__()
         self._rig = rig
         m = rig.num_wires
-        l0_ref = home_unstretched_lengths(rig) if unstretched_length_at_zero is None else \
+        l0_ref = home_wire_lengths(rig) if unstretched_length_at_zero is None else \
             np.asarray(unstretched_length_at_zero, float)
         if l0_ref.shape != (m,) or not np.all(np.isfinite(l0_ref)) or np.any(l0_ref <= 0):
             raise ValueError(f"unstretched_length_at_zero is {l0_ref.tolist()}; give {m} "
