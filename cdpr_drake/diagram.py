@@ -121,6 +121,7 @@ class WindTunnelDiagram:
         optimizer = s["tension_optimizer"]
         optimizer.initialize_state(optimizer.GetMyMutableContextFromRoot(diagram_context))
         reference = s["joint_reference"]
+        reference.initialize_state(reference.GetMyMutableContextFromRoot(diagram_context))
         joint_ref = reference.GetOutputPort("joint_reference").Eval(
             reference.GetMyContextFromRoot(diagram_context))
         m = self.rig.num_wires
@@ -142,7 +143,8 @@ def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> Wind
     systems = {
         "desired_trajectory": add("desired_trajectory", DesiredTrajectorySource(trajectory)),
         "tension_optimizer": add("tension_optimizer", TensionOptimizer(rig, scenario.tension)),
-        "joint_reference": add("joint_reference", JointSpaceReference(rig)),
+        "joint_reference": add("joint_reference",
+                               JointSpaceReference(rig, period=scenario.reference_period)),
         "controller": add("controller", _factory(CONTROLLER_FACTORIES, scenario.controller,
                                                  "controller")(scenario.controller, rig)),
         "drives": add("drives", DriveUnits(rig)),

@@ -164,6 +164,9 @@ class Scenario:
     """One simulation. ``rig`` is a rig file path ("" = the seed rig); times in s.
 
     ``log_period`` is the sampling period of the logged signals [s].
+    ``reference_period`` is the sampling period of the joint-space reference's inverse
+    kinematics (Taylor-held in between, see JointSpaceReference); 0 evaluates it at
+    every integrator stage.
     ``random_seed`` seeds every Drake random source (turbulence).
     """
 
@@ -172,6 +175,7 @@ class Scenario:
     duration: float = 4.0
     random_seed: int = 0
     log_period: float = 0.002
+    reference_period: float = 0.01
     simulator_config: SimulatorConfig = field(default_factory=_default_simulator_config)
     trajectory: Union[PitchRampTrajectory, SplineTrajectory] = field(
         default_factory=PitchRampTrajectory)
@@ -305,6 +309,9 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
         fail("duration", f"is {s.duration}; give a positive time [s]")
     if not (finite(s.log_period) and s.log_period > 0):
         fail("log_period", f"is {s.log_period}; give a positive period [s]")
+    if not (finite(s.reference_period) and s.reference_period >= 0):
+        fail("reference_period", f"is {s.reference_period}; give 0 (continuous) or a positive "
+                                 f"period [s]")
 
     traj = s.trajectory
     if isinstance(traj, PitchRampTrajectory):

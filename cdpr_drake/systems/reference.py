@@ -71,6 +71,14 @@ class JointSpaceReference(LeafSystem):
     l_dot_d = -J^T V and l_ddot_d = -J^T A - J_dot^T V scaled by EA / (EA + T_d)
     (T_d is held between tension-optimiser samples, so its rate is taken as zero).
 
+    ``period`` = 0 evaluates the inverse kinematics at every evaluation of the output
+    (every integrator stage). ``period`` > 0 keeps it off the integrator's path: at
+    each sample t_k the block stores l, l_dot, l_ddot of the desired motion in discrete
+    state, and between samples the geometric lengths follow their second-order Taylor
+    polynomial l(t) = l_k + l_dot_k tau + l_ddot_k tau^2 / 2 (tau = t - t_k); the
+    pre-stretch by the live T_d is applied as above. The hold error is at most
+    max|d^3 l/dt^3| tau^3 / 6: below 1e-10 m at 100 Hz on the paper's pitch ramp.
+
     .. pydrake_system::
 
         name: JointSpaceReference
@@ -82,7 +90,7 @@ class JointSpaceReference(LeafSystem):
         - desired_wire_length
     """
 
-    def __init__(self, rig, unstretched_length_at_zero=None):
+    def __init__(self, rig, unstretched_length_at_zero=None, period=0.0):
         super().__init__()
         self._rig = rig
         m = rig.num_wires
@@ -93,33 +101,73 @@ class JointSpaceReference(LeafSystem):
                              f"finite lengths > 0 [m] (the unstretched wire lengths at theta = 0, "
                              f"the same as the ElasticWires block's) or None for the home-pose "
                              f"lengths")
+        period = float(period)
+        if not (np.isfinite(period) and period >= 0):
+            raise ValueError(f"JointSpaceReference period is {period}; give 0 (continuous) or a "
+                             f"positive sampling period [s]")
         self._l0_ref = l0_ref
+        self._period = period
+        self._m = m
         self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
         self._tension = self.DeclareVectorInputPort("desired_tension", m)
-        self._ik = self.DeclareCacheEntry(
-            "wire_kinematics",
-            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_ik),
-            prerequisites_of_calc={self._motion.ticket()})
+        if period == 0.0:
+            self._ik = self.DeclareCacheEntry(
+                "wire_kinematics",
+                ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_ik),
+                prerequisites_of_calc={self._motion.ticket()})
+            length_prerequisites = {self._motion.ticket()}
+        else:
+            # [l (m), l_dot (m), l_ddot (m), t_k]
+            self._held = self.DeclareDiscreteState(3 * m + 1)
+            self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+            length_prerequisites = {self.time_ticket(), self.discrete_state_ticket(self._held)}
         self.DeclareVectorOutputPort(
             "joint_reference", 3 * m, self._calc_joint_reference,
-            prerequisites_of_calc={self._motion.ticket(), self._tension.ticket()})
+            prerequisites_of_calc=length_prerequisites | {self._tension.ticket()})
         self.DeclareVectorOutputPort(
             "desired_wire_length", m, self._calc_lengths,
-            prerequisites_of_calc={self._motion.ticket()})
+            prerequisites_of_calc=length_prerequisites)
+
+    @property
+    def period(self) -> float:
+        return self._period
+
+    def initialize_state(self, context) -> None:
+        """Sample the desired motion now (what Initialize() also does); no-op if continuous."""
+        if self._period > 0:
+            self._sample(context, context.get_mutable_discrete_state())
 
     def _calc_ik(self, context, value):
         p, R, V, A = unpack_motion(self._motion.Eval(context))
         value.set_value(inverse_kinematics(self._rig, p, R, V, A))
 
+    def _sample(self, context, discrete_state):
+        p, R, V, A = unpack_motion(self._motion.Eval(context))
+        ik = inverse_kinematics(self._rig, p, R, V, A)
+        discrete_state.get_mutable_vector(self._held).SetFromVector(np.concatenate([
+            ik.lengths, ik.length_rates, ik.length_accelerations, [context.get_time()]]))
+
+    def _wire_kinematics(self, context):
+        """(l, l_dot, l_ddot) of the desired motion at the context's time."""
+        if self._period == 0.0:
+            ik = self._ik.Eval(context)
+            return ik.lengths, ik.length_rates, ik.length_accelerations
+        m = self._m
+        x = context.get_discrete_state(self._held).get_value()
+        tau = context.get_time() - x[3 * m]
+        l, l_dot, l_ddot = x[:m], x[m:2 * m], x[2 * m:3 * m]
+        return l + tau * (l_dot + 0.5 * tau * l_ddot), l_dot + tau * l_ddot, l_ddot
+
     def _calc_joint_reference(self, context, output):
-        ik = self._ik.Eval(context)
+        lengths, rates, accelerations = self._wire_kinematics(context)
         T = self._tension.Eval(context)
         rig = self._rig
         scale = rig.ea / (rig.ea + T)
-        theta = (self._l0_ref - ik.lengths * scale) / rig.r
-        theta_dot = -ik.length_rates * scale / rig.r
-        theta_ddot = -ik.length_accelerations * scale / rig.r
+        theta = (self._l0_ref - lengths * scale) / rig.r
+        theta_dot = -rates * scale / rig.r
+        theta_ddot = -accelerations * scale / rig.r
         output.SetFromVector(np.concatenate([theta, theta_dot, theta_ddot]))
 
     def _calc_lengths(self, context, output):
-        output.SetFromVector(self._ik.Eval(context).lengths)
+        output.SetFromVector(self._wire_kinematics(context)[0])

@@ -206,3 +206,61 @@ def test_bad_unstretched_length_at_zero_raises():
         JointSpaceReference(RIG, np.ones(M - 1))
     with pytest.raises(ValueError, match="unstretched_length_at_zero"):
         JointSpaceReference(RIG, -np.ones(M))
+
+
+def test_sampled_reference_holds_a_taylor_polynomial_of_the_continuous_one():
+    """period > 0: the IK runs only at samples; in between the output follows the
+    second-order Taylor polynomial, so it matches the continuous block to O(tau^3)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from cdpr_drake.rig import load_rig
+    from cdpr_drake.systems.reference import DesiredTrajectorySource, JointSpaceReference
+    from cdpr_drake.trajectory import PiecewisePolynomialPose
+
+    rig = load_rig()
+    home = rig.home_position
+    trajectory = PiecewisePolynomialPose(
+        [0.0, 0.5, 1.0], [home, home + [0.01, -0.005, 0.02], home], [[0, 0, 0], [0.05, 0.1, -0.05],
+                                                                    [0, 0, 0]])
+    builder = DiagramBuilder()
+    source = builder.AddSystem(DesiredTrajectorySource(trajectory))
+    tension = builder.AddSystem(ConstantVectorSource(np.full(rig.num_wires, 300.0)))
+    refs = {}
+    for period in (0.0, 0.01):
+        ref = builder.AddSystem(JointSpaceReference(rig, period=period))
+        builder.Connect(source.GetOutputPort("desired_motion"), ref.GetInputPort("desired_motion"))
+        builder.Connect(tension.get_output_port(), ref.GetInputPort("desired_tension"))
+        refs[period] = ref
+    diagram = builder.Build()
+    assert not refs[0.01].HasDirectFeedthrough(
+        refs[0.01].GetInputPort("desired_motion").get_index(),
+        refs[0.01].GetOutputPort("joint_reference").get_index())
+    assert refs[0.01].HasDirectFeedthrough(
+        refs[0.01].GetInputPort("desired_tension").get_index(),
+        refs[0.01].GetOutputPort("joint_reference").get_index())
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    m = rig.num_wires
+    worst_hold, worst_step = 0.0, 0.0
+    for t in np.arange(0.0013, 0.9, 0.0071):
+        simulator.AdvanceTo(t)
+        ctx = simulator.get_context()
+        a, b = (refs[p].GetOutputPort("joint_reference").Eval(refs[p].GetMyContextFromRoot(ctx))
+                for p in (0.0, 0.01))
+        worst_hold = max(worst_hold, np.max(np.abs(a[:m] - b[:m])))
+        worst_step = max(worst_step, np.max(np.abs(a[m:2 * m] - b[m:2 * m])))
+    # Taylor bound: |theta error| <= max|d3l/dt3| tau^3 / 6 / r with tau <= 10 ms, the third
+    # derivative taken by finite differences of the continuous block's lengths.
+    from cdpr_drake.kinematics import wire_geometry
+
+    h = 1e-3
+    ts = np.arange(0.0, 1.0, h)
+    lengths = np.array([wire_geometry(rig, trajectory(t).position, trajectory(t).rotation).lengths
+                        for t in ts])
+    jerk = np.max(np.abs(np.diff(lengths, n=3, axis=0))) / h**3
+    bound = jerk * 0.01**3 / 6 / rig.r[0]
+    assert worst_hold <= 1.2 * bound
+    assert worst_step <= 1.2 * jerk * 0.01**2 / 2 / rig.r[0]
+    assert worst_hold > 0  # it is a hold, not the continuous computation
