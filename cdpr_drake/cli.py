@@ -1,6 +1,7 @@
 """The ``cdpr-drake`` command.
 
-    cdpr-drake run [--output results] [--quick]   the paper's Section 6 experiment, both criteria
+    cdpr-drake run [--output results] [--quick] [--update-readme README.md]
+                                                  the paper's Section 6 experiment, both criteria
     cdpr-drake analyze [--rig FILE]               home-pose analysis of a rig
     cdpr-drake simulate SCENARIO.yaml [--output DIR]
     cdpr-drake diagrams [--output diagrams]       write the block diagrams (.dot, .svg)
@@ -64,7 +65,8 @@ def _cmd_diagrams(args):
 def _cmd_run(args):
     from cdpr_drake.experiment import run_paper_experiment
 
-    run_paper_experiment(args.output, quick=args.quick, progress_factory=ProgressBar)
+    run_paper_experiment(args.output, quick=args.quick, progress_factory=ProgressBar,
+                         duration=args.duration, readme=args.update_readme)
     return 0
 
 
@@ -74,6 +76,10 @@ def main(argv=None) -> int:
     p = sub.add_parser("run", help="the paper's Section 6 experiment, both tension criteria")
     p.add_argument("--output", default="results", help="results folder (default: results)")
     p.add_argument("--quick", action="store_true", help="skip the sensitivity study")
+    p.add_argument("--duration", type=float, default=None,
+                   help="override the manoeuvre's duration [s] (default: the paper's 4 s)")
+    p.add_argument("--update-readme", metavar="README", default=None,
+                   help="refresh the results table between the README's markers")
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("analyze", help="home-pose analysis of a rig")
     p.add_argument("--rig", default=None, help="rig YAML file (default: the seed rig)")

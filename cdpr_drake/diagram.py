@@ -35,7 +35,7 @@ from cdpr_drake.systems.controller import PdController, PdFeedforwardController
 from cdpr_drake.systems.drives import DriveUnits
 from cdpr_drake.systems.reference import DesiredTrajectorySource, JointSpaceReference
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
-from cdpr_drake.systems.wind import WindLoad, add_turbulence
+from cdpr_drake.systems.wind import WindLoad, add_turbulence, seed_turbulence
 from cdpr_drake.systems.wires import ElasticWires
 from cdpr_drake.trajectory import PiecewisePolynomialPose, PitchRamp
 
@@ -113,8 +113,11 @@ class WindTunnelDiagram:
         """A consistent start at the context's time: the body at the trajectory's pose and
         velocity, the tension block solved there, the drives at theta_d and theta_dot_d, so
         the wires are pre-stretched to exactly the desired tensions (Eq. 16) and their
-        wrench balances gravity and inertia (Eq. 19)."""
+        wrench balances gravity and inertia (Eq. 19). Random sources (turbulence) are seeded
+        from ``scenario.random_seed``, so a run is reproducible."""
         s = self.systems
+        if "turbulence_source" in s:
+            seed_turbulence(s["turbulence_source"], diagram_context, self.scenario.random_seed)
         sample = s["desired_trajectory"].trajectory(diagram_context.get_time())
         s["aircraft"].set_aircraft_state(
             diagram_context, sample.position, sample.rotation, sample.velocity[:3], sample.velocity[3:])

@@ -81,3 +81,14 @@ def test_a_failing_run_keeps_what_it_computed(tmp_path):
     assert np.all(partial.column("tension_status", "feasible")[partial.time < 0.045] == 1)
     partial.save(tmp_path / "partial")
     assert json.load(open(tmp_path / "partial" / "stats.json"))["simulated_time"] < 0.2
+
+
+def test_turbulent_runs_repeat_for_a_seed_and_differ_across_seeds():
+    text = ("duration: 0.05\nrandom_seed: {seed}\n"
+            "wind: !QuasiSteadyWind {{turbulence: {{std: [1.5, 0, 1.5]}}}}\n")
+    a = simulate(scenario_from_yaml(text.format(seed=7)))
+    b = simulate(scenario_from_yaml(text.format(seed=7)))
+    c = simulate(scenario_from_yaml(text.format(seed=8)))
+    np.testing.assert_array_equal(a["aero_wrench"], b["aero_wrench"])
+    np.testing.assert_array_equal(a["aircraft_state"], b["aircraft_state"])
+    assert np.max(np.abs(a["aero_wrench"] - c["aero_wrench"])) > 0.1

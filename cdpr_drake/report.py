@@ -1,0 +1,703 @@
+"""Metrics, tables and figures of the paper's Section 6 experiment, from saved logs.
+
+Everything here is a pure function of :class:`~cdpr_drake.simulate.Results` (or of
+the summary dictionary built from them); :mod:`cdpr_drake.experiment` runs the
+simulations and calls these.
+
+Definitions (SI units throughout):
+
+* Tracking errors are *actual minus desired*: pitch error = pitch(aircraft_rpy) -
+  pitch(desired_rpy) [rad] (wrapped to (-pi, pi]), X and Z errors = x - x_d,
+  z - z_d of O' [m] (world). "max" is max |e| over the logged samples, "RMS" is
+  sqrt(mean(e^2)) over the same uniformly spaced samples (t = 0 included).
+* Stiffness K = K_e + K_g (MODEL-NOTES 1, :func:`cdpr_drake.stiffness.stiffness_matrix`),
+  reels locked. ``source="desired"``: at the *desired* pose with the *desired*
+  (optimiser) tensions -- what the tension criterion achieves, as the paper's
+  Figs. 5 and 7; the table uses this one. ``source="actual"``: at the actual pose
+  with the actual wire tensions. K_XX = K[0, 0] [N/m], K_ZZ = K[2, 2] [N/m],
+  K_beta_beta = K[4, 4] [N m/rad].
+* RMS improvement of the stiffness criterion over minimum tension, in percent:
+  100 (RMS_min_tension - RMS_stiffness) / RMS_min_tension (positive = smaller error
+  with the stiffness criterion), as the paper's 31.44 %, 25 %, 18 %.
+
+Figures are written with matplotlib's Agg canvas (no pyplot state), all of size
+``FIGURE_SIZE`` inches at ``FIGURE_DPI`` (800 x 600 pixels).
+"""
+
+import json
+import math
+import os
+import tempfile
+
+import numpy as np
+
+__all__ = [
+    "PAPER_VALUES", "PAPER_IMPROVEMENT_PERCENT", "CRITERION_LABELS", "METRIC_KEYS",
+    "FIGURE_SIZE", "FIGURE_DPI", "README_START", "README_END",
+    "rotation_matrices", "tracking_errors", "stiffness_series", "run_metrics",
+    "improvement_percent", "compare_criteria",
+    "format_results_table", "render_note", "render_readme_section", "update_readme",
+    "format_sensitivity_table", "render_report", "make_figures", "write_json",
+]
+
+#: The paper's Section 6 numbers (SI).
+PAPER_VALUES = {
+    "stiffness": {"k_beta_beta_min": 8300.0, "k_beta_beta_max": 8700.0,
+                  "pitch_err_max": 0.039, "pitch_err_rms": 0.0157,
+                  "x_err_max": 0.0111, "x_err_rms": 0.0057,
+                  "z_err_max": 0.013, "z_err_rms": 0.0041},
+    "min_tension": {"k_beta_beta_min": 7600.0, "k_beta_beta_max": 8000.0,
+                    "pitch_err_max": 0.0619, "pitch_err_rms": 0.0229,
+                    "x_err_max": 0.0185, "x_err_rms": 0.0076,
+                    "z_err_max": 0.0178, "z_err_rms": 0.005},
+}
+#: The paper's RMS reductions with the stiffness criterion [%].
+PAPER_IMPROVEMENT_PERCENT = {"pitch_err_rms": 31.44, "x_err_rms": 25.0, "z_err_rms": 18.0}
+
+CRITERION_LABELS = {"stiffness": "stiffness LP", "min_tension": "minimum tension",
+                    "paper": "paper Steps 1-4"}
+
+#: The keys every criterion entry of the summary has (SI values).
+METRIC_KEYS = ("k_beta_beta_min", "k_beta_beta_max", "k_xx_min", "k_xx_max", "k_zz_min",
+               "k_zz_max", "pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms",
+               "z_err_max", "z_err_rms", "tension_min", "tension_max", "torque_abs_max")
+
+FIGURE_SIZE = (8.0, 6.0)  # inches
+FIGURE_DPI = 100
+
+README_START = "<!-- results-table:start -->"
+README_END = "<!-- results-table:end -->"
+
+_STIFFNESS_NAMES = ("k_xx", "k_zz", "k_beta_beta")
+_COLORS = {"stiffness": "tab:blue", "min_tension": "tab:orange", "paper": "tab:green"}
+
+
+# ---------------------------------------------------------------------------
+# Metrics
+# ---------------------------------------------------------------------------
+
+def rotation_matrices(quaternions) -> np.ndarray:
+    """(n, 3, 3) rotation matrices from (n, 4) quaternions [w, x, y, z] (normalised here)."""
+    q = np.asarray(quaternions, float)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    R = np.empty((len(q), 3, 3))
+    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    R[:, 0, 1] = 2 * (x * y - w * z)
+    R[:, 0, 2] = 2 * (x * z + w * y)
+    R[:, 1, 0] = 2 * (x * y + w * z)
+    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    R[:, 1, 2] = 2 * (y * z - w * x)
+    R[:, 2, 0] = 2 * (x * z - w * y)
+    R[:, 2, 1] = 2 * (y * z + w * x)
+    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def tracking_errors(results) -> dict:
+    """Actual minus desired: ``pitch`` [rad], ``x`` and ``z`` [m], as (n,) arrays, and ``time``."""
+    pitch = results.column("aircraft_rpy", "pitch") - results.column("desired_rpy", "pitch")
+    pitch = (pitch + math.pi) % (2 * math.pi) - math.pi
+    state, desired = results["aircraft_state"], results["desired_motion"]
+    return {"time": results.time, "pitch": pitch,
+            "x": state[:, 0] - desired[:, 0], "z": state[:, 2] - desired[:, 2]}
+
+
+def stiffness_series(results, rig, source="desired") -> np.ndarray:
+    """(n, 3) [K_XX, K_ZZ, K_beta_beta] along the run.
+
+    ``source="desired"``: desired pose (``desired_motion``) with desired tensions
+    (``desired_tension``); ``"actual"``: actual pose (``aircraft_state``) with the wires'
+    tensions (``wire_tension``).
+    """
+    from cdpr_drake.stiffness import stiffness_matrix
+
+    if source == "desired":
+        pose, tensions = results["desired_motion"], results["desired_tension"]
+    elif source == "actual":
+        pose, tensions = results["aircraft_state"], results["wire_tension"]
+    else:
+        raise ValueError(f"source is {source!r}; use 'desired' (desired pose and tensions) or "
+                         f"'actual' (actual pose and wire tensions)")
+    Rs = rotation_matrices(pose[:, 3:7])
+    out = np.empty((len(pose), 3))
+    for i in range(len(pose)):
+        K = stiffness_matrix(rig, pose[i, :3], Rs[i], tensions[i])
+        out[i] = K[0, 0], K[2, 2], K[4, 4]
+    return out
+
+
+def _rms(e):
+    return float(np.sqrt(np.mean(np.square(e))))
+
+
+def _range(values, prefix, out):
+    out[f"{prefix}_min"] = float(np.min(values))
+    out[f"{prefix}_max"] = float(np.max(values))
+
+
+def run_metrics(results, rig, k_desired=None, k_actual=None) -> dict:
+    """The summary entry of one run (keys :data:`METRIC_KEYS` plus extras), SI values.
+
+    ``k_desired``/``k_actual``: precomputed :func:`stiffness_series` (computed when None).
+    Extras: ``actual`` (K ranges at the actual pose/tensions), per-wire tension ranges
+    ``tension_range_per_wire`` (desired) and ``actual_tension_range_per_wire``
+    ([min, max] per wire), ``actual_tension_min/max``, ``torque_applied_abs_max``,
+    ``torque_saturated_samples``, ``slack_samples``, ``infeasible_samples``.
+    """
+    if k_desired is None:
+        k_desired = stiffness_series(results, rig, "desired")
+    if k_actual is None:
+        k_actual = stiffness_series(results, rig, "actual")
+    m = {}
+    for j, name in enumerate(_STIFFNESS_NAMES):
+        _range(k_desired[:, j], name, m)
+    err = tracking_errors(results)
+    for name in ("pitch", "x", "z"):
+        m[f"{name}_err_max"] = float(np.max(np.abs(err[name])))
+        m[f"{name}_err_rms"] = _rms(err[name])
+    Td, T = results["desired_tension"], results["wire_tension"]
+    _range(Td, "tension", m)
+    m["torque_abs_max"] = float(np.max(np.abs(results["torque_command"])))
+    actual = {}
+    for j, name in enumerate(_STIFFNESS_NAMES):
+        _range(k_actual[:, j], name, actual)
+    m["actual"] = actual
+    m["tension_range_per_wire"] = np.column_stack([Td.min(0), Td.max(0)]).tolist()
+    _range(T, "actual_tension", m)
+    m["actual_tension_range_per_wire"] = np.column_stack([T.min(0), T.max(0)]).tolist()
+    m["torque_applied_abs_max"] = float(np.max(np.abs(results["torque_applied"])))
+    m["torque_saturated_samples"] = int(np.count_nonzero(np.any(
+        results["torque_saturated"] > 0.5, axis=1)))
+    m["slack_samples"] = int(np.count_nonzero(np.any(results["wire_slack"] > 0.5, axis=1)))
+    m["infeasible_samples"] = int(round(float(results.column("tension_status",
+                                                             "infeasible_count")[-1])))
+    m["samples"] = int(len(results.time))
+    m["duration"] = float(results.time[-1] - results.time[0])
+    return m
+
+
+def improvement_percent(baseline, improved) -> float:
+    """100 (baseline - improved) / baseline: positive when ``improved`` is smaller."""
+    return float(100.0 * (baseline - improved) / baseline) if baseline != 0 else float("nan")
+
+
+def compare_criteria(stiff, mint, k_stiff, k_min, rig) -> dict:
+    """Comparison of the stiffness run against the minimum-tension run.
+
+    ``stiff``/``mint``: :func:`run_metrics` entries; ``k_stiff``/``k_min``: their desired
+    :func:`stiffness_series` on the same time grid. Returns RMS improvements [%],
+    stiffness gains along the run ([min, max] of 100 (K_s / K_m - 1) and of K_s - K_m),
+    and the checks the experiment must show.
+    """
+    n = min(len(k_stiff), len(k_min))
+    ratio = 100.0 * (k_stiff[:n] / k_min[:n] - 1.0)
+    diff = k_stiff[:n] - k_min[:n]
+    gain = {name: [float(ratio[:, j].min()), float(ratio[:, j].max())]
+            for j, name in enumerate(_STIFFNESS_NAMES)}
+    difference = {name: [float(diff[:, j].min()), float(diff[:, j].max())]
+                  for j, name in enumerate(_STIFFNESS_NAMES)}
+    improvement = {k: improvement_percent(mint[k], stiff[k])
+                   for k in ("pitch_err_rms", "x_err_rms", "z_err_rms")}
+    tol = 1e-6  # N, N m: solver rounding
+    t_min, t_max = float(np.min(rig.t_min)), float(np.max(rig.t_max))
+    tau_max = float(np.min(np.minimum(np.abs(rig.tau_min), np.abs(rig.tau_max))))
+    checks = {
+        # Stiffness higher along the whole manoeuvre (strictly, beyond rounding).
+        "k_xx_higher_everywhere": bool(diff[:, 0].min() > 1e-6 * np.abs(k_min[:n, 0]).max()),
+        "k_zz_higher_everywhere": bool(diff[:, 1].min() > 1e-6 * np.abs(k_min[:n, 1]).max()),
+        "k_beta_beta_higher_everywhere": bool(diff[:, 2].min() > 1e-6 * np.abs(k_min[:n, 2]).max()),
+        "k_beta_beta_max_abs_difference": float(np.abs(diff[:, 2]).max()),
+        "t_min": t_min, "t_max": t_max, "tau_limit": tau_max,
+    }
+    for key, entry in (("stiffness", stiff), ("min_tension", mint)):
+        checks[f"{key}_desired_tensions_within_limits"] = bool(
+            entry["tension_min"] >= t_min - tol and entry["tension_max"] <= t_max + tol)
+        checks[f"{key}_actual_tensions_within_limits"] = bool(
+            entry["actual_tension_min"] >= t_min - tol and entry["actual_tension_max"] <= t_max + tol)
+        checks[f"{key}_torques_within_limits"] = bool(entry["torque_abs_max"] <= tau_max + tol)
+    for k in ("pitch_err_rms", "x_err_rms", "z_err_rms"):
+        checks[f"{k}_reduced"] = bool(stiff[k] < mint[k])
+    return {"improvement_percent": improvement, "stiffness_gain_percent": gain,
+            "stiffness_difference": difference, "checks": checks}
+
+
+# ---------------------------------------------------------------------------
+# Tables and text
+# ---------------------------------------------------------------------------
+
+def _g(x, digits=3):
+    """A number with ``digits`` significant digits (plain or exponent form)."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    return f"{x:.{digits}g}"
+
+
+def _rng(a, b, fmt="{:.0f}"):
+    return f"{fmt.format(a)} – {fmt.format(b)}"
+
+
+def _pct(x):
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:+.1f} %"
+
+
+def format_results_table(summary) -> str:
+    """The Markdown table: one row per quantity; paper and ours for both criteria."""
+    s, mt = summary["stiffness"], summary["min_tension"]
+    ps, pm = PAPER_VALUES["stiffness"], PAPER_VALUES["min_tension"]
+    imp = summary["comparison"]["improvement_percent"]
+    dash = "—"
+    rows = [("Pitching stiffness K_ββ range [N m/rad]",
+             _rng(ps["k_beta_beta_min"], ps["k_beta_beta_max"]),
+             _rng(s["k_beta_beta_min"], s["k_beta_beta_max"]),
+             _rng(pm["k_beta_beta_min"], pm["k_beta_beta_max"]),
+             _rng(mt["k_beta_beta_min"], mt["k_beta_beta_max"])),
+            ("K_XX range [N/m]", "(Fig. 5)", _rng(s["k_xx_min"], s["k_xx_max"]),
+             "(Fig. 7)", _rng(mt["k_xx_min"], mt["k_xx_max"])),
+            ("K_ZZ range [N/m]", "(Fig. 5)", _rng(s["k_zz_min"], s["k_zz_max"]),
+             "(Fig. 7)", _rng(mt["k_zz_min"], mt["k_zz_max"]))]
+    for key, label, unit in (("pitch", "Pitch error", "rad"), ("x", "X position error", "m"),
+                             ("z", "Z position error", "m")):
+        for stat in ("max", "rms"):
+            k = f"{key}_err_{stat}"
+            rows.append((f"{label} {'max' if stat == 'max' else 'RMS'} [{unit}]",
+                         _g(ps[k]), _g(s[k]), _g(pm[k]), _g(mt[k])))
+    for key, label in (("pitch_err_rms", "pitch"), ("x_err_rms", "X"), ("z_err_rms", "Z")):
+        rows.append((f"RMS reduction vs min-tension, {label} [%]",
+                     f"{PAPER_IMPROVEMENT_PERCENT[key]:g} %", _pct(imp[key]),
+                     "(baseline)", "(baseline)"))
+    names = summary.get("wire_names") or [f"w{i + 1}" for i in range(len(s["tension_range_per_wire"]))]
+    for i, name in enumerate(names):
+        rows.append((f"Desired tension range, {name} [N]", "(Fig. 4)",
+                     _rng(*s["tension_range_per_wire"][i], fmt="{:.1f}"), "(Fig. 6)",
+                     _rng(*mt["tension_range_per_wire"][i], fmt="{:.1f}")))
+    rows.append(("Max motor torque \\|τ\\| [N m]", dash, _g(s["torque_abs_max"]), dash,
+                 _g(mt["torque_abs_max"])))
+    header = ("| Quantity | Paper, stiffness | Ours, stiffness | Paper, min-tension | "
+              "Ours, min-tension |\n|---|---:|---:|---:|---:|")
+    return header + "\n" + "\n".join("| " + " | ".join(r) + " |" for r in rows)
+
+
+def _wind_description(summary) -> str:
+    w = summary["scenario"]["wind"]
+    text = (f"quasi-steady aerodynamic model (`cdpr_drake.aero.QuasiSteadyWind`) at "
+            f"{w['airspeed']:g} m/s, flow along {w['flow_direction']}")
+    if any(float(x) != 0.0 for x in w["turbulence_std"]):
+        text += (f", turbulence std {w['turbulence_std']} m/s (seed "
+                 f"{summary['scenario']['random_seed']})")
+    else:
+        text += ", no turbulence"
+    return text
+
+
+def render_note(summary) -> str:
+    """The note under the table: which K, why absolute values differ, what is comparable,
+    and which of the paper's claims our model does not reproduce (generated from the numbers)."""
+    s, mt, c = summary["stiffness"], summary["min_tension"], summary["comparison"]
+    chk, gain, imp = c["checks"], c["stiffness_gain_percent"], c["improvement_percent"]
+    wind = summary.get("wind_range", {})
+    lines = [
+        f"*Wind:* {_wind_description(summary)}, the same for both criteria"
+        + (f" (along the run: vertical force F_z {wind['fz_min']:.1f} to {wind['fz_max']:.1f} N, "
+           f"F_x {wind['fx_min']:.2f} to {wind['fx_max']:.2f} N, moment about y "
+           f"{wind['my_min']:.2f} to {wind['my_max']:.2f} N m, world frame)" if wind else "")
+        + ". Duration " f"{summary['scenario']['duration']:g} s.",
+        "",
+        "*Stiffness* is K = K_e + K_g (MODEL-NOTES 1) at the **desired** pose with the "
+        "**desired** (optimiser) tensions, as in the paper's Figs. 5/7; at the actual pose with "
+        "the actual wire tensions: K_ββ "
+        f"{_rng(s['actual']['k_beta_beta_min'], s['actual']['k_beta_beta_max'])} (stiffness) vs "
+        f"{_rng(mt['actual']['k_beta_beta_min'], mt['actual']['k_beta_beta_max'])} (min-tension) "
+        f"N m/rad, K_XX {_rng(s['actual']['k_xx_min'], s['actual']['k_xx_max'])} vs "
+        f"{_rng(mt['actual']['k_xx_min'], mt['actual']['k_xx_max'])} N/m, K_ZZ "
+        f"{_rng(s['actual']['k_zz_min'], s['actual']['k_zz_max'])} vs "
+        f"{_rng(mt['actual']['k_zz_min'], mt['actual']['k_zz_max'])} N/m.",
+        "",
+        "*Why absolute values differ from the paper.* (MODEL-NOTES 2) Table 1's wire data "
+        "(EA = 94 247 N) give an elastic K_ββ of about 23.6 kN m/rad, about 3x the paper's "
+        "8.3–8.7 kN m/rad, so the paper's absolute stiffness cannot be reproduced from its own "
+        "data. (MODEL-NOTES 3) The paper's wind loads came from unpublished measurements; with "
+        "our wind model, the Eq. 19 feed-forward and a continuous PD servo our tracking errors "
+        "are of order 1e-4 rad and 1e-4 m, about 100x smaller than the paper's. Comparable are "
+        "the *ratios* between the criteria: the stiffness gains and the RMS reductions in percent.",
+        "",
+    ]
+    # What the stiffness criterion does.
+    kbb_text = (
+        "higher" if chk["k_beta_beta_higher_everywhere"] else
+        f"**not higher** (largest difference {chk['k_beta_beta_max_abs_difference']:.3g} N m/rad)")
+    lines.append(
+        f"*Stiffness criterion vs minimum tension.* Along the whole manoeuvre K_XX is "
+        f"{'higher' if chk['k_xx_higher_everywhere'] else '**not** everywhere higher'} "
+        f"(+{gain['k_xx'][0]:.1f} to +{gain['k_xx'][1]:.1f} %), K_ZZ is "
+        f"{'higher' if chk['k_zz_higher_everywhere'] else '**not** everywhere higher'} "
+        f"(+{gain['k_zz'][0]:.1f} to +{gain['k_zz'][1]:.1f} %), and K_ββ is {kbb_text}: on this "
+        f"rig at the home position the null-space tensions have zero gradient on K_ββ (to "
+        f"~1e-12), so the LP can only raise K_XX and K_ZZ, which it does by maximising "
+        f"sum t_i/l_i and driving wires to t_max = {chk['t_max']:g} N. "
+        + ("**The paper's pitch-stiffness gain (7600–8000 → 8300–8700 N m/rad) is not "
+           "reproduced.**" if not chk["k_beta_beta_higher_everywhere"] else ""))
+    lines.append("")
+    parts = []
+    for key, label in (("pitch_err_rms", "pitch"), ("x_err_rms", "X"), ("z_err_rms", "Z")):
+        ours = imp[key]
+        if abs(ours) < 0.05:
+            change = "is unchanged (0.0 %)"
+        else:
+            change = f"{'drops' if ours > 0 else '**rises**'} by {abs(ours):.1f} %"
+        parts.append(f"{label} RMS {change} (paper: drops by "
+                     f"{PAPER_IMPROVEMENT_PERCENT[key]:g} %)")
+    lines.append("*Tracking.* With the stiffness criterion the " + "; ".join(parts) + ".")
+    not_reproduced = [label for key, label in (("pitch_err_rms", "pitch"), ("x_err_rms", "X"),
+                                               ("z_err_rms", "Z")) if imp[key] <= 0]
+    if not_reproduced:
+        lines[-1] += (" **The paper's claim of a lower " + ", ".join(not_reproduced)
+                      + " RMS error with the stiffness criterion is not reproduced by our model.**")
+    lines.append("")
+    lim = []
+    for key, label in (("stiffness", "stiffness"), ("min_tension", "min-tension")):
+        e = summary[key]
+        lim.append(
+            f"{label}: desired {e['tension_min']:.1f}–{e['tension_max']:.1f} N "
+            f"({'inside' if chk[f'{key}_desired_tensions_within_limits'] else '**outside**'} "
+            f"[{chk['t_min']:g}, {chk['t_max']:g}] N), actual {e['actual_tension_min']:.1f}–"
+            f"{e['actual_tension_max']:.1f} N "
+            f"({'inside' if chk[f'{key}_actual_tensions_within_limits'] else '**outside**'}), "
+            f"max |τ| {e['torque_abs_max']:.3g} N m "
+            f"({'inside' if chk[f'{key}_torques_within_limits'] else '**outside**'} "
+            f"±{chk['tau_limit']:g} N m), {e['infeasible_samples']} infeasible tension samples, "
+            f"{e['slack_samples']} samples with a slack wire")
+    lines.append("*Limits.* " + "; ".join(lim) + ".")
+    return "\n".join(lines)
+
+
+def render_readme_section(summary, results_dir="results", image=None) -> str:
+    """The Markdown block the README shows between the results-table markers.
+
+    ``results_dir``: the results folder relative to the README (for the figure links);
+    ``image``: a committed figure (path relative to the README) shown under the table.
+    """
+    figs = summary.get("figures", {})
+    links = " · ".join(f"[{name}]({results_dir}/{path})" for name, path in figs.items())
+    text = [f"Section 6 experiment as run by `cdpr-drake run` (scenario "
+            f"`{summary['scenario']['name']}`; regenerate with `make run`).", "",
+            format_results_table(summary), "", render_note(summary)]
+    if image:
+        text += ["", f"![Pitch angle and pitch error, both criteria (Fig. 8)]({image})"]
+    if figs:
+        text += ["", "All figures after `make run`: " + links]
+    return "\n".join(text) + "\n"
+
+
+def update_readme(readme_path, section) -> bool:
+    """Replace the text between README_START and README_END in ``readme_path`` by ``section``.
+
+    ``section`` is a string or a summary dict (rendered with :func:`render_readme_section`).
+    Writes atomically; returns True when the file changed. Raises ValueError when the
+    markers are missing, repeated or out of order.
+    """
+    if isinstance(section, dict):
+        section = render_readme_section(section)
+    with open(readme_path, encoding="utf-8") as f:
+        text = f.read()
+    n_start, n_end = text.count(README_START), text.count(README_END)
+    if n_start != 1 or n_end != 1:
+        raise ValueError(f"{readme_path}: expected one {README_START!r} and one {README_END!r} "
+                         f"marker, found {n_start} and {n_end}; add the two markers on their "
+                         f"own lines where the results table goes")
+    i, j = text.index(README_START), text.index(README_END)
+    if j < i:
+        raise ValueError(f"{readme_path}: {README_END!r} comes before {README_START!r}; put "
+                         f"the start marker first")
+    new = text[:i + len(README_START)] + "\n" + section.strip("\n") + "\n" + text[j:]
+    if new == text:
+        return False
+    _atomic_text(readme_path, new)
+    return True
+
+
+def format_sensitivity_table(rows) -> str:
+    """Markdown table of the sensitivity study (rows from :mod:`cdpr_drake.experiment`)."""
+    header = ("| Wind | K_XX gain [%] | K_ZZ gain [%] | K_ββ gain [%] | Pitch RMS stiff / min "
+              "[rad] | RMS reduction pitch / X / Z [%] | max T_d stiff [N] | infeasible "
+              "samples stiff / min |\n|---|---:|---:|---:|---:|---:|---:|---:|")
+    out = [header]
+    for r in rows:
+        g, imp = r["stiffness_gain_percent"], r["improvement_percent"]
+        s, m = r["stiffness"], r["min_tension"]
+        out.append(
+            f"| {r['case']} | {g['k_xx'][0]:+.1f} … {g['k_xx'][1]:+.1f} | "
+            f"{g['k_zz'][0]:+.1f} … {g['k_zz'][1]:+.1f} | "
+            f"{g['k_beta_beta'][0]:+.2g} … {g['k_beta_beta'][1]:+.2g} | "
+            f"{_g(s['pitch_err_rms'])} / {_g(m['pitch_err_rms'])} | "
+            f"{imp['pitch_err_rms']:+.1f} / {imp['x_err_rms']:+.1f} / {imp['z_err_rms']:+.1f} | "
+            f"{s['tension_max']:.1f} | {s['infeasible_samples']} / {m['infeasible_samples']} |")
+    return "\n".join(out)
+
+
+def _format_paper_algorithm(pa) -> str:
+    cl, off = pa["closed_loop"], pa["offline"]
+    lines = ["| | closed loop (paper block vs LP block) | offline (same logged desired poses) |",
+             "|---|---:|---:|",
+             f"| max \\|T_paper − T_LP\\| [N] | {_g(cl['max_abs_tension_difference'])} | "
+             f"{_g(off['max_abs_tension_difference'])} |",
+             f"| max \\|objective difference\\| | {_g(cl['max_abs_objective_difference'])} | "
+             f"{_g(off['max_abs_objective_difference'])} |",
+             f"| max relative objective difference | "
+             f"{_g(cl['max_relative_objective_difference'])} | "
+             f"{_g(off['max_relative_objective_difference'])} |"]
+    t = off["solve_time_us"]
+    lines += ["", f"Solve time on {off['samples']} desired poses of the run "
+              f"(median / mean / max, µs, {off['repeats']} passes):", "",
+              "| solver | median | mean | max |", "|---|---:|---:|---:|"]
+    for name, v in t.items():
+        lines.append(f"| {name} | {v['median']:.0f} | {v['mean']:.0f} | {v['max']:.0f} |")
+    return "\n".join(lines)
+
+
+def render_report(summary) -> str:
+    """The full Markdown report: table, note, paper algorithm, sensitivity, files."""
+    out = ["# Section 6 experiment: stiffness criterion vs minimum tension", "",
+           format_results_table(summary), "", render_note(summary), ""]
+    if "paper_algorithm" in summary:
+        out += ["## The paper's fast algorithm (Steps 1-4) against the stiffness LP", "",
+                _format_paper_algorithm(summary["paper_algorithm"]), ""]
+    if summary.get("sensitivity"):
+        out += ["## Sensitivity (same comparison, other winds)", "",
+                "Gains are min … max along the run of 100 (K_stiffness / K_min-tension − 1) "
+                "(desired pose, desired tensions); RMS reduction > 0 means a smaller error "
+                "with the stiffness criterion.", "",
+                format_sensitivity_table(summary["sensitivity"]), ""]
+        robust = summary.get("sensitivity_conclusion")
+        if robust:
+            out += [robust, ""]
+    if summary.get("figures"):
+        out += ["## Figures", ""] + [f"- `{name}`: {path}" for name, path in
+                                      summary["figures"].items()] + [""]
+    if summary.get("wall_time") is not None:
+        out += [f"Wall time of the experiment: {summary['wall_time']:.1f} s."]
+    return "\n".join(out) + "\n"
+
+
+# ---------------------------------------------------------------------------
+# Figures
+# ---------------------------------------------------------------------------
+
+def _figure(nrows, ncols=1):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=FIGURE_SIZE, dpi=FIGURE_DPI)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False)[:, 0]
+    return fig, axes
+
+
+def _save(fig, path):
+    fig.tight_layout()
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=FIGURE_DPI, format="png")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def _limit_lines(ax, data, t_min, t_max):
+    lo, hi = float(np.min(data)), float(np.max(data))
+    span = max(hi - lo, 1e-9)
+    for value, label in ((t_min, "t_min"), (t_max, "t_max")):
+        if lo - 0.5 * span <= value <= hi + 0.5 * span:
+            ax.axhline(value, color="0.5", ls=":", lw=1.0, zorder=0)
+            ax.annotate(label, (0.995, value), xycoords=("axes fraction", "data"),
+                        ha="right", va="bottom", fontsize=8)
+
+
+def _tension_figure(res, rig, title, path):
+    fig, (ax1, ax2) = _figure(2)
+    names = list(rig.wire_names)
+    for data, ax, what in ((res["desired_tension"], ax1, "desired (optimiser output)"),
+                           (res["wire_tension"], ax2, "actual (elastic wires)")):
+        for i, name in enumerate(names):
+            ax.plot(res.time, data[:, i], lw=1.2, label=name,
+                    ls="-" if i % 2 == 0 else "--")
+        _limit_lines(ax, data, float(np.min(rig.t_min)), float(np.max(rig.t_max)))
+        ax.set_ylabel("tension [N]")
+        ax.set_title(f"{title}: {what}", fontsize=10)
+        ax.grid(True, alpha=0.3)
+    ax1.legend(ncol=4, fontsize=8, loc="best")
+    ax2.set_xlabel("time [s]")
+    return _save(fig, path)
+
+
+def _stiffness_figure(runs, k_desired, k_actual, path):
+    fig, axes = _figure(3)
+    units = ("K_XX [N/m]", "K_ZZ [N/m]", "K_ββ [N m/rad]")
+    for j, ax in enumerate(axes):
+        for key in ("stiffness", "min_tension"):
+            t = runs[key].time
+            ax.plot(t, k_desired[key][:, j], color=_COLORS[key], lw=1.6,
+                    label=f"{CRITERION_LABELS[key]}, desired pose & tensions")
+            ax.plot(t, k_actual[key][:, j], color=_COLORS[key], lw=0.9, ls="--",
+                    label=f"{CRITERION_LABELS[key]}, actual pose & tensions")
+        ax.set_ylabel(units[j])
+        ax.grid(True, alpha=0.3)
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useOffset=False)
+    axes[0].set_title("Stiffness along the manoeuvre (Figs. 5 and 7)", fontsize=10)
+    axes[0].legend(fontsize=7, loc="best")
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, path)
+
+
+def _pitch_figure(runs, errors, path):
+    fig, (ax1, ax2) = _figure(2)
+    ref = runs["stiffness"]
+    ax1.plot(ref.time, ref.column("desired_rpy", "pitch"), "k--", lw=2.2, label="desired β_d")
+    for key in ("stiffness", "min_tension"):
+        ax1.plot(runs[key].time, runs[key].column("aircraft_rpy", "pitch"), color=_COLORS[key],
+                 lw=1.0, label=CRITERION_LABELS[key])
+        ax2.plot(runs[key].time, 1e3 * errors[key]["pitch"], color=_COLORS[key], lw=1.0,
+                 label=CRITERION_LABELS[key])
+    ax1.set_ylabel("pitch angle β [rad]")
+    ax1.set_title("Pitch angle (Fig. 8)", fontsize=10)
+    ax2.set_ylabel("pitch error β − β_d [mrad]")
+    ax2.set_xlabel("time [s]")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+    return _save(fig, path)
+
+
+def _position_figure(runs, errors, path):
+    fig, (ax1, ax2) = _figure(2)
+    for key in ("stiffness", "min_tension"):
+        ax1.plot(runs[key].time, 1e3 * errors[key]["x"], color=_COLORS[key], lw=1.0,
+                 label=CRITERION_LABELS[key])
+        ax2.plot(runs[key].time, 1e3 * errors[key]["z"], color=_COLORS[key], lw=1.0,
+                 label=CRITERION_LABELS[key])
+    ax1.set_ylabel("X error x − x_d [mm]")
+    ax2.set_ylabel("Z error z − z_d [mm]")
+    ax1.set_title("Position error of O' (Fig. 9)", fontsize=10)
+    ax2.set_xlabel("time [s]")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+    return _save(fig, path)
+
+
+def _wind_figure(runs, path):
+    fig, (ax1, ax2) = _figure(2)
+    comps = (("fx", "F_x"), ("fy", "F_y"), ("fz", "F_z")), (("mx", "M_x"), ("my", "M_y"),
+                                                             ("mz", "M_z"))
+    styles = {"stiffness": "-", "min_tension": "--"}
+    colors = ("tab:red", "tab:green", "tab:purple")
+    for key in ("stiffness", "min_tension"):
+        res = runs[key]
+        for ax, group in zip((ax1, ax2), comps):
+            for (col, label), color in zip(group, colors):
+                ax.plot(res.time, res.column("aero_wrench", col), color=color, ls=styles[key],
+                        lw=1.0, label=f"{label}, {CRITERION_LABELS[key]}")
+    ax1.set_ylabel("aerodynamic force [N]")
+    ax2.set_ylabel("moment about O' [N m]")
+    ax1.set_title("Wind wrench on the model (world frame)", fontsize=10)
+    ax2.set_xlabel("time [s]")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=2, loc="best")
+    return _save(fig, path)
+
+
+def _torque_figure(runs, rig, path):
+    fig, axes = _figure(2)
+    tau = float(np.min(np.minimum(np.abs(rig.tau_min), np.abs(rig.tau_max))))
+    for ax, key in zip(axes, ("stiffness", "min_tension")):
+        res = runs[key]
+        for i, name in enumerate(rig.wire_names):
+            ax.plot(res.time, res["torque_command"][:, i], lw=1.0, label=name,
+                    ls="-" if i % 2 == 0 else "--")
+        data = res["torque_command"]
+        lo, hi = float(data.min()), float(data.max())
+        span = max(hi - lo, 1e-9)
+        for v in (-tau, tau):
+            if lo - 0.5 * span <= v <= hi + 0.5 * span:
+                ax.axhline(v, color="0.5", ls=":", lw=1.0, zorder=0)
+        ax.set_ylabel("motor torque [N m]")
+        ax.set_title(f"Motor torque command, {CRITERION_LABELS[key]} (limit ±{tau:g} N m)",
+                     fontsize=10)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(ncol=4, fontsize=8, loc="best")
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, path)
+
+
+def make_figures(runs, rig, folder, k_desired=None, k_actual=None) -> dict:
+    """Write the PNG figures into ``folder``; return {name: path relative to ``folder``}.
+
+    ``runs``: {"stiffness": Results, "min_tension": Results}; ``k_desired``/``k_actual``:
+    {key: stiffness_series} (computed when None).
+    """
+    os.makedirs(folder, exist_ok=True)
+    if k_desired is None:
+        k_desired = {k: stiffness_series(runs[k], rig, "desired") for k in runs}
+    if k_actual is None:
+        k_actual = {k: stiffness_series(runs[k], rig, "actual") for k in runs}
+    errors = {k: tracking_errors(runs[k]) for k in ("stiffness", "min_tension")}
+    files = {
+        "fig4_tension_stiffness": "fig4_tension_stiffness.png",
+        "fig6_tension_min_tension": "fig6_tension_min_tension.png",
+        "fig5_7_stiffness": "fig5_7_stiffness.png",
+        "fig8_pitch": "fig8_pitch.png",
+        "fig9_position_error": "fig9_position_error.png",
+        "wind_wrench": "wind_wrench.png",
+        "motor_torque": "motor_torque.png",
+    }
+    p = {k: os.path.join(folder, v) for k, v in files.items()}
+    _tension_figure(runs["stiffness"], rig, "Stiffness criterion (Fig. 4)",
+                    p["fig4_tension_stiffness"])
+    _tension_figure(runs["min_tension"], rig, "Minimum-tension criterion (Fig. 6)",
+                    p["fig6_tension_min_tension"])
+    _stiffness_figure(runs, k_desired, k_actual, p["fig5_7_stiffness"])
+    _pitch_figure(runs, errors, p["fig8_pitch"])
+    _position_figure(runs, errors, p["fig9_position_error"])
+    _wind_figure(runs, p["wind_wrench"])
+    _torque_figure(runs, rig, p["motor_torque"])
+    return files
+
+
+# ---------------------------------------------------------------------------
+# Files
+# ---------------------------------------------------------------------------
+
+def _atomic_text(path, text):
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path, data) -> str:
+    """Write ``data`` as indented JSON, atomically (NaN/inf written as null)."""
+    def clean(x):
+        if isinstance(x, dict):
+            return {str(k): clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        if isinstance(x, (np.floating, float)):
+            return float(x) if math.isfinite(x) else None
+        if isinstance(x, np.integer):
+            return int(x)
+        if isinstance(x, np.bool_):
+            return bool(x)
+        return x
+    _atomic_text(path, json.dumps(clean(data), indent=1, ensure_ascii=False) + "\n")
+    return path

@@ -1,0 +1,193 @@
+"""The Section 6 experiment end to end, on a shortened (0.5 s) manoeuvre.
+
+The same code path as ``cdpr-drake run`` (run_paper_experiment with a sensitivity case),
+only shorter. The table's numbers are recomputed here from the saved logs by code
+written in this file (pydrake for the rotations, the stiffness diagonal by hand from
+MODEL-NOTES 1), not by cdpr_drake.report.
+"""
+
+import json
+import os
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RollPitchYaw, RotationMatrix
+
+from cdpr_drake.experiment import SensitivityCase, experiment_scenario, run_paper_experiment, \
+    run_scenario
+from cdpr_drake.rig import load_rig
+from cdpr_drake.simulate import Results
+
+DURATION = 0.5
+TURBULENT = SensitivityCase("30 m/s turbulent", 30.0, [1.5, 0.0, 1.5], seed=7)
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("results"))
+    calls = []
+
+    def progress_factory(label):
+        calls.append([label, 0.0, 0.0])
+
+        def progress(done, total):
+            calls[-1][1:] = [done, total]
+        return progress
+
+    summary = run_paper_experiment(out, progress_factory=progress_factory, duration=DURATION,
+                                   sensitivity_cases=[TURBULENT], echo=None)
+    with open(os.path.join(out, "summary.json")) as f:
+        on_disk = json.load(f)
+    return out, summary, on_disk, calls
+
+
+# ---- independent recomputation --------------------------------------------------------
+
+def _rotation(q):
+    return RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
+
+
+def _pitch(q):
+    return RollPitchYaw(RotationMatrix(Quaternion(q / np.linalg.norm(q)))).pitch_angle()
+
+
+def _stiffness_diagonal(rig, p, R, t):
+    """K_XX, K_ZZ, K_beta_beta by hand: K_e = sum k J J^T with k = (EA + t)/l, plus
+    K_g = sum t [[P/l, .], [., -[r]x P [r]x / l - [u]x [r]x]] (MODEL-NOTES 1)."""
+    r = rig.attachments @ R.T
+    L = rig.pulleys - p - r
+    l = np.linalg.norm(L, axis=1)
+    u = L / l[:, None]
+    k = (rig.ea + t) / l
+    kxx = np.sum(k * u[:, 0] ** 2 + t * (1 - u[:, 0] ** 2) / l)
+    kzz = np.sum(k * u[:, 2] ** 2 + t * (1 - u[:, 2] ** 2) / l)
+    moment_y = np.cross(r, u)[:, 1]
+    a = np.cross(r, np.array([0.0, 1.0, 0.0]))
+    ua = np.sum(u * a, axis=1)
+    geometric = (np.sum(a * a, axis=1) - ua ** 2) / l + np.sum(u * r, axis=1) - r[:, 1] * u[:, 1]
+    kbb = np.sum(k * moment_y ** 2 + t * geometric)
+    return kxx, kzz, kbb
+
+
+def _independent_metrics(res, rig):
+    dm, st = res["desired_motion"], res["aircraft_state"]
+    pitch_err = np.array([_pitch(st[i, 3:7]) - _pitch(dm[i, 3:7]) for i in range(len(dm))])
+    x_err, z_err = st[:, 0] - dm[:, 0], st[:, 2] - dm[:, 2]
+    kd = np.array([_stiffness_diagonal(rig, dm[i, :3], _rotation(dm[i, 3:7]),
+                                       res["desired_tension"][i]) for i in range(len(dm))])
+    ka = np.array([_stiffness_diagonal(rig, st[i, :3], _rotation(st[i, 3:7]),
+                                       res["wire_tension"][i]) for i in range(len(st))])
+    out = {"pitch_err_max": np.abs(pitch_err).max(), "pitch_err_rms": np.sqrt(np.mean(pitch_err ** 2)),
+           "x_err_max": np.abs(x_err).max(), "x_err_rms": np.sqrt(np.mean(x_err ** 2)),
+           "z_err_max": np.abs(z_err).max(), "z_err_rms": np.sqrt(np.mean(z_err ** 2)),
+           "tension_min": res["desired_tension"].min(), "tension_max": res["desired_tension"].max(),
+           "torque_abs_max": np.abs(res["torque_command"]).max()}
+    for j, name in enumerate(("k_xx", "k_zz", "k_beta_beta")):
+        out[f"{name}_min"], out[f"{name}_max"] = kd[:, j].min(), kd[:, j].max()
+    return out, kd, ka
+
+
+# ---- tests --------------------------------------------------------------------------
+
+def test_table_numbers_match_an_independent_recomputation_from_the_logs(experiment):
+    out, summary, on_disk, _ = experiment
+    rig = load_rig()
+    series = {}
+    for key in ("stiffness", "min_tension"):
+        res = Results.load(os.path.join(out, on_disk["logs"][key]))
+        assert res.time[-1] == pytest.approx(DURATION)
+        ours, kd, ka = _independent_metrics(res, rig)
+        series[key] = kd
+        for name, value in ours.items():
+            assert on_disk[key][name] == pytest.approx(value, rel=1e-9, abs=1e-12), (key, name)
+        assert on_disk[key]["actual"]["k_xx_max"] == pytest.approx(ka[:, 0].max(), rel=1e-9)
+        per_wire = np.column_stack([res["desired_tension"].min(0), res["desired_tension"].max(0)])
+        np.testing.assert_allclose(on_disk[key]["tension_range_per_wire"], per_wire, rtol=1e-12)
+    for name in ("pitch_err_rms", "x_err_rms", "z_err_rms"):
+        s, m = on_disk["stiffness"][name], on_disk["min_tension"][name]
+        assert on_disk["comparison"]["improvement_percent"][name] == pytest.approx(
+            100 * (m - s) / m, rel=1e-9)
+    # The checks agree with the recomputed series.
+    diff = series["stiffness"] - series["min_tension"]
+    checks = on_disk["comparison"]["checks"]
+    assert checks["k_xx_higher_everywhere"] == bool(np.all(diff[:, 0] > 0))
+    assert checks["k_zz_higher_everywhere"] == bool(np.all(diff[:, 1] > 0))
+    assert checks["k_beta_beta_max_abs_difference"] == pytest.approx(np.abs(diff[:, 2]).max(),
+                                                                    rel=1e-6, abs=1e-9)
+    # The Markdown table shows the same numbers (3 significant digits).
+    with open(os.path.join(out, "summary.md")) as f:
+        md = f.read()
+    row = next(line for line in md.splitlines() if line.startswith("| Pitch error RMS"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert float(cells[1]) == 0.0157 and float(cells[3]) == 0.0229
+    assert float(cells[2]) == pytest.approx(on_disk["stiffness"]["pitch_err_rms"], rel=5e-3)
+    assert float(cells[4]) == pytest.approx(on_disk["min_tension"]["pitch_err_rms"], rel=5e-3)
+
+
+def test_summary_has_the_specified_keys_in_si_and_the_claims_hold(experiment):
+    out, summary, on_disk, calls = experiment
+    keys = ("k_beta_beta_min", "k_beta_beta_max", "k_xx_min", "k_xx_max", "k_zz_min", "k_zz_max",
+            "pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms", "z_err_max", "z_err_rms",
+            "tension_min", "tension_max", "torque_abs_max")
+    for key in ("stiffness", "min_tension"):
+        for k in keys:
+            assert isinstance(on_disk[key][k], float) and np.isfinite(on_disk[key][k]), (key, k)
+        # SI: K_beta_beta in N m/rad is ~1e4 (not kN m/rad), errors in rad/m are << 1.
+        assert 1e3 < on_disk[key]["k_beta_beta_min"] < 1e6
+        assert on_disk[key]["pitch_err_max"] < 0.1 and on_disk[key]["x_err_max"] < 0.1
+        # Desired tensions inside the wire limits, torques inside the motor limits.
+        assert on_disk[key]["tension_min"] >= 10.0 - 1e-6
+        assert on_disk[key]["tension_max"] <= 1200.0 + 1e-6
+        assert on_disk[key]["torque_abs_max"] <= 15.8
+    # The stiffness criterion uses more tension (wires at t_max) than the minimum-tension one.
+    assert on_disk["stiffness"]["tension_max"] == pytest.approx(1200.0, abs=1e-6)
+    assert on_disk["min_tension"]["tension_max"] < 100.0
+    # The paper's Steps 1-4 and the LP agree (same optimum of the same LP).
+    pa = on_disk["paper_algorithm"]
+    assert pa["closed_loop"]["max_abs_tension_difference"] < 1e-3
+    assert pa["offline"]["max_abs_tension_difference"] < 1e-3
+    assert pa["offline"]["samples"] == round(DURATION / 0.01) + 1
+    assert all(v["median"] > 0 for v in pa["offline"]["solve_time_us"].values())
+    # One sensitivity row; progress reported once per simulation, to the end.
+    assert [r["case"] for r in on_disk["sensitivity"]] == [TURBULENT.name]
+    assert len(calls) == 5  # stiffness, min_tension, paper + the turbulent pair
+    assert all(done == pytest.approx(total) and total == pytest.approx(DURATION)
+               for _, done, total in calls)
+    assert summary["figures"] == on_disk["figures"]
+
+
+def test_figures_exist_and_are_non_empty_png_images_of_the_right_size(experiment):
+    out, _, on_disk, _ = experiment
+    names = set(on_disk["figures"])
+    assert {"fig4_tension_stiffness", "fig6_tension_min_tension", "fig5_7_stiffness",
+            "fig8_pitch", "fig9_position_error", "wind_wrench"} <= names
+    for name, rel in on_disk["figures"].items():
+        path = os.path.join(out, rel)
+        with open(path, "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n", name
+        image = imread(path)
+        assert image.shape[:2] == (600, 800), (name, image.shape)  # 8 x 6 in at 100 dpi
+        rgb = image[..., :3].reshape(-1, 3)
+        # Not blank: a white background with several distinct colours drawn on it.
+        assert rgb.std() > 0.05, name
+        assert len(np.unique((rgb * 255).astype(np.uint8), axis=0)) > 20, name
+
+
+def test_runs_with_the_same_seed_have_identical_logs(experiment):
+    out, _, on_disk, _ = experiment
+    folder = os.path.join(out, "logs", "sensitivity", "30_m_s_turbulent", "stiffness")
+    saved = Results.load(folder)
+    scenario = saved.scenario
+    assert scenario.random_seed == 7 and list(scenario.wind.turbulence.std) == [1.5, 0.0, 1.5]
+    again = run_scenario(scenario)
+    assert set(again.signals) == set(saved.signals)
+    np.testing.assert_array_equal(again.time, saved.time)
+    for name in saved.signals:
+        np.testing.assert_array_equal(again[name], saved[name], err_msg=name)
+    # The turbulence does act, and another seed gives another gust history.
+    calm = Results.load(os.path.join(out, on_disk["logs"]["stiffness"]))
+    assert np.abs(saved["aero_wrench"] - calm["aero_wrench"]).max() > 0.1
+    other = run_scenario(experiment_scenario("stiffness", scenario, seed=8))
+    assert np.abs(other["aero_wrench"] - saved["aero_wrench"]).max() > 0.1
