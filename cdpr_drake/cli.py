@@ -95,8 +95,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError) as e:
+    except (ValueError, FileNotFoundError, RuntimeError) as e:
+        # SimulationError is a RuntimeError; its logs up to the failure are in e.partial.
         print(f"cdpr-drake {args.command}: {e}", file=sys.stderr)
+        partial = getattr(e, "partial", None)
+        if partial is not None and args.command == "simulate":
+            folder = partial.save(args.output)
+            print(f"logs up to the failure written to {os.path.abspath(folder)}", file=sys.stderr)
         return 2
 
 

@@ -30,7 +30,8 @@ import numpy as np
 
 from cdpr_drake import report
 from cdpr_drake.scenario import (
-    MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion, load_scenario)
+    MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion, load_scenario,
+    validate_scenario)
 
 __all__ = ["CRITERIA", "SensitivityCase", "SENSITIVITY_CASES", "SENSITIVITY_SEED",
            "experiment_scenario", "run_scenario", "solve_offline", "paper_agreement",
@@ -370,6 +371,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
     base = load_scenario() if scenario is None else copy.deepcopy(scenario)
     if duration is not None:
         base.duration = float(duration)
+        validate_scenario(base, where="cdpr-drake run --duration")
     rig = _rig_of(base)
     os.makedirs(output, exist_ok=True)
     logs = os.path.join(output, "logs")

@@ -116,7 +116,8 @@ class TensionOptimizerConfig:
     (default: use the least-violating tensions, clipped to [t_min, t_max], and count
     the event), "hold_previous" (keep the last feasible tensions), or "fail" (stop
     the simulation with an error naming the time).
-    include_wind_estimate: add the wind model's wrench at the desired pose to the
+    include_wind_estimate: add the wind block's current output (its wrench on the model at
+    the actual state, as a measured-load estimate would be) to the
     feed-forward of Eq. 19 (MODEL-NOTES 8; off in the paper).
     """
 
@@ -203,8 +204,21 @@ def load_scenario(path: "Optional[str | os.PathLike]" = None, *, defaults: Optio
                                    defaults=defaults if defaults is not None else Scenario())
     except (RuntimeError, AssertionError, KeyError, TypeError, ValueError) as e:
         raise ScenarioError(f"scenario file {path!r}: {_locate(e, filename=path)}") from None
+    _resolve_relative_paths(scenario, os.path.dirname(os.path.abspath(path)))
     validate_scenario(scenario, where=f"scenario {path!r}")
     return scenario
+
+
+def _resolve_relative_paths(scenario: Scenario, folder: str) -> None:
+    """File names in a scenario file (``rig``, a replay CSV) are relative to that file."""
+    def resolve(name):
+        if name and not os.path.isabs(name) and os.path.exists(os.path.join(folder, name)):
+            return os.path.join(folder, name)
+        return name
+
+    scenario.rig = resolve(scenario.rig)
+    if hasattr(scenario.wind, "csv_path"):
+        scenario.wind.csv_path = resolve(scenario.wind.csv_path)
 
 
 def scenario_from_yaml(text: str, defaults: Optional[Scenario] = None) -> Scenario:

@@ -46,6 +46,9 @@ def _tensions(rig, t):
     if t.shape != (rig.num_wires,):
         raise ValueError(f"tensions t has shape {t.shape}; pass one tension per wire "
                          f"({rig.num_wires}) in N")
+    if not np.all(np.isfinite(t)) or np.any(t <= -rig.ea):
+        raise ValueError(f"tensions t = {t.tolist()} N: each must be finite and > -EA (a wire "
+                         f"cannot be compressed to zero unstretched length)")
     return t
 
 

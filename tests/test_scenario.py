@@ -193,3 +193,20 @@ def test_missing_file_raises(tmp_path):
     with pytest.raises(ScenarioError, match="nope.yaml"):
         load_scenario(missing)
     assert issubclass(ScenarioError, ValueError)
+
+
+def test_file_names_in_a_scenario_file_are_relative_to_it(tmp_path):
+    import shutil
+    from importlib import resources
+
+    from cdpr_drake.scenario import load_scenario
+
+    sub = tmp_path / "study"
+    sub.mkdir()
+    with resources.as_file(resources.files("cdpr_drake") / "data" / "wind_tunnel_8wire.yaml") as p:
+        shutil.copy(p, sub / "my_rig.yaml")
+    (sub / "loads.csv").write_text("time,fx,fy,fz,mx,my,mz\n0,0,0,1,0,0,0\n1,0,0,1,0,0,0\n")
+    (sub / "s.yaml").write_text("rig: my_rig.yaml\nwind: !ReplayWind {csv_path: loads.csv}\n")
+    s = load_scenario(sub / "s.yaml")
+    assert s.rig == str(sub / "my_rig.yaml")
+    assert s.wind.csv_path == str(sub / "loads.csv")

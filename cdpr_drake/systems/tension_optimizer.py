@@ -67,13 +67,14 @@ class TensionOptimizer(LeafSystem):
         name: TensionOptimizer
         input_ports:
         - desired_motion
-        - wind_estimate (only with include_wind_estimate)
+        - wind_estimate
         output_ports:
         - desired_tension
         - tension_status
 
     ``desired_motion`` (19) is [p, quaternion wxyz, V, A] in world (see reference.py);
-    ``wind_estimate`` (6) an aerodynamic wrench about O' in world; ``desired_tension``
+    ``wind_estimate`` (6, present only with ``include_wind_estimate``) an aerodynamic
+    wrench about O' in world; ``desired_tension``
     (m) N; ``tension_status`` (4 + m - 6): [feasible (1/0), infeasible samples so far,
     bound violation of the last sample N, objective of the last sample, lambda].
 

@@ -215,6 +215,9 @@ def stiffness_weights_vector(weights) -> np.ndarray:
                          f"K_beta_beta) or 6 weights for the whole diagonal of K")
     if not np.all(np.isfinite(w)):
         raise ValueError(f"weights has a non-finite entry {w.tolist()}; pass finite numbers")
+    if np.any(w < 0) or not np.any(w > 0):
+        raise ValueError(f"weights {w.tolist()} must be >= 0 with at least one > 0: a negative "
+                         f"weight would minimise that stiffness")
     return w
 
 

@@ -175,3 +175,30 @@ def test_slow_or_bad_servo_period_raises(period):
 def test_bad_gains_raise(kp, kd, name):
     with pytest.raises(ValueError, match=name):
         PdFeedforwardController(RIG, kp, kd)
+
+
+def test_outputs_are_identical_with_caching_disabled():
+    import numpy as np
+
+    from cdpr_drake.rig import load_rig
+    from cdpr_drake.systems.controller import PdController, PdFeedforwardController
+
+    rig = load_rig()
+    m = rig.num_wires
+    for cls in (PdFeedforwardController, PdController):
+        c = cls(rig, np.full(m, 10.0), np.full(m, 0.2))
+        values = []
+        for disable in (False, True):
+            ctx = c.CreateDefaultContext()
+            if disable:
+                ctx.DisableCaching()
+            rng_local = np.random.default_rng(3)
+            out = []
+            for _ in range(3):  # change the inputs between evaluations
+                c.GetInputPort("joint_reference").FixValue(ctx, rng_local.normal(size=3 * m))
+                c.GetInputPort("desired_tension").FixValue(ctx, rng_local.uniform(10, 100, m))
+                c.GetInputPort("drive_state").FixValue(ctx, rng_local.normal(size=2 * m))
+                out.append(c.GetOutputPort("torque").Eval(ctx).copy())
+            values.append(np.array(out))
+        np.testing.assert_array_equal(values[0], values[1])
+        assert np.ptp(values[0][:, 0]) > 0  # the inputs really changed the output

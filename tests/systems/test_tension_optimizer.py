@@ -373,3 +373,35 @@ def test_unpack_motion_round_trip():
     p, R, V, A = unpack_motion(s.motion_vector())
     np.testing.assert_allclose(R, s.rotation, atol=1e-14)
     np.testing.assert_array_equal(V, s.velocity)
+
+
+def test_state_update_is_identical_with_caching_disabled():
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from cdpr_drake.rig import load_rig
+    from cdpr_drake.systems.reference import DesiredTrajectorySource
+    from cdpr_drake.systems.tension_optimizer import TensionOptimizer
+    from cdpr_drake.trajectory import PitchRamp
+
+    rig = load_rig()
+    runs = []
+    for disable in (False, True):
+        builder = DiagramBuilder()
+        src = builder.AddSystem(DesiredTrajectorySource(PitchRamp(rig.home_position)))
+        opt = builder.AddSystem(TensionOptimizer(rig))
+        builder.Connect(src.GetOutputPort("desired_motion"), opt.GetInputPort("desired_motion"))
+        diagram = builder.Build()
+        sim = Simulator(diagram)
+        if disable:
+            sim.get_mutable_context().DisableCaching()
+        sim.Initialize()
+        out = []
+        for t in (0.005, 0.013, 0.031):
+            sim.AdvanceTo(t)
+            out.append(opt.GetOutputPort("desired_tension").Eval(
+                opt.GetMyContextFromRoot(sim.get_context())).copy())
+        runs.append(np.array(out))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert np.ptp(runs[0][:, 0]) > 0
