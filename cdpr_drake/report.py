@@ -317,9 +317,12 @@ def render_note(summary) -> str:
         "(EA = 94 247 N) give an elastic K_ββ of about 23.6 kN m/rad, about 3x the paper's "
         "8.3–8.7 kN m/rad, so the paper's absolute stiffness cannot be reproduced from its own "
         "data. (MODEL-NOTES 3) The paper's wind loads came from unpublished measurements; with "
-        "our wind model, the Eq. 19 feed-forward and a continuous PD servo our tracking errors "
-        "are of order 1e-4 rad and 1e-4 m, about 100x smaller than the paper's. Comparable are "
-        "the *ratios* between the criteria: the stiffness gains and the RMS reductions in percent.",
+        "our wind model, the Eq. 19 feed-forward and a continuous PD servo our RMS tracking "
+        f"errors (stiffness criterion) are {_smaller(s, 'pitch')} (pitch), {_smaller(s, 'x')} (X) "
+        f"and {_smaller(s, 'z')} (Z) than the paper's. The start is in equilibrium with gravity "
+        "and inertia only (the wind is not in the feed-forward, MODEL-NOTES 8), so the first "
+        "~0.3 s show the wires settling under the wind. Comparable are the *ratios* between the "
+        "criteria: the stiffness gains and the RMS reductions in percent.",
         "",
     ]
     # What the stiffness criterion does.
@@ -334,7 +337,8 @@ def render_note(summary) -> str:
         f"(+{gain['k_zz'][0]:.1f} to +{gain['k_zz'][1]:.1f} %), and K_ββ is {kbb_text}: on this "
         f"rig at the home position the null-space tensions have zero gradient on K_ββ (to "
         f"~1e-12), so the LP can only raise K_XX and K_ZZ, which it does by maximising "
-        f"sum t_i/l_i and driving wires to t_max = {chk['t_max']:g} N. "
+        f"sum t_i/l_i and driving wires to their upper bound (desired tensions up to "
+        f"{s['tension_max']:.0f} N; t_max = {chk['t_max']:g} N). "
         + ("**The paper's pitch-stiffness gain (7600–8000 → 8300–8700 N m/rad) is not "
            "reproduced.**" if not chk["k_beta_beta_higher_everywhere"] else ""))
     lines.append("")
@@ -369,6 +373,13 @@ def render_note(summary) -> str:
             f"{e['slack_samples']} samples with a slack wire")
     lines.append("*Limits.* " + "; ".join(lim) + ".")
     return "\n".join(lines)
+
+
+def _smaller(ours, axis) -> str:
+    """'N x smaller' for one RMS error of ours against the paper's stiffness column."""
+    paper = PAPER_VALUES["stiffness"][f"{axis}_err_rms"]
+    value = ours[f"{axis}_err_rms"]
+    return f"{paper / value:.0f}x smaller" if value > 0 else "not measurable"
 
 
 def render_readme_section(summary, results_dir="results", image=None) -> str:

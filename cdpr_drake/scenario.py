@@ -116,6 +116,9 @@ class TensionOptimizerConfig:
     (default: use the least-violating tensions, clipped to [t_min, t_max], and count
     the event), "hold_previous" (keep the last feasible tensions), or "fail" (stop
     the simulation with an error naming the time).
+    bound_margin: shrink the bounds of Eq. 20 by this much on both sides [N], so that
+    disturbances the feed-forward does not know (the wind) keep the *actual* tensions
+    inside [t_min, t_max] (the paper scenario uses 15 N).
     include_wind_estimate: add the wind block's current output (its wrench on the model at
     the actual state, as a measured-load estimate would be) to the
     feed-forward of Eq. 19 (MODEL-NOTES 8; off in the paper).
@@ -125,6 +128,7 @@ class TensionOptimizerConfig:
     criterion: TensionCriterion = field(default_factory=StiffnessCriterion)
     infeasible_policy: str = "keep_nearest"
     include_wind_estimate: bool = False
+    bound_margin: float = 0.0
 
 
 # ---- controllers ------------------------------------------------------------
@@ -352,6 +356,8 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
         fail("wind", f"({type(s.wind).__name__}) is invalid: {e}")
 
     t = s.tension
+    if not (finite(t.bound_margin) and t.bound_margin >= 0):
+        fail("tension.bound_margin", f"is {t.bound_margin}; give a margin >= 0 [N]")
     if not (finite(t.period) and t.period > 0):
         fail("tension.period", f"is {t.period}; give a positive period [s] (the paper: 0.01)")
     if t.infeasible_policy not in ("keep_nearest", "hold_previous", "fail"):

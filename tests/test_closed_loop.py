@@ -62,9 +62,12 @@ def test_manoeuvre_tracks_the_pitch_ramp_without_slack(run, request):
     assert np.max(np.abs(position_error)) < POSITION_BOUND
     assert not np.any(r["wire_slack"]), "a wire went slack"
     assert np.all(r["wire_tension"] > 0)
-    rig_t_min, rig_t_max = 10.0, 1200.0
-    assert np.all(r["desired_tension"] >= rig_t_min - 1e-6)
-    assert np.all(r["desired_tension"] <= rig_t_max + 1e-6)
+    # The paper scenario keeps T_d 15 N inside the limits (bound_margin), so that the wind,
+    # which the feed-forward leaves out, keeps the actual tensions inside [t_min, t_max].
+    assert np.all(r["wire_tension"] >= 10.0) and np.all(r["wire_tension"] <= 1200.0)
+    margin = 15.0
+    assert np.all(r["desired_tension"] >= 10.0 + margin - 1e-6)
+    assert np.all(r["desired_tension"] <= 1200.0 - margin + 1e-6)
     assert np.all(r.column("tension_status", "feasible") == 1.0)
     assert not np.any(r["torque_saturated"])
     # The quaternion stays a unit quaternion along the run.

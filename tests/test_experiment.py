@@ -141,8 +141,9 @@ def test_summary_has_the_specified_keys_in_si_and_the_claims_hold(experiment):
         assert on_disk[key]["tension_min"] >= 10.0 - 1e-6
         assert on_disk[key]["tension_max"] <= 1200.0 + 1e-6
         assert on_disk[key]["torque_abs_max"] <= 15.8
-    # The stiffness criterion uses more tension (wires at t_max) than the minimum-tension one.
-    assert on_disk["stiffness"]["tension_max"] == pytest.approx(1200.0, abs=1e-6)
+    # The stiffness criterion uses more tension (wires at their upper bound, t_max less the
+    # paper scenario's 15 N bound_margin) than the minimum-tension one.
+    assert on_disk["stiffness"]["tension_max"] == pytest.approx(1200.0 - 15.0, abs=1e-6)
     assert on_disk["min_tension"]["tension_max"] < 100.0
     # The paper's Steps 1-4 and the LP agree (same optimum of the same LP).
     pa = on_disk["paper_algorithm"]

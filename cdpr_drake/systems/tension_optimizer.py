@@ -6,7 +6,7 @@ At each sample it reads the desired motion, forms
   (so lambda keeps its meaning, MODEL-NOTES 7),
 * the feed-forward external wrench of Eq. 19, F = W_g - (M A + N(V) V) (plus the
   wind estimate when ``include_wind_estimate``; MODEL-NOTES 8),
-* the bounds eta <= T <= phi of Eq. 20 with theta_dot_d = -l_dot_d / r and
+* the bounds eta <= T <= phi of Eq. 20, shrunk by ``bound_margin`` on both sides, with theta_dot_d = -l_dot_d / r and
   theta_ddot_d = -l_ddot_d / r (rigid-wire rates; the elastic correction is of
   relative size T/EA < 1.3 %),
 
@@ -133,6 +133,7 @@ class TensionOptimizer(LeafSystem):
         wind = None if self._wind is None else self._wind.Eval(context)
         F = feedforward_external_wrench(rig, R, V, A, wind)
         eta, phi = tension_bounds(rig, -ik.length_rates / rig.r, -ik.length_accelerations / rig.r)
+        eta, phi = eta + self._config.bound_margin, phi - self._config.bound_margin
         result = self._solver.solve(ik.geometry, F, eta, phi, N,
                                     prev_T if have_previous else None)
         T = result.tensions

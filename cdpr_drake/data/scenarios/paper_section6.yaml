@@ -23,6 +23,8 @@ tension:
     weights: [0.3, 0.3, 0.4]
     normalization: elastic
   infeasible_policy: keep_nearest
+  bound_margin: 15.0           # N inside [t_min, t_max]: the wind (not in the feed-forward)
+                               # then keeps the actual tensions inside the limits
   include_wind_estimate: false
 controller: !PdFeedforwardConfig
   kp: [10, 10, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5]
