@@ -28,6 +28,7 @@ from typing import Optional, Union
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from cdpr_drake.systems.controller import MAX_SERVO_PERIOD, PAPER_KD, PAPER_KP
 from cdpr_drake.systems.wind import QuasiSteadyWind, WindConfig
 
 __all__ = [
@@ -133,16 +134,14 @@ class TensionOptimizerConfig:
 
 # ---- controllers ------------------------------------------------------------
 
-_PAPER_KP = [10.0, 10.0, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5]
-_PAPER_KD = [0.25, 0.25, 0.15, 0.15, 0.15, 0.15, 0.15, 0.15]
 
 
 @dataclass
 class PdFeedforwardConfig:
     """Eq. 17. Gains per drive [N m/rad], [N m s/rad]; servo_period 0 = continuous, else <= 1e-3 s."""
 
-    kp: list[float] = field(default_factory=lambda: list(_PAPER_KP))
-    kd: list[float] = field(default_factory=lambda: list(_PAPER_KD))
+    kp: list[float] = field(default_factory=lambda: list(PAPER_KP))
+    kd: list[float] = field(default_factory=lambda: list(PAPER_KD))
     servo_period: float = 0.0
 
 
@@ -150,8 +149,8 @@ class PdFeedforwardConfig:
 class PdConfig:
     """PD servo without feed-forward (baseline)."""
 
-    kp: list[float] = field(default_factory=lambda: list(_PAPER_KP))
-    kd: list[float] = field(default_factory=lambda: list(_PAPER_KD))
+    kp: list[float] = field(default_factory=lambda: list(PAPER_KP))
+    kd: list[float] = field(default_factory=lambda: list(PAPER_KD))
     servo_period: float = 0.0
 
 
@@ -388,7 +387,6 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
     if len(c.kp) != len(c.kd):
         fail("controller.kd", f"has {len(c.kd)} gains but controller.kp has {len(c.kp)}; give "
                               f"one of each per drive")
-    from cdpr_drake.systems.controller import MAX_SERVO_PERIOD
 
     if not (c.servo_period == 0 or (finite(c.servo_period)
                                      and 0 < c.servo_period <= MAX_SERVO_PERIOD)):

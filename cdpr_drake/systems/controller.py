@@ -20,15 +20,25 @@ output ``torque`` (m) N m at the motor shafts, before the drives' saturation.
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-__all__ = ["PdFeedforwardController", "PdController", "MAX_SERVO_PERIOD"]
+__all__ = ["PdFeedforwardController", "PdController", "MAX_SERVO_PERIOD", "PAPER_KP", "PAPER_KD"]
 
 MAX_SERVO_PERIOD = 1e-3  # s; see MODEL-NOTES 4
+
+#: The paper's Section 6 gains for the 8 drives [N m/rad], [N m s/rad] (the defaults when m = 8).
+PAPER_KP = (10.0, 10.0, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5)
+PAPER_KD = (0.25, 0.25, 0.15, 0.15, 0.15, 0.15, 0.15, 0.15)
 
 
 class _JointServo(LeafSystem):
     def __init__(self, rig, kp, kd, servo_period, feedforward):
         super().__init__()
         m = rig.num_wires
+        if kp is None or kd is None:
+            if m != len(PAPER_KP):
+                raise ValueError(f"kp and kd have no default for a rig with {m} drives (the "
+                                 f"paper's gains are for 8); pass one gain per drive")
+            kp = PAPER_KP if kp is None else kp
+            kd = PAPER_KD if kd is None else kd
         self._kp = _gain(kp, m, "kp")
         self._kd = _gain(kd, m, "kd")
         try:
@@ -104,7 +114,7 @@ class PdFeedforwardController(_JointServo):
         - torque
     """
 
-    def __init__(self, rig, kp, kd, servo_period=0.0):
+    def __init__(self, rig, kp=None, kd=None, servo_period=0.0):
         super().__init__(rig, kp, kd, servo_period, feedforward=True)
 
 
@@ -122,7 +132,7 @@ class PdController(_JointServo):
         - torque
     """
 
-    def __init__(self, rig, kp, kd, servo_period=0.0):
+    def __init__(self, rig, kp=None, kd=None, servo_period=0.0):
         super().__init__(rig, kp, kd, servo_period, feedforward=False)
 
 

@@ -202,3 +202,28 @@ def test_outputs_are_identical_with_caching_disabled():
             values.append(np.array(out))
         np.testing.assert_array_equal(values[0], values[1])
         assert np.ptp(values[0][:, 0]) > 0  # the inputs really changed the output
+
+
+def test_default_gains_are_the_papers_for_eight_drives_and_required_otherwise(tmp_path):
+    import numpy as np
+    import pytest
+
+    from cdpr_drake.rig import load_rig
+    from cdpr_drake.systems.controller import PdFeedforwardController
+
+    rig = load_rig()
+    c = PdFeedforwardController(rig)
+    ctx = c.CreateDefaultContext()
+    m = rig.num_wires
+    ref = np.zeros(3 * m)
+    ref[:m] = 1.0  # unit angle error on every drive: tau = Kp (plus r T_d = 0)
+    c.GetInputPort("joint_reference").FixValue(ctx, ref)
+    c.GetInputPort("desired_tension").FixValue(ctx, np.zeros(m))
+    c.GetInputPort("drive_state").FixValue(ctx, np.zeros(2 * m))
+    np.testing.assert_allclose(c.GetOutputPort("torque").Eval(ctx),
+                               [10, 10, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5])
+    seven = rig.replace(**{k: getattr(rig, k)[:7] for k in (
+        "pulleys", "attachments", "ea", "t_min", "t_max", "damping", "a", "c", "r", "tau_min",
+        "tau_max")}, wire_names=rig.wire_names[:7])
+    with pytest.raises(ValueError, match="no default"):
+        PdFeedforwardController(seven)
