@@ -439,12 +439,18 @@ def aero_wrench(model: AeroModel, state, gust=None) -> np.ndarray:
     ``gust`` is an optional world gust velocity (3) [m/s] added to the free stream. Float or
     AutoDiffXd entries; returns a float or object array accordingly.
     """
+    ad = any(isinstance(v, AutoDiffXd) for v in state) or (
+        gust is not None and any(isinstance(v, AutoDiffXd) for v in gust))
+    return _aero_wrench(model, state, gust, _dm if ad else math, ad)
+
+
+def _aero_wrench(model: AeroModel, state, gust, ops, ad: bool) -> np.ndarray:
+    """:func:`aero_wrench` with the scalar type decided by the caller: ``ops`` is ``math``
+    (float) or ``pydrake.math`` (AutoDiffXd) and ``ad`` says which. WindLoad's float
+    instantiation calls it directly with Python floats (no per-entry type checks)."""
     qw, qx, qy, qz = state[3], state[4], state[5], state[6]
     vox, voy, voz = state[7], state[8], state[9]
     wx, wy, wz = state[10], state[11], state[12]
-    ad = any(isinstance(v, AutoDiffXd) for v in state) or (
-        gust is not None and any(isinstance(v, AutoDiffXd) for v in gust))
-    ops = _dm if ad else math
     R = quaternion_to_rotation(qw, qx, qy, qz)
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
 

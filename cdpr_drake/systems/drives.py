@@ -127,6 +127,8 @@ def DriveUnits_(T):
             self._r = p["r"]
             self._tau_min = p["tau_min"]
             self._tau_max = p["tau_max"]
+            self._drive_consts = tuple(zip(*(v.tolist() for v in (
+                self._tau_min, self._tau_max, self._c, self._r, self._inv_a))))
 
             self._torque = self.DeclareVectorInputPort("torque", m)
             self._tension = self.DeclareVectorInputPort("wire_tension", m)
@@ -157,6 +159,20 @@ def DriveUnits_(T):
             self.GetMyMutableContextFromRoot(context).SetContinuousState(x)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if T is float:
+                # Float fast path: the same law as _calc_time_derivatives on Python
+                # floats (for m ~ 8 numpy's per-call overhead costs more than the math).
+                x = context.get_continuous_state_vector().CopyToVector().tolist()
+                tau = self._torque.Eval(context).tolist()
+                t = self._tension.Eval(context).tolist()
+                m = self._m
+                out = x[m:]
+                for i, (lo, hi, c, r, inv_a) in enumerate(self._drive_consts):
+                    u = tau[i]
+                    u = lo if u < lo else (hi if u > hi else u)   # saturate_torque
+                    out.append((u - c * x[m + i] - r * t[i]) * inv_a)
+                derivatives.SetFromVector(np.array(out))
+                return None
             if T is Expression:
                 # numpy's object loops report spurious floating-point flags for
                 # Expression arithmetic; they are not errors here.
@@ -174,11 +190,19 @@ def DriveUnits_(T):
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([theta_dot, theta_dd]))
 
         def _calc_applied_torque(self, context, output):
-            tau, _ = saturate_torque(self._torque.Eval(context), self._tau_min, self._tau_max)
+            tau = self._torque.Eval(context)
+            if T is float:
+                output.SetFromVector(np.minimum(np.maximum(tau, self._tau_min), self._tau_max))
+                return
+            tau, _ = saturate_torque(tau, self._tau_min, self._tau_max)
             output.SetFromVector(tau)
 
         def _calc_saturated(self, context, output):
-            _, flag = saturate_torque(self._torque.Eval(context), self._tau_min, self._tau_max)
+            tau = self._torque.Eval(context)
+            if T is float:
+                output.SetFromVector(((tau < self._tau_min) | (tau > self._tau_max)) * 1.0)
+                return
+            _, flag = saturate_torque(tau, self._tau_min, self._tau_max)
             output.SetFromVector(flag)
 
     return Impl

@@ -35,6 +35,7 @@ from cdpr_drake.aero import (
     QuasiSteadyWind,
     Turbulence,
     WindConfigError,
+    _aero_wrench,
     aero_wrench,
     compile_aero_model,
 )
@@ -290,6 +291,11 @@ def WindLoad_(T):
             return context.get_discrete_state(self._gust_index).value()
 
         def _calc_quasi_steady(self, context, output):
+            if T is float:
+                x = self._state_port.Eval(context).tolist()
+                gust = None if self._gust_index is None else self._gust(context).tolist()
+                output.SetFromVector(_aero_wrench(self._model, x, gust, math, False))
+                return
             x = _as_list(self._state_port.Eval(context))
             gust = None if self._gust_index is None else _as_list(self._gust(context))
             output.SetFromVector(aero_wrench(self._model, x, gust))

@@ -25,6 +25,8 @@ that produces it is ``theta = (l0_ref - l0) / r`` (:func:`reel_angles_for`).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
@@ -179,10 +181,12 @@ def ElasticWires_(T):
         inputs). A diagram closing the loop through AircraftPlant and
         DriveUnits has no algebraic loop because those have no feedthrough.
 
-        Two cache entries do the work once per context: the wire geometry
-        (J, l, l_dot; prerequisite ``aircraft_state``) and the tensions, wrench
-        and slack flags (prerequisites: the geometry entry and
-        ``drive_state``); the output ports only copy from them.
+        Two cache entries do the work once per context: the tensions, wrench
+        and slack flags (prerequisites ``aircraft_state`` and ``drive_state``;
+        it computes the geometry it needs itself, so a derivative evaluation
+        runs one cache entry) and the wire geometry (J, l, l_dot; prerequisite
+        ``aircraft_state``) for ``wire_length``; the output ports only copy
+        from them.
 
         Constructor: ``ElasticWires(rig, unstretched_length_at_zero=None)``;
         l0_ref (m,) [m] defaults to the wire lengths at the home pose.
@@ -205,6 +209,11 @@ def ElasticWires_(T):
             self._r = np.array(rig.r, float)
             self._pulleys_T = np.array(rig.pulleys, float).T.copy()          # (3, m)
             self._attachments_T = np.array(rig.attachments, float).T.copy()  # (3, m)
+            # Per-wire Python-float constants of the float fast path.
+            self._wire_consts = tuple(
+                tuple(float(v) for v in row) for row in np.column_stack([
+                    np.array(rig.attachments, float), np.array(rig.pulleys, float),
+                    self._ea, self._damping, self._r, self._l0_ref]))
 
             self._aircraft = self.DeclareVectorInputPort("aircraft_state", AIRCRAFT_STATE_SIZE)
             self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
@@ -218,7 +227,7 @@ def ElasticWires_(T):
                 "wire tensions, wrench and slack flags",
                 ValueProducer(allocate=lambda: AbstractValue.Make(_Tensions()),
                               calc=self._calc_tensions),
-                prerequisites_of_calc={self._geometry_entry.ticket(), self._drive.ticket()})
+                prerequisites_of_calc={self._aircraft.ticket(), self._drive.ticket()})
 
             geometry = {self._geometry_entry.ticket()}
             tensions = {self._tension_entry.ticket()}
@@ -250,7 +259,13 @@ def ElasticWires_(T):
         # -- cache entries ---------------------------------------------------
 
         def _calc_geometry(self, context, value):
-            x = self._aircraft.Eval(context)
+            # A fresh object each time: a cloned context must never share it.
+            value.set_value(self._geometry(self._aircraft.Eval(context)))
+
+        def _geometry(self, x) -> "_Geometry":
+            """J, l and l_dot of the aircraft state x (13)."""
+            if T is float:
+                return _Geometry(*self._geometry_float(x))
             R = rotation_from_quaternion(x[3:7])
             # kinematics.wire_geometry's formulas in a (3, m) layout with the cross
             # products written out (np.cross dominates the cost on 3-vectors).
@@ -264,15 +279,49 @@ def ElasticWires_(T):
             J[4] = r[2] * u[0] - r[0] * u[2]
             J[5] = r[0] * u[1] - r[1] * u[0]
             length_rates = -(x[7:10] @ u + x[10:13] @ J[3:6])   # l_dot = -J^T V
-            # A fresh object each time: a cloned context must never share it.
-            value.set_value(_Geometry(J, lengths, length_rates))
+            return _Geometry(J, lengths, length_rates)
+
+        def _geometry_float(self, x):
+            # The float case of _geometry, same formulas, on Python floats one wire at a
+            # time (for m ~ 8 faster than numpy's per-call overhead on (3, m) arrays).
+            px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz = x.tolist()
+            s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
+            xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
+            xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
+            sx, sy, sz = s * qw * qx, s * qw * qy, s * qw * qz
+            r00, r01, r02 = 1.0 - (yy + zz), xy - sz, xz + sy
+            r10, r11, r12 = xy + sz, 1.0 - (xx + zz), yz - sx
+            r20, r21, r22 = xz - sy, yz + sx, 1.0 - (xx + yy)
+            columns, lengths, rates = [], [], []
+            for a0, a1, a2, b0, b1, b2, _, _, _, _ in self._wire_consts:
+                rx = r00 * a0 + r01 * a1 + r02 * a2          # r_i = R P_i
+                ry = r10 * a0 + r11 * a1 + r12 * a2
+                rz = r20 * a0 + r21 * a1 + r22 * a2
+                lx = b0 - px - rx                            # attachment -> pulley
+                ly = b1 - py - ry
+                lz = b2 - pz - rz
+                length = math.sqrt(lx * lx + ly * ly + lz * lz)
+                ux, uy, uz = lx / length, ly / length, lz / length
+                mx, my, mz = ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux
+                columns.append((ux, uy, uz, mx, my, mz))
+                lengths.append(length)
+                # l_dot = -J^T V
+                rates.append(-(vx * ux + vy * uy + vz * uz + wx * mx + wy * my + wz * mz))
+            J = np.array(columns).T.copy()
+            return J, np.array(lengths), np.array(rates)
 
         def _calc_tensions(self, context, value):
-            geo = self._geometry_entry.Eval(context)
+            # Depends on both inputs directly (not on the geometry entry, which only
+            # wire_length uses): one cache entry per derivative evaluation.
+            x = self._aircraft.Eval(context)
             d = self._drive.Eval(context)
+            if T is float:
+                value.set_value(self._tensions_float(x, d))
+                return
             m = self._m
             theta, theta_dot = d[:m], d[m:]
             l0 = self._l0_ref - self._r * theta
+            geo = self._geometry(x)
             l = geo.lengths
             if d.dtype != object and l.dtype != object:
                 if not np.all(l0 > 0.0):
@@ -291,6 +340,60 @@ def ElasticWires_(T):
                                      self._ea, self._damping)
                 slack = np.array([0.0 if l_i > l0_i else 1.0 for l_i, l0_i in zip(l, l0)])
             value.set_value(_Tensions(t, geo.J @ t, slack))
+
+        def _tensions_float(self, x, d):
+            # The float case of _calc_tensions, on Python floats, one wire at a time:
+            # for m ~ 8 this is ~3x faster than the numpy (3, m) layout, whose cost is
+            # the ~1 us overhead of each of its ~25 calls, not arithmetic. Same formulas;
+            # J is not formed: l_dot_i = -u_i . (v + w x r_i) (= -(J^T V)_i) and the
+            # wrench J t = [sum f_i; sum r_i x f_i] with f_i = t_i u_i.
+            px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz = x.tolist()
+            dl = d.tolist()
+            m = self._m
+            s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
+            xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
+            xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
+            sx, sy, sz = s * qw * qx, s * qw * qy, s * qw * qz
+            r00, r01, r02 = 1.0 - (yy + zz), xy - sz, xz + sy
+            r10, r11, r12 = xy + sz, 1.0 - (xx + zz), yz - sx
+            r20, r21, r22 = xz - sy, yz + sx, 1.0 - (xx + yy)
+            fx_ = fy_ = fz_ = mx_ = my_ = mz_ = 0.0
+            tensions = [0.0] * m
+            slack = [0.0] * m
+            for i, (a0, a1, a2, b0, b1, b2, ea, damping, r, l0_ref) in enumerate(self._wire_consts):
+                th = dl[i]
+                l0 = l0_ref - r * th
+                if not l0 > 0.0:
+                    self._raise_bad_unstretched_length(
+                        self._l0_ref - self._r * np.asarray(dl[:m]), np.asarray(dl[:m]))
+                rx = r00 * a0 + r01 * a1 + r02 * a2          # r_i = R P_i
+                ry = r10 * a0 + r11 * a1 + r12 * a2
+                rz = r20 * a0 + r21 * a1 + r22 * a2
+                lx = b0 - px - rx                            # L_i, attachment -> pulley
+                ly = b1 - py - ry
+                lz = b2 - pz - rz
+                length = math.sqrt(lx * lx + ly * ly + lz * lz)
+                stretch = length - l0
+                if not stretch > 0.0:
+                    slack[i] = 1.0
+                    continue
+                l_dot = -(lx * (vx + (wy * rz - wz * ry)) + ly * (vy + (wz * rx - wx * rz))
+                          + lz * (vz + (wx * ry - wy * rx))) / length
+                # Eq. 13-16 (the float case of wire_tension_law).
+                t = ea / l0 * stretch + damping * (l_dot + r * dl[m + i])
+                if t < 0.0:
+                    t = 0.0
+                tensions[i] = t
+                k = t / length
+                fx, fy, fz = lx * k, ly * k, lz * k          # f_i = t_i u_i
+                fx_ += fx
+                fy_ += fy
+                fz_ += fz
+                mx_ += ry * fz - rz * fy
+                my_ += rz * fx - rx * fz
+                mz_ += rx * fy - ry * fx
+            return _Tensions(np.array(tensions), np.array([fx_, fy_, fz_, mx_, my_, mz_]),
+                             np.array(slack))
 
         def _raise_bad_unstretched_length(self, l0, theta):
             i = next(i for i, l0_i in enumerate(l0) if not l0_i > 0.0)

@@ -1,0 +1,725 @@
+"""Batch analysis of many poses at once: wire geometry, J, null space, feasibility, stiffness.
+
+Every function here is the vectorised counterpart of a scalar function of the library,
+with the pose axis first (numpy over N poses, no Python loop over poses):
+
+============================  ==============================================================
+batch                          scalar counterpart
+============================  ==============================================================
+:func:`wire_geometry_batch`    :func:`cdpr_drake.kinematics.wire_geometry` (r_i, L_i, l_i, u_i, J)
+:func:`null_space_batch`       :func:`cdpr_drake.kinematics.null_space_basis` (same null
+                               space; the basis may differ by a rotation, compare N N^T)
+:func:`minimum_norm_tensions_batch`  :func:`cdpr_drake.tension.minimum_norm_tensions`
+:func:`gravity_wrenches`       :func:`cdpr_drake.dynamics.gravity_wrench`
+:func:`feasibility_batch`      ``cdpr_drake.tension.distribute_tensions(...).feasible``
+:func:`stiffness_diagonal_batch`, :func:`stiffness_matrices_batch`
+                               :func:`cdpr_drake.stiffness.stiffness_matrix` (K = K_e + K_g,
+                               MODEL-NOTES 1; K_beta_beta is K[4, 4])
+:func:`analyze_poses`          all of the above for N poses, in chunks
+============================  ==============================================================
+
+Conventions are the library's (SI, world frame, see :mod:`cdpr_drake.kinematics`):
+positions (N, 3) of O'; rotations (N, 3, 3) ^W R_B or roll-pitch-yaw angles (N, 3) [rad]
+with R = Rz(yaw) Ry(pitch) Rx(roll) (the paper's Eq. 1); wrenches F (N, 6) or (6,)
+[force N; moment about O' N m] on the body, gravity included, statics J T + F = 0;
+tensions (N, m) [N].
+
+Feasibility (:func:`feasibility_batch`): is there a lambda with
+``eta - tol <= T_bar + N lambda <= phi + tol`` (T_bar = -J^+ F, Eq. 18-20)? For
+m - 6 == 2 (this rig) it is decided exactly and vectorised by Fourier-Motzkin
+elimination of the 2-D lambda polygon (below); for m - 6 == 1 by intersecting intervals;
+for any other m it falls back to a loop over the poses with the least-violation LP of
+:class:`cdpr_drake.tension.LeastViolationLp` (``BatchFeasibility.method`` says which).
+
+Fourier-Motzkin for two null-space coordinates: wire i gives the slab
+``lo_i <= a_i l1 + b_i l2 <= hi_i`` (lo = eta - tol - T_bar, hi = phi + tol - T_bar).
+The lambda axes are first rotated, per pose, so that no slab is nearly parallel to the
+eliminated axis (the rotation bisects the largest gap between the slabs' normal
+directions, so every |b_i| >= sin(pi / 2m) |(a_i, b_i)|). With b_i > 0 (flip the slab
+otherwise), l2 must lie in [(lo_i - a_i l1) / b_i, (hi_i - a_i l1) / b_i] for every i,
+which is possible iff every lower end is below every upper end: for all pairs (i, j)
+``(s_j - s_i) l1 <= hi_j / b_j - lo_i / b_i`` with s = a / b, m^2 inequalities in l1
+alone. They are met by some l1 iff the largest lower bound on l1 is below the smallest
+upper bound (and the pairs with s_i == s_j hold on their own). The midpoint of that
+l1 interval, then of the l2 interval there, is returned as a witness (``tensions``).
+
+Speed (``cdpr-drake bench``, 2-core machine): about 2e5 poses per second for geometry,
+J, null space, feasibility under gravity and K_beta_beta together (N = 1e5, m = 8); the
+null space (a batched 6x6 solve) and the feasibility pairs (m (m - 1) / 2 per pose) are
+the larger parts. Memory is bounded by :func:`analyze_poses`' ``chunk``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+__all__ = [
+    "BatchWireGeometry",
+    "BatchFeasibility",
+    "PoseBatchAnalysis",
+    "as_positions",
+    "rotations_from_rpy",
+    "as_rotations",
+    "wire_geometry_batch",
+    "null_space_batch",
+    "null_space_projectors_batch",
+    "minimum_norm_tensions_batch",
+    "gravity_wrenches",
+    "feasibility_batch",
+    "stiffness_diagonal_batch",
+    "stiffness_matrices_batch",
+    "analyze_poses",
+]
+
+
+# --------------------------------------------------------------------------
+# Input handling.
+# --------------------------------------------------------------------------
+
+
+def as_positions(positions) -> np.ndarray:
+    """``positions`` as a float (N, 3) array (a single (3,) position gives N = 1)."""
+    p = np.asarray(positions, dtype=float)
+    if p.ndim == 1:
+        p = p[None, :]
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"positions has shape {np.shape(positions)}; pass (N, 3) world "
+                         f"coordinates [m] of O', one row per pose")
+    if not np.all(np.isfinite(p)):
+        raise ValueError("positions has non-finite entries; pass finite coordinates [m]")
+    return p
+
+
+def rotations_from_rpy(rpy) -> np.ndarray:
+    """(N, 3, 3) rotations R = Rz(yaw) Ry(pitch) Rx(roll) from (N, 3) [roll, pitch, yaw] [rad]
+    (pydrake.math.RollPitchYaw's convention, the paper's Eq. 1)."""
+    a = np.asarray(rpy, dtype=float)
+    if a.ndim == 1:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"rpy has shape {np.shape(rpy)}; pass (N, 3) roll, pitch, yaw [rad]")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("rpy has non-finite entries; pass finite angles [rad]")
+    cr, cp, cy = np.cos(a[:, 0]), np.cos(a[:, 1]), np.cos(a[:, 2])
+    sr, sp, sy = np.sin(a[:, 0]), np.sin(a[:, 1]), np.sin(a[:, 2])
+    R = np.empty((a.shape[0], 3, 3))
+    R[:, 0, 0] = cy * cp
+    R[:, 0, 1] = cy * sp * sr - sy * cr
+    R[:, 0, 2] = cy * sp * cr + sy * sr
+    R[:, 1, 0] = sy * cp
+    R[:, 1, 1] = sy * sp * sr + cy * cr
+    R[:, 1, 2] = sy * sp * cr - cy * sr
+    R[:, 2, 0] = -sp
+    R[:, 2, 1] = cp * sr
+    R[:, 2, 2] = cp * cr
+    return R
+
+
+def as_rotations(rotations=None, rpy=None, n=None) -> np.ndarray:
+    """(N, 3, 3) rotation matrices from ``rotations`` (N, 3, 3) or ``rpy`` (N, 3).
+
+    Exactly one of the two is given, or neither (then ``n`` identity rotations).
+    Rotation matrices are used as given (not re-orthonormalised).
+    """
+    if rotations is not None and rpy is not None:
+        raise ValueError("pass either rotations (N, 3, 3) or rpy (N, 3), not both")
+    if rpy is not None:
+        return rotations_from_rpy(rpy)
+    if rotations is None:
+        if n is None:
+            raise ValueError("pass rotations (N, 3, 3) or rpy (N, 3)")
+        return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    R = np.asarray(rotations, dtype=float)
+    if R.ndim == 2:
+        R = R[None]
+    if R.ndim != 3 or R.shape[1:] != (3, 3):
+        raise ValueError(f"rotations has shape {np.shape(rotations)}; pass (N, 3, 3) matrices "
+                         f"^W R_B, or rpy (N, 3) angles")
+    if not np.all(np.isfinite(R)):
+        raise ValueError("rotations has non-finite entries")
+    return R
+
+
+def _per_pose(value, n, width, name, what):
+    """``value`` as (n, width): a (width,) row is broadcast to every pose."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == (width,):
+        arr = np.broadcast_to(arr, (n, width))
+    if arr.shape != (n, width):
+        raise ValueError(f"{name} has shape {arr.shape}; pass ({n}, {width}) or ({width},) {what}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has non-finite entries; pass finite {what}")
+    return arr
+
+
+# --------------------------------------------------------------------------
+# Geometry and structure matrix.
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BatchWireGeometry:
+    """Wire geometry at N poses (m wires), world frame; field by field the batch of
+    :class:`cdpr_drake.kinematics.WireGeometry` (the pose axis first).
+
+    Attributes:
+        positions (N, 3), rotations (N, 3, 3), attachment_vectors (N, m, 3) r_i = R P_i,
+        vectors (N, m, 3) L_i (attachment to pulley), lengths (N, m) l_i,
+        unit_vectors (N, m, 3) u_i, J (N, 6, m) = [u_i; r_i x u_i].
+    """
+
+    positions: np.ndarray
+    rotations: np.ndarray
+    attachment_vectors: np.ndarray
+    vectors: np.ndarray
+    lengths: np.ndarray
+    unit_vectors: np.ndarray
+    J: np.ndarray
+
+    def __len__(self):
+        return self.lengths.shape[0]
+
+
+def _geometry_components(rig, p, R):
+    """Component arrays (each (N, m)) of r, L, l, u and the moment arms r x u."""
+    P = np.asarray(rig.attachments, dtype=float)
+    B = np.asarray(rig.pulleys, dtype=float)
+    Px, Py, Pz = P[:, 0], P[:, 1], P[:, 2]
+    R = R[:, :, :, None]  # (N, 3, 3, 1) broadcasts against the (m,) wire axis
+    rx = R[:, 0, 0] * Px + R[:, 0, 1] * Py + R[:, 0, 2] * Pz
+    ry = R[:, 1, 0] * Px + R[:, 1, 1] * Py + R[:, 1, 2] * Pz
+    rz = R[:, 2, 0] * Px + R[:, 2, 1] * Py + R[:, 2, 2] * Pz
+    Lx = (B[:, 0] - p[:, 0:1]) - rx
+    Ly = (B[:, 1] - p[:, 1:2]) - ry
+    Lz = (B[:, 2] - p[:, 2:3]) - rz
+    length = np.sqrt(Lx * Lx + Ly * Ly + Lz * Lz)
+    inv = 1.0 / length
+    ux, uy, uz = Lx * inv, Ly * inv, Lz * inv
+    mx = ry * uz - rz * uy
+    my = rz * ux - rx * uz
+    mz = rx * uy - ry * ux
+    return (rx, ry, rz), (Lx, Ly, Lz), length, (ux, uy, uz), (mx, my, mz)
+
+
+def _check_rig(rig):
+    for attr in ("attachments", "pulleys", "num_wires"):
+        if not hasattr(rig, attr):
+            raise TypeError(f"rig has no attribute {attr!r}; pass the Rig from "
+                            f"cdpr_drake.load_rig()")
+
+
+def wire_geometry_batch(rig, positions, rotations=None, *, rpy=None) -> BatchWireGeometry:
+    """Wire vectors, lengths, unit vectors and J at N poses (vectorised ``wire_geometry``).
+
+    Args:
+        rig: the :class:`cdpr_drake.rig.Rig`.
+        positions: (N, 3) positions of O' [m] (world).
+        rotations: (N, 3, 3) ^W R_B, or give ``rpy`` (N, 3) [rad] instead.
+    """
+    _check_rig(rig)
+    p = as_positions(positions)
+    R = as_rotations(rotations, rpy, n=p.shape[0])
+    if R.shape[0] != p.shape[0]:
+        raise ValueError(f"{p.shape[0]} positions but {R.shape[0]} rotations; pass one of each "
+                         f"per pose")
+    r, L, length, u, mom = _geometry_components(rig, p, R)
+    J = np.stack(u + mom, axis=1)
+    return BatchWireGeometry(p, R, np.stack(r, axis=-1), np.stack(L, axis=-1), length,
+                             np.stack(u, axis=-1), J)
+
+
+def _structure(geometry_or_J):
+    J = geometry_or_J.J if isinstance(geometry_or_J, BatchWireGeometry) else np.asarray(
+        geometry_or_J, dtype=float)
+    if J.ndim == 2:
+        J = J[None]
+    if J.ndim != 3 or J.shape[1] != 6:
+        raise ValueError(f"J has shape {J.shape}; pass a BatchWireGeometry or (N, 6, m) "
+                         f"structure matrices")
+    return J
+
+
+# --------------------------------------------------------------------------
+# Null space and the particular solution.
+# --------------------------------------------------------------------------
+
+
+def _gram_solve(J):
+    """Y = (J J^T)^-1 J (N, 6, m); raises ValueError naming the singular poses."""
+    G = J @ np.swapaxes(J, 1, 2)
+    try:
+        Y = np.linalg.solve(G, J)
+    except np.linalg.LinAlgError:
+        Y = None
+    bad = None
+    if Y is None:
+        bad = np.flatnonzero(np.abs(np.linalg.det(G)) <= 1e-300)
+    else:
+        finite = np.isfinite(Y).all(axis=(1, 2))
+        if not finite.all():
+            bad = np.flatnonzero(~finite)
+    if bad is not None and bad.size:
+        raise ValueError(f"J J^T is singular at pose(s) {bad[:10].tolist()}"
+                         f"{' ...' if bad.size > 10 else ''}: rank J < 6 there (singular "
+                         f"pose); remove those poses")
+    return Y
+
+
+def null_space_projectors_batch(geometry_or_J) -> np.ndarray:
+    """(N, m, m) orthogonal projectors onto Null(J): ``I - J^T (J J^T)^-1 J`` (= N N^T)."""
+    J = _structure(geometry_or_J)
+    return _projectors(J, _gram_solve(J))
+
+
+def _projectors(J, Y):
+    m = J.shape[2]
+    Pn = -(np.swapaxes(J, 1, 2) @ Y)
+    Pn[:, np.arange(m), np.arange(m)] += 1.0
+    return Pn
+
+
+def _basis_from_projectors(Pn, k):
+    """An orthonormal (N, m, k) basis of the range of the rank-k projectors Pn, by
+    pivoted Gram-Schmidt on their columns (largest remaining diagonal first)."""
+    n, m, _ = Pn.shape
+    rows = np.arange(n)
+    Q = np.empty((n, m, k))
+    P = Pn.copy()
+    for j in range(k):
+        c = np.argmax(np.einsum("nii->ni", P), axis=1)
+        col = P[rows, :, c]                                   # P e_c, (N, m)
+        norm = np.sqrt(np.maximum(P[rows, c, c], 1e-300))
+        q = col / norm[:, None]
+        # Re-orthogonalise against the vectors already taken (rounding), then normalise.
+        for i in range(j):
+            q -= Q[:, :, i] * np.einsum("nm,nm->n", Q[:, :, i], q)[:, None]
+        q /= np.sqrt(np.einsum("nm,nm->n", q, q))[:, None]
+        Q[:, :, j] = q
+        P -= q[:, :, None] * q[:, None, :]
+    return Q
+
+
+def null_space_batch(geometry_or_J) -> np.ndarray:
+    """(N, m, m - 6) orthonormal bases of Null(J) at N poses (vectorised
+    :func:`cdpr_drake.kinematics.null_space_basis` without the alignment option).
+
+    The basis of a pose is any orthonormal basis of the null space (it can differ from
+    the SVD's by a rotation or sign; N N^T is the same). Raises ValueError at singular
+    poses (rank J < 6).
+    """
+    J = _structure(geometry_or_J)
+    k = J.shape[2] - 6
+    if k < 1:
+        raise ValueError(f"J is (6, {J.shape[2]}): a null space needs more than 6 wires")
+    return _basis_from_projectors(_projectors(J, _gram_solve(J)), k)
+
+
+def minimum_norm_tensions_batch(geometry_or_J, F) -> np.ndarray:
+    """T_bar = -J^+ F (N, m) for wrenches F (N, 6) or one (6,) wrench for every pose."""
+    J = _structure(geometry_or_J)
+    F = _per_pose(F, J.shape[0], 6, "F", "[force N (3); moment about O' N m (3)]")
+    return -np.einsum("nim,ni->nm", _gram_solve(J), F)
+
+
+def gravity_wrenches(rig, rotations=None, *, rpy=None) -> np.ndarray:
+    """(N, 6) weight of the body about O' (world), [m g; (R c) x m g], per pose."""
+    R = as_rotations(rotations, rpy)
+    f = rig.mass * np.asarray(rig.gravity, dtype=float)
+    c = R @ np.asarray(rig.com, dtype=float)
+    out = np.empty((R.shape[0], 6))
+    out[:, 0:3] = f
+    out[:, 3:6] = np.cross(c, f)
+    return out
+
+
+# --------------------------------------------------------------------------
+# Feasibility.
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BatchFeasibility:
+    """Feasibility of N tension-distribution problems.
+
+    Attributes:
+        feasible: (N,) bool, some lambda puts eta - tol <= T_bar + N lambda <= phi + tol.
+        tensions: (N, m) a feasible tension vector (the witness; it balances F:
+            J T + F = 0), NaN rows where infeasible. ``method="loop-lp"`` gives the
+            least-violating tensions (balancing F) for every pose instead.
+        method: "fourier-motzkin" (m - 6 == 2), "intervals" (m - 6 == 1) or "loop-lp"
+            (other m: a Python loop over the poses, one Clp LP each).
+        tolerance: (N,) the tolerance tol [N] used per pose.
+    """
+
+    feasible: np.ndarray
+    tensions: np.ndarray
+    method: str
+    tolerance: np.ndarray
+
+
+def _bounds(rig, n, eta, phi):
+    if eta is None or phi is None:
+        from cdpr_drake.tension import tension_bounds
+
+        e0, p0 = tension_bounds(rig)
+        eta = e0 if eta is None else eta
+        phi = p0 if phi is None else phi
+    m = rig.num_wires
+    return (_per_pose(eta, n, m, "eta", "lower tension bounds [N]"),
+            _per_pose(phi, n, m, "phi", "upper tension bounds [N]"))
+
+
+def feasibility_batch(rig, geometry_or_J, F=None, eta=None, phi=None, *, null_basis=None,
+                      T_bar=None, feasibility_tol=1e-9) -> BatchFeasibility:
+    """Is there a lambda with eta <= -J^+ F + N lambda <= phi, for each of N poses?
+
+    Args:
+        rig: the Rig (bounds default, mass for the default wrench).
+        geometry_or_J: :class:`BatchWireGeometry` (needed when F is None) or J (N, 6, m).
+        F: (N, 6) or (6,) external wrench incl. gravity, J T + F = 0; None = the weight
+            at each pose (:func:`gravity_wrenches`).
+        eta, phi: (N, m) or (m,) bounds [N]; None = ``tension_bounds(rig)`` (the wire
+            limits and the static motor-torque limits, as ``distribute_tensions``).
+        null_basis: (N, m, k) bases of Null(J) if already computed; T_bar likewise.
+        feasibility_tol: relative tolerance; tol = feasibility_tol * max(1, |eta|, |phi|,
+            |T_bar|) per pose, the same rule as the tension solvers.
+
+    Returns:
+        :class:`BatchFeasibility`.
+    """
+    J = _structure(geometry_or_J)
+    n, _, m = J.shape
+    if m != rig.num_wires:
+        raise ValueError(f"J has {m} columns but the rig has {rig.num_wires} wires")
+    k = m - 6
+    if F is None:
+        if not isinstance(geometry_or_J, BatchWireGeometry):
+            raise ValueError("F is None (gravity): pass the BatchWireGeometry (its rotations "
+                             "give the weight's moment) or an explicit F")
+        F = gravity_wrenches(rig, geometry_or_J.rotations)
+    F = _per_pose(F, n, 6, "F", "[force N (3); moment about O' N m (3)]")
+    eta, phi = _bounds(rig, n, eta, phi)
+    if T_bar is None or null_basis is None:
+        Y = _gram_solve(J)
+        if T_bar is None:
+            T_bar = -np.einsum("nim,ni->nm", Y, F)
+        if null_basis is None:
+            null_basis = _basis_from_projectors(_projectors(J, Y), k)
+    Nb = np.asarray(null_basis, dtype=float)
+    if Nb.shape != (n, m, k):
+        raise ValueError(f"null_basis has shape {Nb.shape}; pass ({n}, {m}, {k})")
+    scale = np.maximum(1.0, np.max(np.abs(np.concatenate([eta, phi, T_bar], axis=1)), axis=1))
+    tol = feasibility_tol * scale
+    lo = eta - T_bar - tol[:, None]
+    hi = phi - T_bar + tol[:, None]
+    if k == 2:
+        feasible, lam = _fourier_motzkin_2d(Nb[:, :, 0], Nb[:, :, 1], lo, hi)
+        method = "fourier-motzkin"
+    elif k == 1:
+        feasible, lam = _intervals_1d(Nb[:, :, 0], lo, hi)
+        method = "intervals"
+    else:
+        return _loop_lp(Nb, T_bar, eta, phi, tol)
+    T = T_bar + np.einsum("nmk,nk->nm", Nb, lam)
+    T[~feasible] = np.nan
+    return BatchFeasibility(feasible, T, method, tol)
+
+
+def _intervals_1d(a, lo, hi):
+    """lo <= a x <= hi for every wire: intersect the intervals of x."""
+    n = a.shape[0]
+    tiny = 1e-12 * np.max(np.abs(a), axis=1, keepdims=True)
+    free = np.abs(a) <= tiny
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x1, x2 = lo / a, hi / a
+    low = np.where(free, -np.inf, np.minimum(x1, x2)).max(axis=1)
+    up = np.where(free, np.inf, np.maximum(x1, x2)).min(axis=1)
+    const_ok = np.all(~free | ((lo <= 0.0) & (hi >= 0.0)), axis=1)
+    feasible = const_ok & (low <= up)
+    x = np.where(feasible, 0.5 * (low + up), np.nan)
+    return feasible, x.reshape(n, 1)
+
+
+def _fourier_motzkin_2d(a, b, lo, hi):
+    """Exact feasibility of lo_i <= a_i x + b_i y <= hi_i (i = 1..m) for N problems.
+
+    Returns (feasible (N,), witness (N, 2) NaN where infeasible). See the module doc.
+    """
+    n, m = a.shape
+    norm = np.sqrt(a * a + b * b)
+    nmax = norm.max(axis=1, keepdims=True)
+    const = norm <= 1e-12 * nmax          # wires whose tension does not depend on lambda
+    # Rotate (x, y) so that no slab normal is close to the x axis: with phi_i the angle
+    # of normal i mod pi, put the new x axis e1 on the bisector of the largest circular
+    # gap between the phi_i; then |n_i . e2| = |n_i| |sin(phi_i - theta)| >= |n_i| sin(gap/2).
+    ang = np.where(const, np.inf, np.mod(np.arctan2(b, a), np.pi))
+    srt = np.sort(ang, axis=1)
+    nvalid = (~const).sum(axis=1)
+    lastv = np.take_along_axis(srt, np.maximum(nvalid - 1, 0)[:, None], axis=1)[:, 0]
+    gaps = np.full((n, m), -1.0)
+    with np.errstate(invalid="ignore"):
+        consecutive = np.diff(srt, axis=1)
+    usable = np.arange(1, m)[None, :] < nvalid[:, None]
+    gaps[:, : m - 1] = np.where(usable, consecutive, -1.0)
+    gaps[:, m - 1] = np.where(nvalid > 0, srt[:, 0] + np.pi - lastv, np.pi)
+    jmax = np.argmax(gaps, axis=1)
+    start = np.where(jmax == m - 1, lastv,
+                     np.take_along_axis(srt, jmax[:, None], axis=1)[:, 0])
+    theta = start + 0.5 * np.take_along_axis(gaps, jmax[:, None], axis=1)[:, 0]
+    theta = np.where(nvalid > 0, theta, 0.0)
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    # Coordinates (x, y) = (lam . e1, lam . e2), e1 = (c, s), e2 = (-s, c):
+    # n . lam = a' x + b' y with a' = n . e1, b' = n . e2.
+    a2 = a * c + b * s
+    b2 = -a * s + b * c
+    flip = b2 < 0.0
+    a2 = np.where(flip, -a2, a2)
+    b2 = np.where(flip, -b2, b2)
+    lo2 = np.where(flip, -hi, lo)
+    hi2 = np.where(flip, -lo, hi)
+    b2 = np.where(const, 1.0, b2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sl = a2 / b2                        # (N, m)
+        low_c = lo2 / b2                    # lower end of y at x = 0
+        up_c = hi2 / b2
+    sl = np.where(const, 0.0, sl)
+    # Constant wires: lo <= 0 <= hi on their own; keep them out of the pairs.
+    const_ok = np.all(~const | ((lo <= 0.0) & (hi >= 0.0)), axis=1)
+    low_c = np.where(const, -np.inf, low_c)
+    up_c = np.where(const, np.inf, up_c)
+    own_ok = np.all(low_c <= up_c, axis=1)
+    # Pairs i < j: (s_j - s_i) x <= up_j - low_i and (s_i - s_j) x <= up_i - low_j. With
+    # c = s_j - s_i != 0 they bound x between q1 = (up_j - low_i) / c and
+    # q2 = (low_j - up_i) / c (the larger is the upper bound when both slabs are non-empty,
+    # which own_ok checks). Exactly parallel pairs (c == 0) must overlap instead.
+    ia, ib = _pairs(m)
+    dsl = sl[:, ib] - sl[:, ia]
+    d1 = up_c[:, ib] - low_c[:, ia]
+    d2 = low_c[:, ib] - up_c[:, ia]
+    parallel = dsl == 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q1 = d1 / dsl
+        q2 = d2 / dsl
+    upper = np.maximum(q1, q2)
+    lower = np.minimum(q1, q2)
+    zero_ok = np.ones(n, dtype=bool)
+    if parallel.any():
+        zero_ok = ~np.any(parallel & ((d1 < 0.0) | (d2 > 0.0)), axis=1)
+        upper[parallel] = np.inf
+        lower[parallel] = -np.inf
+    x_up = upper.min(axis=1)
+    x_low = lower.max(axis=1)
+    feasible = const_ok & own_ok & zero_ok & (x_low <= x_up)
+    # Witness: the middle of the x interval, then of the y interval there.
+    xm = np.where(np.isfinite(x_low) & np.isfinite(x_up), 0.5 * (x_low + x_up),
+                  np.where(np.isfinite(x_low), x_low, np.where(np.isfinite(x_up), x_up, 0.0)))
+    y_low = (low_c - sl * xm[:, None]).max(axis=1)
+    y_up = (up_c - sl * xm[:, None]).min(axis=1)
+    ym = np.where(np.isfinite(y_low) & np.isfinite(y_up), 0.5 * (y_low + y_up),
+                  np.where(np.isfinite(y_low), y_low, np.where(np.isfinite(y_up), y_up, 0.0)))
+    # Back to lambda = Q mu.
+    c, s = c[:, 0], s[:, 0]
+    lam = np.stack([c * xm - s * ym, s * xm + c * ym], axis=1)
+    lam[~feasible] = np.nan
+    return feasible, lam
+
+
+_PAIRS = {}
+
+
+def _pairs(m):
+    if m not in _PAIRS:
+        _PAIRS[m] = np.triu_indices(m, 1)
+    return _PAIRS[m]
+
+
+def _loop_lp(Nb, T_bar, eta, phi, tol):
+    from cdpr_drake.tension import LeastViolationLp
+
+    n, m, k = Nb.shape
+    lp = LeastViolationLp(m, k)
+    inf = np.full(m, np.inf)
+    feasible = np.zeros(n, dtype=bool)
+    T = np.full((n, m), np.nan)
+    for i in range(n):
+        out = lp.solve(Nb[i], -inf, inf, eta[i] - T_bar[i], phi[i] - T_bar[i])
+        if out is None:
+            continue
+        lam, s = out
+        feasible[i] = s <= tol[i]
+        T[i] = T_bar[i] + Nb[i] @ lam
+    return BatchFeasibility(feasible, T, "loop-lp", tol)
+
+
+# --------------------------------------------------------------------------
+# Stiffness (MODEL-NOTES 1: K = K_e + K_g, reels locked).
+# --------------------------------------------------------------------------
+
+
+def _tensions_for(geometry, tensions):
+    n, m = geometry.lengths.shape
+    return _per_pose(tensions, n, m, "tensions", "wire tensions [N]")
+
+
+def stiffness_diagonal_batch(rig, geometry: BatchWireGeometry, tensions) -> np.ndarray:
+    """diag(K) (N, 6) at N poses under tensions (N, m) or (m,) [N]: [K_XX, K_YY, K_ZZ]
+    [N/m] and the rotational [K_phi_phi, K_beta_beta, K_psi_psi] [N m/rad] (world axes).
+
+    Closed form of the diagonal of :func:`cdpr_drake.stiffness.stiffness_matrix`:
+    ``K_jj = sum_i EA_i / l_i J_ji^2 + t_i s_ji`` with the translational slopes 1 / l_i and
+    the rotational slopes ``sum_{b != a} r_ib (r_ib / l_i + u_ib)`` about world axis a.
+    """
+    if not isinstance(geometry, BatchWireGeometry):
+        raise ValueError("geometry: pass the BatchWireGeometry (wire_geometry_batch): the "
+                         "stiffness needs lengths and attachment vectors, not only J")
+    t = _tensions_for(geometry, tensions)
+    ea = np.asarray(rig.ea, dtype=float)
+    J, l = geometry.J, geometry.lengths
+    inv_l = 1.0 / l
+    out = np.einsum("njm,nm->nj", J * J, ea * inv_l)
+    tl = t * inv_l
+    out[:, 0:3] += tl.sum(axis=1)[:, None]
+    r, u = geometry.attachment_vectors, geometry.unit_vectors
+    q = r * (r * inv_l[:, :, None] + u)                 # (N, m, 3)
+    qt = np.einsum("nma,nm->na", q, t)                  # sum_i t_i q_ia
+    out[:, 3:6] += qt.sum(axis=1)[:, None] - qt
+    return out
+
+
+def stiffness_matrices_batch(rig, geometry: BatchWireGeometry, tensions) -> np.ndarray:
+    """The full K = K_e + K_g (N, 6, 6) at N poses (vectorised ``stiffness_matrix``)."""
+    if not isinstance(geometry, BatchWireGeometry):
+        raise ValueError("geometry: pass the BatchWireGeometry (wire_geometry_batch)")
+    t = _tensions_for(geometry, tensions)
+    ea = np.asarray(rig.ea, dtype=float)
+    J, l = geometry.J, geometry.lengths
+    k = (ea + t) / l
+    K = (J * k[:, None, :]) @ np.swapaxes(J, 1, 2)
+    u, r = geometry.unit_vectors, geometry.attachment_vectors
+    w = t / l                                            # (N, m)
+    eye = np.eye(3)
+    P = eye - u[..., :, None] * u[..., None, :]           # (N, m, 3, 3)
+    rx = _skew(r)
+    ux = _skew(u)
+    K[:, :3, :3] += np.einsum("nm,nmab->nab", w, P)
+    K[:, :3, 3:] -= np.einsum("nm,nmab->nab", w, P @ rx)
+    K[:, 3:, :3] += np.einsum("nm,nmab->nab", w, rx @ P)
+    K[:, 3:, 3:] -= np.einsum("nm,nmab->nab", w, rx @ P @ rx)
+    K[:, 3:, 3:] -= np.einsum("nm,nmab->nab", t, ux @ rx)
+    return K
+
+
+def _skew(v):
+    out = np.zeros(v.shape + (3,))
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    out[..., 0, 1], out[..., 0, 2] = -z, y
+    out[..., 1, 0], out[..., 1, 2] = z, -x
+    out[..., 2, 0], out[..., 2, 1] = -y, x
+    return out
+
+
+# --------------------------------------------------------------------------
+# Everything at once.
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PoseBatchAnalysis:
+    """:func:`analyze_poses` output for N poses (m wires, k = m - 6).
+
+    Attributes:
+        lengths (N, m) [m]; J (N, 6, m) (None with ``keep_structure=False``);
+        null_basis (N, m, k) orthonormal (None with ``keep_structure=False``);
+        wrench (N, 6) the F used; min_norm_tensions (N, m) T_bar = -J^+ F [N];
+        feasible (N,) bool; feasible_tensions (N, m) a feasible T (NaN if infeasible);
+        stiffness_tensions (N, m) the tensions K was evaluated with;
+        stiffness_diagonal (N, 6) diag(K); k_beta_beta (N,) K[4, 4] [N m/rad];
+        feasibility_method: see :class:`BatchFeasibility`.
+    """
+
+    lengths: np.ndarray
+    J: Optional[np.ndarray]
+    null_basis: Optional[np.ndarray]
+    wrench: np.ndarray
+    min_norm_tensions: np.ndarray
+    feasible: np.ndarray
+    feasible_tensions: np.ndarray
+    stiffness_tensions: np.ndarray
+    stiffness_diagonal: np.ndarray
+    k_beta_beta: np.ndarray
+    feasibility_method: str
+
+    def __len__(self):
+        return self.lengths.shape[0]
+
+
+def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=None,
+                  phi=None, stiffness_tensions="min_norm", chunk=20000,
+                  keep_structure=True) -> PoseBatchAnalysis:
+    """Geometry, J, null space, feasibility and the stiffness diagonal at N poses.
+
+    Args:
+        positions (N, 3) [m]; rotations (N, 3, 3) or rpy (N, 3) [rad].
+        wrench: F (N, 6) or (6,) incl. gravity; None = the weight at each pose.
+        eta, phi: tension bounds, default ``tension_bounds(rig)``.
+        stiffness_tensions: "min_norm" (T_bar = -J^+ F), "feasible" (the feasibility
+            witness; NaN stiffness where infeasible) or an (N, m) / (m,) array [N].
+        chunk: poses per vectorised chunk (bounds the temporary memory: about
+            3 kB per pose).
+        keep_structure: keep J and the null bases in the result (N * 64 doubles for
+            m = 8); False keeps only the per-pose summaries.
+    """
+    _check_rig(rig)
+    p = as_positions(positions)
+    R = as_rotations(rotations, rpy, n=p.shape[0])
+    n, m = p.shape[0], rig.num_wires
+    if R.shape[0] != n:
+        raise ValueError(f"{n} positions but {R.shape[0]} rotations")
+    if isinstance(stiffness_tensions, str):
+        if stiffness_tensions not in ("min_norm", "feasible"):
+            raise ValueError(f"stiffness_tensions is {stiffness_tensions!r}; use 'min_norm', "
+                             f"'feasible' or an array of tensions [N]")
+        given_t = None
+    else:
+        given_t = _per_pose(stiffness_tensions, n, m, "stiffness_tensions", "tensions [N]")
+    F_all = None if wrench is None else _per_pose(wrench, n, 6, "wrench",
+                                                   "[force N; moment N m]")
+    eta_all, phi_all = _bounds(rig, n, eta, phi)
+    chunk = max(1, int(chunk))
+    parts = []
+    method = ""
+    for s in range(0, n, chunk):
+        e = min(n, s + chunk)
+        geo = wire_geometry_batch(rig, p[s:e], R[s:e])
+        F = gravity_wrenches(rig, R[s:e]) if F_all is None else F_all[s:e]
+        Y = _gram_solve(geo.J)
+        T_bar = -np.einsum("nim,ni->nm", Y, F)
+        Nb = _basis_from_projectors(_projectors(geo.J, Y), m - 6)
+        feas = feasibility_batch(rig, geo.J, F, eta_all[s:e], phi_all[s:e], null_basis=Nb,
+                                 T_bar=T_bar)
+        method = feas.method
+        if given_t is not None:
+            t = given_t[s:e]
+        elif stiffness_tensions == "min_norm":
+            t = T_bar
+        else:
+            t = np.where(feas.feasible[:, None], feas.tensions, 0.0)
+        Kd = stiffness_diagonal_batch(rig, geo, t)
+        if given_t is None and stiffness_tensions == "feasible":
+            Kd[~feas.feasible] = np.nan
+            t = feas.tensions
+        parts.append((geo.lengths, geo.J if keep_structure else None,
+                      Nb if keep_structure else None, F, T_bar, feas.feasible, feas.tensions,
+                      t, Kd))
+
+    def cat(i):
+        if parts and parts[0][i] is None:
+            return None
+        return np.concatenate([q[i] for q in parts], axis=0) if parts else None
+
+    Kd = cat(8)
+    return PoseBatchAnalysis(cat(0), cat(1), cat(2), cat(3), cat(4), cat(5), cat(6), cat(7),
+                             Kd, Kd[:, 4].copy(), method)

@@ -1,0 +1,207 @@
+"""cdpr_drake.bench on tiny sizes: the structure of its results and the agreement figures
+(speed is only reported by the benchmark itself, never asserted)."""
+
+import copy
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from cdpr_drake import bench
+from cdpr_drake.rig import load_rig
+from cdpr_drake.scenario import load_scenario
+from cdpr_drake.simulate import Results, signal_columns
+
+RIG = load_rig()
+
+
+def _tiny(duration=0.05):
+    s = load_scenario()
+    s.duration = duration
+    return s
+
+
+def _fake_results(pitch_error, x_error, z_error, dt=0.002):
+    """A Results with hand-made logs: desired pose fixed, actual = desired + errors."""
+    n = len(pitch_error)
+    time = np.arange(n) * dt
+    desired = np.zeros((n, 19))
+    desired[:, 0:3] = RIG.home_position
+    desired[:, 3] = 1.0
+    state = np.zeros((n, 13))
+    state[:, 0:3] = desired[:, 0:3]
+    state[:, 0] += x_error
+    state[:, 2] += z_error
+    state[:, 3] = 1.0
+    rpy_d = np.zeros((n, 3))
+    rpy_d[:, 1] = 0.1
+    rpy = rpy_d.copy()
+    rpy[:, 1] += pitch_error
+    signals = {"aircraft_rpy": rpy, "desired_rpy": rpy_d, "aircraft_state": state,
+               "desired_motion": desired}
+    return Results(time, signals, signal_columns(RIG), "", {})
+
+
+def test_accuracy_against_hand_computed_rms():
+    rng = np.random.default_rng(0)
+    e = rng.normal(size=(3, 200)) * np.array([[1e-4], [2e-5], [5e-5]])
+    ref = _fake_results(*e)
+    run = _fake_results(1.02 * e[0], e[1], 0.99 * e[2])   # pitch RMS +2 %, Z RMS -1 %
+    acc = bench.accuracy_against(run, ref)
+    assert acc["common_samples"] == 200
+    assert acc["pitch_err_rms"] == pytest.approx(1.02 * np.sqrt(np.mean(e[0] ** 2)), rel=1e-9)
+    assert acc["pitch_err_rms_diff_percent"] == pytest.approx(2.0, rel=1e-6)
+    assert acc["x_err_rms_diff_percent"] == pytest.approx(0.0, abs=1e-6)
+    assert acc["z_err_rms_diff_percent"] == pytest.approx(1.0, rel=1e-6)
+    assert acc["max_rms_diff_percent"] == pytest.approx(2.0, rel=1e-6)
+    assert acc["max_pitch_diff"] == pytest.approx(0.02 * np.abs(e[0]).max(), rel=1e-6)
+    assert acc["max_position_diff"] == pytest.approx(0.01 * np.abs(e[2]).max(), rel=1e-5)
+    # Only common log times count: a run logged every 4 ms uses every other sample.
+    coarse = _fake_results(e[0][::2], e[1][::2], e[2][::2], dt=0.004)
+    acc2 = bench.accuracy_against(coarse, ref)
+    assert acc2["common_samples"] == 100
+    assert acc2["max_pitch_diff"] == pytest.approx(0.0, abs=1e-15)
+
+
+def test_fastest_within_picks_the_quickest_accurate_row():
+    rows = [{"name": "a", "wall_time": 1.0, "max_rms_diff_percent": 0.1, "stable": True},
+            {"name": "b", "wall_time": 0.5, "max_rms_diff_percent": 2.0, "stable": True},
+            {"name": "c", "wall_time": 0.7, "max_rms_diff_percent": 0.9, "stable": True},
+            {"name": "d", "wall_time": 0.1, "max_rms_diff_percent": 0.0, "stable": False}]
+    assert bench.fastest_within(rows, 1.0)["name"] == "c"
+    assert bench.fastest_within(rows, 0.05) is None
+
+
+def test_configure_sets_the_simulator_fields_on_a_copy():
+    s = load_scenario()
+    setting = bench.IntegratorSetting("x", "runge_kutta2", max_step_size=5e-4,
+                                      use_error_control=False, log_period=0.01)
+    c = bench.configure(s, setting)
+    assert (c.simulator_config.integration_scheme, c.simulator_config.max_step_size,
+            c.simulator_config.use_error_control, c.log_period) == ("runge_kutta2", 5e-4,
+                                                                     False, 0.01)
+    assert s.simulator_config.integration_scheme == "runge_kutta3" and s.log_period == 0.002
+
+
+def test_short_runs_agree_with_the_reference():
+    s = _tiny(0.05)
+    refs, ref_stats = bench.reference_runs(s, criteria=("stiffness",))
+    ref = refs["stiffness"]
+    assert len(ref.time) == 26                            # 0.05 s logged every 2 ms
+    # The reference against itself: zero differences.
+    same = bench.accuracy_against(ref, ref)
+    assert same["max_rms_diff_percent"] == 0.0 and same["max_pitch_diff"] == 0.0
+    rows = bench.work_precision(s, ref, [c for c in bench.WORK_PRECISION_CONFIGS
+                                         if c.name in ("rk3_1e-4", "rk3_fixed_1ms")])
+    for row in rows:
+        assert row["stable"]
+        assert row["max_rms_diff_percent"] < 1.0
+        assert row["max_pitch_diff"] < 1e-4 and row["max_position_diff"] < 1e-4
+        assert row["derivative_evaluations"] > 0 and row["steps"] > 0
+        assert row["peak_rss_mb"] > 0
+    man = bench.manoeuvre_benchmark(s, refs, criteria=("stiffness",))
+    entry = man["stiffness/scenario"]
+    assert entry["simulated_time"] == pytest.approx(0.05)
+    assert entry["accuracy"]["max_rms_diff_percent"] < 1.0
+    assert entry["us_per_derivative"] == pytest.approx(
+        entry["wall_time"] * 1e6 / entry["derivative_evaluations"])
+    assert ref_stats["stiffness"]["derivative_evaluations"] > entry["derivative_evaluations"]
+
+
+def test_an_unstable_setting_is_reported_not_raised():
+    # RK2 at 2 ms diverges on the ~1300 rad/s mode.
+    s = _tiny(0.3)
+    refs, _ = bench.reference_runs(s, criteria=("stiffness",))
+    row = bench.work_precision(s, refs["stiffness"], [bench.IntegratorSetting(
+        "rk2_2ms", "runge_kutta2", max_step_size=2e-3, use_error_control=False)])[0]
+    assert not row["stable"]
+    assert bench.fastest_within([row]) is None
+
+
+def test_tension_benchmark_methods_agree():
+    out = bench.tension_benchmark(_tiny(4.0), RIG, n_poses=20, repeats=1)
+    assert out["poses"] == 20 and out["feasible_poses"] == 20
+    methods = out["methods"]
+    assert set(methods) >= {"stiffness_lp", "stiffness_lp_rebuilt", "paper", "polygon",
+                            "min_tension", "scipy_linprog_highs"}
+    for key in ("stiffness_lp_rebuilt", "polygon", "scipy_linprog_highs"):
+        assert methods[key]["max_rel_objective_diff"] < 1e-9, key
+        assert methods[key]["feasibility_disagreements"] == 0
+    assert methods["paper"]["max_rel_objective_diff"] < 1e-7
+    assert all(m["us_per_solve"] > 0 for m in methods.values())
+
+
+def test_manoeuvre_poses_balance_the_feedforward_wrench():
+    from cdpr_drake.tension import make_tension_solver
+
+    problems = bench.manoeuvre_poses(_tiny(4.0), RIG, n_poses=5)
+    solver = make_tension_solver(RIG, "stiffness")
+    for p in problems:
+        np.testing.assert_allclose(p.geometry.J @ p.N, 0.0, atol=1e-12)
+        res = solver.solve(p.geometry, p.F, p.eta, p.phi, p.N)
+        np.testing.assert_allclose(p.geometry.J @ res.tensions + p.F, 0.0, atol=1e-8)
+    # Pitch runs along the ramp: pi/30 at t = 0 to pi/30 - 4 pi/45 at t = 4 s.
+    R0, R1 = problems[0].geometry.rotation, problems[-1].geometry.rotation
+    assert math.atan2(-R0[2, 0], R0[0, 0]) == pytest.approx(math.pi / 30, abs=1e-12)
+    assert math.atan2(-R1[2, 0], R1[0, 0]) == pytest.approx(math.pi / 30 - 4 * math.pi / 45,
+                                                            abs=1e-12)
+
+
+def test_batch_benchmark_agreement():
+    out = bench.batch_benchmark(RIG, n=1000, repeats=1, check=50)
+    assert out["poses"] == 1000 and out["feasibility_method"] == "fourier-motzkin"
+    ck = out["check"]
+    assert ck["poses"] == 50 and ck["feasibility_agreement"] == 50
+    assert ck["max_geometry_diff"] < 1e-12 and ck["max_projector_diff"] < 1e-10
+    assert ck["max_rel_k_beta_beta_diff"] < 1e-10
+    assert set(out["timings"]) == {"geometry_and_J", "null_space", "feasibility_gravity",
+                                   "k_beta_beta_min_norm", "all_together"}
+
+
+def test_block_timings_cover_every_block():
+    out = bench.block_timings(_tiny(0.05), n=50, repeats=1, t_sample=0.02)
+    assert set(out["per_evaluation_us"]) == set(bench.DERIVATIVE_PATH_OUTPUTS)
+    assert "tension_optimizer" in out["per_sample_us"]
+    assert out["diagram_derivative_us"] > 0
+
+
+def test_long_run_scenario_sweeps_the_papers_angles():
+    s = bench.long_run_scenario(60.0)
+    ramp = s.trajectory
+    assert s.duration == 60.0
+    assert ramp.beta_start + ramp.beta_rate * 60.0 == pytest.approx(math.pi / 30
+                                                                    - 4 * math.pi / 45)
+
+
+def test_long_run_in_a_fresh_process():
+    out = bench.long_run_memory(0.05)
+    assert out["log_samples"] == 26
+    assert out["simulated_time"] == pytest.approx(0.05)
+    assert out["process_peak_rss_mb"] >= out["peak_rss_mb"] > 0
+
+
+def test_main_quick_writes_json_and_png(tmp_path, capsys):
+    calls = []
+
+    def factory(label):
+        calls.append(label)
+        return lambda done, total: None
+
+    s = _tiny(0.05)
+    out = bench.main(str(tmp_path), quick=True, progress_factory=factory, scenario=s)
+    data = json.loads((tmp_path / "bench.json").read_text())
+    assert set(data) >= {"manoeuvre", "work_precision", "tension_block", "batch", "blocks",
+                         "optimisation_log", "targets", "machine", "reference_stats"}
+    assert set(data["targets"]) == set(bench.TARGETS)
+    assert data["fastest_within_1_percent"] == out["fastest_within_1_percent"]
+    assert "stiffness/scenario" in data["manoeuvre"] and "min_tension/scenario" in data[
+        "manoeuvre"]
+    with open(tmp_path / "work_precision.png", "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    printed = capsys.readouterr().out
+    for heading in ("1. The paper's manoeuvre", "2. Work-precision", "3. Tension block",
+                    "4. Batch API", "5. Blocks", "Targets:"):
+        assert heading in printed
+    assert any(c.startswith("reference") for c in calls) and len(calls) >= 5
