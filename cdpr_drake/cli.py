@@ -2,6 +2,7 @@
 
     cdpr-drake run [--output results] [--quick] [--update-readme README.md]
                                                   the paper's Section 6 experiment, both criteria
+    cdpr-drake bench [--output results/bench] [--quick]   the performance benchmark
     cdpr-drake analyze [--rig FILE]               home-pose analysis of a rig
     cdpr-drake simulate SCENARIO.yaml [--output DIR]
     cdpr-drake diagrams [--output diagrams]       write the block diagrams (.dot, .svg)
@@ -62,6 +63,13 @@ def _cmd_diagrams(args):
     return 0
 
 
+def _cmd_bench(args):
+    from cdpr_drake.bench import main as bench_main
+
+    bench_main(args.output, quick=args.quick, progress_factory=ProgressBar)
+    return 0
+
+
 def _cmd_run(args):
     from cdpr_drake.experiment import run_paper_experiment
 
@@ -81,6 +89,10 @@ def main(argv=None) -> int:
     p.add_argument("--update-readme", metavar="README", default=None,
                    help="refresh the results table between the README's markers")
     p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("bench", help="the performance benchmark (prints and writes bench.json)")
+    p.add_argument("--output", default="results/bench", help="folder for bench.json and plots")
+    p.add_argument("--quick", action="store_true", help="a smoke test, not the benchmark")
+    p.set_defaults(func=_cmd_bench)
     p = sub.add_parser("analyze", help="home-pose analysis of a rig")
     p.add_argument("--rig", default=None, help="rig YAML file (default: the seed rig)")
     p.set_defaults(func=_cmd_analyze)

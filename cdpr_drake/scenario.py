@@ -158,7 +158,7 @@ ControllerConfig = Union[PdFeedforwardConfig, PdConfig]
 
 
 def _default_simulator_config():
-    return SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-4,
+    return SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-3,
                            max_step_size=2e-3, use_error_control=True,
                            target_realtime_rate=0.0, publish_every_time_step=False)
 

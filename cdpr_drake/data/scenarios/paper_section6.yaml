@@ -9,7 +9,7 @@ log_period: 0.002
 reference_period: 0.01         # IK sampled at 100 Hz, Taylor-held in between (0 = every stage)
 simulator_config:
   integration_scheme: runge_kutta3
-  accuracy: 1.0e-4
+  accuracy: 1.0e-3             # chosen from `make bench`'s work-precision table (README)
   max_step_size: 0.002
   use_error_control: true
 trajectory: !PitchRampTrajectory
