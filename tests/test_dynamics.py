@@ -171,16 +171,6 @@ def test_feedforward_wrench_sign(name):
             np.testing.assert_allclose(np.concatenate([a_O, alpha]), A, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("name", list(RIGS))
-def test_agrees_with_aircraft_inverse_dynamics(name):
-    """aircraft.aircraft_inverse_dynamics is the non-gravity wrench: inertial - gravity."""
-    rig = RIGS[name]
-    for _, R, V, A in _states(seed=5):
-        np.testing.assert_allclose(
-            aircraft.aircraft_inverse_dynamics(rig, R, V[3:], A[:3], A[3:]),
-            inertial_wrench(rig, R, V, A) - gravity_wrench(rig, R), rtol=1e-12, atol=1e-12)
-
-
 def test_at_rest_the_inertial_wrench_vanishes_and_is_linear_in_A():
     rng = np.random.default_rng(6)
     R = _random_rotation(rng)

@@ -63,7 +63,6 @@ __all__ = [
     "unpack_aircraft_state",
     "rotation_from_quaternion",
     "aircraft_accelerations",
-    "aircraft_inverse_dynamics",
 ]
 
 AIRCRAFT_STATE_SIZE = 13
@@ -133,20 +132,6 @@ def aircraft_accelerations(rig, R, w, wrench):
         [rad/s^2], both in world.
     """
     return _Dynamics.from_rig(rig).accelerations(R, w, wrench)
-
-
-def aircraft_inverse_dynamics(rig, R, w, a_O, alpha) -> np.ndarray:
-    """The non-gravity wrench [force; moment about O'] (world) that produces
-    the accelerations ``(a_O, alpha)`` at orientation R and angular velocity w:
-    the left-hand side of the paper's Eq. 11 minus ``W_g``."""
-    d = _Dynamics.from_rig(rig)
-    R = np.asarray(R)
-    w, a_O, alpha = (np.asarray(z) for z in (w, a_O, alpha))
-    r_c = R @ d.com_B
-    I_o = R @ d.inertia_o_B @ R.T
-    force = d.mass * (a_O + np.cross(alpha, r_c) + np.cross(w, np.cross(w, r_c)) - d.gravity)
-    moment = I_o @ alpha + np.cross(w, I_o @ w) + d.mass * np.cross(r_c, a_O - d.gravity)
-    return np.concatenate([force, moment])
 
 
 class _Dynamics:

@@ -12,9 +12,9 @@ from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.symbolic import Evaluate, Variable
 
 from cdpr_drake import load_rig
+from cdpr_drake.dynamics import gravity_wrench, inertial_wrench
 from cdpr_drake.systems.aircraft import (
     AircraftPlant,
-    aircraft_inverse_dynamics,
     aircraft_state_vector,
     unpack_aircraft_state,
 )
@@ -156,7 +156,9 @@ def test_matches_multibody_plant_free_body():
         np.testing.assert_allclose(xdot[10:13], ref["alpha"], rtol=0, atol=1e-9 * scale_alpha)
         # Inverse dynamics returns the applied wrench for MultibodyPlant's accelerations.
         p, R, v, w = unpack_aircraft_state(x)
-        W = aircraft_inverse_dynamics(RIG, R, w, ref["a"], ref["alpha"])
+        V = np.concatenate([v, w])
+        W = inertial_wrench(RIG, R, V, np.concatenate([ref["a"], ref["alpha"]])) - \
+            gravity_wrench(RIG, R)
         np.testing.assert_allclose(W, wire + aero, rtol=0, atol=1e-9 * np.abs(wire).max())
 
 
