@@ -78,6 +78,7 @@ LOGGED_SIGNALS = {
     "torque_command": ("controller", "torque"),
     "torque_applied": ("drives", "applied_torque"),
     "torque_saturated": ("drives", "torque_saturated"),
+    "saturation_count": ("drives", "saturation_count"),
     "aero_wrench": ("wind", "aero_wrench"),
 }
 

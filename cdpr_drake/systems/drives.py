@@ -96,6 +96,7 @@ def DriveUnits_(T):
             - state
             - applied_torque
             - torque_saturated
+            - saturation_count
 
         Inputs:
             torque (m): commanded motor torques [N m].
@@ -108,6 +109,10 @@ def DriveUnits_(T):
             torque_saturated (m): 1.0 where the command is outside
                 [tau_min, tau_max], else 0.0 (log it to count saturation);
                 direct feedthrough from ``torque`` only.
+            saturation_count (m): how many integrator steps so far began with drive i's
+                command outside its limits (held in discrete state, updated by a per-step
+                event, so saturation between log samples is counted too; not counted for
+                symbolic scalars).
 
         Continuous state: m generalized positions theta, m velocities
         theta_dot; default zero. Constructor: ``DriveUnits(rig)``, using
@@ -139,6 +144,9 @@ def DriveUnits_(T):
                 "applied_torque", m, self._calc_applied_torque, prerequisites_of_calc=only_torque)
             self._saturated = self.DeclareVectorOutputPort(
                 "torque_saturated", m, self._calc_saturated, prerequisites_of_calc=only_torque)
+            self._saturation_count = self.DeclareDiscreteState(m)
+            self.DeclarePerStepDiscreteUpdateEvent(self._count_saturation)
+            self.DeclareStateOutputPort("saturation_count", self._saturation_count)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, converter=converter)
@@ -188,6 +196,15 @@ def DriveUnits_(T):
             t = self._tension.Eval(context)
             theta_dd = (tau - self._c * theta_dot - self._r * t) * self._inv_a
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([theta_dot, theta_dd]))
+
+        def _count_saturation(self, context, discrete_state):
+            count = context.get_discrete_state(self._saturation_count).get_value()
+            if T is not Expression:
+                tau = self._torque.Eval(context)
+                outside = [1.0 if (u < lo or u > hi) else 0.0
+                           for u, lo, hi in zip(tau, self._tau_min, self._tau_max)]
+                count = count + np.array(outside)
+            discrete_state.get_mutable_vector(self._saturation_count).SetFromVector(count)
 
         def _calc_applied_torque(self, context, output):
             tau = self._torque.Eval(context)

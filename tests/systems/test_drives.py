@@ -26,11 +26,11 @@ def _context(drives, theta, theta_dot, torque, tension):
 def test_ports_and_feedthrough_per_port_pair():
     drives = DriveUnits(RIG)
     assert [drives.get_input_port(i).get_name() for i in range(2)] == ["torque", "wire_tension"]
-    assert [drives.get_output_port(i).get_name() for i in range(3)] == [
-        "state", "applied_torque", "torque_saturated"]
-    assert drives.num_input_ports() == 2 and drives.num_output_ports() == 3
+    assert [drives.get_output_port(i).get_name() for i in range(4)] == [
+        "state", "applied_torque", "torque_saturated", "saturation_count"]
+    assert drives.num_input_ports() == 2 and drives.num_output_ports() == 4
     assert [drives.get_input_port(i).size() for i in range(2)] == [M, M]
-    assert [drives.get_output_port(i).size() for i in range(3)] == [2 * M, M, M]
+    assert [drives.get_output_port(i).size() for i in range(4)] == [2 * M, M, M, M]
     assert drives.num_continuous_states() == 2 * M
     expected = {("torque", "state"): False, ("torque", "applied_torque"): True,
                 ("torque", "torque_saturated"): True, ("wire_tension", "state"): False,
@@ -160,3 +160,37 @@ def test_state_helpers_and_errors():
         drive_state_vector(np.zeros(3), np.zeros(2))
     with pytest.raises(TypeError, match="load_rig"):
         DriveUnits(object())
+
+
+def test_saturation_is_counted_per_integrator_step():
+    """A command above tau_max on drive 0 only: its count grows by one per step, the
+    others stay zero; the count is state (no feedthrough)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from cdpr_drake.rig import load_rig
+    from cdpr_drake.systems.drives import DriveUnits
+
+    rig = load_rig()
+    m = rig.num_wires
+    builder = DiagramBuilder()
+    drives = builder.AddSystem(DriveUnits(rig))
+    tau = np.full(m, 0.1)
+    tau[0] = rig.tau_max[0] + 1.0
+    torque = builder.AddSystem(ConstantVectorSource(tau))
+    tension = builder.AddSystem(ConstantVectorSource(np.full(m, 10.0)))
+    builder.Connect(torque.get_output_port(), drives.GetInputPort("torque"))
+    builder.Connect(tension.get_output_port(), drives.GetInputPort("wire_tension"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_fixed_step_mode(True)
+    simulator.get_mutable_integrator().set_maximum_step_size(1e-3)
+    simulator.AdvanceTo(0.0105)
+    ctx = drives.GetMyContextFromRoot(simulator.get_context())
+    count = drives.GetOutputPort("saturation_count").Eval(ctx)
+    steps = simulator.get_integrator().get_num_steps_taken()
+    assert count[0] == steps and steps >= 10
+    np.testing.assert_array_equal(count[1:], 0.0)
+    out = drives.GetOutputPort("saturation_count").get_index()
+    assert not any(drives.HasDirectFeedthrough(i, out) for i in range(drives.num_input_ports()))
