@@ -155,7 +155,7 @@ def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> Wind
         "wires": add("wires", ElasticWires(rig)),
         "aircraft": add("aircraft", AircraftPlant(rig)),
     }
-    systems["wind"] = add("wind", WindLoad(scenario.wind))
+    systems["wind"] = add("wind", WindLoad(rig, scenario.wind))
     if systems["wind"].turbulence_enabled():
         systems["turbulence_source"] = add_turbulence(builder, systems["wind"])
     s = systems

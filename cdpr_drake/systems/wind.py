@@ -187,7 +187,16 @@ def WindLoad_(T):
             - gust_velocity
         """
 
-        def _construct(self, config=None, converter=None, _replay_data=None):
+        def _construct(self, rig_or_config=None, config=None, converter=None,
+                       _replay_data=None):
+            # WindLoad(rig, config) like the other blocks, or WindLoad(config): the
+            # aerodynamic model lives in the wind config, the rig is not needed.
+            if rig_or_config is None or hasattr(rig_or_config, "num_wires"):
+                self._rig = rig_or_config
+            elif config is not None:
+                raise WindConfigError("WindLoad: pass WindLoad(rig, config) or WindLoad(config)")
+            else:
+                self._rig, config = None, rig_or_config
             LeafSystem_[T].__init__(self, converter)
             if config is None:
                 config = QuasiSteadyWind()
@@ -256,7 +265,8 @@ def WindLoad_(T):
                                          prerequisites_of_calc=gust_prereqs)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._config, converter=converter, _replay_data=other._replay)
+            Impl._construct(self, other._rig, other._config, converter=converter,
+                            _replay_data=other._replay)
 
         # ---- accessors ---------------------------------------------------------------
         def config(self):

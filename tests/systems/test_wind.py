@@ -270,3 +270,18 @@ def test_gust_acts_like_relative_air_velocity():
         WindLoad(QuasiSteadyWind(turbulence=Turbulence(std=[0.1, -0.1, 0.0])))
     with pytest.raises(WindConfigError, match="turbulence disabled"):
         add_turbulence(DiagramBuilder(), WindLoad())
+
+
+def test_wind_load_takes_the_rig_like_the_other_blocks():
+    from cdpr_drake.rig import load_rig
+    from cdpr_drake.systems.wind import ConstantWind, WindLoad
+
+    rig = load_rig()
+    cfg = ConstantWind(force=[1.0, 2.0, 3.0], moment=[0.1, 0.2, 0.3])
+    for wind in (WindLoad(rig, cfg), WindLoad(cfg), WindLoad(rig, cfg).ToAutoDiffXd()):
+        ctx = wind.CreateDefaultContext()
+        wind.GetInputPort("aircraft_state").FixValue(ctx, np.r_[0, 0, 0.42, 1, 0, 0, 0, np.zeros(6)])
+        out = wind.GetOutputPort("aero_wrench").Eval(ctx)
+        np.testing.assert_allclose([float(getattr(v, "value", lambda: v)()) for v in out],
+                                   [1, 2, 3, 0.1, 0.2, 0.3])
+    assert type(WindLoad(rig).config()).__name__ == "QuasiSteadyWind"
