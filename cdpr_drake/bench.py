@@ -982,6 +982,35 @@ def format_report(results) -> str:
     return "\n".join(lines)
 
 
+README_START = "<!-- bench:start -->"
+README_END = "<!-- bench:end -->"
+
+
+def render_readme_section(results) -> str:
+    """A Markdown summary of a benchmark run for the README (targets and the manoeuvre)."""
+    m = results["machine"]
+    lines = [f"Measured by `make bench` on {m['platform']}, {m['cpus']} CPUs, drake {m['drake']}"
+             + (" (quick mode: a smoke test)" if results.get("quick") else "") + ":", "",
+             "| quantity | target | measured | met |", "|---|---:|---:|:---:|"]
+    for key, t in results["targets"].items():
+        value = t.get("measured")
+        shown = "—" if value is None else f"{value:.3g}"
+        met = "—" if value is None else ("yes" if t["met"] else "**no**")
+        lines.append(f"| {t['what']} | {t['target']} | {shown} | {met} |")
+    lines += ["", "| manoeuvre run | wall [s] | × real time | derivative evaluations | "
+              "µs per evaluation | RMS difference to reference [%] |", "|---|---:|---:|---:|---:|---:|"]
+    for name, e in results["manoeuvre"].items():
+        if "wall_time" not in e:
+            continue
+        acc = e.get("accuracy", {}).get("max_rms_diff_percent")
+        lines.append(f"| {name} | {e['wall_time']:.2f} | {e['realtime_factor']:.2f} | "
+                     f"{e['derivative_evaluations']} | {e['us_per_derivative']:.0f} | "
+                     f"{'—' if acc is None else f'{acc:.3f}'} |")
+    lines += ["", f"*scenario*: the paper scenario's integrator; *fastest*: the fastest setting of "
+              f"the work-precision table within 1 % (`{results.get('fastest_within_1_percent')}`)."]
+    return "\n".join(lines) + "\n"
+
+
 def _atomic_json(path, data):
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")

@@ -29,9 +29,16 @@ class ProgressBar:
         frac = 0.0 if total <= 0 else min(1.0, done / total)
         n = int(round(frac * self.width))
         elapsed = time.perf_counter() - self.start
-        end = "\n" if frac >= 1.0 else ""
-        self.stream.write(f"\r{self.label:<28} [{'#' * n}{'.' * (self.width - n)}] "
-                          f"{100 * frac:5.1f}%  {elapsed:6.1f} s{end}")
+        line = (f"{self.label:<28} [{'#' * n}{'.' * (self.width - n)}] "
+                f"{100 * frac:5.1f}%  {elapsed:6.1f} s")
+        if getattr(self.stream, "isatty", lambda: False)():
+            self.stream.write("\r" + line + ("\n" if frac >= 1.0 else ""))
+        else:  # a log file: one line per quarter, not one per update
+            quarter = int(frac * 4)
+            if quarter == getattr(self, "_last_quarter", -1):
+                return
+            self._last_quarter = quarter
+            self.stream.write(line + "\n")
         self.stream.flush()
 
 
@@ -66,7 +73,13 @@ def _cmd_diagrams(args):
 def _cmd_bench(args):
     from cdpr_drake.bench import main as bench_main
 
-    bench_main(args.output, quick=args.quick, progress_factory=ProgressBar)
+    results = bench_main(args.output, quick=args.quick, progress_factory=ProgressBar)
+    if args.update_readme:
+        from cdpr_drake.bench import README_END, README_START, render_readme_section
+        from cdpr_drake.report import update_readme
+
+        update_readme(args.update_readme, render_readme_section(results), README_START,
+                      README_END)
     return 0
 
 
@@ -92,6 +105,8 @@ def main(argv=None) -> int:
     p = sub.add_parser("bench", help="the performance benchmark (prints and writes bench.json)")
     p.add_argument("--output", default="results/bench", help="folder for bench.json and plots")
     p.add_argument("--quick", action="store_true", help="a smoke test, not the benchmark")
+    p.add_argument("--update-readme", metavar="README", default=None,
+                   help="refresh the benchmark table between the README's bench markers")
     p.set_defaults(func=_cmd_bench)
     p = sub.add_parser("analyze", help="home-pose analysis of a rig")
     p.add_argument("--rig", default=None, help="rig YAML file (default: the seed rig)")

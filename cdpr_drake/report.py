@@ -393,7 +393,8 @@ def render_readme_section(summary, results_dir="results", image=None) -> str:
     figs = summary.get("figures", {})
     links = " · ".join(f"[{name}]({results_dir}/{path})" for name, path in figs.items())
     text = [f"Section 6 experiment as run by `cdpr-drake run` (scenario "
-            f"`{summary['scenario']['name']}`; regenerate with `make run`).", "",
+            f"`{summary['scenario']['name']}`; regenerate with "
+            f"`cdpr-drake run --update-readme README.md`).", "",
             format_results_table(summary), "", render_note(summary)]
     if image:
         text += ["", f"![Pitch angle and pitch error, both criteria (Fig. 8)]({image})"]
@@ -402,13 +403,16 @@ def render_readme_section(summary, results_dir="results", image=None) -> str:
     return "\n".join(text) + "\n"
 
 
-def update_readme(readme_path, section) -> bool:
-    """Replace the text between README_START and README_END in ``readme_path`` by ``section``.
+def update_readme(readme_path, section, start=None, end=None) -> bool:
+    """Replace the text between the ``start`` and ``end`` markers (default README_START and
+    README_END) in ``readme_path`` by ``section``.
 
     ``section`` is a string or a summary dict (rendered with :func:`render_readme_section`).
     Writes atomically; returns True when the file changed. Raises ValueError when the
     markers are missing, repeated or out of order.
     """
+    README_START = start or globals()["README_START"]  # noqa: N806 (local override)
+    README_END = end or globals()["README_END"]  # noqa: N806
     if isinstance(section, dict):
         section = render_readme_section(section)
     with open(readme_path, encoding="utf-8") as f:

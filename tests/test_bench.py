@@ -205,3 +205,25 @@ def test_main_quick_writes_json_and_png(tmp_path, capsys):
                     "4. Batch API", "5. Blocks", "Targets:"):
         assert heading in printed
     assert any(c.startswith("reference") for c in calls) and len(calls) >= 5
+
+
+def test_readme_section_lists_every_target_and_run():
+    from cdpr_drake import bench
+
+    results = {
+        "machine": {"platform": "test", "cpus": 2, "drake": "1.x"}, "quick": False,
+        "targets": {"polygon_us": {"what": "us per polygon solve", "target": "<= 30",
+                                   "measured": 68.6, "met": False},
+                    "batch_poses_per_s": {"what": "poses/s", "target": ">= 100000",
+                                          "measured": 2e5, "met": True}},
+        "manoeuvre": {"stiffness/scenario": {"wall_time": 1.5, "realtime_factor": 2.67,
+                                             "derivative_evaluations": 13000,
+                                             "us_per_derivative": 115.4,
+                                             "accuracy": {"max_rms_diff_percent": 0.011}}},
+        "fastest_within_1_percent": "rk3_fixed_1.25ms",
+    }
+    text = bench.render_readme_section(results)
+    assert "| us per polygon solve | <= 30 | 68.6 | **no** |" in text
+    assert "| poses/s | >= 100000 | 2e+05 | yes |" in text
+    assert "| stiffness/scenario | 1.50 | 2.67 | 13000 | 115 | 0.011 |" in text
+    assert "rk3_fixed_1.25ms" in text

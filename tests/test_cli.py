@@ -36,13 +36,26 @@ def test_diagrams_without_svg(tmp_path):
 
 
 def test_progress_bar_draws_to_the_end():
-    stream = io.StringIO()
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Terminal()
     bar = ProgressBar("run", stream=stream, width=10)
     bar(0.5, 1.0)
     bar(1.0, 1.0)
     text = stream.getvalue()
     assert "#####....." in text and "##########" in text and text.endswith("\n")
-    assert "100.0%" in text
+    assert "100.0%" in text and text.startswith("\r")
+
+
+def test_progress_bar_in_a_log_file_writes_one_line_per_quarter():
+    stream = io.StringIO()
+    bar = ProgressBar("run", stream=stream, width=8)
+    for k in range(41):
+        bar(k / 40, 1.0)
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 5 and lines[-1].count("#") == 8 and "\r" not in stream.getvalue()
 
 
 def test_unknown_command_exits_with_usage():
