@@ -138,6 +138,9 @@ def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> Wind
 
     ``rig`` overrides ``scenario.rig``; ``log=False`` leaves out the loggers (for drawing).
     """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"build_diagram needs a Scenario (cdpr_drake.load_scenario()), not a "
+                        f"{type(scenario).__name__}")
     if rig is None:
         rig = load_rig(scenario.rig) if scenario.rig else load_rig()
     builder = DiagramBuilder()

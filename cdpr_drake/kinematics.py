@@ -64,11 +64,25 @@ def as_rotation_matrix(R) -> np.ndarray:
         return R.matrix()
     arr = np.asarray(R)
     if arr.shape == (3, 3):
+        if arr.dtype != object:
+            arr = arr.astype(float, copy=False)
+            if not (np.all(np.isfinite(arr)) and np.abs(arr @ arr.T - np.eye(3)).max() < 1e-6
+                    and np.linalg.det(arr) > 0):
+                raise ValueError(f"rotation {arr.tolist()} is not a rotation matrix (R R^T = I, "
+                                 f"det R = +1); pass an orthonormal matrix or use "
+                                 f"RollPitchYaw / RotationMatrix")
         return arr
     if arr.shape == (3,) and arr.dtype != object:
         return RollPitchYaw(arr.astype(float)).ToRotationMatrix().matrix()
+    if arr.shape == (4,) and arr.dtype != object:
+        q = arr.astype(float)
+        n = float(np.sqrt(q @ q))
+        if not (np.isfinite(n) and n > 0):
+            raise ValueError(f"quaternion {q.tolist()} has no direction; pass (w, x, y, z) != 0")
+        return RotationMatrix(Quaternion(q / n)).matrix()
     raise ValueError(f"rotation has shape {arr.shape}; pass a 3x3 matrix, a RotationMatrix, "
-                     f"a RollPitchYaw, a Quaternion or 3 roll-pitch-yaw angles [rad]")
+                     f"a RollPitchYaw, a Quaternion, 4 quaternion numbers (w, x, y, z) or 3 "
+                     f"roll-pitch-yaw angles [rad]")
 
 
 def _as_position(p) -> np.ndarray:
@@ -76,7 +90,12 @@ def _as_position(p) -> np.ndarray:
     if arr.shape != (3,):
         raise ValueError(f"position p has shape {arr.shape}; pass the 3 world coordinates "
                          f"[m] of the body origin O'")
-    return arr if arr.dtype == object else arr.astype(float)
+    if arr.dtype == object:
+        return arr
+    arr = arr.astype(float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"position p = {arr.tolist()} is not finite; pass 3 numbers [m]")
+    return arr
 
 
 @dataclass(frozen=True)

@@ -250,9 +250,14 @@ def load_rig(path: "Optional[str | os.PathLike]" = None) -> Rig:
         ref = resources.files("cdpr_drake") / "data" / SEED_RIG_PATH
         with resources.as_file(ref) as p:
             return load_rig(p)
-    path = os.fspath(path)
+    try:
+        path = os.fspath(path)
+    except TypeError:
+        raise RigError(f"rig path is {path!r}; pass the path of a rig YAML file (str or "
+                       f"pathlib.Path) or call load_rig() for the seed rig") from None
     if not os.path.isfile(path):
-        raise RigError(f"rig file {path!r} does not exist; pass the path of a rig YAML file "
+        what = "is a directory, not a file" if os.path.isdir(path) else "does not exist"
+        raise RigError(f"rig file {path!r} {what}; pass the path of a rig YAML file "
                        f"or call load_rig() for the seed rig")
     try:
         raw = yaml_load_file(path)

@@ -191,7 +191,10 @@ def _stats(simulator, wall0):
 
 
 def simulate(scenario: Optional[Scenario] = None, *, rig=None, progress=None) -> Results:
-    """Build and run ``scenario`` (the paper's Section 6 scenario by default)."""
+    """Build and run ``scenario`` (a Scenario or a scenario YAML path; the paper's Section 6
+    scenario by default)."""
     if scenario is None:
         scenario = load_scenario()
+    elif isinstance(scenario, (str, os.PathLike)):
+        scenario = load_scenario(scenario)
     return run_diagram(build_diagram(scenario, rig=rig), progress=progress)

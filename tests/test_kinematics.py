@@ -369,3 +369,25 @@ def test_force_closure_along_the_pitch_trajectory(beta):
     res = linprog(c=[0, 0, -1], A_ub=np.hstack([-N, np.ones((8, 1))]), b_ub=np.zeros(8),
                   bounds=[(-1, 1), (-1, 1), (None, 1)])
     assert res.status == 0 and res.x[2] > 0.1
+
+
+def test_rotation_and_position_inputs_are_checked_and_quaternion_arrays_accepted():
+    import pytest
+    from pydrake.math import RollPitchYaw
+
+    from cdpr_drake.kinematics import wire_geometry
+    from cdpr_drake.rig import load_rig
+
+    rig = load_rig()
+    p = rig.home_position
+    rpy = RollPitchYaw([0.1, -0.2, 0.3])
+    wxyz = rpy.ToQuaternion().wxyz()
+    a = wire_geometry(rig, p, rpy)
+    b = wire_geometry(rig, p, 2.0 * wxyz)  # any scale: normalised
+    np.testing.assert_allclose(b.J, a.J, atol=1e-14)
+    with pytest.raises(ValueError, match="not a rotation matrix"):
+        wire_geometry(rig, p, 2.0 * np.eye(3))
+    with pytest.raises(ValueError, match="not a rotation matrix"):
+        wire_geometry(rig, p, np.diag([1.0, 1.0, -1.0]))
+    with pytest.raises(ValueError, match="not finite"):
+        wire_geometry(rig, [0.0, np.nan, 0.4], np.eye(3))

@@ -92,3 +92,13 @@ def test_turbulent_runs_repeat_for_a_seed_and_differ_across_seeds():
     np.testing.assert_array_equal(a["aero_wrench"], b["aero_wrench"])
     np.testing.assert_array_equal(a["aircraft_state"], b["aircraft_state"])
     assert np.max(np.abs(a["aero_wrench"] - c["aero_wrench"])) > 0.1
+
+
+def test_simulate_accepts_a_path_and_build_diagram_names_the_type(tmp_path):
+    from cdpr_drake.diagram import build_diagram
+
+    path = tmp_path / "s.yaml"
+    path.write_text("duration: 0.01\n")
+    assert simulate(str(path)).time[-1] == pytest.approx(0.01)
+    with pytest.raises(TypeError, match="Scenario"):
+        build_diagram(None)
