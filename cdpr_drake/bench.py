@@ -207,6 +207,41 @@ OPTIMISATION_LOG = (
              "100 Hz). The paper's manoeuvre with the scenario's RK3 at 1e-4: 3.31 -> 1.95 s "
              "wall (1.21x -> 2.05x real time); with RK3 fixed 1.25 ms and 10-ms logging: "
              "1.75 -> 1.08 s (2.29x -> 3.69x)."},
+    {"step": 10, "block": "kinematics.inverse_kinematics (float)", "before_us": 105.5,
+     "after_us": 36.0,
+     "what": "float core written out per wire on Python floats (r = R P, L, l, u, r x u, "
+             "l_dot, l_ddot with J_dot inline; one (15, m) array, the geometry's arrays are "
+             "views of it); wire_geometry 38.7 -> 27.7 us. Object (AutoDiffXd) arrays and "
+             "zero-length wires keep the numpy path. Max relative difference 1.2e-16."},
+    {"step": 11, "block": "dynamics.feedforward_external_wrench (float)", "before_us": 86.1,
+     "after_us": 3.3,
+     "what": "Eq. 19 wrench written out on floats (I_O w as R (I_o (R^T w)), crosses by "
+             "components). Steps 10-11 together: TensionOptimizer sample 504.6 -> 305.0 us, "
+             "JointSpaceReference sample 125.9 -> 50.8 us (block_timings, median of 3)."},
+    {"step": 12, "block": "TensionOptimizer sample", "before_us": 305.0, "after_us": 252.8,
+     "what": "the sampled blocks call the float kinematics core directly (R from "
+             "unpack_motion is orthonormal by construction: no det/orthogonality re-check; "
+             "the public function on any fallback), and the tension block calls the solvers' "
+             "_solve_trusted (no re-validation of F, eta, phi, N). JointSpaceReference "
+             "sample 50.8 -> 34.1 us. Tried and reverted: unpack_motion's rotation written "
+             "out (1-ulp changes in R changed the RK3 step sequence, 4106 -> 4163 steps)."},
+    {"step": 13, "block": "PdFeedforwardController", "before_us": 9.04, "after_us": 8.24,
+     "what": "control law as a Python loop over the drives, the same operations in the same "
+             "order as torque() (bit-identical torques)."},
+    {"step": 14, "block": "JointSpaceReference (joint_reference, period > 0)",
+     "before_us": 12.15, "after_us": 10.27,
+     "what": "Taylor hold and pre-stretch as a Python loop (bit-identical to the numpy form)."},
+    {"step": 15, "block": "tension library, result assembly (_active)", "before_us": 3.4,
+     "after_us": 1.2,
+     "what": "active-bound labels by a loop on floats; polygon objective mask by np.where. "
+             "tension_benchmark (1000 poses): polygon 69.1 -> 65.7 us, stiffness LP "
+             "102.1 -> 98.5 us (noisy, +-10 %), paper 418 -> 426 (noise), min_tension "
+             "191 -> 186. Tried and reverted: Cramer's rule by gathered perpendiculars in "
+             "the polygon intersections (10.3 -> 15.5 us)."},
+    {"step": "total 2", "block": "paper scenario, simulate() wall time [s]", "before_us": 1.72,
+     "after_us": 1.59,
+     "what": "steps 10-15 (values in s, not us; medians of 3, two alternated runs: "
+             "1.748/1.698 -> 1.655/1.527 s); logged signals bit-identical to before."},
 )
 
 

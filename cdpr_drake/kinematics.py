@@ -21,6 +21,7 @@ The functions accept float or AutoDiffXd (object) arrays.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -128,12 +129,78 @@ def wire_geometry(rig, p, R) -> WireGeometry:
     """Wire vectors, lengths, unit vectors and structure matrix J at pose (p, R)."""
     p = _as_position(p)
     Rm = as_rotation_matrix(R)
+    if p.dtype == np.float64 and Rm.dtype == np.float64:
+        out = _kinematics_float(rig, p, Rm, None, None)
+        if out is not None:
+            return out[0]
     r = rig.attachments @ Rm.T
     L = rig.pulleys - p - r
     lengths = np.sqrt((L * L).sum(axis=1))
     u = L / lengths[:, None]
     J = np.vstack([u.T, np.cross(r, u).T])
     return WireGeometry(p, Rm, r, L, lengths, u, J)
+
+
+def _kinematics_float(rig, p, Rm, V, A):
+    """Float-only core of :func:`wire_geometry` / :func:`inverse_kinematics`, written out per
+    wire (for m ~ 8, numpy's per-call overhead costs more than the arithmetic).
+
+    ``p`` (3,) and ``Rm`` (3, 3) float64 arrays, trusted (already validated); ``V``, ``A``
+    (6,) float arrays or None (then only the geometry is formed). Returns
+    (WireGeometry, l_dot or None, l_ddot or None), or None when a wire has zero (or NaN)
+    length, for which the caller falls back to the numpy path. The geometry's arrays are views of
+    one (15, m) buffer; J is C-contiguous.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = Rm.tolist()
+    px, py, pz = p.tolist()
+    rows = ([], [], [], [], [], [], [], [], [], [], [], [], [], [], [])
+    (rx_, ry_, rz_, Lx_, Ly_, Lz_, l_, ux_, uy_, uz_, mx_, my_, mz_, ld_, ldd_) = rows
+    kin = V is not None
+    if kin:
+        vx, vy, vz, wx, wy, wz = V.tolist()
+        ax, ay, az, bx, by, bz = A.tolist()
+    for (Px, Py, Pz), (Bx, By, Bz) in zip(rig.attachments.tolist(), rig.pulleys.tolist()):
+        rx = r00 * Px + r01 * Py + r02 * Pz
+        ry = r10 * Px + r11 * Py + r12 * Pz
+        rz = r20 * Px + r21 * Py + r22 * Pz
+        Lx = Bx - px - rx
+        Ly = By - py - ry
+        Lz = Bz - pz - rz
+        ln = math.sqrt(Lx * Lx + Ly * Ly + Lz * Lz)
+        if not ln > 0.0:
+            return None  # an attachment on its pulley (or NaN): the numpy path handles it
+        ux, uy, uz = Lx / ln, Ly / ln, Lz / ln
+        mx = ry * uz - rz * uy
+        my = rz * ux - rx * uz
+        mz = rx * uy - ry * ux
+        rx_.append(rx); ry_.append(ry); rz_.append(rz)
+        Lx_.append(Lx); Ly_.append(Ly); Lz_.append(Lz)
+        l_.append(ln)
+        ux_.append(ux); uy_.append(uy); uz_.append(uz)
+        mx_.append(mx); my_.append(my); mz_.append(mz)
+        if kin:
+            # l_dot = -J^T V; l_ddot = -J^T A - J_dot^T V (see structure_matrix_derivative).
+            ld_.append(-((ux * vx + uy * vy + uz * vz) + (mx * wx + my * wy + mz * wz)))
+            rdx = wy * rz - wz * ry
+            rdy = wz * rx - wx * rz
+            rdz = wx * ry - wy * rx
+            Ldx, Ldy, Ldz = -(vx + rdx), -(vy + rdy), -(vz + rdz)
+            ul = ux * Ldx + uy * Ldy + uz * Ldz
+            udx = (Ldx - ux * ul) / ln
+            udy = (Ldy - uy * ul) / ln
+            udz = (Ldz - uz * ul) / ln
+            mdx = (rdy * uz - rdz * uy) + (ry * udz - rz * udy)
+            mdy = (rdz * ux - rdx * uz) + (rz * udx - rx * udz)
+            mdz = (rdx * uy - rdy * ux) + (rx * udy - ry * udx)
+            ldd_.append(-((ux * ax + uy * ay + uz * az) + (mx * bx + my * by + mz * bz))
+                        - ((udx * vx + udy * vy + udz * vz) + (mdx * wx + mdy * wy + mdz * wz)))
+    if not kin:
+        rows = rows[:13]
+    buf = np.array(rows)
+    geo = WireGeometry(p, Rm, buf[0:3].T, buf[3:6].T, buf[6], buf[7:10].T, buf[7:13])
+    if not kin:
+        return geo, None, None
+    return geo, buf[13], buf[14]
 
 
 def structure_matrix_derivative(geo: WireGeometry, V) -> np.ndarray:
@@ -167,9 +234,16 @@ def inverse_kinematics(rig, p, R, V=None, V_dot=None) -> WireKinematics:
             RPY rates; convert with :func:`angular_velocity_from_rpy_rates`).
         V_dot: (6,) its time derivative [a_WO; alpha_WB] in world.
     """
-    geo = wire_geometry(rig, p, R)
+    p = _as_position(p)
+    Rm = as_rotation_matrix(R)
     V = np.zeros(6) if V is None else _as_twist(V, "V")
     V_dot = np.zeros(6) if V_dot is None else _as_twist(V_dot, "V_dot")
+    if p.dtype == Rm.dtype == V.dtype == V_dot.dtype == np.float64:
+        out = _kinematics_float(rig, p, Rm, V, V_dot)
+        if out is not None:
+            geo, l_dot, l_ddot = out
+            return WireKinematics(geo, geo.lengths, l_dot, l_ddot)
+    geo = wire_geometry(rig, p, Rm)
     l_dot = -(geo.J.T @ V)
     l_ddot = -(geo.J.T @ V_dot) - structure_matrix_derivative(geo, V).T @ V
     return WireKinematics(geo, geo.lengths, l_dot, l_ddot)

@@ -54,6 +54,11 @@ class _JointServo(LeafSystem):
         self._servo_period = servo_period
         self._feedforward = feedforward
         self._a, self._c, self._r = rig.a, rig.c, rig.r
+        # Constants as Python floats for the float path of the control law.
+        self._kp_list, self._kd_list = self._kp.tolist(), self._kd.tolist()
+        self._a_list, self._c_list, self._r_list = (
+            np.asarray(rig.a, float).tolist(), np.asarray(rig.c, float).tolist(),
+            np.asarray(rig.r, float).tolist())
         self._m = m
         self._reference = self.DeclareVectorInputPort("joint_reference", 3 * m)
         self._tension = self.DeclareVectorInputPort("desired_tension", m)
@@ -90,8 +95,21 @@ class _JointServo(LeafSystem):
     def _evaluate(self, context):
         # Without feed-forward the law does not use desired_tension: do not read it (it is
         # not a prerequisite of the output and may be left unconnected).
-        tension = self._tension.Eval(context) if self._feedforward else None
-        return self.torque(self._reference.Eval(context), tension, self._drive.Eval(context))
+        # Float path of torque(), a Python loop over the drives (for m ~ 8 cheaper than
+        # numpy's per-call overhead); the same operations in the same order, so the same
+        # floats as torque().
+        m = self._m
+        ref = self._reference.Eval(context).tolist()
+        x = self._drive.Eval(context).tolist()
+        th_d, th_dot_d, th_ddot_d = ref[:m], ref[m:2 * m], ref[2 * m:]
+        if not self._feedforward:
+            return np.array([kp * (td - th) + kd * (tdd - thd) for kp, kd, td, th, tdd, thd
+                             in zip(self._kp_list, self._kd_list, th_d, x[:m], th_dot_d, x[m:])])
+        return np.array([
+            kp * (td - th) + kd * (tdd - thd) + a * tddd + c * tdd + r * t
+            for kp, kd, td, th, tdd, thd, a, c, r, tddd, t
+            in zip(self._kp_list, self._kd_list, th_d, x[:m], th_dot_d, x[m:], self._a_list,
+                   self._c_list, self._r_list, th_ddot_d, self._tension.Eval(context).tolist())])
 
     def _calc_torque_output(self, context, output):
         output.SetFromVector(self._evaluate(context))

@@ -7,13 +7,15 @@ A = [a_WO; alpha_WB] (6)], world frame, true angular velocity.
 motor angles, rad; theta grows when the wire is reeled in.
 """
 
+import math
+
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from cdpr_drake.kinematics import inverse_kinematics
+from cdpr_drake.kinematics import WireKinematics, _kinematics_float, inverse_kinematics
 from cdpr_drake.systems.wires import home_wire_lengths
 
 __all__ = ["DesiredTrajectorySource", "JointSpaceReference", "MOTION_SIZE", "unpack_motion"]
@@ -27,6 +29,17 @@ def unpack_motion(x):
     q = x[3:7]
     R = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
     return x[:3], R, x[7:13], x[13:19]
+
+
+def _desired_kinematics(rig, p, R, V, A):
+    """inverse_kinematics for (p, R, V, A) from :func:`unpack_motion` (R orthonormal by
+    construction): the float core without re-validating R; the checked public function
+    (and its error messages) for anything else."""
+    out = _kinematics_float(rig, p, R, V, A) if R.dtype == np.float64 else None
+    if out is None or not math.isfinite(p.sum()):
+        return inverse_kinematics(rig, p, R, V, A)
+    geo, l_dot, l_ddot = out
+    return WireKinematics(geo, geo.lengths, l_dot, l_ddot)
 
 
 class DesiredTrajectorySource(LeafSystem):
@@ -106,6 +119,10 @@ class JointSpaceReference(LeafSystem):
             raise ValueError(f"JointSpaceReference period is {period}; give 0 (continuous) or a "
                              f"positive sampling period [s]")
         self._l0_ref = l0_ref
+        # Python-float copies for the float path of the sampled (period > 0) outputs.
+        self._l0_ref_list = l0_ref.tolist()
+        self._ea_list = np.asarray(rig.ea, float).tolist()
+        self._r_list = np.asarray(rig.r, float).tolist()
         self._period = period
         self._m = m
         self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
@@ -140,11 +157,11 @@ class JointSpaceReference(LeafSystem):
 
     def _calc_ik(self, context, value):
         p, R, V, A = unpack_motion(self._motion.Eval(context))
-        value.set_value(inverse_kinematics(self._rig, p, R, V, A))
+        value.set_value(_desired_kinematics(self._rig, p, R, V, A))
 
     def _sample(self, context, discrete_state):
         p, R, V, A = unpack_motion(self._motion.Eval(context))
-        ik = inverse_kinematics(self._rig, p, R, V, A)
+        ik = _desired_kinematics(self._rig, p, R, V, A)
         discrete_state.get_mutable_vector(self._held).SetFromVector(np.concatenate([
             ik.lengths, ik.length_rates, ik.length_accelerations, [context.get_time()]]))
 
@@ -159,7 +176,31 @@ class JointSpaceReference(LeafSystem):
         l, l_dot, l_ddot = x[:m], x[m:2 * m], x[2 * m:3 * m]
         return l + tau * (l_dot + 0.5 * tau * l_ddot), l_dot + tau * l_ddot, l_ddot
 
+    def _held_kinematics_float(self, context):
+        """The Taylor hold of :meth:`_wire_kinematics` (period > 0) as Python float lists,
+        a loop over the wires (the same operations in the same order as the numpy form)."""
+        m = self._m
+        x = context.get_discrete_state(self._held).get_value().tolist()
+        tau = context.get_time() - x[3 * m]
+        half_tau = 0.5 * tau
+        l_dot, l_ddot = x[m:2 * m], x[2 * m:3 * m]
+        lengths = [l + tau * (ld + half_tau * ldd) for l, ld, ldd in zip(x[:m], l_dot, l_ddot)]
+        rates = [ld + tau * ldd for ld, ldd in zip(l_dot, l_ddot)]
+        return lengths, rates, l_ddot
+
     def _calc_joint_reference(self, context, output):
+        if self._period > 0.0:
+            lengths, rates, accelerations = self._held_kinematics_float(context)
+            theta, theta_dot, theta_ddot = [], [], []
+            for l, ld, ldd, t, ea, r, l0 in zip(lengths, rates, accelerations,
+                                                self._tension.Eval(context).tolist(),
+                                                self._ea_list, self._r_list, self._l0_ref_list):
+                scale = ea / (ea + t)
+                theta.append((l0 - l * scale) / r)
+                theta_dot.append(-ld * scale / r)
+                theta_ddot.append(-ldd * scale / r)
+            output.SetFromVector(np.array(theta + theta_dot + theta_ddot))
+            return
         lengths, rates, accelerations = self._wire_kinematics(context)
         T = self._tension.Eval(context)
         rig = self._rig
@@ -170,4 +211,7 @@ class JointSpaceReference(LeafSystem):
         output.SetFromVector(np.concatenate([theta, theta_dot, theta_ddot]))
 
     def _calc_lengths(self, context, output):
+        if self._period > 0.0:
+            output.SetFromVector(np.array(self._held_kinematics_float(context)[0]))
+            return
         output.SetFromVector(self._wire_kinematics(context)[0])

@@ -27,11 +27,11 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cdpr_drake.dynamics import feedforward_external_wrench
-from cdpr_drake.kinematics import inverse_kinematics, null_space_basis
+from cdpr_drake.kinematics import null_space_basis
 from cdpr_drake.scenario import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion,
     TensionOptimizerConfig)
-from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
+from cdpr_drake.systems.reference import MOTION_SIZE, _desired_kinematics, unpack_motion
 from cdpr_drake.tension import make_tension_solver, tension_bounds
 
 __all__ = ["TensionOptimizer", "solver_for_criterion", "STATUS_FIELDS"]
@@ -128,14 +128,15 @@ class TensionOptimizer(LeafSystem):
         have_previous = bool(np.any(prev_N))
 
         p, R, V, A = unpack_motion(self._motion.Eval(context))
-        ik = inverse_kinematics(rig, p, R, V, A)
+        ik = _desired_kinematics(rig, p, R, V, A)
         N = null_space_basis(ik.geometry.J, prev_N if have_previous else None)
         wind = None if self._wind is None else self._wind.Eval(context)
         F = feedforward_external_wrench(rig, R, V, A, wind)
         eta, phi = tension_bounds(rig, -ik.length_rates / rig.r, -ik.length_accelerations / rig.r)
         eta, phi = eta + self._config.bound_margin, phi - self._config.bound_margin
-        result = self._solver.solve(ik.geometry, F, eta, phi, N,
-                                    prev_T if have_previous else None)
+        # Trusted solve: every argument is a float64 array built (and checked) above.
+        result = self._solver._solve_trusted(ik.geometry, F, eta, phi, N,
+                                             prev_T if have_previous else None)
         T = result.tensions
         infeasible_count = status[1]
         last_time = context.get_discrete_state(self._sample_time_state).get_value()[0]

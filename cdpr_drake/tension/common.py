@@ -416,8 +416,21 @@ class TensionSolver:
         prob.start = start
         return self._solve_prepared(prob)
 
+    def _solve_trusted(self, geometry, F, eta, phi, N, previous_tensions=None) -> TensionResult:
+        """:meth:`solve` without the input checks, for trusted internal callers (the
+        TensionOptimizer block) that already hold validated arrays: ``geometry`` a
+        WireGeometry (or J (6, m) for "min_tension"), ``F`` (6,), ``eta``, ``phi`` (m,)
+        finite float64 arrays, ``N`` (m, m - 6) a null-space basis of J (not None),
+        ``previous_tensions`` (m,) float64 or None. Same result as :meth:`solve`."""
+        start = time.perf_counter()
+        J = geometry.J if isinstance(geometry, WireGeometry) else geometry
+        prob = self._prepare_valid(geometry, J, F, eta, phi, N, previous_tensions)
+        prob.start = start
+        return self._solve_prepared(prob)
+
     # -- helpers for subclasses ----------------------------------------------
     def _prepare(self, geometry, F, eta, phi, N, previous):
+        """Validate the inputs of :meth:`solve`, then :meth:`_prepare_valid`."""
         m, k = self.m, self.k
         J = _structure_matrix(geometry, m)
         F = _vector(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
@@ -436,6 +449,10 @@ class TensionSolver:
                                  f"compute it with kinematics.null_space_basis(J) at this pose")
         if previous is not None:
             previous = _vector(previous, m, "previous_tensions", what=" [N] (one per wire)")
+        return self._prepare_valid(geometry, J, F, eta, phi, N, previous)
+
+    def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
+        """The :class:`_Problem` from validated inputs (subclasses extend this)."""
         T_bar = _min_norm(J, F)
         scale = max(1.0, float(np.abs(np.concatenate((eta, phi, T_bar))).max()))
         return _Problem(geometry, J, F, eta, phi, N, T_bar, eta - T_bar, phi - T_bar,
@@ -484,12 +501,17 @@ class TensionSolver:
         raise NotImplementedError
 
     def _active(self, prob, tensions):
-        m = self.m
         tol = self.feasibility_tol * prob.scale
-        hits = np.flatnonzero(np.concatenate((tensions - prob.eta, prob.phi - tensions)) <= tol)
-        if hits.size == 0:
-            return ()
-        return tuple(sorted((j, "min") if j < m else (j - m, "max") for j in hits.tolist()))
+        # A loop on Python floats (m ~ 8): the same comparisons as the numpy form, cheaper;
+        # appended in sorted order ((wire, "max") before (wire, "min")).
+        out = []
+        for i, (t, e, f) in enumerate(zip(tensions.tolist(), prob.eta.tolist(),
+                                          prob.phi.tolist())):
+            if f - t <= tol:
+                out.append((i, "max"))
+            if t - e <= tol:
+                out.append((i, "min"))
+        return tuple(out)
 
     def _result(self, prob, lam, name, **kw) -> TensionResult:
         lam = np.array(lam, dtype=float)
@@ -551,8 +573,8 @@ class StiffnessSolverBase(TensionSolver):
         super().__init__(rig, epsilon=epsilon, feasibility_tol=feasibility_tol)
         self.stiffness = StiffnessObjective(weights, normalization)
 
-    def _prepare(self, geometry, F, eta, phi, N, previous):
-        prob = super()._prepare(geometry, F, eta, phi, N, previous)
+    def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
+        prob = super()._prepare_valid(geometry, J, F, eta, phi, N, previous)
         const, s = self.stiffness.tension_coefficients(self.rig, prob.geometry)
         prob.objective_const, prob.objective_slope = const, s
         prob.c = s @ prob.N

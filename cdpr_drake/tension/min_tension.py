@@ -63,8 +63,8 @@ class MinTensionQp(TensionSolver):
             for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
                 self._options.SetOption(self._solver.solver_id(), key, 1e-10)
 
-    def _prepare(self, geometry, F, eta, phi, N, previous):
-        prob = super()._prepare(geometry, F, eta, phi, N, previous)
+    def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
+        prob = super()._prepare_valid(geometry, J, F, eta, phi, N, previous)
         WN = self.W @ prob.N
         H = prob.N.T @ WN
         g = WN.T @ prob.T_bar

@@ -129,8 +129,7 @@ class PolygonSolver(StiffnessSolverBase):
         N = prob.N
         XY = self._pairs.intersections(N, lo, hi)
         keep = _feasible_mask(N, lo, hi, XY, VERTEX_TOL * prob.scale)
-        value = prob.c @ XY
-        value[~keep] = -np.inf
+        value = np.where(keep, prob.c @ XY, -np.inf)
         best = value.argmax()
         if not keep[best]:
             return None

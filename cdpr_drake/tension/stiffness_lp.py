@@ -52,8 +52,8 @@ class StiffnessLp(StiffnessSolverBase):
         self._constraint_eval = self._constraint.evaluator()
         self._solver = ClpSolver()
 
-    def _prepare(self, geometry, F, eta, phi, N, previous):
-        prob = super()._prepare(geometry, F, eta, phi, N, previous)
+    def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
+        prob = super()._prepare_valid(geometry, J, F, eta, phi, N, previous)
         # Clp minimises: cost = -c . lam (the constant part of f is irrelevant),
         # scaled to unit norm: c is ~1e-6 with the elastic normalisation, below
         # Clp's absolute dual tolerance (1e-7), which would stop it early.
