@@ -10,30 +10,10 @@ table (Markdown, JSON), the logs and the figures into the results folder. The sa
                                          [--update-readme README.md]
 """
 
-import argparse
 import sys
 
-from cdpr_drake.cli import ProgressBar
-from cdpr_drake.experiment import run_paper_experiment
-from cdpr_drake.report import update_readme
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--output", default="results", help="results folder (default: results)")
-    parser.add_argument("--quick", action="store_true", help="skip the sensitivity study")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="override the manoeuvre duration [s] (default: the paper's 4 s)")
-    parser.add_argument("--update-readme", metavar="README", default=None,
-                        help="refresh the results table between the README's markers")
-    args = parser.parse_args(argv)
-    summary = run_paper_experiment(args.output, quick=args.quick, progress_factory=ProgressBar,
-                                   duration=args.duration)
-    if args.update_readme:
-        changed = update_readme(args.update_readme, summary)
-        print(f"{args.update_readme}: results table {'updated' if changed else 'unchanged'}")
-    return 0
-
+from cdpr_drake.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # The same command line as `cdpr-drake run` (--output, --quick, --duration, --update-readme).
+    sys.exit(main(["run"] + sys.argv[1:]))

@@ -32,3 +32,15 @@ def test_another_rig_has_twelve_wires_and_six_redundant_directions():
     assert analysis.null_basis.shape == (12, 6)
     assert analysis.rank == 6
     assert all(res.feasible for res in analysis.tensions.values())
+
+
+def test_wind_tunnel_pitch_example_is_the_run_command(tmp_path):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, os.path.join(EXAMPLES, "wind_tunnel_pitch.py"),
+                          "--output", str(tmp_path / "r"), "--quick", "--duration", "0.05"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "| Quantity | Paper, stiffness | Ours, stiffness |" in out.stdout
+    assert (tmp_path / "r" / "summary.json").exists()
