@@ -80,6 +80,8 @@ LOGGED_SIGNALS = {
     "torque_saturated": ("drives", "torque_saturated"),
     "saturation_count": ("drives", "saturation_count"),
     "aero_wrench": ("wind", "aero_wrench"),
+    "gust_velocity": ("wind", "gust_velocity"),
+    "desired_wire_length": ("joint_reference", "desired_wire_length"),
 }
 
 _EXPORTED = {

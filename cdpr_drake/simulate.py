@@ -46,6 +46,8 @@ def signal_columns(rig) -> dict[str, list[str]]:
         + [f"lambda_{j + 1}" for j in range(rig.num_redundant)],
         "torque_command": w, "torque_applied": w, "torque_saturated": w, "saturation_count": w,
         "aero_wrench": wrench,
+        "gust_velocity": ["ux", "uy", "uz"],
+        "desired_wire_length": w,
     }
 
 
