@@ -342,6 +342,7 @@ def _scenario_info(s: Scenario) -> dict:
     wind = s.wind
     info = {"name": s.name, "duration": s.duration, "random_seed": s.random_seed,
             "log_period": s.log_period, "tension_period": s.tension.period,
+            "tension_bound_margin": s.tension.bound_margin,
             "wind": {"model": type(wind).__name__}}
     for attr in ("airspeed", "flow_direction"):
         if hasattr(wind, attr):

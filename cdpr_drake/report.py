@@ -373,7 +373,11 @@ def render_note(summary) -> str:
             f"({'inside' if chk[f'{key}_torques_within_limits'] else '**outside**'} "
             f"±{chk['tau_limit']:g} N m), {e['infeasible_samples']} infeasible tension samples, "
             f"{e['slack_samples']} samples with a slack wire")
-    lines.append("*Limits.* " + "; ".join(lim) + ".")
+    margin = summary.get("scenario", {}).get("tension_bound_margin", 0.0)
+    why = (f" The optimiser keeps the desired tensions {margin:g} N inside the limits "
+           f"(`tension.bound_margin`), so that the wind, which the Eq. 19 feed-forward leaves "
+           f"out, does not push the actual tensions past them." if margin else "")
+    lines.append("*Limits.* " + "; ".join(lim) + "." + why)
     return "\n".join(lines)
 
 
