@@ -16,7 +16,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from cdpr_drake.kinematics import WireKinematics, _kinematics_float, inverse_kinematics
-from cdpr_drake.systems.wires import home_wire_lengths
+from cdpr_drake.systems.wires import reference_lengths
 
 __all__ = ["DesiredTrajectorySource", "JointSpaceReference", "MOTION_SIZE", "unpack_motion"]
 
@@ -107,13 +107,7 @@ class JointSpaceReference(LeafSystem):
         super().__init__()
         self._rig = rig
         m = rig.num_wires
-        l0_ref = home_wire_lengths(rig) if unstretched_length_at_zero is None else \
-            np.asarray(unstretched_length_at_zero, float)
-        if l0_ref.shape != (m,) or not np.all(np.isfinite(l0_ref)) or np.any(l0_ref <= 0):
-            raise ValueError(f"unstretched_length_at_zero is {l0_ref.tolist()}; give {m} "
-                             f"finite lengths > 0 [m] (the unstretched wire lengths at theta = 0, "
-                             f"the same as the ElasticWires block's) or None for the home-pose "
-                             f"lengths")
+        l0_ref = reference_lengths(rig, unstretched_length_at_zero)
         period = float(period)
         if not (np.isfinite(period) and period >= 0):
             raise ValueError(f"JointSpaceReference period is {period}; give 0 (continuous) or a "

@@ -41,6 +41,7 @@ __all__ = [
     "ElasticWires_",
     "wire_tension_law",
     "home_wire_lengths",
+    "reference_lengths",
     "unstretched_lengths_for",
     "reel_angles_for",
 ]
@@ -102,7 +103,7 @@ def reel_angles_for(rig, lengths, tensions, unstretched_length_at_zero=None):
     ``unstretched_length_at_zero`` is ``l0_ref`` [m], default
     :func:`home_wire_lengths`; use the same value the ElasticWires block has.
     """
-    l0_ref = _reference_lengths(rig, unstretched_length_at_zero)
+    l0_ref = reference_lengths(rig, unstretched_length_at_zero)
     l0 = unstretched_lengths_for(rig, lengths, tensions)
     return (l0_ref - l0) / np.asarray(rig.r, float)
 
@@ -113,7 +114,9 @@ def _check_per_wire(rig, arr, name, unit):
                          f"({rig.num_wires}) in {unit}")
 
 
-def _reference_lengths(rig, unstretched_length_at_zero):
+def reference_lengths(rig, unstretched_length_at_zero=None):
+    """l0_ref [m]: the given unstretched lengths at theta = 0, validated, or the home-pose
+    lengths for None (shared by ElasticWires and JointSpaceReference)."""
     if unstretched_length_at_zero is None:
         return home_wire_lengths(rig)
     l0_ref = np.array(unstretched_length_at_zero, float).ravel()
@@ -203,7 +206,7 @@ def ElasticWires_(T):
                                 "from cdpr_drake.load_rig()")
             self._rig = rig
             m = self._m = rig.num_wires
-            self._l0_ref = _reference_lengths(rig, unstretched_length_at_zero)
+            self._l0_ref = reference_lengths(rig, unstretched_length_at_zero)
             self._ea = np.array(rig.ea, float)
             self._damping = np.array(rig.damping, float)
             self._r = np.array(rig.r, float)
