@@ -367,6 +367,16 @@ def compile_aero_model(config: QuasiSteadyWind) -> AeroModel:
 # --------------------------------------------------------------------------
 
 
+def kernel_arrays(model: AeroModel):
+    """``(params, alpha_table, coefficient_table)`` of ``model`` in the layout of
+    :func:`cdpr_drake.kernels.aero_wrench` (float64, contiguous)."""
+    params = np.array([*model.free_stream, model.air_density, model.area, model.chord,
+                       model.span, *model.reference_point, model.cy_beta, model.cl_beta,
+                       model.cn_beta, model.cm_q, model.cl_p, model.cn_r, 0.0, 0.0, 0.0])
+    return (params, np.array(model.alpha, float),
+            np.ascontiguousarray(np.array([model.cl, model.cd, model.cm], float)))
+
+
 def _value(x) -> float:
     return x.value() if isinstance(x, AutoDiffXd) else float(x)
 

@@ -78,7 +78,7 @@ LOGGED_SIGNALS = {
     "torque_command": ("controller", "torque"),
     "torque_applied": ("drives", "applied_torque"),
     "torque_saturated": ("drives", "torque_saturated"),
-    "saturation_count": ("drives", "saturation_count"),
+    "saturated_time": ("drives", "saturated_time"),
     "aero_wrench": ("wind", "aero_wrench"),
     "gust_velocity": ("wind", "gust_velocity"),
     "desired_wire_length": ("joint_reference", "desired_wire_length"),
@@ -131,8 +131,7 @@ class WindTunnelDiagram:
         joint_ref = reference.GetOutputPort("joint_reference").Eval(
             reference.GetMyContextFromRoot(diagram_context))
         m = self.rig.num_wires
-        s["drives"].GetMyMutableContextFromRoot(diagram_context).SetContinuousState(
-            joint_ref[:2 * m])
+        s["drives"].set_drive_state(diagram_context, joint_ref[:m], joint_ref[m:2 * m])
 
 
 def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> WindTunnelDiagram:

@@ -169,8 +169,8 @@ def run_metrics(results, rig, k_desired=None, k_actual=None) -> dict:
     m["torque_applied_abs_max"] = float(np.max(np.abs(results["torque_applied"])))
     m["torque_saturated_samples"] = int(np.count_nonzero(np.any(
         results["torque_saturated"] > 0.5, axis=1)))
-    if "saturation_count" in results.signals:  # integrator steps, counted inside DriveUnits
-        m["torque_saturated_steps"] = int(results["saturation_count"][-1].max())
+    if "saturated_time" in results.signals:  # integrated inside DriveUnits, between samples too
+        m["torque_saturated_time_s"] = float(results["saturated_time"][-1].max())
     m["slack_samples"] = int(np.count_nonzero(np.any(results["wire_slack"] > 0.5, axis=1)))
     m["infeasible_samples"] = int(round(float(results.column("tension_status",
                                                              "infeasible_count")[-1])))

@@ -44,7 +44,7 @@ def signal_columns(rig) -> dict[str, list[str]]:
         "wire_tension": w, "wire_length": w, "wire_slack": w, "desired_tension": w,
         "tension_status": ["feasible", "infeasible_count", "violation", "objective"]
         + [f"lambda_{j + 1}" for j in range(rig.num_redundant)],
-        "torque_command": w, "torque_applied": w, "torque_saturated": w, "saturation_count": w,
+        "torque_command": w, "torque_applied": w, "torque_saturated": w, "saturated_time": w,
         "aero_wrench": wrench,
         "gust_velocity": ["ux", "uy", "uz"],
         "desired_wire_length": w,

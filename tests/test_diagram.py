@@ -32,9 +32,10 @@ def test_diagram_has_stable_names_and_exported_ports():
     sizes = {n: d.GetOutputPort(n).size() for n in EXPORTED}
     assert sizes == {"aircraft_state": 13, "aircraft_rpy": 3, "drive_state": 16, "wire_tension": 8,
                      "desired_tension": 8, "torque": 8, "aero_wrench": 6, "desired_motion": 19}
-    # Continuous state: aircraft 13 + drives 16; the tension block's state is discrete.
+    # Continuous state: aircraft 13 + drives 24 (theta, theta_dot, saturated time); the
+    # tension block's state is discrete.
     context = d.CreateDefaultContext()
-    assert context.num_continuous_states() == 13 + 16
+    assert context.num_continuous_states() == 13 + 3 * 8
     assert built.aircraft is built.systems["aircraft"]
 
 

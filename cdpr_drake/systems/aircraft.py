@@ -53,6 +53,7 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cdpr_drake import kernels
 from cdpr_drake.kinematics import as_rotation_matrix
 
 __all__ = [
@@ -236,10 +237,9 @@ def AircraftPlant_(T):
             self._lambda = lam
             self._dyn = _Dynamics(rig)
             d = self._dyn
-            # Python-float constants of the float fast path.
-            self._consts = (tuple(d.com_B.tolist()), tuple(d.inertia_c_B.ravel().tolist()),
-                            tuple(d.inertia_c_B_inv.ravel().tolist()), 1.0 / d.mass,
-                            tuple(d.gravity.tolist()))
+            # Constants of kernels.rigid_body_rates: c_B, I_c, I_c^-1, 1/m, g.
+            self._body = np.concatenate([d.com_B, d.inertia_c_B.ravel(),
+                                         d.inertia_c_B_inv.ravel(), [1.0 / d.mass], d.gravity])
 
             self._wire_wrench = self.DeclareVectorInputPort("wire_wrench", 6)
             self._aero_wrench = self.DeclareVectorInputPort("aero_wrench", 6)
@@ -299,64 +299,14 @@ def AircraftPlant_(T):
                 np.concatenate([x[7:10], q_dot, a_o, alpha]))
 
         def _calc_time_derivatives_float(self, context, derivatives):
-            # The float instantiation: the same equations as _calc_time_derivatives
-            # (and _Dynamics.accelerations), written out on Python floats. numpy
-            # calls on 3-vectors cost ~0.5-1 us each; this path has none.
-            (px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz) = \
-                context.get_continuous_state_vector().CopyToVector().tolist()
-            fw = self._wire_wrench.Eval(context).tolist()
-            fa = self._aero_wrench.Eval(context).tolist()
-            fx, fy, fz = fw[0] + fa[0], fw[1] + fa[1], fw[2] + fa[2]
-            mx, my, mz = fw[3] + fa[3], fw[4] + fa[4], fw[5] + fa[5]
-            # R from the normalised quaternion (rotation_from_quaternion).
-            n2 = qw * qw + qx * qx + qy * qy + qz * qz
-            s = 2.0 / n2
-            xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
-            xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
-            sx, sy, sz = s * qw * qx, s * qw * qy, s * qw * qz
-            r00, r01, r02 = 1.0 - (yy + zz), xy - sz, xz + sy
-            r10, r11, r12 = xy + sz, 1.0 - (xx + zz), yz - sx
-            r20, r21, r22 = xz - sy, yz + sx, 1.0 - (xx + yy)
-            (c0, c1, c2), (i00, i01, i02, i10, i11, i12, i20, i21, i22), \
-                (j00, j01, j02, j10, j11, j12, j20, j21, j22), inv_m, (g0, g1, g2) = self._consts
-            # r_c = R c_B; moment about C of the non-gravity loads m_c = m_o - r_c x f.
-            rcx = r00 * c0 + r01 * c1 + r02 * c2
-            rcy = r10 * c0 + r11 * c1 + r12 * c2
-            rcz = r20 * c0 + r21 * c1 + r22 * c2
-            mcx = mx - (rcy * fz - rcz * fy)
-            mcy = my - (rcz * fx - rcx * fz)
-            mcz = mz - (rcx * fy - rcy * fx)
-            # Body frame: w_B = R^T w, h = I_c w_B, rhs = R^T m_c - w_B x h.
-            wbx = r00 * wx + r10 * wy + r20 * wz
-            wby = r01 * wx + r11 * wy + r21 * wz
-            wbz = r02 * wx + r12 * wy + r22 * wz
-            hx = i00 * wbx + i01 * wby + i02 * wbz
-            hy = i10 * wbx + i11 * wby + i12 * wbz
-            hz = i20 * wbx + i21 * wby + i22 * wbz
-            bx = (r00 * mcx + r10 * mcy + r20 * mcz) - (wby * hz - wbz * hy)
-            by = (r01 * mcx + r11 * mcy + r21 * mcz) - (wbz * hx - wbx * hz)
-            bz = (r02 * mcx + r12 * mcy + r22 * mcz) - (wbx * hy - wby * hx)
-            abx = j00 * bx + j01 * by + j02 * bz
-            aby = j10 * bx + j11 * by + j12 * bz
-            abz = j20 * bx + j21 * by + j22 * bz
-            ax = r00 * abx + r01 * aby + r02 * abz
-            ay = r10 * abx + r11 * aby + r12 * abz
-            az = r20 * abx + r21 * aby + r22 * abz
-            # a_O = f / m + g - alpha x r_c - w x (w x r_c).
-            ux = wy * rcz - wz * rcy
-            uy = wz * rcx - wx * rcz
-            uz = wx * rcy - wy * rcx
-            aox = fx * inv_m + g0 - (ay * rcz - az * rcy) - (wy * uz - wz * uy)
-            aoy = fy * inv_m + g1 - (az * rcx - ax * rcz) - (wz * ux - wx * uz)
-            aoz = fz * inv_m + g2 - (ax * rcy - ay * rcx) - (wx * uy - wy * ux)
-            k = self._lambda * (1.0 - n2)
-            derivatives.SetFromVector(np.array([
-                vx, vy, vz,
-                0.5 * (-wx * qx - wy * qy - wz * qz) + k * qw,
-                0.5 * (qw * wx + wy * qz - wz * qy) + k * qx,
-                0.5 * (qw * wy + wz * qx - wx * qz) + k * qy,
-                0.5 * (qw * wz + wx * qy - wy * qx) + k * qz,
-                aox, aoy, aoz, ax, ay, az]))
+            # The float instantiation: _calc_time_derivatives's equations (and
+            # _Dynamics.accelerations') compiled, kernels.rigid_body_rates.
+            out = np.empty(AIRCRAFT_STATE_SIZE)
+            kernels.rigid_body_rates(context.get_continuous_state_vector().CopyToVector(),
+                                     self._wire_wrench.Eval(context),
+                                     self._aero_wrench.Eval(context), self._body, self._lambda,
+                                     out)
+            derivatives.SetFromVector(out)
 
         def _calc_rpy(self, context, output):
             q = context.get_continuous_state_vector().CopyToVector()[3:7]

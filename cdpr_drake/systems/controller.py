@@ -20,6 +20,8 @@ output ``torque`` (m) N m at the motor shafts, before the drives' saturation.
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from cdpr_drake import kernels
+
 __all__ = ["PdFeedforwardController", "PdController", "MAX_SERVO_PERIOD", "PAPER_KP", "PAPER_KD"]
 
 MAX_SERVO_PERIOD = 1e-3  # s; see MODEL-NOTES 4
@@ -54,12 +56,12 @@ class _JointServo(LeafSystem):
         self._servo_period = servo_period
         self._feedforward = feedforward
         self._a, self._c, self._r = rig.a, rig.c, rig.r
-        # Constants as Python floats for the float path of the control law.
-        self._kp_list, self._kd_list = self._kp.tolist(), self._kd.tolist()
-        self._a_list, self._c_list, self._r_list = (
-            np.asarray(rig.a, float).tolist(), np.asarray(rig.c, float).tolist(),
-            np.asarray(rig.r, float).tolist())
+        # Constants of kernels.servo_torque: kp, kd, a, c, r.
+        self._servo_consts = np.ascontiguousarray(np.column_stack([
+            self._kp, self._kd, np.asarray(rig.a, float), np.asarray(rig.c, float),
+            np.asarray(rig.r, float)]))
         self._m = m
+        self._no_tension = np.zeros(m)
         self._reference = self.DeclareVectorInputPort("joint_reference", 3 * m)
         self._tension = self.DeclareVectorInputPort("desired_tension", m)
         self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
@@ -93,23 +95,13 @@ class _JointServo(LeafSystem):
         return tau
 
     def _evaluate(self, context):
-        # Without feed-forward the law does not use desired_tension: do not read it (it is
-        # not a prerequisite of the output and may be left unconnected).
-        # Float path of torque(), a Python loop over the drives (for m ~ 8 cheaper than
-        # numpy's per-call overhead); the same operations in the same order, so the same
-        # floats as torque().
-        m = self._m
-        ref = self._reference.Eval(context).tolist()
-        x = self._drive.Eval(context).tolist()
-        th_d, th_dot_d, th_ddot_d = ref[:m], ref[m:2 * m], ref[2 * m:]
-        if not self._feedforward:
-            return np.array([kp * (td - th) + kd * (tdd - thd) for kp, kd, td, th, tdd, thd
-                             in zip(self._kp_list, self._kd_list, th_d, x[:m], th_dot_d, x[m:])])
-        return np.array([
-            kp * (td - th) + kd * (tdd - thd) + a * tddd + c * tdd + r * t
-            for kp, kd, td, th, tdd, thd, a, c, r, tddd, t
-            in zip(self._kp_list, self._kd_list, th_d, x[:m], th_dot_d, x[m:], self._a_list,
-                   self._c_list, self._r_list, th_ddot_d, self._tension.Eval(context).tolist())])
+        # torque() compiled (kernels.servo_torque). Without feed-forward the law does not
+        # use desired_tension: it is not read (not a prerequisite; may be unconnected).
+        out = np.empty(self._m)
+        tension = self._tension.Eval(context) if self._feedforward else self._no_tension
+        kernels.servo_torque(self._reference.Eval(context), self._drive.Eval(context), tension,
+                             self._servo_consts, self._feedforward, out)
+        return out
 
     def _calc_torque_output(self, context, output):
         output.SetFromVector(self._evaluate(context))

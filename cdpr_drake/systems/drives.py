@@ -23,6 +23,8 @@ import pydrake.math as _pm
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cdpr_drake import kernels
+
 __all__ = ["DriveUnits", "DriveUnits_", "drive_state_vector", "saturate_torque"]
 
 
@@ -96,7 +98,7 @@ def DriveUnits_(T):
             - state
             - applied_torque
             - torque_saturated
-            - saturation_count
+            - saturated_time
 
         Inputs:
             torque (m): commanded motor torques [N m].
@@ -107,16 +109,16 @@ def DriveUnits_(T):
             applied_torque (m): the saturated torque [N m] actually applied;
                 direct feedthrough from ``torque`` only.
             torque_saturated (m): 1.0 where the command is outside
-                [tau_min, tau_max], else 0.0 (log it to count saturation);
-                direct feedthrough from ``torque`` only.
-            saturation_count (m): how many integrator steps so far began with drive i's
-                command outside its limits (held in discrete state, updated by a per-step
-                event, so saturation between log samples is counted too; not counted for
-                symbolic scalars).
+                [tau_min, tau_max], else 0.0; direct feedthrough from ``torque`` only.
+            saturated_time (m): how long [s] drive i's command has been outside its
+                limits since the start (the integral of torque_saturated, so saturation
+                between log samples counts too); no direct feedthrough.
 
-        Continuous state: m generalized positions theta, m velocities
-        theta_dot; default zero. Constructor: ``DriveUnits(rig)``, using
-        ``rig.a, rig.c, rig.r, rig.tau_min, rig.tau_max``.
+        Continuous state (3m): m generalized positions theta, m velocities theta_dot,
+        then m miscellaneous states, the saturated times; default zero. (A state, not a
+        per-step event: an event would update the discrete state at every integrator step,
+        which costs more than the whole derivative of this block.) Constructor:
+        ``DriveUnits(rig)``, using ``rig.a, rig.c, rig.r, rig.tau_min, rig.tau_max``.
         """
 
         def _construct(self, rig, converter=None):
@@ -132,21 +134,23 @@ def DriveUnits_(T):
             self._r = p["r"]
             self._tau_min = p["tau_min"]
             self._tau_max = p["tau_max"]
-            self._drive_consts = tuple(zip(*(v.tolist() for v in (
-                self._tau_min, self._tau_max, self._c, self._r, self._inv_a))))
+            # Constants of kernels.drive_rates: tau_min, tau_max, c, r, 1/a.
+            self._drive_consts = np.ascontiguousarray(np.column_stack(
+                [self._tau_min, self._tau_max, self._c, self._r, self._inv_a]))
 
             self._torque = self.DeclareVectorInputPort("torque", m)
             self._tension = self.DeclareVectorInputPort("wire_tension", m)
-            index = self.DeclareContinuousState(m, m, 0)
-            self._state = self.DeclareStateOutputPort("state", index)
+            self.DeclareContinuousState(m, m, m)
+            xc = {self.xc_ticket()}
+            self._state = self.DeclareVectorOutputPort(
+                "state", 2 * m, self._calc_state, prerequisites_of_calc=xc)
             only_torque = {self._torque.ticket()}
             self._applied = self.DeclareVectorOutputPort(
                 "applied_torque", m, self._calc_applied_torque, prerequisites_of_calc=only_torque)
             self._saturated = self.DeclareVectorOutputPort(
                 "torque_saturated", m, self._calc_saturated, prerequisites_of_calc=only_torque)
-            self._saturation_count = self.DeclareDiscreteState(m)
-            self.DeclarePerStepDiscreteUpdateEvent(self._count_saturation)
-            self.DeclareStateOutputPort("saturation_count", self._saturation_count)
+            self.DeclareVectorOutputPort("saturated_time", m, self._calc_saturated_time,
+                                         prerequisites_of_calc=xc)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, converter=converter)
@@ -160,26 +164,24 @@ def DriveUnits_(T):
             return self._m
 
         def set_drive_state(self, context, theta, theta_dot=None):
-            """Write motor angles [rad] and rates [rad/s] into ``context``."""
+            """Write motor angles [rad] and rates [rad/s] into ``context`` (the saturated
+            times are left as they are)."""
             x = drive_state_vector(theta, theta_dot)
             if x.size != 2 * self._m:
                 raise ValueError(f"DriveUnits: theta has {x.size // 2} values; pass {self._m}")
-            self.GetMyMutableContextFromRoot(context).SetContinuousState(x)
+            state = self.GetMyMutableContextFromRoot(context).get_mutable_continuous_state()
+            state.get_mutable_generalized_position().SetFromVector(x[:self._m])
+            state.get_mutable_generalized_velocity().SetFromVector(x[self._m:])
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             if T is float:
-                # Float fast path: the same law as _calc_time_derivatives on Python
-                # floats (for m ~ 8 numpy's per-call overhead costs more than the math).
-                x = context.get_continuous_state_vector().CopyToVector().tolist()
-                tau = self._torque.Eval(context).tolist()
-                t = self._tension.Eval(context).tolist()
-                m = self._m
-                out = x[m:]
-                for i, (lo, hi, c, r, inv_a) in enumerate(self._drive_consts):
-                    u = tau[i]
-                    u = lo if u < lo else (hi if u > hi else u)   # saturate_torque
-                    out.append((u - c * x[m + i] - r * t[i]) * inv_a)
-                derivatives.SetFromVector(np.array(out))
+                # The float instantiation: _calc_time_derivatives's law compiled
+                # (kernels.drive_rates).
+                out = np.empty(3 * self._m)
+                kernels.drive_rates(context.get_continuous_state_vector().CopyToVector(),
+                                    self._torque.Eval(context), self._tension.Eval(context),
+                                    self._drive_consts, out)
+                derivatives.SetFromVector(out)
                 return None
             if T is Expression:
                 # numpy's object loops report spurious floating-point flags for
@@ -191,20 +193,19 @@ def DriveUnits_(T):
         def _calc_time_derivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
             m = self._m
-            theta_dot = x[m:]
-            tau, _ = saturate_torque(self._torque.Eval(context), self._tau_min, self._tau_max)
+            theta_dot = x[m:2 * m]
+            tau, saturated = saturate_torque(self._torque.Eval(context), self._tau_min,
+                                             self._tau_max)
             t = self._tension.Eval(context)
             theta_dd = (tau - self._c * theta_dot - self._r * t) * self._inv_a
-            derivatives.get_mutable_vector().SetFromVector(np.concatenate([theta_dot, theta_dd]))
+            derivatives.get_mutable_vector().SetFromVector(
+                np.concatenate([theta_dot, theta_dd, saturated]))
 
-        def _count_saturation(self, context, discrete_state):
-            count = context.get_discrete_state(self._saturation_count).get_value()
-            if T is not Expression:
-                tau = self._torque.Eval(context)
-                outside = [1.0 if (u < lo or u > hi) else 0.0
-                           for u, lo, hi in zip(tau, self._tau_min, self._tau_max)]
-                count = count + np.array(outside)
-            discrete_state.get_mutable_vector(self._saturation_count).SetFromVector(count)
+        def _calc_state(self, context, output):
+            output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:2 * self._m])
+
+        def _calc_saturated_time(self, context, output):
+            output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[2 * self._m:])
 
         def _calc_applied_torque(self, context, output):
             tau = self._torque.Eval(context)

@@ -15,6 +15,7 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from cdpr_drake import kernels
 from cdpr_drake.kinematics import WireKinematics, _kinematics_float, inverse_kinematics
 from cdpr_drake.systems.wires import reference_lengths
 
@@ -113,12 +114,12 @@ class JointSpaceReference(LeafSystem):
             raise ValueError(f"JointSpaceReference period is {period}; give 0 (continuous) or a "
                              f"positive sampling period [s]")
         self._l0_ref = l0_ref
-        # Python-float copies for the float path of the sampled (period > 0) outputs.
-        self._l0_ref_list = l0_ref.tolist()
-        self._ea_list = np.asarray(rig.ea, float).tolist()
-        self._r_list = np.asarray(rig.r, float).tolist()
+        # Constants of kernels.held_joint_reference (period > 0): EA, r, l0_ref.
+        self._hold_consts = np.ascontiguousarray(np.column_stack([
+            np.asarray(rig.ea, float), np.asarray(rig.r, float), l0_ref]))
         self._period = period
         self._m = m
+        self._zeros = np.zeros(m)
         self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
         self._tension = self.DeclareVectorInputPort("desired_tension", m)
         if period == 0.0:
@@ -170,30 +171,21 @@ class JointSpaceReference(LeafSystem):
         l, l_dot, l_ddot = x[:m], x[m:2 * m], x[2 * m:3 * m]
         return l + tau * (l_dot + 0.5 * tau * l_ddot), l_dot + tau * l_ddot, l_ddot
 
-    def _held_kinematics_float(self, context):
-        """The Taylor hold of :meth:`_wire_kinematics` (period > 0) as Python float lists,
-        a loop over the wires (the same operations in the same order as the numpy form)."""
+    def _held_reference(self, context, tension) -> np.ndarray:
+        """[theta_d, theta_dot_d, theta_ddot_d, l_d] (4m) of the Taylor hold (period > 0):
+        :meth:`_wire_kinematics` and the pre-stretch by ``tension`` compiled
+        (kernels.held_joint_reference)."""
         m = self._m
-        x = context.get_discrete_state(self._held).get_value().tolist()
-        tau = context.get_time() - x[3 * m]
-        half_tau = 0.5 * tau
-        l_dot, l_ddot = x[m:2 * m], x[2 * m:3 * m]
-        lengths = [l + tau * (ld + half_tau * ldd) for l, ld, ldd in zip(x[:m], l_dot, l_ddot)]
-        rates = [ld + tau * ldd for ld, ldd in zip(l_dot, l_ddot)]
-        return lengths, rates, l_ddot
+        held = context.get_discrete_state(self._held).get_value()
+        out = np.empty(4 * m)
+        kernels.held_joint_reference(held, context.get_time() - held[3 * m], tension,
+                                     self._hold_consts, out)
+        return out
 
     def _calc_joint_reference(self, context, output):
         if self._period > 0.0:
-            lengths, rates, accelerations = self._held_kinematics_float(context)
-            theta, theta_dot, theta_ddot = [], [], []
-            for l, ld, ldd, t, ea, r, l0 in zip(lengths, rates, accelerations,
-                                                self._tension.Eval(context).tolist(),
-                                                self._ea_list, self._r_list, self._l0_ref_list):
-                scale = ea / (ea + t)
-                theta.append((l0 - l * scale) / r)
-                theta_dot.append(-ld * scale / r)
-                theta_ddot.append(-ldd * scale / r)
-            output.SetFromVector(np.array(theta + theta_dot + theta_ddot))
+            output.SetFromVector(
+                self._held_reference(context, self._tension.Eval(context))[:3 * self._m])
             return
         lengths, rates, accelerations = self._wire_kinematics(context)
         T = self._tension.Eval(context)
@@ -206,6 +198,7 @@ class JointSpaceReference(LeafSystem):
 
     def _calc_lengths(self, context, output):
         if self._period > 0.0:
-            output.SetFromVector(np.array(self._held_kinematics_float(context)[0]))
+            # l_d does not depend on the tension (not a prerequisite): any value will do.
+            output.SetFromVector(self._held_reference(context, self._zeros)[3 * self._m:])
             return
         output.SetFromVector(self._wire_kinematics(context)[0])

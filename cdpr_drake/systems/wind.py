@@ -31,13 +31,15 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.primitives import RandomSource
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cdpr_drake import kernels
 from cdpr_drake.aero import (
     QuasiSteadyWind,
     Turbulence,
     WindConfigError,
-    _aero_wrench,
     aero_wrench,
+    _MIN_AIRSPEED,
     compile_aero_model,
+    kernel_arrays,
 )
 
 __all__ = [
@@ -215,6 +217,8 @@ def WindLoad_(T):
 
             if isinstance(config, QuasiSteadyWind):
                 self._model = compile_aero_model(config)
+                self._kernel_arrays = kernel_arrays(self._model)
+                self._no_gust = np.zeros(3)
                 turb = config.turbulence
                 prereqs = {state_ticket}
                 if turb.enabled():
@@ -302,9 +306,13 @@ def WindLoad_(T):
 
         def _calc_quasi_steady(self, context, output):
             if T is float:
-                x = self._state_port.Eval(context).tolist()
-                gust = None if self._gust_index is None else self._gust(context).tolist()
-                output.SetFromVector(_aero_wrench(self._model, x, gust, math, False))
+                # aero.aero_wrench compiled (kernels.aero_wrench).
+                gust = self._no_gust if self._gust_index is None else self._gust(context)
+                params, alpha, table = self._kernel_arrays
+                out = np.empty(6)
+                kernels.aero_wrench(self._state_port.Eval(context), gust, params, alpha, table,
+                                    _MIN_AIRSPEED, out)
+                output.SetFromVector(out)
                 return
             x = _as_list(self._state_port.Eval(context))
             gust = None if self._gust_index is None else _as_list(self._gust(context))

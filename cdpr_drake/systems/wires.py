@@ -25,14 +25,13 @@ that produces it is ``theta = (l0_ref - l0) / r`` (:func:`reel_angles_for`).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cdpr_drake import kernels
 from cdpr_drake.kinematics import wire_geometry
 from cdpr_drake.systems.aircraft import AIRCRAFT_STATE_SIZE, rotation_from_quaternion
 
@@ -184,12 +183,13 @@ def ElasticWires_(T):
         inputs). A diagram closing the loop through AircraftPlant and
         DriveUnits has no algebraic loop because those have no feedthrough.
 
-        Two cache entries do the work once per context: the tensions, wrench
-        and slack flags (prerequisites ``aircraft_state`` and ``drive_state``;
-        it computes the geometry it needs itself, so a derivative evaluation
-        runs one cache entry) and the wire geometry (J, l, l_dot; prerequisite
-        ``aircraft_state``) for ``wire_length``; the output ports only copy
-        from them.
+        Float: each output runs the compiled kernel (:mod:`cdpr_drake.kernels`) on the
+        inputs it depends on; the two outputs on the derivative path (wire_tension,
+        wire_wrench) cost ~1 us of kernel each, less than a shared cache entry's
+        bookkeeping. AutoDiffXd: two cache entries do the work once per context, the
+        tensions, wrench and slack flags (prerequisites ``aircraft_state`` and
+        ``drive_state``) and the geometry (J, l, l_dot; ``aircraft_state``) for
+        ``wire_length``.
 
         Constructor: ``ElasticWires(rig, unstretched_length_at_zero=None)``;
         l0_ref (m,) [m] defaults to the wire lengths at the home pose.
@@ -212,11 +212,10 @@ def ElasticWires_(T):
             self._r = np.array(rig.r, float)
             self._pulleys_T = np.array(rig.pulleys, float).T.copy()          # (3, m)
             self._attachments_T = np.array(rig.attachments, float).T.copy()  # (3, m)
-            # Per-wire Python-float constants of the float fast path.
-            self._wire_consts = tuple(
-                tuple(float(v) for v in row) for row in np.column_stack([
-                    np.array(rig.attachments, float), np.array(rig.pulleys, float),
-                    self._ea, self._damping, self._r, self._l0_ref]))
+            # Constants of the float kernels (kernels.WIRE_CONSTANT_COLUMNS).
+            self._wire_consts = np.ascontiguousarray(np.column_stack([
+                np.array(rig.attachments, float), np.array(rig.pulleys, float),
+                self._ea, self._damping, self._r, self._l0_ref]))
 
             self._aircraft = self.DeclareVectorInputPort("aircraft_state", AIRCRAFT_STATE_SIZE)
             self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
@@ -232,16 +231,18 @@ def ElasticWires_(T):
                               calc=self._calc_tensions),
                 prerequisites_of_calc={self._aircraft.ticket(), self._drive.ticket()})
 
-            geometry = {self._geometry_entry.ticket()}
-            tensions = {self._tension_entry.ticket()}
+            # The float outputs call the compiled kernel directly (~1 us, cheaper than a cache
+            # entry's bookkeeping); the other scalar types share the cache entries.
+            inputs = {self._aircraft.ticket(), self._drive.ticket()}
+            geometry = {self._aircraft.ticket()}
             self.DeclareVectorOutputPort("wire_tension", m, self._calc_tension_output,
-                                         prerequisites_of_calc=tensions)
+                                         prerequisites_of_calc=inputs)
             self.DeclareVectorOutputPort("wire_wrench", 6, self._calc_wrench_output,
-                                         prerequisites_of_calc=tensions)
+                                         prerequisites_of_calc=inputs)
             self.DeclareVectorOutputPort("wire_length", m, self._calc_length_output,
                                          prerequisites_of_calc=geometry)
             self.DeclareVectorOutputPort("slack", m, self._calc_slack_output,
-                                         prerequisites_of_calc=tensions)
+                                         prerequisites_of_calc=inputs)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, other._l0_ref, converter=converter)
@@ -285,33 +286,12 @@ def ElasticWires_(T):
             return _Geometry(J, lengths, length_rates)
 
         def _geometry_float(self, x):
-            # The float case of _geometry, same formulas, on Python floats one wire at a
-            # time (for m ~ 8 faster than numpy's per-call overhead on (3, m) arrays).
-            px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz = x.tolist()
-            s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
-            xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
-            xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
-            sx, sy, sz = s * qw * qx, s * qw * qy, s * qw * qz
-            r00, r01, r02 = 1.0 - (yy + zz), xy - sz, xz + sy
-            r10, r11, r12 = xy + sz, 1.0 - (xx + zz), yz - sx
-            r20, r21, r22 = xz - sy, yz + sx, 1.0 - (xx + yy)
-            columns, lengths, rates = [], [], []
-            for a0, a1, a2, b0, b1, b2, _, _, _, _ in self._wire_consts:
-                rx = r00 * a0 + r01 * a1 + r02 * a2          # r_i = R P_i
-                ry = r10 * a0 + r11 * a1 + r12 * a2
-                rz = r20 * a0 + r21 * a1 + r22 * a2
-                lx = b0 - px - rx                            # attachment -> pulley
-                ly = b1 - py - ry
-                lz = b2 - pz - rz
-                length = math.sqrt(lx * lx + ly * ly + lz * lz)
-                ux, uy, uz = lx / length, ly / length, lz / length
-                mx, my, mz = ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux
-                columns.append((ux, uy, uz, mx, my, mz))
-                lengths.append(length)
-                # l_dot = -J^T V
-                rates.append(-(vx * ux + vy * uy + vz * uz + wx * mx + wy * my + wz * mz))
-            J = np.array(columns).T.copy()
-            return J, np.array(lengths), np.array(rates)
+            # The float case of _geometry: kernels.wire_geometry, the same formulas.
+            J, lengths, rates = np.empty((6, self._m)), np.empty(self._m), np.empty(self._m)
+            if kernels.wire_geometry(x, self._wire_consts, J, lengths, rates) >= 0:
+                raise RuntimeError(f"ElasticWires: a wire has zero length at aircraft state "
+                                   f"{x.tolist()}: its attachment point is on its pulley")
+            return J, lengths, rates
 
         def _calc_tensions(self, context, value):
             # Depends on both inputs directly (not on the geometry entry, which only
@@ -345,58 +325,14 @@ def ElasticWires_(T):
             value.set_value(_Tensions(t, geo.J @ t, slack))
 
         def _tensions_float(self, x, d):
-            # The float case of _calc_tensions, on Python floats, one wire at a time:
-            # for m ~ 8 this is ~3x faster than the numpy (3, m) layout, whose cost is
-            # the ~1 us overhead of each of its ~25 calls, not arithmetic. Same formulas;
-            # J is not formed: l_dot_i = -u_i . (v + w x r_i) (= -(J^T V)_i) and the
-            # wrench J t = [sum f_i; sum r_i x f_i] with f_i = t_i u_i.
-            px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz = x.tolist()
-            dl = d.tolist()
+            # The float case of _calc_tensions: kernels.wire_forces, the same formulas on
+            # scalars (J not formed; l_dot_i = -u_i . (v + w x r_i), J t = [sum f_i;
+            # sum r_i x f_i]).
             m = self._m
-            s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
-            xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
-            xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
-            sx, sy, sz = s * qw * qx, s * qw * qy, s * qw * qz
-            r00, r01, r02 = 1.0 - (yy + zz), xy - sz, xz + sy
-            r10, r11, r12 = xy + sz, 1.0 - (xx + zz), yz - sx
-            r20, r21, r22 = xz - sy, yz + sx, 1.0 - (xx + yy)
-            fx_ = fy_ = fz_ = mx_ = my_ = mz_ = 0.0
-            tensions = [0.0] * m
-            slack = [0.0] * m
-            for i, (a0, a1, a2, b0, b1, b2, ea, damping, r, l0_ref) in enumerate(self._wire_consts):
-                th = dl[i]
-                l0 = l0_ref - r * th
-                if not l0 > 0.0:
-                    self._raise_bad_unstretched_length(
-                        self._l0_ref - self._r * np.asarray(dl[:m]), np.asarray(dl[:m]))
-                rx = r00 * a0 + r01 * a1 + r02 * a2          # r_i = R P_i
-                ry = r10 * a0 + r11 * a1 + r12 * a2
-                rz = r20 * a0 + r21 * a1 + r22 * a2
-                lx = b0 - px - rx                            # L_i, attachment -> pulley
-                ly = b1 - py - ry
-                lz = b2 - pz - rz
-                length = math.sqrt(lx * lx + ly * ly + lz * lz)
-                stretch = length - l0
-                if not stretch > 0.0:
-                    slack[i] = 1.0
-                    continue
-                l_dot = -(lx * (vx + (wy * rz - wz * ry)) + ly * (vy + (wz * rx - wx * rz))
-                          + lz * (vz + (wx * ry - wy * rx))) / length
-                # Eq. 13-16 (the float case of wire_tension_law).
-                t = ea / l0 * stretch + damping * (l_dot + r * dl[m + i])
-                if t < 0.0:
-                    t = 0.0
-                tensions[i] = t
-                k = t / length
-                fx, fy, fz = lx * k, ly * k, lz * k          # f_i = t_i u_i
-                fx_ += fx
-                fy_ += fy
-                fz_ += fz
-                mx_ += ry * fz - rz * fy
-                my_ += rz * fx - rx * fz
-                mz_ += rx * fy - ry * fx
-            return _Tensions(np.array(tensions), np.array([fx_, fy_, fz_, mx_, my_, mz_]),
-                             np.array(slack))
+            t, wrench, slack = np.empty(m), np.empty(6), np.empty(m)
+            if kernels.wire_forces(x, d, self._wire_consts, t, wrench, slack) >= 0:
+                self._raise_bad_unstretched_length(self._l0_ref - self._r * d[:m], d[:m])
+            return _Tensions(t, wrench, slack)
 
         def _raise_bad_unstretched_length(self, l0, theta):
             i = next(i for i, l0_i in enumerate(l0) if not l0_i > 0.0)
@@ -409,19 +345,29 @@ def ElasticWires_(T):
         # -- outputs ---------------------------------------------------------
 
         def _calc_tension_output(self, context, output):
-            output.SetFromVector(self._tension_entry.Eval(context).tensions)
+            output.SetFromVector(self._forces(context).tensions)
 
         def _calc_wrench_output(self, context, output):
-            output.SetFromVector(self._tension_entry.Eval(context).wrench)
+            output.SetFromVector(self._forces(context).wrench)
 
         def _calc_length_output(self, context, output):
+            if T is float:
+                output.SetFromVector(self._geometry_float(self._aircraft.Eval(context))[1])
+                return
             output.SetFromVector(self._geometry_entry.Eval(context).lengths)
 
         def _calc_slack_output(self, context, output):
-            slack = self._tension_entry.Eval(context).slack
+            slack = self._forces(context).slack
             if T is AutoDiffXd:
                 slack = np.array([AutoDiffXd(s) for s in slack], dtype=object)
             output.SetFromVector(slack)
+
+        def _forces(self, context) -> "_Tensions":
+            # Float: the kernel at every output evaluation (two outputs on the derivative
+            # path cost 2 x ~1 us, a cache entry ~3 us of framework); otherwise the entry.
+            if T is float:
+                return self._tensions_float(self._aircraft.Eval(context), self._drive.Eval(context))
+            return self._tension_entry.Eval(context)
 
     return Impl
 

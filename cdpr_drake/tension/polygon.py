@@ -7,14 +7,17 @@ a (bounded, non-empty) polygon at a vertex, and every vertex is the
 intersection of two constraint lines. So: intersect all pairs of lines (the
 two lines of one wire are parallel and skipped, which leaves
 4 m (m - 1) / 2 = 112 points for m = 8), keep the points that satisfy all
-2m inequalities, and take the best. Vectorised with numpy; the index tables
-are built once per solver.
+2m inequalities, and take the best. :func:`polygon_vertices` is vectorised with
+numpy (index tables built once); the solver runs the same enumeration compiled
+(:func:`cdpr_drake.kernels.best_polygon_vertex`), which also skips the feasibility
+check of every candidate that cannot beat the best vertex so far.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from cdpr_drake import kernels
 from cdpr_drake.tension.common import StiffnessSolverBase
 
 __all__ = ["PolygonSolver", "polygon_vertices"]
@@ -123,14 +126,9 @@ class PolygonSolver(StiffnessSolverBase):
                  feasibility_tol=1e-9):
         _require_two(rig, "polygon")
         super().__init__(rig, weights, normalization, epsilon, feasibility_tol)
-        self._pairs = _PairTable(self.m)
 
     def _optimize(self, prob, lo, hi):
-        N = prob.N
-        XY = self._pairs.intersections(N, lo, hi)
-        keep = _feasible_mask(N, lo, hi, XY, VERTEX_TOL * prob.scale)
-        value = np.where(keep, prob.c @ XY, -np.inf)
-        best = value.argmax()
-        if not keep[best]:
+        lam = np.empty(2)
+        if not kernels.best_polygon_vertex(prob.N, lo, hi, prob.c, VERTEX_TOL * prob.scale, lam):
             return None
-        return XY[:, best], "polygon-vertices"
+        return lam, "polygon-vertices"

@@ -15,9 +15,10 @@ M = RIG.num_wires
 A, C, R, TAU_MAX = 7.52e-4, 1.88e-4, 0.01, 15.8
 
 
-def _context(drives, theta, theta_dot, torque, tension):
+def _context(drives, theta, theta_dot, torque, tension, saturated_time=None):
     ctx = drives.CreateDefaultContext()
-    ctx.SetContinuousState(np.concatenate([theta, theta_dot]))
+    saturated_time = np.zeros(len(theta)) if saturated_time is None else saturated_time
+    ctx.SetContinuousState(np.concatenate([theta, theta_dot, saturated_time]))
     drives.GetInputPort("torque").FixValue(ctx, torque)
     drives.GetInputPort("wire_tension").FixValue(ctx, tension)
     return ctx
@@ -27,15 +28,18 @@ def test_ports_and_feedthrough_per_port_pair():
     drives = DriveUnits(RIG)
     assert [drives.get_input_port(i).get_name() for i in range(2)] == ["torque", "wire_tension"]
     assert [drives.get_output_port(i).get_name() for i in range(4)] == [
-        "state", "applied_torque", "torque_saturated", "saturation_count"]
+        "state", "applied_torque", "torque_saturated", "saturated_time"]
     assert drives.num_input_ports() == 2 and drives.num_output_ports() == 4
     assert [drives.get_input_port(i).size() for i in range(2)] == [M, M]
     assert [drives.get_output_port(i).size() for i in range(4)] == [2 * M, M, M, M]
-    assert drives.num_continuous_states() == 2 * M
+    assert drives.num_continuous_states() == 3 * M
+    state = drives.CreateDefaultContext().get_continuous_state()
+    assert (state.num_q(), state.num_v(), state.num_z()) == (M, M, M)
     expected = {("torque", "state"): False, ("torque", "applied_torque"): True,
-                ("torque", "torque_saturated"): True, ("wire_tension", "state"): False,
-                ("wire_tension", "applied_torque"): False,
-                ("wire_tension", "torque_saturated"): False}
+                ("torque", "torque_saturated"): True, ("torque", "saturated_time"): False,
+                ("wire_tension", "state"): False, ("wire_tension", "applied_torque"): False,
+                ("wire_tension", "torque_saturated"): False,
+                ("wire_tension", "saturated_time"): False}
     for (i, o), value in expected.items():
         assert drives.HasDirectFeedthrough(drives.GetInputPort(i).get_index(),
                                            drives.GetOutputPort(o).get_index()) == value, (i, o)
@@ -52,7 +56,9 @@ def test_equation_12_by_hand():
     ctx = _context(drives, theta, theta_dot, torque, tension)
     xdot = drives.EvalTimeDerivatives(ctx).CopyToVector()
     np.testing.assert_allclose(xdot[:M], theta_dot, rtol=1e-15)
-    np.testing.assert_allclose(xdot[M:], (torque - C * theta_dot - R * tension) / A, rtol=1e-12)
+    np.testing.assert_allclose(xdot[M:2 * M], (torque - C * theta_dot - R * tension) / A,
+                               rtol=1e-12)
+    np.testing.assert_array_equal(xdot[2 * M:], 0.0)   # |torque| < 15.8: nothing saturated
     np.testing.assert_array_equal(drives.GetOutputPort("state").Eval(ctx),
                                   np.concatenate([theta, theta_dot]))
     # Holding torque r t with the reel at rest gives zero acceleration.
@@ -71,7 +77,10 @@ def test_torque_saturation():
     np.testing.assert_array_equal(drives.GetOutputPort("torque_saturated").Eval(ctx),
                                   [1, 1, 0, 0, 0, 1, 0, 1])
     xdot = drives.EvalTimeDerivatives(ctx).CopyToVector()
-    np.testing.assert_allclose(xdot[M:], (applied - C * theta_dot - R * tension) / A, rtol=1e-12)
+    np.testing.assert_allclose(xdot[M:2 * M], (applied - C * theta_dot - R * tension) / A,
+                               rtol=1e-12)
+    # The saturated time grows at 1 s/s exactly where the command is clipped.
+    np.testing.assert_array_equal(xdot[2 * M:], [1, 1, 0, 0, 0, 1, 0, 1])
 
 
 def test_caching_disabled_gives_identical_results():
@@ -83,12 +92,12 @@ def test_caching_disabled_gives_identical_results():
     for port in ("applied_torque", "torque_saturated"):
         drives.GetOutputPort(port).Eval(cached)
     drives.EvalTimeDerivatives(cached)
-    cached.SetContinuousState(np.concatenate(args2[:2]))   # new values must invalidate
+    cached.SetContinuousState(np.concatenate(args2[:2] + [np.ones(M)]))   # must invalidate
     drives.GetInputPort("torque").FixValue(cached, args2[2])
     drives.GetInputPort("wire_tension").FixValue(cached, args2[3])
-    uncached = _context(drives, *args2)
+    uncached = _context(drives, *args2, saturated_time=np.ones(M))
     uncached.DisableCaching()
-    for port in ("state", "applied_torque", "torque_saturated"):
+    for port in ("state", "applied_torque", "torque_saturated", "saturated_time"):
         np.testing.assert_array_equal(drives.GetOutputPort(port).Eval(cached),
                                       drives.GetOutputPort(port).Eval(uncached))
     np.testing.assert_array_equal(drives.EvalTimeDerivatives(cached).CopyToVector(),
@@ -105,7 +114,7 @@ def test_autodiff_jacobian_matches_finite_differences():
     z = np.concatenate([theta, theta_dot, torque, tension])
     zad = InitializeAutoDiff(z).ravel()
     actx = ad.CreateDefaultContext()
-    actx.SetContinuousState(zad[:2 * M])
+    actx.SetContinuousState(np.concatenate([zad[:2 * M], [AutoDiffXd(0.0)] * M]))
     ad.GetInputPort("torque").FixValue(actx, zad[2 * M:3 * M])
     ad.GetInputPort("wire_tension").FixValue(actx, zad[3 * M:])
     jac = ExtractGradient(ad.EvalTimeDerivatives(actx).CopyToVector())
@@ -118,7 +127,8 @@ def test_autodiff_jacobian_matches_finite_differences():
     fd = np.column_stack([(f(z + h * e) - f(z - h * e)) / (2 * h) for e in np.eye(z.size)])
     np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
     # d theta_dd / d tau is 1/a inside the limits and 0 where saturated.
-    dtheta_dd_dtau = np.diag(jac[M:, 2 * M:3 * M])
+    dtheta_dd_dtau = np.diag(jac[M:2 * M, 2 * M:3 * M])
+    np.testing.assert_array_equal(jac[2 * M:], 0.0)   # the saturation flags are piecewise constant
     np.testing.assert_allclose(dtheta_dd_dtau, [1 / A, 1 / A, 0, 0, 1 / A, 1 / A, 0, 1 / A],
                                rtol=1e-12)
     flags = ad.GetOutputPort("torque_saturated").Eval(actx)
@@ -131,7 +141,7 @@ def test_symbolic_saturation_and_derivatives():
     sym = drives.ToSymbolic()
     tau = [Variable(f"tau{i}") for i in range(M)]
     ctx = sym.CreateDefaultContext()
-    ctx.SetContinuousState(np.zeros(2 * M))
+    ctx.SetContinuousState(np.zeros(3 * M))
     sym.GetInputPort("torque").FixValue(ctx, tau)
     sym.GetInputPort("wire_tension").FixValue(ctx, np.full(M, 100.0))
     applied = sym.GetOutputPort("applied_torque").Eval(ctx)
@@ -142,17 +152,19 @@ def test_symbolic_saturation_and_derivatives():
     clipped = np.clip(values, -TAU_MAX, TAU_MAX)
     np.testing.assert_allclose(Evaluate(applied, env).ravel(), clipped)
     np.testing.assert_array_equal(Evaluate(flags, env).ravel(), [1, 1, 0, 0, 0, 0, 0, 1])
-    np.testing.assert_allclose(Evaluate(xdot, env).ravel()[M:], (clipped - R * 100.0) / A,
+    np.testing.assert_allclose(Evaluate(xdot, env).ravel()[M:2 * M], (clipped - R * 100.0) / A,
                                rtol=1e-12)
+    np.testing.assert_array_equal(Evaluate(xdot, env).ravel()[2 * M:], [1, 1, 0, 0, 0, 0, 0, 1])
 
 
 def test_state_helpers_and_errors():
     drives = DriveUnits(RIG)
     ctx = drives.CreateDefaultContext()
     np.testing.assert_array_equal(ctx.get_continuous_state_vector().CopyToVector(), 0.0)
+    ctx.SetContinuousState(np.r_[np.zeros(2 * M), np.full(M, 0.5)])
     drives.set_drive_state(ctx, np.arange(M), -np.arange(M))
     np.testing.assert_array_equal(ctx.get_continuous_state_vector().CopyToVector(),
-                                  np.r_[np.arange(M), -np.arange(M)])
+                                  np.r_[np.arange(M), -np.arange(M), np.full(M, 0.5)])
     np.testing.assert_array_equal(drive_state_vector([1.0, 2.0]), [1, 2, 0, 0])
     with pytest.raises(ValueError, match="pass 8"):
         drives.set_drive_state(ctx, np.zeros(3))
@@ -162,35 +174,38 @@ def test_state_helpers_and_errors():
         DriveUnits(object())
 
 
-def test_saturation_is_counted_per_integrator_step():
-    """A command above tau_max on drive 0 only: its count grows by one per step, the
-    others stay zero; the count is state (no feedthrough)."""
+def test_saturated_time_integrates_the_clipped_interval():
+    """Drive 0 commanded above tau_max for the first 7.3 ms of a 10.5 ms run (a step input,
+    switching between integrator steps), the others inside their limits: drive 0's
+    saturated time is 7.3 ms to the integrator's resolution of the switch, the others zero,
+    whatever the step size; the output is state (no feedthrough)."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
-
-    from cdpr_drake.rig import load_rig
-    from cdpr_drake.systems.drives import DriveUnits
+    from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
 
     rig = load_rig()
     m = rig.num_wires
     builder = DiagramBuilder()
     drives = builder.AddSystem(DriveUnits(rig))
-    tau = np.full(m, 0.1)
-    tau[0] = rig.tau_max[0] + 1.0
-    torque = builder.AddSystem(ConstantVectorSource(tau))
+    high = np.full(m, 0.1)
+    high[0] = rig.tau_max[0] + 1.0
+    low = np.full(m, 0.1)
+    step = PiecewisePolynomial.ZeroOrderHold([0.0, 0.0073, 1.0], np.column_stack([high, low, low]))
+    torque = builder.AddSystem(TrajectorySource(step))
     tension = builder.AddSystem(ConstantVectorSource(np.full(m, 10.0)))
     builder.Connect(torque.get_output_port(), drives.GetInputPort("torque"))
     builder.Connect(tension.get_output_port(), drives.GetInputPort("wire_tension"))
     diagram = builder.Build()
-    simulator = Simulator(diagram)
-    simulator.get_mutable_integrator().set_fixed_step_mode(True)
-    simulator.get_mutable_integrator().set_maximum_step_size(1e-3)
-    simulator.AdvanceTo(0.0105)
-    ctx = drives.GetMyContextFromRoot(simulator.get_context())
-    count = drives.GetOutputPort("saturation_count").Eval(ctx)
-    steps = simulator.get_integrator().get_num_steps_taken()
-    assert count[0] == steps and steps >= 10
-    np.testing.assert_array_equal(count[1:], 0.0)
-    out = drives.GetOutputPort("saturation_count").get_index()
+    for step_size in (1e-3, 1e-4):
+        simulator = Simulator(diagram)
+        simulator.get_mutable_integrator().set_fixed_step_mode(True)
+        simulator.get_mutable_integrator().set_maximum_step_size(step_size)
+        simulator.AdvanceTo(0.0105)
+        ctx = drives.GetMyContextFromRoot(simulator.get_context())
+        saturated = drives.GetOutputPort("saturated_time").Eval(ctx)
+        # RK3 integrates the step input exactly except inside the one step that straddles it.
+        assert abs(saturated[0] - 0.0073) <= step_size, (step_size, saturated[0])
+        np.testing.assert_array_equal(saturated[1:], 0.0)
+    out = drives.GetOutputPort("saturated_time").get_index()
     assert not any(drives.HasDirectFeedthrough(i, out) for i in range(drives.num_input_ports()))

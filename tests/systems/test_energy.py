@@ -90,7 +90,7 @@ def test_closed_diagram_conserves_energy():
     def energies():
         x = plant_ctx.get_continuous_state_vector().CopyToVector()
         p, R, v, w = x[:3], _quat_to_R(x[3:7]), x[7:10], x[10:13]
-        theta, theta_dot = np.split(drive_ctx.get_continuous_state_vector().CopyToVector(), 2)
+        theta, theta_dot = np.split(drives.GetOutputPort("state").Eval(drive_ctx), 2)
         r_c = R @ c
         v_c = v + np.cross(w, r_c)
         kinetic = 0.5 * rig.mass * v_c @ v_c + 0.5 * w @ (R @ I_c @ R.T) @ w

@@ -1,0 +1,198 @@
+"""The compiled kernels against the generic (numpy) code of the blocks they speed up.
+
+Each kernel is checked at random inputs, including the branches (slack wires, clipped
+damping, saturated torques, air from behind or sideways, an empty polygon), against
+a separately written route: the numpy formulas the blocks keep for AutoDiffXd."""
+
+import numpy as np
+import pytest
+
+from cdpr_drake import kernels, load_rig
+from cdpr_drake.aero import QuasiSteadyWind, _MIN_AIRSPEED, aero_wrench, compile_aero_model, \
+    kernel_arrays
+from cdpr_drake.kinematics import wire_geometry
+from cdpr_drake.systems.aircraft import aircraft_accelerations, aircraft_state_vector, \
+    rotation_from_quaternion
+from cdpr_drake.systems.drives import saturate_torque
+from cdpr_drake.systems.wires import home_wire_lengths, wire_tension_law
+from cdpr_drake.tension.polygon import polygon_vertices
+
+RIG = load_rig()
+M = RIG.num_wires
+RNG = np.random.default_rng(20261214)
+
+
+def _random_state(rng, scale=1.0):
+    rpy = rng.normal(scale=0.1 * scale, size=3)
+    x = aircraft_state_vector(RIG.home_position + rng.normal(scale=0.02 * scale, size=3), rpy,
+                              rng.normal(scale=0.3 * scale, size=3),
+                              rng.normal(scale=1.0 * scale, size=3))
+    x[3:7] *= 1.0 + rng.normal(scale=1e-3)   # an integrator's |q| != 1
+    return x
+
+
+def _wire_constants(damping):
+    return np.ascontiguousarray(np.column_stack([
+        RIG.attachments, RIG.pulleys, RIG.ea, damping, RIG.r, home_wire_lengths(RIG)]))
+
+
+@pytest.mark.parametrize("damping", [0.0, 300.0])
+def test_wire_forces_match_the_numpy_tension_law_and_J_t(damping):
+    wires = _wire_constants(np.full(M, damping))
+    slack_seen = clipped_seen = 0
+    for _ in range(200):
+        x = _random_state(RNG)
+        theta = RNG.normal(scale=0.3, size=M)
+        theta_dot = RNG.normal(scale=5.0, size=M)
+        drive = np.concatenate([theta, theta_dot])
+        t, wrench, slack = np.empty(M), np.empty(6), np.empty(M)
+        assert kernels.wire_forces(x, drive, wires, t, wrench, slack) == -1
+        R = rotation_from_quaternion(x[3:7])
+        geo = wire_geometry(RIG, x[:3], R)
+        l_dot = -geo.J.T @ x[7:13]
+        l0 = home_wire_lengths(RIG) - RIG.r * theta
+        t_ref = wire_tension_law(geo.lengths, l_dot, l0, -RIG.r * theta_dot, RIG.ea, damping)
+        np.testing.assert_allclose(t, t_ref, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(wrench, geo.J @ t_ref, rtol=1e-12, atol=1e-8)
+        np.testing.assert_array_equal(slack, (geo.lengths <= l0).astype(float))
+        slack_seen += int(slack.sum())
+        clipped_seen += int(np.sum((t == 0.0) & (slack == 0.0)))
+    assert slack_seen > 0
+    if damping > 0:
+        assert clipped_seen > 0   # damping pushing a taut wire below zero: clipped
+
+
+def test_wire_forces_report_the_first_impossible_reel_angle():
+    wires = _wire_constants(np.zeros(M))
+    drive = np.zeros(2 * M)
+    drive[[2, 5]] = home_wire_lengths(RIG)[[2, 5]] / RIG.r[[2, 5]] + 1.0   # l0 < 0
+    out = np.empty(M), np.empty(6), np.empty(M)
+    assert kernels.wire_forces(_random_state(RNG, 0.0), drive, wires, *out) == 2
+
+
+def test_wire_geometry_matches_kinematics():
+    wires = _wire_constants(np.zeros(M))
+    for _ in range(50):
+        x = _random_state(RNG)
+        J, lengths, rates = np.empty((6, M)), np.empty(M), np.empty(M)
+        assert kernels.wire_geometry(x, wires, J, lengths, rates) == -1
+        geo = wire_geometry(RIG, x[:3], rotation_from_quaternion(x[3:7]))
+        np.testing.assert_allclose(J, geo.J, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(lengths, geo.lengths, rtol=1e-14)
+        np.testing.assert_allclose(rates, -geo.J.T @ x[7:13], rtol=1e-12, atol=1e-14)
+
+
+def test_rigid_body_rates_match_the_numpy_newton_euler():
+    com, inertia = np.asarray(RIG.com, float), np.asarray(RIG.inertia_com, float)
+    body = np.concatenate([com, inertia.ravel(), np.linalg.inv(inertia).ravel(),
+                           [1.0 / RIG.mass], RIG.gravity])
+    lam = 10.0
+    for _ in range(100):
+        x = _random_state(RNG)
+        wire, aero = RNG.normal(scale=50.0, size=6), RNG.normal(scale=5.0, size=6)
+        out = np.empty(13)
+        kernels.rigid_body_rates(x, wire, aero, body, lam, out)
+        q, w = x[3:7], x[10:13]
+        a_o, alpha = aircraft_accelerations(RIG, rotation_from_quaternion(q), w, wire + aero)
+        # 1/2 (0, w) (x) q as a 4x4 matrix, written independently of the kernel's form.
+        Omega = 0.5 * np.array([[0, -w[0], -w[1], -w[2]], [w[0], 0, -w[2], w[1]],
+                                [w[1], w[2], 0, -w[0]], [w[2], -w[1], w[0], 0]])
+        q_dot = Omega @ q + lam * (1.0 - q @ q) * q
+        np.testing.assert_allclose(out, np.concatenate([x[7:10], q_dot, a_o, alpha]),
+                                   rtol=1e-12, atol=1e-10)
+
+
+def test_drive_rates_match_eq_12_with_saturation():
+    drives = np.ascontiguousarray(np.column_stack(
+        [RIG.tau_min, RIG.tau_max, RIG.c, RIG.r, 1.0 / np.asarray(RIG.a)]))
+    for _ in range(50):
+        x = RNG.normal(size=3 * M)
+        tau = RNG.uniform(-25.0, 25.0, size=M)
+        t = RNG.uniform(0.0, 900.0, size=M)
+        out = np.empty(3 * M)
+        kernels.drive_rates(x, tau, t, drives, out)
+        tau_sat, flag = saturate_torque(tau, RIG.tau_min, RIG.tau_max)
+        theta_dot = x[M:2 * M]
+        np.testing.assert_array_equal(out[:M], theta_dot)
+        np.testing.assert_allclose(out[M:2 * M], (tau_sat - RIG.c * theta_dot - RIG.r * t)
+                                   / RIG.a, rtol=1e-13)
+        np.testing.assert_array_equal(out[2 * M:], flag)
+
+
+@pytest.mark.parametrize("feedforward", [True, False])
+def test_servo_torque_matches_the_controller_law(feedforward):
+    from cdpr_drake.systems.controller import PdController, PdFeedforwardController
+
+    servo = (PdFeedforwardController if feedforward else PdController)(RIG)
+    consts = np.ascontiguousarray(np.column_stack([servo._kp, servo._kd, RIG.a, RIG.c, RIG.r]))
+    for _ in range(20):
+        ref, drive, t = RNG.normal(size=3 * M), RNG.normal(size=2 * M), RNG.uniform(0, 500, M)
+        out = np.empty(M)
+        kernels.servo_torque(ref, drive, t, consts, feedforward, out)
+        np.testing.assert_allclose(out, servo.torque(ref, t, drive), rtol=1e-14, atol=1e-14)
+
+
+def test_held_joint_reference_is_the_taylor_hold_pre_stretched():
+    l0_ref = home_wire_lengths(RIG)
+    consts = np.ascontiguousarray(np.column_stack([RIG.ea, RIG.r, l0_ref]))
+    for _ in range(20):
+        held = np.concatenate([l0_ref + RNG.normal(scale=0.01, size=M),
+                               RNG.normal(scale=0.1, size=M), RNG.normal(size=M), [0.37]])
+        tau, t = RNG.uniform(0, 0.01), RNG.uniform(0, 800, M)
+        out = np.empty(4 * M)
+        kernels.held_joint_reference(held, tau, t, consts, out)
+        l, ld, ldd = held[:M], held[M:2 * M], held[2 * M:3 * M]
+        length = l + ld * tau + 0.5 * ldd * tau ** 2
+        rate = ld + ldd * tau
+        scale = RIG.ea / (RIG.ea + t)
+        np.testing.assert_allclose(out[:M], (l0_ref - length * scale) / RIG.r, rtol=1e-12)
+        np.testing.assert_allclose(out[M:2 * M], -rate * scale / RIG.r, rtol=1e-12)
+        np.testing.assert_allclose(out[2 * M:3 * M], -ldd * scale / RIG.r, rtol=1e-12)
+        np.testing.assert_allclose(out[3 * M:], length, rtol=1e-14)
+
+
+@pytest.mark.parametrize("config", [
+    QuasiSteadyWind(),
+    QuasiSteadyWind(airspeed=12.0, flow_direction=[-0.8, 0.6, 0.0]),
+    QuasiSteadyWind(alpha_table=[-0.2, 0.0, 0.3], cl_table=[-0.5, 0.1, 1.2],
+                    cd_table=[0.05, 0.02, 0.09], cm_table=[0.01, 0.0, -0.03]),
+])
+def test_aero_kernel_matches_the_python_model(config):
+    model = compile_aero_model(config)
+    params, alpha, table = kernel_arrays(model)
+    for k in range(100):
+        x = _random_state(RNG, scale=3.0 if k % 2 else 0.5)
+        if k % 10 == 0:
+            x[3:7] = [np.cos(1.4), 0.0, np.sin(1.4), 0.0]   # pitched ~160 deg: past the table
+        gust = RNG.normal(scale=2.0, size=3)
+        out = np.empty(6)
+        kernels.aero_wrench(x, gust, params, alpha, table, _MIN_AIRSPEED, out)
+        np.testing.assert_allclose(out, aero_wrench(model, x, gust), rtol=1e-12, atol=1e-12)
+    # The relative air at rest: exactly zero load, as in the Python model.
+    x = aircraft_state_vector(RIG.home_position, np.zeros(3), velocity=model.free_stream)
+    out = np.full(6, np.nan)
+    kernels.aero_wrench(x, np.zeros(3), params, alpha, table, _MIN_AIRSPEED, out)
+    np.testing.assert_array_equal(out, 0.0)
+
+
+def test_polygon_kernel_finds_the_best_vertex_of_the_numpy_enumeration():
+    found_any = empty_seen = 0
+    for k in range(300):
+        N = np.linalg.qr(RNG.normal(size=(M, 2)))[0]
+        centre = N @ RNG.normal(scale=30.0, size=2) + RNG.normal(scale=5.0, size=M)
+        half = RNG.uniform(-20.0 if k % 7 == 0 else 5.0, 100.0, size=M)
+        lo, hi = centre - half, centre + half
+        c = RNG.normal(size=2)
+        tol = 1e-11 * max(1.0, np.abs(lo).max(), np.abs(hi).max())
+        lam = np.full(2, np.nan)
+        found = kernels.best_polygon_vertex(N, lo, hi, c, tol, lam)
+        vertices = polygon_vertices(N, lo, hi, tol)
+        assert found == (len(vertices) > 0)
+        if not found:
+            empty_seen += 1
+            continue
+        found_any += 1
+        best = (vertices @ c).max()
+        assert c @ lam == pytest.approx(best, rel=1e-12, abs=1e-9)
+        assert np.all(N @ lam >= lo - 1e-9) and np.all(N @ lam <= hi + 1e-9)
+    assert found_any > 100 and empty_seen > 5
