@@ -21,11 +21,11 @@ factory looked up by the config's type in :data:`TRAJECTORY_FACTORIES`,
 """
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
 from cdpr_drake.rig import Rig, load_rig
 from cdpr_drake.scenario import (
@@ -104,13 +104,27 @@ class WindTunnelDiagram:
     rig: Rig
     scenario: Scenario
     systems: dict
-    loggers: dict[str, VectorLogSink] = field(default_factory=dict)
+    #: One VectorLogSink ("log") behind a Multiplexer ("log_mux") of every logged signal
+    #: (one logger instead of 18 halves the logging cost: each costs per step and per sample).
+    logger: Optional[VectorLogSink] = None
+    #: Logged signal name -> its rows of the logger's data.
+    log_rows: dict[str, slice] = field(default_factory=dict)
 
     def __getattr__(self, name):
         systems = self.__dict__.get("systems", {})
         if name in systems:
             return systems[name]
         raise AttributeError(name)
+
+    def logged_signals(self, root_context) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """``(time (n,), {signal name: (n, width) array})`` logged so far in ``root_context``."""
+        if self.logger is None:
+            raise ValueError("this diagram was built with log=False; build it with log=True to "
+                             "read logged signals")
+        log = self.logger.FindLog(root_context)
+        data = log.data()
+        return (log.sample_times().copy(),
+                {name: data[rows].T.copy() for name, rows in self.log_rows.items()})
 
     def set_initial_conditions(self, diagram_context) -> None:
         """A consistent start at the context's time: the body at the trajectory's pose and
@@ -196,15 +210,20 @@ def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> Wind
 
     for name, (system, port) in _EXPORTED.items():
         builder.ExportOutput(s[system].GetOutputPort(port), name)
-    loggers = {}
-    for name, (system, port) in (LOGGED_SIGNALS.items() if log else ()):
-        logger = LogVectorOutput(s[system].GetOutputPort(port), builder,
-                                 scenario.log_period)
-        logger.set_name(f"log_{name}")
-        loggers[name] = logger
+    logger, log_rows = None, {}
+    if log:
+        ports = [s[system].GetOutputPort(port) for system, port in LOGGED_SIGNALS.values()]
+        mux = builder.AddNamedSystem("log_mux", Multiplexer([p.size() for p in ports]))
+        start = 0
+        for i, (name, port) in enumerate(zip(LOGGED_SIGNALS, ports)):
+            builder.Connect(port, mux.get_input_port(i))
+            log_rows[name] = slice(start, start + port.size())
+            start += port.size()
+        logger = LogVectorOutput(mux.get_output_port(), builder, scenario.log_period)
+        logger.set_name("log")
     diagram = builder.Build()
     diagram.set_name("wind_tunnel")
-    return WindTunnelDiagram(diagram, rig, scenario, systems, loggers)
+    return WindTunnelDiagram(diagram, rig, scenario, systems, logger, log_rows)
 
 
 def _factory(table, config, field_name):

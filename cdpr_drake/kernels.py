@@ -31,6 +31,12 @@ __all__ = [
     "held_joint_reference",
     "aero_wrench",
     "best_polygon_vertex",
+    "min_norm_tensions",
+    "stiffness_coefficients",
+    "wire_kinematics",
+    "tracked_null_space",
+    "lambda_bounds",
+    "null_space_residual",
 ]
 
 #: Columns of the (m, 10) wire constants: attachment P_i in B (3) [m], pulley B_i in W (3)
@@ -400,3 +406,278 @@ def best_polygon_vertex(N, lo, hi, c, tol, out):
                     out[1] = lam1
                     found = True
     return found
+
+
+@njit(cache=True)
+def _cholesky_solve(A, b, n, out):
+    # In place: A (n, n) symmetric positive definite becomes its Cholesky factor's lower
+    # triangle; out = A^-1 b. Returns False when a pivot is not > 0 (A singular or
+    # indefinite to rounding).
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    for i in range(n):             # L y = b
+        s = b[i]
+        for k in range(i):
+            s -= A[i, k] * out[k]
+        out[i] = s / A[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        s = out[i]
+        for k in range(i + 1, n):
+            s -= A[k, i] * out[k]
+        out[i] = s / A[i, i]
+    return True
+
+
+@njit(cache=True)
+def min_norm_tensions(J, F, out):
+    """Eq. 19's particular solution T_bar = -J^T (J J^T)^-1 F (m) into ``out``, by a
+    Cholesky factorisation of J J^T (6 x 6). Returns False when J J^T is not positive
+    definite to rounding (a singular pose) or the result is not finite."""
+    n, m = J.shape
+    G = np.empty((n, n))
+    for a in range(n):
+        for b in range(a + 1):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * J[b, i]
+            G[a, b] = s
+            G[b, a] = s
+    y = np.empty(n)
+    if not _cholesky_solve(G, F, n, y):
+        return False
+    ok = True
+    for i in range(m):
+        s = 0.0
+        for a in range(n):
+            s += J[a, i] * y[a]
+        out[i] = -s
+        if not math.isfinite(s):
+            ok = False
+    return ok
+
+
+@njit(cache=True)
+def stiffness_coefficients(J, lengths, attachment_vectors, unit_vectors, ea, weights, elastic,
+                           slope):
+    """The stiffness objective f(T) = const + slope . T of
+    :class:`cdpr_drake.tension.common.StiffnessObjective` (its docstring derives the closed
+    form): writes ``slope`` (m) and returns ``const``; ``weights`` (6) on diag(K),
+    ``elastic`` divides each by the zero-tension elastic stiffness at the pose. Returns NaN
+    when an elastic scale is not > 0."""
+    m = J.shape[1]
+    w = np.empty(6)
+    const = 0.0
+    for j in range(6):
+        offset = 0.0
+        for i in range(m):
+            offset += J[j, i] * J[j, i] * (ea[i] / lengths[i])
+        if elastic:
+            if not offset > 0.0:
+                return np.nan
+            w[j] = weights[j] / offset
+        else:
+            w[j] = weights[j]
+        const += w[j] * offset
+    # Rotational slope about world axis a: sum_{b != a} r_b (r_b / l + u_b); weighted,
+    # v_b = sum_a w_{3+a} - w_{3+b}; translational slopes are all 1 / l.
+    w_rot = w[3] + w[4] + w[5]
+    w_trans = w[0] + w[1] + w[2]
+    for i in range(m):
+        inv_l = 1.0 / lengths[i]
+        s = w_trans * inv_l
+        for b in range(3):
+            r = attachment_vectors[i, b]
+            s += r * (r * inv_l + unit_vectors[i, b]) * (w_rot - w[3 + b])
+        slope[i] = s
+    return const
+
+
+@njit(cache=True)
+def wire_kinematics(p, R, V, A, attachments, pulleys, out):
+    """The float core of :func:`cdpr_drake.kinematics.inverse_kinematics`: for pose
+    (p (3), R (3, 3) orthonormal) and spatial velocity/acceleration V, A (6) =
+    [v_WO; w_WB], [a_WO; alpha_WB] (world), writes the (15, m) rows
+    [r_i = R P_i (3), L_i (3), l_i, u_i (3), r_i x u_i (3), l_dot_i, l_ddot_i]
+    with l_dot = -J^T V and l_ddot = -J^T A - J_dot^T V. attachments (m, 3): P_i in B,
+    pulleys (m, 3): B_i in W. Returns -1, or the index of a wire of zero (or NaN) length."""
+    m = attachments.shape[0]
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+    vx, vy, vz, wx, wy, wz = V[0], V[1], V[2], V[3], V[4], V[5]
+    ax, ay, az, bx, by, bz = A[0], A[1], A[2], A[3], A[4], A[5]
+    for i in range(m):
+        Px, Py, Pz = attachments[i, 0], attachments[i, 1], attachments[i, 2]
+        rx = r00 * Px + r01 * Py + r02 * Pz
+        ry = r10 * Px + r11 * Py + r12 * Pz
+        rz = r20 * Px + r21 * Py + r22 * Pz
+        Lx = pulleys[i, 0] - p[0] - rx
+        Ly = pulleys[i, 1] - p[1] - ry
+        Lz = pulleys[i, 2] - p[2] - rz
+        ln = math.sqrt(Lx * Lx + Ly * Ly + Lz * Lz)
+        if not ln > 0.0:
+            return i
+        ux, uy, uz = Lx / ln, Ly / ln, Lz / ln
+        mx = ry * uz - rz * uy
+        my = rz * ux - rx * uz
+        mz = rx * uy - ry * ux
+        rdx = wy * rz - wz * ry
+        rdy = wz * rx - wx * rz
+        rdz = wx * ry - wy * rx
+        Ldx, Ldy, Ldz = -(vx + rdx), -(vy + rdy), -(vz + rdz)
+        ul = ux * Ldx + uy * Ldy + uz * Ldz
+        udx = (Ldx - ux * ul) / ln
+        udy = (Ldy - uy * ul) / ln
+        udz = (Ldz - uz * ul) / ln
+        mdx = (rdy * uz - rdz * uy) + (ry * udz - rz * udy)
+        mdy = (rdz * ux - rdx * uz) + (rz * udx - rx * udz)
+        mdz = (rdx * uy - rdy * ux) + (rx * udy - ry * udx)
+        out[0, i], out[1, i], out[2, i] = rx, ry, rz
+        out[3, i], out[4, i], out[5, i] = Lx, Ly, Lz
+        out[6, i] = ln
+        out[7, i], out[8, i], out[9, i] = ux, uy, uz
+        out[10, i], out[11, i], out[12, i] = mx, my, mz
+        out[13, i] = -((ux * vx + uy * vy + uz * vz) + (mx * wx + my * wy + mz * wz))
+        out[14, i] = (-((ux * ax + uy * ay + uz * az) + (mx * bx + my * by + mz * bz))
+                      - ((udx * vx + udy * vy + udz * vz) + (mdx * wx + mdy * wy + mdz * wz)))
+    return -1
+
+
+@njit(cache=True)
+def tracked_null_space(J, previous, out):
+    """The orthonormal basis of Null(J) closest to ``previous`` (m, k) in the Frobenius norm,
+    into ``out`` (m, k): the orthogonal polar factor of P previous, with
+    P = I - J^T (J J^T)^-1 J the projector onto Null(J). (For any orthonormal basis N0,
+    the Procrustes answer N0 polar(N0^T previous) equals polar(N0 N0^T previous).)
+
+    The polar factor comes from Newton-Schulz iterations X <- X (3 I - X^T X) / 2, which
+    converge quadratically when the singular values of P previous lie in (0, sqrt 3): true
+    for a previous basis from a nearby pose. Returns False (``out`` meaningless) when J J^T
+    is singular or the iteration does not converge to 1e-14, so the caller can fall back to
+    an SVD."""
+    n, m = J.shape
+    k = previous.shape[1]
+    G = np.empty((n, n))
+    for a in range(n):
+        for b in range(a + 1):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * J[b, i]
+            G[a, b] = s
+            G[b, a] = s
+    # Factor once, then solve for the k columns of J previous.
+    JP = np.empty(n)
+    y = np.empty(n)
+    for c in range(k):
+        for a in range(n):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * previous[i, c]
+            JP[a] = s
+        if c == 0:
+            if not _cholesky_solve(G, JP, n, y):
+                return False
+        else:  # G holds the factor now: two triangular solves
+            for i in range(n):
+                s = JP[i]
+                for q in range(i):
+                    s -= G[i, q] * y[q]
+                y[i] = s / G[i, i]
+            for i in range(n - 1, -1, -1):
+                s = y[i]
+                for q in range(i + 1, n):
+                    s -= G[q, i] * y[q]
+                y[i] = s / G[i, i]
+        for i in range(m):
+            s = 0.0
+            for a in range(n):
+                s += J[a, i] * y[a]
+            out[i, c] = previous[i, c] - s
+    gram = np.empty((k, k))
+    X = out
+    converged = False
+    for _ in range(30):
+        err = 0.0
+        for a in range(k):
+            for b in range(k):
+                s = 0.0
+                for i in range(m):
+                    s += X[i, a] * X[i, b]
+                gram[a, b] = s
+                e = abs(s - (1.0 if a == b else 0.0))
+                if e > err:
+                    err = e
+        if not err < 1.0:
+            return False   # far from orthonormal: Newton-Schulz may diverge
+        if err < 1e-14:
+            converged = True
+            break
+
+        row = np.empty(k)
+        for i in range(m):
+            for b in range(k):
+                s = 0.0
+                for a in range(k):
+                    s += X[i, a] * ((3.0 if a == b else 0.0) - gram[a, b])
+                row[b] = 0.5 * s
+            for b in range(k):
+                X[i, b] = row[b]
+    if not converged:
+        return False
+    # A posteriori: X must annihilate J to rounding (an ill-conditioned J J^T would make
+    # the projector inaccurate without a failed pivot).
+    scale = 0.0
+    for a in range(n):
+        for i in range(m):
+            if abs(J[a, i]) > scale:
+                scale = abs(J[a, i])
+    for a in range(n):
+        for c in range(k):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * X[i, c]
+            if not abs(s) <= 1e-13 * scale:
+                return False
+    return True
+
+
+@njit(cache=True)
+def lambda_bounds(eta, phi, T_bar, lo, hi):
+    """Eq. 21's rows in lambda: ``lo = eta - T_bar``, ``hi = phi - T_bar``; returns the
+    tension scale max(1, |eta|, |phi|, |T_bar|) [N] the tolerances are relative to."""
+    scale = 1.0
+    for i in range(eta.shape[0]):
+        lo[i] = eta[i] - T_bar[i]
+        hi[i] = phi[i] - T_bar[i]
+        scale = max(scale, abs(eta[i]), abs(phi[i]), abs(T_bar[i]))
+    return scale
+
+
+@njit(cache=True)
+def null_space_residual(J, N):
+    """``(max |J N|, max |N|)``: how far N (m, k) is from being annihilated by J (6, m)."""
+    worst = 0.0
+    for a in range(J.shape[0]):
+        for c in range(N.shape[1]):
+            s = 0.0
+            for i in range(J.shape[1]):
+                s += J[a, i] * N[i, c]
+            if not math.isfinite(s):
+                return np.nan, np.nan   # a NaN must fail the caller's check, not vanish
+            worst = max(worst, abs(s))
+    size = 0.0
+    for i in range(N.shape[0]):
+        for c in range(N.shape[1]):
+            size = max(size, abs(N[i, c]))
+    return worst, size

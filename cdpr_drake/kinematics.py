@@ -29,6 +29,8 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
+from cdpr_drake import kernels
+
 __all__ = [
     "WireGeometry",
     "as_rotation_matrix",
@@ -141,9 +143,13 @@ def wire_geometry(rig, p, R) -> WireGeometry:
     return WireGeometry(p, Rm, r, L, lengths, u, J)
 
 
+_ZERO6 = np.zeros(6)
+
+
 def _kinematics_float(rig, p, Rm, V, A):
-    """Float-only core of :func:`wire_geometry` / :func:`inverse_kinematics`, written out per
-    wire (for m ~ 8, numpy's per-call overhead costs more than the arithmetic).
+    """Float-only core of :func:`wire_geometry` / :func:`inverse_kinematics`, compiled
+    (:func:`cdpr_drake.kernels.wire_kinematics`; for m ~ 8, numpy's per-call overhead
+    costs more than the arithmetic).
 
     ``p`` (3,) and ``Rm`` (3, 3) float64 arrays, trusted (already validated); ``V``, ``A``
     (6,) float arrays or None (then only the geometry is formed). Returns
@@ -151,52 +157,11 @@ def _kinematics_float(rig, p, Rm, V, A):
     length, for which the caller falls back to the numpy path. The geometry's arrays are views of
     one (15, m) buffer; J is C-contiguous.
     """
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = Rm.tolist()
-    px, py, pz = p.tolist()
-    rows = ([], [], [], [], [], [], [], [], [], [], [], [], [], [], [])
-    (rx_, ry_, rz_, Lx_, Ly_, Lz_, l_, ux_, uy_, uz_, mx_, my_, mz_, ld_, ldd_) = rows
     kin = V is not None
-    if kin:
-        vx, vy, vz, wx, wy, wz = V.tolist()
-        ax, ay, az, bx, by, bz = A.tolist()
-    for (Px, Py, Pz), (Bx, By, Bz) in zip(rig.attachments.tolist(), rig.pulleys.tolist()):
-        rx = r00 * Px + r01 * Py + r02 * Pz
-        ry = r10 * Px + r11 * Py + r12 * Pz
-        rz = r20 * Px + r21 * Py + r22 * Pz
-        Lx = Bx - px - rx
-        Ly = By - py - ry
-        Lz = Bz - pz - rz
-        ln = math.sqrt(Lx * Lx + Ly * Ly + Lz * Lz)
-        if not ln > 0.0:
-            return None  # an attachment on its pulley (or NaN): the numpy path handles it
-        ux, uy, uz = Lx / ln, Ly / ln, Lz / ln
-        mx = ry * uz - rz * uy
-        my = rz * ux - rx * uz
-        mz = rx * uy - ry * ux
-        rx_.append(rx); ry_.append(ry); rz_.append(rz)
-        Lx_.append(Lx); Ly_.append(Ly); Lz_.append(Lz)
-        l_.append(ln)
-        ux_.append(ux); uy_.append(uy); uz_.append(uz)
-        mx_.append(mx); my_.append(my); mz_.append(mz)
-        if kin:
-            # l_dot = -J^T V; l_ddot = -J^T A - J_dot^T V (see structure_matrix_derivative).
-            ld_.append(-((ux * vx + uy * vy + uz * vz) + (mx * wx + my * wy + mz * wz)))
-            rdx = wy * rz - wz * ry
-            rdy = wz * rx - wx * rz
-            rdz = wx * ry - wy * rx
-            Ldx, Ldy, Ldz = -(vx + rdx), -(vy + rdy), -(vz + rdz)
-            ul = ux * Ldx + uy * Ldy + uz * Ldz
-            udx = (Ldx - ux * ul) / ln
-            udy = (Ldy - uy * ul) / ln
-            udz = (Ldz - uz * ul) / ln
-            mdx = (rdy * uz - rdz * uy) + (ry * udz - rz * udy)
-            mdy = (rdz * ux - rdx * uz) + (rz * udx - rx * udz)
-            mdz = (rdx * uy - rdy * ux) + (rx * udy - ry * udx)
-            ldd_.append(-((ux * ax + uy * ay + uz * az) + (mx * bx + my * by + mz * bz))
-                        - ((udx * vx + udy * vy + udz * vz) + (mdx * wx + mdy * wy + mdz * wz)))
-    if not kin:
-        rows = rows[:13]
-    buf = np.array(rows)
+    buf = np.empty((15, rig.num_wires))
+    if kernels.wire_kinematics(p, Rm, V if kin else _ZERO6, A if kin else _ZERO6,
+                               rig.attachments, rig.pulleys, buf) >= 0:
+        return None  # an attachment on its pulley (or NaN): the numpy path handles it
     geo = WireGeometry(p, Rm, buf[0:3].T, buf[3:6].T, buf[6], buf[7:10].T, buf[7:13])
     if not kin:
         return geo, None, None
@@ -367,18 +332,27 @@ def null_space_basis(J, previous: Optional[np.ndarray] = None) -> np.ndarray:
     the null space to be the closest to it (orthogonal Procrustes: N <- N Q with Q
     the polar factor of N^T N_prev), so that lambda keeps its meaning along a
     trajectory instead of flipping sign or rotating as a bare SVD basis can.
+    For float arrays that closest basis is computed directly, as the polar factor of
+    the projection of ``previous`` onto Null(J)
+    (:func:`cdpr_drake.kernels.tracked_null_space`, ~10x cheaper than two SVDs); when
+    that is not accurate (a distant previous pose, a nearly singular J) the SVD route
+    runs instead.
     """
     J = np.asarray(J, float)
     m = J.shape[1]
+    if previous is not None:
+        previous = np.asarray(previous, float)
+        if previous.shape != (m, m - 6):
+            raise ValueError(f"previous basis has shape {previous.shape}; expected ({m}, {m - 6})")
+        N = np.empty((m, m - 6))
+        if J.shape[0] == 6 and kernels.tracked_null_space(J, previous, N):
+            return N
     _, s, vt = np.linalg.svd(J)
     if s[-1] < 1e-12 * s[0]:
         raise ValueError(f"J has rank < 6 (smallest singular value {s[-1]:.3e}): the pose is "
                          f"singular and the null space is not (m - 6)-dimensional")
     N = vt[6:].T
     if previous is not None:
-        previous = np.asarray(previous, float)
-        if previous.shape != (m, m - 6):
-            raise ValueError(f"previous basis has shape {previous.shape}; expected ({m}, {m - 6})")
         u_, _, vt_ = np.linalg.svd(N.T @ previous)
         N = N @ (u_ @ vt_)
     return N

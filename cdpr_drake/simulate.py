@@ -136,17 +136,7 @@ def _atomic_write(path, write, binary=False):
 
 
 def _collect(built: WindTunnelDiagram, context, stats) -> Results:
-    signals, time = {}, None
-    for name, logger in built.loggers.items():
-        log = logger.FindLog(context)
-        t = log.sample_times()
-        data = log.data().T.copy()
-        if time is None:
-            time = t.copy()
-        n = min(len(time), len(t))
-        time, data = time[:n], data[:n]
-        signals = {k: v[:n] for k, v in signals.items()}
-        signals[name] = data
+    time, signals = built.logged_signals(context)
     return Results(time, signals, signal_columns(built.rig), scenario_to_yaml(built.scenario),
                    stats)
 

@@ -196,3 +196,114 @@ def test_polygon_kernel_finds_the_best_vertex_of_the_numpy_enumeration():
         assert c @ lam == pytest.approx(best, rel=1e-12, abs=1e-9)
         assert np.all(N @ lam >= lo - 1e-9) and np.all(N @ lam <= hi + 1e-9)
     assert found_any > 100 and empty_seen > 5
+
+
+def _random_J(rng):
+    x = _random_state(rng, 2.0)
+    return wire_geometry(RIG, x[:3], rotation_from_quaternion(x[3:7])).J
+
+
+def test_min_norm_tensions_is_the_pseudo_inverse_solution():
+    for _ in range(50):
+        J = _random_J(RNG)
+        F = RNG.normal(scale=100.0, size=6)
+        T = np.empty(M)
+        assert kernels.min_norm_tensions(J, F, T)
+        np.testing.assert_allclose(T, -np.linalg.pinv(J) @ F, rtol=1e-9, atol=1e-9)
+    # Rank 5 (a zero row): refused, not garbage.
+    J = np.zeros((6, M))
+    J[:5, :5] = np.eye(5)
+    assert not kernels.min_norm_tensions(J, np.ones(6), np.empty(M))
+
+
+def _procrustes_by_svd(J, previous):
+    # The SVD route: any orthonormal basis of Null(J), rotated by the polar factor of
+    # N^T previous (what null_space_basis computed before the kernel).
+    N = np.linalg.svd(J)[2][6:].T
+    u, _, vt = np.linalg.svd(N.T @ previous)
+    return N @ (u @ vt)
+
+
+def test_tracked_null_space_is_the_procrustes_basis():
+    from cdpr_drake.kinematics import null_space_basis
+
+    for _ in range(100):
+        x = _random_state(RNG)
+        R = rotation_from_quaternion(x[3:7])
+        J0 = wire_geometry(RIG, x[:3], R).J
+        previous = _procrustes_by_svd(J0, RNG.normal(size=(M, 2)))
+        # The next pose along a 10 ms step of the random twist.
+        dx = x.copy()
+        dx[:3] += 0.01 * x[7:10]
+        J1 = wire_geometry(RIG, dx[:3], R @ _small_rotation(0.01 * x[10:13])).J
+        N = np.empty((M, 2))
+        assert kernels.tracked_null_space(J1, previous, N)
+        np.testing.assert_allclose(N, _procrustes_by_svd(J1, previous), atol=1e-12)
+        np.testing.assert_allclose(N, null_space_basis(J1, previous), atol=1e-12)
+        assert np.abs(J1 @ N).max() < 1e-13 and np.abs(N.T @ N - np.eye(2)).max() < 1e-14
+
+
+def test_tracked_null_space_refuses_a_basis_from_far_away_and_the_public_function_falls_back():
+    from cdpr_drake.kinematics import null_space_basis
+
+    J = _random_J(RNG)
+    # A "previous" basis nearly orthogonal to Null(J): its projection is almost rank 0.
+    previous = np.linalg.qr(J.T)[0][:, :2]
+    N = np.empty((M, 2))
+    assert not kernels.tracked_null_space(J, previous, N)
+    N = null_space_basis(J, previous)
+    assert np.abs(J @ N).max() < 1e-13 and np.abs(N.T @ N - np.eye(2)).max() < 1e-14
+
+
+def _small_rotation(w):
+    from cdpr_drake.kinematics import _exp_so3
+
+    return _exp_so3(np.asarray(w, float))
+
+
+def test_wire_kinematics_matches_the_numpy_inverse_kinematics():
+    from cdpr_drake.kinematics import structure_matrix_derivative
+
+    for _ in range(50):
+        x = _random_state(RNG)
+        R = rotation_from_quaternion(x[3:7])
+        V, A = x[7:13], RNG.normal(size=6)
+        out = np.empty((15, M))
+        assert kernels.wire_kinematics(x[:3], R, V, A, RIG.attachments, RIG.pulleys, out) == -1
+        # The numpy formulas of kinematics, written here on (m, 3) arrays.
+        r = RIG.attachments @ R.T
+        L = RIG.pulleys - x[:3] - r
+        lengths = np.linalg.norm(L, axis=1)
+        u = L / lengths[:, None]
+        J = np.vstack([u.T, np.cross(r, u).T])
+        np.testing.assert_allclose(out[0:3], r.T, atol=1e-15)
+        np.testing.assert_allclose(out[3:6], L.T, atol=1e-15)
+        np.testing.assert_allclose(out[6], lengths, rtol=1e-15)
+        np.testing.assert_allclose(out[7:13], J, atol=1e-15)
+        np.testing.assert_allclose(out[13], -J.T @ V, rtol=1e-12, atol=1e-14)
+        geo = wire_geometry(RIG, x[:3], R)
+        J_dot = structure_matrix_derivative(geo, V)
+        np.testing.assert_allclose(out[14], -J.T @ A - J_dot.T @ V, rtol=1e-11, atol=1e-13)
+    x = _random_state(RNG, 0.0)
+    pulleys = np.array(RIG.pulleys, float)
+    pulleys[3] = x[:3] + rotation_from_quaternion(x[3:7]) @ RIG.attachments[3]
+    assert kernels.wire_kinematics(x[:3], rotation_from_quaternion(x[3:7]), np.zeros(6),
+                                   np.zeros(6), RIG.attachments, pulleys, out) == 3
+
+
+def test_null_space_residual_and_lambda_bounds():
+    J = _random_J(RNG)
+    N = np.linalg.svd(J)[2][6:].T
+    worst, size = kernels.null_space_residual(J, N + 1e-3)
+    assert worst == pytest.approx(np.abs(J @ (N + 1e-3)).max(), rel=1e-12)
+    assert size == pytest.approx(np.abs(N + 1e-3).max(), rel=1e-15)
+    bad = N.copy()
+    bad[2, 1] = np.nan
+    assert np.isnan(kernels.null_space_residual(J, bad)[0])
+    eta, phi, T_bar = RNG.uniform(0, 50, M), RNG.uniform(500, 900, M), RNG.normal(0, 400, M)
+    lo, hi = np.empty(M), np.empty(M)
+    scale = kernels.lambda_bounds(eta, phi, T_bar, lo, hi)
+    np.testing.assert_array_equal(lo, eta - T_bar)
+    np.testing.assert_array_equal(hi, phi - T_bar)
+    assert scale == max(1.0, np.abs(np.r_[eta, phi, T_bar]).max())
+    assert kernels.lambda_bounds(np.zeros(M), np.full(M, 0.5), np.zeros(M), lo, hi) == 1.0

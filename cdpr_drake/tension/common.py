@@ -28,6 +28,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 from pydrake.solvers import ClpSolver, MathematicalProgram
 
+from cdpr_drake import kernels
 from cdpr_drake.kinematics import WireGeometry, null_space_basis
 
 __all__ = [
@@ -189,14 +190,12 @@ def minimum_norm_tensions(geometry, F) -> np.ndarray:
 
 
 def _min_norm(J, F):
-    try:
-        y = np.linalg.solve(J @ J.T, F)
-    except np.linalg.LinAlgError:
-        y = None
-    if y is None or not math.isfinite(y.sum()):
+    # -J^T (J J^T)^-1 F by a Cholesky factorisation of J J^T (kernels.min_norm_tensions).
+    T_bar = np.empty(J.shape[1])
+    if not kernels.min_norm_tensions(J, F, T_bar):
         raise ValueError("J J^T is singular: the pose is singular (rank J < 6) and the "
                          "wrench cannot be balanced; move away from the singular pose")
-    return -(J.T @ y)
+    return T_bar
 
 
 # --------------------------------------------------------------------------
@@ -219,11 +218,6 @@ def stiffness_weights_vector(weights) -> np.ndarray:
         raise ValueError(f"weights {w.tolist()} must be >= 0 with at least one > 0: a negative "
                          f"weight would minimise that stiffness")
     return w
-
-
-_WEIGHT_MAP = np.zeros((4, 6))
-_WEIGHT_MAP[0, :3] = 1.0
-_WEIGHT_MAP[1:, 3:] = 1.0 - np.eye(3)
 
 
 class StiffnessObjective:
@@ -253,24 +247,27 @@ class StiffnessObjective:
         self.normalization = normalization
         self._elastic = normalization == "elastic"
 
+    @staticmethod
+    def _ea_of(rig):
+        ea = rig.ea
+        return ea if type(ea) is np.ndarray and ea.dtype == np.float64 else np.asarray(ea, float)
+
     def tension_coefficients(self, rig, geometry: WireGeometry):
         """(constant, s (m,)) with f(T) = constant + s @ T at this pose."""
         if not isinstance(geometry, WireGeometry):
             raise ValueError("geometry: the stiffness criteria need a WireGeometry "
                              "(kinematics.wire_geometry), not a bare J: the stiffness depends on "
                              "the wire lengths and attachment vectors")
-        J, l = geometry.J, geometry.lengths
-        inv_l = 1.0 / l
-        offset = (J * J) @ (rig.ea * inv_l)
-        w = self.weights / offset if self._elastic else self.weights
-        r = geometry.attachment_vectors
-        q = r * (r * inv_l[:, None] + geometry.unit_vectors)  # (m, 3)
-        # slope of K_{3+a,3+a} is q.sum(1) - q[:, a]; weighted over a, with
-        # v = [w0 + w1 + w2, sum_b w_{3+b} - w_{3+a} (a = 0, 1, 2)]:
-        v = _WEIGHT_MAP @ w
-        s = q @ v[1:]
-        s += v[0] * inv_l
-        return float(w @ offset), s
+        s = np.empty(geometry.lengths.shape[0])
+        const = kernels.stiffness_coefficients(geometry.J, geometry.lengths,
+                                               geometry.attachment_vectors,
+                                               geometry.unit_vectors, self._ea_of(rig),
+                                               self.weights, self._elastic, s)
+        if not math.isfinite(const):
+            raise ValueError("StiffnessObjective: the zero-tension elastic stiffness is not > 0 "
+                             "at this pose (a wire of zero EA or infinite length?); use "
+                             "normalization='none' or check the rig")
+        return float(const), s
 
 
 # --------------------------------------------------------------------------
@@ -443,8 +440,8 @@ class TensionSolver:
             if N.shape != (m, k):
                 raise ValueError(f"N (null-space basis) has shape {N.shape}; pass ({m}, {k}), "
                                  f"e.g. kinematics.null_space_basis(J)")
-            jn = np.abs(J @ N).max()
-            if not jn <= 1e-8 * max(1.0, np.abs(N).max()):
+            jn, size = kernels.null_space_residual(J, N)
+            if not jn <= 1e-8 * max(1.0, size):
                 raise ValueError(f"N is not a null-space basis of J: max |J N| = {jn:.3e}; "
                                  f"compute it with kinematics.null_space_basis(J) at this pose")
         if previous is not None:
@@ -454,9 +451,9 @@ class TensionSolver:
     def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
         """The :class:`_Problem` from validated inputs (subclasses extend this)."""
         T_bar = _min_norm(J, F)
-        scale = max(1.0, float(np.abs(np.concatenate((eta, phi, T_bar))).max()))
-        return _Problem(geometry, J, F, eta, phi, N, T_bar, eta - T_bar, phi - T_bar,
-                        previous, scale)
+        lo, hi = np.empty(self.m), np.empty(self.m)
+        scale = kernels.lambda_bounds(eta, phi, T_bar, lo, hi)
+        return _Problem(geometry, J, F, eta, phi, N, T_bar, lo, hi, previous, scale)
 
     def _solve_prepared(self, prob: _Problem) -> TensionResult:
         eps = self.epsilon if prob.previous is not None else None
