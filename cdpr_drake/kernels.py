@@ -37,6 +37,10 @@ __all__ = [
     "tracked_null_space",
     "lambda_bounds",
     "null_space_residual",
+    "assemble_tensions",
+    "all_finite",
+    "rotation_matrix",
+    "drive_tension_bounds",
 ]
 
 #: Columns of the (m, 10) wire constants: attachment P_i in B (3) [m], pulley B_i in W (3)
@@ -681,3 +685,53 @@ def null_space_residual(J, N):
         for c in range(N.shape[1]):
             size = max(size, abs(N[i, c]))
     return worst, size
+
+
+@njit(cache=True)
+def assemble_tensions(T_bar, N, lam, eta, phi, tol, tensions, active):
+    """T = T_bar + N lam into ``tensions`` (m) and the active bounds into ``active`` (m):
+    +1 where phi - T <= tol (at the upper bound), -1 where T - eta <= tol (lower), +2 where
+    both (a wire whose bounds touch), else 0."""
+    m, k = N.shape
+    for i in range(m):
+        t = T_bar[i]
+        for j in range(k):
+            t += N[i, j] * lam[j]
+        tensions[i] = t
+        code = 0
+        if phi[i] - t <= tol:
+            code = 1
+        if t - eta[i] <= tol:
+            code = 2 if code == 1 else -1
+        active[i] = code
+
+
+@njit(cache=True)
+def all_finite(a):
+    """True when every entry of the 1-D array ``a`` is finite (no NaN, no inf)."""
+    for i in range(a.shape[0]):
+        if not math.isfinite(a[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def rotation_matrix(q, R):
+    """^W R_B (3, 3) of the quaternion q (w, x, y, z), normalised, into ``R``."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(q[0], q[1], q[2], q[3])
+    R[0, 0], R[0, 1], R[0, 2] = r00, r01, r02
+    R[1, 0], R[1, 1], R[1, 2] = r10, r11, r12
+    R[2, 0], R[2, 1], R[2, 2] = r20, r21, r22
+
+
+@njit(cache=True)
+def drive_tension_bounds(length_rates, length_accelerations, drives, margin, eta, phi):
+    """Eq. 20 for the rigid-wire motor rates theta_dot_d = -l_dot / r, theta_ddot_d =
+    -l_ddot / r, shrunk by ``margin`` [N] on both sides: ``phi = min(t_max, (tau_max -
+    a theta_ddot_d - c theta_dot_d) / r) - margin``, ``eta = max(t_min, (tau_min - ...) / r)
+    + margin``. drives (m, 7): a, c, r, tau_min, tau_max, t_min, t_max."""
+    for i in range(drives.shape[0]):
+        a, c, r = drives[i, 0], drives[i, 1], drives[i, 2]
+        drive = a * (-length_accelerations[i] / r) + c * (-length_rates[i] / r)
+        phi[i] = min(drives[i, 6], (drives[i, 4] - drive) / r) - margin
+        eta[i] = max(drives[i, 5], (drives[i, 3] - drive) / r) + margin

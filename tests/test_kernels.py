@@ -307,3 +307,52 @@ def test_null_space_residual_and_lambda_bounds():
     np.testing.assert_array_equal(hi, phi - T_bar)
     assert scale == max(1.0, np.abs(np.r_[eta, phi, T_bar]).max())
     assert kernels.lambda_bounds(np.zeros(M), np.full(M, 0.5), np.zeros(M), lo, hi) == 1.0
+
+
+def test_rotation_matrix_is_drakes_for_unnormalised_quaternions():
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RotationMatrix
+
+    for _ in range(50):
+        q = RNG.normal(size=4)
+        R = np.empty((3, 3))
+        kernels.rotation_matrix(q, R)
+        np.testing.assert_allclose(R, RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix(),
+                                   atol=1e-15)
+
+
+def test_drive_tension_bounds_are_eq_20_with_the_rigid_wire_rates():
+    from cdpr_drake.tension import tension_bounds
+
+    drives = np.ascontiguousarray(np.column_stack([
+        np.asarray(getattr(RIG, k), float)
+        for k in ("a", "c", "r", "tau_min", "tau_max", "t_min", "t_max")]))
+    for margin in (0.0, 15.0):
+        l_dot, l_ddot = RNG.normal(scale=0.5, size=M), RNG.normal(scale=50.0, size=M)
+        eta, phi = np.empty(M), np.empty(M)
+        kernels.drive_tension_bounds(l_dot, l_ddot, drives, margin, eta, phi)
+        ref = tension_bounds(RIG, -l_dot / RIG.r, -l_ddot / RIG.r)
+        np.testing.assert_allclose(eta, ref.eta + margin, rtol=1e-13)
+        np.testing.assert_allclose(phi, ref.phi - margin, rtol=1e-13)
+        assert np.any(phi < RIG.t_max - margin)   # the torque limit binds somewhere
+
+
+def test_assemble_tensions_and_active_codes():
+    N = np.linalg.qr(RNG.normal(size=(M, 2)))[0]
+    T_bar, lam = RNG.uniform(100, 200, M), np.array([3.0, -2.0])
+    T_ref = T_bar + N @ lam
+    eta, phi = T_ref - 10.0, T_ref + 10.0
+    eta[1], phi[3] = T_ref[1], T_ref[3] + 1e-12       # lower bound active on 1, upper on 3
+    eta[5] = phi[5] = T_ref[5]                          # both on 5
+    T, codes = np.empty(M), np.empty(M, dtype=np.int64)
+    kernels.assemble_tensions(T_bar, N, lam, eta, phi, 1e-9, T, codes)
+    np.testing.assert_allclose(T, T_ref, rtol=1e-15)
+    assert codes.tolist() == [0, -1, 0, 1, 0, 2, 0, 0]
+
+
+def test_all_finite():
+    assert kernels.all_finite(np.arange(5.0))
+    for bad in (np.nan, np.inf, -np.inf):
+        a = np.arange(5.0)
+        a[3] = bad
+        assert not kernels.all_finite(a)

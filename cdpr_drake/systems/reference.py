@@ -25,10 +25,14 @@ MOTION_SIZE = 19
 
 
 def unpack_motion(x):
-    """(p, R, V, A) from a ``desired_motion`` vector."""
+    """(p, R, V, A) from a ``desired_motion`` vector (R from the normalised quaternion)."""
     x = np.asarray(x)
-    q = x[3:7]
-    R = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
+    if x.dtype == np.float64 and x.shape == (MOTION_SIZE,):
+        R = np.empty((3, 3))
+        kernels.rotation_matrix(x[3:7], R)
+    else:
+        q = x[3:7]
+        R = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
     return x[:3], R, x[7:13], x[13:19]
 
 

@@ -23,16 +23,19 @@ scratch storage, not state: every coefficient is rewritten from the context at
 each solve, so outputs are functions of the context alone.
 """
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from cdpr_drake import kernels
 from cdpr_drake.dynamics import feedforward_external_wrench
 from cdpr_drake.kinematics import null_space_basis
 from cdpr_drake.scenario import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion,
     TensionOptimizerConfig)
 from cdpr_drake.systems.reference import MOTION_SIZE, _desired_kinematics, unpack_motion
-from cdpr_drake.tension import make_tension_solver, tension_bounds
+from cdpr_drake.tension import make_tension_solver
 
 __all__ = ["TensionOptimizer", "solver_for_criterion", "STATUS_FIELDS"]
 
@@ -97,6 +100,10 @@ class TensionOptimizer(LeafSystem):
         self._solver = solver_for_criterion(rig, config.criterion)
         m, k = rig.num_wires, rig.num_redundant
         self._m, self._k = m, k
+        # Constants of kernels.drive_tension_bounds (Eq. 20).
+        self._bound_consts = np.ascontiguousarray(np.column_stack([
+            np.asarray(getattr(rig, key), float)
+            for key in ("a", "c", "r", "tau_min", "tau_max", "t_min", "t_max")]))
         self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
         self._wind = (self.DeclareVectorInputPort("wind_estimate", 6)
                       if config.include_wind_estimate else None)
@@ -122,24 +129,26 @@ class TensionOptimizer(LeafSystem):
 
     def _update(self, context, discrete_state):
         rig, m, k = self._rig, self._m, self._k
+        last_time = context.get_discrete_state(self._sample_time_state).get_value()[0]
+        have_previous = not math.isnan(last_time)   # NaN until the first sample is stored
         prev_T = context.get_discrete_state(self._tension_state).get_value().copy()
         prev_N = context.get_discrete_state(self._basis_state).get_value().reshape(m, k)
         status = context.get_discrete_state(self._status_state).get_value().copy()
-        have_previous = bool(np.any(prev_N))
 
         p, R, V, A = unpack_motion(self._motion.Eval(context))
         ik = _desired_kinematics(rig, p, R, V, A)
         N = null_space_basis(ik.geometry.J, prev_N if have_previous else None)
         wind = None if self._wind is None else self._wind.Eval(context)
         F = feedforward_external_wrench(rig, R, V, A, wind)
-        eta, phi = tension_bounds(rig, -ik.length_rates / rig.r, -ik.length_accelerations / rig.r)
-        eta, phi = eta + self._config.bound_margin, phi - self._config.bound_margin
+        # Eq. 20 (tension.tension_bounds) with the rigid-wire motor rates, minus the margin.
+        eta, phi = np.empty(m), np.empty(m)
+        kernels.drive_tension_bounds(ik.length_rates, ik.length_accelerations,
+                                     self._bound_consts, self._config.bound_margin, eta, phi)
         # Trusted solve: every argument is a float64 array built (and checked) above.
         result = self._solver._solve_trusted(ik.geometry, F, eta, phi, N,
                                              prev_T if have_previous else None)
         T = result.tensions
         infeasible_count = status[1]
-        last_time = context.get_discrete_state(self._sample_time_state).get_value()[0]
         if not result.feasible:
             if context.get_time() != last_time:
                 infeasible_count += 1

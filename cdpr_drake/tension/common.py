@@ -131,7 +131,7 @@ def _vector(value, n, name, what=""):
             raise ValueError(f"{name} is {value!r}; pass {n} numbers{what}") from None
         if arr.shape != (n,):
             raise ValueError(f"{name} has shape {arr.shape}; pass {n} numbers{what}")
-    if not math.isfinite(arr.sum()):
+    if not kernels.all_finite(arr):
         raise ValueError(f"{name} has a non-finite entry {arr.tolist()}; pass finite numbers{what}")
     return arr
 
@@ -354,6 +354,17 @@ class _Problem:
     g: Optional[np.ndarray] = None
 
 
+def _active_labels(codes) -> tuple:
+    # kernels.assemble_tensions' codes as ((wire, "max" | "min"), ...), wire by wire.
+    out = []
+    for i, code in enumerate(codes.tolist()):
+        if code == 1 or code == 2:
+            out.append((i, "max"))
+        if code == -1 or code == 2:
+            out.append((i, "min"))
+    return tuple(out)
+
+
 class TensionSolver:
     """Base class of the tension distribution criteria.
 
@@ -498,25 +509,23 @@ class TensionSolver:
         raise NotImplementedError
 
     def _active(self, prob, tensions):
-        tol = self.feasibility_tol * prob.scale
-        # A loop on Python floats (m ~ 8): the same comparisons as the numpy form, cheaper;
-        # appended in sorted order ((wire, "max") before (wire, "min")).
-        out = []
-        for i, (t, e, f) in enumerate(zip(tensions.tolist(), prob.eta.tolist(),
-                                          prob.phi.tolist())):
-            if f - t <= tol:
-                out.append((i, "max"))
-            if t - e <= tol:
-                out.append((i, "min"))
-        return tuple(out)
+        # The active-bound labels, sorted ((wire, "max") before (wire, "min")).
+        codes = np.empty(self.m, dtype=np.int64)
+        kernels.assemble_tensions(tensions, np.zeros((self.m, 0)), np.zeros(0), prob.eta,
+                                  prob.phi, self.feasibility_tol * prob.scale, np.empty(self.m),
+                                  codes)
+        return _active_labels(codes)
 
     def _result(self, prob, lam, name, **kw) -> TensionResult:
         lam = np.array(lam, dtype=float)
-        T = prob.T_bar + prob.N @ lam
+        T = np.empty(self.m)
+        codes = np.empty(self.m, dtype=np.int64)
+        kernels.assemble_tensions(prob.T_bar, prob.N, lam, prob.eta, prob.phi,
+                                  self.feasibility_tol * prob.scale, T, codes)
         lam.flags.writeable = False
         T.flags.writeable = False
         return TensionResult(
-            tensions=T, lam=lam, feasible=True, active_constraints=self._active(prob, T),
+            tensions=T, lam=lam, feasible=True, active_constraints=_active_labels(codes),
             objective=self._objective(prob, T), solver=name,
             solve_time=time.perf_counter() - prob.start,
             criterion=self.criterion, **kw)
