@@ -41,6 +41,8 @@ __all__ = [
     "all_finite",
     "rotation_matrix",
     "drive_tension_bounds",
+    "roll_pitch_yaw",
+    "saturation",
 ]
 
 #: Columns of the (m, 10) wire constants: attachment P_i in B (3) [m], pulley B_i in W (3)
@@ -735,3 +737,45 @@ def drive_tension_bounds(length_rates, length_accelerations, drives, margin, eta
         drive = a * (-length_accelerations[i] / r) + c * (-length_rates[i] / r)
         phi[i] = min(drives[i, 6], (drives[i, 4] - drive) / r) - margin
         eta[i] = max(drives[i, 5], (drives[i, 3] - drive) / r) + margin
+
+
+@njit(cache=True)
+def roll_pitch_yaw(q, out):
+    """Roll, pitch, yaw [rad] (Drake's RollPitchYaw, the paper's Eq. 1) of the quaternion
+    q (w, x, y, z), normalised here, into ``out`` (3).
+
+    The algorithm Drake uses (P. Mitiguy, 2016): pitch = atan2(-R20, sqrt((R22^2 + R21^2
+    + R10^2 + R00^2) / 2)) from the rotation matrix, accurate near pitch = +-pi/2; roll and
+    yaw from the half-angle sums atan2(e1 + e3, e0 - e2) and atan2(e3 - e1, e0 + e2) of the
+    quaternion, each taken as 0 where both its arguments are within machine epsilon of
+    zero; roll and yaw wrapped into [-pi, pi].
+    """
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    e0, e1, e2, e3 = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    r00, _, _, r10, _, _, r20, r21, r22 = _rotation(e0, e1, e2, e3)
+    pitch = math.atan2(-r20, math.sqrt((r22 * r22 + r21 * r21 + r10 * r10 + r00 * r00) / 2.0))
+    eps = 2.220446049250313e-16
+    yA, xA = e1 + e3, e0 - e2
+    yB, xB = e3 - e1, e0 + e2
+    zA = 0.0 if (abs(yA) <= eps and abs(xA) <= eps) else math.atan2(yA, xA)
+    zB = 0.0 if (abs(yB) <= eps and abs(xB) <= eps) else math.atan2(yB, xB)
+    roll, yaw = zA - zB, zA + zB
+    if roll > math.pi:
+        roll -= 2.0 * math.pi
+    if roll < -math.pi:
+        roll += 2.0 * math.pi
+    if yaw > math.pi:
+        yaw -= 2.0 * math.pi
+    if yaw < -math.pi:
+        yaw += 2.0 * math.pi
+    out[0], out[1], out[2] = roll, pitch, yaw
+
+
+@njit(cache=True)
+def saturation(torque, drives, applied, flags):
+    """DriveUnits' logging outputs: ``applied`` = torque clipped to [tau_min, tau_max],
+    ``flags`` = 1.0 where it was outside, else 0.0 (drives: kernels.drive_rates' layout)."""
+    for i in range(drives.shape[0]):
+        u, lo, hi = torque[i], drives[i, 0], drives[i, 1]
+        flags[i] = 1.0 if (u < lo or u > hi) else 0.0
+        applied[i] = lo if u < lo else (hi if u > hi else u)

@@ -13,6 +13,7 @@ all in world coordinates with the true angular velocity (not RPY rates).
   central differences of ``f`` (for experiments; prefer the two above).
 """
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -71,6 +72,20 @@ class PitchRamp:
         # Pure pitch with zero roll and yaw: the world angular velocity is beta_dot about y.
         V = np.array([0.0, 0.0, 0.0, 0.0, self.beta_rate, 0.0])
         return PoseSample(self.position.copy(), R, V, np.zeros(6), rpy)
+
+    def motion_vector(self, t) -> np.ndarray:
+        """``self(t).motion_vector()`` in closed form: the quaternion of a pure pitch beta is
+        (cos(beta/2), 0, sin(beta/2), 0) (what DesiredTrajectorySource calls at every
+        sample and log time)."""
+        half = 0.5 * (self.beta_start + self.beta_rate * t)
+        p = self.position
+        return np.array([p[0], p[1], p[2], math.cos(half), 0.0, math.sin(half), 0.0,
+                         0.0, 0.0, 0.0, 0.0, self.beta_rate, 0.0,
+                         0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+    def rpy(self, t) -> np.ndarray:
+        """``self(t).rpy``: (0, beta(t), 0)."""
+        return np.array([0.0, self.beta_start + self.beta_rate * t, 0.0])
 
 
 class PiecewisePolynomialPose:

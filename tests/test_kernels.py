@@ -356,3 +356,34 @@ def test_all_finite():
         a = np.arange(5.0)
         a[3] = bad
         assert not kernels.all_finite(a)
+
+
+def test_roll_pitch_yaw_is_drakes_including_near_gimbal_lock():
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RollPitchYaw
+
+    quaternions = [RNG.normal(size=4) for _ in range(200)]
+    for pitch in (np.pi / 2, -np.pi / 2, np.pi / 2 - 1e-7, -np.pi / 2 + 1e-9):
+        quaternions.append(RollPitchYaw(0.3, pitch, -1.1).ToQuaternion().wxyz())
+    quaternions.append(np.array([1.0, 0.0, 0.0, 0.0]))
+    for q in quaternions:
+        rpy = np.empty(3)
+        kernels.roll_pitch_yaw(np.asarray(q, float), rpy)
+        ref = RollPitchYaw(Quaternion(q / np.linalg.norm(q))).vector()
+        # Same rotation always; same angles away from the singularity (at it, roll and yaw
+        # are not unique and only their sum or difference is defined).
+        np.testing.assert_allclose(RollPitchYaw(rpy).ToRotationMatrix().matrix(),
+                                   RollPitchYaw(ref).ToRotationMatrix().matrix(), atol=1e-9)
+        if abs(abs(ref[1]) - np.pi / 2) > 1e-3:
+            np.testing.assert_allclose(rpy, ref, atol=1e-13)
+
+
+def test_saturation_outputs():
+    drives = np.ascontiguousarray(np.column_stack(
+        [RIG.tau_min, RIG.tau_max, RIG.c, RIG.r, 1.0 / np.asarray(RIG.a)]))
+    tau = np.array([20.0, -30.0, 15.8, -15.8, 0.0, 15.81, -15.79, 100.0])
+    applied, flags = np.empty(M), np.empty(M)
+    kernels.saturation(tau, drives, applied, flags)
+    ref_applied, ref_flags = saturate_torque(tau, RIG.tau_min, RIG.tau_max)
+    np.testing.assert_array_equal(applied, ref_applied)
+    np.testing.assert_array_equal(flags, ref_flags)

@@ -209,3 +209,17 @@ def test_rpy_motion_to_spatial_by_hand():
 def test_bad_inputs_raise_naming_the_field(make, field):
     with pytest.raises(ValueError, match=field):
         make()
+
+
+def test_pitch_ramp_closed_form_motion_vector_is_the_sampled_one():
+    ramp = PitchRamp([0.01, -0.02, 0.42], beta_start=0.3, beta_rate=-0.7)
+    for t in (0.0, 0.37, 2.5, 11.0):   # up to beta = -7.4 rad: several turns
+        sample = ramp(t)
+        motion = ramp.motion_vector(t)
+        q_ref = sample.motion_vector()[3:7]
+        # A quaternion and its negative are the same rotation.
+        sign = 1.0 if q_ref @ motion[3:7] >= 0 else -1.0
+        np.testing.assert_allclose(motion[3:7], sign * q_ref, atol=1e-15)
+        np.testing.assert_array_equal(np.delete(motion, range(3, 7)),
+                                      np.delete(sample.motion_vector(), range(3, 7)))
+        np.testing.assert_array_equal(ramp.rpy(t), sample.rpy)

@@ -310,6 +310,12 @@ def AircraftPlant_(T):
 
         def _calc_rpy(self, context, output):
             q = context.get_continuous_state_vector().CopyToVector()[3:7]
+            if T is float:
+                # Drake's RollPitchYaw(Quaternion) algorithm, compiled (kernels.roll_pitch_yaw).
+                rpy = np.empty(3)
+                kernels.roll_pitch_yaw(q, rpy)
+                output.SetFromVector(rpy)
+                return
             n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
             quat = Quaternion_[T](q[0] / n, q[1] / n, q[2] / n, q[3] / n)
             output.SetFromVector(RollPitchYaw_[T](quat).vector())

@@ -210,7 +210,9 @@ def DriveUnits_(T):
         def _calc_applied_torque(self, context, output):
             tau = self._torque.Eval(context)
             if T is float:
-                output.SetFromVector(np.minimum(np.maximum(tau, self._tau_min), self._tau_max))
+                applied = np.empty(self._m)
+                kernels.saturation(tau, self._drive_consts, applied, np.empty(self._m))
+                output.SetFromVector(applied)
                 return
             tau, _ = saturate_torque(tau, self._tau_min, self._tau_max)
             output.SetFromVector(tau)
@@ -218,7 +220,9 @@ def DriveUnits_(T):
         def _calc_saturated(self, context, output):
             tau = self._torque.Eval(context)
             if T is float:
-                output.SetFromVector(((tau < self._tau_min) | (tau > self._tau_max)) * 1.0)
+                flags = np.empty(self._m)
+                kernels.saturation(tau, self._drive_consts, np.empty(self._m), flags)
+                output.SetFromVector(flags)
                 return
             _, flag = saturate_torque(tau, self._tau_min, self._tau_max)
             output.SetFromVector(flag)

@@ -57,13 +57,18 @@ class DesiredTrajectorySource(LeafSystem):
         - desired_motion
         - desired_rpy
 
-    ``trajectory`` is any callable ``t -> PoseSample`` (see :mod:`cdpr_drake.trajectory`).
+    ``trajectory`` is any callable ``t -> PoseSample`` (see :mod:`cdpr_drake.trajectory`);
+    when it also has ``motion_vector(t)`` and ``rpy(t)`` methods (e.g.
+    :class:`~cdpr_drake.trajectory.PitchRamp`, in closed form) those give the outputs.
     ``desired_rpy`` (3) is roll, pitch, yaw [rad] for plotting.
     """
 
     def __init__(self, trajectory):
         super().__init__()
         self._trajectory = trajectory
+        motion, rpy = getattr(trajectory, "motion_vector", None), getattr(trajectory, "rpy", None)
+        self._motion_of = motion if callable(motion) else (lambda t: trajectory(t).motion_vector())
+        self._rpy_of = rpy if callable(rpy) else (lambda t: trajectory(t).rpy)
         self.DeclareVectorOutputPort("desired_motion", MOTION_SIZE, self._calc_motion,
                                      prerequisites_of_calc={self.time_ticket()})
         self.DeclareVectorOutputPort("desired_rpy", 3, self._calc_rpy,
@@ -74,10 +79,10 @@ class DesiredTrajectorySource(LeafSystem):
         return self._trajectory
 
     def _calc_motion(self, context, output):
-        output.SetFromVector(self._trajectory(context.get_time()).motion_vector())
+        output.SetFromVector(self._motion_of(context.get_time()))
 
     def _calc_rpy(self, context, output):
-        output.SetFromVector(self._trajectory(context.get_time()).rpy)
+        output.SetFromVector(self._rpy_of(context.get_time()))
 
 
 class JointSpaceReference(LeafSystem):
