@@ -264,11 +264,11 @@ def servo_torque(reference, drive, tension, servo, feedforward, out):
 
 
 @njit(cache=True)
-def held_joint_reference(held, tau, tension, wires, out):
+def held_joint_reference(held, tau, tension, wires, out, lengths):
     """JointSpaceReference with a period: the second-order Taylor hold of the sampled wire
     kinematics ``held`` (3m + 1) = [l, l_dot, l_ddot, t_k] at tau = t - t_k, pre-stretched
     by the live tension (Eq. 16). wires (m, 3): EA [N], r [m/rad], l0_ref [m]. Writes
-    ``out`` (4m) = [theta_d, theta_dot_d, theta_ddot_d, l_d]."""
+    ``out`` (3m) = [theta_d, theta_dot_d, theta_ddot_d] and ``lengths`` (m) = l_d."""
     m = wires.shape[0]
     half_tau = 0.5 * tau
     for i in range(m):
@@ -280,7 +280,7 @@ def held_joint_reference(held, tau, tension, wires, out):
         out[i] = (wires[i, 2] - length * scale) / r
         out[m + i] = -rate * scale / r
         out[2 * m + i] = -ldd * scale / r
-        out[3 * m + i] = length
+        lengths[i] = length
 
 
 @njit(cache=True)

@@ -139,8 +139,8 @@ def test_held_joint_reference_is_the_taylor_hold_pre_stretched():
         held = np.concatenate([l0_ref + RNG.normal(scale=0.01, size=M),
                                RNG.normal(scale=0.1, size=M), RNG.normal(size=M), [0.37]])
         tau, t = RNG.uniform(0, 0.01), RNG.uniform(0, 800, M)
-        out = np.empty(4 * M)
-        kernels.held_joint_reference(held, tau, t, consts, out)
+        out, lengths_out = np.empty(3 * M), np.empty(M)
+        kernels.held_joint_reference(held, tau, t, consts, out, lengths_out)
         l, ld, ldd = held[:M], held[M:2 * M], held[2 * M:3 * M]
         length = l + ld * tau + 0.5 * ldd * tau ** 2
         rate = ld + ldd * tau
@@ -148,7 +148,7 @@ def test_held_joint_reference_is_the_taylor_hold_pre_stretched():
         np.testing.assert_allclose(out[:M], (l0_ref - length * scale) / RIG.r, rtol=1e-12)
         np.testing.assert_allclose(out[M:2 * M], -rate * scale / RIG.r, rtol=1e-12)
         np.testing.assert_allclose(out[2 * M:3 * M], -ldd * scale / RIG.r, rtol=1e-12)
-        np.testing.assert_allclose(out[3 * M:], length, rtol=1e-14)
+        np.testing.assert_allclose(lengths_out, length, rtol=1e-14)
 
 
 @pytest.mark.parametrize("config", [

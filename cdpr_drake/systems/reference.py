@@ -180,21 +180,20 @@ class JointSpaceReference(LeafSystem):
         l, l_dot, l_ddot = x[:m], x[m:2 * m], x[2 * m:3 * m]
         return l + tau * (l_dot + 0.5 * tau * l_ddot), l_dot + tau * l_ddot, l_ddot
 
-    def _held_reference(self, context, tension) -> np.ndarray:
-        """[theta_d, theta_dot_d, theta_ddot_d, l_d] (4m) of the Taylor hold (period > 0):
+    def _held_reference(self, context, tension):
+        """``(joint_reference (3m), l_d (m))`` of the Taylor hold (period > 0):
         :meth:`_wire_kinematics` and the pre-stretch by ``tension`` compiled
         (kernels.held_joint_reference)."""
         m = self._m
         held = context.get_discrete_state(self._held).get_value()
-        out = np.empty(4 * m)
+        out, lengths = np.empty(3 * m), np.empty(m)
         kernels.held_joint_reference(held, context.get_time() - held[3 * m], tension,
-                                     self._hold_consts, out)
-        return out
+                                     self._hold_consts, out, lengths)
+        return out, lengths
 
     def _calc_joint_reference(self, context, output):
         if self._period > 0.0:
-            output.SetFromVector(
-                self._held_reference(context, self._tension.Eval(context))[:3 * self._m])
+            output.SetFromVector(self._held_reference(context, self._tension.Eval(context))[0])
             return
         lengths, rates, accelerations = self._wire_kinematics(context)
         T = self._tension.Eval(context)
@@ -208,6 +207,6 @@ class JointSpaceReference(LeafSystem):
     def _calc_lengths(self, context, output):
         if self._period > 0.0:
             # l_d does not depend on the tension (not a prerequisite): any value will do.
-            output.SetFromVector(self._held_reference(context, self._zeros)[3 * self._m:])
+            output.SetFromVector(self._held_reference(context, self._zeros)[1])
             return
         output.SetFromVector(self._wire_kinematics(context)[0])

@@ -299,7 +299,7 @@ def ElasticWires_(T):
             x = self._aircraft.Eval(context)
             d = self._drive.Eval(context)
             if T is float:
-                value.set_value(self._tensions_float(x, d))
+                value.set_value(_Tensions(*self._tensions_float(x, d)))
                 return
             m = self._m
             theta, theta_dot = d[:m], d[m:]
@@ -327,12 +327,12 @@ def ElasticWires_(T):
         def _tensions_float(self, x, d):
             # The float case of _calc_tensions: kernels.wire_forces, the same formulas on
             # scalars (J not formed; l_dot_i = -u_i . (v + w x r_i), J t = [sum f_i;
-            # sum r_i x f_i]).
+            # sum r_i x f_i]). Returns (tensions, wrench, slack).
             m = self._m
             t, wrench, slack = np.empty(m), np.empty(6), np.empty(m)
             if kernels.wire_forces(x, d, self._wire_consts, t, wrench, slack) >= 0:
                 self._raise_bad_unstretched_length(self._l0_ref - self._r * d[:m], d[:m])
-            return _Tensions(t, wrench, slack)
+            return t, wrench, slack
 
         def _raise_bad_unstretched_length(self, l0, theta):
             i = next(i for i, l0_i in enumerate(l0) if not l0_i > 0.0)
@@ -345,10 +345,21 @@ def ElasticWires_(T):
         # -- outputs ---------------------------------------------------------
 
         def _calc_tension_output(self, context, output):
-            output.SetFromVector(self._forces(context).tensions)
+            if T is float:
+                output.SetFromVector(self._float_forces(context)[0])
+                return
+            output.SetFromVector(self._tension_entry.Eval(context).tensions)
 
         def _calc_wrench_output(self, context, output):
-            output.SetFromVector(self._forces(context).wrench)
+            if T is float:
+                output.SetFromVector(self._float_forces(context)[1])
+                return
+            output.SetFromVector(self._tension_entry.Eval(context).wrench)
+
+        def _float_forces(self, context):
+            # The two outputs on the derivative path each run the kernel (~1 us) rather
+            # than share a cache entry (~3 us of framework).
+            return self._tensions_float(self._aircraft.Eval(context), self._drive.Eval(context))
 
         def _calc_length_output(self, context, output):
             if T is float:
@@ -357,17 +368,13 @@ def ElasticWires_(T):
             output.SetFromVector(self._geometry_entry.Eval(context).lengths)
 
         def _calc_slack_output(self, context, output):
-            slack = self._forces(context).slack
+            if T is float:
+                output.SetFromVector(self._float_forces(context)[2])
+                return
+            slack = self._tension_entry.Eval(context).slack
             if T is AutoDiffXd:
                 slack = np.array([AutoDiffXd(s) for s in slack], dtype=object)
             output.SetFromVector(slack)
-
-        def _forces(self, context) -> "_Tensions":
-            # Float: the kernel at every output evaluation (two outputs on the derivative
-            # path cost 2 x ~1 us, a cache entry ~3 us of framework); otherwise the entry.
-            if T is float:
-                return self._tensions_float(self._aircraft.Eval(context), self._drive.Eval(context))
-            return self._tension_entry.Eval(context)
 
     return Impl
 
