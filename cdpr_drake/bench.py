@@ -242,6 +242,51 @@ OPTIMISATION_LOG = (
      "after_us": 1.59,
      "what": "steps 10-15 (values in s, not us; medians of 3, two alternated runs: "
              "1.748/1.698 -> 1.655/1.527 s); logged signals bit-identical to before."},
+    # Session 2 (profiled with py-spy and block_timings first: the six Python blocks' own
+    # arithmetic, not Drake, was ~80 % of the derivative; a trivial Python LeafSystem
+    # derivative costs ~2.8 us, a numba call ~0.3 us).
+    {"step": 16, "block": "whole diagram derivative (CalcTimeDerivatives)", "before_us": 66.2,
+     "after_us": 35.7,
+     "what": "compiled float kernels (numba, cdpr_drake.kernels) for every block on the "
+             "derivative path; the generic numpy code stays for AutoDiffXd/Expression and is "
+             "the reference of tests/test_kernels.py. Per block: ElasticWires 18.5 -> 9.3, "
+             "AircraftPlant 8.7 -> 5.6, DriveUnits 8.4 -> 5.8, JointSpaceReference 10.7 -> "
+             "6.6, WindLoad 8.0 -> 3.7 us. Same floats as the Python-float paths they replace "
+             "(max difference 0 on the wire kernel), ulps elsewhere (atan2, sqrt)."},
+    {"step": 17, "block": "paper manoeuvre, RK3 1.25 ms, 10-ms log, wall [s]",
+     "before_us": 1.33, "after_us": 1.08,
+     "what": "values in s (median of 5): DriveUnits' saturation count was a per-step "
+             "discrete update, which made Drake re-evaluate the controller and the joint "
+             "reference twice per step; it is now a continuous state, the time each drive "
+             "spent saturated (exact between log samples, independent of the step size)."},
+    {"step": 18, "block": "polygon solve (tension_benchmark, 1000 poses)", "before_us": 64.4,
+     "after_us": 20.8,
+     "what": "kernels for the vertex enumeration (candidates that cannot beat the best "
+             "vertex skip the feasibility check), T_bar by Cholesky of J J^T (np.linalg.solve "
+             "10.3 us -> 0.8), the stiffness coefficients (8.2 -> 1.2), the IK float core "
+             "(27.8 -> 3.0) and the tracked null space as the polar factor of the projected "
+             "previous basis (two SVDs, 35.2 -> 1.4 us). Stiffness LP 134.6 -> 70.3 us (same "
+             "run; noisy)."},
+    {"step": 19, "block": "paper manoeuvre, RK3 1.25 ms, 10-ms log, wall [s]",
+     "before_us": 0.67, "after_us": 0.54,
+     "what": "values in s (median of 5): the 18 logged signals go through one Multiplexer "
+             "into one VectorLogSink instead of 18 loggers (each logger costs per step, for "
+             "its next event time, and per sample)."},
+    {"step": 20, "block": "polygon solve (public, validated; one pose)", "before_us": 25.3,
+     "after_us": 15.9,
+     "what": "result assembly (T = T_bar + N lam and the active bounds) and the finiteness "
+             "checks compiled. TensionOptimizer sample 183 -> 150 us with the Eq. 20 bounds "
+             "and the quaternion rotation compiled as well (the rest is Clp)."},
+    {"step": 21, "block": "one logged sample (all 18 signals, beyond the derivative)",
+     "before_us": 70.0, "after_us": 34.0,
+     "what": "AircraftPlant rpy by Drake's own RollPitchYaw algorithm compiled (11 -> ~4 "
+             "us), saturation flags compiled, PitchRamp's desired motion in closed form. Paper "
+             "scenario (RK3 1e-3, 2-ms log): 0.90 -> 0.79 s."},
+    {"step": 22, "block": "whole diagram derivative (CalcTimeDerivatives)", "before_us": 38.4,
+     "after_us": 35.4,
+     "what": "ElasticWires' two derivative-path outputs call the kernel without building a "
+             "cache-value object; the held joint reference writes its 3m values directly (no "
+             "slice). Min of 15 x 3000 evaluations."},
 )
 
 

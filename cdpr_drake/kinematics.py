@@ -21,7 +21,6 @@ The functions accept float or AutoDiffXd (object) arrays.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Optional
 

@@ -20,7 +20,7 @@ from typing import Callable, Optional
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from cdpr_drake.diagram import LOGGED_SIGNALS, WindTunnelDiagram, build_diagram
+from cdpr_drake.diagram import WindTunnelDiagram, build_diagram
 from cdpr_drake.scenario import Scenario, load_scenario, scenario_from_yaml, scenario_to_yaml
 
 __all__ = ["Results", "SimulationError", "simulate", "run_diagram", "signal_columns"]

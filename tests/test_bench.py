@@ -1,10 +1,8 @@
 """cdpr_drake.bench on tiny sizes: the structure of its results and the agreement figures
 (speed is only reported by the benchmark itself, never asserted)."""
 
-import copy
 import json
 import math
-import os
 
 import numpy as np
 import pytest

@@ -8,7 +8,7 @@ import pytest
 from cdpr_drake.diagram import build_diagram
 from cdpr_drake.graphviz import EXAMPLE_DIAGRAMS, diagram_dot, stable_dot
 from cdpr_drake.scenario import (
-    MinTensionCriterion, PaperCriterion, PdConfig, PolygonCriterion, ScenarioError,
+    PdConfig, ScenarioError,
     load_scenario, scenario_from_yaml)
 from cdpr_drake.simulate import simulate
 from cdpr_drake.systems.controller import PdController, PdFeedforwardController

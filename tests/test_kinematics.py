@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 import scipy.linalg
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation

@@ -358,10 +358,11 @@ def _active_labels(codes) -> tuple:
     # kernels.assemble_tensions' codes as ((wire, "max" | "min"), ...), wire by wire.
     out = []
     for i, code in enumerate(codes.tolist()):
-        if code == 1 or code == 2:
-            out.append((i, "max"))
-        if code == -1 or code == 2:
-            out.append((i, "min"))
+        if code:
+            if code > 0:
+                out.append((i, "max"))
+            if code != 1:
+                out.append((i, "min"))
     return tuple(out)
 
 
@@ -507,14 +508,6 @@ class TensionSolver:
 
     def _objective(self, prob, tensions) -> float:  # pragma: no cover - abstract
         raise NotImplementedError
-
-    def _active(self, prob, tensions):
-        # The active-bound labels, sorted ((wire, "max") before (wire, "min")).
-        codes = np.empty(self.m, dtype=np.int64)
-        kernels.assemble_tensions(tensions, np.zeros((self.m, 0)), np.zeros(0), prob.eta,
-                                  prob.phi, self.feasibility_tol * prob.scale, np.empty(self.m),
-                                  codes)
-        return _active_labels(codes)
 
     def _result(self, prob, lam, name, **kw) -> TensionResult:
         lam = np.array(lam, dtype=float)
