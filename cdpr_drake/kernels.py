@@ -415,9 +415,24 @@ def best_polygon_vertex(N, lo, hi, c, tol, out):
 
 
 @njit(cache=True)
-def _cholesky_solve(A, b, n, out):
-    # In place: A (n, n) symmetric positive definite becomes its Cholesky factor's lower
-    # triangle; out = A^-1 b. Returns False when a pivot is not > 0 (A singular or
+def _gram(J):
+    # G = J J^T (n x n), symmetric.
+    n, m = J.shape
+    G = np.empty((n, n))
+    for a in range(n):
+        for b in range(a + 1):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * J[b, i]
+            G[a, b] = s
+            G[b, a] = s
+    return G
+
+
+@njit(cache=True)
+def _cholesky_factor(A, n):
+    # In place: the lower triangle of A (n, n), symmetric positive definite, becomes its
+    # Cholesky factor L (A = L L^T). False when a pivot is not > 0 (A singular or
     # indefinite to rounding).
     for j in range(n):
         d = A[j, j]
@@ -432,17 +447,22 @@ def _cholesky_solve(A, b, n, out):
             for k in range(j):
                 s -= A[i, k] * A[j, k]
             A[i, j] = s / d
+    return True
+
+
+@njit(cache=True)
+def _cholesky_solve(L, b, n, out):
+    # out = (L L^T)^-1 b for the factor L in the lower triangle of L.
     for i in range(n):             # L y = b
         s = b[i]
         for k in range(i):
-            s -= A[i, k] * out[k]
-        out[i] = s / A[i, i]
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
     for i in range(n - 1, -1, -1):  # L^T x = y
         s = out[i]
         for k in range(i + 1, n):
-            s -= A[k, i] * out[k]
-        out[i] = s / A[i, i]
-    return True
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
 
 
 @njit(cache=True)
@@ -451,17 +471,11 @@ def min_norm_tensions(J, F, out):
     Cholesky factorisation of J J^T (6 x 6). Returns False when J J^T is not positive
     definite to rounding (a singular pose) or the result is not finite."""
     n, m = J.shape
-    G = np.empty((n, n))
-    for a in range(n):
-        for b in range(a + 1):
-            s = 0.0
-            for i in range(m):
-                s += J[a, i] * J[b, i]
-            G[a, b] = s
-            G[b, a] = s
-    y = np.empty(n)
-    if not _cholesky_solve(G, F, n, y):
+    G = _gram(J)
+    if not _cholesky_factor(G, n):
         return False
+    y = np.empty(n)
+    _cholesky_solve(G, F, n, y)
     ok = True
     for i in range(m):
         s = 0.0
@@ -574,37 +588,18 @@ def tracked_null_space(J, previous, out):
     an SVD."""
     n, m = J.shape
     k = previous.shape[1]
-    G = np.empty((n, n))
-    for a in range(n):
-        for b in range(a + 1):
-            s = 0.0
-            for i in range(m):
-                s += J[a, i] * J[b, i]
-            G[a, b] = s
-            G[b, a] = s
-    # Factor once, then solve for the k columns of J previous.
+    G = _gram(J)
+    if not _cholesky_factor(G, n):
+        return False
     JP = np.empty(n)
     y = np.empty(n)
-    for c in range(k):
+    for c in range(k):   # out = previous - J^T (J J^T)^-1 J previous, column by column
         for a in range(n):
             s = 0.0
             for i in range(m):
                 s += J[a, i] * previous[i, c]
             JP[a] = s
-        if c == 0:
-            if not _cholesky_solve(G, JP, n, y):
-                return False
-        else:  # G holds the factor now: two triangular solves
-            for i in range(n):
-                s = JP[i]
-                for q in range(i):
-                    s -= G[i, q] * y[q]
-                y[i] = s / G[i, i]
-            for i in range(n - 1, -1, -1):
-                s = y[i]
-                for q in range(i + 1, n):
-                    s -= G[q, i] * y[q]
-                y[i] = s / G[i, i]
+        _cholesky_solve(G, JP, n, y)
         for i in range(m):
             s = 0.0
             for a in range(n):
