@@ -143,7 +143,8 @@ def run_metrics(results, rig, k_desired=None, k_actual=None) -> dict:
     Extras: ``actual`` (K ranges at the actual pose/tensions), per-wire tension ranges
     ``tension_range_per_wire`` (desired) and ``actual_tension_range_per_wire``
     ([min, max] per wire), ``actual_tension_min/max``, ``torque_applied_abs_max``,
-    ``torque_saturated_samples``, ``slack_samples``, ``infeasible_samples``.
+    ``torque_saturated_samples``, ``torque_saturated_time_s`` (the longest time any drive
+    spent saturated), ``slack_samples``, ``infeasible_samples``.
     """
     if k_desired is None:
         k_desired = stiffness_series(results, rig, "desired")

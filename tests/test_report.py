@@ -40,6 +40,7 @@ def _fake_results(rig, n=80, dt=0.0125):
     sig["torque_command"][:, 3] = -2.5 * np.cos(phase)
     sig["torque_applied"][:] = sig["torque_command"]
     sig["tension_status"][:, 1] = np.minimum(np.arange(n) // 30, 3)  # counts 0, 1, 2
+    sig["saturated_time"][:, 2] = np.linspace(0.0, 0.04, n)   # drive 3 saturated 40 ms in all
     return Results(t, sig, cols, scenario_to_yaml(load_scenario()), {})
 
 
@@ -60,6 +61,7 @@ def test_metrics_of_known_signals(rig):
     assert m["actual_tension_min"] == pytest.approx(15.0)
     assert m["torque_abs_max"] == pytest.approx(2.5)
     assert m["infeasible_samples"] == 2  # the counter's last value
+    assert m["torque_saturated_time_s"] == pytest.approx(0.04)   # the longest, at the end
     assert (m["k_xx_min"], m["k_zz_max"], m["k_beta_beta_min"]) == (1.0, 2.0, 3.0)
     assert m["actual"]["k_xx_max"] == 0.0
 
