@@ -447,11 +447,13 @@ def _progress(progress_factory, label):
 
 
 def manoeuvre_benchmark(scenario, references: dict, settings=None, criteria=("stiffness",
-                        "min_tension"), progress_factory=None) -> dict:
+                        "min_tension"), progress_factory=None, repeats=3) -> dict:
     """Part 1: the manoeuvre for each criterion and integrator setting, with accuracy.
 
     ``references`` maps criterion -> reference Results; ``settings`` maps a label to an
-    :class:`IntegratorSetting` or None (the scenario's own settings).
+    :class:`IntegratorSetting` or None (the scenario's own settings). Each run is repeated
+    ``repeats`` times; the entry is the fastest (a shared machine only ever adds time) and
+    ``wall_times`` lists them all.
     """
     settings = {"scenario": None} if settings is None else settings
     out = {}
@@ -460,9 +462,12 @@ def manoeuvre_benchmark(scenario, references: dict, settings=None, criteria=("st
             s = _with_criterion(scenario, crit)
             if setting is not None:
                 s = configure(s, setting)
-            res, stats = run_timed(s, _progress(progress_factory, f"{crit} ({label})"))
+            runs = [run_timed(s, _progress(progress_factory, f"{crit} ({label})"))
+                    for _ in range(max(1, int(repeats)))]
+            res, stats = min(runs, key=lambda r: r[1].get("wall_time", float("inf")))
             entry = {"criterion": crit, "setting": label,
-                     "integrator": _describe_config(s), **stats}
+                     "integrator": _describe_config(s), **stats,
+                     "wall_times": [r[1].get("wall_time", float("nan")) for r in runs]}
             if res is not None:
                 entry["accuracy"] = accuracy_against(res, references[crit])
             out[f"{crit}/{label}"] = entry
@@ -968,8 +973,9 @@ def format_report(results) -> str:
     lines = ["cdpr-drake bench: " + results["machine"]["platform"]
              + f", {results['machine']['cpus']} CPUs, drake {results['machine']['drake']}"]
     lines.append("")
-    lines.append("1. The paper's manoeuvre, full diagram (accuracy vs reference: "
-                 + REFERENCE_SETTING.describe() + ")")
+    lines.append("1. The paper's manoeuvre, full diagram, fastest of "
+                 + str(len(next(iter(results["manoeuvre"].values()), {}).get("wall_times", [1])))
+                 + " runs (accuracy vs reference: " + REFERENCE_SETTING.describe() + ")")
     lines.append(f"   {'run':34s} {'wall s':>7s} {'RTF':>6s} {'evals':>7s} {'steps':>6s} "
                  f"{'us/ev':>6s} {'peakMB':>7s} {'+MB':>5s} {'dRMS% p/x/z':>20s}")
     for key, e in results["manoeuvre"].items():
@@ -1086,8 +1092,10 @@ def render_readme_section(results) -> str:
         lines.append(f"| {name} | {e['wall_time']:.2f} | {e['realtime_factor']:.2f} | "
                      f"{e['derivative_evaluations']} | {e['us_per_derivative']:.0f} | "
                      f"{'—' if acc is None else f'{acc:.3f}'} |")
+    repeats = len(next(iter(results["manoeuvre"].values()), {}).get("wall_times", [1]))
     lines += ["", f"*scenario*: the paper scenario's integrator; *fastest*: the fastest setting of "
-              f"the work-precision table within 1 % (`{results.get('fastest_within_1_percent')}`)."]
+              f"the work-precision table within 1 % (`{results.get('fastest_within_1_percent')}`)."
+              f" Each run is the fastest of {repeats} (the machine is shared)."]
     return "\n".join(lines) + "\n"
 
 
@@ -1150,7 +1158,8 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     if best is not None:
         settings["fastest"] = next(c for c in configs if c.name == best["name"])
     results["manoeuvre"] = manoeuvre_benchmark(base, refs, settings,
-                                               progress_factory=progress_factory)
+                                               progress_factory=progress_factory,
+                                               repeats=1 if quick else 3)
     accurate = [e for e in results["manoeuvre"].values()
                 if e.get("accuracy", {}).get("max_rms_diff_percent", float("inf")) < 1.0]
     results["best_realtime_factor"] = max((e["realtime_factor"] for e in accurate),

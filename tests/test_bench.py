@@ -106,6 +106,8 @@ def test_short_runs_agree_with_the_reference():
     assert entry["us_per_derivative"] == pytest.approx(
         entry["wall_time"] * 1e6 / entry["derivative_evaluations"])
     assert ref_stats["stiffness"]["derivative_evaluations"] > entry["derivative_evaluations"]
+    # The entry is the fastest of its repeats, all of which are listed.
+    assert len(entry["wall_times"]) == 3 and entry["wall_time"] == min(entry["wall_times"])
 
 
 def test_an_unstable_setting_is_reported_not_raised():
