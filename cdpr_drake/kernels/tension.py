@@ -1,0 +1,317 @@
+"""Compiled kernels of the tension distribution (Eq. 18-21; see :mod:`cdpr_drake.kernels`)."""
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "min_norm_tensions", "stiffness_coefficients", "tracked_null_space", "lambda_bounds",
+    "null_space_residual", "assemble_tensions", "all_finite", "drive_tension_bounds",
+    "best_polygon_vertex",
+]
+
+
+@njit(cache=True)
+def _gram(J):
+    # G = J J^T (n x n), symmetric.
+    n, m = J.shape
+    G = np.empty((n, n))
+    for a in range(n):
+        for b in range(a + 1):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * J[b, i]
+            G[a, b] = s
+            G[b, a] = s
+    return G
+
+
+@njit(cache=True)
+def _cholesky_factor(A, n):
+    # In place: the lower triangle of A (n, n), symmetric positive definite, becomes its
+    # Cholesky factor L (A = L L^T). False when a pivot is not > 0 (A singular or
+    # indefinite to rounding).
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    return True
+
+
+@njit(cache=True)
+def _cholesky_solve(L, b, n, out):
+    # out = (L L^T)^-1 b for the factor L in the lower triangle of L.
+    for i in range(n):             # L y = b
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        s = out[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def min_norm_tensions(J, F, out):
+    """Eq. 19's particular solution T_bar = -J^T (J J^T)^-1 F (m) into ``out``, by a
+    Cholesky factorisation of J J^T (6 x 6). Returns False when J J^T is not positive
+    definite to rounding (a singular pose) or the result is not finite."""
+    n, m = J.shape
+    G = _gram(J)
+    if not _cholesky_factor(G, n):
+        return False
+    y = np.empty(n)
+    _cholesky_solve(G, F, n, y)
+    ok = True
+    for i in range(m):
+        s = 0.0
+        for a in range(n):
+            s += J[a, i] * y[a]
+        out[i] = -s
+        if not math.isfinite(s):
+            ok = False
+    return ok
+
+
+@njit(cache=True)
+def stiffness_coefficients(J, lengths, attachment_vectors, unit_vectors, ea, weights, elastic,
+                           slope):
+    """The stiffness objective f(T) = const + slope . T of
+    :class:`cdpr_drake.tension.common.StiffnessObjective` (its docstring derives the closed
+    form): writes ``slope`` (m) and returns ``const``; ``weights`` (6) on diag(K),
+    ``elastic`` divides each by the zero-tension elastic stiffness at the pose. Returns NaN
+    when an elastic scale is not > 0."""
+    m = J.shape[1]
+    w = np.empty(6)
+    const = 0.0
+    for j in range(6):
+        offset = 0.0
+        for i in range(m):
+            offset += J[j, i] * J[j, i] * (ea[i] / lengths[i])
+        if elastic:
+            if not offset > 0.0:
+                return np.nan
+            w[j] = weights[j] / offset
+        else:
+            w[j] = weights[j]
+        const += w[j] * offset
+    # Rotational slope about world axis a: sum_{b != a} r_b (r_b / l + u_b); weighted,
+    # v_b = sum_a w_{3+a} - w_{3+b}; translational slopes are all 1 / l.
+    w_rot = w[3] + w[4] + w[5]
+    w_trans = w[0] + w[1] + w[2]
+    for i in range(m):
+        inv_l = 1.0 / lengths[i]
+        s = w_trans * inv_l
+        for b in range(3):
+            r = attachment_vectors[i, b]
+            s += r * (r * inv_l + unit_vectors[i, b]) * (w_rot - w[3 + b])
+        slope[i] = s
+    return const
+
+
+@njit(cache=True)
+def tracked_null_space(J, previous, out):
+    """The orthonormal basis of Null(J) closest to ``previous`` (m, k) in the Frobenius norm,
+    into ``out`` (m, k): the orthogonal polar factor of P previous, with
+    P = I - J^T (J J^T)^-1 J the projector onto Null(J). (For any orthonormal basis N0,
+    the Procrustes answer N0 polar(N0^T previous) equals polar(N0 N0^T previous).)
+
+    The polar factor comes from Newton-Schulz iterations X <- X (3 I - X^T X) / 2, which
+    converge quadratically when the singular values of P previous lie in (0, sqrt 3): true
+    for a previous basis from a nearby pose. Returns False (``out`` meaningless) when J J^T
+    is singular or the iteration does not converge to 1e-14, so the caller can fall back to
+    an SVD."""
+    n, m = J.shape
+    k = previous.shape[1]
+    G = _gram(J)
+    if not _cholesky_factor(G, n):
+        return False
+    JP = np.empty(n)
+    y = np.empty(n)
+    for c in range(k):   # out = previous - J^T (J J^T)^-1 J previous, column by column
+        for a in range(n):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * previous[i, c]
+            JP[a] = s
+        _cholesky_solve(G, JP, n, y)
+        for i in range(m):
+            s = 0.0
+            for a in range(n):
+                s += J[a, i] * y[a]
+            out[i, c] = previous[i, c] - s
+    gram = np.empty((k, k))
+    X = out
+    converged = False
+    for _ in range(30):
+        err = 0.0
+        for a in range(k):
+            for b in range(k):
+                s = 0.0
+                for i in range(m):
+                    s += X[i, a] * X[i, b]
+                gram[a, b] = s
+                e = abs(s - (1.0 if a == b else 0.0))
+                if e > err:
+                    err = e
+        if not err < 1.0:
+            return False   # far from orthonormal: Newton-Schulz may diverge
+        if err < 1e-14:
+            converged = True
+            break
+
+        row = np.empty(k)
+        for i in range(m):
+            for b in range(k):
+                s = 0.0
+                for a in range(k):
+                    s += X[i, a] * ((3.0 if a == b else 0.0) - gram[a, b])
+                row[b] = 0.5 * s
+            for b in range(k):
+                X[i, b] = row[b]
+    if not converged:
+        return False
+    # A posteriori: X must annihilate J to rounding (an ill-conditioned J J^T would make
+    # the projector inaccurate without a failed pivot).
+    scale = 0.0
+    for a in range(n):
+        for i in range(m):
+            if abs(J[a, i]) > scale:
+                scale = abs(J[a, i])
+    for a in range(n):
+        for c in range(k):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * X[i, c]
+            if not abs(s) <= 1e-13 * scale:
+                return False
+    return True
+
+
+@njit(cache=True)
+def lambda_bounds(eta, phi, T_bar, lo, hi):
+    """Eq. 21's rows in lambda: ``lo = eta - T_bar``, ``hi = phi - T_bar``; returns the
+    tension scale max(1, |eta|, |phi|, |T_bar|) [N] the tolerances are relative to."""
+    scale = 1.0
+    for i in range(eta.shape[0]):
+        lo[i] = eta[i] - T_bar[i]
+        hi[i] = phi[i] - T_bar[i]
+        scale = max(scale, abs(eta[i]), abs(phi[i]), abs(T_bar[i]))
+    return scale
+
+
+@njit(cache=True)
+def null_space_residual(J, N):
+    """``(max |J N|, max |N|)``: how far N (m, k) is from being annihilated by J (6, m)."""
+    worst = 0.0
+    for a in range(J.shape[0]):
+        for c in range(N.shape[1]):
+            s = 0.0
+            for i in range(J.shape[1]):
+                s += J[a, i] * N[i, c]
+            if not math.isfinite(s):
+                return np.nan, np.nan   # a NaN must fail the caller's check, not vanish
+            worst = max(worst, abs(s))
+    size = 0.0
+    for i in range(N.shape[0]):
+        for c in range(N.shape[1]):
+            size = max(size, abs(N[i, c]))
+    return worst, size
+
+
+@njit(cache=True)
+def assemble_tensions(T_bar, N, lam, eta, phi, tol, tensions, active):
+    """T = T_bar + N lam into ``tensions`` (m) and the active bounds into ``active`` (m):
+    +1 where phi - T <= tol (at the upper bound), -1 where T - eta <= tol (lower), +2 where
+    both (a wire whose bounds touch), else 0."""
+    m, k = N.shape
+    for i in range(m):
+        t = T_bar[i]
+        for j in range(k):
+            t += N[i, j] * lam[j]
+        tensions[i] = t
+        code = 0
+        if phi[i] - t <= tol:
+            code = 1
+        if t - eta[i] <= tol:
+            code = 2 if code == 1 else -1
+        active[i] = code
+
+
+@njit(cache=True)
+def all_finite(a):
+    """True when every entry of the 1-D array ``a`` is finite (no NaN, no inf)."""
+    for i in range(a.shape[0]):
+        if not math.isfinite(a[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def drive_tension_bounds(length_rates, length_accelerations, drives, margin, eta, phi):
+    """Eq. 20 for the rigid-wire motor rates theta_dot_d = -l_dot / r, theta_ddot_d =
+    -l_ddot / r, shrunk by ``margin`` [N] on both sides: ``phi = min(t_max, (tau_max -
+    a theta_ddot_d - c theta_dot_d) / r) - margin``, ``eta = max(t_min, (tau_min - ...) / r)
+    + margin``. drives (m, 7): a, c, r, tau_min, tau_max, t_min, t_max."""
+    for i in range(drives.shape[0]):
+        a, c, r = drives[i, 0], drives[i, 1], drives[i, 2]
+        drive = a * (-length_accelerations[i] / r) + c * (-length_rates[i] / r)
+        phi[i] = min(drives[i, 6], (drives[i, 4] - drive) / r) - margin
+        eta[i] = max(drives[i, 5], (drives[i, 3] - drive) / r) + margin
+
+
+@njit(cache=True)
+def best_polygon_vertex(N, lo, hi, c, tol, out):
+    """Maximise c . lam over the polygon {lam : lo - tol <= N lam <= hi + tol} (N is (m, 2))
+    by enumerating the intersections of every pair of constraint lines of two different
+    wires (:mod:`cdpr_drake.tension.polygon`). Writes the best vertex into ``out`` (2) and
+    returns True, or returns False when no intersection is feasible.
+
+    Ties keep the first candidate in the order of the numpy implementation: bound choice
+    (lo, lo), (lo, hi), (hi, lo), (hi, hi), then wire pair (a < b, row-major).
+    """
+    m = N.shape[0]
+    c0, c1 = c[0], c[1]
+    best = -np.inf
+    found = False
+    for choice in range(4):
+        for a in range(m):
+            a0, a1 = N[a, 0], N[a, 1]
+            ba = lo[a] if choice < 2 else hi[a]
+            for b in range(a + 1, m):
+                b0, b1 = N[b, 0], N[b, 1]
+                det = a0 * b1 - a1 * b0
+                # Parallel lines have no vertex; the numpy path keeps the point (0, 0) for
+                # them, which is feasible only inside the polygon and so never the optimum
+                # unless an optimal edge passes through it.
+                rdet = 0.0 if det == 0.0 else 1.0 / det
+                bb = lo[b] if choice % 2 == 0 else hi[b]
+                lam0 = ba * (b1 * rdet) - bb * (a1 * rdet)
+                lam1 = bb * (a0 * rdet) - ba * (b0 * rdet)
+                value = c0 * lam0 + c1 * lam1
+                if not value > best:
+                    continue
+                feasible = True
+                for i in range(m):
+                    v = N[i, 0] * lam0 + N[i, 1] * lam1
+                    if not abs(v - 0.5 * (lo[i] + hi[i])) <= 0.5 * (hi[i] - lo[i]) + tol:
+                        feasible = False
+                        break
+                if feasible:
+                    best = value
+                    out[0] = lam0
+                    out[1] = lam1
+                    found = True
+    return found
