@@ -20,8 +20,8 @@ def wire_forces(x, drive, wires, tensions, wrench, slack):
 
     x (13) aircraft state, drive (2m) [theta, theta_dot], wires (m, 10) constants
     (:data:`cdpr_drake.kernels.WIRE_CONSTANT_COLUMNS`). Writes tensions (m) [N], wrench (6)
-    [force; moment about O'] world frame, slack (m) 1.0/0.0. J is not formed: l_dot_i = -u_i . (v + w x r_i)
-    and J t = [sum f_i; sum r_i x f_i] with f_i = t_i u_i.
+    [force; moment about O'] world frame, slack (m) 1.0/0.0. J is not formed:
+    l_dot_i = -u_i . (v + w x r_i) and J t = [sum f_i; sum r_i x f_i] with f_i = t_i u_i.
 
     Returns -1, or the index of the first wire whose unstretched length
     l0 = l0_ref - r theta is <= 0 (its outputs are then meaningless).
