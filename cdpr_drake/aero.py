@@ -456,8 +456,9 @@ def aero_wrench(model: AeroModel, state, gust=None) -> np.ndarray:
 
 def _aero_wrench(model: AeroModel, state, gust, ops, ad: bool) -> np.ndarray:
     """:func:`aero_wrench` with the scalar type decided by the caller: ``ops`` is ``math``
-    (float) or ``pydrake.math`` (AutoDiffXd) and ``ad`` says which. WindLoad's float
-    instantiation calls it directly with Python floats (no per-entry type checks)."""
+    (float) or ``pydrake.math`` (AutoDiffXd) and ``ad`` says which. (WindLoad's float
+    instantiation runs the compiled twin, :func:`cdpr_drake.kernels.aero_wrench`, which the
+    tests compare with this function.)"""
     qw, qx, qy, qz = state[3], state[4], state[5], state[6]
     vox, voy, voz = state[7], state[8], state[9]
     wx, wy, wz = state[10], state[11], state[12]

@@ -220,19 +220,21 @@ def ElasticWires_(T):
             self._aircraft = self.DeclareVectorInputPort("aircraft_state", AIRCRAFT_STATE_SIZE)
             self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
 
-            self._geometry_entry = self.DeclareCacheEntry(
-                "wire geometry (J, l, l_dot)",
-                ValueProducer(allocate=lambda: AbstractValue.Make(_Geometry()),
-                              calc=self._calc_geometry),
-                prerequisites_of_calc={self._aircraft.ticket()})
-            self._tension_entry = self.DeclareCacheEntry(
-                "wire tensions, wrench and slack flags",
-                ValueProducer(allocate=lambda: AbstractValue.Make(_Tensions()),
-                              calc=self._calc_tensions),
-                prerequisites_of_calc={self._aircraft.ticket(), self._drive.ticket()})
-
             # The float outputs call the compiled kernel directly (~1 us, cheaper than a cache
-            # entry's bookkeeping); the other scalar types share the cache entries.
+            # entry's bookkeeping); the other scalar types share two cache entries.
+            self._geometry_entry = self._tension_entry = None
+            if T is not float:
+                self._geometry_entry = self.DeclareCacheEntry(
+                    "wire geometry (J, l, l_dot)",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(_Geometry()),
+                                  calc=self._calc_geometry),
+                    prerequisites_of_calc={self._aircraft.ticket()})
+                self._tension_entry = self.DeclareCacheEntry(
+                    "wire tensions, wrench and slack flags",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(_Tensions()),
+                                  calc=self._calc_tensions),
+                    prerequisites_of_calc={self._aircraft.ticket(), self._drive.ticket()})
+
             inputs = {self._aircraft.ticket(), self._drive.ticket()}
             geometry = {self._aircraft.ticket()}
             self.DeclareVectorOutputPort("wire_tension", m, self._calc_tension_output,
@@ -267,9 +269,8 @@ def ElasticWires_(T):
             value.set_value(self._geometry(self._aircraft.Eval(context)))
 
         def _geometry(self, x) -> "_Geometry":
-            """J, l and l_dot of the aircraft state x (13)."""
-            if T is float:
-                return _Geometry(*self._geometry_float(x))
+            """J, l and l_dot of the aircraft state x (13) (object arrays; the float
+            instantiation uses :meth:`_geometry_float`)."""
             R = rotation_from_quaternion(x[3:7])
             # kinematics.wire_geometry's formulas in a (3, m) layout with the cross
             # products written out (np.cross dominates the cost on 3-vectors).
@@ -294,38 +295,24 @@ def ElasticWires_(T):
             return J, lengths, rates
 
         def _calc_tensions(self, context, value):
-            # Depends on both inputs directly (not on the geometry entry, which only
-            # wire_length uses): one cache entry per derivative evaluation.
+            # AutoDiffXd: depends on both inputs directly (not on the geometry entry, which
+            # only wire_length uses): one cache entry per derivative evaluation.
             x = self._aircraft.Eval(context)
             d = self._drive.Eval(context)
-            if T is float:
-                value.set_value(_Tensions(*self._tensions_float(x, d)))
-                return
             m = self._m
             theta, theta_dot = d[:m], d[m:]
             l0 = self._l0_ref - self._r * theta
+            if not all(z > 0.0 for z in l0):
+                self._raise_bad_unstretched_length(l0, theta)
             geo = self._geometry(x)
             l = geo.lengths
-            if d.dtype != object and l.dtype != object:
-                if not np.all(l0 > 0.0):
-                    self._raise_bad_unstretched_length(l0, theta)
-                stretch = l - l0
-                taut = stretch > 0.0
-                # Eq. 13-16 inline (the float case of wire_tension_law).
-                t = self._ea / l0 * stretch + self._damping * (geo.length_rates
-                                                               + self._r * theta_dot)
-                t = np.where(taut, np.maximum(t, 0.0), 0.0)
-                slack = (~taut).astype(float)
-            else:
-                if not all(z > 0.0 for z in l0):
-                    self._raise_bad_unstretched_length(l0, theta)
-                t = wire_tension_law(l, geo.length_rates, l0, -self._r * theta_dot,
-                                     self._ea, self._damping)
-                slack = np.array([0.0 if l_i > l0_i else 1.0 for l_i, l0_i in zip(l, l0)])
+            t = wire_tension_law(l, geo.length_rates, l0, -self._r * theta_dot,
+                                 self._ea, self._damping)
+            slack = np.array([0.0 if l_i > l0_i else 1.0 for l_i, l0_i in zip(l, l0)])
             value.set_value(_Tensions(t, geo.J @ t, slack))
 
         def _tensions_float(self, x, d):
-            # The float case of _calc_tensions: kernels.wire_forces, the same formulas on
+            # The float counterpart of _calc_tensions: kernels.wire_forces, the same formulas on
             # scalars (J not formed; l_dot_i = -u_i . (v + w x r_i), J t = [sum f_i;
             # sum r_i x f_i]). Returns (tensions, wrench, slack).
             m = self._m
