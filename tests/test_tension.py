@@ -517,3 +517,17 @@ def test_errors_name_the_argument(rig, solvers):
     res = solvers["min_tension"].solve(geo.J, F, eta, phi)
     assert res.feasible
     assert np.allclose(minimum_norm_tensions(geo, F), -np.linalg.pinv(geo.J) @ F, atol=1e-12)
+
+
+def test_autodiff_geometry_gets_a_clear_error_not_a_numba_traceback():
+    from pydrake.autodiffutils import InitializeAutoDiff
+
+    from cdpr_drake.tension import StiffnessObjective, minimum_norm_tensions
+
+    rig = load_rig()
+    p = InitializeAutoDiff(np.asarray(rig.home_position, float)).ravel()
+    geo = wire_geometry(rig, p, np.eye(3))
+    with pytest.raises(TypeError, match="float poses"):
+        StiffnessObjective().tension_coefficients(rig, geo)
+    with pytest.raises(TypeError, match="float poses"):
+        minimum_norm_tensions(geo, np.zeros(6))

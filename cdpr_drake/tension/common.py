@@ -189,8 +189,15 @@ def minimum_norm_tensions(geometry, F) -> np.ndarray:
     return _min_norm(J, F)
 
 
+def _float_only(arr, what):
+    if arr.dtype != np.float64:
+        raise TypeError(f"{what} has dtype {arr.dtype}; the tension library works on float "
+                        f"poses (evaluate AutoDiffXd/symbolic models at float values first)")
+
+
 def _min_norm(J, F):
     # -J^T (J J^T)^-1 F by a Cholesky factorisation of J J^T (kernels.min_norm_tensions).
+    _float_only(J, "J")
     T_bar = np.empty(J.shape[1])
     if not kernels.min_norm_tensions(J, F, T_bar):
         raise ValueError("J J^T is singular: the pose is singular (rank J < 6) and the "
@@ -232,7 +239,8 @@ class StiffnessObjective:
       dimensionless and about 1; f is then about sum_j w_j (1 + O(t / EA)).
     * ``"none"``: s_j = 1, the raw weighted sum of N/m and N m/rad.
 
-    The diagonal is computed in closed form (vectorised over wires): with
+    The diagonal is computed in closed form (compiled,
+    :func:`cdpr_drake.kernels.stiffness_coefficients`): with
     u_i, r_i = R P_i, l_i, the translational slopes are all 1 / l_i (the
     u_ij^2 / l_i of K_e plus (1 - u_ij^2) / l_i of K_g), and the rotational
     slope about world axis a is sum_{b != a} r_ib (r_ib / l_i + u_ib). This
@@ -258,6 +266,7 @@ class StiffnessObjective:
             raise ValueError("geometry: the stiffness criteria need a WireGeometry "
                              "(kinematics.wire_geometry), not a bare J: the stiffness depends on "
                              "the wire lengths and attachment vectors")
+        _float_only(geometry.J, "geometry.J")
         s = np.empty(geometry.lengths.shape[0])
         const = kernels.stiffness_coefficients(geometry.J, geometry.lengths,
                                                geometry.attachment_vectors,
