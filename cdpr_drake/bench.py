@@ -465,7 +465,7 @@ def manoeuvre_benchmark(scenario, references: dict, settings=None, criteria=("st
             runs = [run_timed(s, _progress(progress_factory, f"{crit} ({label})"))
                     for _ in range(max(1, int(repeats)))]
             res, stats = min(runs, key=lambda r: r[1].get("wall_time", float("inf")))
-            entry = {"criterion": crit, "setting": label,
+            entry = {"criterion": crit, "setting": label, "log_period": s.log_period,
                      "integrator": _describe_config(s), **stats,
                      "wall_times": [r[1].get("wall_time", float("nan")) for r in runs]}
             if res is not None:
@@ -856,16 +856,62 @@ def block_timings(scenario, n=2000, repeats=5, t_sample=1.0) -> dict:
     der = d.AllocateTimeDerivatives()
     x = ctx.get_continuous_state_vector().CopyToVector()
     t0 = ctx.get_time()
-    best = float("inf")
-    for _ in range(repeats):
-        a = clock()
-        for k in range(n):
-            ctx.SetTime(t0 + 1e-9 * (k % 2))
-            ctx.SetContinuousState(x)
-            d.CalcTimeDerivatives(ctx, der)
-        best = min(best, (clock() - a) / n * 1e6)
-    out["diagram_derivative_us"] = best
+
+    def per_call(diagram, context, work):
+        best = float("inf")
+        for _ in range(repeats):
+            a = clock()
+            for k in range(n):
+                context.SetTime(t0 + 1e-9 * (k % 2))
+                context.SetContinuousState(x)
+                work()
+            best = min(best, (clock() - a) / n * 1e6)
+        return best
+
+    out["diagram_derivative_us"] = per_call(d, ctx, lambda: d.CalcTimeDerivatives(ctx, der))
+    # A log sample's own cost: every logged signal after the derivative has run at the same
+    # state (what the derivative computed is cached and shared), in the diagram with loggers.
+    logged = build_diagram(s, log=True)
+    lctx = logged.diagram.CreateDefaultContext()
+    lctx.SetTimeStateAndParametersFrom(ctx)
+    lder = logged.diagram.AllocateTimeDerivatives()
+    mux = logged.diagram.GetSubsystemByName("log_mux")
+    mux_ctx = mux.GetMyContextFromRoot(lctx)
+    with_log = per_call(logged.diagram, lctx, lambda: (
+        logged.diagram.CalcTimeDerivatives(lctx, lder), mux.get_output_port().Eval(mux_ctx)))
+    without = per_call(logged.diagram, lctx,
+                       lambda: logged.diagram.CalcTimeDerivatives(lctx, lder))
+    out["log_sample_us"] = max(0.0, with_log - without)
     return out
+
+
+def time_budget(entry, blocks, scenario) -> dict:
+    """Where the wall time of a manoeuvre run (an entry of :func:`manoeuvre_benchmark`) goes,
+    estimated from the per-call costs of :func:`block_timings`: derivative evaluations x the
+    whole-diagram derivative, tension and joint-reference samples x their per-sample costs,
+    log samples x a log sample's own cost; ``other`` is the rest of the wall time (Drake's
+    stepping and event handling, cache bookkeeping). Seconds, and fractions of the wall time."""
+    duration = scenario.duration
+    log_period = entry.get("log_period") or scenario.log_period
+    n_tension = math.floor(duration / scenario.tension.period + 1e-9) + 1
+    n_reference = (math.floor(duration / scenario.reference_period + 1e-9) + 1
+                   if scenario.reference_period > 0 else 0)
+    n_log = math.floor(duration / log_period + 1e-9) + 1
+    per_sample = blocks.get("per_sample_us", {})
+    parts = {
+        "derivatives": entry["derivative_evaluations"] * blocks["diagram_derivative_us"],
+        "tension_samples": n_tension * per_sample.get("tension_optimizer", 0.0),
+        "reference_samples": n_reference * per_sample.get("joint_reference", 0.0),
+        "logging": n_log * blocks.get("log_sample_us", 0.0),
+    }
+    seconds = {k: v * 1e-6 for k, v in parts.items()}
+    wall = entry["wall_time"]
+    seconds["other"] = wall - sum(seconds.values())
+    return {"wall_time": wall, "seconds": seconds,
+            "fraction": {k: v / wall for k, v in seconds.items()},
+            "counts": {"derivative_evaluations": entry["derivative_evaluations"],
+                       "tension_samples": n_tension, "reference_samples": n_reference,
+                       "log_samples": n_log}}
 
 
 # --------------------------------------------------------------------------
@@ -1042,7 +1088,13 @@ def format_report(results) -> str:
         if bl["per_sample_us"]:
             lines.append("   per sample: " + ", ".join(f"{k} {v:.0f}"
                                                        for k, v in bl["per_sample_us"].items()))
-        lines.append(f"   whole diagram derivative: {bl['diagram_derivative_us']:.1f} us")
+        lines.append(f"   whole diagram derivative: {bl['diagram_derivative_us']:.1f} us; one log "
+                     f"sample, beyond it: {bl.get('log_sample_us', float('nan')):.1f} us")
+        for key, tb in results.get("time_budget", {}).items():
+            f = tb["fraction"]
+            lines.append(f"   where the time of {key} ({tb['wall_time']:.2f} s) goes: "
+                         + ", ".join(f"{k.replace('_', ' ')} {100 * v:.0f} %"
+                                     for k, v in f.items()))
         lines.append("   changes (before -> after, us):")
         for e in results["optimisation_log"]:
             lines.append(f"     {e['step']}. {e['block']}: {e['before_us']:g} -> "
@@ -1169,6 +1221,9 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     results["batch"] = batch_benchmark(rig, 10000 if quick else 100000)
     results["blocks"] = block_timings(base, n=500 if quick else 2000,
                                       repeats=3 if quick else 5)
+    results["time_budget"] = {key: time_budget(e, results["blocks"], base)
+                              for key, e in results["manoeuvre"].items()
+                              if e["criterion"] == "stiffness" and "wall_time" in e}
     results["optimisation_log"] = [dict(e) for e in OPTIMISATION_LOG]
     if not quick:
         results["long_run"] = long_run_memory(60.0)

@@ -165,6 +165,27 @@ def test_block_timings_cover_every_block():
     assert set(out["per_evaluation_us"]) == set(bench.DERIVATIVE_PATH_OUTPUTS)
     assert "tension_optimizer" in out["per_sample_us"]
     assert out["diagram_derivative_us"] > 0
+    assert out["log_sample_us"] >= 0.0
+
+
+def test_time_budget_adds_up_the_per_call_costs():
+    s = load_scenario()   # 4 s, tension and reference at 100 Hz, logging every 2 ms
+    entry = {"wall_time": 1.0, "derivative_evaluations": 10000, "log_period": 0.01}
+    blocks = {"diagram_derivative_us": 40.0, "log_sample_us": 30.0,
+              "per_sample_us": {"tension_optimizer": 200.0, "joint_reference": 10.0}}
+    tb = bench.time_budget(entry, blocks, s)
+    assert tb["counts"] == {"derivative_evaluations": 10000, "tension_samples": 401,
+                            "reference_samples": 401, "log_samples": 401}
+    sec = tb["seconds"]
+    assert sec["derivatives"] == pytest.approx(0.4)
+    assert sec["tension_samples"] == pytest.approx(401 * 200e-6)
+    assert sec["reference_samples"] == pytest.approx(401 * 10e-6)
+    assert sec["logging"] == pytest.approx(401 * 30e-6)
+    assert sum(sec.values()) == pytest.approx(1.0)
+    assert sum(tb["fraction"].values()) == pytest.approx(1.0)
+    # Without a log period of its own the entry logs at the scenario's 2 ms: 2001 samples.
+    del entry["log_period"]
+    assert bench.time_budget(entry, blocks, s)["counts"]["log_samples"] == 2001
 
 
 def test_long_run_scenario_sweeps_the_papers_angles():
