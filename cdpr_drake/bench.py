@@ -649,12 +649,15 @@ def tension_benchmark(scenario, rig, n_poses=1000, repeats=3) -> dict:
 
     out = {"poses": len(problems), "repeats": repeats, "weights": list(weights),
            "normalization": normalization, "methods": {}}
-    results = {}
+    # Round robin over the methods, best of ``repeats`` each: a slow spell of a shared
+    # machine then costs one repeat of every method rather than all repeats of one.
+    results, best = {}, {key: float("inf") for key in methods}
+    for _ in range(max(1, int(repeats))):
+        for key, (label, fn) in methods.items():
+            us, results[key] = _time_loop(fn, problems, 1)
+            best[key] = min(best[key], us)
     for key, (label, fn) in methods.items():
-        us, res = _time_loop(fn, problems, repeats if key != "stiffness_lp_rebuilt"
-                             else max(1, repeats - 1))
-        results[key] = res
-        out["methods"][key] = {"label": label, "us_per_solve": us}
+        out["methods"][key] = {"label": label, "us_per_solve": best[key]}
     ref = results["stiffness_lp"]
     ref_obj = np.array([r.objective for r in ref])
     ref_T = np.array([r.tensions for r in ref])
@@ -1217,8 +1220,9 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     results["best_realtime_factor"] = max((e["realtime_factor"] for e in accurate),
                                           default=None)
     results["tension_block"] = tension_benchmark(base, rig, 200 if quick else 1000,
-                                                 repeats=2 if quick else 3)
-    results["batch"] = batch_benchmark(rig, 10000 if quick else 100000)
+                                                 repeats=2 if quick else 5)
+    results["batch"] = batch_benchmark(rig, 10000 if quick else 100000,
+                                       repeats=2 if quick else 5)
     results["blocks"] = block_timings(base, n=500 if quick else 2000,
                                       repeats=3 if quick else 5)
     results["time_budget"] = {key: time_budget(e, results["blocks"], base)
