@@ -861,14 +861,15 @@ def block_timings(scenario, n=2000, repeats=5, t_sample=1.0) -> dict:
     t0 = ctx.get_time()
 
     def per_call(diagram, context, work):
+        # Many short bursts: the best of them escapes a slow spell of a shared machine.
         best = float("inf")
-        for _ in range(repeats):
+        for _ in range(3 * repeats):
             a = clock()
-            for k in range(n):
+            for k in range(n // 3 or 1):
                 context.SetTime(t0 + 1e-9 * (k % 2))
                 context.SetContinuousState(x)
                 work()
-            best = min(best, (clock() - a) / n * 1e6)
+            best = min(best, (clock() - a) / (n // 3 or 1) * 1e6)
         return best
 
     out["diagram_derivative_us"] = per_call(d, ctx, lambda: d.CalcTimeDerivatives(ctx, der))
@@ -909,9 +910,12 @@ def time_budget(entry, blocks, scenario) -> dict:
     }
     seconds = {k: v * 1e-6 for k, v in parts.items()}
     wall = entry["wall_time"]
-    seconds["other"] = wall - sum(seconds.values())
+    # The per-call costs are measured apart from the run; on a shared machine their sum can
+    # exceed the run's wall time, and then nothing is left for "other" (never negative).
+    seconds["other"] = max(0.0, wall - sum(seconds.values()))
     return {"wall_time": wall, "seconds": seconds,
             "fraction": {k: v / wall for k, v in seconds.items()},
+            "estimated_over_wall": sum(parts.values()) * 1e-6 / wall,
             "counts": {"derivative_evaluations": entry["derivative_evaluations"],
                        "tension_samples": n_tension, "reference_samples": n_reference,
                        "log_samples": n_log}}
@@ -1097,7 +1101,12 @@ def format_report(results) -> str:
             f = tb["fraction"]
             lines.append(f"   where the time of {key} ({tb['wall_time']:.2f} s) goes: "
                          + ", ".join(f"{k.replace('_', ' ')} {100 * v:.0f} %"
-                                     for k, v in f.items()))
+                                     for k, v in f.items())
+                         + (" (estimates from per-call timings taken apart from the run)"
+                            if tb["estimated_over_wall"] <= 1.0 else
+                            f" (the per-call timings add up to "
+                            f"{100 * tb['estimated_over_wall']:.0f} % of the wall time: the "
+                            f"machine was slower while they ran)"))
         lines.append("   changes (before -> after, us):")
         for e in results["optimisation_log"]:
             lines.append(f"     {e['step']}. {e['block']}: {e['before_us']:g} -> "

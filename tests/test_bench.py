@@ -183,6 +183,10 @@ def test_time_budget_adds_up_the_per_call_costs():
     assert sec["logging"] == pytest.approx(401 * 30e-6)
     assert sum(sec.values()) == pytest.approx(1.0)
     assert sum(tb["fraction"].values()) == pytest.approx(1.0)
+    assert tb["estimated_over_wall"] == pytest.approx(1.0 - sec["other"])
+    # Per-call costs that add up to more than the wall time leave nothing, not less, for other.
+    slow = bench.time_budget({**entry, "wall_time": 0.3}, blocks, s)
+    assert slow["seconds"]["other"] == 0.0 and slow["estimated_over_wall"] > 1.0
     # Without a log period of its own the entry logs at the scenario's 2 ms: 2001 samples.
     del entry["log_period"]
     assert bench.time_budget(entry, blocks, s)["counts"]["log_samples"] == 2001
