@@ -91,7 +91,7 @@ def test_rigid_body_rates_match_the_numpy_newton_euler():
         x = _random_state(RNG)
         wire, aero = RNG.normal(scale=50.0, size=6), RNG.normal(scale=5.0, size=6)
         out = np.empty(13)
-        kernels.rigid_body_rates(x, wire, aero, body, lam, out)
+        assert kernels.rigid_body_rates(x, wire, aero, body, lam, out)
         q, w = x[3:7], x[10:13]
         a_o, alpha = aircraft_accelerations(RIG, rotation_from_quaternion(q), w, wire + aero)
         # 1/2 (0, w) (x) q as a 4x4 matrix, written independently of the kernel's form.
@@ -100,6 +100,26 @@ def test_rigid_body_rates_match_the_numpy_newton_euler():
         q_dot = Omega @ q + lam * (1.0 - q @ q) * q
         np.testing.assert_allclose(out, np.concatenate([x[7:10], q_dot, a_o, alpha]),
                                    rtol=1e-12, atol=1e-10)
+
+
+def test_rigid_body_rates_refuse_a_zero_or_nan_quaternion_and_the_plant_says_so():
+    from cdpr_drake.systems.aircraft import AircraftPlant
+
+    body = np.zeros(25)
+    for q in ([0.0, 0.0, 0.0, 0.0], [np.nan, 0.0, 0.0, 1.0]):
+        x = np.zeros(13)
+        x[3:7] = q
+        assert not kernels.rigid_body_rates(x, np.zeros(6), np.zeros(6), body, 10.0,
+                                            np.empty(13))
+    plant = AircraftPlant(RIG)
+    ctx = plant.CreateDefaultContext()
+    x = ctx.get_continuous_state_vector().CopyToVector()
+    x[3:7] = 0.0
+    ctx.SetContinuousState(x)
+    plant.GetInputPort("wire_wrench").FixValue(ctx, np.zeros(6))
+    plant.GetInputPort("aero_wrench").FixValue(ctx, np.zeros(6))
+    with pytest.raises(RuntimeError, match="quaternion .* zero or not finite"):
+        plant.EvalTimeDerivatives(ctx)
 
 
 def test_drive_rates_match_eq_12_with_saturation():

@@ -83,6 +83,8 @@ def rigid_body_rates(x, wire_wrench, aero_wrench, body, stabilization, out):
 
     body (25): com c_B (3) [m], I_c in B (9, row-major) [kg m^2], I_c^-1 (9), 1/m [1/kg],
     gravity g in W (3) [m/s^2]. Wrenches [force; moment about O'] in W.
+
+    Returns False (``out`` meaningless) when the quaternion is zero or not finite.
     """
     qw, qx, qy, qz = x[3], x[4], x[5], x[6]
     wx, wy, wz = x[10], x[11], x[12]
@@ -93,6 +95,8 @@ def rigid_body_rates(x, wire_wrench, aero_wrench, body, stabilization, out):
     my = wire_wrench[4] + aero_wrench[4]
     mz = wire_wrench[5] + aero_wrench[5]
     n2 = qw * qw + qx * qx + qy * qy + qz * qz
+    if not (n2 > 0.0 and math.isfinite(n2)):
+        return False
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(qw, qx, qy, qz)
     c0, c1, c2 = body[0], body[1], body[2]
     # r_c = R c_B; moment about C of the non-gravity loads m_c = m_o - r_c x f.
@@ -138,6 +142,7 @@ def rigid_body_rates(x, wire_wrench, aero_wrench, body, stabilization, out):
     out[10] = ax
     out[11] = ay
     out[12] = az
+    return True
 
 
 @njit(cache=True)

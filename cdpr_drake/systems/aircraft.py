@@ -302,10 +302,15 @@ def AircraftPlant_(T):
             # The float instantiation: _calc_time_derivatives's equations (and
             # _Dynamics.accelerations') compiled, kernels.rigid_body_rates.
             out = np.empty(AIRCRAFT_STATE_SIZE)
-            kernels.rigid_body_rates(context.get_continuous_state_vector().CopyToVector(),
-                                     self._wire_wrench.Eval(context),
-                                     self._aero_wrench.Eval(context), self._body, self._lambda,
-                                     out)
+            x = context.get_continuous_state_vector().CopyToVector()
+            if not kernels.rigid_body_rates(x, self._wire_wrench.Eval(context),
+                                            self._aero_wrench.Eval(context), self._body,
+                                            self._lambda, out):
+                raise RuntimeError(
+                    f"AircraftPlant: the orientation quaternion in the state is "
+                    f"{x[3:7].tolist()} at t = {context.get_time():.6g} s, zero or not finite; "
+                    f"set the state with set_aircraft_state() (a unit quaternion), or if a "
+                    f"simulation diverged, reduce the integrator's step or accuracy")
             derivatives.SetFromVector(out)
 
         def _calc_rpy(self, context, output):
