@@ -258,7 +258,8 @@ OPTIMISATION_LOG = (
      "what": "values in s (median of 5): DriveUnits' saturation count was a per-step "
              "discrete update, which made Drake re-evaluate the controller and the joint "
              "reference twice per step; it is now a continuous state, the time each drive "
-             "spent saturated (exact between log samples, independent of the step size)."},
+             "spent saturated (counted between log samples too, to within one step at each "
+             "switch)."},
     {"step": 18, "block": "polygon solve (tension_benchmark, 1000 poses)", "before_us": 64.4,
      "after_us": 20.8,
      "what": "kernels for the vertex enumeration (candidates that cannot beat the best "

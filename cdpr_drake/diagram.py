@@ -130,8 +130,9 @@ class WindTunnelDiagram:
         """A consistent start at the context's time: the body at the trajectory's pose and
         velocity, the tension block solved there, the drives at theta_d and theta_dot_d, so
         the wires are pre-stretched to exactly the desired tensions (Eq. 16) and their
-        wrench balances gravity and inertia (Eq. 19). Random sources (turbulence) are seeded
-        from ``scenario.random_seed``, so a run is reproducible."""
+        wrench balances gravity and inertia (Eq. 19), and no saturated time yet. Random
+        sources (turbulence) are seeded from ``scenario.random_seed``, so a run is
+        reproducible."""
         s = self.systems
         if "turbulence_source" in s:
             seed_turbulence(s["turbulence_source"], diagram_context, self.scenario.random_seed)
@@ -145,7 +146,8 @@ class WindTunnelDiagram:
         joint_ref = reference.GetOutputPort("joint_reference").Eval(
             reference.GetMyContextFromRoot(diagram_context))
         m = self.rig.num_wires
-        s["drives"].set_drive_state(diagram_context, joint_ref[:m], joint_ref[m:2 * m])
+        s["drives"].set_drive_state(diagram_context, joint_ref[:m], joint_ref[m:2 * m],
+                                    saturated_time=0.0)
 
 
 def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> WindTunnelDiagram:

@@ -31,6 +31,16 @@ def _random_state(rng, scale=1.0):
     return x
 
 
+def _numpy_geometry(p, R):
+    """J (6, m), lengths (m) by the numpy formulas, written here (not kinematics' float path,
+    which is a kernel now): r = R P, L = B - p - r, u = L / |L|, J = [u; r x u]."""
+    r = RIG.attachments @ R.T
+    L = RIG.pulleys - p - r
+    lengths = np.linalg.norm(L, axis=1)
+    u = L / lengths[:, None]
+    return np.vstack([u.T, np.cross(r, u).T]), lengths
+
+
 def _wire_constants(damping):
     return np.ascontiguousarray(np.column_stack([
         RIG.attachments, RIG.pulleys, RIG.ea, damping, RIG.r, home_wire_lengths(RIG)]))
@@ -47,14 +57,13 @@ def test_wire_forces_match_the_numpy_tension_law_and_J_t(damping):
         drive = np.concatenate([theta, theta_dot])
         t, wrench, slack = np.empty(M), np.empty(6), np.empty(M)
         assert kernels.wire_forces(x, drive, wires, t, wrench, slack) == -1
-        R = rotation_from_quaternion(x[3:7])
-        geo = wire_geometry(RIG, x[:3], R)
-        l_dot = -geo.J.T @ x[7:13]
+        J, lengths = _numpy_geometry(x[:3], rotation_from_quaternion(x[3:7]))
+        l_dot = -J.T @ x[7:13]
         l0 = home_wire_lengths(RIG) - RIG.r * theta
-        t_ref = wire_tension_law(geo.lengths, l_dot, l0, -RIG.r * theta_dot, RIG.ea, damping)
+        t_ref = wire_tension_law(lengths, l_dot, l0, -RIG.r * theta_dot, RIG.ea, damping)
         np.testing.assert_allclose(t, t_ref, rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(wrench, geo.J @ t_ref, rtol=1e-12, atol=1e-8)
-        np.testing.assert_array_equal(slack, (geo.lengths <= l0).astype(float))
+        np.testing.assert_allclose(wrench, J @ t_ref, rtol=1e-12, atol=1e-8)
+        np.testing.assert_array_equal(slack, (lengths <= l0).astype(float))
         slack_seen += int(slack.sum())
         clipped_seen += int(np.sum((t == 0.0) & (slack == 0.0)))
     assert slack_seen > 0
@@ -70,16 +79,16 @@ def test_wire_forces_report_the_first_impossible_reel_angle():
     assert kernels.wire_forces(_random_state(RNG, 0.0), drive, wires, *out) == 2
 
 
-def test_wire_geometry_matches_kinematics():
+def test_wire_geometry_matches_the_numpy_formulas():
     wires = _wire_constants(np.zeros(M))
     for _ in range(50):
         x = _random_state(RNG)
         J, lengths, rates = np.empty((6, M)), np.empty(M), np.empty(M)
         assert kernels.wire_geometry(x, wires, J, lengths, rates) == -1
-        geo = wire_geometry(RIG, x[:3], rotation_from_quaternion(x[3:7]))
-        np.testing.assert_allclose(J, geo.J, rtol=1e-13, atol=1e-15)
-        np.testing.assert_allclose(lengths, geo.lengths, rtol=1e-14)
-        np.testing.assert_allclose(rates, -geo.J.T @ x[7:13], rtol=1e-12, atol=1e-14)
+        J_ref, lengths_ref = _numpy_geometry(x[:3], rotation_from_quaternion(x[3:7]))
+        np.testing.assert_allclose(J, J_ref, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(lengths, lengths_ref, rtol=1e-14)
+        np.testing.assert_allclose(rates, -J_ref.T @ x[7:13], rtol=1e-12, atol=1e-14)
 
 
 def test_rigid_body_rates_match_the_numpy_newton_euler():
@@ -196,7 +205,7 @@ def test_aero_kernel_matches_the_python_model(config):
 
 
 def test_polygon_kernel_finds_the_best_vertex_of_the_numpy_enumeration():
-    found_any = empty_seen = 0
+    found_any = empty_seen = unique_seen = 0
     for k in range(300):
         N = np.linalg.qr(RNG.normal(size=(M, 2)))[0]
         centre = N @ RNG.normal(scale=30.0, size=2) + RNG.normal(scale=5.0, size=M)
@@ -212,10 +221,15 @@ def test_polygon_kernel_finds_the_best_vertex_of_the_numpy_enumeration():
             empty_seen += 1
             continue
         found_any += 1
-        best = (vertices @ c).max()
+        values = vertices @ c
+        best = values.max()
         assert c @ lam == pytest.approx(best, rel=1e-12, abs=1e-9)
+        second = np.sort(values)[-2] if len(values) > 1 else -np.inf
+        if best - second > 1e-6 * max(1.0, abs(best)):   # a unique optimum: the same vertex
+            np.testing.assert_allclose(lam, vertices[values.argmax()], rtol=1e-12, atol=1e-9)
+            unique_seen += 1
         assert np.all(N @ lam >= lo - 1e-9) and np.all(N @ lam <= hi + 1e-9)
-    assert found_any > 100 and empty_seen > 5
+    assert found_any > 100 and empty_seen > 5 and unique_seen > 100
 
 
 def _random_J(rng):
@@ -245,8 +259,6 @@ def _procrustes_by_svd(J, previous):
 
 
 def test_tracked_null_space_is_the_procrustes_basis():
-    from cdpr_drake.kinematics import null_space_basis
-
     for _ in range(100):
         x = _random_state(RNG)
         R = rotation_from_quaternion(x[3:7])
@@ -259,7 +271,6 @@ def test_tracked_null_space_is_the_procrustes_basis():
         N = np.empty((M, 2))
         assert kernels.tracked_null_space(J1, previous, N)
         np.testing.assert_allclose(N, _procrustes_by_svd(J1, previous), atol=1e-12)
-        np.testing.assert_allclose(N, null_space_basis(J1, previous), atol=1e-12)
         assert np.abs(J1 @ N).max() < 1e-13 and np.abs(N.T @ N - np.eye(2)).max() < 1e-14
 
 
@@ -272,7 +283,30 @@ def test_tracked_null_space_refuses_a_basis_from_far_away_and_the_public_functio
     N = np.empty((M, 2))
     assert not kernels.tracked_null_space(J, previous, N)
     N = null_space_basis(J, previous)
-    assert np.abs(J @ N).max() < 1e-13 and np.abs(N.T @ N - np.eye(2)).max() < 1e-14
+    np.testing.assert_allclose(N, _procrustes_by_svd(J, previous), atol=1e-12)
+
+
+def test_tracked_null_space_refuses_what_newton_schulz_cannot_do_and_falls_back():
+    """Two inputs on which the polar iteration would return a wrong basis unchecked: a
+    non-orthonormal previous with three columns (a singular value above sqrt 3 would flip),
+    and a nearly singular J (the projector loses accuracy). Both must fall back, and the
+    public function must still give the Procrustes basis."""
+    from cdpr_drake.kinematics import null_space_basis
+
+    J9 = RNG.normal(size=(6, 9))
+    N0 = np.linalg.svd(J9)[2][6:].T                      # (9, 3) orthonormal, in Null(J)
+    gram_root = np.linalg.cholesky(np.eye(3) + 0.9 * np.ones((3, 3)))
+    previous = N0 @ gram_root.T                          # Gram I + 0.9 ones: sigma_max 1.92
+    assert not kernels.tracked_null_space(J9, previous, np.empty((9, 3)))
+    np.testing.assert_allclose(null_space_basis(J9, previous),
+                               _procrustes_by_svd(J9, previous), atol=1e-10)
+    # J with singular values 1 ... 1e-9: far below what the projector can resolve.
+    u, _, vt = np.linalg.svd(_random_J(RNG))
+    J = (u * np.array([1.0, 0.8, 0.5, 0.3, 0.1, 1e-9])) @ vt[:6]
+    previous = _procrustes_by_svd(J, RNG.normal(size=(M, 2)))
+    assert not kernels.tracked_null_space(J, previous + 1e-3, np.empty((M, 2)))
+    np.testing.assert_allclose(null_space_basis(J, previous + 1e-3),
+                               _procrustes_by_svd(J, previous + 1e-3), atol=1e-10)
 
 
 def _small_rotation(w):
@@ -349,12 +383,16 @@ def test_drive_tension_bounds_are_eq_20_with_the_rigid_wire_rates():
         for k in ("a", "c", "r", "tau_min", "tau_max", "t_min", "t_max")]))
     for margin in (0.0, 15.0):
         l_dot, l_ddot = RNG.normal(scale=0.5, size=M), RNG.normal(scale=50.0, size=M)
+        l_ddot[0] = -150.0   # theta_ddot_d = 15000 rad/s^2: a theta_ddot alone takes 11 N m
         eta, phi = np.empty(M), np.empty(M)
         kernels.drive_tension_bounds(l_dot, l_ddot, drives, margin, eta, phi)
         ref = tension_bounds(RIG, -l_dot / RIG.r, -l_ddot / RIG.r)
         np.testing.assert_allclose(eta, ref.eta + margin, rtol=1e-13)
         np.testing.assert_allclose(phi, ref.phi - margin, rtol=1e-13)
         assert np.any(phi < RIG.t_max - margin)   # the torque limit binds somewhere
+    l_dot[3] = np.nan                               # NaN in, NaN out (as numpy's min/max)
+    kernels.drive_tension_bounds(l_dot, l_ddot, drives, 0.0, eta, phi)
+    assert np.isnan(eta[3]) and np.isnan(phi[3]) and np.isfinite(np.delete(eta, 3)).all()
 
 
 def test_assemble_tensions_and_active_codes():
@@ -407,3 +445,21 @@ def test_saturation_outputs():
     ref_applied, ref_flags = saturate_torque(tau, RIG.tau_min, RIG.tau_max)
     np.testing.assert_array_equal(applied, ref_applied)
     np.testing.assert_array_equal(flags, ref_flags)
+
+
+
+def test_no_kernel_module_imports_another():
+    """numba's disk cache is invalidated only by a change to a kernel's own file, so a kernel
+    must not call a kernel of another module (it would run stale code after an edit)."""
+    import ast
+    import pathlib
+
+    folder = pathlib.Path(kernels.__file__).parent
+    for path in folder.glob("*.py"):
+        if path.name == "__init__.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                assert not (node.module or "").startswith("cdpr_drake"), (path.name, node.module)
+            if isinstance(node, ast.Import):
+                assert not any(a.name.startswith("cdpr_drake") for a in node.names), path.name

@@ -12,7 +12,7 @@ __all__ = [
 ]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _gram(J):
     # G = J J^T (n x n), symmetric.
     n, m = J.shape
@@ -27,7 +27,7 @@ def _gram(J):
     return G
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cholesky_factor(A, n):
     # In place: the lower triangle of A (n, n), symmetric positive definite, becomes its
     # Cholesky factor L (A = L L^T). False when a pivot is not > 0 (A singular or
@@ -48,7 +48,7 @@ def _cholesky_factor(A, n):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cholesky_solve(L, b, n, out):
     # out = (L L^T)^-1 b for the factor L in the lower triangle of L.
     for i in range(n):             # L y = b
@@ -63,7 +63,7 @@ def _cholesky_solve(L, b, n, out):
         out[i] = s / L[i, i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def min_norm_tensions(J, F, out):
     """Eq. 19's particular solution T_bar = -J^T (J J^T)^-1 F (m) into ``out``, by a
     Cholesky factorisation of J J^T (6 x 6). Returns False when J J^T is not positive
@@ -85,7 +85,7 @@ def min_norm_tensions(J, F, out):
     return ok
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def stiffness_coefficients(J, lengths, attachment_vectors, unit_vectors, ea, weights, elastic,
                            slope):
     """The stiffness objective f(T) = const + slope . T of
@@ -121,7 +121,7 @@ def stiffness_coefficients(J, lengths, attachment_vectors, unit_vectors, ea, wei
     return const
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def tracked_null_space(J, previous, out):
     """The orthonormal basis of Null(J) closest to ``previous`` (m, k) in the Frobenius norm,
     into ``out`` (m, k): the orthogonal polar factor of P previous, with
@@ -129,15 +129,25 @@ def tracked_null_space(J, previous, out):
     the Procrustes answer N0 polar(N0^T previous) equals polar(N0 N0^T previous).)
 
     The polar factor comes from Newton-Schulz iterations X <- X (3 I - X^T X) / 2, which
-    converge quadratically when the singular values of P previous lie in (0, sqrt 3): true
-    for a previous basis from a nearby pose. Returns False (``out`` meaningless) when J J^T
-    is singular or the iteration does not converge to 1e-14, so the caller can fall back to
-    an SVD."""
+    converge quadratically when the singular values of P previous lie in (0, sqrt 3). The
+    iteration starts only when every Gershgorin row sum of X^T X - I is below 1, so that
+    all singular values lie in (0, sqrt 2): true for an orthonormal previous basis from a
+    nearby pose. Returns False (``out`` meaningless), so that the caller falls back to an
+    SVD, when that test fails, when J J^T is singular or ill-conditioned (the ratio of the
+    smallest to the largest Cholesky pivot of J J^T, a bound on the conditioning it can
+    see, below 1e-12, i.e. J's singular values below ~1e-6 of each other), or when the
+    iteration does not reach 1e-14."""
     n, m = J.shape
     k = previous.shape[1]
     G = _gram(J)
     if not _cholesky_factor(G, n):
         return False
+    smallest, largest = np.inf, 0.0
+    for a in range(n):
+        smallest = min(smallest, G[a, a])
+        largest = max(largest, G[a, a])
+    if not smallest * smallest >= 1e-12 * largest * largest:
+        return False   # pivots^2 ratio: J nearly singular, the projector would be inaccurate
     JP = np.empty(n)
     y = np.empty(n)
     for c in range(k):   # out = previous - J^T (J J^T)^-1 J previous, column by column
@@ -158,14 +168,15 @@ def tracked_null_space(J, previous, out):
     for _ in range(30):
         err = 0.0
         for a in range(k):
+            row_sum = 0.0
             for b in range(k):
                 s = 0.0
                 for i in range(m):
                     s += X[i, a] * X[i, b]
                 gram[a, b] = s
-                e = abs(s - (1.0 if a == b else 0.0))
-                if e > err:
-                    err = e
+                row_sum += abs(s - (1.0 if a == b else 0.0))
+            if not row_sum < err:
+                err = row_sum if row_sum == row_sum else np.inf
         if not err < 1.0:
             return False   # far from orthonormal: Newton-Schulz may diverge
         if err < 1e-14:
@@ -200,7 +211,7 @@ def tracked_null_space(J, previous, out):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lambda_bounds(eta, phi, T_bar, lo, hi):
     """Eq. 21's rows in lambda: ``lo = eta - T_bar``, ``hi = phi - T_bar``; returns the
     tension scale max(1, |eta|, |phi|, |T_bar|) [N] the tolerances are relative to."""
@@ -212,7 +223,7 @@ def lambda_bounds(eta, phi, T_bar, lo, hi):
     return scale
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def null_space_residual(J, N):
     """``(max |J N|, max |N|)``: how far N (m, k) is from being annihilated by J (6, m)."""
     worst = 0.0
@@ -231,7 +242,7 @@ def null_space_residual(J, N):
     return worst, size
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def assemble_tensions(T_bar, N, lam, eta, phi, tol, tensions, active):
     """T = T_bar + N lam into ``tensions`` (m) and the active bounds into ``active`` (m):
     +1 where phi - T <= tol (at the upper bound), -1 where T - eta <= tol (lower), +2 where
@@ -250,7 +261,7 @@ def assemble_tensions(T_bar, N, lam, eta, phi, tol, tensions, active):
         active[i] = code
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def all_finite(a):
     """True when every entry of the 1-D array ``a`` is finite (no NaN, no inf)."""
     for i in range(a.shape[0]):
@@ -259,7 +270,7 @@ def all_finite(a):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def drive_tension_bounds(length_rates, length_accelerations, drives, margin, eta, phi):
     """Eq. 20 for the rigid-wire motor rates theta_dot_d = -l_dot / r, theta_ddot_d =
     -l_ddot / r, shrunk by ``margin`` [N] on both sides: ``phi = min(t_max, (tau_max -
@@ -268,19 +279,26 @@ def drive_tension_bounds(length_rates, length_accelerations, drives, margin, eta
     for i in range(drives.shape[0]):
         a, c, r = drives[i, 0], drives[i, 1], drives[i, 2]
         drive = a * (-length_accelerations[i] / r) + c * (-length_rates[i] / r)
-        phi[i] = min(drives[i, 6], (drives[i, 4] - drive) / r) - margin
-        eta[i] = max(drives[i, 5], (drives[i, 3] - drive) / r) + margin
+        # Written so that a NaN rate gives NaN bounds, as numpy's minimum/maximum do
+        # (Python's min/max would drop it).
+        upper = (drives[i, 4] - drive) / r
+        lower = (drives[i, 3] - drive) / r
+        phi[i] = (drives[i, 6] if drives[i, 6] < upper else upper) - margin
+        eta[i] = (drives[i, 5] if drives[i, 5] > lower else lower) + margin
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def best_polygon_vertex(N, lo, hi, c, tol, out):
     """Maximise c . lam over the polygon {lam : lo - tol <= N lam <= hi + tol} (N is (m, 2))
     by enumerating the intersections of every pair of constraint lines of two different
     wires (:mod:`cdpr_drake.tension.polygon`). Writes the best vertex into ``out`` (2) and
     returns True, or returns False when no intersection is feasible.
 
-    Ties keep the first candidate in the order of the numpy implementation: bound choice
-    (lo, lo), (lo, hi), (hi, lo), (hi, hi), then wire pair (a < b, row-major).
+    Candidates are visited in the order of the numpy implementation (bound choice (lo, lo),
+    (lo, hi), (hi, lo), (hi, hi), then wire pair a < b) and the first best is kept; where
+    two vertices tie on the objective to rounding (an optimal edge), which of them is
+    returned can differ from numpy's, whose matrix products round differently. The
+    objective value is the same.
     """
     m = N.shape[0]
     c0, c1 = c[0], c[1]

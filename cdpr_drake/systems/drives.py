@@ -117,7 +117,9 @@ def DriveUnits_(T):
         Continuous state (3m): m generalized positions theta, m velocities theta_dot,
         then m miscellaneous states, the saturated times; default zero. (A state, not a
         per-step event: an event would update the discrete state at every integrator step,
-        which costs more than the whole derivative of this block.) Constructor:
+        which costs more than the whole derivative of this block.) A linearisation of a
+        diagram with this block has m pure integrators (the saturated times), decoupled from
+        the rest: drop those states from it. Constructor:
         ``DriveUnits(rig)``, using ``rig.a, rig.c, rig.r, rig.tau_min, rig.tau_max``.
         """
 
@@ -163,15 +165,18 @@ def DriveUnits_(T):
         def num_drives(self):
             return self._m
 
-        def set_drive_state(self, context, theta, theta_dot=None):
-            """Write motor angles [rad] and rates [rad/s] into ``context`` (the saturated
-            times are left as they are)."""
+        def set_drive_state(self, context, theta, theta_dot=None, saturated_time=None):
+            """Write motor angles [rad] and rates [rad/s] into ``context``, and the saturated
+            times [s] when given (None leaves them as they are)."""
             x = drive_state_vector(theta, theta_dot)
             if x.size != 2 * self._m:
                 raise ValueError(f"DriveUnits: theta has {x.size // 2} values; pass {self._m}")
             state = self.GetMyMutableContextFromRoot(context).get_mutable_continuous_state()
             state.get_mutable_generalized_position().SetFromVector(x[:self._m])
             state.get_mutable_generalized_velocity().SetFromVector(x[self._m:])
+            if saturated_time is not None:
+                z = np.broadcast_to(np.asarray(saturated_time, float), (self._m,))
+                state.get_mutable_misc_continuous_state().SetFromVector(z)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             if T is float:

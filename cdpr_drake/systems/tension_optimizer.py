@@ -135,7 +135,13 @@ class TensionOptimizer(LeafSystem):
         prev_N = context.get_discrete_state(self._basis_state).get_value().reshape(m, k)
         status = context.get_discrete_state(self._status_state).get_value().copy()
 
-        p, R, V, A = unpack_motion(self._motion.Eval(context))
+        motion = self._motion.Eval(context)
+        if not kernels.all_finite(motion):
+            raise ValueError(f"TensionOptimizer: the desired motion at t = "
+                             f"{context.get_time():.6g} s has a non-finite entry "
+                             f"{motion.tolist()}; check the trajectory (desired_motion = "
+                             f"[p, quaternion, V, A])")
+        p, R, V, A = unpack_motion(motion)
         ik = _desired_kinematics(rig, p, R, V, A)
         N = null_space_basis(ik.geometry.J, prev_N if have_previous else None)
         wind = None if self._wind is None else self._wind.Eval(context)

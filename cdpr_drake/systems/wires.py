@@ -289,7 +289,9 @@ def ElasticWires_(T):
         def _geometry_float(self, x):
             # The float case of _geometry: kernels.wire_geometry, the same formulas.
             J, lengths, rates = np.empty((6, self._m)), np.empty(self._m), np.empty(self._m)
-            if kernels.wire_geometry(x, self._wire_consts, J, lengths, rates) >= 0:
+            if kernels.wire_geometry(x, self._wire_consts, J, lengths, rates) >= 0 \
+                    and kernels.all_finite(x):
+                # (A non-finite state, e.g. a diverged run, gives NaN lengths instead.)
                 raise RuntimeError(f"ElasticWires: a wire has zero length at aircraft state "
                                    f"{x.tolist()}: its attachment point is on its pulley")
             return J, lengths, rates

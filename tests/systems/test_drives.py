@@ -165,6 +165,8 @@ def test_state_helpers_and_errors():
     drives.set_drive_state(ctx, np.arange(M), -np.arange(M))
     np.testing.assert_array_equal(ctx.get_continuous_state_vector().CopyToVector(),
                                   np.r_[np.arange(M), -np.arange(M), np.full(M, 0.5)])
+    drives.set_drive_state(ctx, np.zeros(M), saturated_time=0.0)   # a fresh start
+    np.testing.assert_array_equal(ctx.get_continuous_state_vector().CopyToVector(), 0.0)
     np.testing.assert_array_equal(drive_state_vector([1.0, 2.0]), [1, 2, 0, 0])
     with pytest.raises(ValueError, match="pass 8"):
         drives.set_drive_state(ctx, np.zeros(3))

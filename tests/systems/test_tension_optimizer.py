@@ -405,3 +405,13 @@ def test_state_update_is_identical_with_caching_disabled():
         runs.append(np.array(out))
     np.testing.assert_array_equal(runs[0], runs[1])
     assert np.ptp(runs[0][:, 0]) > 0
+
+
+def test_a_non_finite_desired_motion_is_named_not_solved():
+    opt, ctx = _fixed()
+    motion = RAMP(0.5).motion_vector()
+    motion[8] = np.nan   # v_y
+    ctx.SetTime(0.5)
+    opt.GetInputPort("desired_motion").FixValue(ctx, motion)
+    with pytest.raises(ValueError, match=r"desired motion at t = 0\.5 s has a non-finite"):
+        opt.initialize_state(ctx)

@@ -264,3 +264,19 @@ def test_errors_name_the_problem():
     ctx = _context(wires, aircraft_state_vector(RIG.home_position, np.eye(3)), theta)
     with pytest.raises(RuntimeError, match="w3"):
         wires.GetOutputPort("wire_tension").Eval(ctx)
+
+
+def test_wire_length_of_a_non_finite_state_is_nan_and_a_wire_on_its_pulley_is_an_error():
+    wires = ElasticWires(RIG)
+    ctx = wires.CreateDefaultContext()
+    x = aircraft_state_vector(RIG.home_position, np.zeros(3))
+    x[0] = np.nan                         # e.g. a diverged run being logged
+    wires.GetInputPort("aircraft_state").FixValue(ctx, x)
+    wires.GetInputPort("drive_state").FixValue(ctx, np.zeros(2 * M))
+    assert np.isnan(wires.GetOutputPort("wire_length").Eval(ctx)).all()
+    # O' moved so that wire 0's attachment point sits on its pulley: a real geometry error.
+    x = aircraft_state_vector(np.asarray(RIG.pulleys[0]) - np.asarray(RIG.attachments[0]),
+                              np.zeros(3))
+    wires.GetInputPort("aircraft_state").FixValue(ctx, x)
+    with pytest.raises(RuntimeError, match="attachment point is on its pulley"):
+        wires.GetOutputPort("wire_length").Eval(ctx)
