@@ -79,15 +79,20 @@ def test_wire_forces_report_the_first_impossible_reel_angle():
     assert kernels.wire_forces(_random_state(RNG, 0.0), drive, wires, *out) == 2
 
 
-def test_wire_geometry_matches_the_numpy_formulas():
-    wires = _wire_constants(np.zeros(M))
+def test_wire_lengths_of_the_block_match_the_numpy_formulas():
+    from cdpr_drake.systems.wires import ElasticWires
+
+    wires = ElasticWires(RIG)
+    ctx = wires.CreateDefaultContext()
+    wires.GetInputPort("drive_state").FixValue(ctx, np.zeros(2 * M))
     for _ in range(50):
         x = _random_state(RNG)
-        J, lengths, rates = np.empty((6, M)), np.empty(M), np.empty(M)
-        assert kernels.wire_geometry(x, wires, J, lengths, rates) == -1
+        wires.GetInputPort("aircraft_state").FixValue(ctx, x)
+        J, lengths, rates = wires._geometry_float(x)
         J_ref, lengths_ref = _numpy_geometry(x[:3], rotation_from_quaternion(x[3:7]))
+        np.testing.assert_allclose(wires.GetOutputPort("wire_length").Eval(ctx), lengths_ref,
+                                   rtol=1e-14)
         np.testing.assert_allclose(J, J_ref, rtol=1e-13, atol=1e-15)
-        np.testing.assert_allclose(lengths, lengths_ref, rtol=1e-14)
         np.testing.assert_allclose(rates, -J_ref.T @ x[7:13], rtol=1e-12, atol=1e-14)
 
 
@@ -375,23 +380,21 @@ def test_rotation_matrix_is_drakes_for_unnormalised_quaternions():
                                    atol=1e-15)
 
 
-def test_drive_tension_bounds_are_eq_20_with_the_rigid_wire_rates():
-    from cdpr_drake.tension import tension_bounds
-
-    drives = np.ascontiguousarray(np.column_stack([
-        np.asarray(getattr(RIG, k), float)
-        for k in ("a", "c", "r", "tau_min", "tau_max", "t_min", "t_max")]))
-    for margin in (0.0, 15.0):
-        l_dot, l_ddot = RNG.normal(scale=0.5, size=M), RNG.normal(scale=50.0, size=M)
-        l_ddot[0] = -150.0   # theta_ddot_d = 15000 rad/s^2: a theta_ddot alone takes 11 N m
-        eta, phi = np.empty(M), np.empty(M)
-        kernels.drive_tension_bounds(l_dot, l_ddot, drives, margin, eta, phi)
-        ref = tension_bounds(RIG, -l_dot / RIG.r, -l_ddot / RIG.r)
-        np.testing.assert_allclose(eta, ref.eta + margin, rtol=1e-13)
-        np.testing.assert_allclose(phi, ref.phi - margin, rtol=1e-13)
-        assert np.any(phi < RIG.t_max - margin)   # the torque limit binds somewhere
-    l_dot[3] = np.nan                               # NaN in, NaN out (as numpy's min/max)
-    kernels.drive_tension_bounds(l_dot, l_ddot, drives, 0.0, eta, phi)
+def test_drive_tension_bounds_are_eq_20():
+    limits = [np.asarray(getattr(RIG, k), float)
+              for k in ("a", "c", "r", "tau_min", "tau_max", "t_min", "t_max")]
+    a, c, r, tau_min, tau_max, t_min, t_max = limits
+    th_d, th_dd = RNG.normal(scale=50.0, size=M), RNG.normal(scale=5000.0, size=M)
+    th_dd[0] = 15000.0   # a theta_ddot alone takes 11 of the 15.8 N m: the torque limit binds
+    eta, phi = np.empty(M), np.empty(M)
+    kernels.drive_tension_bounds(th_d, th_dd, *limits, eta, phi)
+    # Eq. 20 by numpy, written here: the motor must also accelerate and drag its own drive.
+    drive = a * th_dd + c * th_d
+    np.testing.assert_allclose(phi, np.minimum(t_max, (tau_max - drive) / r), rtol=1e-13)
+    np.testing.assert_allclose(eta, np.maximum(t_min, (tau_min - drive) / r), rtol=1e-13)
+    assert phi[0] < t_max[0] and np.any(phi == t_max)
+    th_d[3] = np.nan                                  # NaN in, NaN out (as numpy's min/max)
+    kernels.drive_tension_bounds(th_d, th_dd, *limits, eta, phi)
     assert np.isnan(eta[3]) and np.isnan(phi[3]) and np.isfinite(np.delete(eta, 3)).all()
 
 

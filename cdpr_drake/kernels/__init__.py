@@ -23,12 +23,12 @@ plain Python for debugging.
 
 from cdpr_drake.kernels.model import (
     aero_wrench, drive_rates, held_joint_reference, rigid_body_rates, roll_pitch_yaw,
-    rotation_matrix, saturation, servo_torque, wire_forces, wire_geometry, wire_kinematics)
+    rotation_matrix, saturation, servo_torque, wire_forces, wire_kinematics)
 from cdpr_drake.kernels.tension import (
     all_finite, assemble_tensions, best_polygon_vertex, drive_tension_bounds, lambda_bounds,
     min_norm_tensions, null_space_residual, stiffness_coefficients, tracked_null_space)
 
-#: Columns of the (m, 10) wire constants of :func:`wire_forces` and :func:`wire_geometry`:
+#: Columns of the (m, 10) wire constants of :func:`wire_forces`:
 #: attachment P_i in B (3) [m], pulley B_i in W (3) [m], EA [N], damping [N s/m],
 #: r [m/rad], l0_ref [m].
 WIRE_CONSTANT_COLUMNS = ("Px", "Py", "Pz", "Bx", "By", "Bz", "EA", "damping", "r", "l0_ref")
@@ -36,7 +36,7 @@ WIRE_CONSTANT_COLUMNS = ("Px", "Py", "Pz", "Bx", "By", "Bz", "EA", "damping", "r
 __all__ = [
     "WIRE_CONSTANT_COLUMNS",
     # model (rotations, wire geometry, the blocks)
-    "rotation_matrix", "roll_pitch_yaw", "wire_geometry", "wire_kinematics",
+    "rotation_matrix", "roll_pitch_yaw", "wire_kinematics",
     "wire_forces", "rigid_body_rates", "drive_rates", "saturation", "servo_torque",
     "held_joint_reference", "aero_wrench",
     # tension

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "rotation_matrix", "roll_pitch_yaw", "wire_geometry", "wire_kinematics", "wire_forces",
+    "rotation_matrix", "roll_pitch_yaw", "wire_kinematics", "wire_forces",
     "rigid_body_rates", "drive_rates", "saturation", "servo_torque", "held_joint_reference",
     "aero_wrench",
 ]
@@ -69,40 +69,6 @@ def roll_pitch_yaw(q, out):
     if yaw < -math.pi:
         yaw += 2.0 * math.pi
     out[0], out[1], out[2] = roll, pitch, yaw
-
-
-@njit(cache=True, error_model="numpy")
-def wire_geometry(x, wires, J, lengths, rates):
-    """Wire geometry of aircraft state x (13): J (6, m) = [u_i; r_i x u_i], lengths l (m)
-    [m] and l_dot = -J^T V (m) [m/s]. Returns -1, or the index of a zero-length wire."""
-    m = wires.shape[0]
-    px, py, pz = x[0], x[1], x[2]
-    vx, vy, vz, wx, wy, wz = x[7], x[8], x[9], x[10], x[11], x[12]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(x[3], x[4], x[5], x[6])
-    bad = -1
-    for i in range(m):
-        a0, a1, a2 = wires[i, 0], wires[i, 1], wires[i, 2]
-        rx = r00 * a0 + r01 * a1 + r02 * a2
-        ry = r10 * a0 + r11 * a1 + r12 * a2
-        rz = r20 * a0 + r21 * a1 + r22 * a2
-        lx = wires[i, 3] - px - rx
-        ly = wires[i, 4] - py - ry
-        lz = wires[i, 5] - pz - rz
-        length = math.sqrt(lx * lx + ly * ly + lz * lz)
-        lengths[i] = length
-        if not length > 0.0:
-            bad = i
-            length = 1.0
-        ux, uy, uz = lx / length, ly / length, lz / length
-        mx, my, mz = ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux
-        J[0, i] = ux
-        J[1, i] = uy
-        J[2, i] = uz
-        J[3, i] = mx
-        J[4, i] = my
-        J[5, i] = mz
-        rates[i] = -(vx * ux + vy * uy + vz * uz + wx * mx + wy * my + wz * mz)
-    return bad
 
 
 @njit(cache=True, error_model="numpy")

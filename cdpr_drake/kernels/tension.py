@@ -271,20 +271,20 @@ def all_finite(a):
 
 
 @njit(cache=True, error_model="numpy")
-def drive_tension_bounds(length_rates, length_accelerations, drives, margin, eta, phi):
-    """Eq. 20 for the rigid-wire motor rates theta_dot_d = -l_dot / r, theta_ddot_d =
-    -l_ddot / r, shrunk by ``margin`` [N] on both sides: ``phi = min(t_max, (tau_max -
-    a theta_ddot_d - c theta_dot_d) / r) - margin``, ``eta = max(t_min, (tau_min - ...) / r)
-    + margin``. drives (m, 7): a, c, r, tau_min, tau_max, t_min, t_max."""
-    for i in range(drives.shape[0]):
-        a, c, r = drives[i, 0], drives[i, 1], drives[i, 2]
-        drive = a * (-length_accelerations[i] / r) + c * (-length_rates[i] / r)
+def drive_tension_bounds(theta_dot, theta_ddot, a, c, r, tau_min, tau_max, t_min, t_max, eta,
+                         phi):
+    """Eq. 20 (:func:`cdpr_drake.tension.tension_bounds`): ``phi = min(t_max, (tau_max -
+    a theta_ddot - c theta_dot) / r)``, ``eta = max(t_min, (tau_min - a theta_ddot -
+    c theta_dot) / r)`` per wire, from the motor rates [rad/s] and accelerations [rad/s^2]
+    and the rig's drive and wire limits (all (m,) arrays)."""
+    for i in range(eta.shape[0]):
+        drive = a[i] * theta_ddot[i] + c[i] * theta_dot[i]
         # Written so that a NaN rate gives NaN bounds, as numpy's minimum/maximum do
         # (Python's min/max would drop it).
-        upper = (drives[i, 4] - drive) / r
-        lower = (drives[i, 3] - drive) / r
-        phi[i] = (drives[i, 6] if drives[i, 6] < upper else upper) - margin
-        eta[i] = (drives[i, 5] if drives[i, 5] > lower else lower) + margin
+        upper = (tau_max[i] - drive) / r[i]
+        lower = (tau_min[i] - drive) / r[i]
+        phi[i] = t_max[i] if t_max[i] < upper else upper
+        eta[i] = t_min[i] if t_min[i] > lower else lower
 
 
 @njit(cache=True, error_model="numpy")

@@ -35,7 +35,7 @@ from cdpr_drake.scenario import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion,
     TensionOptimizerConfig)
 from cdpr_drake.systems.reference import MOTION_SIZE, _desired_kinematics, unpack_motion
-from cdpr_drake.tension import make_tension_solver
+from cdpr_drake.tension import make_tension_solver, tension_bounds
 
 __all__ = ["TensionOptimizer", "solver_for_criterion", "STATUS_FIELDS"]
 
@@ -100,10 +100,6 @@ class TensionOptimizer(LeafSystem):
         self._solver = solver_for_criterion(rig, config.criterion)
         m, k = rig.num_wires, rig.num_redundant
         self._m, self._k = m, k
-        # Constants of kernels.drive_tension_bounds (Eq. 20).
-        self._bound_consts = np.ascontiguousarray(np.column_stack([
-            np.asarray(getattr(rig, key), float)
-            for key in ("a", "c", "r", "tau_min", "tau_max", "t_min", "t_max")]))
         self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
         self._wind = (self.DeclareVectorInputPort("wind_estimate", 6)
                       if config.include_wind_estimate else None)
@@ -146,10 +142,8 @@ class TensionOptimizer(LeafSystem):
         N = null_space_basis(ik.geometry.J, prev_N if have_previous else None)
         wind = None if self._wind is None else self._wind.Eval(context)
         F = feedforward_external_wrench(rig, R, V, A, wind)
-        # Eq. 20 (tension.tension_bounds) with the rigid-wire motor rates, minus the margin.
-        eta, phi = np.empty(m), np.empty(m)
-        kernels.drive_tension_bounds(ik.length_rates, ik.length_accelerations,
-                                     self._bound_consts, self._config.bound_margin, eta, phi)
+        eta, phi = tension_bounds(rig, -ik.length_rates / rig.r, -ik.length_accelerations / rig.r)
+        eta, phi = eta + self._config.bound_margin, phi - self._config.bound_margin
         # Trusted solve: every argument is a float64 array built (and checked) above.
         result = self._solver._solve_trusted(ik.geometry, F, eta, phi, N,
                                              prev_T if have_previous else None)

@@ -126,6 +126,9 @@ def reference_lengths(rig, unstretched_length_at_zero=None):
     return l0_ref
 
 
+_ZERO6 = np.zeros(6)
+
+
 class _Geometry:
     """Cache value: wire geometry and length rates at the current aircraft state."""
 
@@ -287,14 +290,19 @@ def ElasticWires_(T):
             return _Geometry(J, lengths, length_rates)
 
         def _geometry_float(self, x):
-            # The float case of _geometry: kernels.wire_geometry, the same formulas.
-            J, lengths, rates = np.empty((6, self._m)), np.empty(self._m), np.empty(self._m)
-            if kernels.wire_geometry(x, self._wire_consts, J, lengths, rates) >= 0 \
-                    and kernels.all_finite(x):
-                # (A non-finite state, e.g. a diverged run, gives NaN lengths instead.)
-                raise RuntimeError(f"ElasticWires: a wire has zero length at aircraft state "
-                                   f"{x.tolist()}: its attachment point is on its pulley")
-            return J, lengths, rates
+            # The float case of _geometry: the kinematics kernel (kernels.wire_kinematics) at
+            # the state's pose and twist; returns (J, l, l_dot).
+            R = np.empty((3, 3))
+            kernels.rotation_matrix(x[3:7], R)
+            buf = np.empty((15, self._m))
+            if kernels.wire_kinematics(x[0:3], R, x[7:13], _ZERO6, self._rig.attachments,
+                                       self._rig.pulleys, buf) >= 0:
+                if kernels.all_finite(x):
+                    raise RuntimeError(f"ElasticWires: a wire has zero length at aircraft "
+                                       f"state {x.tolist()}: its attachment point is on its "
+                                       f"pulley")
+                buf[:] = np.nan   # a non-finite state (e.g. a diverged run): NaN geometry
+            return buf[7:13], buf[6], buf[13]
 
         def _calc_tensions(self, context, value):
             # AutoDiffXd: depends on both inputs directly (not on the geometry entry, which

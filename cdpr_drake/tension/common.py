@@ -159,9 +159,9 @@ def tension_bounds(rig, theta_dot_d=None, theta_ddot_d=None) -> TensionBounds:
                                                              what=" [rad/s] (one per wire)")
     th_dd = np.zeros(m) if theta_ddot_d is None else _vector(theta_ddot_d, m, "theta_ddot_d",
                                                                what=" [rad/s^2] (one per wire)")
-    drive = rig.a * th_dd + rig.c * th_d
-    phi = np.minimum(rig.t_max, (rig.tau_max - drive) / rig.r)
-    eta = np.maximum(rig.t_min, (rig.tau_min - drive) / rig.r)
+    eta, phi = np.empty(m), np.empty(m)
+    kernels.drive_tension_bounds(th_d, th_dd, rig.a, rig.c, rig.r, rig.tau_min, rig.tau_max,
+                                 rig.t_min, rig.t_max, eta, phi)
     return TensionBounds(eta, phi)
 
 
