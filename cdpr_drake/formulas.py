@@ -1,0 +1,822 @@
+"""Every formula of the model, written once, as plain scalar Python.
+
+Each function here is the one statement of a law of ``docs/model.md`` (the section is named in its
+docstring). It is written on scalars and small arrays with loops, so that the same source runs
+
+* compiled by numba for ``float`` (:func:`cdpr_drake.scalars.compiled`, ``njit(cache=True)``):
+  what the blocks' float instantiations, the tension library and the batch analysis call;
+* as it is, uncompiled, for ``AutoDiffXd`` (and ``Expression`` where the formula has no branch):
+  what the other scalar instantiations of the blocks call.
+
+Rules that keep one source valid for both: maths through ``np.sqrt``, ``np.arctan2`` (numba
+compiles them, pydrake's scalar types implement them); no ``math`` functions and no numpy array
+operations on the values; outputs written into arrays the caller allocates (float64 or
+``dtype=object``); comparisons only where the formula branches (they decide on the value of an
+AutoDiffXd). An Expression cannot branch: the blocks that convert to Expression (plant, drives,
+servos) use branch-free formulas, except :func:`saturate`, which builds the if-then-else for it.
+Every helper is ``register_jitable``: plain Python when called from Python, compiled inline when
+called from a compiled formula. All formulas and the compiled loops that call them live in this one
+module: numba's disk cache notices a change only in a compiled function's own file.
+
+Conventions (docs/model.md §1): SI units; world frame W with z up; body frame B with origin O';
+rotations ``R = ^W R_B`` passed as 9-tuples ``(r00, r01, r02, r10, ..., r22)`` between helpers and as
+(3, 3) arrays at the public formulas; quaternions (w, x, y, z), normalised inside; wrenches
+``[force (3); moment about O' (3)]`` in world coordinates; the aircraft state (13)
+``[p_WO, q_WB, v_WO, w_WB]`` with the true angular velocity in world.
+"""
+
+import numpy as np
+from numba import njit, prange
+from numba.extending import overload, register_jitable
+from pydrake.math import max as symbolic_max, min as symbolic_min
+from pydrake.symbolic import Expression, if_then_else
+
+__all__ = [
+    # rotations (§1)
+    "quaternion_rotation", "rotate", "rotate_transposed", "cross", "matrix_tuple",
+    "skew", "rotation_matrix", "roll_pitch_yaw",
+    # wires (§3, §6)
+    "WIRE_GEOMETRY_ROWS", "WIRE_KINEMATICS_ROWS", "wire_vector", "wire_kinematics",
+    "wire_lengths", "wire_tension", "wire_forces", "unstretched_length",
+    # rigid body (§4) and the Eq. 19 wrenches (§9.3)
+    "body_accelerations", "rigid_body_rates", "gravity_wrench", "inertial_wrench",
+    "feedforward_wrench",
+    # drives (§5) and control (§9)
+    "saturate", "drive_rates", "applied_torque", "joint_angles", "joint_reference",
+    "held_joint_reference", "servo_torque", "tension_bounds",
+    # stiffness (§7)
+    "add_wire_stiffness", "stiffness_matrix", "diagonal_stiffness", "stiffness_objective",
+    # aerodynamics (§10)
+    "AERO_PARAMETERS", "air_data", "interpolate_coefficients", "aero_wrench",
+    # loops over poses (cdpr_drake.batch)
+    "wire_geometry_of_poses", "diagonal_stiffness_of_poses", "stiffness_matrix_of_poses",
+    "gravity_wrench_of_poses",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# Rotations and vectors (docs/model.md §1).
+# --------------------------------------------------------------------------------------------
+
+
+@register_jitable
+def quaternion_rotation(qw, qx, qy, qz):
+    """``^W R_B`` of the quaternion (w, x, y, z) normalised, as a row-major 9-tuple.
+
+    ``2 / |q|^2`` scales the quadratic form, so any non-zero ``|q|`` gives a proper rotation.
+    """
+    s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
+    xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
+    xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
+    sx, sy, sz = s * qw * qx, s * qw * qy, s * qw * qz
+    return (1.0 - (yy + zz), xy - sz, xz + sy,
+            xy + sz, 1.0 - (xx + zz), yz - sx,
+            xz - sy, yz + sx, 1.0 - (xx + yy))
+
+
+@register_jitable
+def rotate(R, x, y, z):
+    """``R v`` for a 9-tuple R and v = (x, y, z)."""
+    return (R[0] * x + R[1] * y + R[2] * z,
+            R[3] * x + R[4] * y + R[5] * z,
+            R[6] * x + R[7] * y + R[8] * z)
+
+
+@register_jitable
+def rotate_transposed(R, x, y, z):
+    """``R^T v`` for a 9-tuple R and v = (x, y, z)."""
+    return (R[0] * x + R[3] * y + R[6] * z,
+            R[1] * x + R[4] * y + R[7] * z,
+            R[2] * x + R[5] * y + R[8] * z)
+
+
+@register_jitable
+def cross(ax, ay, az, bx, by, bz):
+    """``a x b``."""
+    return (ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx)
+
+
+@register_jitable
+def matrix_tuple(R):
+    """The (3, 3) array R as the row-major 9-tuple the helpers take."""
+    return (R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2])
+
+
+@register_jitable
+def rotation_matrix(q, out):
+    """``^W R_B`` (3, 3) of the quaternion q (w, x, y, z), normalised, into ``out``."""
+    R = quaternion_rotation(q[0], q[1], q[2], q[3])
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = R[3 * i + j]
+
+
+@register_jitable
+def _wrap_angle(a):
+    if a > np.pi:
+        return a - 2.0 * np.pi
+    if a < -np.pi:
+        return a + 2.0 * np.pi
+    return a
+
+
+@register_jitable
+def roll_pitch_yaw(q, out):
+    """Roll, pitch, yaw [rad] of the quaternion q (w, x, y, z), normalised here, into ``out``:
+    R = Rz(yaw) Ry(pitch) Rx(roll), the paper's Eq. 1 (docs/model.md §1).
+
+    Drake's RollPitchYaw(Quaternion) algorithm (P. Mitiguy, 2016): pitch = atan2(-R20,
+    sqrt((R22^2 + R21^2 + R10^2 + R00^2) / 2)) from the rotation matrix, accurate near pitch =
+    +-pi/2; roll and yaw from the half-angle sums atan2(e1 + e3, e0 - e2) and
+    atan2(e3 - e1, e0 + e2), each taken as 0 where both its arguments are within machine epsilon
+    of zero; roll and yaw wrapped into [-pi, pi]. Branches: float and AutoDiffXd only.
+    """
+    n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    e0, e1, e2, e3 = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    R = quaternion_rotation(e0, e1, e2, e3)
+    pitch = np.arctan2(-R[6], np.sqrt((R[8] * R[8] + R[7] * R[7] + R[3] * R[3] + R[0] * R[0])
+                                      / 2.0))
+    eps = 2.220446049250313e-16
+    ya, xa = e1 + e3, e0 - e2
+    yb, xb = e3 - e1, e0 + e2
+    za = 0.0 * ya if (abs(ya) <= eps and abs(xa) <= eps) else np.arctan2(ya, xa)
+    zb = 0.0 * yb if (abs(yb) <= eps and abs(xb) <= eps) else np.arctan2(yb, xb)
+    out[0] = _wrap_angle(za - zb)
+    out[1] = pitch
+    out[2] = _wrap_angle(za + zb)
+
+
+# --------------------------------------------------------------------------------------------
+# Wire geometry and kinematics (docs/model.md §3).
+# --------------------------------------------------------------------------------------------
+
+#: Rows of :func:`wire_kinematics`' output without the rates: r_i (3), L_i (3), l_i, u_i (3),
+#: r_i x u_i (3); the last six rows are the columns of the structure matrix J.
+WIRE_GEOMETRY_ROWS = 13
+#: ... and with them: l_dot_i, l_ddot_i, u_dot_i (3), (r_i x u_i)_dot (3).
+WIRE_KINEMATICS_ROWS = 21
+
+
+@register_jitable
+def wire_vector(R, px, py, pz, ax, ay, az, bx, by, bz):
+    """Wire i at pose (p, R): ``r = R P`` (attachment P in B) and ``L = B - p - r`` (pulley exit B
+    in W), the vector from the attachment to the pulley; returns (rx, ry, rz, Lx, Ly, Lz, l)."""
+    rx, ry, rz = rotate(R, ax, ay, az)
+    lx = bx - px - rx
+    ly = by - py - ry
+    lz = bz - pz - rz
+    return rx, ry, rz, lx, ly, lz, np.sqrt(lx * lx + ly * ly + lz * lz)
+
+
+@register_jitable
+def wire_kinematics(p, R, V, A, attachments, pulleys, out):
+    """Wire geometry, structure matrix and length rates at one pose (docs/model.md §3).
+
+    p (3) position of O' [m], R (3, 3) ``^W R_B`` (orthonormal), V (6) = [v_WO; w_WB] and
+    A (6) = [a_WO; alpha_WB] (world, true angular velocity), attachments (m, 3) P_i in B,
+    pulleys (m, 3) B_i in W. Writes, column i per wire, the rows of ``out``:
+    r_i = R P_i (3), L_i = B_i - p - r_i (3), l_i = |L_i|, u_i = L_i / l_i (3), r_i x u_i (3)
+    (J = [u_i; r_i x u_i], the wires' wrench on the body about O' is J t), and when ``out`` has
+    :data:`WIRE_KINEMATICS_ROWS` rows also l_dot_i = -J_i . V, l_ddot_i = -J_i . A - J_dot_i . V,
+    u_dot_i = (L_dot - u (u . L_dot)) / l with L_dot = -(v + w x r), and
+    (r_i x u_i)_dot = (w x r) x u + r x u_dot (the columns of J_dot).
+
+    Returns -1, or the index of the first wire of zero (or NaN) length (its attachment on its
+    pulley: u is undefined and the columns from it on are not written).
+    """
+    m = attachments.shape[0]
+    rates = out.shape[0] >= WIRE_KINEMATICS_ROWS
+    Rt = matrix_tuple(R)
+    vx, vy, vz, wx, wy, wz = V[0], V[1], V[2], V[3], V[4], V[5]
+    for i in range(m):
+        rx, ry, rz, lx, ly, lz, length = wire_vector(
+            Rt, p[0], p[1], p[2], attachments[i, 0], attachments[i, 1], attachments[i, 2],
+            pulleys[i, 0], pulleys[i, 1], pulleys[i, 2])
+        if not length > 0.0:
+            return i
+        ux, uy, uz = lx / length, ly / length, lz / length
+        mx, my, mz = cross(rx, ry, rz, ux, uy, uz)
+        out[0, i], out[1, i], out[2, i] = rx, ry, rz
+        out[3, i], out[4, i], out[5, i] = lx, ly, lz
+        out[6, i] = length
+        out[7, i], out[8, i], out[9, i] = ux, uy, uz
+        out[10, i], out[11, i], out[12, i] = mx, my, mz
+        if rates:
+            rdx, rdy, rdz = cross(wx, wy, wz, rx, ry, rz)
+            ldx, ldy, ldz = -(vx + rdx), -(vy + rdy), -(vz + rdz)
+            along = ux * ldx + uy * ldy + uz * ldz
+            udx = (ldx - ux * along) / length
+            udy = (ldy - uy * along) / length
+            udz = (ldz - uz * along) / length
+            ax_, ay_, az_ = cross(rdx, rdy, rdz, ux, uy, uz)
+            bx_, by_, bz_ = cross(rx, ry, rz, udx, udy, udz)
+            mdx, mdy, mdz = ax_ + bx_, ay_ + by_, az_ + bz_
+            out[13, i] = -((ux * vx + uy * vy + uz * vz) + (mx * wx + my * wy + mz * wz))
+            out[14, i] = (-((ux * A[0] + uy * A[1] + uz * A[2])
+                            + (mx * A[3] + my * A[4] + mz * A[5]))
+                          - ((udx * vx + udy * vy + udz * vz) + (mdx * wx + mdy * wy + mdz * wz)))
+            out[15, i], out[16, i], out[17, i] = udx, udy, udz
+            out[18, i], out[19, i], out[20, i] = mdx, mdy, mdz
+    return -1
+
+
+# --------------------------------------------------------------------------------------------
+# Elastic wires (docs/model.md §6).
+# --------------------------------------------------------------------------------------------
+
+
+@register_jitable
+def wire_lengths(x, wires, out):
+    """Geometric wire lengths l_i (m) [m] at the aircraft state x (13) into ``out``; wires
+    (m, >= 6): attachment P_i in B, pulley B_i in W. Returns -1, or the index of the first wire
+    whose length is not > 0 (zero: the attachment is on its pulley; NaN: a non-finite state)."""
+    R = quaternion_rotation(x[3], x[4], x[5], x[6])
+    bad = -1
+    for i in range(wires.shape[0]):
+        length = wire_vector(R, x[0], x[1], x[2], wires[i, 0], wires[i, 1], wires[i, 2],
+                             wires[i, 3], wires[i, 4], wires[i, 5])[6]
+        out[i] = length
+        if bad < 0 and not length > 0.0:
+            bad = i
+    return bad
+
+
+@register_jitable
+def wire_tension(stretch, stretch_rate, l0, ea, damping):
+    """Eq. 13-16: ``t = EA / l0 (l - l0) + d (l_dot - l0_dot)`` [N] for a taut wire
+    (``stretch = l - l0 > 0``), clipped at 0 (a wire cannot push); 0 when slack."""
+    if not stretch > 0.0:
+        return 0.0 * stretch
+    t = ea / l0 * stretch + damping * stretch_rate
+    if t < 0.0:
+        return 0.0 * t
+    return t
+
+
+@register_jitable
+def wire_forces(x, drive, wires, tensions, wrench, slack):
+    """ElasticWires: the tensions, their wrench ``J t`` and the slack flags (docs/model.md §6).
+
+    x (13) aircraft state, drive (2m) [theta, theta_dot] [rad, rad/s], wires (m, 10) constants
+    per wire: attachment P_i in B (3) [m], pulley B_i in W (3) [m], EA [N], damping [N s/m],
+    r [m/rad], l0_ref [m]. The unstretched length is ``l0 = l0_ref - r theta`` and its rate
+    ``-r theta_dot``; ``l_dot = -u . (v + w x r_i)``. Writes tensions (m) [N], wrench (6)
+    [sum t_i u_i; sum r_i x t_i u_i] (world, about O') and slack (m), 1.0 where l <= l0.
+
+    Returns -1, or the index of the first wire whose l0 <= 0 (its outputs are then zero).
+    """
+    m = wires.shape[0]
+    R = quaternion_rotation(x[3], x[4], x[5], x[6])
+    vx, vy, vz, wx, wy, wz = x[7], x[8], x[9], x[10], x[11], x[12]
+    fx = fy = fz = mx = my = mz = 0.0 * x[0]
+    bad = -1
+    for i in range(m):
+        r = wires[i, 8]
+        l0 = wires[i, 9] - r * drive[i]
+        tensions[i] = 0.0 * l0
+        slack[i] = 0.0
+        if not l0 > 0.0:
+            if bad < 0:
+                bad = i
+            continue
+        rx, ry, rz, lx, ly, lz, length = wire_vector(
+            R, x[0], x[1], x[2], wires[i, 0], wires[i, 1], wires[i, 2],
+            wires[i, 3], wires[i, 4], wires[i, 5])
+        cx, cy, cz = cross(wx, wy, wz, rx, ry, rz)
+        l_dot = -(lx * (vx + cx) + ly * (vy + cy) + lz * (vz + cz)) / length
+        stretch = length - l0
+        if not stretch > 0.0:
+            slack[i] = 1.0
+            continue
+        t = wire_tension(stretch, l_dot + r * drive[m + i], l0, wires[i, 6], wires[i, 7])
+        tensions[i] = t
+        k = t / length
+        ex, ey, ez = lx * k, ly * k, lz * k
+        fx, fy, fz = fx + ex, fy + ey, fz + ez
+        qx, qy, qz = cross(rx, ry, rz, ex, ey, ez)
+        mx, my, mz = mx + qx, my + qy, mz + qz
+    wrench[0], wrench[1], wrench[2] = fx, fy, fz
+    wrench[3], wrench[4], wrench[5] = mx, my, mz
+    return bad
+
+
+# --------------------------------------------------------------------------------------------
+# The rigid body (docs/model.md §4) and the wrenches of Eq. 19 (§9.3).
+# --------------------------------------------------------------------------------------------
+#
+# ``body`` (25): com c_B (3) [m], I_c in B about C (9, row-major) [kg m^2], I_c^-1 (9),
+# 1/m [1/kg], gravity g in W (3) [m/s^2].  ``inertia`` (16): m [kg], com c_B (3) [m], I_o in B
+# about O' (9, row-major) [kg m^2], gravity g in W (3) [m/s^2].
+
+
+@register_jitable
+def body_accelerations(R, wx, wy, wz, fx, fy, fz, mx, my, mz, body):
+    """Newton-Euler about O' solved through the centre of gravity C (docs/model.md §4):
+    ``(a_O (3), alpha (3))`` in W of the body under the non-gravity wrench [f; m_O] (world, about
+    O'), gravity added here. With r_c = R c_B: a_C = f / m + g;
+    I_c alpha_B + w_B x (I_c w_B) = R^T (m_O - r_c x f) in body axes;
+    a_O = a_C - alpha x r_c - w x (w x r_c)."""
+    rcx, rcy, rcz = rotate(R, body[0], body[1], body[2])
+    kx, ky, kz = cross(rcx, rcy, rcz, fx, fy, fz)
+    mcx, mcy, mcz = mx - kx, my - ky, mz - kz
+    wbx, wby, wbz = rotate_transposed(R, wx, wy, wz)
+    hx = body[3] * wbx + body[4] * wby + body[5] * wbz
+    hy = body[6] * wbx + body[7] * wby + body[8] * wbz
+    hz = body[9] * wbx + body[10] * wby + body[11] * wbz
+    gx, gy, gz = cross(wbx, wby, wbz, hx, hy, hz)
+    nx, ny, nz = rotate_transposed(R, mcx, mcy, mcz)
+    bx, by, bz = nx - gx, ny - gy, nz - gz
+    abx = body[12] * bx + body[13] * by + body[14] * bz
+    aby = body[15] * bx + body[16] * by + body[17] * bz
+    abz = body[18] * bx + body[19] * by + body[20] * bz
+    ax, ay, az = rotate(R, abx, aby, abz)
+    inv_m = body[21]
+    ux, uy, uz = cross(wx, wy, wz, rcx, rcy, rcz)
+    vx, vy, vz = cross(wx, wy, wz, ux, uy, uz)
+    sx, sy, sz = cross(ax, ay, az, rcx, rcy, rcz)
+    return (fx * inv_m + body[22] - sx - vx, fy * inv_m + body[23] - sy - vy,
+            fz * inv_m + body[24] - sz - vz, ax, ay, az)
+
+
+@register_jitable
+def rigid_body_rates(x, wire_wrench, aero_wrench, body, stabilization, out):
+    """AircraftPlant: the 13 state derivatives of x under the wires' and the air's wrenches
+    (docs/model.md §4), into ``out``: [v_WO, q_dot, a_O, alpha] with
+    ``q_dot = 1/2 (0, w) (x) q + lambda (1 - |q|^2) q``; the rotation is that of q / |q|.
+
+    Returns |q|^2 (branch-free, so Expression runs it too: the caller checks that it is > 0 and
+    finite).
+    """
+    qw, qx, qy, qz = x[3], x[4], x[5], x[6]
+    wx, wy, wz = x[10], x[11], x[12]
+    n2 = qw * qw + qx * qx + qy * qy + qz * qz
+    R = quaternion_rotation(qw, qx, qy, qz)
+    a = body_accelerations(R, wx, wy, wz,
+                           wire_wrench[0] + aero_wrench[0], wire_wrench[1] + aero_wrench[1],
+                           wire_wrench[2] + aero_wrench[2], wire_wrench[3] + aero_wrench[3],
+                           wire_wrench[4] + aero_wrench[4], wire_wrench[5] + aero_wrench[5], body)
+    k = stabilization * (1.0 - n2)
+    out[0], out[1], out[2] = x[7], x[8], x[9]
+    out[3] = 0.5 * (-wx * qx - wy * qy - wz * qz) + k * qw
+    out[4] = 0.5 * (qw * wx + wy * qz - wz * qy) + k * qx
+    out[5] = 0.5 * (qw * wy + wz * qx - wx * qz) + k * qy
+    out[6] = 0.5 * (qw * wz + wx * qy - wy * qx) + k * qz
+    for j in range(6):
+        out[7 + j] = a[j]
+    return n2
+
+
+@register_jitable
+def gravity_wrench(R, inertia, out):
+    """The weight as a wrench about O' (world): ``[m g; (R c_B) x m g]`` into ``out`` (6)."""
+    m = inertia[0]
+    fx, fy, fz = m * inertia[13], m * inertia[14], m * inertia[15]
+    cx, cy, cz = rotate(R, inertia[1], inertia[2], inertia[3])
+    out[0], out[1], out[2] = fx, fy, fz
+    out[3], out[4], out[5] = cross(cx, cy, cz, fx, fy, fz)
+
+
+@register_jitable
+def inertial_wrench(R, V, A, inertia, out):
+    """``M(R) A + bias(R, V)`` into ``out`` (6): the wrench about O' (world) that gives the body
+    the spatial acceleration A = [a_O; alpha] at spatial velocity V = [v_O; w] (docs/model.md
+    §4): force ``m (a_O + alpha x c + w x (w x c))``, moment ``m c x a_O + I_O alpha +
+    w x (I_O w)``, with c = R c_B and I_O = R I_o R^T."""
+    m = inertia[0]
+    wx, wy, wz = V[3], V[4], V[5]
+    cx, cy, cz = rotate(R, inertia[1], inertia[2], inertia[3])
+    # I_O v = R (I_o (R^T v)), for w and for alpha.
+    wbx, wby, wbz = rotate_transposed(R, wx, wy, wz)
+    iwx, iwy, iwz = rotate(R, inertia[4] * wbx + inertia[5] * wby + inertia[6] * wbz,
+                           inertia[7] * wbx + inertia[8] * wby + inertia[9] * wbz,
+                           inertia[10] * wbx + inertia[11] * wby + inertia[12] * wbz)
+    abx, aby, abz = rotate_transposed(R, A[3], A[4], A[5])
+    iax, iay, iaz = rotate(R, inertia[4] * abx + inertia[5] * aby + inertia[6] * abz,
+                           inertia[7] * abx + inertia[8] * aby + inertia[9] * abz,
+                           inertia[10] * abx + inertia[11] * aby + inertia[12] * abz)
+    acx, acy, acz = cross(A[3], A[4], A[5], cx, cy, cz)
+    ux, uy, uz = cross(wx, wy, wz, cx, cy, cz)
+    wwx, wwy, wwz = cross(wx, wy, wz, ux, uy, uz)
+    cax, cay, caz = cross(cx, cy, cz, A[0], A[1], A[2])
+    gx, gy, gz = cross(wx, wy, wz, iwx, iwy, iwz)
+    out[0] = m * (A[0] + acx + wwx)
+    out[1] = m * (A[1] + acy + wwy)
+    out[2] = m * (A[2] + acz + wwz)
+    out[3] = m * cax + iax + gx
+    out[4] = m * cay + iay + gy
+    out[5] = m * caz + iaz + gz
+
+
+@register_jitable
+def feedforward_wrench(R, V, A, inertia, out):
+    """F of Eq. 19 in the convention J T + F = 0 (docs/model.md §9.3): the weight minus the
+    inertial wrench, ``W_g - (M A + N(V) V)``, into ``out`` (6); the wind is not in it."""
+    Rt = matrix_tuple(R)
+    gravity_wrench(Rt, inertia, out)
+    g0, g1, g2, g3, g4, g5 = out[0], out[1], out[2], out[3], out[4], out[5]
+    inertial_wrench(Rt, V, A, inertia, out)
+    out[0], out[1], out[2] = g0 - out[0], g1 - out[1], g2 - out[2]
+    out[3], out[4], out[5] = g3 - out[3], g4 - out[4], g5 - out[5]
+
+
+# --------------------------------------------------------------------------------------------
+# Drives (docs/model.md §5), tension bounds (§8.1), reference and control (§9).
+# --------------------------------------------------------------------------------------------
+#
+# ``drives`` (m, 5): tau_min, tau_max [N m], c [N m s], r [m/rad], 1/a [1/(kg m^2)].
+
+
+@register_jitable
+def _clip(u, lo, hi):
+    if u < lo:
+        return lo + 0.0 * u, 1.0
+    if u > hi:
+        return hi + 0.0 * u, 1.0
+    return u, 0.0
+
+
+def saturate(u, lo, hi):
+    """``(clip(u, lo, hi), 1.0 if u was outside [lo, hi] else 0.0)``.
+
+    An Expression cannot branch: for it the clip is symbolic min/max and the flag an
+    if-then-else (the compiled and AutoDiffXd code branch on the value).
+    """
+    if isinstance(u, Expression):
+        flag = if_then_else(u < lo, Expression(1.0),
+                            if_then_else(u > hi, Expression(1.0), Expression(0.0)))
+        return symbolic_min(symbolic_max(u, lo), hi), flag
+    return _clip(u, lo, hi)
+
+
+@overload(saturate, jit_options={"error_model": "numpy"})
+def _saturate_compiled(u, lo, hi):
+    return lambda u, lo, hi: _clip(u, lo, hi)
+
+
+@register_jitable
+def drive_rates(x, torque, tension, drives, out):
+    """DriveUnits, Eq. 12 ``a theta_dd + c theta_d + r t = tau_sat`` (docs/model.md §5):
+    ``out`` (3m) = [theta_dot, (tau_sat - c theta_dot - r t) / a, saturated (0/1)] from the
+    state x (3m) [theta, theta_dot, saturated time], the commanded torque (m) [N m] and the
+    wire tension (m) [N]."""
+    m = drives.shape[0]
+    for i in range(m):
+        u, flag = saturate(torque[i], drives[i, 0], drives[i, 1])
+        theta_dot = x[m + i]
+        out[i] = theta_dot
+        out[m + i] = (u - drives[i, 2] * theta_dot - drives[i, 3] * tension[i]) * drives[i, 4]
+        out[2 * m + i] = flag
+
+
+@register_jitable
+def applied_torque(torque, drives, applied, flags):
+    """The drives' applied (saturated) torque (m) [N m] and saturation flags (m) (§5)."""
+    for i in range(drives.shape[0]):
+        applied[i], flags[i] = saturate(torque[i], drives[i, 0], drives[i, 1])
+
+
+@register_jitable
+def tension_bounds(theta_dot, theta_ddot, a, c, r, tau_min, tau_max, t_min, t_max, eta, phi):
+    """Eq. 20 (docs/model.md §8.1): ``phi = min(t_max, (tau_max - a theta_ddot - c theta_dot)
+    / r)``, ``eta = max(t_min, (tau_min - a theta_ddot - c theta_dot) / r)`` per wire, from
+    the desired motor rates [rad/s] and accelerations [rad/s^2]; a NaN rate gives NaN bounds."""
+    for i in range(eta.shape[0]):
+        drive = a[i] * theta_ddot[i] + c[i] * theta_dot[i]
+        upper = (tau_max[i] - drive) / r[i]
+        lower = (tau_min[i] - drive) / r[i]
+        phi[i] = t_max[i] if t_max[i] < upper else upper
+        eta[i] = t_min[i] if t_min[i] > lower else lower
+
+
+@register_jitable
+def unstretched_length(length, tension, ea):
+    """Eq. 16 inverted (docs/model.md §6): the unstretched length ``l0 = l EA / (EA + t)`` [m]
+    of a wire that carries tension t [N] at geometric length l [m]."""
+    return length * (ea / (ea + tension))
+
+
+@register_jitable
+def joint_angles(length, rate, acceleration, tension, ea, r, l0_ref):
+    """Eq. 13 with the pre-stretch of Eq. 16 (docs/model.md §9.1): the motor angle, rate and
+    acceleration ``(theta_d, theta_dot_d, theta_ddot_d)`` that make a wire of geometric length
+    l (and its rates) carry the tension T: theta = (l0_ref - l0) / r with l0 =
+    :func:`unstretched_length` (T held, so its rate is zero)."""
+    scale = ea / (ea + tension)
+    return ((l0_ref - unstretched_length(length, tension, ea)) / r, -rate * scale / r,
+            -acceleration * scale / r)
+
+
+@register_jitable
+def joint_reference(lengths, rates, accelerations, tension, wires, out):
+    """JointSpaceReference: ``out`` (3m) = [theta_d, theta_dot_d, theta_ddot_d] from the desired
+    wire lengths, rates and accelerations (m each) and the desired tensions (m) [N]; wires
+    (m, 3): EA [N], r [m/rad], l0_ref [m]."""
+    m = wires.shape[0]
+    for i in range(m):
+        out[i], out[m + i], out[2 * m + i] = joint_angles(
+            lengths[i], rates[i], accelerations[i], tension[i], wires[i, 0], wires[i, 1],
+            wires[i, 2])
+
+
+@register_jitable
+def held_joint_reference(held, tau, tension, wires, out, lengths):
+    """JointSpaceReference with a period (docs/model.md §9.1): the second-order Taylor hold of
+    the sampled wire kinematics ``held`` (3m + 1) = [l, l_dot, l_ddot, t_k] at tau = t - t_k,
+    l(tau) = l + tau (l_dot + tau l_ddot / 2), pre-stretched by the live tension. Writes ``out``
+    (3m) as :func:`joint_reference` and ``lengths`` (m) = l(tau)."""
+    m = wires.shape[0]
+    for i in range(m):
+        l_dot, l_ddot = held[m + i], held[2 * m + i]
+        length = held[i] + tau * (l_dot + 0.5 * tau * l_ddot)
+        lengths[i] = length
+        out[i], out[m + i], out[2 * m + i] = joint_angles(
+            length, l_dot + tau * l_ddot, l_ddot, tension[i], wires[i, 0], wires[i, 1],
+            wires[i, 2])
+
+
+@register_jitable
+def servo_torque(reference, drive, tension, servo, feedforward, out):
+    """Eq. 17 (docs/model.md §9.2): ``out`` (m) = Kp (theta_d - theta) + Kd (theta_dot_d -
+    theta_dot) [+ A theta_ddot_d + C theta_dot_d + r T_d with feed-forward] [N m], from the
+    joint reference (3m), the drive state (2m) and the desired tension (m, read only with
+    feed-forward); servo (m, 5): kp, kd, a, c, r."""
+    m = servo.shape[0]
+    for i in range(m):
+        theta_dot_d = reference[m + i]
+        tau = (servo[i, 0] * (reference[i] - drive[i])
+               + servo[i, 1] * (theta_dot_d - drive[m + i]))
+        if feedforward:
+            tau = (tau + servo[i, 2] * reference[2 * m + i] + servo[i, 3] * theta_dot_d
+                   + servo[i, 4] * tension[i])
+        out[i] = tau
+
+
+# --------------------------------------------------------------------------------------------
+# Stiffness, reels locked (docs/model.md §7).
+# --------------------------------------------------------------------------------------------
+
+
+@register_jitable
+def _mat3(A, B):
+    """The product of two 3x3 matrices given as row-major 9-tuples."""
+    return (A[0] * B[0] + A[1] * B[3] + A[2] * B[6], A[0] * B[1] + A[1] * B[4] + A[2] * B[7],
+            A[0] * B[2] + A[1] * B[5] + A[2] * B[8],
+            A[3] * B[0] + A[4] * B[3] + A[5] * B[6], A[3] * B[1] + A[4] * B[4] + A[5] * B[7],
+            A[3] * B[2] + A[4] * B[5] + A[5] * B[8],
+            A[6] * B[0] + A[7] * B[3] + A[8] * B[6], A[6] * B[1] + A[7] * B[4] + A[8] * B[7],
+            A[6] * B[2] + A[7] * B[5] + A[8] * B[8])
+
+
+@register_jitable
+def skew(x, y, z):
+    """[v]x as a row-major 9-tuple: [v]x w = v x w."""
+    return (0.0 * x, -z, y, z, 0.0 * x, -x, -y, x, 0.0 * x)
+
+
+@register_jitable
+def add_wire_stiffness(rx, ry, rz, ux, uy, uz, length, k_axial, t, K):
+    """Add one wire's share of K = -d(J t)/dX to K (6, 6) (docs/model.md §7): the elastic part
+    ``k J_i J_i^T`` with k = (EA + t) / l (§7.1) and the geometric part ``t G_i`` (§7.2),
+    with P = I - u u^T and r = R P_i:
+    G = [[P / l, -P [r]x / l], [[r]x P / l, -[r]x P [r]x / l - [u]x [r]x]]."""
+    j = (ux, uy, uz, ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux)
+    for a in range(6):
+        for b in range(6):
+            K[a, b] += k_axial * j[a] * j[b]
+    P = (1.0 - ux * ux, -ux * uy, -ux * uz,
+         -uy * ux, 1.0 - uy * uy, -uy * uz,
+         -uz * ux, -uz * uy, 1.0 - uz * uz)
+    S = skew(rx, ry, rz)
+    PS = _mat3(P, S)
+    SP = _mat3(S, P)
+    SPS = _mat3(SP, S)
+    US = _mat3(skew(ux, uy, uz), S)
+    s = t / length
+    for a in range(3):
+        for b in range(3):
+            K[a, b] += s * P[3 * a + b]
+            K[a, 3 + b] -= s * PS[3 * a + b]
+            K[3 + a, b] += s * SP[3 * a + b]
+            K[3 + a, 3 + b] -= s * SPS[3 * a + b] + t * US[3 * a + b]
+
+
+@register_jitable
+def stiffness_matrix(attachment_vectors, unit_vectors, lengths, ea, t, K):
+    """K = K_e + K_g (6, 6) into ``K`` (zeroed here) at a pose with wire geometry r_i (m, 3),
+    u_i (m, 3), l_i (m), under tensions t (m) [N]; EA (m) [N] (docs/model.md §7).
+    X = [dx, dy, dz, small rotations about world x, y, z]; K_beta_beta is K[4, 4]."""
+    for a in range(6):
+        for b in range(6):
+            K[a, b] = 0.0 * t[0]
+    for i in range(lengths.shape[0]):
+        add_wire_stiffness(attachment_vectors[i, 0], attachment_vectors[i, 1],
+                           attachment_vectors[i, 2], unit_vectors[i, 0], unit_vectors[i, 1],
+                           unit_vectors[i, 2], lengths[i], (ea[i] + t[i]) / lengths[i], t[i], K)
+
+
+@register_jitable
+def diagonal_stiffness(attachment_vectors, unit_vectors, lengths, ea, offset, slope):
+    """diag K(t) = offset + slope @ t (docs/model.md §7.3): ``offset`` (6) the zero-tension
+    elastic stiffness sum_i EA_i / l_i J_ji^2, ``slope`` (6, m) = J_ji^2 / l_i + diag(G_i)_j,
+    in closed form: the translational slopes are all 1 / l_i (u_ij^2 / l_i from K_e plus
+    (1 - u_ij^2) / l_i from K_g), the rotational slope about world axis a is
+    sum_{b != a} r_ib (r_ib / l_i + u_ib)."""
+    m = lengths.shape[0]
+    for j in range(6):
+        offset[j] = 0.0 * lengths[0]
+    for i in range(m):
+        rx, ry, rz = attachment_vectors[i, 0], attachment_vectors[i, 1], attachment_vectors[i, 2]
+        ux, uy, uz = unit_vectors[i, 0], unit_vectors[i, 1], unit_vectors[i, 2]
+        inv_l = 1.0 / lengths[i]
+        jx, jy, jz = cross(rx, ry, rz, ux, uy, uz)
+        k = ea[i] * inv_l
+        offset[0] += k * ux * ux
+        offset[1] += k * uy * uy
+        offset[2] += k * uz * uz
+        offset[3] += k * jx * jx
+        offset[4] += k * jy * jy
+        offset[5] += k * jz * jz
+        qx = rx * (rx * inv_l + ux)
+        qy = ry * (ry * inv_l + uy)
+        qz = rz * (rz * inv_l + uz)
+        slope[0, i] = inv_l
+        slope[1, i] = inv_l
+        slope[2, i] = inv_l
+        slope[3, i] = qy + qz
+        slope[4, i] = qx + qz
+        slope[5, i] = qx + qy
+
+
+@register_jitable
+def stiffness_objective(attachment_vectors, unit_vectors, lengths, ea, weights, elastic, slope):
+    """The weighted stiffness sum of Eq. 21, affine in the tensions, f(T) = const + slope . T
+    (docs/model.md §8.3): writes ``slope`` (m), returns ``const``. ``weights`` (6) on diag K;
+    ``elastic`` divides each term by the zero-tension elastic stiffness of its axis at the pose.
+    Returns NaN when an elastic scale is not > 0."""
+    m = lengths.shape[0]
+    offset = np.empty(6)
+    diagonal = np.empty((6, m))
+    diagonal_stiffness(attachment_vectors, unit_vectors, lengths, ea, offset, diagonal)
+    const = 0.0
+    w = np.empty(6)
+    for j in range(6):
+        if elastic:
+            if not offset[j] > 0.0:
+                return np.nan
+            w[j] = weights[j] / offset[j]
+        else:
+            w[j] = weights[j]
+        const += w[j] * offset[j]
+    for i in range(m):
+        s = 0.0
+        for j in range(6):
+            s += w[j] * diagonal[j, i]
+        slope[i] = s
+    return const
+
+
+# --------------------------------------------------------------------------------------------
+# Quasi-steady aerodynamics (docs/model.md §10).
+# --------------------------------------------------------------------------------------------
+
+#: Layout of :func:`aero_wrench`'s ``params`` (19).
+AERO_PARAMETERS = ("free_stream_x", "free_stream_y", "free_stream_z", "air_density", "area",
+                   "chord", "span", "reference_point_x", "reference_point_y",
+                   "reference_point_z", "cy_beta", "cl_beta", "cn_beta", "cm_q", "cl_p", "cn_r",
+                   "unused_0", "unused_1", "unused_2")
+
+
+@register_jitable
+def air_data(vx, vy, vz):
+    """``(V, alpha, beta_s, h)`` of the air velocity relative to the model in body axes (x nose,
+    y left, z up): airspeed V = |v|, angle of attack alpha = atan2(vz, -vx), sideslip
+    beta_s = atan2(vy, h) with h = sqrt(vx^2 + vz^2) (docs/model.md §10)."""
+    h2 = vx * vx + vz * vz
+    v2 = h2 + vy * vy
+    speed = np.sqrt(v2) if v2 > 0.0 else 0.0 * v2
+    h = np.sqrt(h2) if h2 > 0.0 else 0.0 * h2
+    return speed, np.arctan2(vz, -vx), np.arctan2(vy, h), h
+
+
+@register_jitable
+def interpolate_coefficients(alpha, alpha_table, table):
+    """(CL, CD, Cm) at angle of attack alpha [rad], piecewise linear in the rows of ``table``
+    (3, n) over the strictly increasing ``alpha_table`` (n); the end values are held outside.
+    The segment is found by bisection on the value; the interpolation is arithmetic in alpha,
+    so an AutoDiffXd derivative is the segment's slope."""
+    n = alpha_table.shape[0]
+    if alpha <= alpha_table[0]:
+        z = 0.0 * alpha
+        return table[0, 0] + z, table[1, 0] + z, table[2, 0] + z
+    if alpha >= alpha_table[n - 1]:
+        z = 0.0 * alpha
+        return table[0, n - 1] + z, table[1, n - 1] + z, table[2, n - 1] + z
+    lo, hi = 0, n - 1            # alpha_table[lo] < alpha < alpha_table[hi]
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if alpha_table[mid] <= alpha:
+            lo = mid
+        else:
+            hi = mid
+    s = (alpha - alpha_table[lo]) / (alpha_table[hi] - alpha_table[lo])
+    return (table[0, lo] + (table[0, hi] - table[0, lo]) * s,
+            table[1, lo] + (table[1, hi] - table[1, lo]) * s,
+            table[2, lo] + (table[2, hi] - table[2, lo]) * s)
+
+
+@register_jitable
+def aero_wrench(x, gust, params, alpha_table, coefficient_table, min_airspeed, out):
+    """The quasi-steady aerodynamic wrench [F (3); M about O' (3)] in W on the model at aircraft
+    state x (13) with the world gust velocity (3) [m/s], into ``out`` (docs/model.md §10).
+
+    params (19) as :data:`AERO_PARAMETERS`; alpha_table (n) [rad] and coefficient_table (3, n)
+    (rows CL, CD, Cm about the reference point A). The air velocity relative to A is
+    v_rel = V_inf + gust - (v_WO + w x r_A), in body axes (vx, vy, vz): alpha = atan2(vz, -vx),
+    sideslip atan2(vy, sqrt(vx^2 + vz^2)), q = rho |v_rel|^2 / 2; rotary derivatives
+    Cm += cm_q q c / (2V), Cl += cl_p p b / (2V), Cn += cn_r r b / (2V); F_B = q S (CD e_D +
+    CL e_L + CY e_R), M_B = q S (b Cl, -c Cm, -b Cn); below ``min_airspeed`` the load is zero.
+    """
+    R = quaternion_rotation(x[3], x[4], x[5], x[6])
+    wx, wy, wz = x[10], x[11], x[12]
+    rx, ry, rz = rotate(R, params[7], params[8], params[9])
+    cx, cy, cz = cross(wx, wy, wz, rx, ry, rz)
+    ux = params[0] + gust[0] - (x[7] + cx)
+    uy = params[1] + gust[1] - (x[8] + cy)
+    uz = params[2] + gust[2] - (x[9] + cz)
+    vx, vy, vz = rotate_transposed(R, ux, uy, uz)
+    speed, alpha, beta_s, h = air_data(vx, vy, vz)
+    if not speed > min_airspeed:
+        for j in range(6):
+            out[j] = 0.0 * speed
+        return
+    if h > 0.0:
+        lx, lz = vz / h, -vx / h
+    else:  # the air exactly sideways: lift direction undefined, take body z
+        lx, lz = 0.0 * h, 1.0 + 0.0 * h
+    v2 = speed * speed
+    wbx, wby, wbz = rotate_transposed(R, wx, wy, wz)
+    cl_, cd_, cm_ = interpolate_coefficients(alpha, alpha_table, coefficient_table)
+    chord, span = params[5], params[6]
+    inv2v = 0.5 / speed
+    cm_ = cm_ + params[13] * (-wby) * chord * inv2v
+    cy_ = params[10] * beta_s
+    roll = params[11] * beta_s + params[14] * wbx * span * inv2v
+    yaw = params[12] * beta_s + params[15] * (-wbz) * span * inv2v
+    qs = 0.5 * params[3] * v2 * params[4]
+    dx, dy, dz = vx / speed, vy / speed, vz / speed
+    ex, ey, ez = -lz * dy, lz * dx - lx * dz, lx * dy      # e_R = e_L x e_D
+    fx, fy, fz = rotate(R, qs * (cd_ * dx + cl_ * lx + cy_ * ex), qs * (cd_ * dy + cy_ * ey),
+                        qs * (cd_ * dz + cl_ * lz + cy_ * ez))
+    mx, my, mz = rotate(R, qs * span * roll, -qs * chord * cm_, -qs * span * yaw)
+    kx, ky, kz = cross(rx, ry, rz, fx, fy, fz)
+    out[0], out[1], out[2] = fx, fy, fz
+    out[3], out[4], out[5] = mx + kx, my + ky, mz + kz
+
+
+# --------------------------------------------------------------------------------------------
+# Loops over many poses (float only, compiled, parallel over poses): cdpr_drake.batch.
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def wire_geometry_of_poses(positions, rotations, attachments, pulleys, out):
+    """:func:`wire_kinematics`' geometry rows at N poses: positions (N, 3), rotations (N, 3, 3),
+    out (N, WIRE_GEOMETRY_ROWS, m). Returns the number of poses with a wire of zero length."""
+    zero = np.zeros(6)
+    bad = 0
+    for n in prange(positions.shape[0]):
+        if wire_kinematics(positions[n], rotations[n], zero, zero, attachments, pulleys,
+                           out[n]) >= 0:
+            bad += 1
+    return bad
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def diagonal_stiffness_of_poses(geometry, ea, tensions, out):
+    """diag K (N, 6) at N poses from their geometry rows (N, >= 13, m) and tensions (N, m)."""
+    m = geometry.shape[2]
+    for n in prange(geometry.shape[0]):
+        offset = np.empty(6)
+        slope = np.empty((6, m))
+        g = geometry[n]
+        diagonal_stiffness(g[0:3].T, g[7:10].T, g[6], ea, offset, slope)
+        for j in range(6):
+            s = offset[j]
+            for i in range(m):
+                s += slope[j, i] * tensions[n, i]
+            out[n, j] = s
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def stiffness_matrix_of_poses(geometry, ea, tensions, out):
+    """K (N, 6, 6) at N poses from their geometry rows (N, >= 13, m) and tensions (N, m)."""
+    for n in prange(geometry.shape[0]):
+        g = geometry[n]
+        stiffness_matrix(g[0:3].T, g[7:10].T, g[6], ea, tensions[n], out[n])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def gravity_wrench_of_poses(rotations, inertia, out):
+    """:func:`gravity_wrench` (N, 6) at N rotations (N, 3, 3)."""
+    for n in prange(rotations.shape[0]):
+        gravity_wrench(matrix_tuple(rotations[n]), inertia, out[n])

@@ -1,0 +1,67 @@
+"""The scalar-type plumbing between the blocks and :mod:`cdpr_drake.formulas`.
+
+A formula is one plain Python function. :func:`formula_for` gives a block the version for its
+scalar type: numba's compilation for ``float`` (built once per formula, cached on disk), the
+function itself for ``AutoDiffXd`` and ``Expression``. :func:`empty` allocates the output arrays a
+formula writes into (float64, or ``dtype=object`` for the other scalar types).
+"""
+
+import numpy as np
+from numba import njit
+
+__all__ = ["compiled", "formula_for", "formula_for_arrays", "dtype_of", "empty_like_inputs",
+           "all_finite", "value_of", "float_values"]
+
+_COMPILED = {}
+
+
+def compiled(formula):
+    """The numba compilation of ``formula`` (``njit(cache=True, error_model="numpy")``: a
+    division by zero gives inf or NaN as in numpy, never an exception)."""
+    try:
+        return _COMPILED[formula]
+    except KeyError:
+        _COMPILED[formula] = dispatcher = njit(cache=True, error_model="numpy")(formula)
+        return dispatcher
+
+
+def formula_for(T, formula):
+    """``formula`` for the scalar type T: compiled for float, as written for the others."""
+    return compiled(formula) if T is float else formula
+
+
+def formula_for_arrays(formula, *arrays):
+    """``formula`` compiled when every array is float64, else as written (AutoDiffXd or
+    Expression entries): for functions that take arrays rather than a block's scalar type."""
+    exact = all(np.asarray(a).dtype == np.float64 for a in arrays)
+    return compiled(formula) if exact else formula
+
+
+def empty_like_inputs(shape, *arrays):
+    """An output array for :func:`formula_for_arrays`: float64 when every input is."""
+    exact = all(np.asarray(a).dtype == np.float64 for a in arrays)
+    return np.empty(shape, dtype=np.float64 if exact else object)
+
+
+def dtype_of(T):
+    """The numpy dtype of a formula's output arrays for scalar type T (blocks allocate with
+    ``np.empty(shape, dtype_of(T))``): float64, or object for AutoDiffXd and Expression."""
+    return np.float64 if T is float else object
+
+
+def all_finite(values) -> bool:
+    """True when every entry of ``values`` (float or AutoDiffXd) is finite."""
+    return all(bool(v - v == 0.0) for v in values)
+
+
+def value_of(x) -> float:
+    """The float value of a float or AutoDiffXd scalar."""
+    return float(x.value()) if hasattr(x, "value") else float(x)
+
+
+def float_values(values) -> np.ndarray:
+    """``values`` as a float64 array: the values of AutoDiffXd entries (no copy for float64)."""
+    a = np.asarray(values)
+    if a.dtype == np.float64:
+        return a
+    return np.array([value_of(v) for v in a.ravel()], dtype=np.float64).reshape(a.shape)
