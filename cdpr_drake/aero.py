@@ -78,16 +78,16 @@ load (lift ~8 N, drag ~1 N, moment ~0.1 N m).
 Everything here accepts float or AutoDiffXd scalars.
 """
 
-import bisect
 import csv
 import math
 import os
 from dataclasses import dataclass, field
-from typing import List, Optional, Sequence, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
-import pydrake.math as _dm
-from pydrake.autodiffutils import AutoDiffXd
+
+from cdpr_drake import formulas
+from cdpr_drake.scalars import empty_like_inputs, formula_for_arrays
 
 __all__ = [
     "AIR_DENSITY_SEA_LEVEL",
@@ -105,8 +105,8 @@ __all__ = [
     "finite_wing_lift_slope",
     "stall_blend",
     "coefficient_tables",
-    "interp_linear",
-    "quaternion_to_rotation",
+    "MIN_AIRSPEED",
+    "formula_arrays",
     "air_data",
     "aero_wrench",
     "paper_trajectory_state",
@@ -127,7 +127,7 @@ PAPER_AIRSPEED = 30.0  # m/s (paper, Section 6)
 REPLAY_EXAMPLE_PATH = os.path.join(os.path.dirname(__file__), "data", "wind_replay_example.csv")
 
 _DEG = math.pi / 180.0
-_MIN_AIRSPEED = 1e-9  # m/s; below it the load is exactly zero (q ~ V^2 -> 0 continuously)
+MIN_AIRSPEED = 1e-9  # m/s; below it the load is exactly zero (q ~ V^2 -> 0 continuously)
 
 
 class WindConfigError(ValueError):
@@ -227,8 +227,10 @@ class AeroModel:
     cn_r: float
 
     def coefficients(self, alpha):
-        """(CL, CD, Cm) at angle of attack ``alpha`` [rad] from the tables."""
-        return _interp3(alpha, self.alpha, self.cl, self.cd, self.cm)
+        """(CL, CD, Cm) at angle of attack ``alpha`` [rad] from the tables
+        (:func:`cdpr_drake.formulas.interpolate_coefficients`)."""
+        _, alphas, table = formula_arrays(self)
+        return formulas.interpolate_coefficients(alpha, alphas, table)
 
 
 def _finite(name, value, positive=False, nonnegative=False):
@@ -363,13 +365,13 @@ def compile_aero_model(config: QuasiSteadyWind) -> AeroModel:
 
 
 # --------------------------------------------------------------------------
-# Scalar helpers that work for float and AutoDiffXd.
+# The wrench: cdpr_drake.formulas.aero_wrench, on the model's arrays.
 # --------------------------------------------------------------------------
 
 
-def kernel_arrays(model: AeroModel):
+def formula_arrays(model: AeroModel):
     """``(params, alpha_table, coefficient_table)`` of ``model`` in the layout of
-    :func:`cdpr_drake.kernels.aero_wrench` (float64, contiguous)."""
+    :func:`cdpr_drake.formulas.aero_wrench` (float64, contiguous)."""
     params = np.array([*model.free_stream, model.air_density, model.area, model.chord,
                        model.span, *model.reference_point, model.cy_beta, model.cl_beta,
                        model.cn_beta, model.cm_q, model.cl_p, model.cn_r, 0.0, 0.0, 0.0])
@@ -377,69 +379,14 @@ def kernel_arrays(model: AeroModel):
             np.ascontiguousarray(np.array([model.cl, model.cd, model.cm], float)))
 
 
-def _value(x) -> float:
-    return x.value() if isinstance(x, AutoDiffXd) else float(x)
-
-
-def _segment(xv: float, xp: Sequence[float]) -> int:
-    k = bisect.bisect_right(xp, xv) - 1
-    return min(max(k, 0), len(xp) - 2)
-
-
-def interp_linear(x, xp: Sequence[float], fp: Sequence[float]):
-    """Piecewise-linear interpolation of (xp, fp) at scalar ``x`` (float or AutoDiffXd).
-
-    ``xp`` strictly increasing. Outside [xp[0], xp[-1]] the end values are held (zero derivative).
-    The segment is selected on the value of ``x``; the result is arithmetic in ``x``, so AutoDiffXd
-    derivatives are the segment slope.
-    """
-    xv = _value(x)
-    if xv <= xp[0]:
-        return fp[0] + 0.0 * x
-    if xv >= xp[-1]:
-        return fp[-1] + 0.0 * x
-    k = _segment(xv, xp)
-    t = (x - xp[k]) / (xp[k + 1] - xp[k])
-    return fp[k] + (fp[k + 1] - fp[k]) * t
-
-
-def _interp3(x, xp, f1, f2, f3):
-    xv = _value(x)
-    if xv <= xp[0]:
-        z = 0.0 * x
-        return f1[0] + z, f2[0] + z, f3[0] + z
-    if xv >= xp[-1]:
-        z = 0.0 * x
-        return f1[-1] + z, f2[-1] + z, f3[-1] + z
-    k = _segment(xv, xp)
-    t = (x - xp[k]) / (xp[k + 1] - xp[k])
-    return (f1[k] + (f1[k + 1] - f1[k]) * t, f2[k] + (f2[k + 1] - f2[k]) * t,
-            f3[k] + (f3[k + 1] - f3[k]) * t)
-
-
-def quaternion_to_rotation(w, x, y, z):
-    """Rotation matrix ^W R_B (nested lists) of the quaternion (w, x, y, z), normalised here."""
-    s = 2.0 / (w * w + x * x + y * y + z * z)
-    xx, yy, zz = s * x * x, s * y * y, s * z * z
-    xy, xz, yz = s * x * y, s * x * z, s * y * z
-    wx, wy, wz = s * w * x, s * w * y, s * w * z
-    return [[1.0 - yy - zz, xy - wz, xz + wy],
-            [xy + wz, 1.0 - xx - zz, yz - wx],
-            [xz - wy, yz + wx, 1.0 - xx - yy]]
-
-
 def air_data(v_rel_body):
     """(airspeed V [m/s], alpha [rad], sideslip beta_s [rad]) of the relative air velocity.
 
     ``v_rel_body`` is the velocity of the air relative to the model in body axes (x nose, y left,
-    z up): alpha = atan2(vz, -vx), beta_s = atan2(vy, sqrt(vx^2 + vz^2)).
+    z up): alpha = atan2(vz, -vx), beta_s = atan2(vy, sqrt(vx^2 + vz^2))
+    (:func:`cdpr_drake.formulas.air_data`).
     """
-    vx, vy, vz = v_rel_body
-    ops = _dm if any(isinstance(v, AutoDiffXd) for v in (vx, vy, vz)) else math
-    h2 = vx * vx + vz * vz
-    h = ops.sqrt(h2) if _value(h2) > 0.0 else 0.0 * h2
-    speed = ops.sqrt(h2 + vy * vy) if _value(h2 + vy * vy) > 0.0 else 0.0 * h2
-    return speed, ops.atan2(vz, -vx), ops.atan2(vy, h)
+    return formulas.air_data(*v_rel_body)[:3]
 
 
 def aero_wrench(model: AeroModel, state, gust=None) -> np.ndarray:
@@ -447,84 +394,15 @@ def aero_wrench(model: AeroModel, state, gust=None) -> np.ndarray:
 
     ``state`` is the aircraft state (13): p_WO, quaternion (w, x, y, z), v_WO, w_WB (world).
     ``gust`` is an optional world gust velocity (3) [m/s] added to the free stream. Float or
-    AutoDiffXd entries; returns a float or object array accordingly.
+    AutoDiffXd entries; returns a float or object array accordingly
+    (:func:`cdpr_drake.formulas.aero_wrench`).
     """
-    ad = any(isinstance(v, AutoDiffXd) for v in state) or (
-        gust is not None and any(isinstance(v, AutoDiffXd) for v in gust))
-    return _aero_wrench(model, state, gust, _dm if ad else math, ad)
-
-
-def _aero_wrench(model: AeroModel, state, gust, ops, ad: bool) -> np.ndarray:
-    """:func:`aero_wrench` with the scalar type decided by the caller: ``ops`` is ``math``
-    (float) or ``pydrake.math`` (AutoDiffXd) and ``ad`` says which. (WindLoad's float
-    instantiation runs the compiled twin, :func:`cdpr_drake.kernels.aero_wrench`, which the
-    tests compare with this function.)"""
-    qw, qx, qy, qz = state[3], state[4], state[5], state[6]
-    vox, voy, voz = state[7], state[8], state[9]
-    wx, wy, wz = state[10], state[11], state[12]
-    R = quaternion_to_rotation(qw, qx, qy, qz)
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-
-    ax, ay, az = model.reference_point
-    # r_A in world
-    rx = r00 * ax + r01 * ay + r02 * az
-    ry = r10 * ax + r11 * ay + r12 * az
-    rz = r20 * ax + r21 * ay + r22 * az
-    # air velocity relative to A, world
-    fx, fy, fz = model.free_stream
-    if gust is not None:
-        fx, fy, fz = fx + gust[0], fy + gust[1], fz + gust[2]
-    ux = fx - (vox + wy * rz - wz * ry)
-    uy = fy - (voy + wz * rx - wx * rz)
-    uz = fz - (voz + wx * ry - wy * rx)
-    # to body axes
-    vx = r00 * ux + r10 * uy + r20 * uz
-    vy = r01 * ux + r11 * uy + r21 * uz
-    vz = r02 * ux + r12 * uy + r22 * uz
-    h2 = vx * vx + vz * vz
-    v2 = h2 + vy * vy
-    if _value(v2) <= _MIN_AIRSPEED ** 2:
-        zero = 0.0 * v2
-        return np.array([zero] * 6, dtype=object if ad else float)
-    speed = ops.sqrt(v2)
-    alpha = ops.atan2(vz, -vx)
-    if _value(h2) > 0.0:
-        h = ops.sqrt(h2)
-        lx, lz = vz / h, -vx / h
-    else:  # air exactly sideways: lift direction undefined, take body z (CL(alpha=0) applies)
-        h = 0.0 * h2
-        lx, lz = 0.0 * h2, 1.0 + 0.0 * h2
-    beta_s = ops.atan2(vy, h)
-    # body angular velocity, conventional (p, q, r) = (wbx, -wby, -wbz)
-    wbx = r00 * wx + r10 * wy + r20 * wz
-    wby = r01 * wx + r11 * wy + r21 * wz
-    wbz = r02 * wx + r12 * wy + r22 * wz
-
-    CL, CD, Cm = model.coefficients(alpha)
-    b, c = model.span, model.chord
-    inv2v = 0.5 / speed
-    Cm = Cm + model.cm_q * (-wby) * c * inv2v
-    CY = model.cy_beta * beta_s
-    Cl = model.cl_beta * beta_s + model.cl_p * wbx * b * inv2v
-    Cn = model.cn_beta * beta_s + model.cn_r * (-wbz) * b * inv2v
-    qS = 0.5 * model.air_density * v2 * model.area
-
-    dx, dy, dz = vx / speed, vy / speed, vz / speed
-    # e_R = e_L x e_D with e_L = (lx, 0, lz)
-    ex, ey, ez = -lz * dy, lz * dx - lx * dz, lx * dy
-    Fbx = qS * (CD * dx + CL * lx + CY * ex)
-    Fby = qS * (CD * dy + CY * ey)
-    Fbz = qS * (CD * dz + CL * lz + CY * ez)
-    Mbx = qS * b * Cl
-    Mby = -qS * c * Cm
-    Mbz = -qS * b * Cn
-    Fx = r00 * Fbx + r01 * Fby + r02 * Fbz
-    Fy = r10 * Fbx + r11 * Fby + r12 * Fbz
-    Fz = r20 * Fbx + r21 * Fby + r22 * Fbz
-    Mx = r00 * Mbx + r01 * Mby + r02 * Mbz + (ry * Fz - rz * Fy)
-    My = r10 * Mbx + r11 * Mby + r12 * Mbz + (rz * Fx - rx * Fz)
-    Mz = r20 * Mbx + r21 * Mby + r22 * Mbz + (rx * Fy - ry * Fx)
-    return np.array([Fx, Fy, Fz, Mx, My, Mz], dtype=object if ad else float)
+    x = np.asarray(state)
+    g = np.zeros(3) if gust is None else np.asarray(gust)
+    out = empty_like_inputs(6, x, g)
+    formula_for_arrays(formulas.aero_wrench, x, g)(x, g, *formula_arrays(model),
+                                                      MIN_AIRSPEED, out)
+    return out
 
 
 # --------------------------------------------------------------------------

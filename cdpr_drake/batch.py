@@ -56,6 +56,8 @@ from typing import Optional
 
 import numpy as np
 
+from cdpr_drake import formulas, dynamics
+
 __all__ = [
     "BatchWireGeometry",
     "BatchFeasibility",
@@ -178,30 +180,11 @@ class BatchWireGeometry:
     lengths: np.ndarray
     unit_vectors: np.ndarray
     J: np.ndarray
+    #: (N, 13, m) the rows of :func:`cdpr_drake.formulas.wire_kinematics` the fields view.
+    rows: Optional[np.ndarray] = None
 
     def __len__(self):
         return self.lengths.shape[0]
-
-
-def _geometry_components(rig, p, R):
-    """Component arrays (each (N, m)) of r, L, l, u and the moment arms r x u."""
-    P = np.asarray(rig.attachments, dtype=float)
-    B = np.asarray(rig.pulleys, dtype=float)
-    Px, Py, Pz = P[:, 0], P[:, 1], P[:, 2]
-    R = R[:, :, :, None]  # (N, 3, 3, 1) broadcasts against the (m,) wire axis
-    rx = R[:, 0, 0] * Px + R[:, 0, 1] * Py + R[:, 0, 2] * Pz
-    ry = R[:, 1, 0] * Px + R[:, 1, 1] * Py + R[:, 1, 2] * Pz
-    rz = R[:, 2, 0] * Px + R[:, 2, 1] * Py + R[:, 2, 2] * Pz
-    Lx = (B[:, 0] - p[:, 0:1]) - rx
-    Ly = (B[:, 1] - p[:, 1:2]) - ry
-    Lz = (B[:, 2] - p[:, 2:3]) - rz
-    length = np.sqrt(Lx * Lx + Ly * Ly + Lz * Lz)
-    inv = 1.0 / length
-    ux, uy, uz = Lx * inv, Ly * inv, Lz * inv
-    mx = ry * uz - rz * uy
-    my = rz * ux - rx * uz
-    mz = rx * uy - ry * ux
-    return (rx, ry, rz), (Lx, Ly, Lz), length, (ux, uy, uz), (mx, my, mz)
 
 
 def _check_rig(rig):
@@ -225,10 +208,15 @@ def wire_geometry_batch(rig, positions, rotations=None, *, rpy=None) -> BatchWir
     if R.shape[0] != p.shape[0]:
         raise ValueError(f"{p.shape[0]} positions but {R.shape[0]} rotations; pass one of each "
                          f"per pose")
-    r, L, length, u, mom = _geometry_components(rig, p, R)
-    J = np.stack(u + mom, axis=1)
-    return BatchWireGeometry(p, R, np.stack(r, axis=-1), np.stack(L, axis=-1), length,
-                             np.stack(u, axis=-1), J)
+    rows = np.empty((p.shape[0], formulas.WIRE_GEOMETRY_ROWS, rig.num_wires))
+    bad = formulas.wire_geometry_of_poses(p, np.ascontiguousarray(R), rig.attachments,
+                                          rig.pulleys, rows)
+    if bad:
+        raise ValueError(f"{bad} of the {p.shape[0]} poses put an attachment point on its "
+                         f"pulley (a wire of zero length has no direction); remove those poses")
+    return BatchWireGeometry(p, R, rows[:, 0:3].transpose(0, 2, 1),
+                             rows[:, 3:6].transpose(0, 2, 1), rows[:, 6],
+                             rows[:, 7:10].transpose(0, 2, 1), rows[:, 7:13], rows)
 
 
 def _structure(geometry_or_J):
@@ -325,13 +313,11 @@ def minimum_norm_tensions_batch(geometry_or_J, F) -> np.ndarray:
 
 
 def gravity_wrenches(rig, rotations=None, *, rpy=None) -> np.ndarray:
-    """(N, 6) weight of the body about O' (world), [m g; (R c) x m g], per pose."""
+    """(N, 6) weight of the body about O' (world), [m g; (R c) x m g], per pose
+    (:func:`cdpr_drake.formulas.gravity_wrench`)."""
     R = as_rotations(rotations, rpy)
-    f = rig.mass * np.asarray(rig.gravity, dtype=float)
-    c = R @ np.asarray(rig.com, dtype=float)
     out = np.empty((R.shape[0], 6))
-    out[:, 0:3] = f
-    out[:, 3:6] = np.cross(c, f)
+    formulas.gravity_wrench_of_poses(np.ascontiguousarray(R), dynamics.inertia_constants(rig), out)
     return out
 
 
@@ -564,60 +550,40 @@ def _tensions_for(geometry, tensions):
     return _per_pose(tensions, n, m, "tensions", "wire tensions [N]")
 
 
+def _rows(geometry):
+    if geometry.rows is not None:
+        return geometry.rows
+    n, m = geometry.lengths.shape
+    rows = np.empty((n, formulas.WIRE_GEOMETRY_ROWS, m))
+    rows[:, 0:3] = np.swapaxes(geometry.attachment_vectors, 1, 2)
+    rows[:, 3:6] = np.swapaxes(geometry.vectors, 1, 2)
+    rows[:, 6] = geometry.lengths
+    rows[:, 7:13] = geometry.J
+    return rows
+
+
 def stiffness_diagonal_batch(rig, geometry: BatchWireGeometry, tensions) -> np.ndarray:
     """diag(K) (N, 6) at N poses under tensions (N, m) or (m,) [N]: [K_XX, K_YY, K_ZZ]
-    [N/m] and the rotational [K_phi_phi, K_beta_beta, K_psi_psi] [N m/rad] (world axes).
-
-    Closed form of the diagonal of :func:`cdpr_drake.stiffness.stiffness_matrix`:
-    ``K_jj = sum_i EA_i / l_i J_ji^2 + t_i s_ji`` with the translational slopes 1 / l_i and
-    the rotational slopes ``sum_{b != a} r_ib (r_ib / l_i + u_ib)`` about world axis a.
-    """
+    [N/m] and the rotational [K_phi_phi, K_beta_beta, K_psi_psi] [N m/rad] (world axes):
+    the closed form of docs/model.md §7.3 (:func:`cdpr_drake.formulas.diagonal_stiffness`),
+    pose by pose in parallel."""
     if not isinstance(geometry, BatchWireGeometry):
         raise ValueError("geometry: pass the BatchWireGeometry (wire_geometry_batch): the "
                          "stiffness needs lengths and attachment vectors, not only J")
-    t = _tensions_for(geometry, tensions)
-    ea = np.asarray(rig.ea, dtype=float)
-    J, l = geometry.J, geometry.lengths
-    inv_l = 1.0 / l
-    out = np.einsum("njm,nm->nj", J * J, ea * inv_l)
-    tl = t * inv_l
-    out[:, 0:3] += tl.sum(axis=1)[:, None]
-    r, u = geometry.attachment_vectors, geometry.unit_vectors
-    q = r * (r * inv_l[:, :, None] + u)                 # (N, m, 3)
-    qt = np.einsum("nma,nm->na", q, t)                  # sum_i t_i q_ia
-    out[:, 3:6] += qt.sum(axis=1)[:, None] - qt
+    t = np.ascontiguousarray(_tensions_for(geometry, tensions))
+    out = np.empty((t.shape[0], 6))
+    formulas.diagonal_stiffness_of_poses(_rows(geometry), np.asarray(rig.ea, float), t, out)
     return out
 
 
 def stiffness_matrices_batch(rig, geometry: BatchWireGeometry, tensions) -> np.ndarray:
-    """The full K = K_e + K_g (N, 6, 6) at N poses (vectorised ``stiffness_matrix``)."""
+    """The full K = K_e + K_g (N, 6, 6) at N poses (vectorised ``stiffness_matrix``,
+    :func:`cdpr_drake.formulas.stiffness_matrix` pose by pose in parallel)."""
     if not isinstance(geometry, BatchWireGeometry):
         raise ValueError("geometry: pass the BatchWireGeometry (wire_geometry_batch)")
-    t = _tensions_for(geometry, tensions)
-    ea = np.asarray(rig.ea, dtype=float)
-    J, l = geometry.J, geometry.lengths
-    k = (ea + t) / l
-    K = (J * k[:, None, :]) @ np.swapaxes(J, 1, 2)
-    u, r = geometry.unit_vectors, geometry.attachment_vectors
-    w = t / l                                            # (N, m)
-    eye = np.eye(3)
-    P = eye - u[..., :, None] * u[..., None, :]           # (N, m, 3, 3)
-    rx = _skew(r)
-    ux = _skew(u)
-    K[:, :3, :3] += np.einsum("nm,nmab->nab", w, P)
-    K[:, :3, 3:] -= np.einsum("nm,nmab->nab", w, P @ rx)
-    K[:, 3:, :3] += np.einsum("nm,nmab->nab", w, rx @ P)
-    K[:, 3:, 3:] -= np.einsum("nm,nmab->nab", w, rx @ P @ rx)
-    K[:, 3:, 3:] -= np.einsum("nm,nmab->nab", t, ux @ rx)
-    return K
-
-
-def _skew(v):
-    out = np.zeros(v.shape + (3,))
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    out[..., 0, 1], out[..., 0, 2] = -z, y
-    out[..., 1, 0], out[..., 1, 2] = z, -x
-    out[..., 2, 0], out[..., 2, 1] = -y, x
+    t = np.ascontiguousarray(_tensions_for(geometry, tensions))
+    out = np.empty((t.shape[0], 6, 6))
+    formulas.stiffness_matrix_of_poses(_rows(geometry), np.asarray(rig.ea, float), t, out)
     return out
 
 

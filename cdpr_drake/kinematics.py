@@ -16,7 +16,8 @@ Pure functions, no Drake systems. Conventions (see also :mod:`cdpr_drake.rig`):
 * Spatial velocity ``V = [v_WO ; w_WB]`` (world), true angular velocity, and
   ``l_dot = -J^T V``.
 
-The functions accept float or AutoDiffXd (object) arrays.
+The functions accept float or AutoDiffXd (object) arrays; the formulas are
+:func:`cdpr_drake.formulas.wire_kinematics` (docs/model.md §3), compiled for float.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from cdpr_drake import kernels
+from cdpr_drake import formulas, numerics
+from cdpr_drake.scalars import compiled
 
 __all__ = [
     "WireGeometry",
@@ -49,9 +51,7 @@ __all__ = [
 
 def skew(v) -> np.ndarray:
     """The cross-product matrix [v]x, so that skew(a) @ b == a x b."""
-    x, y, z = v
-    zero = 0.0 * x
-    return np.array([[zero, -z, y], [z, zero, -x], [-y, x, zero]])
+    return np.array(formulas.skew(v[0], v[1], v[2])).reshape(3, 3)
 
 
 def as_rotation_matrix(R) -> np.ndarray:
@@ -127,56 +127,61 @@ class WireGeometry:
 
 
 def wire_geometry(rig, p, R) -> WireGeometry:
-    """Wire vectors, lengths, unit vectors and structure matrix J at pose (p, R)."""
-    p = _as_position(p)
-    Rm = as_rotation_matrix(R)
-    if p.dtype == np.float64 and Rm.dtype == np.float64:
-        out = _kinematics_float(rig, p, Rm, None, None)
-        if out is not None:
-            return out[0]
-    r = rig.attachments @ Rm.T
-    L = rig.pulleys - p - r
-    lengths = np.sqrt((L * L).sum(axis=1))
-    u = L / lengths[:, None]
-    J = np.vstack([u.T, np.cross(r, u).T])
-    return WireGeometry(p, Rm, r, L, lengths, u, J)
+    """Wire vectors, lengths, unit vectors and structure matrix J at pose (p, R).
+
+    Raises ValueError when an attachment point lies on its pulley (zero length: no direction).
+    """
+    return _wire_rows(rig, _as_position(p), as_rotation_matrix(R))[0]
 
 
 _ZERO6 = np.zeros(6)
 
 
-def _kinematics_float(rig, p, Rm, V, A):
-    """Float-only core of :func:`wire_geometry` / :func:`inverse_kinematics`, compiled
-    (:func:`cdpr_drake.kernels.wire_kinematics`; for m ~ 8, numpy's per-call overhead
-    costs more than the arithmetic).
-
-    ``p`` (3,) and ``Rm`` (3, 3) float64 arrays, trusted (already validated); ``V``, ``A``
-    (6,) float arrays or None (then only the geometry is formed). Returns
-    (WireGeometry, l_dot or None, l_ddot or None), or None when a wire has zero (or NaN)
-    length, for which the caller falls back to the numpy path. The geometry's arrays are views of
-    one (15, m) buffer; J is C-contiguous.
-    """
+def _wire_rows(rig, p, Rm, V=None, A=None):
+    """(WireGeometry, rows) of :func:`cdpr_drake.formulas.wire_kinematics` at a checked pose;
+    with V and A the rows include the rates and J_dot. Compiled when every input is float64.
+    The geometry's arrays are views of the rows; J is C-contiguous for float."""
     kin = V is not None
-    buf = np.empty((15, rig.num_wires))
-    if kernels.wire_kinematics(p, Rm, V if kin else _ZERO6, A if kin else _ZERO6,
-                               rig.attachments, rig.pulleys, buf) >= 0:
-        return None  # an attachment on its pulley (or NaN): the numpy path handles it
+    arrays = (p, Rm) + ((V, A) if kin else ())
+    exact = all(a.dtype == np.float64 for a in arrays)
+    rows = formulas.WIRE_KINEMATICS_ROWS if kin else formulas.WIRE_GEOMETRY_ROWS
+    buf = np.empty((rows, rig.num_wires), dtype=np.float64 if exact else object)
+    kinematics = compiled(formulas.wire_kinematics) if exact else formulas.wire_kinematics
+    bad = kinematics(p, Rm, V if kin else _ZERO6, A if kin else _ZERO6, rig.attachments,
+                     rig.pulleys, buf)
+    if bad >= 0:
+        name = rig.wire_names[bad] if hasattr(rig, "wire_names") else bad
+        raise ValueError(f"wire {name} has no direction at the pose p = {_show(p)}: its "
+                         f"attachment point is on its pulley (zero length) or the pose is not "
+                         f"finite; pass a pose away from the pulleys")
     geo = WireGeometry(p, Rm, buf[0:3].T, buf[3:6].T, buf[6], buf[7:10].T, buf[7:13])
-    if not kin:
-        return geo, None, None
-    return geo, buf[13], buf[14]
+    return geo, buf
+
+
+def _show(values):
+    try:
+        return np.asarray(values, float).tolist()
+    except (TypeError, ValueError):
+        return [float(v.value()) for v in values]
 
 
 def structure_matrix_derivative(geo: WireGeometry, V) -> np.ndarray:
     """dJ/dt (6 x m) along spatial velocity V = [v_WO; w_WB] (world)."""
-    V = np.asarray(V)
-    v, w = V[:3], V[3:]
-    r, u, lengths = geo.attachment_vectors, geo.unit_vectors, geo.lengths
-    r_dot = np.cross(w, r)
-    L_dot = -(v + r_dot)
-    u_dot = (L_dot - u * (u * L_dot).sum(axis=1)[:, None]) / lengths[:, None]
-    moment_dot = np.cross(r_dot, u) + np.cross(r, u_dot)
-    return np.vstack([u_dot.T, moment_dot.T])
+    V = _as_twist(V, "V")
+    R = np.asarray(geo.rotation)
+    rig = _GeometryRig(np.asarray(geo.attachment_vectors) @ R,
+                       np.asarray(geo.position) + np.asarray(geo.attachment_vectors)
+                       + np.asarray(geo.vectors))
+    _, buf = _wire_rows(rig, np.asarray(geo.position), R, V, np.zeros(6, dtype=V.dtype))
+    return buf[15:21].copy()
+
+
+class _GeometryRig:
+    """The attachments (in B) and pulleys (in W) of a WireGeometry, as the formula needs them."""
+
+    def __init__(self, attachments, pulleys):
+        self.attachments, self.pulleys = attachments, pulleys
+        self.num_wires = attachments.shape[0]
 
 
 @dataclass(frozen=True)
@@ -202,15 +207,14 @@ def inverse_kinematics(rig, p, R, V=None, V_dot=None) -> WireKinematics:
     Rm = as_rotation_matrix(R)
     V = np.zeros(6) if V is None else _as_twist(V, "V")
     V_dot = np.zeros(6) if V_dot is None else _as_twist(V_dot, "V_dot")
-    if p.dtype == Rm.dtype == V.dtype == V_dot.dtype == np.float64:
-        out = _kinematics_float(rig, p, Rm, V, V_dot)
-        if out is not None:
-            geo, l_dot, l_ddot = out
-            return WireKinematics(geo, geo.lengths, l_dot, l_ddot)
-    geo = wire_geometry(rig, p, Rm)
-    l_dot = -(geo.J.T @ V)
-    l_ddot = -(geo.J.T @ V_dot) - structure_matrix_derivative(geo, V).T @ V
-    return WireKinematics(geo, geo.lengths, l_dot, l_ddot)
+    return trusted_inverse_kinematics(rig, p, Rm, V, V_dot)
+
+
+def trusted_inverse_kinematics(rig, p, Rm, V, V_dot) -> WireKinematics:
+    """:func:`inverse_kinematics` for arrays already checked (p (3,), Rm (3, 3) orthonormal,
+    V and V_dot (6,)): what the 100 Hz blocks call."""
+    geo, buf = _wire_rows(rig, p, Rm, V, V_dot)
+    return WireKinematics(geo, geo.lengths, buf[13], buf[14])
 
 
 def angular_velocity_from_rpy_rates(rpy, rpy_dot) -> np.ndarray:
@@ -272,13 +276,13 @@ def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations
     p = np.array(rig.home_position if p0 is None else _as_position(p0), float)
     Rm = rig.home_rotation() if R0 is None else as_rotation_matrix(R0).astype(float)
     mu = 1e-9
-    geo = wire_geometry(rig, p, Rm)
+    geo = _geometry_or_none(rig, p, Rm)
+    if geo is None:
+        raise ForwardKinematicsError("forward kinematics: the seed pose (p0, R0) puts an "
+                                     "attachment on its pulley; pass another seed", np.inf)
     e = geo.lengths - lengths
     cost = e @ e
     residual = float(np.max(np.abs(e)))
-    if not np.isfinite(residual):
-        raise ForwardKinematicsError("forward kinematics: the seed pose (p0, R0) puts an "
-                                     "attachment on its pulley; pass another seed", residual)
     if residual <= tol:
         return ForwardKinematicsResult(p, Rm, 0, residual)
     for it in range(1, max_iterations + 1):
@@ -288,11 +292,12 @@ def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations
             delta = np.linalg.solve(A + mu * np.eye(6), g)
             p_new = p + delta[:3]
             R_new = _exp_so3(delta[3:]) @ Rm
-            geo_new = wire_geometry(rig, p_new, R_new)
-            e_new = geo_new.lengths - lengths
-            cost_new = e_new @ e_new
-            if np.isfinite(cost_new) and cost_new <= cost:
-                break
+            geo_new = _geometry_or_none(rig, p_new, R_new)
+            if geo_new is not None:
+                e_new = geo_new.lengths - lengths
+                cost_new = e_new @ e_new
+                if np.isfinite(cost_new) and cost_new <= cost:
+                    break
             if mu > 1e8:
                 # No step, however short, lowers the error: a local minimum of the
                 # length misfit with a non-zero residual.
@@ -315,6 +320,14 @@ def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations
         f"lengths are reachable", residual)
 
 
+def _geometry_or_none(rig, p, Rm):
+    # A trial pose with an attachment on its pulley has no geometry: the step is rejected.
+    try:
+        return _wire_rows(rig, p, Rm)[0]
+    except ValueError:
+        return None
+
+
 def _exp_so3(w) -> np.ndarray:
     angle = float(np.sqrt(w @ w))
     if angle < 1e-300:
@@ -333,7 +346,7 @@ def null_space_basis(J, previous: Optional[np.ndarray] = None) -> np.ndarray:
     trajectory instead of flipping sign or rotating as a bare SVD basis can.
     For float arrays that closest basis is computed directly, as the polar factor of
     the projection of ``previous`` onto Null(J)
-    (:func:`cdpr_drake.kernels.tracked_null_space`, ~10x cheaper than two SVDs); when
+    (:func:`cdpr_drake.numerics.tracked_null_space`, ~10x cheaper than two SVDs); when
     that is not accurate (a distant previous pose, a nearly singular J) the SVD route
     runs instead.
     """
@@ -344,7 +357,7 @@ def null_space_basis(J, previous: Optional[np.ndarray] = None) -> np.ndarray:
         if previous.shape != (m, m - 6):
             raise ValueError(f"previous basis has shape {previous.shape}; expected ({m}, {m - 6})")
         N = np.empty((m, m - 6))
-        if J.shape[0] == 6 and kernels.tracked_null_space(J, previous, N):
+        if J.shape[0] == 6 and numerics.tracked_null_space(J, previous, N):
             return N
     _, s, vt = np.linalg.svd(J)
     if s[-1] < 1e-12 * s[0]:

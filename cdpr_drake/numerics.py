@@ -1,4 +1,14 @@
-"""Compiled kernels of the tension distribution (Eq. 18-21; see :mod:`cdpr_drake.kernels`)."""
+"""Compiled float numerics of the tension distribution and the null-space tracking.
+
+Linear algebra on the small matrices of one pose (J is 6 x m): the particular solution of
+Eq. 19 by Cholesky, the tracked null-space basis, the lambda rows of Eq. 21, the polygon's best
+vertex. They are not model formulas (those are :mod:`cdpr_drake.formulas`) and exist only for
+float: the tension distribution is an optimisation on float poses. Compiled with numba
+(``cache=True``, ``error_model="numpy"``: they never raise; where the input is unusable they return
+a code or NaN that the caller turns into its error). Functions that call one another stay in this
+one module, and it imports no other module of the package: numba's disk cache notices a change only
+in a compiled function's own file.
+"""
 
 import math
 
@@ -6,9 +16,8 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "min_norm_tensions", "stiffness_coefficients", "tracked_null_space", "lambda_bounds",
-    "null_space_residual", "assemble_tensions", "all_finite", "drive_tension_bounds",
-    "best_polygon_vertex",
+    "min_norm_tensions", "tracked_null_space", "lambda_bounds", "null_space_residual",
+    "assemble_tensions", "all_finite", "best_polygon_vertex",
 ]
 
 
@@ -83,42 +92,6 @@ def min_norm_tensions(J, F, out):
         if not math.isfinite(s):
             ok = False
     return ok
-
-
-@njit(cache=True, error_model="numpy")
-def stiffness_coefficients(J, lengths, attachment_vectors, unit_vectors, ea, weights, elastic,
-                           slope):
-    """The stiffness objective f(T) = const + slope . T of
-    :class:`cdpr_drake.tension.common.StiffnessObjective` (its docstring derives the closed
-    form): writes ``slope`` (m) and returns ``const``; ``weights`` (6) on diag(K),
-    ``elastic`` divides each by the zero-tension elastic stiffness at the pose. Returns NaN
-    when an elastic scale is not > 0."""
-    m = J.shape[1]
-    w = np.empty(6)
-    const = 0.0
-    for j in range(6):
-        offset = 0.0
-        for i in range(m):
-            offset += J[j, i] * J[j, i] * (ea[i] / lengths[i])
-        if elastic:
-            if not offset > 0.0:
-                return np.nan
-            w[j] = weights[j] / offset
-        else:
-            w[j] = weights[j]
-        const += w[j] * offset
-    # Rotational slope about world axis a: sum_{b != a} r_b (r_b / l + u_b); weighted,
-    # v_b = sum_a w_{3+a} - w_{3+b}; translational slopes are all 1 / l.
-    w_rot = w[3] + w[4] + w[5]
-    w_trans = w[0] + w[1] + w[2]
-    for i in range(m):
-        inv_l = 1.0 / lengths[i]
-        s = w_trans * inv_l
-        for b in range(3):
-            r = attachment_vectors[i, b]
-            s += r * (r * inv_l + unit_vectors[i, b]) * (w_rot - w[3 + b])
-        slope[i] = s
-    return const
 
 
 @njit(cache=True, error_model="numpy")
@@ -268,23 +241,6 @@ def all_finite(a):
         if not math.isfinite(a[i]):
             return False
     return True
-
-
-@njit(cache=True, error_model="numpy")
-def drive_tension_bounds(theta_dot, theta_ddot, a, c, r, tau_min, tau_max, t_min, t_max, eta,
-                         phi):
-    """Eq. 20 (:func:`cdpr_drake.tension.tension_bounds`): ``phi = min(t_max, (tau_max -
-    a theta_ddot - c theta_dot) / r)``, ``eta = max(t_min, (tau_min - a theta_ddot -
-    c theta_dot) / r)`` per wire, from the motor rates [rad/s] and accelerations [rad/s^2]
-    and the rig's drive and wire limits (all (m,) arrays)."""
-    for i in range(eta.shape[0]):
-        drive = a[i] * theta_ddot[i] + c[i] * theta_dot[i]
-        # Written so that a NaN rate gives NaN bounds, as numpy's minimum/maximum do
-        # (Python's min/max would drop it).
-        upper = (tau_max[i] - drive) / r[i]
-        lower = (tau_min[i] - drive) / r[i]
-        phi[i] = t_max[i] if t_max[i] < upper else upper
-        eta[i] = t_min[i] if t_min[i] > lower else lower
 
 
 @njit(cache=True, error_model="numpy")

@@ -25,7 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cdpr_drake.kinematics import WireGeometry, skew, wire_geometry
+from cdpr_drake import formulas
+from cdpr_drake.kinematics import WireGeometry, wire_geometry
+from cdpr_drake.scalars import empty_like_inputs, formula_for_arrays
 
 __all__ = [
     "stiffness_matrix",
@@ -58,35 +60,41 @@ def stiffness_matrix(rig, p, R, t) -> np.ndarray:
 
 
 def stiffness_from_geometry(rig, geo: WireGeometry, t) -> np.ndarray:
-    t = np.asarray(t, float)
-    k = (rig.ea + t) / geo.lengths
-    return elastic_stiffness(geo, k) + geometric_stiffness(geo, t)
+    """K = K_e + K_g (6, 6) for the geometry ``geo`` under tensions t [N]
+    (:func:`cdpr_drake.formulas.stiffness_matrix`)."""
+    r, u, l = geo.attachment_vectors, geo.unit_vectors, geo.lengths
+    ea = np.asarray(rig.ea, float)
+    K = empty_like_inputs((6, 6), r, u, l, t)
+    formula_for_arrays(formulas.stiffness_matrix, r, u, l, t)(r, u, l, ea, t, K)
+    return K
+
+
+def _sum_of_wires(geo, k_axial, t):
+    """sum_i (k_i J_i J_i^T + t_i G_i), wire by wire (:func:`formulas.add_wire_stiffness`)."""
+    r, u, l = geo.attachment_vectors, geo.unit_vectors, geo.lengths
+    K = np.zeros((6, 6), dtype=np.result_type(r, u, l, k_axial, t))
+    for i in range(l.shape[0]):
+        formulas.add_wire_stiffness(r[i, 0], r[i, 1], r[i, 2], u[i, 0], u[i, 1], u[i, 2], l[i],
+                                    k_axial[i], t[i], K)
+    return K
 
 
 def elastic_stiffness(geo: WireGeometry, k) -> np.ndarray:
-    """K_e = J diag(k) J^T for wire stiffnesses k [N/m]."""
-    return (geo.J * k) @ geo.J.T
+    """K_e = J diag(k) J^T for wire stiffnesses k [N/m] (docs/model.md §7.1)."""
+    k = np.asarray(k)
+    return _sum_of_wires(geo, k, np.zeros(k.shape))
 
 
 def geometric_stiffness_per_wire(geo: WireGeometry) -> np.ndarray:
-    """(m, 6, 6) G_i such that K_g = sum_i t_i G_i."""
+    """(m, 6, 6) G_i such that K_g = sum_i t_i G_i (docs/model.md §7.2)."""
     m = geo.lengths.shape[0]
-    G = np.empty((m, 6, 6))
-    eye = np.eye(3)
-    for i in range(m):
-        u, r, l = geo.unit_vectors[i], geo.attachment_vectors[i], geo.lengths[i]
-        P = eye - np.outer(u, u)
-        rx = skew(r)
-        G[i, :3, :3] = P / l
-        G[i, :3, 3:] = -P @ rx / l
-        G[i, 3:, :3] = rx @ P / l
-        G[i, 3:, 3:] = -rx @ P @ rx / l - skew(u) @ rx
-    return G
+    return np.array([_sum_of_wires(geo, np.zeros(m), np.eye(m)[i]) for i in range(m)])
 
 
 def geometric_stiffness(geo: WireGeometry, t) -> np.ndarray:
     """K_g = sum_i t_i G_i (not symmetric away from equilibrium)."""
-    return np.tensordot(np.asarray(t, float), geometric_stiffness_per_wire(geo), axes=1)
+    t = np.asarray(t)
+    return _sum_of_wires(geo, np.zeros(t.shape), t)
 
 
 @dataclass(frozen=True)
@@ -111,9 +119,11 @@ class DiagonalStiffness:
 
 
 def diagonal_stiffness_model(rig, geo: WireGeometry) -> DiagonalStiffness:
-    """The affine map from tensions to the diagonal of K, for the stiffness LP."""
-    J2 = geo.J**2
-    offset = J2 @ (rig.ea / geo.lengths)
-    G = geometric_stiffness_per_wire(geo)
-    slope = J2 / geo.lengths + np.einsum("ijj->ji", G)
+    """The affine map from tensions to the diagonal of K, for the stiffness LP
+    (:func:`cdpr_drake.formulas.diagonal_stiffness`, docs/model.md §7.3)."""
+    r, u, l = geo.attachment_vectors, geo.unit_vectors, geo.lengths
+    offset = empty_like_inputs(6, r, u, l)
+    slope = empty_like_inputs((6, l.shape[0]), r, u, l)
+    formula_for_arrays(formulas.diagonal_stiffness, r, u, l)(
+        r, u, l, np.asarray(rig.ea, float), offset, slope)
     return DiagonalStiffness(offset, slope)

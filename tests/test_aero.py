@@ -13,7 +13,8 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from cdpr_drake import aero
+from cdpr_drake import aero, formulas
+from cdpr_drake.scalars import compiled
 from cdpr_drake.aero import QuasiSteadyWind, WindConfigError
 
 DEG = math.pi / 180.0
@@ -88,21 +89,28 @@ def test_default_tables_follow_documented_formulas():
     assert np.interp(40 * DEG, alpha, cm) < 0 < np.interp(-40 * DEG, alpha, cm)
 
 
-def test_interp_linear_matches_numpy_and_holds_ends():
-    xp, fp = [0.0, 1.0, 3.0], [2.0, -1.0, 5.0]
-    for x in (-1.0, 0.0, 0.25, 1.0, 2.2, 3.0, 7.0):
-        assert aero.interp_linear(x, xp, fp) == pytest.approx(np.interp(x, xp, fp))
-    y = aero.interp_linear(AutoDiffXd(2.0, [1.0]), xp, fp)
-    assert y.value() == pytest.approx(2.0) and y.derivatives()[0] == pytest.approx(3.0)
-    y = aero.interp_linear(AutoDiffXd(4.0, [1.0]), xp, fp)
-    assert y.value() == pytest.approx(5.0) and y.derivatives()[0] == pytest.approx(0.0)
+@pytest.mark.parametrize("compiled_formula", [False, True])
+def test_coefficient_interpolation_matches_numpy_and_holds_ends(compiled_formula):
+    xp = np.array([0.0, 1.0, 3.0, 3.5])
+    table = np.array([[2.0, -1.0, 5.0, 4.0], [0.1, 0.2, 0.3, 0.0], [-1.0, 1.0, 0.0, 2.0]])
+    f = compiled(formulas.interpolate_coefficients) if compiled_formula else \
+        formulas.interpolate_coefficients
+    for x in (-1.0, 0.0, 0.25, 1.0, 2.2, 3.0, 3.2, 3.5, 7.0):
+        np.testing.assert_allclose(f(x, xp, table), [np.interp(x, xp, row) for row in table],
+                                   rtol=1e-15, atol=1e-15)
+    if not compiled_formula:
+        y = formulas.interpolate_coefficients(AutoDiffXd(2.0, [1.0]), xp, table)[0]
+        assert y.value() == pytest.approx(2.0) and y.derivatives()[0] == pytest.approx(3.0)
+        y = formulas.interpolate_coefficients(AutoDiffXd(4.0, [1.0]), xp, table)[0]
+        assert y.value() == pytest.approx(4.0) and y.derivatives()[0] == pytest.approx(0.0)
 
 
-def test_quaternion_to_rotation_matches_drake_and_normalises():
+def test_quaternion_rotation_matches_drake_and_normalises():
     rpy = RollPitchYaw(0.3, -0.7, 1.9)
     q = rpy.ToQuaternion()
-    R = np.array(aero.quaternion_to_rotation(2 * q.w(), 2 * q.x(), 2 * q.y(), 2 * q.z()))
-    np.testing.assert_allclose(R, RotationMatrix(Quaternion(q.wxyz())).matrix(), atol=1e-14)
+    R = np.array(formulas.quaternion_rotation(2 * q.w(), 2 * q.x(), 2 * q.y(), 2 * q.z()))
+    np.testing.assert_allclose(R.reshape(3, 3), RotationMatrix(Quaternion(q.wxyz())).matrix(),
+                               atol=1e-14)
 
 
 @pytest.mark.parametrize("beta_deg", [0.0, -5.0, 4.0])

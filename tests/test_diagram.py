@@ -100,7 +100,7 @@ def test_sampled_servo_at_1khz_runs_and_100hz_is_refused():
     r = simulate(s)
     assert np.max(np.abs(r.column("aircraft_rpy", "pitch") - r.column("desired_rpy", "pitch"))) < 1e-3
     s.controller.servo_period = 0.01
-    with pytest.raises(ValueError, match="MODEL-NOTES 4"):
+    with pytest.raises(ValueError, match=r"docs/model.md §9.4"):
         build_diagram(s)
 
 

@@ -53,8 +53,9 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import kernels
+from cdpr_drake import formulas
 from cdpr_drake.kinematics import as_rotation_matrix
+from cdpr_drake.scalars import dtype_of, formula_for
 
 __all__ = [
     "AIRCRAFT_STATE_SIZE",
@@ -67,24 +68,13 @@ __all__ = [
 ]
 
 AIRCRAFT_STATE_SIZE = 13
+_INFINITY = float("inf")
 
 
 def rotation_from_quaternion(q) -> np.ndarray:
-    """``^W R_B`` (3x3) from a quaternion (w, x, y, z), normalised first.
-
-    Works for float, AutoDiffXd and Expression entries.
-    """
-    qw, qx, qy, qz = q
-    n2 = qw * qw + qx * qx + qy * qy + qz * qz
-    s = 2.0 / n2  # 2 / |q|^2 normalises the quadratic form
-    xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
-    xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
-    wx, wy, wz = s * qw * qx, s * qw * qy, s * qw * qz
-    return np.array([
-        [1.0 - (yy + zz), xy - wz, xz + wy],
-        [xy + wz, 1.0 - (xx + zz), yz - wx],
-        [xz - wy, yz + wx, 1.0 - (xx + yy)],
-    ])
+    """``^W R_B`` (3x3) from a quaternion (w, x, y, z), normalised first (float, AutoDiffXd or
+    Expression entries)."""
+    return np.array(formulas.quaternion_rotation(q[0], q[1], q[2], q[3])).reshape(3, 3)
 
 
 def aircraft_state_vector(position, rotation, velocity=None, angular_velocity=None) -> np.ndarray:
@@ -130,45 +120,20 @@ def aircraft_accelerations(rig, R, w, wrench):
 
     Returns:
         a_O (3,) acceleration of O' [m/s^2] and alpha (3,) angular acceleration
-        [rad/s^2], both in world.
+        [rad/s^2], both in world (:func:`cdpr_drake.formulas.body_accelerations`).
     """
-    return _Dynamics.from_rig(rig).accelerations(R, w, wrench)
+    a = formulas.body_accelerations(formulas.matrix_tuple(np.asarray(R)), *w, *wrench,
+                                    body_constants(rig))
+    return np.array(a[:3]), np.array(a[3:])
 
 
-class _Dynamics:
-    """Float constants of the rigid body, shared by every scalar type."""
-
-    def __init__(self, rig):
-        self.mass = float(rig.mass)
-        self.com_B = np.array(rig.com, float)
-        self.inertia_c_B = np.array(rig.inertia_com, float)
-        self.inertia_c_B_inv = np.linalg.inv(self.inertia_c_B)
-        self.inertia_o_B = np.array(rig.inertia_origin, float)
-        self.gravity = np.array(rig.gravity, float)
-
-    @classmethod
-    def from_rig(cls, rig):
-        return cls(rig)
-
-    def accelerations(self, R, w, wrench):
-        f = wrench[0:3]
-        m_o = wrench[3:6]
-        r_c = R @ self.com_B
-        # Moment about C of the non-gravity loads; gravity has no moment about C.
-        m_c = m_o - _cross(r_c, f)
-        w_B = R.T @ w
-        alpha_B = self.inertia_c_B_inv @ (R.T @ m_c - _cross(w_B, self.inertia_c_B @ w_B))
-        alpha = R @ alpha_B
-        a_c = f * (1.0 / self.mass) + self.gravity
-        a_o = a_c - _cross(alpha, r_c) - _cross(w, _cross(w, r_c))
-        return a_o, alpha
-
-
-def _cross(a, b):
-    # Explicit formula: faster than np.cross on 3-vectors and works for object arrays.
-    return np.array([a[1] * b[2] - a[2] * b[1],
-                     a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+def body_constants(rig) -> np.ndarray:
+    """The rigid body's constants in the layout of :func:`cdpr_drake.formulas.body_accelerations`:
+    com c_B (3) [m], I_c (9) [kg m^2], I_c^-1 (9), 1/m [1/kg], gravity (3) [m/s^2]."""
+    inertia_c = np.array(rig.inertia_com, float)
+    return np.concatenate([np.array(rig.com, float), inertia_c.ravel(),
+                           np.linalg.inv(inertia_c).ravel(), [1.0 / float(rig.mass)],
+                           np.array(rig.gravity, float)])
 
 
 def _vec3(value, name, what):
@@ -181,6 +146,12 @@ def _vec3(value, name, what):
 def _orthonormalised(Rm):
     u, _, vt = np.linalg.svd(Rm)
     return u @ vt
+
+
+def _symbolic_roll_pitch_yaw(q, out):
+    n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
+    quat = Quaternion_[Expression](q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+    out[:] = RollPitchYaw_[Expression](quat).vector()
 
 
 def _check_rig(rig, who):
@@ -227,6 +198,7 @@ def AircraftPlant_(T):
 
         def _construct(self, rig, quaternion_stabilization=10.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            self._dtype = dtype_of(T)
             _check_rig(rig, "AircraftPlant")
             lam = float(quaternion_stabilization)
             if not (np.isfinite(lam) and lam >= 0.0):
@@ -235,11 +207,16 @@ def AircraftPlant_(T):
                                  f"(default 10)")
             self._rig = rig
             self._lambda = lam
-            self._dyn = _Dynamics(rig)
-            d = self._dyn
-            # Constants of kernels.rigid_body_rates: c_B, I_c, I_c^-1, 1/m, g.
-            self._body = np.concatenate([d.com_B, d.inertia_c_B.ravel(),
-                                         d.inertia_c_B_inv.ravel(), [1.0 / d.mass], d.gravity])
+            self._body = body_constants(rig)
+            # The formula writes into this buffer and SetFromVector copies it: one allocation
+            # per system, not one per evaluation.
+            self._rates_out = np.empty(AIRCRAFT_STATE_SIZE, self._dtype)
+            self._rates = formula_for(T, formulas.rigid_body_rates)
+            # Expression cannot branch: Drake's RollPitchYaw builds the if-then-else tree that
+            # the formula's branches would need, and a symbolic |q|^2 cannot be checked.
+            self._roll_pitch_yaw = (_symbolic_roll_pitch_yaw if T is Expression
+                                    else formula_for(T, formulas.roll_pitch_yaw))
+            self._check_quaternion = T is not Expression
 
             self._wire_wrench = self.DeclareVectorInputPort("wire_wrench", 6)
             self._aero_wrench = self.DeclareVectorInputPort("aero_wrench", 6)
@@ -269,61 +246,22 @@ def AircraftPlant_(T):
             self.GetMyMutableContextFromRoot(context).SetContinuousState(x)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
-            if T is float:
-                return self._calc_time_derivatives_float(context, derivatives)
-            if T is Expression:
-                # numpy's object loops report spurious floating-point flags for
-                # Expression arithmetic; they are not errors here.
-                with np.errstate(invalid="ignore"):
-                    return self._calc_time_derivatives(context, derivatives)
-            return self._calc_time_derivatives(context, derivatives)
-
-        def _calc_time_derivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
-            wrench = self._wire_wrench.Eval(context) + self._aero_wrench.Eval(context)
-            q = x[3:7]
-            w = x[10:13]
-            R = rotation_from_quaternion(q)
-            a_o, alpha = self._dyn.accelerations(R, w, wrench)
-            qw, qx, qy, qz = q
-            wx, wy, wz = w
-            k = self._lambda * (1.0 - (qw * qw + qx * qx + qy * qy + qz * qz))
-            # 1/2 (0, w) (x) q = 1/2 (-w.q_v, q_w w + w x q_v)
-            q_dot = [
-                0.5 * (-wx * qx - wy * qy - wz * qz) + k * qw,
-                0.5 * (qw * wx + wy * qz - wz * qy) + k * qx,
-                0.5 * (qw * wy + wz * qx - wx * qz) + k * qy,
-                0.5 * (qw * wz + wx * qy - wy * qx) + k * qz,
-            ]
-            derivatives.get_mutable_vector().SetFromVector(
-                np.concatenate([x[7:10], q_dot, a_o, alpha]))
-
-        def _calc_time_derivatives_float(self, context, derivatives):
-            # The float instantiation: _calc_time_derivatives's equations (and
-            # _Dynamics.accelerations') compiled, kernels.rigid_body_rates.
-            out = np.empty(AIRCRAFT_STATE_SIZE)
-            x = context.get_continuous_state_vector().CopyToVector()
-            if not kernels.rigid_body_rates(x, self._wire_wrench.Eval(context),
-                                            self._aero_wrench.Eval(context), self._body,
-                                            self._lambda, out):
+            out = self._rates_out
+            n2 = self._rates(x, self._wire_wrench.Eval(context), self._aero_wrench.Eval(context),
+                             self._body, self._lambda, out)
+            if self._check_quaternion and not 0.0 < n2 < _INFINITY:
                 raise RuntimeError(
                     f"AircraftPlant: the orientation quaternion in the state is "
-                    f"{x[3:7].tolist()} at t = {context.get_time():.6g} s, zero or not finite; "
+                    f"{x[3:7].tolist()} at t = {context.get_time()} s, zero or not finite; "
                     f"set the state with set_aircraft_state() (a unit quaternion), or if a "
                     f"simulation diverged, reduce the integrator's step or accuracy")
             derivatives.SetFromVector(out)
 
         def _calc_rpy(self, context, output):
-            q = context.get_continuous_state_vector().CopyToVector()[3:7]
-            if T is float:
-                # Drake's RollPitchYaw(Quaternion) algorithm, compiled (kernels.roll_pitch_yaw).
-                rpy = np.empty(3)
-                kernels.roll_pitch_yaw(q, rpy)
-                output.SetFromVector(rpy)
-                return
-            n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
-            quat = Quaternion_[T](q[0] / n, q[1] / n, q[2] / n, q[3] / n)
-            output.SetFromVector(RollPitchYaw_[T](quat).vector())
+            out = np.empty(3, self._dtype)
+            self._roll_pitch_yaw(context.get_continuous_state_vector().CopyToVector()[3:7], out)
+            output.SetFromVector(out)
 
     return Impl
 

@@ -1,117 +1,155 @@
-"""Joint-space controllers of the drive motors.
+"""Joint-space controllers of the drive motors (docs/model.md §9.2).
 
 :class:`PdFeedforwardController` is the paper's Eq. 17,
 
     tau = A theta_ddot_d + C theta_dot_d + r T_d + Kp (theta_d - theta) + Kd (theta_dot_d - theta_dot),
 
-and :class:`PdController` the same servo without the feed-forward terms (a baseline).
-Both are continuous (``servo_period = 0``, direct feedthrough) or sampled with a
-zero-order hold every ``servo_period`` seconds (samples at t = 0, T, 2T, ... and at
-initialization), with the torque held in discrete state (no direct feedthrough).
-MODEL-NOTES 4: with the paper's gains a 100 Hz sampled servo is unstable on these
-drives (spectral radius 1.5-2.9), so sampled servos must run at 1 kHz or faster;
-the constructor refuses slower ones.
+and :class:`PdController` the same servo without the feed-forward terms (a baseline), both
+:func:`cdpr_drake.formulas.servo_torque`. Both are continuous (``servo_period = 0``, direct
+feedthrough) or sampled with a zero-order hold every ``servo_period`` seconds (samples at
+t = 0, T, 2T, ... and at initialization), with the torque held in discrete state (no direct
+feedthrough). With the paper's gains a 100 Hz sampled servo is unstable on these drives
+(docs/model.md §9.4), so sampled servos must run at 1 kHz or faster; the constructor refuses
+slower ones.
 
 Ports (m wires): ``joint_reference`` (3m) [theta_d, theta_dot_d, theta_ddot_d] rad,
 rad/s, rad/s^2; ``desired_tension`` (m) N; ``drive_state`` (2m) [theta, theta_dot];
 output ``torque`` (m) N m at the motor shafts, before the drives' saturation.
+
+Both are TemplateSystems over float, AutoDiffXd and Expression (the law has no branch).
 """
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.symbolic import Expression
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import kernels
+from cdpr_drake import formulas
+from cdpr_drake.scalars import dtype_of, formula_for
 
-__all__ = ["PdFeedforwardController", "PdController", "MAX_SERVO_PERIOD", "PAPER_KP", "PAPER_KD"]
+__all__ = ["PdFeedforwardController", "PdFeedforwardController_", "PdController",
+           "PdController_", "MAX_SERVO_PERIOD", "PAPER_KP", "PAPER_KD"]
 
-MAX_SERVO_PERIOD = 1e-3  # s; see MODEL-NOTES 4
+MAX_SERVO_PERIOD = 1e-3  # s; docs/model.md §9.4
 
 #: The paper's Section 6 gains for the 8 drives [N m/rad], [N m s/rad] (the defaults when m = 8).
 PAPER_KP = (10.0, 10.0, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5)
 PAPER_KD = (0.25, 0.25, 0.15, 0.15, 0.15, 0.15, 0.15, 0.15)
 
 
-class _JointServo(LeafSystem):
-    def __init__(self, rig, kp, kd, servo_period, feedforward):
-        super().__init__()
-        m = rig.num_wires
-        if kp is None or kd is None:
-            if m != len(PAPER_KP):
-                raise ValueError(f"kp and kd have no default for a rig with {m} drives (the "
-                                 f"paper's gains are for 8); pass one gain per drive")
-            kp = PAPER_KP if kp is None else kp
-            kd = PAPER_KD if kd is None else kd
-        self._kp = _gain(kp, m, "kp")
-        self._kd = _gain(kd, m, "kd")
-        try:
-            servo_period = float(servo_period)
-        except (TypeError, ValueError):
-            raise ValueError(f"servo_period is {servo_period!r}; use 0 (continuous) or a period "
-                             f"<= {MAX_SERVO_PERIOD} s (MODEL-NOTES 4)") from None
-        if not (servo_period == 0.0 or 0.0 < servo_period <= MAX_SERVO_PERIOD):
-            raise ValueError(
-                f"servo_period is {servo_period} s; use 0 (continuous) or a period <= "
-                f"{MAX_SERVO_PERIOD} s: a PD servo sampled at 100 Hz with these gains is unstable "
-                f"on the drives (MODEL-NOTES 4)")
-        self._servo_period = servo_period
-        self._feedforward = feedforward
-        self._a, self._c, self._r = rig.a, rig.c, rig.r
-        # Constants of kernels.servo_torque: kp, kd, a, c, r.
-        self._servo_consts = np.ascontiguousarray(np.column_stack([
-            self._kp, self._kd, np.asarray(rig.a, float), np.asarray(rig.c, float),
-            np.asarray(rig.r, float)]))
-        self._m = m
-        self._no_tension = np.zeros(m)
-        self._reference = self.DeclareVectorInputPort("joint_reference", 3 * m)
-        self._tension = self.DeclareVectorInputPort("desired_tension", m)
-        self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
-        inputs = {self._reference.ticket(), self._drive.ticket()}
-        if feedforward:
-            inputs.add(self._tension.ticket())
-        if servo_period == 0.0:
-            self.DeclareVectorOutputPort("torque", m, self._calc_torque_output,
-                                         prerequisites_of_calc=inputs)
-        else:
-            state = self.DeclareDiscreteState(m)
-            # The held torque is the control law at the initial time too (not zero).
-            self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-            self.DeclarePeriodicDiscreteUpdateEvent(servo_period, 0.0, self._sample)
-            self.DeclareStateOutputPort("torque", state)
-
-    @property
-    def servo_period(self) -> float:
-        return self._servo_period
-
-    def torque(self, joint_reference, desired_tension, drive_state) -> np.ndarray:
-        """The control law, as a pure function of the three inputs (``desired_tension`` is
-        ignored, and may be None, without feed-forward)."""
-        m = self._m
-        ref = np.asarray(joint_reference)
-        theta_d, theta_dot_d, theta_ddot_d = ref[:m], ref[m:2 * m], ref[2 * m:]
-        x = np.asarray(drive_state)
-        tau = self._kp * (theta_d - x[:m]) + self._kd * (theta_dot_d - x[m:])
-        if self._feedforward:
-            tau = tau + self._a * theta_ddot_d + self._c * theta_dot_d + self._r * desired_tension
-        return tau
-
-    def _evaluate(self, context):
-        # torque() compiled (kernels.servo_torque). Without feed-forward the law does not
-        # use desired_tension: it is not read (not a prerequisite; may be unconnected).
-        out = np.empty(self._m)
-        tension = self._tension.Eval(context) if self._feedforward else self._no_tension
-        kernels.servo_torque(self._reference.Eval(context), self._drive.Eval(context), tension,
-                             self._servo_consts, self._feedforward, out)
-        return out
-
-    def _calc_torque_output(self, context, output):
-        output.SetFromVector(self._evaluate(context))
-
-    def _sample(self, context, discrete_state):
-        discrete_state.get_mutable_vector().SetFromVector(self._evaluate(context))
+def _servo_constants(rig, kp, kd):
+    """(m, 5) constants of :func:`cdpr_drake.formulas.servo_torque`: kp, kd, a, c, r."""
+    m = rig.num_wires
+    if kp is None or kd is None:
+        if m != len(PAPER_KP):
+            raise ValueError(f"kp and kd have no default for a rig with {m} drives (the "
+                             f"paper's gains are for 8); pass one gain per drive")
+        kp = PAPER_KP if kp is None else kp
+        kd = PAPER_KD if kd is None else kd
+    return np.ascontiguousarray(np.column_stack([
+        _gain(kp, m, "kp"), _gain(kd, m, "kd"), np.asarray(rig.a, float),
+        np.asarray(rig.c, float), np.asarray(rig.r, float)]))
 
 
-class PdFeedforwardController(_JointServo):
-    """Eq. 17: PD servo plus the drives' inverse dynamics and the desired tension.
+def _servo_period(servo_period):
+    try:
+        servo_period = float(servo_period)
+    except (TypeError, ValueError):
+        raise ValueError(f"servo_period is {servo_period!r}; use 0 (continuous) or a period "
+                         f"<= {MAX_SERVO_PERIOD} s (docs/model.md §9.4)") from None
+    if not (servo_period == 0.0 or 0.0 < servo_period <= MAX_SERVO_PERIOD):
+        raise ValueError(
+            f"servo_period is {servo_period} s; use 0 (continuous) or a period <= "
+            f"{MAX_SERVO_PERIOD} s: a PD servo sampled at 100 Hz with these gains is unstable "
+            f"on the drives (docs/model.md §9.4)")
+    return servo_period
+
+
+def _define(name, feedforward, description):
+    @TemplateSystem.define(f"{name}_", T_list=[float, AutoDiffXd, Expression])
+    def Template(T):
+
+        class Impl(LeafSystem_[T]):
+            __doc__ = description
+
+            def _construct(self, rig, kp=None, kd=None, servo_period=0.0, converter=None):
+                LeafSystem_[T].__init__(self, converter)
+                self._dtype = dtype_of(T)
+                self._rig = rig
+                self._servo = _servo_constants(rig, kp, kd)
+                self._servo_period = _servo_period(servo_period)
+                self._law = formula_for(T, formulas.servo_torque)
+                # The formula writes into this buffer and SetFromVector copies it.
+                self._torque_out = np.empty(rig.num_wires, self._dtype)
+                m = self._m = rig.num_wires
+                self._no_tension = np.zeros(m)
+                self._reference = self.DeclareVectorInputPort("joint_reference", 3 * m)
+                self._tension = self.DeclareVectorInputPort("desired_tension", m)
+                self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
+                inputs = {self._reference.ticket(), self._drive.ticket()}
+                if feedforward:
+                    inputs.add(self._tension.ticket())
+                if self._servo_period == 0.0:
+                    self.DeclareVectorOutputPort("torque", m, self._calc_torque,
+                                                 prerequisites_of_calc=inputs)
+                else:
+                    state = self.DeclareDiscreteState(m)
+                    # The held torque is the control law at the initial time too (not zero).
+                    self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+                    self.DeclarePeriodicDiscreteUpdateEvent(self._servo_period, 0.0,
+                                                            self._sample)
+                    self.DeclareStateOutputPort("torque", state)
+
+            def _construct_copy(self, other, converter=None):
+                Impl._construct(self, other._rig, other._servo[:, 0], other._servo[:, 1],
+                                other._servo_period, converter=converter)
+
+            @property
+            def servo_period(self) -> float:
+                return self._servo_period
+
+            @property
+            def kp(self) -> np.ndarray:
+                return self._servo[:, 0].copy()
+
+            @property
+            def kd(self) -> np.ndarray:
+                return self._servo[:, 1].copy()
+
+            def torque(self, joint_reference, desired_tension, drive_state) -> np.ndarray:
+                """The control law as a pure function of the three inputs (any scalar type;
+                ``desired_tension`` is not read, and may be None, without feed-forward)."""
+                reference = np.asarray(joint_reference)
+                tension = self._no_tension if desired_tension is None else desired_tension
+                out = np.empty(self._m, dtype=reference.dtype)
+                formulas.servo_torque(reference, np.asarray(drive_state), tension, self._servo,
+                                      feedforward, out)
+                return out
+
+            def _evaluate(self, context):
+                # Without feed-forward the law does not use desired_tension: it is not read
+                # (not a prerequisite; the port may stay unconnected).
+                tension = self._tension.Eval(context) if feedforward else self._no_tension
+                out = self._torque_out
+                self._law(self._reference.Eval(context), self._drive.Eval(context), tension,
+                          self._servo, feedforward, out)
+                return out
+
+            def _calc_torque(self, context, output):
+                output.SetFromVector(self._evaluate(context))
+
+            def _sample(self, context, discrete_state):
+                discrete_state.get_mutable_vector().SetFromVector(self._evaluate(context))
+
+        return Impl
+
+    Template.__doc__ = f"Template over the scalar type; use :data:`{name}` (float)."
+    return Template
+
+
+PdFeedforwardController_ = _define("PdFeedforwardController", True, """Eq. 17: PD servo plus
+    the drives' inverse dynamics and the desired tension.
 
     .. pydrake_system::
 
@@ -122,14 +160,14 @@ class PdFeedforwardController(_JointServo):
         - drive_state
         output_ports:
         - torque
-    """
 
-    def __init__(self, rig, kp=None, kd=None, servo_period=0.0):
-        super().__init__(rig, kp, kd, servo_period, feedforward=True)
+    Constructor: ``PdFeedforwardController(rig, kp=None, kd=None, servo_period=0.0)``, gains
+    per drive [N m/rad], [N m s/rad] (default: the paper's for 8 drives).
+    """)
+PdFeedforwardController = PdFeedforwardController_[None]
 
-
-class PdController(_JointServo):
-    """PD servo without feed-forward (baseline); ``desired_tension`` is accepted and unused.
+PdController_ = _define("PdController", False, """PD servo without feed-forward (baseline);
+    ``desired_tension`` is accepted and unused.
 
     .. pydrake_system::
 
@@ -140,10 +178,10 @@ class PdController(_JointServo):
         - drive_state
         output_ports:
         - torque
-    """
 
-    def __init__(self, rig, kp=None, kd=None, servo_period=0.0):
-        super().__init__(rig, kp, kd, servo_period, feedforward=False)
+    Constructor: ``PdController(rig, kp=None, kd=None, servo_period=0.0)``.
+    """)
+PdController = PdController_[None]
 
 
 def _gain(value, m, name):

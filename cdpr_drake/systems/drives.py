@@ -18,39 +18,26 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.symbolic import Expression, if_then_else
-import pydrake.math as _pm
+from pydrake.symbolic import Expression
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import kernels
+from cdpr_drake import formulas
+from cdpr_drake.scalars import dtype_of, formula_for
 
-__all__ = ["DriveUnits", "DriveUnits_", "drive_state_vector", "saturate_torque"]
+__all__ = ["DriveUnits", "DriveUnits_", "drive_constants", "drive_state_vector",
+           "saturate_torque"]
 
 
 def saturate_torque(tau, tau_min, tau_max):
     """``(tau_sat, saturated)``: the torques clipped to [tau_min, tau_max] and
-    1.0 where the command was outside the limits, else 0.0 (element-wise).
-
-    Float arrays are vectorised; AutoDiffXd and Expression arrays work element
-    by element (Expression gives ``if_then_else`` expressions).
-    """
+    1.0 where the command was outside the limits, else 0.0 (element-wise,
+    :func:`cdpr_drake.formulas.saturate`; float, AutoDiffXd or Expression entries)."""
     tau = np.asarray(tau)
-    if tau.dtype != object:
-        tau_sat = np.minimum(np.maximum(tau, tau_min), tau_max)
-        return tau_sat, ((tau < tau_min) | (tau > tau_max)).astype(float)
-    sat = np.empty(tau.shape, dtype=object)
-    flag = np.empty(tau.shape, dtype=object)
-    for i, (x, lo, hi) in enumerate(zip(tau, tau_min, tau_max)):
-        if isinstance(x, Expression):
-            sat[i] = _pm.min(_pm.max(x, lo), hi)
-            flag[i] = if_then_else(x < lo, Expression(1.0),
-                                   if_then_else(x > hi, Expression(1.0), Expression(0.0)))
-        else:
-            sat[i] = lo + 0.0 * x if x < lo else (hi + 0.0 * x if x > hi else x)
-            flag[i] = 1.0 if (x < lo or x > hi) else 0.0
-            flag[i] = type(x)(flag[i])
-    return sat, flag
+    pairs = [formulas.saturate(u, lo, hi) for u, lo, hi in zip(tau, tau_min, tau_max)]
+    dtype = object if tau.dtype == object else float
+    return (np.array([p[0] for p in pairs], dtype=dtype),
+            np.array([p[1] for p in pairs], dtype=dtype))
 
 
 def drive_state_vector(theta, theta_dot=None) -> np.ndarray:
@@ -63,7 +50,9 @@ def drive_state_vector(theta, theta_dot=None) -> np.ndarray:
     return np.concatenate([theta, theta_dot])
 
 
-def _drive_arrays(rig):
+def drive_constants(rig) -> np.ndarray:
+    """The (m, 5) drive constants of :func:`cdpr_drake.formulas.drive_rates`: tau_min,
+    tau_max [N m], c [N m s], r [m/rad], 1/a [1/(kg m^2)], checked."""
     arrays = {}
     m = rig.num_wires
     for key in ("a", "c", "r", "tau_min", "tau_max"):
@@ -78,7 +67,8 @@ def _drive_arrays(rig):
     if np.any(arrays["tau_min"] >= arrays["tau_max"]):
         raise ValueError(f"DriveUnits: rig.tau_min {arrays['tau_min']} is not below rig.tau_max "
                          f"{arrays['tau_max']}; fix the torque limits")
-    return arrays
+    return np.ascontiguousarray(np.column_stack(
+        [arrays["tau_min"], arrays["tau_max"], arrays["c"], arrays["r"], 1.0 / arrays["a"]]))
 
 
 @TemplateSystem.define("DriveUnits_", T_list=[float, AutoDiffXd, Expression])
@@ -125,20 +115,18 @@ def DriveUnits_(T):
 
         def _construct(self, rig, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            self._dtype = dtype_of(T)
             if not hasattr(rig, "num_wires"):
                 raise TypeError("DriveUnits: rig has no attribute 'num_wires'; pass the Rig from "
                                 "cdpr_drake.load_rig()")
             self._rig = rig
-            p = _drive_arrays(rig)
             self._m = m = rig.num_wires
-            self._inv_a = 1.0 / p["a"]
-            self._c = p["c"]
-            self._r = p["r"]
-            self._tau_min = p["tau_min"]
-            self._tau_max = p["tau_max"]
-            # Constants of kernels.drive_rates: tau_min, tau_max, c, r, 1/a.
-            self._drive_consts = np.ascontiguousarray(np.column_stack(
-                [self._tau_min, self._tau_max, self._c, self._r, self._inv_a]))
+            self._drives = drive_constants(rig)
+            self._rates = formula_for(T, formulas.drive_rates)
+            self._saturation = formula_for(T, formulas.applied_torque)
+            # The formula writes into this buffer and SetFromVector copies it: one allocation
+            # per system, not one per evaluation.
+            self._rates_out = np.empty(3 * m, self._dtype)
 
             self._torque = self.DeclareVectorInputPort("torque", m)
             self._tension = self.DeclareVectorInputPort("wire_tension", m)
@@ -179,32 +167,11 @@ def DriveUnits_(T):
                 state.get_mutable_misc_continuous_state().SetFromVector(z)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
-            if T is float:
-                # The float instantiation: _calc_time_derivatives's law compiled
-                # (kernels.drive_rates).
-                out = np.empty(3 * self._m)
-                kernels.drive_rates(context.get_continuous_state_vector().CopyToVector(),
-                                    self._torque.Eval(context), self._tension.Eval(context),
-                                    self._drive_consts, out)
-                derivatives.SetFromVector(out)
-                return None
-            if T is Expression:
-                # numpy's object loops report spurious floating-point flags for
-                # Expression arithmetic; they are not errors here.
-                with np.errstate(invalid="ignore"):
-                    return self._calc_time_derivatives(context, derivatives)
-            return self._calc_time_derivatives(context, derivatives)
-
-        def _calc_time_derivatives(self, context, derivatives):
-            x = context.get_continuous_state_vector().CopyToVector()
-            m = self._m
-            theta_dot = x[m:2 * m]
-            tau, saturated = saturate_torque(self._torque.Eval(context), self._tau_min,
-                                             self._tau_max)
-            t = self._tension.Eval(context)
-            theta_dd = (tau - self._c * theta_dot - self._r * t) * self._inv_a
-            derivatives.get_mutable_vector().SetFromVector(
-                np.concatenate([theta_dot, theta_dd, saturated]))
+            out = self._rates_out
+            self._rates(context.get_continuous_state_vector().CopyToVector(),
+                        self._torque.Eval(context), self._tension.Eval(context), self._drives,
+                        out)
+            derivatives.SetFromVector(out)
 
         def _calc_state(self, context, output):
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:2 * self._m])
@@ -212,25 +179,16 @@ def DriveUnits_(T):
         def _calc_saturated_time(self, context, output):
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[2 * self._m:])
 
+        def _applied_and_flags(self, context):
+            applied, flags = np.empty(self._m, self._dtype), np.empty(self._m, self._dtype)
+            self._saturation(self._torque.Eval(context), self._drives, applied, flags)
+            return applied, flags
+
         def _calc_applied_torque(self, context, output):
-            tau = self._torque.Eval(context)
-            if T is float:
-                applied = np.empty(self._m)
-                kernels.saturation(tau, self._drive_consts, applied, np.empty(self._m))
-                output.SetFromVector(applied)
-                return
-            tau, _ = saturate_torque(tau, self._tau_min, self._tau_max)
-            output.SetFromVector(tau)
+            output.SetFromVector(self._applied_and_flags(context)[0])
 
         def _calc_saturated(self, context, output):
-            tau = self._torque.Eval(context)
-            if T is float:
-                flags = np.empty(self._m)
-                kernels.saturation(tau, self._drive_consts, np.empty(self._m), flags)
-                output.SetFromVector(flags)
-                return
-            _, flag = saturate_torque(tau, self._tau_min, self._tau_max)
-            output.SetFromVector(flag)
+            output.SetFromVector(self._applied_and_flags(context)[1])
 
     return Impl
 

@@ -4,209 +4,222 @@
 A = [a_WO; alpha_WB] (6)], world frame, true angular velocity.
 
 ``joint_reference`` layout (3m): [theta_d (m), theta_dot_d (m), theta_ddot_d (m)]
-motor angles, rad; theta grows when the wire is reeled in.
+motor angles, rad; theta grows when the wire is reeled in (docs/model.md §9.1).
+
+Both blocks are TemplateSystems over float and AutoDiffXd.
 """
 
-import math
-
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RotationMatrix
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
+from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import kernels
-from cdpr_drake.kinematics import WireKinematics, _kinematics_float, inverse_kinematics
+from cdpr_drake import formulas
+from cdpr_drake.kinematics import trusted_inverse_kinematics
+from cdpr_drake.scalars import dtype_of, formula_for, formula_for_arrays, value_of
 from cdpr_drake.systems.wires import reference_lengths
 
-__all__ = ["DesiredTrajectorySource", "JointSpaceReference", "MOTION_SIZE", "unpack_motion"]
+__all__ = ["DesiredTrajectorySource", "DesiredTrajectorySource_", "JointSpaceReference",
+           "JointSpaceReference_", "MOTION_SIZE", "unpack_motion"]
 
 MOTION_SIZE = 19
 
 
 def unpack_motion(x):
-    """(p, R, V, A) from a ``desired_motion`` vector (R from the normalised quaternion)."""
+    """(p, R, V, A) from a ``desired_motion`` vector (R from the normalised quaternion; float
+    or AutoDiffXd entries)."""
     x = np.asarray(x)
-    if x.dtype == np.float64 and x.shape == (MOTION_SIZE,):
-        R = np.empty((3, 3))
-        kernels.rotation_matrix(x[3:7], R)
-    else:
-        q = x[3:7]
-        R = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
+    R = np.empty((3, 3), dtype=x.dtype)
+    formula_for_arrays(formulas.rotation_matrix, x)(x[3:7], R)
     return x[:3], R, x[7:13], x[13:19]
 
 
-def _desired_kinematics(rig, p, R, V, A):
-    """inverse_kinematics for (p, R, V, A) from :func:`unpack_motion` (R orthonormal by
-    construction): the float core without re-validating R; the checked public function
-    (and its error messages) for anything else."""
-    out = _kinematics_float(rig, p, R, V, A) if R.dtype == np.float64 else None
-    if out is None or not math.isfinite(p.sum()):
-        return inverse_kinematics(rig, p, R, V, A)
-    geo, l_dot, l_ddot = out
-    return WireKinematics(geo, geo.lengths, l_dot, l_ddot)
+@TemplateSystem.define("DesiredTrajectorySource_", T_list=[float, AutoDiffXd])
+def DesiredTrajectorySource_(T):
+    """Template over the scalar type; use :data:`DesiredTrajectorySource` (float)."""
+
+    class Impl(LeafSystem_[T]):
+        """The desired pose trajectory as a function of time only.
+
+        .. pydrake_system::
+
+            name: DesiredTrajectorySource
+            output_ports:
+            - desired_motion
+            - desired_rpy
+
+        ``trajectory`` is any callable ``t -> PoseSample`` (see :mod:`cdpr_drake.trajectory`);
+        when it also has ``motion_vector(t)`` and ``rpy(t)`` methods (e.g.
+        :class:`~cdpr_drake.trajectory.PitchRamp`, in closed form) those give the outputs.
+        ``desired_rpy`` (3) is roll, pitch, yaw [rad] for plotting. The trajectory is a float
+        function: in the AutoDiffXd instantiation the outputs are its values at the time's
+        value, with zero derivatives.
+        """
+
+        def _construct(self, trajectory, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._trajectory = trajectory
+            motion = getattr(trajectory, "motion_vector", None)
+            rpy = getattr(trajectory, "rpy", None)
+            self._motion_of = (motion if callable(motion)
+                               else (lambda t: trajectory(t).motion_vector()))
+            self._rpy_of = rpy if callable(rpy) else (lambda t: trajectory(t).rpy)
+            self.DeclareVectorOutputPort("desired_motion", MOTION_SIZE, self._calc_motion,
+                                         prerequisites_of_calc={self.time_ticket()})
+            self.DeclareVectorOutputPort("desired_rpy", 3, self._calc_rpy,
+                                         prerequisites_of_calc={self.time_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._trajectory, converter=converter)
+
+        @property
+        def trajectory(self):
+            return self._trajectory
+
+        def _calc_motion(self, context, output):
+            output.SetFromVector(self._motion_of(value_of(context.get_time())))
+
+        def _calc_rpy(self, context, output):
+            output.SetFromVector(self._rpy_of(value_of(context.get_time())))
+
+    return Impl
 
 
-class DesiredTrajectorySource(LeafSystem):
-    """The desired pose trajectory as a function of time only.
-
-    .. pydrake_system::
-
-        name: DesiredTrajectorySource
-        output_ports:
-        - desired_motion
-        - desired_rpy
-
-    ``trajectory`` is any callable ``t -> PoseSample`` (see :mod:`cdpr_drake.trajectory`);
-    when it also has ``motion_vector(t)`` and ``rpy(t)`` methods (e.g.
-    :class:`~cdpr_drake.trajectory.PitchRamp`, in closed form) those give the outputs.
-    ``desired_rpy`` (3) is roll, pitch, yaw [rad] for plotting.
-    """
-
-    def __init__(self, trajectory):
-        super().__init__()
-        self._trajectory = trajectory
-        motion, rpy = getattr(trajectory, "motion_vector", None), getattr(trajectory, "rpy", None)
-        self._motion_of = motion if callable(motion) else (lambda t: trajectory(t).motion_vector())
-        self._rpy_of = rpy if callable(rpy) else (lambda t: trajectory(t).rpy)
-        self.DeclareVectorOutputPort("desired_motion", MOTION_SIZE, self._calc_motion,
-                                     prerequisites_of_calc={self.time_ticket()})
-        self.DeclareVectorOutputPort("desired_rpy", 3, self._calc_rpy,
-                                     prerequisites_of_calc={self.time_ticket()})
-
-    @property
-    def trajectory(self):
-        return self._trajectory
-
-    def _calc_motion(self, context, output):
-        output.SetFromVector(self._motion_of(context.get_time()))
-
-    def _calc_rpy(self, context, output):
-        output.SetFromVector(self._rpy_of(context.get_time()))
+DesiredTrajectorySource = DesiredTrajectorySource_[None]
+"""The float instantiation of :data:`DesiredTrajectorySource_`."""
 
 
-class JointSpaceReference(LeafSystem):
-    """Inverse kinematics plus the elastic pre-stretch of Eq. 16: theta_d from l_d and T_d.
+@TemplateSystem.define("JointSpaceReference_", T_list=[float, AutoDiffXd])
+def JointSpaceReference_(T):
+    """Template over the scalar type; use :data:`JointSpaceReference` (float)."""
 
-    With l0_ref the unstretched lengths at theta = 0 (default: home-pose lengths),
-    the unstretched length that gives tension T_d at geometric length l_d is
-    l0_d = l_d EA / (EA + T_d), so theta_d = (l0_ref - l0_d) / r. Rates use
-    l_dot_d = -J^T V and l_ddot_d = -J^T A - J_dot^T V scaled by EA / (EA + T_d)
-    (T_d is held between tension-optimiser samples, so its rate is taken as zero).
+    class Impl(LeafSystem_[T]):
+        """Inverse kinematics plus the elastic pre-stretch of Eq. 16: theta_d from l_d and T_d
+        (docs/model.md §9.1, :func:`cdpr_drake.formulas.joint_reference`).
 
-    ``period`` = 0 evaluates the inverse kinematics at every evaluation of the output
-    (every integrator stage). ``period`` > 0 keeps it off the integrator's path: at
-    each sample t_k the block stores l, l_dot, l_ddot of the desired motion in discrete
-    state, and between samples the geometric lengths follow their second-order Taylor
-    polynomial l(t) = l_k + l_dot_k tau + l_ddot_k tau^2 / 2 (tau = t - t_k); the
-    pre-stretch by the live T_d is applied as above. The hold error is at most
-    max|d^3 l/dt^3| tau^3 / 6: below 1e-10 m at 100 Hz on the paper's pitch ramp.
+        With l0_ref the unstretched lengths at theta = 0 (default: home-pose lengths),
+        the unstretched length that gives tension T_d at geometric length l_d is
+        l0_d = l_d EA / (EA + T_d), so theta_d = (l0_ref - l0_d) / r. Rates use
+        l_dot_d = -J^T V and l_ddot_d = -J^T A - J_dot^T V scaled by EA / (EA + T_d)
+        (T_d is held between tension-optimiser samples, so its rate is taken as zero).
 
-    .. pydrake_system::
+        ``period`` = 0 evaluates the inverse kinematics at every evaluation of the output
+        (every integrator stage). ``period`` > 0 keeps it off the integrator's path: at
+        each sample t_k the block stores l, l_dot, l_ddot of the desired motion in discrete
+        state, and between samples the geometric lengths follow their second-order Taylor
+        polynomial l(t) = l_k + l_dot_k tau + l_ddot_k tau^2 / 2 (tau = t - t_k); the
+        pre-stretch by the live T_d is applied as above. The hold error is at most
+        max|d^3 l/dt^3| tau^3 / 6: below 1e-10 m at 100 Hz on the paper's pitch ramp.
 
-        name: JointSpaceReference
-        input_ports:
-        - desired_motion
-        - desired_tension
-        output_ports:
-        - joint_reference
-        - desired_wire_length
-    """
+        .. pydrake_system::
 
-    def __init__(self, rig, unstretched_length_at_zero=None, period=0.0):
-        super().__init__()
-        self._rig = rig
-        m = rig.num_wires
-        l0_ref = reference_lengths(rig, unstretched_length_at_zero)
-        period = float(period)
-        if not (np.isfinite(period) and period >= 0):
-            raise ValueError(f"JointSpaceReference period is {period}; give 0 (continuous) or a "
-                             f"positive sampling period [s]")
-        self._l0_ref = l0_ref
-        # Constants of kernels.held_joint_reference (period > 0): EA, r, l0_ref.
-        self._hold_consts = np.ascontiguousarray(np.column_stack([
-            np.asarray(rig.ea, float), np.asarray(rig.r, float), l0_ref]))
-        self._period = period
-        self._m = m
-        self._zeros = np.zeros(m)
-        self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
-        self._tension = self.DeclareVectorInputPort("desired_tension", m)
-        if period == 0.0:
-            self._ik = self.DeclareCacheEntry(
-                "wire_kinematics",
-                ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_ik),
-                prerequisites_of_calc={self._motion.ticket()})
-            length_prerequisites = {self._motion.ticket()}
-        else:
-            # [l (m), l_dot (m), l_ddot (m), t_k]
-            self._held = self.DeclareDiscreteState(3 * m + 1)
-            self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
-            length_prerequisites = {self.time_ticket(), self.discrete_state_ticket(self._held)}
-        self.DeclareVectorOutputPort(
-            "joint_reference", 3 * m, self._calc_joint_reference,
-            prerequisites_of_calc=length_prerequisites | {self._tension.ticket()})
-        self.DeclareVectorOutputPort(
-            "desired_wire_length", m, self._calc_lengths,
-            prerequisites_of_calc=length_prerequisites)
+            name: JointSpaceReference
+            input_ports:
+            - desired_motion
+            - desired_tension
+            output_ports:
+            - joint_reference
+            - desired_wire_length
+        """
 
-    @property
-    def period(self) -> float:
-        return self._period
+        def _construct(self, rig, unstretched_length_at_zero=None, period=0.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._dtype = dtype_of(T)
+            self._rig = rig
+            m = self._m = rig.num_wires
+            l0_ref = reference_lengths(rig, unstretched_length_at_zero)
+            period = float(period)
+            if not (np.isfinite(period) and period >= 0):
+                raise ValueError(f"JointSpaceReference period is {period}; give 0 (continuous) "
+                                 f"or a positive sampling period [s]")
+            self._l0_ref = l0_ref
+            self._period = period
+            # Constants of formulas.joint_reference: EA, r, l0_ref.
+            self._wires = np.ascontiguousarray(np.column_stack([
+                np.asarray(rig.ea, float), np.asarray(rig.r, float), l0_ref]))
+            self._zeros = np.zeros(m)
+            self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
+            self._tension = self.DeclareVectorInputPort("desired_tension", m)
+            if period == 0.0:
+                self._reference = formula_for(T, formulas.joint_reference)
+                self._ik = self.DeclareCacheEntry(
+                    "wire_kinematics",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(None),
+                                  calc=self._calc_ik),
+                    prerequisites_of_calc={self._motion.ticket()})
+                length_prerequisites = {self._motion.ticket()}
+            else:
+                self._held_reference = formula_for(T, formulas.held_joint_reference)
+                # A float vector can be read in place; an object array must be copied.
+                self._read_held = (BasicVector_[T].get_value if T is float
+                                   else BasicVector_[T].CopyToVector)
+                # [l (m), l_dot (m), l_ddot (m), t_k]
+                self._held = self.DeclareDiscreteState(3 * m + 1)
+                self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+                self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+                length_prerequisites = {self.time_ticket(),
+                                        self.discrete_state_ticket(self._held)}
+            self.DeclareVectorOutputPort(
+                "joint_reference", 3 * m, self._calc_joint_reference,
+                prerequisites_of_calc=length_prerequisites | {self._tension.ticket()})
+            self.DeclareVectorOutputPort(
+                "desired_wire_length", m, self._calc_lengths,
+                prerequisites_of_calc=length_prerequisites)
 
-    def initialize_state(self, context) -> None:
-        """Sample the desired motion now (what Initialize() also does); no-op if continuous."""
-        if self._period > 0:
-            self._sample(context, context.get_mutable_discrete_state())
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._rig, other._l0_ref, other._period, converter=converter)
 
-    def _calc_ik(self, context, value):
-        p, R, V, A = unpack_motion(self._motion.Eval(context))
-        value.set_value(_desired_kinematics(self._rig, p, R, V, A))
+        @property
+        def period(self) -> float:
+            return self._period
 
-    def _sample(self, context, discrete_state):
-        p, R, V, A = unpack_motion(self._motion.Eval(context))
-        ik = _desired_kinematics(self._rig, p, R, V, A)
-        discrete_state.get_mutable_vector(self._held).SetFromVector(np.concatenate([
-            ik.lengths, ik.length_rates, ik.length_accelerations, [context.get_time()]]))
+        def initialize_state(self, context) -> None:
+            """Sample the desired motion now (what Initialize() also does); no-op if
+            continuous."""
+            if self._period > 0:
+                self._sample(context, context.get_mutable_discrete_state())
 
-    def _wire_kinematics(self, context):
-        """(l, l_dot, l_ddot) of the desired motion at the context's time."""
-        if self._period == 0.0:
-            ik = self._ik.Eval(context)
-            return ik.lengths, ik.length_rates, ik.length_accelerations
-        m = self._m
-        x = context.get_discrete_state(self._held).get_value()
-        tau = context.get_time() - x[3 * m]
-        l, l_dot, l_ddot = x[:m], x[m:2 * m], x[2 * m:3 * m]
-        return l + tau * (l_dot + 0.5 * tau * l_ddot), l_dot + tau * l_ddot, l_ddot
+        def _inverse_kinematics(self, context):
+            p, R, V, A = unpack_motion(self._motion.Eval(context))
+            return trusted_inverse_kinematics(self._rig, p, R, V, A)
 
-    def _held_reference(self, context, tension):
-        """``(joint_reference (3m), l_d (m))`` of the Taylor hold (period > 0):
-        :meth:`_wire_kinematics` and the pre-stretch by ``tension`` compiled
-        (kernels.held_joint_reference)."""
-        m = self._m
-        held = context.get_discrete_state(self._held).get_value()
-        out, lengths = np.empty(3 * m), np.empty(m)
-        kernels.held_joint_reference(held, context.get_time() - held[3 * m], tension,
-                                     self._hold_consts, out, lengths)
-        return out, lengths
+        def _calc_ik(self, context, value):
+            value.set_value(self._inverse_kinematics(context))
 
-    def _calc_joint_reference(self, context, output):
-        if self._period > 0.0:
-            output.SetFromVector(self._held_reference(context, self._tension.Eval(context))[0])
-            return
-        lengths, rates, accelerations = self._wire_kinematics(context)
-        T = self._tension.Eval(context)
-        rig = self._rig
-        scale = rig.ea / (rig.ea + T)
-        theta = (self._l0_ref - lengths * scale) / rig.r
-        theta_dot = -rates * scale / rig.r
-        theta_ddot = -accelerations * scale / rig.r
-        output.SetFromVector(np.concatenate([theta, theta_dot, theta_ddot]))
+        def _sample(self, context, discrete_state):
+            ik = self._inverse_kinematics(context)
+            held = np.empty(3 * self._m + 1, self._dtype)
+            held[:self._m] = ik.lengths
+            held[self._m:2 * self._m] = ik.length_rates
+            held[2 * self._m:3 * self._m] = ik.length_accelerations
+            held[3 * self._m] = context.get_time()
+            discrete_state.get_mutable_vector(self._held).SetFromVector(held)
 
-    def _calc_lengths(self, context, output):
-        if self._period > 0.0:
+        def _reference_and_lengths(self, context, tension):
+            """``(joint_reference (3m), l_d (m))`` at the context's time."""
+            out = np.empty(3 * self._m, self._dtype)
+            if self._period == 0.0:
+                ik = self._ik.Eval(context)
+                self._reference(ik.lengths, ik.length_rates, ik.length_accelerations, tension,
+                                self._wires, out)
+                return out, ik.lengths
+            held = self._read_held(context.get_discrete_state(self._held))
+            lengths = np.empty(self._m, self._dtype)
+            self._held_reference(held, context.get_time() - held[3 * self._m], tension,
+                                 self._wires, out, lengths)
+            return out, lengths
+
+        def _calc_joint_reference(self, context, output):
+            output.SetFromVector(
+                self._reference_and_lengths(context, self._tension.Eval(context))[0])
+
+        def _calc_lengths(self, context, output):
             # l_d does not depend on the tension (not a prerequisite): any value will do.
-            output.SetFromVector(self._held_reference(context, self._zeros)[1])
-            return
-        output.SetFromVector(self._wire_kinematics(context)[0])
+            output.SetFromVector(self._reference_and_lengths(context, self._zeros)[1])
+
+    return Impl
+
+
+JointSpaceReference = JointSpaceReference_[None]
+"""The float instantiation of :data:`JointSpaceReference_`."""

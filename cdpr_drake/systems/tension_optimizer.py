@@ -23,21 +23,25 @@ scratch storage, not state: every coefficient is rewritten from the context at
 each solve, so outputs are functions of the context alone.
 """
 
+import copy
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import kernels
-from cdpr_drake.dynamics import feedforward_external_wrench
-from cdpr_drake.kinematics import null_space_basis
+from cdpr_drake import numerics
+from cdpr_drake.dynamics import feedforward_wrench_of, inertia_constants
+from cdpr_drake.kinematics import null_space_basis, trusted_inverse_kinematics
+from cdpr_drake.scalars import float_values, value_of
 from cdpr_drake.scenario import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion,
     TensionOptimizerConfig)
-from cdpr_drake.systems.reference import MOTION_SIZE, _desired_kinematics, unpack_motion
+from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
 from cdpr_drake.tension import make_tension_solver, tension_bounds
 
-__all__ = ["TensionOptimizer", "solver_for_criterion", "STATUS_FIELDS"]
+__all__ = ["TensionOptimizer", "TensionOptimizer_", "solver_for_criterion", "STATUS_FIELDS"]
 
 STATUS_FIELDS = ("feasible", "infeasible_count", "violation", "objective")
 
@@ -62,111 +66,133 @@ def solver_for_criterion(rig, criterion):
                     f"StiffnessCriterion, MinTensionCriterion, PaperCriterion or PolygonCriterion")
 
 
-class TensionOptimizer(LeafSystem):
-    """Desired wire tensions from the desired motion (Eq. 18-21), sampled and held.
+@TemplateSystem.define("TensionOptimizer_", T_list=[float, AutoDiffXd])
+def TensionOptimizer_(T):
+    """Template over the scalar type; use :data:`TensionOptimizer` (float)."""
 
-    .. pydrake_system::
+    class Impl(LeafSystem_[T]):
+        """Desired wire tensions from the desired motion (Eq. 18-21), sampled and held.
 
-        name: TensionOptimizer
-        input_ports:
-        - desired_motion
-        - wind_estimate
-        output_ports:
-        - desired_tension
-        - tension_status
+        .. pydrake_system::
 
-    ``desired_motion`` (19) is [p, quaternion wxyz, V, A] in world (see reference.py);
-    ``wind_estimate`` (6, present only with ``include_wind_estimate``) an aerodynamic
-    wrench about O' in world; ``desired_tension``
-    (m) N; ``tension_status`` (4 + m - 6): [feasible (1/0), infeasible samples so far,
-    bound violation of the last sample N, objective of the last sample, lambda].
+            name: TensionOptimizer
+            input_ports:
+            - desired_motion
+            - wind_estimate
+            output_ports:
+            - desired_tension
+            - tension_status
 
-    Discrete state groups, in order: 0 tensions (m), 1 null-space basis N (m (m - 6),
-    row-major), 2 status (as the output), 3 time of the last sample [s] (NaN before
-    the first; a re-solve at the same instant is not counted twice as infeasible).
-    """
+        ``desired_motion`` (19) is [p, quaternion wxyz, V, A] in world (see reference.py);
+        ``wind_estimate`` (6, present only with ``include_wind_estimate``) an aerodynamic
+        wrench about O' in world; ``desired_tension``
+        (m) N; ``tension_status`` (4 + m - 6): [feasible (1/0), infeasible samples so far,
+        bound violation of the last sample N, objective of the last sample, lambda].
 
-    def __init__(self, rig, config: TensionOptimizerConfig = None):
-        super().__init__()
-        config = TensionOptimizerConfig() if config is None else config
-        if not config.period > 0:
-            raise ValueError(f"TensionOptimizerConfig.period is {config.period}; give a positive "
-                             f"sampling period [s] (the paper: 0.01)")
-        if config.infeasible_policy not in ("keep_nearest", "hold_previous", "fail"):
-            raise ValueError(f"infeasible_policy is {config.infeasible_policy!r}; use "
-                             f"keep_nearest, hold_previous or fail")
-        self._rig = rig
-        self._config = config
-        self._solver = solver_for_criterion(rig, config.criterion)
-        m, k = rig.num_wires, rig.num_redundant
-        self._m, self._k = m, k
-        self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
-        self._wind = (self.DeclareVectorInputPort("wind_estimate", 6)
-                      if config.include_wind_estimate else None)
-        self._tension_state = self.DeclareDiscreteState(m)
-        self._basis_state = self.DeclareDiscreteState(m * k)
-        self._status_state = self.DeclareDiscreteState(len(STATUS_FIELDS) + k)
-        # Time of the last sample (NaN before the first): a repeated solve at the same instant
-        # (initialization event, initialize_state(), the periodic event at t = 0) is not
-        # counted again as an infeasible sample.
-        self._sample_time_state = self.DeclareDiscreteState(np.array([np.nan]))
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
-        self.DeclareStateOutputPort("desired_tension", self._tension_state)
-        self.DeclareStateOutputPort("tension_status", self._status_state)
+        Discrete state groups, in order: 0 tensions (m), 1 null-space basis N (m (m - 6),
+        row-major), 2 status (as the output), 3 time of the last sample [s] (NaN before
+        the first; a re-solve at the same instant is not counted twice as infeasible).
 
-    @property
-    def config(self) -> TensionOptimizerConfig:
-        return self._config
+        The optimisation is on float values: the AutoDiffXd instantiation solves at the
+        inputs' values and holds the result with zero derivatives (the distribution is
+        piecewise constant between samples, and a vertex solution has no useful gradient).
+        """
 
-    def initialize_state(self, context) -> None:
-        """Solve at the context's time and store the result (what Initialize() also does)."""
-        self._update(context, context.get_mutable_discrete_state())
+        def _construct(self, rig, config: TensionOptimizerConfig = None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            config = TensionOptimizerConfig() if config is None else config
+            if not config.period > 0:
+                raise ValueError(f"TensionOptimizerConfig.period is {config.period}; give a "
+                                 f"positive sampling period [s] (the paper: 0.01)")
+            if config.infeasible_policy not in ("keep_nearest", "hold_previous", "fail"):
+                raise ValueError(f"infeasible_policy is {config.infeasible_policy!r}; use "
+                                 f"keep_nearest, hold_previous or fail")
+            self._rig = rig
+            self._config = copy.deepcopy(config)
+            self._solver = solver_for_criterion(rig, config.criterion)
+            self._inertia = inertia_constants(rig)
+            m, k = rig.num_wires, rig.num_redundant
+            self._m, self._k = m, k
+            self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
+            self._wind = (self.DeclareVectorInputPort("wind_estimate", 6)
+                          if config.include_wind_estimate else None)
+            self._tension_state = self.DeclareDiscreteState(m)
+            self._basis_state = self.DeclareDiscreteState(m * k)
+            self._status_state = self.DeclareDiscreteState(len(STATUS_FIELDS) + k)
+            # Time of the last sample (NaN before the first): a repeated solve at the same
+            # instant (initialization event, initialize_state(), the periodic event at t = 0) is
+            # not counted again as an infeasible sample.
+            self._sample_time_state = self.DeclareDiscreteState(np.array([np.nan]))
+            self.DeclareInitializationDiscreteUpdateEvent(self._update)
+            self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
+            self.DeclareStateOutputPort("desired_tension", self._tension_state)
+            self.DeclareStateOutputPort("tension_status", self._status_state)
 
-    def _update(self, context, discrete_state):
-        rig, m, k = self._rig, self._m, self._k
-        last_time = context.get_discrete_state(self._sample_time_state).get_value()[0]
-        have_previous = not math.isnan(last_time)   # NaN until the first sample is stored
-        prev_T = context.get_discrete_state(self._tension_state).get_value().copy()
-        prev_N = context.get_discrete_state(self._basis_state).get_value().reshape(m, k)
-        status = context.get_discrete_state(self._status_state).get_value().copy()
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._rig, other._config, converter=converter)
 
-        motion = self._motion.Eval(context)
-        if not kernels.all_finite(motion):
-            raise ValueError(f"TensionOptimizer: the desired motion at t = "
-                             f"{context.get_time():.6g} s has a non-finite entry "
-                             f"{motion.tolist()}; check the trajectory (desired_motion = "
-                             f"[p, quaternion, V, A])")
-        p, R, V, A = unpack_motion(motion)
-        ik = _desired_kinematics(rig, p, R, V, A)
-        N = null_space_basis(ik.geometry.J, prev_N if have_previous else None)
-        wind = None if self._wind is None else self._wind.Eval(context)
-        F = feedforward_external_wrench(rig, R, V, A, wind)
-        eta, phi = tension_bounds(rig, -ik.length_rates / rig.r, -ik.length_accelerations / rig.r)
-        eta, phi = eta + self._config.bound_margin, phi - self._config.bound_margin
-        # Trusted solve: every argument is a float64 array built (and checked) above.
-        result = self._solver._solve_trusted(ik.geometry, F, eta, phi, N,
-                                             prev_T if have_previous else None)
-        T = result.tensions
-        infeasible_count = status[1]
-        if not result.feasible:
-            if context.get_time() != last_time:
-                infeasible_count += 1
-            policy = self._config.infeasible_policy
-            if policy == "fail":
-                raise RuntimeError(
-                    f"TensionOptimizer: no feasible tensions at t = {context.get_time():.4f} s "
-                    f"(violation {result.violation:.3g} N on wires "
-                    f"{[rig.wire_names[i] for i in result.violated_wires]}); set "
-                    f"infeasible_policy to keep_nearest or hold_previous to continue")
-            if policy == "hold_previous" and have_previous:
-                T = prev_T
-            else:
-                T = np.clip(T, eta, np.maximum(eta, phi))
-        discrete_state.get_mutable_vector(self._tension_state).SetFromVector(T)
-        discrete_state.get_mutable_vector(self._basis_state).SetFromVector(N.ravel())
-        discrete_state.get_mutable_vector(self._status_state).SetFromVector(np.concatenate([
-            [1.0 if result.feasible else 0.0, infeasible_count, result.violation,
-             result.objective], result.lam]))
-        discrete_state.get_mutable_vector(self._sample_time_state).SetFromVector(
-            [context.get_time()])
+        @property
+        def config(self) -> TensionOptimizerConfig:
+            return self._config
+
+        def initialize_state(self, context) -> None:
+            """Solve at the context's time and store the result (what Initialize() also
+            does)."""
+            self._update(context, context.get_mutable_discrete_state())
+
+        def _state(self, context, group):
+            return float_values(context.get_discrete_state(group).CopyToVector())
+
+        def _update(self, context, discrete_state):
+            rig, m, k = self._rig, self._m, self._k
+            time = value_of(context.get_time())
+            last_time = self._state(context, self._sample_time_state)[0]
+            have_previous = not math.isnan(last_time)   # NaN until the first sample is stored
+            prev_T = self._state(context, self._tension_state)
+            prev_N = self._state(context, self._basis_state).reshape(m, k)
+            status = self._state(context, self._status_state)
+
+            motion = float_values(self._motion.Eval(context))
+            if not numerics.all_finite(motion):
+                raise ValueError(f"TensionOptimizer: the desired motion at t = {time:.6g} s has "
+                                 f"a non-finite entry {motion.tolist()}; check the trajectory "
+                                 f"(desired_motion = [p, quaternion, V, A])")
+            p, R, V, A = unpack_motion(motion)
+            ik = trusted_inverse_kinematics(rig, p, R, V, A)
+            N = null_space_basis(ik.geometry.J, prev_N if have_previous else None)
+            wind = None if self._wind is None else float_values(self._wind.Eval(context))
+            F = feedforward_wrench_of(self._inertia, R, V, A, wind)
+            eta, phi = tension_bounds(rig, -ik.length_rates / rig.r,
+                                      -ik.length_accelerations / rig.r)
+            eta, phi = eta + self._config.bound_margin, phi - self._config.bound_margin
+            # Trusted solve: every argument is a float64 array built (and checked) above.
+            result = self._solver._solve_trusted(ik.geometry, F, eta, phi, N,
+                                                 prev_T if have_previous else None)
+            tensions = result.tensions
+            infeasible_count = status[1]
+            if not result.feasible:
+                if time != last_time:
+                    infeasible_count += 1
+                policy = self._config.infeasible_policy
+                if policy == "fail":
+                    raise RuntimeError(
+                        f"TensionOptimizer: no feasible tensions at t = {time:.4f} s "
+                        f"(violation {result.violation:.3g} N on wires "
+                        f"{[rig.wire_names[i] for i in result.violated_wires]}); set "
+                        f"infeasible_policy to keep_nearest or hold_previous to continue")
+                if policy == "hold_previous" and have_previous:
+                    tensions = prev_T
+                else:
+                    tensions = np.clip(tensions, eta, np.maximum(eta, phi))
+            discrete_state.get_mutable_vector(self._tension_state).SetFromVector(tensions)
+            discrete_state.get_mutable_vector(self._basis_state).SetFromVector(N.ravel())
+            discrete_state.get_mutable_vector(self._status_state).SetFromVector(np.concatenate([
+                [1.0 if result.feasible else 0.0, infeasible_count, result.violation,
+                 result.objective], result.lam]))
+            discrete_state.get_mutable_vector(self._sample_time_state).SetFromVector([time])
+
+    return Impl
+
+
+TensionOptimizer = TensionOptimizer_[None]
+"""The float instantiation of :data:`TensionOptimizer_`."""

@@ -31,16 +31,16 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.primitives import RandomSource
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import kernels
+from cdpr_drake import formulas
 from cdpr_drake.aero import (
+    MIN_AIRSPEED,
     QuasiSteadyWind,
     Turbulence,
     WindConfigError,
-    aero_wrench,
-    _MIN_AIRSPEED,
     compile_aero_model,
-    kernel_arrays,
+    formula_arrays,
 )
+from cdpr_drake.scalars import dtype_of, formula_for
 
 __all__ = [
     "QuasiSteadyWind",
@@ -156,10 +156,6 @@ def load_wind_csv(path: str):
     return times, wrenches
 
 
-def _as_list(v):
-    return v.tolist() if isinstance(v, np.ndarray) and v.dtype != object else list(v)
-
-
 @TemplateSystem.define("WindLoad_", T_list=[float, AutoDiffXd])
 def WindLoad_(T):
     class Impl(LeafSystem_[T]):
@@ -200,6 +196,7 @@ def WindLoad_(T):
             else:
                 self._rig, config = None, rig_or_config
             LeafSystem_[T].__init__(self, converter)
+            self._dtype = dtype_of(T)
             if config is None:
                 config = QuasiSteadyWind()
             if not isinstance(config, (QuasiSteadyWind, ConstantWind, ReplayWind)):
@@ -217,7 +214,10 @@ def WindLoad_(T):
 
             if isinstance(config, QuasiSteadyWind):
                 self._model = compile_aero_model(config)
-                self._kernel_arrays = kernel_arrays(self._model)
+                self._aero_arrays = formula_arrays(self._model)
+                self._aero_wrench = formula_for(T, formulas.aero_wrench)
+                # The formula writes into this buffer and SetFromVector copies it.
+                self._wrench_out = np.empty(6, self._dtype)
                 self._no_gust = np.zeros(3)
                 turb = config.turbulence
                 prereqs = {state_ticket}
@@ -302,21 +302,14 @@ def WindLoad_(T):
 
         # ---- calcs ---------------------------------------------------------------------
         def _gust(self, context):
-            return context.get_discrete_state(self._gust_index).value()
+            return context.get_discrete_state(self._gust_index).CopyToVector()
 
         def _calc_quasi_steady(self, context, output):
-            if T is float:
-                # aero.aero_wrench compiled (kernels.aero_wrench).
-                gust = self._no_gust if self._gust_index is None else self._gust(context)
-                params, alpha, table = self._kernel_arrays
-                out = np.empty(6)
-                kernels.aero_wrench(self._state_port.Eval(context), gust, params, alpha, table,
-                                    _MIN_AIRSPEED, out)
-                output.SetFromVector(out)
-                return
-            x = _as_list(self._state_port.Eval(context))
-            gust = None if self._gust_index is None else _as_list(self._gust(context))
-            output.SetFromVector(aero_wrench(self._model, x, gust))
+            gust = self._no_gust if self._gust_index is None else self._gust(context)
+            out = self._wrench_out
+            self._aero_wrench(self._state_port.Eval(context), gust, *self._aero_arrays,
+                              MIN_AIRSPEED, out)
+            output.SetFromVector(out)
 
         def _calc_constant(self, context, output):
             output.SetFromVector(self._constant)

@@ -27,13 +27,13 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import kernels
+from cdpr_drake import formulas
 from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.systems.aircraft import AIRCRAFT_STATE_SIZE, rotation_from_quaternion
+from cdpr_drake.scalars import all_finite, dtype_of, formula_for
+from cdpr_drake.systems.aircraft import AIRCRAFT_STATE_SIZE
 
 __all__ = [
     "ElasticWires",
@@ -48,34 +48,19 @@ __all__ = [
 
 def wire_tension_law(lengths, length_rates, unstretched_lengths, unstretched_length_rates,
                      ea, damping):
-    """Tensions [N] of elastic wires that only pull (element-wise).
-
-    ``t = max(0, ea / l0 (l - l0) + damping (l_dot - l0_dot))`` where
-    ``l > l0`` and ``t = 0`` where ``l <= l0`` (slack). Args are arrays of equal
-    length: geometric lengths l [m], their rates [m/s], unstretched lengths
-    l0 [m] (> 0), their rates [m/s], EA [N], damping [N s/m]. Float arrays are
-    vectorised; AutoDiffXd (object) arrays are handled entry by entry, so the
-    result carries derivatives.
-    """
-    l = np.asarray(lengths)
-    l_dot = np.asarray(length_rates)
-    l0 = np.asarray(unstretched_lengths)
-    l0_dot = np.asarray(unstretched_length_rates)
-    ea = np.asarray(ea, float)
-    damping = np.asarray(damping, float)
-    if object not in (l.dtype, l_dot.dtype, l0.dtype, l0_dot.dtype):
-        stretch = l - l0
-        t = ea / l0 * stretch + damping * (l_dot - l0_dot)
-        return np.where(stretch > 0.0, np.maximum(t, 0.0), 0.0)
-    out = np.empty(l.shape, dtype=object)
+    """Tensions [N] of elastic wires that only pull (:func:`cdpr_drake.formulas.wire_tension`,
+    wire by wire): ``t = max(0, ea / l0 (l - l0) + damping (l_dot - l0_dot))`` where
+    ``l > l0`` and ``t = 0`` where ``l <= l0`` (slack). Args are arrays of equal length:
+    geometric lengths l [m], their rates [m/s], unstretched lengths l0 [m] (> 0), their rates
+    [m/s], EA [N], damping [N s/m]; float or AutoDiffXd (object) entries."""
+    l, l_dot = np.asarray(lengths), np.asarray(length_rates)
+    l0, l0_dot = np.asarray(unstretched_lengths), np.asarray(unstretched_length_rates)
+    ea, damping = np.asarray(ea, float), np.asarray(damping, float)
+    out = np.empty(l.shape, dtype=object if object in (l.dtype, l_dot.dtype, l0.dtype,
+                                                       l0_dot.dtype) else float)
     for i in range(l.shape[0]):
-        stretch = l[i] - l0[i]
-        zero = 0.0 * stretch
-        if stretch > 0.0:
-            t = ea[i] / l0[i] * stretch + damping[i] * (l_dot[i] - l0_dot[i])
-            out[i] = t if t > 0.0 else zero
-        else:
-            out[i] = zero
+        out[i] = formulas.wire_tension(l[i] - l0[i], l_dot[i] - l0_dot[i], l0[i], ea[i],
+                                       damping[i])
     return out
 
 
@@ -92,7 +77,7 @@ def unstretched_lengths_for(rig, lengths, tensions):
     _check_per_wire(rig, l, "lengths", "m")
     _check_per_wire(rig, t, "tensions", "N")
     ea = np.asarray(rig.ea, float)
-    return l * ea / (ea + t)
+    return np.array([formulas.unstretched_length(l[i], t[i], ea[i]) for i in range(l.size)])
 
 
 def reel_angles_for(rig, lengths, tensions, unstretched_length_at_zero=None):
@@ -126,29 +111,14 @@ def reference_lengths(rig, unstretched_length_at_zero=None):
     return l0_ref
 
 
-_ZERO6 = np.zeros(6)
-
-
-class _Geometry:
-    """Cache value: wire geometry and length rates at the current aircraft state."""
-
-    __slots__ = ("J", "lengths", "length_rates")
-
-    def __init__(self, J=None, lengths=None, length_rates=None):
-        self.J = J
-        self.lengths = lengths
-        self.length_rates = length_rates
-
-
-class _Tensions:
-    """Cache value: tensions, wrench and slack flags at the current inputs."""
-
-    __slots__ = ("tensions", "wrench", "slack")
-
-    def __init__(self, tensions=None, wrench=None, slack=None):
-        self.tensions = tensions
-        self.wrench = wrench
-        self.slack = slack
+def wire_constants(rig, unstretched_length_at_zero=None, damping=None) -> np.ndarray:
+    """The (m, 10) wire constants of :func:`cdpr_drake.formulas.wire_forces`: attachment P_i
+    (3), pulley B_i (3), EA, damping (default ``rig.damping``), r, l0_ref."""
+    damping = rig.damping if damping is None else damping
+    return np.ascontiguousarray(np.column_stack([
+        np.array(rig.attachments, float), np.array(rig.pulleys, float),
+        np.array(rig.ea, float), np.broadcast_to(np.asarray(damping, float), (rig.num_wires,)),
+        np.array(rig.r, float), reference_lengths(rig, unstretched_length_at_zero)]))
 
 
 @TemplateSystem.define("ElasticWires_", T_list=[float, AutoDiffXd])
@@ -178,75 +148,53 @@ def ElasticWires_(T):
             wire_tension (m): t [N], >= 0.
             wire_wrench (6): ``J t`` = [force (N); moment about O' (N m)], world.
             wire_length (m): geometric lengths l [m] (depends on the aircraft
-                state only).
+                state only); NaN for a non-finite state.
             slack (m): 1.0 where ``l <= l0`` (the wire carries no tension), else 0.0.
 
         The block is memoryless: every output has direct feedthrough
         (wire_length from ``aircraft_state`` only, the others from both
         inputs). A diagram closing the loop through AircraftPlant and
         DriveUnits has no algebraic loop because those have no feedthrough.
-
-        Float: each output runs the compiled kernel (:mod:`cdpr_drake.kernels`) on the
-        inputs it depends on; the two outputs on the derivative path (wire_tension,
-        wire_wrench) cost ~1 us of kernel each, less than a shared cache entry's
-        bookkeeping. AutoDiffXd: two cache entries do the work once per context, the
-        tensions, wrench and slack flags (prerequisites ``aircraft_state`` and
-        ``drive_state``) and the geometry (J, l, l_dot; ``aircraft_state``) for
-        ``wire_length``.
+        Each output evaluates its formula (:func:`cdpr_drake.formulas.wire_forces`,
+        :func:`~cdpr_drake.formulas.wire_lengths`) on the inputs it depends on: for float
+        that costs ~1 us, less than a shared cache entry's bookkeeping.
 
         Constructor: ``ElasticWires(rig, unstretched_length_at_zero=None)``;
         l0_ref (m,) [m] defaults to the wire lengths at the home pose.
         Uses ``rig.ea``, ``rig.damping`` and ``rig.r``.
 
         Raises (while evaluating): RuntimeError if a reel angle makes an
-        unstretched length <= 0.
+        unstretched length <= 0, or an attachment point lies on its pulley.
         """
 
         def _construct(self, rig, unstretched_length_at_zero=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            self._dtype = dtype_of(T)
             if not hasattr(rig, "num_wires"):
                 raise TypeError("ElasticWires: rig has no attribute 'num_wires'; pass the Rig "
                                 "from cdpr_drake.load_rig()")
             self._rig = rig
             m = self._m = rig.num_wires
-            self._l0_ref = reference_lengths(rig, unstretched_length_at_zero)
-            self._ea = np.array(rig.ea, float)
-            self._damping = np.array(rig.damping, float)
-            self._r = np.array(rig.r, float)
-            self._pulleys_T = np.array(rig.pulleys, float).T.copy()          # (3, m)
-            self._attachments_T = np.array(rig.attachments, float).T.copy()  # (3, m)
-            # Constants of the float kernels (kernels.WIRE_CONSTANT_COLUMNS).
-            self._wire_consts = np.ascontiguousarray(np.column_stack([
-                np.array(rig.attachments, float), np.array(rig.pulleys, float),
-                self._ea, self._damping, self._r, self._l0_ref]))
+            self._wires = wire_constants(rig, unstretched_length_at_zero)
+            self._l0_ref = self._wires[:, 9].copy()
+            self._r = self._wires[:, 8].copy()
+            self._forces = formula_for(T, formulas.wire_forces)
+            self._lengths = formula_for(T, formulas.wire_lengths)
+            # The formula writes into these buffers and SetFromVector copies them: one
+            # allocation per system, not one per evaluation.
+            self._forces_out = (np.empty(m, self._dtype), np.empty(6, self._dtype),
+                                np.empty(m, self._dtype))
 
             self._aircraft = self.DeclareVectorInputPort("aircraft_state", AIRCRAFT_STATE_SIZE)
             self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
-
-            # The float outputs call the compiled kernel directly (~1 us, cheaper than a cache
-            # entry's bookkeeping); the other scalar types share two cache entries.
-            self._geometry_entry = self._tension_entry = None
-            if T is not float:
-                self._geometry_entry = self.DeclareCacheEntry(
-                    "wire geometry (J, l, l_dot)",
-                    ValueProducer(allocate=lambda: AbstractValue.Make(_Geometry()),
-                                  calc=self._calc_geometry),
-                    prerequisites_of_calc={self._aircraft.ticket()})
-                self._tension_entry = self.DeclareCacheEntry(
-                    "wire tensions, wrench and slack flags",
-                    ValueProducer(allocate=lambda: AbstractValue.Make(_Tensions()),
-                                  calc=self._calc_tensions),
-                    prerequisites_of_calc={self._aircraft.ticket(), self._drive.ticket()})
-
             inputs = {self._aircraft.ticket(), self._drive.ticket()}
-            geometry = {self._aircraft.ticket()}
-            self.DeclareVectorOutputPort("wire_tension", m, self._calc_tension_output,
+            self.DeclareVectorOutputPort("wire_tension", m, self._calc_tension,
                                          prerequisites_of_calc=inputs)
-            self.DeclareVectorOutputPort("wire_wrench", 6, self._calc_wrench_output,
+            self.DeclareVectorOutputPort("wire_wrench", 6, self._calc_wrench,
                                          prerequisites_of_calc=inputs)
-            self.DeclareVectorOutputPort("wire_length", m, self._calc_length_output,
-                                         prerequisites_of_calc=geometry)
-            self.DeclareVectorOutputPort("slack", m, self._calc_slack_output,
+            self.DeclareVectorOutputPort("wire_length", m, self._calc_length,
+                                         prerequisites_of_calc={self._aircraft.ticket()})
+            self.DeclareVectorOutputPort("slack", m, self._calc_slack,
                                          prerequisites_of_calc=inputs)
 
         def _construct_copy(self, other, converter=None):
@@ -265,113 +213,39 @@ def ElasticWires_(T):
             """``l0 = l0_ref - r theta`` [m] for motor angles theta [rad]."""
             return self._l0_ref - self._r * np.asarray(theta)
 
-        # -- cache entries ---------------------------------------------------
-
-        def _calc_geometry(self, context, value):
-            # A fresh object each time: a cloned context must never share it.
-            value.set_value(self._geometry(self._aircraft.Eval(context)))
-
-        def _geometry(self, x) -> "_Geometry":
-            """J, l and l_dot of the aircraft state x (13) (object arrays; the float
-            instantiation uses :meth:`_geometry_float`)."""
-            R = rotation_from_quaternion(x[3:7])
-            # kinematics.wire_geometry's formulas in a (3, m) layout with the cross
-            # products written out (np.cross dominates the cost on 3-vectors).
-            r = R @ self._attachments_T                      # r_i = R P_i
-            L = self._pulleys_T - x[0:3].reshape(3, 1) - r   # attachment -> pulley
-            lengths = np.sqrt((L * L).sum(axis=0))
-            u = L / lengths
-            J = np.empty((6, self._m), dtype=u.dtype)
-            J[0:3] = u
-            J[3] = r[1] * u[2] - r[2] * u[1]
-            J[4] = r[2] * u[0] - r[0] * u[2]
-            J[5] = r[0] * u[1] - r[1] * u[0]
-            length_rates = -(x[7:10] @ u + x[10:13] @ J[3:6])   # l_dot = -J^T V
-            return _Geometry(J, lengths, length_rates)
-
-        def _geometry_float(self, x):
-            # The float case of _geometry: the kinematics kernel (kernels.wire_kinematics) at
-            # the state's pose and twist; returns (J, l, l_dot).
-            R = np.empty((3, 3))
-            kernels.rotation_matrix(x[3:7], R)
-            buf = np.empty((15, self._m))
-            if kernels.wire_kinematics(x[0:3], R, x[7:13], _ZERO6, self._rig.attachments,
-                                       self._rig.pulleys, buf) >= 0:
-                if kernels.all_finite(x):
-                    raise RuntimeError(f"ElasticWires: a wire has zero length at aircraft "
-                                       f"state {x.tolist()}: its attachment point is on its "
-                                       f"pulley")
-                buf[:] = np.nan   # a non-finite state (e.g. a diverged run): NaN geometry
-            return buf[7:13], buf[6], buf[13]
-
-        def _calc_tensions(self, context, value):
-            # AutoDiffXd: depends on both inputs directly (not on the geometry entry, which
-            # only wire_length uses): one cache entry per derivative evaluation.
-            x = self._aircraft.Eval(context)
-            d = self._drive.Eval(context)
+        def _wire_forces(self, context):
+            """(tensions, wrench, slack) at the context's inputs."""
             m = self._m
-            theta, theta_dot = d[:m], d[m:]
-            l0 = self._l0_ref - self._r * theta
-            if not all(z > 0.0 for z in l0):
-                self._raise_bad_unstretched_length(l0, theta)
-            geo = self._geometry(x)
-            l = geo.lengths
-            t = wire_tension_law(l, geo.length_rates, l0, -self._r * theta_dot,
-                                 self._ea, self._damping)
-            slack = np.array([0.0 if l_i > l0_i else 1.0 for l_i, l0_i in zip(l, l0)])
-            value.set_value(_Tensions(t, geo.J @ t, slack))
-
-        def _tensions_float(self, x, d):
-            # The float counterpart of _calc_tensions: kernels.wire_forces, the same formulas on
-            # scalars (J not formed; l_dot_i = -u_i . (v + w x r_i), J t = [sum f_i;
-            # sum r_i x f_i]). Returns (tensions, wrench, slack).
-            m = self._m
-            t, wrench, slack = np.empty(m), np.empty(6), np.empty(m)
-            if kernels.wire_forces(x, d, self._wire_consts, t, wrench, slack) >= 0:
-                self._raise_bad_unstretched_length(self._l0_ref - self._r * d[:m], d[:m])
+            drive = self._drive.Eval(context)
+            t, wrench, slack = self._forces_out
+            bad = self._forces(self._aircraft.Eval(context), drive, self._wires, t, wrench, slack)
+            if bad >= 0:
+                raise RuntimeError(
+                    f"ElasticWires: wire {self._rig.wire_names[bad]} has unstretched length "
+                    f"l0 = {self._l0_ref[bad] - self._r[bad] * _value(drive[bad]):.6g} m <= 0 "
+                    f"at theta = {_value(drive[bad]):.6g} rad (l0_ref = {self._l0_ref[bad]:.6g} "
+                    f"m, r = {self._r[bad]:.6g} m/rad): the reel has wound in more wire than "
+                    f"exists; check the drive command")
             return t, wrench, slack
 
-        def _raise_bad_unstretched_length(self, l0, theta):
-            i = next(i for i, l0_i in enumerate(l0) if not l0_i > 0.0)
-            raise RuntimeError(
-                f"ElasticWires: wire {self._rig.wire_names[i]} has unstretched length "
-                f"l0 = {_value(l0[i]):.6g} m <= 0 at theta = {_value(theta[i]):.6g} rad "
-                f"(l0_ref = {self._l0_ref[i]:.6g} m, r = {self._r[i]:.6g} m/rad): the reel "
-                f"has wound in more wire than exists; check the drive command")
+        def _calc_tension(self, context, output):
+            output.SetFromVector(self._wire_forces(context)[0])
 
-        # -- outputs ---------------------------------------------------------
+        def _calc_wrench(self, context, output):
+            output.SetFromVector(self._wire_forces(context)[1])
 
-        def _calc_tension_output(self, context, output):
-            if T is float:
-                output.SetFromVector(self._float_forces(context)[0])
-                return
-            output.SetFromVector(self._tension_entry.Eval(context).tensions)
+        def _calc_slack(self, context, output):
+            output.SetFromVector(self._wire_forces(context)[2])
 
-        def _calc_wrench_output(self, context, output):
-            if T is float:
-                output.SetFromVector(self._float_forces(context)[1])
-                return
-            output.SetFromVector(self._tension_entry.Eval(context).wrench)
-
-        def _float_forces(self, context):
-            # The two outputs on the derivative path each run the kernel (~1 us) rather
-            # than share a cache entry (~3 us of framework).
-            return self._tensions_float(self._aircraft.Eval(context), self._drive.Eval(context))
-
-        def _calc_length_output(self, context, output):
-            if T is float:
-                output.SetFromVector(self._geometry_float(self._aircraft.Eval(context))[1])
-                return
-            output.SetFromVector(self._geometry_entry.Eval(context).lengths)
-
-        def _calc_slack_output(self, context, output):
-            if T is float:
-                output.SetFromVector(self._float_forces(context)[2])
-                return
-            slack = self._tension_entry.Eval(context).slack
-            if T is AutoDiffXd:
-                slack = np.array([AutoDiffXd(s) for s in slack], dtype=object)
-            output.SetFromVector(slack)
+        def _calc_length(self, context, output):
+            x = self._aircraft.Eval(context)
+            lengths = np.empty(self._m, self._dtype)
+            bad = self._lengths(x, self._wires, lengths)
+            if bad >= 0 and all_finite(x):
+                raise RuntimeError(f"ElasticWires: wire {self._rig.wire_names[bad]} has zero "
+                                   f"length at aircraft state {list(map(_value, x))}: its "
+                                   f"attachment point is on its pulley")
+            output.SetFromVector(lengths)
 
     return Impl
 

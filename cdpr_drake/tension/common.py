@@ -28,7 +28,8 @@ from typing import NamedTuple, Optional
 import numpy as np
 from pydrake.solvers import ClpSolver, MathematicalProgram
 
-from cdpr_drake import kernels
+from cdpr_drake import formulas, numerics
+from cdpr_drake.scalars import compiled
 from cdpr_drake.kinematics import WireGeometry, null_space_basis
 
 __all__ = [
@@ -131,7 +132,7 @@ def _vector(value, n, name, what=""):
             raise ValueError(f"{name} is {value!r}; pass {n} numbers{what}") from None
         if arr.shape != (n,):
             raise ValueError(f"{name} has shape {arr.shape}; pass {n} numbers{what}")
-    if not kernels.all_finite(arr):
+    if not numerics.all_finite(arr):
         raise ValueError(f"{name} has a non-finite entry {arr.tolist()}; pass finite numbers{what}")
     return arr
 
@@ -160,8 +161,8 @@ def tension_bounds(rig, theta_dot_d=None, theta_ddot_d=None) -> TensionBounds:
     th_dd = np.zeros(m) if theta_ddot_d is None else _vector(theta_ddot_d, m, "theta_ddot_d",
                                                                what=" [rad/s^2] (one per wire)")
     eta, phi = np.empty(m), np.empty(m)
-    kernels.drive_tension_bounds(th_d, th_dd, rig.a, rig.c, rig.r, rig.tau_min, rig.tau_max,
-                                 rig.t_min, rig.t_max, eta, phi)
+    compiled(formulas.tension_bounds)(th_d, th_dd, rig.a, rig.c, rig.r, rig.tau_min,
+                                      rig.tau_max, rig.t_min, rig.t_max, eta, phi)
     return TensionBounds(eta, phi)
 
 
@@ -196,10 +197,10 @@ def _float_only(arr, what):
 
 
 def _min_norm(J, F):
-    # -J^T (J J^T)^-1 F by a Cholesky factorisation of J J^T (kernels.min_norm_tensions).
+    # -J^T (J J^T)^-1 F by a Cholesky factorisation of J J^T (numerics.min_norm_tensions).
     _float_only(J, "J")
     T_bar = np.empty(J.shape[1])
-    if not kernels.min_norm_tensions(J, F, T_bar):
+    if not numerics.min_norm_tensions(J, F, T_bar):
         raise ValueError("J J^T is singular: the pose is singular (rank J < 6) and the "
                          "wrench cannot be balanced; move away from the singular pose")
     return T_bar
@@ -239,12 +240,10 @@ class StiffnessObjective:
       dimensionless and about 1; f is then about sum_j w_j (1 + O(t / EA)).
     * ``"none"``: s_j = 1, the raw weighted sum of N/m and N m/rad.
 
-    The diagonal is computed in closed form (compiled,
-    :func:`cdpr_drake.kernels.stiffness_coefficients`): with
-    u_i, r_i = R P_i, l_i, the translational slopes are all 1 / l_i (the
-    u_ij^2 / l_i of K_e plus (1 - u_ij^2) / l_i of K_g), and the rotational
-    slope about world axis a is sum_{b != a} r_ib (r_ib / l_i + u_ib). This
-    equals ``stiffness.diagonal_stiffness_model`` (tested).
+    The diagonal is the closed form of docs/model.md §7.3
+    (:func:`cdpr_drake.formulas.stiffness_objective`, compiled), which the tests check against
+    the full matrix of ``stiffness.stiffness_matrix`` and against a finite difference of the
+    wires' wrench.
     """
 
     def __init__(self, weights=(0.3, 0.3, 0.4), normalization="elastic"):
@@ -268,10 +267,9 @@ class StiffnessObjective:
                              "the wire lengths and attachment vectors")
         _float_only(geometry.J, "geometry.J")
         s = np.empty(geometry.lengths.shape[0])
-        const = kernels.stiffness_coefficients(geometry.J, geometry.lengths,
-                                               geometry.attachment_vectors,
-                                               geometry.unit_vectors, self._ea_of(rig),
-                                               self.weights, self._elastic, s)
+        const = compiled(formulas.stiffness_objective)(
+            geometry.attachment_vectors, geometry.unit_vectors, geometry.lengths,
+            self._ea_of(rig), self.weights, self._elastic, s)
         if not math.isfinite(const):
             raise ValueError("StiffnessObjective: the zero-tension elastic stiffness is not > 0 "
                              "at this pose (a wire of zero EA or infinite length?); use "
@@ -364,7 +362,7 @@ class _Problem:
 
 
 def _active_labels(codes) -> tuple:
-    # kernels.assemble_tensions' codes as ((wire, "max" | "min"), ...), wire by wire.
+    # numerics.assemble_tensions' codes as ((wire, "max" | "min"), ...), wire by wire.
     out = []
     for i, code in enumerate(codes.tolist()):
         if code:
@@ -461,7 +459,7 @@ class TensionSolver:
             if N.shape != (m, k):
                 raise ValueError(f"N (null-space basis) has shape {N.shape}; pass ({m}, {k}), "
                                  f"e.g. kinematics.null_space_basis(J)")
-            jn, size = kernels.null_space_residual(J, N)
+            jn, size = numerics.null_space_residual(J, N)
             if not jn <= 1e-8 * max(1.0, size):
                 raise ValueError(f"N is not a null-space basis of J: max |J N| = {jn:.3e}; "
                                  f"compute it with kinematics.null_space_basis(J) at this pose")
@@ -473,7 +471,7 @@ class TensionSolver:
         """The :class:`_Problem` from validated inputs (subclasses extend this)."""
         T_bar = _min_norm(J, F)
         lo, hi = np.empty(self.m), np.empty(self.m)
-        scale = kernels.lambda_bounds(eta, phi, T_bar, lo, hi)
+        scale = numerics.lambda_bounds(eta, phi, T_bar, lo, hi)
         return _Problem(geometry, J, F, eta, phi, N, T_bar, lo, hi, previous, scale)
 
     def _solve_prepared(self, prob: _Problem) -> TensionResult:
@@ -522,7 +520,7 @@ class TensionSolver:
         lam = np.array(lam, dtype=float)
         T = np.empty(self.m)
         codes = np.empty(self.m, dtype=np.int64)
-        kernels.assemble_tensions(prob.T_bar, prob.N, lam, prob.eta, prob.phi,
+        numerics.assemble_tensions(prob.T_bar, prob.N, lam, prob.eta, prob.phi,
                                   self.feasibility_tol * prob.scale, T, codes)
         lam.flags.writeable = False
         T.flags.writeable = False

@@ -9,7 +9,7 @@ two lines of one wire are parallel and skipped, which leaves
 4 m (m - 1) / 2 = 112 points for m = 8), keep the points that satisfy all
 2m inequalities, and take the best. :func:`polygon_vertices` is vectorised with
 numpy (index tables built once); the solver runs the same enumeration compiled
-(:func:`cdpr_drake.kernels.best_polygon_vertex`), which also skips the feasibility
+(:func:`cdpr_drake.numerics.best_polygon_vertex`), which also skips the feasibility
 check of every candidate that cannot beat the best vertex so far.
 """
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cdpr_drake import kernels
+from cdpr_drake import numerics
 from cdpr_drake.tension.common import StiffnessSolverBase
 
 __all__ = ["PolygonSolver", "polygon_vertices"]
@@ -129,6 +129,6 @@ class PolygonSolver(StiffnessSolverBase):
 
     def _optimize(self, prob, lo, hi):
         lam = np.empty(2)
-        if not kernels.best_polygon_vertex(prob.N, lo, hi, prob.c, VERTEX_TOL * prob.scale, lam):
+        if not numerics.best_polygon_vertex(prob.N, lo, hi, prob.c, VERTEX_TOL * prob.scale, lam):
             return None
         return lam, "polygon-vertices"

@@ -165,7 +165,7 @@ def test_faster_sampling_is_allowed():
 @pytest.mark.parametrize("period", [2e-3, 0.01, -1e-3, float("nan")])
 def test_slow_or_bad_servo_period_raises(period):
     for cls in (PdFeedforwardController, PdController):
-        with pytest.raises(ValueError, match="MODEL-NOTES 4"):
+        with pytest.raises(ValueError, match=r"docs/model.md §9.4"):
             cls(RIG, KP, KD, servo_period=period)
 
 

@@ -1,0 +1,146 @@
+"""Every block converts to AutoDiffXd (and, where its formulas have no branch, Expression),
+and the converted block computes the float block's values: the pattern of Drake's
+bindings/pydrake/systems/test/custom_test.py (loop over scalar types, build a context by hand,
+check outputs). The whole closed loop then converts too, and its AutoDiffXd Jacobian is the
+central difference of the float derivatives."""
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.symbolic import Evaluate, Expression, Variable
+
+import cdpr_drake as cd
+from cdpr_drake.scenario import TensionOptimizerConfig
+from cdpr_drake.systems.controller import PdController_, PdFeedforwardController_
+from cdpr_drake.systems.reference import (
+    DesiredTrajectorySource_, JointSpaceReference_, MOTION_SIZE)
+from cdpr_drake.systems.tension_optimizer import TensionOptimizer_
+from cdpr_drake.trajectory import PitchRamp
+
+RIG = cd.load_rig()
+M = RIG.num_wires
+RNG = np.random.default_rng(11)
+
+
+def _value(v):
+    return float(v.value()) if isinstance(v, AutoDiffXd) else float(v)
+
+
+def _fix(system, context, values):
+    for name, value in values.items():
+        system.GetInputPort(name).FixValue(context, value)
+
+
+@pytest.mark.parametrize("template", [PdFeedforwardController_, PdController_])
+@pytest.mark.parametrize("T", [float, AutoDiffXd, Expression])
+def test_servos_compute_the_same_torque_in_every_scalar_type(template, T):
+    inputs = {"joint_reference": RNG.normal(size=3 * M), "desired_tension": RNG.uniform(10, 900, M),
+              "drive_state": RNG.normal(size=2 * M)}
+    reference = template[float](RIG)
+    expected = reference.GetOutputPort("torque").Eval(
+        _fixed(reference, inputs))
+    system = template[T](RIG)
+    ctx = system.CreateDefaultContext()
+    _fix(system, ctx, {k: np.array([T(v) for v in x], dtype=object) if T is not float else x
+                       for k, x in inputs.items()})
+    torque = system.GetOutputPort("torque").Eval(ctx)
+    if T is Expression:
+        torque = Evaluate(torque).ravel()
+    np.testing.assert_allclose([_value(v) for v in torque], expected, rtol=1e-14)
+    # The converted float block (ToScalarType round trip) is the same block.
+    converted = reference.ToAutoDiffXd().ToScalarType[float]()
+    np.testing.assert_allclose(converted.GetOutputPort("torque").Eval(_fixed(converted, inputs)),
+                               expected, rtol=1e-15)
+
+
+def _fixed(system, inputs):
+    ctx = system.CreateDefaultContext()
+    _fix(system, ctx, inputs)
+    return ctx
+
+
+def test_symbolic_servo_is_linear_in_its_inputs():
+    system = PdFeedforwardController_[Expression](RIG)
+    ctx = system.CreateDefaultContext()
+    xs = {name: [Variable(f"{name}{i}") for i in range(n)]
+          for name, n in (("joint_reference", 3 * M), ("desired_tension", M),
+                          ("drive_state", 2 * M))}
+    _fix(system, ctx, xs)
+    torque = system.GetOutputPort("torque").Eval(ctx)
+    assert all(e.is_polynomial() and e.Jacobian(xs["drive_state"]).shape == (2 * M,)
+               for e in torque)
+    # d tau_i / d theta_i = -Kp_i (the paper's gains).
+    kp = [-float(torque[i].Differentiate(xs["drive_state"][i]).Evaluate()) for i in range(M)]
+    np.testing.assert_allclose(kp, [10, 10, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5])
+
+
+@pytest.mark.parametrize("period", [0.0, 0.01])
+def test_joint_reference_in_autodiff_equals_float_and_carries_derivatives(period):
+    motion = PitchRamp(RIG.home_position)(0.7).motion_vector()
+    tension = RNG.uniform(50, 900, M)
+    floats = JointSpaceReference_[float](RIG, period=period)
+    fctx = _fixed(floats, {"desired_motion": motion, "desired_tension": tension})
+    floats.initialize_state(fctx)
+    expected = floats.GetOutputPort("joint_reference").Eval(fctx)
+    ad = floats.ToAutoDiffXd()
+    actx = ad.CreateDefaultContext()
+    actx.SetTimeStateAndParametersFrom(fctx)
+    tension_ad = InitializeAutoDiff(tension).ravel()
+    _fix(ad, actx, {"desired_motion": motion.astype(object), "desired_tension": tension_ad})
+    ad.initialize_state(actx)
+    out = ad.GetOutputPort("joint_reference").Eval(actx)
+    np.testing.assert_allclose(ExtractValue(out).ravel(), expected, rtol=1e-14)
+    # d theta_d,i / d T_i = l_i / (r_i (EA + T_i)) (from l0 = l EA / (EA + T)), zero across wires.
+    lengths = floats.GetOutputPort("desired_wire_length").Eval(fctx)
+    jac = ExtractGradient(out[:M])
+    np.testing.assert_allclose(np.diag(jac), lengths * RIG.ea / (RIG.r * (RIG.ea + tension) ** 2),
+                               rtol=1e-10)
+    np.testing.assert_allclose(jac - np.diag(np.diag(jac)), 0.0, atol=1e-15)
+
+
+def test_trajectory_source_and_tension_optimizer_convert():
+    source = DesiredTrajectorySource_[float](PitchRamp(RIG.home_position))
+    ad_source = source.ToAutoDiffXd()
+    ctx = ad_source.CreateDefaultContext()
+    ctx.SetTime(AutoDiffXd(1.5, [1.0]))
+    np.testing.assert_allclose(
+        ExtractValue(ad_source.GetOutputPort("desired_motion").Eval(ctx)).ravel(),
+        PitchRamp(RIG.home_position).motion_vector(1.5), rtol=1e-15)
+    optimizer = TensionOptimizer_[float](RIG, TensionOptimizerConfig(bound_margin=15.0))
+    motion = PitchRamp(RIG.home_position)(0.3).motion_vector()
+    fctx = _fixed(optimizer, {"desired_motion": motion})
+    optimizer.initialize_state(fctx)
+    ad_optimizer = optimizer.ToAutoDiffXd()
+    actx = ad_optimizer.CreateDefaultContext()
+    _fix(ad_optimizer, actx, {"desired_motion": InitializeAutoDiff(motion).ravel()})
+    ad_optimizer.initialize_state(actx)
+    out = ad_optimizer.GetOutputPort("desired_tension").Eval(actx)
+    np.testing.assert_allclose(ExtractValue(out).ravel(),
+                               optimizer.GetOutputPort("desired_tension").Eval(fctx), rtol=1e-12)
+    assert ad_optimizer.config.bound_margin == 15.0
+
+
+def test_the_closed_loop_converts_and_its_jacobian_is_the_finite_difference():
+    scenario = cd.load_scenario()
+    built = cd.build_diagram(scenario, log=False)
+    diagram = built.diagram
+    ctx = diagram.CreateDefaultContext()
+    built.set_initial_conditions(ctx)
+    x0 = ctx.get_continuous_state_vector().CopyToVector()
+    ad = diagram.ToAutoDiffXd()
+    actx = ad.CreateDefaultContext()
+    actx.SetTimeStateAndParametersFrom(ctx)
+    actx.SetContinuousState(InitializeAutoDiff(x0).ravel())
+    derivative = ad.EvalTimeDerivatives(actx).CopyToVector()
+    f0 = diagram.EvalTimeDerivatives(ctx).CopyToVector()
+    np.testing.assert_allclose(ExtractValue(derivative).ravel(), f0, rtol=1e-13, atol=1e-12)
+
+    def f(x):
+        ctx.SetContinuousState(x)
+        return diagram.EvalTimeDerivatives(ctx).CopyToVector().copy()
+
+    scale = np.maximum(np.abs(x0), 1e-3)
+    fd = np.column_stack([(f(x0 + 1e-7 * s * e) - f(x0 - 1e-7 * s * e)) / (2e-7 * s)
+                          for s, e in zip(scale, np.eye(x0.size))])
+    jac = ExtractGradient(derivative)
+    np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())

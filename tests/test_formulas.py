@@ -1,0 +1,423 @@
+"""The model formulas (cdpr_drake.formulas) against independent routes: numpy written here,
+Drake's RotationMatrix and RollPitchYaw, finite differences, hand values; and the compiled
+float version against the same source run uncompiled (numba and Python must agree, branches
+included), the AutoDiffXd run against the float one."""
+
+import ast
+import pathlib
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RollPitchYaw, RotationMatrix
+
+from cdpr_drake import formulas, load_rig
+from cdpr_drake.aero import MIN_AIRSPEED, QuasiSteadyWind, compile_aero_model, formula_arrays
+from cdpr_drake.scalars import compiled
+from cdpr_drake.systems.aircraft import aircraft_state_vector, body_constants
+from cdpr_drake.systems.drives import drive_constants
+from cdpr_drake.systems.wires import wire_constants
+
+RIG = load_rig()
+M = RIG.num_wires
+RNG = np.random.default_rng(20261215)
+
+
+def _random_state(rng, scale=1.0):
+    rpy = rng.normal(scale=0.1 * scale, size=3)
+    x = aircraft_state_vector(RIG.home_position + rng.normal(scale=0.02 * scale, size=3), rpy,
+                              rng.normal(scale=0.3 * scale, size=3),
+                              rng.normal(scale=1.0 * scale, size=3))
+    x[3:7] *= 1.0 + rng.normal(scale=1e-3)   # an integrator's |q| != 1
+    return x
+
+
+def _drake_rotation(q):
+    return RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
+
+
+def _numpy_geometry(p, R):
+    """r = R P, L = B - p - r, l = |L|, u = L / l, J = [u; r x u] on (m, 3) arrays."""
+    r = RIG.attachments @ R.T
+    L = RIG.pulleys - p - r
+    lengths = np.linalg.norm(L, axis=1)
+    u = L / lengths[:, None]
+    return r, L, lengths, u, np.vstack([u.T, np.cross(r, u).T])
+
+
+# ---- rotations ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("compile_it", [False, True])
+def test_rotation_matrix_is_drakes_for_unnormalised_quaternions(compile_it):
+    f = compiled(formulas.rotation_matrix) if compile_it else formulas.rotation_matrix
+    for _ in range(50):
+        q = RNG.normal(size=4)
+        R = np.empty((3, 3))
+        f(q, R)
+        np.testing.assert_allclose(R, _drake_rotation(q), atol=1e-15)
+
+
+@pytest.mark.parametrize("compile_it", [False, True])
+def test_roll_pitch_yaw_is_drakes_including_near_gimbal_lock(compile_it):
+    f = compiled(formulas.roll_pitch_yaw) if compile_it else formulas.roll_pitch_yaw
+    quaternions = [RNG.normal(size=4) for _ in range(200)]
+    for pitch in (np.pi / 2, -np.pi / 2, np.pi / 2 - 1e-7, -np.pi / 2 + 1e-9):
+        quaternions.append(RollPitchYaw(0.3, pitch, -1.1).ToQuaternion().wxyz())
+    quaternions.append(np.array([1.0, 0.0, 0.0, 0.0]))
+    for q in quaternions:
+        rpy = np.empty(3)
+        f(np.asarray(q, float), rpy)
+        ref = RollPitchYaw(Quaternion(q / np.linalg.norm(q))).vector()
+        # Same rotation always; same angles away from the singularity (at it, roll and yaw
+        # are not unique and only their sum or difference is defined).
+        np.testing.assert_allclose(RollPitchYaw(rpy).ToRotationMatrix().matrix(),
+                                   RollPitchYaw(ref).ToRotationMatrix().matrix(), atol=1e-9)
+        if abs(abs(ref[1]) - np.pi / 2) > 1e-3:
+            np.testing.assert_allclose(rpy, ref, atol=1e-13)
+
+
+def test_skew_cross_and_rotate_by_numpy():
+    a, b = RNG.normal(size=3), RNG.normal(size=3)
+    np.testing.assert_allclose(np.array(formulas.skew(*a)).reshape(3, 3) @ b, np.cross(a, b),
+                               atol=1e-15)
+    np.testing.assert_allclose(formulas.cross(*a, *b), np.cross(a, b), atol=1e-15)
+    R = _drake_rotation(RNG.normal(size=4))
+    Rt = formulas.matrix_tuple(R)
+    np.testing.assert_allclose(formulas.rotate(Rt, *a), R @ a, atol=1e-15)
+    np.testing.assert_allclose(formulas.rotate_transposed(Rt, *a), R.T @ a, atol=1e-15)
+
+
+# ---- wire geometry and kinematics (docs/model.md §3) -----------------------------------------
+
+class _Motion:
+    """A pose moving with constant twist rates: p(t) = p0 + v0 t + a t^2 / 2,
+    R(t) = exp([w0 t + alpha t^2 / 2]x) R0, so w(t) = w0 + alpha t (rotation about a fixed axis
+    direction is not assumed: the finite differences below use short steps)."""
+
+    def __init__(self, rng):
+        x = _random_state(rng)
+        self.p0, self.R0 = x[:3], _drake_rotation(x[3:7])
+        self.V, self.A = x[7:13], rng.normal(size=6)
+
+    def pose(self, t):
+        from cdpr_drake.kinematics import _exp_so3
+
+        p = self.p0 + self.V[:3] * t + 0.5 * self.A[:3] * t * t
+        # With w(t) = w0 + alpha t about the fixed world axes, integrate R_dot = [w]x R by
+        # many small exact steps (independent of the formula).
+        R = self.R0.copy()
+        n = 64
+        for k in range(n):
+            s = (k + 0.5) * t / n
+            R = _exp_so3((self.V[3:] + self.A[3:] * s) * (t / n)) @ R
+        return p, R
+
+
+def test_wire_kinematics_geometry_is_numpy_and_rates_are_finite_differences():
+    kinematics = compiled(formulas.wire_kinematics)
+    for _ in range(20):
+        motion = _Motion(RNG)
+        out = np.empty((formulas.WIRE_KINEMATICS_ROWS, M))
+        assert kinematics(motion.p0, motion.R0, motion.V, motion.A, RIG.attachments,
+                          RIG.pulleys, out) == -1
+        r, L, lengths, u, J = _numpy_geometry(motion.p0, motion.R0)
+        np.testing.assert_allclose(out[0:3], r.T, atol=1e-15)
+        np.testing.assert_allclose(out[3:6], L.T, atol=1e-15)
+        np.testing.assert_allclose(out[6], lengths, rtol=1e-15)
+        np.testing.assert_allclose(out[7:13], J, atol=1e-15)
+        h = 1e-5
+        (pm, Rm), (pp, Rp) = motion.pose(-h), motion.pose(h)
+        l_m, l_p = _numpy_geometry(pm, Rm)[2], _numpy_geometry(pp, Rp)[2]
+        J_m, J_p = _numpy_geometry(pm, Rm)[4], _numpy_geometry(pp, Rp)[4]
+        np.testing.assert_allclose(out[13], (l_p - l_m) / (2 * h), rtol=1e-7, atol=1e-9)
+        np.testing.assert_allclose(out[14], (l_p - 2 * lengths + l_m) / h ** 2, rtol=1e-3,
+                                   atol=1e-4)
+        np.testing.assert_allclose(out[15:21], (J_p - J_m) / (2 * h), rtol=1e-6, atol=1e-8)
+
+
+def test_wire_kinematics_names_the_wire_on_its_pulley():
+    x = _random_state(RNG, 0.0)
+    R = _drake_rotation(x[3:7])
+    pulleys = np.array(RIG.pulleys, float)
+    pulleys[3] = x[:3] + R @ RIG.attachments[3]
+    out = np.empty((formulas.WIRE_GEOMETRY_ROWS, M))
+    assert compiled(formulas.wire_kinematics)(x[:3], R, np.zeros(6), np.zeros(6),
+                                              RIG.attachments, pulleys, out) == 3
+    wires = wire_constants(RIG).copy()
+    wires[:, 3:6] = pulleys
+    lengths = np.empty(M)
+    assert compiled(formulas.wire_lengths)(x, wires, lengths) == 3
+    x[0] = np.nan
+    assert compiled(formulas.wire_lengths)(x, wire_constants(RIG), lengths) == 0
+    assert np.isnan(lengths).all()
+
+
+# ---- elastic wires (docs/model.md §6) -----------------------------------------------------
+
+@pytest.mark.parametrize("damping", [0.0, 300.0])
+def test_wire_forces_are_the_tension_law_and_J_t_by_numpy(damping):
+    wires = wire_constants(RIG, damping=np.full(M, damping))
+    l0_ref = wires[:, 9]
+    slack_seen = clipped_seen = 0
+    for _ in range(200):
+        x = _random_state(RNG)
+        theta, theta_dot = RNG.normal(scale=0.3, size=M), RNG.normal(scale=5.0, size=M)
+        t, wrench, slack = np.empty(M), np.empty(6), np.empty(M)
+        assert compiled(formulas.wire_forces)(x, np.r_[theta, theta_dot], wires, t, wrench,
+                                              slack) == -1
+        _, _, lengths, _, J = _numpy_geometry(x[:3], _drake_rotation(x[3:7]))
+        l0 = l0_ref - RIG.r * theta
+        stretch_rate = -J.T @ x[7:13] + RIG.r * theta_dot
+        law = RIG.ea / l0 * (lengths - l0) + damping * stretch_rate
+        t_ref = np.where(lengths > l0, np.maximum(law, 0.0), 0.0)
+        np.testing.assert_allclose(t, t_ref, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(wrench, J @ t_ref, rtol=1e-12, atol=1e-8)
+        np.testing.assert_array_equal(slack, (lengths <= l0).astype(float))
+        slack_seen += int(slack.sum())
+        clipped_seen += int(np.sum((t == 0.0) & (slack == 0.0)))
+    assert slack_seen > 0
+    if damping > 0:
+        assert clipped_seen > 0   # damping pushing a taut wire below zero: clipped
+
+
+def test_wire_forces_report_the_first_impossible_reel_angle():
+    wires = wire_constants(RIG)
+    drive = np.zeros(2 * M)
+    drive[[2, 5]] = wires[[2, 5], 9] / RIG.r[[2, 5]] + 1.0   # l0 < 0
+    out = np.empty(M), np.empty(6), np.empty(M)
+    assert compiled(formulas.wire_forces)(_random_state(RNG, 0.0), drive, wires, *out) == 2
+    assert out[0][2] == 0.0 and out[0][5] == 0.0
+
+
+# ---- the rigid body (docs/model.md §4) -----------------------------------------------------
+
+def test_rigid_body_rates_are_newton_euler_by_numpy():
+    body = body_constants(RIG)
+    lam = 10.0
+    m, c_B = RIG.mass, np.asarray(RIG.com, float)
+    I_c = np.asarray(RIG.inertia_com, float)
+    for _ in range(100):
+        x = _random_state(RNG)
+        wire, aero = RNG.normal(scale=50.0, size=6), RNG.normal(scale=5.0, size=6)
+        out = np.empty(13)
+        n2 = compiled(formulas.rigid_body_rates)(x, wire, aero, body, lam, out)
+        q, w = x[3:7], x[10:13]
+        assert n2 == pytest.approx(q @ q, rel=1e-15)
+        # Newton-Euler through C in world coordinates, written here with numpy.
+        R = _drake_rotation(q)
+        f, m_o = wire[:3] + aero[:3], wire[3:] + aero[3:]
+        r_c = R @ c_B
+        I_cW = R @ I_c @ R.T
+        alpha = np.linalg.solve(I_cW, m_o - np.cross(r_c, f) - np.cross(w, I_cW @ w))
+        a_o = f / m + RIG.gravity - np.cross(alpha, r_c) - np.cross(w, np.cross(w, r_c))
+        # 1/2 (0, w) (x) q as a 4x4 matrix.
+        Omega = 0.5 * np.array([[0, -w[0], -w[1], -w[2]], [w[0], 0, -w[2], w[1]],
+                                [w[1], w[2], 0, -w[0]], [w[2], -w[1], w[0], 0]])
+        q_dot = Omega @ q + lam * (1.0 - q @ q) * q
+        np.testing.assert_allclose(out, np.concatenate([x[7:10], q_dot, a_o, alpha]),
+                                   rtol=1e-11, atol=1e-10)
+
+
+# ---- drives, bounds, reference, servo (docs/model.md §5, §8.1, §9) -----------------------------
+
+def test_drive_rates_are_eq_12_with_saturation():
+    drives = drive_constants(RIG)
+    a, c, r = np.asarray(RIG.a), np.asarray(RIG.c), np.asarray(RIG.r)
+    saturated_seen = 0
+    for _ in range(50):
+        x = RNG.normal(size=3 * M)
+        tau = RNG.normal(scale=20.0, size=M)
+        t = RNG.uniform(0, 900, M)
+        out = np.empty(3 * M)
+        compiled(formulas.drive_rates)(x, tau, t, drives, out)
+        tau_sat = np.clip(tau, RIG.tau_min, RIG.tau_max)
+        np.testing.assert_allclose(out[:M], x[M:2 * M], rtol=0, atol=0)
+        np.testing.assert_allclose(out[M:2 * M], (tau_sat - c * x[M:2 * M] - r * t) / a,
+                                   rtol=1e-12)
+        np.testing.assert_array_equal(out[2 * M:], (tau != tau_sat).astype(float))
+        saturated_seen += int(out[2 * M:].sum())
+    assert saturated_seen > 10
+
+
+def test_tension_bounds_are_eq_20():
+    limits = [np.asarray(getattr(RIG, k), float)
+              for k in ("a", "c", "r", "tau_min", "tau_max", "t_min", "t_max")]
+    a, c, r, tau_min, tau_max, t_min, t_max = limits
+    th_d, th_dd = RNG.normal(scale=50.0, size=M), RNG.normal(scale=5000.0, size=M)
+    th_dd[0] = 15000.0   # a theta_ddot alone takes 11 of the 15.8 N m: the torque limit binds
+    eta, phi = np.empty(M), np.empty(M)
+    compiled(formulas.tension_bounds)(th_d, th_dd, *limits, eta, phi)
+    drive = a * th_dd + c * th_d
+    np.testing.assert_allclose(phi, np.minimum(t_max, (tau_max - drive) / r), rtol=1e-13)
+    np.testing.assert_allclose(eta, np.maximum(t_min, (tau_min - drive) / r), rtol=1e-13)
+    assert phi[0] < t_max[0] and np.any(phi == t_max)
+    th_d[3] = np.nan                                  # NaN in, NaN out (as numpy's min/max)
+    compiled(formulas.tension_bounds)(th_d, th_dd, *limits, eta, phi)
+    assert np.isnan(eta[3]) and np.isnan(phi[3]) and np.isfinite(np.delete(eta, 3)).all()
+
+
+def test_held_joint_reference_is_the_taylor_hold_pre_stretched():
+    l0_ref = wire_constants(RIG)[:, 9]
+    consts = np.ascontiguousarray(np.column_stack([RIG.ea, RIG.r, l0_ref]))
+    for _ in range(20):
+        held = np.concatenate([l0_ref + RNG.normal(scale=0.01, size=M),
+                               RNG.normal(scale=0.1, size=M), RNG.normal(size=M), [0.37]])
+        tau, t = RNG.uniform(0, 0.01), RNG.uniform(0, 800, M)
+        out, lengths_out = np.empty(3 * M), np.empty(M)
+        compiled(formulas.held_joint_reference)(held, tau, t, consts, out, lengths_out)
+        l, ld, ldd = held[:M], held[M:2 * M], held[2 * M:3 * M]
+        length = l + ld * tau + 0.5 * ldd * tau ** 2
+        rate = ld + ldd * tau
+        scale = RIG.ea / (RIG.ea + t)
+        np.testing.assert_allclose(out[:M], (l0_ref - length * scale) / RIG.r, rtol=1e-12)
+        np.testing.assert_allclose(out[M:2 * M], -rate * scale / RIG.r, rtol=1e-12)
+        np.testing.assert_allclose(out[2 * M:3 * M], -ldd * scale / RIG.r, rtol=1e-12)
+        np.testing.assert_allclose(lengths_out, length, rtol=1e-14)
+        # At tau = 0 the hold is the reference of the sampled lengths themselves.
+        direct = np.empty(3 * M)
+        compiled(formulas.joint_reference)(l, ld, ldd, t, consts, direct)
+        compiled(formulas.held_joint_reference)(held, 0.0, t, consts, out, lengths_out)
+        np.testing.assert_allclose(out, direct, rtol=1e-15)
+
+
+def test_joint_angles_make_the_tension_law_give_the_tension_back():
+    """theta_d from joint_angles, then the tension law at that reel angle: T again."""
+    for _ in range(20):
+        length, t = RNG.uniform(0.3, 0.9), RNG.uniform(0.0, 1200.0)
+        theta, _, _ = formulas.joint_angles(length, 0.0, 0.0, t, 94247.0, 0.01, 0.61)
+        l0 = 0.61 - 0.01 * theta
+        assert formulas.wire_tension(length - l0, 0.0, l0, 94247.0, 0.0) == pytest.approx(
+            t, rel=1e-9, abs=1e-9)
+
+
+# ---- Eq. 19 wrenches (docs/model.md §9.3) --------------------------------------------------
+
+def test_feedforward_wrench_is_gravity_minus_the_inertial_wrench():
+    from cdpr_drake.dynamics import inertia_constants
+
+    inertia = inertia_constants(RIG)
+    for _ in range(20):
+        R = _drake_rotation(RNG.normal(size=4))
+        V, A = RNG.normal(size=6), RNG.normal(size=6)
+        g, w, F = np.empty(6), np.empty(6), np.empty(6)
+        Rt = formulas.matrix_tuple(R)
+        formulas.gravity_wrench(Rt, inertia, g)
+        formulas.inertial_wrench(Rt, V, A, inertia, w)
+        compiled(formulas.feedforward_wrench)(R, V, A, inertia, F)
+        np.testing.assert_allclose(F, g - w, rtol=1e-13, atol=1e-13)
+        # The weight by hand: [m g; (R c) x m g].
+        mg = RIG.mass * RIG.gravity
+        np.testing.assert_allclose(g, np.r_[mg, np.cross(R @ RIG.com, mg)], rtol=1e-14)
+
+
+# ---- stiffness (docs/model.md §7) ----------------------------------------------------------
+
+def test_diagonal_stiffness_is_the_diagonal_of_the_full_matrix():
+    for _ in range(20):
+        x = _random_state(RNG)
+        r, _, lengths, u, _ = _numpy_geometry(x[:3], _drake_rotation(x[3:7]))
+        t = RNG.uniform(10, 1200, M)
+        K = np.empty((6, 6))
+        compiled(formulas.stiffness_matrix)(r, u, lengths, RIG.ea, t, K)
+        offset, slope = np.empty(6), np.empty((6, M))
+        compiled(formulas.diagonal_stiffness)(r, u, lengths, RIG.ea, offset, slope)
+        np.testing.assert_allclose(offset + slope @ t, np.diag(K), rtol=1e-12)
+        weights = RNG.uniform(0, 1, 6)
+        s = np.empty(M)
+        const = compiled(formulas.stiffness_objective)(r, u, lengths, RIG.ea, weights, True, s)
+        np.testing.assert_allclose(const + s @ t, np.sum(weights * np.diag(K) / offset),
+                                   rtol=1e-12)
+        const = compiled(formulas.stiffness_objective)(r, u, lengths, RIG.ea, weights, False, s)
+        np.testing.assert_allclose(const + s @ t, weights @ np.diag(K), rtol=1e-12)
+
+
+# ---- numba and Python run the same source alike --------------------------------------------
+
+def _cases(rng):
+    """(formula, arguments, indices of output arguments) at random inputs."""
+    x = _random_state(rng, 3.0)
+    R = _drake_rotation(x[3:7])
+    model = compile_aero_model(QuasiSteadyWind())
+    drive = np.r_[rng.normal(scale=0.3, size=M), rng.normal(scale=5, size=M)]
+    t = rng.uniform(0, 900, M)
+    r, _, lengths, u, _ = _numpy_geometry(x[:3], R)
+    return [
+        (formulas.wire_forces, [x, drive, wire_constants(RIG, damping=np.full(M, 300.0)),
+                                np.empty(M), np.empty(6), np.empty(M)], (3, 4, 5)),
+        (formulas.wire_lengths, [x, wire_constants(RIG), np.empty(M)], (2,)),
+        (formulas.wire_kinematics, [x[:3], R, x[7:13], rng.normal(size=6), RIG.attachments,
+                                    RIG.pulleys, np.empty((21, M))], (6,)),
+        (formulas.rigid_body_rates, [x, rng.normal(size=6), rng.normal(size=6),
+                                     body_constants(RIG), 10.0, np.empty(13)], (5,)),
+        (formulas.drive_rates, [rng.normal(size=3 * M), rng.normal(scale=20, size=M), t,
+                                drive_constants(RIG), np.empty(3 * M)], (4,)),
+        (formulas.applied_torque, [rng.normal(scale=20, size=M), drive_constants(RIG),
+                                   np.empty(M), np.empty(M)], (2, 3)),
+        (formulas.servo_torque, [rng.normal(size=3 * M), rng.normal(size=2 * M), t,
+                                 rng.uniform(0.1, 10, (M, 5)), True, np.empty(M)], (5,)),
+        (formulas.aero_wrench, [x, rng.normal(size=3), *formula_arrays(model), MIN_AIRSPEED,
+                                np.empty(6)], (6,)),
+        (formulas.roll_pitch_yaw, [x[3:7], np.empty(3)], (1,)),
+        (formulas.stiffness_matrix, [r, u, lengths, RIG.ea, t, np.empty((6, 6))], (5,)),
+    ]
+
+
+def test_every_formula_compiled_equals_the_same_source_uncompiled():
+    rng = np.random.default_rng(3)
+    for k in range(30):
+        for formula, args, outputs in _cases(rng):
+            a = [v.copy() if isinstance(v, np.ndarray) else v for v in args]
+            b = [v.copy() if isinstance(v, np.ndarray) else v for v in args]
+            ra, rb = compiled(formula)(*a), formula(*b)
+            assert ra == rb or (np.isnan(ra) and np.isnan(rb)), formula.__name__
+            for i in outputs:
+                np.testing.assert_allclose(a[i], b[i], rtol=1e-13, atol=1e-12,
+                                           err_msg=formula.__name__)
+
+
+def test_formulas_on_autodiff_carry_derivatives_equal_to_finite_differences():
+    """wire_forces on AutoDiffXd (the uncompiled source): values equal to the compiled float
+    run, gradients equal to central differences of it."""
+    wires = wire_constants(RIG, damping=np.full(M, 300.0))
+    forces = compiled(formulas.wire_forces)
+    x = _random_state(RNG, 0.2)
+    drive = np.r_[np.full(M, 1e-3), np.zeros(M)]
+    z = np.r_[x, drive]
+
+    def f(zz):
+        t, w, s = np.empty(M), np.empty(6), np.empty(M)
+        forces(zz[:13], zz[13:], wires, t, w, s)
+        return np.r_[t, w]
+
+    zad = InitializeAutoDiff(z).ravel()
+    t, w, s = (np.empty(n, dtype=object) for n in (M, 6, M))
+    formulas.wire_forces(zad[:13], zad[13:], wires, t, w, s)
+    y = np.array([v if isinstance(v, AutoDiffXd) else AutoDiffXd(v) for v in np.r_[t, w]])
+    np.testing.assert_allclose(ExtractValue(y).ravel(), f(z), rtol=1e-13)
+    h = 1e-7
+    fd = np.column_stack([(f(z + h * e) - f(z - h * e)) / (2 * h) for e in np.eye(z.size)])
+    grad = np.array([np.pad(v.derivatives(), (0, z.size - v.derivatives().size)) for v in y])
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-4 * np.abs(fd).max())
+
+
+# ---- the cache rule --------------------------------------------------------------------------
+
+def test_compiled_code_lives_in_modules_that_import_no_other_package_module():
+    """numba's disk cache notices a change only in a compiled function's own file: a compiled
+    function must not call one from another module of the package, or an edit there would run
+    stale code. So only formulas.py and numerics.py define compiled code (scalars.py compiles
+    formulas' own functions), and neither imports another module of the package."""
+    package = pathlib.Path(formulas.__file__).parent
+    compiling = set()
+    for path in package.rglob("*.py"):
+        text = path.read_text()
+        if "njit" in text or "register_jitable" in text or "@overload" in text:
+            compiling.add(path.relative_to(package).as_posix())
+    assert compiling == {"formulas.py", "numerics.py", "scalars.py"}
+    for name in ("formulas.py", "numerics.py"):
+        for node in ast.walk(ast.parse((package / name).read_text())):
+            if isinstance(node, ast.ImportFrom):
+                assert not (node.module or "").startswith("cdpr_drake"), (name, node.module)
+            if isinstance(node, ast.Import):
+                assert not any(a.name.startswith("cdpr_drake") for a in node.names), name
