@@ -3,6 +3,7 @@
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from cdpr_drake.scenario import load_scenario
 from cdpr_drake.simulate import Results, signal_columns
 
 RIG = load_rig()
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _tiny(duration=0.05):
@@ -229,6 +231,9 @@ def test_main_quick_writes_json_and_png(tmp_path, capsys):
     for heading in ("1. The paper's manoeuvre", "2. Work-precision", "3. Tension block",
                     "4. Batch API", "5. Blocks", "Targets:"):
         assert heading in printed
+    # The optimisation record is a document of the repository, named in the output.
+    assert data["optimisation_log"] == "docs/performance.md" and data["optimisation_log"] in printed
+    assert os.path.isfile(os.path.join(REPO, data["optimisation_log"]))
     assert any(c.startswith("reference") for c in calls) and len(calls) >= 5
 
 

@@ -1,0 +1,64 @@
+"""``cdpr-drake bench``: the performance benchmark (issue 5), measured in one run on this machine.
+
+:func:`main` runs every part, prints a report and writes ``bench.json`` and
+``work_precision.png`` into the output folder:
+
+1. **Manoeuvre** (:mod:`~cdpr_drake.bench.manoeuvre`) -- the paper's 4-s pitch ramp with
+   the full diagram (loggers included) for both tension criteria (stiffness LP, minimum
+   tension): wall time, real-time factor, derivative evaluations, steps, microseconds per
+   derivative evaluation, peak memory; and its accuracy against a tight-tolerance
+   reference run (:data:`REFERENCE_SETTING`). Run with the scenario's own integrator
+   settings and with the fastest setting of part 2 that keeps every RMS within 1 % of
+   the reference.
+2. **Work-precision** (same module) -- wall time against error for the integrators Drake
+   offers that suit this system (:data:`WORK_PRECISION_CONFIGS`); the fastest one within 1 %.
+3. **Tension block** (:mod:`~cdpr_drake.bench.tension_solvers`) -- microseconds per solve
+   over the poses of the manoeuvre (desired pose on the pitch ramp, Eq. 19 feed-forward
+   wrench, Eq. 20 bounds, null-space basis aligned along the path): the stiffness LP with
+   its program reused (updated between solves), the same LP rebuilt per call, the paper's
+   Steps 1-4, the polygon method, the minimum-tension QP and scipy.optimize.linprog
+   (HiGHS) as an outside reference; and their agreement (max relative objective
+   difference to the LP).
+4. **Batch analysis** (:mod:`~cdpr_drake.bench.batch_api`) -- :mod:`cdpr_drake.batch` on
+   N = 1e5 random poses: poses per second for the geometry and J, the null space,
+   feasibility under gravity, K_beta_beta, and all together.
+5. **Blocks** (:mod:`~cdpr_drake.bench.blocks`) -- microseconds per evaluation of each
+   block of the diagram on its own and of the whole diagram's derivative, and where each
+   manoeuvre run's wall time goes.
+6. **Long run** (:mod:`~cdpr_drake.bench.long_run`; not with ``quick``) -- a 60-s
+   simulation in a fresh process: its peak resident memory
+   (:mod:`~cdpr_drake.bench.memory` says how memory is measured).
+
+:mod:`~cdpr_drake.bench.settings` holds what is run and the targets,
+:mod:`~cdpr_drake.bench.report` the printed report, the README section and the JSON. Speed
+figures live in the output only (the tests check structure and agreement); the record of
+the optimisation steps, with their before/after figures, is ``docs/performance.md``.
+"""
+
+from cdpr_drake.bench.batch_api import batch_benchmark
+from cdpr_drake.bench.blocks import DERIVATIVE_PATH_OUTPUTS, block_timings, time_budget
+from cdpr_drake.bench.long_run import long_run_memory, long_run_scenario
+from cdpr_drake.bench.manoeuvre import (
+    accuracy_against, fastest_within, manoeuvre_benchmark, plot_work_precision, reference_runs,
+    run_timed, tracking_errors, work_precision)
+from cdpr_drake.bench.report import (
+    PERFORMANCE_RECORD, README_END, README_START, format_report, render_readme_section)
+from cdpr_drake.bench.settings import (
+    QUICK_CONFIGS, REFERENCE_SETTING, TARGETS, WORK_PRECISION_CONFIGS, IntegratorSetting,
+    configure)
+from cdpr_drake.bench.suite import main
+from cdpr_drake.bench.tension_solvers import manoeuvre_poses, tension_benchmark
+
+__all__ = [
+    "IntegratorSetting", "WORK_PRECISION_CONFIGS", "QUICK_CONFIGS", "REFERENCE_SETTING",
+    "TARGETS", "configure",
+    "tracking_errors", "accuracy_against", "run_timed", "reference_runs", "manoeuvre_benchmark",
+    "work_precision", "fastest_within", "plot_work_precision",
+    "manoeuvre_poses", "tension_benchmark",
+    "batch_benchmark",
+    "DERIVATIVE_PATH_OUTPUTS", "block_timings", "time_budget",
+    "long_run_scenario", "long_run_memory",
+    "PERFORMANCE_RECORD", "README_START", "README_END", "format_report",
+    "render_readme_section",
+    "main",
+]

@@ -1,0 +1,220 @@
+"""The benchmark's outputs: the printed report, the README section and ``bench.json``.
+
+Pure functions of the results dict that :func:`cdpr_drake.bench.main` builds; the record of
+the optimisation steps and their figures is ``docs/performance.md``
+(:data:`PERFORMANCE_RECORD`), not part of the output.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+
+import numpy as np
+
+from cdpr_drake.bench.settings import REFERENCE_SETTING, TARGETS
+
+__all__ = ["PERFORMANCE_RECORD", "README_START", "README_END", "target_table", "format_report",
+           "render_readme_section", "write_results"]
+
+#: Where the optimisation steps and their before/after figures are recorded (repository path).
+PERFORMANCE_RECORD = "docs/performance.md"
+
+#: The README's bench table lies between these markers (``cdpr-drake bench --update-readme``).
+README_START = "<!-- bench:start -->"
+README_END = "<!-- bench:end -->"
+
+
+def target_table(results) -> dict:
+    """Each of :data:`TARGETS` with its measured value, whether it is met and the ratio
+    measured / target (target / measured for an upper bound): above 1 is better."""
+    measured = {
+        "realtime_factor": results.get("best_realtime_factor"),
+        "tension_lp_us": _get(results, "tension_block", "methods", "stiffness_lp",
+                              "us_per_solve"),
+        "polygon_us": _get(results, "tension_block", "methods", "polygon", "us_per_solve"),
+        "batch_poses_per_s": _get(results, "batch", "timings", "all_together", "poses_per_s"),
+        "long_run_peak_rss_mb": (None if _get(results, "long_run", "error")
+                                 else _get(results, "long_run", "process_peak_rss_mb")),
+    }
+    out = {}
+    for key, (op, value, what) in TARGETS.items():
+        m = measured[key]
+        if m is None:
+            out[key] = {"target": f"{op} {value:g}", "what": what, "measured": None}
+            continue
+        met = m >= value if op == ">=" else m <= value
+        ratio = m / value if op == ">=" else value / m
+        out[key] = {"target": f"{op} {value:g}", "what": what, "measured": m, "met": bool(met),
+                    "ratio_to_target": ratio}
+    return out
+
+
+def _get(d, *keys):
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+def format_report(results) -> str:
+    """The printed report of :func:`cdpr_drake.bench.main`'s results."""
+    lines = ["cdpr-drake bench: " + results["machine"]["platform"]
+             + f", {results['machine']['cpus']} CPUs, drake {results['machine']['drake']}"]
+    lines.append("")
+    lines.append("1. The paper's manoeuvre, full diagram, fastest of "
+                 + str(len(next(iter(results["manoeuvre"].values()), {}).get("wall_times", [1])))
+                 + " runs (accuracy vs reference: " + REFERENCE_SETTING.describe() + ")")
+    lines.append(f"   {'run':34s} {'wall s':>7s} {'RTF':>6s} {'evals':>7s} {'steps':>6s} "
+                 f"{'us/ev':>6s} {'peakMB':>7s} {'+MB':>5s} {'dRMS% p/x/z':>20s}")
+    for key, e in results["manoeuvre"].items():
+        acc = e.get("accuracy", {})
+        d = "/".join(f"{acc.get(k + '_err_rms_diff_percent', float('nan')):.3f}"
+                     for k in ("pitch", "x", "z"))
+        lines.append(f"   {key:34s} {e.get('wall_time', float('nan')):7.2f} "
+                     f"{e.get('realtime_factor', float('nan')):6.2f} "
+                     f"{e.get('derivative_evaluations', 0):7d} {e.get('steps', 0):6d} "
+                     f"{e.get('us_per_derivative', float('nan')):6.1f} "
+                     f"{e.get('peak_rss_mb', float('nan')):7.1f} "
+                     f"{e.get('peak_rss_increase_mb', float('nan')):5.1f} {d:>20s}")
+    for crit, st in results.get("reference_stats", {}).items():
+        lines.append(f"   reference {crit}: {st['wall_time']:.1f} s, "
+                     f"{st['derivative_evaluations']} evaluations, {st['steps']} steps")
+    mem = next(iter(results["manoeuvre"].values()), {}).get("memory_method", "")
+    lines.append(f"   memory: {mem}")
+    lines.append("")
+    lines.append("2. Work-precision (stiffness criterion; errors vs the reference)")
+    lines.append(f"   {'setting':38s} {'wall s':>7s} {'evals':>7s} {'steps':>6s} "
+                 f"{'max|dpitch|':>11s} {'max|dp| m':>10s} {'max dRMS%':>9s}")
+    for r in results["work_precision"]:
+        if r.get("stable"):
+            lines.append(f"   {r['name']:38s} {r['wall_time']:7.2f} "
+                         f"{r['derivative_evaluations']:7d} {r['steps']:6d} "
+                         f"{r['max_pitch_diff']:11.2e} {r['max_position_diff']:10.2e} "
+                         f"{r['max_rms_diff_percent']:9.3f}")
+        else:
+            lines.append(f"   {r['name']:38s} {r.get('wall_time', float('nan')):7.2f} "
+                         f"{r.get('derivative_evaluations', 0):7d} "
+                         f"{r.get('steps', 0):6d}   unstable / failed")
+    best = results.get("fastest_within_1_percent")
+    lines.append(f"   fastest with every RMS within 1 %: {best or 'none'}")
+    lines.append("")
+    tb = results.get("tension_block")
+    if tb:
+        lines.append(f"3. Tension block, {tb['poses']} poses of the manoeuvre "
+                     f"({tb['feasible_poses']} feasible)")
+        for key, e in tb["methods"].items():
+            agree = e.get("max_rel_objective_diff")
+            extra = (f"  max rel objective diff {agree:.1e}, max |dT| "
+                     f"{e.get('max_tension_diff_N', float('nan')):.2e} N"
+                     if agree is not None else f"  ({e.get('note', '')})")
+            lines.append(f"   {key:22s} {e['us_per_solve']:8.1f} us/solve{extra}")
+        lines.append("")
+    bb = results.get("batch")
+    if bb:
+        lines.append(f"4. Batch API, N = {bb['poses']} poses "
+                     f"(feasibility: {bb['feasibility_method']}, "
+                     f"{100 * bb['feasible_fraction']:.1f} % feasible under gravity)")
+        for key, e in bb["timings"].items():
+            lines.append(f"   {key:24s} {e['poses_per_s']:12.3g} poses/s "
+                         f"({e['seconds'] * 1e3:.1f} ms)")
+        ck = bb["check"]
+        lines.append(f"   vs scalar on {ck['poses']} poses: geometry {ck['max_geometry_diff']:.1e}, "
+                     f"N N^T {ck['max_projector_diff']:.1e}, K_bb rel "
+                     f"{ck['max_rel_k_beta_beta_diff']:.1e}, feasibility "
+                     f"{ck['feasibility_agreement']}/{ck['poses']}")
+        lines.append("")
+    bl = results.get("blocks")
+    if bl:
+        lines.append("5. Blocks, us per evaluation (alone, CPU time): " + ", ".join(
+            f"{k} {v:.1f}" for k, v in bl["per_evaluation_us"].items()))
+        if bl["per_sample_us"]:
+            lines.append("   per sample: " + ", ".join(f"{k} {v:.0f}"
+                                                       for k, v in bl["per_sample_us"].items()))
+        lines.append(f"   whole diagram derivative: {bl['diagram_derivative_us']:.1f} us; one log "
+                     f"sample, beyond it: {bl.get('log_sample_us', float('nan')):.1f} us")
+        for key, tb in results.get("time_budget", {}).items():
+            f = tb["fraction"]
+            lines.append(f"   where the time of {key} ({tb['wall_time']:.2f} s) goes: "
+                         + ", ".join(f"{k.replace('_', ' ')} {100 * v:.0f} %"
+                                     for k, v in f.items())
+                         + (" (estimates from per-call timings taken apart from the run)"
+                            if tb["estimated_over_wall"] <= 1.0 else
+                            f" (the per-call timings add up to "
+                            f"{100 * tb['estimated_over_wall']:.0f} % of the wall time: the "
+                            f"machine was slower while they ran)"))
+        lines.append(f"   the optimisation steps, each with its before/after figures: "
+                     f"{PERFORMANCE_RECORD}")
+        lines.append("")
+    lr = results.get("long_run")
+    if lr:
+        lines.append(f"6. {lr['duration']:g}-s simulation in a fresh process: "
+                     f"{lr['wall_time']:.1f} s wall, {lr['realtime_factor']:.2f}x real time, "
+                     f"peak RSS {lr['process_peak_rss_mb']:.0f} MB (pitch ramp slowed to the "
+                     f"paper's sweep over the longer time)")
+        if lr.get("error"):
+            lines.append(f"   FAILED: {lr['error']}")
+        lines.append("")
+    lines.append("Targets:")
+    for key, t in results["targets"].items():
+        if t.get("measured") is None:
+            lines.append(f"   {key:22s} {t['target']:>10s}  not measured")
+        else:
+            lines.append(f"   {key:22s} {t['target']:>10s}  measured {t['measured']:.4g} "
+                         f"({'met' if t['met'] else 'NOT met'}, {t['ratio_to_target']:.2f}x "
+                         f"the target)  {t['what']}")
+    return "\n".join(lines)
+
+
+def render_readme_section(results) -> str:
+    """A Markdown summary of a benchmark run for the README (targets and the manoeuvre)."""
+    m = results["machine"]
+    lines = [f"Measured by `make bench` on {m['platform']}, {m['cpus']} CPUs, drake {m['drake']}"
+             + (" (quick mode: a smoke test)" if results.get("quick") else "") + ":", "",
+             "| quantity | target | measured | met |", "|---|---:|---:|:---:|"]
+    for key, t in results["targets"].items():
+        value = t.get("measured")
+        shown = "—" if value is None else f"{value:.3g}"
+        met = "—" if value is None else ("yes" if t["met"] else "**no**")
+        lines.append(f"| {t['what']} | {t['target']} | {shown} | {met} |")
+    lines += ["", "| manoeuvre run | wall [s] | × real time | derivative evaluations | "
+              "µs per evaluation | RMS difference to reference [%] |", "|---|---:|---:|---:|---:|---:|"]
+    for name, e in results["manoeuvre"].items():
+        if "wall_time" not in e:
+            continue
+        acc = e.get("accuracy", {}).get("max_rms_diff_percent")
+        lines.append(f"| {name} | {e['wall_time']:.2f} | {e['realtime_factor']:.2f} | "
+                     f"{e['derivative_evaluations']} | {e['us_per_derivative']:.0f} | "
+                     f"{'—' if acc is None else f'{acc:.3f}'} |")
+    repeats = len(next(iter(results["manoeuvre"].values()), {}).get("wall_times", [1]))
+    lines += ["", f"*scenario*: the paper scenario's integrator; *fastest*: the fastest setting of "
+              f"the work-precision table within 1 % (`{results.get('fastest_within_1_percent')}`)."
+              f" Each run is the fastest of {repeats} (the machine is shared)."]
+    return "\n".join(lines) + "\n"
+
+
+def write_results(path, results) -> str:
+    """Write the results dict as ``bench.json`` at ``path`` (atomically)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(results, f, indent=1, default=_json_default)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
