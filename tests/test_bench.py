@@ -65,6 +65,17 @@ def test_accuracy_against_hand_computed_rms():
     assert acc2["max_pitch_diff"] == pytest.approx(0.0, abs=1e-15)
 
 
+def test_accuracy_against_runs_without_common_times():
+    e = np.full((3, 10), 1e-4)
+    ref = _fake_results(*e)
+    shifted = _fake_results(*e)
+    shifted.time = ref.time + 0.001                       # between the reference's samples
+    acc = bench.accuracy_against(shifted, ref)
+    assert acc["common_samples"] == 0
+    assert acc["max_rms_diff_percent"] == math.inf
+    assert math.isnan(acc["pitch_err_rms"]) and math.isnan(acc["max_pitch_diff"])
+
+
 def test_fastest_within_picks_the_quickest_accurate_row():
     rows = [{"name": "a", "wall_time": 1.0, "max_rms_diff_percent": 0.1, "stable": True},
             {"name": "b", "wall_time": 0.5, "max_rms_diff_percent": 2.0, "stable": True},

@@ -40,7 +40,7 @@ from cdpr_drake.bench.blocks import DERIVATIVE_PATH_OUTPUTS, block_timings, time
 from cdpr_drake.bench.long_run import long_run_memory, long_run_scenario
 from cdpr_drake.bench.manoeuvre import (
     accuracy_against, fastest_within, manoeuvre_benchmark, plot_work_precision, reference_runs,
-    run_timed, tracking_errors, work_precision)
+    run_timed, work_precision)
 from cdpr_drake.bench.report import (
     PERFORMANCE_RECORD, README_END, README_START, format_report, render_readme_section)
 from cdpr_drake.bench.settings import (
@@ -52,7 +52,7 @@ from cdpr_drake.bench.tension_solvers import manoeuvre_poses, tension_benchmark
 __all__ = [
     "IntegratorSetting", "WORK_PRECISION_CONFIGS", "QUICK_CONFIGS", "REFERENCE_SETTING",
     "TARGETS", "configure",
-    "tracking_errors", "accuracy_against", "run_timed", "reference_runs", "manoeuvre_benchmark",
+    "accuracy_against", "run_timed", "reference_runs", "manoeuvre_benchmark",
     "work_precision", "fastest_within", "plot_work_precision",
     "manoeuvre_poses", "tension_benchmark",
     "batch_benchmark",

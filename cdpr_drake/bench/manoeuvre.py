@@ -9,8 +9,8 @@ evaluations: everything the run does, divided by the evaluations) and its peak m
 
 Accuracy (:func:`accuracy_against`) compares two runs of the same scenario on their common
 log times: the relative difference of the pitch, X and Z tracking-error RMS
-(:func:`tracking_errors`: actual minus desired, world frame, pitch in rad, X and Z of O'
-in m), max |pitch - pitch_ref| and max |p - p_ref|.
+(:func:`cdpr_drake.report.tracking_errors`: actual minus desired, world frame, pitch in rad,
+X and Z of O' in m), max |pitch - pitch_ref| and max |p - p_ref|.
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ import numpy as np
 from cdpr_drake.bench.memory import MemoryProbe
 from cdpr_drake.bench.settings import (
     REFERENCE_SETTING, WORK_PRECISION_CONFIGS, configure, describe_config, with_criterion)
+from cdpr_drake.report import _rms, tracking_errors
 
-__all__ = ["tracking_errors", "run_timed", "accuracy_against", "reference_runs", "manoeuvre_benchmark",
+__all__ = ["run_timed", "accuracy_against", "reference_runs", "manoeuvre_benchmark",
            "work_precision", "fastest_within", "plot_work_precision"]
 
 
@@ -31,35 +32,22 @@ def _progress(progress_factory, label):
     return None if progress_factory is None else progress_factory(label)
 
 
-def tracking_errors(results) -> dict:
-    """Actual minus desired along a run: pitch [rad] (wrapped), x, z and |p - p_d| [m]."""
-    rpy = results["aircraft_rpy"]
-    pitch = rpy[:, 1] - results["desired_rpy"][:, 1]
-    pitch = (pitch + math.pi) % (2.0 * math.pi) - math.pi
-    state, desired = results["aircraft_state"], results["desired_motion"]
-    d = state[:, 0:3] - desired[:, 0:3]
-    return {"pitch": pitch, "x": d[:, 0], "z": d[:, 2], "position": np.linalg.norm(d, axis=1)}
-
-
-def _rms(e):
-    return float(np.sqrt(np.mean(np.square(e)))) if len(e) else float("nan")
-
-
 def accuracy_against(results, reference) -> dict:
     """Accuracy of ``results`` against ``reference`` (both Results of the same scenario)
-    on their common log times: RMS of the pitch, X, Z and position tracking errors of
-    both, the relative RMS differences [%], max |pitch - pitch_ref| [rad] and
-    max |p - p_ref| [m]."""
+    on their common log times: RMS of the pitch, X, Z and position (|p - p_d|) tracking
+    errors of both, the relative RMS differences [%], max |pitch - pitch_ref| [rad] and
+    max |p - p_ref| [m]. ``max_rms_diff_percent`` is the largest of the pitch, X and Z
+    differences, inf when a run diverged or no log time is common."""
     t, tr = results.time, reference.time
     j = np.searchsorted(tr, t - 1e-9)
     jc = np.minimum(j, len(tr) - 1)
     ok = (j < len(tr)) & (np.abs(tr[jc] - t) <= 1e-9 * max(1.0, float(np.max(np.abs(t)))))
     i, j = np.flatnonzero(ok), jc[ok]
-    e, er = tracking_errors(results), tracking_errors(reference)
+    e, er = (dict(tracking_errors(r), position=_position_error(r)) for r in (results, reference))
     out = {"common_samples": int(i.size)}
     worst = 0.0
     for k in ("pitch", "x", "z", "position"):
-        a, b = _rms(e[k][i]), _rms(er[k][j])
+        a, b = (_rms(e[k][i]), _rms(er[k][j])) if i.size else (math.nan, math.nan)
         rel = abs(a - b) / b * 100.0 if b > 0 else (0.0 if a == b else float("inf"))
         out[f"{k}_err_rms"] = a
         out[f"{k}_err_rms_reference"] = b
@@ -75,6 +63,12 @@ def accuracy_against(results, reference) -> dict:
     if not (np.all(np.isfinite(results["aircraft_state"][i])) and math.isfinite(worst)):
         out["max_rms_diff_percent"] = float("inf")
     return out
+
+
+def _position_error(results):
+    """|p - p_d| of O' along a run [m]."""
+    d = results["aircraft_state"][:, 0:3] - results["desired_motion"][:, 0:3]
+    return np.linalg.norm(d, axis=1)
 
 
 def run_timed(scenario, progress=None):

@@ -7,13 +7,8 @@ the optimisation steps and their figures is ``docs/performance.md``
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
-
-import numpy as np
-
 from cdpr_drake.bench.settings import REFERENCE_SETTING, TARGETS
+from cdpr_drake.report import write_json
 
 __all__ = ["PERFORMANCE_RECORD", "README_START", "README_END", "target_table", "format_report",
            "render_readme_section", "write_results"]
@@ -196,25 +191,5 @@ def render_readme_section(results) -> str:
 
 
 def write_results(path, results) -> str:
-    """Write the results dict as ``bench.json`` at ``path`` (atomically)."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(results, f, indent=1, default=_json_default)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def _json_default(x):
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return str(x)
+    """Write the results dict as ``bench.json`` at ``path`` (atomically; NaN and inf as null)."""
+    return write_json(path, results)
