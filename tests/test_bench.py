@@ -96,6 +96,13 @@ def test_configure_sets_the_simulator_fields_on_a_copy():
     assert s.simulator_config.integration_scheme == "runge_kutta3" and s.log_period == 0.002
 
 
+def test_an_unknown_criterion_or_setting_is_named_in_the_error():
+    with pytest.raises(ValueError, match=r"criterion is 'paper'.*'stiffness', 'min_tension'"):
+        bench.manoeuvre_benchmark(_tiny(), {}, criteria=("paper",))
+    with pytest.raises(ValueError, match=r"setting_name is 'rk4'.*'rk3_1e-3'"):
+        bench.long_run_memory(0.05, setting_name="rk4")
+
+
 def test_short_runs_agree_with_the_reference():
     s = _tiny(0.05)
     refs, ref_stats = bench.reference_runs(s, criteria=("stiffness",))

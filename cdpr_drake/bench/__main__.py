@@ -1,8 +1,7 @@
-"""``python -m cdpr_drake.bench [output_folder] [--quick]``."""
+"""``python -m cdpr_drake.bench [--output folder] [--quick]``: the same as ``cdpr-drake bench``."""
 
 import sys
 
-from cdpr_drake.bench import main
+from cdpr_drake.cli import main
 
-args = [a for a in sys.argv[1:] if a != "--quick"]
-main(args[0] if args else "results/bench", quick="--quick" in sys.argv)
+sys.exit(main(["bench", *sys.argv[1:]]))

@@ -51,6 +51,9 @@ def long_run_memory(duration=60.0, setting_name=None, timeout=3600) -> dict:
     return its stats with ``process_peak_rss_mb`` (the whole process's peak RSS:
     interpreter, Drake, diagram and logs) and ``log_samples``. ``setting_name``: a name
     of :data:`WORK_PRECISION_CONFIGS`, or None for the scenario's own integrator."""
+    if setting_name is not None and setting_name not in _SETTINGS:
+        raise ValueError(f"setting_name is {setting_name!r}; use None (the scenario's "
+                         f"integrator) or one of {tuple(_SETTINGS)}")
     code = ("from cdpr_drake.bench.long_run import run_child; "
             f"run_child({float(duration)!r}, {setting_name!r})")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

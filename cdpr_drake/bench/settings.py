@@ -109,9 +109,12 @@ def with_criterion(scenario, criterion: str):
     "min_tension") with that criterion's default config."""
     from cdpr_drake.scenario import MinTensionCriterion, StiffnessCriterion
 
+    factories = {"stiffness": StiffnessCriterion, "min_tension": MinTensionCriterion}
+    if criterion not in factories:
+        raise ValueError(f"criterion is {criterion!r}; the benchmark runs one of "
+                         f"{tuple(factories)}")
     s = copy.deepcopy(scenario)
-    s.tension.criterion = {"stiffness": StiffnessCriterion,
-                           "min_tension": MinTensionCriterion}[criterion]()
+    s.tension.criterion = factories[criterion]()
     return s
 
 
