@@ -3,6 +3,7 @@
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from cdpr_drake.scenario import load_scenario
 from cdpr_drake.simulate import Results, signal_columns
 
 RIG = load_rig()
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _tiny(duration=0.05):
@@ -63,6 +65,17 @@ def test_accuracy_against_hand_computed_rms():
     assert acc2["max_pitch_diff"] == pytest.approx(0.0, abs=1e-15)
 
 
+def test_accuracy_against_runs_without_common_times():
+    e = np.full((3, 10), 1e-4)
+    ref = _fake_results(*e)
+    shifted = _fake_results(*e)
+    shifted.time = ref.time + 0.001                       # between the reference's samples
+    acc = bench.accuracy_against(shifted, ref)
+    assert acc["common_samples"] == 0
+    assert acc["max_rms_diff_percent"] == math.inf
+    assert math.isnan(acc["pitch_err_rms"]) and math.isnan(acc["max_pitch_diff"])
+
+
 def test_fastest_within_picks_the_quickest_accurate_row():
     rows = [{"name": "a", "wall_time": 1.0, "max_rms_diff_percent": 0.1, "stable": True},
             {"name": "b", "wall_time": 0.5, "max_rms_diff_percent": 2.0, "stable": True},
@@ -81,6 +94,13 @@ def test_configure_sets_the_simulator_fields_on_a_copy():
             c.simulator_config.use_error_control, c.log_period) == ("runge_kutta2", 5e-4,
                                                                      False, 0.01)
     assert s.simulator_config.integration_scheme == "runge_kutta3" and s.log_period == 0.002
+
+
+def test_an_unknown_criterion_or_setting_is_named_in_the_error():
+    with pytest.raises(ValueError, match=r"criterion is 'paper'.*'stiffness', 'min_tension'"):
+        bench.manoeuvre_benchmark(_tiny(), {}, criteria=("paper",))
+    with pytest.raises(ValueError, match=r"setting_name is 'rk4'.*'rk3_1e-3'"):
+        bench.long_run_memory(0.05, setting_name="rk4")
 
 
 def test_short_runs_agree_with_the_reference():
@@ -229,6 +249,9 @@ def test_main_quick_writes_json_and_png(tmp_path, capsys):
     for heading in ("1. The paper's manoeuvre", "2. Work-precision", "3. Tension block",
                     "4. Batch API", "5. Blocks", "Targets:"):
         assert heading in printed
+    # The optimisation record is a document of the repository, named in the output.
+    assert data["optimisation_log"] == "docs/performance.md" and data["optimisation_log"] in printed
+    assert os.path.isfile(os.path.join(REPO, data["optimisation_log"]))
     assert any(c.startswith("reference") for c in calls) and len(calls) >= 5
 
 
