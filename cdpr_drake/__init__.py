@@ -33,6 +33,8 @@ from cdpr_drake.tension import (
     tension_bounds,
 )
 
+from cdpr_drake.blocks import BlockError, register_block
+
 # Imported after the core; ``simulate`` the function shadows the module of the same name.
 from cdpr_drake.scenario import load_scenario  # noqa: E402
 from cdpr_drake.diagram import build_diagram  # noqa: E402
@@ -45,6 +47,7 @@ __all__ = [
     "stiffness_matrix",
     "TensionResult", "distribute_tensions", "make_tension_solver", "minimum_norm_tensions",
     "tension_bounds",
+    "register_block", "BlockError",
     "load_scenario", "build_diagram", "simulate",
 ]
 __version__ = "0.1.0"

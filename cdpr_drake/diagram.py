@@ -15,9 +15,10 @@ The closed loop (data flows left to right; every name is a stable subsystem name
 Exported diagram outputs (stable): ``aircraft_state``, ``aircraft_rpy``, ``drive_state``,
 ``wire_tension``, ``desired_tension``, ``torque``, ``aero_wrench``, ``desired_motion``.
 
-Swapping blocks: each Union-typed scenario field is turned into a system by a
-factory looked up by the config's type in :data:`TRAJECTORY_FACTORIES`,
-:data:`CONTROLLER_FACTORIES`, ...; register a factory there to add a block type.
+Swapping blocks: each Union-typed scenario field is built by the block registered for its
+config type (:func:`cdpr_drake.blocks.build_block`; register a block with
+``@cdpr_drake.register_block``), which checks the slot's port contract. Ports a block does
+not declare are left unconnected.
 """
 
 from dataclasses import dataclass, field
@@ -27,40 +28,23 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
+from cdpr_drake.blocks import block_builders, build_block
 from cdpr_drake.rig import Rig, load_rig
-from cdpr_drake.scenario import (
-    PdConfig, PdFeedforwardConfig, PitchRampTrajectory, Scenario, SplineTrajectory)
+from cdpr_drake.scenario import Scenario
 from cdpr_drake.systems.aircraft import AircraftPlant
-from cdpr_drake.systems.controller import PdController, PdFeedforwardController
 from cdpr_drake.systems.drives import DriveUnits
-from cdpr_drake.systems.reference import DesiredTrajectorySource, JointSpaceReference
+from cdpr_drake.systems.reference import JointSpaceReference
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
-from cdpr_drake.systems.wind import WindLoad, add_turbulence, seed_turbulence
+from cdpr_drake.systems.wind import add_turbulence, seed_turbulence
 from cdpr_drake.systems.wires import ElasticWires
-from cdpr_drake.trajectory import PiecewisePolynomialPose, PitchRamp
 
 __all__ = ["WindTunnelDiagram", "build_diagram", "TRAJECTORY_FACTORIES", "CONTROLLER_FACTORIES",
            "LOGGED_SIGNALS"]
 
 
-def _pitch_ramp(config: PitchRampTrajectory, rig: Rig):
-    position = rig.home_position if config.position is None else config.position
-    return PitchRamp(position, config.beta_start, config.beta_rate)
-
-
-def _spline(config: SplineTrajectory, rig: Rig):
-    return PiecewisePolynomialPose(config.times, config.positions, config.rpy)
-
-
-TRAJECTORY_FACTORIES: dict[type, Callable] = {
-    PitchRampTrajectory: _pitch_ramp,
-    SplineTrajectory: _spline,
-}
-
-CONTROLLER_FACTORIES: dict[type, Callable] = {
-    PdFeedforwardConfig: lambda c, rig: PdFeedforwardController(rig, c.kp, c.kd, c.servo_period),
-    PdConfig: lambda c, rig: PdController(rig, c.kp, c.kd, c.servo_period),
-}
+#: Read-only views of the block registry (register blocks with cdpr_drake.register_block).
+TRAJECTORY_FACTORIES = block_builders("trajectory")
+CONTROLLER_FACTORIES = block_builders("controller")
 
 # Logged signal name -> (subsystem name, output port name).
 LOGGED_SIGNALS = {
@@ -162,21 +146,19 @@ def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> Wind
         rig = load_rig(scenario.rig) if scenario.rig else load_rig()
     builder = DiagramBuilder()
     add = builder.AddNamedSystem
-    trajectory = _factory(TRAJECTORY_FACTORIES, scenario.trajectory, "trajectory")(
-        scenario.trajectory, rig)
     systems = {
-        "desired_trajectory": add("desired_trajectory", DesiredTrajectorySource(trajectory)),
+        "desired_trajectory": add("desired_trajectory",
+                                  build_block("trajectory", scenario.trajectory, rig)),
         "tension_optimizer": add("tension_optimizer", TensionOptimizer(rig, scenario.tension)),
         "joint_reference": add("joint_reference",
                                JointSpaceReference(rig, period=scenario.reference_period)),
-        "controller": add("controller", _factory(CONTROLLER_FACTORIES, scenario.controller,
-                                                 "controller")(scenario.controller, rig)),
+        "controller": add("controller", build_block("controller", scenario.controller, rig)),
         "drives": add("drives", DriveUnits(rig)),
         "wires": add("wires", ElasticWires(rig)),
         "aircraft": add("aircraft", AircraftPlant(rig)),
     }
-    systems["wind"] = add("wind", WindLoad(rig, scenario.wind))
-    if systems["wind"].turbulence_enabled():
+    systems["wind"] = add("wind", build_block("wind", scenario.wind, rig))
+    if getattr(systems["wind"], "turbulence_enabled", lambda: False)():
         systems["turbulence_source"] = add_turbulence(builder, systems["wind"])
     s = systems
     c = builder.Connect
@@ -186,12 +168,11 @@ def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> Wind
       s["joint_reference"].GetInputPort("desired_motion"))
     c(s["tension_optimizer"].GetOutputPort("desired_tension"),
       s["joint_reference"].GetInputPort("desired_tension"))
-    c(s["joint_reference"].GetOutputPort("joint_reference"),
-      s["controller"].GetInputPort("joint_reference"))
-    c(s["tension_optimizer"].GetOutputPort("desired_tension"),
-      s["controller"].GetInputPort("desired_tension"))
-    c(s["drives"].GetOutputPort("state"),
-      s["controller"].GetInputPort("drive_state"))
+    for port, (source, output) in (("joint_reference", ("joint_reference", "joint_reference")),
+                                   ("desired_tension", ("tension_optimizer", "desired_tension")),
+                                   ("drive_state", ("drives", "state"))):
+        if s["controller"].HasInputPort(port):
+            c(s[source].GetOutputPort(output), s["controller"].GetInputPort(port))
     c(s["controller"].GetOutputPort("torque"),
       s["drives"].GetInputPort("torque"))
     c(s["wires"].GetOutputPort("wire_tension"),
@@ -202,8 +183,8 @@ def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> Wind
       s["wires"].GetInputPort("aircraft_state"))
     c(s["wires"].GetOutputPort("wire_wrench"),
       s["aircraft"].GetInputPort("wire_wrench"))
-    c(s["aircraft"].GetOutputPort("state"),
-      s["wind"].GetInputPort("aircraft_state"))
+    if s["wind"].HasInputPort("aircraft_state"):
+        c(s["aircraft"].GetOutputPort("state"), s["wind"].GetInputPort("aircraft_state"))
     c(s["wind"].GetOutputPort("aero_wrench"),
       s["aircraft"].GetInputPort("aero_wrench"))
     if scenario.tension.include_wind_estimate:
@@ -214,10 +195,13 @@ def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> Wind
         builder.ExportOutput(s[system].GetOutputPort(port), name)
     logger, log_rows = None, {}
     if log:
-        ports = [s[system].GetOutputPort(port) for system, port in LOGGED_SIGNALS.values()]
+        logged = {name: s[system].GetOutputPort(port)
+                  for name, (system, port) in LOGGED_SIGNALS.items()
+                  if s[system].HasOutputPort(port)}
+        ports = list(logged.values())
         mux = builder.AddNamedSystem("log_mux", Multiplexer([p.size() for p in ports]))
         start = 0
-        for i, (name, port) in enumerate(zip(LOGGED_SIGNALS, ports)):
+        for i, (name, port) in enumerate(zip(logged, ports)):
             builder.Connect(port, mux.get_input_port(i))
             log_rows[name] = slice(start, start + port.size())
             start += port.size()
@@ -227,10 +211,3 @@ def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> Wind
     diagram.set_name("wind_tunnel")
     return WindTunnelDiagram(diagram, rig, scenario, systems, logger, log_rows)
 
-
-def _factory(table, config, field_name):
-    try:
-        return table[type(config)]
-    except KeyError:
-        raise TypeError(f"scenario.{field_name} is a {type(config).__name__}; no block is "
-                        f"registered for it (known: {[t.__name__ for t in table]})") from None

@@ -153,7 +153,7 @@ def solve_offline(results, rig, criteria=None, repeats=3) -> dict:
     from cdpr_drake.dynamics import feedforward_external_wrench
     from cdpr_drake.kinematics import inverse_kinematics, null_space_basis
     from cdpr_drake.systems.reference import unpack_motion
-    from cdpr_drake.systems.tension_optimizer import solver_for_criterion
+    from cdpr_drake.blocks import build_block
     from cdpr_drake.tension import tension_bounds
 
     scenario = results.scenario
@@ -178,7 +178,7 @@ def solve_offline(results, rig, criteria=None, repeats=3) -> dict:
         inputs.append((ik.geometry, F, eta, phi, N))
     out = {}
     for label, config in criteria.items():
-        solver = solver_for_criterion(rig, config)
+        solver = build_block("criterion", config, rig)
         solver.solve(*inputs[0])  # warm-up (imports, first program build)
         times = np.empty((repeats, len(inputs)))
         tensions = np.empty((len(inputs), rig.num_wires))

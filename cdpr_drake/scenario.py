@@ -4,12 +4,15 @@ The pattern is Drake's ``examples/hardware_sim``: a :class:`Scenario` dataclass
 nests Drake's :class:`~pydrake.systems.analysis.SimulatorConfig` and is read with
 :func:`pydrake.common.yaml.yaml_load_typed`. Blocks that can be swapped (the
 trajectory, the wind, the tension criterion, the controller) are ``Union`` fields
-whose YAML tag names the config class, as in RussTedrake/manipulation's station::
+whose YAML tag names the config class, as in RussTedrake/manipulation's station (the Unions
+follow the block registry, :mod:`cdpr_drake.blocks`: a config registered with
+``@cdpr_drake.register_block`` loads and dumps like a built-in; the configs live beside their
+blocks and are re-exported here)::
 
     tension:
       period: 0.01
       criterion: !MinTensionCriterion {}
-    controller: !PdController
+    controller: !PdConfig
       kp: [10, 10, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5]
 
 ``load_scenario()`` returns the paper's Section 6 scenario (package data
@@ -28,14 +31,20 @@ from typing import Optional, Union
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
-from cdpr_drake.systems.controller import MAX_SERVO_PERIOD, PAPER_KD, PAPER_KP
-from cdpr_drake.systems.wind import QuasiSteadyWind, WindConfig
+from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
+from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
+from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
+from cdpr_drake.systems.tension_optimizer import INFEASIBLE_POLICIES, TensionOptimizerConfig
+from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
+from cdpr_drake.tension.criteria import (
+    MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
 
 __all__ = [
     "PitchRampTrajectory", "SplineTrajectory",
     "StiffnessCriterion", "MinTensionCriterion", "PaperCriterion", "PolygonCriterion",
     "TensionOptimizerConfig",
     "PdFeedforwardConfig", "PdConfig",
+    "QuasiSteadyWind", "ConstantWind", "ReplayWind",
     "Scenario", "ScenarioError", "load_scenario", "save_scenario", "scenario_to_yaml",
     "scenario_from_yaml", "validate_scenario",
     "PAPER_SCENARIO",
@@ -44,117 +53,6 @@ __all__ = [
 
 class ScenarioError(ValueError):
     """A scenario file or value is invalid; the message names the field."""
-
-
-# ---- desired trajectory -----------------------------------------------------
-
-@dataclass
-class PitchRampTrajectory:
-    """beta_d(t) = beta_start + beta_rate t at a fixed position (m); None = the rig's home."""
-
-    position: Optional[list[float]] = None
-    beta_start: float = math.pi / 30
-    beta_rate: float = -math.pi / 45
-
-
-@dataclass
-class SplineTrajectory:
-    """Cubic spline (C2, zero end rates) through pose knots: times [s], positions [m], rpy [rad]."""
-
-    times: list[float] = field(default_factory=list)
-    positions: list[list[float]] = field(default_factory=list)
-    rpy: list[list[float]] = field(default_factory=list)
-
-
-# ---- tension criteria -------------------------------------------------------
-
-@dataclass
-class StiffnessCriterion:
-    """Eq. 21: maximise g1 K_XX + g2 K_ZZ + g3 K_beta_beta, an LP (MathematicalProgram + Clp).
-
-    normalization: "elastic" divides each term by the zero-tension elastic stiffness of
-    that axis at the current pose (MODEL-NOTES 5), "none" uses the raw weighted sum.
-    max_tension_step: optional |T - T_prev|_inf bound [N] per sample (MODEL-NOTES 6).
-    """
-
-    weights: list[float] = field(default_factory=lambda: [0.3, 0.3, 0.4])
-    normalization: str = "elastic"
-    max_tension_step: Optional[float] = None
-
-
-@dataclass
-class MinTensionCriterion:
-    """Minimise T^T W T (the paper's baseline); ``weights`` is diag(W), None = identity."""
-
-    weights: Optional[list[float]] = None
-
-
-@dataclass
-class PaperCriterion:
-    """The paper's Steps 1-4 (Section 5); epsilon is the Step 4 continuity threshold [N]."""
-
-    weights: list[float] = field(default_factory=lambda: [0.3, 0.3, 0.4])
-    normalization: str = "elastic"
-    epsilon: Optional[float] = None
-
-
-@dataclass
-class PolygonCriterion:
-    """Exact vertex enumeration of the 2-D feasible lambda polygon (m = 8 only)."""
-
-    weights: list[float] = field(default_factory=lambda: [0.3, 0.3, 0.4])
-    normalization: str = "elastic"
-
-
-TensionCriterion = Union[StiffnessCriterion, MinTensionCriterion, PaperCriterion, PolygonCriterion]
-
-
-@dataclass
-class TensionOptimizerConfig:
-    """The discrete tension block. ``period`` [s] (100 Hz in the paper).
-
-    infeasible_policy: what a step with no feasible lambda does — "keep_nearest"
-    (default: use the least-violating tensions, clipped to [t_min, t_max], and count
-    the event), "hold_previous" (keep the last feasible tensions), or "fail" (stop
-    the simulation with an error naming the time).
-    bound_margin: shrink the bounds of Eq. 20 by this much on both sides [N], so that
-    disturbances the feed-forward does not know (the wind) keep the *actual* tensions
-    inside [t_min, t_max] (the paper scenario uses 15 N).
-    include_wind_estimate: add the wind block's current output (its wrench on the model at
-    the actual state, as a measured-load estimate would be) to the
-    feed-forward of Eq. 19 (MODEL-NOTES 8; off in the paper).
-    """
-
-    period: float = 0.01
-    criterion: TensionCriterion = field(default_factory=StiffnessCriterion)
-    infeasible_policy: str = "keep_nearest"
-    include_wind_estimate: bool = False
-    bound_margin: float = 0.0
-
-
-# ---- controllers ------------------------------------------------------------
-
-
-
-@dataclass
-class PdFeedforwardConfig:
-    """Eq. 17. Gains per drive [N m/rad], [N m s/rad]; servo_period 0 = continuous, else <= 1e-3 s."""
-
-    kp: list[float] = field(default_factory=lambda: list(PAPER_KP))
-    kd: list[float] = field(default_factory=lambda: list(PAPER_KD))
-    servo_period: float = 0.0
-
-
-@dataclass
-class PdConfig:
-    """PD servo without feed-forward (baseline)."""
-
-    kp: list[float] = field(default_factory=lambda: list(PAPER_KP))
-    kd: list[float] = field(default_factory=lambda: list(PAPER_KD))
-    servo_period: float = 0.0
-
-
-ControllerConfig = Union[PdFeedforwardConfig, PdConfig]
 
 
 def _default_simulator_config():
@@ -181,11 +79,14 @@ class Scenario:
     log_period: float = 0.002
     reference_period: float = 0.01
     simulator_config: SimulatorConfig = field(default_factory=_default_simulator_config)
-    trajectory: Union[PitchRampTrajectory, SplineTrajectory] = field(
-        default_factory=PitchRampTrajectory)
-    wind: WindConfig = field(default_factory=QuasiSteadyWind)
+    trajectory: config_union("trajectory") = field(default_factory=PitchRampTrajectory)
+    wind: config_union("wind") = field(default_factory=QuasiSteadyWind)
     tension: TensionOptimizerConfig = field(default_factory=TensionOptimizerConfig)
-    controller: ControllerConfig = field(default_factory=PdFeedforwardConfig)
+    controller: config_union("controller") = field(default_factory=PdFeedforwardConfig)
+
+
+for _name in ("trajectory", "wind", "controller"):
+    bind_config_field(Scenario, _name, _name)
 
 
 PAPER_SCENARIO = "paper_section6.yaml"
@@ -311,9 +212,14 @@ def save_scenario(scenario: Scenario, path) -> None:
         f.write(scenario_to_yaml(scenario))
 
 
+_BLOCK_FIELDS = (("trajectory", "trajectory"), ("wind", "wind"),
+                 ("tension.criterion", "criterion"), ("controller", "controller"))
+
+
 def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
     """Check values the dataclass types cannot; raise ScenarioError naming the field.
 
+    Each block's config is checked by the ``validate`` function it was registered with.
     Rig-dependent sizes (one gain per drive) are checked when the blocks are built.
     """
     def fail(field_name, message):
@@ -330,69 +236,26 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
         fail("reference_period", f"is {s.reference_period}; give 0 (continuous) or a positive "
                                  f"period [s]")
 
-    traj = s.trajectory
-    if isinstance(traj, PitchRampTrajectory):
-        if traj.position is not None and (len(traj.position) != 3 or not all(
-                finite(x) for x in traj.position)):
-            fail("trajectory.position", f"is {traj.position}; give 3 coordinates [m] or null "
-                                        f"for the rig's home position")
-        for name in ("beta_start", "beta_rate"):
-            if not finite(getattr(traj, name)):
-                fail(f"trajectory.{name}", f"is {getattr(traj, name)}; give a finite number")
-    elif isinstance(traj, SplineTrajectory):
-        from cdpr_drake.trajectory import PiecewisePolynomialPose
-
-        try:
-            PiecewisePolynomialPose(traj.times, traj.positions, traj.rpy)
-        except ValueError as e:
-            fail("trajectory", f"(SplineTrajectory) is invalid: {e}")
-
-    try:
-        from cdpr_drake.systems.wind import WindLoad
-
-        WindLoad(s.wind)
-    except ValueError as e:
-        fail("wind", f"({type(s.wind).__name__}) is invalid: {e}")
-
     t = s.tension
     if not (finite(t.bound_margin) and t.bound_margin >= 0):
         fail("tension.bound_margin", f"is {t.bound_margin}; give a margin >= 0 [N]")
     if not (finite(t.period) and t.period > 0):
         fail("tension.period", f"is {t.period}; give a positive period [s] (the paper: 0.01)")
-    if t.infeasible_policy not in ("keep_nearest", "hold_previous", "fail"):
-        fail("tension.infeasible_policy", f"is {t.infeasible_policy!r}; use keep_nearest, "
-                                          f"hold_previous or fail")
-    crit = t.criterion
-    if hasattr(crit, "normalization") and crit.normalization not in ("elastic", "none"):
-        fail("tension.criterion.normalization", f"is {crit.normalization!r}; use 'elastic' or "
-                                                f"'none'")
-    if isinstance(crit, MinTensionCriterion):
-        if crit.weights is not None and not all(finite(w) and w > 0 for w in crit.weights):
-            fail("tension.criterion.weights", f"is {crit.weights}; give positive weights (one "
-                                              f"per wire, diag(W)) or null for the identity")
-    elif len(crit.weights) != 3 or not all(finite(w) and w >= 0 for w in crit.weights):
-        fail("tension.criterion.weights", f"is {crit.weights}; give 3 numbers >= 0 (g1 for "
-                                          f"K_XX, g2 for K_ZZ, g3 for K_beta_beta)")
-    for name in ("max_tension_step", "epsilon"):
-        value = getattr(crit, name, None)
-        if value is not None and not (finite(value) and value > 0):
-            fail(f"tension.criterion.{name}", f"is {value}; give a positive tension step [N] "
-                                              f"or null")
+    if t.infeasible_policy not in INFEASIBLE_POLICIES:
+        fail("tension.infeasible_policy", f"is {t.infeasible_policy!r}; use one of "
+                                          f"{list(INFEASIBLE_POLICIES)}")
 
-    c = s.controller
-    for name in ("kp", "kd"):
-        gains = getattr(c, name)
-        if not gains or not all(finite(g) and g >= 0 for g in gains):
-            fail(f"controller.{name}", f"is {gains}; give finite gains >= 0, one per drive")
-    if len(c.kp) != len(c.kd):
-        fail("controller.kd", f"has {len(c.kd)} gains but controller.kp has {len(c.kp)}; give "
-                              f"one of each per drive")
-
-    if not (c.servo_period == 0 or (finite(c.servo_period)
-                                     and 0 < c.servo_period <= MAX_SERVO_PERIOD)):
-        fail("controller.servo_period", f"is {c.servo_period}; use 0 (continuous) or a period "
-                                        f"<= {MAX_SERVO_PERIOD} s (MODEL-NOTES 4: a 100 Hz "
-                                        f"sampled servo is unstable)")
+    for path, slot in _BLOCK_FIELDS:
+        config = t.criterion if slot == "criterion" else getattr(s, path)
+        try:
+            registration = registration_for(slot, config)
+        except BlockError as e:
+            fail(path, f"is not a registered block: {e}")
+        if registration.validate is not None:
+            try:
+                registration.validate(config)
+            except ValueError as e:
+                fail(f"{path} (!{registration.tag}):", str(e))
 
     sc = s.simulator_config
     if sc.integration_scheme not in GetIntegrationSchemes():

@@ -15,14 +15,22 @@ the constructor refuses slower ones.
 Ports (m wires): ``joint_reference`` (3m) [theta_d, theta_dot_d, theta_ddot_d] rad,
 rad/s, rad/s^2; ``desired_tension`` (m) N; ``drive_state`` (2m) [theta, theta_dot];
 output ``torque`` (m) N m at the motor shafts, before the drives' saturation.
+
+Their scenario configs, :class:`PdFeedforwardConfig` (the default) and :class:`PdConfig`, are
+registered for the ``controller`` slot here (:mod:`cdpr_drake.blocks`).
 """
+
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cdpr_drake import kernels
+from cdpr_drake.blocks import register_block
 
-__all__ = ["PdFeedforwardController", "PdController", "MAX_SERVO_PERIOD", "PAPER_KP", "PAPER_KD"]
+__all__ = ["PdFeedforwardController", "PdController", "PdFeedforwardConfig", "PdConfig",
+           "MAX_SERVO_PERIOD", "PAPER_KP", "PAPER_KD"]
 
 MAX_SERVO_PERIOD = 1e-3  # s; see MODEL-NOTES 4
 
@@ -155,3 +163,52 @@ def _gain(value, m, name):
     if np.any(arr < 0) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} = {arr.tolist()}; gains must be finite and >= 0")
     return arr
+
+
+# ---- scenario configs ----------------------------------------------------------------------
+
+@dataclass
+class PdFeedforwardConfig:
+    """Eq. 17. Gains per drive [N m/rad], [N m s/rad]; servo_period 0 = continuous, else <= 1e-3 s."""
+
+    kp: list[float] = field(default_factory=lambda: list(PAPER_KP))
+    kd: list[float] = field(default_factory=lambda: list(PAPER_KD))
+    servo_period: float = 0.0
+
+
+@dataclass
+class PdConfig:
+    """PD servo without feed-forward (baseline)."""
+
+    kp: list[float] = field(default_factory=lambda: list(PAPER_KP))
+    kd: list[float] = field(default_factory=lambda: list(PAPER_KD))
+    servo_period: float = 0.0
+
+
+def validate_servo_config(config) -> None:
+    """The checks that need no rig (one gain per drive is checked when the block is built)."""
+    def finite(x):
+        return isinstance(x, (int, float)) and math.isfinite(x)
+
+    for name in ("kp", "kd"):
+        gains = getattr(config, name)
+        if not gains or not all(finite(g) and g >= 0 for g in gains):
+            raise ValueError(f"{name} is {gains}; give finite gains >= 0, one per drive")
+    if len(config.kp) != len(config.kd):
+        raise ValueError(f"kd has {len(config.kd)} gains but kp has {len(config.kp)}; give one "
+                         f"of each per drive")
+    period = config.servo_period
+    if not (period == 0 or (finite(period) and 0 < period <= MAX_SERVO_PERIOD)):
+        raise ValueError(f"servo_period is {period}; use 0 (continuous) or a period <= "
+                         f"{MAX_SERVO_PERIOD} s (docs/model.md §9.4: a 100 Hz sampled servo "
+                         f"is unstable)")
+
+
+@register_block("controller", PdFeedforwardConfig, validate=validate_servo_config)
+def build_pd_feedforward(config: PdFeedforwardConfig, rig) -> PdFeedforwardController:
+    return PdFeedforwardController(rig, config.kp, config.kd, config.servo_period)
+
+
+@register_block("controller", PdConfig, validate=validate_servo_config)
+def build_pd(config: PdConfig, rig) -> PdController:
+    return PdController(rig, config.kp, config.kd, config.servo_period)

@@ -5,9 +5,16 @@ A = [a_WO; alpha_WB] (6)], world frame, true angular velocity.
 
 ``joint_reference`` layout (3m): [theta_d (m), theta_dot_d (m), theta_ddot_d (m)]
 motor angles, rad; theta grows when the wire is reeled in.
+
+The trajectory configs of a scenario, :class:`PitchRampTrajectory` (the default, the paper's
+manoeuvre) and :class:`SplineTrajectory`, are registered for the ``trajectory`` slot here
+(:mod:`cdpr_drake.blocks`); their build functions return pose trajectories that the library
+wraps in a :class:`DesiredTrajectorySource`.
 """
 
 import math
+from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
@@ -16,10 +23,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from cdpr_drake import kernels
+from cdpr_drake.blocks import register_block
 from cdpr_drake.kinematics import WireKinematics, _kinematics_float, inverse_kinematics
 from cdpr_drake.systems.wires import reference_lengths
+from cdpr_drake.trajectory import PiecewisePolynomialPose, PitchRamp
 
-__all__ = ["DesiredTrajectorySource", "JointSpaceReference", "MOTION_SIZE", "unpack_motion"]
+__all__ = ["DesiredTrajectorySource", "JointSpaceReference", "MOTION_SIZE", "unpack_motion",
+           "PitchRampTrajectory", "SplineTrajectory"]
 
 MOTION_SIZE = 19
 
@@ -210,3 +220,54 @@ class JointSpaceReference(LeafSystem):
             output.SetFromVector(self._held_reference(context, self._zeros)[1])
             return
         output.SetFromVector(self._wire_kinematics(context)[0])
+
+
+# ---- scenario configs ----------------------------------------------------------------------
+
+@dataclass
+class PitchRampTrajectory:
+    """beta_d(t) = beta_start + beta_rate t at a fixed position (m); None = the rig's home."""
+
+    position: Optional[list[float]] = None
+    beta_start: float = math.pi / 30
+    beta_rate: float = -math.pi / 45
+
+
+@dataclass
+class SplineTrajectory:
+    """Cubic spline (C2, zero end rates) through pose knots: times [s], positions [m], rpy [rad]."""
+
+    times: list[float] = field(default_factory=list)
+    positions: list[list[float]] = field(default_factory=list)
+    rpy: list[list[float]] = field(default_factory=list)
+
+
+def _validate_pitch_ramp(config: PitchRampTrajectory) -> None:
+    def finite(x):
+        return isinstance(x, (int, float)) and math.isfinite(x)
+
+    if config.position is not None and (len(config.position) != 3 or not all(
+            finite(x) for x in config.position)):
+        raise ValueError(f"position is {config.position}; give 3 coordinates [m] or null for "
+                         f"the rig's home position")
+    for name in ("beta_start", "beta_rate"):
+        if not finite(getattr(config, name)):
+            raise ValueError(f"{name} is {getattr(config, name)}; give a finite number")
+
+
+@register_block("trajectory", PitchRampTrajectory, validate=_validate_pitch_ramp)
+def build_pitch_ramp(config: PitchRampTrajectory, rig) -> PitchRamp:
+    position = rig.home_position if config.position is None else config.position
+    return PitchRamp(position, config.beta_start, config.beta_rate)
+
+
+def _validate_spline(config: SplineTrajectory) -> None:
+    try:
+        build_spline(config, None)
+    except ValueError as e:
+        raise ValueError(f"(times, positions, rpy) are invalid: {e}") from None
+
+
+@register_block("trajectory", SplineTrajectory, validate=_validate_spline)
+def build_spline(config: SplineTrajectory, rig) -> PiecewisePolynomialPose:
+    return PiecewisePolynomialPose(config.times, config.positions, config.rpy)

@@ -24,42 +24,51 @@ each solve, so outputs are functions of the context alone.
 """
 
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cdpr_drake import kernels
+from cdpr_drake.blocks import bind_config_field, build_block, config_union
 from cdpr_drake.dynamics import feedforward_external_wrench
 from cdpr_drake.kinematics import null_space_basis
-from cdpr_drake.scenario import (
-    MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion,
-    TensionOptimizerConfig)
 from cdpr_drake.systems.reference import MOTION_SIZE, _desired_kinematics, unpack_motion
-from cdpr_drake.tension import make_tension_solver, tension_bounds
+from cdpr_drake.tension import tension_bounds
+from cdpr_drake.tension.criteria import StiffnessCriterion
 
-__all__ = ["TensionOptimizer", "solver_for_criterion", "STATUS_FIELDS"]
+__all__ = ["TensionOptimizer", "TensionOptimizerConfig", "INFEASIBLE_POLICIES", "STATUS_FIELDS"]
 
 STATUS_FIELDS = ("feasible", "infeasible_count", "violation", "objective")
+INFEASIBLE_POLICIES = ("keep_nearest", "hold_previous", "fail")
 
 
-def solver_for_criterion(rig, criterion):
-    """The tension solver object for a criterion config dataclass (see scenario.py)."""
-    if isinstance(criterion, StiffnessCriterion):
-        return make_tension_solver(rig, "stiffness", weights=tuple(criterion.weights),
-                                   normalization=criterion.normalization,
-                                   epsilon=criterion.max_tension_step)
-    if isinstance(criterion, MinTensionCriterion):
-        W = None if criterion.weights is None else np.asarray(criterion.weights, float)
-        return make_tension_solver(rig, "min_tension", W=W)
-    if isinstance(criterion, PaperCriterion):
-        return make_tension_solver(rig, "paper", weights=tuple(criterion.weights),
-                                   normalization=criterion.normalization,
-                                   epsilon=criterion.epsilon)
-    if isinstance(criterion, PolygonCriterion):
-        return make_tension_solver(rig, "polygon", weights=tuple(criterion.weights),
-                                   normalization=criterion.normalization)
-    raise TypeError(f"tension criterion config is a {type(criterion).__name__}; use "
-                    f"StiffnessCriterion, MinTensionCriterion, PaperCriterion or PolygonCriterion")
+@dataclass
+class TensionOptimizerConfig:
+    """The discrete tension block. ``period`` [s] (100 Hz in the paper).
+
+    criterion: the tension criterion, a config registered for the ``criterion`` slot
+    (:mod:`cdpr_drake.tension.criteria`, or a user's).
+    infeasible_policy: what a step with no feasible lambda does — "keep_nearest"
+    (default: use the least-violating tensions, clipped to [t_min, t_max], and count
+    the event), "hold_previous" (keep the last feasible tensions), or "fail" (stop
+    the simulation with an error naming the time).
+    bound_margin: shrink the bounds of Eq. 20 by this much on both sides [N], so that
+    disturbances the feed-forward does not know (the wind) keep the *actual* tensions
+    inside [t_min, t_max] (the paper scenario uses 15 N).
+    include_wind_estimate: add the wind block's current output (its wrench on the model at
+    the actual state, as a measured-load estimate would be) to the
+    feed-forward of Eq. 19 (docs/model.md §9.3; off in the paper).
+    """
+
+    period: float = 0.01
+    criterion: config_union("criterion") = field(default_factory=StiffnessCriterion)
+    infeasible_policy: str = "keep_nearest"
+    include_wind_estimate: bool = False
+    bound_margin: float = 0.0
+
+
+bind_config_field(TensionOptimizerConfig, "criterion", "criterion")
 
 
 class TensionOptimizer(LeafSystem):
@@ -97,7 +106,7 @@ class TensionOptimizer(LeafSystem):
                              f"keep_nearest, hold_previous or fail")
         self._rig = rig
         self._config = config
-        self._solver = solver_for_criterion(rig, config.criterion)
+        self._solver = build_block("criterion", config.criterion, rig)
         m, k = rig.num_wires, rig.num_redundant
         self._m, self._k = m, k
         self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)

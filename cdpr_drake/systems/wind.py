@@ -15,6 +15,9 @@ Three modes, chosen by the type of the configuration dataclass (all YAML-loadabl
 Output ``aero_wrench`` (6) = [force (3) N; moment about O' (3) N m], world frame, like the wires'
 wrench J t. The system is a TemplateSystem (``WindLoad_[float]``, ``WindLoad_[AutoDiffXd]``;
 ``WindLoad`` is the float one) and converts with ``ToAutoDiffXd()`` in every mode.
+
+The three configs are registered for the ``wind`` slot here (:mod:`cdpr_drake.blocks`),
+QuasiSteadyWind first (the default).
 """
 
 import copy
@@ -32,6 +35,7 @@ from pydrake.systems.primitives import RandomSource
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import kernels
+from cdpr_drake.blocks import register_block
 from cdpr_drake.aero import (
     QuasiSteadyWind,
     Turbulence,
@@ -382,3 +386,18 @@ def seed_turbulence(source: RandomSource, root_context, seed: int) -> None:
     """
     ctx = source.GetMyMutableContextFromRoot(root_context)
     source.SetRandomContext(ctx, RandomGenerator(int(seed)))
+
+
+# ---- the wind slot -----------------------------------------------------------------------------
+
+def _validate_wind(config) -> None:
+    """Building the block is the check (the CSV of a ReplayWind is read)."""
+    WindLoad(config)
+
+
+def build_wind_load(config, rig) -> WindLoad:
+    return WindLoad(rig, config)
+
+
+for _config_type in (QuasiSteadyWind, ConstantWind, ReplayWind):
+    register_block("wind", _config_type, validate=_validate_wind)(build_wind_load)

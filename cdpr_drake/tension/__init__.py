@@ -53,6 +53,12 @@ from cdpr_drake.tension.min_tension import QP_SOLVERS, MinTensionQp
 from cdpr_drake.tension.paper import PaperSolver
 from cdpr_drake.tension.polygon import PolygonSolver, polygon_vertices
 from cdpr_drake.tension.stiffness_lp import StiffnessLp
+from cdpr_drake.tension.criteria import (
+    MinTensionCriterion,
+    PaperCriterion,
+    PolygonCriterion,
+    StiffnessCriterion,
+)
 
 __all__ = [
     "TensionResult",
@@ -74,6 +80,10 @@ __all__ = [
     "QP_SOLVERS",
     "make_tension_solver",
     "distribute_tensions",
+    "StiffnessCriterion",
+    "MinTensionCriterion",
+    "PaperCriterion",
+    "PolygonCriterion",
 ]
 
 #: criterion name -> solver class.

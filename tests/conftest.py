@@ -1,0 +1,17 @@
+"""Shared fixtures."""
+
+import pytest
+
+from cdpr_drake import blocks
+
+
+@pytest.fixture
+def clean_registry():
+    """The block registry as it was before the test (it is process-wide)."""
+    before = {name: dict(slot._registrations) for name, slot in blocks.SLOTS.items()}
+    yield
+    for name, slot in blocks.SLOTS.items():
+        if slot._registrations != before[name]:
+            slot._registrations.clear()
+            slot._registrations.update(before[name])
+            blocks._refresh_fields(slot)
