@@ -1,37 +1,45 @@
-"""Scenarios: everything one simulation needs, as dataclasses loaded from YAML.
+"""Scenarios: everything one simulation needs, as dataclasses loaded from YAML in layers.
 
-The pattern is Drake's ``examples/hardware_sim``: a :class:`Scenario` dataclass
-nests Drake's :class:`~pydrake.systems.analysis.SimulatorConfig` and is read with
-:func:`pydrake.common.yaml.yaml_load_typed`. Blocks that can be swapped (the
-trajectory, the wind, the tension criterion, the controller) are ``Union`` fields
-whose YAML tag names the config class, as in RussTedrake/manipulation's station (the Unions
-follow the block registry, :mod:`cdpr_drake.blocks`: a config registered with
-``@cdpr_drake.register_block`` loads and dumps like a built-in; the configs live beside their
-blocks and are re-exported here)::
+The pattern is Drake's ``examples/hardware_sim``: a :class:`Scenario` dataclass nests Drake's
+:class:`~pydrake.systems.analysis.SimulatorConfig` and is read with
+:func:`pydrake.common.yaml.yaml_load_typed`. The dataclass defaults *are* the paper's Section 6
+experiment, and every layer overrides only what it names:
+
+1. ``Scenario()`` -- the paper's values (``load_scenario("paper_section6")`` states them
+   explicitly, with comments, in ``data/scenarios/paper_section6.yaml``);
+2. a scenario file (``load_scenario(path)``) or the name of a shipped one (the file stems in
+   ``data/scenarios/``);
+3. ``--set key.path=value`` overrides (``load_scenario(..., overrides=[...])``, the CLI).
+
+The swappable blocks (trajectory, wind, tension criterion, controller) are ``Union`` fields
+whose YAML tag names the config class, as in RussTedrake/manipulation's station::
 
     tension:
-      period: 0.01
       criterion: !MinTensionCriterion {}
-    controller: !PdConfig
-      kp: [10, 10, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5]
+    controller: !PdConfig {servo_period: 0.001}
 
-``load_scenario()`` returns the paper's Section 6 scenario (package data
-``data/scenarios/paper_section6.yaml``); ``load_scenario(path)`` reads another
-file on top of the dataclass defaults.
+The Unions follow the block registry (:mod:`cdpr_drake.blocks`): a config registered with
+``@cdpr_drake.register_block`` loads and dumps like a built-in. A mapping without a tag keeps
+the current block (``--set controller.kp=[...]`` on a PdConfig scenario stays a PdConfig).
+A Scenario pickles through its YAML text.
+
+The block configs live beside their blocks and are re-exported here.
 """
 
+import copy
 import dataclasses
 import math
 import os
-import typing
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import Optional, Union
+from typing import Iterable, Optional
 
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
+from cdpr_drake.layering import (
+    OverrideError, dump_document, find_bad_field, keep_union_members, override_document)
 from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
 from cdpr_drake.systems.tension_optimizer import INFEASIBLE_POLICIES, TensionOptimizerConfig
@@ -46,7 +54,7 @@ __all__ = [
     "PdFeedforwardConfig", "PdConfig",
     "QuasiSteadyWind", "ConstantWind", "ReplayWind",
     "Scenario", "ScenarioError", "load_scenario", "save_scenario", "scenario_to_yaml",
-    "scenario_from_yaml", "validate_scenario",
+    "scenario_from_yaml", "apply_overrides", "validate_scenario", "shipped_scenarios",
     "PAPER_SCENARIO",
 ]
 
@@ -61,10 +69,11 @@ def _default_simulator_config():
                            target_realtime_rate=0.0, publish_every_time_step=False)
 
 
-@dataclass
+@dataclass(eq=False)
 class Scenario:
-    """One simulation. ``rig`` is a rig file path ("" = the seed rig); times in s.
+    """One simulation; the defaults are the paper's Section 6 experiment. Times in s.
 
+    ``rig`` is a rig file path ("" = the seed rig).
     ``log_period`` is the sampling period of the logged signals [s].
     ``reference_period`` is the sampling period of the joint-space reference's inverse
     kinematics (Taylor-held in between, see JointSpaceReference); 0 evaluates it at
@@ -72,7 +81,7 @@ class Scenario:
     ``random_seed`` seeds every Drake random source (turbulence).
     """
 
-    name: str = "scenario"
+    name: str = "paper_section6_stiffness"
     rig: str = ""
     duration: float = 4.0
     random_seed: int = 0
@@ -84,127 +93,177 @@ class Scenario:
     tension: TensionOptimizerConfig = field(default_factory=TensionOptimizerConfig)
     controller: config_union("controller") = field(default_factory=PdFeedforwardConfig)
 
+    def __eq__(self, other):
+        # SimulatorConfig (a bound C++ struct) compares by identity: compare its fields.
+        if type(other) is not type(self):
+            return NotImplemented
+        return all(_field_values(getattr(self, f.name)) == _field_values(getattr(other, f.name))
+                   for f in dataclasses.fields(self))
 
-for _name in ("trajectory", "wind", "controller"):
-    bind_config_field(Scenario, _name, _name)
+    __hash__ = None
+
+    def __reduce__(self):
+        # SimulatorConfig does not pickle; the YAML text does.
+        return _scenario_from_pickle, (scenario_to_yaml(self),)
+
+    def __copy__(self):
+        return Scenario(**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+
+    def __deepcopy__(self, memo):
+        return Scenario(**{f.name: copy.deepcopy(getattr(self, f.name), memo)
+                           for f in dataclasses.fields(self)})
+
+
+for _name, _slot in (("trajectory", "trajectory"), ("wind", "wind"), ("controller", "controller")):
+    bind_config_field(Scenario, _name, _slot)
+
+
+def _field_values(value):
+    if isinstance(value, SimulatorConfig):
+        return tuple((f.name, getattr(value, f.name)) for f in SimulatorConfig.__fields__)
+    return value
+
+
+def _scenario_from_pickle(text):
+    return _layer(Scenario(), _parse(text, "a pickled scenario"), "a pickled scenario", None,
+                  validate=False)
 
 
 PAPER_SCENARIO = "paper_section6.yaml"
+_SCENARIO_DIR = ("data", "scenarios")
 
 
-def load_scenario(path: "Optional[str | os.PathLike]" = None, *, defaults: Optional[Scenario] = None
+def shipped_scenarios() -> dict:
+    """``{name: path}`` of the scenarios shipped in ``cdpr_drake/data/scenarios`` (name = stem)."""
+    folder = resources.files("cdpr_drake").joinpath(*_SCENARIO_DIR)
+    return {os.path.splitext(p.name)[0]: os.fspath(p) for p in sorted(folder.iterdir(),
+                                                                      key=lambda p: p.name)
+            if p.name.endswith(".yaml")}
+
+
+def _scenario_path(name_or_path) -> str:
+    if name_or_path is None:
+        name_or_path = os.path.splitext(PAPER_SCENARIO)[0]
+    path = os.fspath(name_or_path)
+    if os.path.isfile(path):
+        return path
+    shipped = shipped_scenarios()
+    if path in shipped:
+        return shipped[path]
+    raise ScenarioError(f"scenario {path!r} is neither a file nor a shipped scenario (shipped: "
+                        f"{list(shipped)}); pass a scenario YAML path or one of those names")
+
+
+def load_scenario(name_or_path: "Optional[str | os.PathLike]" = None, *,
+                  defaults: Optional[Scenario] = None, overrides: Iterable[str] = ()
                   ) -> Scenario:
-    """Load a scenario YAML file onto the defaults; no path = the paper's Section 6 scenario."""
-    if path is None:
-        ref = resources.files("cdpr_drake") / "data" / "scenarios" / PAPER_SCENARIO
-        with resources.as_file(ref) as p:
-            return load_scenario(p, defaults=defaults)
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise ScenarioError(f"scenario file {path!r} does not exist; pass a scenario YAML path or "
-                            f"call load_scenario() for the paper's scenario")
-    try:
-        scenario = yaml_load_typed(schema=Scenario, filename=path,
-                                   defaults=defaults if defaults is not None else Scenario())
-    except (RuntimeError, AssertionError, KeyError, TypeError, ValueError) as e:
-        raise ScenarioError(f"scenario file {path!r}: {_locate(e, filename=path)}") from None
-    _resolve_relative_paths(scenario, os.path.dirname(os.path.abspath(path)))
-    validate_scenario(scenario, where=f"scenario {path!r}")
+    """The scenario of a YAML file, or of a shipped scenario by name (default: the paper's
+    Section 6, ``"paper_section6"``), layered onto ``defaults`` (default ``Scenario()``, the
+    paper's values), then the ``overrides`` (``"key.path=value"`` strings, YAML values) on top.
+
+    File names in it (``rig``, a ReplayWind's ``csv_path``) are relative to the file.
+    """
+    path = _scenario_path(name_or_path)
+    where = f"scenario {path!r}"
+    scenario = _layer(copy.deepcopy(defaults) if defaults is not None else Scenario(),
+                      _parse_file(path, where), where, os.path.dirname(os.path.abspath(path)))
+    return apply_overrides(scenario, overrides)
+
+
+def scenario_from_yaml(text: str, defaults: Optional[Scenario] = None, *,
+                       base_dir: Optional[str] = None) -> Scenario:
+    """Parse a scenario from a YAML string (same rules as :func:`load_scenario`; relative file
+    names are relative to ``base_dir``, default the working directory)."""
+    return _layer(copy.deepcopy(defaults) if defaults is not None else Scenario(),
+                  _parse(text, "scenario"), "scenario", base_dir)
+
+
+def apply_overrides(scenario: Scenario, overrides: Iterable[str]) -> Scenario:
+    """``scenario`` with each ``"key.path=value"`` override layered on top, in order (a copy).
+
+    The value is YAML: ``wind.airspeed=20``, ``controller.kp=[1, 1, 1, 1, 1, 1, 1, 1]``,
+    ``controller=!PdConfig {}``. A path or value the scenario rejects raises ScenarioError
+    naming the override."""
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    for item in overrides:
+        try:
+            document = override_document(item)
+        except OverrideError as e:
+            raise ScenarioError(str(e)) from None
+        scenario = _layer(copy.deepcopy(scenario), document, f"--set {item}", None)
     return scenario
 
 
-def _resolve_relative_paths(scenario: Scenario, folder: str) -> None:
-    """File names in a scenario file (``rig``, a replay CSV) are relative to that file."""
+def _parse(text: str, where: str):
+    if not text or not text.strip():
+        return {}
+    try:
+        document = yaml_load(data=text)
+    except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base we can name
+        raise ScenarioError(f"{where}: not valid YAML: {e}") from None
+    return {} if document is None else document
+
+
+def _parse_file(path: str, where: str):
+    with open(path) as f:
+        return _parse(f.read(), where)
+
+
+def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
+           validate: bool = True) -> Scenario:
+    """``document`` (untyped YAML) merged onto ``base``: union members kept unless a tag is
+    named, relative file names resolved against ``base_dir``."""
+    if not isinstance(document, dict):
+        raise ScenarioError(f"{where}: the document is a {type(document).__name__}; a scenario "
+                            f"is a mapping of field names (name:, duration:, controller:, ...)")
+    document = copy.deepcopy(document)
+    keep_union_members(Scenario, document, base)
+    if document:
+        text = dump_document(document)
+        try:
+            scenario = yaml_load_typed(schema=Scenario, data=text, defaults=base)
+        except (RuntimeError, AssertionError, KeyError, TypeError, ValueError) as e:
+            raise ScenarioError(f"{where}: {_locate(e, document)}") from None
+    else:
+        scenario = base
+    if base_dir is not None:
+        _resolve_relative_paths(scenario, document, base_dir)
+    if validate:
+        validate_scenario(scenario, where=where)
+    return scenario
+
+
+def _resolve_relative_paths(scenario: Scenario, document: dict, folder: str) -> None:
+    """File names a layer names (``rig``, a replay CSV) are relative to its file."""
     def resolve(name):
         if name and not os.path.isabs(name) and os.path.exists(os.path.join(folder, name)):
             return os.path.join(folder, name)
         return name
 
-    scenario.rig = resolve(scenario.rig)
-    if hasattr(scenario.wind, "csv_path"):
+    if "rig" in document:
+        scenario.rig = resolve(scenario.rig)
+    wind = document.get("wind")
+    if isinstance(wind, dict) and "csv_path" in wind and hasattr(scenario.wind, "csv_path"):
         scenario.wind.csv_path = resolve(scenario.wind.csv_path)
 
 
-def scenario_from_yaml(text: str, defaults: Optional[Scenario] = None) -> Scenario:
-    """Parse a scenario from a YAML string (same rules as :func:`load_scenario`)."""
-    try:
-        scenario = yaml_load_typed(schema=Scenario, data=text,
-                                   defaults=defaults if defaults is not None else Scenario())
-    except (RuntimeError, AssertionError, KeyError, TypeError, ValueError) as e:
-        raise ScenarioError(f"scenario: {_locate(e, data=text)}") from None
-    validate_scenario(scenario)
-    return scenario
-
-
-def _locate(error, data=None, filename=None) -> str:
+def _locate(error, document) -> str:
     """The loader's message, prefixed with the dotted path of the offending field when it
     can be found (pydrake's loader does not always say which field failed)."""
     try:
-        document = yaml_load(data=data, filename=filename)
-        where = _find_bad_field(Scenario, document, "")
-    except Exception:  # the document itself does not parse: keep the loader's message
+        where = find_bad_field(Scenario, document, "")
+    except Exception:  # noqa: BLE001 -- an odd document: keep the loader's message
         where = None
     return f"field {where!r}: {error}" if where else str(error)
 
 
-def _find_bad_field(schema, node, path):
-    """Dotted path of the first value in ``node`` (untyped YAML) that ``schema`` rejects."""
-    origin = typing.get_origin(schema)
-    if origin is Union:
-        options = [a for a in typing.get_args(schema) if a is not type(None)]
-        if node is None and len(options) < len(typing.get_args(schema)):
-            return None
-        if isinstance(node, dict) and "_tag" in node:
-            tag = node["_tag"].lstrip("!")
-            match = [a for a in options if getattr(a, "__name__", None) == tag]
-            if not match:
-                return path or "<root>"
-            node = {k: v for k, v in node.items() if k != "_tag"}
-            return _find_bad_field(match[0], node, path)
-        return _find_bad_field(options[0], node, path)
-    if origin in (list, typing.List):
-        if not isinstance(node, list):
-            return path
-        (item,) = typing.get_args(schema) or (typing.Any,)
-        for i, x in enumerate(node):
-            bad = _find_bad_field(item, x, f"{path}[{i}]")
-            if bad:
-                return bad
-        return None
-    if schema in (float, int):
-        if isinstance(node, bool) or not isinstance(node, (int, float, str)):
-            return path
-        try:
-            value = schema(node)
-        except (TypeError, ValueError):
-            return path
-        return path if schema is int and isinstance(node, float) and value != node else None
-    if schema is bool:
-        return None if isinstance(node, bool) or node in ("true", "false") else path
-    if schema is str:
-        return None if isinstance(node, str) else path
-    if dataclasses.is_dataclass(schema):
-        types = typing.get_type_hints(schema)
-    elif hasattr(schema, "__fields__"):
-        types = {f.name: f.type for f in schema.__fields__}
-    else:
-        return None
-    if not isinstance(node, dict):
-        return path or "<root>"
-    for key, value in node.items():
-        if key == "_tag":
-            continue
-        sub = f"{path}.{key}" if path else key
-        if key not in types:
-            return sub
-        bad = _find_bad_field(types[key], value, sub)
-        if bad:
-            return bad
-    return None
-
-
 def scenario_to_yaml(scenario: Scenario) -> str:
-    return yaml_dump_typed(scenario)
+    """The whole scenario as YAML, every block with its tag (so the text reloads to the same
+    blocks onto any defaults)."""
+    document = yaml_load(data=yaml_dump_typed(scenario))
+    keep_union_members(Scenario, document, scenario)
+    return dump_document(document)
 
 
 def save_scenario(scenario: Scenario, path) -> None:

@@ -1,24 +1,25 @@
 """Swap blocks by YAML tag: every tension criterion and both controllers through one builder.
 
-    python examples/swap_blocks.py [--duration 4.0]
+    python examples/swap_blocks.py [--duration 1.0]
 
-Each variant is the paper's scenario with one tag changed; the table shows what the
-change does to tracking and tensions.
+Each variant is the paper's Section 6 scenario (``load_scenario()``, the shipped
+paper_section6.yaml) with one override layered on top, as ``cdpr-drake simulate --set`` does;
+everything else (the 15 N bound margin, the gains, the wind) stays the paper's. The table shows
+what the change does to tracking and tensions.
 """
 
 import argparse
 
 import numpy as np
 
-from cdpr_drake.scenario import scenario_from_yaml
-from cdpr_drake.simulate import simulate
+import cdpr_drake as cd
 
 VARIANTS = {
-    "stiffness LP + PD feed-forward": "",
-    "min tension + PD feed-forward": "tension: {criterion: !MinTensionCriterion {}}",
-    "paper Steps 1-4 + PD feed-forward": "tension: {criterion: !PaperCriterion {}}",
-    "stiffness LP + PD only": "controller: !PdConfig {}",
-    "stiffness LP + 1 kHz sampled servo": "controller: !PdFeedforwardConfig {servo_period: 0.001}",
+    "stiffness LP + PD feed-forward": None,
+    "min tension + PD feed-forward": "tension.criterion=!MinTensionCriterion {}",
+    "paper Steps 1-4 + PD feed-forward": "tension.criterion=!PaperCriterion {}",
+    "stiffness LP + PD only": "controller=!PdConfig {}",
+    "stiffness LP + 1 kHz sampled servo": "controller.servo_period=0.001",
 }
 
 
@@ -29,8 +30,8 @@ def main(argv=None):
     print(f"{'variant':<38} {'pitch err max [rad]':>20} {'|dz| max [m]':>14} {'T range [N]':>18}")
     rows = {}
     for label, change in VARIANTS.items():
-        scenario = scenario_from_yaml(f"duration: {args.duration}\n{change}\n")
-        r = simulate(scenario)
+        overrides = [f"duration={args.duration}"] + ([change] if change else [])
+        r = cd.simulate(cd.load_scenario(overrides=overrides))
         pitch_err = np.max(np.abs(r.column("aircraft_rpy", "pitch") - r.column("desired_rpy", "pitch")))
         dz = np.max(np.abs(r.column("aircraft_state", "z") - r.column("desired_motion", "z")))
         T = r["wire_tension"]

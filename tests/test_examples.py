@@ -26,6 +26,20 @@ def test_swap_blocks_runs_every_variant(capsys):
     assert "variant" in capsys.readouterr().out
 
 
+def test_swap_blocks_variants_are_the_paper_scenario_with_one_change():
+    import cdpr_drake as cd
+
+    module = _load("swap_blocks")
+    paper = cd.load_scenario()
+    for change in filter(None, module.VARIANTS.values()):
+        s = cd.load_scenario(overrides=[change])
+        assert s.tension.bound_margin == 15.0 and s.wind == paper.wind
+        assert s.trajectory == paper.trajectory and s.simulator_config.accuracy == 1e-3
+        changed = [name for name in ("controller", "tension")
+                   if getattr(s, name) != getattr(paper, name)]
+        assert len(changed) == 1, change
+
+
 def test_another_rig_has_twelve_wires_and_six_redundant_directions():
     rig, analysis = _load("another_rig").main()
     assert rig.num_wires == 12

@@ -55,7 +55,7 @@ class TensionOptimizerConfig:
     the simulation with an error naming the time).
     bound_margin: shrink the bounds of Eq. 20 by this much on both sides [N], so that
     disturbances the feed-forward does not know (the wind) keep the *actual* tensions
-    inside [t_min, t_max] (the paper scenario uses 15 N).
+    inside [t_min, t_max] (the paper scenario's 15 N is the default).
     include_wind_estimate: add the wind block's current output (its wrench on the model at
     the actual state, as a measured-load estimate would be) to the
     feed-forward of Eq. 19 (docs/model.md §9.3; off in the paper).
@@ -65,7 +65,7 @@ class TensionOptimizerConfig:
     criterion: config_union("criterion") = field(default_factory=StiffnessCriterion)
     infeasible_policy: str = "keep_nearest"
     include_wind_estimate: bool = False
-    bound_margin: float = 0.0
+    bound_margin: float = 15.0
 
 
 bind_config_field(TensionOptimizerConfig, "criterion", "criterion")

@@ -18,10 +18,17 @@ from cdpr_drake.scenario import (
     TensionOptimizerConfig)
 from cdpr_drake.systems.reference import DesiredTrajectorySource, unpack_motion
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
-from cdpr_drake.tension import distribute_tensions
+from cdpr_drake.tension import distribute_tensions, make_tension_solver
 from cdpr_drake.trajectory import PiecewisePolynomialPose, PitchRamp
 
 RIG = load_rig()
+
+
+def _config(**fields):
+    """The block's config without the scenario's 15 N bound margin, so that its bounds are
+    Eq. 20's exactly (the margin has its own test)."""
+    return TensionOptimizerConfig(**{"bound_margin": 0.0, **fields})
+
 M, K = RIG.num_wires, RIG.num_redundant
 R_WIRE, A_DRIVE, C_DRIVE = 0.01, 7.52e-4, 1.88e-4
 T_MIN, T_MAX = 10.0, 1200.0
@@ -37,7 +44,7 @@ SWAY = PiecewisePolynomialPose(
 
 
 def _fixed(config=None, rig=RIG):
-    opt = TensionOptimizer(rig, config)
+    opt = TensionOptimizer(rig, _config() if config is None else config)
     return opt, opt.CreateDefaultContext()
 
 
@@ -77,7 +84,7 @@ def _library(rig, traj, t, criterion="stiffness", wind=None, **kw):
 def _diagram(traj, config=None, rig=RIG):
     b = DiagramBuilder()
     src = b.AddSystem(DesiredTrajectorySource(traj))
-    opt = b.AddSystem(TensionOptimizer(rig, config))
+    opt = b.AddSystem(TensionOptimizer(rig, _config() if config is None else config))
     b.Connect(src.GetOutputPort("desired_motion"), opt.GetInputPort("desired_motion"))
     sim = Simulator(b.Build())
     return sim, opt
@@ -97,7 +104,7 @@ def test_ports_and_no_feedthrough():
     assert opt.GetOutputPort("tension_status").size() == 4 + M - 6
     assert not opt.HasAnyDirectFeedthrough()
     assert not opt.HasInputPort("wind_estimate")
-    with_wind = TensionOptimizer(RIG, TensionOptimizerConfig(include_wind_estimate=True))
+    with_wind = TensionOptimizer(RIG, _config(include_wind_estimate=True))
     assert with_wind.GetInputPort("wind_estimate").size() == 6
     assert not with_wind.HasAnyDirectFeedthrough()
     assert opt.config.period == 0.01
@@ -105,12 +112,30 @@ def test_ports_and_no_feedthrough():
 
 def test_sampled_every_period():
     for period in (0.01, 0.025):
-        attr = TensionOptimizer(RIG, TensionOptimizerConfig(period=period)) \
+        attr = TensionOptimizer(RIG, _config(period=period)) \
             .GetUniquePeriodicDiscreteUpdateAttribute()
         assert attr.period_sec() == period and attr.offset_sec() == 0.0
 
 
 # ---- the solution -----------------------------------------------------------
+
+def test_the_default_bound_margin_is_the_papers_15_n_on_both_sides():
+    """The default config (the paper scenario's) solves inside [eta + 15, phi - 15]: the
+    library's solver given those bounds, and the upper bounds are active."""
+    rig = RIG.replace(tau_max=np.full(M, 8.0), tau_min=np.full(M, -8.0))
+    assert TensionOptimizerConfig().bound_margin == 15.0
+    t = 0.37
+    opt = TensionOptimizer(rig, TensionOptimizerConfig())
+    T, status = _solve_at(opt, opt.CreateDefaultContext(), SWAY(t), t)
+    s = SWAY(t)
+    eta, phi = _hand_bounds(rig, *_drive_rates(SWAY, t))
+    F = feedforward_external_wrench(rig, s.rotation, s.velocity, s.acceleration)
+    solver = make_tension_solver(rig, "stiffness")
+    ref = solver.solve(wire_geometry(rig, s.position, s.rotation), F, eta + 15.0, phi - 15.0)
+    np.testing.assert_allclose(T, ref.tensions, rtol=1e-9, atol=1e-7)
+    assert np.all(T >= eta + 15.0 - 1e-7) and np.all(T <= phi - 15.0 + 1e-7)
+    assert np.any(np.abs(T - (phi - 15.0)) < 1e-6) and status[0] == 1.0
+
 
 @pytest.mark.parametrize("t", [0.0, 0.37])
 def test_initialize_state_equals_the_library_with_eq19_and_eq20(t):
@@ -206,7 +231,7 @@ CRITERIA = {
 def test_every_criterion_and_the_stiffness_ones_agree(t):
     results = {}
     for name, crit in CRITERIA.items():
-        opt, ctx = _fixed(TensionOptimizerConfig(criterion=crit))
+        opt, ctx = _fixed(_config(criterion=crit))
         T, status = _solve_at(opt, ctx, SWAY(t), t)
         s = SWAY(t)
         F = feedforward_external_wrench(RIG, s.rotation, s.velocity, s.acceleration)
@@ -224,7 +249,7 @@ def test_every_criterion_and_the_stiffness_ones_agree(t):
 
 @pytest.mark.parametrize("weights", [None, [1.0, 2.0, 1.0, 3.0, 1.0, 1.0, 0.5, 1.0]])
 def test_min_tension_against_scipy(weights):
-    opt, ctx = _fixed(TensionOptimizerConfig(criterion=MinTensionCriterion(weights=weights)))
+    opt, ctx = _fixed(_config(criterion=MinTensionCriterion(weights=weights)))
     t = 0.4
     T, _ = _solve_at(opt, ctx, SWAY(t), t)
     s = SWAY(t)
@@ -252,7 +277,7 @@ def test_stiffness_max_tension_step_uses_the_previous_sample():
     each sample equals the library given the same previous tensions and epsilon."""
     eps = 5.0
     crit = StiffnessCriterion(max_tension_step=eps)
-    sim, opt = _diagram(SWAY, TensionOptimizerConfig(criterion=crit))
+    sim, opt = _diagram(SWAY, _config(criterion=crit))
     sim.Initialize()
     sim.AdvanceTo(0.001)
     prev = _out(opt, sim)
@@ -279,7 +304,7 @@ LOW = RIG.replace(t_max=np.full(M, 11.0))  # 10 N <= t <= 11 N cannot hold the 1
 
 
 def test_keep_nearest_counts_and_clips():
-    sim, opt = _diagram(RAMP, TensionOptimizerConfig(infeasible_policy="keep_nearest"), LOW)
+    sim, opt = _diagram(RAMP, _config(infeasible_policy="keep_nearest"), LOW)
     sim.Initialize()
     status = _out(opt, sim, "tension_status")
     assert status[0] == 0.0 and status[1] == 1.0 and status[2] > 0.1
@@ -293,14 +318,14 @@ def test_keep_nearest_counts_and_clips():
 
 
 def test_fail_raises_naming_the_time():
-    sim, _ = _diagram(RAMP, TensionOptimizerConfig(infeasible_policy="fail"), LOW)
+    sim, _ = _diagram(RAMP, _config(infeasible_policy="fail"), LOW)
     with pytest.raises(RuntimeError, match=r"t = 0\.0000 s"):
         sim.Initialize()
 
 
 def _wind_jump(policy):
     """Feasible at t = 0 without wind; a 5 kN estimate from 5 ms on is infeasible."""
-    opt = TensionOptimizer(RIG, TensionOptimizerConfig(include_wind_estimate=True,
+    opt = TensionOptimizer(RIG, _config(include_wind_estimate=True,
                                                        infeasible_policy=policy))
     b = DiagramBuilder()
     src = b.AddSystem(DesiredTrajectorySource(RAMP))
@@ -344,7 +369,7 @@ def test_fail_after_a_feasible_start_names_the_time():
 # ---- wind estimate -------------------------------------------------------------
 
 def test_wind_estimate_enters_the_feedforward():
-    opt, ctx = _fixed(TensionOptimizerConfig(include_wind_estimate=True))
+    opt, ctx = _fixed(_config(include_wind_estimate=True))
     wind = np.array([-1.0, 0.3, 8.0, 0.02, 0.1, -0.05])
     T, _ = _solve_at(opt, ctx, SWAY(0.2), 0.2, wind)
     F, ref = _library(RIG, SWAY, 0.2, wind=wind)
@@ -361,11 +386,11 @@ def test_wind_estimate_enters_the_feedforward():
 
 def test_bad_config_raises():
     with pytest.raises(ValueError, match="period"):
-        TensionOptimizer(RIG, TensionOptimizerConfig(period=0.0))
+        TensionOptimizer(RIG, _config(period=0.0))
     with pytest.raises(ValueError, match="infeasible_policy"):
-        TensionOptimizer(RIG, TensionOptimizerConfig(infeasible_policy="ignore"))
+        TensionOptimizer(RIG, _config(infeasible_policy="ignore"))
     with pytest.raises(TypeError, match="criterion"):
-        TensionOptimizer(RIG, TensionOptimizerConfig(criterion="stiffness"))
+        TensionOptimizer(RIG, _config(criterion="stiffness"))
 
 
 def test_unpack_motion_round_trip():
