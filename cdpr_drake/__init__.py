@@ -8,7 +8,7 @@ The public API (stable names)::
     K = cd.stiffness_matrix(rig, p, R, t)                 # 6x6, reels locked
     res = cd.distribute_tensions(rig, p, R, F, criterion="stiffness")
     scenario = cd.load_scenario()                         # the paper's Section 6 scenario
-    built = cd.build_diagram(scenario)                    # Drake Diagram + handles
+    built = cd.build_diagram(scenario)                    # Drake Diagram (rig + control parts)
     results = cd.simulate(scenario)                       # time + named logged signals
 
 Conventions: SI units; world frame z up; wrenches are [force; moment about O'] in
@@ -37,7 +37,7 @@ from cdpr_drake.blocks import BlockError, register_block
 
 # Imported after the core; ``simulate`` the function shadows the module of the same name.
 from cdpr_drake.scenario import load_scenario  # noqa: E402
-from cdpr_drake.diagram import build_diagram  # noqa: E402
+from cdpr_drake.diagram import build_control, build_diagram, build_rig  # noqa: E402
 from cdpr_drake.simulate import simulate  # noqa: E402
 
 __all__ = [
@@ -48,6 +48,6 @@ __all__ = [
     "TensionResult", "distribute_tensions", "make_tension_solver", "minimum_norm_tensions",
     "tension_bounds",
     "register_block", "BlockError",
-    "load_scenario", "build_diagram", "simulate",
+    "load_scenario", "build_diagram", "build_rig", "build_control", "simulate",
 ]
 __version__ = "0.1.0"

@@ -1,83 +1,137 @@
-"""``build_diagram(scenario)``: the only place that wires the blocks together.
+"""``build_diagram(scenario)``: the wind-tunnel closed loop, composed like Drake's station.
 
-The closed loop (data flows left to right; every name is a stable subsystem name)::
+Two parts, each a Diagram with exported ports, as in Drake's ``hardware_sim`` and
+RussTedrake/manipulation's station::
 
-    desired_trajectory --desired_motion--> tension_optimizer --desired_tension--+
-            |                                                                    |
-            +------------desired_motion---> joint_reference <-------------------+
-                                                  | joint_reference              |
-    drives --state--> controller <----------------+  <------desired_tension-----+
-      ^                   | torque
-      +-------------------+
-    drives --state--> wires <--state-- aircraft <--wire_wrench-- wires
-    wires --wire_tension--> drives;  aircraft --state--> wind --aero_wrench--> aircraft
+    +-- control --------------------------------------+         +-- rig ------------------+
+    | desired_trajectory -> tension_optimizer          |  torque | drives <-> wires <->    |
+    |        |                   | desired_tension     |-------->| aircraft <-> wind       |
+    |        +-> joint_reference <+-> controller ------|         | (+ RandomSources)       |
+    +--------------------------------------------------+         +-------------------------+
+           ^ drive_state (and wind_estimate)                        | drive_state,
+           +--------------------------------------------------------+ aero_wrench, ...
 
-Exported diagram outputs (stable): ``aircraft_state``, ``aircraft_rpy``, ``drive_state``,
-``wire_tension``, ``desired_tension``, ``torque``, ``aero_wrench``, ``desired_motion``.
+* :func:`build_rig` -- the plant: ``aircraft``, ``wires``, ``drives``, the ``wind`` block of
+  the scenario, and a seeded RandomSource for each random input of the wind. Input
+  ``torque`` (m); outputs :data:`RIG_OUTPUTS`.
+* :func:`build_control` -- the scenario's ``desired_trajectory``, ``tension_optimizer``,
+  ``joint_reference`` and ``controller``. Input ``drive_state`` (and ``wind_estimate`` when
+  ``tension.include_wind_estimate``); outputs :data:`CONTROL_OUTPUTS` (``torque`` first).
 
-Swapping blocks: each Union-typed scenario field is built by the block registered for its
-config type (:func:`cdpr_drake.blocks.build_block`; register a block with
-``@cdpr_drake.register_block``), which checks the slot's port contract. Ports a block does
-not declare are left unconnected.
+``build_diagram(scenario, control=f)`` replaces the control part whole by ``f(scenario, rig)``,
+any System with a ``torque`` output (m): its inputs named like rig outputs are connected to
+them (``wind_estimate`` to ``aero_wrench``). ``callbacks`` run before ``Build`` with the builder
+and the parts, to add and connect more blocks. Every input port still unconnected at the end
+is exported from the top diagram, never a build error.
+
+Exported diagram outputs (stable, when the parts have them): :data:`EXPORTED_OUTPUTS`. The
+logged signals are every output of the two parts (the control part's ``torque`` is logged as
+``torque_command``), through one Multiplexer and one VectorLogSink.
 """
 
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Callable, Iterable, Optional
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
+from pydrake.common import RandomGenerator
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RollPitchYaw, RotationMatrix
+from pydrake.systems.framework import Diagram, DiagramBuilder, PortDataType, System
+from pydrake.systems.primitives import (
+    AddRandomInputs, LogVectorOutput, Multiplexer, RandomSource, VectorLogSink)
 
-from cdpr_drake.blocks import block_builders, build_block
+from cdpr_drake.blocks import BlockError, block_builders, build_block
 from cdpr_drake.rig import Rig, load_rig
 from cdpr_drake.scenario import Scenario
 from cdpr_drake.systems.aircraft import AircraftPlant
 from cdpr_drake.systems.drives import DriveUnits
 from cdpr_drake.systems.reference import JointSpaceReference
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
-from cdpr_drake.systems.wind import add_turbulence, seed_turbulence
 from cdpr_drake.systems.wires import ElasticWires
 
-__all__ = ["WindTunnelDiagram", "build_diagram", "TRAJECTORY_FACTORIES", "CONTROLLER_FACTORIES",
-           "LOGGED_SIGNALS"]
+__all__ = ["WindTunnelDiagram", "DiagramParts", "build_diagram", "build_rig", "build_control",
+           "RIG_OUTPUTS", "CONTROL_OUTPUTS", "EXPORTED_OUTPUTS", "LOGGED_SIGNALS",
+           "TRAJECTORY_FACTORIES", "CONTROLLER_FACTORIES"]
 
-
-#: Read-only views of the block registry (register blocks with cdpr_drake.register_block).
-TRAJECTORY_FACTORIES = block_builders("trajectory")
-CONTROLLER_FACTORIES = block_builders("controller")
-
-# Logged signal name -> (subsystem name, output port name).
-LOGGED_SIGNALS = {
+#: Rig part output -> (subsystem, output port); ``gust_velocity`` only when the wind has it.
+RIG_OUTPUTS = {
     "aircraft_state": ("aircraft", "state"),
     "aircraft_rpy": ("aircraft", "rpy"),
-    "desired_motion": ("desired_trajectory", "desired_motion"),
-    "desired_rpy": ("desired_trajectory", "desired_rpy"),
     "drive_state": ("drives", "state"),
-    "joint_reference": ("joint_reference", "joint_reference"),
     "wire_tension": ("wires", "wire_tension"),
     "wire_length": ("wires", "wire_length"),
     "wire_slack": ("wires", "slack"),
-    "desired_tension": ("tension_optimizer", "desired_tension"),
-    "tension_status": ("tension_optimizer", "tension_status"),
-    "torque_command": ("controller", "torque"),
+    "wire_wrench": ("wires", "wire_wrench"),
     "torque_applied": ("drives", "applied_torque"),
     "torque_saturated": ("drives", "torque_saturated"),
     "saturated_time": ("drives", "saturated_time"),
     "aero_wrench": ("wind", "aero_wrench"),
     "gust_velocity": ("wind", "gust_velocity"),
+}
+
+#: Built-in control part output -> (subsystem, output port).
+CONTROL_OUTPUTS = {
+    "torque": ("controller", "torque"),
+    "desired_motion": ("desired_trajectory", "desired_motion"),
+    "desired_rpy": ("desired_trajectory", "desired_rpy"),
+    "joint_reference": ("joint_reference", "joint_reference"),
+    "desired_tension": ("tension_optimizer", "desired_tension"),
+    "tension_status": ("tension_optimizer", "tension_status"),
     "desired_wire_length": ("joint_reference", "desired_wire_length"),
 }
 
-_EXPORTED = {
-    "aircraft_state": ("aircraft", "state"),
-    "aircraft_rpy": ("aircraft", "rpy"),
-    "drive_state": ("drives", "state"),
-    "wire_tension": ("wires", "wire_tension"),
-    "desired_tension": ("tension_optimizer", "desired_tension"),
-    "torque": ("controller", "torque"),
-    "aero_wrench": ("wind", "aero_wrench"),
-    "desired_motion": ("desired_trajectory", "desired_motion"),
+#: Outputs of the top diagram: name -> (part, port of the part).
+EXPORTED_OUTPUTS = {
+    "aircraft_state": ("rig", "aircraft_state"),
+    "aircraft_rpy": ("rig", "aircraft_rpy"),
+    "drive_state": ("rig", "drive_state"),
+    "wire_tension": ("rig", "wire_tension"),
+    "desired_tension": ("control", "desired_tension"),
+    "torque": ("control", "torque"),
+    "aero_wrench": ("rig", "aero_wrench"),
+    "desired_motion": ("control", "desired_motion"),
 }
+
+#: The logged signals of the built-in parts, in log order: name -> (part, port of the part).
+#: A part's other outputs are logged after these under their own names.
+LOGGED_SIGNALS = {
+    "aircraft_state": ("rig", "aircraft_state"),
+    "aircraft_rpy": ("rig", "aircraft_rpy"),
+    "desired_motion": ("control", "desired_motion"),
+    "desired_rpy": ("control", "desired_rpy"),
+    "drive_state": ("rig", "drive_state"),
+    "joint_reference": ("control", "joint_reference"),
+    "wire_tension": ("rig", "wire_tension"),
+    "wire_length": ("rig", "wire_length"),
+    "wire_slack": ("rig", "wire_slack"),
+    "desired_tension": ("control", "desired_tension"),
+    "tension_status": ("control", "tension_status"),
+    "torque_command": ("control", "torque"),
+    "torque_applied": ("rig", "torque_applied"),
+    "torque_saturated": ("rig", "torque_saturated"),
+    "saturated_time": ("rig", "saturated_time"),
+    "aero_wrench": ("rig", "aero_wrench"),
+    "gust_velocity": ("rig", "gust_velocity"),
+    "desired_wire_length": ("control", "desired_wire_length"),
+    "wire_wrench": ("rig", "wire_wrench"),
+}
+
+#: Read-only views of the block registry (register blocks with cdpr_drake.register_block).
+TRAJECTORY_FACTORIES = block_builders("trajectory")
+CONTROLLER_FACTORIES = block_builders("controller")
+
+
+@dataclass
+class DiagramParts:
+    """What a :func:`build_diagram` callback gets besides the builder."""
+
+    #: The rig part (Diagram "rig") and the control part, both already in the builder.
+    rig: System
+    control: System
+    #: Every named block: the parts' subsystems by name, and "rig", "control".
+    systems: dict
+    scenario: Scenario
+    rig_model: Rig
 
 
 @dataclass
@@ -87,12 +141,16 @@ class WindTunnelDiagram:
     diagram: Diagram
     rig: Rig
     scenario: Scenario
+    #: Name -> System: "rig", "control", and the parts' subsystems ("aircraft", "wind",
+    #: "controller", ...; a user's control part is "control" only, unless it is a Diagram).
     systems: dict
     #: One VectorLogSink ("log") behind a Multiplexer ("log_mux") of every logged signal
     #: (one logger instead of 18 halves the logging cost: each costs per step and per sample).
     logger: Optional[VectorLogSink] = None
     #: Logged signal name -> its rows of the logger's data.
     log_rows: dict[str, slice] = field(default_factory=dict)
+    #: Every RandomSource in the diagram, seeded in this order from scenario.random_seed.
+    random_sources: list = field(default_factory=list)
 
     def __getattr__(self, name):
         systems = self.__dict__.get("systems", {})
@@ -111,33 +169,210 @@ class WindTunnelDiagram:
                 {name: data[rows].T.copy() for name, rows in self.log_rows.items()})
 
     def set_initial_conditions(self, diagram_context) -> None:
-        """A consistent start at the context's time: the body at the trajectory's pose and
-        velocity, the tension block solved there, the drives at theta_d and theta_dot_d, so
-        the wires are pre-stretched to exactly the desired tensions (Eq. 16) and their
-        wrench balances gravity and inertia (Eq. 19), and no saturated time yet. Random
-        sources (turbulence) are seeded from ``scenario.random_seed``, so a run is
-        reproducible."""
+        """A consistent start at the context's time: random sources seeded from
+        ``scenario.random_seed`` (the k-th with seed + k), the body at the pose and twist of
+        the control part's ``desired_motion``, the control part's initialization events run
+        there (the tension block solves, the reference samples), and the drives at the
+        ``joint_reference``'s theta_d and theta_dot_d with no saturated time yet. The wires
+        are then pre-stretched to exactly the desired tensions (Eq. 16) and their wrench
+        balances gravity and inertia (Eq. 19). A control part without ``desired_motion``
+        leaves the body where the context has it; without ``joint_reference``, the drives."""
+        seed = int(self.scenario.random_seed)
+        for k, source in enumerate(self.random_sources):
+            source.SetRandomContext(source.GetMyMutableContextFromRoot(diagram_context),
+                                    RandomGenerator(seed + k))
         s = self.systems
-        if "turbulence_source" in s:
-            seed_turbulence(s["turbulence_source"], diagram_context, self.scenario.random_seed)
-        sample = s["desired_trajectory"].trajectory(diagram_context.get_time())
-        s["aircraft"].set_aircraft_state(
-            diagram_context, sample.position, sample.rotation, sample.velocity[:3], sample.velocity[3:])
-        optimizer = s["tension_optimizer"]
-        optimizer.initialize_state(optimizer.GetMyMutableContextFromRoot(diagram_context))
-        reference = s["joint_reference"]
-        reference.initialize_state(reference.GetMyMutableContextFromRoot(diagram_context))
-        joint_ref = reference.GetOutputPort("joint_reference").Eval(
-            reference.GetMyContextFromRoot(diagram_context))
+        control = s["control"]
+        control_context = control.GetMyMutableContextFromRoot(diagram_context)
+        if control.HasOutputPort("desired_motion"):
+            x = control.GetOutputPort("desired_motion").Eval(control_context)
+            s["aircraft"].set_aircraft_state(diagram_context, x[:3],
+                                             _start_rotation(control, control_context, x),
+                                             x[7:10], x[10:13])
+        control.ExecuteInitializationEvents(control_context)
+        drives = s["drives"]
         m = self.rig.num_wires
-        s["drives"].set_drive_state(diagram_context, joint_ref[:m], joint_ref[m:2 * m],
-                                    saturated_time=0.0)
+        if control.HasOutputPort("joint_reference"):
+            ref = control.GetOutputPort("joint_reference").Eval(control_context)
+            theta, theta_dot = ref[:m], ref[m:2 * m]
+        else:
+            x = drives.GetOutputPort("state").Eval(drives.GetMyContextFromRoot(diagram_context))
+            theta, theta_dot = x[:m], x[m:]
+        drives.set_drive_state(diagram_context, theta, theta_dot, saturated_time=0.0)
 
 
-def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> WindTunnelDiagram:
+def _start_rotation(control, control_context, motion) -> RotationMatrix:
+    """The rotation of ``desired_motion``'s quaternion; when the part also outputs
+    ``desired_rpy`` and it is the same rotation (to 1e-12), the rotation of the RPY angles:
+    the trajectories compute their rotation from RPY, so the start pose then has exactly the
+    trajectory's rounding (the same start state bit for bit whichever output is read)."""
+    q = np.asarray(motion[3:7]) / np.linalg.norm(motion[3:7])
+    R = RotationMatrix(Quaternion(q))
+    if control.HasOutputPort("desired_rpy"):
+        R_rpy = RollPitchYaw(control.GetOutputPort("desired_rpy").Eval(control_context))
+        R_rpy = R_rpy.ToRotationMatrix()
+        if np.max(np.abs(R_rpy.matrix() - R.matrix())) <= 1e-12:
+            return R_rpy
+    return R
+
+
+def _export_unconnected_inputs(builder, taken: set, prefix_all: bool) -> None:
+    """Export every input port of the builder's systems that is neither connected nor exported:
+    under its own name when free (``prefix_all`` False), else as ``<system>_<port>``."""
+    for system in builder.GetSystems():
+        for i in range(system.num_input_ports()):
+            port = system.get_input_port(i)
+            if builder.IsConnectedOrExported(port):
+                continue
+            name = port.get_name()
+            if prefix_all or name in taken:
+                name = f"{system.get_name()}_{name}"
+            builder.ExportInput(port, name)
+            taken.add(name)
+
+
+def _feed_random_inputs(builder, wind, scenario) -> None:
+    """A RandomSource for each unconnected random input port of the builder's systems (the
+    wind's), sampled at the wind block's periodic update period and named
+    ``<port>_source``."""
+    before = set(id(s) for s in builder.GetSystems())
+    attribute = wind.GetUniquePeriodicDiscreteUpdateAttribute()
+    period = attribute.period_sec() if attribute is not None else 1.0
+    if AddRandomInputs(period, builder) == 0:
+        return
+    if attribute is None:
+        tag = type(scenario.wind).__name__
+        raise BlockError(f"wind block !{tag}: it declares a random input port but no unique "
+                         f"periodic discrete update to sample it at; declare one (the "
+                         f"RandomSource feeding the port is sampled at that period)")
+    sources = {id(s): s for s in builder.GetSystems() if id(s) not in before}
+    for (system, index), (source, _) in builder.connection_map().items():
+        if id(source) in sources:
+            source.set_name(f"{system.get_input_port(index).get_name()}_source")
+
+
+def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
+    """The rig part of ``scenario`` (plant, wires, drives, wind, random sources), a Diagram
+    named "rig": input ``torque`` (m) N m; outputs :data:`RIG_OUTPUTS` (``gust_velocity``
+    when the wind block has it). Other unconnected inputs of the wind block are exported as
+    ``wind_<port>``."""
+    builder = DiagramBuilder()
+    add = builder.AddNamedSystem
+    drives = add("drives", DriveUnits(rig))
+    wires = add("wires", ElasticWires(rig))
+    aircraft = add("aircraft", AircraftPlant(rig))
+    wind = add("wind", build_block("wind", scenario.wind, rig))
+    c = builder.Connect
+    c(wires.GetOutputPort("wire_tension"), drives.GetInputPort("wire_tension"))
+    c(drives.GetOutputPort("state"), wires.GetInputPort("drive_state"))
+    c(aircraft.GetOutputPort("state"), wires.GetInputPort("aircraft_state"))
+    c(wires.GetOutputPort("wire_wrench"), aircraft.GetInputPort("wire_wrench"))
+    c(wind.GetOutputPort("aero_wrench"), aircraft.GetInputPort("aero_wrench"))
+    if wind.HasInputPort("aircraft_state"):
+        c(aircraft.GetOutputPort("state"), wind.GetInputPort("aircraft_state"))
+    _feed_random_inputs(builder, wind, scenario)
+    builder.ExportInput(drives.GetInputPort("torque"), "torque")
+    for name, (system, port) in RIG_OUTPUTS.items():
+        source = builder.GetSubsystemByName(system)
+        if source.HasOutputPort(port):
+            builder.ExportOutput(source.GetOutputPort(port), name)
+    _export_unconnected_inputs(builder, {"torque"}, prefix_all=True)
+    diagram = builder.Build()
+    diagram.set_name("rig")
+    return diagram
+
+
+def build_control(scenario: Scenario, rig: Rig) -> Diagram:
+    """The control part of ``scenario``, a Diagram named "control": input ``drive_state``
+    (2m, when the controller has it) and ``wind_estimate`` (6, with
+    ``tension.include_wind_estimate``); outputs :data:`CONTROL_OUTPUTS` (``desired_rpy`` when
+    the trajectory block has it). Unconnected inputs of its blocks are exported: under their
+    own name when it is a rig output (so the top diagram connects them), else as
+    ``<block>_<port>``."""
+    builder = DiagramBuilder()
+    add = builder.AddNamedSystem
+    trajectory = add("desired_trajectory", build_block("trajectory", scenario.trajectory, rig))
+    optimizer = add("tension_optimizer", TensionOptimizer(rig, scenario.tension))
+    reference = add("joint_reference", JointSpaceReference(rig, period=scenario.reference_period))
+    controller = add("controller", build_block("controller", scenario.controller, rig))
+    c = builder.Connect
+    motion = trajectory.GetOutputPort("desired_motion")
+    c(motion, optimizer.GetInputPort("desired_motion"))
+    c(motion, reference.GetInputPort("desired_motion"))
+    c(optimizer.GetOutputPort("desired_tension"), reference.GetInputPort("desired_tension"))
+    if controller.HasInputPort("joint_reference"):
+        c(reference.GetOutputPort("joint_reference"), controller.GetInputPort("joint_reference"))
+    if controller.HasInputPort("desired_tension"):
+        c(optimizer.GetOutputPort("desired_tension"), controller.GetInputPort("desired_tension"))
+    if optimizer.HasInputPort("wind_estimate"):
+        builder.ExportInput(optimizer.GetInputPort("wind_estimate"), "wind_estimate")
+    taken = {"wind_estimate"}
+    for system in builder.GetSystems():  # e.g. a controller reading aircraft_state
+        for i in range(system.num_input_ports()):
+            port = system.get_input_port(i)
+            name = port.get_name()
+            if builder.IsConnectedOrExported(port) or name not in RIG_OUTPUTS:
+                continue
+            if name in taken:
+                builder.ConnectInput(name, port)
+            else:
+                builder.ExportInput(port, name)
+                taken.add(name)
+    for name, (system, port) in CONTROL_OUTPUTS.items():
+        source = builder.GetSubsystemByName(system)
+        if source.HasOutputPort(port):
+            builder.ExportOutput(source.GetOutputPort(port), name)
+    _export_unconnected_inputs(builder, taken, prefix_all=True)
+    diagram = builder.Build()
+    diagram.set_name("control")
+    return diagram
+
+
+def _subsystems(system) -> dict:
+    if not isinstance(system, Diagram):
+        return {}
+    return {s.get_name(): s for s in system.GetSystems()}
+
+
+def _random_sources(system) -> list:
+    if isinstance(system, RandomSource):
+        return [system]
+    if isinstance(system, Diagram):
+        return [r for s in system.GetSystems() for r in _random_sources(s)]
+    return []
+
+
+def _check_control(control, rig: Rig, origin: str) -> None:
+    m = rig.num_wires
+    if not isinstance(control, System):
+        raise BlockError(f"build_diagram: the control part {origin} returned a "
+                         f"{type(control).__name__}, not a Drake System with an output "
+                         f"'torque' ({m})")
+    if not control.HasOutputPort("torque") or control.GetOutputPort("torque").size() != m:
+        outputs = [control.get_output_port(i).get_name() for i in range(control.num_output_ports())]
+        size = control.GetOutputPort("torque").size() if control.HasOutputPort("torque") else None
+        raise BlockError(f"build_diagram: the control part {origin} needs an output port "
+                         f"'torque' of size m = {m} (N m at the motor shafts); its outputs are "
+                         f"{outputs}" + ("" if size is None else f" and 'torque' has size {size}"))
+
+
+def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
+                  control: Optional[Callable[[Scenario, Rig], System]] = None,
+                  callbacks: Iterable[Callable[[DiagramBuilder, DiagramParts], None]] = ()
+                  ) -> WindTunnelDiagram:
     """Build the wind-tunnel closed loop of ``scenario`` (the paper's Fig. 3).
 
-    ``rig`` overrides ``scenario.rig``; ``log=False`` leaves out the loggers (for drawing).
+    Args:
+        scenario: the Scenario. ``rig`` overrides ``scenario.rig``.
+        log: False leaves out the logger (for drawing).
+        control: ``control(scenario, rig) -> System`` replaces the control part whole
+            (default :func:`build_control`); it needs an output ``torque`` (m), and its inputs
+            named like rig outputs are connected to them (``wind_estimate`` to ``aero_wrench``).
+        callbacks: ``callback(builder, parts)`` each, run before ``Build`` (``parts`` is a
+            :class:`DiagramParts`), to add and connect blocks.
+
+    Every input port left unconnected is exported from the top diagram: under its own name
+    when free, else as ``<system>_<port>``.
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"build_diagram needs a Scenario (cdpr_drake.load_scenario()), not a "
@@ -145,69 +380,60 @@ def build_diagram(scenario: Scenario, rig: Rig = None, log: bool = True) -> Wind
     if rig is None:
         rig = load_rig(scenario.rig) if scenario.rig else load_rig()
     builder = DiagramBuilder()
-    add = builder.AddNamedSystem
-    systems = {
-        "desired_trajectory": add("desired_trajectory",
-                                  build_block("trajectory", scenario.trajectory, rig)),
-        "tension_optimizer": add("tension_optimizer", TensionOptimizer(rig, scenario.tension)),
-        "joint_reference": add("joint_reference",
-                               JointSpaceReference(rig, period=scenario.reference_period)),
-        "controller": add("controller", build_block("controller", scenario.controller, rig)),
-        "drives": add("drives", DriveUnits(rig)),
-        "wires": add("wires", ElasticWires(rig)),
-        "aircraft": add("aircraft", AircraftPlant(rig)),
-    }
-    systems["wind"] = add("wind", build_block("wind", scenario.wind, rig))
-    if getattr(systems["wind"], "turbulence_enabled", lambda: False)():
-        systems["turbulence_source"] = add_turbulence(builder, systems["wind"])
-    s = systems
-    c = builder.Connect
-    c(s["desired_trajectory"].GetOutputPort("desired_motion"),
-      s["tension_optimizer"].GetInputPort("desired_motion"))
-    c(s["desired_trajectory"].GetOutputPort("desired_motion"),
-      s["joint_reference"].GetInputPort("desired_motion"))
-    c(s["tension_optimizer"].GetOutputPort("desired_tension"),
-      s["joint_reference"].GetInputPort("desired_tension"))
-    for port, (source, output) in (("joint_reference", ("joint_reference", "joint_reference")),
-                                   ("desired_tension", ("tension_optimizer", "desired_tension")),
-                                   ("drive_state", ("drives", "state"))):
-        if s["controller"].HasInputPort(port):
-            c(s[source].GetOutputPort(output), s["controller"].GetInputPort(port))
-    c(s["controller"].GetOutputPort("torque"),
-      s["drives"].GetInputPort("torque"))
-    c(s["wires"].GetOutputPort("wire_tension"),
-      s["drives"].GetInputPort("wire_tension"))
-    c(s["drives"].GetOutputPort("state"),
-      s["wires"].GetInputPort("drive_state"))
-    c(s["aircraft"].GetOutputPort("state"),
-      s["wires"].GetInputPort("aircraft_state"))
-    c(s["wires"].GetOutputPort("wire_wrench"),
-      s["aircraft"].GetInputPort("wire_wrench"))
-    if s["wind"].HasInputPort("aircraft_state"):
-        c(s["aircraft"].GetOutputPort("state"), s["wind"].GetInputPort("aircraft_state"))
-    c(s["wind"].GetOutputPort("aero_wrench"),
-      s["aircraft"].GetInputPort("aero_wrench"))
-    if scenario.tension.include_wind_estimate:
-        c(s["wind"].GetOutputPort("aero_wrench"),
-          s["tension_optimizer"].GetInputPort("wind_estimate"))
+    make_control = build_control if control is None else control
+    control_system = make_control(scenario, rig)
+    _check_control(control_system, rig, getattr(make_control, "__qualname__", repr(make_control)))
+    control_part = builder.AddNamedSystem("control", control_system)
+    rig_part = builder.AddNamedSystem("rig", build_rig(scenario, rig))
+    builder.Connect(control_part.GetOutputPort("torque"), rig_part.GetInputPort("torque"))
+    for i in range(control_part.num_input_ports()):
+        port = control_part.get_input_port(i)
+        source = "aero_wrench" if port.get_name() == "wind_estimate" else port.get_name()
+        if rig_part.HasOutputPort(source):
+            builder.Connect(rig_part.GetOutputPort(source), port)
+    systems = {**_subsystems(rig_part), **_subsystems(control_part),
+               "rig": rig_part, "control": control_part}
+    parts = DiagramParts(rig_part, control_part, systems, scenario, rig)
+    for callback in callbacks:
+        callback(builder, parts)
 
-    for name, (system, port) in _EXPORTED.items():
-        builder.ExportOutput(s[system].GetOutputPort(port), name)
+    for name, (part, port) in EXPORTED_OUTPUTS.items():
+        source = rig_part if part == "rig" else control_part
+        if source.HasOutputPort(port):
+            builder.ExportOutput(source.GetOutputPort(port), name)
     logger, log_rows = None, {}
     if log:
-        logged = {name: s[system].GetOutputPort(port)
-                  for name, (system, port) in LOGGED_SIGNALS.items()
-                  if s[system].HasOutputPort(port)}
-        ports = list(logged.values())
-        mux = builder.AddNamedSystem("log_mux", Multiplexer([p.size() for p in ports]))
-        start = 0
-        for i, (name, port) in enumerate(zip(logged, ports)):
-            builder.Connect(port, mux.get_input_port(i))
-            log_rows[name] = slice(start, start + port.size())
-            start += port.size()
-        logger = LogVectorOutput(mux.get_output_port(), builder, scenario.log_period)
-        logger.set_name("log")
+        logger, log_rows = _add_logger(builder, rig_part, control_part, scenario.log_period)
+    _export_unconnected_inputs(builder, set(), prefix_all=False)
     diagram = builder.Build()
     diagram.set_name("wind_tunnel")
-    return WindTunnelDiagram(diagram, rig, scenario, systems, logger, log_rows)
+    return WindTunnelDiagram(diagram, rig, scenario, systems, logger, log_rows,
+                             _random_sources(diagram))
 
+
+def _add_logger(builder, rig_part, control_part, log_period):
+    """One Multiplexer of every output of the two parts, into one VectorLogSink."""
+    parts = {"rig": rig_part, "control": control_part}
+    signals = {name: (part, port) for name, (part, port) in LOGGED_SIGNALS.items()
+               if parts[part].HasOutputPort(port)}
+    logged = set(signals.values())
+    for part_name, part in parts.items():
+        for i in range(part.num_output_ports()):
+            port = part.get_output_port(i)
+            key = (part_name, port.get_name())
+            if (key in logged or port.size() == 0
+                    or port.get_data_type() != PortDataType.kVectorValued):
+                continue
+            name = port.get_name() if port.get_name() not in signals else (
+                f"{part_name}_{port.get_name()}")
+            signals[name] = key
+    ports = [parts[part].GetOutputPort(port) for part, port in signals.values()]
+    mux = builder.AddNamedSystem("log_mux", Multiplexer([p.size() for p in ports]))
+    log_rows, start = {}, 0
+    for i, (name, port) in enumerate(zip(signals, ports)):
+        builder.Connect(port, mux.get_input_port(i))
+        log_rows[name] = slice(start, start + port.size())
+        start += port.size()
+    logger = LogVectorOutput(mux.get_output_port(), builder, log_period)
+    logger.set_name("log")
+    return logger, log_rows

@@ -67,8 +67,9 @@ EXAMPLE_DIAGRAMS = {
 }
 
 
-def diagram_dot(scenario, max_depth: int = 1) -> str:
-    """The stable Graphviz text of the diagram ``build_diagram(scenario)`` makes (no loggers)."""
+def diagram_dot(scenario, max_depth: int = 2) -> str:
+    """The stable Graphviz text of the diagram ``build_diagram(scenario)`` makes (no loggers);
+    depth 2 shows the blocks inside the rig and control parts."""
     built = build_diagram(scenario, log=False)
     return stable_dot(built.diagram.GetGraphvizString(max_depth=max_depth))
 

@@ -45,7 +45,7 @@ def signal_columns(rig) -> dict[str, list[str]]:
         "tension_status": ["feasible", "infeasible_count", "violation", "objective"]
         + [f"lambda_{j + 1}" for j in range(rig.num_redundant)],
         "torque_command": w, "torque_applied": w, "torque_saturated": w, "saturated_time": w,
-        "aero_wrench": wrench,
+        "aero_wrench": wrench, "wire_wrench": wrench,
         "gust_velocity": ["ux", "uy", "uz"],
         "desired_wire_length": w,
     }
@@ -137,8 +137,10 @@ def _atomic_write(path, write, binary=False):
 
 def _collect(built: WindTunnelDiagram, context, stats) -> Results:
     time, signals = built.logged_signals(context)
-    return Results(time, signals, signal_columns(built.rig), scenario_to_yaml(built.scenario),
-                   stats)
+    known = signal_columns(built.rig)
+    columns = {name: known[name] if name in known and len(known[name]) == data.shape[1]
+               else [str(i) for i in range(data.shape[1])] for name, data in signals.items()}
+    return Results(time, signals, columns, scenario_to_yaml(built.scenario), stats)
 
 
 def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, float], None]] = None,

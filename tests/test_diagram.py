@@ -15,8 +15,8 @@ from cdpr_drake.systems.controller import PdController, PdFeedforwardController
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-SUBSYSTEMS = {"desired_trajectory", "tension_optimizer", "joint_reference", "controller", "drives",
-              "wires", "aircraft", "wind"}
+PARTS = {"rig": {"drives", "wires", "aircraft", "wind"},
+         "control": {"desired_trajectory", "tension_optimizer", "joint_reference", "controller"}}
 EXPORTED = ["aircraft_state", "aircraft_rpy", "drive_state", "wire_tension", "desired_tension",
             "torque", "aero_wrench", "desired_motion"]
 
@@ -25,8 +25,11 @@ def test_diagram_has_stable_names_and_exported_ports():
     built = build_diagram(load_scenario())
     d = built.diagram
     assert d.get_name() == "wind_tunnel"
-    names = {s.get_name() for s in d.GetSystems()}
-    assert SUBSYSTEMS <= names
+    assert {s.get_name() for s in d.GetSystems()} == {"rig", "control", "log_mux", "log"}
+    for part, blocks in PARTS.items():
+        assert {s.get_name() for s in built.systems[part].GetSystems()} == blocks
+        for name in blocks:
+            assert built.systems[name] is built.systems[part].GetSubsystemByName(name)
     assert [d.get_output_port(i).get_name() for i in range(d.num_output_ports())] == EXPORTED
     assert d.num_input_ports() == 0
     sizes = {n: d.GetOutputPort(n).size() for n in EXPORTED}
