@@ -14,14 +14,17 @@ experiment, and every layer overrides only what it names:
 The swappable blocks (trajectory, wind, tension criterion, controller) are ``Union`` fields
 whose YAML tag names the config class, as in RussTedrake/manipulation's station::
 
+    plugins: [my_pid.py]          # user files whose blocks the tags below may name
     tension:
       criterion: !MinTensionCriterion {}
-    controller: !PdConfig {servo_period: 0.001}
+    controller: !MyPidConfig {ki: 20.0}
 
 The Unions follow the block registry (:mod:`cdpr_drake.blocks`): a config registered with
 ``@cdpr_drake.register_block`` loads and dumps like a built-in. A mapping without a tag keeps
 the current block (``--set controller.kp=[...]`` on a PdConfig scenario stays a PdConfig).
-A Scenario pickles through its YAML text.
+``plugins`` are imported before the rest of a layer is read; file entries are stored as
+absolute paths, so a saved scenario reloads the same blocks from anywhere. A Scenario pickles
+through its YAML text (the plugins are imported again on load).
 
 The block configs live beside their blocks and are re-exported here.
 """
@@ -40,6 +43,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
 from cdpr_drake.layering import (
     OverrideError, dump_document, find_bad_field, keep_union_members, override_document)
+from cdpr_drake.plugins import PluginError, import_plugin, is_file_entry, resolve_plugin
 from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
 from cdpr_drake.systems.tension_optimizer import INFEASIBLE_POLICIES, TensionOptimizerConfig
@@ -73,6 +77,8 @@ def _default_simulator_config():
 class Scenario:
     """One simulation; the defaults are the paper's Section 6 experiment. Times in s.
 
+    ``plugins``: the user's Python files (absolute once loaded) or module names whose
+    registered blocks the tags may name; imported before the rest of a layer is read.
     ``rig`` is a rig file path ("" = the seed rig).
     ``log_period`` is the sampling period of the logged signals [s].
     ``reference_period`` is the sampling period of the joint-space reference's inverse
@@ -81,6 +87,7 @@ class Scenario:
     ``random_seed`` seeds every Drake random source (turbulence).
     """
 
+    plugins: list[str] = field(default_factory=list)
     name: str = "paper_section6_stiffness"
     rig: str = ""
     duration: float = 4.0
@@ -103,7 +110,7 @@ class Scenario:
     __hash__ = None
 
     def __reduce__(self):
-        # SimulatorConfig does not pickle; the YAML text does.
+        # SimulatorConfig does not pickle; the YAML text does (and names the plugins).
         return _scenario_from_pickle, (scenario_to_yaml(self),)
 
     def __copy__(self):
@@ -161,7 +168,8 @@ def load_scenario(name_or_path: "Optional[str | os.PathLike]" = None, *,
     Section 6, ``"paper_section6"``), layered onto ``defaults`` (default ``Scenario()``, the
     paper's values), then the ``overrides`` (``"key.path=value"`` strings, YAML values) on top.
 
-    File names in it (``rig``, a ReplayWind's ``csv_path``) are relative to the file.
+    The file's ``plugins`` are imported before the rest of it is read; file names in it
+    (``rig``, plugins, a ReplayWind's ``csv_path``) are relative to the file.
     """
     path = _scenario_path(name_or_path)
     where = f"scenario {path!r}"
@@ -212,12 +220,24 @@ def _parse_file(path: str, where: str):
 
 def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
            validate: bool = True) -> Scenario:
-    """``document`` (untyped YAML) merged onto ``base``: union members kept unless a tag is
-    named, relative file names resolved against ``base_dir``."""
+    """``document`` (untyped YAML) merged onto ``base``: plugins first, union members kept
+    unless a tag is named, relative file names resolved against ``base_dir``."""
     if not isinstance(document, dict):
         raise ScenarioError(f"{where}: the document is a {type(document).__name__}; a scenario "
                             f"is a mapping of field names (name:, duration:, controller:, ...)")
     document = copy.deepcopy(document)
+    if "plugins" in document:
+        entries = document["plugins"]
+        if not (isinstance(entries, list) and all(isinstance(e, str) and e for e in entries)):
+            raise ScenarioError(f"{where}: plugins is {entries!r}; give a list of Python files "
+                                f"(relative to the scenario file) or module names")
+        resolved = [resolve_plugin(e, base_dir) for e in entries]
+        for entry in resolved:
+            try:
+                import_plugin(entry, where)
+            except PluginError as e:
+                raise ScenarioError(str(e)) from e
+        document["plugins"] = base.plugins + [e for e in resolved if e not in base.plugins]
     keep_union_members(Scenario, document, base)
     if document:
         text = dump_document(document)
@@ -287,6 +307,12 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
     def finite(x):
         return isinstance(x, (int, float)) and math.isfinite(x)
 
+    if not (isinstance(s.plugins, list) and all(isinstance(p, str) and p for p in s.plugins)):
+        fail("plugins", f"is {s.plugins!r}; give a list of Python files or module names")
+    for entry in s.plugins:
+        if is_file_entry(entry) and not os.path.isabs(entry):
+            fail("plugins", f"entry {entry!r} is relative; scenarios store plugin files as "
+                            f"absolute paths (load the scenario from its file)")
     if not (finite(s.duration) and s.duration > 0):
         fail("duration", f"is {s.duration}; give a positive time [s]")
     if not (finite(s.log_period) and s.log_period > 0):
