@@ -8,8 +8,13 @@ The public API (stable names)::
     K = cd.stiffness_matrix(rig, p, R, t)                 # 6x6, reels locked
     res = cd.distribute_tensions(rig, p, R, F, criterion="stiffness")
     scenario = cd.load_scenario()                         # the paper's Section 6 scenario
+    scenario = cd.load_scenario("my.yaml", overrides=["wind.airspeed=20"])   # layered
     built = cd.build_diagram(scenario)                    # Drake Diagram (rig + control parts)
-    results = cd.simulate(scenario)                       # time + named logged signals
+    results = cd.simulate(scenario)                       # a cd.Results: time + named signals
+    results = cd.Results.load("results/simulation")       # a saved run
+
+    @cd.register_block("controller", MyConfig)            # a block from the user's own file
+    def build(config, rig): ...
 
 Conventions: SI units; world frame z up; wrenches are [force; moment about O'] in
 world coordinates; J t is the wires' wrench on the body, so J t + F = 0 in statics.
@@ -35,10 +40,12 @@ from cdpr_drake.tension import (
 
 from cdpr_drake.blocks import BlockError, register_block
 
-# Imported after the core; ``simulate`` the function shadows the module of the same name.
-from cdpr_drake.scenario import load_scenario  # noqa: E402
+# Imported after the core. ``simulate`` the function shadows the module of the same name
+# (``from cdpr_drake.simulate import ...`` still reads the module): its public names are
+# exported here.
+from cdpr_drake.scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
 from cdpr_drake.diagram import build_control, build_diagram, build_rig  # noqa: E402
-from cdpr_drake.simulate import simulate  # noqa: E402
+from cdpr_drake.simulate import Results, SimulationError, simulate  # noqa: E402
 
 __all__ = [
     "Rig", "RigError", "load_rig",
@@ -48,6 +55,8 @@ __all__ = [
     "TensionResult", "distribute_tensions", "make_tension_solver", "minimum_norm_tensions",
     "tension_bounds",
     "register_block", "BlockError",
-    "load_scenario", "build_diagram", "build_rig", "build_control", "simulate",
+    "Scenario", "ScenarioError", "load_scenario",
+    "build_diagram", "build_rig", "build_control",
+    "simulate", "Results", "SimulationError",
 ]
 __version__ = "0.1.0"

@@ -1,11 +1,17 @@
 """The ``cdpr-drake`` command.
 
     cdpr-drake run [--output results] [--quick] [--update-readme README.md]
+                   [--scenario SCENARIO] [--set key.path=value ...]
                                                   the paper's Section 6 experiment, both criteria
     cdpr-drake bench [--output results/bench] [--quick]   the performance benchmark
     cdpr-drake analyze [--rig FILE]               home-pose analysis of a rig
-    cdpr-drake simulate SCENARIO.yaml [--output DIR]
+    cdpr-drake simulate [SCENARIO] [--set key.path=value ...] [--output DIR]
+    cdpr-drake scenario [SCENARIO] [--set key.path=value ...]   print the layered scenario
     cdpr-drake diagrams [--output diagrams]       write the block diagrams (.dot, .svg)
+
+SCENARIO is a scenario YAML file or the name of a shipped one (default: paper_section6); its
+``plugins`` are imported before it is read. Each ``--set`` overrides one field on top, with a
+YAML value: ``--set wind.airspeed=20 --set 'controller.kp=[1,1,1,1,1,1,1,1]'``.
 """
 
 import argparse
@@ -51,14 +57,27 @@ def _cmd_analyze(args):
     return 0
 
 
-def _cmd_simulate(args):
+def _scenario(args):
     from cdpr_drake.scenario import load_scenario
+
+    return load_scenario(args.scenario, overrides=args.set)
+
+
+def _cmd_simulate(args):
     from cdpr_drake.simulate import simulate
 
-    scenario = load_scenario(args.scenario)
-    results = simulate(scenario, progress=ProgressBar(scenario.name))
-    folder = results.save(args.output)
-    print(f"logs written to {os.path.abspath(folder)}")
+    scenario = _scenario(args)
+    # simulate() writes scenario.yaml into the folder before the run, the logs after it
+    # (and the logs up to a failure before raising).
+    simulate(scenario, progress=ProgressBar(scenario.name), output=args.output)
+    print(f"logs written to {os.path.abspath(args.output)}")
+    return 0
+
+
+def _cmd_scenario(args):
+    from cdpr_drake.scenario import scenario_to_yaml
+
+    sys.stdout.write(scenario_to_yaml(_scenario(args)))
     return 0
 
 
@@ -86,15 +105,27 @@ def _cmd_bench(args):
 def _cmd_run(args):
     from cdpr_drake.experiment import run_paper_experiment
 
+    scenario = _scenario(args) if args.scenario is not None or args.set else None
     run_paper_experiment(args.output, quick=args.quick, progress_factory=ProgressBar,
-                         duration=args.duration, readme=args.update_readme)
+                         scenario=scenario, duration=args.duration, readme=args.update_readme)
     return 0
+
+
+def _scenario_arguments(p, positional=True):
+    help_text = ("scenario YAML file or shipped scenario name (default: paper_section6)")
+    if positional:
+        p.add_argument("scenario", nargs="?", default=None, help=help_text)
+    else:
+        p.add_argument("--scenario", default=None, help="base " + help_text)
+    p.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="override one scenario field (a YAML value); repeatable")
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="cdpr-drake", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="the paper's Section 6 experiment, both tension criteria")
+    _scenario_arguments(p, positional=False)
     p.add_argument("--output", default="results", help="results folder (default: results)")
     p.add_argument("--quick", action="store_true", help="skip the sensitivity study")
     p.add_argument("--duration", type=float, default=None,
@@ -111,10 +142,13 @@ def main(argv=None) -> int:
     p = sub.add_parser("analyze", help="home-pose analysis of a rig")
     p.add_argument("--rig", default=None, help="rig YAML file (default: the seed rig)")
     p.set_defaults(func=_cmd_analyze)
-    p = sub.add_parser("simulate", help="simulate one scenario file and save its logs")
-    p.add_argument("scenario")
+    p = sub.add_parser("simulate", help="simulate one scenario and save its logs")
+    _scenario_arguments(p)
     p.add_argument("--output", default="results/simulation")
     p.set_defaults(func=_cmd_simulate)
+    p = sub.add_parser("scenario", help="print a scenario with its layers applied, as YAML")
+    _scenario_arguments(p)
+    p.set_defaults(func=_cmd_scenario)
     p = sub.add_parser("diagrams", help="write the example diagrams as Graphviz .dot and .svg")
     p.add_argument("--output", default="diagrams")
     p.add_argument("--no-svg", action="store_true", help="only .dot (no Graphviz needed)")
@@ -125,10 +159,9 @@ def main(argv=None) -> int:
     except (ValueError, FileNotFoundError, RuntimeError) as e:
         # SimulationError is a RuntimeError; its logs up to the failure are in e.partial.
         print(f"cdpr-drake {args.command}: {e}", file=sys.stderr)
-        partial = getattr(e, "partial", None)
-        if partial is not None and args.command == "simulate":
-            folder = partial.save(args.output)
-            print(f"logs up to the failure written to {os.path.abspath(folder)}", file=sys.stderr)
+        if getattr(e, "partial", None) is not None and args.command == "simulate":
+            print(f"logs up to the failure written to {os.path.abspath(args.output)}",
+                  file=sys.stderr)
         return 2
 
 

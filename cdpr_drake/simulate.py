@@ -1,10 +1,12 @@
 """``simulate(scenario)``: run a scenario with Drake's integrators; save and load the logs.
 
-:class:`Results` holds the time vector and every logged signal as a named
-(n_samples, width) array, with column names, the scenario that produced it and the
+:class:`Results` (also ``cdpr_drake.Results``) holds the time vector and every logged signal
+as a named (n_samples, width) array, with column names, the scenario that produced it (as
+YAML text, serialised *before* the run, so that a finished run can never fail on it) and the
 simulator's statistics. ``Results.save(folder)`` writes ``logs.npz`` (arrays),
-``logs_columns.json`` and ``scenario.yaml`` atomically (temporary file, then
-rename), so an interrupted save never leaves a half-written log.
+``logs_columns.json``, ``scenario.yaml`` and ``stats.json`` atomically (temporary file, then
+rename), so an interrupted save never leaves a half-written log. ``simulate(scenario,
+output=folder)`` writes ``scenario.yaml`` there before the run starts and the logs after.
 
 A run that fails part-way raises :class:`SimulationError` whose ``partial``
 attribute holds the results logged up to the failure.
@@ -22,6 +24,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from cdpr_drake.diagram import WindTunnelDiagram, build_diagram
 from cdpr_drake.scenario import Scenario, load_scenario, scenario_from_yaml, scenario_to_yaml
+from cdpr_drake.scenario import apply_overrides
 
 __all__ = ["Results", "SimulationError", "simulate", "run_diagram", "signal_columns"]
 
@@ -135,18 +138,19 @@ def _atomic_write(path, write, binary=False):
         raise
 
 
-def _collect(built: WindTunnelDiagram, context, stats) -> Results:
+def _collect(built: WindTunnelDiagram, context, stats, scenario_yaml) -> Results:
     time, signals = built.logged_signals(context)
     known = signal_columns(built.rig)
     columns = {name: known[name] if name in known and len(known[name]) == data.shape[1]
                else [str(i) for i in range(data.shape[1])] for name, data in signals.items()}
-    return Results(time, signals, columns, scenario_to_yaml(built.scenario), stats)
+    return Results(time, signals, columns, scenario_yaml, stats)
 
 
 def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, float], None]] = None,
                 chunks: int = 40) -> Results:
     """Simulate a built diagram for its scenario's duration and return its logs."""
     scenario = built.scenario
+    scenario_yaml = scenario_to_yaml(scenario)  # before the run: it must not fail after it
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     context = simulator.get_mutable_context()
@@ -163,11 +167,11 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
                 progress(context.get_time(), t_end)
     except Exception as e:  # keep what was computed so far
         stats = _stats(simulator, wall0)
-        partial = _collect(built, context, stats)
+        partial = _collect(built, context, stats, scenario_yaml)
         raise SimulationError(f"simulation of {scenario.name!r} failed at t = "
                               f"{context.get_time():.6f} s: {e}", partial) from e
     stats = _stats(simulator, wall0)
-    return _collect(built, context, stats)
+    return _collect(built, context, stats, scenario_yaml)
 
 
 def _stats(simulator, wall0):
@@ -184,11 +188,31 @@ def _stats(simulator, wall0):
     }
 
 
-def simulate(scenario: Optional[Scenario] = None, *, rig=None, progress=None) -> Results:
-    """Build and run ``scenario`` (a Scenario or a scenario YAML path; the paper's Section 6
-    scenario by default)."""
-    if scenario is None:
-        scenario = load_scenario()
-    elif isinstance(scenario, (str, os.PathLike)):
-        scenario = load_scenario(scenario)
-    return run_diagram(build_diagram(scenario, rig=rig), progress=progress)
+def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(),
+             control=None, callbacks=()) -> Results:
+    """Build and run ``scenario``: a Scenario, a scenario YAML path or the name of a shipped
+    scenario (default: the paper's Section 6), with ``overrides`` (``"key.path=value"``)
+    layered on top.
+
+    ``output``: a folder; its ``scenario.yaml`` is written before the run starts and the logs
+    after it (the logs up to a failure too, before :class:`SimulationError` is raised).
+    ``control`` and ``callbacks`` are passed to :func:`~cdpr_drake.diagram.build_diagram`.
+    """
+    if scenario is None or isinstance(scenario, (str, os.PathLike)):
+        scenario = load_scenario(scenario, overrides=overrides)
+    elif overrides:
+        scenario = apply_overrides(scenario, overrides)
+    built = build_diagram(scenario, rig=rig, control=control, callbacks=callbacks)
+    if output is not None:
+        os.makedirs(output, exist_ok=True)
+        _atomic_write(os.path.join(output, "scenario.yaml"),
+                      lambda f: f.write(scenario_to_yaml(scenario)))
+    try:
+        results = run_diagram(built, progress=progress)
+    except SimulationError as e:
+        if output is not None and e.partial is not None:
+            e.partial.save(output)
+        raise
+    if output is not None:
+        results.save(output)
+    return results

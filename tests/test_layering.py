@@ -9,6 +9,8 @@ import pickle
 import pytest
 from pydrake.systems.analysis import SimulatorConfig
 
+import cdpr_drake as cd
+from cdpr_drake.cli import main
 from cdpr_drake.scenario import (
     ConstantWind, MinTensionCriterion, PaperCriterion, PdConfig, PdFeedforwardConfig,
     QuasiSteadyWind, Scenario, ScenarioError, apply_overrides, load_scenario,
@@ -114,6 +116,20 @@ def test_a_file_without_tags_keeps_the_members_of_its_defaults(tmp_path):
 def test_bad_set_names_the_path_and_the_value(item, pattern):
     with pytest.raises(ScenarioError, match=pattern):
         load_scenario(overrides=[item])
+
+
+def test_the_cli_layers_set_on_a_shipped_scenario(tmp_path, capsys):
+    assert main(["scenario", "paper_section6", "--set", "wind.airspeed=20",
+                 "--set", "controller=!PdConfig {}"]) == 0
+    text = capsys.readouterr().out
+    s = scenario_from_yaml(text)
+    assert s.wind.airspeed == 20.0 and type(s.controller) is PdConfig
+    assert main(["simulate", "--set", "duration=0.01", "--set", "name=short",
+                 "--output", str(tmp_path / "run")]) == 0
+    saved = cd.Results.load(tmp_path / "run").scenario
+    assert saved.name == "short" and saved.duration == 0.01
+    assert main(["simulate", "--set", "durration=1", "--output", str(tmp_path / "x")]) == 2
+    assert "--set durration=1: field 'durration'" in capsys.readouterr().err
 
 
 def test_dumps_tag_every_block_and_reload_onto_other_defaults():

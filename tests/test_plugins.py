@@ -1,8 +1,10 @@
-"""Blocks from the user's own files: user blocks that equal the built-ins (controller, wind,
-tension criterion), plugin errors that name the file and the scenario, and scenarios with
-plugins that pickle."""
+"""Blocks from the user's own files: a PID through the CLI by YAML tag, user blocks that equal
+the built-ins (controller, wind, tension criterion), plugin errors that name the file and the
+scenario, and scenarios with plugins that pickle and reload from another folder."""
 
+import os
 import pickle
+import subprocess
 import sys
 import textwrap
 
@@ -130,6 +132,37 @@ def _max_differences(a, b, skip=()):
     assert set(a.signals) - set(skip) == set(b.signals) - set(skip)
     np.testing.assert_array_equal(a.time, b.time)
     return {k: float(np.max(np.abs(a[k] - b[k]))) for k in a.signals if k in b.signals}
+
+
+def test_a_user_pid_runs_through_the_cli_by_yaml_tag(tmp_path, clean_registry):
+    study = tmp_path / "study"
+    study.mkdir()
+    _write(study, "my_pid.py", PID_PLUGIN.format(name="CliPidConfig"))
+    _write(study, "pid.yaml", "plugins: [my_pid.py]\nname: pid\nduration: 0.05\n"
+                              "controller: !CliPidConfig {ki: 50.0}\n")
+    out = tmp_path / "run"
+    assert main(["simulate", str(study / "pid.yaml"), "--output", str(out)]) == 0
+    results = cd.Results.load(out)
+    assert results.time[-1] == pytest.approx(0.05)
+    scenario = results.scenario
+    assert type(scenario.controller).__name__ == "CliPidConfig"
+    assert scenario.controller.ki == 50.0
+    assert scenario.plugins == [str(study / "my_pid.py")]
+    # The integral term acts: the drives' error is not the PD-only one.
+    pd = cd.simulate(load_scenario(study / "pid.yaml", overrides=["controller.ki=0"]))
+    assert np.max(np.abs(results["torque_command"] - pd["torque_command"])) > 1e-3
+    # The saved scenario reloads the same blocks from any folder, in a fresh process, and a
+    # pickled scenario unpickles there with its plugin.
+    with open(tmp_path / "s.pickle", "wb") as f:
+        pickle.dump(scenario, f)
+    code = ("import pickle, cdpr_drake as cd; s = cd.load_scenario('run/scenario.yaml'); "
+            "p = pickle.load(open('s.pickle', 'rb')); "
+            "print(type(s.controller).__name__, s.controller.ki, p == s, type(p.controller).__module__)")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300, env=env)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["CliPidConfig", "50.0", "True", "my_pid"]
 
 
 def _paired_runs(tmp_path, plugin, user_text, builtin_text, duration=0.2):

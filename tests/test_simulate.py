@@ -81,6 +81,11 @@ def test_a_failing_run_keeps_what_it_computed(tmp_path):
     assert np.all(partial.column("tension_status", "feasible")[partial.time < 0.045] == 1)
     partial.save(tmp_path / "partial")
     assert json.load(open(tmp_path / "partial" / "stats.json"))["simulated_time"] < 0.2
+    # With an output folder, simulate() saves the partial logs there before raising.
+    with pytest.raises(SimulationError):
+        simulate(s, output=tmp_path / "out")
+    saved = Results.load(tmp_path / "out")
+    np.testing.assert_array_equal(saved.time, partial.time)
 
 
 def test_turbulent_runs_repeat_for_a_seed_and_differ_across_seeds():
@@ -102,3 +107,41 @@ def test_simulate_accepts_a_path_and_build_diagram_names_the_type(tmp_path):
     assert simulate(str(path)).time[-1] == pytest.approx(0.01)
     with pytest.raises(TypeError, match="Scenario"):
         build_diagram(None)
+
+
+def test_the_scenario_is_in_the_run_folder_before_the_run_starts(tmp_path):
+    folder = tmp_path / "run"
+    seen = []
+
+    def progress(done, total):
+        if not seen:
+            seen.append(load_scenario(folder / "scenario.yaml"))
+            assert not (folder / "logs.npz").exists()
+
+    s = load_scenario(overrides=["duration=0.02", "name=early"])
+    results = simulate(s, progress=progress, output=folder)
+    assert seen[0] == s
+    back = Results.load(folder)
+    np.testing.assert_array_equal(back["wire_tension"], results["wire_tension"])
+
+
+def test_a_scenario_that_cannot_be_saved_fails_before_the_run():
+    s = load_scenario(overrides=["duration=0.02"])
+    s.random_seed = "seven"  # not an int: the YAML dump refuses it
+    calls = []
+    with pytest.raises(ValueError, match="seven"):
+        simulate(s, progress=lambda done, total: calls.append(done))
+    assert calls == []
+
+
+def test_results_and_register_block_are_top_level_names():
+    import importlib
+
+    import cdpr_drake as cd
+
+    assert cd.Results is importlib.import_module("cdpr_drake.simulate").Results is Results
+    assert cd.SimulationError is SimulationError
+    assert callable(cd.simulate) and callable(cd.register_block)
+    for name in ("load_rig", "wire_geometry", "stiffness_matrix", "distribute_tensions",
+                 "load_scenario", "build_diagram", "build_rig", "build_control", "Scenario"):
+        assert name in cd.__all__ and hasattr(cd, name)
