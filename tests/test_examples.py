@@ -26,6 +26,14 @@ def test_swap_blocks_runs_every_variant(capsys):
     assert "variant" in capsys.readouterr().out
 
 
+def test_custom_controller_runs_the_user_pid_by_its_tag(capsys):
+    rows = _load("custom_controller").main(["--duration", "0.3"])
+    assert list(rows) == ["MyPidConfig", "PdFeedforwardConfig"]
+    (pid_drive, pid_pitch), (pd_drive, pd_pitch) = rows.values()
+    assert pid_drive < 0.5 * pd_drive  # the integral term removes the wind's drive error
+    assert "PID (my_pid.py, ki = 100)" in capsys.readouterr().out
+
+
 def test_swap_blocks_variants_are_the_paper_scenario_with_one_change():
     import cdpr_drake as cd
 
