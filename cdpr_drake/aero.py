@@ -2,7 +2,7 @@
 
 The paper (Liu, Qiu & Duan 2011, Section 6) applies "stable wind with the velocity of 30 m/s" to a
 1/18 wooden aircraft model (length 713 mm, wing span 510 mm, height 107 mm) but publishes no
-aerodynamic data: its loads came from unpublished measurements (MODEL-NOTES 3). This module supplies a
+aerodynamic data: its loads came from unpublished measurements (docs/model.md §10). This module supplies a
 documented, textbook quasi-steady model of the right size instead. :mod:`cdpr_drake.systems.wind`
 wraps it in a Drake system.
 
@@ -72,7 +72,7 @@ the paper gives only span, length and height. With them, at 30 m/s (q = 551 Pa) 
 trajectory (alpha = -6 deg at t = 0 to +10 deg at t = 4 s): lift -8.8 N (-6 deg), 0 (-2 deg),
 4.4 N (0 deg), 8.9 N (+2 deg, t = 2 s), 26.6 N (+10 deg); drag 0.70 N (minimum, -2 deg) to 2.7 N
 (+10 deg), 0.92 N at t = 2 s; pitching moment about O' M_y = -0.36, -0.05, +0.10, +0.26, +0.88 N m
-(positive = about +y = nose down). Mid-trajectory this is MODEL-NOTES 3's representative steady
+(positive = about +y = nose down). Mid-trajectory this is docs/model.md §10's representative steady
 load (lift ~8 N, drag ~1 N, moment ~0.1 N m).
 
 Everything here accepts float or AutoDiffXd scalars.

@@ -14,7 +14,7 @@ batch                          scalar counterpart
 :func:`feasibility_batch`      ``cdpr_drake.tension.distribute_tensions(...).feasible``
 :func:`stiffness_diagonal_batch`, :func:`stiffness_matrices_batch`
                                :func:`cdpr_drake.stiffness.stiffness_matrix` (K = K_e + K_g,
-                               MODEL-NOTES 1; K_beta_beta is K[4, 4])
+                               docs/model.md §7.2; K_beta_beta is K[4, 4])
 :func:`analyze_poses`          all of the above for N poses, in chunks
 ============================  ==============================================================
 
@@ -541,7 +541,7 @@ def _loop_lp(Nb, T_bar, eta, phi, tol):
 
 
 # --------------------------------------------------------------------------
-# Stiffness (MODEL-NOTES 1: K = K_e + K_g, reels locked).
+# Stiffness (docs/model.md §7.2: K = K_e + K_g, reels locked).
 # --------------------------------------------------------------------------
 
 

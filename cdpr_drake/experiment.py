@@ -426,7 +426,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         summary["sensitivity_conclusion"] = _sensitivity_conclusion(rows) + (
             "" if base.tension.include_wind_estimate else
             " The desired tensions, hence the stiffness at the desired pose, do not depend on "
-            "the wind here: the Eq. 19 feed-forward leaves the wind out (MODEL-NOTES 8).")
+            "the wind here: the Eq. 19 feed-forward leaves the wind out (docs/model.md §9.3).")
     from cdpr_drake.graphviz import write_diagrams
 
     summary["diagrams"] = [os.path.relpath(p, output) for p in write_diagrams(

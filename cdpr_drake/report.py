@@ -10,7 +10,7 @@ Definitions (SI units throughout):
   pitch(desired_rpy) [rad] (wrapped to (-pi, pi]), X and Z errors = x - x_d,
   z - z_d of O' [m] (world). "max" is max |e| over the logged samples, "RMS" is
   sqrt(mean(e^2)) over the same uniformly spaced samples (t = 0 included).
-* Stiffness K = K_e + K_g (MODEL-NOTES 1, :func:`cdpr_drake.stiffness.stiffness_matrix`),
+* Stiffness K = K_e + K_g (docs/model.md §7.2, :func:`cdpr_drake.stiffness.stiffness_matrix`),
   reels locked. ``source="desired"``: at the *desired* pose with the *desired*
   (optimiser) tensions -- what the tension criterion achieves, as the paper's
   Figs. 5 and 7; the table uses this one. ``source="actual"``: at the actual pose
@@ -306,7 +306,7 @@ def render_note(summary) -> str:
            f"{wind['my_min']:.2f} to {wind['my_max']:.2f} N m, world frame)" if wind else "")
         + ". Duration " f"{summary['scenario']['duration']:g} s.",
         "",
-        "*Stiffness* is K = K_e + K_g (MODEL-NOTES 1) at the **desired** pose with the "
+        "*Stiffness* is K = K_e + K_g (docs/model.md §7.2) at the **desired** pose with the "
         "**desired** (optimiser) tensions, as in the paper's Figs. 5/7; at the actual pose with "
         "the actual wire tensions: K_ββ "
         f"{_rng(s['actual']['k_beta_beta_min'], s['actual']['k_beta_beta_max'])} (stiffness) vs "
@@ -316,14 +316,14 @@ def render_note(summary) -> str:
         f"{_rng(s['actual']['k_zz_min'], s['actual']['k_zz_max'])} vs "
         f"{_rng(mt['actual']['k_zz_min'], mt['actual']['k_zz_max'])} N/m.",
         "",
-        "*Why absolute values differ from the paper.* (MODEL-NOTES 2) Table 1's wire data "
+        "*Why absolute values differ from the paper.* (docs/model.md §12) Table 1's wire data "
         "(EA = 94 247 N) give an elastic K_ββ of about 23.6 kN m/rad, about 3x the paper's "
         "8.3–8.7 kN m/rad, so the paper's absolute stiffness cannot be reproduced from its own "
-        "data. (MODEL-NOTES 3) The paper's wind loads came from unpublished measurements; with "
+        "data. (docs/model.md §12) The paper's wind loads came from unpublished measurements; with "
         "our wind model, the Eq. 19 feed-forward and a continuous PD servo our RMS tracking "
         f"errors (stiffness criterion) are {_smaller(s, 'pitch')} (pitch), {_smaller(s, 'x')} (X) "
         f"and {_smaller(s, 'z')} (Z) than the paper's. The start is in equilibrium with gravity "
-        "and inertia only (the wind is not in the feed-forward, MODEL-NOTES 8), so the first "
+        "and inertia only (the wind is not in the feed-forward, docs/model.md §9.3), so the first "
         "~0.3 s show the wires settling under the wind. Comparable are the *ratios* between the "
         "criteria: the stiffness gains and the RMS reductions in percent.",
         "",

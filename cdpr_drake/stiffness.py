@@ -1,4 +1,4 @@
-"""Stiffness of the suspended body, reels locked: K = K_e + K_g (MODEL-NOTES 1).
+"""Stiffness of the suspended body, reels locked: K = K_e + K_g (docs/model.md §7.2).
 
 Convention: K = -d(J t)/dX with the reel angles held (each wire keeps its
 unstretched length l0_i), where X = [dx, dy, dz, small rotation about world x,

@@ -96,7 +96,7 @@ def test_null_space_is_the_svd_null_space():
 
 
 def test_home_pose_null_space_splits_into_the_two_families():
-    # MODEL-NOTES: at beta = 0 the null space is spanned by a vertical family {1,2,5,6}
+    # docs/model.md §2: at beta = 0 the null space is spanned by a vertical family {1,2,5,6}
     # and a horizontal family {3,4,7,8}. The batch basis spans the same plane.
     geo = batch.wire_geometry_batch(RIG, [RIG.home_position], rpy=[RIG.home_rpy])
     P = batch.null_space_projectors_batch(geo)[0]

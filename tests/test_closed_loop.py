@@ -1,6 +1,6 @@
 """The whole wind-tunnel diagram: the paper's 4-s manoeuvre under both tension criteria.
 
-Bounds stated here (our model, MODEL-NOTES 3): the pitch tracks the ramp to better than
+Bounds stated here (our model, docs/model.md §12): the pitch tracks the ramp to better than
 1e-3 rad (measured ~2e-4 rad) and O' stays within 1 mm of home (measured ~0.2 mm);
 no wire goes slack; the error-controlled RK3 default (accuracy 1e-3) agrees with a tight
 RK5 reference: RMS tracking errors to 1 % (the accuracy the benchmark states), the error

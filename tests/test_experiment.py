@@ -3,7 +3,7 @@
 The same code path as ``cdpr-drake run`` (run_paper_experiment with a sensitivity case),
 only shorter. The table's numbers are recomputed here from the saved logs by code
 written in this file (pydrake for the rotations, the stiffness diagonal by hand from
-MODEL-NOTES 1), not by cdpr_drake.report.
+docs/model.md §7.2), not by cdpr_drake.report.
 """
 
 import json
@@ -55,7 +55,7 @@ def _pitch(q):
 
 def _stiffness_diagonal(rig, p, R, t):
     """K_XX, K_ZZ, K_beta_beta by hand: K_e = sum k J J^T with k = (EA + t)/l, plus
-    K_g = sum t [[P/l, .], [., -[r]x P [r]x / l - [u]x [r]x]] (MODEL-NOTES 1)."""
+    K_g = sum t [[P/l, .], [., -[r]x P [r]x / l - [u]x [r]x]] (docs/model.md §7.2)."""
     r = rig.attachments @ R.T
     L = rig.pulleys - p - r
     l = np.linalg.norm(L, axis=1)

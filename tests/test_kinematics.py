@@ -1,5 +1,5 @@
 """Tests of cdpr_drake.kinematics against hand computation, finite differences and
-the paper's explicit formulas (Eq. 1-3) and the geometry facts of MODEL-NOTES."""
+the paper's explicit formulas (Eq. 1-3) and the geometry facts of docs/model.md §2."""
 
 import numpy as np
 import pytest
@@ -333,7 +333,7 @@ def test_alignment_removes_an_injected_sign_flip_or_rotation():
     np.testing.assert_allclose(null_space_basis(J, previous @ D), aligned @ D, atol=1e-12)
 
 
-def test_model_notes_geometry_facts_at_home():
+def test_geometry_facts_of_the_seed_rig_at_home():
     J = hand_geometry(RIG, RIG.home_position, np.eye(3))[2]
     sv = np.linalg.svd(J, compute_uv=False)
     assert sv[-1] > 0.1 * sv[0] and np.linalg.matrix_rank(J) == 6

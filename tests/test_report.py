@@ -162,7 +162,7 @@ def test_note_says_plainly_which_claims_are_not_reproduced():
     assert "pitch RMS **rises** by 25.0 %" in worse
     assert "lower pitch RMS error with the stiffness criterion is not reproduced" in worse
     assert "pitch-stiffness gain (7600–8000 → 8300–8700 N m/rad) is not reproduced" in worse
-    assert "MODEL-NOTES 2" in worse and "MODEL-NOTES 3" in worse
+    assert "(docs/model.md §12) Table 1" in worse and "(docs/model.md §12) The paper" in worse
     assert "**desired** pose" in worse
     better = report.render_note(_summary(pitch_improves=True))
     assert "pitch RMS drops by 25.0 %" in better

@@ -30,7 +30,7 @@ def test_paper_scenario_values():
     assert isinstance(s.controller, PdFeedforwardConfig)
     assert s.controller.kp == [10, 10, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5]
     assert s.controller.kd == [0.25, 0.25, 0.15, 0.15, 0.15, 0.15, 0.15, 0.15]
-    assert s.controller.servo_period == 0.0  # continuous (MODEL-NOTES 4)
+    assert s.controller.servo_period == 0.0  # continuous (docs/model.md §9.4)
     # 30 m/s wind.
     assert isinstance(s.wind, QuasiSteadyWind)
     assert s.wind.airspeed == 30.0

@@ -1,4 +1,4 @@
-"""Tests of cdpr_drake.stiffness: K = K_e + K_g (MODEL-NOTES 1) against a central finite
+"""Tests of cdpr_drake.stiffness: K = K_e + K_g (docs/model.md §7.2) against a central finite
 difference of the elastic wires' wrench with the reels locked, written here from B, P, R."""
 
 import numpy as np
@@ -156,7 +156,7 @@ def test_diagonal_model_equals_diag_K_and_its_lambda_gradient():
 
 
 def test_pitch_stiffness_at_beta_pi_over_30_is_23_6_kNm_per_rad():
-    """MODEL-NOTES 2 (measured): elastic K_beta_beta ~ 23.6 kN m/rad, 1 % tolerance."""
+    """docs/model.md §12 (measured): elastic K_beta_beta ~ 23.6 kN m/rad, 1 % tolerance."""
     R = rpy_matrix(0.0, np.pi / 30, 0.0)
     K = stiffness_matrix(RIG, RIG.home_position, R, np.zeros(8))
     assert AXIS_INDEX["beta_beta"] == 4 and AXIS_INDEX["xx"] == 0 and AXIS_INDEX["zz"] == 2
@@ -169,7 +169,7 @@ def test_pitch_stiffness_at_beta_pi_over_30_is_23_6_kNm_per_rad():
 
 
 def test_skew_part_is_half_the_wires_moment_about_O():
-    """MODEL-NOTES 1: (K - K^T)/2 = [M]x / 2 with M = sum t_i r_i x u_i, the wires'
+    """docs/model.md §7.2: (K - K^T)/2 = [M]x / 2 with M = sum t_i r_i x u_i, the wires'
     moment about O' (K_e is symmetric, so this is K_g's skew part). Checked on the
     independent finite-difference K, away from equilibrium."""
     for p, R, t in random_cases(seed=5):
@@ -186,7 +186,7 @@ def test_skew_part_is_half_the_wires_moment_about_O():
 
 
 def test_tension_can_lower_rotational_stiffness():
-    """MODEL-NOTES 1: tension always adds translational stiffness but can lower the
+    """docs/model.md §7.2: tension always adds translational stiffness but can lower the
     rotational one. (a) The geometric part alone: at home a unit tension in wire 1
     gives K_g[4, 4] < 0 (fixed-tension finite difference). (b) With reels locked
     (t raised by shortening l0, which also stiffens the wire) some poses still lose

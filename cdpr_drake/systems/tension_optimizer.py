@@ -3,9 +3,9 @@
 At each sample it reads the desired motion, forms
 
 * the wire geometry and a null-space basis N aligned with the previous sample's
-  (so lambda keeps its meaning, MODEL-NOTES 7),
+  (so lambda keeps its meaning, docs/model.md §8.5),
 * the feed-forward external wrench of Eq. 19, F = W_g - (M A + N(V) V) (plus the
-  wind estimate when ``include_wind_estimate``; MODEL-NOTES 8),
+  wind estimate when ``include_wind_estimate``; docs/model.md §9.3),
 * the bounds eta <= T <= phi of Eq. 20, shrunk by ``bound_margin`` on both sides, with theta_dot_d = -l_dot_d / r and
   theta_ddot_d = -l_ddot_d / r (rigid-wire rates; the elastic correction is of
   relative size T/EA < 1.3 %),

@@ -69,7 +69,7 @@ _DATA_DIR = os.path.join(os.path.dirname(os.path.dirname(__file__)), "data")
 class ConstantWind:
     """A constant aerodynamic wrench: ``force`` [N] and ``moment`` about O' [N m], world frame.
 
-    Default: MODEL-NOTES 3's representative steady load at 30 m/s: drag 1 N downstream (the air
+    Default: docs/model.md §10's representative steady load at 30 m/s: drag 1 N downstream (the air
     blows along -x), lift 8 N up, pitching moment 0.1 N m about +y (nose down, the sign the
     quasi-steady model gives near alpha = 0..2 deg).
     """

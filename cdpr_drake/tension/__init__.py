@@ -9,7 +9,7 @@ Criteria (all return a :class:`TensionResult`):
 
 * ``"stiffness"`` -- :class:`StiffnessLp`: maximise the weighted stiffness
   sum of Eq. 21 (K_XX, K_ZZ, K_beta_beta with the corrected K of
-  MODEL-NOTES 1), a MathematicalProgram LP over lambda solved by Clp, built
+  docs/model.md §7.2), a MathematicalProgram LP over lambda solved by Clp, built
   once and updated in place; optional exact continuity |T - T_prev|_inf <= eps.
 * ``"min_tension"`` -- :class:`MinTensionQp`: minimise T^T W T (Clarabel or
   OSQP, then an exact KKT active-set polish).

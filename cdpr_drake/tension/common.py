@@ -207,7 +207,7 @@ def _min_norm(J, F):
 
 
 # --------------------------------------------------------------------------
-# The stiffness objective (Eq. 21, MODEL-NOTES 1 and 5).
+# The stiffness objective (Eq. 21, docs/model.md §7.2 and §8.3).
 # --------------------------------------------------------------------------
 
 
@@ -232,8 +232,8 @@ class StiffnessObjective:
     """The weighted stiffness sum of Eq. 21, affine in the tensions.
 
     ``f(T) = sum_j w_j K_jj(T) / s_j`` with ``K_jj(T) = offset_j + slope_j . T``
-    (reels locked, K = K_e + K_g, MODEL-NOTES 1) and the scale s_j chosen by
-    ``normalization`` (MODEL-NOTES 5):
+    (reels locked, K = K_e + K_g, docs/model.md §7.2) and the scale s_j chosen by
+    ``normalization`` (docs/model.md §8.3):
 
     * ``"elastic"`` (default): s_j = offset_j = sum_i EA_i / l_i J_ji^2, the
       zero-tension elastic stiffness at the current pose, so each term is
@@ -250,7 +250,7 @@ class StiffnessObjective:
         self.weights = stiffness_weights_vector(weights)
         if normalization not in NORMALIZATIONS:
             raise ValueError(f"normalization is {normalization!r}; use one of {NORMALIZATIONS} "
-                             f"(MODEL-NOTES 5)")
+                             f"(docs/model.md §8.3)")
         self.normalization = normalization
         self._elastic = normalization == "elastic"
 

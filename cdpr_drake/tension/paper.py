@@ -14,7 +14,7 @@ Step 1 (initial solution). The paper picks three of the 2m constraints,
     literally (all three points from the *same* three lines) that requires the
     three lines to be pairwise adjacent edges, i.e. the polygon to be a
     triangle; on the seed rig at beta = 0 every line is parallel to one of two
-    directions (MODEL-NOTES, null-space families) and no triple of lines even
+    directions (docs/model.md §2, the null-space families) and no triple of lines even
     has three intersections. *Reading*: intersect all pairs of lines
     (vectorised), keep the feasible points (the vertices), and take three of
     them -- the first, the one farthest from it, and the one farthest from the
@@ -53,7 +53,7 @@ Step 4 (tension continuity, with ``epsilon`` and previous tensions). If
     segment closest to lam_prev is returned with ``continuity_relaxed`` set
     and ``continuity_epsilon`` the distance actually achieved. This is a
     heuristic: the exact best point within epsilon is the continuity LP of
-    :class:`~cdpr_drake.tension.stiffness_lp.StiffnessLp` (MODEL-NOTES 6),
+    :class:`~cdpr_drake.tension.stiffness_lp.StiffnessLp` (docs/model.md §8.4),
     whose objective is never lower.
 """
 

@@ -3,7 +3,7 @@
 maximise ``f(lam) = sum_j w_j K_jj(T_bar + N lam) / s_j`` (see
 :class:`~cdpr_drake.tension.common.StiffnessObjective`) subject to
 ``eta - T_bar <= N lam <= phi - T_bar`` and, optionally, the continuity rows
-``|T_bar + N lam - T_prev|_inf <= epsilon`` (MODEL-NOTES 6), which tighten the
+``|T_bar + N lam - T_prev|_inf <= epsilon`` (docs/model.md §8.4), which tighten the
 same rows (no extra constraints). The program is built once in the
 constructor; each :meth:`StiffnessLp.solve` updates the cost and the
 constraint binding in place (``UpdateCoefficients``) and calls Clp.
@@ -27,7 +27,7 @@ class StiffnessLp(StiffnessSolverBase):
         weights: (g1, g2, g3) on (K_XX, K_ZZ, K_beta_beta), or 6 weights on the
             diagonal of K. Default (0.3, 0.3, 0.4), Section 6.
         normalization: "elastic" (divide K_jj by the zero-tension elastic
-            stiffness at the pose, MODEL-NOTES 5) or "none".
+            stiffness at the pose, docs/model.md §8.3) or "none".
         epsilon: continuity threshold [N] on ||T - T_prev||_inf, or None. When
             the threshold cannot be met with the bounds, it is enlarged to the
             smallest value that can (``continuity_relaxed`` in the result).

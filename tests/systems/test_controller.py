@@ -1,6 +1,6 @@
 """Joint-space servos: Eq. 17 by hand, the PD baseline, feedthrough of the continuous and
 sampled versions, the zero-order hold of the sampled servo in a simulation, and the
-constructor's checks (MODEL-NOTES 4)."""
+constructor's checks (docs/model.md §9.4)."""
 
 import numpy as np
 import pytest

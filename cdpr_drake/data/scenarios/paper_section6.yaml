@@ -29,4 +29,4 @@ tension:
 controller: !PdFeedforwardConfig
   kp: [10, 10, 5.5, 5.5, 5.5, 5.5, 5.5, 5.5]
   kd: [0.25, 0.25, 0.15, 0.15, 0.15, 0.15, 0.15, 0.15]
-  servo_period: 0.0            # continuous; a sampled servo needs <= 1 ms (MODEL-NOTES 4)
+  servo_period: 0.0            # continuous; a sampled servo needs <= 1 ms (docs/model.md §9.4)
