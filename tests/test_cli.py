@@ -62,3 +62,20 @@ def test_unknown_command_exits_with_usage():
     with pytest.raises(SystemExit) as info:
         main(["frobnicate"])
     assert info.value.code == 2
+
+
+def test_every_subcommand_module_registers_its_parser():
+    """Each module named in cli.COMMANDS adds the subcommand of its own name, with a handler."""
+    import argparse
+    import importlib
+
+    from cdpr_drake.cli import COMMANDS
+
+    for name in COMMANDS:
+        parser = argparse.ArgumentParser()
+        sub = parser.add_subparsers(dest="command")
+        importlib.import_module(f"cdpr_drake.cli.{name}").add_parser(sub)
+        assert list(sub.choices) == [name]
+        assert callable(sub.choices[name].get_default("func"))
+    with pytest.raises(SystemExit):
+        main(["no-such-command"])

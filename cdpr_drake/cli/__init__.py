@@ -1,0 +1,50 @@
+"""The ``cdpr-drake`` command: one module per subcommand in this package.
+
+    cdpr-drake run [--output results] [--quick] [--update-readme README.md]
+                   [--scenario SCENARIO] [--set key.path=value ...]
+                                                  the paper's Section 6 experiment, both criteria
+    cdpr-drake bench [--output results/bench] [--quick]   the performance benchmark
+    cdpr-drake analyze [--rig FILE]               home-pose analysis of a rig
+    cdpr-drake simulate [SCENARIO] [--set key.path=value ...] [--output DIR]
+    cdpr-drake scenario [SCENARIO] [--set key.path=value ...]   print the layered scenario
+    cdpr-drake diagrams [--output diagrams]       write the block diagrams (.dot, .svg)
+
+SCENARIO is a scenario YAML file or the name of a shipped one (default: paper_section6); its
+``plugins`` are imported before it is read. Each ``--set`` overrides one field on top, with a
+YAML value: ``--set wind.airspeed=20 --set 'controller.kp=[1,1,1,1,1,1,1,1]'``.
+
+A subcommand is a module of this package with ``add_parser(subparsers)`` (which sets the
+parser's ``func``); :data:`COMMANDS` lists them in the order ``--help`` shows.
+"""
+
+import argparse
+import importlib
+import sys
+
+from cdpr_drake.cli.common import ProgressBar
+
+__all__ = ["main", "ProgressBar", "COMMANDS"]
+
+#: Subcommand modules of this package, in the order ``--help`` lists them.
+COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="cdpr-drake", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in COMMANDS:
+        importlib.import_module(f"cdpr_drake.cli.{name}").add_parser(sub)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError, RuntimeError) as e:
+        # SimulationError is a RuntimeError; its logs up to the failure are in e.partial.
+        print(f"cdpr-drake {args.command}: {e}", file=sys.stderr)
+        handler = getattr(args, "on_error", None)
+        if handler is not None:
+            handler(args, e)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

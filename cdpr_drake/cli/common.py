@@ -1,0 +1,50 @@
+"""What several subcommands share: the progress bar and the scenario arguments."""
+
+import sys
+import time
+
+__all__ = ["ProgressBar", "add_scenario_arguments", "scenario_of"]
+
+
+class ProgressBar:
+    """A one-line text progress bar on stderr (a callable ``(done, total)``)."""
+
+    def __init__(self, label, stream=None, width=30):
+        self.label = label
+        self.stream = sys.stderr if stream is None else stream
+        self.width = width
+        self.start = time.perf_counter()
+
+    def __call__(self, done, total):
+        frac = 0.0 if total <= 0 else min(1.0, done / total)
+        n = int(round(frac * self.width))
+        elapsed = time.perf_counter() - self.start
+        line = (f"{self.label:<28} [{'#' * n}{'.' * (self.width - n)}] "
+                f"{100 * frac:5.1f}%  {elapsed:6.1f} s")
+        if getattr(self.stream, "isatty", lambda: False)():
+            self.stream.write("\r" + line + ("\n" if frac >= 1.0 else ""))
+        else:  # a log file: one line per quarter, not one per update
+            quarter = int(frac * 4)
+            if quarter == getattr(self, "_last_quarter", -1):
+                return
+            self._last_quarter = quarter
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def add_scenario_arguments(parser, positional=True):
+    """SCENARIO (or ``--scenario``) and the repeatable ``--set KEY.PATH=VALUE``."""
+    help_text = "scenario YAML file or shipped scenario name (default: paper_section6)"
+    if positional:
+        parser.add_argument("scenario", nargs="?", default=None, help=help_text)
+    else:
+        parser.add_argument("--scenario", default=None, help="base " + help_text)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                        help="override one scenario field (a YAML value); repeatable")
+
+
+def scenario_of(args):
+    """The scenario the arguments of :func:`add_scenario_arguments` name, layered."""
+    from cdpr_drake.scenario import load_scenario
+
+    return load_scenario(args.scenario, overrides=args.set)

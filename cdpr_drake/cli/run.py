@@ -1,0 +1,24 @@
+"""``cdpr-drake run``: the paper's Section 6 experiment (what ``make run`` calls)."""
+
+from cdpr_drake.cli.common import ProgressBar, add_scenario_arguments, scenario_of
+
+
+def add_parser(sub):
+    p = sub.add_parser("run", help="the paper's Section 6 experiment, both tension criteria")
+    add_scenario_arguments(p, positional=False)
+    p.add_argument("--output", default="results", help="results folder (default: results)")
+    p.add_argument("--quick", action="store_true", help="skip the sensitivity study")
+    p.add_argument("--duration", type=float, default=None,
+                   help="override the manoeuvre's duration [s] (default: the paper's 4 s)")
+    p.add_argument("--update-readme", metavar="README", default=None,
+                   help="refresh the results table between the README's markers")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from cdpr_drake.experiment import run_paper_experiment
+
+    scenario = scenario_of(args) if args.scenario is not None or args.set else None
+    run_paper_experiment(args.output, quick=args.quick, progress_factory=ProgressBar,
+                         scenario=scenario, duration=args.duration, readme=args.update_readme)
+    return 0
