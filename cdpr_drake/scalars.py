@@ -2,14 +2,17 @@
 
 A formula is one plain Python function. :func:`formula_for` gives a block the version for its
 scalar type: numba's compilation for ``float`` (built once per formula, cached on disk), the
-function itself for ``AutoDiffXd`` and ``Expression``. :func:`empty` allocates the output arrays a
-formula writes into (float64, or ``dtype=object`` for the other scalar types).
+function itself for ``AutoDiffXd`` and ``Expression``. :func:`dtype_of` is the dtype of the output
+arrays a formula writes into (float64, or object for the other scalar types), and
+:func:`vector_reader` reads a state vector. Every choice by scalar type lives here, so the blocks
+have none.
 """
 
 import numpy as np
 from numba import njit
 
-__all__ = ["compiled", "formula_for", "formula_for_arrays", "dtype_of", "empty_like_inputs",
+__all__ = ["compiled", "formula_for", "vector_reader", "formula_for_arrays", "dtype_of",
+           "empty_like_inputs",
            "all_finite", "value_of", "float_values"]
 
 _COMPILED = {}
@@ -28,6 +31,14 @@ def compiled(formula):
 def formula_for(T, formula):
     """``formula`` for the scalar type T: compiled for float, as written for the others."""
     return compiled(formula) if T is float else formula
+
+
+def vector_reader(T):
+    """A function BasicVector_[T] -> its values as a numpy array: in place for float (no copy),
+    copied for the other scalar types (pydrake cannot reference an object array)."""
+    from pydrake.systems.framework import BasicVector_
+
+    return BasicVector_[T].get_value if T is float else BasicVector_[T].CopyToVector
 
 
 def formula_for_arrays(formula, *arrays):

@@ -21,13 +21,13 @@ from typing import Optional
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
+from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
 from cdpr_drake.blocks import register_block
 from cdpr_drake.kinematics import trusted_inverse_kinematics
-from cdpr_drake.scalars import dtype_of, formula_for, formula_for_arrays, value_of
+from cdpr_drake.scalars import dtype_of, formula_for, formula_for_arrays, value_of, vector_reader
 from cdpr_drake.systems.wires import reference_lengths
 from cdpr_drake.trajectory import PiecewisePolynomialPose, PitchRamp
 
@@ -163,9 +163,7 @@ def JointSpaceReference_(T):
                 length_prerequisites = {self._motion.ticket()}
             else:
                 self._held_reference = formula_for(T, formulas.held_joint_reference)
-                # A float vector can be read in place; an object array must be copied.
-                self._read_held = (BasicVector_[T].get_value if T is float
-                                   else BasicVector_[T].CopyToVector)
+                self._read_held = vector_reader(T)
                 # [l (m), l_dot (m), l_ddot (m), t_k]
                 self._held = self.DeclareDiscreteState(3 * m + 1)
                 self.DeclareInitializationDiscreteUpdateEvent(self._sample)
