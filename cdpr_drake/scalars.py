@@ -8,10 +8,12 @@ arrays a formula writes into (float64, or object for the other scalar types), an
 have none.
 """
 
+import threading
+
 import numpy as np
 from numba import njit
 
-__all__ = ["compiled", "formula_for", "vector_reader", "formula_for_arrays", "dtype_of",
+__all__ = ["compiled", "formula_for", "Scratch", "vector_reader", "formula_for_arrays", "dtype_of",
            "empty_like_inputs",
            "all_finite", "value_of", "float_values"]
 
@@ -31,6 +33,16 @@ def compiled(formula):
 def formula_for(T, formula):
     """``formula`` for the scalar type T: compiled for float, as written for the others."""
     return compiled(formula) if T is float else formula
+
+
+class Scratch(threading.local):
+    """Output arrays a block's formula writes into, one set per thread (``.arrays``): allocated
+    once, not at every evaluation, and safe when one System is evaluated from several threads
+    with different contexts. The caller copies a buffer out (SetFromVector) before it returns."""
+
+    def __init__(self, T, *shapes):
+        dtype = dtype_of(T)
+        self.arrays = tuple(np.empty(shape, dtype) for shape in shapes)
 
 
 def vector_reader(T):

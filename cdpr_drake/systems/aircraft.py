@@ -55,7 +55,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
 from cdpr_drake.kinematics import as_rotation_matrix
-from cdpr_drake.scalars import dtype_of, formula_for
+from cdpr_drake.scalars import Scratch, dtype_of, formula_for
 
 __all__ = [
     "AIRCRAFT_STATE_SIZE",
@@ -208,9 +208,7 @@ def AircraftPlant_(T):
             self._rig = rig
             self._lambda = lam
             self._body = body_constants(rig)
-            # The formula writes into this buffer and SetFromVector copies it: one allocation
-            # per system, not one per evaluation.
-            self._rates_out = np.empty(AIRCRAFT_STATE_SIZE, self._dtype)
+            self._scratch = Scratch(T, AIRCRAFT_STATE_SIZE)
             self._rates = formula_for(T, formulas.rigid_body_rates)
             # Expression cannot branch: Drake's RollPitchYaw builds the if-then-else tree that
             # the formula's branches would need, and a symbolic |q|^2 cannot be checked.
@@ -247,7 +245,7 @@ def AircraftPlant_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
-            out = self._rates_out
+            out, = self._scratch.arrays
             n2 = self._rates(x, self._wire_wrench.Eval(context), self._aero_wrench.Eval(context),
                              self._body, self._lambda, out)
             if self._check_quaternion and not 0.0 < n2 < _INFINITY:

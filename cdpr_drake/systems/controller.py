@@ -32,7 +32,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
 from cdpr_drake.blocks import register_block
-from cdpr_drake.scalars import dtype_of, formula_for
+from cdpr_drake.scalars import Scratch, formula_for
 
 __all__ = ["PdFeedforwardController", "PdFeedforwardController_", "PdController",
            "PdController_", "PdFeedforwardConfig", "PdConfig", "MAX_SERVO_PERIOD", "PAPER_KP",
@@ -82,13 +82,11 @@ def _define(name, feedforward, description):
 
             def _construct(self, rig, kp=None, kd=None, servo_period=0.0, converter=None):
                 LeafSystem_[T].__init__(self, converter)
-                self._dtype = dtype_of(T)
                 self._rig = rig
                 self._servo = _servo_constants(rig, kp, kd)
                 self._servo_period = _servo_period(servo_period)
                 self._law = formula_for(T, formulas.servo_torque)
-                # The formula writes into this buffer and SetFromVector copies it.
-                self._torque_out = np.empty(rig.num_wires, self._dtype)
+                self._scratch = Scratch(T, rig.num_wires)
                 m = self._m = rig.num_wires
                 self._no_tension = np.zeros(m)
                 self._reference = self.DeclareVectorInputPort("joint_reference", 3 * m)
@@ -138,7 +136,7 @@ def _define(name, feedforward, description):
                 # Without feed-forward the law does not use desired_tension: it is not read
                 # (not a prerequisite; the port may stay unconnected).
                 tension = self._tension.Eval(context) if feedforward else self._no_tension
-                out = self._torque_out
+                out, = self._scratch.arrays
                 self._law(self._reference.Eval(context), self._drive.Eval(context), tension,
                           self._servo, feedforward, out)
                 return out

@@ -23,7 +23,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
-from cdpr_drake.scalars import dtype_of, formula_for
+from cdpr_drake.scalars import Scratch, dtype_of, formula_for
 
 __all__ = ["DriveUnits", "DriveUnits_", "drive_constants", "drive_state_vector",
            "saturate_torque"]
@@ -124,9 +124,7 @@ def DriveUnits_(T):
             self._drives = drive_constants(rig)
             self._rates = formula_for(T, formulas.drive_rates)
             self._saturation = formula_for(T, formulas.applied_torque)
-            # The formula writes into this buffer and SetFromVector copies it: one allocation
-            # per system, not one per evaluation.
-            self._rates_out = np.empty(3 * m, self._dtype)
+            self._scratch = Scratch(T, 3 * m)
 
             self._torque = self.DeclareVectorInputPort("torque", m)
             self._tension = self.DeclareVectorInputPort("wire_tension", m)
@@ -167,7 +165,7 @@ def DriveUnits_(T):
                 state.get_mutable_misc_continuous_state().SetFromVector(z)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
-            out = self._rates_out
+            out, = self._scratch.arrays
             self._rates(context.get_continuous_state_vector().CopyToVector(),
                         self._torque.Eval(context), self._tension.Eval(context), self._drives,
                         out)

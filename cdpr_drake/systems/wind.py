@@ -44,7 +44,7 @@ from cdpr_drake.aero import (
     formula_arrays,
 )
 from cdpr_drake.blocks import register_block
-from cdpr_drake.scalars import dtype_of, formula_for
+from cdpr_drake.scalars import Scratch, formula_for
 
 __all__ = [
     "QuasiSteadyWind",
@@ -200,7 +200,6 @@ def WindLoad_(T):
             else:
                 self._rig, config = None, rig_or_config
             LeafSystem_[T].__init__(self, converter)
-            self._dtype = dtype_of(T)
             if config is None:
                 config = QuasiSteadyWind()
             if not isinstance(config, (QuasiSteadyWind, ConstantWind, ReplayWind)):
@@ -220,8 +219,7 @@ def WindLoad_(T):
                 self._model = compile_aero_model(config)
                 self._aero_arrays = formula_arrays(self._model)
                 self._aero_wrench = formula_for(T, formulas.aero_wrench)
-                # The formula writes into this buffer and SetFromVector copies it.
-                self._wrench_out = np.empty(6, self._dtype)
+                self._scratch = Scratch(T, 6)
                 self._no_gust = np.zeros(3)
                 turb = config.turbulence
                 prereqs = {state_ticket}
@@ -310,7 +308,7 @@ def WindLoad_(T):
 
         def _calc_quasi_steady(self, context, output):
             gust = self._no_gust if self._gust_index is None else self._gust(context)
-            out = self._wrench_out
+            out, = self._scratch.arrays
             self._aero_wrench(self._state_port.Eval(context), gust, *self._aero_arrays,
                               MIN_AIRSPEED, out)
             output.SetFromVector(out)

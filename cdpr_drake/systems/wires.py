@@ -32,7 +32,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
 from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.scalars import all_finite, dtype_of, formula_for
+from cdpr_drake.scalars import Scratch, all_finite, dtype_of, formula_for
 from cdpr_drake.systems.aircraft import AIRCRAFT_STATE_SIZE
 
 __all__ = [
@@ -180,10 +180,7 @@ def ElasticWires_(T):
             self._r = self._wires[:, 8].copy()
             self._forces = formula_for(T, formulas.wire_forces)
             self._lengths = formula_for(T, formulas.wire_lengths)
-            # The formula writes into these buffers and SetFromVector copies them: one
-            # allocation per system, not one per evaluation.
-            self._forces_out = (np.empty(m, self._dtype), np.empty(6, self._dtype),
-                                np.empty(m, self._dtype))
+            self._scratch = Scratch(T, m, 6, m)
 
             self._aircraft = self.DeclareVectorInputPort("aircraft_state", AIRCRAFT_STATE_SIZE)
             self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
@@ -217,7 +214,7 @@ def ElasticWires_(T):
             """(tensions, wrench, slack) at the context's inputs."""
             m = self._m
             drive = self._drive.Eval(context)
-            t, wrench, slack = self._forces_out
+            t, wrench, slack = self._scratch.arrays
             bad = self._forces(self._aircraft.Eval(context), drive, self._wires, t, wrench, slack)
             if bad >= 0:
                 raise RuntimeError(

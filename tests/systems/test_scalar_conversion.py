@@ -144,3 +144,47 @@ def test_the_closed_loop_converts_and_its_jacobian_is_the_finite_difference():
                           for s, e in zip(scale, np.eye(x0.size))])
     jac = ExtractGradient(derivative)
     np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+def test_one_block_evaluated_from_two_threads_gives_each_context_its_own_values():
+    """A System may be evaluated from several threads with different contexts: the blocks'
+    formula buffers are per thread, so no evaluation sees another's numbers."""
+    import sys
+    import threading
+
+    from cdpr_drake.systems.aircraft import aircraft_state_vector
+    from cdpr_drake.systems.wires import ElasticWires
+
+    wires = ElasticWires(RIG)
+    contexts, expected = [], []
+    for k in range(2):
+        ctx = wires.CreateDefaultContext()
+        x = aircraft_state_vector(RIG.home_position + 0.002 * k, [0.0, 0.05 * k, 0.0])
+        wires.GetInputPort("aircraft_state").FixValue(ctx, x)
+        wires.GetInputPort("drive_state").FixValue(ctx, np.r_[np.full(M, 1e-3 * (k + 1)),
+                                                              np.zeros(M)])
+        contexts.append(ctx)
+        expected.append(wires.GetOutputPort("wire_tension").Eval(ctx).copy())
+    assert np.abs(expected[0] - expected[1]).max() > 1.0
+    port = wires.GetOutputPort("wire_tension")
+    drive_inputs = [np.r_[np.full(M, 1e-3 * (k + 1)), np.zeros(M)] for k in range(2)]
+    wrong = [0, 0]
+
+    def work(k):
+        for _ in range(20000):
+            # A fresh input value invalidates the cache: every Eval runs the formula.
+            wires.GetInputPort("drive_state").FixValue(contexts[k], drive_inputs[k])
+            if not np.array_equal(port.Eval(contexts[k]), expected[k]):
+                wrong[k] += 1
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert wrong == [0, 0]
