@@ -87,7 +87,7 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from cdpr_drake import formulas
-from cdpr_drake.scalars import empty_like_inputs, formula_for_arrays
+from cdpr_drake.scalars import formula_for_dtype, formula_inputs
 
 __all__ = [
     "AIR_DENSITY_SEA_LEVEL",
@@ -397,11 +397,10 @@ def aero_wrench(model: AeroModel, state, gust=None) -> np.ndarray:
     AutoDiffXd entries; returns a float or object array accordingly
     (:func:`cdpr_drake.formulas.aero_wrench`).
     """
-    x = np.asarray(state)
-    g = np.zeros(3) if gust is None else np.asarray(gust)
-    out = empty_like_inputs(6, x, g)
-    formula_for_arrays(formulas.aero_wrench, x, g)(x, g, *formula_arrays(model),
-                                                      MIN_AIRSPEED, out)
+    dtype, (x, g) = formula_inputs(state, np.zeros(3) if gust is None else gust)
+    out = np.empty(6, dtype)
+    formula_for_dtype(formulas.aero_wrench, dtype)(x, g, *formula_arrays(model), MIN_AIRSPEED,
+                                                   out)
     return out
 
 

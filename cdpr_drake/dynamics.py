@@ -18,7 +18,7 @@ wrenches (wires + gravity + aerodynamic load).
 import numpy as np
 
 from cdpr_drake import formulas
-from cdpr_drake.scalars import empty_like_inputs, formula_for_arrays
+from cdpr_drake.scalars import formula_for_dtype, formula_inputs
 
 __all__ = ["gravity_wrench", "inertial_wrench", "mass_matrix", "feedforward_external_wrench",
            "inertia_constants"]
@@ -34,16 +34,16 @@ def inertia_constants(rig) -> np.ndarray:
 
 def gravity_wrench(rig, R) -> np.ndarray:
     """Weight of the body as a wrench about O' (world): [m g; (R C) x m g]."""
-    R = np.asarray(R)
-    out = empty_like_inputs(6, R)
+    dtype, (R,) = formula_inputs(R)
+    out = np.empty(6, dtype)
     formulas.gravity_wrench(formulas.matrix_tuple(R), inertia_constants(rig), out)
     return out
 
 
 def inertial_wrench(rig, R, V, A) -> np.ndarray:
     """M(R) A + bias(R, V): the total applied wrench about O' that produces acceleration A."""
-    R, V, A = np.asarray(R), np.asarray(V), np.asarray(A)
-    out = empty_like_inputs(6, R, V, A)
+    dtype, (R, V, A) = formula_inputs(R, V, A)
+    out = np.empty(6, dtype)
     formulas.inertial_wrench(formulas.matrix_tuple(R), V, A, inertia_constants(rig), out)
     return out
 
@@ -67,9 +67,9 @@ def feedforward_external_wrench(rig, R, V, A, wind_estimate=None) -> np.ndarray:
 
 def feedforward_wrench_of(inertia, R, V, A, wind_estimate=None) -> np.ndarray:
     """:func:`feedforward_external_wrench` for precomputed :func:`inertia_constants`."""
-    R, V, A = np.asarray(R), np.asarray(V), np.asarray(A)
-    F = empty_like_inputs(6, R, V, A)
-    formula_for_arrays(formulas.feedforward_wrench, R, V, A)(R, V, A, inertia, F)
+    dtype, (R, V, A) = formula_inputs(R, V, A)
+    F = np.empty(6, dtype)
+    formula_for_dtype(formulas.feedforward_wrench, dtype)(R, V, A, inertia, F)
     if wind_estimate is not None:
         F = F + np.asarray(wind_estimate, float)
     return F

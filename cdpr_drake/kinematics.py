@@ -30,7 +30,7 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from cdpr_drake import formulas, numerics
-from cdpr_drake.scalars import compiled
+from cdpr_drake.scalars import formula_for_dtype, formula_inputs
 
 __all__ = [
     "WireGeometry",
@@ -142,13 +142,11 @@ def _wire_rows(rig, p, Rm, V=None, A=None):
     with V and A the rows include the rates and J_dot. Compiled when every input is float64.
     The geometry's arrays are views of the rows; J is C-contiguous for float."""
     kin = V is not None
-    arrays = (p, Rm) + ((V, A) if kin else ())
-    exact = all(a.dtype == np.float64 for a in arrays)
+    dtype, (p, Rm, V, A) = formula_inputs(p, Rm, V if kin else _ZERO6, A if kin else _ZERO6)
     rows = formulas.WIRE_KINEMATICS_ROWS if kin else formulas.WIRE_GEOMETRY_ROWS
-    buf = np.empty((rows, rig.num_wires), dtype=np.float64 if exact else object)
-    kinematics = compiled(formulas.wire_kinematics) if exact else formulas.wire_kinematics
-    bad = kinematics(p, Rm, V if kin else _ZERO6, A if kin else _ZERO6, rig.attachments,
-                     rig.pulleys, buf)
+    buf = np.empty((rows, rig.num_wires), dtype=dtype)
+    bad = formula_for_dtype(formulas.wire_kinematics, dtype)(p, Rm, V, A, rig.attachments,
+                                                             rig.pulleys, buf)
     if bad >= 0:
         name = rig.wire_names[bad] if hasattr(rig, "wire_names") else bad
         raise ValueError(f"wire {name} has no direction at the pose p = {_show(p)}: its "

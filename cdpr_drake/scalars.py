@@ -13,8 +13,8 @@ import threading
 import numpy as np
 from numba import njit
 
-__all__ = ["compiled", "formula_for", "Scratch", "vector_reader", "formula_for_arrays", "dtype_of",
-           "empty_like_inputs",
+__all__ = ["compiled", "formula_for", "Scratch", "vector_reader", "formula_inputs",
+           "formula_for_dtype", "dtype_of",
            "all_finite", "value_of", "float_values"]
 
 _COMPILED = {}
@@ -53,17 +53,19 @@ def vector_reader(T):
     return BasicVector_[T].get_value if T is float else BasicVector_[T].CopyToVector
 
 
-def formula_for_arrays(formula, *arrays):
-    """``formula`` compiled when every array is float64, else as written (AutoDiffXd or
-    Expression entries): for functions that take arrays rather than a block's scalar type."""
-    exact = all(np.asarray(a).dtype == np.float64 for a in arrays)
-    return compiled(formula) if exact else formula
+def formula_inputs(*arrays):
+    """``(dtype, arrays)`` for a formula called on arrays rather than by a block: float64 arrays
+    when no entry is an AutoDiffXd or an Expression (lists, integers and float32 are promoted),
+    else object arrays (their float entries are fine for the uncompiled formula)."""
+    arrays = [np.asarray(a) for a in arrays]
+    if any(a.dtype == object for a in arrays):
+        return object, [a.astype(object, copy=False) for a in arrays]
+    return np.float64, [np.asarray(a, dtype=np.float64) for a in arrays]
 
 
-def empty_like_inputs(shape, *arrays):
-    """An output array for :func:`formula_for_arrays`: float64 when every input is."""
-    exact = all(np.asarray(a).dtype == np.float64 for a in arrays)
-    return np.empty(shape, dtype=np.float64 if exact else object)
+def formula_for_dtype(formula, dtype):
+    """``formula`` compiled for float64 arrays, as written for object arrays."""
+    return compiled(formula) if dtype is np.float64 else formula
 
 
 def dtype_of(T):

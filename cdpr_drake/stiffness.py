@@ -27,7 +27,7 @@ import numpy as np
 
 from cdpr_drake import formulas
 from cdpr_drake.kinematics import WireGeometry, wire_geometry
-from cdpr_drake.scalars import empty_like_inputs, formula_for_arrays
+from cdpr_drake.scalars import formula_for_dtype, formula_inputs
 
 __all__ = [
     "stiffness_matrix",
@@ -62,10 +62,9 @@ def stiffness_matrix(rig, p, R, t) -> np.ndarray:
 def stiffness_from_geometry(rig, geo: WireGeometry, t) -> np.ndarray:
     """K = K_e + K_g (6, 6) for the geometry ``geo`` under tensions t [N]
     (:func:`cdpr_drake.formulas.stiffness_matrix`)."""
-    r, u, l = geo.attachment_vectors, geo.unit_vectors, geo.lengths
-    ea = np.asarray(rig.ea, float)
-    K = empty_like_inputs((6, 6), r, u, l, t)
-    formula_for_arrays(formulas.stiffness_matrix, r, u, l, t)(r, u, l, ea, t, K)
+    dtype, (r, u, l, t) = formula_inputs(geo.attachment_vectors, geo.unit_vectors, geo.lengths, t)
+    K = np.empty((6, 6), dtype)
+    formula_for_dtype(formulas.stiffness_matrix, dtype)(r, u, l, np.asarray(rig.ea, float), t, K)
     return K
 
 
@@ -121,9 +120,8 @@ class DiagonalStiffness:
 def diagonal_stiffness_model(rig, geo: WireGeometry) -> DiagonalStiffness:
     """The affine map from tensions to the diagonal of K, for the stiffness LP
     (:func:`cdpr_drake.formulas.diagonal_stiffness`, docs/model.md §7.3)."""
-    r, u, l = geo.attachment_vectors, geo.unit_vectors, geo.lengths
-    offset = empty_like_inputs(6, r, u, l)
-    slope = empty_like_inputs((6, l.shape[0]), r, u, l)
-    formula_for_arrays(formulas.diagonal_stiffness, r, u, l)(
+    dtype, (r, u, l) = formula_inputs(geo.attachment_vectors, geo.unit_vectors, geo.lengths)
+    offset, slope = np.empty(6, dtype), np.empty((6, l.shape[0]), dtype)
+    formula_for_dtype(formulas.diagonal_stiffness, dtype)(
         r, u, l, np.asarray(rig.ea, float), offset, slope)
     return DiagonalStiffness(offset, slope)

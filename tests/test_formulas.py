@@ -421,3 +421,24 @@ def test_compiled_code_lives_in_modules_that_import_no_other_package_module():
                 assert not (node.module or "").startswith("cdpr_drake"), (name, node.module)
             if isinstance(node, ast.Import):
                 assert not any(a.name.startswith("cdpr_drake") for a in node.names), name
+
+
+def test_functions_on_arrays_promote_integers_and_lists_to_compiled_float():
+    """Integer or list inputs are floats (compiled, float64 out), not object arrays; only
+    AutoDiffXd or Expression entries take the uncompiled route."""
+    from cdpr_drake import aero, dynamics
+    from cdpr_drake.systems.controller import PdController
+
+    a = dynamics.inertial_wrench(RIG, np.eye(3, dtype=int), [0] * 6, [0, 0, 1, 0, 0, 0])
+    assert a.dtype == np.float64
+    np.testing.assert_allclose(a[:3], [0.0, 0.0, RIG.mass], rtol=1e-15)
+    assert dynamics.feedforward_external_wrench(RIG, np.eye(3), [0] * 6, [0] * 6).dtype == float
+    state = aircraft_state_vector(RIG.home_position, np.zeros(3))
+    model = compile_aero_model(QuasiSteadyWind())
+    assert aero.aero_wrench(model, state, [0, 0, 0]).dtype == np.float64
+    servo = PdController(RIG)
+    tau = servo.torque(np.zeros(3 * M, dtype=int), None, np.r_[np.full(M, 0.0123), np.zeros(M)])
+    np.testing.assert_allclose(tau, -np.array([10, 10] + [5.5] * 6) * 0.0123, rtol=1e-14)
+    ad = servo.torque(np.zeros(3 * M), None,
+                      np.r_[[AutoDiffXd(0.0123, [1.0])] * M, np.zeros(M)].astype(object))
+    assert ad.dtype == object and ad[0].derivatives()[0] == -10.0

@@ -32,7 +32,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
 from cdpr_drake.blocks import register_block
-from cdpr_drake.scalars import Scratch, formula_for
+from cdpr_drake.scalars import Scratch, formula_for, formula_for_dtype, formula_inputs
 
 __all__ = ["PdFeedforwardController", "PdFeedforwardController_", "PdController",
            "PdController_", "PdFeedforwardConfig", "PdConfig", "MAX_SERVO_PERIOD", "PAPER_KP",
@@ -125,11 +125,12 @@ def _define(name, feedforward, description):
             def torque(self, joint_reference, desired_tension, drive_state) -> np.ndarray:
                 """The control law as a pure function of the three inputs (any scalar type;
                 ``desired_tension`` is not read, and may be None, without feed-forward)."""
-                reference = np.asarray(joint_reference)
                 tension = self._no_tension if desired_tension is None else desired_tension
-                out = np.empty(self._m, dtype=reference.dtype)
-                formulas.servo_torque(reference, np.asarray(drive_state), tension, self._servo,
-                                      feedforward, out)
+                dtype, (reference, drive, tension) = formula_inputs(joint_reference, drive_state,
+                                                                    tension)
+                out = np.empty(self._m, dtype)
+                formula_for_dtype(formulas.servo_torque, dtype)(reference, drive, tension,
+                                                                self._servo, feedforward, out)
                 return out
 
             def _evaluate(self, context):

@@ -23,7 +23,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
-from cdpr_drake.scalars import Scratch, dtype_of, formula_for
+from cdpr_drake.scalars import Scratch, dtype_of, formula_for, formula_inputs
 
 __all__ = ["DriveUnits", "DriveUnits_", "drive_constants", "drive_state_vector",
            "saturate_torque"]
@@ -33,9 +33,8 @@ def saturate_torque(tau, tau_min, tau_max):
     """``(tau_sat, saturated)``: the torques clipped to [tau_min, tau_max] and
     1.0 where the command was outside the limits, else 0.0 (element-wise,
     :func:`cdpr_drake.formulas.saturate`; float, AutoDiffXd or Expression entries)."""
-    tau = np.asarray(tau)
+    dtype, (tau,) = formula_inputs(tau)
     pairs = [formulas.saturate(u, lo, hi) for u, lo, hi in zip(tau, tau_min, tau_max)]
-    dtype = object if tau.dtype == object else float
     return (np.array([p[0] for p in pairs], dtype=dtype),
             np.array([p[1] for p in pairs], dtype=dtype))
 

@@ -27,7 +27,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from cdpr_drake import formulas
 from cdpr_drake.blocks import register_block
 from cdpr_drake.kinematics import trusted_inverse_kinematics
-from cdpr_drake.scalars import dtype_of, formula_for, formula_for_arrays, value_of, vector_reader
+from cdpr_drake.scalars import (
+    dtype_of, formula_for, formula_for_dtype, formula_inputs, value_of, vector_reader)
 from cdpr_drake.systems.wires import reference_lengths
 from cdpr_drake.trajectory import PiecewisePolynomialPose, PitchRamp
 
@@ -41,9 +42,9 @@ MOTION_SIZE = 19
 def unpack_motion(x):
     """(p, R, V, A) from a ``desired_motion`` vector (R from the normalised quaternion; float
     or AutoDiffXd entries)."""
-    x = np.asarray(x)
-    R = np.empty((3, 3), dtype=x.dtype)
-    formula_for_arrays(formulas.rotation_matrix, x)(x[3:7], R)
+    dtype, (x,) = formula_inputs(x)
+    R = np.empty((3, 3), dtype=dtype)
+    formula_for_dtype(formulas.rotation_matrix, dtype)(x[3:7], R)
     return x[:3], R, x[7:13], x[13:19]
 
 

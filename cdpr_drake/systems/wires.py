@@ -32,7 +32,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
 from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.scalars import Scratch, all_finite, dtype_of, formula_for
+from cdpr_drake.scalars import Scratch, all_finite, dtype_of, formula_for, formula_inputs, value_of
 from cdpr_drake.systems.aircraft import AIRCRAFT_STATE_SIZE
 
 __all__ = [
@@ -53,11 +53,10 @@ def wire_tension_law(lengths, length_rates, unstretched_lengths, unstretched_len
     ``l > l0`` and ``t = 0`` where ``l <= l0`` (slack). Args are arrays of equal length:
     geometric lengths l [m], their rates [m/s], unstretched lengths l0 [m] (> 0), their rates
     [m/s], EA [N], damping [N s/m]; float or AutoDiffXd (object) entries."""
-    l, l_dot = np.asarray(lengths), np.asarray(length_rates)
-    l0, l0_dot = np.asarray(unstretched_lengths), np.asarray(unstretched_length_rates)
+    dtype, (l, l_dot, l0, l0_dot) = formula_inputs(lengths, length_rates, unstretched_lengths,
+                                                   unstretched_length_rates)
     ea, damping = np.asarray(ea, float), np.asarray(damping, float)
-    out = np.empty(l.shape, dtype=object if object in (l.dtype, l_dot.dtype, l0.dtype,
-                                                       l0_dot.dtype) else float)
+    out = np.empty(l.shape, dtype)
     for i in range(l.shape[0]):
         out[i] = formulas.wire_tension(l[i] - l0[i], l_dot[i] - l0_dot[i], l0[i], ea[i],
                                        damping[i])
@@ -219,8 +218,8 @@ def ElasticWires_(T):
             if bad >= 0:
                 raise RuntimeError(
                     f"ElasticWires: wire {self._rig.wire_names[bad]} has unstretched length "
-                    f"l0 = {self._l0_ref[bad] - self._r[bad] * _value(drive[bad]):.6g} m <= 0 "
-                    f"at theta = {_value(drive[bad]):.6g} rad (l0_ref = {self._l0_ref[bad]:.6g} "
+                    f"l0 = {self._l0_ref[bad] - self._r[bad] * value_of(drive[bad]):.6g} m <= 0 "
+                    f"at theta = {value_of(drive[bad]):.6g} rad (l0_ref = {self._l0_ref[bad]:.6g} "
                     f"m, r = {self._r[bad]:.6g} m/rad): the reel has wound in more wire than "
                     f"exists; check the drive command")
             return t, wrench, slack
@@ -240,15 +239,11 @@ def ElasticWires_(T):
             bad = self._lengths(x, self._wires, lengths)
             if bad >= 0 and all_finite(x):
                 raise RuntimeError(f"ElasticWires: wire {self._rig.wire_names[bad]} has zero "
-                                   f"length at aircraft state {list(map(_value, x))}: its "
+                                   f"length at aircraft state {list(map(value_of, x))}: its "
                                    f"attachment point is on its pulley")
             output.SetFromVector(lengths)
 
     return Impl
-
-
-def _value(x) -> float:
-    return float(x.value()) if hasattr(x, "value") else float(x)
 
 
 ElasticWires = ElasticWires_[None]
