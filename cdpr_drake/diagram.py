@@ -29,6 +29,7 @@ logged signals are every output of the two parts (the control part's ``torque`` 
 ``torque_command``), through one Multiplexer and one VectorLogSink.
 """
 
+import zlib
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Optional
 
@@ -149,7 +150,7 @@ class WindTunnelDiagram:
     logger: Optional[VectorLogSink] = None
     #: Logged signal name -> its rows of the logger's data.
     log_rows: dict[str, slice] = field(default_factory=dict)
-    #: Every RandomSource in the diagram, seeded in this order from scenario.random_seed.
+    #: Every RandomSource in the diagram (each seeded by :func:`source_seed`).
     random_sources: list = field(default_factory=list)
 
     def __getattr__(self, name):
@@ -170,27 +171,32 @@ class WindTunnelDiagram:
 
     def set_initial_conditions(self, diagram_context) -> None:
         """A consistent start at the context's time: random sources seeded from
-        ``scenario.random_seed`` (the k-th with seed + k), the body at the pose and twist of
-        the control part's ``desired_motion``, the control part's initialization events run
-        there (the tension block solves, the reference samples), and the drives at the
-        ``joint_reference``'s theta_d and theta_dot_d with no saturated time yet. The wires
+        ``scenario.random_seed`` (each from the seed and its own name, see :func:`source_seed`),
+        the body at the pose and twist of the control part's ``desired_motion``, and the drives
+        at the ``joint_reference``'s theta_d and theta_dot_d with no saturated time yet. The
+        control part's initialization events run first (a trajectory with state, the tension
+        block's solve, the reference's sample), again once the body is placed, and a last time
+        once the drives are, so that a sampled servo holds the torque of that start. The wires
         are then pre-stretched to exactly the desired tensions (Eq. 16) and their wrench
         balances gravity and inertia (Eq. 19). A control part without ``desired_motion``
-        leaves the body where the context has it; without ``joint_reference``, the drives."""
+        leaves the body where the context has it; without ``joint_reference``, the drives. The
+        plant and the drives are the rig part's, whatever a user's control part names its
+        own blocks."""
         seed = int(self.scenario.random_seed)
-        for k, source in enumerate(self.random_sources):
+        for source in self.random_sources:
             source.SetRandomContext(source.GetMyMutableContextFromRoot(diagram_context),
-                                    RandomGenerator(seed + k))
-        s = self.systems
-        control = s["control"]
+                                    RandomGenerator(source_seed(seed, source)))
+        rig_part, control = self.systems["rig"], self.systems["control"]
+        aircraft = rig_part.GetSubsystemByName("aircraft")
+        drives = rig_part.GetSubsystemByName("drives")
         control_context = control.GetMyMutableContextFromRoot(diagram_context)
+        control.ExecuteInitializationEvents(control_context)
         if control.HasOutputPort("desired_motion"):
             x = control.GetOutputPort("desired_motion").Eval(control_context)
-            s["aircraft"].set_aircraft_state(diagram_context, x[:3],
-                                             _start_rotation(control, control_context, x),
-                                             x[7:10], x[10:13])
-        control.ExecuteInitializationEvents(control_context)
-        drives = s["drives"]
+            aircraft.set_aircraft_state(diagram_context, x[:3],
+                                        _start_rotation(control, control_context, x),
+                                        x[7:10], x[10:13])
+            control.ExecuteInitializationEvents(control_context)
         m = self.rig.num_wires
         if control.HasOutputPort("joint_reference"):
             ref = control.GetOutputPort("joint_reference").Eval(control_context)
@@ -199,6 +205,14 @@ class WindTunnelDiagram:
             x = drives.GetOutputPort("state").Eval(drives.GetMyContextFromRoot(diagram_context))
             theta, theta_dot = x[:m], x[m:]
         drives.set_drive_state(diagram_context, theta, theta_dot, saturated_time=0.0)
+        control.ExecuteInitializationEvents(control_context)
+
+
+def source_seed(seed: int, source) -> int:
+    """The seed of one random source: ``seed`` mixed with the source's full path name, so that
+    adding a random block elsewhere does not change this source's numbers."""
+    path = source.GetSystemPathname().encode()
+    return (int(seed) * 1_000_003 + zlib.crc32(path)) % (2 ** 32)
 
 
 def _start_rotation(control, control_context, motion) -> RotationMatrix:
@@ -391,7 +405,8 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
         source = "aero_wrench" if port.get_name() == "wind_estimate" else port.get_name()
         if rig_part.HasOutputPort(source):
             builder.Connect(rig_part.GetOutputPort(source), port)
-    systems = {**_subsystems(rig_part), **_subsystems(control_part),
+    # The rig's names win: a user's control part may hold a block called "aircraft" too.
+    systems = {**_subsystems(control_part), **_subsystems(rig_part),
                "rig": rig_part, "control": control_part}
     parts = DiagramParts(rig_part, control_part, systems, scenario, rig)
     for callback in callbacks:

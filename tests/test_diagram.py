@@ -10,7 +10,7 @@ from cdpr_drake.graphviz import EXAMPLE_DIAGRAMS, diagram_dot, stable_dot
 from cdpr_drake.scenario import (
     PdConfig, ScenarioError,
     load_scenario, scenario_from_yaml)
-from cdpr_drake.simulate import simulate
+from cdpr_drake.simulate import run_diagram, simulate
 from cdpr_drake.systems.controller import PdController, PdFeedforwardController
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -127,3 +127,82 @@ def test_stable_dot_renumbers_ids_and_sorts_edges():
     b = "digraph _3 {\nsubgraph cluster3diagram {\ns1 [x]\ns2 [y]\n}\ns1:y0:e -> s2:u0:w\ns2:y0:e -> s1:u0:w\n}"
     assert stable_dot(a) == stable_dot(b)
     assert stable_dot(a).startswith("digraph _0 {\nsubgraph cluster0diagram {\ns1 [x]")
+
+
+def test_initial_conditions_set_the_rigs_plant_even_if_the_control_part_has_an_aircraft():
+    """A user's control part holding its own block named "aircraft" (a predictor, say) must
+    not receive the start state meant for the rig's plant."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from cdpr_drake import load_rig
+    from cdpr_drake.diagram import build_control
+    from cdpr_drake.systems.aircraft import AircraftPlant
+
+    def control_with_a_predictor(scenario, rig):
+        builder = DiagramBuilder()
+        inner = builder.AddNamedSystem("inner", build_control(scenario, rig))
+        predictor = builder.AddNamedSystem("aircraft", AircraftPlant(rig))
+        for port in ("wire_wrench", "aero_wrench"):
+            builder.ExportInput(predictor.GetInputPort(port), f"predictor_{port}")
+        for i in range(inner.num_input_ports()):
+            builder.ExportInput(inner.get_input_port(i), inner.get_input_port(i).get_name())
+        for i in range(inner.num_output_ports()):
+            builder.ExportOutput(inner.get_output_port(i), inner.get_output_port(i).get_name())
+        return builder.Build()
+
+    scenario = load_scenario()
+    built = build_diagram(scenario, control=control_with_a_predictor, log=False)
+    ctx = built.diagram.CreateDefaultContext()
+    built.set_initial_conditions(ctx)
+    plant = built.systems["rig"].GetSubsystemByName("aircraft")
+    assert built.systems["aircraft"] is plant
+    q = plant.GetMyContextFromRoot(ctx).get_continuous_state_vector().CopyToVector()[3:7]
+    half = 0.5 * scenario.trajectory.beta_start
+    np.testing.assert_allclose(q, [np.cos(half), 0.0, np.sin(half), 0.0], atol=1e-12)
+    assert load_rig().num_wires == 8
+
+
+def test_initial_conditions_give_a_sampled_servo_the_torque_of_the_start():
+    """Without Simulator.Initialize: the held torque of a 1 kHz servo is the control law at
+    the drives' start state (the servo's initialization event runs after the drives are set)."""
+    scenario = scenario_from_yaml("controller: !PdFeedforwardConfig {servo_period: 0.001}")
+    built = build_diagram(scenario, log=False)
+    ctx = built.diagram.CreateDefaultContext()
+    built.set_initial_conditions(ctx)
+    servo = built.systems["controller"]
+    sctx = servo.GetMyContextFromRoot(ctx)
+    held = servo.GetOutputPort("torque").Eval(sctx)
+    law = servo.torque(servo.GetInputPort("joint_reference").Eval(sctx),
+                       servo.GetInputPort("desired_tension").Eval(sctx),
+                       servo.GetInputPort("drive_state").Eval(sctx))
+    np.testing.assert_allclose(held, law, rtol=1e-12, atol=1e-12)
+    assert np.abs(held).max() > 1.0   # it holds the tension (not a torque of zero)
+
+
+def test_a_random_source_added_elsewhere_does_not_change_the_turbulence():
+    """A noise source in a user's control part (ahead of the rig in the diagram) must not
+    change the turbulence of the same random_seed."""
+    from pydrake.common import RandomDistribution
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import RandomSource
+
+    from cdpr_drake.diagram import build_control
+
+    scenario = scenario_from_yaml("duration: 0.05\nwind: !QuasiSteadyWind {turbulence: "
+                                  "{std: [1.0, 0.5, 0.5]}}")
+
+    def control_with_noise(scenario, rig):
+        builder = DiagramBuilder()
+        inner = builder.AddNamedSystem("inner", build_control(scenario, rig))
+        builder.AddNamedSystem("sensor_noise", RandomSource(RandomDistribution.kGaussian, 2,
+                                                            0.01))
+        for i in range(inner.num_input_ports()):
+            builder.ExportInput(inner.get_input_port(i), inner.get_input_port(i).get_name())
+        for i in range(inner.num_output_ports()):
+            builder.ExportOutput(inner.get_output_port(i), inner.get_output_port(i).get_name())
+        return builder.Build()
+
+    plain = simulate(scenario)
+    with_noise = run_diagram(build_diagram(scenario, control=control_with_noise))
+    assert np.abs(plain["gust_velocity"]).max() > 0.1
+    np.testing.assert_array_equal(plain["gust_velocity"], with_noise["gust_velocity"])
