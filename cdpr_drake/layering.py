@@ -21,8 +21,8 @@ from typing import Union
 import yaml
 from pydrake.common.yaml import yaml_load
 
-__all__ = ["keep_union_members", "dump_document", "override_document", "find_bad_field",
-           "OverrideError"]
+__all__ = ["keep_union_members", "require_mappings", "dump_document", "override_document",
+           "find_bad_field", "OverrideError"]
 
 
 class OverrideError(ValueError):
@@ -69,6 +69,47 @@ def keep_union_members(schema, node, current) -> None:
                 keep_union_members(type(sub_current), value, sub_current)
         elif dataclasses.is_dataclass(sub_schema):
             keep_union_members(sub_schema, value, sub_current)
+
+
+def _is_structured(schema) -> bool:
+    """A dataclass, or a Union of them (a block field): YAML must give it a mapping."""
+    if _is_union(schema):
+        members = _members(schema)
+        return bool(members) and all(dataclasses.is_dataclass(m) for m in members)
+    return dataclasses.is_dataclass(schema)
+
+
+def require_mappings(schema, node, path="") -> None:
+    """Raise ValueError naming the field when ``node`` gives a dataclass or block field
+    something other than a mapping (pydrake would read ``wind: 12`` into the Union's first
+    member's first field, or fail with a TypeError far from the YAML). ``null`` is accepted
+    only where the field is Optional."""
+    if not isinstance(node, dict):
+        return
+    field_types = _field_types(schema)
+    for key, value in node.items():
+        sub_schema = field_types.get(key)
+        if sub_schema is None or key == "_tag":
+            continue
+        where = f"{path}.{key}" if path else key
+        optional = _is_union(sub_schema) and type(None) in typing.get_args(sub_schema)
+        if not _is_structured(sub_schema):
+            continue
+        if value is None and optional:
+            continue
+        if not isinstance(value, dict):
+            members = _members(sub_schema) if _is_union(sub_schema) else (sub_schema,)
+            tags = ", ".join(f"!{m.__name__}" for m in members)
+            raise ValueError(f"{where} is {value!r}; give a mapping of its fields"
+                             + (f", optionally tagged with one of {tags}" if len(members) > 1
+                                else "") + f", e.g. {key}: {{...}}")
+        if _is_union(sub_schema):
+            tag = value.get("_tag", "!")[1:]
+            match = [m for m in _members(sub_schema) if m.__name__ == tag]
+            if match:
+                require_mappings(match[0], value, where)
+        else:
+            require_mappings(sub_schema, value, where)
 
 
 class _Dumper(yaml.SafeDumper):

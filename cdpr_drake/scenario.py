@@ -42,7 +42,8 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
 from cdpr_drake.layering import (
-    OverrideError, dump_document, find_bad_field, keep_union_members, override_document)
+    OverrideError, dump_document, find_bad_field, keep_union_members, override_document,
+    require_mappings)
 from cdpr_drake.plugins import PluginError, import_plugin, is_file_entry, resolve_plugin
 from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
@@ -239,6 +240,10 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
                 raise ScenarioError(str(e)) from e
         document["plugins"] = base.plugins + [e for e in resolved if e not in base.plugins]
     keep_union_members(Scenario, document, base)
+    try:
+        require_mappings(Scenario, document)
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from None
     if document:
         text = dump_document(document)
         try:
@@ -339,7 +344,7 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
         if registration.validate is not None:
             try:
                 registration.validate(config)
-            except ValueError as e:
+            except (TypeError, ValueError) as e:
                 fail(f"{path} (!{registration.tag}):", str(e))
 
     sc = s.simulator_config

@@ -155,3 +155,18 @@ def test_scenarios_pickle_through_yaml():
     import copy
 
     assert copy.deepcopy(s) == s and copy.deepcopy(s).simulator_config is not s.simulator_config
+
+
+@pytest.mark.parametrize("override, field", [
+    ("wind=12", "wind"), ("controller=3", "controller"), ("tension.criterion=7",
+                                                          "tension.criterion"),
+    ("controller=null", "controller"), ("tension=5", "tension"),
+    ("wind.turbulence=3", "wind.turbulence"),
+])
+def test_a_scalar_for_a_block_or_section_is_refused_naming_the_field(override, field):
+    """pydrake would read `wind: 12` into the Union's first member's first field (a silent
+    QuasiSteadyWind(airspeed=12)); a scenario refuses it, naming the field."""
+    from cdpr_drake.scenario import ScenarioError, load_scenario
+
+    with pytest.raises(ScenarioError, match=rf"{field} is .*give a mapping"):
+        load_scenario(overrides=[override])
