@@ -144,17 +144,16 @@ def solve_offline(results, rig, criteria=None, repeats=3) -> dict:
     """Re-solve the tension problem offline on the logged desired poses of ``results``.
 
     At each tension sample time the inputs are formed exactly as the TensionOptimizer does
-    (inverse kinematics, null-space basis aligned to the previous one, the Eq. 19
-    feed-forward wrench, the Eq. 20 bounds; the logged aero wrench stands in for the wind
-    estimate when the scenario uses one). ``criteria``: {label: criterion config}
+    (:func:`cdpr_drake.tension.problem.tension_problem`: inverse kinematics, null-space basis
+    aligned to the previous one, the Eq. 19 feed-forward wrench, the Eq. 20 bounds moved the
+    scenario's bound margin inside; the logged aero wrench stands in for the wind estimate
+    when the scenario uses one). ``criteria``: {label: criterion config}
     (default: the stiffness LP, the paper's Steps 1-4 and the min-tension QP).
     Returns {label: {"tensions": (k, m), "objective": (k,), "solve_time": (repeats, k) s}}.
     """
-    from cdpr_drake.dynamics import feedforward_external_wrench
-    from cdpr_drake.kinematics import inverse_kinematics, null_space_basis
-    from cdpr_drake.systems.reference import unpack_motion
     from cdpr_drake.blocks import build_block
-    from cdpr_drake.tension import tension_bounds
+    from cdpr_drake.systems.reference import unpack_motion
+    from cdpr_drake.tension.problem import tension_problem
 
     scenario = results.scenario
     if criteria is None:
@@ -169,13 +168,11 @@ def solve_offline(results, rig, criteria=None, repeats=3) -> dict:
     wind = results["aero_wrench"] if scenario.tension.include_wind_estimate else None
     inputs, prev_N = [], None
     for i in idx:
-        p, R, V, A = unpack_motion(motion[i])
-        ik = inverse_kinematics(rig, p, R, V, A)
-        N = null_space_basis(ik.geometry.J, prev_N)
-        prev_N = N
-        F = feedforward_external_wrench(rig, R, V, A, None if wind is None else wind[i])
-        eta, phi = tension_bounds(rig, -ik.length_rates / rig.r, -ik.length_accelerations / rig.r)
-        inputs.append((ik.geometry, F, eta, phi, N))
+        problem = tension_problem(rig, *unpack_motion(motion[i]),
+                                  bound_margin=scenario.tension.bound_margin,
+                                  wind=None if wind is None else wind[i], previous_basis=prev_N)
+        prev_N = problem.N
+        inputs.append(problem.args())
     out = {}
     for label, config in criteria.items():
         solver = build_block("criterion", config, rig)

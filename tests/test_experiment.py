@@ -192,3 +192,21 @@ def test_runs_with_the_same_seed_have_identical_logs(experiment):
     assert np.abs(saved["aero_wrench"] - calm["aero_wrench"]).max() > 0.1
     other = run_scenario(experiment_scenario("stiffness", scenario, seed=8))
     assert np.abs(other["aero_wrench"] - saved["aero_wrench"]).max() > 0.1
+
+
+def test_the_offline_re_solve_is_the_tension_blocks_problem():
+    """solve_offline poses the block's own problem (bound margin included): re-solving the
+    logged desired poses with the scenario's criterion gives the logged desired tensions."""
+    from cdpr_drake.experiment import _tension_samples, solve_offline
+    from cdpr_drake.scenario import scenario_from_yaml
+    from cdpr_drake.simulate import simulate
+
+    scenario = scenario_from_yaml("duration: 0.1\nlog_period: 0.001")
+    results = simulate(scenario)
+    rig = load_rig()
+    offline = solve_offline(results, rig, {"lp": scenario.tension.criterion}, repeats=1)
+    logged = results["desired_tension"][_tension_samples(results)]
+    # The log sample at a tension sample time holds the previous sample's solution (Drake
+    # publishes before the discrete update of the same instant).
+    np.testing.assert_allclose(offline["lp"]["tensions"][:-1], logged[1:], rtol=1e-9, atol=1e-7)
+    assert offline["lp"]["tensions"].max() <= rig.t_max.max() - scenario.tension.bound_margin + 1e-6

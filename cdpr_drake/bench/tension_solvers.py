@@ -8,46 +8,31 @@ reference of the agreement figures.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
+
+from cdpr_drake.tension.problem import TensionProblem, tension_problem
 
 __all__ = ["TensionProblem", "manoeuvre_poses", "tension_benchmark"]
 
 
-@dataclass
-class TensionProblem:
-    """One tension distribution: wire geometry at the desired pose, the external wrench F
-    about O' in world coordinates (gravity included, J T + F = 0) [N, N m], the Eq. 20
-    bounds eta <= T <= phi [N] and a basis N of Null(J)."""
-
-    geometry: object
-    F: np.ndarray
-    eta: np.ndarray
-    phi: np.ndarray
-    N: np.ndarray
-
-
 def manoeuvre_poses(scenario, rig, n_poses=1000) -> list:
     """``n_poses`` tension problems along the scenario's desired trajectory, as the tension
-    block builds them: desired pose, Eq. 19 feed-forward wrench, Eq. 20 bounds with the
-    rigid-wire motor rates, and a null-space basis aligned to the previous pose's."""
+    block builds them (:func:`cdpr_drake.tension.problem.tension_problem`, the scenario's
+    bound margin included)."""
     from cdpr_drake.diagram import TRAJECTORY_FACTORIES
-    from cdpr_drake.dynamics import feedforward_external_wrench
-    from cdpr_drake.kinematics import inverse_kinematics, null_space_basis
-    from cdpr_drake.tension import tension_bounds
 
     traj = TRAJECTORY_FACTORIES[type(scenario.trajectory)](scenario.trajectory, rig)
     start = scenario.simulator_config.start_time
     problems, N = [], None
     for t in np.linspace(start, start + scenario.duration, n_poses):
         x = traj(float(t))
-        ik = inverse_kinematics(rig, x.position, x.rotation, x.velocity, x.acceleration)
-        N = null_space_basis(ik.geometry.J, N)
-        F = feedforward_external_wrench(rig, x.rotation, x.velocity, x.acceleration)
-        eta, phi = tension_bounds(rig, -ik.length_rates / rig.r,
-                                  -ik.length_accelerations / rig.r)
-        problems.append(TensionProblem(ik.geometry, F, eta, phi, N))
+        problem = tension_problem(rig, np.asarray(x.position, float), x.rotation,
+                                  np.asarray(x.velocity, float),
+                                  np.asarray(x.acceleration, float),
+                                  bound_margin=scenario.tension.bound_margin, previous_basis=N)
+        N = problem.N
+        problems.append(problem)
     return problems
 
 

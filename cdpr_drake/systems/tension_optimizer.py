@@ -34,12 +34,11 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import numerics
 from cdpr_drake.blocks import bind_config_field, build_block, config_union
-from cdpr_drake.dynamics import feedforward_wrench_of, inertia_constants
-from cdpr_drake.kinematics import null_space_basis, trusted_inverse_kinematics
+from cdpr_drake.dynamics import inertia_constants
 from cdpr_drake.scalars import float_values, value_of
 from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
-from cdpr_drake.tension import tension_bounds
 from cdpr_drake.tension.criteria import StiffnessCriterion
+from cdpr_drake.tension.problem import tension_problem
 
 __all__ = ["TensionOptimizer", "TensionOptimizer_", "TensionOptimizerConfig",
            "INFEASIBLE_POLICIES", "STATUS_FIELDS"]
@@ -167,16 +166,14 @@ def TensionOptimizer_(T):
                 raise ValueError(f"TensionOptimizer: the desired motion at t = {time:.6g} s has "
                                  f"a non-finite entry {motion.tolist()}; check the trajectory "
                                  f"(desired_motion = [p, quaternion, V, A])")
-            p, R, V, A = unpack_motion(motion)
-            ik = trusted_inverse_kinematics(rig, p, R, V, A)
-            N = null_space_basis(ik.geometry.J, prev_N if have_previous else None)
             wind = None if self._wind is None else float_values(self._wind.Eval(context))
-            F = feedforward_wrench_of(self._inertia, R, V, A, wind)
-            eta, phi = tension_bounds(rig, -ik.length_rates / rig.r,
-                                      -ik.length_accelerations / rig.r)
-            eta, phi = eta + self._config.bound_margin, phi - self._config.bound_margin
+            problem = tension_problem(rig, *unpack_motion(motion),
+                                      bound_margin=self._config.bound_margin, wind=wind,
+                                      previous_basis=prev_N if have_previous else None,
+                                      inertia=self._inertia)
+            eta, phi, N = problem.eta, problem.phi, problem.N
             # Trusted solve: every argument is a float64 array built (and checked) above.
-            result = self._solver._solve_trusted(ik.geometry, F, eta, phi, N,
+            result = self._solver._solve_trusted(*problem.args(),
                                                  prev_T if have_previous else None)
             tensions = result.tensions
             infeasible_count = status[1]
