@@ -97,7 +97,8 @@ def as_positions(positions) -> np.ndarray:
 
 def rotations_from_rpy(rpy) -> np.ndarray:
     """(N, 3, 3) rotations R = Rz(yaw) Ry(pitch) Rx(roll) from (N, 3) [roll, pitch, yaw] [rad]
-    (pydrake.math.RollPitchYaw's convention, the paper's Eq. 1)."""
+    (pydrake.math.RollPitchYaw's convention, the paper's Eq. 1;
+    :func:`cdpr_drake.formulas.rpy_rotation`)."""
     a = np.asarray(rpy, dtype=float)
     if a.ndim == 1:
         a = a[None, :]
@@ -105,18 +106,8 @@ def rotations_from_rpy(rpy) -> np.ndarray:
         raise ValueError(f"rpy has shape {np.shape(rpy)}; pass (N, 3) roll, pitch, yaw [rad]")
     if not np.all(np.isfinite(a)):
         raise ValueError("rpy has non-finite entries; pass finite angles [rad]")
-    cr, cp, cy = np.cos(a[:, 0]), np.cos(a[:, 1]), np.cos(a[:, 2])
-    sr, sp, sy = np.sin(a[:, 0]), np.sin(a[:, 1]), np.sin(a[:, 2])
     R = np.empty((a.shape[0], 3, 3))
-    R[:, 0, 0] = cy * cp
-    R[:, 0, 1] = cy * sp * sr - sy * cr
-    R[:, 0, 2] = cy * sp * cr + sy * sr
-    R[:, 1, 0] = sy * cp
-    R[:, 1, 1] = sy * sp * sr + cy * cr
-    R[:, 1, 2] = sy * sp * cr - cy * sr
-    R[:, 2, 0] = -sp
-    R[:, 2, 1] = cp * sr
-    R[:, 2, 2] = cp * cr
+    formulas.rotations_of_rpy(np.ascontiguousarray(a), R)
     return R
 
 

@@ -8,8 +8,8 @@ docstring). It is written on scalars and small arrays with loops, so that the sa
 * as it is, uncompiled, for ``AutoDiffXd`` (and ``Expression`` where the formula has no branch):
   what the other scalar instantiations of the blocks call.
 
-Rules that keep one source valid for both: maths through ``np.sqrt``, ``np.arctan2`` (numba
-compiles them, pydrake's scalar types implement them); no ``math`` functions and no numpy array
+Rules that keep one source valid for both: maths through ``np.sqrt``, ``np.arctan2``,
+``np.sin``, ``np.cos`` (numba compiles them, pydrake's scalar types implement them); no ``math`` functions and no numpy array
 operations on the values; outputs written into arrays the caller allocates (float64 or
 ``dtype=object``); comparisons only where the formula branches (they decide on the value of an
 AutoDiffXd). An Expression cannot branch: the blocks that convert to Expression (plant, drives,
@@ -34,7 +34,7 @@ from pydrake.symbolic import Expression, if_then_else
 __all__ = [
     # rotations (§1)
     "quaternion_rotation", "rotate", "rotate_transposed", "cross", "matrix_tuple",
-    "skew", "rotation_matrix", "roll_pitch_yaw",
+    "skew", "rotation_matrix", "roll_pitch_yaw", "rpy_rotation",
     # wires (§3, §6)
     "WIRE_GEOMETRY_ROWS", "WIRE_KINEMATICS_ROWS", "wire_vector", "wire_kinematics",
     "wire_lengths", "wire_tension", "wire_forces", "unstretched_length",
@@ -47,10 +47,11 @@ __all__ = [
     # stiffness (§7)
     "add_wire_stiffness", "stiffness_matrix", "diagonal_stiffness", "stiffness_objective",
     # aerodynamics (§10)
-    "AERO_PARAMETERS", "air_data", "interpolate_coefficients", "aero_wrench",
+    "AERO_PARAMETERS", "air_data", "interpolation_segment", "interpolate_rows",
+    "interpolate_coefficients", "aero_wrench",
     # loops over poses (cdpr_drake.batch)
     "wire_geometry_of_poses", "diagonal_stiffness_of_poses", "stiffness_matrix_of_poses",
-    "gravity_wrench_of_poses",
+    "gravity_wrench_of_poses", "rotations_of_quaternions", "rotations_of_rpy",
 ]
 
 
@@ -144,6 +145,17 @@ def roll_pitch_yaw(q, out):
     out[0] = _wrap_angle(za - zb)
     out[1] = pitch
     out[2] = _wrap_angle(za + zb)
+
+
+@register_jitable
+def rpy_rotation(roll, pitch, yaw):
+    """R = Rz(yaw) Ry(pitch) Rx(roll) (Eq. 1, docs/model.md §1) as a row-major 9-tuple."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    return (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr)
 
 
 # --------------------------------------------------------------------------------------------
@@ -699,29 +711,52 @@ def air_data(vx, vy, vz):
 
 
 @register_jitable
-def interpolate_coefficients(alpha, alpha_table, table):
-    """(CL, CD, Cm) at angle of attack alpha [rad], piecewise linear in the rows of ``table``
-    (3, n) over the strictly increasing ``alpha_table`` (n); the end values are held outside.
-    The segment is found by bisection on the value; the interpolation is arithmetic in alpha,
-    so an AutoDiffXd derivative is the segment's slope."""
-    n = alpha_table.shape[0]
-    if alpha <= alpha_table[0]:
-        z = 0.0 * alpha
-        return table[0, 0] + z, table[1, 0] + z, table[2, 0] + z
-    if alpha >= alpha_table[n - 1]:
-        z = 0.0 * alpha
-        return table[0, n - 1] + z, table[1, n - 1] + z, table[2, n - 1] + z
-    lo, hi = 0, n - 1            # alpha_table[lo] < alpha < alpha_table[hi]
+def interpolation_segment(x, xp):
+    """``(k, s)`` for piecewise-linear interpolation over the strictly increasing ``xp`` (n):
+    x lies in [xp[k], xp[k + 1]] at fraction s; k = -1 below xp[0] and k = n - 1 from xp[n - 1]
+    on (the end values are held there). The segment is found by bisection on the value, so an
+    AutoDiffXd x keeps its derivative in s."""
+    n = xp.shape[0]
+    if x <= xp[0]:
+        return -1, 0.0 * x
+    if x >= xp[n - 1]:
+        return n - 1, 0.0 * x
+    lo, hi = 0, n - 1            # xp[lo] < x < xp[hi]
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if alpha_table[mid] <= alpha:
+        if xp[mid] <= x:
             lo = mid
         else:
             hi = mid
-    s = (alpha - alpha_table[lo]) / (alpha_table[hi] - alpha_table[lo])
-    return (table[0, lo] + (table[0, hi] - table[0, lo]) * s,
-            table[1, lo] + (table[1, hi] - table[1, lo]) * s,
-            table[2, lo] + (table[2, hi] - table[2, lo]) * s)
+    return lo, (x - xp[lo]) / (xp[hi] - xp[lo])
+
+
+@register_jitable
+def _interpolated(table, row, k, s):
+    n = table.shape[1]
+    if k < 0:
+        return table[row, 0] + s
+    if k >= n - 1:
+        return table[row, n - 1] + s
+    return table[row, k] + (table[row, k + 1] - table[row, k]) * s
+
+
+@register_jitable
+def interpolate_rows(x, xp, table, out):
+    """Every row of ``table`` (r, n) interpolated piecewise-linearly at x over ``xp`` (n), into
+    ``out`` (r): the end values held outside [xp[0], xp[n - 1]] (zero derivative there)."""
+    k, s = interpolation_segment(x, xp)
+    for row in range(table.shape[0]):
+        out[row] = _interpolated(table, row, k, s)
+
+
+@register_jitable
+def interpolate_coefficients(alpha, alpha_table, table):
+    """(CL, CD, Cm) at angle of attack alpha [rad]: :func:`interpolate_rows` of the three rows
+    of ``table`` (3, n) over ``alpha_table`` (n), as a tuple."""
+    k, s = interpolation_segment(alpha, alpha_table)
+    return (_interpolated(table, 0, k, s), _interpolated(table, 1, k, s),
+            _interpolated(table, 2, k, s))
 
 
 @register_jitable
@@ -820,3 +855,20 @@ def gravity_wrench_of_poses(rotations, inertia, out):
     """:func:`gravity_wrench` (N, 6) at N rotations (N, 3, 3)."""
     for n in prange(rotations.shape[0]):
         gravity_wrench(matrix_tuple(rotations[n]), inertia, out[n])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def rotations_of_quaternions(quaternions, out):
+    """:func:`rotation_matrix` (N, 3, 3) of N quaternions (N, 4) (w, x, y, z), normalised."""
+    for n in prange(quaternions.shape[0]):
+        rotation_matrix(quaternions[n], out[n])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def rotations_of_rpy(rpy, out):
+    """:func:`rpy_rotation` (N, 3, 3) of N roll-pitch-yaw triples (N, 3) [rad]."""
+    for n in prange(rpy.shape[0]):
+        R = rpy_rotation(rpy[n, 0], rpy[n, 1], rpy[n, 2])
+        for i in range(3):
+            for j in range(3):
+                out[n, i, j] = R[3 * i + j]

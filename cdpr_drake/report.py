@@ -31,6 +31,8 @@ import tempfile
 
 import numpy as np
 
+from cdpr_drake import formulas
+
 __all__ = [
     "PAPER_VALUES", "PAPER_IMPROVEMENT_PERCENT", "CRITERION_LABELS", "METRIC_KEYS",
     "FIGURE_SIZE", "FIGURE_DPI", "README_START", "README_END",
@@ -77,20 +79,11 @@ _COLORS = {"stiffness": "tab:blue", "min_tension": "tab:orange", "paper": "tab:g
 # ---------------------------------------------------------------------------
 
 def rotation_matrices(quaternions) -> np.ndarray:
-    """(n, 3, 3) rotation matrices from (n, 4) quaternions [w, x, y, z] (normalised here)."""
-    q = np.asarray(quaternions, float)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
+    """(n, 3, 3) rotation matrices from (n, 4) quaternions [w, x, y, z] (normalised here;
+    :func:`cdpr_drake.formulas.rotation_matrix` pose by pose)."""
+    q = np.ascontiguousarray(quaternions, dtype=float)
     R = np.empty((len(q), 3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - w * z)
-    R[:, 0, 2] = 2 * (x * z + w * y)
-    R[:, 1, 0] = 2 * (x * y + w * z)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - w * x)
-    R[:, 2, 0] = 2 * (x * z - w * y)
-    R[:, 2, 1] = 2 * (y * z + w * x)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    formulas.rotations_of_quaternions(q, R)
     return R
 
 

@@ -442,3 +442,35 @@ def test_functions_on_arrays_promote_integers_and_lists_to_compiled_float():
     ad = servo.torque(np.zeros(3 * M), None,
                       np.r_[[AutoDiffXd(0.0123, [1.0])] * M, np.zeros(M)].astype(object))
     assert ad.dtype == object and ad[0].derivatives()[0] == -10.0
+
+
+def test_rpy_rotation_and_the_pose_loops_are_drakes():
+    rpy = RNG.uniform(-3.0, 3.0, size=(50, 3))
+    R = np.empty((50, 3, 3))
+    formulas.rotations_of_rpy(rpy, R)
+    q = RNG.normal(size=(50, 4))
+    Rq = np.empty((50, 3, 3))
+    formulas.rotations_of_quaternions(q, Rq)
+    for k in range(50):
+        np.testing.assert_allclose(R[k], RollPitchYaw(rpy[k]).ToRotationMatrix().matrix(),
+                                   atol=1e-15)
+        np.testing.assert_allclose(np.array(formulas.rpy_rotation(*rpy[k])).reshape(3, 3),
+                                   R[k], atol=0)
+        np.testing.assert_allclose(Rq[k], _drake_rotation(q[k]), atol=1e-15)
+
+
+@pytest.mark.parametrize("n", [1, 2, 7])
+def test_interpolate_rows_is_numpys_interp_with_held_ends(n):
+    xp = np.sort(RNG.uniform(0, 10, n)) + np.arange(n) * 1e-3
+    table = RNG.normal(size=(6, n))
+    out = np.empty(6)
+    for x in np.r_[xp, xp - 0.3, xp + 0.2, -5.0, 50.0]:
+        compiled(formulas.interpolate_rows)(x, xp, table, out)
+        np.testing.assert_allclose(out, [np.interp(x, xp, row) for row in table], rtol=1e-14,
+                                   atol=1e-14)
+    if n > 1:
+        x = AutoDiffXd(0.5 * (xp[0] + xp[1]), [1.0])
+        ad = np.empty(6, dtype=object)
+        formulas.interpolate_rows(x, xp, table, ad)
+        np.testing.assert_allclose([v.derivatives()[0] for v in ad],
+                                   (table[:, 1] - table[:, 0]) / (xp[1] - xp[0]), rtol=1e-12)

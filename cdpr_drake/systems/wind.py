@@ -259,8 +259,10 @@ def WindLoad_(T):
             else:
                 self._replay = _replay_data if _replay_data is not None else load_wind_csv(
                     config.csv_path)
-                self._replay_times = self._replay[0].tolist()
-                self._replay_columns = [self._replay[1][:, j].tolist() for j in range(6)]
+                self._replay_times = np.ascontiguousarray(self._replay[0])
+                self._replay_table = np.ascontiguousarray(self._replay[1].T)   # (6, n)
+                self._interpolate = formula_for(T, formulas.interpolate_rows)
+                self._scratch = Scratch(T, 6)
                 prereqs = {self.time_ticket()}
                 calc = self._calc_replay
 
@@ -317,20 +319,9 @@ def WindLoad_(T):
             output.SetFromVector(self._constant)
 
         def _calc_replay(self, context, output):
-            t = context.get_time()
-            ts = self._replay_times
-            cols = self._replay_columns
-            tv = t.value() if isinstance(t, AutoDiffXd) else t
-            if len(ts) == 1 or tv <= ts[0]:
-                out = [c[0] + 0.0 * t for c in cols]
-            elif tv >= ts[-1]:
-                out = [c[-1] + 0.0 * t for c in cols]
-            else:
-                k = int(np.searchsorted(ts, tv, side="right")) - 1
-                s = (t - ts[k]) / (ts[k + 1] - ts[k])
-                out = [c[k] + (c[k + 1] - c[k]) * s for c in cols]
-            output.SetFromVector(np.array(out, dtype=object if isinstance(t, AutoDiffXd)
-                                          else float))
+            out, = self._scratch.arrays
+            self._interpolate(context.get_time(), self._replay_times, self._replay_table, out)
+            output.SetFromVector(out)
 
         def _calc_gust(self, context, output):
             if self._gust_index is None:
