@@ -51,6 +51,7 @@ A new slot is one :func:`declare_slot` call (plus the place in the diagram that 
 
 import collections.abc
 import dataclasses
+import difflib
 import math
 import sys
 from dataclasses import dataclass, field
@@ -180,6 +181,12 @@ def register_block(slot: str, config_type: type, *, validate: Optional[Callable]
         raise BlockError(f"register_block({slot!r}, {config_type!r}): the config type must be a "
                          f"dataclass class (its fields are the YAML keys, its name the YAML tag)")
     tag = config_type.__name__
+    strings = [f.name for f in dataclasses.fields(config_type) if isinstance(f.type, str)]
+    if strings:
+        raise BlockError(f"register_block({slot!r}, {tag}): the field types of {strings} are "
+                         f"strings, as 'from __future__ import annotations' makes them in "
+                         f"{config_type.__module__}; the YAML loader needs the types themselves: "
+                         f"remove that import from the file that defines {tag}")
     try:
         yaml_dump_typed(config_type())
     except Exception as e:  # noqa: BLE001 -- any failure means the config cannot be a scenario field
@@ -244,6 +251,12 @@ def block_builders(slot: str):
         def __len__(self):
             return len(s._registrations)
 
+        def __setitem__(self, config_type, build):
+            raise BlockError(f"the {slot} factories are a view of the block registry: register "
+                             f"a block with @cdpr_drake.register_block({slot!r}, "
+                             f"{getattr(config_type, '__name__', 'YourConfig')}) on its build "
+                             f"function instead")
+
     return _View()
 
 
@@ -294,6 +307,14 @@ def _contract_error(s: Slot, reg: Registration, m: int, problem: str) -> BlockEr
 
 
 def _check_ports(s: Slot, reg: Registration, system, m: int) -> None:
+    contract = [spec.name for spec in s.inputs]
+    for i in range(system.num_input_ports()):
+        name = system.get_input_port(i).get_name()
+        near = difflib.get_close_matches(name, contract, n=1, cutoff=0.92)  # a typo, not a rename
+        if name not in contract and near:
+            raise _contract_error(s, reg, m, f"its input port {name!r} is not in the contract; "
+                                             f"did you mean {near[0]!r}? (an input outside the "
+                                             f"contract would be left unconnected)")
     for kind, specs, has, get, count, nth in (
             ("input", s.inputs, system.HasInputPort, system.GetInputPort,
              system.num_input_ports, system.get_input_port),

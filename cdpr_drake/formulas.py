@@ -13,7 +13,8 @@ Rules that keep one source valid for both: maths through ``np.sqrt``, ``np.arcta
 operations on the values; outputs written into arrays the caller allocates (float64 or
 ``dtype=object``); comparisons only where the formula branches (they decide on the value of an
 AutoDiffXd). An Expression cannot branch: the blocks that convert to Expression (plant, drives,
-servos) use branch-free formulas, except :func:`saturate`, which builds the if-then-else for it.
+servos) use branch-free formulas, except :func:`saturate`, which builds the if-then-else for it,
+and the plant's roll-pitch-yaw output, for which the plant uses Drake's own RollPitchYaw.
 Every helper is ``register_jitable``: plain Python when called from Python, compiled inline when
 called from a compiled formula. All formulas and the compiled loops that call them live in this one
 module: numba's disk cache notices a change only in a compiled function's own file.

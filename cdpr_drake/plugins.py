@@ -21,7 +21,8 @@ import traceback
 from types import ModuleType
 from typing import Iterable, Optional
 
-__all__ = ["PluginError", "is_file_entry", "resolve_plugin", "import_plugin", "import_plugins"]
+__all__ = ["PluginError", "is_file_entry", "resolve_plugin", "import_plugin", "import_plugins",
+           "plugin_module_name"]
 
 
 class PluginError(ValueError):
@@ -70,6 +71,15 @@ def _module_name(real: str) -> str:
             return stem
     digest = hashlib.sha1(real.encode()).hexdigest()[:10]
     return f"_cdpr_plugin_{''.join(c if c.isalnum() else '_' for c in stem)}_{digest}"
+
+
+def plugin_module_name(entry: str) -> Optional[str]:
+    """The name of the module a plugin entry is (a module name), or was imported as (a file;
+    None when it has not been imported)."""
+    if not is_file_entry(entry):
+        return entry
+    module = _loaded_from(os.path.realpath(entry))
+    return None if module is None else module.__name__
 
 
 def _failure_line(error: BaseException, real: str) -> str:

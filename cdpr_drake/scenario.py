@@ -30,6 +30,7 @@ The block configs live beside their blocks and are re-exported here.
 """
 
 import copy
+import pickle
 import dataclasses
 import math
 import os
@@ -44,7 +45,8 @@ from cdpr_drake.blocks import BlockError, bind_config_field, config_union, regis
 from cdpr_drake.layering import (
     OverrideError, dump_document, find_bad_field, keep_union_members, override_document,
     require_mappings)
-from cdpr_drake.plugins import PluginError, import_plugin, is_file_entry, resolve_plugin
+from cdpr_drake.plugins import (
+    PluginError, import_plugin, is_file_entry, plugin_module_name, resolve_plugin)
 from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
 from cdpr_drake.systems.tension_optimizer import INFEASIBLE_POLICIES, TensionOptimizerConfig
@@ -111,7 +113,11 @@ class Scenario:
     __hash__ = None
 
     def __reduce__(self):
-        # SimulatorConfig does not pickle; the YAML text does (and names the plugins).
+        # SimulatorConfig does not pickle; the YAML text does (and names the plugins), if every
+        # block's config can be imported where it is unpickled.
+        problem = unreloadable_blocks(self)
+        if problem:
+            raise pickle.PicklingError(f"scenario {self.name!r} cannot be pickled: {problem}")
         return _scenario_from_pickle, (scenario_to_yaml(self),)
 
     def __copy__(self):
@@ -124,6 +130,30 @@ class Scenario:
 
 for _name, _slot in (("trajectory", "trajectory"), ("wind", "wind"), ("controller", "controller")):
     bind_config_field(Scenario, _name, _slot)
+
+
+def _block_configs(scenario):
+    return [("trajectory", scenario.trajectory), ("wind", scenario.wind),
+            ("tension.criterion", scenario.tension.criterion), ("controller", scenario.controller)]
+
+
+def unreloadable_blocks(scenario) -> str:
+    """Why ``scenario``'s YAML would not reload elsewhere ("" when it would): a block whose
+    config class is neither the library's nor from a module its ``plugins`` import (a class
+    defined in a script, ``__main__`` or an interactive session)."""
+    loaded = {plugin_module_name(entry) for entry in scenario.plugins}
+    problems = []
+    for path, config in _block_configs(scenario):
+        module = type(config).__module__
+        if module.split(".")[0] == "cdpr_drake" or module in loaded:
+            continue
+        problems.append(f"{path} is a !{type(config).__name__} from {module!r}, which its "
+                        f"plugins do not import")
+    if not problems:
+        return ""
+    return ("; ".join(problems) + ". Put the block in a Python file and list it under "
+            "plugins: (or pass the module name there) so that the scenario reloads where the "
+            "block is not already registered")
 
 
 def _field_values(value):
@@ -174,8 +204,12 @@ def load_scenario(name_or_path: "Optional[str | os.PathLike]" = None, *,
     """
     path = _scenario_path(name_or_path)
     where = f"scenario {path!r}"
+    document = _parse_file(path, where)
+    if isinstance(document, dict) and "name" not in document:
+        # A file that names no scenario runs under its own name, not the paper's.
+        document["name"] = os.path.splitext(os.path.basename(path))[0]
     scenario = _layer(copy.deepcopy(defaults) if defaults is not None else Scenario(),
-                      _parse_file(path, where), where, os.path.dirname(os.path.abspath(path)))
+                      document, where, os.path.dirname(os.path.abspath(path)))
     return apply_overrides(scenario, overrides)
 
 
@@ -200,7 +234,8 @@ def apply_overrides(scenario: Scenario, overrides: Iterable[str]) -> Scenario:
             document = override_document(item)
         except OverrideError as e:
             raise ScenarioError(str(e)) from None
-        scenario = _layer(copy.deepcopy(scenario), document, f"--set {item}", None)
+        # File names on the command line are relative to where the user stands.
+        scenario = _layer(copy.deepcopy(scenario), document, f"--set {item}", os.getcwd())
     return scenario
 
 

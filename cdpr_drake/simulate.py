@@ -207,12 +207,17 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
         os.makedirs(output, exist_ok=True)
         _atomic_write(os.path.join(output, "scenario.yaml"),
                       lambda f: f.write(scenario_to_yaml(scenario)))
+    outside = [name for name, given in (("rig", rig is not None), ("control", control is not None),
+                                        ("callbacks", bool(callbacks))) if given]
     try:
         results = run_diagram(built, progress=progress)
     except SimulationError as e:
         if output is not None and e.partial is not None:
             e.partial.save(output)
         raise
+    if outside:
+        # scenario.yaml does not hold these: say so next to it.
+        results.stats["not_in_scenario"] = outside
     if output is not None:
         results.save(output)
     return results

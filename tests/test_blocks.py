@@ -258,3 +258,51 @@ def test_read_only_views_of_the_registry():
     assert list(CONTROLLER_FACTORIES) == [PdFeedforwardConfig, PdConfig]
     with pytest.raises(TypeError):
         CONTROLLER_FACTORIES[PdConfig] = None
+
+
+def test_registry_errors_that_point_to_the_fix():
+    """String annotations (from __future__ import annotations), assigning into the old factory
+    tables, a contract input misspelt, and pickling a scenario whose block a worker could not
+    import: each is refused with the fix in the message."""
+    import dataclasses
+    import pickle
+
+    import numpy as np
+    from pydrake.systems.framework import LeafSystem
+
+    import cdpr_drake as cd
+    from cdpr_drake.blocks import BlockError, build_block, register_block, unregister_block
+    from cdpr_drake.diagram import CONTROLLER_FACTORIES
+    from cdpr_drake.scenario import load_scenario
+
+    @dataclasses.dataclass
+    class StringTyped:
+        gain: "float" = 1.0
+
+    with pytest.raises(BlockError, match="from __future__ import annotations"):
+        register_block("controller", StringTyped)
+
+    @dataclasses.dataclass
+    class ScriptPd:
+        gain: float = 1.0
+
+    with pytest.raises(BlockError, match="register_block"):
+        CONTROLLER_FACTORIES[ScriptPd] = lambda c, rig: None
+
+    class Misspelt(LeafSystem):
+        def __init__(self, m):
+            super().__init__()
+            self.DeclareVectorInputPort("joint_reference", 3 * m)
+            self.DeclareVectorInputPort("drive_states", 2 * m)
+            self.DeclareVectorOutputPort("torque", m, lambda c, o: o.SetFromVector(np.zeros(m)))
+
+    register_block("controller", ScriptPd)(lambda config, rig: Misspelt(rig.num_wires))
+    try:
+        with pytest.raises(BlockError, match="did you mean 'drive_state'"):
+            build_block("controller", ScriptPd(), cd.load_rig())
+        scenario = load_scenario()
+        scenario.controller = ScriptPd()
+        with pytest.raises(pickle.PicklingError, match="list it under plugins"):
+            pickle.dumps(scenario)
+    finally:
+        unregister_block("controller", ScriptPd)

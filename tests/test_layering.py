@@ -53,8 +53,11 @@ def test_a_one_line_partial_scenario_keeps_every_other_paper_value(tmp_path):
     path.write_text("tension: {criterion: !MinTensionCriterion {}}\n")
     s = load_scenario(path)
     diff = _differences(s, load_scenario())
-    assert diff == ["tension.criterion.max_tension_step", "tension.criterion.normalization",
-                    "tension.criterion.weights", "tension.criterion<type>"]
+    # A file that names no scenario runs under its own name (not as the paper's).
+    assert diff == ["name", "tension.criterion.max_tension_step",
+                    "tension.criterion.normalization", "tension.criterion.weights",
+                    "tension.criterion<type>"]
+    assert s.name == "partial"
     assert s.tension.criterion == MinTensionCriterion()
     assert s.tension.bound_margin == 15.0  # not the 0 of a bare dataclass
 

@@ -134,7 +134,7 @@ def test_file_values_override_defaults_and_keep_the_rest(tmp_path):
     assert s.tension.period == 0.01
     # Loading onto other defaults.
     s2 = load_scenario(path, defaults=load_scenario())
-    assert s2.name == "paper_section6_stiffness" and s2.duration == 0.5
+    assert s2.name == "short" and s2.duration == 0.5   # a file without a name: its stem
 
 
 @pytest.mark.parametrize("yaml_text, field", [

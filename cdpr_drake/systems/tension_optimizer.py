@@ -142,7 +142,8 @@ def TensionOptimizer_(T):
 
         @property
         def config(self) -> TensionOptimizerConfig:
-            return self._config
+            """A copy of the configuration (the block's own cannot be changed under it)."""
+            return copy.deepcopy(self._config)
 
         def initialize_state(self, context) -> None:
             """Solve at the context's time and store the result (what Initialize() also

@@ -341,7 +341,7 @@ def WindLoad_(T):
 WindLoad = WindLoad_[None]
 
 
-def add_turbulence(builder, wind, name: str = "turbulence_source") -> RandomSource:
+def add_turbulence(builder, wind, name: str = "turbulence_noise_source") -> RandomSource:
     """Add the RandomSource that drives ``wind``'s turbulence and connect it; return the source.
 
     The source emits unit-variance Gaussian samples (3) held for ``turbulence.sample_period``.

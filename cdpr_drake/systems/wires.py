@@ -163,7 +163,8 @@ def ElasticWires_(T):
         Uses ``rig.ea``, ``rig.damping`` and ``rig.r``.
 
         Raises (while evaluating): RuntimeError if a reel angle makes an
-        unstretched length <= 0, or an attachment point lies on its pulley.
+        unstretched length <= 0; ``wire_length`` also if an attachment point lies on its
+        pulley (the tension outputs then treat that wire as slack).
         """
 
         def _construct(self, rig, unstretched_length_at_zero=None, converter=None):
