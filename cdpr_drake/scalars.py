@@ -26,8 +26,14 @@ def compiled(formula):
     try:
         return _COMPILED[formula]
     except KeyError:
-        _COMPILED[formula] = dispatcher = njit(cache=True, error_model="numpy")(formula)
-        return dispatcher
+        pass
+    if getattr(formula, "__module__", None) != "cdpr_drake.formulas":
+        # numba's disk cache sees edits to a compiled function's own file only: everything
+        # compiled together must live in formulas.py (see its module docstring).
+        raise TypeError(f"scalars.compiled compiles the functions of cdpr_drake.formulas; "
+                        f"{formula!r} is from {getattr(formula, '__module__', None)!r}")
+    _COMPILED[formula] = dispatcher = njit(cache=True, error_model="numpy")(formula)
+    return dispatcher
 
 
 def formula_for(T, formula):
