@@ -7,13 +7,17 @@
   Drake's ``Linearize`` with its aborts turned into errors (:func:`linearize`).
 * :mod:`~cdpr_drake.analysis.servo` -- the loop with the servo sampled: spectral radius
   against the servo rate, the stable (kp, kd) region (:func:`servo_spectral_radius`).
+* :mod:`~cdpr_drake.analysis.maps` -- wrench-feasible workspace and stiffness over pose
+  grids (:func:`stiffness_map`, ``cdpr-drake map``).
 """
 
 from cdpr_drake.analysis.pose import PoseAnalysis, format_pose_analysis, pose_analysis
 from cdpr_drake.analysis.linearization import (
     LinearizedLoop, Mode, linearize, linearize_closed_loop, rest_pose)
 from cdpr_drake.analysis.servo import gain_map, servo_rate_sweep, servo_spectral_radius
+from cdpr_drake.analysis.maps import stiffness_map, xz_slice, z_pitch_slice
 
 __all__ = ["PoseAnalysis", "pose_analysis", "format_pose_analysis",
            "LinearizedLoop", "Mode", "linearize_closed_loop", "linearize", "rest_pose",
-           "servo_spectral_radius", "servo_rate_sweep", "gain_map"]
+           "servo_spectral_radius", "servo_rate_sweep", "gain_map",
+           "stiffness_map", "xz_slice", "z_pitch_slice"]
