@@ -1,11 +1,14 @@
 """Workspace and stiffness maps over pose grids (cdpr_drake.analysis.maps, ``cdpr-drake map``)."""
 
+import os
+
 import numpy as np
 import pytest
 import scipy.optimize
 
 import cdpr_drake as cd
 from cdpr_drake.analysis.maps import stiffness_map, xz_slice, z_pitch_slice
+from cdpr_drake.cli import main
 from cdpr_drake.dynamics import gravity_wrench
 from cdpr_drake.kinematics import as_rotation_matrix, wire_geometry
 
@@ -107,3 +110,20 @@ def test_internal_tension_changes_pitch_stiffness_only_off_the_pulley_plane(maps
     off_plane = (np.abs(x) >= 0.15) & xz.feasible
     assert np.abs(gain[on_plane]).max() < 1e-6 * 2e4
     assert np.nanmax(gain[off_plane]) > 50.0
+
+
+def test_map_command_takes_a_rig_file_and_writes_figures_and_arrays(tmp_path, capsys):
+    rig_file = os.path.join(os.path.dirname(cd.__file__), "data", "wind_tunnel_8wire.yaml")
+    out = tmp_path / "map"
+    assert main(["map", rig_file, "--points", "5", "--airspeed", "0",
+                 "--criteria", "min_tension", "--output", str(out)]) == 0
+    assert sorted(os.listdir(out)) == ["map_xz.png", "map_z_pitch.png", "maps.npz"]
+    with np.load(out / "maps.npz") as arrays:
+        assert arrays["xz_feasible"].shape == (5, 5)
+        assert arrays["z_pitch_stiffness_min_tension"].shape == (5, 5, 6)
+        # Gravity only: the load is the weight.
+        np.testing.assert_allclose(arrays["xz_wrench"][..., 2], -10.5, rtol=1e-9)
+    printed = capsys.readouterr().out
+    assert "wrench-feasible" in printed and "K_beta_beta" in printed
+    assert main(["map", "paper_section6", "--points", "1", "--output", str(out)]) == 2
+    assert "--points" in capsys.readouterr().err
