@@ -1,7 +1,10 @@
 """The analysis commands and their figures: each PNG records the command that made it and a
-digest of the numbers it plots."""
+digest of the numbers it plots, so a committed figure (docs/figures) is fresh when re-running
+its command today plots the same numbers."""
 
+import importlib.util
 import os
+import shlex
 
 import numpy as np
 
@@ -9,6 +12,40 @@ from cdpr_drake.analysis.figures import data_digest, figure_metadata
 from cdpr_drake.cli import main
 
 WIND_OFF = "wind=!ConstantWind {force: [0, 0, 0], moment: [0, 0, 0]}"
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FIGURES = os.path.join(REPO, "docs", "figures")
+EXPECTED = {"poles.png", "servo_rate.png", "gain_map.png", "map_xz.png", "map_z_pitch.png",
+            "rig_design.png"}
+
+
+def _run(command, output):
+    words = shlex.split(command)
+    if words[0] == "cdpr-drake":
+        assert main(words[1:] + ["--output", output]) == 0
+    elif words[:2] == ["python", "examples/rig_design.py"]:
+        spec = importlib.util.spec_from_file_location(
+            "rig_design", os.path.join(REPO, "examples", "rig_design.py"))
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        module.main(words[2:] + ["--output", output])
+    else:
+        raise AssertionError(f"unknown figure command {command!r}")
+
+
+def test_committed_figures_are_what_their_commands_plot_today(tmp_path):
+    names = {n for n in os.listdir(FIGURES) if n.endswith(".png")}
+    assert EXPECTED <= names
+    commands = {}
+    for name in sorted(names):
+        meta = figure_metadata(os.path.join(FIGURES, name))
+        commands.setdefault(meta["Command"], []).append((name, meta["Data"]))
+    for k, (command, figures) in enumerate(commands.items()):
+        out = str(tmp_path / str(k))
+        _run(command, out)
+        for name, digest in figures:
+            assert figure_metadata(os.path.join(out, name))["Data"] == digest, (
+                f"docs/figures/{name} is stale: run `{command} --output docs/figures` and "
+                f"commit")
 
 
 def test_linearize_command_prints_the_modes_and_writes_its_figures(tmp_path, capsys):

@@ -200,3 +200,14 @@ def test_rig_design_pitch_lp_is_the_largest_feasible_k_bb(design):
     assert res.status == 0
     best = k0 + slope @ (res.x - base)
     assert k_bb[0] == pytest.approx(best, abs=0.05)
+
+
+def test_readme_rig_design_table_is_what_the_study_prints_today(design):
+    module, rows = design
+    with open(os.path.join(REPO, "README.md")) as f:
+        text = f.read()
+    start = text.index(module.README_START) + len(module.README_START)
+    committed = text[start:text.index(module.README_END)].strip("\n")
+    assert committed == module.render_readme_section(rows).strip("\n"), (
+        "the README's rig-design table is stale: run `python examples/rig_design.py --output "
+        "docs/figures --update-readme README.md` and commit")
