@@ -96,10 +96,11 @@ def test_roll_or_yaw_or_attachments_off_the_body_plane_break_it():
     pulleys, attachments, p = _random_planar_rig()
     raised = attachments.copy()
     raised[:, 2] = RNG.uniform(-0.05, 0.05, 8)
-    # R = Rz(yaw) Ry(pitch) (Eq. 1): the yaw, applied last, breaks r_z = -tan(beta) r_x.
-    yawed = np.array([[np.cos(0.3), -np.sin(0.3), 0], [np.sin(0.3), np.cos(0.3), 0],
-                      [0, 0, 1]]) @ _ry(0.2)
-    for P, R in ((raised, _ry(0.2)), (attachments, yawed)):
+    # R = Rz(yaw) Ry(pitch) Rx(roll) (Eq. 1): a yaw or a roll breaks r_z = -tan(beta) r_x.
+    c, s = np.cos(0.3), np.sin(0.3)
+    yawed = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ _ry(0.2)
+    rolled = _ry(0.2) @ np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    for P, R in ((raised, _ry(0.2)), (attachments, yawed), (attachments, rolled)):
         t0 = np.full(8, 500.0)
         dt, _ = _null_tension(pulleys, P, p, R)
         change = (_pitch_stiffness(pulleys, P, ea, p, R, t0 + dt)

@@ -164,17 +164,18 @@ def test_one_drive_alone_and_on_its_wire():
     """docs/model.md §9.4: one drive with the paper's PD sampled at 100 Hz, a theta'' + c theta'
     + rho^2 k theta = tau (k = 0 free, EA / l on its wire at the home length): spectral radius
     2.62 and 2.84 for drive 1, 0.99 and 1.37-1.57 for drives 3-8; the one-drive pole
-    1 - Kd T / a explains the first (3.3 -> -2.3)."""
+    1 - Kd T / a explains the first (3.3 -> -2.3). At 200 Hz every drive alone is stable,
+    0.40-0.80, free or on its wire."""
     from cdpr_drake.systems.wires import home_wire_lengths
 
     rig = cd.load_rig()
     lengths = home_wire_lengths(rig)
     kp, kd = PAPER_KP, PAPER_KD
 
-    def radius(i, k):
+    def radius(i, k, period=0.01):
         a, c, r = rig.a[i], rig.c[i], rig.r[i]
         Phi, Gamma = zero_order_hold(np.array([[0.0, 1.0], [-r * r * k / a, -c / a]]),
-                                     np.array([[0.0], [1.0 / a]]), 0.01)
+                                     np.array([[0.0], [1.0 / a]]), period)
         return np.max(np.abs(np.linalg.eigvals(Phi - Gamma @ np.array([[kp[i], kd[i]]]))))
 
     assert radius(0, 0.0) == pytest.approx(2.62, abs=0.005)
@@ -184,6 +185,8 @@ def test_one_drive_alone_and_on_its_wire():
     on_wire = [radius(i, rig.ea[i] / lengths[i]) for i in range(2, 8)]
     assert min(on_wire) == pytest.approx(1.37, abs=0.005)
     assert max(on_wire) == pytest.approx(1.57, abs=0.005)
+    at_200_hz = [radius(i, k, 0.005) for i in range(8) for k in (0.0, rig.ea[i] / lengths[i])]
+    assert 0.395 < min(at_200_hz) and max(at_200_hz) < 0.805
 
 
 def test_a_controller_with_its_own_state_is_refused(loops):
