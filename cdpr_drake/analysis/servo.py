@@ -30,7 +30,7 @@ from pydrake.systems.analysis import DiscreteTimeApproximation
 from pydrake.systems.primitives import LinearSystem
 
 from cdpr_drake.analysis.linearization import LinearizedLoop, linearize_closed_loop
-from cdpr_drake.scenario import Scenario
+from cdpr_drake.scenario import Scenario, apply_overrides
 
 __all__ = ["servo_spectral_radius", "sampled_loop_matrix", "zero_order_hold",
            "servo_rate_sweep", "GainMap", "gain_map", "SERVO_RATES"]
@@ -50,7 +50,6 @@ def _loop_of(scenario_or_loop, pose=None, rig=None) -> LinearizedLoop:
         period = getattr(scenario.controller, "servo_period", 0.0)
         if period:
             # The held torque is this analysis' subject: linearise the same law continuous.
-            from cdpr_drake.scenario import apply_overrides
             scenario = apply_overrides(scenario, ["controller.servo_period=0"])
         loop = linearize_closed_loop(scenario, pose, rig=rig)
     else:

@@ -40,6 +40,7 @@ def run(args):
     from cdpr_drake.analysis.figures import (
         gain_map_figure, pole_map_figure, servo_rate_figure)
     from cdpr_drake.analysis.servo import gain_map, servo_rate_sweep, servo_spectral_radius
+    from cdpr_drake.scenario import apply_overrides
 
     scenario = scenario_of(args)
     pose = None if args.pose is None else (args.pose[:3], args.pose[3:])
@@ -47,34 +48,36 @@ def run(args):
     if sampled:
         print(f"controller.servo_period = {sampled} s: the modes below are of the same servo "
               f"continuous; the servo-rate figure samples it")
-        from cdpr_drake.scenario import apply_overrides
         scenario = apply_overrides(scenario, ["controller.servo_period=0"])
     loop = linearize_closed_loop(scenario, pose)
     print(loop.mode_table())
     K = np.diag(loop.static_stiffness())
     print(f"static closed-loop stiffness (servos in series with the wires): K_XX = {K[0]:.0f} "
           f"N/m, K_ZZ = {K[2]:.0f} N/m, K_bb = {K[4]:.0f} N m/rad")
-    for rate in (100.0, 200.0, 500.0, 1000.0):
-        print(f"servo sampled at {rate:6.0f} Hz: spectral radius "
-              f"{servo_spectral_radius(loop, 1.0 / rate):.5f}")
     os.makedirs(args.output, exist_ok=True)
     command = command_of(args)
     out = os.path.join
     written = [pole_map_figure(loop, out(args.output, "poles.png"), command)]
-    rates, radii = servo_rate_sweep(loop)
-    written.append(servo_rate_figure(rates, radii, loop.slowest_decay,
-                                     out(args.output, "servo_rate.png"), command))
-    gmap = gain_map(loop, GAIN_SCALES, GAIN_SCALES, GAIN_MAP_PERIOD)
-    written.append(gain_map_figure(gmap, out(args.output, "gain_map.png"), command))
+    arrays = dict(A=loop.A, B=loop.B, C=loop.C, D=loop.D, eigenvalues=loop.eigenvalues,
+                  state_names=np.array(loop.state_names), input_names=np.array(loop.input_names),
+                  output_names=np.array(loop.output_names))
+    if loop.controller_states:
+        print(f"the controller has {loop.controller_states} state(s) of its own: no sampled-servo "
+              f"analysis (it holds a static servo law), no servo-rate or gain-map figure")
+    else:
+        for rate in (100.0, 200.0, 500.0, 1000.0):
+            print(f"servo sampled at {rate:6.0f} Hz: spectral radius "
+                  f"{servo_spectral_radius(loop, 1.0 / rate):.5f}")
+        rates, radii = servo_rate_sweep(loop)
+        written.append(servo_rate_figure(rates, radii, loop.slowest_decay,
+                                         out(args.output, "servo_rate.png"), command))
+        gmap = gain_map(loop, GAIN_SCALES, GAIN_SCALES, GAIN_MAP_PERIOD)
+        written.append(gain_map_figure(gmap, out(args.output, "gain_map.png"), command))
+        arrays.update(servo_rates=rates, spectral_radius=radii, kp_scales=gmap.kp_scales,
+                      kd_scales=gmap.kd_scales, max_real_part=gmap.max_real_part,
+                      gain_map_spectral_radius=gmap.spectral_radius)
     path = out(args.output, "linearization.npz")
-    np.savez_compressed(path, A=loop.A, B=loop.B, C=loop.C, D=loop.D,
-                        eigenvalues=loop.eigenvalues, state_names=np.array(loop.state_names),
-                        input_names=np.array(loop.input_names),
-                        output_names=np.array(loop.output_names),
-                        servo_rates=rates, spectral_radius=radii,
-                        kp_scales=gmap.kp_scales, kd_scales=gmap.kd_scales,
-                        max_real_part=gmap.max_real_part,
-                        gain_map_spectral_radius=gmap.spectral_radius)
+    np.savez_compressed(path, **arrays)
     written.append(path)
     for p in written:
         print(p)
