@@ -1,19 +1,14 @@
-"""build_diagram: names, exported ports, block swapping by YAML tag, committed diagrams."""
-
-import os
+"""build_diagram: names, exported ports, block swapping by YAML tag (drawings: test_graphviz.py)."""
 
 import numpy as np
 import pytest
 
 from cdpr_drake.diagram import build_diagram
-from cdpr_drake.graphviz import EXAMPLE_DIAGRAMS, diagram_dot, stable_dot
 from cdpr_drake.scenario import (
     PdConfig, ScenarioError,
     load_scenario, scenario_from_yaml)
 from cdpr_drake.simulate import simulate
 from cdpr_drake.systems.controller import PdController, PdFeedforwardController
-
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 PARTS = {"rig": {"drives", "wires", "aircraft", "wind"},
          "control": {"desired_trajectory", "tension_optimizer", "joint_reference", "controller"}}
@@ -110,20 +105,3 @@ def test_sampled_servo_at_1khz_runs_and_100hz_is_refused():
 def test_unknown_yaml_key_names_the_field():
     with pytest.raises(ScenarioError, match="durration"):
         scenario_from_yaml("durration: 1.0\n")
-
-
-@pytest.mark.parametrize("name", sorted(EXAMPLE_DIAGRAMS))
-def test_committed_diagrams_are_fresh(name):
-    path = os.path.join(REPO, "diagrams", f"{name}.dot")
-    with open(path) as f:
-        committed = f.read()
-    assert committed == diagram_dot(EXAMPLE_DIAGRAMS[name]()), (
-        f"{path} is stale: run `make diagrams` and commit the result")
-    assert os.path.getsize(os.path.join(REPO, "diagrams", f"{name}.svg")) > 1000
-
-
-def test_stable_dot_renumbers_ids_and_sorts_edges():
-    a = "digraph _41 {\nsubgraph cluster41diagram {\ns7 [x]\ns9 [y]\n}\ns9:y0:e -> s7:u0:w\ns7:y0:e -> s9:u0:w\n}"
-    b = "digraph _3 {\nsubgraph cluster3diagram {\ns1 [x]\ns2 [y]\n}\ns1:y0:e -> s2:u0:w\ns2:y0:e -> s1:u0:w\n}"
-    assert stable_dot(a) == stable_dot(b)
-    assert stable_dot(a).startswith("digraph _0 {\nsubgraph cluster0diagram {\ns1 [x]")

@@ -1,9 +1,15 @@
-"""``cdpr-drake diagrams``: write the block diagrams as Graphviz .dot and .svg."""
+"""``cdpr-drake diagrams``: draw the block diagrams of scenarios as Graphviz .dot and .svg."""
 
 
 def add_parser(sub):
-    p = sub.add_parser("diagrams", help="write the example diagrams as Graphviz .dot and .svg")
-    p.add_argument("--output", default="diagrams")
+    p = sub.add_parser(
+        "diagrams", help="draw the block diagram of scenarios (.dot, and .svg with Graphviz)",
+        description="Draw the closed loop each SCENARIO builds (a scenario YAML file, its "
+                    "plugins imported, or a shipped scenario name), each block labelled with "
+                    "its config. Without SCENARIO: the three example diagrams of diagrams/.")
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                   help="scenario YAML files or shipped names (default: the examples)")
+    p.add_argument("--output", default="diagrams", metavar="DIR")
     p.add_argument("--no-svg", action="store_true", help="only .dot (no Graphviz needed)")
     p.set_defaults(func=run)
 
@@ -11,6 +17,7 @@ def add_parser(sub):
 def run(args):
     from cdpr_drake.graphviz import write_diagrams
 
-    for path in write_diagrams(args.output, svg=not args.no_svg):
+    for path in write_diagrams(args.output, args.scenarios or None, svg=not args.no_svg,
+                               echo=print):
         print(path)
     return 0
