@@ -20,8 +20,8 @@ Definitions (SI units throughout):
   100 (RMS_min_tension - RMS_stiffness) / RMS_min_tension (positive = smaller error
   with the stiffness criterion), as the paper's 31.44 %, 25 %, 18 %.
 
-Figures are written with matplotlib's Agg canvas (no pyplot state), all of size
-``FIGURE_SIZE`` inches at ``FIGURE_DPI`` (800 x 600 pixels).
+The main job's figures are :mod:`cdpr_drake.plots`'s (the ones ``cdpr-drake plot`` draws
+for any saved run), under the paper's figure names (:func:`make_figures`).
 """
 
 import json
@@ -31,9 +31,11 @@ import tempfile
 
 import numpy as np
 
+from cdpr_drake.plots import FIGURE_DPI, FIGURE_SIZE  # noqa: F401 (re-exported)
+
 __all__ = [
     "PAPER_VALUES", "PAPER_IMPROVEMENT_PERCENT", "CRITERION_LABELS", "METRIC_KEYS",
-    "FIGURE_SIZE", "FIGURE_DPI", "README_START", "README_END",
+    "FIGURE_SIZE", "FIGURE_DPI", "FIGURE_FILES", "README_START", "README_END",
     "rotation_matrices", "tracking_errors", "stiffness_series", "run_metrics",
     "improvement_percent", "compare_criteria",
     "format_results_table", "render_note", "render_readme_section", "update_readme",
@@ -62,8 +64,6 @@ METRIC_KEYS = ("k_beta_beta_min", "k_beta_beta_max", "k_xx_min", "k_xx_max", "k_
                "k_zz_max", "pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms",
                "z_err_max", "z_err_rms", "tension_min", "tension_max", "torque_abs_max")
 
-FIGURE_SIZE = (8.0, 6.0)  # inches
-FIGURE_DPI = 100
 
 README_START = "<!-- results-table:start -->"
 README_END = "<!-- results-table:end -->"
@@ -505,189 +505,54 @@ def render_report(summary) -> str:
 # Figures
 # ---------------------------------------------------------------------------
 
-def _figure(nrows, ncols=1):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=FIGURE_SIZE, dpi=FIGURE_DPI)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False)[:, 0]
-    return fig, axes
-
-
-def _save(fig, path):
-    fig.tight_layout()
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=FIGURE_DPI, format="png")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
-
-
-def _limit_lines(ax, data, t_min, t_max):
-    lo, hi = float(np.min(data)), float(np.max(data))
-    span = max(hi - lo, 1e-9)
-    for value, label in ((t_min, "t_min"), (t_max, "t_max")):
-        if lo - 0.5 * span <= value <= hi + 0.5 * span:
-            ax.axhline(value, color="0.5", ls=":", lw=1.0, zorder=0)
-            ax.annotate(label, (0.995, value), xycoords=("axes fraction", "data"),
-                        ha="right", va="bottom", fontsize=8)
-
-
-def _tension_figure(res, rig, title, path):
-    fig, (ax1, ax2) = _figure(2)
-    names = list(rig.wire_names)
-    for data, ax, what in ((res["desired_tension"], ax1, "desired (optimiser output)"),
-                           (res["wire_tension"], ax2, "actual (elastic wires)")):
-        for i, name in enumerate(names):
-            ax.plot(res.time, data[:, i], lw=1.2, label=name,
-                    ls="-" if i % 2 == 0 else "--")
-        _limit_lines(ax, data, float(np.min(rig.t_min)), float(np.max(rig.t_max)))
-        ax.set_ylabel("tension [N]")
-        ax.set_title(f"{title}: {what}", fontsize=10)
-        ax.grid(True, alpha=0.3)
-    ax1.legend(ncol=4, fontsize=8, loc="best")
-    ax2.set_xlabel("time [s]")
-    return _save(fig, path)
-
-
-def _stiffness_figure(runs, k_desired, k_actual, path):
-    fig, axes = _figure(3)
-    units = ("K_XX [N/m]", "K_ZZ [N/m]", "K_ββ [N m/rad]")
-    for j, ax in enumerate(axes):
-        for key in ("stiffness", "min_tension"):
-            t = runs[key].time
-            ax.plot(t, k_desired[key][:, j], color=_COLORS[key], lw=1.6,
-                    label=f"{CRITERION_LABELS[key]}, desired pose & tensions")
-            ax.plot(t, k_actual[key][:, j], color=_COLORS[key], lw=0.9, ls="--",
-                    label=f"{CRITERION_LABELS[key]}, actual pose & tensions")
-        ax.set_ylabel(units[j])
-        ax.grid(True, alpha=0.3)
-        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useOffset=False)
-    axes[0].set_title("Stiffness along the manoeuvre (Figs. 5 and 7)", fontsize=10)
-    axes[0].legend(fontsize=7, loc="best")
-    axes[-1].set_xlabel("time [s]")
-    return _save(fig, path)
-
-
-def _pitch_figure(runs, errors, path):
-    fig, (ax1, ax2) = _figure(2)
-    ref = runs["stiffness"]
-    ax1.plot(ref.time, ref.column("desired_rpy", "pitch"), "k--", lw=2.2, label="desired β_d")
-    for key in ("stiffness", "min_tension"):
-        ax1.plot(runs[key].time, runs[key].column("aircraft_rpy", "pitch"), color=_COLORS[key],
-                 lw=1.0, label=CRITERION_LABELS[key])
-        ax2.plot(runs[key].time, 1e3 * errors[key]["pitch"], color=_COLORS[key], lw=1.0,
-                 label=CRITERION_LABELS[key])
-    ax1.set_ylabel("pitch angle β [rad]")
-    ax1.set_title("Pitch angle (Fig. 8)", fontsize=10)
-    ax2.set_ylabel("pitch error β − β_d [mrad]")
-    ax2.set_xlabel("time [s]")
-    for ax in (ax1, ax2):
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
-    return _save(fig, path)
-
-
-def _position_figure(runs, errors, path):
-    fig, (ax1, ax2) = _figure(2)
-    for key in ("stiffness", "min_tension"):
-        ax1.plot(runs[key].time, 1e3 * errors[key]["x"], color=_COLORS[key], lw=1.0,
-                 label=CRITERION_LABELS[key])
-        ax2.plot(runs[key].time, 1e3 * errors[key]["z"], color=_COLORS[key], lw=1.0,
-                 label=CRITERION_LABELS[key])
-    ax1.set_ylabel("X error x − x_d [mm]")
-    ax2.set_ylabel("Z error z − z_d [mm]")
-    ax1.set_title("Position error of O' (Fig. 9)", fontsize=10)
-    ax2.set_xlabel("time [s]")
-    for ax in (ax1, ax2):
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
-    return _save(fig, path)
-
-
-def _wind_figure(runs, path):
-    fig, (ax1, ax2) = _figure(2)
-    comps = (("fx", "F_x"), ("fy", "F_y"), ("fz", "F_z")), (("mx", "M_x"), ("my", "M_y"),
-                                                             ("mz", "M_z"))
-    styles = {"stiffness": "-", "min_tension": "--"}
-    colors = ("tab:red", "tab:green", "tab:purple")
-    for key in ("stiffness", "min_tension"):
-        res = runs[key]
-        for ax, group in zip((ax1, ax2), comps):
-            for (col, label), color in zip(group, colors):
-                ax.plot(res.time, res.column("aero_wrench", col), color=color, ls=styles[key],
-                        lw=1.0, label=f"{label}, {CRITERION_LABELS[key]}")
-    ax1.set_ylabel("aerodynamic force [N]")
-    ax2.set_ylabel("moment about O' [N m]")
-    ax1.set_title("Wind wrench on the model (world frame)", fontsize=10)
-    ax2.set_xlabel("time [s]")
-    for ax in (ax1, ax2):
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, ncol=2, loc="best")
-    return _save(fig, path)
-
-
-def _torque_figure(runs, rig, path):
-    fig, axes = _figure(2)
-    tau = float(np.min(np.minimum(np.abs(rig.tau_min), np.abs(rig.tau_max))))
-    for ax, key in zip(axes, ("stiffness", "min_tension")):
-        res = runs[key]
-        for i, name in enumerate(rig.wire_names):
-            ax.plot(res.time, res["torque_command"][:, i], lw=1.0, label=name,
-                    ls="-" if i % 2 == 0 else "--")
-        data = res["torque_command"]
-        lo, hi = float(data.min()), float(data.max())
-        span = max(hi - lo, 1e-9)
-        for v in (-tau, tau):
-            if lo - 0.5 * span <= v <= hi + 0.5 * span:
-                ax.axhline(v, color="0.5", ls=":", lw=1.0, zorder=0)
-        ax.set_ylabel("motor torque [N m]")
-        ax.set_title(f"Motor torque command, {CRITERION_LABELS[key]} (limit ±{tau:g} N m)",
-                     fontsize=10)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(ncol=4, fontsize=8, loc="best")
-    axes[-1].set_xlabel("time [s]")
-    return _save(fig, path)
+#: The main job's figures: name -> file in the figures folder.
+FIGURE_FILES = {
+    "fig4_tension_stiffness": "fig4_tension_stiffness.png",
+    "fig6_tension_min_tension": "fig6_tension_min_tension.png",
+    "fig5_7_stiffness": "fig5_7_stiffness.png",
+    "fig8_pitch": "fig8_pitch.png",
+    "fig9_position_error": "fig9_position_error.png",
+    "wind_wrench": "wind_wrench.png",
+    "motor_torque": "motor_torque.png",
+}
 
 
 def make_figures(runs, rig, folder, k_desired=None, k_actual=None) -> dict:
-    """Write the PNG figures into ``folder``; return {name: path relative to ``folder``}.
+    """Write the main job's PNG figures into ``folder``; return {name: path relative to
+    ``folder``} (:data:`FIGURE_FILES`), drawn by :mod:`cdpr_drake.plots` (the figures
+    ``cdpr-drake plot`` draws, under the paper's figure names).
 
     ``runs``: {"stiffness": Results, "min_tension": Results}; ``k_desired``/``k_actual``:
     {key: stiffness_series} (computed when None).
     """
+    from cdpr_drake import plots
+
+    missing = [key for key in ("stiffness", "min_tension") if key not in runs]
+    if missing:
+        raise ValueError(f"make_figures compares the stiffness and min_tension runs; {missing} "
+                         f"missing from runs {sorted(runs)} (for any runs use "
+                         f"cdpr_drake.plots.plot_runs or `cdpr-drake plot`)")
     os.makedirs(folder, exist_ok=True)
-    if k_desired is None:
-        k_desired = {k: stiffness_series(runs[k], rig, "desired") for k in runs}
-    if k_actual is None:
-        k_actual = {k: stiffness_series(runs[k], rig, "actual") for k in runs}
-    errors = {k: tracking_errors(runs[k]) for k in ("stiffness", "min_tension")}
-    files = {
-        "fig4_tension_stiffness": "fig4_tension_stiffness.png",
-        "fig6_tension_min_tension": "fig6_tension_min_tension.png",
-        "fig5_7_stiffness": "fig5_7_stiffness.png",
-        "fig8_pitch": "fig8_pitch.png",
-        "fig9_position_error": "fig9_position_error.png",
-        "wind_wrench": "wind_wrench.png",
-        "motor_torque": "motor_torque.png",
-    }
-    p = {k: os.path.join(folder, v) for k, v in files.items()}
-    _tension_figure(runs["stiffness"], rig, "Stiffness criterion (Fig. 4)",
-                    p["fig4_tension_stiffness"])
-    _tension_figure(runs["min_tension"], rig, "Minimum-tension criterion (Fig. 6)",
-                    p["fig6_tension_min_tension"])
-    _stiffness_figure(runs, k_desired, k_actual, p["fig5_7_stiffness"])
-    _pitch_figure(runs, errors, p["fig8_pitch"])
-    _position_figure(runs, errors, p["fig9_position_error"])
-    _wind_figure(runs, p["wind_wrench"])
-    _torque_figure(runs, rig, p["motor_torque"])
-    return files
+    keys = ("stiffness", "min_tension")
+    labelled = {CRITERION_LABELS[k]: runs[k] for k in keys}
+    colors = {CRITERION_LABELS[k]: _COLORS[k] for k in keys}
+
+    def by_label(series):
+        return None if series is None else {CRITERION_LABELS[k]: series[k] for k in keys
+                                            if k in series}
+
+    p = {k: os.path.join(folder, v) for k, v in FIGURE_FILES.items()}
+    plots.tension_figure(runs["stiffness"], rig, p["fig4_tension_stiffness"],
+                         "Stiffness criterion (Fig. 4)")
+    plots.tension_figure(runs["min_tension"], rig, p["fig6_tension_min_tension"],
+                         "Minimum-tension criterion (Fig. 6)")
+    plots.stiffness_figure(labelled, rig, p["fig5_7_stiffness"], colors,
+                           by_label(k_desired), by_label(k_actual))
+    plots.pitch_figure(labelled, p["fig8_pitch"], colors)
+    plots.position_error_figure(labelled, p["fig9_position_error"], colors)
+    plots.wind_figure(labelled, p["wind_wrench"])
+    plots.torque_figure(labelled, rig, p["motor_torque"])
+    return dict(FIGURE_FILES)
 
 
 # ---------------------------------------------------------------------------
