@@ -8,23 +8,52 @@ arrays a formula writes into (float64, or object for the other scalar types), an
 have none.
 """
 
+import os
+import sys
+
 import numpy as np
 from numba import njit
 
 __all__ = ["compiled", "formula_for", "vector_reader", "formula_for_arrays", "dtype_of",
-           "empty_like_inputs",
+           "empty_like_inputs", "cache_missing", "COMPILE_NOTICE",
            "all_finite", "value_of", "float_values"]
 
 _COMPILED = {}
 
+#: The one line on stderr before the first compilation of the formulas in a process.
+COMPILE_NOTICE = "compiling the model formulas, once, ~10 s"
+_notice = {"shown": False}
+
+
+def cache_missing(dispatcher) -> bool:
+    """True when numba's disk cache has no index for ``dispatcher``'s function, or an index
+    older than the function's source file: its first call will compile (seconds) rather than
+    load. One stat per file; False when the dispatcher keeps no disk cache."""
+    try:
+        index = dispatcher._cache._cache_file._index_path
+        source = dispatcher.py_func.__code__.co_filename
+    except AttributeError:  # no disk cache, or a numba that keeps it elsewhere: say nothing
+        return False
+    try:
+        return os.path.getmtime(index) < os.path.getmtime(source)
+    except OSError:
+        return True
+
 
 def compiled(formula):
     """The numba compilation of ``formula`` (``njit(cache=True, error_model="numpy")``: a
-    division by zero gives inf or NaN as in numpy, never an exception)."""
+    division by zero gives inf or NaN as in numpy, never an exception).
+
+    When the disk cache of a formula is missing (:func:`cache_missing`: the first run on a
+    machine, or after formulas.py changed), :data:`COMPILE_NOTICE` goes to stderr once per
+    process, before the compilation starts."""
     try:
         return _COMPILED[formula]
     except KeyError:
         _COMPILED[formula] = dispatcher = njit(cache=True, error_model="numpy")(formula)
+        if not _notice["shown"] and cache_missing(dispatcher):
+            _notice["shown"] = True
+            print(COMPILE_NOTICE, file=sys.stderr, flush=True)
         return dispatcher
 
 
