@@ -252,8 +252,11 @@ def run_comparison(base: Scenario, folder: str, progress_factory=None, label_pre
                    turbulence_std=None, seed=None):
     """Run ``criteria`` on variants of ``base`` in the same wind; save logs under ``folder``.
 
-    Returns ({key: Results}, {key: scenario}).
+    Each run folder also gets its 3-D replay.html (from the logs). Returns
+    ({key: Results}, {key: scenario}).
     """
+    from cdpr_drake.visualization import write_replay
+
     runs, scenarios = {}, {}
     for key in criteria:
         s = experiment_scenario(key, base, duration=duration, airspeed=airspeed,
@@ -261,6 +264,7 @@ def run_comparison(base: Scenario, folder: str, progress_factory=None, label_pre
         label = f"{label_prefix}{report.CRITERION_LABELS[key]}"
         runs[key] = run_scenario(s, progress=_progress(progress_factory, label))
         runs[key].save(os.path.join(folder, key))
+        write_replay(runs[key], os.path.join(folder, key), _rig_of(s))
         scenarios[key] = s
     return runs, scenarios
 
@@ -430,7 +434,8 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
     from cdpr_drake.graphviz import write_diagrams
 
     summary["diagrams"] = [os.path.relpath(p, output) for p in write_diagrams(
-        os.path.join(output, "diagrams"), svg=shutil.which("dot") is not None)]
+        os.path.join(output, "diagrams"), list(scenarios.values()),
+        svg=shutil.which("dot") is not None)]
     summary["wall_time"] = time.perf_counter() - wall0
     report.write_json(os.path.join(output, "summary.json"), summary)
     text = report.render_report(summary)

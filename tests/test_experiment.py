@@ -192,3 +192,9 @@ def test_runs_with_the_same_seed_have_identical_logs(experiment):
     assert np.abs(saved["aero_wrench"] - calm["aero_wrench"]).max() > 0.1
     other = run_scenario(experiment_scenario("stiffness", scenario, seed=8))
     assert np.abs(other["aero_wrench"] - saved["aero_wrench"]).max() > 0.1
+
+
+def test_every_run_folder_has_its_replay(experiment):
+    out, _, on_disk, _ = experiment
+    for rel in on_disk["logs"].values():
+        assert os.path.getsize(os.path.join(out, rel, "replay.html")) > 2e6, rel

@@ -26,7 +26,7 @@ from cdpr_drake.cli.common import ProgressBar
 __all__ = ["main", "ProgressBar", "COMMANDS"]
 
 #: Subcommand modules of this package, in the order ``--help`` lists them.
-COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams", "plot")
+COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams", "plot", "replay")
 
 
 def main(argv=None) -> int:
