@@ -37,6 +37,7 @@ __all__ = [
     "PAPER_VALUES", "PAPER_IMPROVEMENT_PERCENT", "CRITERION_LABELS", "METRIC_KEYS",
     "FIGURE_SIZE", "FIGURE_DPI", "FIGURE_FILES", "README_START", "README_END",
     "rotation_matrices", "tracking_errors", "stiffness_series", "run_metrics",
+    "format_run_summary",
     "improvement_percent", "compare_criteria",
     "format_results_table", "render_note", "render_readme_section", "update_readme",
     "format_sensitivity_table", "render_report", "make_figures", "write_json",
@@ -178,6 +179,76 @@ def run_metrics(results, rig, k_desired=None, k_actual=None) -> dict:
     m["samples"] = int(len(results.time))
     m["duration"] = float(results.time[-1] - results.time[0])
     return m
+
+
+def _health_verdict(results):
+    """The verdict of ``results.health`` (a dict or an object with ``verdict``, or a string),
+    None when the results have none."""
+    health = getattr(results, "health", None)
+    if health is None:
+        return None
+    if isinstance(health, dict):
+        verdict = health.get("verdict", health.get("status"))
+        detail = health.get("summary") or health.get("message")
+    else:
+        verdict = getattr(health, "verdict", None)
+        detail = getattr(health, "summary", None)
+        verdict = health if verdict is None and isinstance(health, str) else verdict
+    if verdict is None:
+        return str(health)
+    return f"{verdict}" + (f" ({detail})" if detail else "")
+
+
+def format_run_summary(results, rig) -> str:
+    """A short text summary of one run (what ``cdpr-drake simulate`` prints): the tracking
+    errors (max |e| and RMS, actual minus desired, as :func:`tracking_errors`) of pitch [mrad],
+    x and z of O' [mm]; the desired and actual tension ranges [N] and the motor torque
+    command range [N m] against the rig's limits; the health verdict when ``results`` has
+    one. Signals the run did not log are named as missing."""
+    stats = results.stats or {}
+    duration = float(results.time[-1] - results.time[0]) if len(results.time) else 0.0
+    head = f"{duration:g} s simulated"
+    if stats.get("wall_time"):
+        head += (f" in {stats['wall_time']:.2f} s ({stats.get('realtime_factor', 0.0):.1f}x "
+                 f"real time, {stats.get('derivative_evaluations', 0)} derivative evaluations)")
+    lines = [head]
+    needed = ("aircraft_rpy", "desired_rpy", "aircraft_state", "desired_motion")
+    missing = [name for name in needed if name not in results.signals]
+    if missing:
+        lines.append(f"tracking errors: not available (no {', '.join(missing)} logged)")
+    else:
+        err = tracking_errors(results)
+        lines.append("tracking error (actual - desired)    max |e|        RMS")
+        for key, label, scale in (("pitch", "pitch [mrad]", 1e3), ("x", "x of O' [mm]", 1e3),
+                                  ("z", "z of O' [mm]", 1e3)):
+            e = scale * err[key]
+            lines.append(f"  {label:<32} {np.max(np.abs(e)):>9.4g} {_rms(e):>10.4g}")
+    t_min, t_max = float(np.min(rig.t_min)), float(np.max(rig.t_max))
+    for name, label in (("desired_tension", "desired tension"), ("wire_tension",
+                                                                 "actual tension")):
+        if name not in results.signals:
+            lines.append(f"{label}: not logged")
+            continue
+        lo, hi = float(results[name].min()), float(results[name].max())
+        inside = lo >= t_min - 1e-6 and hi <= t_max + 1e-6
+        lines.append(f"{label + ' [N]':<20} {lo:9.1f} .. {hi:<9.1f} limits [{t_min:g}, "
+                     f"{t_max:g}]: {'inside' if inside else 'OUTSIDE'}")
+    if "torque_command" in results.signals:
+        tau = float(np.min(np.minimum(np.abs(rig.tau_min), np.abs(rig.tau_max))))
+        lo, hi = float(results["torque_command"].min()), float(results["torque_command"].max())
+        inside = max(abs(lo), abs(hi)) <= tau + 1e-9
+        lines.append(f"{'torque command [N m]':<20} {lo:9.3g} .. {hi:<9.3g} limits ±{tau:g}: "
+                     f"{'inside' if inside else 'OUTSIDE (saturated in the drives)'}")
+    else:
+        lines.append("torque command: not logged")
+    if "wire_slack" in results.signals:
+        slack = int(np.count_nonzero(np.any(results["wire_slack"] > 0.5, axis=1)))
+        if slack:
+            lines.append(f"slack wire in {slack} of {len(results.time)} samples")
+    verdict = _health_verdict(results)
+    if verdict is not None:
+        lines.append(f"health: {verdict}")
+    return "\n".join(lines)
 
 
 def improvement_percent(baseline, improved) -> float:

@@ -1,4 +1,4 @@
-"""``cdpr-drake simulate``: run one scenario, save its logs and its 3-D replay."""
+"""``cdpr-drake simulate``: run one scenario, save its logs and its 3-D replay, print a summary."""
 
 import os
 import sys
@@ -10,6 +10,8 @@ def add_parser(sub):
     p = sub.add_parser("simulate", help="simulate one scenario and save its logs")
     add_scenario_arguments(p)
     p.add_argument("--output", default="results/simulation")
+    p.add_argument("--quiet", action="store_true",
+                   help="print no summary (errors only)")
     p.add_argument("--meshcat", action="store_true",
                    help="show the run live in Meshcat (prints the URL; runs at real time unless "
                         "simulator_config.target_realtime_rate is set)")
@@ -26,15 +28,19 @@ def run(args):
         callbacks, meshcat = _live_view(scenario)
     # simulate() writes scenario.yaml into the folder before the run, the logs after it
     # (and the logs up to a failure before raising).
-    results = simulate(scenario, rig=rig, progress=ProgressBar(scenario.name),
-                       output=args.output, callbacks=callbacks)
+    results = simulate(scenario, rig=rig, progress=None if args.quiet else ProgressBar(
+        scenario.name), output=args.output, callbacks=callbacks)
     from cdpr_drake.visualization import write_replay
 
     replay = write_replay(results, args.output, rig)
-    print(f"logs written to {os.path.abspath(args.output)}")
-    print(f"3-D replay: {os.path.abspath(replay)} (open it in a browser)")
+    if not args.quiet:
+        from cdpr_drake.report import format_run_summary
+
+        print(f"{scenario.name}: " + format_run_summary(results, rig))
+        print(f"logs written to {os.path.abspath(args.output)}")
+        print(f"3-D replay: {os.path.abspath(replay)} (open it in a browser)")
     if meshcat is not None:
-        _replay_live(meshcat, scenario, rig, results, quiet=False)
+        _replay_live(meshcat, scenario, rig, results, quiet=args.quiet)
     return 0
 
 
