@@ -23,8 +23,12 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/cdpr-drake bench --output $(RESULTS)/bench
 
+# The block diagrams of the example scenarios, and the README's screenshot of the 3-D replay
+# (the paper's scenario at t = 2 s; needs Chromium).
 diagrams: $(STAMP)
 	$(BIN)/cdpr-drake diagrams --output diagrams
+	$(BIN)/cdpr-drake simulate paper_section6 --quiet --output $(RESULTS)/readme_replay
+	$(BIN)/cdpr-drake replay $(RESULTS)/readme_replay --screenshot diagrams/replay.png --at 2
 
 clean:
 	rm -rf $(VENV) $(RESULTS) .pytest_cache
