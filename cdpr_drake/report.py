@@ -463,11 +463,11 @@ def _smaller(ours, axis) -> str:
 def render_readme_section(summary, results_dir="results", image=None) -> str:
     """The Markdown block the README shows between the results-table markers.
 
-    ``results_dir``: the results folder relative to the README (for the figure links);
-    ``image``: a committed figure (path relative to the README) shown under the table.
+    ``results_dir``: the results folder the text names (``make run``'s); it is named, never
+    linked, since it is not committed. ``image``: a committed figure (path relative to the
+    README) shown under the table.
     """
     figs = summary.get("figures", {})
-    links = " · ".join(f"[{name}]({results_dir}/{path})" for name, path in figs.items())
     text = [f"Section 6 experiment as run by `cdpr-drake run` (scenario "
             f"`{summary['scenario']['name']}`; regenerate with "
             f"`cdpr-drake run --update-readme README.md`).", "",
@@ -475,7 +475,12 @@ def render_readme_section(summary, results_dir="results", image=None) -> str:
     if image:
         text += ["", f"![Pitch angle and pitch error, both criteria (Fig. 8)]({image})"]
     if figs:
-        text += ["", "All figures after `make run`: " + links]
+        names = ", ".join(f"`{os.path.basename(path)}`" for path in figs.values())
+        logs = " ".join(f"{results_dir}/{path}" for key, path in
+                        summary.get("logs", {}).items() if key in ("stiffness", "min_tension"))
+        text += ["", f"`make run` writes every figure into `{results_dir}/figures/` ({names}); "
+                 f"`cdpr-drake plot {logs or results_dir + '/logs/stiffness'} --output DIR` "
+                 f"draws them again from the saved logs."]
     return "\n".join(text) + "\n"
 
 

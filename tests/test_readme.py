@@ -58,3 +58,15 @@ def test_readme_results_table_is_what_the_run_prints_today(tmp_path):
     assert committed == fresh, ("the README's results table is stale: run "
                                 "`cdpr-drake run --update-readme README.md` and commit")
     assert os.path.getsize(os.path.join(REPO, "diagrams", "fig8_pitch.png")) > 10000
+
+
+def test_readme_shows_its_pictures_inline_and_links_no_ignored_folder():
+    """The block diagram and the 3-D replay are shown, from committed files; nothing links into
+    results/ (ignored by git, so every such link is dead on a fresh clone)."""
+    text = _readme()
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    assert "diagrams/replay.png" in images and "diagrams/wind_tunnel_stiffness.svg" in images
+    for image in images:
+        assert os.path.getsize(os.path.join(REPO, image)) > 10000, image
+    links = re.findall(r"\]\(([^)]+)\)", text)
+    assert not [link for link in links if link.startswith(("results/", "./results/"))]

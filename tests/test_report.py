@@ -172,7 +172,9 @@ def test_note_says_plainly_which_claims_are_not_reproduced():
 def test_update_readme_replaces_only_the_marked_block(tmp_path):
     summary = _summary(pitch_improves=True)
     section = report.render_readme_section(summary)
-    assert "results/figures/fig8_pitch.png" in section and "| Quantity |" in section
+    assert "| Quantity |" in section
+    # The ignored results/ folder is named, never linked (a link would be dead on GitHub).
+    assert "`results/figures/` (`fig8_pitch.png`)" in section and "](results/" not in section
     readme = tmp_path / "README.md"
     before, after = "# Title\n\nIntro.\n\n", "\n\n## Next\nText.\n"
     readme.write_text(before + report.README_START + "\nold table\n" + report.README_END + after)
