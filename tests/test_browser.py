@@ -84,9 +84,10 @@ def test_replay_plays_from_disk_and_shows_the_wires_in_their_colours(replay, rig
     i = idx[k]
     with browser.HeadlessChromium(size=SIZE) as page:
         browser.open_replay(page, path)
-        # Plays on load, with no server behind it.
+        # Plays on load, with no server behind it (the time moves; it may wrap past 4 s).
         start = page.evaluate("viewer.animator.time")
-        page.wait_for(f"viewer.animator.time > {start} + 0.2", timeout=20)
+        page.wait_for(f"viewer.animator.playing && Math.abs(viewer.animator.time - {start}) > 0.1",
+                      timeout=20)
         page.evaluate(browser.seek_expression(k / fps))
         page.next_frame()
         scene = page.evaluate(_SCENE.replace("NAMES", repr(list(rig.wire_names))))
