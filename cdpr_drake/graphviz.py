@@ -65,8 +65,8 @@ EXAMPLE_DIAGRAMS = {
 
 
 def short_class_name(system) -> str:
-    """The class name of ``system`` without its module or template suffix
-    (``TensionOptimizer``, not ``cdpr_drake.systems.tension_optimizer.TensionOptimizer_[float]``)."""
+    """The class name of ``system`` without its module or template suffix: ``TensionOptimizer``,
+    not ``cdpr_drake.systems.tension_optimizer.TensionOptimizer_[float]``."""
     return re.sub(r"_(\[.*\]|𝓣.*𝓤)$", "", type(system).__name__)
 
 

@@ -285,8 +285,8 @@ def stiffness_figure(runs, rig, path, colors=None, k_desired=None, k_actual=None
     what = {"desired": "desired pose & tensions", "actual": "actual pose & tensions"}
     for j, ax in enumerate(axes):
         for (label, source), k in series.items():
-            ax.plot(runs[label].time, k[:, j], color=colors[label], label=f"{label}, {what[source]}",
-                    **styles[source])
+            ax.plot(runs[label].time, k[:, j], color=colors[label],
+                    label=f"{label}, {what[source]}", **styles[source])
         ax.set_ylabel(units[j])
         ax.grid(True, alpha=0.3)
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useOffset=False)

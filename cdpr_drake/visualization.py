@@ -197,7 +197,8 @@ def _legend_image(path, rig, wind):
     direction = _flow_direction(wind)
     if direction is not None:
         speed = getattr(wind, "airspeed", None)
-        rows.append((_WIND_RGBA.rgba[:3], f"arrow: wind{'' if speed is None else f' {speed:g} m/s'}"))
+        text = "arrow: wind" + ("" if speed is None else f" {speed:g} m/s")
+        rows.append((_WIND_RGBA.rgba[:3], text))
     for k, (color, text) in enumerate(rows):
         y = 0.33 - 0.075 * k
         fig.patches.append(Rectangle((0.08, y - 0.018), 0.1, 0.036, transform=fig.transFigure,

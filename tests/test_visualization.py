@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 from pydrake.geometry import Meshcat
-from pydrake.math import RollPitchYaw, RotationMatrix
+from pydrake.math import RollPitchYaw
 
 import cdpr_drake as cd
 from cdpr_drake import visualization as vis
