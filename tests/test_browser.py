@@ -38,6 +38,11 @@ def replay(tmp_path_factory, rig):
     return run, vis.write_replay(run, str(tmp_path_factory.mktemp("replay")), rig)
 
 
+# The animation's own clock: its actions' time ("viewer.animator.time" is only the display's,
+# and a seek does not update it).
+_TIME = "Math.max(...viewer.animator.actions.map(a => a.time))"
+
+
 def _png(data):
     return imread(io.BytesIO(data), format="png")[..., :3]
 
@@ -85,15 +90,15 @@ def test_replay_plays_from_disk_and_shows_the_wires_in_their_colours(replay, rig
     with browser.HeadlessChromium(size=SIZE) as page:
         browser.open_replay(page, path)
         # Plays on load, with no server behind it (the time moves; it may wrap past 4 s).
-        start = page.evaluate("viewer.animator.time")
-        page.wait_for(f"viewer.animator.playing && Math.abs(viewer.animator.time - {start}) > 0.1",
+        start = page.evaluate(_TIME)
+        page.wait_for(f"viewer.animator.playing && Math.abs({_TIME} - {start}) > 0.1",
                       timeout=20)
         page.evaluate(browser.seek_expression(k / fps))
         page.next_frame()
         scene = page.evaluate(_SCENE.replace("NAMES", repr(list(rig.wire_names))))
         first = _png(page.screenshot())
         page.evaluate("(viewer.animator.play(), true)")
-        page.wait_for(f"viewer.animator.time > {k / fps} + 0.5", timeout=20)
+        page.wait_for(f"{_TIME} > {k / fps} + 0.5", timeout=20)
         page.evaluate("(viewer.animator.pause(), true)")
         page.next_frame()
         second = _png(page.screenshot())
