@@ -210,3 +210,9 @@ def test_the_offline_re_solve_is_the_tension_blocks_problem():
     # publishes before the discrete update of the same instant).
     np.testing.assert_allclose(offline["lp"]["tensions"][:-1], logged[1:], rtol=1e-9, atol=1e-7)
     assert offline["lp"]["tensions"].max() <= rig.t_max.max() - scenario.tension.bound_margin + 1e-6
+
+
+def test_every_run_folder_has_its_replay(experiment):
+    out, _, on_disk, _ = experiment
+    for rel in on_disk["logs"].values():
+        assert os.path.getsize(os.path.join(out, rel, "replay.html")) > 2e6, rel
