@@ -12,7 +12,9 @@
    logged desired poses with solve times), and the figures (``output/figures``);
 4. unless ``quick``, repeats the stiffness / min-tension comparison at other
    airspeeds and with seeded turbulence (``output/logs/sensitivity/...``);
-5. writes ``output/summary.json`` and ``output/summary.md`` and prints the report.
+5. writes ``output/summary.json`` and ``output/summary.md`` and prints the report, which
+   opens with each run's health verdict (:mod:`cdpr_drake.health`; ``health.json`` in each
+   run's log folder) and leaves the comparison table out when a run fails.
 
 Every run goes through :func:`run_scenario`, which seeds the turbulence source from
 ``scenario.random_seed`` so that a run is reproducible (same seed, same logs).
@@ -29,6 +31,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from cdpr_drake import report
+from cdpr_drake.health import write_health
 from cdpr_drake.scenario import (
     MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion, load_scenario,
     validate_scenario)
@@ -261,6 +264,7 @@ def run_comparison(base: Scenario, folder: str, progress_factory=None, label_pre
         label = f"{label_prefix}{report.CRITERION_LABELS[key]}"
         runs[key] = run_scenario(s, progress=_progress(progress_factory, label))
         runs[key].save(os.path.join(folder, key))
+        write_health(runs[key].health, os.path.join(folder, key))
         scenarios[key] = s
     return runs, scenarios
 
@@ -410,6 +414,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
                        "my_min": float(aero.column("aero_wrench", "my").min()),
                        "my_max": float(aero.column("aero_wrench", "my").max())},
         "paper_algorithm": agreement,
+        "health": {k: r.health.to_dict() for k, r in runs.items()},
         "figures": figures,
         "logs": {k: os.path.join("logs", k) for k in runs},
         "run_wall_time": {k: float(r.stats.get("wall_time", float("nan"))) for k, r in

@@ -19,6 +19,10 @@ Definitions (SI units throughout):
 * RMS improvement of the stiffness criterion over minimum tension, in percent:
   100 (RMS_min_tension - RMS_stiffness) / RMS_min_tension (positive = smaller error
   with the stiffness criterion), as the paper's 31.44 %, 25 %, 18 %.
+* Run health: the summary's ``health`` holds each run's verdict (:mod:`cdpr_drake.health`).
+  The report opens with it; when a run's verdict is ``fail`` the comparison table and its
+  note are not shown (a sentence says which run failed and why instead). The README
+  section shows the verdicts only when one is not ``ok``.
 
 Figures are written with matplotlib's Agg canvas (no pyplot state), all of size
 ``FIGURE_SIZE`` inches at ``FIGURE_DPI`` (800 x 600 pixels).
@@ -38,6 +42,7 @@ __all__ = [
     "improvement_percent", "compare_criteria",
     "format_results_table", "render_note", "render_readme_section", "update_readme",
     "format_sensitivity_table", "render_report", "make_figures", "write_json",
+    "render_health", "failed_runs",
 ]
 
 #: The paper's Section 6 numbers (SI).
@@ -382,6 +387,34 @@ def render_note(summary) -> str:
     return "\n".join(lines)
 
 
+def failed_runs(summary) -> dict:
+    """``{run key: health entry}`` of the runs whose verdict is ``fail``."""
+    return {k: h for k, h in (summary.get("health") or {}).items() if h.get("verdict") == "fail"}
+
+
+def render_health(summary) -> list:
+    """Markdown lines: each run's health verdict and the rules that fired."""
+    health = summary.get("health") or {}
+    if not health:
+        return []
+    verdicts = ", ".join(f"{CRITERION_LABELS.get(k, k)} **{h['verdict']}**"
+                         for k, h in health.items())
+    lines = [f"*Run health* (`health.json` in each run's log folder): {verdicts}."]
+    for key, h in health.items():
+        for check in h["checks"]:
+            if check["level"] != "ok":
+                lines.append(f"- {CRITERION_LABELS.get(key, key)}: {check['level']} "
+                             f"`{check['name']}`: {check['message']} ({check['rule']})")
+    failed = failed_runs(summary)
+    if failed:
+        names = ", ".join(CRITERION_LABELS.get(k, k) for k in failed)
+        lines += ["", f"**The comparison table is not shown: the run(s) {names} failed their "
+                      f"health checks**, so their numbers do not describe the suspension "
+                      f"working as intended. Fix the scenario (or the limits in its "
+                      f"`health:` section) and run again; the logs are kept for diagnosis."]
+    return lines
+
+
 def _smaller(ours, axis) -> str:
     """'N x smaller' for one RMS error of ours against the paper's stiffness column."""
     paper = PAPER_VALUES["stiffness"][f"{axis}_err_rms"]
@@ -399,8 +432,12 @@ def render_readme_section(summary, results_dir="results", image=None) -> str:
     links = " · ".join(f"[{name}]({results_dir}/{path})" for name, path in figs.items())
     text = [f"Section 6 experiment as run by `cdpr-drake run` (scenario "
             f"`{summary['scenario']['name']}`; regenerate with "
-            f"`cdpr-drake run --update-readme README.md`).", "",
-            format_results_table(summary), "", render_note(summary)]
+            f"`cdpr-drake run --update-readme README.md`).", ""]
+    health = summary.get("health") or {}
+    if any(h.get("verdict") != "ok" for h in health.values()):
+        text += render_health(summary) + [""]
+    if not failed_runs(summary):
+        text += [format_results_table(summary), "", render_note(summary)]
     if image:
         text += ["", f"![Pitch angle and pitch error, both criteria (Fig. 8)]({image})"]
     if figs:
@@ -479,8 +516,12 @@ def _format_paper_algorithm(pa) -> str:
 
 def render_report(summary) -> str:
     """The full Markdown report: table, note, paper algorithm, sensitivity, files."""
-    out = ["# Section 6 experiment: stiffness criterion vs minimum tension", "",
-           format_results_table(summary), "", render_note(summary), ""]
+    out = ["# Section 6 experiment: stiffness criterion vs minimum tension", ""]
+    health = render_health(summary)
+    if health:
+        out += health + [""]
+    if not failed_runs(summary):
+        out += [format_results_table(summary), "", render_note(summary), ""]
     if "paper_algorithm" in summary:
         out += ["## The paper's fast algorithm (Steps 1-4) against the stiffness LP", "",
                 _format_paper_algorithm(summary["paper_algorithm"]), ""]

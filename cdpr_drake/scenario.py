@@ -41,6 +41,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
+from cdpr_drake.health import HealthLimits, validate_health_limits
 from cdpr_drake.layering import (
     OverrideError, dump_document, find_bad_field, keep_union_members, override_document)
 from cdpr_drake.plugins import PluginError, import_plugin, is_file_entry, resolve_plugin
@@ -57,6 +58,7 @@ __all__ = [
     "TensionOptimizerConfig",
     "PdFeedforwardConfig", "PdConfig",
     "QuasiSteadyWind", "ConstantWind", "ReplayWind",
+    "HealthLimits",
     "Scenario", "ScenarioError", "load_scenario", "save_scenario", "scenario_to_yaml",
     "scenario_from_yaml", "apply_overrides", "validate_scenario", "shipped_scenarios",
     "PAPER_SCENARIO",
@@ -85,6 +87,7 @@ class Scenario:
     kinematics (Taylor-held in between, see JointSpaceReference); 0 evaluates it at
     every integrator stage.
     ``random_seed`` seeds every Drake random source (turbulence).
+    ``health`` holds the thresholds of the run-health verdict (:mod:`cdpr_drake.health`).
     """
 
     plugins: list[str] = field(default_factory=list)
@@ -99,6 +102,7 @@ class Scenario:
     wind: config_union("wind") = field(default_factory=QuasiSteadyWind)
     tension: TensionOptimizerConfig = field(default_factory=TensionOptimizerConfig)
     controller: config_union("controller") = field(default_factory=PdFeedforwardConfig)
+    health: HealthLimits = field(default_factory=HealthLimits)
 
     def __eq__(self, other):
         # SimulatorConfig (a bound C++ struct) compares by identity: compare its fields.
@@ -341,6 +345,11 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
                 registration.validate(config)
             except ValueError as e:
                 fail(f"{path} (!{registration.tag}):", str(e))
+
+    try:
+        validate_health_limits(s.health)
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from None
 
     sc = s.simulator_config
     if sc.integration_scheme not in GetIntegrationSchemes():

@@ -6,7 +6,9 @@ YAML text, serialised *before* the run, so that a finished run can never fail on
 simulator's statistics. ``Results.save(folder)`` writes ``logs.npz`` (arrays),
 ``logs_columns.json``, ``scenario.yaml`` and ``stats.json`` atomically (temporary file, then
 rename), so an interrupted save never leaves a half-written log. ``simulate(scenario,
-output=folder)`` writes ``scenario.yaml`` there before the run starts and the logs after.
+output=folder)`` writes ``scenario.yaml`` there before the run starts and the logs after,
+then the run-health verdict ``health.json`` (:mod:`cdpr_drake.health`, also
+``results.health``).
 
 A run that fails part-way raises :class:`SimulationError` whose ``partial``
 attribute holds the results logged up to the failure.
@@ -195,7 +197,9 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
     layered on top.
 
     ``output``: a folder; its ``scenario.yaml`` is written before the run starts and the logs
-    after it (the logs up to a failure too, before :class:`SimulationError` is raised).
+    after it (the logs up to a failure too, before :class:`SimulationError` is raised), then
+    ``health.json``. The returned Results (and a failure's ``partial``) carry the run-health
+    verdict as ``.health`` (:func:`cdpr_drake.health.assess`).
     ``control`` and ``callbacks`` are passed to :func:`~cdpr_drake.diagram.build_diagram`.
     """
     if scenario is None or isinstance(scenario, (str, os.PathLike)):
@@ -212,7 +216,19 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
     except SimulationError as e:
         if output is not None and e.partial is not None:
             e.partial.save(output)
+        if e.partial is not None:
+            _attach_health(e.partial, built, output)
         raise
     if output is not None:
         results.save(output)
+    _attach_health(results, built, output)
     return results
+
+
+def _attach_health(results, built, output) -> None:
+    """The run-health verdict as ``results.health`` (and ``health.json`` in ``output``)."""
+    from cdpr_drake.health import assess, write_health
+
+    results.health = assess(results, rig=built.rig, scenario=built.scenario)
+    if output is not None:
+        write_health(results.health, output)

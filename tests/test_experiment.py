@@ -192,3 +192,15 @@ def test_runs_with_the_same_seed_have_identical_logs(experiment):
     assert np.abs(saved["aero_wrench"] - calm["aero_wrench"]).max() > 0.1
     other = run_scenario(experiment_scenario("stiffness", scenario, seed=8))
     assert np.abs(other["aero_wrench"] - saved["aero_wrench"]).max() > 0.1
+
+
+def test_each_run_has_a_health_verdict_in_the_summary_and_its_log_folder(experiment):
+    out, summary, on_disk, _ = experiment
+    assert list(on_disk["health"]) == ["stiffness", "min_tension", "paper"]
+    for key, health in on_disk["health"].items():
+        assert health["verdict"] == "ok", (key, health["fired"])
+        with open(os.path.join(out, "logs", key, "health.json")) as f:
+            assert json.load(f) == health
+    with open(os.path.join(out, "summary.md")) as f:
+        text = f.read()
+    assert text.index("*Run health*") < text.index("| Quantity |")

@@ -204,3 +204,29 @@ def test_write_json_turns_numpy_and_nan_into_plain_json(tmp_path):
     report.write_json(path, {"a": np.float64(1.5), "b": float("nan"), "c": np.int64(3),
                              "d": [np.bool_(True), (1, 2)]})
     assert json.loads(path.read_text()) == {"a": 1.5, "b": None, "c": 3, "d": [True, [1, 2]]}
+
+
+def _health(verdict, name="tension_above_max"):
+    level = "ok" if verdict == "ok" else verdict
+    return {"verdict": verdict, "fired": [] if verdict == "ok" else [name],
+            "checks": [{"name": name, "level": level, "message": "w3 above t_max for 1.2 s",
+                        "rule": "sustained: 1.2 s > brief_duration 0.05 s"}]}
+
+
+def test_report_opens_with_the_verdicts_and_hides_the_table_under_a_fail():
+    summary = _summary(pitch_improves=True)
+    summary["health"] = {"stiffness": _health("ok"), "min_tension": _health("ok")}
+    text = report.render_report(summary)
+    assert text.index("*Run health*") < text.index("| Quantity |")
+    assert "stiffness LP **ok**" in text
+    # All ok: the README section is the table alone, as without health.
+    no_health = _summary(pitch_improves=True)
+    assert report.render_readme_section(summary) == report.render_readme_section(no_health)
+    summary["health"]["min_tension"] = _health("fail")
+    for text in (report.render_report(summary), report.render_readme_section(summary)):
+        assert "| Quantity |" not in text
+        assert "comparison table is not shown" in text and "minimum tension" in text
+        assert "w3 above t_max for 1.2 s" in text and "sustained" in text
+    summary["health"]["min_tension"] = _health("warn")
+    section = report.render_readme_section(summary)
+    assert "| Quantity |" in section and "minimum tension **warn**" in section

@@ -1,0 +1,216 @@
+"""The run-health verdict (cdpr_drake.health) on synthetic logs with known answers, and on
+real runs: the 200 m/s wind exits 3 naming the tension limit."""
+
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from cdpr_drake.health import (HealthLimits, HealthReport, assess, attitude_errors,
+                               read_health, write_health)
+from cdpr_drake.rig import load_rig
+from cdpr_drake.scenario import ScenarioError, load_scenario, scenario_to_yaml
+from cdpr_drake.simulate import Results, signal_columns
+
+RIG = load_rig()
+M = RIG.num_wires
+DT = 0.002
+N = 501  # 1 s of logs at 2 ms
+# The wires' lengths at home (R = I there), by numpy.
+RIG_HOME_LENGTHS = np.linalg.norm(RIG.pulleys - RIG.home_position - RIG.attachments, axis=1)
+
+
+def _scenario(**changes):
+    s = load_scenario()
+    s.duration = (N - 1) * DT
+    s.log_period = DT
+    for key, value in changes.items():
+        setattr(s, key, value)
+    return s
+
+
+def _healthy(scenario=None):
+    """Logs of a run that breaks no rule: at home, on the desired motion, tensions mid-range,
+    nothing slack, saturated or infeasible."""
+    scenario = _scenario() if scenario is None else scenario
+    t = np.arange(N) * DT
+    cols = signal_columns(RIG)
+    sig = {name: np.zeros((N, len(c))) for name, c in cols.items()}
+    for name in ("desired_motion", "aircraft_state"):
+        sig[name][:, :3] = RIG.home_position
+        sig[name][:, 3] = 1.0
+    sig["wire_tension"][:] = 500.0
+    sig["desired_tension"][:] = 500.0
+    sig["wire_length"][:] = 1.0  # longer than any l0 (drive angles 0): taut
+    sig["fault_active"] = np.zeros((N, len(getattr(scenario, "faults", []))))
+    return Results(t, sig, {**cols, "fault_active": [str(i) for i in range(len(getattr(scenario, "faults", [])))]},
+                   scenario_to_yaml(scenario), {})
+
+
+def _levels(report):
+    return {c.name: c.level for c in report.checks}
+
+
+def test_a_healthy_run_is_ok_with_every_check_passed():
+    report = assess(_healthy(), rig=RIG)
+    assert report.verdict == "ok" and report.fired == []
+    assert set(_levels(report).values()) == {"ok"}
+    assert [c.name for c in report.checks] == [
+        "completion", "non_finite", "tension_above_max", "tension_below_min", "slack",
+        "torque_saturation", "position_error", "pitch_error", "attitude_error",
+        "infeasible_tension", "faults"]
+    assert report.summary() == "ok: every check passed"
+
+
+@pytest.mark.parametrize("samples, level", [(10, "warn"), (100, "fail")])
+def test_tension_above_max_brief_warns_sustained_fails(samples, level):
+    r = _healthy()
+    r.signals["wire_tension"][200:200 + samples, 2] = 1300.0
+    r.signals["wire_tension"][205, 2] = 1450.0  # the worst sample
+    report = assess(r, rig=RIG)
+    c = report.check("tension_above_max")
+    assert report.verdict == level and c.level == level
+    # Each sample stands for one log interval: 10 samples = 20 ms <= 50 ms (brief).
+    assert c.duration == pytest.approx(samples * DT)
+    assert c.value == 1450.0 and c.limit == 1200.0 and c.wires == ["w3"]
+    assert c.time == pytest.approx(205 * DT)
+    assert ("brief" if level == "warn" else "sustained") in c.rule
+    assert "w3" in report.summary() and "t_max" in report.summary()
+
+
+def test_tension_tolerance_widens_the_limits():
+    r = _healthy(_scenario())
+    r.signals["wire_tension"][:, 0] = 1203.0
+    assert assess(r, rig=RIG).check("tension_above_max").level == "fail"
+    s = _scenario()
+    s.health.tension_tolerance = 5.0
+    assert assess(r, rig=RIG, scenario=s).check("tension_above_max").level == "ok"
+
+
+def test_taut_wire_below_t_min_and_a_slack_wire_are_separate_rules():
+    r = _healthy()
+    r.signals["wire_tension"][100:300, 4] = 3.0          # taut but below t_min = 10 N
+    r.signals["wire_tension"][400:410, 6] = 0.0          # slack for 20 ms
+    r.signals["wire_slack"][400:410, 6] = 1.0
+    r.signals["drive_state"][400:410, 6] = -0.2          # l0 = l0_home + 0.002 m
+    r.signals["wire_length"][400:410, 6] = RIG_HOME_LENGTHS[6] + 0.0015
+    report = assess(r, rig=RIG)
+    below, slack = report.check("tension_below_min"), report.check("slack")
+    assert below.level == "fail" and below.wires == ["w5"] and below.value == 3.0
+    assert below.duration == pytest.approx(200 * DT)
+    assert slack.level == "warn" and slack.wires == ["w7"]
+    assert slack.duration == pytest.approx(10 * DT)
+    # Deepest slack l0 - l = (l0_home + 0.01 * 0.2) - (l0_home + 0.0015) = 0.5 mm.
+    assert slack.value == pytest.approx(0.0005, abs=1e-12)
+
+
+
+def test_torque_saturation_uses_the_integrated_time():
+    r = _healthy()
+    r.signals["saturated_time"][:, 3] = np.linspace(0.0, 0.2, N)
+    r.signals["torque_saturated"][10, 3] = 1.0
+    c = assess(r, rig=RIG).check("torque_saturation")
+    assert c.level == "fail" and c.value == pytest.approx(0.2) and c.wires == ["w4"]
+    assert c.time == pytest.approx(10 * DT)
+
+
+def test_tracking_errors_against_their_bounds():
+    r = _healthy()
+    r.signals["aircraft_state"][300:400, 0] += 0.03       # 3 cm for 0.2 s > 25 mm
+    r.signals["aircraft_rpy"][50:55, 1] = 0.09           # 10 ms above 0.08 rad
+    r.signals["desired_rpy"][:, 1] = 0.0
+    half = 0.06                                          # 0.12 rad about y for 10 samples
+    r.signals["aircraft_state"][100:110, 3:7] = [math.cos(half), 0.0, math.sin(half), 0.0]
+    report = assess(r, rig=RIG)
+    pos, pitch, att = (report.check(n) for n in ("position_error", "pitch_error",
+                                                 "attitude_error"))
+    assert pos.level == "fail" and pos.value == pytest.approx(0.03)
+    assert pos.duration == pytest.approx(100 * DT)
+    assert pitch.level == "warn" and pitch.value == pytest.approx(0.09)
+    assert att.level == "warn" and att.value == pytest.approx(0.12, rel=1e-12)
+
+
+def test_attitude_error_is_the_rotation_angle():
+    rng = np.random.default_rng(3)
+    angle = rng.uniform(0, 3, 20)
+    axis = rng.normal(size=(20, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    q = np.column_stack([np.cos(angle / 2), axis * np.sin(angle / 2)[:, None]])
+    qd = np.tile([1.0, 0.0, 0.0, 0.0], (20, 1))
+    np.testing.assert_allclose(attitude_errors(q, qd), angle, rtol=1e-9)
+    np.testing.assert_allclose(attitude_errors(-3.0 * q, qd), angle, rtol=1e-9)  # sign, norm
+
+
+def test_infeasible_samples_count_by_the_tension_period():
+    r = _healthy()
+    r.signals["tension_status"][100:, 1] = 3.0           # 3 samples of 10 ms = 30 ms: brief
+    c = assess(r, rig=RIG).check("infeasible_tension")
+    assert c.level == "warn" and c.value == 3 and c.duration == pytest.approx(0.03)
+    assert c.time == pytest.approx(100 * DT)
+    r.signals["tension_status"][100:, 1] = 30.0
+    assert assess(r, rig=RIG).check("infeasible_tension").level == "fail"
+
+
+def test_any_non_finite_value_fails():
+    r = _healthy()
+    r.signals["aircraft_state"][321, 2] = np.nan
+    c = assess(r, rig=RIG).check("non_finite")
+    assert c.level == "fail" and c.time == pytest.approx(321 * DT)
+    assert "aircraft_state" in c.message
+
+
+def test_stopped_and_incomplete_runs_fail():
+    r = _healthy()
+    r.stats["stopped"] = {"reason": "the body left the workspace", "time": 0.42}
+    c = assess(r, rig=RIG).check("completion")
+    assert c.level == "fail" and "the body left the workspace" in c.message and c.time == 0.42
+    r = _healthy()
+    r.complete = False
+    assert assess(r, rig=RIG).check("completion").level == "fail"
+    short = _healthy()
+    short.time, short.signals = short.time[:200], {k: v[:200] for k, v in short.signals.items()}
+    c = assess(short, rig=RIG).check("completion")
+    assert c.level == "fail" and "incomplete" in c.message and c.value == pytest.approx(199 * DT)
+
+
+def test_report_round_trips_through_health_json(tmp_path):
+    r = _healthy()
+    r.signals["wire_tension"][:, 0] = 2000.0
+    report = assess(r, rig=RIG)
+    path = write_health(report, tmp_path)
+    data = json.load(open(path))
+    assert data["verdict"] == "fail" and data["fired"] == ["tension_above_max"]
+    back = read_health(tmp_path)
+    assert isinstance(back, HealthReport) and back.to_dict() == report.to_dict()
+    assert read_health(tmp_path / "nothing") is None
+
+
+@pytest.mark.parametrize("field_name, value", [("brief_duration", -1.0),
+                                               ("max_position_error", 0.0),
+                                               ("max_pitch_error", float("nan"))])
+def test_bad_health_limits_are_refused_naming_the_field(field_name, value):
+    with pytest.raises(ScenarioError, match=f"health.{field_name}"):
+        load_scenario(overrides=[f"health.{field_name}={value}"])
+    assert HealthLimits().brief_duration == 0.05
+
+
+def test_a_200_m_per_s_wind_run_exits_3_naming_the_tension_limit(tmp_path, capsys):
+    from cdpr_drake.cli import main
+
+    out = tmp_path / "run"
+    assert main(["simulate", "--set", "wind.airspeed=200", "--output", str(out)]) == 3
+    text = capsys.readouterr().out
+    assert "run health: FAIL" in text and "tension_above_max" in text and "t_max" in text
+    health = json.load(open(out / "health.json"))
+    assert health["verdict"] == "fail" and "tension_above_max" in health["fired"]
+    assert os.path.exists(out / "logs.npz")  # the logs are kept
+
+
+def test_the_paper_run_is_healthy():
+    from cdpr_drake.simulate import simulate
+
+    results = simulate(overrides=["duration=1.0"])
+    assert results.health.verdict == "ok", results.health.summary()
+
