@@ -40,6 +40,18 @@ The slots (m = number of wires; sizes are of vector-valued ports):
     A tension solver object (the :class:`~cdpr_drake.tension.TensionSolver` interface): an
     attribute ``m`` (the number of wires) and ``solve(geometry, F, eta, phi, N=None,
     previous_tensions=None) -> TensionResult``. The TensionOptimizer block calls it.
+``fault``
+    A System in the rig part, one per entry of the scenario's ``faults:`` list
+    (:mod:`cdpr_drake.systems.faults`, docs/model.md §13). Output ``fault_active`` (1), 1.0
+    once the fault acts. Optional outputs, each summed over the faults into the rig's input of
+    the same name: ``wire_broken`` (m), 1.0 where the wire carries no tension;
+    ``motor_free`` (m), 1.0 where the motor applies no torque; ``reel_locked`` (m), 1.0
+    where the reel cannot turn. Optional input ``drive_state`` (2m) [theta, theta_dot], the
+    true drive state or, with output ``measured_drive_state`` (2m), the previous sensor
+    fault's reading: such blocks are chained in list order and the last reading is the
+    ``drive_state`` the controller sees. Random input ports are fed by RandomSources seeded
+    from the scenario's ``random_seed``, sampled every ``noise_period`` [s] of the block's
+    config (1 ms when it has none).
 
 Input ports a block does not declare are left unconnected; input ports outside the contract are
 exported from the diagram (see :func:`cdpr_drake.diagram.build_diagram`). A block that breaks its
@@ -337,9 +349,10 @@ def config_union(slot: str):
     return Union[members]
 
 
-def bind_config_field(owner: type, field_name: str, slot: str) -> None:
+def bind_config_field(owner: type, field_name: str, slot: str, *, many: bool = False) -> None:
     """Make ``owner.field_name`` (a dataclass field) follow the slot's registrations: its type
-    is :func:`config_union` now and after every registration.
+    is :func:`config_union` (``list[config_union]`` when ``many``) now and after every
+    registration.
 
     pydrake's ``yaml_load_typed``/``yaml_dump_typed`` read ``dataclasses.fields(owner)[i].type``
     each time they run, so a tag registered later (a plugin) loads and dumps like a built-in.
@@ -347,7 +360,7 @@ def bind_config_field(owner: type, field_name: str, slot: str) -> None:
     s = _slot(slot)
     if field_name not in {f.name for f in dataclasses.fields(owner)}:
         raise BlockError(f"bind_config_field: {owner.__name__} has no field {field_name!r}")
-    s._fields.append((owner, field_name))
+    s._fields.append((owner, field_name, bool(many)))
     _refresh_fields(s)
 
 
@@ -355,9 +368,10 @@ def _refresh_fields(s: Slot) -> None:
     if not s._registrations:
         return
     union = config_union(s.name)
-    for owner, name in s._fields:
-        owner.__dataclass_fields__[name].type = union
-        owner.__annotations__[name] = union
+    for owner, name, many in s._fields:
+        kind = list[union] if many else union
+        owner.__dataclass_fields__[name].type = kind
+        owner.__annotations__[name] = kind
 
 
 # ---- the slots -------------------------------------------------------------------------------
@@ -458,3 +472,14 @@ declare_slot(Slot(
     "criterion", "the tension distribution, an object with m (number of wires) and "
                  "solve(geometry, F, eta, phi, N=None, previous_tensions=None) -> TensionResult",
     system=False, adapt=_check_tension_solver))
+
+declare_slot(Slot(
+    "fault", "a fault injected into the rig from a time on, a System",
+    inputs=(Port("drive_state", "2m", meaning="[theta, theta_dot] rad, rad/s: the true state "
+                                              "or the previous sensor fault's reading"),),
+    outputs=(Port("fault_active", "1", required=True, meaning="1.0 once the fault acts"),
+             Port("wire_broken", "m", meaning="1.0 where the wire carries no tension"),
+             Port("motor_free", "m", meaning="1.0 where the motor applies no torque"),
+             Port("reel_locked", "m", meaning="1.0 where the reel cannot turn"),
+             Port("measured_drive_state", "2m", meaning="the [theta, theta_dot] the "
+                                                        "controller sees"))))

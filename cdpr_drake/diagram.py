@@ -12,8 +12,9 @@ RussTedrake/manipulation's station::
            +--------------------------------------------------------+ aero_wrench, ...
 
 * :func:`build_rig` -- the plant: ``aircraft``, ``wires``, ``drives``, the ``wind`` block of
-  the scenario, and a seeded RandomSource for each random input of the wind. Input
-  ``torque`` (m); outputs :data:`RIG_OUTPUTS`.
+  the scenario, and a seeded RandomSource for each random input of the wind; with
+  ``faults:``, a block ``fault_<k>`` per fault (docs/model.md §13). Input ``torque`` (m);
+  outputs :data:`RIG_OUTPUTS`.
 * :func:`build_control` -- the scenario's ``desired_trajectory``, ``tension_optimizer``,
   ``joint_reference`` and ``controller``. Input ``drive_state`` (and ``wind_estimate`` when
   ``tension.include_wind_estimate``); outputs :data:`CONTROL_OUTPUTS` (``torque`` first).
@@ -38,9 +39,10 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import Diagram, DiagramBuilder, PortDataType, System
 from pydrake.systems.primitives import (
-    AddRandomInputs, LogVectorOutput, Multiplexer, RandomSource, VectorLogSink)
+    AddRandomInputs, Adder, ConstantVectorSource, LogVectorOutput, Multiplexer, RandomSource,
+    VectorLogSink)
 
-from cdpr_drake.blocks import BlockError, block_builders, build_block
+from cdpr_drake.blocks import SLOTS, BlockError, block_builders, build_block
 from cdpr_drake.rig import Rig, load_rig
 from cdpr_drake.scenario import Scenario
 from cdpr_drake.systems.aircraft import AircraftPlant
@@ -53,7 +55,9 @@ __all__ = ["WindTunnelDiagram", "DiagramParts", "build_diagram", "build_rig", "b
            "RIG_OUTPUTS", "CONTROL_OUTPUTS", "EXPORTED_OUTPUTS", "LOGGED_SIGNALS",
            "TRAJECTORY_FACTORIES", "CONTROLLER_FACTORIES"]
 
-#: Rig part output -> (subsystem, output port); ``gust_velocity`` only when the wind has it.
+#: Rig part output -> (subsystem, output port); ``gust_velocity`` only when the wind has it,
+#: the fault signals only with faults (``measured_drive_state`` with a sensor fault: the
+#: last sensor fault's reading, which the control part's ``drive_state`` then reads).
 RIG_OUTPUTS = {
     "aircraft_state": ("aircraft", "state"),
     "aircraft_rpy": ("aircraft", "rpy"),
@@ -67,7 +71,17 @@ RIG_OUTPUTS = {
     "saturated_time": ("drives", "saturated_time"),
     "aero_wrench": ("wind", "aero_wrench"),
     "gust_velocity": ("wind", "gust_velocity"),
+    "fault_active": ("fault_mux", "y0"),
+    "wire_broken": ("wire_faults", "sum"),
+    "motor_free": ("motor_faults", "sum"),
+    "reel_locked": ("reel_faults", "sum"),
 }
+
+#: The rig's fault inputs: the fault slot's flag output -> (consumer, summing block name).
+_FAULT_FLAGS = {"wire_broken": ("wires", "wire_faults"), "motor_free": ("drives", "motor_faults"),
+                "reel_locked": ("drives", "reel_faults")}
+#: Sampling period [s] of a fault block's random inputs when its config has no noise_period.
+FAULT_NOISE_PERIOD = 1e-3
 
 #: Built-in control part output -> (subsystem, output port).
 CONTROL_OUTPUTS = {
@@ -258,8 +272,11 @@ def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
     ``wind_<port>``."""
     builder = DiagramBuilder()
     add = builder.AddNamedSystem
-    drives = add("drives", DriveUnits(rig))
-    wires = add("wires", ElasticWires(rig))
+    faults = [build_block("fault", config, rig) for config in scenario.faults]
+    flagged = {flag for block in faults for flag in _FAULT_FLAGS if block.HasOutputPort(flag)}
+    drives = add("drives", DriveUnits(rig, fault_inputs=bool(
+        flagged & {"motor_free", "reel_locked"})))
+    wires = add("wires", ElasticWires(rig, fault_input="wire_broken" in flagged))
     aircraft = add("aircraft", AircraftPlant(rig))
     wind = add("wind", build_block("wind", scenario.wind, rig))
     c = builder.Connect
@@ -271,8 +288,12 @@ def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
     if wind.HasInputPort("aircraft_state"):
         c(aircraft.GetOutputPort("state"), wind.GetInputPort("aircraft_state"))
     _feed_random_inputs(builder, wind, scenario)
+    if faults:  # after the wind's random sources, so that their seeds do not move
+        _add_faults(builder, scenario, rig, faults)
     builder.ExportInput(drives.GetInputPort("torque"), "torque")
     for name, (system, port) in RIG_OUTPUTS.items():
+        if not builder.HasSubsystemNamed(system):
+            continue
         source = builder.GetSubsystemByName(system)
         if source.HasOutputPort(port):
             builder.ExportOutput(source.GetOutputPort(port), name)
@@ -280,6 +301,51 @@ def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
     diagram = builder.Build()
     diagram.set_name("rig")
     return diagram
+
+
+def _add_faults(builder, scenario, rig, faults) -> None:
+    """The fault blocks ``fault_<k>``, their seeded random sources, the sums of their flag
+    outputs into the wires' and drives' fault inputs, the chain of sensor faults on the
+    drive state (exported as ``measured_drive_state``) and the ``fault_mux`` of their
+    ``fault_active`` outputs."""
+    m = rig.num_wires
+    c = builder.Connect
+    for k, (config, block) in enumerate(zip(scenario.faults, faults), start=1):
+        builder.AddNamedSystem(f"fault_{k}", block)
+        # Its random inputs (the only unconnected ones now), sampled at its noise period.
+        before = set(id(x) for x in builder.GetSystems())
+        if AddRandomInputs(float(getattr(config, "noise_period", FAULT_NOISE_PERIOD)), builder):
+            for (system, index), (source, _) in builder.connection_map().items():
+                if id(source) not in before and system is block:
+                    source.set_name(f"fault_{k}_{block.get_input_port(index).get_name()}_source")
+    for flag, (consumer, sum_name) in _FAULT_FLAGS.items():
+        target = builder.GetSubsystemByName(consumer)
+        if not target.HasInputPort(flag):
+            continue
+        sources = [b.GetOutputPort(flag) for b in faults if b.HasOutputPort(flag)]
+        if sources:
+            adder = builder.AddNamedSystem(sum_name, Adder(len(sources), m))
+            for j, port in enumerate(sources):
+                c(port, adder.get_input_port(j))
+            c(adder.get_output_port(), target.GetInputPort(flag))
+        else:
+            none = builder.AddNamedSystem(f"no_{sum_name}", ConstantVectorSource(np.zeros(m)))
+            c(none.get_output_port(), target.GetInputPort(flag))
+    reading = builder.GetSubsystemByName("drives").GetOutputPort("state")
+    for k, block in enumerate(faults, start=1):
+        if block.HasOutputPort("measured_drive_state") and not block.HasInputPort("drive_state"):
+            raise BlockError(f"fault block !{type(scenario.faults[k - 1]).__name__} (fault_{k}) "
+                             f"has an output 'measured_drive_state' but no input 'drive_state' "
+                             f"to read; the fault contract: {SLOTS['fault'].contract(m)}")
+        if block.HasInputPort("drive_state"):
+            c(reading, block.GetInputPort("drive_state"))
+        if block.HasOutputPort("measured_drive_state"):
+            reading = block.GetOutputPort("measured_drive_state")
+    if reading.get_system().get_name() != "drives":
+        builder.ExportOutput(reading, "measured_drive_state")
+    mux = builder.AddNamedSystem("fault_mux", Multiplexer([1] * len(faults)))
+    for j, block in enumerate(faults):
+        c(block.GetOutputPort("fault_active"), mux.get_input_port(j))
 
 
 def build_control(scenario: Scenario, rig: Rig) -> Diagram:
@@ -356,6 +422,10 @@ def _check_control(control, rig: Rig, origin: str) -> None:
                          f"{outputs}" + ("" if size is None else f" and 'torque' has size {size}"))
 
 
+#: Control part inputs fed by a rig output of another name.
+_RIG_SOURCE_OF = {"wind_estimate": "aero_wrench", "drive_state": "measured_drive_state"}
+
+
 def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
                   control: Optional[Callable[[Scenario, Rig], System]] = None,
                   callbacks: Iterable[Callable[[DiagramBuilder, DiagramParts], None]] = ()
@@ -388,7 +458,9 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
     builder.Connect(control_part.GetOutputPort("torque"), rig_part.GetInputPort("torque"))
     for i in range(control_part.num_input_ports()):
         port = control_part.get_input_port(i)
-        source = "aero_wrench" if port.get_name() == "wind_estimate" else port.get_name()
+        source = _RIG_SOURCE_OF.get(port.get_name(), port.get_name())
+        if source == "measured_drive_state" and not rig_part.HasOutputPort(source):
+            source = "drive_state"  # no sensor fault: the controller reads the true state
         if rig_part.HasOutputPort(source):
             builder.Connect(rig_part.GetOutputPort(source), port)
     systems = {**_subsystems(rig_part), **_subsystems(control_part),

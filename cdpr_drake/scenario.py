@@ -46,6 +46,7 @@ from cdpr_drake.layering import (
     OverrideError, dump_document, find_bad_field, keep_union_members, override_document)
 from cdpr_drake.plugins import PluginError, import_plugin, is_file_entry, resolve_plugin
 from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
+from cdpr_drake.systems.faults import EncoderFault, MotorFailure, WireBreak
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
 from cdpr_drake.systems.tension_optimizer import INFEASIBLE_POLICIES, TensionOptimizerConfig
 from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
@@ -58,7 +59,7 @@ __all__ = [
     "TensionOptimizerConfig",
     "PdFeedforwardConfig", "PdConfig",
     "QuasiSteadyWind", "ConstantWind", "ReplayWind",
-    "HealthLimits",
+    "WireBreak", "MotorFailure", "EncoderFault", "HealthLimits",
     "Scenario", "ScenarioError", "load_scenario", "save_scenario", "scenario_to_yaml",
     "scenario_from_yaml", "apply_overrides", "validate_scenario", "shipped_scenarios",
     "PAPER_SCENARIO",
@@ -86,7 +87,9 @@ class Scenario:
     ``reference_period`` is the sampling period of the joint-space reference's inverse
     kinematics (Taylor-held in between, see JointSpaceReference); 0 evaluates it at
     every integrator stage.
-    ``random_seed`` seeds every Drake random source (turbulence).
+    ``random_seed`` seeds every Drake random source (turbulence, encoder noise).
+    ``faults`` lists the faults injected into the rig (blocks of the ``fault`` slot, e.g.
+    ``!WireBreak {wire: w1, time: 0.5}``; docs/model.md §13).
     ``health`` holds the thresholds of the run-health verdict (:mod:`cdpr_drake.health`).
     """
 
@@ -102,6 +105,7 @@ class Scenario:
     wind: config_union("wind") = field(default_factory=QuasiSteadyWind)
     tension: TensionOptimizerConfig = field(default_factory=TensionOptimizerConfig)
     controller: config_union("controller") = field(default_factory=PdFeedforwardConfig)
+    faults: list[config_union("fault")] = field(default_factory=list)
     health: HealthLimits = field(default_factory=HealthLimits)
 
     def __eq__(self, other):
@@ -127,6 +131,7 @@ class Scenario:
 
 for _name, _slot in (("trajectory", "trajectory"), ("wind", "wind"), ("controller", "controller")):
     bind_config_field(Scenario, _name, _slot)
+bind_config_field(Scenario, "faults", "fault", many=True)
 
 
 def _field_values(value):
@@ -287,6 +292,9 @@ def scenario_to_yaml(scenario: Scenario) -> str:
     blocks onto any defaults)."""
     document = yaml_load(data=yaml_dump_typed(scenario))
     keep_union_members(Scenario, document, scenario)
+    for item, config in zip(document.get("faults") or [], scenario.faults):
+        if isinstance(item, dict) and "_tag" not in item:  # the union's first member
+            item["_tag"] = "!" + type(config).__name__
     return dump_document(document)
 
 
@@ -346,6 +354,19 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
             except ValueError as e:
                 fail(f"{path} (!{registration.tag}):", str(e))
 
+    if not isinstance(s.faults, list):
+        fail("faults", f"is {s.faults!r}; give a list of tagged fault configs, e.g. "
+                       f"[!WireBreak {{wire: w1, time: 0.5}}]")
+    for k, config in enumerate(s.faults):
+        try:
+            registration = registration_for("fault", config)
+        except BlockError as e:
+            fail(f"faults[{k}]", f"is not a registered fault block: {e}")
+        if registration.validate is not None:
+            try:
+                registration.validate(config)
+            except ValueError as e:
+                fail(f"faults[{k}] (!{registration.tag}):", str(e))
     try:
         validate_health_limits(s.health)
     except ValueError as e:

@@ -53,6 +53,8 @@ def signal_columns(rig) -> dict[str, list[str]]:
         "aero_wrench": wrench, "wire_wrench": wrench,
         "gust_velocity": ["ux", "uy", "uz"],
         "desired_wire_length": w,
+        "wire_broken": w, "motor_free": w, "reel_locked": w,
+        "measured_drive_state": [f"theta_{n}" for n in w] + [f"theta_dot_{n}" for n in w],
     }
 
 

@@ -44,8 +44,8 @@ def _healthy(scenario=None):
     sig["wire_tension"][:] = 500.0
     sig["desired_tension"][:] = 500.0
     sig["wire_length"][:] = 1.0  # longer than any l0 (drive angles 0): taut
-    sig["fault_active"] = np.zeros((N, len(getattr(scenario, "faults", []))))
-    return Results(t, sig, {**cols, "fault_active": [str(i) for i in range(len(getattr(scenario, "faults", [])))]},
+    sig["fault_active"] = np.zeros((N, len(scenario.faults)))
+    return Results(t, sig, {**cols, "fault_active": [str(i) for i in range(len(scenario.faults))]},
                    scenario_to_yaml(scenario), {})
 
 
@@ -105,6 +105,23 @@ def test_taut_wire_below_t_min_and_a_slack_wire_are_separate_rules():
     # Deepest slack l0 - l = (l0_home + 0.01 * 0.2) - (l0_home + 0.0015) = 0.5 mm.
     assert slack.value == pytest.approx(0.0005, abs=1e-12)
 
+
+
+def test_a_broken_wire_is_left_out_of_the_tension_rules_and_named_as_a_fault():
+    from cdpr_drake.systems.faults import WireBreak
+
+    s = _scenario(faults=[WireBreak(wire="w2", time=0.5)])
+    r = _healthy(s)
+    r.signals["wire_broken"][250:, 1] = 1.0
+    r.signals["wire_tension"][250:, 1] = 0.0
+    r.signals["wire_slack"][250:, 1] = 1.0
+    r.signals["fault_active"][250:, 0] = 1.0
+    report = assess(r, rig=RIG)
+    assert _levels(report)["slack"] == "ok" and _levels(report)["tension_below_min"] == "ok"
+    faults = report.check("faults")
+    assert report.verdict == "warn" and faults.level == "warn"
+    assert faults.wires == ["w2"] and faults.time == pytest.approx(0.5)
+    assert "WireBreak w2" in faults.message
 
 
 def test_torque_saturation_uses_the_integrated_time():

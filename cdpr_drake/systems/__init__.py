@@ -2,7 +2,8 @@
 
 Model blocks (TemplateSystems: float, AutoDiffXd; plant and drives also Expression):
 AircraftPlant, DriveUnits, ElasticWires, WindLoad. Control blocks: TensionOptimizer,
-PdFeedforwardController, PdController, DesiredTrajectorySource, JointSpaceReference.
+PdFeedforwardController, PdController, DesiredTrajectorySource, JointSpaceReference. Fault
+blocks (the ``fault`` slot): FaultSwitch, EncoderFaultBlock.
 
 Names are imported from their modules on first use, so that importing one block
 (or a config dataclass next to it) does not import every other block.
@@ -18,6 +19,7 @@ _WHERE = {
     "TensionOptimizer": "tension_optimizer",
     "PdFeedforwardController": "controller", "PdController": "controller",
     "DesiredTrajectorySource": "reference", "JointSpaceReference": "reference",
+    "FaultSwitch": "faults", "EncoderFaultBlock": "faults",
 }
 
 __all__ = list(_WHERE)

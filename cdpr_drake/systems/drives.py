@@ -23,7 +23,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
-from cdpr_drake.scalars import dtype_of, formula_for
+from cdpr_drake.scalars import dtype_of, float_values, formula_for
 
 __all__ = ["DriveUnits", "DriveUnits_", "drive_constants", "drive_state_vector",
            "saturate_torque"]
@@ -84,6 +84,8 @@ def DriveUnits_(T):
             input_ports:
             - torque
             - wire_tension
+            - motor_free (with fault_inputs)
+            - reel_locked (with fault_inputs)
             output_ports:
             - state
             - applied_torque
@@ -93,6 +95,12 @@ def DriveUnits_(T):
         Inputs:
             torque (m): commanded motor torques [N m].
             wire_tension (m): wire tensions [N] (from ElasticWires).
+            motor_free (m), reel_locked (m): declared with ``fault_inputs=True`` only
+                (docs/model.md §13). Where ``motor_free`` > 0.5 the motor applies no torque
+                (the command is replaced by 0 before the saturation). Where ``reel_locked``
+                > 0.5 the reel cannot turn: theta is held and the ``state`` output reports
+                theta_dot = 0 (the stored velocity state is frozen, not the reel's speed).
+                Both are fault flags, read at their float values.
         Outputs:
             state (2m): ``[theta (m) [rad], theta_dot (m) [rad/s]]``; no direct
                 feedthrough.
@@ -110,10 +118,11 @@ def DriveUnits_(T):
         which costs more than the whole derivative of this block.) A linearisation of a
         diagram with this block has m pure integrators (the saturated times), decoupled from
         the rest: drop those states from it. Constructor:
-        ``DriveUnits(rig)``, using ``rig.a, rig.c, rig.r, rig.tau_min, rig.tau_max``.
+        ``DriveUnits(rig, fault_inputs=False)``, using ``rig.a, rig.c, rig.r, rig.tau_min,
+        rig.tau_max``.
         """
 
-        def _construct(self, rig, converter=None):
+        def _construct(self, rig, fault_inputs=False, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self._dtype = dtype_of(T)
             if not hasattr(rig, "num_wires"):
@@ -130,11 +139,18 @@ def DriveUnits_(T):
 
             self._torque = self.DeclareVectorInputPort("torque", m)
             self._tension = self.DeclareVectorInputPort("wire_tension", m)
-            self.DeclareContinuousState(m, m, m)
+            self._free = self._locked = None
             xc = {self.xc_ticket()}
-            self._state = self.DeclareVectorOutputPort(
-                "state", 2 * m, self._calc_state, prerequisites_of_calc=xc)
             only_torque = {self._torque.ticket()}
+            state_inputs = set(xc)
+            if fault_inputs:
+                self._free = self.DeclareVectorInputPort("motor_free", m)
+                self._locked = self.DeclareVectorInputPort("reel_locked", m)
+                only_torque.add(self._free.ticket())
+                state_inputs.add(self._locked.ticket())
+            self.DeclareContinuousState(m, m, m)
+            self._state = self.DeclareVectorOutputPort(
+                "state", 2 * m, self._calc_state, prerequisites_of_calc=state_inputs)
             self._applied = self.DeclareVectorOutputPort(
                 "applied_torque", m, self._calc_applied_torque, prerequisites_of_calc=only_torque)
             self._saturated = self.DeclareVectorOutputPort(
@@ -143,7 +159,7 @@ def DriveUnits_(T):
                                          prerequisites_of_calc=xc)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, converter=converter)
+            Impl._construct(self, other._rig, other._free is not None, converter=converter)
 
         @property
         def rig(self):
@@ -166,22 +182,48 @@ def DriveUnits_(T):
                 z = np.broadcast_to(np.asarray(saturated_time, float), (self._m,))
                 state.get_mutable_misc_continuous_state().SetFromVector(z)
 
+        def _commanded_torque(self, context):
+            """The torque command, zero where the motor has failed free (docs/model.md §13)."""
+            torque = self._torque.Eval(context)
+            if self._free is not None:
+                free = float_values(self._free.Eval(context)) > 0.5
+                if free.any():
+                    torque = torque * np.where(free, 0.0, 1.0)
+            return torque
+
+        def _locked_reels(self, context):
+            """Flags (m) of the reels that cannot turn, or None."""
+            if self._locked is None:
+                return None
+            locked = float_values(self._locked.Eval(context)) > 0.5
+            return locked if locked.any() else None
+
         def DoCalcTimeDerivatives(self, context, derivatives):
             out = self._rates_out
             self._rates(context.get_continuous_state_vector().CopyToVector(),
-                        self._torque.Eval(context), self._tension.Eval(context), self._drives,
-                        out)
+                        self._commanded_torque(context), self._tension.Eval(context),
+                        self._drives, out)
+            locked = self._locked_reels(context)
+            if locked is not None:  # a locked reel holds theta: theta_dot = theta_ddot = 0
+                m = self._m
+                for i in np.flatnonzero(locked):
+                    out[i], out[m + i] = 0.0 * out[i], 0.0 * out[m + i]
             derivatives.SetFromVector(out)
 
         def _calc_state(self, context, output):
-            output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:2 * self._m])
+            x = context.get_continuous_state_vector().CopyToVector()[:2 * self._m]
+            locked = self._locked_reels(context)
+            if locked is not None:
+                for i in np.flatnonzero(locked):
+                    x[self._m + i] = 0.0 * x[self._m + i]
+            output.SetFromVector(x)
 
         def _calc_saturated_time(self, context, output):
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[2 * self._m:])
 
         def _applied_and_flags(self, context):
             applied, flags = np.empty(self._m, self._dtype), np.empty(self._m, self._dtype)
-            self._saturation(self._torque.Eval(context), self._drives, applied, flags)
+            self._saturation(self._commanded_torque(context), self._drives, applied, flags)
             return applied, flags
 
         def _calc_applied_torque(self, context, output):

@@ -32,7 +32,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
 from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.scalars import all_finite, dtype_of, formula_for
+from cdpr_drake.scalars import all_finite, dtype_of, float_values, formula_for
 from cdpr_drake.systems.aircraft import AIRCRAFT_STATE_SIZE
 
 __all__ = [
@@ -135,6 +135,7 @@ def ElasticWires_(T):
             input_ports:
             - aircraft_state
             - drive_state
+            - wire_broken (with fault_input)
             output_ports:
             - wire_tension
             - wire_wrench
@@ -144,12 +145,17 @@ def ElasticWires_(T):
         Inputs:
             aircraft_state (13): ``[p_WO, q_WB (w,x,y,z), v_WO, w_WB]`` (world).
             drive_state (2m): ``[theta (m) [rad], theta_dot (m) [rad/s]]``.
+            wire_broken (m): declared with ``fault_input=True`` only (docs/model.md §13);
+                where > 0.5 (read at its float value) the wire is broken: it is given an
+                unstretched length beyond any reach (l0_ref = 1e9 m), so the unchanged
+                tension law makes it slack: no tension, no term in J t.
         Outputs:
             wire_tension (m): t [N], >= 0.
             wire_wrench (6): ``J t`` = [force (N); moment about O' (N m)], world.
             wire_length (m): geometric lengths l [m] (depends on the aircraft
                 state only); NaN for a non-finite state.
-            slack (m): 1.0 where ``l <= l0`` (the wire carries no tension), else 0.0.
+            slack (m): 1.0 where ``l <= l0`` (the wire carries no tension; a broken wire
+                too), else 0.0.
 
         The block is memoryless: every output has direct feedthrough
         (wire_length from ``aircraft_state`` only, the others from both
@@ -159,15 +165,16 @@ def ElasticWires_(T):
         :func:`~cdpr_drake.formulas.wire_lengths`) on the inputs it depends on: for float
         that costs ~1 us, less than a shared cache entry's bookkeeping.
 
-        Constructor: ``ElasticWires(rig, unstretched_length_at_zero=None)``;
-        l0_ref (m,) [m] defaults to the wire lengths at the home pose.
+        Constructor: ``ElasticWires(rig, unstretched_length_at_zero=None,
+        fault_input=False)``; l0_ref (m,) [m] defaults to the wire lengths at the home pose.
         Uses ``rig.ea``, ``rig.damping`` and ``rig.r``.
 
         Raises (while evaluating): RuntimeError if a reel angle makes an
         unstretched length <= 0, or an attachment point lies on its pulley.
         """
 
-        def _construct(self, rig, unstretched_length_at_zero=None, converter=None):
+        def _construct(self, rig, unstretched_length_at_zero=None, fault_input=False,
+                       converter=None):
             LeafSystem_[T].__init__(self, converter)
             self._dtype = dtype_of(T)
             if not hasattr(rig, "num_wires"):
@@ -188,6 +195,11 @@ def ElasticWires_(T):
             self._aircraft = self.DeclareVectorInputPort("aircraft_state", AIRCRAFT_STATE_SIZE)
             self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
             inputs = {self._aircraft.ticket(), self._drive.ticket()}
+            self._broken = None
+            self._broken_wires = {}  # broken flags (bytes) -> the wire constants with them
+            if fault_input:
+                self._broken = self.DeclareVectorInputPort("wire_broken", m)
+                inputs.add(self._broken.ticket())
             self.DeclareVectorOutputPort("wire_tension", m, self._calc_tension,
                                          prerequisites_of_calc=inputs)
             self.DeclareVectorOutputPort("wire_wrench", 6, self._calc_wrench,
@@ -198,7 +210,8 @@ def ElasticWires_(T):
                                          prerequisites_of_calc=inputs)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, other._l0_ref, converter=converter)
+            Impl._construct(self, other._rig, other._l0_ref, other._broken is not None,
+                            converter=converter)
 
         @property
         def rig(self):
@@ -215,10 +228,10 @@ def ElasticWires_(T):
 
         def _wire_forces(self, context):
             """(tensions, wrench, slack) at the context's inputs."""
-            m = self._m
             drive = self._drive.Eval(context)
             t, wrench, slack = self._forces_out
-            bad = self._forces(self._aircraft.Eval(context), drive, self._wires, t, wrench, slack)
+            bad = self._forces(self._aircraft.Eval(context), drive, self._constants(context), t,
+                               wrench, slack)
             if bad >= 0:
                 raise RuntimeError(
                     f"ElasticWires: wire {self._rig.wire_names[bad]} has unstretched length "
@@ -227,6 +240,21 @@ def ElasticWires_(T):
                     f"m, r = {self._r[bad]:.6g} m/rad): the reel has wound in more wire than "
                     f"exists; check the drive command")
             return t, wrench, slack
+
+        def _constants(self, context):
+            """The wire constants, with l0_ref = BROKEN_WIRE_LENGTH for the broken wires."""
+            if self._broken is None:
+                return self._wires
+            broken = float_values(self._broken.Eval(context)) > 0.5
+            if not broken.any():
+                return self._wires
+            key = broken.tobytes()
+            wires = self._broken_wires.get(key)
+            if wires is None:
+                wires = self._wires.copy()
+                wires[broken, 9] = BROKEN_WIRE_LENGTH
+                self._broken_wires[key] = wires
+            return wires
 
         def _calc_tension(self, context, output):
             output.SetFromVector(self._wire_forces(context)[0])
@@ -248,6 +276,10 @@ def ElasticWires_(T):
             output.SetFromVector(lengths)
 
     return Impl
+
+
+#: The unstretched length [m] a broken wire is given: no pose reaches it, so the wire is slack.
+BROKEN_WIRE_LENGTH = 1e9
 
 
 def _value(x) -> float:

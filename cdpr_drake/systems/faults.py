@@ -1,0 +1,292 @@
+"""Faults injected into the rig from a time on (docs/model.md §13): the ``fault`` slot's blocks.
+
+A scenario lists them under ``faults:``, each a tagged config::
+
+    faults:
+    - !WireBreak {wire: w1, time: 0.5}
+    - !MotorFailure {drive: w3, time: 1.0, mode: locked}
+    - !EncoderFault {drive: w2, time: 0.0, bias: 0.01, noise: 1.0e-4}
+
+Wires and drives are named by the rig's wire names (drive i reels wire i). Each entry becomes
+one block of the rig part, ``fault_<k>`` (k = 1, 2, ... in list order;
+:func:`cdpr_drake.diagram.build_rig` wires it). A fault switches on at its ``time`` [s] by a
+discrete update at that instant (an event, so the integrator steps to it exactly) and stays
+on; its ``fault_active`` output is 0.0 before and 1.0 from then on. The log sample taken at
+exactly that instant still shows the state before the update.
+
+* :class:`WireBreak` -- output ``wire_broken`` (m): ElasticWires gives the wire no tension from
+  then on, in the plant (its term leaves J t; the drive runs unloaded).
+* :class:`MotorFailure` -- ``mode: free``: output ``motor_free`` (m), the motor applies no
+  torque; ``mode: locked``: output ``reel_locked`` (m), the reel stops (theta_dot = 0) and
+  the wire becomes a passive spring of fixed unstretched length (DriveUnits).
+* :class:`EncoderFault` -- input ``drive_state`` (2m), output ``measured_drive_state`` (2m):
+  the controller reads theta_i + bias + noise for that drive, the noise a Gaussian of
+  standard deviation ``noise`` [rad] held for ``noise_period`` [s], drawn by a RandomSource
+  seeded from the scenario's ``random_seed``. theta_dot is passed through unchanged.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.common import RandomDistribution
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cdpr_drake.blocks import register_block
+from cdpr_drake.scalars import value_of
+
+__all__ = ["WireBreak", "MotorFailure", "EncoderFault", "MOTOR_FAILURE_MODES",
+           "FaultSwitch", "FaultSwitch_", "EncoderFaultBlock", "EncoderFaultBlock_",
+           "FLAG_OUTPUTS", "describe_fault"]
+
+MOTOR_FAILURE_MODES = ("free", "locked")
+#: The outputs of the flag faults (m each), in the order the rig sums them.
+FLAG_OUTPUTS = ("wire_broken", "motor_free", "reel_locked")
+
+# The switch is a periodic event with this period and the fault's time as offset: it fires at
+# the fault's time and then only after any simulation ends.
+_ONCE = 1e9  # s
+
+
+@dataclass
+class WireBreak:
+    """Wire ``wire`` (its rig name, e.g. "w1") breaks at ``time`` [s]: it carries no tension
+    from then on."""
+
+    wire: str = "w1"
+    time: float = 0.0
+
+
+@dataclass
+class MotorFailure:
+    """The motor of drive ``drive`` (the drive of that wire) fails at ``time`` [s].
+
+    ``mode``: "free", the motor applies no torque and the wire's tension turns the reel;
+    "locked", the reel stops (theta_dot = 0) and stays where it is."""
+
+    drive: str = "w1"
+    time: float = 0.0
+    mode: str = "free"
+
+
+@dataclass
+class EncoderFault:
+    """From ``time`` [s] on, the encoder of drive ``drive`` reads theta + ``bias`` [rad] +
+    Gaussian noise of standard deviation ``noise`` [rad], a new sample every
+    ``noise_period`` [s] (seeded from the scenario's ``random_seed``)."""
+
+    drive: str = "w1"
+    time: float = 0.0
+    bias: float = 0.0
+    noise: float = 0.0
+    noise_period: float = 1e-3
+
+
+def describe_fault(config) -> str:
+    """A short human-readable name of a fault config, e.g. "WireBreak w1 at 0.5 s"."""
+    name = type(config).__name__
+    where = getattr(config, "wire", None) or getattr(config, "drive", None)
+    mode = getattr(config, "mode", None)
+    time = getattr(config, "time", None)
+    text = name + (f" {where}" if where else "") + (f" ({mode})" if mode else "")
+    return text + (f" at {time:g} s" if isinstance(time, (int, float)) else "")
+
+
+def _index(rig, name, field_name, tag) -> int:
+    names = list(rig.wire_names)
+    if name not in names:
+        raise ValueError(f"!{tag} {field_name} is {name!r}: the rig {rig.name!r} has no wire or "
+                         f"drive of that name; use one of {names}")
+    return names.index(name)
+
+
+@TemplateSystem.define("FaultSwitch_", T_list=[float, AutoDiffXd])
+def FaultSwitch_(T):
+    """Template over the scalar type; use :data:`FaultSwitch` (float)."""
+
+    class Impl(LeafSystem_[T]):
+        """A fault that switches on at ``time`` [s] and flags one wire or drive.
+
+        .. pydrake_system::
+
+            name: FaultSwitch
+            output_ports:
+            - fault_active
+            - <flag output>
+
+        ``fault_active`` (1): 0.0 before ``time``, 1.0 from then on. The flag output (m), named
+        ``output`` (one of :data:`FLAG_OUTPUTS`), is ``fault_active`` at entry ``index`` and
+        0.0 elsewhere. Discrete state: the active flag, set by the initialization event (at a
+        start time >= ``time``) and by a periodic event whose offset is ``time``.
+
+        Constructor: ``FaultSwitch(m, index, time, output)``.
+        """
+
+        def _construct(self, m, index, time, output, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if output not in FLAG_OUTPUTS:
+                raise ValueError(f"FaultSwitch: output is {output!r}; use one of "
+                                 f"{list(FLAG_OUTPUTS)}")
+            if not (0 <= index < m):
+                raise ValueError(f"FaultSwitch: index {index} is not a wire index (0..{m - 1})")
+            self._m, self._index, self._time, self._output = int(m), int(index), float(time), output
+            self._active = self.DeclareDiscreteState(1)
+            self.DeclareInitializationDiscreteUpdateEvent(self._switch)
+            self.DeclarePeriodicDiscreteUpdateEvent(_ONCE, self._time, self._switch)
+            self.DeclareStateOutputPort("fault_active", self._active)
+            self.DeclareVectorOutputPort(output, self._m, self._calc_flags,
+                                         prerequisites_of_calc={
+                                             self.discrete_state_ticket(self._active)})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._m, other._index, other._time, other._output,
+                            converter=converter)
+
+        @property
+        def time(self) -> float:
+            return self._time
+
+        def _switch(self, context, discrete_state):
+            on = 1.0 if value_of(context.get_time()) >= self._time else 0.0
+            discrete_state.get_mutable_vector(self._active).SetFromVector([on])
+
+        def _calc_flags(self, context, output):
+            flags = np.zeros(self._m)
+            flags[self._index] = value_of(context.get_discrete_state(self._active)[0])
+            output.SetFromVector(flags)
+
+    return Impl
+
+
+FaultSwitch = FaultSwitch_[None]
+"""The float instantiation of :data:`FaultSwitch_`."""
+
+
+@TemplateSystem.define("EncoderFaultBlock_", T_list=[float, AutoDiffXd])
+def EncoderFaultBlock_(T):
+    """Template over the scalar type; use :data:`EncoderFaultBlock` (float)."""
+
+    class Impl(LeafSystem_[T]):
+        """A faulty encoder on drive ``index`` from ``time`` [s] on.
+
+        .. pydrake_system::
+
+            name: EncoderFaultBlock
+            input_ports:
+            - drive_state
+            - encoder_noise (with noise > 0)
+            output_ports:
+            - fault_active
+            - measured_drive_state
+
+        ``drive_state`` (2m) [theta, theta_dot]; ``encoder_noise`` (1, random, Gaussian, unit
+        variance), declared when ``noise`` > 0; ``measured_drive_state`` (2m) is
+        ``drive_state`` with ``bias + noise * encoder_noise`` [rad] added to theta_index while
+        ``fault_active`` (1) is 1.0 (direct feedthrough). The switch is as in
+        :class:`FaultSwitch`.
+
+        Constructor: ``EncoderFaultBlock(m, index, time, bias, noise)``.
+        """
+
+        def _construct(self, m, index, time, bias, noise, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._m, self._index, self._time = int(m), int(index), float(time)
+            self._bias, self._noise = float(bias), float(noise)
+            self._drive = self.DeclareVectorInputPort("drive_state", 2 * self._m)
+            self._random = (self.DeclareVectorInputPort("encoder_noise", 1,
+                                                        RandomDistribution.kGaussian)
+                            if self._noise > 0 else None)
+            self._active = self.DeclareDiscreteState(1)
+            self.DeclareInitializationDiscreteUpdateEvent(self._switch)
+            self.DeclarePeriodicDiscreteUpdateEvent(_ONCE, self._time, self._switch)
+            self.DeclareStateOutputPort("fault_active", self._active)
+            prerequisites = {self._drive.ticket(), self.discrete_state_ticket(self._active)}
+            if self._random is not None:
+                prerequisites.add(self._random.ticket())
+            self.DeclareVectorOutputPort("measured_drive_state", 2 * self._m, self._calc_reading,
+                                         prerequisites_of_calc=prerequisites)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._m, other._index, other._time, other._bias,
+                            other._noise, converter=converter)
+
+        @property
+        def time(self) -> float:
+            return self._time
+
+        def _switch(self, context, discrete_state):
+            on = 1.0 if value_of(context.get_time()) >= self._time else 0.0
+            discrete_state.get_mutable_vector(self._active).SetFromVector([on])
+
+        def _calc_reading(self, context, output):
+            reading = np.array(self._drive.Eval(context), copy=True)
+            if value_of(context.get_discrete_state(self._active)[0]) > 0.5:
+                error = self._bias
+                if self._random is not None:
+                    error = error + self._noise * self._random.Eval(context)[0]
+                reading[self._index] = reading[self._index] + error
+            output.SetFromVector(reading)
+
+    return Impl
+
+
+EncoderFaultBlock = EncoderFaultBlock_[None]
+"""The float instantiation of :data:`EncoderFaultBlock_`."""
+
+
+# ---- the fault slot ------------------------------------------------------------------------
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _validate_common(config, target) -> None:
+    if not (_finite(config.time) and config.time >= 0):
+        raise ValueError(f"time is {config.time!r}; give the time the fault starts, >= 0 [s]")
+    name = getattr(config, target)
+    if not (isinstance(name, str) and name):
+        raise ValueError(f"{target} is {name!r}; name a wire of the rig (e.g. w1)")
+
+
+def _validate_wire_break(config: WireBreak) -> None:
+    _validate_common(config, "wire")
+
+
+def _validate_motor_failure(config: MotorFailure) -> None:
+    _validate_common(config, "drive")
+    if config.mode not in MOTOR_FAILURE_MODES:
+        raise ValueError(f"mode is {config.mode!r}; use one of {list(MOTOR_FAILURE_MODES)} "
+                         f"(free: no torque; locked: the reel stops)")
+
+
+def _validate_encoder_fault(config: EncoderFault) -> None:
+    _validate_common(config, "drive")
+    if not _finite(config.bias):
+        raise ValueError(f"bias is {config.bias!r}; give a finite angle [rad]")
+    if not (_finite(config.noise) and config.noise >= 0):
+        raise ValueError(f"noise is {config.noise!r}; give a standard deviation >= 0 [rad]")
+    if not (_finite(config.noise_period) and config.noise_period > 0):
+        raise ValueError(f"noise_period is {config.noise_period!r}; give a positive sampling "
+                         f"period [s]")
+
+
+@register_block("fault", WireBreak, validate=_validate_wire_break)
+def build_wire_break(config: WireBreak, rig) -> FaultSwitch:
+    return FaultSwitch(rig.num_wires, _index(rig, config.wire, "wire", "WireBreak"), config.time,
+                       "wire_broken")
+
+
+@register_block("fault", MotorFailure, validate=_validate_motor_failure)
+def build_motor_failure(config: MotorFailure, rig) -> FaultSwitch:
+    _validate_motor_failure(config)
+    output = "motor_free" if config.mode == "free" else "reel_locked"
+    return FaultSwitch(rig.num_wires, _index(rig, config.drive, "drive", "MotorFailure"),
+                       config.time, output)
+
+
+@register_block("fault", EncoderFault, validate=_validate_encoder_fault)
+def build_encoder_fault(config: EncoderFault, rig) -> EncoderFaultBlock:
+    return EncoderFaultBlock(rig.num_wires, _index(rig, config.drive, "drive", "EncoderFault"),
+                             config.time, config.bias, config.noise)

@@ -1,0 +1,290 @@
+"""Faults (docs/model.md §13): the blocks, the fault inputs of the wires and drives, and
+closed-loop runs with a broken wire, a failed motor and a faulty encoder."""
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import AutoDiffXd
+
+from cdpr_drake import load_rig
+from cdpr_drake.blocks import BlockError
+from cdpr_drake.scenario import ScenarioError, load_scenario, scenario_from_yaml, scenario_to_yaml
+from cdpr_drake.simulate import simulate
+from cdpr_drake.systems.aircraft import aircraft_state_vector
+from cdpr_drake.systems.drives import DriveUnits
+from cdpr_drake.systems.faults import (EncoderFault, EncoderFaultBlock, FaultSwitch,
+                                       MotorFailure, WireBreak)
+from cdpr_drake.systems.wires import ElasticWires
+
+RIG = load_rig()
+M = RIG.num_wires
+EA = 94247.0
+# Drive constants of the seed rig (Section 6), written out: a, c, r.
+A, C, R = 7.52e-4, 1.88e-4, 0.01
+
+
+def _hand_lengths(p, Rm):
+    return np.array([np.linalg.norm(RIG.pulleys[i] - p - Rm @ RIG.attachments[i])
+                     for i in range(M)])
+
+
+# ---- the blocks ------------------------------------------------------------------------
+
+def test_fault_switch_turns_on_at_its_time_and_flags_one_entry():
+    switch = FaultSwitch(M, 2, 0.3, "wire_broken")
+    ctx = switch.CreateDefaultContext()
+    for t, on in ((0.0, 0.0), (0.29, 0.0), (0.3, 1.0), (2.0, 1.0)):
+        ctx.SetTime(t)
+        switch.ExecuteInitializationEvents(ctx)
+        assert switch.GetOutputPort("fault_active").Eval(ctx)[0] == on
+        np.testing.assert_array_equal(switch.GetOutputPort("wire_broken").Eval(ctx),
+                                      np.eye(M)[2] * on)
+    # The switch is an event at exactly its time (the integrator stops there).
+    event = switch.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert event.offset_sec() == 0.3 and event.period_sec() > 1e6
+    assert FaultSwitch(M, 2, 0.3, "wire_broken").ToAutoDiffXd() is not None
+
+
+def test_encoder_fault_adds_bias_and_noise_to_one_angle_only():
+    block = EncoderFaultBlock(M, 1, 0.0, 0.01, 0.002)
+    ctx = block.CreateDefaultContext()
+    x = np.arange(2 * M, dtype=float)
+    block.GetInputPort("drive_state").FixValue(ctx, x)
+    block.GetInputPort("encoder_noise").FixValue(ctx, [1.5])
+    block.ExecuteInitializationEvents(ctx)
+    expected = x.copy()
+    expected[1] += 0.01 + 0.002 * 1.5
+    np.testing.assert_allclose(block.GetOutputPort("measured_drive_state").Eval(ctx), expected,
+                               rtol=0, atol=1e-15)
+    assert EncoderFaultBlock(M, 1, 0.0, 0.01, 0.0).num_input_ports() == 1  # no noise port
+
+
+@pytest.mark.parametrize("bad, field_name", [
+    ("!WireBreak {wire: w1, time: -1}", "time"),
+    ("!WireBreak {wire: '', time: 1}", "wire"),
+    ("!MotorFailure {drive: w1, mode: stuck}", "mode"),
+    ("!EncoderFault {drive: w1, noise: -0.1}", "noise"),
+    ("!EncoderFault {drive: w1, noise_period: 0}", "noise_period"),
+])
+def test_bad_fault_configs_are_refused_at_load_naming_the_field(bad, field_name):
+    with pytest.raises(ScenarioError, match=rf"faults\[0\].*{field_name}"):
+        load_scenario(overrides=[f"faults=[{bad}]"])
+
+
+def test_an_unknown_wire_is_refused_when_the_diagram_is_built():
+    from cdpr_drake.diagram import build_diagram
+
+    s = load_scenario(overrides=["faults=[!WireBreak {wire: w9}]"])
+    with pytest.raises(ValueError, match=r"wire is 'w9'.*\['w1', 'w2'"):
+        build_diagram(s)
+
+
+def test_faults_round_trip_through_yaml_with_their_tags():
+    s = load_scenario(overrides=["faults=[!WireBreak {wire: w2, time: 0.5}, "
+                                 "!MotorFailure {drive: w3, mode: locked}, "
+                                 "!EncoderFault {drive: w1, bias: 0.01}]"])
+    text = scenario_to_yaml(s)
+    assert "- !WireBreak" in text and "- !MotorFailure" in text and "- !EncoderFault" in text
+    back = scenario_from_yaml(text)
+    assert back.faults == [WireBreak("w2", 0.5), MotorFailure("w3", 0.0, "locked"),
+                           EncoderFault("w1", 0.0, 0.01)]
+
+
+def test_a_fault_block_that_reads_no_drive_state_cannot_output_a_reading(clean_registry):
+    from dataclasses import dataclass
+
+    from pydrake.systems.framework import LeafSystem
+
+    import cdpr_drake as cd
+
+    @dataclass
+    class BadSensorFault:
+        time: float = 0.0
+
+    class Bad(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort("fault_active", 1, lambda c, o: o.SetFromVector([0.0]))
+            self.DeclareVectorOutputPort("measured_drive_state", 2 * M,
+                                         lambda c, o: o.SetFromVector(np.zeros(2 * M)))
+
+    cd.register_block("fault", BadSensorFault)(lambda config, rig: Bad())
+    s = load_scenario(overrides=["faults=[!BadSensorFault {}]"])
+    with pytest.raises(BlockError, match="no input 'drive_state'"):
+        cd.build_diagram(s)
+
+
+# ---- the fault inputs of the plant -------------------------------------------------------
+
+def test_a_broken_wire_carries_no_tension_and_leaves_J_t():
+    rng = np.random.default_rng(5)
+    p = RIG.home_position + rng.uniform(-0.005, 0.005, 3)
+    x = aircraft_state_vector(p, np.eye(3))
+    l = _hand_lengths(p, np.eye(3))
+    l0_ref = l * EA / (EA + rng.uniform(50, 500, M))   # every wire taut
+    wires = ElasticWires(RIG, l0_ref, fault_input=True)
+    ctx = wires.CreateDefaultContext()
+    wires.GetInputPort("aircraft_state").FixValue(ctx, x)
+    wires.GetInputPort("drive_state").FixValue(ctx, np.zeros(2 * M))
+    broken = np.zeros(M)
+    broken[[2, 5]] = 1.0
+    wires.GetInputPort("wire_broken").FixValue(ctx, broken)
+    t = wires.GetOutputPort("wire_tension").Eval(ctx)
+    intact = ElasticWires(RIG, l0_ref)
+    ictx = intact.CreateDefaultContext()
+    intact.GetInputPort("aircraft_state").FixValue(ictx, x)
+    intact.GetInputPort("drive_state").FixValue(ictx, np.zeros(2 * M))
+    t_intact = intact.GetOutputPort("wire_tension").Eval(ictx)
+    expected = np.where(broken > 0.5, 0.0, EA * (l - l0_ref) / l0_ref)   # Hooke by hand
+    np.testing.assert_allclose(t, expected, rtol=1e-12)
+    np.testing.assert_allclose(t[broken < 0.5], t_intact[broken < 0.5], rtol=1e-15)
+    # J t by hand, without the broken wires' terms.
+    u = (RIG.pulleys - p - RIG.attachments) / l[:, None]
+    J = np.vstack([u.T, np.cross(RIG.attachments, u).T])
+    np.testing.assert_allclose(wires.GetOutputPort("wire_wrench").Eval(ctx), J @ expected,
+                               rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(wires.GetOutputPort("slack").Eval(ctx), broken)
+    assert wires.HasDirectFeedthrough(wires.GetInputPort("wire_broken").get_index(),
+                                      wires.GetOutputPort("wire_tension").get_index())
+    assert wires.ToAutoDiffXd().GetInputPort("wire_broken").size() == M
+
+
+def _drive_context(drives, theta, theta_dot, torque, tension, free=None, locked=None):
+    ctx = drives.CreateDefaultContext()
+    ctx.SetContinuousState(np.concatenate([theta, theta_dot, np.zeros(M)]))
+    drives.GetInputPort("torque").FixValue(ctx, torque)
+    drives.GetInputPort("wire_tension").FixValue(ctx, tension)
+    drives.GetInputPort("motor_free").FixValue(ctx, np.zeros(M) if free is None else free)
+    drives.GetInputPort("reel_locked").FixValue(ctx, np.zeros(M) if locked is None else locked)
+    return ctx
+
+
+def test_a_free_motor_applies_no_torque_and_a_locked_reel_does_not_turn():
+    rng = np.random.default_rng(2)
+    theta, theta_dot = rng.normal(size=M), rng.normal(scale=5.0, size=M)
+    torque, tension = rng.uniform(-20, 20, M), rng.uniform(10, 900, M)
+    flags_free, flags_locked = np.eye(M)[1], np.eye(M)[4]
+    drives = DriveUnits(RIG, fault_inputs=True)
+    ctx = _drive_context(drives, theta, theta_dot, torque, tension, flags_free, flags_locked)
+    xdot = drives.EvalTimeDerivatives(ctx).CopyToVector()
+    applied = np.clip(torque, -15.8, 15.8)
+    applied[1] = 0.0                                   # free: no torque
+    theta_ddot = (applied - C * theta_dot - R * tension) / A
+    np.testing.assert_allclose(xdot[M:2 * M][[0, 1, 2]], theta_ddot[[0, 1, 2]], rtol=1e-12)
+    assert xdot[4] == 0.0 and xdot[M + 4] == 0.0      # locked: theta and theta_dot held
+    np.testing.assert_allclose(xdot[:M][[0, 1, 5]], theta_dot[[0, 1, 5]], rtol=1e-15)
+    assert drives.GetOutputPort("applied_torque").Eval(ctx)[1] == 0.0
+    assert drives.GetOutputPort("torque_saturated").Eval(ctx)[1] == 0.0
+    state = drives.GetOutputPort("state").Eval(ctx)
+    assert state[M + 4] == 0.0 and state[4] == theta[4]
+    np.testing.assert_allclose(np.delete(state[M:], 4), np.delete(theta_dot, 4), rtol=1e-15)
+    # Without flags the block is the plain one.
+    plain = DriveUnits(RIG)
+    pctx = plain.CreateDefaultContext()
+    pctx.SetContinuousState(np.concatenate([theta, theta_dot, np.zeros(M)]))
+    plain.GetInputPort("torque").FixValue(pctx, torque)
+    plain.GetInputPort("wire_tension").FixValue(pctx, tension)
+    ctx0 = _drive_context(drives, theta, theta_dot, torque, tension)
+    np.testing.assert_array_equal(drives.EvalTimeDerivatives(ctx0).CopyToVector(),
+                                  plain.EvalTimeDerivatives(pctx).CopyToVector())
+    assert DriveUnits(RIG).num_input_ports() == 2
+    converted = drives.ToAutoDiffXd()
+    assert converted.num_input_ports() == 4
+
+
+# ---- closed-loop runs ------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def broken_w3():
+    return simulate(overrides=["faults=[!WireBreak {wire: w3, time: 0.3}]", "duration=0.5"])
+
+
+def test_a_wire_break_run_shows_zero_tension_from_its_time_on_and_names_it(broken_w3):
+    r = broken_w3
+    t, T = r.time, r["wire_tension"]
+    assert np.all(T[t > 0.3, 2] == 0.0) and np.all(T[t < 0.3, 2] > 100.0)
+    assert np.all(r["wire_broken"][t > 0.3, 2] == 1.0) and not r["wire_broken"][t < 0.3].any()
+    faults = r.health.check("faults")
+    assert faults.level == "warn" and faults.wires == ["w3"]
+    assert "WireBreak w3" in faults.message
+    assert "w3" not in r.health.check("slack").wires          # named as a fault, not slack
+    # The other wires' wrench no longer balances the old distribution: the body moves.
+    deviation = np.linalg.norm(r["aircraft_state"][:, :3] - r["desired_motion"][:, :3], axis=1)
+    assert deviation[t > 0.35].max() > 10 * deviation[t < 0.3].max()
+
+
+def test_the_broken_wire_drops_out_of_the_plant_wrench(broken_w3):
+    """The logged wires' wrench equals J t of the other wires' logged tensions at the logged
+    pose (J by numpy from the rig's pulleys and attachments)."""
+    from cdpr_drake.report import rotation_matrices
+
+    r = broken_w3
+    k = np.flatnonzero(r.time > 0.4)[0]
+    x = r["aircraft_state"][k]
+    Rm = rotation_matrices(x[None, 3:7])[0]
+    rr = RIG.attachments @ Rm.T
+    L = RIG.pulleys - x[:3] - rr
+    u = L / np.linalg.norm(L, axis=1)[:, None]
+    t = r["wire_tension"][k]
+    wrench = np.concatenate([u.T @ t, np.cross(rr, u).T @ t])
+    np.testing.assert_allclose(r["wire_wrench"][k], wrench, rtol=1e-9, atol=1e-6)
+
+
+def test_a_free_motor_applies_no_torque_and_its_wire_unwinds():
+    r = simulate(overrides=["faults=[!MotorFailure {drive: w4, time: 0.2, mode: free}]",
+                            "duration=0.4"])
+    t = r.time
+    assert np.all(r["torque_applied"][t > 0.2, 3] == 0.0)
+    assert np.all(np.abs(r["torque_applied"][t < 0.2, 3]) > 1.0)
+    theta = r["drive_state"][:, 3]
+    # The wire's own tension turns the reel back: theta falls (wire paid out).
+    assert theta[-1] < theta[np.flatnonzero(t >= 0.2)[0]] - 0.05
+    assert np.all(r["motor_free"][t > 0.2, 3] == 1.0)
+
+
+def test_a_locked_reel_stops():
+    r = simulate(overrides=["faults=[!MotorFailure {drive: w6, time: 0.2, mode: locked}]",
+                            "duration=0.4"])
+    t = r.time
+    after = t > 0.2
+    theta_dot = r["drive_state"][:, M + 5]
+    assert np.all(theta_dot[after] == 0.0)
+    theta = r["drive_state"][after, 5]
+    assert np.all(theta == theta[0])
+    # The others keep turning (the pitch ramp moves their wires).
+    assert np.abs(r["drive_state"][after, M + 2]).max() > 1e-3
+    assert np.all(r["reel_locked"][after, 5] == 1.0)
+
+
+def test_an_encoder_bias_moves_the_servo_by_the_bias_and_the_noise_is_seeded():
+    overrides = ["faults=[!EncoderFault {drive: w2, time: 0.1, bias: 0.01, noise: 0.001}]",
+                 "duration=0.3"]
+    r = simulate(overrides=overrides)
+    t = r.time
+    measured, true = r["measured_drive_state"], r["drive_state"]
+    error = measured[:, 1] - true[:, 1]
+    assert np.all(error[t < 0.1] == 0.0)
+    np.testing.assert_array_equal(np.delete(measured, 1, axis=1)[t > 0.1],
+                                  np.delete(true, 1, axis=1)[t > 0.1])
+    late = error[t > 0.1]
+    assert abs(late.mean() - 0.01) < 4 * 0.001 / np.sqrt(late.size) * 2 + 2e-4
+    assert 0.5e-3 < late.std() < 1.5e-3
+    # Statics of the servo against its wire (docs/model.md §13): Kp (theta_d - theta - b) =
+    # k r^2 (theta - theta_d), so theta - theta_d = -b Kp / (Kp + k r^2), between -b (the
+    # body gives way: k -> 0) and the wire's own stiffness k = EA / l0 (the body held).
+    kp, k = 10.0, EA / 0.5020
+    offset = np.mean((true[:, 1] - r["joint_reference"][:, 1])[t > 0.25])
+    assert -0.01 < offset < -0.01 * kp / (kp + k * R ** 2)
+    again = simulate(overrides=overrides)
+    np.testing.assert_array_equal(again["measured_drive_state"], measured)
+    other = simulate(overrides=overrides + ["random_seed=7"])
+    assert not np.array_equal(other["measured_drive_state"], measured)
+
+
+def test_faults_change_nothing_before_they_act():
+    """A fault at a time after the end leaves the run identical to the plain one."""
+    plain = simulate(overrides=["duration=0.2"])
+    late = simulate(overrides=["duration=0.2", "faults=[!WireBreak {wire: w1, time: 5.0}, "
+                               "!MotorFailure {drive: w2, time: 5.0, mode: locked}]"])
+    for name in ("aircraft_state", "wire_tension", "drive_state"):
+        np.testing.assert_allclose(late[name], plain[name], rtol=0, atol=1e-9)
+    assert late.health.check("faults").level == "ok"
