@@ -83,7 +83,8 @@ _FAULT_FLAGS = {"wire_broken": ("wires", "wire_faults"), "motor_free": ("drives"
 #: Sampling period [s] of a fault block's random inputs when its config has no noise_period.
 FAULT_NOISE_PERIOD = 1e-3
 
-#: Built-in control part output -> (subsystem, output port).
+#: Built-in control part output -> (subsystem, output port); ``fault_status`` only with
+#: ``tension.fault_aware``.
 CONTROL_OUTPUTS = {
     "torque": ("controller", "torque"),
     "desired_motion": ("desired_trajectory", "desired_motion"),
@@ -92,6 +93,7 @@ CONTROL_OUTPUTS = {
     "desired_tension": ("tension_optimizer", "desired_tension"),
     "tension_status": ("tension_optimizer", "tension_status"),
     "desired_wire_length": ("joint_reference", "desired_wire_length"),
+    "fault_status": ("tension_optimizer", "fault_status"),
 }
 
 #: Outputs of the top diagram: name -> (part, port of the part).

@@ -48,7 +48,8 @@ from cdpr_drake.plugins import PluginError, import_plugin, is_file_entry, resolv
 from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
 from cdpr_drake.systems.faults import EncoderFault, MotorFailure, WireBreak
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
-from cdpr_drake.systems.tension_optimizer import INFEASIBLE_POLICIES, TensionOptimizerConfig
+from cdpr_drake.systems.tension_optimizer import (
+    INFEASIBLE_POLICIES, TensionOptimizerConfig, validate_tension_config)
 from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
 from cdpr_drake.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
@@ -341,6 +342,10 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
     if t.infeasible_policy not in INFEASIBLE_POLICIES:
         fail("tension.infeasible_policy", f"is {t.infeasible_policy!r}; use one of "
                                           f"{list(INFEASIBLE_POLICIES)}")
+    try:
+        validate_tension_config(t)
+    except ValueError as e:
+        fail("tension:", str(e))
 
     for path, slot in _BLOCK_FIELDS:
         config = t.criterion if slot == "criterion" else getattr(s, path)

@@ -55,6 +55,7 @@ def signal_columns(rig) -> dict[str, list[str]]:
         "desired_wire_length": w,
         "wire_broken": w, "motor_free": w, "reel_locked": w,
         "measured_drive_state": [f"theta_{n}" for n in w] + [f"theta_dot_{n}" for n in w],
+        "fault_status": ["failed_wires", "min_tension", "distribution_exists"],
     }
 
 

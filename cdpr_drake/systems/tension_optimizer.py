@@ -18,6 +18,14 @@ Infeasible samples follow ``infeasible_policy``: "keep_nearest" (the
 least-violating tensions clipped into [eta, phi]), "hold_previous", or "fail"
 (raise, naming the time). Every infeasible sample is counted in ``tension_status``.
 
+With ``fault_aware`` the block reads the rig's ``wire_broken`` flags and, once a wire has
+been seen broken for ``fault_detection_delay`` seconds, distributes the tensions over the
+remaining wires (:class:`cdpr_drake.tension.fault_tolerant.FaultTolerantTensions`,
+docs/model.md §13): the criterion with the full bounds where it can, else with a relaxed
+minimum tension (the largest any balancing distribution has), else "no distribution exists"
+(only then does ``infeasible_policy: fail`` stop the run). Samples below the full bounds
+count as infeasible. The detector is idealised: the flags come from the fault model itself.
+
 The solver object (a MathematicalProgram built once and updated in place) is
 scratch storage, not state: every coefficient is rewritten from the context at
 each solve, so outputs are functions of the context alone.
@@ -40,11 +48,15 @@ from cdpr_drake.scalars import float_values, value_of
 from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
 from cdpr_drake.tension import tension_bounds
 from cdpr_drake.tension.criteria import StiffnessCriterion
+from cdpr_drake.tension.fault_tolerant import FaultTolerantTensions
 
 __all__ = ["TensionOptimizer", "TensionOptimizer_", "TensionOptimizerConfig",
-           "INFEASIBLE_POLICIES", "STATUS_FIELDS"]
+           "INFEASIBLE_POLICIES", "STATUS_FIELDS", "FAULT_STATUS_FIELDS",
+           "validate_tension_config"]
 
 STATUS_FIELDS = ("feasible", "infeasible_count", "violation", "objective")
+#: The ``fault_status`` output of a fault-aware block.
+FAULT_STATUS_FIELDS = ("failed_wires", "min_tension", "distribution_exists")
 INFEASIBLE_POLICIES = ("keep_nearest", "hold_previous", "fail")
 
 
@@ -64,6 +76,13 @@ class TensionOptimizerConfig:
     include_wind_estimate: add the wind block's current output (its wrench on the model at
     the actual state, as a measured-load estimate would be) to the
     feed-forward of Eq. 19 (docs/model.md §9.3; off in the paper).
+    fault_aware: read the rig's ``wire_broken`` flags and redistribute over the remaining
+    wires once a wire is known broken (docs/model.md §13).
+    fault_detection_delay: how long a wire must have been seen broken before the block
+    acts on it [s] (counted from the first tension sample that sees it; a detector on the
+    wire's tension sensor would need a few samples).
+    fault_min_tension_floor: the lowest relaxed minimum tension still called a
+    distribution [N] (0: every remaining wire at least just taut).
     """
 
     period: float = 0.01
@@ -71,9 +90,24 @@ class TensionOptimizerConfig:
     infeasible_policy: str = "keep_nearest"
     include_wind_estimate: bool = False
     bound_margin: float = 15.0
+    fault_aware: bool = False
+    fault_detection_delay: float = 0.02
+    fault_min_tension_floor: float = 0.0
 
 
 bind_config_field(TensionOptimizerConfig, "criterion", "criterion")
+
+
+def validate_tension_config(config: TensionOptimizerConfig) -> None:
+    """The fault-awareness fields (ValueError naming the field)."""
+    if not isinstance(config.fault_aware, bool):
+        raise ValueError(f"fault_aware is {config.fault_aware!r}; give true or false")
+    for name in ("fault_detection_delay", "fault_min_tension_floor"):
+        value = getattr(config, name)
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                and math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} is {value!r}; give a finite value >= 0 "
+                             f"({'s' if name.endswith('delay') else 'N'})")
 
 
 @TemplateSystem.define("TensionOptimizer_", T_list=[float, AutoDiffXd])
@@ -89,19 +123,29 @@ def TensionOptimizer_(T):
             input_ports:
             - desired_motion
             - wind_estimate
+            - wire_broken (with fault_aware)
             output_ports:
             - desired_tension
             - tension_status
+            - fault_status (with fault_aware)
 
         ``desired_motion`` (19) is [p, quaternion wxyz, V, A] in world (see reference.py);
         ``wind_estimate`` (6, present only with ``include_wind_estimate``) an aerodynamic
         wrench about O' in world; ``desired_tension``
         (m) N; ``tension_status`` (4 + m - 6): [feasible (1/0), infeasible samples so far,
         bound violation of the last sample N, objective of the last sample, lambda].
+        With ``fault_aware``: ``wire_broken`` (m), the rig's broken-wire flags (an
+        unconnected port means none); ``fault_status`` (3) :data:`FAULT_STATUS_FIELDS`:
+        the number of wires known failed, the lower tension bound used [N] (relaxed when the
+        full one is infeasible), 1.0 when a distribution exists. While wires are known
+        failed, their desired tension is 0, lambda holds the remaining wires' coordinates
+        (padded with 0) and the objective is 0 where the bounds were relaxed.
 
         Discrete state groups, in order: 0 tensions (m), 1 null-space basis N (m (m - 6),
         row-major), 2 status (as the output), 3 time of the last sample [s] (NaN before
-        the first; a re-solve at the same instant is not counted twice as infeasible).
+        the first; a re-solve at the same instant is not counted twice as infeasible);
+        with ``fault_aware`` also 4 the time each wire was first seen broken [s] (NaN:
+        not seen) and 5 the fault status (as the output).
 
         The optimisation is on float values: the AutoDiffXd instantiation solves at the
         inputs' values and holds the result with zero derivatives (the distribution is
@@ -117,6 +161,7 @@ def TensionOptimizer_(T):
             if config.infeasible_policy not in INFEASIBLE_POLICIES:
                 raise ValueError(f"infeasible_policy is {config.infeasible_policy!r}; use "
                                  f"keep_nearest, hold_previous or fail")
+            validate_tension_config(config)
             self._rig = rig
             self._config = copy.deepcopy(config)
             self._solver = build_block("criterion", config.criterion, rig)
@@ -133,10 +178,20 @@ def TensionOptimizer_(T):
             # instant (initialization event, initialize_state(), the periodic event at t = 0) is
             # not counted again as an infeasible sample.
             self._sample_time_state = self.DeclareDiscreteState(np.array([np.nan]))
+            self._broken = self._fault_tolerant = None
+            if config.fault_aware:
+                self._broken = self.DeclareVectorInputPort("wire_broken", m)
+                self._seen_state = self.DeclareDiscreteState(np.full(m, np.nan))
+                self._fault_state = self.DeclareDiscreteState(
+                    np.array([0.0, 0.0, 1.0]))
+                self._fault_tolerant = FaultTolerantTensions(
+                    rig, config.criterion, floor=config.fault_min_tension_floor)
             self.DeclareInitializationDiscreteUpdateEvent(self._update)
             self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
             self.DeclareStateOutputPort("desired_tension", self._tension_state)
             self.DeclareStateOutputPort("tension_status", self._status_state)
+            if config.fault_aware:
+                self.DeclareStateOutputPort("fault_status", self._fault_state)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, other._config, converter=converter)
@@ -175,6 +230,11 @@ def TensionOptimizer_(T):
             eta, phi = tension_bounds(rig, -ik.length_rates / rig.r,
                                       -ik.length_accelerations / rig.r)
             eta, phi = eta + self._config.bound_margin, phi - self._config.bound_margin
+            failed = self._known_failed(context, time, discrete_state)
+            if failed is not None:
+                self._update_without(failed, context, discrete_state, time, last_time,
+                                     have_previous, prev_T, N, ik.geometry, F, eta, phi, status)
+                return
             # Trusted solve: every argument is a float64 array built (and checked) above.
             result = self._solver._solve_trusted(ik.geometry, F, eta, phi, N,
                                                  prev_T if have_previous else None)
@@ -200,6 +260,56 @@ def TensionOptimizer_(T):
                 [1.0 if result.feasible else 0.0, infeasible_count, result.violation,
                  result.objective], result.lam]))
             discrete_state.get_mutable_vector(self._sample_time_state).SetFromVector([time])
+            if self._broken is not None:
+                discrete_state.get_mutable_vector(self._fault_state).SetFromVector(
+                    [0.0, float(np.min(eta)), 1.0])
+
+        def _known_failed(self, context, time, discrete_state):
+            """Flags (m) of the wires known failed at ``time`` (seen broken for at least the
+            detection delay), or None; records the first sighting in the state."""
+            if self._broken is None:
+                return None
+            seen = self._state(context, self._seen_state).copy()
+            if self._broken.HasValue(context):
+                now = float_values(self._broken.Eval(context)) > 0.5
+                seen[now & np.isnan(seen)] = time
+            discrete_state.get_mutable_vector(self._seen_state).SetFromVector(seen)
+            with np.errstate(invalid="ignore"):
+                known = time - seen >= self._config.fault_detection_delay - 1e-9
+            return known if known.any() else None
+
+        def _update_without(self, failed, context, discrete_state, time, last_time,
+                            have_previous, prev_T, N, geometry, F, eta, phi, status):
+            """The sample with the wires ``failed`` known failed (docs/model.md §13)."""
+            rig, k = self._rig, self._k
+            result = self._fault_tolerant.solve(geometry, F, eta, phi, failed,
+                                                prev_T if have_previous else None)
+            tensions = result.tensions
+            infeasible_count = status[1]
+            if not result.feasible and time != last_time:
+                infeasible_count += 1
+            if not result.exists:
+                policy = self._config.infeasible_policy
+                names = [rig.wire_names[i] for i in result.failed]
+                if policy == "fail":
+                    raise RuntimeError(
+                        f"TensionOptimizer: no tension distribution exists at t = {time:.4f} s "
+                        f"without the failed wires {names} ({result.message}); set "
+                        f"infeasible_policy to keep_nearest or hold_previous to continue")
+                if policy == "hold_previous" and have_previous:
+                    tensions = np.where(failed, 0.0, prev_T)
+            lam = np.zeros(k)
+            lam[:min(k, result.lam.size)] = result.lam[:k]
+            objective = result.objective if result.feasible else 0.0
+            discrete_state.get_mutable_vector(self._tension_state).SetFromVector(tensions)
+            discrete_state.get_mutable_vector(self._basis_state).SetFromVector(N.ravel())
+            discrete_state.get_mutable_vector(self._status_state).SetFromVector(np.concatenate([
+                [1.0 if result.feasible else 0.0, infeasible_count, result.violation,
+                 objective], lam]))
+            discrete_state.get_mutable_vector(self._sample_time_state).SetFromVector([time])
+            discrete_state.get_mutable_vector(self._fault_state).SetFromVector(
+                [float(np.count_nonzero(failed)), result.min_tension,
+                 1.0 if result.exists else 0.0])
 
     return Impl
 
