@@ -231,3 +231,20 @@ def test_the_paper_run_is_healthy():
     results = simulate(overrides=["duration=1.0"])
     assert results.health.verdict == "ok", results.health.summary()
 
+
+def test_the_readme_yaml_of_when_things_go_wrong_loads():
+    import re
+
+    from cdpr_drake.scenario import scenario_from_yaml
+    from cdpr_drake.systems.faults import EncoderFault, MotorFailure, WireBreak
+
+    with open(os.path.join(os.path.dirname(os.path.dirname(__file__)), "README.md")) as f:
+        text = f.read()
+    section = text[text.index("## When things go wrong"):text.index("## Model conventions")]
+    blocks = re.findall(r"```yaml\n(.*?)```", section, flags=re.S)
+    assert len(blocks) == 2
+    health = scenario_from_yaml(blocks[0]).health
+    assert health == HealthLimits()  # the README states the defaults
+    s = scenario_from_yaml(blocks[1])
+    assert [type(f) for f in s.faults] == [WireBreak, MotorFailure, EncoderFault]
+    assert s.tension.fault_aware and s.faults[1].mode == "locked"

@@ -68,6 +68,15 @@ def test_unknown_wires_are_refused(tmp_path, capsys):
     assert "w9" in capsys.readouterr().err
 
 
+def test_the_readme_and_model_show_the_survivability_table():
+    for name in ("README.md", os.path.join("docs", "model.md")):
+        with open(os.path.join(REPO, name), encoding="utf-8") as f:
+            text = f.read()
+        start, end = text.index(SURVIVABILITY_START), text.index(SURVIVABILITY_END)
+        block = text[start:end]
+        assert all(f"| w{i} |" in block for i in range(1, 9)), name
+
+
 def test_static_minimum_tensions_are_the_max_min_lp_at_home():
     """One value per wire; the facts themselves are checked in tests/test_fault_tolerant.py."""
     from cdpr_drake.rig import load_rig
