@@ -68,7 +68,7 @@ def run_colors(labels) -> dict:
 # Canvas
 # ---------------------------------------------------------------------------
 
-def _figure(nrows):
+def new_figure(nrows):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -78,7 +78,7 @@ def _figure(nrows):
     return fig, axes
 
 
-def _save(fig, path):
+def save_figure(fig, path):
     fig.tight_layout()
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
@@ -140,7 +140,7 @@ def pitch_figure(runs, path, colors=None, title="Pitch angle (Fig. 8)") -> list:
 
     colors = colors or run_colors(runs)
     notes, drawn = [], False
-    fig, (ax1, ax2) = _figure(2)
+    fig, (ax1, ax2) = new_figure(2)
     reference = next((r for r in runs.values() if _has(r, "desired_rpy")), None)
     if reference is not None:
         ax1.plot(reference.time, reference.column("desired_rpy", "pitch"), "k--", lw=2.2,
@@ -164,7 +164,7 @@ def pitch_figure(runs, path, colors=None, title="Pitch angle (Fig. 8)") -> list:
     ax1.set_title(title, fontsize=10)
     ax2.set_ylabel("pitch error β − β_d [mrad]")
     _finish((ax1, ax2))
-    _save(fig, path)
+    save_figure(fig, path)
     return notes
 
 
@@ -175,7 +175,7 @@ def position_error_figure(runs, path, colors=None,
 
     colors = colors or run_colors(runs)
     notes, drawn = [], False
-    fig, (ax1, ax2) = _figure(2)
+    fig, (ax1, ax2) = new_figure(2)
     for label, res in runs.items():
         if not _has(res, "aircraft_state", "desired_motion", "aircraft_rpy", "desired_rpy"):
             notes.append(_missing_note("position error", label,
@@ -192,7 +192,7 @@ def position_error_figure(runs, path, colors=None,
     ax2.set_ylabel("Z error z − z_d [mm]")
     ax1.set_title(title, fontsize=10)
     _finish((ax1, ax2))
-    _save(fig, path)
+    save_figure(fig, path)
     return notes
 
 
@@ -207,7 +207,7 @@ def tension_figure(results, rig, path, title) -> list:
                 f"{os.path.basename(path)} not written"]
     notes = [f"tension: {title}: no {name} logged; left out"
              for name in ("desired_tension", "wire_tension") if name not in results.signals]
-    fig, axes = _figure(len(panels))
+    fig, axes = new_figure(len(panels))
     limits = ((float(np.min(rig.t_min)), float(np.max(rig.t_max))) if rig is not None else ())
     for ax, (name, what) in zip(axes, panels):
         data = results[name]
@@ -220,7 +220,7 @@ def tension_figure(results, rig, path, title) -> list:
     for ax in axes:
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time [s]")
-    _save(fig, path)
+    save_figure(fig, path)
     return notes
 
 
@@ -235,7 +235,7 @@ def torque_figure(runs, rig, path, title="Motor torque command") -> list:
                         f"written"]
     tau = (float(np.min(np.minimum(np.abs(rig.tau_min), np.abs(rig.tau_max))))
            if rig is not None else None)
-    fig, axes = _figure(len(present))
+    fig, axes = new_figure(len(present))
     for ax, (label, res) in zip(axes, present.items()):
         data = res["torque_command"]
         for i, wire in enumerate(_wire_names(res, "torque_command", rig)):
@@ -248,7 +248,7 @@ def torque_figure(runs, rig, path, title="Motor torque command") -> list:
         ax.grid(True, alpha=0.3)
     axes[0].legend(ncol=4, fontsize=8, loc="best")
     axes[-1].set_xlabel("time [s]")
-    _save(fig, path)
+    save_figure(fig, path)
     return notes
 
 
@@ -279,7 +279,7 @@ def stiffness_figure(runs, rig, path, colors=None, k_desired=None, k_actual=None
     if not series:
         return notes + [f"stiffness: no run logged a pose with its tensions; "
                         f"{os.path.basename(path)} not written"]
-    fig, axes = _figure(3)
+    fig, axes = new_figure(3)
     units = ("K_XX [N/m]", "K_ZZ [N/m]", "K_ββ [N m/rad]")
     styles = {"desired": dict(lw=1.6, ls="-"), "actual": dict(lw=0.9, ls="--")}
     what = {"desired": "desired pose & tensions", "actual": "actual pose & tensions"}
@@ -293,7 +293,7 @@ def stiffness_figure(runs, rig, path, colors=None, k_desired=None, k_actual=None
     axes[0].set_title(title, fontsize=10)
     axes[0].legend(fontsize=7, loc="best")
     axes[-1].set_xlabel("time [s]")
-    _save(fig, path)
+    save_figure(fig, path)
     return notes
 
 
@@ -304,7 +304,7 @@ def wind_figure(runs, path, title="Wind wrench on the model (world frame)") -> l
     present = {label: res for label, res in runs.items() if _has(res, "aero_wrench")}
     if not present:
         return notes + [f"wind: no run logged aero_wrench; {os.path.basename(path)} not written"]
-    fig, (ax1, ax2) = _figure(2)
+    fig, (ax1, ax2) = new_figure(2)
     groups = ((0, 1, 2), ("F_x", "F_y", "F_z")), ((3, 4, 5), ("M_x", "M_y", "M_z"))
     colors = ("tab:red", "tab:green", "tab:purple")
     styles = ("-", "--", ":", "-.")
@@ -318,7 +318,7 @@ def wind_figure(runs, path, title="Wind wrench on the model (world frame)") -> l
     ax2.set_ylabel("moment about O' [N m]")
     ax1.set_title(title, fontsize=10)
     _finish((ax1, ax2), legend_size=7, ncol=2)
-    _save(fig, path)
+    save_figure(fig, path)
     return notes
 
 

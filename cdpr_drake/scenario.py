@@ -42,14 +42,17 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
+from cdpr_drake.health import HealthLimits, validate_health_limits
 from cdpr_drake.layering import (
     OverrideError, dump_document, find_bad_field, keep_union_members, override_document,
     require_mappings)
 from cdpr_drake.plugins import (
     PluginError, import_plugin, is_file_entry, plugin_module_name, resolve_plugin)
 from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
+from cdpr_drake.systems.faults import EncoderFault, MotorFailure, WireBreak
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
-from cdpr_drake.systems.tension_optimizer import INFEASIBLE_POLICIES, TensionOptimizerConfig
+from cdpr_drake.systems.tension_optimizer import (
+    INFEASIBLE_POLICIES, TensionOptimizerConfig, validate_tension_config)
 from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
 from cdpr_drake.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
@@ -60,6 +63,7 @@ __all__ = [
     "TensionOptimizerConfig",
     "PdFeedforwardConfig", "PdConfig",
     "QuasiSteadyWind", "ConstantWind", "ReplayWind",
+    "WireBreak", "MotorFailure", "EncoderFault", "HealthLimits",
     "Scenario", "ScenarioError", "load_scenario", "save_scenario", "scenario_to_yaml",
     "scenario_from_yaml", "apply_overrides", "validate_scenario", "shipped_scenarios",
     "PAPER_SCENARIO",
@@ -87,7 +91,10 @@ class Scenario:
     ``reference_period`` is the sampling period of the joint-space reference's inverse
     kinematics (Taylor-held in between, see JointSpaceReference); 0 evaluates it at
     every integrator stage.
-    ``random_seed`` seeds every Drake random source (turbulence).
+    ``random_seed`` seeds every Drake random source (turbulence, encoder noise).
+    ``faults`` lists the faults injected into the rig (blocks of the ``fault`` slot, e.g.
+    ``!WireBreak {wire: w1, time: 0.5}``; docs/model.md §13).
+    ``health`` holds the thresholds of the run-health verdict (:mod:`cdpr_drake.health`).
     """
 
     plugins: list[str] = field(default_factory=list)
@@ -102,6 +109,8 @@ class Scenario:
     wind: config_union("wind") = field(default_factory=QuasiSteadyWind)
     tension: TensionOptimizerConfig = field(default_factory=TensionOptimizerConfig)
     controller: config_union("controller") = field(default_factory=PdFeedforwardConfig)
+    faults: list[config_union("fault")] = field(default_factory=list)
+    health: HealthLimits = field(default_factory=HealthLimits)
 
     def __eq__(self, other):
         # SimulatorConfig (a bound C++ struct) compares by identity: compare its fields.
@@ -130,6 +139,7 @@ class Scenario:
 
 for _name, _slot in (("trajectory", "trajectory"), ("wind", "wind"), ("controller", "controller")):
     bind_config_field(Scenario, _name, _slot)
+bind_config_field(Scenario, "faults", "fault", many=True)
 
 
 def _block_configs(scenario):
@@ -323,6 +333,9 @@ def scenario_to_yaml(scenario: Scenario) -> str:
     blocks onto any defaults)."""
     document = yaml_load(data=yaml_dump_typed(scenario))
     keep_union_members(Scenario, document, scenario)
+    for item, config in zip(document.get("faults") or [], scenario.faults):
+        if isinstance(item, dict) and "_tag" not in item:  # the union's first member
+            item["_tag"] = "!" + type(config).__name__
     return dump_document(document)
 
 
@@ -369,6 +382,10 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
     if t.infeasible_policy not in INFEASIBLE_POLICIES:
         fail("tension.infeasible_policy", f"is {t.infeasible_policy!r}; use one of "
                                           f"{list(INFEASIBLE_POLICIES)}")
+    try:
+        validate_tension_config(t)
+    except ValueError as e:
+        fail("tension:", str(e))
 
     for path, slot in _BLOCK_FIELDS:
         config = t.criterion if slot == "criterion" else getattr(s, path)
@@ -381,6 +398,24 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
                 registration.validate(config)
             except (TypeError, ValueError) as e:
                 fail(f"{path} (!{registration.tag}):", str(e))
+
+    if not isinstance(s.faults, list):
+        fail("faults", f"is {s.faults!r}; give a list of tagged fault configs, e.g. "
+                       f"[!WireBreak {{wire: w1, time: 0.5}}]")
+    for k, config in enumerate(s.faults):
+        try:
+            registration = registration_for("fault", config)
+        except BlockError as e:
+            fail(f"faults[{k}]", f"is not a registered fault block: {e}")
+        if registration.validate is not None:
+            try:
+                registration.validate(config)
+            except ValueError as e:
+                fail(f"faults[{k}] (!{registration.tag}):", str(e))
+    try:
+        validate_health_limits(s.health)
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from None
 
     sc = s.simulator_config
     if sc.integration_scheme not in GetIntegrationSchemes():

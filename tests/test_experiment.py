@@ -216,3 +216,15 @@ def test_every_run_folder_has_its_replay(experiment):
     out, _, on_disk, _ = experiment
     for rel in on_disk["logs"].values():
         assert os.path.getsize(os.path.join(out, rel, "replay.html")) > 2e6, rel
+
+
+def test_each_run_has_a_health_verdict_in_the_summary_and_its_log_folder(experiment):
+    out, summary, on_disk, _ = experiment
+    assert list(on_disk["health"]) == ["stiffness", "min_tension", "paper"]
+    for key, health in on_disk["health"].items():
+        assert health["verdict"] == "ok", (key, health["fired"])
+        with open(os.path.join(out, "logs", key, "health.json")) as f:
+            assert json.load(f) == health
+    with open(os.path.join(out, "summary.md")) as f:
+        text = f.read()
+    assert text.index("*Run health*") < text.index("| Quantity |")

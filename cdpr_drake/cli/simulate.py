@@ -1,4 +1,7 @@
-"""``cdpr-drake simulate``: run one scenario, save its logs and its 3-D replay, print a summary."""
+"""``cdpr-drake simulate``: run one scenario, save its logs and its 3-D replay, print a summary.
+
+Prints the run-health verdict (:mod:`cdpr_drake.health`, also in ``health.json``) and exits
+with status 3 when it is ``fail`` (the logs are kept), 0 otherwise."""
 
 import os
 import sys
@@ -39,9 +42,14 @@ def run(args):
         print(f"{scenario.name}: " + format_run_summary(results, rig))
         print(f"logs written to {os.path.abspath(args.output)}")
         print(f"3-D replay: {os.path.abspath(replay)} (open it in a browser)")
+        print(results.health.format())
     if meshcat is not None:
         _replay_live(meshcat, scenario, rig, results, quiet=args.quiet)
-    return 0
+    return EXIT_FAIL if results.health.verdict == "fail" else 0
+
+
+#: Exit status of a run whose health verdict is "fail".
+EXIT_FAIL = 3
 
 
 def _rig(scenario):
@@ -81,3 +89,6 @@ def _on_error(args, error):
     if getattr(error, "partial", None) is not None:
         print(f"logs up to the failure written to {os.path.abspath(args.output)}",
               file=sys.stderr)
+        health = getattr(error.partial, "health", None)
+        if health is not None:
+            print(health.format(), file=sys.stderr)
