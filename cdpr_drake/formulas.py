@@ -48,6 +48,10 @@ __all__ = [
     "add_wire_stiffness", "stiffness_matrix", "diagonal_stiffness", "stiffness_objective",
     # aerodynamics (§10)
     "AERO_PARAMETERS", "air_data", "interpolate_coefficients", "aero_wrench",
+    # measuring the load from the wire tensions (§14)
+    "strain_gauge_sample", "encoder_sample", "reconstructed_wire_lengths",
+    "rotation_exp", "rotation_log", "rotation_quaternion", "FK_NOT_CONVERGED", "FK_SINGULAR",
+    "forward_kinematics_least_squares", "filtered_motion_difference", "aero_load_estimate",
     # loops over poses (cdpr_drake.batch)
     "wire_geometry_of_poses", "diagonal_stiffness_of_poses", "stiffness_matrix_of_poses",
     "gravity_wrench_of_poses",
@@ -771,6 +775,246 @@ def aero_wrench(x, gust, params, alpha_table, coefficient_table, min_airspeed, o
     kx, ky, kz = cross(rx, ry, rz, fx, fy, fz)
     out[0], out[1], out[2] = fx, fy, fz
     out[3], out[4], out[5] = mx + kx, my + ky, mz + kz
+
+
+# --------------------------------------------------------------------------------------------
+# Measuring the aerodynamic load from the wire tensions (docs/model.md §14).
+# --------------------------------------------------------------------------------------------
+#
+# ``gauges`` (m, 4): filter pole a = exp(-2 pi f_c T) (0: no filter), gain 1 + g, bias [N],
+# noise std [N].  ``encoders`` (m, 2): count size [rad] (0: no quantisation), bias [rad].
+# ``wires`` of :func:`reconstructed_wire_lengths` (m, 3): EA [N], r [m/rad], l0_ref [m], as
+# :func:`joint_reference`'s.
+
+#: :func:`forward_kinematics_least_squares`' codes besides the iteration count (> 0); a wire
+#: of zero length at an iterate is ``-3 - i``.
+FK_NOT_CONVERGED = 0
+FK_SINGULAR = -2
+
+
+@register_jitable
+def strain_gauge_sample(tension, filtered, noise, gauges, filtered_out, measured_out):
+    """One sample of the m strain-gauge tension sensors (docs/model.md §14): the gauge
+    amplifier's first-order low-pass ``y_k = a y_(k-1) + (1 - a) t_k`` (the exact response to
+    the tension held over the sample period, a = exp(-2 pi f_c T)) into ``filtered_out``, and
+    the reading ``(1 + g) y_k + b + sigma n_k`` [N] into ``measured_out``; t the wires'
+    tensions (m) [N], y_(k-1) ``filtered`` (m), n unit white noise (m)."""
+    for i in range(gauges.shape[0]):
+        a = gauges[i, 0]
+        y = a * filtered[i] + (1.0 - a) * tension[i]
+        filtered_out[i] = y
+        measured_out[i] = gauges[i, 1] * y + gauges[i, 2] + gauges[i, 3] * noise[i]
+
+
+@register_jitable
+def encoder_sample(drive, encoders, out):
+    """The m drive encoders' readings [rad] (docs/model.md §14): the motor angle plus the
+    encoder's bias, rounded to the nearest count, ``d round((theta + b) / d)`` (d the count
+    size 2 pi / counts per turn; d = 0 reads theta + b exactly). ``drive`` (>= m) starts with
+    the motor angles theta. The reading has zero derivative with respect to theta wherever it
+    is quantised."""
+    for i in range(encoders.shape[0]):
+        x = drive[i] + encoders[i, 1]
+        step = encoders[i, 0]
+        if step > 0.0:
+            out[i] = step * np.floor(x / step + 0.5) + 0.0 * x
+        else:
+            out[i] = x
+
+
+@register_jitable
+def reconstructed_wire_lengths(theta, tensions, wires, compensate, out):
+    """Geometric wire lengths [m] from the reel angles theta (m) [rad] and the wire tensions
+    (m) [N] (docs/model.md §6, §14): the unstretched length ``l0 = l0_ref - r theta`` (Eq. 13),
+    stretched by Hooke's law ``l = l0 (1 + t / EA)`` when ``compensate``, else ``l = l0``."""
+    for i in range(wires.shape[0]):
+        l0 = wires[i, 2] - wires[i, 1] * theta[i]
+        if compensate:
+            out[i] = l0 * (1.0 + tensions[i] / wires[i, 0])
+        else:
+            out[i] = l0 + 0.0 * tensions[i]
+
+
+@register_jitable
+def rotation_exp(wx, wy, wz):
+    """``exp([w]x)`` as a row-major 9-tuple (Rodrigues): I + (sin th / th) K + ((1 - cos th) /
+    th^2) K^2, K = [w]x, th = |w|; the series of both factors below th = 1e-8 (no square root
+    of zero, so an AutoDiffXd derivative at w = 0 is finite)."""
+    t2 = wx * wx + wy * wy + wz * wz
+    if t2 < 1e-16:
+        a = 1.0 - t2 / 6.0
+        b = 0.5 - t2 / 24.0
+    else:
+        th = np.sqrt(t2)
+        a = np.sin(th) / th
+        b = (1.0 - np.cos(th)) / t2
+    # K^2 = w w^T - th^2 I.
+    return (1.0 + b * (wx * wx - t2), -a * wz + b * wx * wy, a * wy + b * wx * wz,
+            a * wz + b * wx * wy, 1.0 + b * (wy * wy - t2), -a * wx + b * wy * wz,
+            -a * wy + b * wx * wz, a * wx + b * wy * wz, 1.0 + b * (wz * wz - t2))
+
+
+@register_jitable
+def rotation_log(D):
+    """The rotation vector w (|w| < pi) with exp([w]x) = D, D a row-major 9-tuple rotation:
+    axis and angle from sin th k = vee((D - D^T) / 2) and cos th = (tr D - 1) / 2, angle
+    atan2; the series th / sin th = 1 + th^2 / 6 below |sin th| = 1e-10."""
+    sx = 0.5 * (D[7] - D[5])
+    sy = 0.5 * (D[2] - D[6])
+    sz = 0.5 * (D[3] - D[1])
+    ss = sx * sx + sy * sy + sz * sz
+    if ss < 1e-20:
+        f = 1.0 + ss / 6.0
+    else:
+        sn = np.sqrt(ss)
+        f = np.arctan2(sn, 0.5 * (D[0] + D[4] + D[8] - 1.0)) / sn
+    return f * sx, f * sy, f * sz
+
+
+@register_jitable
+def rotation_quaternion(R, out):
+    """The unit quaternion (w, x, y, z), w >= 0, of the rotation R (3, 3) into ``out`` (4):
+    Shepperd's method (the largest of 4 w^2, 4 x^2, 4 y^2, 4 z^2 under the square root),
+    normalised."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr >= R[0, 0] and tr >= R[1, 1] and tr >= R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + tr)
+        w, x, y, z = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, \
+            (R[1, 0] - R[0, 1]) / s
+    elif R[0, 0] >= R[1, 1] and R[0, 0] >= R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        w, x, y, z = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, \
+            (R[0, 2] + R[2, 0]) / s
+    elif R[1, 1] >= R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        w, x, y, z = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, \
+            (R[1, 2] + R[2, 1]) / s
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        w, x, y, z = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, \
+            (R[1, 2] + R[2, 1]) / s, 0.25 * s
+    n = np.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        n = -n
+    out[0], out[1], out[2], out[3] = w / n, x / n, y / n, z / n
+
+
+@register_jitable
+def forward_kinematics_least_squares(p0, R0, lengths, attachments, pulleys, tolerance,
+                                     max_iterations, geometry, work, zero, p, R):
+    """Forward kinematics in the least-squares sense (docs/model.md §3, §14): the pose (p, R)
+    whose wire lengths best fit the measured ``lengths`` (m) [m], by Gauss-Newton from
+    (p0 (3), R0 (3, 3)). Each step solves (J J^T) delta = J e, e = l(pose) - lengths, by
+    Cholesky, and updates p += delta_p, R <- exp([delta_theta]x) R (world small rotation);
+    it stops after the first step with |delta| <= ``tolerance`` [m, rad]. m > 6 measured
+    lengths with errors are not consistent: the residual does not vanish, the step does.
+
+    Writes the pose into ``p`` (3) and ``R`` (3, 3); scratch ``geometry``
+    (>= WIRE_GEOMETRY_ROWS, m), ``work`` (6, 7), ``zero`` (6) zeros. Returns the number of
+    steps taken (> 0), :data:`FK_NOT_CONVERGED` after ``max_iterations`` steps,
+    :data:`FK_SINGULAR` where J J^T is not positive definite, or -3 - i where wire i has zero
+    length at an iterate.
+    """
+    m = attachments.shape[0]
+    for j in range(3):
+        p[j] = p0[j]
+        for k in range(3):
+            R[j, k] = R0[j, k]
+    tol2 = tolerance * tolerance
+    for it in range(1, max_iterations + 1):
+        bad = wire_kinematics(p, R, zero, zero, attachments, pulleys, geometry)
+        if bad >= 0:
+            return -3 - bad
+        for a in range(6):
+            for b in range(a + 1):
+                s = 0.0 * geometry[7, 0]
+                for i in range(m):
+                    s += geometry[7 + a, i] * geometry[7 + b, i]
+                work[a, b] = s
+            g = 0.0 * geometry[7, 0]
+            for i in range(m):
+                g += geometry[7 + a, i] * (geometry[6, i] - lengths[i])
+            work[a, 6] = g
+        # Cholesky J J^T = L L^T in the lower triangle, then L y = J e and L^T delta = y.
+        for j in range(6):
+            d = work[j, j]
+            for k in range(j):
+                d -= work[j, k] * work[j, k]
+            if not d > 0.0:
+                return FK_SINGULAR
+            d = np.sqrt(d)
+            work[j, j] = d
+            for i in range(j + 1, 6):
+                s = work[i, j]
+                for k in range(j):
+                    s -= work[i, k] * work[j, k]
+                work[i, j] = s / d
+        for i in range(6):
+            s = work[i, 6]
+            for k in range(i):
+                s -= work[i, k] * work[k, 6]
+            work[i, 6] = s / work[i, i]
+        for i in range(5, -1, -1):
+            s = work[i, 6]
+            for k in range(i + 1, 6):
+                s -= work[k, i] * work[k, 6]
+            work[i, 6] = s / work[i, i]
+        step2 = 0.0 * work[0, 6]
+        for j in range(6):
+            step2 += work[j, 6] * work[j, 6]
+        for j in range(3):
+            p[j] += work[j, 6]
+        E = rotation_exp(work[3, 6], work[4, 6], work[5, 6])
+        Rn = _mat3(E, matrix_tuple(R))
+        for j in range(3):
+            for k in range(3):
+                R[j, k] = Rn[3 * j + k]
+        if step2 <= tol2:
+            return it
+    return FK_NOT_CONVERGED
+
+
+@register_jitable
+def filtered_motion_difference(p, R, p_prev, R_prev, V_prev, A_prev, pole, period, V, A):
+    """Velocity and acceleration (world, true angular velocity) from two successive pose
+    estimates a ``period`` T [s] apart, each through a first-order low-pass of pole a
+    (docs/model.md §14): the raw velocity [(p - p_prev) / T; log(R R_prev^T) / T], V_k = a
+    V_(k-1) + (1 - a) raw, and A_k = a A_(k-1) + (1 - a) (V_k - V_(k-1)) / T, into ``V`` (6)
+    and ``A`` (6). R, R_prev (3, 3)."""
+    Rt, Pt = matrix_tuple(R), matrix_tuple(R_prev)
+    D = _mat3(Rt, (Pt[0], Pt[3], Pt[6], Pt[1], Pt[4], Pt[7], Pt[2], Pt[5], Pt[8]))
+    wx, wy, wz = rotation_log(D)
+    raw = ((p[0] - p_prev[0]) / period, (p[1] - p_prev[1]) / period,
+           (p[2] - p_prev[2]) / period, wx / period, wy / period, wz / period)
+    for j in range(6):
+        v = pole * V_prev[j] + (1.0 - pole) * raw[j]
+        A[j] = pole * A_prev[j] + (1.0 - pole) * (v - V_prev[j]) / period
+        V[j] = v
+
+
+@register_jitable
+def aero_load_estimate(p, R, V, A, tensions, attachments, pulleys, inertia, geometry, out):
+    """The aerodynamic wrench the wire tensions imply (docs/model.md §14), the body's
+    Newton-Euler equations (§4) solved for it: ``W_aero = M A + b(V) - W_g - J t`` [force N;
+    moment about O' N m], world, into ``out`` (6), at the pose (p (3), R (3, 3)) with spatial
+    velocity V (6) and acceleration A (6), under the tensions t (m) [N]; ``inertia`` as
+    :func:`inertial_wrench`'s, scratch ``geometry`` (WIRE_GEOMETRY_ROWS, m). Returns -1, or
+    the index of a wire of zero length (``out`` is then not written)."""
+    bad = wire_kinematics(p, R, V, A, attachments, pulleys, geometry)
+    if bad >= 0:
+        return bad
+    Rt = matrix_tuple(R)
+    inertial_wrench(Rt, V, A, inertia, out)
+    i0, i1, i2, i3, i4, i5 = out[0], out[1], out[2], out[3], out[4], out[5]
+    gravity_wrench(Rt, inertia, out)
+    g = (out[0], out[1], out[2], out[3], out[4], out[5])
+    inertial = (i0, i1, i2, i3, i4, i5)
+    for j in range(6):
+        jt = 0.0 * tensions[0]
+        for i in range(attachments.shape[0]):
+            jt += geometry[7 + j, i] * tensions[i]
+        out[j] = inertial[j] - g[j] - jt
+    return -1
 
 
 # --------------------------------------------------------------------------------------------

@@ -421,3 +421,238 @@ def test_compiled_code_lives_in_modules_that_import_no_other_package_module():
                 assert not (node.module or "").startswith("cdpr_drake"), (name, node.module)
             if isinstance(node, ast.Import):
                 assert not any(a.name.startswith("cdpr_drake") for a in node.names), name
+
+
+# ---- measuring the load from the wire tensions (docs/model.md §14) -------------------------
+
+def _pose(rng, scale=1.0):
+    p = RIG.home_position + rng.normal(scale=0.01 * scale, size=3)
+    return p, RollPitchYaw(*rng.normal(scale=0.1 * scale, size=3)).ToRotationMatrix().matrix()
+
+
+def _fk(p0, R0, lengths, tolerance=1e-13, max_iterations=30, compile_it=True):
+    fk = compiled(formulas.forward_kinematics_least_squares) if compile_it else \
+        formulas.forward_kinematics_least_squares
+    dtype = object if lengths.dtype == object else float
+    p, R = np.empty(3, dtype), np.empty((3, 3), dtype)
+    code = fk(np.asarray(p0), np.asarray(R0), lengths, RIG.attachments, RIG.pulleys, tolerance,
+              max_iterations, np.empty((13, M), dtype), np.empty((6, 7), dtype), np.zeros(6),
+              p, R)
+    return code, p, R
+
+
+def test_rotation_exp_log_and_quaternion_are_drakes():
+    from pydrake.common.eigen_geometry import AngleAxis
+
+    rng = np.random.default_rng(14)
+    for scale in (1e-12, 1e-9, 1e-3, 0.5, 2.5):
+        w = rng.normal(size=3)
+        w *= scale / np.linalg.norm(w)
+        R = np.array(compiled(formulas.rotation_exp)(*w)).reshape(3, 3)
+        expected = RotationMatrix(AngleAxis(np.linalg.norm(w), w / np.linalg.norm(w))).matrix()
+        np.testing.assert_allclose(R, expected, atol=1e-15)
+        np.testing.assert_allclose(compiled(formulas.rotation_log)(tuple(expected.ravel())), w,
+                                   rtol=1e-9, atol=1e-17)
+        q = np.empty(4)
+        compiled(formulas.rotation_quaternion)(expected, q)
+        drake_q = RotationMatrix(expected).ToQuaternion().wxyz()
+        np.testing.assert_allclose(q, drake_q * np.sign(drake_q[0]), atol=1e-15)
+    for rpy in ([3.0, 0.1, -3.0], [0.1, 1.5, 0.2], [-2.9, -0.3, 1.4]):   # every Shepperd branch
+        R = RollPitchYaw(rpy).ToRotationMatrix().matrix()
+        q = np.empty(4)
+        compiled(formulas.rotation_quaternion)(R, q)
+        assert q[0] >= 0
+        np.testing.assert_allclose(_drake_rotation(q), R, atol=1e-15)
+    # At w = 0 the AutoDiffXd derivative of exp is the skew matrix of the seed (no 0/0).
+    w = InitializeAutoDiff(np.zeros(3)).ravel()
+    dR = ExtractGradient(np.array(formulas.rotation_exp(*w)))
+    skews = [np.array(formulas.skew(*e)) for e in np.eye(3)]
+    np.testing.assert_allclose(dR, np.column_stack(skews), atol=1e-15)
+
+
+def test_forward_kinematics_least_squares_fits_consistent_and_inconsistent_lengths():
+    """Consistent lengths: the pose they come from (and the same pose as
+    kinematics.forward_kinematics, the exact-fit Levenberg-Marquardt). Inconsistent ones: the
+    least-squares optimum, J e = 0, the point scipy's least_squares finds."""
+    from scipy.optimize import least_squares
+
+    from cdpr_drake.kinematics import _exp_so3, forward_kinematics, wire_geometry
+
+    rng = np.random.default_rng(9)
+    for _ in range(5):
+        p_true, R_true = _pose(rng)
+        lengths = wire_geometry(RIG, p_true, R_true).lengths
+        code, p, R = _fk(RIG.home_position, np.eye(3), lengths)
+        assert code > 0
+        np.testing.assert_allclose(p, p_true, atol=1e-12)
+        np.testing.assert_allclose(R, R_true, atol=1e-12)
+        exact = forward_kinematics(RIG, lengths)
+        np.testing.assert_allclose(p, exact.position, atol=1e-11)
+        # Warm-started from a pose 0.1 mm away it takes a few steps.
+        assert 0 < _fk(p_true + 1e-4, R_true, lengths)[0] <= 4
+        noisy = lengths + rng.normal(scale=2e-5, size=M)
+        code, p, R = _fk(p_true, R_true, noisy)
+        assert code > 0
+        geo = wire_geometry(RIG, p, R)
+        e = geo.lengths - noisy
+        assert np.max(np.abs(e)) > 1e-6                       # a real residual, and yet
+        np.testing.assert_allclose(geo.J @ e, 0.0, atol=1e-15)  # the normal equations hold
+
+        def residual(x):
+            return wire_geometry(RIG, p_true + x[:3], _exp_so3(x[3:]) @ R_true).lengths - noisy
+
+        fit = least_squares(residual, np.zeros(6), xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        np.testing.assert_allclose(p, p_true + fit.x[:3], atol=1e-10)
+
+
+def test_forward_kinematics_least_squares_reports_failures():
+    lengths = np.full(M, 5.0)     # far longer than the rig: no pose fits
+    code, _, _ = _fk(RIG.home_position, np.eye(3), lengths, max_iterations=3)
+    assert code == formulas.FK_NOT_CONVERGED or code == formulas.FK_SINGULAR or code <= -3
+    # A seed with an attachment on its pulley: wire w1's pulley is at the origin.
+    p_on_pulley = -np.eye(3) @ RIG.attachments[0] + RIG.pulleys[0]
+    code, _, _ = _fk(p_on_pulley, np.eye(3), np.full(M, 0.5))
+    assert code == -3 - 0
+
+
+def test_forward_kinematics_least_squares_in_autodiff_is_the_implicit_function_derivative():
+    """d pose / d lengths at a consistent fit is (J^T)^+ with a minus: l(pose) = lengths and
+    dl = -J^T [dp; dtheta], so [dp; dtheta] = -(J J^T)^-1 J dl."""
+    from cdpr_drake.kinematics import wire_geometry
+
+    rng = np.random.default_rng(21)
+    p_true, R_true = _pose(rng)
+    geo = wire_geometry(RIG, p_true, R_true)
+    lengths = InitializeAutoDiff(geo.lengths).ravel()
+    code, p, R = _fk(p_true + 1e-4, R_true, lengths, compile_it=False)
+    assert code > 0
+    np.testing.assert_allclose(ExtractValue(p).ravel(), p_true, atol=1e-12)
+    J = geo.J
+    expected = -np.linalg.solve(J @ J.T, J)
+    np.testing.assert_allclose(ExtractGradient(p), expected[:3], rtol=0, atol=1e-9)
+    # The rotation's derivative: dR = [dtheta]x R.
+    dR = ExtractGradient(R.ravel())
+    for k in range(M):
+        np.testing.assert_allclose(dR[:, k].reshape(3, 3),
+                                   np.array(formulas.skew(*expected[3:, k])).reshape(3, 3) @ R_true,
+                                   atol=1e-9)
+
+
+def test_reconstructed_lengths_are_the_elastic_wires_geometric_lengths():
+    """From the ElasticWires block's own tensions and the drive angles, l0 (1 + t / EA) is
+    the geometric length; without the stretch it is short by t l0 / EA."""
+    from cdpr_drake.systems.wires import ElasticWires
+
+    rng = np.random.default_rng(5)
+    wires = ElasticWires(RIG)
+    ctx = wires.CreateDefaultContext()
+    x = aircraft_state_vector(RIG.home_position + rng.normal(scale=1e-4, size=3),
+                              rng.normal(scale=1e-4, size=3))
+    theta = rng.uniform(0.1, 0.6, M)           # reeled in 1-6 mm: every wire taut
+    wires.GetInputPort("aircraft_state").FixValue(ctx, x)
+    wires.GetInputPort("drive_state").FixValue(ctx, np.r_[theta, np.zeros(M)])
+    t = wires.GetOutputPort("wire_tension").Eval(ctx)
+    assert np.all(t > 10)
+    constants = np.column_stack([RIG.ea, RIG.r, wires.unstretched_length_at_zero])
+    out = np.empty(M)
+    compiled(formulas.reconstructed_wire_lengths)(theta, t, constants, True, out)
+    np.testing.assert_allclose(out, wires.GetOutputPort("wire_length").Eval(ctx), rtol=1e-14)
+    compiled(formulas.reconstructed_wire_lengths)(theta, t, constants, False, out)
+    l0 = wires.unstretched_lengths(theta)
+    np.testing.assert_allclose(out, l0, rtol=1e-15)
+
+
+def test_aero_load_estimate_returns_the_wrench_the_plant_was_given():
+    """The plant block (Newton-Euler solved through the centre of gravity, checked against
+    MultibodyPlant) accelerates the body under wires J t plus an aerodynamic wrench W; the
+    estimate from t at that pose, velocity and acceleration is W."""
+    from cdpr_drake.dynamics import inertia_constants
+    from cdpr_drake.kinematics import wire_geometry
+    from cdpr_drake.systems.aircraft import AircraftPlant
+
+    rng = np.random.default_rng(8)
+    plant = AircraftPlant(RIG)
+    for _ in range(4):
+        p, R = _pose(rng)
+        v, w = rng.normal(scale=0.2, size=3), rng.normal(scale=1.0, size=3)
+        t = rng.uniform(10, 1200, M)
+        W = rng.normal(scale=[5, 5, 20, 0.5, 0.5, 0.5])
+        ctx = plant.CreateDefaultContext()
+        plant.set_aircraft_state(ctx, p, RotationMatrix(R), v, w)
+        plant.GetInputPort("wire_wrench").FixValue(ctx, wire_geometry(RIG, p, R).J @ t)
+        plant.GetInputPort("aero_wrench").FixValue(ctx, W)
+        A = plant.EvalTimeDerivatives(ctx).CopyToVector()[7:13]
+        out = np.empty(6)
+        bad = compiled(formulas.aero_load_estimate)(p, R, np.r_[v, w], A, t, RIG.attachments,
+                                                    RIG.pulleys, inertia_constants(RIG),
+                                                    np.empty((13, M)), out)
+        assert bad == -1
+        np.testing.assert_allclose(out, W, rtol=1e-9, atol=1e-9)
+
+
+def test_strain_gauge_and_encoder_samples_by_hand():
+    rng = np.random.default_rng(2)
+    gauges = np.column_stack([rng.uniform(0, 0.9, M), 1 + rng.normal(scale=0.01, size=M),
+                              rng.normal(size=M), rng.uniform(0, 2, M)])
+    t, y0, n = rng.uniform(10, 1000, M), rng.uniform(10, 1000, M), rng.normal(size=M)
+    y, reading = np.empty(M), np.empty(M)
+    compiled(formulas.strain_gauge_sample)(t, y0, n, gauges, y, reading)
+    a = gauges[:, 0]
+    np.testing.assert_allclose(y, a * y0 + (1 - a) * t, rtol=1e-15)
+    np.testing.assert_allclose(reading, gauges[:, 1] * y + gauges[:, 2] + gauges[:, 3] * n,
+                               rtol=1e-15)
+    step = 2 * np.pi / 4096
+    encoders = np.column_stack([np.r_[np.full(M - 1, step), 0.0], rng.normal(scale=0.01, size=M)])
+    drive = np.r_[rng.uniform(-3, 3, M), rng.normal(size=M)]
+    out = np.empty(M)
+    compiled(formulas.encoder_sample)(drive, encoders, out)
+    x = drive[:M] + encoders[:, 1]
+    np.testing.assert_allclose(out[:-1], np.round(x[:-1] / step) * step, rtol=0, atol=1e-15)
+    assert np.all(np.abs(out[:-1] - x[:-1]) <= step / 2 + 1e-15)
+    assert out[-1] == x[-1]                                   # no quantisation
+
+
+def test_filtered_motion_difference_by_hand():
+    """Constant velocity and angular velocity: the raw difference is exact; the low-passes
+    follow y_k = a y_(k-1) + (1 - a) x_k, so from V_prev = 0 the velocity is (1 - a) V and
+    the acceleration (1 - a)^2 V / T."""
+    from cdpr_drake.kinematics import _exp_so3
+
+    v, w, T = np.array([0.1, -0.2, 0.05]), np.array([0.3, -1.1, 0.4]), 0.002
+    p_prev, R_prev = _pose(np.random.default_rng(4))
+    p, R = p_prev + v * T, _exp_so3(w * T) @ R_prev
+    for a in (0.0, 0.7):
+        V, A = np.empty(6), np.empty(6)
+        compiled(formulas.filtered_motion_difference)(p, R, p_prev, R_prev, np.zeros(6),
+                                                      np.zeros(6), a, T, V, A)
+        np.testing.assert_allclose(V, (1 - a) * np.r_[v, w], rtol=1e-9)
+        np.testing.assert_allclose(A, (1 - a) ** 2 * np.r_[v, w] / T, rtol=1e-9)
+
+
+def test_the_load_formulas_compiled_equal_the_same_source_uncompiled():
+    from cdpr_drake.dynamics import inertia_constants
+
+    rng = np.random.default_rng(6)
+    p, R = _pose(rng)
+    t = rng.uniform(10, 1000, M)
+    cases = [
+        (formulas.aero_load_estimate, [p, R, rng.normal(size=6), rng.normal(size=6), t,
+                                       RIG.attachments, RIG.pulleys, inertia_constants(RIG),
+                                       np.empty((13, M)), np.empty(6)], (9,)),
+        (formulas.forward_kinematics_least_squares,
+         [RIG.home_position, np.eye(3), rng.uniform(0.45, 0.8, M), RIG.attachments, RIG.pulleys,
+          1e-12, 20, np.empty((13, M)), np.empty((6, 7)), np.zeros(6), np.empty(3),
+          np.empty((3, 3))], (10, 11)),
+        (formulas.filtered_motion_difference, [p, R, p + 1e-4, np.eye(3), rng.normal(size=6),
+                                               rng.normal(size=6), 0.3, 0.002, np.empty(6),
+                                               np.empty(6)], (8, 9)),
+        (formulas.reconstructed_wire_lengths, [rng.normal(size=M), t, np.column_stack(
+            [RIG.ea, RIG.r, rng.uniform(0.4, 0.8, M)]), True, np.empty(M)], (4,)),
+    ]
+    for formula, args, outputs in cases:
+        a = [v.copy() if isinstance(v, np.ndarray) else v for v in args]
+        b = [v.copy() if isinstance(v, np.ndarray) else v for v in args]
+        assert compiled(formula)(*a) == formula(*b), formula.__name__
+        for i in outputs:
+            np.testing.assert_allclose(a[i], b[i], rtol=1e-12, atol=1e-13,
+                                       err_msg=formula.__name__)
