@@ -40,6 +40,12 @@ The slots (m = number of wires; sizes are of vector-valued ports):
     A tension solver object (the :class:`~cdpr_drake.tension.TensionSolver` interface): an
     attribute ``m`` (the number of wires) and ``solve(geometry, F, eta, phi, N=None,
     previous_tensions=None) -> TensionResult``. The TensionOptimizer block calls it.
+``sensor``
+    A System of the balance (a scenario's ``balance.tension_sensor`` and ``balance.encoder``,
+    docs/model.md §14). Inputs named like rig outputs are connected to them: ``wire_tension``
+    (m) N, ``drive_state`` (2m), ``aircraft_state`` (13), ...; random input ports are fed like
+    the wind's, sampled at the block's periodic update period. Outputs ``measured_tension`` (m)
+    N (a tension sensor) and/or ``measured_angle`` (m) rad, the motor angles (an encoder).
 
 Input ports a block does not declare are left unconnected; input ports outside the contract are
 exported from the diagram (see :func:`cdpr_drake.diagram.build_diagram`). A block that breaks its
@@ -458,3 +464,12 @@ declare_slot(Slot(
     "criterion", "the tension distribution, an object with m (number of wires) and "
                  "solve(geometry, F, eta, phi, N=None, previous_tensions=None) -> TensionResult",
     system=False, adapt=_check_tension_solver))
+
+declare_slot(Slot(
+    "sensor", "a balance sensor, a System reading rig outputs by input-port name; random input "
+              "ports are fed by seeded RandomSources",
+    inputs=(Port("wire_tension", "m", meaning="N"),
+            Port("drive_state", "2m", meaning="[theta, theta_dot] rad, rad/s"),
+            Port("aircraft_state", "13", meaning="[p_WO, quaternion wxyz, v_WO, w_WB], world")),
+    outputs=(Port("measured_tension", "m", meaning="N"),
+             Port("measured_angle", "m", meaning="motor angles, rad"))))

@@ -1,0 +1,342 @@
+"""The balance's sensors: strain-gauge tension sensors on the wires and encoders on the drives.
+
+The suspension doubles as a wind-tunnel balance (docs/model.md §14): the load on the model is
+computed from what these blocks measure. Each block is sampled at its config's ``period`` and
+holds its reading in discrete state between samples (no direct feedthrough); the ideal ones
+pass the true signal through unchanged. All are TemplateSystems over float and AutoDiffXd, and
+their formulas are :func:`cdpr_drake.formulas.strain_gauge_sample` and
+:func:`~cdpr_drake.formulas.encoder_sample`.
+
+* :class:`StrainGaugeSensor` -> :data:`StrainGauges`: per wire i, the gauge amplifier's
+  first-order low-pass y of the tension t (-3 dB at ``bandwidth``), read as
+  ``(1 + g_i) y + b_i + sigma n``. The calibration errors g_i (gain) and b_i (bias, N) are
+  fixed for a run: drawn once per gauge, g_i ~ N(0, gain_error_std^2) and
+  b_i ~ N(0, bias_std^2), from numpy's ``default_rng(calibration_seed)``. The white noise n
+  (unit Gaussian, one sample per period) enters through the random input port
+  ``tension_noise``, which the diagram feeds from a Drake RandomSource seeded from the
+  scenario's ``random_seed``.
+* :class:`QuantizedEncoder` -> :data:`Encoders`: the motor angle theta plus a bias, rounded to
+  the nearest of ``counts_per_turn`` counts per motor turn. On the seed rig (r = 0.01 m/rad)
+  4096 counts are 15 um of wire per count.
+* :class:`IdealTensionSensor`, :class:`IdealEncoder` -> :data:`IdealSensor`: the true tension
+  and motor angle, exactly and continuously (the estimator samples them).
+
+The four configs are registered for the ``sensor`` slot here (:mod:`cdpr_drake.blocks`); a
+scenario's ``balance.tension_sensor`` and ``balance.encoder`` name one each.
+"""
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.common import RandomDistribution
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cdpr_drake import formulas
+from cdpr_drake.blocks import register_block
+from cdpr_drake.scalars import dtype_of, formula_for, vector_reader
+
+__all__ = ["StrainGaugeSensor", "IdealTensionSensor", "QuantizedEncoder", "IdealEncoder",
+           "StrainGauges", "StrainGauges_", "Encoders", "Encoders_", "IdealSensor",
+           "IdealSensor_", "gauge_constants", "encoder_constants"]
+
+
+@dataclass
+class StrainGaugeSensor:
+    """A strain-gauge tension sensor on every wire, sampled every ``period`` [s].
+
+    ``bandwidth`` [Hz]: -3 dB frequency of the amplifier's first-order low-pass (0: none);
+    ``gain_error_std`` (relative) and ``bias_std`` [N]: spread of each gauge's calibration
+    errors, drawn once per gauge with ``calibration_seed``; ``noise_std`` [N]: white noise per
+    sample. The defaults are of a 1.2 kN load cell read at 500 Hz, without an in-situ
+    calibration of the whole balance: 0.2 % gain, 0.5 N bias, 0.2 N noise, 100 Hz bandwidth
+    (below the 250 Hz Nyquist frequency; the wire mode is at 180-215 Hz, docs/model.md §11).
+    """
+
+    period: float = 0.002
+    bandwidth: float = 100.0
+    gain_error_std: float = 0.002
+    bias_std: float = 0.5
+    noise_std: float = 0.2
+    calibration_seed: int = 1
+
+
+@dataclass
+class IdealTensionSensor:
+    """The wires' tensions exactly, with no delay."""
+
+
+@dataclass
+class QuantizedEncoder:
+    """An encoder on every motor, sampled every ``period`` [s]: ``counts_per_turn`` per motor
+    turn (0: no quantisation), ``bias`` [rad] added before rounding (one value for every drive
+    or one per drive)."""
+
+    period: float = 0.002
+    counts_per_turn: int = 4096
+    bias: list[float] = field(default_factory=lambda: [0.0])
+
+
+@dataclass
+class IdealEncoder:
+    """The motor angles exactly, with no delay."""
+
+
+def _check_period(period, owner):
+    if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+        raise ValueError(f"{owner}.period is {period!r}; give the sampling period [s] > 0 "
+                         f"(e.g. 0.002, the scenario's log period)")
+
+
+def _check_non_negative(config, name, unit):
+    value = getattr(config, name)
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+        raise ValueError(f"{type(config).__name__}.{name} is {value!r}; give a finite value "
+                         f">= 0 [{unit}]")
+
+
+def _validate_gauges(config: StrainGaugeSensor) -> None:
+    _check_period(config.period, "StrainGaugeSensor")
+    for name, unit in (("bandwidth", "Hz; 0 for no filter"), ("gain_error_std", "relative"),
+                       ("bias_std", "N"), ("noise_std", "N")):
+        _check_non_negative(config, name, unit)
+    if isinstance(config.calibration_seed, bool) or not isinstance(config.calibration_seed, int):
+        raise ValueError(f"StrainGaugeSensor.calibration_seed is {config.calibration_seed!r}; "
+                         f"give an integer")
+
+
+def _validate_encoders(config: QuantizedEncoder) -> None:
+    _check_period(config.period, "QuantizedEncoder")
+    counts = config.counts_per_turn
+    if isinstance(counts, bool) or not isinstance(counts, int) or counts < 0:
+        raise ValueError(f"QuantizedEncoder.counts_per_turn is {counts!r}; give an integer "
+                         f">= 0 (0: no quantisation)")
+    bias = config.bias
+    if not (isinstance(bias, list) and bias and all(
+            isinstance(b, (int, float)) and math.isfinite(b) for b in bias)):
+        raise ValueError(f"QuantizedEncoder.bias is {bias!r}; give a list of finite angles "
+                         f"[rad], one for every drive or one per drive")
+
+
+def gauge_constants(rig, config: StrainGaugeSensor) -> np.ndarray:
+    """The (m, 4) constants of :func:`cdpr_drake.formulas.strain_gauge_sample`: filter pole
+    a = exp(-2 pi f_c T) (0 without a filter), gain 1 + g_i, bias b_i [N], noise std [N], with
+    g_i and b_i drawn as the config says."""
+    _validate_gauges(config)
+    m = rig.num_wires
+    draws = np.random.default_rng(config.calibration_seed).standard_normal((2, m))
+    pole = (math.exp(-2.0 * math.pi * config.bandwidth * config.period)
+            if config.bandwidth > 0 else 0.0)
+    return np.ascontiguousarray(np.column_stack([
+        np.full(m, pole), 1.0 + config.gain_error_std * draws[0], config.bias_std * draws[1],
+        np.full(m, float(config.noise_std))]))
+
+
+def encoder_constants(rig, config: QuantizedEncoder) -> np.ndarray:
+    """The (m, 2) constants of :func:`cdpr_drake.formulas.encoder_sample`: count size
+    2 pi / counts_per_turn [rad] (0 without quantisation) and bias [rad]."""
+    _validate_encoders(config)
+    m = rig.num_wires
+    bias = np.asarray(config.bias, float)
+    if bias.size not in (1, m):
+        raise ValueError(f"QuantizedEncoder.bias has {bias.size} values; give one for every "
+                         f"drive or one per drive ({m})")
+    step = 2.0 * math.pi / config.counts_per_turn if config.counts_per_turn > 0 else 0.0
+    return np.ascontiguousarray(np.column_stack([np.full(m, step),
+                                                 np.broadcast_to(bias, (m,))]))
+
+
+@TemplateSystem.define("StrainGauges_", T_list=[float, AutoDiffXd])
+def StrainGauges_(T):
+    """Template over the scalar type; use :data:`StrainGauges` (float)."""
+
+    class Impl(LeafSystem_[T]):
+        """The m strain-gauge tension sensors of a :class:`StrainGaugeSensor`, sampled.
+
+        .. pydrake_system::
+
+            name: StrainGauges
+            input_ports:
+            - wire_tension
+            - tension_noise
+            output_ports:
+            - measured_tension
+
+        ``wire_tension`` (m) the wires' tensions [N]; ``tension_noise`` (m, random, unit
+        Gaussian; declared only with ``noise_std`` > 0); ``measured_tension`` (m) [N], the
+        reading of the last sample (no direct feedthrough). Samples at t = 0, T, 2T, ... and
+        at initialization, where the filter starts settled at the input (y = t).
+
+        Discrete state groups: 0 the filtered tensions y (m), 1 the readings (m).
+        """
+
+        def _construct(self, rig, config: StrainGaugeSensor = None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            config = StrainGaugeSensor() if config is None else copy.deepcopy(config)
+            self._rig, self._config = rig, config
+            m = rig.num_wires
+            self._gauges = gauge_constants(rig, config)
+            self._dtype = dtype_of(T)
+            self._sample_gauges = formula_for(T, formulas.strain_gauge_sample)
+            self._read = vector_reader(T)
+            self._tension = self.DeclareVectorInputPort("wire_tension", m)
+            self._noise = (self.DeclareVectorInputPort("tension_noise", m,
+                                                       RandomDistribution.kGaussian)
+                           if config.noise_std > 0 else None)
+            self._zero_noise = np.zeros(m)
+            self._filtered = self.DeclareDiscreteState(m)
+            self._reading = self.DeclareDiscreteState(m)
+            self._out = (np.empty(m, self._dtype), np.empty(m, self._dtype))
+            self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+            self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
+            self.DeclareStateOutputPort("measured_tension", self._reading)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._rig, other._config, converter=converter)
+
+        @property
+        def config(self) -> StrainGaugeSensor:
+            return copy.deepcopy(self._config)
+
+        @property
+        def gauge_constants(self) -> np.ndarray:
+            """(m, 4): filter pole, gain 1 + g_i, bias b_i [N], noise std [N] (a copy)."""
+            return self._gauges.copy()
+
+        def _sample(self, context, discrete_state, filtered):
+            noise = self._zero_noise if self._noise is None else self._noise.Eval(context)
+            y, reading = self._out
+            self._sample_gauges(self._tension.Eval(context), filtered, noise, self._gauges,
+                                y, reading)
+            discrete_state.get_mutable_vector(self._filtered).SetFromVector(y)
+            discrete_state.get_mutable_vector(self._reading).SetFromVector(reading)
+
+        def _initialize(self, context, discrete_state):
+            self._sample(context, discrete_state, self._tension.Eval(context))
+
+        def _update(self, context, discrete_state):
+            self._sample(context, discrete_state,
+                         self._read(context.get_discrete_state(self._filtered)))
+
+    return Impl
+
+
+StrainGauges = StrainGauges_[None]
+"""The float instantiation of :data:`StrainGauges_`."""
+
+
+@TemplateSystem.define("Encoders_", T_list=[float, AutoDiffXd])
+def Encoders_(T):
+    """Template over the scalar type; use :data:`Encoders` (float)."""
+
+    class Impl(LeafSystem_[T]):
+        """The m drive encoders of a :class:`QuantizedEncoder`, sampled.
+
+        .. pydrake_system::
+
+            name: Encoders
+            input_ports:
+            - drive_state
+            output_ports:
+            - measured_angle
+
+        ``drive_state`` (2m) [theta, theta_dot] [rad, rad/s]; ``measured_angle`` (m) [rad],
+        the reading of the last sample (no direct feedthrough), sampled at t = 0, T, 2T, ...
+        and at initialization. Discrete state: the readings (m).
+        """
+
+        def _construct(self, rig, config: QuantizedEncoder = None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            config = QuantizedEncoder() if config is None else copy.deepcopy(config)
+            self._rig, self._config = rig, config
+            m = rig.num_wires
+            self._encoders = encoder_constants(rig, config)
+            self._sample_encoders = formula_for(T, formulas.encoder_sample)
+            self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
+            self._reading = self.DeclareDiscreteState(m)
+            self._out = np.empty(m, dtype_of(T))
+            self.DeclareInitializationDiscreteUpdateEvent(self._update)
+            self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
+            self.DeclareStateOutputPort("measured_angle", self._reading)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._rig, other._config, converter=converter)
+
+        @property
+        def config(self) -> QuantizedEncoder:
+            return copy.deepcopy(self._config)
+
+        def _update(self, context, discrete_state):
+            self._sample_encoders(self._drive.Eval(context), self._encoders, self._out)
+            discrete_state.get_mutable_vector(self._reading).SetFromVector(self._out)
+
+    return Impl
+
+
+Encoders = Encoders_[None]
+"""The float instantiation of :data:`Encoders_`."""
+
+
+@TemplateSystem.define("IdealSensor_", T_list=[float, AutoDiffXd])
+def IdealSensor_(T):
+    """Template over the scalar type; use :data:`IdealSensor` (float)."""
+
+    class Impl(LeafSystem_[T]):
+        """A perfect sensor: the first ``size`` entries of the input ``source`` (of
+        ``source_size`` entries) as the output ``name``, with direct feedthrough.
+
+        .. pydrake_system::
+
+            name: IdealSensor
+            input_ports:
+            - <source>
+            output_ports:
+            - <name>
+        """
+
+        def _construct(self, source, source_size, name, size, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._args = (source, source_size, name, size)
+            self._size = size
+            self._input = self.DeclareVectorInputPort(source, source_size)
+            self.DeclareVectorOutputPort(name, size, self._calc,
+                                         prerequisites_of_calc={self._input.ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._args, converter=converter)
+
+        def _calc(self, context, output):
+            output.SetFromVector(self._input.Eval(context)[:self._size])
+
+    return Impl
+
+
+IdealSensor = IdealSensor_[None]
+"""The float instantiation of :data:`IdealSensor_`."""
+
+
+# ---- the sensor slot -------------------------------------------------------------------------
+
+@register_block("sensor", StrainGaugeSensor, validate=_validate_gauges)
+def build_strain_gauges(config: StrainGaugeSensor, rig):
+    return StrainGauges(rig, config)
+
+
+@register_block("sensor", IdealTensionSensor)
+def build_ideal_tension_sensor(config: IdealTensionSensor, rig):
+    m = rig.num_wires
+    return IdealSensor("wire_tension", m, "measured_tension", m)
+
+
+@register_block("sensor", QuantizedEncoder, validate=_validate_encoders)
+def build_encoders(config: QuantizedEncoder, rig):
+    return Encoders(rig, config)
+
+
+@register_block("sensor", IdealEncoder)
+def build_ideal_encoder(config: IdealEncoder, rig):
+    m = rig.num_wires
+    return IdealSensor("drive_state", 2 * m, "measured_angle", m)
