@@ -46,6 +46,12 @@ The slots (m = number of wires; sizes are of vector-valued ports):
     (m) N, ``drive_state`` (2m), ``aircraft_state`` (13), ...; random input ports are fed like
     the wind's, sampled at the block's periodic update period. Outputs ``measured_tension`` (m)
     N (a tension sensor) and/or ``measured_angle`` (m) rad, the motor angles (an encoder).
+``estimator``
+    A System of the balance (``balance.estimator``): inputs ``measured_tension`` (m),
+    ``measured_angle`` (m) and ``desired_motion`` (19), each connected when declared (other
+    inputs named like rig outputs too); output ``estimated_aero_wrench`` (6) [force N; moment
+    about O' N m], world, and optionally ``estimated_motion`` (19), the pose, velocity and
+    acceleration it used, laid out as ``desired_motion``.
 
 Input ports a block does not declare are left unconnected; input ports outside the contract are
 exported from the diagram (see :func:`cdpr_drake.diagram.build_diagram`). A block that breaks its
@@ -473,3 +479,12 @@ declare_slot(Slot(
             Port("aircraft_state", "13", meaning="[p_WO, quaternion wxyz, v_WO, w_WB], world")),
     outputs=(Port("measured_tension", "m", meaning="N"),
              Port("measured_angle", "m", meaning="motor angles, rad"))))
+
+declare_slot(Slot(
+    "estimator", "the balance's load estimator, a System",
+    inputs=(Port("measured_tension", "m", meaning="N"),
+            Port("measured_angle", "m", meaning="motor angles, rad"),
+            Port("desired_motion", "19", meaning="[p_WO, quaternion wxyz, V, A], world")),
+    outputs=(Port("estimated_aero_wrench", "6", required=True,
+                  meaning="[force N; moment about O' N m], world"),
+             Port("estimated_motion", "19", meaning="[p_WO, quaternion wxyz, V, A], world"))))
