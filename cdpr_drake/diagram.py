@@ -22,7 +22,8 @@ RussTedrake/manipulation's station::
 any System with a ``torque`` output (m): its inputs named like rig outputs are connected to
 them (``wind_estimate`` to ``aero_wrench``). ``callbacks`` run before ``Build`` with the builder
 and the parts, to add and connect more blocks. Every input port still unconnected at the end
-is exported from the top diagram, never a build error.
+is exported from the top diagram, never a build error. A scenario whose ``balance.enabled``
+gets a third part, ``balance`` (:mod:`cdpr_drake.balance`: sensors and load estimator).
 
 Exported diagram outputs (stable, when the parts have them): :data:`EXPORTED_OUTPUTS`. The
 logged signals are every output of the two parts (the control part's ``torque`` is logged as
@@ -40,6 +41,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, PortDataType, Sys
 from pydrake.systems.primitives import (
     AddRandomInputs, LogVectorOutput, Multiplexer, RandomSource, VectorLogSink)
 
+from cdpr_drake.balance import add_balance
 from cdpr_drake.blocks import BlockError, block_builders, build_block
 from cdpr_drake.rig import Rig, load_rig
 from cdpr_drake.scenario import Scenario
@@ -132,6 +134,8 @@ class DiagramParts:
     systems: dict
     scenario: Scenario
     rig_model: Rig
+    #: More signals to log: name -> an output port of a system in the builder.
+    logged: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -369,7 +373,11 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
             (default :func:`build_control`); it needs an output ``torque`` (m), and its inputs
             named like rig outputs are connected to them (``wind_estimate`` to ``aero_wrench``).
         callbacks: ``callback(builder, parts)`` each, run before ``Build`` (``parts`` is a
-            :class:`DiagramParts`), to add and connect blocks.
+            :class:`DiagramParts`), to add and connect blocks (and log their outputs:
+            ``parts.logged[name] = port``).
+
+    With ``scenario.balance.enabled`` the balance part (:func:`cdpr_drake.balance.add_balance`)
+    is added before the callbacks run, its outputs logged.
 
     Every input port left unconnected is exported from the top diagram: under its own name
     when free, else as ``<system>_<port>``.
@@ -394,6 +402,8 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
     systems = {**_subsystems(rig_part), **_subsystems(control_part),
                "rig": rig_part, "control": control_part}
     parts = DiagramParts(rig_part, control_part, systems, scenario, rig)
+    if scenario.balance.enabled:
+        add_balance(builder, parts)
     for callback in callbacks:
         callback(builder, parts)
 
@@ -403,7 +413,8 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
             builder.ExportOutput(source.GetOutputPort(port), name)
     logger, log_rows = None, {}
     if log:
-        logger, log_rows = _add_logger(builder, rig_part, control_part, scenario.log_period)
+        logger, log_rows = _add_logger(builder, rig_part, control_part, scenario.log_period,
+                                       parts.logged)
     _export_unconnected_inputs(builder, set(), prefix_all=False)
     diagram = builder.Build()
     diagram.set_name("wind_tunnel")
@@ -411,8 +422,9 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
                              _random_sources(diagram))
 
 
-def _add_logger(builder, rig_part, control_part, log_period):
-    """One Multiplexer of every output of the two parts, into one VectorLogSink."""
+def _add_logger(builder, rig_part, control_part, log_period, extra):
+    """One Multiplexer of every output of the two parts and the ``extra`` {name: output port}
+    signals, into one VectorLogSink."""
     parts = {"rig": rig_part, "control": control_part}
     signals = {name: (part, port) for name, (part, port) in LOGGED_SIGNALS.items()
                if parts[part].HasOutputPort(port)}
@@ -428,6 +440,12 @@ def _add_logger(builder, rig_part, control_part, log_period):
                 f"{part_name}_{port.get_name()}")
             signals[name] = key
     ports = [parts[part].GetOutputPort(port) for part, port in signals.values()]
+    for name, port in extra.items():
+        if name in signals:
+            raise BlockError(f"build_diagram: a callback logs a signal named {name!r}, which "
+                             f"is logged already; give it another name")
+        signals[name] = None
+        ports.append(port)
     mux = builder.AddNamedSystem("log_mux", Multiplexer([p.size() for p in ports]))
     log_rows, start = {}, 0
     for i, (name, port) in enumerate(zip(signals, ports)):

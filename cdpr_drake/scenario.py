@@ -40,6 +40,7 @@ from typing import Iterable, Optional
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from cdpr_drake.balance import BalanceConfig
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
 from cdpr_drake.layering import (
     OverrideError, dump_document, find_bad_field, keep_union_members, override_document)
@@ -84,7 +85,9 @@ class Scenario:
     ``reference_period`` is the sampling period of the joint-space reference's inverse
     kinematics (Taylor-held in between, see JointSpaceReference); 0 evaluates it at
     every integrator stage.
-    ``random_seed`` seeds every Drake random source (turbulence).
+    ``random_seed`` seeds every Drake random source (turbulence, the balance's sensors).
+    ``balance``: the sensors and load estimator of the balance (off by default; see
+    :mod:`cdpr_drake.balance`).
     """
 
     plugins: list[str] = field(default_factory=list)
@@ -99,6 +102,7 @@ class Scenario:
     wind: config_union("wind") = field(default_factory=QuasiSteadyWind)
     tension: TensionOptimizerConfig = field(default_factory=TensionOptimizerConfig)
     controller: config_union("controller") = field(default_factory=PdFeedforwardConfig)
+    balance: BalanceConfig = field(default_factory=BalanceConfig)
 
     def __eq__(self, other):
         # SimulatorConfig (a bound C++ struct) compares by identity: compare its fields.
@@ -292,7 +296,9 @@ def save_scenario(scenario: Scenario, path) -> None:
 
 
 _BLOCK_FIELDS = (("trajectory", "trajectory"), ("wind", "wind"),
-                 ("tension.criterion", "criterion"), ("controller", "controller"))
+                 ("tension.criterion", "criterion"), ("controller", "controller"),
+                 ("balance.tension_sensor", "sensor"), ("balance.encoder", "sensor"),
+                 ("balance.estimator", "estimator"))
 
 
 def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
@@ -331,7 +337,9 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
                                           f"{list(INFEASIBLE_POLICIES)}")
 
     for path, slot in _BLOCK_FIELDS:
-        config = t.criterion if slot == "criterion" else getattr(s, path)
+        config = s
+        for name in path.split("."):
+            config = getattr(config, name)
         try:
             registration = registration_for(slot, config)
         except BlockError as e:

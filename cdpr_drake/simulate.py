@@ -51,6 +51,8 @@ def signal_columns(rig) -> dict[str, list[str]]:
         "aero_wrench": wrench, "wire_wrench": wrench,
         "gust_velocity": ["ux", "uy", "uz"],
         "desired_wire_length": w,
+        "measured_tension": w, "measured_angle": [f"theta_{n}" for n in w],
+        "estimated_aero_wrench": wrench, "estimated_motion": motion,
     }
 
 

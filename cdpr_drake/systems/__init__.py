@@ -2,7 +2,8 @@
 
 Model blocks (TemplateSystems: float, AutoDiffXd; plant and drives also Expression):
 AircraftPlant, DriveUnits, ElasticWires, WindLoad. Control blocks: TensionOptimizer,
-PdFeedforwardController, PdController, DesiredTrajectorySource, JointSpaceReference.
+PdFeedforwardController, PdController, DesiredTrajectorySource, JointSpaceReference. The
+balance's blocks (docs/model.md §14): StrainGauges, Encoders, IdealSensor, AeroLoadEstimator.
 
 Names are imported from their modules on first use, so that importing one block
 (or a config dataclass next to it) does not import every other block.
@@ -18,6 +19,8 @@ _WHERE = {
     "TensionOptimizer": "tension_optimizer",
     "PdFeedforwardController": "controller", "PdController": "controller",
     "DesiredTrajectorySource": "reference", "JointSpaceReference": "reference",
+    "StrainGauges": "sensors", "Encoders": "sensors", "IdealSensor": "sensors",
+    "AeroLoadEstimator": "load_estimator",
 }
 
 __all__ = list(_WHERE)

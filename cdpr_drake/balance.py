@@ -1,0 +1,269 @@
+"""The suspension as a wind-tunnel balance: the load on the model from the wire tensions.
+
+A scenario's ``balance`` section (:class:`BalanceConfig`) names three blocks by YAML tag: the
+tension sensor and the encoder (``sensor`` slot, :mod:`cdpr_drake.systems.sensors`) and the
+load estimator (``estimator`` slot, :mod:`cdpr_drake.systems.load_estimator`)::
+
+    balance:
+      enabled: true
+      tension_sensor: !StrainGaugeSensor {noise_std: 0.5}   # or !IdealTensionSensor {}
+      encoder: !QuantizedEncoder {counts_per_turn: 4096}   # or !IdealEncoder {}
+      estimator: !ForwardKinematicsPose {}                 # or !DesiredPose {}
+
+:func:`build_balance` makes them one Diagram, the *balance part*; with ``enabled``,
+:func:`cdpr_drake.diagram.build_diagram` adds it beside the rig and control parts
+(:func:`add_balance`) and logs its outputs. The balance does not act on the loop: the
+controller never reads it.
+
+:func:`replay_balance` runs balance parts offline on a run's logs instead (the true tensions,
+drive state and desired motion, each held over its log period), several sensor sets and
+estimators at once: the main job measures the loads that way, without simulating again.
+Sensors and estimators sampled at the log period's multiples see exactly what they would see
+in the closed loop.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    AddRandomInputs, LogVectorOutput, RandomSource, TrajectorySource)
+from pydrake.trajectories import PiecewisePolynomial
+
+from cdpr_drake.blocks import BlockError, bind_config_field, build_block, config_union
+from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
+from cdpr_drake.systems.sensors import (
+    IdealEncoder, IdealTensionSensor, QuantizedEncoder, StrainGaugeSensor)
+
+__all__ = ["BalanceConfig", "BALANCE_OUTPUTS", "build_balance", "add_balance",
+           "replay_balance", "BalanceReplay", "DesiredPose", "ForwardKinematicsPose",
+           "StrainGaugeSensor", "IdealTensionSensor", "QuantizedEncoder", "IdealEncoder"]
+
+#: The balance part's outputs (with one estimator; with several, the estimators' outputs are
+#: ``<name>_estimated_aero_wrench`` and ``<name>_estimated_motion``).
+BALANCE_OUTPUTS = ("measured_tension", "measured_angle", "estimated_aero_wrench",
+                   "estimated_motion")
+
+
+@dataclass
+class BalanceConfig:
+    """The balance of a scenario (docs/model.md §14); off unless ``enabled``.
+
+    ``tension_sensor`` and ``encoder``: ``sensor``-slot configs, the first with an output
+    ``measured_tension``, the second with ``measured_angle``; ``estimator``: an
+    ``estimator``-slot config. The defaults are the realistic sensors of
+    :class:`StrainGaugeSensor` and :class:`QuantizedEncoder` and the forward-kinematics pose.
+    """
+
+    enabled: bool = False
+    tension_sensor: config_union("sensor") = field(default_factory=StrainGaugeSensor)
+    encoder: config_union("sensor") = field(default_factory=QuantizedEncoder)
+    estimator: config_union("estimator") = field(default_factory=ForwardKinematicsPose)
+
+
+for _name, _slot in (("tension_sensor", "sensor"), ("encoder", "sensor"),
+                     ("estimator", "estimator")):
+    bind_config_field(BalanceConfig, _name, _slot)
+
+
+def _add_block(builder, name, slot, config, rig, needs=None):
+    """Build a block of ``slot``, add it as ``name`` and feed its random inputs from
+    RandomSources sampled at its periodic update period (named ``<name>_<port>_source``);
+    ``needs``: the output the field requires (BlockError naming the field when missing)."""
+    block = builder.AddNamedSystem(name, build_block(slot, config, rig))
+    what = f"balance.{name} is !{type(config).__name__}"
+    if needs is not None and not block.HasOutputPort(needs):
+        outputs = [block.get_output_port(i).get_name() for i in range(block.num_output_ports())]
+        raise BlockError(f"{what}, whose block has no output {needs!r} (its outputs: "
+                         f"{outputs}); the {name} of the balance must output {needs!r}")
+    before = {id(s) for s in builder.GetSystems()}
+    attribute = block.GetUniquePeriodicDiscreteUpdateAttribute()
+    if AddRandomInputs(attribute.period_sec() if attribute is not None else 1.0, builder) == 0:
+        return block
+    if attribute is None:
+        raise BlockError(f"{what}, whose block declares a random input port but no unique "
+                         f"periodic discrete update to sample it at; declare one (the "
+                         f"RandomSource feeding the port is sampled at that period)")
+    for (system, index), (source, _) in builder.connection_map().items():
+        if id(source) not in before:
+            source.set_name(f"{name}_{system.get_input_port(index).get_name()}_source")
+    return block
+
+
+def build_balance(config: BalanceConfig, rig, *, estimators=None) -> Diagram:
+    """The balance part of ``config``, a Diagram named "balance": the tension sensor
+    ("tension_sensor"), the encoder ("encoder"), RandomSources for their random inputs, and
+    the estimator ("load_estimator").
+
+    ``estimators``: ``{name: estimator config}`` instead of ``config.estimator``, all fed by
+    the same sensors, each a subsystem ``name`` with outputs ``<name>_estimated_aero_wrench``
+    and ``<name>_estimated_motion``.
+
+    Inputs: every input of the blocks that the part does not feed itself, exported under its
+    own name (``wire_tension``, ``drive_state``, ``desired_motion``, ...); outputs
+    :data:`BALANCE_OUTPUTS`.
+    """
+    builder = DiagramBuilder()
+    tension = _add_block(builder, "tension_sensor", "sensor", config.tension_sensor, rig,
+                         "measured_tension")
+    encoder = _add_block(builder, "encoder", "sensor", config.encoder, rig, "measured_angle")
+    measured = {"measured_tension": tension.GetOutputPort("measured_tension"),
+                "measured_angle": encoder.GetOutputPort("measured_angle")}
+    for port_name, port in measured.items():
+        builder.ExportOutput(port, port_name)
+    named = {"": config.estimator} if estimators is None else dict(estimators)
+    for name, estimator_config in named.items():
+        if estimators is not None and (not isinstance(name, str) or not name.isidentifier()
+                                       or name in ("tension_sensor", "encoder")):
+            raise ValueError(f"build_balance: estimator name {name!r}; give identifiers "
+                             f"other than 'tension_sensor' and 'encoder'")
+        block = _add_block(builder, name or "load_estimator", "estimator", estimator_config,
+                           rig)
+        for port_name, port in measured.items():
+            if block.HasInputPort(port_name):
+                builder.Connect(port, block.GetInputPort(port_name))
+        prefix = f"{name}_" if name else ""
+        for output in ("estimated_aero_wrench", "estimated_motion"):
+            if block.HasOutputPort(output):
+                builder.ExportOutput(block.GetOutputPort(output), prefix + output)
+    exported = set()
+    for system in builder.GetSystems():
+        for i in range(system.num_input_ports()):
+            port = system.get_input_port(i)
+            if builder.IsConnectedOrExported(port):
+                continue
+            if port.get_name() in exported:
+                builder.ConnectInput(port.get_name(), port)
+            else:
+                builder.ExportInput(port, port.get_name())
+                exported.add(port.get_name())
+    diagram = builder.Build()
+    diagram.set_name("balance")
+    return diagram
+
+
+def add_balance(builder, parts) -> None:
+    """The :func:`cdpr_drake.diagram.build_diagram` callback of a scenario whose
+    ``balance.enabled``: the balance part "balance", its inputs connected to the rig's and the
+    control part's outputs of the same name, its outputs logged."""
+    part = builder.AddNamedSystem("balance", build_balance(parts.scenario.balance,
+                                                           parts.rig_model))
+    for i in range(part.num_input_ports()):
+        port = part.get_input_port(i)
+        for source in (parts.rig, parts.control):
+            if source.HasOutputPort(port.get_name()):
+                builder.Connect(source.GetOutputPort(port.get_name()), port)
+                break
+    parts.systems.update({s.get_name(): s for s in part.GetSystems()})
+    parts.systems["balance"] = part
+    for name in BALANCE_OUTPUTS:
+        if part.HasOutputPort(name):
+            parts.logged[name] = part.GetOutputPort(name)
+
+
+# ---- offline, on a run's logs ------------------------------------------------------------------
+
+@dataclass
+class BalanceReplay:
+    """What :func:`replay_balance` measured, per sensor set and estimator name: the estimate
+    each estimator holds at the run's sample times ``time`` (n - 1,) [s] (all but the last)
+    once it has updated there (a logger records it one log period later),
+    ``wrench[set][estimator]`` (n - 1, 6) [force N; moment about O' N m] and
+    ``motion[set][estimator]`` (n - 1, 19), world."""
+
+    time: np.ndarray
+    wrench: dict
+    motion: dict
+
+
+def _period_of(config):
+    return getattr(config, "period", None)
+
+
+def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
+                   seed=None) -> BalanceReplay:
+    """Run balance parts offline on ``results`` (a :class:`cdpr_drake.simulate.Results`).
+
+    ``sensor_sets``: ``{name: BalanceConfig}`` (its tension sensor and encoder; ``enabled``
+    and ``estimator`` are not used); ``estimators``: ``{name: estimator config}``, each fed
+    by every sensor set. The parts read the logged ``wire_tension``, ``drive_state``,
+    ``desired_motion`` (and any other logged signal an input is named after), each held
+    over its log sample; RandomSources are seeded as in the closed loop, from ``seed``
+    (default the run's ``random_seed``), the k-th with seed + k. Sensor and estimator periods
+    must be multiples of the log period.
+    """
+    from cdpr_drake.rig import load_rig
+
+    scenario = results.scenario
+    if rig is None:
+        rig = load_rig(scenario.rig) if scenario.rig else load_rig()
+    time = np.asarray(results.time, float)
+    if len(time) < 2:
+        raise ValueError("replay_balance: the run has fewer than 2 logged samples")
+    period = float(scenario.log_period)
+    if not np.allclose(np.diff(time), period, rtol=1e-6, atol=1e-12):
+        raise ValueError(f"replay_balance: the run's samples are not {period} s apart "
+                         f"(scenario.log_period); replay needs its uniform log")
+    configs = [c for s in sensor_sets.values() for c in (s.tension_sensor, s.encoder)]
+    for config in configs + list(estimators.values()):
+        block_period = _period_of(config)
+        if block_period is not None:
+            ratio = block_period / period
+            if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+                raise ValueError(f"replay_balance: !{type(config).__name__}.period is "
+                                 f"{block_period} s, not a multiple of the log period {period} "
+                                 f"s: offline it would read held values between log samples; "
+                                 f"use a multiple, or enable the balance in the scenario")
+    builder = DiagramBuilder()
+    # Each sample is held from half a period before its time to half a period after, so a
+    # sample time computed with other rounding still reads its own sample.
+    breaks = np.r_[time - 0.5 * period, time[-1] + 0.5 * period]
+    sources = {}
+    parts = {name: builder.AddNamedSystem(name, build_balance(config, rig,
+                                                               estimators=estimators))
+             for name, config in sensor_sets.items()}
+    loggers = {}
+    for set_name, part in parts.items():
+        for i in range(part.num_input_ports()):
+            port = part.get_input_port(i)
+            signal = port.get_name()
+            if signal not in sources:
+                if signal not in results.signals:
+                    raise ValueError(f"replay_balance: a balance input is {signal!r}, which the "
+                                     f"run did not log (logged: {sorted(results.signals)})")
+                values = np.asarray(results[signal], float)
+                values = np.vstack([values, values[-1:]]).T
+                source = builder.AddNamedSystem(f"logged_{signal}", TrajectorySource(
+                    PiecewisePolynomial.ZeroOrderHold(breaks, values)))
+                sources[signal] = source.get_output_port(0)
+            builder.Connect(sources[signal], port)
+        for name in estimators:
+            loggers[set_name, name] = tuple(
+                LogVectorOutput(part.GetOutputPort(f"{name}_{output}"), builder, period)
+                for output in ("estimated_aero_wrench", "estimated_motion"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    context.SetTime(float(time[0]))
+    seed = int(scenario.random_seed if seed is None else seed)
+    random_sources = [s for part in parts.values() for s in part.GetSystems()
+                      if isinstance(s, RandomSource)]
+    for k, source in enumerate(random_sources):
+        source.SetRandomContext(source.GetMyMutableContextFromRoot(context),
+                                RandomGenerator(seed + k))
+    simulator.Initialize()
+    simulator.AdvanceTo(float(time[-1]))
+    wrench = {name: {} for name in sensor_sets}
+    motion = {name: {} for name in sensor_sets}
+    for (set_name, name), (wrench_log, motion_log) in loggers.items():
+        for log, out in ((wrench_log, wrench), (motion_log, motion)):
+            data = log.FindLog(context)
+            values = data.data().T
+            if data.sample_times().shape != time.shape or not np.allclose(
+                    data.sample_times(), time, atol=1e-9):
+                raise RuntimeError("replay_balance: the replay's samples do not fall on the "
+                                   "run's log times")
+            out[set_name][name] = values[1:].copy()
+    return BalanceReplay(time[:-1].copy(), wrench, motion)

@@ -1,0 +1,191 @@
+"""The balance in the wind-tunnel diagram and offline: the scenario section and its tags, the
+part in the diagram, the offline replay against the closed loop, the measurement the issue
+asks for (ideal sensors, FK pose: within 2 % of the true force's range), and the contract
+errors of users' blocks."""
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import LeafSystem
+
+import cdpr_drake as cd
+from cdpr_drake.balance import (
+    BalanceConfig, DesiredPose, ForwardKinematicsPose, IdealEncoder, IdealTensionSensor,
+    QuantizedEncoder, StrainGaugeSensor, build_balance, replay_balance)
+from cdpr_drake.blocks import BlockError, register_block
+from cdpr_drake.experiment import experiment_scenario
+from cdpr_drake.scenario import (
+    ScenarioError, load_scenario, scenario_from_yaml, scenario_to_yaml)
+
+RIG = cd.load_rig()
+M = RIG.num_wires
+IDEAL = BalanceConfig(tension_sensor=IdealTensionSensor(), encoder=IdealEncoder())
+
+
+def test_the_balance_section_reads_its_tags_and_round_trips():
+    s = scenario_from_yaml("""
+balance:
+  enabled: true
+  tension_sensor: !IdealTensionSensor {}
+  encoder: !QuantizedEncoder {counts_per_turn: 1024, bias: [0.001]}
+  estimator: !DesiredPose {period: 0.004}
+""")
+    assert s.balance.enabled
+    assert isinstance(s.balance.tension_sensor, IdealTensionSensor)
+    assert s.balance.encoder == QuantizedEncoder(counts_per_turn=1024, bias=[0.001])
+    assert s.balance.estimator == DesiredPose(period=0.004)
+    assert scenario_from_yaml(scenario_to_yaml(s)) == s
+    # An untagged mapping keeps the current block.
+    kept = cd.load_scenario(overrides=["balance.tension_sensor.noise_std=0.7"])
+    assert kept.balance.tension_sensor == StrainGaugeSensor(noise_std=0.7)
+    assert cd.Scenario().balance == BalanceConfig()
+    assert not cd.Scenario().balance.enabled
+
+
+def test_the_balance_part_is_in_the_diagram_and_logged_and_the_replay_reproduces_it():
+    """With balance.enabled the diagram has a third part whose outputs are logged; replaying
+    the same blocks offline on the run's logs gives the same estimates bit for bit."""
+    s = cd.load_scenario(overrides=["duration=0.2", "balance.enabled=true", "random_seed=5"])
+    built = cd.build_diagram(s)
+    assert {"balance", "tension_sensor", "encoder", "load_estimator"} <= set(built.systems)
+    results = cd.simulate(s)
+    assert results.columns["estimated_aero_wrench"] == ["fx", "fy", "fz", "mx", "my", "mz"]
+    assert results.columns["measured_tension"] == list(RIG.wire_names)
+    replay = replay_balance(results, {"in_loop": s.balance}, {"fk": s.balance.estimator})
+    np.testing.assert_array_equal(replay.time, results.time[:-1])
+    np.testing.assert_array_equal(replay.wrench["in_loop"]["fk"],
+                                  results["estimated_aero_wrench"][1:])
+    np.testing.assert_array_equal(replay.motion["in_loop"]["fk"],
+                                  results["estimated_motion"][1:])
+    # The balance does not act on the loop: the body moves as without it.
+    plain = cd.simulate(cd.load_scenario(overrides=["duration=0.2", "random_seed=5"]))
+    np.testing.assert_array_equal(plain["aircraft_state"], results["aircraft_state"])
+
+
+@pytest.mark.parametrize("override, field", [
+    ("balance.tension_sensor.period=0", "StrainGaugeSensor.period"),
+    ("balance.tension_sensor.noise_std=-1", "StrainGaugeSensor.noise_std"),
+    ("balance.encoder.counts_per_turn=-5", "QuantizedEncoder.counts_per_turn"),
+    ("balance.encoder.bias=[]", "QuantizedEncoder.bias"),
+    ("balance.estimator.acceleration=wrong", "ForwardKinematicsPose.acceleration")])
+def test_bad_sensor_values_in_a_scenario_name_the_field(override, field):
+    with pytest.raises(ScenarioError, match=f"{override.split('=')[0].rsplit('.', 1)[0]}.*"
+                                            f"{field.replace('.', '.')}"):
+        load_scenario(overrides=[override])
+
+
+def test_the_balance_part_feeds_the_gauge_noise_from_a_random_source():
+    part = build_balance(BalanceConfig(), RIG)
+    names = {s.get_name() for s in part.GetSystems()}
+    assert {"tension_sensor", "encoder", "load_estimator",
+            "tension_sensor_tension_noise_source"} <= names
+    inputs = {part.get_input_port(i).get_name() for i in range(part.num_input_ports())}
+    assert inputs == {"wire_tension", "drive_state", "desired_motion"}
+    quiet = build_balance(BalanceConfig(tension_sensor=StrainGaugeSensor(noise_std=0.0)), RIG)
+    assert not any("source" in s.get_name() for s in quiet.GetSystems())
+
+
+@pytest.fixture(scope="module")
+def manoeuvre():
+    """The paper's 4-s manoeuvre with both criteria and the estimates of ideal sensors."""
+    out = {}
+    for key in ("stiffness", "min_tension"):
+        results = cd.simulate(experiment_scenario(key))
+        replay = replay_balance(results, {"ideal": IDEAL},
+                                {"fk": ForwardKinematicsPose(), "desired": DesiredPose()})
+        out[key] = results, replay
+    return out
+
+
+@pytest.mark.parametrize("key", ["stiffness", "min_tension"])
+def test_with_ideal_sensors_the_fk_estimate_is_within_2_percent_of_the_force_range(manoeuvre,
+                                                                                   key):
+    """The issue's criterion, from 0.5 s on (the wind starts on a body balanced without it
+    and the wire mode rings for ~0.3 s). The errors are computed here from the logs, not by
+    cdpr_drake.report; the desired-pose estimate is reported beside, and with the stiffness
+    criterion's ~1 kN tensions its error is many times the FK one (K_g times the tracking
+    error, docs/model.md §14)."""
+    results, replay = manoeuvre[key]
+    window = replay.time >= 0.5
+    truth = results["aero_wrench"][:-1][window]
+    force_range = np.max(truth[:, :3].max(0) - truth[:, :3].min(0))
+    assert force_range > 25.0                                  # the lift's span, ~31 N
+    errors = {}
+    for source in ("fk", "desired"):
+        e = replay.wrench["ideal"][source][window] - truth
+        errors[source] = np.linalg.norm(e[:, :3], axis=1)
+    assert errors["fk"].max() <= 0.02 * force_range, (errors["fk"].max(), force_range)
+    # The FK pose is the actual pose (exact lengths from exact angles and tensions).
+    state = results["aircraft_state"][:-1][window]
+    np.testing.assert_allclose(replay.motion["ideal"]["fk"][window, :3], state[:, :3],
+                               atol=1e-11)
+    rms = {k: np.sqrt(np.mean(v ** 2)) for k, v in errors.items()}
+    if key == "stiffness":
+        assert rms["desired"] > 10 * rms["fk"]
+    else:
+        assert rms["desired"] < 2 * rms["fk"]
+
+
+def test_the_stiffness_criterion_makes_the_desired_pose_estimate_worse(manoeuvre):
+    def rms(key):
+        results, replay = manoeuvre[key]
+        w = replay.time >= 0.5
+        e = replay.wrench["ideal"]["desired"][w] - results["aero_wrench"][:-1][w]
+        return np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))
+
+    assert rms("stiffness") > 5 * rms("min_tension")
+
+
+def test_replay_refuses_periods_off_the_log_grid_and_unlogged_inputs(manoeuvre):
+    results, _ = manoeuvre["min_tension"]
+    with pytest.raises(ValueError, match=r"StrainGaugeSensor\.period is 0\.003 s, not a "
+                                         r"multiple of the log period 0\.002 s"):
+        replay_balance(results, {"x": BalanceConfig(
+            tension_sensor=StrainGaugeSensor(period=0.003))}, {"fk": ForwardKinematicsPose()})
+    partial = dataclasses.replace(results, signals={k: v for k, v in results.signals.items()
+                                                    if k != "drive_state"})
+    with pytest.raises(ValueError, match="'drive_state', which the run did not log"):
+        replay_balance(partial, {"x": IDEAL}, {"fk": ForwardKinematicsPose()})
+
+
+@dataclass
+class BalanceTestAngleOnly:
+    pass
+
+
+class _AngleOnly(LeafSystem):
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("drive_state", 2 * M)
+        self.DeclareVectorOutputPort("measured_angle", M, lambda c, o: o.SetFromVector(
+            np.zeros(M)), prerequisites_of_calc={self.nothing_ticket()})
+
+
+def test_a_users_sensor_must_give_what_its_field_needs(clean_registry):
+    register_block("sensor", BalanceTestAngleOnly)(lambda config, rig: _AngleOnly())
+    s = cd.load_scenario(overrides=["balance.enabled=true",
+                                    "balance.tension_sensor=!BalanceTestAngleOnly {}"])
+    with pytest.raises(BlockError, match=r"balance\.tension_sensor is !BalanceTestAngleOnly, "
+                                         r"whose block has no output 'measured_tension'"):
+        cd.build_diagram(s)
+    # In the encoder's field it is fine.
+    s = cd.load_scenario(overrides=["balance.enabled=true", "duration=0.01",
+                                    "balance.encoder=!BalanceTestAngleOnly {}",
+                                    "balance.estimator=!DesiredPose {}"])
+    assert "estimated_aero_wrench" in cd.simulate(s).signals
+
+
+def test_an_unregistered_balance_tag_names_the_field():
+    with pytest.raises(ScenarioError, match="balance.estimator"):
+        cd.load_scenario(overrides=["balance.estimator=!NoSuchEstimator {}"])
+
+
+def test_the_closed_loop_with_the_balance_converts_to_autodiff():
+    s = cd.load_scenario(overrides=["balance.enabled=true"])
+    built = cd.build_diagram(s, log=False)
+    ad = built.diagram.ToAutoDiffXd()
+    names = {ad.GetSubsystemByName("balance").GetSubsystemByName(n).get_name()
+             for n in ("tension_sensor", "encoder", "load_estimator")}
+    assert names == {"tension_sensor", "encoder", "load_estimator"}
