@@ -10,9 +10,14 @@
 3. computes the metrics (:mod:`cdpr_drake.report`), the comparison and checks,
    the paper algorithm's agreement with the LP (closed loop, and offline on the
    logged desired poses with solve times), and the figures (``output/figures``);
-4. unless ``quick``, repeats the stiffness / min-tension comparison at other
-   airspeeds and with seeded turbulence (``output/logs/sensitivity/...``);
-5. writes ``output/summary.json`` and ``output/summary.md`` and prints the report.
+4. measures the aerodynamic load from the wire tensions of the stiffness and min-tension
+   runs, as a wind-tunnel balance would (docs/model.md §14, :func:`measure_loads`: ideal and
+   realistic sensors, forward-kinematics and desired pose), offline on their logs, and flies
+   each once more without wind for the balance's tare;
+5. unless ``quick``, repeats the stiffness / min-tension comparison at other
+   airspeeds and with seeded turbulence (``output/logs/sensitivity/...``), the load
+   measurement too, and sweeps the tension sensors' noise and gain errors;
+6. writes ``output/summary.json`` and ``output/summary.md`` and prints the report.
 
 Every run goes through :func:`run_scenario`, which seeds the turbulence source from
 ``scenario.random_seed`` so that a run is reproducible (same seed, same logs).
@@ -29,13 +34,19 @@ from typing import Callable, Optional
 import numpy as np
 
 from cdpr_drake import report
+from cdpr_drake.balance import (
+    BalanceConfig, DesiredPose, ForwardKinematicsPose, IdealEncoder, IdealTensionSensor,
+    StrainGaugeSensor, replay_balance)
 from cdpr_drake.scenario import (
-    MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion, load_scenario,
-    validate_scenario)
+    ConstantWind, MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion,
+    load_scenario, validate_scenario)
 
 __all__ = ["CRITERIA", "SensitivityCase", "SENSITIVITY_CASES", "SENSITIVITY_SEED",
            "experiment_scenario", "run_scenario", "solve_offline", "paper_agreement",
-           "run_comparison", "run_sensitivity", "run_paper_experiment"]
+           "run_comparison", "run_sensitivity", "run_paper_experiment",
+           "BALANCE_SETTLE_TIME", "BALANCE_SENSOR_SETS", "BALANCE_ESTIMATORS",
+           "BALANCE_NOISE_STD", "BALANCE_GAIN_ERROR_STD", "measure_loads", "run_balance_sweep",
+           "wind_off_scenario", "balance_settle_time"]
 
 #: Criterion key -> config factory (the scenario's ``tension.criterion``).
 CRITERIA = {
@@ -240,6 +251,72 @@ def paper_agreement(lp_results, paper_results, rig, repeats=3) -> dict:
 
 
 # ---------------------------------------------------------------------------
+# The balance: the load measured from the wire tensions (docs/model.md §14)
+# ---------------------------------------------------------------------------
+
+#: The balance's errors are taken from this time on [s]: the wind starts on a body balanced
+#: without it and the wire mode rings for ~0.3 s (docs/model.md §9.3, §11).
+BALANCE_SETTLE_TIME = 0.5
+#: Sensor sets: exact tensions and motor angles, and the realistic defaults of
+#: StrainGaugeSensor (0.2 % gain, 0.5 N bias, 0.2 N noise, 100 Hz, 500 Hz sampling) and
+#: QuantizedEncoder (4096 counts per motor turn, no bias).
+BALANCE_SENSOR_SETS = {
+    "ideal": BalanceConfig(tension_sensor=IdealTensionSensor(), encoder=IdealEncoder()),
+    "realistic": BalanceConfig(),
+}
+#: Pose sources of the estimate (docs/model.md §14).
+BALANCE_ESTIMATORS = {
+    "fk": ForwardKinematicsPose(),
+    "desired": DesiredPose(),
+    "fk_filtered": ForwardKinematicsPose(acceleration="filtered_difference"),
+    "fk_no_stretch": ForwardKinematicsPose(stretch_compensation=False),
+}
+#: The sweep of the tension sensors' errors, one at a time (ideal encoders): white noise
+#: std [N] and gain error std (relative).
+BALANCE_NOISE_STD = (0.3, 1.0, 3.0)
+BALANCE_GAIN_ERROR_STD = (0.001, 0.01)
+
+
+def measure_loads(results, rig, sensor_sets=None, estimators=None):
+    """The balance of one run, offline on its logs: ``(entry, replay)``, the
+    :func:`cdpr_drake.report.balance_metrics` entry and the
+    :class:`~cdpr_drake.balance.BalanceReplay` (default :data:`BALANCE_SENSOR_SETS` and
+    :data:`BALANCE_ESTIMATORS`)."""
+    replay = replay_balance(results, BALANCE_SENSOR_SETS if sensor_sets is None else sensor_sets,
+                            BALANCE_ESTIMATORS if estimators is None else estimators, rig)
+    return report.balance_metrics(results, replay, balance_settle_time(results)), replay
+
+
+def balance_settle_time(results) -> float:
+    """Where the balance's errors start: :data:`BALANCE_SETTLE_TIME` after the start, or half
+    way through a run shorter than twice that."""
+    duration = float(results.time[-1] - results.time[0])
+    return float(results.time[0]) + min(BALANCE_SETTLE_TIME, 0.5 * duration)
+
+
+def _sweep_sets():
+    sets = {f"noise std {sigma:g} N": StrainGaugeSensor(gain_error_std=0.0, bias_std=0.0,
+                                                        noise_std=sigma)
+            for sigma in BALANCE_NOISE_STD}
+    sets.update({f"gain error std {100 * g:g} %": StrainGaugeSensor(gain_error_std=g,
+                                                                   bias_std=0.0, noise_std=0.0)
+                 for g in BALANCE_GAIN_ERROR_STD})
+    return {name: BalanceConfig(tension_sensor=gauges, encoder=IdealEncoder())
+            for name, gauges in sets.items()}
+
+
+def run_balance_sweep(runs, rig) -> list:
+    """The balance's error against the tension sensors' noise and gain error, one at a time
+    (:data:`BALANCE_NOISE_STD`, :data:`BALANCE_GAIN_ERROR_STD`; ideal encoders, FK pose), on
+    the runs {"stiffness": Results, "min_tension": Results}: rows {case, stiffness: {fk},
+    min_tension: {fk}} of :func:`cdpr_drake.report.balance_errors`."""
+    sets = _sweep_sets()
+    entries = {key: measure_loads(runs[key], rig, sets, {"fk": BALANCE_ESTIMATORS["fk"]})[0]
+               for key in runs}
+    return [{"case": name, **{key: entries[key][name] for key in runs}} for name in sets]
+
+
+# ---------------------------------------------------------------------------
 # Runs
 # ---------------------------------------------------------------------------
 
@@ -282,20 +359,24 @@ def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progre
                     duration=None, reuse=None) -> list:
     """The stiffness / min-tension comparison for each :class:`SensitivityCase`.
 
-    ``reuse``: (airspeed, metrics, comparison) of the main run, used for a case with the
-    same airspeed and no turbulence instead of simulating it again.
+    ``reuse``: (airspeed, metrics, comparison[, balance]) of the main run, used for a case
+    with the same airspeed and no turbulence instead of simulating it again. Each row's
+    ``balance`` is {criterion: :func:`measure_loads` entry}.
     """
     rows = []
     for number, case in enumerate(cases, start=1):
         turbulent = any(float(x) != 0.0 for x in case.turbulence_std)
         if reuse is not None and not turbulent and case.airspeed == reuse[0]:
             metrics, comparison = reuse[1], reuse[2]
+            balance = reuse[3] if len(reuse) > 3 else None
         else:
             runs, _ = run_comparison(
                 base, os.path.join(folder, _slug(case.name)), progress_factory,
                 label_prefix=f"sensitivity {number}/{len(cases)}: ", duration=duration, airspeed=case.airspeed,
                 turbulence_std=case.turbulence_std, seed=case.seed)
             metrics, comparison, _, _ = _comparison_entry(runs, _rig_of(base))
+            balance = {k: measure_loads(runs[k], _rig_of(base), estimators={
+                e: BALANCE_ESTIMATORS[e] for e in ("fk", "desired")})[0] for k in runs}
         keep = ("pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms", "z_err_max",
                 "z_err_rms", "tension_min", "tension_max", "actual_tension_min",
                 "actual_tension_max", "torque_abs_max", "infeasible_samples", "slack_samples",
@@ -308,7 +389,7 @@ def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progre
                      "min_tension": {k: metrics["min_tension"][k] for k in keep},
                      "improvement_percent": comparison["improvement_percent"],
                      "stiffness_gain_percent": comparison["stiffness_gain_percent"],
-                     "checks": comparison["checks"]})
+                     "checks": comparison["checks"], "balance": balance})
     return rows
 
 
@@ -391,6 +472,10 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
     figures = report.make_figures({k: runs[k] for k in ("stiffness", "min_tension")}, rig,
                                   os.path.join(output, "figures"), kd, ka)
     figures = {k: os.path.join("figures", v) for k, v in figures.items()}
+    balance, figures["balance_lift_moment"] = _measure_main_loads(runs, scenarios, rig, output,
+                                                                  progress_factory)
+    for key in ("stiffness", "min_tension"):
+        metrics[key].update(report.balance_summary_keys(balance[key]))
     aero = runs["stiffness"]
     summary = {
         "scenario": _scenario_info(scenarios["stiffness"]),
@@ -410,6 +495,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
                        "my_min": float(aero.column("aero_wrench", "my").min()),
                        "my_max": float(aero.column("aero_wrench", "my").max())},
         "paper_algorithm": agreement,
+        "balance": balance,
         "figures": figures,
         "logs": {k: os.path.join("logs", k) for k in runs},
         "run_wall_time": {k: float(r.stats.get("wall_time", float("nan"))) for k, r in
@@ -419,10 +505,13 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
     if not quick and sensitivity_cases:
         airspeed = getattr(base.wind, "airspeed", None)
         base_turbulent = hasattr(base.wind, "turbulence") and base.wind.turbulence.enabled()
-        reuse = None if base_turbulent else (airspeed, metrics, comparison)
+        reuse = None if base_turbulent else (airspeed, metrics, comparison,
+                                             {k: balance[k] for k in ("stiffness", "min_tension")})
         rows = run_sensitivity(base, os.path.join(logs, "sensitivity"), sensitivity_cases,
                                progress_factory, reuse=reuse)
         summary["sensitivity"] = rows
+        balance["sweep"] = run_balance_sweep({k: runs[k] for k in ("stiffness", "min_tension")},
+                                             rig)
         summary["sensitivity_conclusion"] = _sensitivity_conclusion(rows) + (
             "" if base.tension.include_wind_estimate else
             " The desired tensions, hence the stiffness at the desired pose, do not depend on "
@@ -437,6 +526,8 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
     report._atomic_text(os.path.join(output, "summary.md"), text)
     report._atomic_text(os.path.join(output, "readme_section.md"),
                         report.render_readme_section(summary))
+    report._atomic_text(os.path.join(output, "readme_balance_section.md"),
+                        report.render_balance_section(summary))
     if readme is not None:
         # The README shows one figure: a copy committed beside the block diagrams.
         image = os.path.join("diagrams", "fig8_pitch.png")
@@ -444,8 +535,75 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         os.makedirs(os.path.dirname(target), exist_ok=True)
         shutil.copyfile(os.path.join(output, summary["figures"]["fig8_pitch"]), target)
         report.update_readme(readme, report.render_readme_section(summary, image=image))
+        _update_readme_balance(readme, output, summary)
     if echo is not None:
         echo(text)
         echo(f"Results written to {os.path.abspath(output)} (summary.md, summary.json, "
              f"figures/, logs/, diagrams/).")
     return summary
+
+
+#: The README's copy of the balance figure, relative to the README.
+BALANCE_README_IMAGE = os.path.join("diagrams", "balance_lift_moment.png")
+
+
+def wind_off_scenario(scenario: Scenario) -> Scenario:
+    """A copy of ``scenario`` without wind (a zero ConstantWind): the balance's tare run."""
+    s = copy.deepcopy(scenario)
+    s.wind = ConstantWind(force=[0.0, 0.0, 0.0], moment=[0.0, 0.0, 0.0])
+    s.name = f"{s.name}_wind_off"
+    return s
+
+
+def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
+    """The balance entry of the main runs (stiffness, min-tension) and its figure's path
+    relative to ``output``. Each criterion also flies the manoeuvre without wind (logs in
+    ``logs/<key>_wind_off``): the realistic sensors' reading there, subtracted from the
+    reading in the wind at the same time, is the wind-off tare of a balance
+    (``realistic_tared``; the tare run's noise is another draw, seed + 1)."""
+    balance, replays = {}, {}
+    for key in ("stiffness", "min_tension"):
+        entry, replay = measure_loads(runs[key], rig)
+        off_scenario = wind_off_scenario(scenarios[key])
+        off = run_scenario(off_scenario, progress=_progress(
+            progress_factory, f"{report.CRITERION_LABELS[key]}, no wind (balance tare)"))
+        off.save(os.path.join(output, "logs", f"{key}_wind_off"))
+        tare = replay_balance(off, {"realistic": BALANCE_SENSOR_SETS["realistic"]},
+                              {k: BALANCE_ESTIMATORS[k] for k in ("fk", "desired")}, rig,
+                              seed=off_scenario.random_seed + 1)
+        if not np.array_equal(tare.time, replay.time):
+            raise RuntimeError("the wind-off run's samples are not the run's")
+        tared = {k: replay.wrench["realistic"][k] - tare.wrench["realistic"][k]
+                 for k in tare.wrench["realistic"]}
+        entry["realistic_tared"] = {
+            k: report.balance_errors(runs[key], replay.time, w, replay.motion["realistic"][k],
+                                     entry["window"][0]) for k, w in tared.items()}
+        replay.wrench["realistic_tared"] = tared
+        entry["kg_translational_range"] = report.translational_kg_range(runs[key], rig)
+        entry["desired_tension_max"] = float(runs[key]["desired_tension"].max())
+        balance[key], replays[key] = entry, replay
+    gauges = BALANCE_SENSOR_SETS["realistic"].tension_sensor
+    encoder = BALANCE_SENSOR_SETS["realistic"].encoder
+    balance["settle_time"] = balance["stiffness"]["window"][0]
+    balance["realistic_description"] = (
+        f"strain gauges sampled every {1e3 * gauges.period:g} ms through a "
+        f"{gauges.bandwidth:g} Hz first-order filter, per-gauge gain errors of std "
+        f"{100 * gauges.gain_error_std:g} % and biases of std {gauges.bias_std:g} N, white "
+        f"noise {gauges.noise_std:g} N; encoders of {encoder.counts_per_turn} counts per motor "
+        f"turn")
+    balance["sensor_sets"] = {k: {"tension_sensor": type(v.tension_sensor).__name__,
+                                  "encoder": type(v.encoder).__name__}
+                              for k, v in BALANCE_SENSOR_SETS.items()}
+    balance["estimators"] = {k: type(v).__name__ for k, v in BALANCE_ESTIMATORS.items()}
+    path = os.path.join("figures", "balance_lift_moment.png")
+    report.balance_figure(runs, replays, os.path.join(output, path), balance["settle_time"])
+    return balance, path
+
+
+def _update_readme_balance(readme, output, summary):
+    target = os.path.join(os.path.dirname(os.path.abspath(readme)), BALANCE_README_IMAGE)
+    os.makedirs(os.path.dirname(target), exist_ok=True)
+    shutil.copyfile(os.path.join(output, summary["figures"]["balance_lift_moment"]), target)
+    report.update_readme(readme, report.render_balance_section(summary,
+                                                               image=BALANCE_README_IMAGE),
+                         start=report.BALANCE_README_START, end=report.BALANCE_README_END)

@@ -38,6 +38,11 @@ __all__ = [
     "improvement_percent", "compare_criteria",
     "format_results_table", "render_note", "render_readme_section", "update_readme",
     "format_sensitivity_table", "render_report", "make_figures", "write_json",
+    "BALANCE_README_START", "BALANCE_README_END", "BALANCE_KEYS", "balance_errors",
+    "aero_ranges", "balance_metrics", "balance_summary_keys", "format_balance_table",
+    "render_balance_note", "render_balance_section", "format_balance_sweep_table",
+    "format_balance_airspeed_table", "balance_figure", "render_balance_report",
+    "translational_kg_range",
 ]
 
 #: The paper's Section 6 numbers (SI).
@@ -484,6 +489,8 @@ def render_report(summary) -> str:
     if "paper_algorithm" in summary:
         out += ["## The paper's fast algorithm (Steps 1-4) against the stiffness LP", "",
                 _format_paper_algorithm(summary["paper_algorithm"]), ""]
+    if "balance" in summary:
+        out += render_balance_report(summary)
     if summary.get("sensitivity"):
         out += ["## Sensitivity (same comparison, other winds)", "",
                 "Gains are min … max along the run of 100 (K_stiffness / K_min-tension − 1) "
@@ -723,3 +730,368 @@ def write_json(path, data) -> str:
         return x
     _atomic_text(path, json.dumps(clean(data), indent=1, ensure_ascii=False) + "\n")
     return path
+
+
+# ---------------------------------------------------------------------------
+# The balance: the aerodynamic load measured from the wire tensions (docs/model.md §14)
+# ---------------------------------------------------------------------------
+#
+# Errors are estimated minus true (the wind block's ``aero_wrench``), at the run's sample
+# times from ``settle_time`` on (the wind starts on a body balanced without it, docs/model.md
+# §9.3, and the wire mode rings for the first ~0.3 s, §11: then the wind is carried by the
+# body's inertia, which the balance does not measure). Force and moment errors are the norms
+# of the error vectors [N], [N m] (moment about O', world); "RMS" is over the samples of the
+# window, "max" the largest. A load's *range* is the largest span (max - min over the window)
+# of its three components: the lift's for the force, the pitching moment's for the moment.
+
+BALANCE_README_START = "<!-- balance-table:start -->"
+BALANCE_README_END = "<!-- balance-table:end -->"
+BALANCE_SENSOR_LABELS = {"ideal": "ideal sensors", "realistic": "realistic sensors",
+                         "realistic_tared": "realistic, wind-off tare"}
+BALANCE_ESTIMATOR_LABELS = {"fk": "forward kinematics", "desired": "desired pose",
+                            "fk_no_stretch": "FK without stretch compensation",
+                            "fk_filtered": "FK, filtered-difference V and A"}
+#: The summary keys of each criterion entry (realistic sensors; ``..._ideal`` ideal ones).
+BALANCE_KEYS = tuple(f"balance_{q}_err_{s}_{p}" for p in ("fk", "desired")
+                     for q in ("force", "moment") for s in ("rms", "max")) + (
+    "aero_force_range", "aero_moment_range")
+
+
+def _balance_window(time, settle_time):
+    window = np.asarray(time) >= settle_time - 1e-9
+    if not np.any(window):
+        raise ValueError(f"the run ends at {time[-1]:g} s, before the balance's settle time "
+                         f"{settle_time:g} s: run longer or settle earlier")
+    return window
+
+
+def _rotation_angles(Ra, Rb):
+    """Angles [rad] of Ra Rb^T, (n, 3, 3) each: atan2(|sin|, cos), accurate near zero."""
+    D = Ra @ np.transpose(Rb, (0, 2, 1))
+    s = 0.5 * np.stack([D[:, 2, 1] - D[:, 1, 2], D[:, 0, 2] - D[:, 2, 0],
+                        D[:, 1, 0] - D[:, 0, 1]], axis=1)
+    return np.arctan2(np.linalg.norm(s, axis=1), 0.5 * (np.trace(D, axis1=1, axis2=2) - 1.0))
+
+
+def balance_errors(results, time, wrench, motion, settle_time) -> dict:
+    """Errors of one estimate ``wrench`` (n, 6), with the ``motion`` (n, 19) it used, held
+    at the sample times ``time`` (the first n of ``results``), against the run's true
+    load and actual pose, over the window from ``settle_time``."""
+    n = len(time)
+    window = _balance_window(time, settle_time)
+    truth = results["aero_wrench"][:n][window]
+    e = np.asarray(wrench)[window] - truth
+    force, moment = np.linalg.norm(e[:, :3], axis=1), np.linalg.norm(e[:, 3:], axis=1)
+    state = results["aircraft_state"][:n][window]
+    motion = np.asarray(motion)[window]
+    position = np.linalg.norm(motion[:, :3] - state[:, :3], axis=1)
+    rotation = _rotation_angles(rotation_matrices(motion[:, 3:7]),
+                                rotation_matrices(state[:, 3:7]))
+    return {"force_err_rms": _rms(force), "force_err_max": float(force.max()),
+            "moment_err_rms": _rms(moment), "moment_err_max": float(moment.max()),
+            "force_err_max_per_axis": np.abs(e[:, :3]).max(0).tolist(),
+            "moment_err_max_per_axis": np.abs(e[:, 3:]).max(0).tolist(),
+            "position_err_max": float(position.max()), "rotation_err_max": float(rotation.max())}
+
+
+def aero_ranges(results, time, settle_time) -> dict:
+    """The true load over the window: per-component spans and the two ranges [N], [N m]."""
+    window = _balance_window(time, settle_time)
+    truth = results["aero_wrench"][:len(time)][window]
+    span = truth.max(0) - truth.min(0)
+    return {"aero_force_range": float(span[:3].max()), "aero_moment_range": float(span[3:].max()),
+            "aero_force_span": span[:3].tolist(), "aero_moment_span": span[3:].tolist(),
+            "aero_min": truth.min(0).tolist(), "aero_max": truth.max(0).tolist()}
+
+
+def balance_metrics(results, replay, settle_time) -> dict:
+    """The balance entry of one run: the window, :func:`aero_ranges`, and per sensor set and
+    estimator of ``replay`` (a :class:`cdpr_drake.balance.BalanceReplay`)
+    :func:`balance_errors`."""
+    time = replay.time
+    entry = {"window": [float(settle_time), float(time[-1])],
+             **aero_ranges(results, time, settle_time)}
+    for sensors, estimates in replay.wrench.items():
+        entry[sensors] = {name: balance_errors(results, time, wrench,
+                                               replay.motion[sensors][name], settle_time)
+                          for name, wrench in estimates.items()}
+    return entry
+
+
+def balance_summary_keys(entry) -> dict:
+    """The :data:`BALANCE_KEYS` of one criterion's balance entry (realistic sensors), and the
+    same with ``_ideal`` for ideal sensors and ``_tared`` for realistic ones with the wind-off
+    tare subtracted."""
+    keys = {}
+    for sensors, suffix in (("realistic", ""), ("ideal", "_ideal"), ("realistic_tared", "_tared")):
+        if sensors not in entry:
+            continue
+        for key in BALANCE_KEYS[:-2]:
+            _, q, _, stat, source = key.split("_", 4)
+            keys[key + suffix] = entry[sensors][source][f"{q}_err_{stat}"]
+    keys["aero_force_range"] = entry["aero_force_range"]
+    keys["aero_moment_range"] = entry["aero_moment_range"]
+    return keys
+
+
+def _pair(entry, what):
+    return f"{_g(entry[f'{what}_err_rms'])} / {_g(entry[f'{what}_err_max'])}"
+
+
+def format_balance_table(balance) -> str:
+    """The Markdown table "measured load vs true load" of the summary's ``balance`` entry:
+    one column per criterion and sensor set, one row per estimate and error."""
+    sets = [s for s in ("ideal", "realistic", "realistic_tared") if s in balance["stiffness"]]
+    columns = [(c, s) for c in ("stiffness", "min_tension") for s in sets]
+    header = ("| Measured load vs true load (RMS / max) | "
+              + " | ".join(f"{CRITERION_LABELS[c]}, {BALANCE_SENSOR_LABELS[s]}"
+                           for c, s in columns) + " |\n|---|" + "---:|" * len(columns))
+
+    def cells(source, cell):
+        out = []
+        for c, s in columns:
+            entry = balance[c][s].get(source)
+            out.append("—" if entry is None else cell(entry, balance[c]))
+        return out
+
+    rows = []
+    for source in ("fk", "desired", "fk_filtered", "fk_no_stretch"):
+        if source not in balance["stiffness"]["ideal"]:
+            continue
+        label = BALANCE_ESTIMATOR_LABELS[source]
+        rows.append((f"Force error [N], {label}", cells(source, lambda e, b: _pair(e, "force"))))
+        if source in ("fk", "desired"):
+            rows.append((f"Moment error [N m], {label}",
+                         cells(source, lambda e, b: _pair(e, "moment"))))
+            rows.append((f"Max force error / force range [%], {label}", cells(
+                source, lambda e, b: f"{100 * e['force_err_max'] / b['aero_force_range']:.2g}")))
+        if source != "desired":
+            rows.append((f"Max position error [µm], {label}", cells(
+                source, lambda e, b: f"{1e6 * e['position_err_max']:.2g}")))
+    return header + "\n" + "\n".join(f"| {label} | " + " | ".join(c) + " |"
+                                      for label, c in rows)
+
+
+def _times(a, b):
+    """'N x' for a / b."""
+    if not (b > 0 and math.isfinite(a)):
+        return "n/a"
+    return f"{a / b:.2g}x"
+
+
+def _kg(entry):
+    lo, hi = entry["kg_translational_range"]
+    return f"{lo / 1e3:.2g}–{hi / 1e3:.2g} N/mm"
+
+
+def translational_kg_range(results, rig, step=50) -> list:
+    """[min, max] [N/m] of the eigenvalues of the translational block of K_g (docs/model.md
+    §7.2, symmetric part) at the desired pose with the desired tensions, every ``step``-th
+    logged sample: the force error per metre of pose error at fixed tensions (§14)."""
+    from cdpr_drake.kinematics import wire_geometry
+    from cdpr_drake.stiffness import geometric_stiffness
+
+    motion, tensions = results["desired_motion"], results["desired_tension"]
+    rotations = rotation_matrices(motion[::step, 3:7])
+    values = []
+    for R, p, t in zip(rotations, motion[::step, :3], tensions[::step]):
+        block = geometric_stiffness(wire_geometry(rig, p, R), t)[:3, :3]
+        values.extend(np.linalg.eigvalsh(0.5 * (block + block.T)))
+    return [float(min(values)), float(max(values))]
+
+
+def render_balance_note(balance) -> str:
+    """What the table says, from its numbers: the ideal case against the 2 % of the force range,
+    the cost of the desired pose, and whether the stiffness criterion improves the measured
+    loads."""
+    s, m = balance["stiffness"], balance["min_tension"]
+    window = s["window"]
+    lines = [
+        f"*How.* The suspension as a balance (docs/model.md §14): W_aero = M A + b − W_g − J t "
+        f"from the measured tensions t, at the pose of forward kinematics (FK: wire lengths "
+        f"from the encoders, stretched by the measured tensions) or the desired pose, V and A "
+        f"from the desired motion. Estimated offline on the logs of the runs above "
+        f"(`cdpr_drake.balance.replay_balance`), compared with the wind block's true wrench "
+        f"over {window[0]:g}–{window[1]:g} s (the wind starts on a body balanced without it, and "
+        f"the wire mode rings for ~0.3 s: that load is carried by the body's inertia). True "
+        f"load there: lift span {s['aero_force_range']:.1f} N, pitching-moment span "
+        f"{s['aero_moment_range']:.2f} N m. *Ideal sensors*: exact tensions and motor angles; "
+        f"*realistic*: {balance.get('realistic_description', 'see summary.json')}.",
+        ""]
+    ideal = max(100 * e["ideal"]["fk"]["force_err_max"] / e["aero_force_range"] for e in (s, m))
+    lines.append(
+        f"*Ideal sensors, FK pose*: the largest force error is {ideal:.2g} % of the force range "
+        f"({'within' if ideal <= 2.0 else '**outside**'} 2 %) with either criterion; what is left "
+        f"is the body's vibration (the accelerations are the desired ones). With the *desired "
+        f"pose* the stiffness criterion's force error is "
+        f"{_times(s['ideal']['desired']['force_err_rms'], m['ideal']['desired']['force_err_rms'])} "
+        f"minimum tension's (RMS {_g(s['ideal']['desired']['force_err_rms'])} vs "
+        f"{_g(m['ideal']['desired']['force_err_rms'])} N): at fixed tensions a pose error δX "
+        f"moves −J t by K_g δX, and K_g grows with the tension: the eigenvalues of its "
+        f"translational block along the run are {_kg(s)} (stiffness) and {_kg(m)} (minimum "
+        f"tension). Without stretch compensation the FK pose is off by "
+        f"{1e3 * s['ideal']['fk_no_stretch']['position_err_max']:.2g} mm (stiffness) and "
+        f"{1e3 * m['ideal']['fk_no_stretch']['position_err_max']:.2g} mm (minimum tension).")
+    lines.append("")
+    rms = {(c, k): balance[c][k]["fk"]["force_err_rms"]
+           for c in ("stiffness", "min_tension") for k in ("ideal", "realistic")}
+    text = (f"*Realistic sensors*: FK force RMS {_g(rms['stiffness', 'realistic'])} N "
+            f"(stiffness) vs {_g(rms['min_tension', 'realistic'])} N (minimum tension), "
+            f"{_times(rms['stiffness', 'realistic'], rms['min_tension', 'realistic'])}; moment "
+            f"RMS {_g(s['realistic']['fk']['moment_err_rms'])} vs "
+            f"{_g(m['realistic']['fk']['moment_err_rms'])} N m. A gauge's gain error acts on "
+            f"the whole tension it reads, and J diag(g) t is not zero for an internal tension "
+            f"t (J t = 0): the stiffness criterion's tensions reach "
+            f"{s['desired_tension_max']:.0f} N, minimum tension's "
+            f"{m['desired_tension_max']:.0f} N.")
+    if "realistic_tared" in s:
+        ts, tm = s["realistic_tared"]["fk"], m["realistic_tared"]["fk"]
+        rms["stiffness", "tared"] = ts["force_err_rms"]
+        rms["min_tension", "tared"] = tm["force_err_rms"]
+        text += (f" With a wind-off tare (the manoeuvre flown again without wind and its "
+                 f"reading subtracted at the same time, as a balance is zeroed) the biases and "
+                 f"the gain errors on the internal tension cancel as far as the tensions "
+                 f"repeat: FK force RMS {_g(ts['force_err_rms'])} vs {_g(tm['force_err_rms'])} N, "
+                 f"moment RMS {_g(ts['moment_err_rms'])} vs {_g(tm['moment_err_rms'])} N m.")
+    lines.append(text)
+    lines.append("")
+    cases = [(k, label) for k, label in (("ideal", "ideal sensors"),
+                                         ("realistic", "realistic sensors"),
+                                         ("tared", "realistic sensors with the tare"))
+             if ("stiffness", k) in rms]
+    ratios = {k: rms["stiffness", k] / rms["min_tension", k] for k, _ in cases}
+    desired = s["ideal"]["desired"]["force_err_rms"] / m["ideal"]["desired"]["force_err_rms"]
+
+    def effect(r):
+        if r < 0.95:
+            return f"smaller by {100 * (1 - r):.0f} %"
+        if r > 1.05:
+            return f"{r:.2g}x as large"
+        return f"about the same ({r:.2f}x)"
+
+    better = [label for k, label in cases if ratios[k] < 0.95] + (
+        ["the desired pose"] if desired < 0.95 else [])
+    verdict = ("**On this model the stiffness criterion does not improve the measured "
+               "loads.**" if not better else
+               f"**On this model the stiffness criterion improves the measured loads only with "
+               f"{' and '.join(better)}.**")
+    lines.append(
+        verdict + " Its force error (RMS over the window, FK pose) against minimum tension's: "
+        + "; ".join(f"{effect(ratios[k])} with {label}" for k, label in cases)
+        + f"; with the desired pose (ideal sensors) {effect(desired)}. The balance reads the "
+        f"tensions, and the criterion's high internal tension magnifies what is wrong in "
+        f"them: the pose error through K_g, the gauges' gain errors through J diag(g) t.")
+    return "\n".join(lines)
+
+
+def render_balance_section(summary, image=None) -> str:
+    """The Markdown block the README shows between the balance markers."""
+    balance = summary["balance"]
+    text = [f"Measured by `cdpr-drake run` on the runs of the results table (regenerate with "
+            f"`cdpr-drake run --update-readme README.md`).", "",
+            format_balance_table(balance), "", render_balance_note(balance)]
+    if image:
+        text += ["", f"![Estimated and true lift and pitching moment, both criteria]({image})"]
+    return "\n".join(text) + "\n"
+
+
+def render_balance_report(summary) -> list:
+    """The report's balance section (lines): table, note, and, after a full run, the
+    sensor-error sweep and the load measurement in each wind of the sensitivity study."""
+    balance = summary["balance"]
+    out = ["## The suspension as a balance: measured load vs true load", "",
+           format_balance_table(balance), "", render_balance_note(balance), ""]
+    if balance.get("sweep"):
+        out += ["### Load-measurement error vs the tension sensors' errors", "",
+                "One error at a time (the others zero, ideal encoders, FK pose); RMS of the "
+                "force / moment error over the window.", "",
+                format_balance_sweep_table(balance["sweep"]), ""]
+    rows = [r for r in summary.get("sensitivity", []) if r.get("balance")]
+    if rows:
+        out += ["### Load-measurement error in each wind", "",
+                format_balance_airspeed_table(rows), ""]
+    return out
+
+
+def format_balance_sweep_table(rows) -> str:
+    """Markdown table of the balance's error against one sensor error (rows from
+    :func:`cdpr_drake.experiment.run_balance_sweep`): force / moment RMS per criterion and
+    pose source (those every row has)."""
+    columns = [(c, p) for c in ("stiffness", "min_tension") for p in ("fk", "desired")
+               if all(p in r[c] for r in rows)]
+    out = ["| Tension sensors | " + " | ".join(
+        f"{CRITERION_LABELS[c]}, {BALANCE_ESTIMATOR_LABELS[p]}" for c, p in columns)
+        + " |", "|---|" + "---:|" * len(columns)]
+    for r in rows:
+        out.append(f"| {r['case']} | " + " | ".join(
+            f"{_g(r[c][p]['force_err_rms'])} N / {_g(r[c][p]['moment_err_rms'])} N m"
+            for c, p in columns) + " |")
+    return "\n".join(out)
+
+
+def format_balance_airspeed_table(rows) -> str:
+    """Markdown table of the balance's error in each wind of the sensitivity study."""
+    out = ["| Wind | criterion | lift span [N] | force RMS, FK ideal / realistic [N] | force "
+           "RMS, desired ideal / realistic [N] | moment RMS, FK realistic [N m] |",
+           "|---|---|---:|---:|---:|---:|"]
+    for r in rows:
+        for c in ("stiffness", "min_tension"):
+            b = r["balance"][c]
+            out.append(
+                f"| {r['case']} | {CRITERION_LABELS[c]} | {b['aero_force_range']:.1f} | "
+                f"{_g(b['ideal']['fk']['force_err_rms'])} / "
+                f"{_g(b['realistic']['fk']['force_err_rms'])} | "
+                f"{_g(b['ideal']['desired']['force_err_rms'])} / "
+                f"{_g(b['realistic']['desired']['force_err_rms'])} | "
+                f"{_g(b['realistic']['fk']['moment_err_rms'])} |")
+    return "\n".join(out)
+
+
+def balance_figure(runs, replays, path, settle_time, estimates=("realistic", "realistic_tared"),
+                   mean_window=0.02):
+    """Estimated and true lift (F_z) and pitching moment (M_y about O'), world, both
+    criteria, with the FK pose: the values of the first of ``estimates`` (sensor sets of the
+    ``replays`` {key: BalanceReplay}) against the truth of ``runs`` {key: Results}, and the
+    errors of each as running means over ``mean_window`` [s] (the gauges' white noise would
+    hide their systematic part); the errors' scale is that of the window from
+    ``settle_time`` (shaded before it)."""
+    fig, axes = _figure(4)
+    styles = dict(zip(estimates, ("-", "--", ":")))
+    ref = runs["stiffness"]
+    n = len(replays["stiffness"].time)
+    for ax, column in ((axes[0], 2), (axes[2], 4)):
+        ax.plot(ref.time[:n], ref["aero_wrench"][:n, column], color="k", lw=2.4,
+                label="true (wind block)")
+    for key in ("stiffness", "min_tension"):
+        replay, res = replays[key], runs[key]
+        t = replay.time
+        for sensors in estimates:
+            est = replay.wrench[sensors]["fk"]
+            label = f"{CRITERION_LABELS[key]}, {BALANCE_SENSOR_LABELS[sensors]}"
+            for ax_value, ax_error, column in ((axes[0], axes[1], 2), (axes[2], axes[3], 4)):
+                if sensors == estimates[0]:
+                    ax_value.plot(t, est[:, column], color=_COLORS[key], lw=0.8, label=label)
+                error = est[:, column] - res["aero_wrench"][:len(t), column]
+                width = max(1, int(round(mean_window / np.median(np.diff(t)))))
+                mean = np.convolve(error, np.ones(width) / width, mode="valid")
+                ax_error.plot(t[width - 1:], mean, color=_COLORS[key], ls=styles[sensors],
+                              lw=1.0, label=label)
+    for ax in axes[1::2]:
+        data = [ln.get_ydata()[np.asarray(ln.get_xdata()) >= settle_time] for ln in ax.lines]
+        lo, hi = min(d.min() for d in data), max(d.max() for d in data)
+        pad = 0.1 * max(hi - lo, 1e-9)
+        ax.set_ylim(lo - pad, hi + pad)
+    for ax in axes:
+        ax.axvspan(ref.time[0], settle_time, color="0.9", zorder=0)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("lift F_z [N]")
+    mean = f"{1e3 * mean_window:g}-ms mean"
+    axes[1].set_ylabel(f"F_z error [N]\n({mean})")
+    axes[2].set_ylabel("M_y [N m]")
+    axes[3].set_ylabel(f"M_y error [N m]\n({mean})")
+    axes[0].set_title("The suspension as a balance: estimated (FK pose) vs true load, world; "
+                      "errors scaled after the shaded settling", fontsize=9)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(fontsize=6, loc="best")
+    axes[1].legend(fontsize=6, ncol=2, loc="best")
+    return _save(fig, path)

@@ -153,7 +153,8 @@ def test_summary_has_the_specified_keys_in_si_and_the_claims_hold(experiment):
     assert all(v["median"] > 0 for v in pa["offline"]["solve_time_us"].values())
     # One sensitivity row; progress reported once per simulation, to the end.
     assert [r["case"] for r in on_disk["sensitivity"]] == [TURBULENT.name]
-    assert len(calls) == 5  # stiffness, min_tension, paper + the turbulent pair
+    # stiffness, min_tension, paper, their wind-off tare runs (balance) + the turbulent pair
+    assert len(calls) == 7
     assert all(done == pytest.approx(total) and total == pytest.approx(DURATION)
                for _, done, total in calls)
     assert summary["figures"] == on_disk["figures"]
@@ -192,3 +193,60 @@ def test_runs_with_the_same_seed_have_identical_logs(experiment):
     assert np.abs(saved["aero_wrench"] - calm["aero_wrench"]).max() > 0.1
     other = run_scenario(experiment_scenario("stiffness", scenario, seed=8))
     assert np.abs(other["aero_wrench"] - saved["aero_wrench"]).max() > 0.1
+
+
+def _hand_inertial_wrench(rig, R, V, A):
+    """M A + b about O' (docs/model.md §4), written out: force m (a + alpha x c + w x (w x c)),
+    moment m c x a + I_O alpha + w x (I_O w), c = R c_B, I_O = R I_o R^T."""
+    c = R @ rig.com
+    I = R @ rig.inertia_origin @ R.T
+    a, w, alpha = A[:3], V[3:], A[3:]
+    force = rig.mass * (a + np.cross(alpha, c) + np.cross(w, np.cross(w, c)))
+    moment = rig.mass * np.cross(c, a) + I @ alpha + np.cross(w, I @ w)
+    return np.r_[force, moment]
+
+
+def test_the_balance_keys_match_an_independent_recomputation_from_the_logs(experiment):
+    """With ideal sensors the FK pose is the actual pose, so the ideal FK estimate at each
+    sample is M A_d + b(V_d) - W_g - J t at the logged actual pose with the logged tensions,
+    computed here in numpy; its errors against the logged true wrench are the summary's."""
+    out, summary, on_disk, _ = experiment
+    rig = load_rig()
+    g = np.asarray(rig.gravity, float)
+    for key in ("stiffness", "min_tension"):
+        entry = on_disk[key]
+        for name in ("balance_force_err_rms_fk", "balance_force_err_rms_desired",
+                     "balance_moment_err_rms_fk", "balance_moment_err_rms_desired",
+                     "aero_force_range", "aero_moment_range"):
+            assert isinstance(entry[name], float) and np.isfinite(entry[name]), (key, name)
+            assert entry[name + "_ideal"] if name.startswith("balance") else True
+        res = Results.load(os.path.join(out, on_disk["logs"][key]))
+        start = on_disk["balance"][key]["window"][0]
+        assert start == pytest.approx(0.5 * DURATION)
+        force_err, moment_err = [], []
+        for k in np.flatnonzero(res.time[:-1] >= start - 1e-9):
+            x, d, t = res["aircraft_state"][k], res["desired_motion"][k], res["wire_tension"][k]
+            R = _rotation(x[3:7])
+            r = rig.attachments @ R.T
+            L = rig.pulleys - x[:3] - r
+            u = L / np.linalg.norm(L, axis=1)[:, None]
+            Jt = np.r_[u.T @ t, np.cross(r, u).T @ t]
+            weight = rig.mass * g
+            Wg = np.r_[weight, np.cross(R @ rig.com, weight)]
+            e = _hand_inertial_wrench(rig, R, d[7:13], d[13:19]) - Wg - Jt - res["aero_wrench"][k]
+            force_err.append(np.linalg.norm(e[:3]))
+            moment_err.append(np.linalg.norm(e[3:]))
+        assert entry["balance_force_err_rms_fk_ideal"] == pytest.approx(
+            np.sqrt(np.mean(np.square(force_err))), rel=1e-6)
+        assert entry["balance_moment_err_max_fk_ideal"] == pytest.approx(max(moment_err),
+                                                                         rel=1e-6)
+        window = res.time[:-1] >= start - 1e-9
+        lift = res["aero_wrench"][:-1][window, 2]
+        assert entry["aero_force_range"] >= lift.max() - lift.min() - 1e-12
+    # The table and the README block render from the summary.
+    with open(os.path.join(out, "summary.md")) as f:
+        md = f.read()
+    assert "## The suspension as a balance: measured load vs true load" in md
+    assert "Load-measurement error in each wind" in md
+    assert "Load-measurement error vs the tension sensors' errors" in md
+    assert len(on_disk["balance"]["sweep"]) == 5

@@ -58,3 +58,11 @@ def test_readme_results_table_is_what_the_run_prints_today(tmp_path):
     assert committed == fresh, ("the README's results table is stale: run "
                                 "`cdpr-drake run --update-readme README.md` and commit")
     assert os.path.getsize(os.path.join(REPO, "diagrams", "fig8_pitch.png")) > 10000
+    # The balance table ("measured load vs true load") and its figure, from the same run.
+    start, end = text.index(report.BALANCE_README_START), text.index(report.BALANCE_README_END)
+    committed = text[start + len(report.BALANCE_README_START):end].strip("\n")
+    fresh = report.render_balance_section(
+        summary, image="diagrams/balance_lift_moment.png").strip("\n")
+    assert committed == fresh, ("the README's balance table is stale: run "
+                                "`cdpr-drake run --update-readme README.md` and commit")
+    assert os.path.getsize(os.path.join(REPO, "diagrams", "balance_lift_moment.png")) > 10000
