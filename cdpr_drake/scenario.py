@@ -41,6 +41,7 @@ from typing import Iterable, Optional
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from cdpr_drake.balance import BalanceConfig
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
 from cdpr_drake.health import HealthLimits, validate_health_limits
 from cdpr_drake.layering import (
@@ -91,10 +92,13 @@ class Scenario:
     ``reference_period`` is the sampling period of the joint-space reference's inverse
     kinematics (Taylor-held in between, see JointSpaceReference); 0 evaluates it at
     every integrator stage.
-    ``random_seed`` seeds every Drake random source (turbulence, encoder noise).
+    ``random_seed`` seeds every Drake random source (turbulence, encoder noise, the balance's
+    sensors).
     ``faults`` lists the faults injected into the rig (blocks of the ``fault`` slot, e.g.
     ``!WireBreak {wire: w1, time: 0.5}``; docs/model.md §13).
     ``health`` holds the thresholds of the run-health verdict (:mod:`cdpr_drake.health`).
+    ``balance``: the sensors and load estimator of the balance (off by default; see
+    :mod:`cdpr_drake.balance`).
     """
 
     plugins: list[str] = field(default_factory=list)
@@ -111,6 +115,7 @@ class Scenario:
     controller: config_union("controller") = field(default_factory=PdFeedforwardConfig)
     faults: list[config_union("fault")] = field(default_factory=list)
     health: HealthLimits = field(default_factory=HealthLimits)
+    balance: BalanceConfig = field(default_factory=BalanceConfig)
 
     def __eq__(self, other):
         # SimulatorConfig (a bound C++ struct) compares by identity: compare its fields.
@@ -345,7 +350,9 @@ def save_scenario(scenario: Scenario, path) -> None:
 
 
 _BLOCK_FIELDS = (("trajectory", "trajectory"), ("wind", "wind"),
-                 ("tension.criterion", "criterion"), ("controller", "controller"))
+                 ("tension.criterion", "criterion"), ("controller", "controller"),
+                 ("balance.tension_sensor", "sensor"), ("balance.encoder", "sensor"),
+                 ("balance.estimator", "estimator"))
 
 
 def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
@@ -388,7 +395,9 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
         fail("tension:", str(e))
 
     for path, slot in _BLOCK_FIELDS:
-        config = t.criterion if slot == "criterion" else getattr(s, path)
+        config = s
+        for name in path.split("."):
+            config = getattr(config, name)
         try:
             registration = registration_for(slot, config)
         except BlockError as e:

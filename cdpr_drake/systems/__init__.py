@@ -3,7 +3,8 @@
 Model blocks (TemplateSystems: float, AutoDiffXd; plant and drives also Expression):
 AircraftPlant, DriveUnits, ElasticWires, WindLoad. Control blocks: TensionOptimizer,
 PdFeedforwardController, PdController, DesiredTrajectorySource, JointSpaceReference. Fault
-blocks (the ``fault`` slot): FaultSwitch, EncoderFaultBlock.
+blocks (the ``fault`` slot): FaultSwitch, EncoderFaultBlock. The
+balance's blocks (docs/model.md §14): StrainGauges, Encoders, IdealSensor, AeroLoadEstimator.
 
 Names are imported from their modules on first use, so that importing one block
 (or a config dataclass next to it) does not import every other block.
@@ -20,6 +21,8 @@ _WHERE = {
     "PdFeedforwardController": "controller", "PdController": "controller",
     "DesiredTrajectorySource": "reference", "JointSpaceReference": "reference",
     "FaultSwitch": "faults", "EncoderFaultBlock": "faults",
+    "StrainGauges": "sensors", "Encoders": "sensors", "IdealSensor": "sensors",
+    "AeroLoadEstimator": "load_estimator",
 }
 
 __all__ = list(_WHERE)
