@@ -20,6 +20,7 @@ Conventions: SI units; world frame z up; wrenches are [force; moment about O'] i
 world coordinates; J t is the wires' wrench on the body, so J t + F = 0 in statics.
 """
 
+from cdpr_drake import scalars as _scalars  # noqa: F401 -- first: numba's cache fallback
 from cdpr_drake.kinematics import (
     ForwardKinematicsError,
     WireGeometry,

@@ -6,16 +6,57 @@ function itself for ``AutoDiffXd`` and ``Expression``. :func:`dtype_of` is the d
 arrays a formula writes into (float64, or object for the other scalar types), and
 :func:`vector_reader` reads a state vector. Every choice by scalar type lives here, so the blocks
 have none.
+
+numba keeps its compilations in a cache directory (``NUMBA_CACHE_DIR``, else the package's
+``__pycache__``, else the user's cache folder). When none of them is writable (a read-only
+install and HOME), numba refuses to define a cached function at all; this module makes it compile
+in memory instead, for this process only, and says so once on stderr. The fallback is installed
+when this module is imported, which the package does first.
 """
+
+import sys
 
 import numpy as np
 from numba import njit
+from numba.core import caching as _numba_caching
+from numba.core import dispatcher as _numba_dispatcher
 
 __all__ = ["compiled", "formula_for", "vector_reader", "formula_for_arrays", "dtype_of",
            "empty_like_inputs",
            "all_finite", "value_of", "float_values"]
 
 _COMPILED = {}
+
+#: The line printed (once) when numba has no writable cache directory.
+CACHE_FALLBACK_WARNING = ("cdpr_drake: warning: numba has no writable cache directory "
+                          "(NUMBA_CACHE_DIR, the package's __pycache__, the user's cache folder); "
+                          "compiling in memory for this process (every start compiles again; set "
+                          "NUMBA_CACHE_DIR to a writable folder to keep the compilations)")
+
+
+def _install_cache_fallback():
+    """Make ``njit(cache=True)`` compile in memory when numba finds no cache locator."""
+    enable_caching = _numba_dispatcher.Dispatcher.enable_caching
+    if getattr(enable_caching, "_cdpr_fallback", False):
+        return
+    warned = []
+
+    def enable_caching_or_memory(self):
+        try:
+            enable_caching(self)
+        except RuntimeError as e:
+            if "no locator available" not in str(e):
+                raise
+            self._cache = _numba_caching.NullCache()
+            if not warned:
+                warned.append(True)
+                print(CACHE_FALLBACK_WARNING, file=sys.stderr)
+
+    enable_caching_or_memory._cdpr_fallback = True
+    _numba_dispatcher.Dispatcher.enable_caching = enable_caching_or_memory
+
+
+_install_cache_fallback()
 
 
 def compiled(formula):
