@@ -198,6 +198,16 @@ class Rig:
 
         return RollPitchYaw(self.home_rpy).ToRotationMatrix().matrix()
 
+    def workspace_bounds(self) -> tuple:
+        """``(lo, hi)`` (3,) each: a world box [m] that O' cannot leave while wires hold the
+        body, the pulleys' bounding box grown on every side by the body's reach (the largest
+        |P_i|, attachment to O') and by a tenth of the box's diagonal. A simulated body outside
+        it has left the rig (a run stops there, see :func:`cdpr_drake.simulate.run_diagram`)."""
+        reach = float(np.max(np.linalg.norm(self.attachments, axis=1)))
+        lo, hi = self.pulleys.min(axis=0), self.pulleys.max(axis=0)
+        grow = reach + 0.1 * float(np.linalg.norm(hi - lo))
+        return lo - grow, hi + grow
+
     def replace(self, **changes) -> "Rig":
         """A copy with some fields changed (re-validated); e.g. ``rig.replace(ea=...)``.
 

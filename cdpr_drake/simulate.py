@@ -2,31 +2,55 @@
 
 :class:`Results` (also ``cdpr_drake.Results``) holds the time vector and every logged signal
 as a named (n_samples, width) array, with column names, the scenario that produced it (as
-YAML text, serialised *before* the run, so that a finished run can never fail on it) and the
-simulator's statistics. ``Results.save(folder)`` writes ``logs.npz`` (arrays),
-``logs_columns.json``, ``scenario.yaml`` and ``stats.json`` atomically (temporary file, then
-rename), so an interrupted save never leaves a half-written log. ``simulate(scenario,
-output=folder)`` writes ``scenario.yaml`` there before the run starts and the logs after.
+YAML text, serialised *before* the run, so that a finished run can never fail on it), the
+simulator's statistics and ``complete``: whether the run reached its end.
 
-A run that fails part-way raises :class:`SimulationError` whose ``partial``
-attribute holds the results logged up to the failure.
+``simulate(scenario, output=folder)`` claims the folder before the run (a file in the way, a
+folder that is not writable or holds a previous run: :class:`~cdpr_drake.run_folder.OutputError`
+before anything is simulated; ``overwrite=True`` replaces a previous run whole), writes
+``scenario.yaml`` there, appends the logs to it in chunks during the run, and at the end writes
+the logs, ``stats.json`` and, last, the completion marker ``COMPLETE``
+(:mod:`cdpr_drake.run_folder` describes the files).
+
+How a run ends:
+
+* it reaches its end: ``results.complete`` is True;
+* it is stopped early and cleanly (``max_wall`` seconds of wall-clock time spent, the body
+  outside the rig's workspace bound :meth:`~cdpr_drake.rig.Rig.workspace_bounds`, a non-finite
+  state): the Results are returned with ``complete`` False and
+  ``stats["stopped"] = {"reason": str, "time": s}``;
+* SIGINT or SIGTERM: the logs up to then are kept (saved in the folder), ``complete`` False,
+  ``stats["interrupted"] = {"signal": name, "time": s}``, and :class:`SimulationInterrupted`
+  is raised (its ``partial`` holds them);
+* the simulation fails (an integrator error, a block raising): ``stats["failed"]`` names the
+  error, and :class:`SimulationError` is raised with the logs up to the failure in ``partial``.
 """
 
 import json
+import math
 import os
-import tempfile
+import signal
+import threading
 import time as _time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import EventStatus
 
 from cdpr_drake.diagram import WindTunnelDiagram, build_diagram
+from cdpr_drake.run_folder import (
+    COMPLETE_MARKER, LOG_STREAM, OutputError, RunFolder, atomic_write, check_output,
+    read_log_stream)
 from cdpr_drake.scenario import Scenario, load_scenario, scenario_from_yaml, scenario_to_yaml
 from cdpr_drake.scenario import apply_overrides
 
-__all__ = ["Results", "SimulationError", "simulate", "run_diagram", "signal_columns"]
+__all__ = ["Results", "SimulationError", "SimulationInterrupted", "OutputError", "simulate",
+           "run_diagram", "signal_columns"]
+
+#: The longest stretch of simulated time between two appends of the logs to the run folder [s].
+FLUSH_INTERVAL = 1.0
 
 
 def signal_columns(rig) -> dict[str, list[str]]:
@@ -56,13 +80,18 @@ def signal_columns(rig) -> dict[str, list[str]]:
 
 @dataclass
 class Results:
-    """Logged signals of one run. ``results["wire_tension"]`` is an (n, m) array."""
+    """Logged signals of one run. ``results["wire_tension"]`` is an (n, m) array.
+
+    ``complete`` is False for a run that did not reach its end (stopped early, interrupted,
+    failed); ``stats`` then says why (``"stopped"``, ``"interrupted"`` or ``"failed"``).
+    """
 
     time: np.ndarray
     signals: dict
     columns: dict
     scenario_yaml: str
     stats: dict = field(default_factory=dict)
+    complete: bool = True
 
     def __getitem__(self, name) -> np.ndarray:
         try:
@@ -82,16 +111,30 @@ class Results:
         return self.signals[signal][:, cols.index(name)]
 
     def save(self, folder) -> str:
-        """Write logs.npz, logs_columns.json, scenario.yaml and stats.json into ``folder``."""
-        os.makedirs(folder, exist_ok=True)
+        """Write logs.npz, logs_columns.json, scenario.yaml and stats.json into ``folder``,
+        and the completion marker ``COMPLETE`` last when the run is complete (a marker of an
+        earlier run there is removed first). Disk errors raise OutputError naming the file."""
+        folder = os.fspath(folder)
+        try:
+            os.makedirs(folder, exist_ok=True)
+            for stale in (COMPLETE_MARKER, LOG_STREAM):
+                if os.path.exists(os.path.join(folder, stale)):
+                    os.unlink(os.path.join(folder, stale))
+        except OSError as e:
+            raise OutputError(f"cannot write in {folder}: {e.strerror}; choose another "
+                              f"folder") from None
         arrays = {"time": self.time, **{k: v for k, v in self.signals.items()}}
-        _atomic_write(os.path.join(folder, "logs.npz"),
-                      lambda f: np.savez_compressed(f, **arrays), binary=True)
-        _atomic_write(os.path.join(folder, "logs_columns.json"),
-                      lambda f: json.dump(self.columns, f, indent=1))
-        _atomic_write(os.path.join(folder, "scenario.yaml"), lambda f: f.write(self.scenario_yaml))
-        _atomic_write(os.path.join(folder, "stats.json"),
-                      lambda f: json.dump(self.stats, f, indent=1, default=float))
+        stats = {**self.stats, "complete": bool(self.complete)}
+        atomic_write(os.path.join(folder, "logs.npz"),
+                     lambda f: np.savez_compressed(f, **arrays), binary=True)
+        atomic_write(os.path.join(folder, "logs_columns.json"),
+                     lambda f: json.dump(self.columns, f, indent=1))
+        atomic_write(os.path.join(folder, "scenario.yaml"), lambda f: f.write(self.scenario_yaml))
+        atomic_write(os.path.join(folder, "stats.json"),
+                     lambda f: json.dump(stats, f, indent=1, default=float))
+        if self.complete:
+            atomic_write(os.path.join(folder, COMPLETE_MARKER),
+                         lambda f: f.write("the run reached its end; its logs are whole\n"))
         return folder
 
     def save_csv(self, path, signals=None) -> str:
@@ -99,22 +142,43 @@ class Results:
         names = sorted(self.signals) if signals is None else list(signals)
         header = ["time"] + [f"{s}.{c}" for s in names for c in self.columns[s]]
         data = np.column_stack([self.time] + [self.signals[s] for s in names])
-        _atomic_write(path, lambda f: np.savetxt(f, data, delimiter=",", header=",".join(header),
-                                                 comments=""))
+        atomic_write(path, lambda f: np.savetxt(f, data, delimiter=",", header=",".join(header),
+                                                comments=""))
         return path
 
     @classmethod
     def load(cls, folder) -> "Results":
-        with np.load(os.path.join(folder, "logs.npz")) as z:
-            arrays = {k: z[k] for k in z.files}
-        with open(os.path.join(folder, "logs_columns.json")) as f:
+        """The Results saved in ``folder``: a finished run, or the logs a run left when it was
+        stopped, interrupted, failed or killed (then ``complete`` is False)."""
+        folder = os.fspath(folder)
+        if not os.path.isdir(folder):
+            raise FileNotFoundError(f"run folder {folder!r} does not exist (or is not a folder)")
+        path = lambda name: os.path.join(folder, name)  # noqa: E731
+        for name in ("scenario.yaml", "logs_columns.json"):
+            if not os.path.exists(path(name)):
+                raise FileNotFoundError(f"run folder {folder!r} has no {name}: it is not a run "
+                                        f"folder, or its run stopped before logging began")
+        with open(path("logs_columns.json")) as f:
             columns = json.load(f)
-        with open(os.path.join(folder, "scenario.yaml")) as f:
+        with open(path("scenario.yaml")) as f:
             scenario_yaml = f.read()
-        stats_path = os.path.join(folder, "stats.json")
-        stats = json.load(open(stats_path)) if os.path.exists(stats_path) else {}
-        time = arrays.pop("time")
-        return cls(time, arrays, columns, scenario_yaml, stats)
+        stats = {}
+        if os.path.exists(path("stats.json")):
+            with open(path("stats.json")) as f:
+                stats = json.load(f)
+        complete = os.path.exists(path(COMPLETE_MARKER))
+        if os.path.exists(path("logs.npz")):
+            with np.load(path("logs.npz")) as z:
+                arrays = {k: z[k] for k in z.files}
+            time = arrays.pop("time")
+        elif os.path.exists(path(LOG_STREAM)):  # the run was killed: what it had appended
+            time, arrays = read_log_stream(path(LOG_STREAM), columns)
+            stats.setdefault("killed", {"time": float(time[-1]) if time.size else None})
+        else:
+            raise FileNotFoundError(f"run folder {folder!r} has no logs (logs.npz or "
+                                    f"{LOG_STREAM}): its run stopped before logging began")
+        stats["complete"] = complete
+        return cls(time, arrays, columns, scenario_yaml, stats, complete)
 
 
 class SimulationError(RuntimeError):
@@ -125,53 +189,189 @@ class SimulationError(RuntimeError):
         self.partial = partial
 
 
-def _atomic_write(path, write, binary=False):
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "wb" if binary else "w") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+class SimulationInterrupted(SimulationError):
+    """SIGINT or SIGTERM ended the run; ``partial`` holds the Results logged until then and
+    ``signum`` the signal's number."""
+
+    def __init__(self, message, partial: Optional[Results], signum: int):
+        super().__init__(message, partial)
+        self.signum = signum
 
 
-def _collect(built: WindTunnelDiagram, context, stats, scenario_yaml) -> Results:
-    time, signals = built.logged_signals(context)
+def _columns_of(built: WindTunnelDiagram) -> dict:
     known = signal_columns(built.rig)
-    columns = {name: known[name] if name in known and len(known[name]) == data.shape[1]
-               else [str(i) for i in range(data.shape[1])] for name, data in signals.items()}
-    return Results(time, signals, columns, scenario_yaml, stats)
+    columns = {}
+    for name, rows in built.log_rows.items():
+        width = rows.stop - rows.start
+        columns[name] = (known[name] if name in known and len(known[name]) == width
+                         else [str(i) for i in range(width)])
+    return columns
+
+
+class _LogCollector:
+    """Takes the samples the logger gathered since the last call, appends them to the run
+    folder's log stream and keeps them; the logger is cleared, so each sample is copied once."""
+
+    def __init__(self, built: WindTunnelDiagram, context, folder: Optional[RunFolder]):
+        self.built, self.context, self.folder = built, context, folder
+        self.columns = _columns_of(built)
+        self.times, self.blocks = [], []
+        if folder is not None:
+            folder.start_log(self.columns)
+
+    def pull(self) -> None:
+        log = self.built.logger.FindLog(self.context)
+        if log.num_samples() == 0:
+            return
+        t, data = log.sample_times().copy(), log.data().copy()
+        log.Clear()
+        if self.times and self.times[-1].size and t[0] <= self.times[-1][-1]:
+            keep = t > self.times[-1][-1]  # a forced sample at the time of the last one
+            t, data = t[keep], data[:, keep]
+        self.times.append(t)
+        self.blocks.append(data)
+        if self.folder is not None:
+            self.folder.append_log(np.column_stack([t, data.T]))
+
+    def results(self, scenario_yaml, stats, complete) -> Results:
+        width = sum(len(c) for c in self.columns.values())
+        time = np.concatenate(self.times) if self.times else np.empty(0)
+        data = np.concatenate(self.blocks, axis=1) if self.blocks else np.empty((width, 0))
+        signals = {name: data[rows].T.copy() for name, rows in self.built.log_rows.items()}
+        return Results(time, signals, self.columns, scenario_yaml, stats, complete)
+
+
+class _Guard:
+    """The simulator's monitor: ends the run cleanly (the step's status "reached termination")
+    on SIGINT/SIGTERM, after ``max_wall`` seconds of wall-clock time, when the body's origin
+    leaves the rig's workspace bound, or when the continuous state is not finite."""
+
+    def __init__(self, built: WindTunnelDiagram, context, max_wall, wall0):
+        self.diagram = built.diagram
+        self.max_wall, self.wall0 = max_wall, wall0
+        aircraft = built.systems.get("aircraft")
+        self.aircraft_context = (aircraft.GetMyContextFromRoot(context)
+                                 if aircraft is not None else None)
+        self.lo, self.hi = built.rig.workspace_bounds()
+        self.stop = None       # ("stopped" | "interrupted", reason)
+        self.signum = None
+
+    def request_interrupt(self, signum) -> None:
+        if self.stop is not None and self.stop[0] == "interrupted":
+            raise KeyboardInterrupt  # a second signal: stop now
+        self.signum = signum
+        self.stop = ("interrupted", signal.Signals(signum).name)
+
+    def __call__(self, context):
+        if self.stop is None:
+            self.stop = self._check(context)
+        if self.stop is not None:
+            return EventStatus.ReachedTermination(self.diagram, self.stop[1])
+        return None
+
+    def _check(self, context):
+        if self.max_wall is not None and _time.perf_counter() - self.wall0 > self.max_wall:
+            return ("stopped", f"the wall-clock limit of {self.max_wall:g} s was reached "
+                               f"(max_wall)")
+        x = context.get_continuous_state_vector().CopyToVector()
+        if not np.all(np.isfinite(x)):
+            return ("stopped", "the state is not finite (the simulation diverged)")
+        if self.aircraft_context is not None:
+            p = self.aircraft_context.get_continuous_state_vector().CopyToVector()[:3]
+            if np.any(p < self.lo) or np.any(p > self.hi):
+                return ("stopped", f"the body left the rig's workspace bound: O' at "
+                                   f"{np.round(p, 3).tolist()} m, outside the box "
+                                   f"{np.round(self.lo, 3).tolist()} .. "
+                                   f"{np.round(self.hi, 3).tolist()} m")
+        return None
+
+
+class _SignalHandlers:
+    """SIGINT and SIGTERM handled by ``guard`` while the run lasts (main thread only)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, guard: _Guard):
+        self.guard, self.previous = guard, {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                self.previous[s] = signal.signal(s, lambda n, f: self.guard.request_interrupt(n))
+        return self
+
+    def __exit__(self, *exc):
+        for s, handler in self.previous.items():
+            signal.signal(s, handler)
+        return False
 
 
 def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, float], None]] = None,
-                chunks: int = 40) -> Results:
-    """Simulate a built diagram for its scenario's duration and return its logs."""
+                chunks: int = 40, *, folder: Optional[RunFolder] = None,
+                max_wall: Optional[float] = None) -> Results:
+    """Simulate a built diagram for its scenario's duration and return its logs.
+
+    The run advances in ``chunks`` steps (at most :data:`FLUSH_INTERVAL` of simulated time
+    each); after each, ``progress(t, t_end)`` is called and the new samples are appended to
+    ``folder``'s log stream. See the module docstring for how a run ends; ``max_wall`` [s]
+    bounds its wall-clock time."""
+    if max_wall is not None and not (isinstance(max_wall, (int, float)) and max_wall > 0
+                                     and math.isfinite(max_wall)):
+        raise ValueError(f"max_wall is {max_wall!r}; give a positive number of seconds or None")
     scenario = built.scenario
     scenario_yaml = scenario_to_yaml(scenario)  # before the run: it must not fail after it
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     context = simulator.get_mutable_context()
-    context.SetTime(scenario.simulator_config.start_time)
+    t0 = scenario.simulator_config.start_time
+    context.SetTime(t0)
     built.set_initial_conditions(context)
+    t_end = t0 + scenario.duration
+    steps = max(int(chunks), int(math.ceil(scenario.duration / FLUSH_INTERVAL)))
     wall0 = _time.perf_counter()
-    t_end = scenario.simulator_config.start_time + scenario.duration
-    stats = {}
+    guard = _Guard(built, context, max_wall, wall0)
+    simulator.set_monitor(guard)
+    log = _LogCollector(built, context, folder)
     try:
-        simulator.Initialize()
-        for k in range(1, chunks + 1):
-            simulator.AdvanceTo(scenario.simulator_config.start_time + scenario.duration * k / chunks)
-            if progress is not None:
-                progress(context.get_time(), t_end)
-    except Exception as e:  # keep what was computed so far
-        stats = _stats(simulator, wall0)
-        partial = _collect(built, context, stats, scenario_yaml)
-        raise SimulationError(f"simulation of {scenario.name!r} failed at t = "
-                              f"{context.get_time():.6f} s: {e}", partial) from e
+        with _SignalHandlers(guard):
+            try:
+                simulator.Initialize()
+                for k in range(1, steps + 1):
+                    simulator.AdvanceTo(t0 + scenario.duration * k / steps)
+                    log.pull()
+                    if guard.stop is not None:
+                        break
+                    if progress is not None:
+                        progress(context.get_time(), t_end)
+            except KeyboardInterrupt:
+                guard.stop, guard.signum = ("interrupted", "SIGINT"), signal.SIGINT
+            except OutputError:
+                raise
+            except Exception as e:  # keep what was computed so far
+                log.pull()
+                stats = _stats(simulator, wall0)
+                stats["failed"] = {"error": f"{type(e).__name__}: {e}", "time": context.get_time()}
+                raise SimulationError(f"simulation of {scenario.name!r} failed at t = "
+                                      f"{context.get_time():.6f} s: {e}",
+                                      log.results(scenario_yaml, stats, False)) from e
+            if guard.stop is not None:
+                built.diagram.ForcedPublish(context)  # the last state, at the stop
+                log.pull()
+    finally:
+        if folder is not None:
+            folder.close_log()
     stats = _stats(simulator, wall0)
-    return _collect(built, context, stats, scenario_yaml)
+    if guard.stop is None:
+        return log.results(scenario_yaml, stats, True)
+    kind, reason = guard.stop
+    t = context.get_time()
+    if kind == "stopped":
+        stats["stopped"] = {"reason": reason, "time": t}
+        return log.results(scenario_yaml, stats, False)
+    stats["interrupted"] = {"signal": reason, "time": t}
+    raise SimulationInterrupted(f"{reason} at t = {t:.3f} s of {t_end:g} s: run {scenario.name!r} "
+                                f"interrupted; the logs up to then are kept (complete: false)",
+                                log.results(scenario_yaml, stats, False), guard.signum)
 
 
 def _stats(simulator, wall0):
@@ -189,30 +389,43 @@ def _stats(simulator, wall0):
 
 
 def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(),
-             control=None, callbacks=()) -> Results:
+             control=None, callbacks=(), overwrite=False, max_wall=None) -> Results:
     """Build and run ``scenario``: a Scenario, a scenario YAML path or the name of a shipped
     scenario (default: the paper's Section 6), with ``overrides`` (``"key.path=value"``)
     layered on top.
 
-    ``output``: a folder; its ``scenario.yaml`` is written before the run starts and the logs
-    after it (the logs up to a failure too, before :class:`SimulationError` is raised).
+    ``output``: a run folder (see the module docstring), checked before the diagram is built
+    and claimed before the run starts; ``overwrite`` replaces a previous run there whole.
+    ``max_wall``: stop the run cleanly after this many seconds of wall-clock time.
     ``control`` and ``callbacks`` are passed to :func:`~cdpr_drake.diagram.build_diagram`.
+
+    Returns the Results (``complete`` False when the run was stopped early); raises
+    :class:`SimulationInterrupted` (SIGINT/SIGTERM) or :class:`SimulationError` (a failure)
+    after saving the logs up to then.
     """
     if scenario is None or isinstance(scenario, (str, os.PathLike)):
         scenario = load_scenario(scenario, overrides=overrides)
     elif overrides:
         scenario = apply_overrides(scenario, overrides)
+    if output is not None:
+        check_output(output, overwrite)  # before building: one clear line, nothing simulated
     built = build_diagram(scenario, rig=rig, control=control, callbacks=callbacks)
+    folder = None
     if output is not None:
-        os.makedirs(output, exist_ok=True)
-        _atomic_write(os.path.join(output, "scenario.yaml"),
-                      lambda f: f.write(scenario_to_yaml(scenario)))
+        folder = RunFolder(output, scenario_to_yaml(scenario), overwrite=overwrite)
     try:
-        results = run_diagram(built, progress=progress)
+        results = run_diagram(built, progress=progress, folder=folder, max_wall=max_wall)
     except SimulationError as e:
-        if output is not None and e.partial is not None:
-            e.partial.save(output)
+        if e.partial is not None:
+            _end_of_run(e.partial, folder)
         raise
-    if output is not None:
-        results.save(output)
+    _end_of_run(results, folder)
     return results
+
+
+def _end_of_run(results: Results, folder: Optional[RunFolder]) -> None:
+    """Everything a run does after its last step, whichever way it ended. The run's health
+    verdict (issue 10, part A) is assessed here, from ``results``, and written into the
+    folder before the logs: ``results.save`` writes the completion marker last."""
+    if folder is not None:
+        results.save(folder.path)

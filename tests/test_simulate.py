@@ -34,7 +34,7 @@ def test_results_have_named_signals_on_one_time_grid(short_run):
 def test_save_and_load_round_trip(short_run, tmp_path):
     folder = short_run.save(tmp_path / "run")
     names = sorted(os.listdir(folder))
-    assert names == ["logs.npz", "logs_columns.json", "scenario.yaml", "stats.json"]
+    assert names == ["COMPLETE", "logs.npz", "logs_columns.json", "scenario.yaml", "stats.json"]
     back = Results.load(folder)
     np.testing.assert_array_equal(back.time, short_run.time)
     for k in short_run.signals:

@@ -5,7 +5,8 @@
                                                   the paper's Section 6 experiment, both criteria
     cdpr-drake bench [--output results/bench] [--quick]   the performance benchmark
     cdpr-drake analyze [--rig FILE]               home-pose analysis of a rig
-    cdpr-drake simulate [SCENARIO] [--set key.path=value ...] [--output DIR]
+    cdpr-drake simulate [SCENARIO] [--set key.path=value ...] [--output DIR] [--overwrite]
+                        [--max-wall SECONDS]
     cdpr-drake scenario [SCENARIO] [--set key.path=value ...]   print the layered scenario
     cdpr-drake diagrams [--output diagrams]       write the block diagrams (.dot, .svg)
 
@@ -21,7 +22,7 @@ import argparse
 import importlib
 import sys
 
-from cdpr_drake.cli.common import ProgressBar
+from cdpr_drake.cli.common import ProgressBar, route_stop_signals
 
 __all__ = ["main", "ProgressBar", "COMMANDS"]
 
@@ -30,6 +31,19 @@ COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams")
 
 
 def main(argv=None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``, as the program: then SIGINT
+    and SIGTERM are routed so that no library can swallow them, see
+    :func:`~cdpr_drake.cli.common.route_stop_signals`). Returns the exit status."""
+    if argv is None:
+        route_stop_signals()
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("cdpr-drake: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv) -> int:
     parser = argparse.ArgumentParser(prog="cdpr-drake", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
@@ -37,7 +51,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, RuntimeError) as e:
+    except KeyboardInterrupt:
+        print(f"cdpr-drake {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, OSError, RuntimeError) as e:
         # SimulationError is a RuntimeError; its logs up to the failure are in e.partial.
         print(f"cdpr-drake {args.command}: {e}", file=sys.stderr)
         handler = getattr(args, "on_error", None)

@@ -1,9 +1,44 @@
 """What several subcommands share: the progress bar and the scenario arguments."""
 
+import _thread
+import signal
 import sys
+import threading
 import time
 
-__all__ = ["ProgressBar", "add_scenario_arguments", "scenario_of"]
+__all__ = ["ProgressBar", "add_scenario_arguments", "scenario_of", "route_stop_signals"]
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_ROUTED = False
+
+
+def route_stop_signals() -> bool:
+    """Take SIGINT and SIGTERM away from every thread but one that waits for them and passes
+    each to the main thread's Python handler (``_thread.interrupt_main``): call it first, in
+    the main thread, before other threads start. Without it a signal can be lost to a C
+    library that swaps in its own SIGINT handler while it runs (Clp does, during its LPs).
+    Returns False (nothing changed) outside the main thread or without ``sigwait``."""
+    global _ROUTED
+    if _ROUTED:
+        return True
+    if (threading.current_thread() is not threading.main_thread()
+            or not hasattr(signal, "pthread_sigmask")):
+        return False
+    _ROUTED = True
+
+    def terminate(signum, frame):
+        raise SystemExit(128 + signum)
+
+    if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, terminate)  # interrupt_main ignores a SIG_DFL signal
+    signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+
+    def wait():
+        while True:
+            _thread.interrupt_main(signal.sigwait(_STOP_SIGNALS))
+
+    threading.Thread(target=wait, name="stop-signals", daemon=True).start()
+    return True
 
 
 class ProgressBar:
@@ -30,6 +65,12 @@ class ProgressBar:
             self._last_quarter = quarter
             self.stream.write(line + "\n")
         self.stream.flush()
+
+    def end_line(self):
+        """End a partly drawn bar on a terminal, so that a message starts on its own line."""
+        if getattr(self.stream, "isatty", lambda: False)():
+            self.stream.write("\n")
+            self.stream.flush()
 
 
 def add_scenario_arguments(parser, positional=True):
