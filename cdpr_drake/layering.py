@@ -21,6 +21,8 @@ from typing import Union
 import yaml
 from pydrake.common.yaml import yaml_load
 
+from cdpr_drake.yaml_text import YamlTextError, check_yaml_text
+
 __all__ = ["keep_union_members", "dump_document", "override_document", "find_bad_field",
            "OverrideError"]
 
@@ -111,6 +113,10 @@ def override_document(item: str) -> dict:
     except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base we can name
         raise OverrideError(f"--set {item!r}: the value {text!r} is not valid YAML: "
                             f"{' '.join(str(e).split())}") from None
+    try:
+        check_yaml_text(text, f"--set {item!r}")  # valid YAML: only a duplicate key is left
+    except YamlTextError as e:
+        raise OverrideError(str(e)) from None
     document = value
     for key in reversed(keys):
         document = {key.strip(): document}

@@ -35,8 +35,10 @@ from importlib import resources
 from typing import Optional
 
 import numpy as np
-import yaml
-from pydrake.common.yaml import yaml_load_file, yaml_load_typed
+from pydrake.common.yaml import yaml_load, yaml_load_typed
+
+from cdpr_drake.bounds import RIG_BOUNDS, out_of_bounds
+from cdpr_drake.yaml_text import YamlTextError, read_yaml_file
 
 __all__ = [
     "RigError",
@@ -269,15 +271,20 @@ def load_rig(path: "Optional[str | os.PathLike]" = None) -> Rig:
         what = "is a directory, not a file" if os.path.isdir(path) else "does not exist"
         raise RigError(f"rig file {path!r} {what}; pass the path of a rig YAML file "
                        f"or call load_rig() for the seed rig")
+    where = f"rig file {path!r}"
     try:
-        raw = yaml_load_file(path)
-    except yaml.YAMLError as e:
-        raise RigError(f"rig file {path!r} is not valid YAML: {e}") from None
-    _check_schema(raw, RigFile, "", f"rig file {path!r}")
+        text = read_yaml_file(path, where)
+    except YamlTextError as e:
+        raise RigError(str(e)) from None
     try:
-        data = yaml_load_typed(schema=RigFile, filename=path)
+        raw = yaml_load(data=text)
+    except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base we can name
+        raise RigError(f"{where}: not valid YAML: {' '.join(str(e).split())}") from None
+    _check_schema(raw, RigFile, "", where)
+    try:
+        data = yaml_load_typed(schema=RigFile, data=text)
     except (RuntimeError, AssertionError, KeyError, TypeError, ValueError) as e:
-        raise RigError(f"rig file {path!r}: {e}") from None
+        raise RigError(f"{where}: {e}") from None
     return rig_from_file_data(data, source=path)
 
 
@@ -329,8 +336,16 @@ def _check_value(value, hint, name, where):
             _check_value(item, args[0], f"{name}[{i}]", where)
 
 
-def rig_from_file_data(data: RigFile, source: str = "<rig>") -> Rig:
-    """Convert the schema dataclasses to a validated SI :class:`Rig`."""
+def rig_from_file_data(data: RigFile, source: str = "<rig>", *,
+                       check_home_statics: bool = True) -> Rig:
+    """Convert the schema dataclasses to a validated SI :class:`Rig`.
+
+    Every number is checked against its range in :data:`cdpr_drake.bounds.RIG_BOUNDS`
+    (``docs/input-bounds.md``), the lengths for a ``length_unit`` slip (:func:`_check_units`),
+    and, with ``check_home_statics``, the rig must hold its body at the home pose with every
+    wire within its tension and torque limits (:func:`check_home_statics`). Messages name
+    the YAML field (``drive_defaults.torque_max``, ``wires[2].pulley``).
+    """
     where = f"rig {source!r}"
     if data.length_unit not in _LENGTH_SCALE:
         raise RigError(f"{where}: length_unit is {data.length_unit!r}; use 'm' or 'mm'")
@@ -340,54 +355,105 @@ def rig_from_file_data(data: RigFile, source: str = "<rig>") -> Rig:
         raise RigError(f"{where}: wires lists {m} wires; a redundantly actuated 6-DOF rig "
                        f"needs at least 7")
 
-    def vec3(value, name):
-        arr = np.asarray(value, dtype=float)
+    def bounded(value, name, key, scale=None):
+        """Refuse a value outside its bound; lengths (``scale``) are in length_unit."""
+        bound = RIG_BOUNDS[key]
+        bad = out_of_bounds(np.asarray(value, float).tolist(),
+                            bound if scale is None else _scaled(bound, 1.0 / scale))
+        if bad is not None:
+            shown = (f"{bad:g} {data.length_unit} (= {bad * scale:g} m)" if scale is not None
+                     else f"{bad:g}")
+            raise RigError(f"{where}: {name} has {shown}; it must lie in {bound.describe()}"
+                           + (f" ({bound.why})" if bound.why else ""))
+
+    def vec3(value, name, key=None, scale=None):
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            arr = np.empty(0)
         if arr.shape != (3,) or not np.all(np.isfinite(arr)):
             raise RigError(f"{where}: {name} is {value!r}; give 3 finite numbers [x, y, z]")
-        return arr
+        if key is not None:
+            bounded(arr, name, key, scale)
+        return arr if scale is None else arr * scale
 
     optional = {"damping": 0.0, "winch_inertia": 0.0, "winch_viscosity": 0.0}
 
-    def prop(wire_i, group, key):
+    def field_of(wire_i, group, key):
+        """The YAML field wire i's ``group.key`` comes from, and its value."""
         own = getattr(getattr(data.wires[wire_i], group), key)
+        if own is not None:
+            return f"wires[{wire_i}].{group}.{key}", own
         default = getattr(data.wire_defaults if group == "wire" else data.drive_defaults, key)
-        value = own if own is not None else default if default is not None else optional.get(key)
-        if value is None:
-            raise RigError(f"{where}: wires[{wire_i}].{group}.{key} is not set and "
-                           f"{group}_defaults.{key} is missing; set one of them")
-        return float(value)
+        if default is not None:
+            return f"{group}_defaults.{key}", default
+        if key in optional:
+            return f"{group}_defaults.{key}", optional[key]
+        raise RigError(f"{where}: wires[{wire_i}].{group}.{key} is not set and "
+                       f"{group}_defaults.{key} is missing; set one of them")
+
+    if data.body.mass is None:
+        raise RigError(f"{where}: body.mass is not set; give the body's mass in kg")
+    bounded(float(data.body.mass), "body.mass", "body.mass")
+    inertia = np.asarray(data.body.inertia, dtype=float)
+    if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
+        raise RigError(f"{where}: body.inertia is {data.body.inertia!r}; give a 3x3 list of "
+                       f"rows of finite numbers [kg m^2]")
+    raw_moments = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+    if not raw_moments.max() <= RIG_BOUNDS["body.inertia"].hi:
+        raise RigError(f"{where}: body.inertia has principal moments {raw_moments.tolist()} "
+                       f"kg m^2; each must lie in {RIG_BOUNDS['body.inertia'].describe()}")
+    attachments = np.array([vec3(w.attachment, f"wires[{i}].attachment")
+                            for i, w in enumerate(data.wires)])
+    _check_units(data, attachments * s, inertia, float(data.body.mass), where)
 
     names = [w.name or f"wire{i + 1}" for i, w in enumerate(data.wires)]
     if len(set(names)) != m:
         raise RigError(f"{where}: wire names {names} are not unique; give each wire its own name")
-    pulleys = np.array([vec3(w.pulley, f"wires[{i}].pulley") for i, w in enumerate(data.wires)]) * s
-    attach = np.array([vec3(w.attachment, f"wires[{i}].attachment")
-                       for i, w in enumerate(data.wires)]) * s
-    per = {key: np.array([prop(i, "wire", key) for i in range(m)])
-           for key in ("ea", "t_min", "t_max", "damping")}
-    drive = {key: np.array([prop(i, "drive", key) for i in range(m)])
-             for key in ("motor_inertia", "winch_inertia", "motor_viscosity", "winch_viscosity",
-                         "winch_radius", "reducer_ratio", "torque_min", "torque_max")}
-    for key in ("reducer_ratio", "winch_radius"):
-        bad = np.flatnonzero(~(drive[key] > 0))
+    fields = {}  # (group, key) -> (m,) values; names of their YAML fields alongside
+    sources = {}
+    for group, keys in (("wire", ("ea", "t_min", "t_max", "damping")),
+                        ("drive", ("motor_inertia", "winch_inertia", "motor_viscosity",
+                                   "winch_viscosity", "winch_radius", "reducer_ratio",
+                                   "torque_min", "torque_max"))):
+        for key in keys:
+            values, origin = [], []
+            for i in range(m):
+                name, value = field_of(i, group, key)
+                scale = s if key == "winch_radius" else None
+                bounded(float(value), name, f"{group}.{key}", scale)
+                values.append(float(value) * (scale or 1.0))
+                origin.append(name)
+            fields[key], sources[key] = np.array(values), origin
+    for low, high, unit in (("t_min", "t_max", "N"), ("torque_min", "torque_max", "N m")):
+        bad = np.flatnonzero(~(fields[low] < fields[high]))
         if bad.size:
-            raise RigError(f"{where}: drive {key} of wire {names[bad[0]]} is "
-                           f"{drive[key][bad[0]]}; it must be > 0")
-    n = drive["reducer_ratio"]
-    a = drive["motor_inertia"] + drive["winch_inertia"] / n**2
-    c = drive["motor_viscosity"] + drive["winch_viscosity"] / n**2
-    r = drive["winch_radius"] * s / n
+            i = bad[0]
+            raise RigError(f"{where}: wire {names[i]}: {sources[low][i]} = {fields[low][i]:g} "
+                           f"{unit} is not below {sources[high][i]} = {fields[high][i]:g} "
+                           f"{unit}; the lower limit must be below the upper one")
+    bad = np.flatnonzero(fields["t_max"] > fields["ea"])
+    if bad.size:
+        i = bad[0]
+        raise RigError(f"{where}: wire {names[i]}: {sources['t_max'][i]} = "
+                       f"{fields['t_max'][i]:g} N exceeds {sources['ea'][i]} = "
+                       f"{fields['ea'][i]:g} N, a strain over 100 %: Hooke's law (docs/model.md "
+                       f"§6) does not hold there; check ea (E times the wire's cross-section)")
+    n = fields["reducer_ratio"]
+    a = fields["motor_inertia"] + fields["winch_inertia"] / n**2
+    c = fields["motor_viscosity"] + fields["winch_viscosity"] / n**2
+    r = fields["winch_radius"] / n
 
     body = data.body
-    com = vec3(body.com, "body.com") * s
-    inertia = np.asarray(body.inertia, dtype=float)
-    if inertia.shape != (3, 3):
-        raise RigError(f"{where}: body.inertia has shape {inertia.shape}; give a 3x3 list of rows")
-    if body.mass is None:
-        raise RigError(f"{where}: body.mass is not set; give the body's mass in kg")
     mass = float(body.mass)
-    if not mass > 0:
-        raise RigError(f"{where}: body.mass is {body.mass}; it must be > 0 kg")
+    attach = np.array([vec3(w.attachment, f"wires[{i}].attachment", "wires[i].attachment", s)
+                       for i, w in enumerate(data.wires)])
+    pulleys = np.array([vec3(w.pulley, f"wires[{i}].pulley", "wires[i].pulley", s)
+                        for i, w in enumerate(data.wires)])
+    com = vec3(body.com, "body.com", "body.com", s)
+    if not np.allclose(inertia, inertia.T, rtol=1e-9, atol=1e-12):
+        raise RigError(f"{where}: body.inertia {inertia.tolist()} is not symmetric; an inertia "
+                       f"tensor equals its transpose")
     if body.inertia_about == "origin":
         inertia_o = inertia
         inertia_c = _shift_inertia(inertia, mass, com, to_com=True)
@@ -397,20 +463,106 @@ def rig_from_file_data(data: RigFile, source: str = "<rig>") -> Rig:
     else:
         raise RigError(f"{where}: body.inertia_about is {body.inertia_about!r}; use 'origin' "
                        f"(about O') or 'com' (about the centre of gravity)")
+    moments = np.linalg.eigvalsh(0.5 * (inertia_c + inertia_c.T))
+    if not moments.min() > 0:
+        raise RigError(f"{where}: body.inertia (about {body.inertia_about}) gives principal "
+                       f"moments {moments.tolist()} kg m^2 about the centre of gravity: not "
+                       f"positive definite; check body.inertia, body.com and body.inertia_about")
+    bound = RIG_BOUNDS["body.inertia"]
+    if not (bound.holds(moments.min()) and bound.holds(moments.max())):
+        raise RigError(f"{where}: body.inertia gives principal moments {moments.tolist()} "
+                       f"kg m^2 about the centre of gravity; each must lie in "
+                       f"{bound.describe()}")
 
     rig = Rig(
         name=data.name,
         pulleys=pulleys, attachments=attach,
-        ea=per["ea"], t_min=per["t_min"], t_max=per["t_max"], damping=per["damping"],
-        a=a, c=c, r=r, tau_min=drive["torque_min"], tau_max=drive["torque_max"],
+        ea=fields["ea"], t_min=fields["t_min"], t_max=fields["t_max"],
+        damping=fields["damping"],
+        a=a, c=c, r=r, tau_min=fields["torque_min"], tau_max=fields["torque_max"],
         mass=mass, com=com, inertia_origin=inertia_o, inertia_com=inertia_c,
-        gravity=vec3(data.gravity, "gravity"),
-        home_position=vec3(data.home.position, "home.position") * s,
-        home_rpy=vec3(data.home.rpy, "home.rpy"),
+        gravity=vec3(data.gravity, "gravity", "gravity"),
+        home_position=vec3(data.home.position, "home.position", "home.position", s),
+        home_rpy=vec3(data.home.rpy, "home.rpy", "home.rpy"),
         wire_names=tuple(names),
     )
     rig = Rig(**{f.name: _frozen(getattr(rig, f.name)) for f in dataclasses.fields(rig)})
-    return _validated(rig, where)
+    rig = _validated(rig, where)
+    if check_home_statics:
+        check_home_statics_of(rig, where, sources)
+    return rig
+
+
+def _scaled(bound, factor):
+    """``bound`` in other units (a length bound in length_unit)."""
+    return dataclasses.replace(bound, lo=bound.lo * factor, hi=bound.hi * factor)
+
+
+def _check_units(data: RigFile, attachments_m, inertia, mass, where) -> None:
+    """A rig in millimetres without ``length_unit: mm`` (or in metres with it) puts its
+    attachments 1000 times too far from O' (or too near) for the body's inertia: the body's
+    reach (the farthest attachment) and its radius of gyration about O' (sqrt(I_max / mass),
+    with I in kg m^2 whatever the unit) are within a factor 100 of each other for any body that
+    carries its attachments (0.438 m and 0.19 m on the seed rig)."""
+    reach = float(np.max(np.linalg.norm(attachments_m, axis=1)))
+    moments = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+    gyration = float(np.sqrt(max(moments.max(), 0.0) / mass))
+    if not (reach > 0 and gyration > 0):
+        return
+    ratio = reach / gyration
+    if ratio > 100.0 or ratio < 0.01:
+        other = "mm" if ratio > 100.0 else "m"
+        raise RigError(f"{where}: the attachments reach {reach:.4g} m from O' but the body's "
+                       f"radius of gyration is {gyration:.3g} m (body.inertia, body.mass): the "
+                       f"lengths look like they are in {other}, not "
+                       f"{data.length_unit!r}; set length_unit: {other} (or fix "
+                       f"body.inertia)")
+
+
+def check_home_statics_of(rig: Rig, where: str = "rig", sources: Optional[dict] = None) -> None:
+    """Raise RigError unless some wire tensions within the bounds of Eq. 20 at rest (the wire
+    limits and the motor torques, :func:`cdpr_drake.tension.tension_bounds`) balance the
+    body's weight at the home pose (docs/model.md §8.1). The message names the wires that
+    miss their bounds at the least-violating distribution, and by how much (the margin
+    [N] the best distribution lacks)."""
+    from cdpr_drake.batch import feasibility_batch, wire_geometry_batch
+    from cdpr_drake.tension import LeastViolationLp, tension_bounds
+
+    R_home = rig.home_rotation()
+    geo = wire_geometry_batch(rig, rig.home_position[None], R_home[None])
+    if feasibility_batch(rig, geo).feasible[0]:
+        return
+    from cdpr_drake.batch import gravity_wrenches
+    from cdpr_drake.kinematics import null_space_basis
+    from cdpr_drake.tension import minimum_norm_tensions
+
+    J = geo.J[0]
+    eta, phi = tension_bounds(rig)
+    T_bar = minimum_norm_tensions(J, gravity_wrenches(rig, R_home[None])[0])
+    N = null_space_basis(J)
+    inf = np.full(rig.num_wires, np.inf)
+    lam, margin = LeastViolationLp(rig.num_wires, rig.num_redundant).solve(
+        N, -inf, inf, eta - T_bar, phi - T_bar)
+    T = T_bar + N @ lam
+    miss = np.maximum(eta - T, T - phi)
+    worst = [i for i in range(rig.num_wires) if miss[i] >= margin - 1e-6 * max(1.0, margin)]
+    torque_bound = rig.tau_max / rig.r
+    limits = []
+    def source(key, i):
+        return sources[key][i] if sources else key
+
+    for i in worst:
+        low = "t_min" if eta[i] == rig.t_min[i] else "torque_min"
+        high = "t_max" if phi[i] == rig.t_max[i] else "torque_max"
+        limits.append(f"{rig.wire_names[i]} ({T[i]:.4g} N against [{eta[i]:.4g}, {phi[i]:.4g}] N"
+                      f" from {source(low, i)} and {source(high, i)}"
+                      + (f": torque_max / (winch_radius / reducer_ratio) = "
+                         f"{torque_bound[i]:.4g} N" if high == "torque_max" else "") + ")")
+    raise RigError(f"{where}: the rig cannot hold its body at the home pose: no wire tensions "
+                   f"within their limits balance its weight; the best distribution misses them "
+                   f"by {margin:.4g} N on wire(s) {', '.join(limits)}. Move the pulleys or "
+                   f"home.position, or change the wires' t_min/t_max or the drives' torque "
+                   f"limits")
 
 
 def _shift_inertia(inertia, mass, com, to_com):

@@ -87,9 +87,9 @@ def check_output(folder, overwrite: bool = False) -> str:
         names = _entries(path)
         foreign = [n for n in names if n not in RUN_FILES and not n.startswith(_TMP_PREFIX)]
         if foreign:
+            shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
             raise OutputError(f"output {path} is not empty and holds files that are not a "
-                              f"run's ({', '.join(foreign[:5])}{', ...' if len(foreign) > 5 else ''})"
-                              f"; choose an empty or new folder")
+                              f"run's ({shown}); choose an empty or new folder")
         if names and not overwrite:
             what = ("a completed run" if COMPLETE_MARKER in names else
                     "an incomplete run")

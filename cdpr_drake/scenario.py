@@ -41,6 +41,8 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
+from cdpr_drake.bounds import (
+    CONFIG_BOUNDS, MAX_LOG_SAMPLES, MAX_WEIGHT_RATIO, SCENARIO_BOUNDS, SLOT_FIELDS, out_of_bounds)
 from cdpr_drake.layering import (
     OverrideError, dump_document, find_bad_field, keep_union_members, override_document)
 from cdpr_drake.plugins import PluginError, import_plugin, is_file_entry, resolve_plugin
@@ -50,6 +52,7 @@ from cdpr_drake.systems.tension_optimizer import INFEASIBLE_POLICIES, TensionOpt
 from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
 from cdpr_drake.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
+from cdpr_drake.yaml_text import YamlTextError, check_yaml_text, read_yaml_file
 
 __all__ = [
     "PitchRampTrajectory", "SplineTrajectory",
@@ -207,6 +210,10 @@ def _parse(text: str, where: str):
     if not text or not text.strip():
         return {}
     try:
+        check_yaml_text(text, where)  # duplicate keys and syntax, with the line
+    except YamlTextError as e:
+        raise ScenarioError(str(e)) from None
+    try:
         document = yaml_load(data=text)
     except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base we can name
         raise ScenarioError(f"{where}: not valid YAML: {e}") from None
@@ -214,8 +221,11 @@ def _parse(text: str, where: str):
 
 
 def _parse_file(path: str, where: str):
-    with open(path) as f:
-        return _parse(f.read(), where)
+    try:
+        text = read_yaml_file(path, where)
+    except YamlTextError as e:
+        raise ScenarioError(str(e)) from None
+    return _parse(text, where)
 
 
 def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
@@ -349,7 +359,58 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
     for name in ("accuracy", "max_step_size"):
         if not (finite(getattr(sc, name)) and getattr(sc, name) > 0):
             fail(f"simulator_config.{name}", f"is {getattr(sc, name)}; give a positive number")
+    _check_bounds(s, fail)
     return s
+
+
+def _field(owner, dotted: str):
+    for key in dotted.split("."):
+        owner = getattr(owner, key)
+    return owner
+
+
+def _bound_message(value, bad, bound) -> str:
+    shown = f"{value!r}" if not isinstance(value, list) else f"{value} (entry {bad:g})"
+    return (f"is {shown}; it must lie in {bound.describe()}"
+            + (f" ({bound.why})" if bound.why else "") + " (docs/input-bounds.md)")
+
+
+def _check_bounds(s: Scenario, fail) -> None:
+    """The ranges of :mod:`cdpr_drake.bounds` for the scenario's fields and for the fields of
+    the built-in blocks' configs (a user's block checks its own with its validate)."""
+    if isinstance(s.random_seed, bool) or not isinstance(s.random_seed, int):
+        fail("random_seed", f"is {s.random_seed!r}; give an integer")
+    for name, bound in SCENARIO_BOUNDS.items():
+        value = _field(s, name)
+        bad = out_of_bounds(value, bound)
+        if bad is not None:
+            fail(name, _bound_message(value, bad, bound))
+    if 0 < s.reference_period < 1e-5:
+        fail("reference_period", f"is {s.reference_period}; give 0 (continuous) or a period "
+                                 f">= 1e-5 s")
+    samples = s.duration / s.log_period
+    if samples > MAX_LOG_SAMPLES:
+        fail("log_period", f"is {s.log_period} s: {samples:.3g} samples over duration "
+                           f"{s.duration} s, more than {MAX_LOG_SAMPLES} (1.8 kB each in "
+                           f"memory); raise log_period or shorten duration")
+    for path, slot in _BLOCK_FIELDS:
+        config = s.tension.criterion if slot == "criterion" else getattr(s, path)
+        registration = registration_for(slot, config)
+        bounds = CONFIG_BOUNDS.get((slot, registration.tag))
+        if bounds is None or not registration.config_type.__module__.startswith("cdpr_drake."):
+            continue
+        for key, bound in bounds.items():
+            value = _field(config, key)
+            bad = out_of_bounds(value, bound)
+            if bad is not None:
+                fail(f"{SLOT_FIELDS[slot]}.{key}", f"(!{registration.tag}) "
+                     + _bound_message(value, bad, bound))
+        weights = getattr(config, "weights", None) if slot == "criterion" else None
+        positive = [w for w in (weights or []) if isinstance(w, (int, float)) and w > 0]
+        if positive and max(positive) > MAX_WEIGHT_RATIO * min(positive):
+            fail(f"{SLOT_FIELDS[slot]}.weights", f"(!{registration.tag}) is {weights}: the "
+                 f"largest is more than {MAX_WEIGHT_RATIO:g} times the smallest positive one, "
+                 f"which the solver cannot resolve; use weights of comparable size (or 0)")
 
 
 def replace(scenario: Scenario, **changes) -> Scenario:

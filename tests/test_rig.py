@@ -136,7 +136,11 @@ def _box_rig(m):
 @pytest.mark.parametrize("m", [7, 12])
 def test_other_rig_files_load_with_their_wire_count(tmp_path, m):
     pulleys, attachments = _box_rig(m)
-    rig = load_rig(write(tmp_path, _rig_dict(pulleys, attachments), f"rig{m}.yaml"))
+    data = _rig_dict(pulleys, attachments)
+    if m == 7:  # seven of the cube's corners cannot hold a weight at t_min > 0: no weight here
+        data["gravity"] = [0.0, 0.0, 0.0]
+        data["wire_defaults"]["t_min"] = 0.0
+    rig = load_rig(write(tmp_path, data, f"rig{m}.yaml"))
     assert rig.num_wires == m and rig.num_redundant == m - 6
     np.testing.assert_allclose(rig.pulleys, pulleys, atol=1e-15)
     np.testing.assert_allclose(rig.attachments, attachments, atol=1e-15)
@@ -208,10 +212,13 @@ BAD_FILES = [
     ("attachment_4_numbers", _set(["wires", 2, "attachment"], [1, 2, 3, 4]),
      r"wires\[2\]\.attachment"),
     ("mass_zero", _set(["body", "mass"], 0.0), r"body\.mass"),
-    ("mass_negative", _set(["body", "mass"], -1.0), r"body\.mass.*> 0"),
+    ("mass_negative", _set(["body", "mass"], -1.0),
+     r"body\.mass has -1; it must lie in \[0.001, 100000\] kg"),
     ("mass_not_number", _set(["body", "mass"], "heavy"), r"body\.mass.*number"),
-    ("ea_zero", _set(["wire_defaults", "ea"], 0.0), r"\bea\b.*> 0"),
-    ("ea_negative", _set(["wire_defaults", "ea"], -94247.0), r"\bea\b.*> 0"),
+    ("ea_zero", _set(["wire_defaults", "ea"], 0.0),
+     r"wire_defaults\.ea has 0; it must lie in \[10, "),
+    ("ea_negative", _set(["wire_defaults", "ea"], -94247.0),
+     r"wire_defaults\.ea has -94247; it must lie in \[10, "),
     ("winch_radius_zero", _set(["drive_defaults", "winch_radius"], 0.0), "winch_radius"),
     ("winch_radius_negative", _set(["drive_defaults", "winch_radius"], -40.0), "winch_radius"),
     ("inertia_not_symmetric", _set(["body", "inertia", 0, 1], 1e-3), "not symmetric"),

@@ -1,0 +1,272 @@
+"""Bad rig and scenario files are refused at load, naming the YAML field, the value and the fix."""
+
+import copy
+import dataclasses
+import os
+import typing
+from importlib import resources
+
+import numpy as np
+import pytest
+import yaml
+from scipy.optimize import linprog
+
+from cdpr_drake import bounds
+from cdpr_drake.blocks import registered_configs
+from cdpr_drake.rig import BodySpec, DriveProperties, PoseSpec, RigError, RigFile, WireProperties
+from cdpr_drake.rig import WireSpec, load_rig
+from cdpr_drake.scenario import Scenario, ScenarioError, load_scenario
+
+SEED_TEXT = (resources.files("cdpr_drake") / "data" / "wind_tunnel_8wire.yaml").read_text()
+SEED = yaml.safe_load(SEED_TEXT)
+DOCS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs")
+
+
+def _rig_file(tmp_path, edit=None, raw=None):
+    path = tmp_path / "rig.yaml"
+    if raw is not None:
+        path.write_bytes(raw)
+    else:
+        data = copy.deepcopy(SEED)
+        edit(data)
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def _set(keys, value):
+    def edit(d):
+        for k in keys[:-1]:
+            d = d[k]
+        d[keys[-1]] = value
+    return edit
+
+
+def _in_metres(d):
+    for w in d["wires"]:
+        w["pulley"] = [x / 1000 for x in w["pulley"]]
+        w["attachment"] = [x / 1000 for x in w["attachment"]]
+    d["home"]["position"] = [0, 0, 0.42]
+    d["body"]["com"] = [-0.025, 0, 0]
+    d["drive_defaults"]["winch_radius"] = 0.04
+
+
+BAD_RIGS = [
+    ("torque_max_zero", _set(["drive_defaults", "torque_max"], 0),
+     r"drive_defaults\.torque_max has 0; it must lie in \(0, 100000\] N m"),
+    ("one_torque_max_negative", _set(["wires", 3, "drive"], {"torque_max": -1.0}),
+     r"wires\[3\]\.drive\.torque_max has -1; it must lie in \(0, "),
+    ("ea_1e-3", _set(["wire_defaults", "ea"], 1e-3), r"wire_defaults\.ea has 0\.001; .*\[10, "),
+    ("t_max_over_ea", _set(["wire_defaults", "ea"], 500.0),
+     r"wire_defaults\.t_max = 1200 N exceeds wire_defaults\.ea = 500 N, a strain over 100 %"),
+    ("mass_1e300", _set(["body", "mass"], 1e300), r"body\.mass has 1e\+300; .*kg"),
+    ("mass_1e-300", _set(["body", "mass"], 1e-300), r"body\.mass has 1e-300; .*kg"),
+    ("pulley_1e300", _set(["wires", 0, "pulley"], [1e300, 0, 0]),
+     r"wires\[0\]\.pulley has 1e\+300 mm \(= 1e\+297 m\); it must lie in \[-1000, 1000\] m"),
+    ("home_rpy_1e300", _set(["home", "rpy"], [0, 1e300, 0]), r"home\.rpy has 1e\+300; .*rad"),
+    ("damping_negative", _set(["wire_defaults", "damping"], -1.0), r"wire_defaults\.damping"),
+    ("reducer_1e300", _set(["drive_defaults", "reducer_ratio"], 1e300),
+     r"drive_defaults\.reducer_ratio has 1e\+300"),
+    ("gravity_1e300", _set(["gravity"], [0, 0, -1e300]), r"gravity has -1e\+300"),
+    ("viscosity_negative", _set(["drive_defaults", "motor_viscosity"], -1e-4),
+     r"drive_defaults\.motor_viscosity has -0\.0001"),
+    ("motor_inertia_zero", _set(["drive_defaults", "motor_inertia"], 0.0),
+     r"drive_defaults\.motor_inertia has 0; it must lie in \[1e-09"),
+    ("t_min_over_t_max", _set(["wire_defaults", "t_min"], 2000.0),
+     r"wire_defaults\.t_min = 2000 N is not below wire_defaults\.t_max = 1200 N"),
+    ("torque_inverted", lambda d: d["drive_defaults"].update(torque_min=5.0, torque_max=4.0),
+     r"drive_defaults\.torque_min = 5 N m is not below drive_defaults\.torque_max = 4 N m"),
+    ("mm_without_length_unit", lambda d: d.pop("length_unit"),
+     r"lengths look like they are in mm, not 'm'; set length_unit: mm"),
+    ("metres_with_length_unit_mm", _in_metres,
+     r"lengths look like they are in m, not 'mm'; set length_unit: m"),
+    ("inertia_huge", _set(["body", "inertia"], [[1e300, 0, 0], [0, 1e300, 0], [0, 0, 1e300]]),
+     r"body\.inertia has principal moments .* each must lie in \[1e-09, 1e\+07\]"),
+]
+
+
+@pytest.mark.parametrize("edit, match", [b[1:] for b in BAD_RIGS], ids=[b[0] for b in BAD_RIGS])
+def test_a_bad_rig_value_is_refused_naming_its_yaml_field(tmp_path, edit, match):
+    with pytest.raises(RigError, match=match) as info:
+        load_rig(_rig_file(tmp_path, edit))
+    for internal in ("tau_max", "tau_min", "inertia_origin", "rig.r"):
+        assert internal not in str(info.value)
+
+
+def _best_margin(rig):
+    """The least uniform violation s of eta - s <= T <= phi + s with J T = -W at home, by
+    scipy's linprog (independent of the library's Clp LP)."""
+    from cdpr_drake.batch import gravity_wrenches
+    from cdpr_drake.kinematics import wire_geometry
+    from cdpr_drake.tension import tension_bounds
+
+    R = rig.home_rotation()
+    J = wire_geometry(rig, rig.home_position, R).J
+    W = gravity_wrenches(rig, R[None])[0]
+    eta, phi = tension_bounds(rig)
+    m = rig.num_wires
+    c = np.zeros(m + 1)
+    c[-1] = 1.0
+    A_ub = np.block([[np.eye(m), -np.ones((m, 1))], [-np.eye(m), -np.ones((m, 1))]])
+    b_ub = np.concatenate([phi, -eta])
+    A_eq = np.hstack([J, np.zeros((6, 1))])
+    out = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=-W, bounds=[(None, None)] * (m + 1))
+    assert out.status == 0
+    return out.x[-1], out.x[:m]
+
+
+def _without_home_check(tmp_path, edit):
+    from cdpr_drake.rig import rig_from_file_data
+    from pydrake.common.yaml import yaml_load_typed
+
+    path = _rig_file(tmp_path, edit)
+    return rig_from_file_data(yaml_load_typed(schema=RigFile, filename=str(path)),
+                              check_home_statics=False)
+
+
+RIGS_THAT_CANNOT_HOLD = [
+    ("home_z_0", _set(["home", "position"], [0, 0, 0])),
+    ("seven_wires", lambda d: d["wires"].pop(2)),
+    ("pulley_w5_moved_down", _set(["wires", 4, "pulley"], [0, 0, 300])),
+    ("torque_max_too_weak", _set(["drive_defaults", "torque_max"], 0.05)),
+]
+
+
+@pytest.mark.parametrize("edit", [r[1] for r in RIGS_THAT_CANNOT_HOLD],
+                         ids=[r[0] for r in RIGS_THAT_CANNOT_HOLD])
+def test_a_rig_that_cannot_hold_its_body_at_home_is_refused_with_wires_and_margin(tmp_path, edit):
+    margin, tensions = _best_margin(_without_home_check(tmp_path, edit))
+    assert margin > 1.0
+    with pytest.raises(RigError, match="cannot hold its body at the home pose") as info:
+        load_rig(_rig_file(tmp_path, edit))
+    message = str(info.value)
+    stated = float(message.split("misses them by ")[1].split(" N")[0])
+    assert stated == pytest.approx(margin, rel=1e-3)
+    assert "wire_defaults.t_min" in message or "drive_defaults.torque_max" in message
+    if "torque_max_too_weak" in os.environ.get("PYTEST_CURRENT_TEST", ""):
+        assert "drive_defaults.torque_max" in message  # phi = 0.05 N m / 0.01 m = 5 N < t_min
+
+
+def test_the_seed_rig_and_the_shipped_files_pass_every_check():
+    rig = load_rig()
+    margin, _ = _best_margin(rig)
+    assert margin < 0  # strictly inside its bounds at home
+    for name in ("paper_section6",):
+        load_scenario(name)
+
+
+TEXT_ERRORS = [
+    ("duplicate_key", SEED_TEXT.replace("  t_min: 10.0 ", "  t_min: 10.0\n  t_min: 12.0 "),
+     r"rig file '.*rig\.yaml', line 22: the key 'wire_defaults\.t_min' is given twice \(first "
+     r"on line 21\)"),
+    ("latin1", SEED_TEXT.replace("# The 6-DOF", "# The \xe9 6-DOF").encode("latin-1"),
+     r"rig\.yaml', line 1: byte 0xe9 is not UTF-8 text"),
+    ("syntax", SEED_TEXT.replace("[0, 0, 420]", "[0, 0, 420"),
+     r"rig\.yaml', line 18, column 6: not valid YAML"),
+]
+
+
+@pytest.mark.parametrize("text, match", [t[1:] for t in TEXT_ERRORS],
+                         ids=[t[0] for t in TEXT_ERRORS])
+def test_rig_text_errors_name_the_file_and_line(tmp_path, text, match):
+    raw = text if isinstance(text, bytes) else text.encode()
+    with pytest.raises(RigError, match=match):
+        load_rig(_rig_file(tmp_path, raw=raw))
+
+
+BAD_SCENARIOS = [
+    ("controller.kd=[1e300, 1, 1, 1, 1, 1, 1, 1]", r"controller\.kd \(!PdFeedforwardConfig\) "
+     r"is \[1e\+300, .*\(entry 1e\+300\); it must lie in \[0, 1000\] N m s/rad"),
+    ("controller=!PdConfig {kp: [10, 10, 5.5, 5.5, 5.5, 5.5, 5.5, 1e300]}",
+     r"controller\.kp \(!PdConfig\)"),
+    ("tension.criterion.weights=[1e300, 0.3, 0.4]", r"tension\.criterion\.weights"),
+    ("tension.criterion.weights=[1e-12, 0.3, 0.4]",
+     r"tension\.criterion\.weights .* more than 1e\+09 times the smallest"),
+    ("duration=1e300", r"duration is 1e\+300; it must lie in \[1e-06, 100000\] s"),
+    ("duration=1e-300", r"duration"),
+    ("log_period=1e-300", r"log_period is 1e-300"),
+    ("duration=10000", r"log_period is 0\.002 s: 5e\+06 samples .* raise log_period"),
+    ("reference_period=1e-9", r"reference_period is 1e-09; give 0 \(continuous\) or"),
+    ("tension.period=1e300", r"tension\.period is 1e\+300"),
+    ("tension.bound_margin=1e300", r"tension\.bound_margin"),
+    ("wind.airspeed=1000", r"wind\.airspeed \(!QuasiSteadyWind\) is 1000\.0; .*340\] m/s"),
+    ("wind.air_density=1e-300", r"wind\.air_density"),
+    ("wind=!ConstantWind {force: [0, 0, 1e300]}", r"wind\.force \(!ConstantWind\)"),
+    ("trajectory.beta_rate=1e300", r"trajectory\.beta_rate \(!PitchRampTrajectory\)"),
+    ("trajectory.position=[0, 0, 1e300]", r"trajectory\.position"),
+    ("simulator_config.max_step_size=1e300", r"simulator_config\.max_step_size is 1e\+300"),
+    ("simulator_config.accuracy=2", r"simulator_config\.accuracy is 2\.0"),
+    ("random_seed=-1", r"random_seed is -1"),
+    ("controller.servo_period=1e300", r"controller \(!PdFeedforwardConfig\): servo_period"),
+]
+
+
+@pytest.mark.parametrize("override, match", BAD_SCENARIOS, ids=[b[0] for b in BAD_SCENARIOS])
+def test_a_bad_scenario_value_is_refused_naming_its_field(override, match):
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(overrides=[override])
+
+
+def test_scenario_text_errors_name_the_file_and_line(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("name: twice\nduration: 1.0\ncontroller: !PdConfig\n  kp: [1]\n  kp: [2]\n")
+    with pytest.raises(ScenarioError, match=r"s\.yaml', line 5: the key 'controller\.kp' is "
+                                            r"given twice \(first on line 4\)"):
+        load_scenario(path)
+    path.write_bytes(b"name: caf\xe9\n")
+    with pytest.raises(ScenarioError, match=r"s\.yaml', line 1: byte 0xe9 is not UTF-8"):
+        load_scenario(path)
+    path.write_text("name: x\nwind: {airspeed: [1\n")
+    with pytest.raises(ScenarioError, match=r"s\.yaml', line 3, column 1: not valid YAML"):
+        load_scenario(path)
+    with pytest.raises(ScenarioError, match=r"the key 'kp' is given twice"):
+        load_scenario(overrides=["controller={kp: [1], kp: [2]}"])
+
+
+# ---- every numeric field has a bound, and the document is the table --------------------------
+
+def _numeric_fields(cls, prefix=""):
+    """Dotted names of the fields of dataclass ``cls`` that hold numbers (or lists of them)."""
+    out = []
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        hint = hints[f.name]
+        while typing.get_origin(hint) in (typing.Union, list):
+            args = [a for a in typing.get_args(hint) if a is not type(None)]
+            if len(args) != 1:
+                break
+            hint = args[0]
+        if hint in (int, float):
+            out.append(prefix + f.name)
+        elif dataclasses.is_dataclass(hint):
+            out += _numeric_fields(hint, prefix + f.name + ".")
+    return out
+
+
+def test_every_numeric_field_of_the_rig_file_has_a_bound():
+    expect = (["gravity"] + [f"body.{n}" for n in _numeric_fields(BodySpec)]
+              + [f"home.{n}" for n in _numeric_fields(PoseSpec)]
+              + [f"wires[i].{n}" for n in _numeric_fields(WireSpec) if "." not in n]
+              + [f"wire.{n}" for n in _numeric_fields(WireProperties)]
+              + [f"drive.{n}" for n in _numeric_fields(DriveProperties)])
+    assert sorted(expect) == sorted(bounds.RIG_BOUNDS)
+
+
+def test_every_numeric_field_of_the_scenario_and_its_built_in_blocks_has_a_bound():
+    top = [n for n in _numeric_fields(Scenario) if n != "plugins"]
+    from pydrake.systems.analysis import SimulatorConfig
+
+    simulator = [f"simulator_config.{f.name}" for f in SimulatorConfig.__fields__
+                 if f.type in (int, float)]
+    assert sorted(top + simulator) == sorted(bounds.SCENARIO_BOUNDS)
+    for slot in ("controller", "trajectory", "wind", "criterion"):
+        for tag, config in registered_configs(slot).items():
+            if config.__module__.startswith("cdpr_drake."):
+                fields = sorted(_numeric_fields(config))
+                assert fields == sorted(bounds.CONFIG_BOUNDS[slot, tag]), tag
+
+
+def test_docs_input_bounds_is_the_table_of_the_code():
+    with open(os.path.join(DOCS, "input-bounds.md")) as f:
+        text = f.read()
+    start = text.index("<!-- bounds:start -->\n") + len("<!-- bounds:start -->\n")
+    assert text[start:text.index("<!-- bounds:end -->")] == bounds.markdown_tables()
