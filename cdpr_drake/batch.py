@@ -57,6 +57,9 @@ from typing import Optional
 import numpy as np
 
 from cdpr_drake import formulas, dynamics
+from cdpr_drake.scalars import compiled
+from cdpr_drake.kinematics import (
+    ROTATION_TOLERANCE, singular_message, singular_structure, zero_length_message)
 
 __all__ = [
     "BatchWireGeometry",
@@ -85,6 +88,8 @@ __all__ = [
 def as_positions(positions) -> np.ndarray:
     """``positions`` as a float (N, 3) array (a single (3,) position gives N = 1)."""
     p = np.asarray(positions, dtype=float)
+    if p.size == 0 and p.ndim <= 2:
+        p = p.reshape(0, 3)  # no poses
     if p.ndim == 1:
         p = p[None, :]
     if p.ndim != 2 or p.shape[1] != 3:
@@ -99,6 +104,8 @@ def rotations_from_rpy(rpy) -> np.ndarray:
     """(N, 3, 3) rotations R = Rz(yaw) Ry(pitch) Rx(roll) from (N, 3) [roll, pitch, yaw] [rad]
     (pydrake.math.RollPitchYaw's convention, the paper's Eq. 1)."""
     a = np.asarray(rpy, dtype=float)
+    if a.size == 0 and a.ndim <= 2:
+        a = a.reshape(0, 3)  # no poses
     if a.ndim == 1:
         a = a[None, :]
     if a.ndim != 2 or a.shape[1] != 3:
@@ -135,6 +142,8 @@ def as_rotations(rotations=None, rpy=None, n=None) -> np.ndarray:
             raise ValueError("pass rotations (N, 3, 3) or rpy (N, 3)")
         return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
     R = np.asarray(rotations, dtype=float)
+    if R.size == 0 and R.ndim <= 3:
+        R = R.reshape(0, 3, 3)  # no poses
     if R.ndim == 2:
         R = R[None]
     if R.ndim != 3 or R.shape[1:] != (3, 3):
@@ -142,6 +151,13 @@ def as_rotations(rotations=None, rpy=None, n=None) -> np.ndarray:
                          f"^W R_B, or rpy (N, 3) angles")
     if not np.all(np.isfinite(R)):
         raise ValueError("rotations has non-finite entries")
+    error = np.abs(R @ np.swapaxes(R, 1, 2) - np.eye(3)).max(axis=(1, 2)) if len(R) else R[:, 0, 0]
+    bad = np.flatnonzero(~((error <= ROTATION_TOLERANCE) & (np.linalg.det(R) > 0)))
+    if bad.size:
+        raise ValueError(f"rotations[{bad[0]}] = {np.round(R[bad[0]], 6).tolist()} is not a "
+                         f"rotation matrix (R R^T = I to {ROTATION_TOLERANCE:g}, det R = +1)"
+                         f"{f' (and {bad.size - 1} more)' if bad.size > 1 else ''}; pass "
+                         f"orthonormal matrices or rpy angles")
     return R
 
 
@@ -211,9 +227,21 @@ def wire_geometry_batch(rig, positions, rotations=None, *, rpy=None) -> BatchWir
     rows = np.empty((p.shape[0], formulas.WIRE_GEOMETRY_ROWS, rig.num_wires))
     bad = formulas.wire_geometry_of_poses(p, np.ascontiguousarray(R), rig.attachments,
                                           rig.pulleys, rows)
-    if bad:
-        raise ValueError(f"{bad} of the {p.shape[0]} poses put an attachment point on its "
-                         f"pulley (a wire of zero length has no direction); remove those poses")
+    lengths_ok = np.isfinite(rows[:, 6]) & (rows[:, 6] > 0) if bad == 0 else None
+    if bad or not lengths_ok.all():
+        # The same answer as the scalar wire_geometry: which pose, which wire.
+        for n in range(p.shape[0]):
+            one = np.empty((formulas.WIRE_GEOMETRY_ROWS, rig.num_wires))
+            wire = compiled(formulas.wire_kinematics)(p[n], R[n], np.zeros(6), np.zeros(6),
+                                            rig.attachments, rig.pulleys, one)
+            if wire < 0 and not np.all(np.isfinite(one[6])):
+                wire = int(np.flatnonzero(~np.isfinite(one[6]))[0])
+            if wire >= 0:
+                break
+        count = bad or int(np.sum(~lengths_ok.all(axis=1)))
+        raise ValueError(f"pose {n} (and {count - 1} more of the {p.shape[0]}): "
+                         f"{zero_length_message(rig, wire, p[n])}" if count > 1 else
+                         f"pose {n}: {zero_length_message(rig, wire, p[n])}")
     return BatchWireGeometry(p, R, rows[:, 0:3].transpose(0, 2, 1),
                              rows[:, 3:6].transpose(0, 2, 1), rows[:, 6],
                              rows[:, 7:10].transpose(0, 2, 1), rows[:, 7:13], rows)
@@ -237,23 +265,10 @@ def _structure(geometry_or_J):
 
 def _gram_solve(J):
     """Y = (J J^T)^-1 J (N, 6, m); raises ValueError naming the singular poses."""
-    G = J @ np.swapaxes(J, 1, 2)
-    try:
-        Y = np.linalg.solve(G, J)
-    except np.linalg.LinAlgError:
-        Y = None
-    bad = None
-    if Y is None:
-        bad = np.flatnonzero(np.abs(np.linalg.det(G)) <= 1e-300)
-    else:
-        finite = np.isfinite(Y).all(axis=(1, 2))
-        if not finite.all():
-            bad = np.flatnonzero(~finite)
-    if bad is not None and bad.size:
-        raise ValueError(f"J J^T is singular at pose(s) {bad[:10].tolist()}"
-                         f"{' ...' if bad.size > 10 else ''}: rank J < 6 there (singular "
-                         f"pose); remove those poses")
-    return Y
+    bad = np.flatnonzero(singular_structure(J))  # the scalar functions' test, pose by pose
+    if bad.size:
+        raise ValueError(singular_message(J, bad) + "; remove those poses")
+    return np.linalg.solve(J @ np.swapaxes(J, 1, 2), J)
 
 
 def null_space_projectors_batch(geometry_or_J) -> np.ndarray:
@@ -546,8 +561,14 @@ def _loop_lp(Nb, T_bar, eta, phi, tol):
 
 
 def _tensions_for(geometry, tensions):
+    """User tensions (n, m): finite and >= 0 (a wire only pulls), as stiffness_matrix."""
     n, m = geometry.lengths.shape
-    return _per_pose(tensions, n, m, "tensions", "wire tensions [N]")
+    t = _per_pose(tensions, n, m, "tensions", "wire tensions [N]")
+    if t.size and np.any(t < -1e-9 * max(1.0, float(np.max(np.abs(t))))):
+        i = np.argwhere(t < 0)[0]
+        raise ValueError(f"tensions[{i[0]}, {i[1]}] = {t[tuple(i)]} N is negative; a wire only "
+                         f"pulls (docs/model.md §1): pass tensions >= 0")
+    return t
 
 
 def _rows(geometry):
@@ -570,7 +591,11 @@ def stiffness_diagonal_batch(rig, geometry: BatchWireGeometry, tensions) -> np.n
     if not isinstance(geometry, BatchWireGeometry):
         raise ValueError("geometry: pass the BatchWireGeometry (wire_geometry_batch): the "
                          "stiffness needs lengths and attachment vectors, not only J")
-    t = np.ascontiguousarray(_tensions_for(geometry, tensions))
+    return _diagonal(rig, geometry, _tensions_for(geometry, tensions))
+
+
+def _diagonal(rig, geometry, t):
+    t = np.ascontiguousarray(t)
     out = np.empty((t.shape[0], 6))
     formulas.diagonal_stiffness_of_poses(_rows(geometry), np.asarray(rig.ea, float), t, out)
     return out
@@ -651,6 +676,9 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
         given_t = None
     else:
         given_t = _per_pose(stiffness_tensions, n, m, "stiffness_tensions", "tensions [N]")
+        if given_t.size and np.any(given_t < 0):
+            raise ValueError("stiffness_tensions has a negative entry; a wire only pulls "
+                             "(docs/model.md §1): pass tensions >= 0 [N]")
     F_all = None if wrench is None else _per_pose(wrench, n, 6, "wrench",
                                                    "[force N; moment N m]")
     eta_all, phi_all = _bounds(rig, n, eta, phi)
@@ -673,7 +701,7 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
             t = T_bar
         else:
             t = np.where(feas.feasible[:, None], feas.tensions, 0.0)
-        Kd = stiffness_diagonal_batch(rig, geo, t)
+        Kd = _diagonal(rig, geo, t)
         if given_t is None and stiffness_tensions == "feasible":
             Kd[~feas.feasible] = np.nan
             t = feas.tensions
@@ -681,10 +709,17 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
                       Nb if keep_structure else None, F, T_bar, feas.feasible, feas.tensions,
                       t, Kd))
 
+    if not parts:  # no poses: empty results of the right shapes
+        empty = np.empty((0, m))
+        return PoseBatchAnalysis(empty, np.empty((0, 6, m)) if keep_structure else None,
+                                 np.empty((0, m, m - 6)) if keep_structure else None,
+                                 np.empty((0, 6)), empty, np.empty(0, dtype=bool), empty, empty,
+                                 np.empty((0, 6)), np.empty(0), method or "none")
+
     def cat(i):
-        if parts and parts[0][i] is None:
+        if parts[0][i] is None:
             return None
-        return np.concatenate([q[i] for q in parts], axis=0) if parts else None
+        return np.concatenate([q[i] for q in parts], axis=0)
 
     Kd = cat(8)
     return PoseBatchAnalysis(cat(0), cat(1), cat(2), cat(3), cat(4), cat(5), cat(6), cat(7),

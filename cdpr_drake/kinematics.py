@@ -33,6 +33,9 @@ from cdpr_drake import formulas, numerics
 from cdpr_drake.scalars import compiled
 
 __all__ = [
+    "ROTATION_TOLERANCE",
+    "SINGULAR_RATIO",
+    "singular_structure",
     "WireGeometry",
     "as_rotation_matrix",
     "wire_geometry",
@@ -54,28 +57,84 @@ def skew(v) -> np.ndarray:
     return np.array(formulas.skew(v[0], v[1], v[2])).reshape(3, 3)
 
 
+#: Orthonormality tolerance of a rotation matrix: max |R R^T - I| (scalar and batch alike).
+ROTATION_TOLERANCE = 1e-6
+
+#: J (6 x m) is singular (rank < 6) when its smallest singular value is at most this fraction
+#: of its largest: beyond it J J^T (condition 1e12) no longer gives T_bar = -J^+ F to 1e-4, and
+#: the tensions that balance a unit wrench exceed a million times its size. Every function that needs rank 6, scalar or batch, decides with
+#: :func:`singular_structure` (the same SVD, pose by pose) and so gives the same answer at
+#: the same pose.
+SINGULAR_RATIO = 1e-6
+
+
+def singular_structure(J) -> np.ndarray:
+    """True where J (6, m) or each of J (N, 6, m) has rank < 6 to the tolerance
+    :data:`SINGULAR_RATIO` (a bool, or an (N,) bool array)."""
+    J = np.asarray(J, dtype=float)
+    one = J.ndim == 2
+    Js = J[None] if one else J
+    if Js.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    finite = np.isfinite(Js).all(axis=(1, 2))
+    sv = np.linalg.svd(np.where(finite[:, None, None], Js, 0.0), compute_uv=False)
+    bad = ~(finite & (sv[:, 5] > SINGULAR_RATIO * sv[:, 0]))
+    return bool(bad[0]) if one else bad
+
+
+def _float_values(values) -> np.ndarray:
+    a = np.asarray(values)
+    if a.dtype != object:
+        return a.astype(float)
+    return np.array([float(v.value()) if hasattr(v, "value") else float(v) for v in a.ravel()]
+                    ).reshape(a.shape)
+
+
+def _check_rotation(Rm, what) -> None:
+    values = _float_values(Rm)
+    if not (np.all(np.isfinite(values))
+            and np.abs(values @ values.T - np.eye(3)).max() <= ROTATION_TOLERANCE
+            and np.linalg.det(values) > 0):
+        raise ValueError(f"rotation ({what}) {np.round(values, 6).tolist()} is not a rotation "
+                         f"matrix (finite, R R^T = I to {ROTATION_TOLERANCE:g}, det R = +1); "
+                         f"pass an orthonormal matrix or use RollPitchYaw / RotationMatrix")
+
+
 def as_rotation_matrix(R) -> np.ndarray:
-    """Return ^W R_B as a 3x3 array from any of the accepted rotation forms."""
-    if isinstance(R, RotationMatrix):
-        return R.matrix()
+    """Return ^W R_B as a 3x3 array from any of the accepted rotation forms.
+
+    Raises ValueError for a rotation that is not one: non-finite angles or entries, a
+    RotationMatrix whose ``IsValid()`` is False, a matrix that is not orthonormal to
+    :data:`ROTATION_TOLERANCE` or has det -1, a zero quaternion."""
     if isinstance(R, RollPitchYaw):
+        if not np.all(np.isfinite(R.vector())):
+            raise ValueError(f"RollPitchYaw {R.vector().tolist()} is not finite; pass finite "
+                             f"angles [rad]")
         return R.ToRotationMatrix().matrix()
     if isinstance(R, Quaternion):
-        return RotationMatrix(R).matrix()
+        if not np.all(np.isfinite(R.wxyz())):
+            raise ValueError(f"quaternion {R.wxyz().tolist()} is not finite; pass a unit "
+                             f"quaternion (w, x, y, z)")
+        R = RotationMatrix(R)
+    if isinstance(R, RotationMatrix):
+        Rm = R.matrix()
+        _check_rotation(Rm, "RotationMatrix with IsValid() False" if not R.IsValid()
+                        else "RotationMatrix")
+        return Rm
     if hasattr(R, "matrix") and callable(R.matrix):  # RotationMatrix_[AutoDiffXd]
-        return R.matrix()
+        Rm = R.matrix()
+        _check_rotation(Rm, type(R).__name__)
+        return Rm
     arr = np.asarray(R)
     if arr.shape == (3, 3):
-        if arr.dtype != object:
-            arr = arr.astype(float, copy=False)
-            if not (np.all(np.isfinite(arr)) and np.abs(arr @ arr.T - np.eye(3)).max() < 1e-6
-                    and np.linalg.det(arr) > 0):
-                raise ValueError(f"rotation {arr.tolist()} is not a rotation matrix (R R^T = I, "
-                                 f"det R = +1); pass an orthonormal matrix or use "
-                                 f"RollPitchYaw / RotationMatrix")
-        return arr
+        _check_rotation(arr, "3x3 array")
+        return arr if arr.dtype == object else arr.astype(float, copy=False)
     if arr.shape == (3,) and arr.dtype != object:
-        return RollPitchYaw(arr.astype(float)).ToRotationMatrix().matrix()
+        angles = arr.astype(float)
+        if not np.all(np.isfinite(angles)):
+            raise ValueError(f"roll-pitch-yaw angles {angles.tolist()} are not finite; pass 3 "
+                             f"finite angles [rad]")
+        return RollPitchYaw(angles).ToRotationMatrix().matrix()
     if arr.shape == (4,) and arr.dtype != object:
         q = arr.astype(float)
         n = float(np.sqrt(q @ q))
@@ -98,6 +157,14 @@ def _as_position(p) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"position p = {arr.tolist()} is not finite; pass 3 numbers [m]")
     return arr
+
+
+def zero_length_message(rig, wire, p) -> str:
+    """The error for a pose where wire ``wire`` has no direction (scalar and batch)."""
+    name = rig.wire_names[wire] if hasattr(rig, "wire_names") else wire
+    return (f"wire {name} has no direction at the pose p = {_show(p)}: its attachment point is "
+            f"on its pulley (zero length), or the pose is so far away that the length "
+            f"overflows; pass a pose away from the pulleys")
 
 
 @dataclass(frozen=True)
@@ -149,11 +216,10 @@ def _wire_rows(rig, p, Rm, V=None, A=None):
     kinematics = compiled(formulas.wire_kinematics) if exact else formulas.wire_kinematics
     bad = kinematics(p, Rm, V if kin else _ZERO6, A if kin else _ZERO6, rig.attachments,
                      rig.pulleys, buf)
+    if bad < 0 and exact and not np.all(np.isfinite(buf[6])):  # a length overflowed (|p| huge)
+        bad = int(np.flatnonzero(~np.isfinite(buf[6]))[0])
     if bad >= 0:
-        name = rig.wire_names[bad] if hasattr(rig, "wire_names") else bad
-        raise ValueError(f"wire {name} has no direction at the pose p = {_show(p)}: its "
-                         f"attachment point is on its pulley (zero length) or the pose is not "
-                         f"finite; pass a pose away from the pulleys")
+        raise ValueError(zero_length_message(rig, bad, p))
     geo = WireGeometry(p, Rm, buf[0:3].T, buf[3:6].T, buf[6], buf[7:10].T, buf[7:13])
     return geo, buf
 
@@ -352,6 +418,8 @@ def null_space_basis(J, previous: Optional[np.ndarray] = None) -> np.ndarray:
     """
     J = np.asarray(J, float)
     m = J.shape[1]
+    if singular_structure(J):
+        raise ValueError(singular_message(J))
     if previous is not None:
         previous = np.asarray(previous, float)
         if previous.shape != (m, m - 6):
@@ -360,14 +428,21 @@ def null_space_basis(J, previous: Optional[np.ndarray] = None) -> np.ndarray:
         if J.shape[0] == 6 and numerics.tracked_null_space(J, previous, N):
             return N
     _, s, vt = np.linalg.svd(J)
-    if s[-1] < 1e-12 * s[0]:
-        raise ValueError(f"J has rank < 6 (smallest singular value {s[-1]:.3e}): the pose is "
-                         f"singular and the null space is not (m - 6)-dimensional")
     N = vt[6:].T
     if previous is not None:
         u_, _, vt_ = np.linalg.svd(N.T @ previous)
         N = N @ (u_ @ vt_)
     return N
+
+
+def singular_message(J, poses=None) -> str:
+    """The error for a singular structure matrix (scalar, or the poses of a batch)."""
+    where = "" if poses is None else (f" at pose(s) {poses[:10].tolist()}"
+                                      f"{' ...' if poses.size > 10 else ''}")
+    return (f"J has rank < 6{where} (its smallest singular value is below "
+            f"{SINGULAR_RATIO:g} of the largest): the pose is singular, the wires cannot "
+            f"balance every wrench and the null space is not (m - 6)-dimensional; move away "
+            f"from the singular pose")
 
 
 class NullSpaceTracker:

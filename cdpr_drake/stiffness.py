@@ -48,9 +48,9 @@ def _tensions(rig, t):
     if t.shape != (rig.num_wires,):
         raise ValueError(f"tensions t has shape {t.shape}; pass one tension per wire "
                          f"({rig.num_wires}) in N")
-    if not np.all(np.isfinite(t)) or np.any(t <= -rig.ea):
-        raise ValueError(f"tensions t = {t.tolist()} N: each must be finite and > -EA (a wire "
-                         f"cannot be compressed to zero unstretched length)")
+    if not np.all(np.isfinite(t)) or np.any(t < -1e-9 * max(1.0, float(np.max(np.abs(t))))):
+        raise ValueError(f"tensions t = {t.tolist()} N: each must be finite and >= 0 (a wire "
+                         f"only pulls, docs/model.md §1)")
     return t
 
 

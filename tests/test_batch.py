@@ -11,7 +11,7 @@ from cdpr_drake import batch
 from cdpr_drake.dynamics import gravity_wrench
 from cdpr_drake.kinematics import null_space_basis, wire_geometry
 from cdpr_drake.rig import load_rig
-from cdpr_drake.stiffness import stiffness_matrix
+from cdpr_drake.stiffness import stiffness_from_geometry, stiffness_matrix
 from cdpr_drake.tension import distribute_tensions, minimum_norm_tensions
 
 RIG = load_rig()
@@ -219,7 +219,9 @@ def test_analyze_poses_chunks_and_k_beta_beta():
     np.testing.assert_allclose(a.J @ a.null_basis, 0.0, atol=1e-12)
     R = batch.rotations_from_rpy(rpy)
     for i in range(0, 50, 5):
-        K = stiffness_matrix(RIG, p[i], R[i], a.min_norm_tensions[i])
+        # T_bar has negative entries, which stiffness_matrix refuses (a wire only pulls): the
+        # same K from the geometry, without that check.
+        K = stiffness_from_geometry(RIG, wire_geometry(RIG, p[i], R[i]), a.min_norm_tensions[i])
         assert a.k_beta_beta[i] == pytest.approx(K[4, 4], rel=1e-12)
     c = batch.analyze_poses(RIG, p, rpy=rpy, stiffness_tensions="feasible",
                             keep_structure=False)

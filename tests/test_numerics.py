@@ -85,8 +85,10 @@ def test_tracked_null_space_refuses_what_newton_schulz_cannot_do_and_falls_back(
     J = (u * np.array([1.0, 0.8, 0.5, 0.3, 0.1, 1e-9])) @ vt[:6]
     previous = _procrustes_by_svd(J, RNG.normal(size=(M, 2))) + 1e-3
     assert not numerics.tracked_null_space(J, previous, np.empty((M, 2)))
-    np.testing.assert_allclose(null_space_basis(J, previous), _procrustes_by_svd(J, previous),
-                               atol=1e-10)
+    # sigma_min / sigma_max = 1e-9 is a singular pose for the library (kinematics.SINGULAR_RATIO):
+    # refused, like the batch functions and minimum_norm_tensions refuse it.
+    with pytest.raises(ValueError, match="J has rank < 6"):
+        null_space_basis(J, previous)
 
 
 def test_null_space_residual_and_lambda_bounds():

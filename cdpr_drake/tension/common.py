@@ -30,7 +30,8 @@ from pydrake.solvers import ClpSolver, MathematicalProgram
 
 from cdpr_drake import formulas, numerics
 from cdpr_drake.scalars import compiled
-from cdpr_drake.kinematics import WireGeometry, null_space_basis
+from cdpr_drake.kinematics import (
+    WireGeometry, null_space_basis, singular_message, singular_structure)
 
 __all__ = [
     "TensionResult",
@@ -187,6 +188,9 @@ def minimum_norm_tensions(geometry, F) -> np.ndarray:
     """
     J = _structure_matrix(geometry)
     F = _vector(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
+    _float_only(J, "J")
+    if singular_structure(J):
+        raise ValueError(singular_message(J))
     return _min_norm(J, F)
 
 
@@ -225,7 +229,22 @@ def stiffness_weights_vector(weights) -> np.ndarray:
     if np.any(w < 0) or not np.any(w > 0):
         raise ValueError(f"weights {w.tolist()} must be >= 0 with at least one > 0: a negative "
                          f"weight would minimise that stiffness")
+    _check_weight_range(w, "weights")
     return w
+
+
+def _check_weight_range(w, name) -> None:
+    """Weights the LP can resolve: each <= 1e6 and the largest at most
+    :data:`cdpr_drake.bounds.MAX_WEIGHT_RATIO` times the smallest positive one (a weight of
+    1e300 made the solver return wrong "feasible" tensions)."""
+    from cdpr_drake.bounds import CONFIG_BOUNDS, MAX_WEIGHT_RATIO
+
+    top = CONFIG_BOUNDS["criterion", "StiffnessCriterion"]["weights"].hi
+    positive = w[w > 0]
+    if w.max() > top or (positive.size and positive.max() > MAX_WEIGHT_RATIO * positive.min()):
+        raise ValueError(f"{name} {w.tolist()}: each must be <= {top:g} and the largest at most "
+                         f"{MAX_WEIGHT_RATIO:g} times the smallest positive one (the solver "
+                         f"cannot resolve more); use weights of comparable size (or 0)")
 
 
 class StiffnessObjective:
@@ -452,6 +471,9 @@ class TensionSolver:
         F = _vector(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
         eta = _vector(eta, m, "eta", what=" [N] lower tension bounds (one per wire)")
         phi = _vector(phi, m, "phi", what=" [N] upper tension bounds (one per wire)")
+        _float_only(J, "geometry.J")
+        if singular_structure(J):
+            raise ValueError(singular_message(J))
         if N is None:
             N = null_space_basis(J)
         else:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
 
-from cdpr_drake.tension.common import TensionSolver
+from cdpr_drake.tension.common import TensionSolver, _check_weight_range
 
 __all__ = ["MinTensionQp", "QP_SOLVERS"]
 
@@ -98,6 +98,7 @@ def _weight_matrix(W, m):
         if not np.all(W > 0) or not np.all(np.isfinite(W)):
             raise ValueError(f"W (diagonal tension weights) is {W.tolist()}; all entries must "
                              f"be finite and > 0")
+        _check_weight_range(W, "W (diagonal tension weights)")
         return np.diag(W)
     if W.shape != (m, m):
         raise ValueError(f"W has shape {W.shape}; pass an ({m}, {m}) symmetric positive-definite "
@@ -108,6 +109,7 @@ def _weight_matrix(W, m):
         np.linalg.cholesky(W)
     except np.linalg.LinAlgError:
         raise ValueError("W is not positive definite; T^T W T needs an SPD weight") from None
+    _check_weight_range(np.linalg.eigvalsh(W), "W's eigenvalues")
     return W
 
 
