@@ -57,6 +57,7 @@ from typing import Optional
 import numpy as np
 
 from cdpr_drake import formulas, dynamics
+from cdpr_drake.bounds import MAX_LOAD
 from cdpr_drake.scalars import compiled
 from cdpr_drake.kinematics import (
     ROTATION_TOLERANCE, singular_message, singular_structure, zero_length_message)
@@ -568,6 +569,9 @@ def _tensions_for(geometry, tensions):
         i = np.argwhere(t < 0)[0]
         raise ValueError(f"tensions[{i[0]}, {i[1]}] = {t[tuple(i)]} N is negative; a wire only "
                          f"pulls (docs/model.md §1): pass tensions >= 0")
+    if t.size and np.max(t) > MAX_LOAD:
+        raise ValueError(f"tensions has {np.max(t):g} N, beyond {MAX_LOAD:g} N; pass physical "
+                         f"tensions")
     return t
 
 

@@ -12,7 +12,7 @@ This module imports no other module of the package.
 import math
 from dataclasses import dataclass
 
-__all__ = ["Bound", "RIG_BOUNDS", "SCENARIO_BOUNDS", "CONFIG_BOUNDS", "MAX_LOG_SAMPLES",
+__all__ = ["Bound", "MAX_LOAD", "RIG_BOUNDS", "SCENARIO_BOUNDS", "CONFIG_BOUNDS", "MAX_LOG_SAMPLES",
            "MAX_WEIGHT_RATIO", "SLOT_FIELDS", "out_of_bounds", "markdown_tables"]
 
 
@@ -72,6 +72,10 @@ RIG_BOUNDS = {
     "drive.torque_max": Bound(0.0, 1e5, "N m", "a motor that cannot pull cannot hold the "
                                               "body", lo_open=True),
 }
+
+#: The largest magnitude of a wrench entry, a tension or a tension bound the API takes [N, N m]:
+#: a million tonnes-force. Beyond it the solvers' tolerances (relative to 1 N) mean nothing.
+MAX_LOAD = 1e10
 
 #: The largest number of logged samples (duration / log_period) a scenario may ask for: each
 #: sample of the seed rig's ~230 columns is 1.8 kB in memory.

@@ -346,6 +346,7 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
             registration = registration_for(slot, config)
         except BlockError as e:
             fail(path, f"is not a registered block: {e}")
+        _check_block_bounds(slot, registration, config, fail)  # before its own validate
         if registration.validate is not None:
             try:
                 registration.validate(config)
@@ -376,8 +377,7 @@ def _bound_message(value, bad, bound) -> str:
 
 
 def _check_bounds(s: Scenario, fail) -> None:
-    """The ranges of :mod:`cdpr_drake.bounds` for the scenario's fields and for the fields of
-    the built-in blocks' configs (a user's block checks its own with its validate)."""
+    """The ranges of :mod:`cdpr_drake.bounds` for the scenario's own fields."""
     if isinstance(s.random_seed, bool) or not isinstance(s.random_seed, int):
         fail("random_seed", f"is {s.random_seed!r}; give an integer")
     for name, bound in SCENARIO_BOUNDS.items():
@@ -393,24 +393,25 @@ def _check_bounds(s: Scenario, fail) -> None:
         fail("log_period", f"is {s.log_period} s: {samples:.3g} samples over duration "
                            f"{s.duration} s, more than {MAX_LOG_SAMPLES} (1.8 kB each in "
                            f"memory); raise log_period or shorten duration")
-    for path, slot in _BLOCK_FIELDS:
-        config = s.tension.criterion if slot == "criterion" else getattr(s, path)
-        registration = registration_for(slot, config)
-        bounds = CONFIG_BOUNDS.get((slot, registration.tag))
-        if bounds is None or not registration.config_type.__module__.startswith("cdpr_drake."):
-            continue
-        for key, bound in bounds.items():
-            value = _field(config, key)
-            bad = out_of_bounds(value, bound)
-            if bad is not None:
-                fail(f"{SLOT_FIELDS[slot]}.{key}", f"(!{registration.tag}) "
-                     + _bound_message(value, bad, bound))
-        weights = getattr(config, "weights", None) if slot == "criterion" else None
-        positive = [w for w in (weights or []) if isinstance(w, (int, float)) and w > 0]
-        if positive and max(positive) > MAX_WEIGHT_RATIO * min(positive):
-            fail(f"{SLOT_FIELDS[slot]}.weights", f"(!{registration.tag}) is {weights}: the "
-                 f"largest is more than {MAX_WEIGHT_RATIO:g} times the smallest positive one, "
-                 f"which the solver cannot resolve; use weights of comparable size (or 0)")
+
+
+def _check_block_bounds(slot, registration, config, fail) -> None:
+    """The ranges of a built-in block's config fields (a user's block checks its own)."""
+    bounds = CONFIG_BOUNDS.get((slot, registration.tag))
+    if bounds is None or not registration.config_type.__module__.startswith("cdpr_drake."):
+        return
+    for key, bound in bounds.items():
+        value = _field(config, key)
+        bad = out_of_bounds(value, bound)
+        if bad is not None:
+            fail(f"{SLOT_FIELDS[slot]}.{key}", f"(!{registration.tag}) "
+                 + _bound_message(value, bad, bound))
+    weights = getattr(config, "weights", None) if slot == "criterion" else None
+    positive = [w for w in (weights or []) if isinstance(w, (int, float)) and w > 0]
+    if positive and max(positive) > MAX_WEIGHT_RATIO * min(positive):
+        fail(f"{SLOT_FIELDS[slot]}.weights", f"(!{registration.tag}) is {weights}: the "
+             f"largest is more than {MAX_WEIGHT_RATIO:g} times the smallest positive one, "
+             f"which the solver cannot resolve; use weights of comparable size (or 0)")
 
 
 def replace(scenario: Scenario, **changes) -> Scenario:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cdpr_drake import formulas
+from cdpr_drake.bounds import MAX_LOAD
 from cdpr_drake.kinematics import WireGeometry, wire_geometry
 from cdpr_drake.scalars import empty_like_inputs, formula_for_arrays
 
@@ -48,9 +49,10 @@ def _tensions(rig, t):
     if t.shape != (rig.num_wires,):
         raise ValueError(f"tensions t has shape {t.shape}; pass one tension per wire "
                          f"({rig.num_wires}) in N")
-    if not np.all(np.isfinite(t)) or np.any(t < -1e-9 * max(1.0, float(np.max(np.abs(t))))):
-        raise ValueError(f"tensions t = {t.tolist()} N: each must be finite and >= 0 (a wire "
-                         f"only pulls, docs/model.md §1)")
+    if (not np.all(np.isfinite(t)) or np.any(t < -1e-9 * max(1.0, float(np.max(np.abs(t)))))
+            or np.any(t > MAX_LOAD)):
+        raise ValueError(f"tensions t = {t.tolist()} N: each must be finite, >= 0 (a wire "
+                         f"only pulls, docs/model.md §1) and <= {MAX_LOAD:g} N")
     return t
 
 

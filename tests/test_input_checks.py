@@ -196,7 +196,8 @@ BAD_SCENARIOS = [
     ("simulator_config.max_step_size=1e300", r"simulator_config\.max_step_size is 1e\+300"),
     ("simulator_config.accuracy=2", r"simulator_config\.accuracy is 2\.0"),
     ("random_seed=-1", r"random_seed is -1"),
-    ("controller.servo_period=1e300", r"controller \(!PdFeedforwardConfig\): servo_period"),
+    ("controller.servo_period=1e300",
+     r"controller\.servo_period \(!PdFeedforwardConfig\) is 1e\+300"),
 ]
 
 

@@ -29,6 +29,7 @@ import numpy as np
 from pydrake.solvers import ClpSolver, MathematicalProgram
 
 from cdpr_drake import formulas, numerics
+from cdpr_drake.bounds import MAX_LOAD
 from cdpr_drake.scalars import compiled
 from cdpr_drake.kinematics import (
     WireGeometry, null_space_basis, singular_message, singular_structure)
@@ -120,6 +121,15 @@ class TensionBounds(NamedTuple):
     phi: np.ndarray
 
 
+def _load(value, n, name, what=""):
+    """:func:`_vector`, and every entry within +-:data:`MAX_LOAD`."""
+    arr = _vector(value, n, name, what)
+    if not numerics.all_finite(arr) or np.abs(arr).max() > MAX_LOAD:
+        raise ValueError(f"{name} = {arr.tolist()} has an entry beyond {MAX_LOAD:g} (a million "
+                         f"tonnes-force); pass physical values{what}")
+    return arr
+
+
 def _vector(value, n, name, what=""):
     """``value`` as a finite float (n,) array (not copied when it already is one)."""
     if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
@@ -187,7 +197,7 @@ def minimum_norm_tensions(geometry, F) -> np.ndarray:
         ValueError: bad shapes, or J has rank < 6 (singular pose).
     """
     J = _structure_matrix(geometry)
-    F = _vector(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
+    F = _load(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
     _float_only(J, "J")
     if singular_structure(J):
         raise ValueError(singular_message(J))
@@ -468,9 +478,9 @@ class TensionSolver:
         """Validate the inputs of :meth:`solve`, then :meth:`_prepare_valid`."""
         m, k = self.m, self.k
         J = _structure_matrix(geometry, m)
-        F = _vector(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
-        eta = _vector(eta, m, "eta", what=" [N] lower tension bounds (one per wire)")
-        phi = _vector(phi, m, "phi", what=" [N] upper tension bounds (one per wire)")
+        F = _load(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
+        eta = _load(eta, m, "eta", what=" [N] lower tension bounds (one per wire)")
+        phi = _load(phi, m, "phi", what=" [N] upper tension bounds (one per wire)")
         _float_only(J, "geometry.J")
         if singular_structure(J):
             raise ValueError(singular_message(J))
