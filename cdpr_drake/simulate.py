@@ -17,15 +17,17 @@ How a run ends:
 * it reaches its end: ``results.complete`` is True;
 * it is stopped early and cleanly (``max_wall`` seconds of wall-clock time spent, the body
   outside the rig's workspace bound :meth:`~cdpr_drake.rig.Rig.workspace_bounds`, a non-finite
-  state): the Results are returned with ``complete`` False and
-  ``stats["stopped"] = {"reason": str, "time": s}``;
-* SIGINT or SIGTERM: the logs up to then are kept (saved in the folder), ``complete`` False,
+  state, no integration step ending for :data:`STALL_LIMIT` s after the first): the Results are returned with
+  ``complete`` False and ``stats["stopped"] = {"reason": str, "time": s}``;
+* SIGINT or SIGTERM: the run stops at the end of the step (or, after :data:`STOP_GRACE` s
+  inside a step that does not end, there); the logs up to then are kept (saved in the folder), ``complete`` False,
   ``stats["interrupted"] = {"signal": name, "time": s}``, and :class:`SimulationInterrupted`
   is raised (its ``partial`` holds them);
 * the simulation fails (an integrator error, a block raising): ``stats["failed"]`` names the
   error, and :class:`SimulationError` is raised with the logs up to the failure in ``partial``.
 """
 
+import _thread
 import json
 import math
 import os
@@ -255,17 +257,29 @@ class _Guard:
         self.lo, self.hi = built.rig.workspace_bounds()
         self.stop = None       # ("stopped" | "interrupted", reason)
         self.signum = None
+        self.requested_at = None  # wall time of the stop request
+        self.acknowledged = False  # the monitor has ended the step loop
+        self.escalated = False     # the watchdog ended it from inside a step
+        self.last_step = None      # wall time the monitor last ran (a step ended)
 
     def request_interrupt(self, signum) -> None:
+        if self.escalated:
+            raise _StopNow
         if self.stop is not None and self.stop[0] == "interrupted":
             raise KeyboardInterrupt  # a second signal: stop now
         self.signum = signum
-        self.stop = ("interrupted", signal.Signals(signum).name)
+        self.request(("interrupted", signal.Signals(signum).name))
+
+    def request(self, stop) -> None:
+        if self.stop is None:
+            self.stop, self.requested_at = stop, _time.perf_counter()
 
     def __call__(self, context):
+        self.last_step = _time.perf_counter()
         if self.stop is None:
-            self.stop = self._check(context)
+            self.request(self._check(context))
         if self.stop is not None:
+            self.acknowledged = True
             return EventStatus.ReachedTermination(self.diagram, self.stop[1])
         return None
 
@@ -286,6 +300,55 @@ class _Guard:
         return None
 
 
+class _StopNow(BaseException):
+    """Raised in the main thread, inside a step, when a stop was not taken at a step's end."""
+
+
+class _Watchdog:
+    """A thread that enforces ``max_wall`` and every stop request even when no step ends (an
+    integrator shrinking its step on a NaN derivative calls no monitor): after
+    :data:`STOP_GRACE` s without the monitor taking the request, it raises :class:`_StopNow`
+    in the main thread (through the SIGINT handler, at its next Python instruction)."""
+
+    def __init__(self, guard: _Guard, enabled: bool):
+        self.guard, self.enabled = guard, enabled
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self._run, name="run-watchdog", daemon=True)
+
+    def __enter__(self):
+        if self.enabled:
+            self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.done.set()
+        return False
+
+    def _run(self):
+        g = self.guard
+        while not self.done.wait(0.1):
+            now = _time.perf_counter()
+            if g.max_wall is not None and now - g.wall0 > g.max_wall:
+                g.request(("stopped", f"the wall-clock limit of {g.max_wall:g} s was reached "
+                                      f"(max_wall)"))
+            if g.last_step is not None and now - g.last_step > STALL_LIMIT:
+                g.request(("stopped", f"no integration step ended in {STALL_LIMIT:g} s of "
+                                      f"wall-clock time: the integrator is stuck (a NaN "
+                                      f"derivative, or a state too stiff to integrate)"))
+            if (g.stop is not None and not g.acknowledged
+                    and now - g.requested_at > STOP_GRACE):
+                g.escalated = True
+                _thread.interrupt_main(signal.SIGINT)
+                return
+
+
+#: Seconds a stop request may wait for the end of a step before the step is cut short.
+STOP_GRACE = 2.0
+#: Seconds of wall-clock time without a step ending (counted from the first step, after which
+#: numba has compiled what the run needs) after which a run is stopped as stuck.
+STALL_LIMIT = 120.0
+
+
 class _SignalHandlers:
     """SIGINT and SIGTERM handled by ``guard`` while the run lasts (main thread only)."""
 
@@ -295,10 +358,14 @@ class _SignalHandlers:
         self.guard, self.previous = guard, {}
 
     def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
+        if self.active:
             for s in self.SIGNALS:
                 self.previous[s] = signal.signal(s, lambda n, f: self.guard.request_interrupt(n))
         return self
+
+    @property
+    def active(self) -> bool:
+        return threading.current_thread() is threading.main_thread()
 
     def __exit__(self, *exc):
         for s, handler in self.previous.items():
@@ -332,8 +399,9 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
     guard = _Guard(built, context, max_wall, wall0)
     simulator.set_monitor(guard)
     log = _LogCollector(built, context, folder)
+    handlers = _SignalHandlers(guard)
     try:
-        with _SignalHandlers(guard):
+        with handlers, _Watchdog(guard, handlers.active):
             try:
                 simulator.Initialize()
                 for k in range(1, steps + 1):
@@ -343,6 +411,8 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
                         break
                     if progress is not None:
                         progress(context.get_time(), t_end)
+            except _StopNow:
+                pass  # guard.stop says why; the context may be inside a step
             except KeyboardInterrupt:
                 guard.stop, guard.signum = ("interrupted", "SIGINT"), signal.SIGINT
             except OutputError:
@@ -354,8 +424,9 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
                 raise SimulationError(f"simulation of {scenario.name!r} failed at t = "
                                       f"{context.get_time():.6f} s: {e}",
                                       log.results(scenario_yaml, stats, False)) from e
-            if guard.stop is not None:
+            if guard.stop is not None and not guard.escalated:
                 built.diagram.ForcedPublish(context)  # the last state, at the stop
+            if guard.stop is not None:
                 log.pull()
     finally:
         if folder is not None:
