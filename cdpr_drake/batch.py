@@ -561,17 +561,21 @@ def _loop_lp(Nb, T_bar, eta, phi, tol):
 # --------------------------------------------------------------------------
 
 
-def _tensions_for(geometry, tensions):
-    """User tensions (n, m): finite and >= 0 (a wire only pulls), as stiffness_matrix."""
+def _tensions_for(geometry, tensions, allow_negative=False):
+    """Tensions (n, m): finite, <= MAX_LOAD and, unless ``allow_negative``, >= 0 (a wire only
+    pulls), as :func:`cdpr_drake.stiffness.stiffness_matrix` checks them."""
     n, m = geometry.lengths.shape
     t = _per_pose(tensions, n, m, "tensions", "wire tensions [N]")
-    if t.size and np.any(t < -1e-9 * max(1.0, float(np.max(np.abs(t))))):
+    if not t.size:
+        return t
+    if not allow_negative and np.any(t < -1e-9 * max(1.0, float(np.max(np.abs(t))))):
         i = np.argwhere(t < 0)[0]
         raise ValueError(f"tensions[{i[0]}, {i[1]}] = {t[tuple(i)]} N is negative; a wire only "
-                         f"pulls (docs/model.md §1): pass tensions >= 0")
-    if t.size and np.max(t) > MAX_LOAD:
-        raise ValueError(f"tensions has {np.max(t):g} N, beyond {MAX_LOAD:g} N; pass physical "
-                         f"tensions")
+                         f"pulls (docs/model.md §1): pass tensions >= 0, or allow_negative=True "
+                         f"to evaluate the formula at e.g. the minimum-norm T_bar")
+    if np.max(np.abs(t)) > MAX_LOAD:
+        raise ValueError(f"tensions has {np.max(np.abs(t)):g} N, beyond {MAX_LOAD:g} N; pass "
+                         f"physical tensions")
     return t
 
 
@@ -587,15 +591,17 @@ def _rows(geometry):
     return rows
 
 
-def stiffness_diagonal_batch(rig, geometry: BatchWireGeometry, tensions) -> np.ndarray:
+def stiffness_diagonal_batch(rig, geometry: BatchWireGeometry, tensions, *,
+                             allow_negative=False) -> np.ndarray:
     """diag(K) (N, 6) at N poses under tensions (N, m) or (m,) [N]: [K_XX, K_YY, K_ZZ]
     [N/m] and the rotational [K_phi_phi, K_beta_beta, K_psi_psi] [N m/rad] (world axes):
     the closed form of docs/model.md §7.3 (:func:`cdpr_drake.formulas.diagonal_stiffness`),
-    pose by pose in parallel."""
+    pose by pose in parallel. Negative tensions are refused (a wire only pulls) unless
+    ``allow_negative``: then the formula is evaluated as given (the minimum-norm T_bar)."""
     if not isinstance(geometry, BatchWireGeometry):
         raise ValueError("geometry: pass the BatchWireGeometry (wire_geometry_batch): the "
                          "stiffness needs lengths and attachment vectors, not only J")
-    return _diagonal(rig, geometry, _tensions_for(geometry, tensions))
+    return _diagonal(rig, geometry, _tensions_for(geometry, tensions, allow_negative))
 
 
 def _diagonal(rig, geometry, t):
@@ -605,12 +611,14 @@ def _diagonal(rig, geometry, t):
     return out
 
 
-def stiffness_matrices_batch(rig, geometry: BatchWireGeometry, tensions) -> np.ndarray:
+def stiffness_matrices_batch(rig, geometry: BatchWireGeometry, tensions, *,
+                             allow_negative=False) -> np.ndarray:
     """The full K = K_e + K_g (N, 6, 6) at N poses (vectorised ``stiffness_matrix``,
-    :func:`cdpr_drake.formulas.stiffness_matrix` pose by pose in parallel)."""
+    :func:`cdpr_drake.formulas.stiffness_matrix` pose by pose in parallel); tensions as
+    :func:`stiffness_diagonal_batch`."""
     if not isinstance(geometry, BatchWireGeometry):
         raise ValueError("geometry: pass the BatchWireGeometry (wire_geometry_batch)")
-    t = np.ascontiguousarray(_tensions_for(geometry, tensions))
+    t = np.ascontiguousarray(_tensions_for(geometry, tensions, allow_negative))
     out = np.empty((t.shape[0], 6, 6))
     formulas.stiffness_matrix_of_poses(_rows(geometry), np.asarray(rig.ea, float), t, out)
     return out

@@ -103,6 +103,14 @@ def test_negative_tensions_are_refused_by_the_stiffness():
     for f in (batch.stiffness_diagonal_batch, batch.stiffness_matrices_batch):
         with pytest.raises(ValueError, match=r"tensions\[0, 3\] = -1\.0 N is negative"):
             f(RIG, geo, t)
+    # Opted in, the formula is evaluated as given (analyze_poses' minimum-norm T_bar):
+    # K is affine in t, so K(t) = K(t + e_3) - (K(e_3 + 0) - K(0)) with t_3 = -1.
+    unit = np.eye(8)[3]
+    up = batch.stiffness_matrices_batch(RIG, geo, t + unit)[0]
+    slope = (batch.stiffness_matrices_batch(RIG, geo, unit)[0]
+             - batch.stiffness_matrices_batch(RIG, geo, np.zeros(8))[0])
+    np.testing.assert_allclose(batch.stiffness_matrices_batch(RIG, geo, t, allow_negative=True)[0],
+                               up - slope, rtol=1e-9, atol=1e-6)
     with pytest.raises(ValueError, match="a wire only pulls"):
         batch.analyze_poses(RIG, HOME[None], rpy=np.zeros((1, 3)), stiffness_tensions=t)
     t[3] = 0.0  # zero is a slack wire: allowed, and K is the sum over the other wires

@@ -107,7 +107,7 @@ def test_a_file_without_tags_keeps_the_members_of_its_defaults(tmp_path):
 @pytest.mark.parametrize("item, pattern", [
     ("controller.kpp=1", r"--set controller\.kpp=1: field 'controller\.kpp'"),
     ("duration=abc", r"--set duration=abc: field 'duration'"),
-    ("wind.airspeed=-5", r"--set wind\.airspeed=-5: wind \(!QuasiSteadyWind\).*airspeed"),
+    ("wind.airspeed=-5", r"--set wind\.airspeed=-5: wind\.airspeed \(!QuasiSteadyWind\) is -5"),
     ("duration", r"--set 'duration': write key\.path=value"),
     ("tension..period=1", r"not a dotted path of field names"),
     ("duration=[1", r"--set 'duration=\[1': the value '\[1' is not valid YAML"),

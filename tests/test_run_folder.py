@@ -303,3 +303,25 @@ def test_a_run_stuck_inside_a_step_is_stopped_by_the_watchdog(tmp_path, monkeypa
     monkeypatch.setattr(simulate_module, "STALL_LIMIT", 1e9)
     r = simulate(scenario, control=_SlowTorqueAfter(0.05, 5.0), max_wall=1.0)
     assert "max_wall" in r.stats["stopped"]["reason"] and r.time[-1] <= 0.05 + 1e-9
+
+
+def test_the_monitor_stops_on_a_non_finite_state():
+    import importlib
+    import time as _time
+
+    from pydrake.systems.framework import EventStatus
+
+    from cdpr_drake.diagram import build_diagram
+
+    simulate_module = importlib.import_module("cdpr_drake.simulate")
+    built = build_diagram(load_scenario(overrides=["duration=0.1"]))
+    context = built.diagram.CreateDefaultContext()
+    built.set_initial_conditions(context)
+    guard = simulate_module._Guard(built, context, None, _time.perf_counter())
+    assert guard(context) is None  # the start state is finite and at home
+    x = context.get_mutable_continuous_state_vector()
+    x.SetAtIndex(x.size() - 1, float("nan"))
+    status = guard(context)
+    assert status.severity() == EventStatus.Severity.kReachedTermination
+    assert guard.stop == ("stopped", "the state is not finite (the simulation diverged)")
+    assert "not finite" in status.message()

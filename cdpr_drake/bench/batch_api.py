@@ -16,7 +16,7 @@ def batch_benchmark(rig, n=100000, seed=0, repeats=3, check=200) -> dict:
     the first ``check`` poses."""
     from cdpr_drake import batch
     from cdpr_drake.kinematics import null_space_basis, wire_geometry
-    from cdpr_drake.stiffness import stiffness_matrix
+    from cdpr_drake.stiffness import stiffness_from_geometry
     from cdpr_drake.tension import distribute_tensions
 
     rng = np.random.default_rng(seed)
@@ -40,7 +40,8 @@ def batch_benchmark(rig, n=100000, seed=0, repeats=3, check=200) -> dict:
     feas = timed("feasibility_gravity", lambda: batch.feasibility_batch(rig, geo, F,
                                                                         null_basis=Nb))
     T_bar = batch.minimum_norm_tensions_batch(geo, F)
-    timed("k_beta_beta_min_norm", lambda: batch.stiffness_diagonal_batch(rig, geo, T_bar)[:, 4])
+    timed("k_beta_beta_min_norm", lambda: batch.stiffness_diagonal_batch(
+        rig, geo, T_bar, allow_negative=True)[:, 4])  # T_bar has negative entries
     analysis = timed("all_together", lambda: batch.analyze_poses(rig, p, R))
     # Agreement with the scalar functions on the first poses.
     k = min(check, n)
@@ -52,7 +53,7 @@ def batch_benchmark(rig, n=100000, seed=0, repeats=3, check=200) -> dict:
                       float(np.abs(g.lengths - geo.lengths[i]).max()))
         N0 = null_space_basis(g.J)
         proj_err = max(proj_err, float(np.abs(N0 @ N0.T - Nb[i] @ Nb[i].T).max()))
-        K = stiffness_matrix(rig, p[i], R[i], T_bar[i])
+        K = stiffness_from_geometry(rig, g, T_bar[i])  # stiffness_matrix refuses t < 0
         k_err = max(k_err, abs(K[4, 4] - analysis.k_beta_beta[i]) / abs(K[4, 4]))
         feas_agree += int(distribute_tensions(rig, p[i], R[i], F[i]).feasible
                           == bool(feas.feasible[i]))
