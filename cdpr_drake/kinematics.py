@@ -62,9 +62,9 @@ ROTATION_TOLERANCE = 1e-6
 
 #: J (6 x m) is singular (rank < 6) when its smallest singular value is at most this fraction
 #: of its largest: beyond it J J^T (condition 1e12) no longer gives T_bar = -J^+ F to 1e-4, and
-#: the tensions that balance a unit wrench exceed a million times its size. Every function that needs rank 6, scalar or batch, decides with
-#: :func:`singular_structure` (the same SVD, pose by pose) and so gives the same answer at
-#: the same pose.
+#: the tensions that balance a unit wrench exceed a million times its size. Every function
+#: that needs rank 6, scalar or batch, decides with :func:`singular_structure` (the same SVD,
+#: pose by pose) and so gives the same answer at the same pose.
 SINGULAR_RATIO = 1e-6
 
 

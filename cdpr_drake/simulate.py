@@ -17,12 +17,12 @@ How a run ends:
 * it reaches its end: ``results.complete`` is True;
 * it is stopped early and cleanly (``max_wall`` seconds of wall-clock time spent, the body
   outside the rig's workspace bound :meth:`~cdpr_drake.rig.Rig.workspace_bounds`, a non-finite
-  state, no integration step ending for :data:`STALL_LIMIT` s after the first): the Results are returned with
-  ``complete`` False and ``stats["stopped"] = {"reason": str, "time": s}``;
+  state, no integration step ending for :data:`STALL_LIMIT` s after the first): the Results
+  are returned with ``complete`` False and ``stats["stopped"] = {"reason": str, "time": s}``;
 * SIGINT or SIGTERM: the run stops at the end of the step (or, after :data:`STOP_GRACE` s
-  inside a step that does not end, there); the logs up to then are kept (saved in the folder), ``complete`` False,
-  ``stats["interrupted"] = {"signal": name, "time": s}``, and :class:`SimulationInterrupted`
-  is raised (its ``partial`` holds them);
+  inside a step that does not end, there); the logs up to then are kept (saved in the
+  folder), ``complete`` False, ``stats["interrupted"] = {"signal": name, "time": s}``, and
+  :class:`SimulationInterrupted` is raised (its ``partial`` holds them);
 * the simulation fails (an integrator error, a block raising): ``stats["failed"]`` names the
   error, and :class:`SimulationError` is raised with the logs up to the failure in ``partial``.
 """

@@ -121,7 +121,8 @@ def test_negative_tensions_are_refused_by_the_stiffness():
 def test_empty_batches_give_empty_results():
     geo = batch.wire_geometry_batch(RIG, [], rpy=[])
     assert geo.J.shape == (0, 6, 8) and geo.lengths.shape == (0, 8) and len(geo) == 0
-    assert batch.wire_geometry_batch(RIG, np.empty((0, 3)), np.empty((0, 3, 3))).J.shape == (0, 6, 8)
+    no_poses = batch.wire_geometry_batch(RIG, np.empty((0, 3)), np.empty((0, 3, 3)))
+    assert no_poses.J.shape == (0, 6, 8)
     assert batch.null_space_batch(geo).shape == (0, 8, 2)
     assert batch.null_space_projectors_batch(geo).shape == (0, 8, 8)
     assert batch.minimum_norm_tensions_batch(geo, WEIGHT).shape == (0, 8)
