@@ -251,15 +251,7 @@ def screenshot_replay(html_path, png_path, at_time: Optional[float] = 0.0, size=
             browser.evaluate(seek_expression(at_time))
         browser.next_frame()
         png = browser.screenshot()
-    folder = os.path.dirname(os.path.abspath(png_path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".png")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(png)
-        os.replace(tmp, png_path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return os.fspath(png_path)
+    from cdpr_drake.run_folder import atomic_write
+
+    os.makedirs(os.path.dirname(os.path.abspath(png_path)), exist_ok=True)
+    return atomic_write(png_path, lambda f: f.write(png), binary=True)

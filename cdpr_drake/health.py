@@ -47,7 +47,7 @@ from typing import Optional
 import numpy as np
 
 __all__ = ["HealthLimits", "HealthCheck", "HealthReport", "LEVELS", "assess", "write_health",
-           "read_health", "validate_health_limits", "HEALTH_FILE"]
+           "read_health", "HEALTH_FILE"]
 
 #: The verdict levels, mildest first.
 LEVELS = ("ok", "warn", "fail")
@@ -77,23 +77,6 @@ class HealthLimits:
     max_position_error: float = 0.025
     max_pitch_error: float = 0.08
     max_attitude_error: float = 0.1
-
-
-def validate_health_limits(limits: HealthLimits, where: str = "health") -> None:
-    """Raise ValueError naming the field when a threshold is not a finite number >= 0 (> 0 for
-    the tracking bounds)."""
-    for name in ("brief_duration", "tension_tolerance", "max_position_error",
-                 "max_pitch_error", "max_attitude_error"):
-        value = getattr(limits, name)
-        positive = name.startswith("max_")
-        if not (isinstance(value, (int, float)) and not isinstance(value, bool)
-                and math.isfinite(value) and (value > 0 if positive else value >= 0)):
-            raise ValueError(f"{where}.{name} is {value!r}; give a finite number "
-                             f"{'> 0' if positive else '>= 0'} ({_UNITS[name]})")
-
-
-_UNITS = {"brief_duration": "s", "tension_tolerance": "N", "max_position_error": "m",
-          "max_pitch_error": "rad", "max_attitude_error": "rad"}
 
 
 @dataclass
@@ -177,20 +160,11 @@ def _plain(v):
 
 def write_health(report: HealthReport, folder) -> str:
     """Write ``folder/health.json`` (atomically) and return its path."""
-    import tempfile
+    from cdpr_drake.run_folder import atomic_write
 
     os.makedirs(folder, exist_ok=True)
-    path = os.path.join(folder, HEALTH_FILE)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=HEALTH_FILE)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(report.to_dict(), f, indent=1)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic_write(os.path.join(folder, HEALTH_FILE),
+                        lambda f: json.dump(report.to_dict(), f, indent=1))
 
 
 def read_health(folder) -> Optional[HealthReport]:

@@ -22,7 +22,6 @@ Figures use matplotlib's Agg canvas (no pyplot state), :data:`FIGURE_SIZE` inche
 
 import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -79,18 +78,12 @@ def new_figure(nrows):
 
 
 def save_figure(fig, path):
+    from cdpr_drake.run_folder import atomic_write
+
     fig.tight_layout()
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=FIGURE_DPI, format="png")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    return atomic_write(path, lambda f: fig.savefig(f, dpi=FIGURE_DPI, format="png"),
+                        binary=True)
 
 
 def _finish(axes, legend_size=8, ncol=1):

@@ -31,12 +31,12 @@ for any saved run), under the paper's figure names (:func:`make_figures`).
 import json
 import math
 import os
-import tempfile
 
 import numpy as np
 
 from cdpr_drake import formulas, plots
 from cdpr_drake.plots import FIGURE_DPI, FIGURE_SIZE  # noqa: F401 (re-exported)
+from cdpr_drake.run_folder import atomic_write
 
 __all__ = [
     "PAPER_VALUES", "PAPER_IMPROVEMENT_PERCENT", "CRITERION_LABELS", "METRIC_KEYS",
@@ -676,16 +676,7 @@ def make_figures(runs, rig, folder, k_desired=None, k_actual=None) -> dict:
 # ---------------------------------------------------------------------------
 
 def _atomic_text(path, text):
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, lambda f: f.write(text))
 
 
 def write_json(path, data) -> str:

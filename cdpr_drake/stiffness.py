@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cdpr_drake import formulas
+from cdpr_drake.bounds import MAX_LOAD
 from cdpr_drake.kinematics import WireGeometry, wire_geometry
 from cdpr_drake.scalars import formula_for_dtype, formula_inputs
 
@@ -48,9 +49,10 @@ def _tensions(rig, t):
     if t.shape != (rig.num_wires,):
         raise ValueError(f"tensions t has shape {t.shape}; pass one tension per wire "
                          f"({rig.num_wires}) in N")
-    if not np.all(np.isfinite(t)) or np.any(t <= -rig.ea):
-        raise ValueError(f"tensions t = {t.tolist()} N: each must be finite and > -EA (a wire "
-                         f"cannot be compressed to zero unstretched length)")
+    if (not np.all(np.isfinite(t)) or np.any(t < -1e-9 * max(1.0, float(np.max(np.abs(t)))))
+            or np.any(t > MAX_LOAD)):
+        raise ValueError(f"tensions t = {t.tolist()} N: each must be finite, >= 0 (a wire "
+                         f"only pulls, docs/model.md §1) and <= {MAX_LOAD:g} N")
     return t
 
 

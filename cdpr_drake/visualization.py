@@ -51,6 +51,8 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from cdpr_drake.run_folder import atomic_write
+
 __all__ = ["ROOT", "WIRE_STATUS", "WITHIN", "BELOW", "ABOVE", "SLACK", "SLACK_RGB", "ABOVE_RGB",
            "REPLAY_FPS", "REPLAY_MAX_FRAMES", "wire_status", "wire_colors", "frame_samples",
            "RigScene", "record_replay", "write_replay", "MeshcatRigVisualizer",
@@ -446,18 +448,7 @@ def write_replay(results, folder, rig=None, *, fps: float = REPLAY_FPS,
     html = html.replace("<title>Drake MeshCat</title>",
                         f"<title>cdpr_drake replay: {name}</title>", 1)
     os.makedirs(folder, exist_ok=True)
-    path = os.path.join(folder, filename)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=filename)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(html)
-        os.chmod(tmp, 0o644)  # a page to share, not a private temporary file
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic_write(os.path.join(folder, filename), lambda f: f.write(html))
 
 
 def _scenario_name(results) -> str:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 
 import numpy as np
 
@@ -62,21 +61,13 @@ def new_figure(nrows, ncols, size):
 
 
 def save_figure(fig, path, command, *data) -> str:
+    from cdpr_drake.run_folder import atomic_write
+
     fig.tight_layout()
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=_DPI, format="png",
-                    metadata={"Software": None, "Command": command,
-                              "Data": data_digest(*data)})
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    metadata = {"Software": None, "Command": command, "Data": data_digest(*data)}
+    return atomic_write(path, lambda f: fig.savefig(f, dpi=_DPI, format="png",
+                                                     metadata=metadata), binary=True)
 
 
 def _is_drive(name) -> bool:

@@ -1,18 +1,42 @@
 """``cdpr-drake simulate``: run one scenario, save its logs and its 3-D replay, print a summary.
 
-Prints the run-health verdict (:mod:`cdpr_drake.health`, also in ``health.json``) and exits
-with status 3 when it is ``fail`` (the logs are kept), 0 otherwise."""
+Prints the run-health verdict (:mod:`cdpr_drake.health`, also in ``health.json``). Exit status:
+0 when the verdict is ok or warn; 3 when it is fail (a run stopped early, by ``--max-wall`` or
+because the body left the rig, is a fail too; the logs are kept); 128 + the signal number when
+SIGINT or SIGTERM stopped it (the logs up to then are kept, marked incomplete); 2 for an error.
+"""
 
+import math
 import os
 import sys
 
 from cdpr_drake.cli.common import ProgressBar, add_scenario_arguments, scenario_of
 
+#: Exit status of a run whose health verdict is "fail" (an early stop included).
+EXIT_FAIL = 3
+
+
+def _seconds(text):
+    import argparse
+
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number of seconds")
+    return value
+
 
 def add_parser(sub):
     p = sub.add_parser("simulate", help="simulate one scenario and save its logs")
     add_scenario_arguments(p)
-    p.add_argument("--output", default="results/simulation")
+    p.add_argument("--output", default="results/simulation",
+                   help="the run folder (created; refused when it holds a previous run)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a previous run in --output whole")
+    p.add_argument("--max-wall", type=_seconds, default=None, metavar="SECONDS",
+                   help="stop the run cleanly after this much wall-clock time")
     p.add_argument("--quiet", action="store_true",
                    help="print no summary (errors only)")
     p.add_argument("--meshcat", action="store_true",
@@ -22,17 +46,33 @@ def add_parser(sub):
 
 
 def run(args):
-    from cdpr_drake.simulate import simulate
+    from cdpr_drake.simulate import SimulationInterrupted, simulate
 
     scenario = scenario_of(args)
     rig = _rig(scenario)
+    folder = os.path.abspath(args.output)
     callbacks, meshcat = (), None
     if args.meshcat:
         callbacks, meshcat = _live_view(scenario)
-    # simulate() writes scenario.yaml into the folder before the run, the logs after it
-    # (and the logs up to a failure before raising).
-    results = simulate(scenario, rig=rig, progress=None if args.quiet else ProgressBar(
-        scenario.name), output=args.output, callbacks=callbacks)
+    progress = None if args.quiet else ProgressBar(scenario.name)
+    try:
+        # simulate() checks and claims the folder before the run, writes scenario.yaml then,
+        # the logs during and after it, and the completion marker last.
+        results = simulate(scenario, rig=rig, progress=progress, output=args.output,
+                           callbacks=callbacks, overwrite=args.overwrite,
+                           max_wall=args.max_wall)
+    except SimulationInterrupted as e:
+        if progress is not None:
+            progress.end_line()
+        print(f"cdpr-drake simulate: {e}; logs written to {folder}", file=sys.stderr)
+        return 128 + int(e.signum)
+    stopped = results.stats.get("stopped")
+    if stopped is not None:
+        if progress is not None:
+            progress.end_line()
+        print(f"cdpr-drake simulate: stopped at t = {stopped['time']:.3f} s: "
+              f"{stopped['reason']}; logs (complete: false) written to {folder}",
+              file=sys.stderr)
     from cdpr_drake.visualization import write_replay
 
     replay = write_replay(results, args.output, rig)
@@ -40,16 +80,12 @@ def run(args):
         from cdpr_drake.report import format_run_summary
 
         print(f"{scenario.name}: " + format_run_summary(results, rig))
-        print(f"logs written to {os.path.abspath(args.output)}")
+        print(f"logs written to {folder}")
         print(f"3-D replay: {os.path.abspath(replay)} (open it in a browser)")
         print(results.health.format())
     if meshcat is not None:
         _replay_live(meshcat, scenario, rig, results, quiet=args.quiet)
     return EXIT_FAIL if results.health.verdict == "fail" else 0
-
-
-#: Exit status of a run whose health verdict is "fail".
-EXIT_FAIL = 3
 
 
 def _rig(scenario):

@@ -98,15 +98,10 @@ bind_config_field(TensionOptimizerConfig, "criterion", "criterion")
 
 
 def validate_tension_config(config: TensionOptimizerConfig) -> None:
-    """The fault-awareness fields (ValueError naming the field)."""
+    """The fault-awareness switch (ValueError naming the field); the numeric fields' ranges
+    are :mod:`cdpr_drake.bounds`'."""
     if not isinstance(config.fault_aware, bool):
         raise ValueError(f"fault_aware is {config.fault_aware!r}; give true or false")
-    for name in ("fault_detection_delay", "fault_min_tension_floor"):
-        value = getattr(config, name)
-        if not (isinstance(value, (int, float)) and not isinstance(value, bool)
-                and math.isfinite(value) and value >= 0):
-            raise ValueError(f"{name} is {value!r}; give a finite value >= 0 "
-                             f"({'s' if name.endswith('delay') else 'N'})")
 
 
 @TemplateSystem.define("TensionOptimizer_", T_list=[float, AutoDiffXd])

@@ -29,8 +29,10 @@ import numpy as np
 from pydrake.solvers import ClpSolver, MathematicalProgram
 
 from cdpr_drake import formulas, numerics
+from cdpr_drake.bounds import MAX_LOAD
 from cdpr_drake.scalars import compiled
-from cdpr_drake.kinematics import WireGeometry, null_space_basis
+from cdpr_drake.kinematics import (
+    WireGeometry, null_space_basis, singular_message, singular_structure)
 
 __all__ = [
     "TensionResult",
@@ -119,6 +121,15 @@ class TensionBounds(NamedTuple):
     phi: np.ndarray
 
 
+def _load(value, n, name, what=""):
+    """:func:`_vector`, and every entry within +-:data:`MAX_LOAD`."""
+    arr = _vector(value, n, name, what)
+    if not numerics.all_finite(arr) or np.abs(arr).max() > MAX_LOAD:
+        raise ValueError(f"{name} = {arr.tolist()} has an entry beyond {MAX_LOAD:g} (a million "
+                         f"tonnes-force); pass physical values{what}")
+    return arr
+
+
 def _vector(value, n, name, what=""):
     """``value`` as a finite float (n,) array (not copied when it already is one)."""
     if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
@@ -186,7 +197,10 @@ def minimum_norm_tensions(geometry, F) -> np.ndarray:
         ValueError: bad shapes, or J has rank < 6 (singular pose).
     """
     J = _structure_matrix(geometry)
-    F = _vector(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
+    F = _load(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
+    _float_only(J, "J")
+    if singular_structure(J):
+        raise ValueError(singular_message(J))
     return _min_norm(J, F)
 
 
@@ -225,7 +239,22 @@ def stiffness_weights_vector(weights) -> np.ndarray:
     if np.any(w < 0) or not np.any(w > 0):
         raise ValueError(f"weights {w.tolist()} must be >= 0 with at least one > 0: a negative "
                          f"weight would minimise that stiffness")
+    _check_weight_range(w, "weights")
     return w
+
+
+def _check_weight_range(w, name) -> None:
+    """Weights the LP can resolve: each <= 1e6 and the largest at most
+    :data:`cdpr_drake.bounds.MAX_WEIGHT_RATIO` times the smallest positive one (a weight of
+    1e300 made the solver return wrong "feasible" tensions)."""
+    from cdpr_drake.bounds import CONFIG_BOUNDS, MAX_WEIGHT_RATIO
+
+    top = CONFIG_BOUNDS["criterion", "StiffnessCriterion"]["weights"].hi
+    positive = w[w > 0]
+    if w.max() > top or (positive.size and positive.max() > MAX_WEIGHT_RATIO * positive.min()):
+        raise ValueError(f"{name} {w.tolist()}: each must be <= {top:g} and the largest at most "
+                         f"{MAX_WEIGHT_RATIO:g} times the smallest positive one (the solver "
+                         f"cannot resolve more); use weights of comparable size (or 0)")
 
 
 class StiffnessObjective:
@@ -449,9 +478,12 @@ class TensionSolver:
         """Validate the inputs of :meth:`solve`, then :meth:`_prepare_valid`."""
         m, k = self.m, self.k
         J = _structure_matrix(geometry, m)
-        F = _vector(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
-        eta = _vector(eta, m, "eta", what=" [N] lower tension bounds (one per wire)")
-        phi = _vector(phi, m, "phi", what=" [N] upper tension bounds (one per wire)")
+        F = _load(F, 6, "F", what=" [force N (3); moment about O' N m (3)], world frame")
+        eta = _load(eta, m, "eta", what=" [N] lower tension bounds (one per wire)")
+        phi = _load(phi, m, "phi", what=" [N] upper tension bounds (one per wire)")
+        _float_only(J, "geometry.J")
+        if singular_structure(J):
+            raise ValueError(singular_message(J))
         if N is None:
             N = null_space_basis(J)
         else:
