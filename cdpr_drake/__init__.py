@@ -12,6 +12,7 @@ The public API (stable names)::
     built = cd.build_diagram(scenario)                    # Drake Diagram (rig + control parts)
     results = cd.simulate(scenario)                       # a cd.Results: time + named signals
     results = cd.Results.load("results/simulation")       # a saved run
+    table = cd.sweep("sweep.yaml", "results/sweep", workers=2)   # many runs on Dask
 
     @cd.register_block("controller", MyConfig)            # a block from the user's own file
     def build(config, rig): ...
@@ -46,6 +47,7 @@ from cdpr_drake.blocks import BlockError, register_block
 from cdpr_drake.scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
 from cdpr_drake.diagram import build_control, build_diagram, build_rig  # noqa: E402
 from cdpr_drake.simulate import Results, SimulationError, simulate  # noqa: E402
+from cdpr_drake.sweep import SweepError, sweep  # noqa: E402  (Dask is imported when it runs)
 
 __all__ = [
     "Rig", "RigError", "load_rig",
@@ -58,5 +60,6 @@ __all__ = [
     "Scenario", "ScenarioError", "load_scenario",
     "build_diagram", "build_rig", "build_control",
     "simulate", "Results", "SimulationError",
+    "sweep", "SweepError",
 ]
 __version__ = "0.1.0"

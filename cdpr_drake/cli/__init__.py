@@ -8,6 +8,8 @@
     cdpr-drake simulate [SCENARIO] [--set key.path=value ...] [--output DIR]
     cdpr-drake scenario [SCENARIO] [--set key.path=value ...]   print the layered scenario
     cdpr-drake diagrams [--output diagrams]       write the block diagrams (.dot, .svg)
+    cdpr-drake sweep SWEEP.yaml --output DIR [--workers N | --scheduler ADDRESS]
+                                                  many runs on Dask, a table row per run
 
 SCENARIO is a scenario YAML file or the name of a shipped one (default: paper_section6); its
 ``plugins`` are imported before it is read. Each ``--set`` overrides one field on top, with a
@@ -26,7 +28,7 @@ from cdpr_drake.cli.common import ProgressBar
 __all__ = ["main", "ProgressBar", "COMMANDS"]
 
 #: Subcommand modules of this package, in the order ``--help`` lists them.
-COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams")
+COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams", "sweep")
 
 
 def main(argv=None) -> int:
