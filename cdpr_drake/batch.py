@@ -15,7 +15,7 @@ batch                          scalar counterpart
 :func:`stiffness_diagonal_batch`, :func:`stiffness_matrices_batch`
                                :func:`cdpr_drake.stiffness.stiffness_matrix` (K = K_e + K_g,
                                docs/model.md §7.2; K_beta_beta is K[4, 4])
-:func:`analyze_poses`          all of the above for N poses, in chunks
+:func:`analyze_poses`          all of the above for N poses, one compiled pass per chunk
 ============================  ==============================================================
 
 Conventions are the library's (SI, world frame, see :mod:`cdpr_drake.kinematics`):
@@ -43,10 +43,14 @@ alone. They are met by some l1 iff the largest lower bound on l1 is below the sm
 upper bound (and the pairs with s_i == s_j hold on their own). The midpoint of that
 l1 interval, then of the l2 interval there, is returned as a witness (``tensions``).
 
-Speed (``cdpr-drake bench``, 2-core machine): about 2e5 poses per second for geometry,
-J, null space, feasibility under gravity and K_beta_beta together (N = 1e5, m = 8); the
-null space (a batched 6x6 solve) and the feasibility pairs (m (m - 1) / 2 per pose) are
-the larger parts. Memory is bounded by :func:`analyze_poses`' ``chunk``.
+Compiled passes (numba, parallel over poses): the geometry, the weight and diag K are loops
+of :mod:`cdpr_drake.formulas`; the null space, T_bar and the Fourier-Motzkin verdict are one
+loop of :mod:`cdpr_drake.numerics` (``null_space_and_feasibility_of_poses``: a Cholesky
+factor of J J^T, the projector's diagonal and pivot columns, the 2-D elimination), so
+:func:`analyze_poses` makes one pass over each chunk per stage, without numpy temporaries.
+``cdpr-drake bench`` reports its poses per second (N = 1e5). Memory: about 1 kB per pose
+with ``keep_structure`` (the geometry rows, of which J is a view, and the null bases),
+``chunk`` poses of scratch without.
 """
 
 from __future__ import annotations
@@ -56,7 +60,7 @@ from typing import Optional
 
 import numpy as np
 
-from cdpr_drake import formulas, dynamics
+from cdpr_drake import dynamics, formulas, numerics
 
 __all__ = [
     "BatchWireGeometry",
@@ -235,59 +239,35 @@ def _structure(geometry_or_J):
 # --------------------------------------------------------------------------
 
 
-def _gram_solve(J):
-    """Y = (J J^T)^-1 J (N, 6, m); raises ValueError naming the singular poses."""
-    G = J @ np.swapaxes(J, 1, 2)
-    try:
-        Y = np.linalg.solve(G, J)
-    except np.linalg.LinAlgError:
-        Y = None
-    bad = None
-    if Y is None:
-        bad = np.flatnonzero(np.abs(np.linalg.det(G)) <= 1e-300)
-    else:
-        finite = np.isfinite(Y).all(axis=(1, 2))
-        if not finite.all():
-            bad = np.flatnonzero(~finite)
-    if bad is not None and bad.size:
-        raise ValueError(f"J J^T is singular at pose(s) {bad[:10].tolist()}"
-                         f"{' ...' if bad.size > 10 else ''}: rank J < 6 there (singular "
+def _null_space_pass(J, F=None, eta=None, phi=None, feasibility_tol=1e-9, decide=False,
+                     out=None):
+    """The compiled pass over poses (:func:`cdpr_drake.numerics.null_space_and_feasibility_of_poses`):
+    (T_bar (N, m), basis (N, m, k), feasible (N,), witness tensions (N, m), tol (N,)), written
+    into ``out`` (those five arrays) when given. Raises ValueError naming the singular poses
+    (rank J < 6)."""
+    n, _, m = J.shape
+    k = m - 6
+    F = np.zeros((n, 6)) if F is None else np.asarray(F, dtype=float)
+    eta = np.zeros((n, m)) if eta is None else np.asarray(eta, dtype=float)
+    phi = np.zeros((n, m)) if phi is None else np.asarray(phi, dtype=float)
+    if out is None:
+        out = (np.empty((n, m)), np.empty((n, m, max(k, 0))), np.zeros(n, dtype=bool),
+               np.full((n, m), np.nan), np.empty(n))
+    bad = numerics.null_space_and_feasibility_of_poses(
+        np.asarray(J, dtype=float), F, eta, phi, float(feasibility_tol), bool(decide and k == 2),
+        *out)
+    if bad:
+        rows = np.flatnonzero(np.isnan(out[0][:, 0]))
+        raise ValueError(f"J J^T is singular at pose(s) {rows[:10].tolist()}"
+                         f"{' ...' if rows.size > 10 else ''}: rank J < 6 there (singular "
                          f"pose); remove those poses")
-    return Y
+    return out
 
 
 def null_space_projectors_batch(geometry_or_J) -> np.ndarray:
     """(N, m, m) orthogonal projectors onto Null(J): ``I - J^T (J J^T)^-1 J`` (= N N^T)."""
-    J = _structure(geometry_or_J)
-    return _projectors(J, _gram_solve(J))
-
-
-def _projectors(J, Y):
-    m = J.shape[2]
-    Pn = -(np.swapaxes(J, 1, 2) @ Y)
-    Pn[:, np.arange(m), np.arange(m)] += 1.0
-    return Pn
-
-
-def _basis_from_projectors(Pn, k):
-    """An orthonormal (N, m, k) basis of the range of the rank-k projectors Pn, by
-    pivoted Gram-Schmidt on their columns (largest remaining diagonal first)."""
-    n, m, _ = Pn.shape
-    rows = np.arange(n)
-    Q = np.empty((n, m, k))
-    P = Pn.copy()
-    for j in range(k):
-        c = np.argmax(np.einsum("nii->ni", P), axis=1)
-        col = P[rows, :, c]                                   # P e_c, (N, m)
-        norm = np.sqrt(np.maximum(P[rows, c, c], 1e-300))
-        q = col / norm[:, None]
-        # Re-orthogonalise against the vectors already taken (rounding), then normalise.
-        for i in range(j):
-            q -= Q[:, :, i] * np.einsum("nm,nm->n", Q[:, :, i], q)[:, None]
-        q /= np.sqrt(np.einsum("nm,nm->n", q, q))[:, None]
-        Q[:, :, j] = q
-        P -= q[:, :, None] * q[:, None, :]
-    return Q
+    Nb = null_space_batch(geometry_or_J)
+    return Nb @ np.swapaxes(Nb, 1, 2)
 
 
 def null_space_batch(geometry_or_J) -> np.ndarray:
@@ -295,21 +275,22 @@ def null_space_batch(geometry_or_J) -> np.ndarray:
     :func:`cdpr_drake.kinematics.null_space_basis` without the alignment option).
 
     The basis of a pose is any orthonormal basis of the null space (it can differ from
-    the SVD's by a rotation or sign; N N^T is the same). Raises ValueError at singular
-    poses (rank J < 6).
+    the SVD's by a rotation or sign; N N^T is the same): pivoted Gram-Schmidt on the columns
+    of the projector (:func:`cdpr_drake.numerics.null_space_of_pose`). Raises ValueError at
+    singular poses (rank J < 6).
     """
     J = _structure(geometry_or_J)
     k = J.shape[2] - 6
     if k < 1:
         raise ValueError(f"J is (6, {J.shape[2]}): a null space needs more than 6 wires")
-    return _basis_from_projectors(_projectors(J, _gram_solve(J)), k)
+    return _null_space_pass(J)[1]
 
 
 def minimum_norm_tensions_batch(geometry_or_J, F) -> np.ndarray:
     """T_bar = -J^+ F (N, m) for wrenches F (N, 6) or one (6,) wrench for every pose."""
     J = _structure(geometry_or_J)
     F = _per_pose(F, J.shape[0], 6, "F", "[force N (3); moment about O' N m (3)]")
-    return -np.einsum("nim,ni->nm", _gram_solve(J), F)
+    return _null_space_pass(J, F)[0]
 
 
 def gravity_wrenches(rig, rotations=None, *, rpy=None) -> np.ndarray:
@@ -388,12 +369,15 @@ def feasibility_batch(rig, geometry_or_J, F=None, eta=None, phi=None, *, null_ba
         F = gravity_wrenches(rig, geometry_or_J.rotations)
     F = _per_pose(F, n, 6, "F", "[force N (3); moment about O' N m (3)]")
     eta, phi = _bounds(rig, n, eta, phi)
+    if T_bar is None and null_basis is None and k == 2:
+        # One compiled pass: null space, T_bar and the Fourier-Motzkin verdict per pose.
+        _, _, feasible, T, tol = _null_space_pass(J, F, eta, phi, feasibility_tol, decide=True)
+        return BatchFeasibility(feasible, T, "fourier-motzkin", tol)
     if T_bar is None or null_basis is None:
-        Y = _gram_solve(J)
-        if T_bar is None:
-            T_bar = -np.einsum("nim,ni->nm", Y, F)
-        if null_basis is None:
-            null_basis = _basis_from_projectors(_projectors(J, Y), k)
+        T_own, N_own = _null_space_pass(J, F)[:2]
+        T_bar = T_own if T_bar is None else T_bar
+        null_basis = N_own if null_basis is None else null_basis
+    T_bar = _per_pose(T_bar, n, m, "T_bar", "tensions [N]")
     Nb = np.asarray(null_basis, dtype=float)
     if Nb.shape != (n, m, k):
         raise ValueError(f"null_basis has shape {Nb.shape}; pass ({n}, {m}, {k})")
@@ -430,96 +414,16 @@ def _intervals_1d(a, lo, hi):
 
 
 def _fourier_motzkin_2d(a, b, lo, hi):
-    """Exact feasibility of lo_i <= a_i x + b_i y <= hi_i (i = 1..m) for N problems.
+    """Exact feasibility of lo_i <= a_i x + b_i y <= hi_i (i = 1..m) for N problems
+    (:func:`cdpr_drake.numerics.feasible_2d`, see the module doc).
 
-    Returns (feasible (N,), witness (N, 2) NaN where infeasible). See the module doc.
+    Returns (feasible (N,), witness (N, 2) NaN where infeasible).
     """
-    n, m = a.shape
-    norm = np.sqrt(a * a + b * b)
-    nmax = norm.max(axis=1, keepdims=True)
-    const = norm <= 1e-12 * nmax          # wires whose tension does not depend on lambda
-    # Rotate (x, y) so that no slab normal is close to the x axis: with phi_i the angle
-    # of normal i mod pi, put the new x axis e1 on the bisector of the largest circular
-    # gap between the phi_i; then |n_i . e2| = |n_i| |sin(phi_i - theta)| >= |n_i| sin(gap/2).
-    ang = np.where(const, np.inf, np.mod(np.arctan2(b, a), np.pi))
-    srt = np.sort(ang, axis=1)
-    nvalid = (~const).sum(axis=1)
-    lastv = np.take_along_axis(srt, np.maximum(nvalid - 1, 0)[:, None], axis=1)[:, 0]
-    gaps = np.full((n, m), -1.0)
-    with np.errstate(invalid="ignore"):
-        consecutive = np.diff(srt, axis=1)
-    usable = np.arange(1, m)[None, :] < nvalid[:, None]
-    gaps[:, : m - 1] = np.where(usable, consecutive, -1.0)
-    gaps[:, m - 1] = np.where(nvalid > 0, srt[:, 0] + np.pi - lastv, np.pi)
-    jmax = np.argmax(gaps, axis=1)
-    start = np.where(jmax == m - 1, lastv,
-                     np.take_along_axis(srt, jmax[:, None], axis=1)[:, 0])
-    theta = start + 0.5 * np.take_along_axis(gaps, jmax[:, None], axis=1)[:, 0]
-    theta = np.where(nvalid > 0, theta, 0.0)
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    # Coordinates (x, y) = (lam . e1, lam . e2), e1 = (c, s), e2 = (-s, c):
-    # n . lam = a' x + b' y with a' = n . e1, b' = n . e2.
-    a2 = a * c + b * s
-    b2 = -a * s + b * c
-    flip = b2 < 0.0
-    a2 = np.where(flip, -a2, a2)
-    b2 = np.where(flip, -b2, b2)
-    lo2 = np.where(flip, -hi, lo)
-    hi2 = np.where(flip, -lo, hi)
-    b2 = np.where(const, 1.0, b2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sl = a2 / b2                        # (N, m)
-        low_c = lo2 / b2                    # lower end of y at x = 0
-        up_c = hi2 / b2
-    sl = np.where(const, 0.0, sl)
-    # Constant wires: lo <= 0 <= hi on their own; keep them out of the pairs.
-    const_ok = np.all(~const | ((lo <= 0.0) & (hi >= 0.0)), axis=1)
-    low_c = np.where(const, -np.inf, low_c)
-    up_c = np.where(const, np.inf, up_c)
-    own_ok = np.all(low_c <= up_c, axis=1)
-    # Pairs i < j: (s_j - s_i) x <= up_j - low_i and (s_i - s_j) x <= up_i - low_j. With
-    # c = s_j - s_i != 0 they bound x between q1 = (up_j - low_i) / c and
-    # q2 = (low_j - up_i) / c (the larger is the upper bound when both slabs are non-empty,
-    # which own_ok checks). Exactly parallel pairs (c == 0) must overlap instead.
-    ia, ib = _pairs(m)
-    dsl = sl[:, ib] - sl[:, ia]
-    d1 = up_c[:, ib] - low_c[:, ia]
-    d2 = low_c[:, ib] - up_c[:, ia]
-    parallel = dsl == 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        q1 = d1 / dsl
-        q2 = d2 / dsl
-    upper = np.maximum(q1, q2)
-    lower = np.minimum(q1, q2)
-    zero_ok = np.ones(n, dtype=bool)
-    if parallel.any():
-        zero_ok = ~np.any(parallel & ((d1 < 0.0) | (d2 > 0.0)), axis=1)
-        upper[parallel] = np.inf
-        lower[parallel] = -np.inf
-    x_up = upper.min(axis=1)
-    x_low = lower.max(axis=1)
-    feasible = const_ok & own_ok & zero_ok & (x_low <= x_up)
-    # Witness: the middle of the x interval, then of the y interval there.
-    xm = np.where(np.isfinite(x_low) & np.isfinite(x_up), 0.5 * (x_low + x_up),
-                  np.where(np.isfinite(x_low), x_low, np.where(np.isfinite(x_up), x_up, 0.0)))
-    y_low = (low_c - sl * xm[:, None]).max(axis=1)
-    y_up = (up_c - sl * xm[:, None]).min(axis=1)
-    ym = np.where(np.isfinite(y_low) & np.isfinite(y_up), 0.5 * (y_low + y_up),
-                  np.where(np.isfinite(y_low), y_low, np.where(np.isfinite(y_up), y_up, 0.0)))
-    # Back to lambda = Q mu.
-    c, s = c[:, 0], s[:, 0]
-    lam = np.stack([c * xm - s * ym, s * xm + c * ym], axis=1)
-    lam[~feasible] = np.nan
+    arrays = [np.ascontiguousarray(x, dtype=float) for x in (a, b, lo, hi)]
+    feasible = np.zeros(arrays[0].shape[0], dtype=bool)
+    lam = np.empty((arrays[0].shape[0], 2))
+    numerics.feasible_2d_of_problems(*arrays, feasible, lam)
     return feasible, lam
-
-
-_PAIRS = {}
-
-
-def _pairs(m):
-    if m not in _PAIRS:
-        _PAIRS[m] = np.triu_indices(m, 1)
-    return _PAIRS[m]
 
 
 def _loop_lp(Nb, T_bar, eta, phi, tol):
@@ -654,38 +558,50 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
     F_all = None if wrench is None else _per_pose(wrench, n, 6, "wrench",
                                                    "[force N; moment N m]")
     eta_all, phi_all = _bounds(rig, n, eta, phi)
-    chunk = max(1, int(chunk))
-    parts = []
-    method = ""
+    chunk = max(1, min(n, int(chunk)))
+    k = m - 6
+    lengths, wrench = np.empty((n, m)), np.empty((n, 6))
+    T_bar, witness, used = np.empty((n, m)), np.full((n, m), np.nan), np.empty((n, m))
+    feasible, tolerance, Kd = np.zeros(n, dtype=bool), np.empty(n), np.empty((n, 6))
+    # With keep_structure the geometry rows of every pose are kept and J is a view of them;
+    # else one chunk's rows are reused.
+    rows_all = np.empty((n if keep_structure else chunk, formulas.WIRE_GEOMETRY_ROWS, m))
+    N_all = np.empty((n if keep_structure else chunk, m, k))
+    R = np.ascontiguousarray(R)
+    ea = np.asarray(rig.ea, float)
+    inertia = dynamics.inertia_constants(rig)
+    method = "fourier-motzkin" if k == 2 else ""
     for s in range(0, n, chunk):
         e = min(n, s + chunk)
-        geo = wire_geometry_batch(rig, p[s:e], R[s:e])
-        F = gravity_wrenches(rig, R[s:e]) if F_all is None else F_all[s:e]
-        Y = _gram_solve(geo.J)
-        T_bar = -np.einsum("nim,ni->nm", Y, F)
-        Nb = _basis_from_projectors(_projectors(geo.J, Y), m - 6)
-        feas = feasibility_batch(rig, geo.J, F, eta_all[s:e], phi_all[s:e], null_basis=Nb,
-                                 T_bar=T_bar)
-        method = feas.method
-        if given_t is not None:
-            t = given_t[s:e]
-        elif stiffness_tensions == "min_norm":
-            t = T_bar
+        here = slice(s, e) if keep_structure else slice(0, e - s)
+        g = rows_all[here]
+        if formulas.wire_geometry_of_poses(p[s:e], R[s:e], rig.attachments, rig.pulleys, g):
+            wire_geometry_batch(rig, p[s:e], R[s:e])    # raises, naming the bad poses
+        J = g[:, 7:13]
+        F = wrench[s:e]
+        if F_all is None:
+            formulas.gravity_wrench_of_poses(R[s:e], inertia, F)
         else:
-            t = np.where(feas.feasible[:, None], feas.tensions, 0.0)
-        Kd = stiffness_diagonal_batch(rig, geo, t)
-        if given_t is None and stiffness_tensions == "feasible":
-            Kd[~feas.feasible] = np.nan
-            t = feas.tensions
-        parts.append((geo.lengths, geo.J if keep_structure else None,
-                      Nb if keep_structure else None, F, T_bar, feas.feasible, feas.tensions,
-                      t, Kd))
-
-    def cat(i):
-        if parts and parts[0][i] is None:
-            return None
-        return np.concatenate([q[i] for q in parts], axis=0) if parts else None
-
-    Kd = cat(8)
-    return PoseBatchAnalysis(cat(0), cat(1), cat(2), cat(3), cat(4), cat(5), cat(6), cat(7),
+            F[:] = F_all[s:e]
+        Nb = N_all[here]
+        _null_space_pass(J, F, eta_all[s:e], phi_all[s:e], decide=True,
+                         out=(T_bar[s:e], Nb, feasible[s:e], witness[s:e], tolerance[s:e]))
+        if k != 2:
+            feas = feasibility_batch(rig, J, F, eta_all[s:e], phi_all[s:e], null_basis=Nb,
+                                     T_bar=T_bar[s:e])
+            feasible[s:e], witness[s:e], method = feas.feasible, feas.tensions, feas.method
+        if given_t is not None:
+            used[s:e] = given_t[s:e]
+        elif stiffness_tensions == "min_norm":
+            used[s:e] = T_bar[s:e]
+        else:
+            used[s:e] = np.where(feasible[s:e, None], witness[s:e], 0.0)
+        formulas.diagonal_stiffness_of_poses(g, ea, used[s:e], Kd[s:e])
+        lengths[s:e] = g[:, 6]
+    J_all = rows_all[:, 7:13] if keep_structure else None
+    N_all = N_all if keep_structure else None
+    if given_t is None and stiffness_tensions == "feasible":
+        Kd[~feasible] = np.nan
+        used = witness
+    return PoseBatchAnalysis(lengths, J_all, N_all, wrench, T_bar, feasible, witness, used,
                              Kd, Kd[:, 4].copy(), method)

@@ -13,11 +13,13 @@ in a compiled function's own file.
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 __all__ = [
     "min_norm_tensions", "tracked_null_space", "lambda_bounds", "null_space_residual",
     "assemble_tensions", "all_finite", "best_polygon_vertex",
+    "null_space_of_pose", "feasible_2d", "feasible_2d_of_problems",
+    "null_space_and_feasibility_of_poses",
 ]
 
 
@@ -289,3 +291,233 @@ def best_polygon_vertex(N, lo, hi, c, tol, out):
                     out[1] = lam1
                     found = True
     return found
+
+
+# --------------------------------------------------------------------------------------------
+# Many poses at once (cdpr_drake.batch): the null space, T_bar and the 2-D feasibility per pose,
+# compiled, in parallel over poses.
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def null_space_of_pose(J, F, T_bar, basis, G, K, d, y):
+    """At one pose with J (6, m): T_bar = -J^T (J J^T)^-1 F (m) into ``T_bar`` and an orthonormal
+    basis of Null(J) (m, k) into ``basis``, by pivoted Gram-Schmidt on the columns of the
+    projector P = I - J^T (J J^T)^-1 J: the column of the largest remaining diagonal first,
+    normalised, re-orthogonalised against the vectors already taken, and P -= q q^T (only the
+    diagonal and the chosen columns of P are formed). Scratch: G (6, 6), K (6, m), d (m),
+    y (6). Returns False when J J^T is not positive definite to rounding (rank J < 6)."""
+    n, m = J.shape
+    k = basis.shape[1]
+    for a in range(n):
+        for b in range(a + 1):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * J[b, i]
+            G[a, b] = s
+            G[b, a] = s
+    if not _cholesky_factor(G, n):
+        return False
+    # J^T (J J^T)^-1 = K^T L^-1 with J J^T = L L^T and K = L^-1 J: T_bar = -K^T (L^-1 F),
+    # P = I - K^T K.
+    for a in range(n):
+        inv = 1.0 / G[a, a]
+        s = F[a]
+        for b in range(a):
+            s -= G[a, b] * y[b]
+        y[a] = s * inv
+        for i in range(m):
+            s = J[a, i]
+            for b in range(a):
+                s -= G[a, b] * K[b, i]
+            K[a, i] = s * inv
+    for i in range(m):
+        s = 0.0
+        t = 0.0
+        for a in range(n):
+            s += K[a, i] * y[a]
+            t += K[a, i] * K[a, i]
+        T_bar[i] = -s
+        d[i] = 1.0 - t                      # diag P
+    for j in range(k):
+        c = 0
+        for i in range(1, m):
+            if d[i] > d[c]:
+                c = i
+        norm = math.sqrt(max(d[c], 1e-300))
+        for i in range(m):                  # column c of P after the j updates, normalised
+            s = 0.0
+            for a in range(n):
+                s += K[a, i] * K[a, c]
+            v = (1.0 if i == c else 0.0) - s
+            for q in range(j):
+                v -= basis[i, q] * basis[c, q]
+            basis[i, j] = v / norm
+        for q in range(j):
+            s = 0.0
+            for i in range(m):
+                s += basis[i, q] * basis[i, j]
+            for i in range(m):
+                basis[i, j] -= basis[i, q] * s
+        s = 0.0
+        for i in range(m):
+            s += basis[i, j] * basis[i, j]
+        s = math.sqrt(s)
+        for i in range(m):
+            basis[i, j] /= s
+            d[i] -= basis[i, j] * basis[i, j]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def feasible_2d(a, b, lo, hi, lam, work):
+    """Is there (x, y) with lo_i <= a_i x + b_i y <= hi_i for every i (m slabs)? Exact, by
+    Fourier-Motzkin elimination (the method of :mod:`cdpr_drake.batch`): the axes are turned so
+    that the eliminated one bisects the largest gap between the slab normals' directions (mod
+    pi), y is eliminated, and the m^2 pair bounds on x must overlap. Writes a witness into
+    ``lam`` (2) -- the middle of the x interval, then of the y interval there -- or NaN, and
+    returns the verdict. Rows with |(a_i, b_i)| <= 1e-12 of the largest are constants: they
+    need lo_i <= 0 <= hi_i. ``work``: scratch of at least 6 m floats."""
+    m = a.shape[0]
+    const = work[0:m]          # 1.0 for a constant row
+    srt = work[m:2 * m]
+    sl = work[2 * m:3 * m]
+    low = work[3 * m:4 * m]
+    up = work[4 * m:5 * m]
+    nmax = 0.0
+    for i in range(m):
+        nmax = max(nmax, math.sqrt(a[i] * a[i] + b[i] * b[i]))
+    nvalid = 0
+    for i in range(m):
+        is_const = math.sqrt(a[i] * a[i] + b[i] * b[i]) <= 1e-12 * nmax
+        const[i] = 1.0 if is_const else 0.0
+        v = np.inf if is_const else math.atan2(b[i], a[i]) % np.pi
+        if not is_const:
+            nvalid += 1
+        j = i                  # insertion sort: the angles ascending, constants (inf) last
+        while j > 0 and srt[j - 1] > v:
+            srt[j] = srt[j - 1]
+            j -= 1
+        srt[j] = v
+    last = srt[max(nvalid - 1, 0)]
+    best_gap, jmax = -np.inf, 0
+    for j in range(m):
+        if j < m - 1:
+            gap = srt[j + 1] - srt[j] if j + 1 < nvalid else -1.0
+        else:
+            gap = srt[0] + np.pi - last if nvalid > 0 else np.pi
+        if gap > best_gap:
+            best_gap, jmax = gap, j
+    start = last if jmax == m - 1 else srt[jmax]
+    theta = start + 0.5 * best_gap if nvalid > 0 else 0.0
+    c, s = math.cos(theta), math.sin(theta)
+    ok = True
+    for i in range(m):
+        if const[i] == 1.0:
+            if not (lo[i] <= 0.0 and hi[i] >= 0.0):
+                ok = False
+            sl[i], low[i], up[i] = 0.0, -np.inf, np.inf
+            continue
+        a2 = a[i] * c + b[i] * s
+        b2 = -a[i] * s + b[i] * c
+        lo2, hi2 = lo[i], hi[i]
+        if b2 < 0.0:
+            a2, b2, lo2, hi2 = -a2, -b2, -hi[i], -lo[i]
+        sl[i] = a2 / b2
+        low[i] = lo2 / b2
+        up[i] = hi2 / b2
+        if not low[i] <= up[i]:
+            ok = False
+    x_low, x_up = -np.inf, np.inf
+    for i in range(m):
+        for j in range(i + 1, m):
+            dsl = sl[j] - sl[i]
+            d1 = up[j] - low[i]
+            d2 = low[j] - up[i]
+            if dsl == 0.0:
+                if d1 < 0.0 or d2 > 0.0:
+                    ok = False
+                continue
+            r = 1.0 / dsl
+            q1, q2 = d1 * r, d2 * r
+            x_up = min(x_up, max(q1, q2))
+            x_low = max(x_low, min(q1, q2))
+    if not (ok and x_low <= x_up):
+        lam[0] = lam[1] = np.nan
+        return False
+    xm = _middle(x_low, x_up)
+    y_low, y_up = -np.inf, np.inf
+    for i in range(m):
+        y_low = max(y_low, low[i] - sl[i] * xm)
+        y_up = min(y_up, up[i] - sl[i] * xm)
+    ym = _middle(y_low, y_up)
+    lam[0] = c * xm - s * ym
+    lam[1] = s * xm + c * ym
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _middle(low, up):
+    if math.isfinite(low) and math.isfinite(up):
+        return 0.5 * (low + up)
+    if math.isfinite(low):
+        return low
+    if math.isfinite(up):
+        return up
+    return 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def feasible_2d_of_problems(a, b, lo, hi, feasible, lam):
+    """:func:`feasible_2d` for N problems: a, b, lo, hi (N, m); feasible (N,) bool, lam (N, 2)."""
+    work = np.empty(6 * a.shape[1])
+    for n in range(a.shape[0]):
+        feasible[n] = feasible_2d(a[n], b[n], lo[n], hi[n], lam[n], work)
+
+
+#: Poses per task of the parallel loops (each task allocates its scratch once).
+POSE_BLOCK = 256
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def null_space_and_feasibility_of_poses(J, F, eta, phi, feasibility_tol, decide, T_bar, basis,
+                                        feasible, tensions, tolerance):
+    """Per pose n, in parallel: :func:`null_space_of_pose` (T_bar (N, m), basis (N, m, k)) and,
+    when ``decide`` (k == 2), the tension feasibility eta - tol <= T_bar + N lam <= phi + tol
+    (:func:`feasible_2d` on the rows of N) with tol = feasibility_tol * max(1, |eta|, |phi|,
+    |T_bar|): feasible (N,), a witness T = T_bar + N lam into tensions (N, m), NaN where
+    infeasible, and tol into tolerance (N,). J (N, 6, m), F (N, 6), eta, phi (N, m). Returns
+    the number of singular poses (their T_bar and basis rows are NaN)."""
+    n_poses, _, m = J.shape
+    n_blocks = (n_poses + POSE_BLOCK - 1) // POSE_BLOCK
+    bad = 0
+    for block in prange(n_blocks):
+        work = np.empty(6 * m)
+        G, K, d, y = np.empty((6, 6)), np.empty((6, m)), np.empty(m), np.empty(6)
+        lo = np.empty(m)
+        hi = np.empty(m)
+        lam = np.empty(2)
+        for n in range(block * POSE_BLOCK, min(n_poses, (block + 1) * POSE_BLOCK)):
+            if not null_space_of_pose(J[n], F[n], T_bar[n], basis[n], G, K, d, y):
+                bad += 1
+                T_bar[n, :] = np.nan
+                basis[n, :, :] = np.nan
+                feasible[n] = False
+                tensions[n, :] = np.nan
+                tolerance[n] = np.nan
+                continue
+            scale = 1.0
+            for i in range(m):
+                scale = max(scale, abs(eta[n, i]), abs(phi[n, i]), abs(T_bar[n, i]))
+            tol = feasibility_tol * scale
+            tolerance[n] = tol
+            if not decide:
+                continue
+            for i in range(m):
+                lo[i] = eta[n, i] - T_bar[n, i] - tol
+                hi[i] = phi[n, i] - T_bar[n, i] + tol
+            feasible[n] = feasible_2d(basis[n, :, 0], basis[n, :, 1], lo, hi, lam, work)
+            for i in range(m):
+                tensions[n, i] = (T_bar[n, i] + basis[n, i, 0] * lam[0]
+                                  + basis[n, i, 1] * lam[1])
+    return bad

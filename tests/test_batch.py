@@ -241,3 +241,45 @@ def test_bad_input_names_the_argument():
         batch.feasibility_batch(RIG, geo, np.zeros(5))
     with pytest.raises(ValueError, match="singular"):
         batch.null_space_batch(np.zeros((1, 6, 8)))
+
+
+def test_analyze_poses_in_one_compiled_pass_matches_the_scalar_route():
+    # Random poses, half under gravity and half under large random wrenches: every output of
+    # the fused pass (geometry, T_bar, null space, feasibility, K) against the scalar functions.
+    p, rpy = _poses(80, 13, spread=0.04, angles=0.2)
+    rng = np.random.default_rng(14)
+    R = batch.rotations_from_rpy(rpy)
+    F = np.array([gravity_wrench(RIG, R[i]) for i in range(80)])
+    F[40:] += rng.normal(scale=[800, 800, 800, 150, 150, 150], size=(40, 6))
+    for keep in (True, False):
+        a = batch.analyze_poses(RIG, p, R, wrench=F, chunk=33, keep_structure=keep)
+        assert a.feasibility_method == "fourier-motzkin"
+        assert 5 < a.feasible.sum() < 78
+        for i in range(80):
+            geo = wire_geometry(RIG, p[i], R[i])
+            np.testing.assert_allclose(a.lengths[i], geo.lengths, rtol=1e-14)
+            T0 = minimum_norm_tensions(geo.J, F[i])
+            np.testing.assert_allclose(a.min_norm_tensions[i], T0, rtol=1e-10, atol=1e-9)
+            if keep:
+                N0 = null_space_basis(geo.J)
+                np.testing.assert_allclose(a.null_basis[i] @ a.null_basis[i].T, N0 @ N0.T,
+                                           atol=1e-12)
+                np.testing.assert_allclose(a.J[i], geo.J, rtol=0, atol=0)
+            scalar = distribute_tensions(RIG, p[i], R[i], F[i])
+            assert bool(a.feasible[i]) == scalar.feasible, i
+            if a.feasible[i]:
+                T = a.feasible_tensions[i]
+                np.testing.assert_allclose(geo.J @ T + F[i], 0.0, atol=1e-8)
+                assert np.all(T >= RIG.t_min - 1e-6) and np.all(T <= RIG.t_max + 1e-6)
+            K = stiffness_matrix(RIG, p[i], R[i], a.min_norm_tensions[i])
+            np.testing.assert_allclose(a.stiffness_diagonal[i], np.diag(K), rtol=1e-10)
+
+
+def test_a_singular_pose_is_named_by_the_compiled_pass():
+    geo = batch.wire_geometry_batch(RIG, np.tile(RIG.home_position, (3, 1)), rpy=np.zeros((3, 3)))
+    J = geo.J.copy()
+    J[1, 5] = 0.0                                   # rank 5 at pose 1 only
+    with pytest.raises(ValueError, match=r"singular at pose\(s\) \[1\]"):
+        batch.null_space_batch(J)
+    with pytest.raises(ValueError, match=r"singular at pose\(s\) \[1\]"):
+        batch.feasibility_batch(RIG, J, np.zeros(6))

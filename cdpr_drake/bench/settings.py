@@ -84,7 +84,7 @@ TARGETS = {
     "realtime_factor": (">=", 5.0, "x real time (aim 20x), full diagram, < 1 % RMS difference"),
     "tension_lp_us": ("<=", 100.0, "us per stiffness-LP solve (program reused)"),
     "polygon_us": ("<=", 30.0, "us per polygon solve"),
-    "batch_poses_per_s": (">=", 1e5, "poses/s, batch geometry + J + null space + "
+    "batch_poses_per_s": (">=", 1e6, "poses/s, batch geometry + J + null space + "
                                      "feasibility + K_beta_beta"),
     "long_run_peak_rss_mb": ("<=", 1024.0, "MB peak RSS of a 60-s simulation"),
 }
