@@ -38,7 +38,7 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import Diagram, DiagramBuilder, PortDataType, System
 from pydrake.systems.primitives import (
-    AddRandomInputs, LogVectorOutput, Multiplexer, RandomSource, VectorLogSink)
+    AddRandomInputs, Demultiplexer, LogVectorOutput, Multiplexer, RandomSource, VectorLogSink)
 
 from cdpr_drake.blocks import BlockError, block_builders, build_block
 from cdpr_drake.rig import Rig, load_rig
@@ -57,14 +57,14 @@ __all__ = ["WindTunnelDiagram", "DiagramParts", "build_diagram", "build_rig", "b
 RIG_OUTPUTS = {
     "aircraft_state": ("aircraft", "state"),
     "aircraft_rpy": ("aircraft", "rpy"),
-    "drive_state": ("drives", "state"),
-    "wire_tension": ("wires", "wire_tension"),
+    "drive_state": ("drive_state_split", "y0"),
+    "wire_tension": ("wire_forces_split", "y0"),
     "wire_length": ("wires", "wire_length"),
-    "wire_slack": ("wires", "slack"),
-    "wire_wrench": ("wires", "wire_wrench"),
+    "wire_slack": ("wire_forces_split", "y2"),
+    "wire_wrench": ("wire_forces_split", "y1"),
     "torque_applied": ("drives", "applied_torque"),
     "torque_saturated": ("drives", "torque_saturated"),
-    "saturated_time": ("drives", "saturated_time"),
+    "saturated_time": ("drive_state_split", "y1"),
     "aero_wrench": ("wind", "aero_wrench"),
     "gust_velocity": ("wind", "gust_velocity"),
 }
@@ -262,11 +262,20 @@ def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
     wires = add("wires", ElasticWires(rig))
     aircraft = add("aircraft", AircraftPlant(rig))
     wind = add("wind", build_block("wind", scenario.wind, rig))
+    m = rig.num_wires
+    # Demultiplexers split the drives' continuous state into [theta, theta_dot] and the
+    # saturated times, and the wires' one forces vector into tensions, wrench and slack: the
+    # same values as those blocks' own outputs, with two Python callbacks fewer per
+    # derivative evaluation (a Demultiplexer's outputs are computed by Drake).
+    split = add("drive_state_split", Demultiplexer([2 * m, m]))
+    forces = add("wire_forces_split", Demultiplexer([m, 6, m]))
     c = builder.Connect
-    c(wires.GetOutputPort("wire_tension"), drives.GetInputPort("wire_tension"))
-    c(drives.GetOutputPort("state"), wires.GetInputPort("drive_state"))
+    c(drives.GetOutputPort("continuous_state"), split.get_input_port(0))
+    c(wires.GetOutputPort("wire_forces"), forces.get_input_port(0))
+    c(forces.get_output_port(0), drives.GetInputPort("wire_tension"))
+    c(split.get_output_port(0), wires.GetInputPort("drive_state"))
     c(aircraft.GetOutputPort("state"), wires.GetInputPort("aircraft_state"))
-    c(wires.GetOutputPort("wire_wrench"), aircraft.GetInputPort("wire_wrench"))
+    c(forces.get_output_port(1), aircraft.GetInputPort("wire_wrench"))
     c(wind.GetOutputPort("aero_wrench"), aircraft.GetInputPort("aero_wrench"))
     if wind.HasInputPort("aircraft_state"):
         c(aircraft.GetOutputPort("state"), wind.GetInputPort("aircraft_state"))

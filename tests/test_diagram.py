@@ -15,7 +15,7 @@ from cdpr_drake.systems.controller import PdController, PdFeedforwardController
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-PARTS = {"rig": {"drives", "wires", "aircraft", "wind"},
+PARTS = {"rig": {"drives", "wires", "aircraft", "wind", "drive_state_split", "wire_forces_split"},
          "control": {"desired_trajectory", "tension_optimizer", "joint_reference", "controller"}}
 EXPORTED = ["aircraft_state", "aircraft_rpy", "drive_state", "wire_tension", "desired_tension",
             "torque", "aero_wrench", "desired_motion"]

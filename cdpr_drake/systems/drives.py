@@ -89,6 +89,7 @@ def DriveUnits_(T):
             - applied_torque
             - torque_saturated
             - saturated_time
+            - continuous_state
 
         Inputs:
             torque (m): commanded motor torques [N m].
@@ -103,6 +104,8 @@ def DriveUnits_(T):
             saturated_time (m): how long [s] drive i's command has been outside its
                 limits since the start (the integral of torque_saturated, so saturation
                 between log samples counts too); no direct feedthrough.
+            continuous_state (3m): ``[theta, theta_dot, saturated_time]``, the continuous
+                state itself (computed by Drake without a Python callback).
 
         Continuous state (3m): m generalized positions theta, m velocities theta_dot,
         then m miscellaneous states, the saturated times; default zero. (A state, not a
@@ -130,7 +133,7 @@ def DriveUnits_(T):
 
             self._torque = self.DeclareVectorInputPort("torque", m)
             self._tension = self.DeclareVectorInputPort("wire_tension", m)
-            self.DeclareContinuousState(m, m, m)
+            continuous = self.DeclareContinuousState(m, m, m)
             xc = {self.xc_ticket()}
             self._state = self.DeclareVectorOutputPort(
                 "state", 2 * m, self._calc_state, prerequisites_of_calc=xc)
@@ -141,6 +144,10 @@ def DriveUnits_(T):
                 "torque_saturated", m, self._calc_saturated, prerequisites_of_calc=only_torque)
             self.DeclareVectorOutputPort("saturated_time", m, self._calc_saturated_time,
                                          prerequisites_of_calc=xc)
+            # The whole continuous state [theta, theta_dot, saturated time] computed by Drake
+            # (no Python callback): the rig splits it into state and saturated_time with a
+            # Demultiplexer, a callback fewer on every derivative evaluation.
+            self.DeclareStateOutputPort("continuous_state", continuous)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, converter=converter)

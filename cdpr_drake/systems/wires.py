@@ -140,6 +140,7 @@ def ElasticWires_(T):
             - wire_wrench
             - wire_length
             - slack
+            - wire_forces
 
         Inputs:
             aircraft_state (13): ``[p_WO, q_WB (w,x,y,z), v_WO, w_WB]`` (world).
@@ -150,6 +151,9 @@ def ElasticWires_(T):
             wire_length (m): geometric lengths l [m] (depends on the aircraft
                 state only); NaN for a non-finite state.
             slack (m): 1.0 where ``l <= l0`` (the wire carries no tension), else 0.0.
+            wire_forces (2m + 6): ``[wire_tension, wire_wrench, slack]`` in one vector (one
+                evaluation of the formula for the three; the rig splits it with a
+                Demultiplexer).
 
         The block is memoryless: every output has direct feedthrough
         (wire_length from ``aircraft_state`` only, the others from both
@@ -196,6 +200,11 @@ def ElasticWires_(T):
                                          prerequisites_of_calc={self._aircraft.ticket()})
             self.DeclareVectorOutputPort("slack", m, self._calc_slack,
                                          prerequisites_of_calc=inputs)
+            # The three at once, for a diagram that splits them with a Demultiplexer: one
+            # Python callback per evaluation instead of one per output.
+            self._all_out = np.empty(2 * m + 6, self._dtype)
+            self.DeclareVectorOutputPort("wire_forces", 2 * m + 6, self._calc_forces,
+                                         prerequisites_of_calc=inputs)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, other._l0_ref, converter=converter)
@@ -236,6 +245,12 @@ def ElasticWires_(T):
 
         def _calc_slack(self, context, output):
             output.SetFromVector(self._wire_forces(context)[2])
+
+        def _calc_forces(self, context, output):
+            t, wrench, slack = self._wire_forces(context)
+            m, out = self._m, self._all_out
+            out[:m], out[m:m + 6], out[m + 6:] = t, wrench, slack
+            output.SetFromVector(out)
 
         def _calc_length(self, context, output):
             x = self._aircraft.Eval(context)

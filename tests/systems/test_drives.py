@@ -27,11 +27,11 @@ def _context(drives, theta, theta_dot, torque, tension, saturated_time=None):
 def test_ports_and_feedthrough_per_port_pair():
     drives = DriveUnits(RIG)
     assert [drives.get_input_port(i).get_name() for i in range(2)] == ["torque", "wire_tension"]
-    assert [drives.get_output_port(i).get_name() for i in range(4)] == [
-        "state", "applied_torque", "torque_saturated", "saturated_time"]
-    assert drives.num_input_ports() == 2 and drives.num_output_ports() == 4
+    assert [drives.get_output_port(i).get_name() for i in range(5)] == [
+        "state", "applied_torque", "torque_saturated", "saturated_time", "continuous_state"]
+    assert drives.num_input_ports() == 2 and drives.num_output_ports() == 5
     assert [drives.get_input_port(i).size() for i in range(2)] == [M, M]
-    assert [drives.get_output_port(i).size() for i in range(4)] == [2 * M, M, M, M]
+    assert [drives.get_output_port(i).size() for i in range(5)] == [2 * M, M, M, M, 3 * M]
     assert drives.num_continuous_states() == 3 * M
     state = drives.CreateDefaultContext().get_continuous_state()
     assert (state.num_q(), state.num_v(), state.num_z()) == (M, M, M)
@@ -39,10 +39,22 @@ def test_ports_and_feedthrough_per_port_pair():
                 ("torque", "torque_saturated"): True, ("torque", "saturated_time"): False,
                 ("wire_tension", "state"): False, ("wire_tension", "applied_torque"): False,
                 ("wire_tension", "torque_saturated"): False,
-                ("wire_tension", "saturated_time"): False}
+                ("wire_tension", "saturated_time"): False,
+                ("torque", "continuous_state"): False, ("wire_tension", "continuous_state"): False}
     for (i, o), value in expected.items():
         assert drives.HasDirectFeedthrough(drives.GetInputPort(i).get_index(),
                                            drives.GetOutputPort(o).get_index()) == value, (i, o)
+
+
+def test_continuous_state_port_is_state_then_saturated_time():
+    rng = np.random.default_rng(3)
+    theta, theta_dot, sat = rng.normal(size=M), rng.normal(size=M), rng.uniform(size=M)
+    drives = DriveUnits(RIG)
+    ctx = _context(drives, theta, theta_dot, np.zeros(M), np.zeros(M), saturated_time=sat)
+    full = drives.GetOutputPort("continuous_state").Eval(ctx)
+    np.testing.assert_array_equal(full, np.concatenate([theta, theta_dot, sat]))
+    np.testing.assert_array_equal(drives.GetOutputPort("state").Eval(ctx), full[:2 * M])
+    np.testing.assert_array_equal(drives.GetOutputPort("saturated_time").Eval(ctx), full[2 * M:])
 
 
 def test_equation_12_by_hand():
