@@ -26,7 +26,10 @@ is exported from the top diagram, never a build error.
 
 Exported diagram outputs (stable, when the parts have them): :data:`EXPORTED_OUTPUTS`. The
 logged signals are every output of the two parts (the control part's ``torque`` is logged as
-``torque_command``), through one Multiplexer and one VectorLogSink.
+``torque_command``), through one Multiplexer, sampled every ``scenario.log_period`` by a
+:class:`~cdpr_drake.dense_log.DenseLog` (``log_mode: dense``, the default: samples from the end
+of each integrator step, the state interpolated inside a step) or by a VectorLogSink
+(``log_mode: periodic``: each sample a timed event that ends an integrator step).
 """
 
 from dataclasses import dataclass, field
@@ -41,6 +44,7 @@ from pydrake.systems.primitives import (
     AddRandomInputs, Demultiplexer, LogVectorOutput, Multiplexer, RandomSource, VectorLogSink)
 
 from cdpr_drake.blocks import BlockError, block_builders, build_block
+from cdpr_drake.dense_log import DenseLog
 from cdpr_drake.rig import Rig, load_rig
 from cdpr_drake.scenario import Scenario
 from cdpr_drake.systems.aircraft import AircraftPlant
@@ -144,13 +148,18 @@ class WindTunnelDiagram:
     #: Name -> System: "rig", "control", and the parts' subsystems ("aircraft", "wind",
     #: "controller", ...; a user's control part is "control" only, unless it is a Diagram).
     systems: dict
-    #: One VectorLogSink ("log") behind a Multiplexer ("log_mux") of every logged signal
-    #: (one logger instead of 18 halves the logging cost: each costs per step and per sample).
+    #: With ``scenario.log_mode == "periodic"``: one VectorLogSink ("log") behind a
+    #: Multiplexer ("log_mux") of every logged signal (one logger instead of 18 halves the
+    #: logging cost: each costs per step and per sample); each sample ends an integrator step.
     logger: Optional[VectorLogSink] = None
     #: Logged signal name -> its rows of the logger's data.
     log_rows: dict[str, slice] = field(default_factory=dict)
     #: Every RandomSource in the diagram, seeded in this order from scenario.random_seed.
     random_sources: list = field(default_factory=list)
+    #: With ``scenario.log_mode == "dense"`` (the default): the log_mux sampled on the same
+    #: grid from the end of each step (:class:`cdpr_drake.dense_log.DenseLog`); a simulator
+    #: runs it as its monitor (:func:`cdpr_drake.simulate.run_diagram` installs it).
+    dense_log: Optional[DenseLog] = None
 
     def __getattr__(self, name):
         systems = self.__dict__.get("systems", {})
@@ -159,7 +168,18 @@ class WindTunnelDiagram:
         raise AttributeError(name)
 
     def logged_signals(self, root_context) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """``(time (n,), {signal name: (n, width) array})`` logged so far in ``root_context``."""
+        """``(time (n,), {signal name: (n, width) array})`` logged so far in ``root_context``
+        (periodic logging; dense logging keeps its samples in :attr:`dense_log`)."""
+        if self.dense_log is not None:
+            if not self.dense_log.started:
+                raise ValueError("this diagram logs densely (log_mode: dense) from a simulator "
+                                 "monitor that has not run: simulate with "
+                                 "cdpr_drake.simulate.run_diagram, or install "
+                                 "simulator.set_monitor(built.dense_log.attach(simulator)) "
+                                 "before Initialize(); log_mode: periodic uses Drake's "
+                                 "VectorLogSink instead")
+            times, data = self.dense_log.data()
+            return times, {name: data[:, rows].copy() for name, rows in self.log_rows.items()}
         if self.logger is None:
             raise ValueError("this diagram was built with log=False; build it with log=True to "
                              "read logged signals")
@@ -410,18 +430,22 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
         source = rig_part if part == "rig" else control_part
         if source.HasOutputPort(port):
             builder.ExportOutput(source.GetOutputPort(port), name)
-    logger, log_rows = None, {}
+    logger, log_rows, mux = None, {}, None
     if log:
-        logger, log_rows = _add_logger(builder, rig_part, control_part, scenario.log_period)
+        logger, log_rows, mux = _add_logger(builder, rig_part, control_part, scenario.log_period,
+                                            periodic=scenario.log_mode == "periodic")
     _export_unconnected_inputs(builder, set(), prefix_all=False)
     diagram = builder.Build()
     diagram.set_name("wind_tunnel")
+    dense = (DenseLog(diagram, mux, mux.get_output_port(), scenario.log_period)
+             if mux is not None and logger is None else None)
     return WindTunnelDiagram(diagram, rig, scenario, systems, logger, log_rows,
-                             _random_sources(diagram))
+                             _random_sources(diagram), dense)
 
 
-def _add_logger(builder, rig_part, control_part, log_period):
-    """One Multiplexer of every output of the two parts, into one VectorLogSink."""
+def _add_logger(builder, rig_part, control_part, log_period, periodic=True):
+    """One Multiplexer ("log_mux") of every output of the two parts, into one VectorLogSink
+    when ``periodic`` (else the mux alone, for a DenseLog): (logger or None, rows, mux)."""
     parts = {"rig": rig_part, "control": control_part}
     signals = {name: (part, port) for name, (part, port) in LOGGED_SIGNALS.items()
                if parts[part].HasOutputPort(port)}
@@ -443,6 +467,8 @@ def _add_logger(builder, rig_part, control_part, log_period):
         builder.Connect(port, mux.get_input_port(i))
         log_rows[name] = slice(start, start + port.size())
         start += port.size()
+    if not periodic:
+        return None, log_rows, mux
     logger = LogVectorOutput(mux.get_output_port(), builder, log_period)
     logger.set_name("log")
-    return logger, log_rows
+    return logger, log_rows, mux

@@ -41,6 +41,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
+from cdpr_drake.dense_log import LOG_MODES
 from cdpr_drake.layering import (
     OverrideError, dump_document, find_bad_field, keep_union_members, override_document)
 from cdpr_drake.plugins import PluginError, import_plugin, is_file_entry, resolve_plugin
@@ -80,7 +81,11 @@ class Scenario:
     ``plugins``: the user's Python files (absolute once loaded) or module names whose
     registered blocks the tags may name; imported before the rest of a layer is read.
     ``rig`` is a rig file path ("" = the seed rig).
-    ``log_period`` is the sampling period of the logged signals [s].
+    ``log_period`` is the sampling period of the logged signals [s]; ``log_mode`` how they
+    are sampled: "dense" (from the end of each integrator step, the continuous state
+    interpolated by a cubic Hermite inside a step; no step ends for logging) or "periodic"
+    (Drake's VectorLogSink: each sample a timed event that ends a step); see
+    :mod:`cdpr_drake.dense_log`.
     ``reference_period`` is the sampling period of the joint-space reference's inverse
     kinematics (Taylor-held in between, see JointSpaceReference); 0 evaluates it at
     every integrator stage.
@@ -93,6 +98,7 @@ class Scenario:
     duration: float = 4.0
     random_seed: int = 0
     log_period: float = 0.002
+    log_mode: str = "dense"
     reference_period: float = 0.01
     simulator_config: SimulatorConfig = field(default_factory=_default_simulator_config)
     trajectory: config_union("trajectory") = field(default_factory=PitchRampTrajectory)
@@ -317,6 +323,9 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
         fail("duration", f"is {s.duration}; give a positive time [s]")
     if not (finite(s.log_period) and s.log_period > 0):
         fail("log_period", f"is {s.log_period}; give a positive period [s]")
+    if s.log_mode not in LOG_MODES:
+        fail("log_mode", f"is {s.log_mode!r}; use one of {list(LOG_MODES)} (dense: samples "
+                         f"that do not end integrator steps; periodic: Drake's VectorLogSink)")
     if not (finite(s.reference_period) and s.reference_period >= 0):
         fail("reference_period", f"is {s.reference_period}; give 0 (continuous) or a positive "
                                  f"period [s]")

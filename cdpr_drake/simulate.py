@@ -148,30 +148,67 @@ def _collect(built: WindTunnelDiagram, context, stats, scenario_yaml) -> Results
 
 def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, float], None]] = None,
                 chunks: int = 40) -> Results:
-    """Simulate a built diagram for its scenario's duration and return its logs."""
+    """Simulate a built diagram for its scenario's duration and return its logs.
+
+    One ``AdvanceTo`` to the end time, with a simulator monitor after every step that runs
+    the diagram's :class:`~cdpr_drake.dense_log.DenseLog` (when it logs densely) and calls
+    ``progress(t, t_end)`` ``chunks`` times along the run (a monitor instead of several
+    AdvanceTo calls: each call's end would be a step boundary too)."""
     scenario = built.scenario
     scenario_yaml = scenario_to_yaml(scenario)  # before the run: it must not fail after it
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     context = simulator.get_mutable_context()
-    context.SetTime(scenario.simulator_config.start_time)
+    t_start = scenario.simulator_config.start_time
+    context.SetTime(t_start)
     built.set_initial_conditions(context)
+    t_end = t_start + scenario.duration
+    monitors = []
+    if built.dense_log is not None:
+        monitors.append(built.dense_log.attach(simulator))
+    if progress is not None:
+        monitors.append(_progress_monitor(progress, t_start, t_end, chunks))
+    if monitors:
+        simulator.set_monitor(_monitor_of(monitors))
     wall0 = _time.perf_counter()
-    t_end = scenario.simulator_config.start_time + scenario.duration
     stats = {}
     try:
-        simulator.Initialize()
-        for k in range(1, chunks + 1):
-            simulator.AdvanceTo(scenario.simulator_config.start_time + scenario.duration * k / chunks)
-            if progress is not None:
-                progress(context.get_time(), t_end)
+        simulator.Initialize()   # the monitor's first call: the DenseLog's first sample
+        simulator.AdvanceTo(t_end)
+        if built.dense_log is not None:
+            built.dense_log.finish(context)
     except Exception as e:  # keep what was computed so far
+        if built.dense_log is not None:
+            built.dense_log.finish(context)
         stats = _stats(simulator, wall0)
         partial = _collect(built, context, stats, scenario_yaml)
         raise SimulationError(f"simulation of {scenario.name!r} failed at t = "
                               f"{context.get_time():.6f} s: {e}", partial) from e
     stats = _stats(simulator, wall0)
     return _collect(built, context, stats, scenario_yaml)
+
+
+def _monitor_of(monitors):
+    """One simulator monitor that calls each of ``monitors(context)`` in order."""
+    def monitor(context):
+        for m in monitors:
+            m(context)
+    return monitor
+
+
+def _progress_monitor(progress, t_start, t_end, chunks):
+    """Calls ``progress(t, t_end)`` when t passes each of ``chunks`` equal parts of the run."""
+    marks = [t_start + (t_end - t_start) * k / max(1, int(chunks))
+             for k in range(1, max(1, int(chunks)) + 1)]
+    state = {"next": 0}
+
+    def monitor(context):
+        t = context.get_time()
+        if state["next"] < len(marks) and t >= marks[state["next"]] - 1e-12:
+            while state["next"] < len(marks) and t >= marks[state["next"]] - 1e-12:
+                state["next"] += 1
+            progress(t, t_end)
+    return monitor
 
 
 def _stats(simulator, wall0):

@@ -25,7 +25,11 @@ def test_diagram_has_stable_names_and_exported_ports():
     built = build_diagram(load_scenario())
     d = built.diagram
     assert d.get_name() == "wind_tunnel"
-    assert {s.get_name() for s in d.GetSystems()} == {"rig", "control", "log_mux", "log"}
+    # Dense logging (the default): the log multiplexer is sampled from a simulator monitor;
+    # periodic logging adds Drake's VectorLogSink "log".
+    assert {s.get_name() for s in d.GetSystems()} == {"rig", "control", "log_mux"}
+    periodic = build_diagram(load_scenario(overrides=["log_mode=periodic"])).diagram
+    assert {s.get_name() for s in periodic.GetSystems()} == {"rig", "control", "log_mux", "log"}
     for part, blocks in PARTS.items():
         assert {s.get_name() for s in built.systems[part].GetSystems()} == blocks
         for name in blocks:

@@ -6,6 +6,7 @@ rig: ""                       # "" = the seed rig shipped with the package
 duration: 4.0
 random_seed: 0
 log_period: 0.002
+log_mode: dense                # samples on the 2-ms grid that do not end integrator steps
 reference_period: 0.01         # IK sampled at 100 Hz, Taylor-held in between (0 = every stage)
 simulator_config:
   integration_scheme: runge_kutta3
