@@ -8,10 +8,10 @@ random_seed: 0
 log_period: 0.002
 log_mode: dense                # samples on the 2-ms grid that do not end integrator steps
 reference_period: 0.01         # IK sampled at 100 Hz, Taylor-held in between (0 = every stage)
-simulator_config:
+simulator_config:              # explicit and error-controlled: keeps the wire mode (README)
   integration_scheme: runge_kutta3
-  accuracy: 1.0e-3             # chosen from `make bench`'s work-precision table (README)
-  max_step_size: 0.002
+  accuracy: 3.0e-4             # pitch error within 2 % pointwise of a tight RK5 run
+  max_step_size: 0.00125       # near RK3's stability limit for the ~1350 rad/s wire mode
   use_error_control: true
 trajectory: !PitchRampTrajectory
   beta_start: 0.10471975511965977    # pi/30 rad
