@@ -69,7 +69,7 @@ class ScenarioError(ValueError):
 
 
 def _default_simulator_config():
-    return SimulatorConfig(integration_scheme="runge_kutta3", accuracy=3e-4,
+    return SimulatorConfig(integration_scheme="runge_kutta3", accuracy=2e-4,
                            max_step_size=1.25e-3, use_error_control=True,
                            target_realtime_rate=0.0, publish_every_time_step=False)
 

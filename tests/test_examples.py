@@ -43,7 +43,7 @@ def test_swap_blocks_variants_are_the_paper_scenario_with_one_change():
         s = cd.load_scenario(overrides=[change])
         assert s.tension.bound_margin == 15.0 and s.wind == paper.wind
         assert s.trajectory == paper.trajectory
-        assert s.simulator_config.accuracy == paper.simulator_config.accuracy == 3e-4
+        assert s.simulator_config.accuracy == paper.simulator_config.accuracy == 2e-4
         changed = [name for name in ("controller", "tension")
                    if getattr(s, name) != getattr(paper, name)]
         assert len(changed) == 1, change

@@ -10,7 +10,7 @@ log_mode: dense                # samples on the 2-ms grid that do not end integr
 reference_period: 0.01         # IK sampled at 100 Hz, Taylor-held in between (0 = every stage)
 simulator_config:              # explicit and error-controlled: keeps the wire mode (README)
   integration_scheme: runge_kutta3
-  accuracy: 3.0e-4             # pitch error within 2 % pointwise of a tight RK5 run
+  accuracy: 2.0e-4             # pitch error within 2 % pointwise of a tight RK5 run
   max_step_size: 0.00125       # near RK3's stability limit for the ~1350 rad/s wire mode
   use_error_control: true
 trajectory: !PitchRampTrajectory
