@@ -99,7 +99,7 @@ def test_configure_sets_the_simulator_fields_on_a_copy():
 def test_an_unknown_criterion_or_setting_is_named_in_the_error():
     with pytest.raises(ValueError, match=r"criterion is 'paper'.*'stiffness', 'min_tension'"):
         bench.manoeuvre_benchmark(_tiny(), {}, criteria=("paper",))
-    with pytest.raises(ValueError, match=r"setting_name is 'rk4'.*'rk3_1e-3'"):
+    with pytest.raises(ValueError, match=r"setting_name is 'rk4'.*'rk3_2e-4_max1.25ms'"):
         bench.long_run_memory(0.05, setting_name="rk4")
 
 
@@ -112,7 +112,8 @@ def test_short_runs_agree_with_the_reference():
     same = bench.accuracy_against(ref, ref)
     assert same["max_rms_diff_percent"] == 0.0 and same["max_pitch_diff"] == 0.0
     rows = bench.work_precision(s, ref, [c for c in bench.WORK_PRECISION_CONFIGS
-                                         if c.name in ("rk3_1e-4", "rk3_fixed_1ms")])
+                                         if c.name in ("rk3_1e-4_max1.25ms",
+                                                       "rk3_fixed_1ms")])
     for row in rows:
         assert row["stable"]
         assert row["max_rms_diff_percent"] < 1.0
@@ -120,12 +121,15 @@ def test_short_runs_agree_with_the_reference():
         assert row["derivative_evaluations"] > 0 and row["steps"] > 0
         assert row["peak_rss_mb"] > 0
     man = bench.manoeuvre_benchmark(s, refs, criteria=("stiffness",))
-    entry = man["stiffness/scenario"]
+    entry = man["stiffness/default"]
     assert entry["simulated_time"] == pytest.approx(0.05)
     assert entry["accuracy"]["max_rms_diff_percent"] < 1.0
     assert entry["us_per_derivative"] == pytest.approx(
         entry["wall_time"] * 1e6 / entry["derivative_evaluations"])
     assert ref_stats["stiffness"]["derivative_evaluations"] > entry["derivative_evaluations"]
+    # The default keeps the wire mode: held to 2 % pointwise over the whole run.
+    assert entry["accuracy_limits"] == {"pitch_pointwise_percent": 2.0}
+    assert entry["accuracy_ok"] == (entry["accuracy"]["pitch_pointwise_percent"] <= 2.0)
     # The entry is the fastest of its repeats, all of which are listed.
     assert len(entry["wall_times"]) == 3 and entry["wall_time"] == min(entry["wall_times"])
 
@@ -241,13 +245,18 @@ def test_main_quick_writes_json_and_png(tmp_path, capsys):
                          "optimisation_log", "targets", "machine", "reference_stats"}
     assert set(data["targets"]) == set(bench.TARGETS)
     assert data["fastest_within_1_percent"] == out["fastest_within_1_percent"]
-    assert "stiffness/scenario" in data["manoeuvre"] and "min_tension/scenario" in data[
-        "manoeuvre"]
+    assert set(data["manoeuvre"]) == {"stiffness/default", "min_tension/default",
+                                      "stiffness/fast", "min_tension/fast"}
+    fast = data["manoeuvre"]["stiffness/fast"]
+    assert fast["integrator"].startswith("radau3, fixed step 10 ms")
+    assert fast["log_period"] == 0.01
+    assert set(data["sweep"]["by_workers"]) == {"1", "2"}
+    assert all(e["ok_runs"] == data["sweep"]["runs"] for e in data["sweep"]["by_workers"].values())
     with open(tmp_path / "work_precision.png", "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     printed = capsys.readouterr().out
     for heading in ("1. The paper's manoeuvre", "2. Work-precision", "3. Tension block",
-                    "4. Batch API", "5. Blocks", "Targets:"):
+                    "4. Batch API", "5. Blocks", "7. Sweep", "Targets:"):
         assert heading in printed
     # The optimisation record is a document of the repository, named in the output.
     assert data["optimisation_log"] == "docs/performance.md" and data["optimisation_log"] in printed
@@ -264,14 +273,59 @@ def test_readme_section_lists_every_target_and_run():
                                    "measured": 68.6, "met": False},
                     "batch_poses_per_s": {"what": "poses/s", "target": ">= 100000",
                                           "measured": 2e5, "met": True}},
-        "manoeuvre": {"stiffness/scenario": {"wall_time": 1.5, "realtime_factor": 2.67,
-                                             "derivative_evaluations": 13000,
-                                             "us_per_derivative": 115.4,
-                                             "accuracy": {"max_rms_diff_percent": 0.011}}},
-        "fastest_within_1_percent": "rk3_fixed_1.25ms",
+        "manoeuvre": {"stiffness/default": {
+            "wall_time": 1.5, "realtime_factor": 2.67, "derivative_evaluations": 13000,
+            "us_per_derivative": 115.4, "integrator": "runge_kutta3, error control",
+            "accuracy_ok": False,
+            "accuracy": {"pitch_err_rms_diff_percent": 0.011, "pitch_pointwise_percent": 2.5,
+                         "pitch_pointwise_after_0_5s_percent": 0.5}}},
+        "sweep": {"runs": 8, "duration": 4.0, "by_workers": {
+            "1": {"cold_runs_per_minute": 30.0, "warm_runs_per_minute": 50.0},
+            "2": {"cold_runs_per_minute": 50.0, "warm_runs_per_minute": 95.5}}},
     }
     text = bench.render_readme_section(results)
     assert "| us per polygon solve | <= 30 | 68.6 | **no** |" in text
     assert "| poses/s | >= 100000 | 2e+05 | yes |" in text
-    assert "| stiffness/scenario | 1.50 | 2.67 | 13000 | 115 | 0.011 |" in text
-    assert "rk3_fixed_1.25ms" in text
+    assert ("| stiffness/default | runge_kutta3, error control | 1.50 | 2.67 | 13000 | 0.011 | "
+            "2.5 | 0.5 | **no** |") in text
+    assert "| 8 runs of 4 s, 2 worker(s) | 50.0 | 95.5 |" in text
+
+
+def test_target_table_counts_a_real_time_factor_only_with_its_accuracy():
+    from cdpr_drake.bench.report import target_table
+
+    manoeuvre = {"stiffness/default": {"realtime_factor": 12.0, "accuracy_ok": False},
+                 "stiffness/fast": {"realtime_factor": 30.0, "accuracy_ok": True}}
+    table = target_table({"manoeuvre": manoeuvre})
+    assert table["default_realtime_factor"]["measured"] == 12.0
+    assert table["default_realtime_factor"]["met"] is False    # fast enough, not accurate
+    assert table["fast_realtime_factor"]["met"] is True
+
+
+def test_pointwise_pitch_accuracy_by_hand():
+    e = np.zeros((3, 500))
+    e[0] = 1e-4 * np.sin(np.arange(500) * 0.05)
+    ref = _fake_results(*e)
+    bumped = e.copy()
+    bumped[0, 10] += 3e-6                                  # at t = 0.02 s: 3 % of max |e|
+    bumped[0, 400] += 1e-6                                 # at t = 0.8 s: 1 %
+    acc = bench.accuracy_against(_fake_results(*bumped), ref)
+    scale = np.max(np.abs(e[0]))
+    assert acc["pitch_pointwise_percent"] == pytest.approx(100 * 3e-6 / scale, rel=1e-6)
+    assert acc["pitch_pointwise_after_0_5s_percent"] == pytest.approx(100 * 1e-6 / scale,
+                                                                      rel=1e-6)
+    assert bench.meets_limits(acc, {"pitch_pointwise_after_0_5s_percent": 2.0})
+    assert not bench.meets_limits(acc, {"pitch_pointwise_percent": 2.0})
+
+
+def test_fast_setting_is_the_shipped_fast_scenario():
+    s = load_scenario("paper_section6_fast")
+    setting = bench.fast_setting()
+    assert (setting.integration_scheme, setting.max_step_size, setting.use_error_control,
+            setting.log_period) == ("radau3", 0.01, False, 0.01)
+    # Aligned with the 100 Hz tension and reference samples; only the integrator and the
+    # log period differ from the paper scenario.
+    assert s.tension.period == s.reference_period == setting.max_step_size
+    paper = load_scenario()
+    for name in ("trajectory", "wind", "tension", "controller", "duration", "reference_period"):
+        assert getattr(s, name) == getattr(paper, name), name

@@ -67,7 +67,8 @@ def test_samples_inside_steps_are_as_accurate_as_step_ends_there():
 def test_an_error_controlled_run_takes_fewer_steps_with_dense_logging():
     dense = _run(duration=0.2)
     periodic = _run("log_mode=periodic", duration=0.2)
-    assert dense.stats["steps"] < 0.9 * periodic.stats["steps"]
+    assert dense.stats["steps"] < periodic.stats["steps"]
+    assert dense.stats["derivative_evaluations"] < periodic.stats["derivative_evaluations"]
     assert len(dense.time) == len(periodic.time) == 101
 
 

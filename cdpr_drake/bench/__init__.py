@@ -7,11 +7,15 @@
    the full diagram (loggers included) for both tension criteria (stiffness LP, minimum
    tension): wall time, real-time factor, derivative evaluations, steps, microseconds per
    derivative evaluation, peak memory; and its accuracy against a tight-tolerance
-   reference run (:data:`REFERENCE_SETTING`). Run with the scenario's own integrator
-   settings and with the fastest setting of part 2 that keeps every RMS within 1 % of
-   the reference.
+   reference run (:data:`REFERENCE_SETTING`): RMS differences and the pitch error's
+   pointwise difference, over the whole run and after 0.5 s. Two settings: *default*, the
+   scenario's own integrator (explicit, error-controlled; it keeps the wire mode, held to
+   2 % pointwise over the whole run), and *fast*, the shipped ``paper_section6_fast``
+   (radau3 at 10 ms; held to 1 % RMS and 2 % pointwise after 0.5 s,
+   :data:`ACCURACY_LIMITS`).
 2. **Work-precision** (same module) -- wall time against error for the integrators Drake
-   offers that suit this system (:data:`WORK_PRECISION_CONFIGS`); the fastest one within 1 %.
+   offers that suit this system (:data:`WORK_PRECISION_CONFIGS`, explicit and implicit); the
+   fastest one within 1 % RMS.
 3. **Tension block** (:mod:`~cdpr_drake.bench.tension_solvers`) -- microseconds per solve
    over the poses of the manoeuvre (desired pose on the pitch ramp, Eq. 19 feed-forward
    wrench, Eq. 20 bounds, null-space basis aligned along the path): the stiffness LP with
@@ -28,6 +32,8 @@
 6. **Long run** (:mod:`~cdpr_drake.bench.long_run`; not with ``quick``) -- a 60-s
    simulation in a fresh process: its peak resident memory
    (:mod:`~cdpr_drake.bench.memory` says how memory is measured).
+7. **Sweep** (:mod:`~cdpr_drake.bench.sweep_runs`) -- runs per minute of
+   :func:`cdpr_drake.sweep.sweep` with 1 and 2 local Dask workers.
 
 :mod:`~cdpr_drake.bench.settings` holds what is run and the targets,
 :mod:`~cdpr_drake.bench.report` the printed report, the README section and the JSON. Speed
@@ -39,21 +45,23 @@ from cdpr_drake.bench.batch_api import batch_benchmark
 from cdpr_drake.bench.blocks import DERIVATIVE_PATH_OUTPUTS, block_timings, time_budget
 from cdpr_drake.bench.long_run import long_run_memory, long_run_scenario
 from cdpr_drake.bench.manoeuvre import (
-    accuracy_against, fastest_within, manoeuvre_benchmark, plot_work_precision, reference_runs,
-    run_timed, work_precision)
+    SETTLING_TIME, accuracy_against, fastest_within, manoeuvre_benchmark, meets_limits,
+    plot_work_precision, reference_runs, run_timed, work_precision)
 from cdpr_drake.bench.report import (
     PERFORMANCE_RECORD, README_END, README_START, format_report, render_readme_section)
 from cdpr_drake.bench.settings import (
-    QUICK_CONFIGS, REFERENCE_SETTING, TARGETS, WORK_PRECISION_CONFIGS, IntegratorSetting,
-    configure)
+    ACCURACY_LIMITS, FAST_SCENARIO, QUICK_CONFIGS, REFERENCE_SETTING, TARGETS,
+    WORK_PRECISION_CONFIGS, IntegratorSetting, configure, fast_setting)
+from cdpr_drake.bench.sweep_runs import sweep_benchmark
 from cdpr_drake.bench.suite import main
 from cdpr_drake.bench.tension_solvers import manoeuvre_poses, tension_benchmark
 
 __all__ = [
     "IntegratorSetting", "WORK_PRECISION_CONFIGS", "QUICK_CONFIGS", "REFERENCE_SETTING",
-    "TARGETS", "configure",
-    "accuracy_against", "run_timed", "reference_runs", "manoeuvre_benchmark",
-    "work_precision", "fastest_within", "plot_work_precision",
+    "TARGETS", "ACCURACY_LIMITS", "FAST_SCENARIO", "configure", "fast_setting",
+    "accuracy_against", "meets_limits", "SETTLING_TIME", "run_timed", "reference_runs",
+    "manoeuvre_benchmark", "work_precision", "fastest_within", "plot_work_precision",
+    "sweep_benchmark",
     "manoeuvre_poses", "tension_benchmark",
     "batch_benchmark",
     "DERIVATIVE_PATH_OUTPUTS", "block_timings", "time_budget",

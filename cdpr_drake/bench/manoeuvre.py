@@ -10,7 +10,9 @@ evaluations: everything the run does, divided by the evaluations) and its peak m
 Accuracy (:func:`accuracy_against`) compares two runs of the same scenario on their common
 log times: the relative difference of the pitch, X and Z tracking-error RMS
 (:func:`cdpr_drake.report.tracking_errors`: actual minus desired, world frame, pitch in rad,
-X and Z of O' in m), max |pitch - pitch_ref| and max |p - p_ref|.
+X and Z of O' in m), max |pitch - pitch_ref| and max |p - p_ref|, and the pitch error's
+pointwise difference max_t |e(t) - e_ref(t)| in percent of max_t |e_ref(t)|, over the whole
+run and from 0.5 s on (after the wires' settling transient).
 """
 
 from __future__ import annotations
@@ -24,8 +26,13 @@ from cdpr_drake.bench.settings import (
     REFERENCE_SETTING, WORK_PRECISION_CONFIGS, configure, describe_config, with_criterion)
 from cdpr_drake.report import _rms, tracking_errors
 
-__all__ = ["run_timed", "accuracy_against", "reference_runs", "manoeuvre_benchmark",
-           "work_precision", "fastest_within", "plot_work_precision"]
+__all__ = ["run_timed", "accuracy_against", "meets_limits", "reference_runs",
+           "manoeuvre_benchmark", "work_precision", "fastest_within", "plot_work_precision",
+           "SETTLING_TIME"]
+
+#: The wires' settling transient after the start [s] (docs/model.md §11): pointwise accuracy
+#: is also reported from this time on.
+SETTLING_TIME = 0.5
 
 
 def _progress(progress_factory, label):
@@ -37,7 +44,10 @@ def accuracy_against(results, reference) -> dict:
     on their common log times: RMS of the pitch, X, Z and position (|p - p_d|) tracking
     errors of both, the relative RMS differences [%], max |pitch - pitch_ref| [rad] and
     max |p - p_ref| [m]. ``max_rms_diff_percent`` is the largest of the pitch, X and Z
-    differences, inf when a run diverged or no log time is common."""
+    differences, inf when a run diverged or no log time is common.
+    ``pitch_pointwise_percent``: max |e - e_ref| / max |e_ref| [%] of the pitch tracking
+    error e over the common times; ``pitch_pointwise_after_0_5s_percent`` the same from
+    :data:`SETTLING_TIME` on (same denominator)."""
     t, tr = results.time, reference.time
     j = np.searchsorted(tr, t - 1e-9)
     jc = np.minimum(j, len(tr) - 1)
@@ -55,6 +65,13 @@ def accuracy_against(results, reference) -> dict:
         if k != "position":
             worst = max(worst, rel) if math.isfinite(rel) else float("inf")
     out["max_rms_diff_percent"] = worst
+    scale = float(np.max(np.abs(er["pitch"][j]))) if i.size else math.nan
+    gap = np.abs(e["pitch"][i] - er["pitch"][j])
+    late = tr[j] >= tr[0] + SETTLING_TIME
+    out["pitch_pointwise_percent"] = (100.0 * float(np.max(gap)) / scale
+                                      if i.size and scale > 0 else math.inf)
+    out["pitch_pointwise_after_0_5s_percent"] = (100.0 * float(np.max(gap[late])) / scale
+                                                 if late.any() and scale > 0 else math.inf)
     pitch = results["aircraft_rpy"][i, 1] - reference["aircraft_rpy"][j, 1]
     out["max_pitch_diff"] = float(np.max(np.abs(pitch))) if i.size else float("nan")
     dp = results["aircraft_state"][i, 0:3] - reference["aircraft_state"][j, 0:3]
@@ -62,7 +79,13 @@ def accuracy_against(results, reference) -> dict:
         float("nan")
     if not (np.all(np.isfinite(results["aircraft_state"][i])) and math.isfinite(worst)):
         out["max_rms_diff_percent"] = float("inf")
+        out["pitch_pointwise_percent"] = out["pitch_pointwise_after_0_5s_percent"] = math.inf
     return out
+
+
+def meets_limits(accuracy: dict, limits: dict) -> bool:
+    """True when every ``key: limit`` of ``limits`` holds in ``accuracy`` (value <= limit)."""
+    return bool(accuracy) and all(accuracy.get(k, math.inf) <= v for k, v in limits.items())
 
 
 def _position_error(results):
@@ -117,9 +140,12 @@ def manoeuvre_benchmark(scenario, references: dict, settings=None, criteria=("st
     ``references`` maps criterion -> reference Results; ``settings`` maps a label to an
     :class:`IntegratorSetting` or None (the scenario's own settings). Each run is repeated
     ``repeats`` times; the entry is the fastest (a shared machine only ever adds time) and
-    ``wall_times`` lists them all.
+    ``wall_times`` lists them all. A label of :data:`~cdpr_drake.bench.settings.ACCURACY_LIMITS`
+    gets ``accuracy_ok``: whether its run meets those limits.
     """
-    settings = {"scenario": None} if settings is None else settings
+    from cdpr_drake.bench.settings import ACCURACY_LIMITS
+
+    settings = {"default": None} if settings is None else settings
     out = {}
     for label, setting in settings.items():
         for crit in criteria:
@@ -130,10 +156,15 @@ def manoeuvre_benchmark(scenario, references: dict, settings=None, criteria=("st
                     for _ in range(max(1, int(repeats)))]
             res, stats = min(runs, key=lambda r: r[1].get("wall_time", float("inf")))
             entry = {"criterion": crit, "setting": label, "log_period": s.log_period,
-                     "integrator": describe_config(s), **stats,
+                     **stats, "integrator_class": stats.get("integrator"),
+                     "integrator": describe_config(s),
                      "wall_times": [r[1].get("wall_time", float("nan")) for r in runs]}
             if res is not None:
                 entry["accuracy"] = accuracy_against(res, references[crit])
+            if label in ACCURACY_LIMITS:
+                entry["accuracy_limits"] = ACCURACY_LIMITS[label]
+                entry["accuracy_ok"] = meets_limits(entry.get("accuracy", {}),
+                                                    ACCURACY_LIMITS[label])
             out[f"{crit}/{label}"] = entry
     return out
 

@@ -24,8 +24,10 @@ README_END = "<!-- bench:end -->"
 def target_table(results) -> dict:
     """Each of :data:`TARGETS` with its measured value, whether it is met and the ratio
     measured / target (target / measured for an upper bound): above 1 is better."""
+    manoeuvre = results.get("manoeuvre", {})
     measured = {
-        "realtime_factor": results.get("best_realtime_factor"),
+        "default_realtime_factor": _get(manoeuvre, "stiffness/default", "realtime_factor"),
+        "fast_realtime_factor": _get(manoeuvre, "stiffness/fast", "realtime_factor"),
         "tension_lp_us": _get(results, "tension_block", "methods", "stiffness_lp",
                               "us_per_solve"),
         "polygon_us": _get(results, "tension_block", "methods", "polygon", "us_per_solve"),
@@ -43,6 +45,11 @@ def target_table(results) -> dict:
         ratio = m / value if op == ">=" else value / m
         out[key] = {"target": f"{op} {value:g}", "what": what, "measured": m, "met": bool(met),
                     "ratio_to_target": ratio}
+        label = {"default_realtime_factor": "default", "fast_realtime_factor": "fast"}.get(key)
+        if label is not None:   # a real-time factor counts only with its accuracy
+            accurate = bool(_get(manoeuvre, f"stiffness/{label}", "accuracy_ok"))
+            out[key]["accuracy_ok"] = accurate
+            out[key]["met"] = bool(met and accurate)
     return out
 
 
@@ -62,18 +69,24 @@ def format_report(results) -> str:
     lines.append("1. The paper's manoeuvre, full diagram, fastest of "
                  + str(len(next(iter(results["manoeuvre"].values()), {}).get("wall_times", [1])))
                  + " runs (accuracy vs reference: " + REFERENCE_SETTING.describe() + ")")
-    lines.append(f"   {'run':34s} {'wall s':>7s} {'RTF':>6s} {'evals':>7s} {'steps':>6s} "
-                 f"{'us/ev':>6s} {'peakMB':>7s} {'+MB':>5s} {'dRMS% p/x/z':>20s}")
+    lines.append(f"   {'run':24s} {'wall s':>7s} {'RTF':>6s} {'evals':>7s} {'steps':>6s} "
+                 f"{'us/ev':>6s} {'peakMB':>7s} {'dRMS% p/x/z':>20s} {'pw%':>6s} "
+                 f"{'pw%>.5s':>7s} {'ok':>3s}")
     for key, e in results["manoeuvre"].items():
         acc = e.get("accuracy", {})
         d = "/".join(f"{acc.get(k + '_err_rms_diff_percent', float('nan')):.3f}"
                      for k in ("pitch", "x", "z"))
-        lines.append(f"   {key:34s} {e.get('wall_time', float('nan')):7.2f} "
+        ok = {True: "yes", False: "NO"}.get(e.get("accuracy_ok"), "")
+        lines.append(f"   {key:24s} {e.get('wall_time', float('nan')):7.2f} "
                      f"{e.get('realtime_factor', float('nan')):6.2f} "
                      f"{e.get('derivative_evaluations', 0):7d} {e.get('steps', 0):6d} "
                      f"{e.get('us_per_derivative', float('nan')):6.1f} "
-                     f"{e.get('peak_rss_mb', float('nan')):7.1f} "
-                     f"{e.get('peak_rss_increase_mb', float('nan')):5.1f} {d:>20s}")
+                     f"{e.get('peak_rss_mb', float('nan')):7.1f} {d:>20s} "
+                     f"{acc.get('pitch_pointwise_percent', float('nan')):6.2f} "
+                     f"{acc.get('pitch_pointwise_after_0_5s_percent', float('nan')):7.2f} "
+                     f"{ok:>3s}")
+        if e.get("integrator"):
+            lines.append(f"   {'':24s} {e['integrator']}")
     for crit, st in results.get("reference_stats", {}).items():
         lines.append(f"   reference {crit}: {st['wall_time']:.1f} s, "
                      f"{st['derivative_evaluations']} evaluations, {st['steps']} steps")
@@ -81,16 +94,19 @@ def format_report(results) -> str:
     lines.append(f"   memory: {mem}")
     lines.append("")
     lines.append("2. Work-precision (stiffness criterion; errors vs the reference)")
-    lines.append(f"   {'setting':38s} {'wall s':>7s} {'evals':>7s} {'steps':>6s} "
-                 f"{'max|dpitch|':>11s} {'max|dp| m':>10s} {'max dRMS%':>9s}")
+    lines.append(f"   {'setting':44s} {'wall s':>7s} {'evals':>7s} {'steps':>6s} "
+                 f"{'max|dpitch|':>11s} {'max|dp| m':>10s} {'max dRMS%':>9s} {'pw%':>6s} "
+                 f"{'pw%>.5s':>7s}")
     for r in results["work_precision"]:
         if r.get("stable"):
-            lines.append(f"   {r['name']:38s} {r['wall_time']:7.2f} "
+            lines.append(f"   {r['name']:44s} {r['wall_time']:7.2f} "
                          f"{r['derivative_evaluations']:7d} {r['steps']:6d} "
                          f"{r['max_pitch_diff']:11.2e} {r['max_position_diff']:10.2e} "
-                         f"{r['max_rms_diff_percent']:9.3f}")
+                         f"{r['max_rms_diff_percent']:9.3f} "
+                         f"{r.get('pitch_pointwise_percent', float('nan')):6.2f} "
+                         f"{r.get('pitch_pointwise_after_0_5s_percent', float('nan')):7.2f}")
         else:
-            lines.append(f"   {r['name']:38s} {r.get('wall_time', float('nan')):7.2f} "
+            lines.append(f"   {r['name']:44s} {r.get('wall_time', float('nan')):7.2f} "
                          f"{r.get('derivative_evaluations', 0):7d} "
                          f"{r.get('steps', 0):6d}   unstable / failed")
     best = results.get("fastest_within_1_percent")
@@ -143,6 +159,16 @@ def format_report(results) -> str:
         lines.append(f"   the optimisation steps, each with its before/after figures: "
                      f"{PERFORMANCE_RECORD}")
         lines.append("")
+    sw = results.get("sweep")
+    if sw:
+        lines.append(f"7. Sweep on a local Dask cluster: {sw['runs']} runs of {sw['duration']:g} s "
+                     f"(the scenario's integrator)")
+        for n, e in sw["by_workers"].items():
+            lines.append(f"   {n} worker(s): cold {e['cold_wall_time']:.1f} s wall, "
+                         f"{e['cold_runs_per_minute']:.1f} runs/min; warm cluster "
+                         f"{e['warm_wall_time']:.1f} s, {e['warm_runs_per_minute']:.1f} "
+                         f"runs/min; {e['ok_runs']}/{sw['runs']} ok")
+        lines.append("")
     lr = results.get("long_run")
     if lr:
         lines.append(f"6. {lr['duration']:g}-s simulation in a fresh process: "
@@ -174,19 +200,34 @@ def render_readme_section(results) -> str:
         shown = "—" if value is None else f"{value:.3g}"
         met = "—" if value is None else ("yes" if t["met"] else "**no**")
         lines.append(f"| {t['what']} | {t['target']} | {shown} | {met} |")
-    lines += ["", "| manoeuvre run | wall [s] | × real time | derivative evaluations | "
-              "µs per evaluation | RMS difference to reference [%] |", "|---|---:|---:|---:|---:|---:|"]
+    lines += ["", "| manoeuvre run | integrator | wall [s] | × real time | derivative evaluations "
+              "| pitch RMS diff. [%] | pitch pointwise [%] | after 0.5 s [%] | accuracy met |",
+              "|---|---|---:|---:|---:|---:|---:|---:|:---:|"]
     for name, e in results["manoeuvre"].items():
         if "wall_time" not in e:
             continue
-        acc = e.get("accuracy", {}).get("max_rms_diff_percent")
-        lines.append(f"| {name} | {e['wall_time']:.2f} | {e['realtime_factor']:.2f} | "
-                     f"{e['derivative_evaluations']} | {e['us_per_derivative']:.0f} | "
-                     f"{'—' if acc is None else f'{acc:.3f}'} |")
+        acc = e.get("accuracy", {})
+        cells = [f"{acc[k]:.3g}" if k in acc else "—" for k in (
+            "pitch_err_rms_diff_percent", "pitch_pointwise_percent",
+            "pitch_pointwise_after_0_5s_percent")]
+        ok = {True: "yes", False: "**no**"}.get(e.get("accuracy_ok"), "—")
+        lines.append(f"| {name} | {e.get('integrator', '')} | {e['wall_time']:.2f} | "
+                     f"{e['realtime_factor']:.2f} | {e['derivative_evaluations']} | "
+                     + " | ".join(cells) + f" | {ok} |")
     repeats = len(next(iter(results["manoeuvre"].values()), {}).get("wall_times", [1]))
-    lines += ["", f"*scenario*: the paper scenario's integrator; *fastest*: the fastest setting of "
-              f"the work-precision table within 1 % (`{results.get('fastest_within_1_percent')}`)."
-              f" Each run is the fastest of {repeats} (the machine is shared)."]
+    lines += ["", f"*default*: the paper scenario's own integrator (explicit, error-controlled: it "
+              f"keeps the wire mode); *fast*: the shipped `paper_section6_fast` (radau3 at 10 ms, "
+              f"which filters the wire mode's settling transient). Accuracy against "
+              f"{REFERENCE_SETTING.describe()}; pointwise: max |e - e_ref| of the pitch error in "
+              f"% of max |e_ref|. Each run is the fastest of {repeats} (the machine is shared)."]
+    sw = results.get("sweep")
+    if sw:
+        lines += ["", "| `cdpr-drake sweep`, local Dask cluster | runs per minute (cold: "
+                  "cluster start and imports included) | runs per minute (warm cluster) |",
+                  "|---|---:|---:|"]
+        for n, e in sw["by_workers"].items():
+            lines.append(f"| {sw['runs']} runs of {sw['duration']:g} s, {n} worker(s) | "
+                         f"{e['cold_runs_per_minute']:.1f} | {e['warm_runs_per_minute']:.1f} |")
     return "\n".join(lines) + "\n"
 
 

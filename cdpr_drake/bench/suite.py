@@ -16,7 +16,8 @@ from cdpr_drake.bench.manoeuvre import (
 from cdpr_drake.bench.report import (
     PERFORMANCE_RECORD, format_report, target_table, write_results)
 from cdpr_drake.bench.settings import (
-    QUICK_CONFIGS, REFERENCE_SETTING, WORK_PRECISION_CONFIGS)
+    QUICK_CONFIGS, REFERENCE_SETTING, WORK_PRECISION_CONFIGS, fast_setting)
+from cdpr_drake.bench.sweep_runs import sweep_benchmark
 from cdpr_drake.bench.tension_solvers import tension_benchmark
 
 __all__ = ["main", "machine"]
@@ -44,7 +45,8 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     ``work_precision.png`` into ``output_folder``; return the results dict.
 
     ``quick``: a 1-s manoeuvre, three integrator settings, 200 poses for the tension
-    block, N = 1e4 for the batch API and no 60-s run (a smoke test, not the benchmark).
+    block, N = 1e4 for the batch API, a 2-run sweep and no 60-s run (a smoke test, not the
+    benchmark).
     ``progress_factory(label)`` returns a callable ``(done, total)`` shown while each
     simulation runs (e.g. :class:`cdpr_drake.cli.ProgressBar`).
     """
@@ -70,16 +72,12 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     results["fastest_within_1_percent"] = best["name"] if best else None
     results["work_precision_png"] = plot_work_precision(
         rows, os.path.join(output_folder, "work_precision.png"), base.duration)
-    settings = {"scenario": None}
-    if best is not None:
-        settings["fastest"] = next(c for c in configs if c.name == best["name"])
+    # The two settings the issue names: the scenario's own (explicit, error-controlled) and
+    # the shipped fast path's.
+    settings = {"default": None, "fast": fast_setting()}
     results["manoeuvre"] = manoeuvre_benchmark(base, refs, settings,
                                                progress_factory=progress_factory,
                                                repeats=1 if quick else 3)
-    accurate = [e for e in results["manoeuvre"].values()
-                if e.get("accuracy", {}).get("max_rms_diff_percent", float("inf")) < 1.0]
-    results["best_realtime_factor"] = max((e["realtime_factor"] for e in accurate),
-                                          default=None)
     results["tension_block"] = tension_benchmark(base, rig, 200 if quick else 1000,
                                                  repeats=2 if quick else 5)
     results["batch"] = batch_benchmark(rig, 10000 if quick else 100000,
@@ -89,6 +87,11 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     results["time_budget"] = {key: time_budget(e, results["blocks"], base)
                               for key, e in results["manoeuvre"].items()
                               if e["criterion"] == "stiffness" and "wall_time" in e}
+    sweep_base = copy.deepcopy(base)
+    if quick:
+        sweep_base.duration = min(sweep_base.duration, 0.2)
+    results["sweep"] = sweep_benchmark(sweep_base, runs=2 if quick else 8,
+                                       workers=(1, 2))
     results["optimisation_log"] = PERFORMANCE_RECORD
     if not quick:
         results["long_run"] = long_run_memory(60.0)
