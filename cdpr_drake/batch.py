@@ -505,7 +505,8 @@ class PoseBatchAnalysis:
         null_basis (N, m, k) orthonormal (None with ``keep_structure=False``);
         wrench (N, 6) the F used; min_norm_tensions (N, m) T_bar = -J^+ F [N];
         feasible (N,) bool; feasible_tensions (N, m) a feasible T (NaN if infeasible);
-        stiffness_tensions (N, m) the tensions K was evaluated with;
+        stiffness_tensions (N, m) the tensions K was evaluated with (with the default
+        ``stiffness_tensions="min_norm"`` the same array as min_norm_tensions);
         stiffness_diagonal (N, 6) diag(K); k_beta_beta (N,) K[4, 4] [N m/rad];
         feasibility_method: see :class:`BatchFeasibility`.
     """
@@ -561,7 +562,9 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
     chunk = max(1, min(n, int(chunk)))
     k = m - 6
     lengths, wrench = np.empty((n, m)), np.empty((n, 6))
-    T_bar, witness, used = np.empty((n, m)), np.full((n, m), np.nan), np.empty((n, m))
+    T_bar, witness = np.empty((n, m)), np.full((n, m), np.nan)
+    # The tensions K is evaluated with: T_bar itself by default (no copy).
+    used = T_bar if given_t is None and stiffness_tensions == "min_norm" else np.empty((n, m))
     feasible, tolerance, Kd = np.zeros(n, dtype=bool), np.empty(n), np.empty((n, 6))
     # With keep_structure the geometry rows of every pose are kept and J is a view of them;
     # else one chunk's rows are reused.
@@ -592,9 +595,7 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
             feasible[s:e], witness[s:e], method = feas.feasible, feas.tensions, feas.method
         if given_t is not None:
             used[s:e] = given_t[s:e]
-        elif stiffness_tensions == "min_norm":
-            used[s:e] = T_bar[s:e]
-        else:
+        elif stiffness_tensions != "min_norm":
             used[s:e] = np.where(feasible[s:e, None], witness[s:e], 0.0)
         formulas.diagonal_stiffness_of_poses(g, ea, used[s:e], Kd[s:e])
         lengths[s:e] = g[:, 6]

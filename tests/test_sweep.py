@@ -181,3 +181,16 @@ def test_sweep_through_a_scheduler_and_worker_started_on_loopback(tmp_path):
     assert table[0]["error"] == "" and float(table[0]["pitch_err_rms"]) > 0
     assert "no feasible tensions" in table[1]["error"]
     assert table[1]["tension.bound_margin"] == "700.0"
+
+
+def test_the_readme_sweep_example_is_a_valid_sweep(tmp_path):
+    import re
+
+    readme = open(os.path.join(os.path.dirname(os.path.dirname(__file__)), "README.md")).read()
+    (block,) = [b for b in re.findall(r"```yaml\n(.*?)```", readme, flags=re.S)
+                if b.startswith("# sweep.yaml")]
+    (tmp_path / "sweep.yaml").write_text(block)
+    runs = sweep_runs(str(tmp_path / "sweep.yaml"))
+    assert len(runs) == 2 * 3 * 2
+    assert {r.variant for r in runs} == {"stiffness", "min_tension"}
+    assert all(r.scenario.duration == 2.0 for r in runs)
