@@ -48,9 +48,8 @@ of :mod:`cdpr_drake.formulas`; the null space, T_bar and the Fourier-Motzkin ver
 loop of :mod:`cdpr_drake.numerics` (``null_space_and_feasibility_of_poses``: a Cholesky
 factor of J J^T, the projector's diagonal and pivot columns, the 2-D elimination), so
 :func:`analyze_poses` makes one pass over each chunk per stage, without numpy temporaries.
-``cdpr-drake bench`` reports its poses per second (N = 1e5). Memory: about 1 kB per pose
-with ``keep_structure`` (the geometry rows, of which J is a view, and the null bases),
-``chunk`` poses of scratch without.
+``cdpr-drake bench`` reports its poses per second (N = 1e5). Memory: about 0.7 kB per pose
+with ``keep_structure`` (J and the null bases), ``chunk`` poses of scratch without.
 """
 
 from __future__ import annotations
@@ -566,10 +565,12 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
     # The tensions K is evaluated with: T_bar itself by default (no copy).
     used = T_bar if given_t is None and stiffness_tensions == "min_norm" else np.empty((n, m))
     feasible, tolerance, Kd = np.zeros(n, dtype=bool), np.empty(n), np.empty((n, 6))
-    # With keep_structure the geometry rows of every pose are kept and J is a view of them;
-    # else one chunk's rows are reused.
-    rows_all = np.empty((n if keep_structure else chunk, formulas.WIRE_GEOMETRY_ROWS, m))
+    # One chunk's geometry rows are reused; J is copied out of them contiguous (the compiled
+    # pass runs ~40 % slower on a strided view), kept for every pose with keep_structure.
+    rows = np.empty((chunk, formulas.WIRE_GEOMETRY_ROWS, m))
+    J_all = np.empty((n if keep_structure else chunk, 6, m))
     N_all = np.empty((n if keep_structure else chunk, m, k))
+    eta_all, phi_all = np.ascontiguousarray(eta_all), np.ascontiguousarray(phi_all)
     R = np.ascontiguousarray(R)
     ea = np.asarray(rig.ea, float)
     inertia = dynamics.inertia_constants(rig)
@@ -577,10 +578,11 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
     for s in range(0, n, chunk):
         e = min(n, s + chunk)
         here = slice(s, e) if keep_structure else slice(0, e - s)
-        g = rows_all[here]
+        g = rows[:e - s]
         if formulas.wire_geometry_of_poses(p[s:e], R[s:e], rig.attachments, rig.pulleys, g):
             wire_geometry_batch(rig, p[s:e], R[s:e])    # raises, naming the bad poses
-        J = g[:, 7:13]
+        J = J_all[here]
+        J[:] = g[:, 7:13]
         F = wrench[s:e]
         if F_all is None:
             formulas.gravity_wrench_of_poses(R[s:e], inertia, F)
@@ -599,7 +601,7 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
             used[s:e] = np.where(feasible[s:e, None], witness[s:e], 0.0)
         formulas.diagonal_stiffness_of_poses(g, ea, used[s:e], Kd[s:e])
         lengths[s:e] = g[:, 6]
-    J_all = rows_all[:, 7:13] if keep_structure else None
+    J_all = J_all if keep_structure else None
     N_all = N_all if keep_structure else None
     if given_t is None and stiffness_tensions == "feasible":
         Kd[~feasible] = np.nan

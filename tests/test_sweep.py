@@ -194,3 +194,16 @@ def test_the_readme_sweep_example_is_a_valid_sweep(tmp_path):
     assert len(runs) == 2 * 3 * 2
     assert {r.variant for r in runs} == {"stiffness", "min_tension"}
     assert all(r.scenario.duration == 2.0 for r in runs)
+
+
+def test_workers_import_the_scenarios_plugins(tmp_path):
+    # The base names a user's block file (examples/my_pid.py, a PID controller); the worker
+    # processes get the Scenario through its YAML text, which imports the plugin again.
+    examples = os.path.join(os.path.dirname(os.path.dirname(__file__)), "examples")
+    spec = {"base": os.path.join(examples, "custom_controller.yaml"),
+            "overrides": ["duration=0.05"], "grid": {"controller.ki": [0.0, 50.0]}}
+    result = sweep(spec, str(tmp_path), workers=1, figures=False)
+    assert [r["status"] for r in result.rows] == ["ok", "ok"], result.rows
+    for row, run in zip(result.rows, sweep_runs(spec)):
+        assert type(run.scenario.controller).__name__ == "MyPidConfig"
+        assert cd.Results.load(row["folder"]).scenario.controller.ki == run.values["controller.ki"]

@@ -192,8 +192,11 @@ def format_report(results) -> str:
 def render_readme_section(results) -> str:
     """A Markdown summary of a benchmark run for the README (targets and the manoeuvre)."""
     m = results["machine"]
+    load = m.get("load_average")
+    busy = (f" (load average {load[0]:.1f} when it started: the CPUs were shared, so the "
+            f"times are upper bounds)" if load and load[0] > 0.5 * (m.get("cpus") or 1) else "")
     lines = [f"Measured by `make bench` on {m['platform']}, {m['cpus']} CPUs, drake {m['drake']}"
-             + (" (quick mode: a smoke test)" if results.get("quick") else "") + ":", "",
+             + busy + (" (quick mode: a smoke test)" if results.get("quick") else "") + ":", "",
              "| quantity | target | measured | met |", "|---|---:|---:|:---:|"]
     for key, t in results["targets"].items():
         value = t.get("measured")
