@@ -55,6 +55,7 @@ class DenseLog:
         self._scratch_port_context = system.GetMyContextFromRoot(self._scratch)
         self._schedule = _update_schedule(diagram)
         self.attach(None)
+        self._attached = False
 
     @property
     def period(self) -> float:
@@ -65,11 +66,17 @@ class DenseLog:
         """True once the monitor has taken the first sample."""
         return self._started
 
+    @property
+    def attached(self) -> bool:
+        """True once :meth:`attach` has given a simulator its monitor."""
+        return self._attached
+
     def attach(self, simulator):
         """Forget earlier samples; return the monitor (:meth:`on_step`) to call after each
         step of ``simulator``."""
         self._times, self._rows = [], []
         self._started = False
+        self._attached = True
         self._nodes = []        # (t, x) step ends since the last update event
         self._pending = []      # grid times inside steps, not yet evaluated
         return self.on_step

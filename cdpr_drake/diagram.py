@@ -171,9 +171,9 @@ class WindTunnelDiagram:
         """``(time (n,), {signal name: (n, width) array})`` logged so far in ``root_context``
         (periodic logging; dense logging keeps its samples in :attr:`dense_log`)."""
         if self.dense_log is not None:
-            if not self.dense_log.started:
+            if not self.dense_log.attached:
                 raise ValueError("this diagram logs densely (log_mode: dense) from a simulator "
-                                 "monitor that has not run: simulate with "
+                                 "monitor that no simulator has: simulate with "
                                  "cdpr_drake.simulate.run_diagram, or install "
                                  "simulator.set_monitor(built.dense_log.attach(simulator)) "
                                  "before Initialize(); log_mode: periodic uses Drake's "

@@ -179,7 +179,10 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
             built.dense_log.finish(context)
     except Exception as e:  # keep what was computed so far
         if built.dense_log is not None:
-            built.dense_log.finish(context)
+            try:
+                built.dense_log.finish(context)
+            except Exception:  # noqa: BLE001 -- samples the failed state cannot give are dropped
+                pass
         stats = _stats(simulator, wall0)
         partial = _collect(built, context, stats, scenario_yaml)
         raise SimulationError(f"simulation of {scenario.name!r} failed at t = "

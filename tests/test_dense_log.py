@@ -77,3 +77,25 @@ def test_bad_log_mode_is_refused_naming_the_field():
 
     with pytest.raises(ScenarioError, match="log_mode"):
         load_scenario(overrides=["log_mode=sometimes"])
+
+
+def test_a_failed_run_keeps_the_dense_samples_up_to_the_failure():
+    from cdpr_drake.simulate import SimulationError
+
+    # RK2 at 2 ms diverges on the wire mode: the run fails part-way.
+    s = load_scenario(overrides=["duration=0.5", "simulator_config.integration_scheme=runge_kutta2",
+                                 "simulator_config.max_step_size=0.002",
+                                 "simulator_config.use_error_control=false"])
+    with pytest.raises(SimulationError) as info:
+        simulate(s)
+    partial = info.value.partial
+    assert 1 < len(partial.time) < 251
+    np.testing.assert_allclose(partial.time, 0.002 * np.arange(len(partial.time)), atol=1e-12)
+
+
+def test_a_diagram_without_a_simulator_says_how_to_log():
+    from cdpr_drake.diagram import build_diagram
+
+    built = build_diagram(load_scenario())
+    with pytest.raises(ValueError, match="set_monitor"):
+        built.logged_signals(built.diagram.CreateDefaultContext())
