@@ -40,6 +40,30 @@ The slots (m = number of wires; sizes are of vector-valued ports):
     A tension solver object (the :class:`~cdpr_drake.tension.TensionSolver` interface): an
     attribute ``m`` (the number of wires) and ``solve(geometry, F, eta, phi, N=None,
     previous_tensions=None) -> TensionResult``. The TensionOptimizer block calls it.
+``fault``
+    A System in the rig part, one per entry of the scenario's ``faults:`` list
+    (:mod:`cdpr_drake.systems.faults`, docs/model.md §13). Output ``fault_active`` (1), 1.0
+    once the fault acts. Optional outputs, each summed over the faults into the rig's input of
+    the same name: ``wire_broken`` (m), 1.0 where the wire carries no tension;
+    ``motor_free`` (m), 1.0 where the motor applies no torque; ``reel_locked`` (m), 1.0
+    where the reel cannot turn. Optional input ``drive_state`` (2m) [theta, theta_dot], the
+    true drive state or, with output ``measured_drive_state`` (2m), the previous sensor
+    fault's reading: such blocks are chained in list order and the last reading is the
+    ``drive_state`` the controller sees. Random input ports are fed by RandomSources seeded
+    from the scenario's ``random_seed``, sampled every ``noise_period`` [s] of the block's
+    config (1 ms when it has none).
+``sensor``
+    A System of the balance (a scenario's ``balance.tension_sensor`` and ``balance.encoder``,
+    docs/model.md §14). Inputs named like rig outputs are connected to them: ``wire_tension``
+    (m) N, ``drive_state`` (2m), ``aircraft_state`` (13), ...; random input ports are fed like
+    the wind's, sampled at the block's periodic update period. Outputs ``measured_tension`` (m)
+    N (a tension sensor) and/or ``measured_angle`` (m) rad, the motor angles (an encoder).
+``estimator``
+    A System of the balance (``balance.estimator``): inputs ``measured_tension`` (m),
+    ``measured_angle`` (m) and ``desired_motion`` (19), each connected when declared (other
+    inputs named like rig outputs too); output ``estimated_aero_wrench`` (6) [force N; moment
+    about O' N m], world, and optionally ``estimated_motion`` (19), the pose, velocity and
+    acceleration it used, laid out as ``desired_motion``.
 
 Input ports a block does not declare are left unconnected; input ports outside the contract are
 exported from the diagram (see :func:`cdpr_drake.diagram.build_diagram`). A block that breaks its
@@ -51,6 +75,7 @@ A new slot is one :func:`declare_slot` call (plus the place in the diagram that 
 
 import collections.abc
 import dataclasses
+import difflib
 import math
 import sys
 from dataclasses import dataclass, field
@@ -180,6 +205,12 @@ def register_block(slot: str, config_type: type, *, validate: Optional[Callable]
         raise BlockError(f"register_block({slot!r}, {config_type!r}): the config type must be a "
                          f"dataclass class (its fields are the YAML keys, its name the YAML tag)")
     tag = config_type.__name__
+    strings = [f.name for f in dataclasses.fields(config_type) if isinstance(f.type, str)]
+    if strings:
+        raise BlockError(f"register_block({slot!r}, {tag}): the field types of {strings} are "
+                         f"strings, as 'from __future__ import annotations' makes them in "
+                         f"{config_type.__module__}; the YAML loader needs the types themselves: "
+                         f"remove that import from the file that defines {tag}")
     try:
         yaml_dump_typed(config_type())
     except Exception as e:  # noqa: BLE001 -- any failure means the config cannot be a scenario field
@@ -244,6 +275,12 @@ def block_builders(slot: str):
         def __len__(self):
             return len(s._registrations)
 
+        def __setitem__(self, config_type, build):
+            raise BlockError(f"the {slot} factories are a view of the block registry: register "
+                             f"a block with @cdpr_drake.register_block({slot!r}, "
+                             f"{getattr(config_type, '__name__', 'YourConfig')}) on its build "
+                             f"function instead")
+
     return _View()
 
 
@@ -294,6 +331,14 @@ def _contract_error(s: Slot, reg: Registration, m: int, problem: str) -> BlockEr
 
 
 def _check_ports(s: Slot, reg: Registration, system, m: int) -> None:
+    contract = [spec.name for spec in s.inputs]
+    for i in range(system.num_input_ports()):
+        name = system.get_input_port(i).get_name()
+        near = difflib.get_close_matches(name, contract, n=1, cutoff=0.92)  # a typo, not a rename
+        if name not in contract and near:
+            raise _contract_error(s, reg, m, f"its input port {name!r} is not in the contract; "
+                                             f"did you mean {near[0]!r}? (an input outside the "
+                                             f"contract would be left unconnected)")
     for kind, specs, has, get, count, nth in (
             ("input", s.inputs, system.HasInputPort, system.GetInputPort,
              system.num_input_ports, system.get_input_port),
@@ -337,9 +382,10 @@ def config_union(slot: str):
     return Union[members]
 
 
-def bind_config_field(owner: type, field_name: str, slot: str) -> None:
+def bind_config_field(owner: type, field_name: str, slot: str, *, many: bool = False) -> None:
     """Make ``owner.field_name`` (a dataclass field) follow the slot's registrations: its type
-    is :func:`config_union` now and after every registration.
+    is :func:`config_union` (``list[config_union]`` when ``many``) now and after every
+    registration.
 
     pydrake's ``yaml_load_typed``/``yaml_dump_typed`` read ``dataclasses.fields(owner)[i].type``
     each time they run, so a tag registered later (a plugin) loads and dumps like a built-in.
@@ -347,7 +393,7 @@ def bind_config_field(owner: type, field_name: str, slot: str) -> None:
     s = _slot(slot)
     if field_name not in {f.name for f in dataclasses.fields(owner)}:
         raise BlockError(f"bind_config_field: {owner.__name__} has no field {field_name!r}")
-    s._fields.append((owner, field_name))
+    s._fields.append((owner, field_name, bool(many)))
     _refresh_fields(s)
 
 
@@ -355,9 +401,10 @@ def _refresh_fields(s: Slot) -> None:
     if not s._registrations:
         return
     union = config_union(s.name)
-    for owner, name in s._fields:
-        owner.__dataclass_fields__[name].type = union
-        owner.__annotations__[name] = union
+    for owner, name, many in s._fields:
+        kind = list[union] if many else union
+        owner.__dataclass_fields__[name].type = kind
+        owner.__annotations__[name] = kind
 
 
 # ---- the slots -------------------------------------------------------------------------------
@@ -458,3 +505,32 @@ declare_slot(Slot(
     "criterion", "the tension distribution, an object with m (number of wires) and "
                  "solve(geometry, F, eta, phi, N=None, previous_tensions=None) -> TensionResult",
     system=False, adapt=_check_tension_solver))
+
+declare_slot(Slot(
+    "fault", "a fault injected into the rig from a time on, a System",
+    inputs=(Port("drive_state", "2m", meaning="[theta, theta_dot] rad, rad/s: the true state "
+                                              "or the previous sensor fault's reading"),),
+    outputs=(Port("fault_active", "1", required=True, meaning="1.0 once the fault acts"),
+             Port("wire_broken", "m", meaning="1.0 where the wire carries no tension"),
+             Port("motor_free", "m", meaning="1.0 where the motor applies no torque"),
+             Port("reel_locked", "m", meaning="1.0 where the reel cannot turn"),
+             Port("measured_drive_state", "2m", meaning="the [theta, theta_dot] the "
+                                                        "controller sees"))))
+
+declare_slot(Slot(
+    "sensor", "a balance sensor, a System reading rig outputs by input-port name; random input "
+              "ports are fed by seeded RandomSources",
+    inputs=(Port("wire_tension", "m", meaning="N"),
+            Port("drive_state", "2m", meaning="[theta, theta_dot] rad, rad/s"),
+            Port("aircraft_state", "13", meaning="[p_WO, quaternion wxyz, v_WO, w_WB], world")),
+    outputs=(Port("measured_tension", "m", meaning="N"),
+             Port("measured_angle", "m", meaning="motor angles, rad"))))
+
+declare_slot(Slot(
+    "estimator", "the balance's load estimator, a System",
+    inputs=(Port("measured_tension", "m", meaning="N"),
+            Port("measured_angle", "m", meaning="motor angles, rad"),
+            Port("desired_motion", "19", meaning="[p_WO, quaternion wxyz, V, A], world")),
+    outputs=(Port("estimated_aero_wrench", "6", required=True,
+                  meaning="[force N; moment about O' N m], world"),
+             Port("estimated_motion", "19", meaning="[p_WO, quaternion wxyz, V, A], world"))))

@@ -152,18 +152,23 @@ class DenseLog:
 
 def _interpolate(times, nodes, t):
     """The polynomial through the (up to) 4 nodes (time, vector) around t, at t: two before
-    and two after where the nodes allow (``times`` ascending, the nodes' times)."""
+    and two after where the nodes allow (``times`` ascending, the nodes' times). Written as
+    the first node plus the weighted differences to it (the weights sum to 1), so that a
+    component that is the same at every node (a locked reel's angle) is that value exactly."""
     n = len(times)
     first = min(max(0, bisect.bisect_right(times, t) - 2), max(0, n - 4))
     chosen = range(first, min(n, first + 4))
-    x = None
+    base = nodes[first][1]
+    x = base.copy()
     for j in chosen:
+        if j == first:
+            continue
         w = 1.0
         tj = times[j]
         for i in chosen:
             if i != j:
                 w *= (t - times[i]) / (tj - times[i])
-        x = w * nodes[j][1] if x is None else x + w * nodes[j][1]
+        x += w * (nodes[j][1] - base)
     return x
 
 

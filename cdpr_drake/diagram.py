@@ -12,8 +12,9 @@ RussTedrake/manipulation's station::
            +--------------------------------------------------------+ aero_wrench, ...
 
 * :func:`build_rig` -- the plant: ``aircraft``, ``wires``, ``drives``, the ``wind`` block of
-  the scenario, and a seeded RandomSource for each random input of the wind. Input
-  ``torque`` (m); outputs :data:`RIG_OUTPUTS`.
+  the scenario, and a seeded RandomSource for each random input of the wind; with
+  ``faults:``, a block ``fault_<k>`` per fault (docs/model.md §13). Input ``torque`` (m);
+  outputs :data:`RIG_OUTPUTS`.
 * :func:`build_control` -- the scenario's ``desired_trajectory``, ``tension_optimizer``,
   ``joint_reference`` and ``controller``. Input ``drive_state`` (and ``wind_estimate`` when
   ``tension.include_wind_estimate``); outputs :data:`CONTROL_OUTPUTS` (``torque`` first).
@@ -22,7 +23,8 @@ RussTedrake/manipulation's station::
 any System with a ``torque`` output (m): its inputs named like rig outputs are connected to
 them (``wind_estimate`` to ``aero_wrench``). ``callbacks`` run before ``Build`` with the builder
 and the parts, to add and connect more blocks. Every input port still unconnected at the end
-is exported from the top diagram, never a build error.
+is exported from the top diagram, never a build error. A scenario whose ``balance.enabled``
+gets a third part, ``balance`` (:mod:`cdpr_drake.balance`: sensors and load estimator).
 
 Exported diagram outputs (stable, when the parts have them): :data:`EXPORTED_OUTPUTS`. The
 logged signals are every output of the two parts (the control part's ``torque`` is logged as
@@ -32,6 +34,7 @@ of each integrator step, the state interpolated inside a step) or by a VectorLog
 (``log_mode: periodic``: each sample a timed event that ends an integrator step).
 """
 
+import zlib
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Optional
 
@@ -41,9 +44,11 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import Diagram, DiagramBuilder, PortDataType, System
 from pydrake.systems.primitives import (
-    AddRandomInputs, Demultiplexer, LogVectorOutput, Multiplexer, RandomSource, VectorLogSink)
+    AddRandomInputs, Adder, ConstantVectorSource, Demultiplexer, LogVectorOutput, Multiplexer,
+    RandomSource, VectorLogSink)
 
-from cdpr_drake.blocks import BlockError, block_builders, build_block
+from cdpr_drake.balance import add_balance
+from cdpr_drake.blocks import SLOTS, BlockError, block_builders, build_block
 from cdpr_drake.dense_log import DenseLog
 from cdpr_drake.rig import Rig, load_rig
 from cdpr_drake.scenario import Scenario
@@ -57,23 +62,43 @@ __all__ = ["WindTunnelDiagram", "DiagramParts", "build_diagram", "build_rig", "b
            "RIG_OUTPUTS", "CONTROL_OUTPUTS", "EXPORTED_OUTPUTS", "LOGGED_SIGNALS",
            "TRAJECTORY_FACTORIES", "CONTROLLER_FACTORIES"]
 
-#: Rig part output -> (subsystem, output port); ``gust_velocity`` only when the wind has it.
+#: Rig part output -> (subsystem, output port); ``gust_velocity`` only when the wind has it,
+#: the fault signals only with faults (``measured_drive_state`` with a sensor fault: the
+#: last sensor fault's reading, which the control part's ``drive_state`` then reads).
 RIG_OUTPUTS = {
     "aircraft_state": ("aircraft", "state"),
     "aircraft_rpy": ("aircraft", "rpy"),
-    "drive_state": ("drive_state_split", "y0"),
-    "wire_tension": ("wire_forces_split", "y0"),
+    "drive_state": ("drives", "state"),
+    "wire_tension": ("wires", "wire_tension"),
     "wire_length": ("wires", "wire_length"),
-    "wire_slack": ("wire_forces_split", "y2"),
-    "wire_wrench": ("wire_forces_split", "y1"),
+    "wire_slack": ("wires", "slack"),
+    "wire_wrench": ("wires", "wire_wrench"),
     "torque_applied": ("drives", "applied_torque"),
     "torque_saturated": ("drives", "torque_saturated"),
-    "saturated_time": ("drive_state_split", "y1"),
+    "saturated_time": ("drives", "saturated_time"),
     "aero_wrench": ("wind", "aero_wrench"),
     "gust_velocity": ("wind", "gust_velocity"),
+    "fault_active": ("fault_mux", "y0"),
+    "wire_broken": ("wire_faults", "sum"),
+    "motor_free": ("motor_faults", "sum"),
+    "reel_locked": ("reel_faults", "sum"),
 }
 
-#: Built-in control part output -> (subsystem, output port).
+#: The same values from the Demultiplexers of :func:`build_rig` (see there), when it has them.
+_SPLIT_OUTPUTS = {"drive_state": ("drive_state_split", "y0"),
+                  "saturated_time": ("drive_state_split", "y1"),
+                  "wire_tension": ("wire_forces_split", "y0"),
+                  "wire_wrench": ("wire_forces_split", "y1"),
+                  "wire_slack": ("wire_forces_split", "y2")}
+
+#: The rig's fault inputs: the fault slot's flag output -> (consumer, summing block name).
+_FAULT_FLAGS = {"wire_broken": ("wires", "wire_faults"), "motor_free": ("drives", "motor_faults"),
+                "reel_locked": ("drives", "reel_faults")}
+#: Sampling period [s] of a fault block's random inputs when its config has no noise_period.
+FAULT_NOISE_PERIOD = 1e-3
+
+#: Built-in control part output -> (subsystem, output port); ``fault_status`` only with
+#: ``tension.fault_aware``.
 CONTROL_OUTPUTS = {
     "torque": ("controller", "torque"),
     "desired_motion": ("desired_trajectory", "desired_motion"),
@@ -82,6 +107,7 @@ CONTROL_OUTPUTS = {
     "desired_tension": ("tension_optimizer", "desired_tension"),
     "tension_status": ("tension_optimizer", "tension_status"),
     "desired_wire_length": ("joint_reference", "desired_wire_length"),
+    "fault_status": ("tension_optimizer", "fault_status"),
 }
 
 #: Outputs of the top diagram: name -> (part, port of the part).
@@ -136,6 +162,8 @@ class DiagramParts:
     systems: dict
     scenario: Scenario
     rig_model: Rig
+    #: More signals to log: name -> an output port of a system in the builder.
+    logged: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -154,7 +182,7 @@ class WindTunnelDiagram:
     logger: Optional[VectorLogSink] = None
     #: Logged signal name -> its rows of the logger's data.
     log_rows: dict[str, slice] = field(default_factory=dict)
-    #: Every RandomSource in the diagram, seeded in this order from scenario.random_seed.
+    #: Every RandomSource in the diagram (each seeded by :func:`source_seed`).
     random_sources: list = field(default_factory=list)
     #: With ``scenario.log_mode == "dense"`` (the default): the log_mux sampled on the same
     #: grid from the end of each step (:class:`cdpr_drake.dense_log.DenseLog`); a simulator
@@ -190,27 +218,32 @@ class WindTunnelDiagram:
 
     def set_initial_conditions(self, diagram_context) -> None:
         """A consistent start at the context's time: random sources seeded from
-        ``scenario.random_seed`` (the k-th with seed + k), the body at the pose and twist of
-        the control part's ``desired_motion``, the control part's initialization events run
-        there (the tension block solves, the reference samples), and the drives at the
-        ``joint_reference``'s theta_d and theta_dot_d with no saturated time yet. The wires
+        ``scenario.random_seed`` (each from the seed and its own name, see :func:`source_seed`),
+        the body at the pose and twist of the control part's ``desired_motion``, and the drives
+        at the ``joint_reference``'s theta_d and theta_dot_d with no saturated time yet. The
+        control part's initialization events run first (a trajectory with state, the tension
+        block's solve, the reference's sample), again once the body is placed, and a last time
+        once the drives are, so that a sampled servo holds the torque of that start. The wires
         are then pre-stretched to exactly the desired tensions (Eq. 16) and their wrench
         balances gravity and inertia (Eq. 19). A control part without ``desired_motion``
-        leaves the body where the context has it; without ``joint_reference``, the drives."""
+        leaves the body where the context has it; without ``joint_reference``, the drives. The
+        plant and the drives are the rig part's, whatever a user's control part names its
+        own blocks."""
         seed = int(self.scenario.random_seed)
-        for k, source in enumerate(self.random_sources):
+        for source in self.random_sources:
             source.SetRandomContext(source.GetMyMutableContextFromRoot(diagram_context),
-                                    RandomGenerator(seed + k))
-        s = self.systems
-        control = s["control"]
+                                    RandomGenerator(source_seed(seed, source)))
+        rig_part, control = self.systems["rig"], self.systems["control"]
+        aircraft = rig_part.GetSubsystemByName("aircraft")
+        drives = rig_part.GetSubsystemByName("drives")
         control_context = control.GetMyMutableContextFromRoot(diagram_context)
+        control.ExecuteInitializationEvents(control_context)
         if control.HasOutputPort("desired_motion"):
             x = control.GetOutputPort("desired_motion").Eval(control_context)
-            s["aircraft"].set_aircraft_state(diagram_context, x[:3],
-                                             _start_rotation(control, control_context, x),
-                                             x[7:10], x[10:13])
-        control.ExecuteInitializationEvents(control_context)
-        drives = s["drives"]
+            aircraft.set_aircraft_state(diagram_context, x[:3],
+                                        _start_rotation(control, control_context, x),
+                                        x[7:10], x[10:13])
+            control.ExecuteInitializationEvents(control_context)
         m = self.rig.num_wires
         if control.HasOutputPort("joint_reference"):
             ref = control.GetOutputPort("joint_reference").Eval(control_context)
@@ -219,6 +252,15 @@ class WindTunnelDiagram:
             x = drives.GetOutputPort("state").Eval(drives.GetMyContextFromRoot(diagram_context))
             theta, theta_dot = x[:m], x[m:]
         drives.set_drive_state(diagram_context, theta, theta_dot, saturated_time=0.0)
+        control.ExecuteInitializationEvents(control_context)
+
+
+def source_seed(seed: int, source, path: Optional[str] = None) -> int:
+    """The seed of one random source: ``seed`` mixed with the source's full path name in the
+    closed loop (``path``, default its own), so that adding a random block elsewhere does not
+    change this source's numbers, and an offline replay of a part can reproduce them."""
+    name = (source.GetSystemPathname() if path is None else path).encode()
+    return (int(seed) * 1_000_003 + zlib.crc32(name)) % (2 ** 32)
 
 
 def _start_rotation(control, control_context, motion) -> RotationMatrix:
@@ -278,30 +320,44 @@ def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
     ``wind_<port>``."""
     builder = DiagramBuilder()
     add = builder.AddNamedSystem
-    drives = add("drives", DriveUnits(rig))
-    wires = add("wires", ElasticWires(rig))
+    faults = [build_block("fault", config, rig) for config in scenario.faults]
+    flagged = {flag for block in faults for flag in _FAULT_FLAGS if block.HasOutputPort(flag)}
+    drive_faults = bool(flagged & {"motor_free", "reel_locked"})
+    drives = add("drives", DriveUnits(rig, fault_inputs=drive_faults))
+    wires = add("wires", ElasticWires(rig, fault_input="wire_broken" in flagged))
     aircraft = add("aircraft", AircraftPlant(rig))
     wind = add("wind", build_block("wind", scenario.wind, rig))
     m = rig.num_wires
-    # Demultiplexers split the drives' continuous state into [theta, theta_dot] and the
-    # saturated times, and the wires' one forces vector into tensions, wrench and slack: the
-    # same values as those blocks' own outputs, with two Python callbacks fewer per
-    # derivative evaluation (a Demultiplexer's outputs are computed by Drake).
-    split = add("drive_state_split", Demultiplexer([2 * m, m]))
+    # Demultiplexers split the wires' one forces vector into tensions, wrench and slack, and
+    # the drives' continuous state into [theta, theta_dot] and the saturated times: the same
+    # values as those blocks' own outputs, with two Python callbacks fewer per derivative
+    # evaluation (a Demultiplexer's outputs are computed by Drake). With drive faults the
+    # drives' own state output is used (a locked reel reports theta_dot = 0 there).
     forces = add("wire_forces_split", Demultiplexer([m, 6, m]))
     c = builder.Connect
-    c(drives.GetOutputPort("continuous_state"), split.get_input_port(0))
     c(wires.GetOutputPort("wire_forces"), forces.get_input_port(0))
     c(forces.get_output_port(0), drives.GetInputPort("wire_tension"))
-    c(split.get_output_port(0), wires.GetInputPort("drive_state"))
+    if drive_faults:
+        c(drives.GetOutputPort("state"), wires.GetInputPort("drive_state"))
+    else:
+        split = add("drive_state_split", Demultiplexer([2 * m, m]))
+        c(drives.GetOutputPort("continuous_state"), split.get_input_port(0))
+        c(split.get_output_port(0), wires.GetInputPort("drive_state"))
     c(aircraft.GetOutputPort("state"), wires.GetInputPort("aircraft_state"))
     c(forces.get_output_port(1), aircraft.GetInputPort("wire_wrench"))
     c(wind.GetOutputPort("aero_wrench"), aircraft.GetInputPort("aero_wrench"))
     if wind.HasInputPort("aircraft_state"):
         c(aircraft.GetOutputPort("state"), wind.GetInputPort("aircraft_state"))
     _feed_random_inputs(builder, wind, scenario)
+    if faults:  # after the wind's random sources, so that their seeds do not move
+        _add_faults(builder, scenario, rig, faults)
     builder.ExportInput(drives.GetInputPort("torque"), "torque")
     for name, (system, port) in RIG_OUTPUTS.items():
+        split_system, split_port = _SPLIT_OUTPUTS.get(name, ("", ""))
+        if split_system and builder.HasSubsystemNamed(split_system):
+            system, port = split_system, split_port
+        if not builder.HasSubsystemNamed(system):
+            continue
         source = builder.GetSubsystemByName(system)
         if source.HasOutputPort(port):
             builder.ExportOutput(source.GetOutputPort(port), name)
@@ -309,6 +365,51 @@ def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
     diagram = builder.Build()
     diagram.set_name("rig")
     return diagram
+
+
+def _add_faults(builder, scenario, rig, faults) -> None:
+    """The fault blocks ``fault_<k>``, their seeded random sources, the sums of their flag
+    outputs into the wires' and drives' fault inputs, the chain of sensor faults on the
+    drive state (exported as ``measured_drive_state``) and the ``fault_mux`` of their
+    ``fault_active`` outputs."""
+    m = rig.num_wires
+    c = builder.Connect
+    for k, (config, block) in enumerate(zip(scenario.faults, faults), start=1):
+        builder.AddNamedSystem(f"fault_{k}", block)
+        # Its random inputs (the only unconnected ones now), sampled at its noise period.
+        before = set(id(x) for x in builder.GetSystems())
+        if AddRandomInputs(float(getattr(config, "noise_period", FAULT_NOISE_PERIOD)), builder):
+            for (system, index), (source, _) in builder.connection_map().items():
+                if id(source) not in before and system is block:
+                    source.set_name(f"fault_{k}_{block.get_input_port(index).get_name()}_source")
+    for flag, (consumer, sum_name) in _FAULT_FLAGS.items():
+        target = builder.GetSubsystemByName(consumer)
+        if not target.HasInputPort(flag):
+            continue
+        sources = [b.GetOutputPort(flag) for b in faults if b.HasOutputPort(flag)]
+        if sources:
+            adder = builder.AddNamedSystem(sum_name, Adder(len(sources), m))
+            for j, port in enumerate(sources):
+                c(port, adder.get_input_port(j))
+            c(adder.get_output_port(), target.GetInputPort(flag))
+        else:
+            none = builder.AddNamedSystem(f"no_{sum_name}", ConstantVectorSource(np.zeros(m)))
+            c(none.get_output_port(), target.GetInputPort(flag))
+    reading = builder.GetSubsystemByName("drives").GetOutputPort("state")
+    for k, block in enumerate(faults, start=1):
+        if block.HasOutputPort("measured_drive_state") and not block.HasInputPort("drive_state"):
+            raise BlockError(f"fault block !{type(scenario.faults[k - 1]).__name__} (fault_{k}) "
+                             f"has an output 'measured_drive_state' but no input 'drive_state' "
+                             f"to read; the fault contract: {SLOTS['fault'].contract(m)}")
+        if block.HasInputPort("drive_state"):
+            c(reading, block.GetInputPort("drive_state"))
+        if block.HasOutputPort("measured_drive_state"):
+            reading = block.GetOutputPort("measured_drive_state")
+    if reading.get_system().get_name() != "drives":
+        builder.ExportOutput(reading, "measured_drive_state")
+    mux = builder.AddNamedSystem("fault_mux", Multiplexer([1] * len(faults)))
+    for j, block in enumerate(faults):
+        c(block.GetOutputPort("fault_active"), mux.get_input_port(j))
 
 
 def build_control(scenario: Scenario, rig: Rig) -> Diagram:
@@ -385,6 +486,10 @@ def _check_control(control, rig: Rig, origin: str) -> None:
                          f"{outputs}" + ("" if size is None else f" and 'torque' has size {size}"))
 
 
+#: Control part inputs fed by a rig output of another name.
+_RIG_SOURCE_OF = {"wind_estimate": "aero_wrench", "drive_state": "measured_drive_state"}
+
+
 def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
                   control: Optional[Callable[[Scenario, Rig], System]] = None,
                   callbacks: Iterable[Callable[[DiagramBuilder, DiagramParts], None]] = ()
@@ -398,7 +503,11 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
             (default :func:`build_control`); it needs an output ``torque`` (m), and its inputs
             named like rig outputs are connected to them (``wind_estimate`` to ``aero_wrench``).
         callbacks: ``callback(builder, parts)`` each, run before ``Build`` (``parts`` is a
-            :class:`DiagramParts`), to add and connect blocks.
+            :class:`DiagramParts`), to add and connect blocks (and log their outputs:
+            ``parts.logged[name] = port``).
+
+    With ``scenario.balance.enabled`` the balance part (:func:`cdpr_drake.balance.add_balance`)
+    is added before the callbacks run, its outputs logged.
 
     Every input port left unconnected is exported from the top diagram: under its own name
     when free, else as ``<system>_<port>``.
@@ -417,12 +526,17 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
     builder.Connect(control_part.GetOutputPort("torque"), rig_part.GetInputPort("torque"))
     for i in range(control_part.num_input_ports()):
         port = control_part.get_input_port(i)
-        source = "aero_wrench" if port.get_name() == "wind_estimate" else port.get_name()
+        source = _RIG_SOURCE_OF.get(port.get_name(), port.get_name())
+        if source == "measured_drive_state" and not rig_part.HasOutputPort(source):
+            source = "drive_state"  # no sensor fault: the controller reads the true state
         if rig_part.HasOutputPort(source):
             builder.Connect(rig_part.GetOutputPort(source), port)
-    systems = {**_subsystems(rig_part), **_subsystems(control_part),
+    # The rig's names win: a user's control part may hold a block called "aircraft" too.
+    systems = {**_subsystems(control_part), **_subsystems(rig_part),
                "rig": rig_part, "control": control_part}
     parts = DiagramParts(rig_part, control_part, systems, scenario, rig)
+    if scenario.balance.enabled:
+        add_balance(builder, parts)
     for callback in callbacks:
         callback(builder, parts)
 
@@ -433,6 +547,7 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
     logger, log_rows, mux = None, {}, None
     if log:
         logger, log_rows, mux = _add_logger(builder, rig_part, control_part, scenario.log_period,
+                                            parts.logged,
                                             periodic=scenario.log_mode == "periodic")
     _export_unconnected_inputs(builder, set(), prefix_all=False)
     diagram = builder.Build()
@@ -443,9 +558,10 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
                              _random_sources(diagram), dense)
 
 
-def _add_logger(builder, rig_part, control_part, log_period, periodic=True):
-    """One Multiplexer ("log_mux") of every output of the two parts, into one VectorLogSink
-    when ``periodic`` (else the mux alone, for a DenseLog): (logger or None, rows, mux)."""
+def _add_logger(builder, rig_part, control_part, log_period, extra, periodic=True):
+    """One Multiplexer ("log_mux") of every output of the two parts and the ``extra``
+    {name: output port} signals, into one VectorLogSink when ``periodic`` (else the mux
+    alone, for a DenseLog): (logger or None, rows, mux)."""
     parts = {"rig": rig_part, "control": control_part}
     signals = {name: (part, port) for name, (part, port) in LOGGED_SIGNALS.items()
                if parts[part].HasOutputPort(port)}
@@ -461,6 +577,12 @@ def _add_logger(builder, rig_part, control_part, log_period, periodic=True):
                 f"{part_name}_{port.get_name()}")
             signals[name] = key
     ports = [parts[part].GetOutputPort(port) for part, port in signals.values()]
+    for name, port in extra.items():
+        if name in signals:
+            raise BlockError(f"build_diagram: a callback logs a signal named {name!r}, which "
+                             f"is logged already; give it another name")
+        signals[name] = None
+        ports.append(port)
     mux = builder.AddNamedSystem("log_mux", Multiplexer([p.size() for p in ports]))
     log_rows, start = {}, 0
     for i, (name, port) in enumerate(zip(signals, ports)):

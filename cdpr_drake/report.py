@@ -19,9 +19,13 @@ Definitions (SI units throughout):
 * RMS improvement of the stiffness criterion over minimum tension, in percent:
   100 (RMS_min_tension - RMS_stiffness) / RMS_min_tension (positive = smaller error
   with the stiffness criterion), as the paper's 31.44 %, 25 %, 18 %.
+* Run health: the summary's ``health`` holds each run's verdict (:mod:`cdpr_drake.health`).
+  The report opens with it; when a run's verdict is ``fail`` the comparison table and its
+  note are not shown (a sentence says which run failed and why instead). The README
+  section shows the verdicts only when one is not ``ok``.
 
-Figures are written with matplotlib's Agg canvas (no pyplot state), all of size
-``FIGURE_SIZE`` inches at ``FIGURE_DPI`` (800 x 600 pixels).
+The main job's figures are :mod:`cdpr_drake.plots`'s (the ones ``cdpr-drake plot`` draws
+for any saved run), under the paper's figure names (:func:`make_figures`).
 """
 
 import json
@@ -31,13 +35,23 @@ import tempfile
 
 import numpy as np
 
+from cdpr_drake import formulas, plots
+from cdpr_drake.plots import FIGURE_DPI, FIGURE_SIZE  # noqa: F401 (re-exported)
+
 __all__ = [
     "PAPER_VALUES", "PAPER_IMPROVEMENT_PERCENT", "CRITERION_LABELS", "METRIC_KEYS",
-    "FIGURE_SIZE", "FIGURE_DPI", "README_START", "README_END",
+    "FIGURE_SIZE", "FIGURE_DPI", "FIGURE_FILES", "README_START", "README_END",
     "rotation_matrices", "tracking_errors", "stiffness_series", "run_metrics",
+    "format_run_summary",
     "improvement_percent", "compare_criteria",
     "format_results_table", "render_note", "render_readme_section", "update_readme",
     "format_sensitivity_table", "render_report", "make_figures", "write_json",
+    "render_health", "failed_runs",
+    "BALANCE_README_START", "BALANCE_README_END", "BALANCE_KEYS", "balance_errors",
+    "aero_ranges", "balance_metrics", "balance_summary_keys", "format_balance_table",
+    "render_balance_note", "render_balance_section", "format_balance_sweep_table",
+    "format_balance_airspeed_table", "balance_figure", "render_balance_report",
+    "translational_kg_range",
 ]
 
 #: The paper's Section 6 numbers (SI).
@@ -62,8 +76,6 @@ METRIC_KEYS = ("k_beta_beta_min", "k_beta_beta_max", "k_xx_min", "k_xx_max", "k_
                "k_zz_max", "pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms",
                "z_err_max", "z_err_rms", "tension_min", "tension_max", "torque_abs_max")
 
-FIGURE_SIZE = (8.0, 6.0)  # inches
-FIGURE_DPI = 100
 
 README_START = "<!-- results-table:start -->"
 README_END = "<!-- results-table:end -->"
@@ -77,20 +89,11 @@ _COLORS = {"stiffness": "tab:blue", "min_tension": "tab:orange", "paper": "tab:g
 # ---------------------------------------------------------------------------
 
 def rotation_matrices(quaternions) -> np.ndarray:
-    """(n, 3, 3) rotation matrices from (n, 4) quaternions [w, x, y, z] (normalised here)."""
-    q = np.asarray(quaternions, float)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
+    """(n, 3, 3) rotation matrices from (n, 4) quaternions [w, x, y, z] (normalised here;
+    :func:`cdpr_drake.formulas.rotation_matrix` pose by pose)."""
+    q = np.ascontiguousarray(quaternions, dtype=float)
     R = np.empty((len(q), 3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - w * z)
-    R[:, 0, 2] = 2 * (x * z + w * y)
-    R[:, 1, 0] = 2 * (x * y + w * z)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - w * x)
-    R[:, 2, 0] = 2 * (x * z - w * y)
-    R[:, 2, 1] = 2 * (y * z + w * x)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    formulas.rotations_of_quaternions(q, R)
     return R
 
 
@@ -178,6 +181,76 @@ def run_metrics(results, rig, k_desired=None, k_actual=None) -> dict:
     m["samples"] = int(len(results.time))
     m["duration"] = float(results.time[-1] - results.time[0])
     return m
+
+
+def _health_verdict(results):
+    """The verdict of ``results.health`` (a dict or an object with ``verdict``, or a string),
+    None when the results have none."""
+    health = getattr(results, "health", None)
+    if health is None:
+        return None
+    if isinstance(health, dict):
+        verdict = health.get("verdict", health.get("status"))
+        detail = health.get("summary") or health.get("message")
+    else:
+        verdict = getattr(health, "verdict", None)
+        detail = getattr(health, "summary", None)
+        verdict = health if verdict is None and isinstance(health, str) else verdict
+    if verdict is None:
+        return str(health)
+    return f"{verdict}" + (f" ({detail})" if detail else "")
+
+
+def format_run_summary(results, rig) -> str:
+    """A short text summary of one run (what ``cdpr-drake simulate`` prints): the tracking
+    errors (max |e| and RMS, actual minus desired, as :func:`tracking_errors`) of pitch [mrad],
+    x and z of O' [mm]; the desired and actual tension ranges [N] and the motor torque
+    command range [N m] against the rig's limits; the health verdict when ``results`` has
+    one. Signals the run did not log are named as missing."""
+    stats = results.stats or {}
+    duration = float(results.time[-1] - results.time[0]) if len(results.time) else 0.0
+    head = f"{duration:g} s simulated"
+    if stats.get("wall_time"):
+        head += (f" in {stats['wall_time']:.2f} s ({stats.get('realtime_factor', 0.0):.1f}x "
+                 f"real time, {stats.get('derivative_evaluations', 0)} derivative evaluations)")
+    lines = [head]
+    needed = ("aircraft_rpy", "desired_rpy", "aircraft_state", "desired_motion")
+    missing = [name for name in needed if name not in results.signals]
+    if missing:
+        lines.append(f"tracking errors: not available (no {', '.join(missing)} logged)")
+    else:
+        err = tracking_errors(results)
+        lines.append("tracking error (actual - desired)    max |e|        RMS")
+        for key, label, scale in (("pitch", "pitch [mrad]", 1e3), ("x", "x of O' [mm]", 1e3),
+                                  ("z", "z of O' [mm]", 1e3)):
+            e = scale * err[key]
+            lines.append(f"  {label:<32} {np.max(np.abs(e)):>9.4g} {_rms(e):>10.4g}")
+    t_min, t_max = float(np.min(rig.t_min)), float(np.max(rig.t_max))
+    for name, label in (("desired_tension", "desired tension"), ("wire_tension",
+                                                                 "actual tension")):
+        if name not in results.signals:
+            lines.append(f"{label}: not logged")
+            continue
+        lo, hi = float(results[name].min()), float(results[name].max())
+        inside = lo >= t_min - 1e-6 and hi <= t_max + 1e-6
+        lines.append(f"{label + ' [N]':<20} {lo:9.1f} .. {hi:<9.1f} limits [{t_min:g}, "
+                     f"{t_max:g}]: {'inside' if inside else 'OUTSIDE'}")
+    if "torque_command" in results.signals:
+        tau = float(np.min(np.minimum(np.abs(rig.tau_min), np.abs(rig.tau_max))))
+        lo, hi = float(results["torque_command"].min()), float(results["torque_command"].max())
+        inside = max(abs(lo), abs(hi)) <= tau + 1e-9
+        lines.append(f"{'torque command [N m]':<20} {lo:9.3g} .. {hi:<9.3g} limits ±{tau:g}: "
+                     f"{'inside' if inside else 'OUTSIDE (saturated in the drives)'}")
+    else:
+        lines.append("torque command: not logged")
+    if "wire_slack" in results.signals:
+        slack = int(np.count_nonzero(np.any(results["wire_slack"] > 0.5, axis=1)))
+        if slack:
+            lines.append(f"slack wire in {slack} of {len(results.time)} samples")
+    verdict = _health_verdict(results)
+    if verdict is not None:
+        lines.append(f"health: {verdict}")
+    return "\n".join(lines)
 
 
 def improvement_percent(baseline, improved) -> float:
@@ -382,6 +455,34 @@ def render_note(summary) -> str:
     return "\n".join(lines)
 
 
+def failed_runs(summary) -> dict:
+    """``{run key: health entry}`` of the runs whose verdict is ``fail``."""
+    return {k: h for k, h in (summary.get("health") or {}).items() if h.get("verdict") == "fail"}
+
+
+def render_health(summary) -> list:
+    """Markdown lines: each run's health verdict and the rules that fired."""
+    health = summary.get("health") or {}
+    if not health:
+        return []
+    verdicts = ", ".join(f"{CRITERION_LABELS.get(k, k)} **{h['verdict']}**"
+                         for k, h in health.items())
+    lines = [f"*Run health* (`health.json` in each run's log folder): {verdicts}."]
+    for key, h in health.items():
+        for check in h["checks"]:
+            if check["level"] != "ok":
+                lines.append(f"- {CRITERION_LABELS.get(key, key)}: {check['level']} "
+                             f"`{check['name']}`: {check['message']} ({check['rule']})")
+    failed = failed_runs(summary)
+    if failed:
+        names = ", ".join(CRITERION_LABELS.get(k, k) for k in failed)
+        lines += ["", f"**The comparison table is not shown: the run(s) {names} failed their "
+                      f"health checks**, so their numbers do not describe the suspension "
+                      f"working as intended. Fix the scenario (or the limits in its "
+                      f"`health:` section) and run again; the logs are kept for diagnosis."]
+    return lines
+
+
 def _smaller(ours, axis) -> str:
     """'N x smaller' for one RMS error of ours against the paper's stiffness column."""
     paper = PAPER_VALUES["stiffness"][f"{axis}_err_rms"]
@@ -392,19 +493,28 @@ def _smaller(ours, axis) -> str:
 def render_readme_section(summary, results_dir="results", image=None) -> str:
     """The Markdown block the README shows between the results-table markers.
 
-    ``results_dir``: the results folder relative to the README (for the figure links);
-    ``image``: a committed figure (path relative to the README) shown under the table.
+    ``results_dir``: the results folder the text names (``make run``'s); it is named, never
+    linked, since it is not committed. ``image``: a committed figure (path relative to the
+    README) shown under the table.
     """
     figs = summary.get("figures", {})
-    links = " · ".join(f"[{name}]({results_dir}/{path})" for name, path in figs.items())
     text = [f"Section 6 experiment as run by `cdpr-drake run` (scenario "
             f"`{summary['scenario']['name']}`; regenerate with "
-            f"`cdpr-drake run --update-readme README.md`).", "",
-            format_results_table(summary), "", render_note(summary)]
+            f"`cdpr-drake run --update-readme README.md`).", ""]
+    health = summary.get("health") or {}
+    if any(h.get("verdict") != "ok" for h in health.values()):
+        text += render_health(summary) + [""]
+    if not failed_runs(summary):
+        text += [format_results_table(summary), "", render_note(summary)]
     if image:
         text += ["", f"![Pitch angle and pitch error, both criteria (Fig. 8)]({image})"]
     if figs:
-        text += ["", "All figures after `make run`: " + links]
+        names = ", ".join(f"`{os.path.basename(path)}`" for path in figs.values())
+        logs = " ".join(f"{results_dir}/{path}" for key, path in
+                        summary.get("logs", {}).items() if key in ("stiffness", "min_tension"))
+        text += ["", f"`make run` writes every figure into `{results_dir}/figures/` ({names}); "
+                 f"`cdpr-drake plot {logs or results_dir + '/logs/stiffness'} --output DIR` "
+                 f"draws them again from the saved logs."]
     return "\n".join(text) + "\n"
 
 
@@ -479,11 +589,17 @@ def _format_paper_algorithm(pa) -> str:
 
 def render_report(summary) -> str:
     """The full Markdown report: table, note, paper algorithm, sensitivity, files."""
-    out = ["# Section 6 experiment: stiffness criterion vs minimum tension", "",
-           format_results_table(summary), "", render_note(summary), ""]
+    out = ["# Section 6 experiment: stiffness criterion vs minimum tension", ""]
+    health = render_health(summary)
+    if health:
+        out += health + [""]
+    if not failed_runs(summary):
+        out += [format_results_table(summary), "", render_note(summary), ""]
     if "paper_algorithm" in summary:
         out += ["## The paper's fast algorithm (Steps 1-4) against the stiffness LP", "",
                 _format_paper_algorithm(summary["paper_algorithm"]), ""]
+    if "balance" in summary:
+        out += render_balance_report(summary)
     if summary.get("sensitivity"):
         out += ["## Sensitivity (same comparison, other winds)", "",
                 "Gains are min … max along the run of 100 (K_stiffness / K_min-tension − 1) "
@@ -505,189 +621,54 @@ def render_report(summary) -> str:
 # Figures
 # ---------------------------------------------------------------------------
 
-def _figure(nrows, ncols=1):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=FIGURE_SIZE, dpi=FIGURE_DPI)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False)[:, 0]
-    return fig, axes
-
-
-def _save(fig, path):
-    fig.tight_layout()
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=FIGURE_DPI, format="png")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
-
-
-def _limit_lines(ax, data, t_min, t_max):
-    lo, hi = float(np.min(data)), float(np.max(data))
-    span = max(hi - lo, 1e-9)
-    for value, label in ((t_min, "t_min"), (t_max, "t_max")):
-        if lo - 0.5 * span <= value <= hi + 0.5 * span:
-            ax.axhline(value, color="0.5", ls=":", lw=1.0, zorder=0)
-            ax.annotate(label, (0.995, value), xycoords=("axes fraction", "data"),
-                        ha="right", va="bottom", fontsize=8)
-
-
-def _tension_figure(res, rig, title, path):
-    fig, (ax1, ax2) = _figure(2)
-    names = list(rig.wire_names)
-    for data, ax, what in ((res["desired_tension"], ax1, "desired (optimiser output)"),
-                           (res["wire_tension"], ax2, "actual (elastic wires)")):
-        for i, name in enumerate(names):
-            ax.plot(res.time, data[:, i], lw=1.2, label=name,
-                    ls="-" if i % 2 == 0 else "--")
-        _limit_lines(ax, data, float(np.min(rig.t_min)), float(np.max(rig.t_max)))
-        ax.set_ylabel("tension [N]")
-        ax.set_title(f"{title}: {what}", fontsize=10)
-        ax.grid(True, alpha=0.3)
-    ax1.legend(ncol=4, fontsize=8, loc="best")
-    ax2.set_xlabel("time [s]")
-    return _save(fig, path)
-
-
-def _stiffness_figure(runs, k_desired, k_actual, path):
-    fig, axes = _figure(3)
-    units = ("K_XX [N/m]", "K_ZZ [N/m]", "K_ββ [N m/rad]")
-    for j, ax in enumerate(axes):
-        for key in ("stiffness", "min_tension"):
-            t = runs[key].time
-            ax.plot(t, k_desired[key][:, j], color=_COLORS[key], lw=1.6,
-                    label=f"{CRITERION_LABELS[key]}, desired pose & tensions")
-            ax.plot(t, k_actual[key][:, j], color=_COLORS[key], lw=0.9, ls="--",
-                    label=f"{CRITERION_LABELS[key]}, actual pose & tensions")
-        ax.set_ylabel(units[j])
-        ax.grid(True, alpha=0.3)
-        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useOffset=False)
-    axes[0].set_title("Stiffness along the manoeuvre (Figs. 5 and 7)", fontsize=10)
-    axes[0].legend(fontsize=7, loc="best")
-    axes[-1].set_xlabel("time [s]")
-    return _save(fig, path)
-
-
-def _pitch_figure(runs, errors, path):
-    fig, (ax1, ax2) = _figure(2)
-    ref = runs["stiffness"]
-    ax1.plot(ref.time, ref.column("desired_rpy", "pitch"), "k--", lw=2.2, label="desired β_d")
-    for key in ("stiffness", "min_tension"):
-        ax1.plot(runs[key].time, runs[key].column("aircraft_rpy", "pitch"), color=_COLORS[key],
-                 lw=1.0, label=CRITERION_LABELS[key])
-        ax2.plot(runs[key].time, 1e3 * errors[key]["pitch"], color=_COLORS[key], lw=1.0,
-                 label=CRITERION_LABELS[key])
-    ax1.set_ylabel("pitch angle β [rad]")
-    ax1.set_title("Pitch angle (Fig. 8)", fontsize=10)
-    ax2.set_ylabel("pitch error β − β_d [mrad]")
-    ax2.set_xlabel("time [s]")
-    for ax in (ax1, ax2):
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
-    return _save(fig, path)
-
-
-def _position_figure(runs, errors, path):
-    fig, (ax1, ax2) = _figure(2)
-    for key in ("stiffness", "min_tension"):
-        ax1.plot(runs[key].time, 1e3 * errors[key]["x"], color=_COLORS[key], lw=1.0,
-                 label=CRITERION_LABELS[key])
-        ax2.plot(runs[key].time, 1e3 * errors[key]["z"], color=_COLORS[key], lw=1.0,
-                 label=CRITERION_LABELS[key])
-    ax1.set_ylabel("X error x − x_d [mm]")
-    ax2.set_ylabel("Z error z − z_d [mm]")
-    ax1.set_title("Position error of O' (Fig. 9)", fontsize=10)
-    ax2.set_xlabel("time [s]")
-    for ax in (ax1, ax2):
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
-    return _save(fig, path)
-
-
-def _wind_figure(runs, path):
-    fig, (ax1, ax2) = _figure(2)
-    comps = (("fx", "F_x"), ("fy", "F_y"), ("fz", "F_z")), (("mx", "M_x"), ("my", "M_y"),
-                                                             ("mz", "M_z"))
-    styles = {"stiffness": "-", "min_tension": "--"}
-    colors = ("tab:red", "tab:green", "tab:purple")
-    for key in ("stiffness", "min_tension"):
-        res = runs[key]
-        for ax, group in zip((ax1, ax2), comps):
-            for (col, label), color in zip(group, colors):
-                ax.plot(res.time, res.column("aero_wrench", col), color=color, ls=styles[key],
-                        lw=1.0, label=f"{label}, {CRITERION_LABELS[key]}")
-    ax1.set_ylabel("aerodynamic force [N]")
-    ax2.set_ylabel("moment about O' [N m]")
-    ax1.set_title("Wind wrench on the model (world frame)", fontsize=10)
-    ax2.set_xlabel("time [s]")
-    for ax in (ax1, ax2):
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, ncol=2, loc="best")
-    return _save(fig, path)
-
-
-def _torque_figure(runs, rig, path):
-    fig, axes = _figure(2)
-    tau = float(np.min(np.minimum(np.abs(rig.tau_min), np.abs(rig.tau_max))))
-    for ax, key in zip(axes, ("stiffness", "min_tension")):
-        res = runs[key]
-        for i, name in enumerate(rig.wire_names):
-            ax.plot(res.time, res["torque_command"][:, i], lw=1.0, label=name,
-                    ls="-" if i % 2 == 0 else "--")
-        data = res["torque_command"]
-        lo, hi = float(data.min()), float(data.max())
-        span = max(hi - lo, 1e-9)
-        for v in (-tau, tau):
-            if lo - 0.5 * span <= v <= hi + 0.5 * span:
-                ax.axhline(v, color="0.5", ls=":", lw=1.0, zorder=0)
-        ax.set_ylabel("motor torque [N m]")
-        ax.set_title(f"Motor torque command, {CRITERION_LABELS[key]} (limit ±{tau:g} N m)",
-                     fontsize=10)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(ncol=4, fontsize=8, loc="best")
-    axes[-1].set_xlabel("time [s]")
-    return _save(fig, path)
+#: The main job's figures: name -> file in the figures folder.
+FIGURE_FILES = {
+    "fig4_tension_stiffness": "fig4_tension_stiffness.png",
+    "fig6_tension_min_tension": "fig6_tension_min_tension.png",
+    "fig5_7_stiffness": "fig5_7_stiffness.png",
+    "fig8_pitch": "fig8_pitch.png",
+    "fig9_position_error": "fig9_position_error.png",
+    "wind_wrench": "wind_wrench.png",
+    "motor_torque": "motor_torque.png",
+}
 
 
 def make_figures(runs, rig, folder, k_desired=None, k_actual=None) -> dict:
-    """Write the PNG figures into ``folder``; return {name: path relative to ``folder``}.
+    """Write the main job's PNG figures into ``folder``; return {name: path relative to
+    ``folder``} (:data:`FIGURE_FILES`), drawn by :mod:`cdpr_drake.plots` (the figures
+    ``cdpr-drake plot`` draws, under the paper's figure names).
 
     ``runs``: {"stiffness": Results, "min_tension": Results}; ``k_desired``/``k_actual``:
     {key: stiffness_series} (computed when None).
     """
+    from cdpr_drake import plots
+
+    missing = [key for key in ("stiffness", "min_tension") if key not in runs]
+    if missing:
+        raise ValueError(f"make_figures compares the stiffness and min_tension runs; {missing} "
+                         f"missing from runs {sorted(runs)} (for any runs use "
+                         f"cdpr_drake.plots.plot_runs or `cdpr-drake plot`)")
     os.makedirs(folder, exist_ok=True)
-    if k_desired is None:
-        k_desired = {k: stiffness_series(runs[k], rig, "desired") for k in runs}
-    if k_actual is None:
-        k_actual = {k: stiffness_series(runs[k], rig, "actual") for k in runs}
-    errors = {k: tracking_errors(runs[k]) for k in ("stiffness", "min_tension")}
-    files = {
-        "fig4_tension_stiffness": "fig4_tension_stiffness.png",
-        "fig6_tension_min_tension": "fig6_tension_min_tension.png",
-        "fig5_7_stiffness": "fig5_7_stiffness.png",
-        "fig8_pitch": "fig8_pitch.png",
-        "fig9_position_error": "fig9_position_error.png",
-        "wind_wrench": "wind_wrench.png",
-        "motor_torque": "motor_torque.png",
-    }
-    p = {k: os.path.join(folder, v) for k, v in files.items()}
-    _tension_figure(runs["stiffness"], rig, "Stiffness criterion (Fig. 4)",
-                    p["fig4_tension_stiffness"])
-    _tension_figure(runs["min_tension"], rig, "Minimum-tension criterion (Fig. 6)",
-                    p["fig6_tension_min_tension"])
-    _stiffness_figure(runs, k_desired, k_actual, p["fig5_7_stiffness"])
-    _pitch_figure(runs, errors, p["fig8_pitch"])
-    _position_figure(runs, errors, p["fig9_position_error"])
-    _wind_figure(runs, p["wind_wrench"])
-    _torque_figure(runs, rig, p["motor_torque"])
-    return files
+    keys = ("stiffness", "min_tension")
+    labelled = {CRITERION_LABELS[k]: runs[k] for k in keys}
+    colors = {CRITERION_LABELS[k]: _COLORS[k] for k in keys}
+
+    def by_label(series):
+        return None if series is None else {CRITERION_LABELS[k]: series[k] for k in keys
+                                            if k in series}
+
+    p = {k: os.path.join(folder, v) for k, v in FIGURE_FILES.items()}
+    plots.tension_figure(runs["stiffness"], rig, p["fig4_tension_stiffness"],
+                         "Stiffness criterion (Fig. 4)")
+    plots.tension_figure(runs["min_tension"], rig, p["fig6_tension_min_tension"],
+                         "Minimum-tension criterion (Fig. 6)")
+    plots.stiffness_figure(labelled, rig, p["fig5_7_stiffness"], colors,
+                           by_label(k_desired), by_label(k_actual))
+    plots.pitch_figure(labelled, p["fig8_pitch"], colors)
+    plots.position_error_figure(labelled, p["fig9_position_error"], colors)
+    plots.wind_figure(labelled, p["wind_wrench"])
+    plots.torque_figure(labelled, rig, p["motor_torque"])
+    return dict(FIGURE_FILES)
 
 
 # ---------------------------------------------------------------------------
@@ -723,3 +704,368 @@ def write_json(path, data) -> str:
         return x
     _atomic_text(path, json.dumps(clean(data), indent=1, ensure_ascii=False) + "\n")
     return path
+
+
+# ---------------------------------------------------------------------------
+# The balance: the aerodynamic load measured from the wire tensions (docs/model.md §14)
+# ---------------------------------------------------------------------------
+#
+# Errors are estimated minus true (the wind block's ``aero_wrench``), at the run's sample
+# times from ``settle_time`` on (the wind starts on a body balanced without it, docs/model.md
+# §9.3, and the wire mode rings for the first ~0.3 s, §11: then the wind is carried by the
+# body's inertia, which the balance does not measure). Force and moment errors are the norms
+# of the error vectors [N], [N m] (moment about O', world); "RMS" is over the samples of the
+# window, "max" the largest. A load's *range* is the largest span (max - min over the window)
+# of its three components: the lift's for the force, the pitching moment's for the moment.
+
+BALANCE_README_START = "<!-- balance-table:start -->"
+BALANCE_README_END = "<!-- balance-table:end -->"
+BALANCE_SENSOR_LABELS = {"ideal": "ideal sensors", "realistic": "realistic sensors",
+                         "realistic_tared": "realistic, wind-off tare"}
+BALANCE_ESTIMATOR_LABELS = {"fk": "forward kinematics", "desired": "desired pose",
+                            "fk_no_stretch": "FK without stretch compensation",
+                            "fk_filtered": "FK, filtered-difference V and A"}
+#: The summary keys of each criterion entry (realistic sensors; ``..._ideal`` ideal ones).
+BALANCE_KEYS = tuple(f"balance_{q}_err_{s}_{p}" for p in ("fk", "desired")
+                     for q in ("force", "moment") for s in ("rms", "max")) + (
+    "aero_force_range", "aero_moment_range")
+
+
+def _balance_window(time, settle_time):
+    window = np.asarray(time) >= settle_time - 1e-9
+    if not np.any(window):
+        raise ValueError(f"the run ends at {time[-1]:g} s, before the balance's settle time "
+                         f"{settle_time:g} s: run longer or settle earlier")
+    return window
+
+
+def _rotation_angles(Ra, Rb):
+    """Angles [rad] of Ra Rb^T, (n, 3, 3) each: atan2(|sin|, cos), accurate near zero."""
+    D = Ra @ np.transpose(Rb, (0, 2, 1))
+    s = 0.5 * np.stack([D[:, 2, 1] - D[:, 1, 2], D[:, 0, 2] - D[:, 2, 0],
+                        D[:, 1, 0] - D[:, 0, 1]], axis=1)
+    return np.arctan2(np.linalg.norm(s, axis=1), 0.5 * (np.trace(D, axis1=1, axis2=2) - 1.0))
+
+
+def balance_errors(results, time, wrench, motion, settle_time) -> dict:
+    """Errors of one estimate ``wrench`` (n, 6), with the ``motion`` (n, 19) it used, held
+    at the sample times ``time`` (the first n of ``results``), against the run's true
+    load and actual pose, over the window from ``settle_time``."""
+    n = len(time)
+    window = _balance_window(time, settle_time)
+    truth = results["aero_wrench"][:n][window]
+    e = np.asarray(wrench)[window] - truth
+    force, moment = np.linalg.norm(e[:, :3], axis=1), np.linalg.norm(e[:, 3:], axis=1)
+    state = results["aircraft_state"][:n][window]
+    motion = np.asarray(motion)[window]
+    position = np.linalg.norm(motion[:, :3] - state[:, :3], axis=1)
+    rotation = _rotation_angles(rotation_matrices(motion[:, 3:7]),
+                                rotation_matrices(state[:, 3:7]))
+    return {"force_err_rms": _rms(force), "force_err_max": float(force.max()),
+            "moment_err_rms": _rms(moment), "moment_err_max": float(moment.max()),
+            "force_err_max_per_axis": np.abs(e[:, :3]).max(0).tolist(),
+            "moment_err_max_per_axis": np.abs(e[:, 3:]).max(0).tolist(),
+            "position_err_max": float(position.max()), "rotation_err_max": float(rotation.max())}
+
+
+def aero_ranges(results, time, settle_time) -> dict:
+    """The true load over the window: per-component spans and the two ranges [N], [N m]."""
+    window = _balance_window(time, settle_time)
+    truth = results["aero_wrench"][:len(time)][window]
+    span = truth.max(0) - truth.min(0)
+    return {"aero_force_range": float(span[:3].max()), "aero_moment_range": float(span[3:].max()),
+            "aero_force_span": span[:3].tolist(), "aero_moment_span": span[3:].tolist(),
+            "aero_min": truth.min(0).tolist(), "aero_max": truth.max(0).tolist()}
+
+
+def balance_metrics(results, replay, settle_time) -> dict:
+    """The balance entry of one run: the window, :func:`aero_ranges`, and per sensor set and
+    estimator of ``replay`` (a :class:`cdpr_drake.balance.BalanceReplay`)
+    :func:`balance_errors`."""
+    time = replay.time
+    entry = {"window": [float(settle_time), float(time[-1])],
+             **aero_ranges(results, time, settle_time)}
+    for sensors, estimates in replay.wrench.items():
+        entry[sensors] = {name: balance_errors(results, time, wrench,
+                                               replay.motion[sensors][name], settle_time)
+                          for name, wrench in estimates.items()}
+    return entry
+
+
+def balance_summary_keys(entry) -> dict:
+    """The :data:`BALANCE_KEYS` of one criterion's balance entry (realistic sensors), and the
+    same with ``_ideal`` for ideal sensors and ``_tared`` for realistic ones with the wind-off
+    tare subtracted."""
+    keys = {}
+    for sensors, suffix in (("realistic", ""), ("ideal", "_ideal"), ("realistic_tared", "_tared")):
+        if sensors not in entry:
+            continue
+        for key in BALANCE_KEYS[:-2]:
+            _, q, _, stat, source = key.split("_", 4)
+            keys[key + suffix] = entry[sensors][source][f"{q}_err_{stat}"]
+    keys["aero_force_range"] = entry["aero_force_range"]
+    keys["aero_moment_range"] = entry["aero_moment_range"]
+    return keys
+
+
+def _pair(entry, what):
+    return f"{_g(entry[f'{what}_err_rms'])} / {_g(entry[f'{what}_err_max'])}"
+
+
+def format_balance_table(balance) -> str:
+    """The Markdown table "measured load vs true load" of the summary's ``balance`` entry:
+    one column per criterion and sensor set, one row per estimate and error."""
+    sets = [s for s in ("ideal", "realistic", "realistic_tared") if s in balance["stiffness"]]
+    columns = [(c, s) for c in ("stiffness", "min_tension") for s in sets]
+    header = ("| Measured load vs true load (RMS / max) | "
+              + " | ".join(f"{CRITERION_LABELS[c]}, {BALANCE_SENSOR_LABELS[s]}"
+                           for c, s in columns) + " |\n|---|" + "---:|" * len(columns))
+
+    def cells(source, cell):
+        out = []
+        for c, s in columns:
+            entry = balance[c][s].get(source)
+            out.append("—" if entry is None else cell(entry, balance[c]))
+        return out
+
+    rows = []
+    for source in ("fk", "desired", "fk_filtered", "fk_no_stretch"):
+        if source not in balance["stiffness"]["ideal"]:
+            continue
+        label = BALANCE_ESTIMATOR_LABELS[source]
+        rows.append((f"Force error [N], {label}", cells(source, lambda e, b: _pair(e, "force"))))
+        if source in ("fk", "desired"):
+            rows.append((f"Moment error [N m], {label}",
+                         cells(source, lambda e, b: _pair(e, "moment"))))
+            rows.append((f"Max force error / force range [%], {label}", cells(
+                source, lambda e, b: f"{100 * e['force_err_max'] / b['aero_force_range']:.2g}")))
+        if source != "desired":
+            rows.append((f"Max position error [µm], {label}", cells(
+                source, lambda e, b: f"{1e6 * e['position_err_max']:.2g}")))
+    return header + "\n" + "\n".join(f"| {label} | " + " | ".join(c) + " |"
+                                      for label, c in rows)
+
+
+def _times(a, b):
+    """'N x' for a / b."""
+    if not (b > 0 and math.isfinite(a)):
+        return "n/a"
+    return f"{a / b:.2g}x"
+
+
+def _kg(entry):
+    lo, hi = entry["kg_translational_range"]
+    return f"{lo / 1e3:.2g}–{hi / 1e3:.2g} N/mm"
+
+
+def translational_kg_range(results, rig, step=50) -> list:
+    """[min, max] [N/m] of the eigenvalues of the translational block of K_g (docs/model.md
+    §7.2, symmetric part) at the desired pose with the desired tensions, every ``step``-th
+    logged sample: the force error per metre of pose error at fixed tensions (§14)."""
+    from cdpr_drake.kinematics import wire_geometry
+    from cdpr_drake.stiffness import geometric_stiffness
+
+    motion, tensions = results["desired_motion"], results["desired_tension"]
+    rotations = rotation_matrices(motion[::step, 3:7])
+    values = []
+    for R, p, t in zip(rotations, motion[::step, :3], tensions[::step]):
+        block = geometric_stiffness(wire_geometry(rig, p, R), t)[:3, :3]
+        values.extend(np.linalg.eigvalsh(0.5 * (block + block.T)))
+    return [float(min(values)), float(max(values))]
+
+
+def render_balance_note(balance) -> str:
+    """What the table says, from its numbers: the ideal case against the 2 % of the force range,
+    the cost of the desired pose, and whether the stiffness criterion improves the measured
+    loads."""
+    s, m = balance["stiffness"], balance["min_tension"]
+    window = s["window"]
+    lines = [
+        f"*How.* The suspension as a balance (docs/model.md §14): W_aero = M A + b − W_g − J t "
+        f"from the measured tensions t, at the pose of forward kinematics (FK: wire lengths "
+        f"from the encoders, stretched by the measured tensions) or the desired pose, V and A "
+        f"from the desired motion. Estimated offline on the logs of the runs above "
+        f"(`cdpr_drake.balance.replay_balance`), compared with the wind block's true wrench "
+        f"over {window[0]:g}–{window[1]:g} s (the wind starts on a body balanced without it, and "
+        f"the wire mode rings for ~0.3 s: that load is carried by the body's inertia). True "
+        f"load there: lift span {s['aero_force_range']:.1f} N, pitching-moment span "
+        f"{s['aero_moment_range']:.2f} N m. *Ideal sensors*: exact tensions and motor angles; "
+        f"*realistic*: {balance.get('realistic_description', 'see summary.json')}.",
+        ""]
+    ideal = max(100 * e["ideal"]["fk"]["force_err_max"] / e["aero_force_range"] for e in (s, m))
+    lines.append(
+        f"*Ideal sensors, FK pose*: the largest force error is {ideal:.2g} % of the force range "
+        f"({'within' if ideal <= 2.0 else '**outside**'} 2 %) with either criterion; what is left "
+        f"is the body's vibration (the accelerations are the desired ones). With the *desired "
+        f"pose* the stiffness criterion's force error is "
+        f"{_times(s['ideal']['desired']['force_err_rms'], m['ideal']['desired']['force_err_rms'])} "
+        f"minimum tension's (RMS {_g(s['ideal']['desired']['force_err_rms'])} vs "
+        f"{_g(m['ideal']['desired']['force_err_rms'])} N): at fixed tensions a pose error δX "
+        f"moves −J t by K_g δX, and K_g grows with the tension: the eigenvalues of its "
+        f"translational block along the run are {_kg(s)} (stiffness) and {_kg(m)} (minimum "
+        f"tension). Without stretch compensation the FK pose is off by "
+        f"{1e3 * s['ideal']['fk_no_stretch']['position_err_max']:.2g} mm (stiffness) and "
+        f"{1e3 * m['ideal']['fk_no_stretch']['position_err_max']:.2g} mm (minimum tension).")
+    lines.append("")
+    rms = {(c, k): balance[c][k]["fk"]["force_err_rms"]
+           for c in ("stiffness", "min_tension") for k in ("ideal", "realistic")}
+    text = (f"*Realistic sensors*: FK force RMS {_g(rms['stiffness', 'realistic'])} N "
+            f"(stiffness) vs {_g(rms['min_tension', 'realistic'])} N (minimum tension), "
+            f"{_times(rms['stiffness', 'realistic'], rms['min_tension', 'realistic'])}; moment "
+            f"RMS {_g(s['realistic']['fk']['moment_err_rms'])} vs "
+            f"{_g(m['realistic']['fk']['moment_err_rms'])} N m. A gauge's gain error acts on "
+            f"the whole tension it reads, and J diag(g) t is not zero for an internal tension "
+            f"t (J t = 0): the stiffness criterion's tensions reach "
+            f"{s['desired_tension_max']:.0f} N, minimum tension's "
+            f"{m['desired_tension_max']:.0f} N.")
+    if "realistic_tared" in s:
+        ts, tm = s["realistic_tared"]["fk"], m["realistic_tared"]["fk"]
+        rms["stiffness", "tared"] = ts["force_err_rms"]
+        rms["min_tension", "tared"] = tm["force_err_rms"]
+        text += (f" With a wind-off tare (the manoeuvre flown again without wind and its "
+                 f"reading subtracted at the same time, as a balance is zeroed) the biases and "
+                 f"the gain errors on the internal tension cancel as far as the tensions "
+                 f"repeat: FK force RMS {_g(ts['force_err_rms'])} vs {_g(tm['force_err_rms'])} N, "
+                 f"moment RMS {_g(ts['moment_err_rms'])} vs {_g(tm['moment_err_rms'])} N m.")
+    lines.append(text)
+    lines.append("")
+    cases = [(k, label) for k, label in (("ideal", "ideal sensors"),
+                                         ("realistic", "realistic sensors"),
+                                         ("tared", "realistic sensors with the tare"))
+             if ("stiffness", k) in rms]
+    ratios = {k: rms["stiffness", k] / rms["min_tension", k] for k, _ in cases}
+    desired = s["ideal"]["desired"]["force_err_rms"] / m["ideal"]["desired"]["force_err_rms"]
+
+    def effect(r):
+        if r < 0.95:
+            return f"smaller by {100 * (1 - r):.0f} %"
+        if r > 1.05:
+            return f"{r:.2g}x as large"
+        return f"about the same ({r:.2f}x)"
+
+    better = [label for k, label in cases if ratios[k] < 0.95] + (
+        ["the desired pose"] if desired < 0.95 else [])
+    verdict = ("**On this model the stiffness criterion does not improve the measured "
+               "loads.**" if not better else
+               f"**On this model the stiffness criterion improves the measured loads only with "
+               f"{' and '.join(better)}.**")
+    lines.append(
+        verdict + " Its force error (RMS over the window, FK pose) against minimum tension's: "
+        + "; ".join(f"{effect(ratios[k])} with {label}" for k, label in cases)
+        + f"; with the desired pose (ideal sensors) {effect(desired)}. The balance reads the "
+        f"tensions, and the criterion's high internal tension magnifies what is wrong in "
+        f"them: the pose error through K_g, the gauges' gain errors through J diag(g) t.")
+    return "\n".join(lines)
+
+
+def render_balance_section(summary, image=None) -> str:
+    """The Markdown block the README shows between the balance markers."""
+    balance = summary["balance"]
+    text = [f"Measured by `cdpr-drake run` on the runs of the results table (regenerate with "
+            f"`cdpr-drake run --update-readme README.md`).", "",
+            format_balance_table(balance), "", render_balance_note(balance)]
+    if image:
+        text += ["", f"![Estimated and true lift and pitching moment, both criteria]({image})"]
+    return "\n".join(text) + "\n"
+
+
+def render_balance_report(summary) -> list:
+    """The report's balance section (lines): table, note, and, after a full run, the
+    sensor-error sweep and the load measurement in each wind of the sensitivity study."""
+    balance = summary["balance"]
+    out = ["## The suspension as a balance: measured load vs true load", "",
+           format_balance_table(balance), "", render_balance_note(balance), ""]
+    if balance.get("sweep"):
+        out += ["### Load-measurement error vs the tension sensors' errors", "",
+                "One error at a time (the others zero, ideal encoders, FK pose); RMS of the "
+                "force / moment error over the window.", "",
+                format_balance_sweep_table(balance["sweep"]), ""]
+    rows = [r for r in summary.get("sensitivity", []) if r.get("balance")]
+    if rows:
+        out += ["### Load-measurement error in each wind", "",
+                format_balance_airspeed_table(rows), ""]
+    return out
+
+
+def format_balance_sweep_table(rows) -> str:
+    """Markdown table of the balance's error against one sensor error (rows from
+    :func:`cdpr_drake.experiment.run_balance_sweep`): force / moment RMS per criterion and
+    pose source (those every row has)."""
+    columns = [(c, p) for c in ("stiffness", "min_tension") for p in ("fk", "desired")
+               if all(p in r[c] for r in rows)]
+    out = ["| Tension sensors | " + " | ".join(
+        f"{CRITERION_LABELS[c]}, {BALANCE_ESTIMATOR_LABELS[p]}" for c, p in columns)
+        + " |", "|---|" + "---:|" * len(columns)]
+    for r in rows:
+        out.append(f"| {r['case']} | " + " | ".join(
+            f"{_g(r[c][p]['force_err_rms'])} N / {_g(r[c][p]['moment_err_rms'])} N m"
+            for c, p in columns) + " |")
+    return "\n".join(out)
+
+
+def format_balance_airspeed_table(rows) -> str:
+    """Markdown table of the balance's error in each wind of the sensitivity study."""
+    out = ["| Wind | criterion | lift span [N] | force RMS, FK ideal / realistic [N] | force "
+           "RMS, desired ideal / realistic [N] | moment RMS, FK realistic [N m] |",
+           "|---|---|---:|---:|---:|---:|"]
+    for r in rows:
+        for c in ("stiffness", "min_tension"):
+            b = r["balance"][c]
+            out.append(
+                f"| {r['case']} | {CRITERION_LABELS[c]} | {b['aero_force_range']:.1f} | "
+                f"{_g(b['ideal']['fk']['force_err_rms'])} / "
+                f"{_g(b['realistic']['fk']['force_err_rms'])} | "
+                f"{_g(b['ideal']['desired']['force_err_rms'])} / "
+                f"{_g(b['realistic']['desired']['force_err_rms'])} | "
+                f"{_g(b['realistic']['fk']['moment_err_rms'])} |")
+    return "\n".join(out)
+
+
+def balance_figure(runs, replays, path, settle_time, estimates=("realistic", "realistic_tared"),
+                   mean_window=0.02):
+    """Estimated and true lift (F_z) and pitching moment (M_y about O'), world, both
+    criteria, with the FK pose: the values of the first of ``estimates`` (sensor sets of the
+    ``replays`` {key: BalanceReplay}) against the truth of ``runs`` {key: Results}, and the
+    errors of each as running means over ``mean_window`` [s] (the gauges' white noise would
+    hide their systematic part); the errors' scale is that of the window from
+    ``settle_time`` (shaded before it)."""
+    fig, axes = plots.new_figure(4)
+    styles = dict(zip(estimates, ("-", "--", ":")))
+    ref = runs["stiffness"]
+    n = len(replays["stiffness"].time)
+    for ax, column in ((axes[0], 2), (axes[2], 4)):
+        ax.plot(ref.time[:n], ref["aero_wrench"][:n, column], color="k", lw=2.4,
+                label="true (wind block)")
+    for key in ("stiffness", "min_tension"):
+        replay, res = replays[key], runs[key]
+        t = replay.time
+        for sensors in estimates:
+            est = replay.wrench[sensors]["fk"]
+            label = f"{CRITERION_LABELS[key]}, {BALANCE_SENSOR_LABELS[sensors]}"
+            for ax_value, ax_error, column in ((axes[0], axes[1], 2), (axes[2], axes[3], 4)):
+                if sensors == estimates[0]:
+                    ax_value.plot(t, est[:, column], color=_COLORS[key], lw=0.8, label=label)
+                error = est[:, column] - res["aero_wrench"][:len(t), column]
+                width = max(1, int(round(mean_window / np.median(np.diff(t)))))
+                mean = np.convolve(error, np.ones(width) / width, mode="valid")
+                ax_error.plot(t[width - 1:], mean, color=_COLORS[key], ls=styles[sensors],
+                              lw=1.0, label=label)
+    for ax in axes[1::2]:
+        data = [ln.get_ydata()[np.asarray(ln.get_xdata()) >= settle_time] for ln in ax.lines]
+        lo, hi = min(d.min() for d in data), max(d.max() for d in data)
+        pad = 0.1 * max(hi - lo, 1e-9)
+        ax.set_ylim(lo - pad, hi + pad)
+    for ax in axes:
+        ax.axvspan(ref.time[0], settle_time, color="0.9", zorder=0)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("lift F_z [N]")
+    mean = f"{1e3 * mean_window:g}-ms mean"
+    axes[1].set_ylabel(f"F_z error [N]\n({mean})")
+    axes[2].set_ylabel("M_y [N m]")
+    axes[3].set_ylabel(f"M_y error [N m]\n({mean})")
+    axes[0].set_title("The suspension as a balance: estimated (FK pose) vs true load, world; "
+                      "errors scaled after the shaded settling", fontsize=9)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(fontsize=6, loc="best")
+    axes[1].legend(fontsize=6, ncol=2, loc="best")
+    return plots.save_figure(fig, path)

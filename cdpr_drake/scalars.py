@@ -8,29 +8,80 @@ arrays a formula writes into (float64, or object for the other scalar types), an
 have none.
 """
 
+import os
+import sys
+import threading
+
 import numpy as np
 from numba import njit
 
-__all__ = ["compiled", "formula_for", "vector_reader", "formula_for_arrays", "dtype_of",
-           "empty_like_inputs",
+__all__ = ["compiled", "formula_for", "Scratch", "vector_reader", "formula_inputs",
+           "formula_for_dtype", "dtype_of", "cache_missing", "COMPILE_NOTICE",
            "all_finite", "value_of", "float_values"]
 
 _COMPILED = {}
 
+#: The one line on stderr before the first compilation of the formulas in a process.
+COMPILE_NOTICE = "compiling the model formulas, once, ~10 s"
+_notice = {"shown": False}
+
+
+def cache_missing(dispatcher) -> bool:
+    """True when numba's disk cache has no index for ``dispatcher``'s function, or an index
+    older than the function's source file: its first call will compile (seconds) rather than
+    load. One stat per file; False when the dispatcher keeps no disk cache."""
+    try:
+        index = dispatcher._cache._cache_file._index_path
+        source = dispatcher.py_func.__code__.co_filename
+    except AttributeError:  # no disk cache, or a numba that keeps it elsewhere: say nothing
+        return False
+    try:
+        return os.path.getmtime(index) < os.path.getmtime(source)
+    except OSError:
+        return True
+
 
 def compiled(formula):
-    """The numba compilation of ``formula`` (``njit(cache=True, error_model="numpy")``: a
-    division by zero gives inf or NaN as in numpy, never an exception)."""
+    """The numba compilation of ``formula``, a function of :mod:`cdpr_drake.formulas`
+    (``njit(cache=True, error_model="numpy")``: a division by zero gives inf or NaN as in
+    numpy, never an exception).
+
+    When the disk cache of a formula is missing (:func:`cache_missing`: the first run on a
+    machine, or after formulas.py changed), :data:`COMPILE_NOTICE` goes to stderr once per
+    process, before the compilation starts."""
     try:
         return _COMPILED[formula]
     except KeyError:
-        _COMPILED[formula] = dispatcher = njit(cache=True, error_model="numpy")(formula)
-        return dispatcher
+        pass
+    if getattr(formula, "__module__", None) != "cdpr_drake.formulas":
+        # numba's disk cache sees edits to a compiled function's own file only: everything
+        # compiled together must live in formulas.py (see its module docstring).
+        raise TypeError(f"scalars.compiled compiles the functions of cdpr_drake.formulas; "
+                        f"{formula!r} is from {getattr(formula, '__module__', None)!r}")
+    return _compile(formula)
+
+
+def _compile(function):
+    _COMPILED[function] = dispatcher = njit(cache=True, error_model="numpy")(function)
+    if not _notice["shown"] and cache_missing(dispatcher):
+        _notice["shown"] = True
+        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+    return dispatcher
 
 
 def formula_for(T, formula):
     """``formula`` for the scalar type T: compiled for float, as written for the others."""
     return compiled(formula) if T is float else formula
+
+
+class Scratch(threading.local):
+    """Output arrays a block's formula writes into, one set per thread (``.arrays``): allocated
+    once, not at every evaluation, and safe when one System is evaluated from several threads
+    with different contexts. The caller copies a buffer out (SetFromVector) before it returns."""
+
+    def __init__(self, T, *shapes):
+        dtype = dtype_of(T)
+        self.arrays = tuple(np.empty(shape, dtype) for shape in shapes)
 
 
 def vector_reader(T):
@@ -41,17 +92,19 @@ def vector_reader(T):
     return BasicVector_[T].get_value if T is float else BasicVector_[T].CopyToVector
 
 
-def formula_for_arrays(formula, *arrays):
-    """``formula`` compiled when every array is float64, else as written (AutoDiffXd or
-    Expression entries): for functions that take arrays rather than a block's scalar type."""
-    exact = all(np.asarray(a).dtype == np.float64 for a in arrays)
-    return compiled(formula) if exact else formula
+def formula_inputs(*arrays):
+    """``(dtype, arrays)`` for a formula called on arrays rather than by a block: float64 arrays
+    when no entry is an AutoDiffXd or an Expression (lists, integers and float32 are promoted),
+    else object arrays (their float entries are fine for the uncompiled formula)."""
+    arrays = [np.asarray(a) for a in arrays]
+    if any(a.dtype == object for a in arrays):
+        return object, [a.astype(object, copy=False) for a in arrays]
+    return np.float64, [np.asarray(a, dtype=np.float64) for a in arrays]
 
 
-def empty_like_inputs(shape, *arrays):
-    """An output array for :func:`formula_for_arrays`: float64 when every input is."""
-    exact = all(np.asarray(a).dtype == np.float64 for a in arrays)
-    return np.empty(shape, dtype=np.float64 if exact else object)
+def formula_for_dtype(formula, dtype):
+    """``formula`` compiled for float64 arrays, as written for object arrays."""
+    return compiled(formula) if dtype is np.float64 else formula
 
 
 def dtype_of(T):

@@ -30,6 +30,7 @@ The block configs live beside their blocks and are re-exported here.
 """
 
 import copy
+import pickle
 import dataclasses
 import math
 import os
@@ -40,14 +41,20 @@ from typing import Iterable, Optional
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from cdpr_drake.balance import BalanceConfig
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
 from cdpr_drake.dense_log import LOG_MODES
+from cdpr_drake.health import HealthLimits, validate_health_limits
 from cdpr_drake.layering import (
-    OverrideError, dump_document, find_bad_field, keep_union_members, override_document)
-from cdpr_drake.plugins import PluginError, import_plugin, is_file_entry, resolve_plugin
+    OverrideError, dump_document, find_bad_field, keep_union_members, override_document,
+    require_mappings)
+from cdpr_drake.plugins import (
+    PluginError, import_plugin, is_file_entry, plugin_module_name, resolve_plugin)
 from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
+from cdpr_drake.systems.faults import EncoderFault, MotorFailure, WireBreak
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
-from cdpr_drake.systems.tension_optimizer import INFEASIBLE_POLICIES, TensionOptimizerConfig
+from cdpr_drake.systems.tension_optimizer import (
+    INFEASIBLE_POLICIES, TensionOptimizerConfig, validate_tension_config)
 from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
 from cdpr_drake.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
@@ -58,6 +65,7 @@ __all__ = [
     "TensionOptimizerConfig",
     "PdFeedforwardConfig", "PdConfig",
     "QuasiSteadyWind", "ConstantWind", "ReplayWind",
+    "WireBreak", "MotorFailure", "EncoderFault", "HealthLimits",
     "Scenario", "ScenarioError", "load_scenario", "save_scenario", "scenario_to_yaml",
     "scenario_from_yaml", "apply_overrides", "validate_scenario", "shipped_scenarios",
     "PAPER_SCENARIO",
@@ -89,7 +97,13 @@ class Scenario:
     ``reference_period`` is the sampling period of the joint-space reference's inverse
     kinematics (Taylor-held in between, see JointSpaceReference); 0 evaluates it at
     every integrator stage.
-    ``random_seed`` seeds every Drake random source (turbulence).
+    ``random_seed`` seeds every Drake random source (turbulence, encoder noise, the balance's
+    sensors).
+    ``faults`` lists the faults injected into the rig (blocks of the ``fault`` slot, e.g.
+    ``!WireBreak {wire: w1, time: 0.5}``; docs/model.md §13).
+    ``health`` holds the thresholds of the run-health verdict (:mod:`cdpr_drake.health`).
+    ``balance``: the sensors and load estimator of the balance (off by default; see
+    :mod:`cdpr_drake.balance`).
     """
 
     plugins: list[str] = field(default_factory=list)
@@ -105,6 +119,9 @@ class Scenario:
     wind: config_union("wind") = field(default_factory=QuasiSteadyWind)
     tension: TensionOptimizerConfig = field(default_factory=TensionOptimizerConfig)
     controller: config_union("controller") = field(default_factory=PdFeedforwardConfig)
+    faults: list[config_union("fault")] = field(default_factory=list)
+    health: HealthLimits = field(default_factory=HealthLimits)
+    balance: BalanceConfig = field(default_factory=BalanceConfig)
 
     def __eq__(self, other):
         # SimulatorConfig (a bound C++ struct) compares by identity: compare its fields.
@@ -116,7 +133,11 @@ class Scenario:
     __hash__ = None
 
     def __reduce__(self):
-        # SimulatorConfig does not pickle; the YAML text does (and names the plugins).
+        # SimulatorConfig does not pickle; the YAML text does (and names the plugins), if every
+        # block's config can be imported where it is unpickled.
+        problem = unreloadable_blocks(self)
+        if problem:
+            raise pickle.PicklingError(f"scenario {self.name!r} cannot be pickled: {problem}")
         return _scenario_from_pickle, (scenario_to_yaml(self),)
 
     def __copy__(self):
@@ -129,6 +150,31 @@ class Scenario:
 
 for _name, _slot in (("trajectory", "trajectory"), ("wind", "wind"), ("controller", "controller")):
     bind_config_field(Scenario, _name, _slot)
+bind_config_field(Scenario, "faults", "fault", many=True)
+
+
+def _block_configs(scenario):
+    return [("trajectory", scenario.trajectory), ("wind", scenario.wind),
+            ("tension.criterion", scenario.tension.criterion), ("controller", scenario.controller)]
+
+
+def unreloadable_blocks(scenario) -> str:
+    """Why ``scenario``'s YAML would not reload elsewhere ("" when it would): a block whose
+    config class is neither the library's nor from a module its ``plugins`` import (a class
+    defined in a script, ``__main__`` or an interactive session)."""
+    loaded = {plugin_module_name(entry) for entry in scenario.plugins}
+    problems = []
+    for path, config in _block_configs(scenario):
+        module = type(config).__module__
+        if module.split(".")[0] == "cdpr_drake" or module in loaded:
+            continue
+        problems.append(f"{path} is a !{type(config).__name__} from {module!r}, which its "
+                        f"plugins do not import")
+    if not problems:
+        return ""
+    return ("; ".join(problems) + ". Put the block in a Python file and list it under "
+            "plugins: (or pass the module name there) so that the scenario reloads where the "
+            "block is not already registered")
 
 
 def _field_values(value):
@@ -179,8 +225,12 @@ def load_scenario(name_or_path: "Optional[str | os.PathLike]" = None, *,
     """
     path = _scenario_path(name_or_path)
     where = f"scenario {path!r}"
+    document = _parse_file(path, where)
+    if isinstance(document, dict) and "name" not in document:
+        # A file that names no scenario runs under its own name, not the paper's.
+        document["name"] = os.path.splitext(os.path.basename(path))[0]
     scenario = _layer(copy.deepcopy(defaults) if defaults is not None else Scenario(),
-                      _parse_file(path, where), where, os.path.dirname(os.path.abspath(path)))
+                      document, where, os.path.dirname(os.path.abspath(path)))
     return apply_overrides(scenario, overrides)
 
 
@@ -205,7 +255,8 @@ def apply_overrides(scenario: Scenario, overrides: Iterable[str]) -> Scenario:
             document = override_document(item)
         except OverrideError as e:
             raise ScenarioError(str(e)) from None
-        scenario = _layer(copy.deepcopy(scenario), document, f"--set {item}", None)
+        # File names on the command line are relative to where the user stands.
+        scenario = _layer(copy.deepcopy(scenario), document, f"--set {item}", os.getcwd())
     return scenario
 
 
@@ -245,6 +296,10 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
                 raise ScenarioError(str(e)) from e
         document["plugins"] = base.plugins + [e for e in resolved if e not in base.plugins]
     keep_union_members(Scenario, document, base)
+    try:
+        require_mappings(Scenario, document)
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from None
     if document:
         text = dump_document(document)
         try:
@@ -289,6 +344,9 @@ def scenario_to_yaml(scenario: Scenario) -> str:
     blocks onto any defaults)."""
     document = yaml_load(data=yaml_dump_typed(scenario))
     keep_union_members(Scenario, document, scenario)
+    for item, config in zip(document.get("faults") or [], scenario.faults):
+        if isinstance(item, dict) and "_tag" not in item:  # the union's first member
+            item["_tag"] = "!" + type(config).__name__
     return dump_document(document)
 
 
@@ -298,7 +356,9 @@ def save_scenario(scenario: Scenario, path) -> None:
 
 
 _BLOCK_FIELDS = (("trajectory", "trajectory"), ("wind", "wind"),
-                 ("tension.criterion", "criterion"), ("controller", "controller"))
+                 ("tension.criterion", "criterion"), ("controller", "controller"),
+                 ("balance.tension_sensor", "sensor"), ("balance.encoder", "sensor"),
+                 ("balance.estimator", "estimator"))
 
 
 def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
@@ -338,9 +398,15 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
     if t.infeasible_policy not in INFEASIBLE_POLICIES:
         fail("tension.infeasible_policy", f"is {t.infeasible_policy!r}; use one of "
                                           f"{list(INFEASIBLE_POLICIES)}")
+    try:
+        validate_tension_config(t)
+    except ValueError as e:
+        fail("tension:", str(e))
 
     for path, slot in _BLOCK_FIELDS:
-        config = t.criterion if slot == "criterion" else getattr(s, path)
+        config = s
+        for name in path.split("."):
+            config = getattr(config, name)
         try:
             registration = registration_for(slot, config)
         except BlockError as e:
@@ -348,8 +414,26 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
         if registration.validate is not None:
             try:
                 registration.validate(config)
-            except ValueError as e:
+            except (TypeError, ValueError) as e:
                 fail(f"{path} (!{registration.tag}):", str(e))
+
+    if not isinstance(s.faults, list):
+        fail("faults", f"is {s.faults!r}; give a list of tagged fault configs, e.g. "
+                       f"[!WireBreak {{wire: w1, time: 0.5}}]")
+    for k, config in enumerate(s.faults):
+        try:
+            registration = registration_for("fault", config)
+        except BlockError as e:
+            fail(f"faults[{k}]", f"is not a registered fault block: {e}")
+        if registration.validate is not None:
+            try:
+                registration.validate(config)
+            except ValueError as e:
+                fail(f"faults[{k}] (!{registration.tag}):", str(e))
+    try:
+        validate_health_limits(s.health)
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from None
 
     sc = s.simulator_config
     if sc.integration_scheme not in GetIntegrationSchemes():

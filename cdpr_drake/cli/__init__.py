@@ -8,6 +8,7 @@
     cdpr-drake simulate [SCENARIO] [--set key.path=value ...] [--output DIR]
     cdpr-drake scenario [SCENARIO] [--set key.path=value ...]   print the layered scenario
     cdpr-drake diagrams [--output diagrams]       write the block diagrams (.dot, .svg)
+    cdpr-drake faults [SCENARIO] [--output DIR]   survivability: each wire broken in turn
     cdpr-drake sweep SWEEP.yaml --output DIR [--workers N | --scheduler ADDRESS]
                                                   many runs on Dask, a table row per run
 
@@ -28,7 +29,8 @@ from cdpr_drake.cli.common import ProgressBar
 __all__ = ["main", "ProgressBar", "COMMANDS"]
 
 #: Subcommand modules of this package, in the order ``--help`` lists them.
-COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams", "sweep")
+COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams", "plot", "replay",
+            "linearize", "map", "faults", "sweep")
 
 
 def main(argv=None) -> int:

@@ -44,7 +44,7 @@ from cdpr_drake.aero import (
     formula_arrays,
 )
 from cdpr_drake.blocks import register_block
-from cdpr_drake.scalars import dtype_of, formula_for
+from cdpr_drake.scalars import Scratch, formula_for
 
 __all__ = [
     "QuasiSteadyWind",
@@ -200,7 +200,6 @@ def WindLoad_(T):
             else:
                 self._rig, config = None, rig_or_config
             LeafSystem_[T].__init__(self, converter)
-            self._dtype = dtype_of(T)
             if config is None:
                 config = QuasiSteadyWind()
             if not isinstance(config, (QuasiSteadyWind, ConstantWind, ReplayWind)):
@@ -220,8 +219,7 @@ def WindLoad_(T):
                 self._model = compile_aero_model(config)
                 self._aero_arrays = formula_arrays(self._model)
                 self._aero_wrench = formula_for(T, formulas.aero_wrench)
-                # The formula writes into this buffer and SetFromVector copies it.
-                self._wrench_out = np.empty(6, self._dtype)
+                self._scratch = Scratch(T, 6)
                 self._no_gust = np.zeros(3)
                 turb = config.turbulence
                 prereqs = {state_ticket}
@@ -261,8 +259,10 @@ def WindLoad_(T):
             else:
                 self._replay = _replay_data if _replay_data is not None else load_wind_csv(
                     config.csv_path)
-                self._replay_times = self._replay[0].tolist()
-                self._replay_columns = [self._replay[1][:, j].tolist() for j in range(6)]
+                self._replay_times = np.ascontiguousarray(self._replay[0])
+                self._replay_table = np.ascontiguousarray(self._replay[1].T)   # (6, n)
+                self._interpolate = formula_for(T, formulas.interpolate_rows)
+                self._scratch = Scratch(T, 6)
                 prereqs = {self.time_ticket()}
                 calc = self._calc_replay
 
@@ -310,7 +310,7 @@ def WindLoad_(T):
 
         def _calc_quasi_steady(self, context, output):
             gust = self._no_gust if self._gust_index is None else self._gust(context)
-            out = self._wrench_out
+            out, = self._scratch.arrays
             self._aero_wrench(self._state_port.Eval(context), gust, *self._aero_arrays,
                               MIN_AIRSPEED, out)
             output.SetFromVector(out)
@@ -319,20 +319,9 @@ def WindLoad_(T):
             output.SetFromVector(self._constant)
 
         def _calc_replay(self, context, output):
-            t = context.get_time()
-            ts = self._replay_times
-            cols = self._replay_columns
-            tv = t.value() if isinstance(t, AutoDiffXd) else t
-            if len(ts) == 1 or tv <= ts[0]:
-                out = [c[0] + 0.0 * t for c in cols]
-            elif tv >= ts[-1]:
-                out = [c[-1] + 0.0 * t for c in cols]
-            else:
-                k = int(np.searchsorted(ts, tv, side="right")) - 1
-                s = (t - ts[k]) / (ts[k + 1] - ts[k])
-                out = [c[k] + (c[k + 1] - c[k]) * s for c in cols]
-            output.SetFromVector(np.array(out, dtype=object if isinstance(t, AutoDiffXd)
-                                          else float))
+            out, = self._scratch.arrays
+            self._interpolate(context.get_time(), self._replay_times, self._replay_table, out)
+            output.SetFromVector(out)
 
         def _calc_gust(self, context, output):
             if self._gust_index is None:
@@ -352,7 +341,7 @@ def WindLoad_(T):
 WindLoad = WindLoad_[None]
 
 
-def add_turbulence(builder, wind, name: str = "turbulence_source") -> RandomSource:
+def add_turbulence(builder, wind, name: str = "turbulence_noise_source") -> RandomSource:
     """Add the RandomSource that drives ``wind``'s turbulence and connect it; return the source.
 
     The source emits unit-variance Gaussian samples (3) held for ``turbulence.sample_period``.

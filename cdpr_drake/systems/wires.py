@@ -32,7 +32,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
 from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.scalars import all_finite, dtype_of, formula_for
+from cdpr_drake.scalars import (
+    Scratch, all_finite, dtype_of, float_values, formula_for, formula_inputs, value_of)
 from cdpr_drake.systems.aircraft import AIRCRAFT_STATE_SIZE
 
 __all__ = [
@@ -53,11 +54,10 @@ def wire_tension_law(lengths, length_rates, unstretched_lengths, unstretched_len
     ``l > l0`` and ``t = 0`` where ``l <= l0`` (slack). Args are arrays of equal length:
     geometric lengths l [m], their rates [m/s], unstretched lengths l0 [m] (> 0), their rates
     [m/s], EA [N], damping [N s/m]; float or AutoDiffXd (object) entries."""
-    l, l_dot = np.asarray(lengths), np.asarray(length_rates)
-    l0, l0_dot = np.asarray(unstretched_lengths), np.asarray(unstretched_length_rates)
+    dtype, (l, l_dot, l0, l0_dot) = formula_inputs(lengths, length_rates, unstretched_lengths,
+                                                   unstretched_length_rates)
     ea, damping = np.asarray(ea, float), np.asarray(damping, float)
-    out = np.empty(l.shape, dtype=object if object in (l.dtype, l_dot.dtype, l0.dtype,
-                                                       l0_dot.dtype) else float)
+    out = np.empty(l.shape, dtype)
     for i in range(l.shape[0]):
         out[i] = formulas.wire_tension(l[i] - l0[i], l_dot[i] - l0_dot[i], l0[i], ea[i],
                                        damping[i])
@@ -135,6 +135,7 @@ def ElasticWires_(T):
             input_ports:
             - aircraft_state
             - drive_state
+            - wire_broken (with fault_input)
             output_ports:
             - wire_tension
             - wire_wrench
@@ -145,12 +146,17 @@ def ElasticWires_(T):
         Inputs:
             aircraft_state (13): ``[p_WO, q_WB (w,x,y,z), v_WO, w_WB]`` (world).
             drive_state (2m): ``[theta (m) [rad], theta_dot (m) [rad/s]]``.
+            wire_broken (m): declared with ``fault_input=True`` only (docs/model.md §13);
+                where > 0.5 (read at its float value) the wire is broken: it is given an
+                unstretched length beyond any reach (l0_ref = 1e9 m), so the unchanged
+                tension law makes it slack: no tension, no term in J t.
         Outputs:
             wire_tension (m): t [N], >= 0.
             wire_wrench (6): ``J t`` = [force (N); moment about O' (N m)], world.
             wire_length (m): geometric lengths l [m] (depends on the aircraft
                 state only); NaN for a non-finite state.
-            slack (m): 1.0 where ``l <= l0`` (the wire carries no tension), else 0.0.
+            slack (m): 1.0 where ``l <= l0`` (the wire carries no tension; a broken wire
+                too), else 0.0.
             wire_forces (2m + 6): ``[wire_tension, wire_wrench, slack]`` in one vector (one
                 evaluation of the formula for the three; the rig splits it with a
                 Demultiplexer).
@@ -163,15 +169,17 @@ def ElasticWires_(T):
         :func:`~cdpr_drake.formulas.wire_lengths`) on the inputs it depends on: for float
         that costs ~1 us, less than a shared cache entry's bookkeeping.
 
-        Constructor: ``ElasticWires(rig, unstretched_length_at_zero=None)``;
-        l0_ref (m,) [m] defaults to the wire lengths at the home pose.
+        Constructor: ``ElasticWires(rig, unstretched_length_at_zero=None,
+        fault_input=False)``; l0_ref (m,) [m] defaults to the wire lengths at the home pose.
         Uses ``rig.ea``, ``rig.damping`` and ``rig.r``.
 
         Raises (while evaluating): RuntimeError if a reel angle makes an
-        unstretched length <= 0, or an attachment point lies on its pulley.
+        unstretched length <= 0; ``wire_length`` also if an attachment point lies on its
+        pulley (the tension outputs then treat that wire as slack).
         """
 
-        def _construct(self, rig, unstretched_length_at_zero=None, converter=None):
+        def _construct(self, rig, unstretched_length_at_zero=None, fault_input=False,
+                       converter=None):
             LeafSystem_[T].__init__(self, converter)
             self._dtype = dtype_of(T)
             if not hasattr(rig, "num_wires"):
@@ -184,14 +192,16 @@ def ElasticWires_(T):
             self._r = self._wires[:, 8].copy()
             self._forces = formula_for(T, formulas.wire_forces)
             self._lengths = formula_for(T, formulas.wire_lengths)
-            # The formula writes into these buffers and SetFromVector copies them: one
-            # allocation per system, not one per evaluation.
-            self._forces_out = (np.empty(m, self._dtype), np.empty(6, self._dtype),
-                                np.empty(m, self._dtype))
+            self._scratch = Scratch(T, m, 6, m)
 
             self._aircraft = self.DeclareVectorInputPort("aircraft_state", AIRCRAFT_STATE_SIZE)
             self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
             inputs = {self._aircraft.ticket(), self._drive.ticket()}
+            self._broken = None
+            self._broken_wires = {}  # broken flags (bytes) -> the wire constants with them
+            if fault_input:
+                self._broken = self.DeclareVectorInputPort("wire_broken", m)
+                inputs.add(self._broken.ticket())
             self.DeclareVectorOutputPort("wire_tension", m, self._calc_tension,
                                          prerequisites_of_calc=inputs)
             self.DeclareVectorOutputPort("wire_wrench", 6, self._calc_wrench,
@@ -207,7 +217,8 @@ def ElasticWires_(T):
                                          prerequisites_of_calc=inputs)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, other._l0_ref, converter=converter)
+            Impl._construct(self, other._rig, other._l0_ref, other._broken is not None,
+                            converter=converter)
 
         @property
         def rig(self):
@@ -224,18 +235,33 @@ def ElasticWires_(T):
 
         def _wire_forces(self, context):
             """(tensions, wrench, slack) at the context's inputs."""
-            m = self._m
             drive = self._drive.Eval(context)
-            t, wrench, slack = self._forces_out
-            bad = self._forces(self._aircraft.Eval(context), drive, self._wires, t, wrench, slack)
+            t, wrench, slack = self._scratch.arrays
+            bad = self._forces(self._aircraft.Eval(context), drive, self._constants(context), t,
+                               wrench, slack)
             if bad >= 0:
                 raise RuntimeError(
                     f"ElasticWires: wire {self._rig.wire_names[bad]} has unstretched length "
-                    f"l0 = {self._l0_ref[bad] - self._r[bad] * _value(drive[bad]):.6g} m <= 0 "
-                    f"at theta = {_value(drive[bad]):.6g} rad (l0_ref = {self._l0_ref[bad]:.6g} "
+                    f"l0 = {self._l0_ref[bad] - self._r[bad] * value_of(drive[bad]):.6g} m <= 0 "
+                    f"at theta = {value_of(drive[bad]):.6g} rad (l0_ref = {self._l0_ref[bad]:.6g} "
                     f"m, r = {self._r[bad]:.6g} m/rad): the reel has wound in more wire than "
                     f"exists; check the drive command")
             return t, wrench, slack
+
+        def _constants(self, context):
+            """The wire constants, with l0_ref = BROKEN_WIRE_LENGTH for the broken wires."""
+            if self._broken is None:
+                return self._wires
+            broken = float_values(self._broken.Eval(context)) > 0.5
+            if not broken.any():
+                return self._wires
+            key = broken.tobytes()
+            wires = self._broken_wires.get(key)
+            if wires is None:
+                wires = self._wires.copy()
+                wires[broken, 9] = BROKEN_WIRE_LENGTH
+                self._broken_wires[key] = wires
+            return wires
 
         def _calc_tension(self, context, output):
             output.SetFromVector(self._wire_forces(context)[0])
@@ -258,15 +284,15 @@ def ElasticWires_(T):
             bad = self._lengths(x, self._wires, lengths)
             if bad >= 0 and all_finite(x):
                 raise RuntimeError(f"ElasticWires: wire {self._rig.wire_names[bad]} has zero "
-                                   f"length at aircraft state {list(map(_value, x))}: its "
+                                   f"length at aircraft state {list(map(value_of, x))}: its "
                                    f"attachment point is on its pulley")
             output.SetFromVector(lengths)
 
     return Impl
 
 
-def _value(x) -> float:
-    return float(x.value()) if hasattr(x, "value") else float(x)
+#: The unstretched length [m] a broken wire is given: no pose reaches it, so the wire is slack.
+BROKEN_WIRE_LENGTH = 1e9
 
 
 ElasticWires = ElasticWires_[None]
