@@ -131,6 +131,8 @@ def test_a_sweep_row_equals_the_same_scenario_run_alone(tmp_path):
     logged = cd.Results.load(row["folder"])
     np.testing.assert_array_equal(logged["aircraft_state"], alone["aircraft_state"])
     assert row["variant"] == "qp" and row["status"] == "ok"
+    # The run-health verdict of the run (cdpr_drake.health) is in its row.
+    assert row["health"] == alone.health.verdict
 
 
 def _free_port():
