@@ -28,7 +28,10 @@ gets a third part, ``balance`` (:mod:`cdpr_drake.balance`: sensors and load esti
 
 Exported diagram outputs (stable, when the parts have them): :data:`EXPORTED_OUTPUTS`. The
 logged signals are every output of the two parts (the control part's ``torque`` is logged as
-``torque_command``), through one Multiplexer and one VectorLogSink.
+``torque_command``), through one Multiplexer, sampled every ``scenario.log_period`` by a
+:class:`~cdpr_drake.dense_log.DenseLog` (``log_mode: dense``, the default: samples from the end
+of each integrator step, the state interpolated inside a step) or by a VectorLogSink
+(``log_mode: periodic``: each sample a timed event that ends an integrator step).
 """
 
 import zlib
@@ -41,11 +44,12 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import Diagram, DiagramBuilder, PortDataType, System
 from pydrake.systems.primitives import (
-    AddRandomInputs, Adder, ConstantVectorSource, LogVectorOutput, Multiplexer, RandomSource,
-    VectorLogSink)
+    AddRandomInputs, Adder, ConstantVectorSource, Demultiplexer, LogVectorOutput, Multiplexer,
+    RandomSource, VectorLogSink)
 
 from cdpr_drake.balance import add_balance
 from cdpr_drake.blocks import SLOTS, BlockError, block_builders, build_block
+from cdpr_drake.dense_log import DenseLog
 from cdpr_drake.rig import Rig, load_rig
 from cdpr_drake.scenario import Scenario
 from cdpr_drake.systems.aircraft import AircraftPlant
@@ -79,6 +83,13 @@ RIG_OUTPUTS = {
     "motor_free": ("motor_faults", "sum"),
     "reel_locked": ("reel_faults", "sum"),
 }
+
+#: The same values from the Demultiplexers of :func:`build_rig` (see there), when it has them.
+_SPLIT_OUTPUTS = {"drive_state": ("drive_state_split", "y0"),
+                  "saturated_time": ("drive_state_split", "y1"),
+                  "wire_tension": ("wire_forces_split", "y0"),
+                  "wire_wrench": ("wire_forces_split", "y1"),
+                  "wire_slack": ("wire_forces_split", "y2")}
 
 #: The rig's fault inputs: the fault slot's flag output -> (consumer, summing block name).
 _FAULT_FLAGS = {"wire_broken": ("wires", "wire_faults"), "motor_free": ("drives", "motor_faults"),
@@ -165,13 +176,18 @@ class WindTunnelDiagram:
     #: Name -> System: "rig", "control", and the parts' subsystems ("aircraft", "wind",
     #: "controller", ...; a user's control part is "control" only, unless it is a Diagram).
     systems: dict
-    #: One VectorLogSink ("log") behind a Multiplexer ("log_mux") of every logged signal
-    #: (one logger instead of 18 halves the logging cost: each costs per step and per sample).
+    #: With ``scenario.log_mode == "periodic"``: one VectorLogSink ("log") behind a
+    #: Multiplexer ("log_mux") of every logged signal (one logger instead of 18 halves the
+    #: logging cost: each costs per step and per sample); each sample ends an integrator step.
     logger: Optional[VectorLogSink] = None
     #: Logged signal name -> its rows of the logger's data.
     log_rows: dict[str, slice] = field(default_factory=dict)
     #: Every RandomSource in the diagram (each seeded by :func:`source_seed`).
     random_sources: list = field(default_factory=list)
+    #: With ``scenario.log_mode == "dense"`` (the default): the log_mux sampled on the same
+    #: grid from the end of each step (:class:`cdpr_drake.dense_log.DenseLog`); a simulator
+    #: runs it as its monitor (:func:`cdpr_drake.simulate.run_diagram` installs it).
+    dense_log: Optional[DenseLog] = None
 
     def __getattr__(self, name):
         systems = self.__dict__.get("systems", {})
@@ -180,7 +196,18 @@ class WindTunnelDiagram:
         raise AttributeError(name)
 
     def logged_signals(self, root_context) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """``(time (n,), {signal name: (n, width) array})`` logged so far in ``root_context``."""
+        """``(time (n,), {signal name: (n, width) array})`` logged so far in ``root_context``
+        (periodic logging; dense logging keeps its samples in :attr:`dense_log`)."""
+        if self.dense_log is not None:
+            if not self.dense_log.attached:
+                raise ValueError("this diagram logs densely (log_mode: dense) from a simulator "
+                                 "monitor that no simulator has: simulate with "
+                                 "cdpr_drake.simulate.run_diagram, or install "
+                                 "simulator.set_monitor(built.dense_log.attach(simulator)) "
+                                 "before Initialize(); log_mode: periodic uses Drake's "
+                                 "VectorLogSink instead")
+            times, data = self.dense_log.data()
+            return times, {name: data[:, rows].copy() for name, rows in self.log_rows.items()}
         if self.logger is None:
             raise ValueError("this diagram was built with log=False; build it with log=True to "
                              "read logged signals")
@@ -295,16 +322,29 @@ def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
     add = builder.AddNamedSystem
     faults = [build_block("fault", config, rig) for config in scenario.faults]
     flagged = {flag for block in faults for flag in _FAULT_FLAGS if block.HasOutputPort(flag)}
-    drives = add("drives", DriveUnits(rig, fault_inputs=bool(
-        flagged & {"motor_free", "reel_locked"})))
+    drive_faults = bool(flagged & {"motor_free", "reel_locked"})
+    drives = add("drives", DriveUnits(rig, fault_inputs=drive_faults))
     wires = add("wires", ElasticWires(rig, fault_input="wire_broken" in flagged))
     aircraft = add("aircraft", AircraftPlant(rig))
     wind = add("wind", build_block("wind", scenario.wind, rig))
+    m = rig.num_wires
+    # Demultiplexers split the wires' one forces vector into tensions, wrench and slack, and
+    # the drives' continuous state into [theta, theta_dot] and the saturated times: the same
+    # values as those blocks' own outputs, with two Python callbacks fewer per derivative
+    # evaluation (a Demultiplexer's outputs are computed by Drake). With drive faults the
+    # drives' own state output is used (a locked reel reports theta_dot = 0 there).
+    forces = add("wire_forces_split", Demultiplexer([m, 6, m]))
     c = builder.Connect
-    c(wires.GetOutputPort("wire_tension"), drives.GetInputPort("wire_tension"))
-    c(drives.GetOutputPort("state"), wires.GetInputPort("drive_state"))
+    c(wires.GetOutputPort("wire_forces"), forces.get_input_port(0))
+    c(forces.get_output_port(0), drives.GetInputPort("wire_tension"))
+    if drive_faults:
+        c(drives.GetOutputPort("state"), wires.GetInputPort("drive_state"))
+    else:
+        split = add("drive_state_split", Demultiplexer([2 * m, m]))
+        c(drives.GetOutputPort("continuous_state"), split.get_input_port(0))
+        c(split.get_output_port(0), wires.GetInputPort("drive_state"))
     c(aircraft.GetOutputPort("state"), wires.GetInputPort("aircraft_state"))
-    c(wires.GetOutputPort("wire_wrench"), aircraft.GetInputPort("wire_wrench"))
+    c(forces.get_output_port(1), aircraft.GetInputPort("wire_wrench"))
     c(wind.GetOutputPort("aero_wrench"), aircraft.GetInputPort("aero_wrench"))
     if wind.HasInputPort("aircraft_state"):
         c(aircraft.GetOutputPort("state"), wind.GetInputPort("aircraft_state"))
@@ -313,6 +353,9 @@ def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
         _add_faults(builder, scenario, rig, faults)
     builder.ExportInput(drives.GetInputPort("torque"), "torque")
     for name, (system, port) in RIG_OUTPUTS.items():
+        split_system, split_port = _SPLIT_OUTPUTS.get(name, ("", ""))
+        if split_system and builder.HasSubsystemNamed(split_system):
+            system, port = split_system, split_port
         if not builder.HasSubsystemNamed(system):
             continue
         source = builder.GetSubsystemByName(system)
@@ -501,20 +544,24 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
         source = rig_part if part == "rig" else control_part
         if source.HasOutputPort(port):
             builder.ExportOutput(source.GetOutputPort(port), name)
-    logger, log_rows = None, {}
+    logger, log_rows, mux = None, {}, None
     if log:
-        logger, log_rows = _add_logger(builder, rig_part, control_part, scenario.log_period,
-                                       parts.logged)
+        logger, log_rows, mux = _add_logger(builder, rig_part, control_part, scenario.log_period,
+                                            parts.logged,
+                                            periodic=scenario.log_mode == "periodic")
     _export_unconnected_inputs(builder, set(), prefix_all=False)
     diagram = builder.Build()
     diagram.set_name("wind_tunnel")
+    dense = (DenseLog(diagram, mux, mux.get_output_port(), scenario.log_period)
+             if mux is not None and logger is None else None)
     return WindTunnelDiagram(diagram, rig, scenario, systems, logger, log_rows,
-                             _random_sources(diagram))
+                             _random_sources(diagram), dense)
 
 
-def _add_logger(builder, rig_part, control_part, log_period, extra):
-    """One Multiplexer of every output of the two parts and the ``extra`` {name: output port}
-    signals, into one VectorLogSink."""
+def _add_logger(builder, rig_part, control_part, log_period, extra, periodic=True):
+    """One Multiplexer ("log_mux") of every output of the two parts and the ``extra``
+    {name: output port} signals, into one VectorLogSink when ``periodic`` (else the mux
+    alone, for a DenseLog): (logger or None, rows, mux)."""
     parts = {"rig": rig_part, "control": control_part}
     signals = {name: (part, port) for name, (part, port) in LOGGED_SIGNALS.items()
                if parts[part].HasOutputPort(port)}
@@ -542,6 +589,8 @@ def _add_logger(builder, rig_part, control_part, log_period, extra):
         builder.Connect(port, mux.get_input_port(i))
         log_rows[name] = slice(start, start + port.size())
         start += port.size()
+    if not periodic:
+        return None, log_rows, mux
     logger = LogVectorOutput(mux.get_output_port(), builder, log_period)
     logger.set_name("log")
-    return logger, log_rows
+    return logger, log_rows, mux

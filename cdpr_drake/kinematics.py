@@ -60,26 +60,26 @@ def skew(v) -> np.ndarray:
 #: Orthonormality tolerance of a rotation matrix: max |R R^T - I| (scalar and batch alike).
 ROTATION_TOLERANCE = 1e-6
 
-#: J (6 x m) is singular (rank < 6) when its smallest singular value is at most this fraction
-#: of its largest: beyond it J J^T (condition 1e12) no longer gives T_bar = -J^+ F to 1e-4, and
-#: the tensions that balance a unit wrench exceed a million times its size. Every function
-#: that needs rank 6, scalar or batch, decides with :func:`singular_structure` (the same SVD,
-#: pose by pose) and so gives the same answer at the same pose.
-SINGULAR_RATIO = 1e-6
+#: J (6 x m) is singular (rank < 6) when the smallest pivot of the Cholesky factor of J J^T is
+#: below this fraction of the largest (the pivots follow J's singular values): beyond it
+#: J J^T (condition ~1e12) no longer gives T_bar = -J^+ F to 1e-4, and the tensions that
+#: balance a unit wrench exceed a million times its size. Every function that needs rank 6,
+#: scalar or batch, decides with :func:`singular_structure` (one compiled test,
+#: :func:`cdpr_drake.numerics.structure_is_singular`, pose by pose) and so gives the same answer
+#: at the same pose.
+SINGULAR_RATIO = numerics.SINGULAR_RATIO
 
 
 def singular_structure(J) -> np.ndarray:
     """True where J (6, m) or each of J (N, 6, m) has rank < 6 to the tolerance
-    :data:`SINGULAR_RATIO` (a bool, or an (N,) bool array)."""
-    J = np.asarray(J, dtype=float)
-    one = J.ndim == 2
-    Js = J[None] if one else J
-    if Js.shape[0] == 0:
-        return np.zeros(0, dtype=bool)
-    finite = np.isfinite(Js).all(axis=(1, 2))
-    sv = np.linalg.svd(np.where(finite[:, None, None], Js, 0.0), compute_uv=False)
-    bad = ~(finite & (sv[:, 5] > SINGULAR_RATIO * sv[:, 0]))
-    return bool(bad[0]) if one else bad
+    :data:`SINGULAR_RATIO`, or a non-finite entry (a bool, or an (N,) bool array)."""
+    J = np.ascontiguousarray(J, dtype=float)
+    if J.ndim == 2:
+        return bool(numerics.structure_is_singular(J))
+    out = np.empty(J.shape[0], dtype=bool)
+    if J.shape[0]:
+        numerics.structures_are_singular(J, out)
+    return out
 
 
 def _float_values(values) -> np.ndarray:
@@ -438,7 +438,7 @@ def singular_message(J, poses=None) -> str:
     where = "" if poses is None else (f" at pose(s) {poses[:10].tolist()}"
                                       f"{' ...' if poses.size > 10 else ''}")
     return (f"J has rank < 6{where} (its smallest singular value is below "
-            f"{SINGULAR_RATIO:g} of the largest): the pose is singular, the wires cannot "
+            f"{SINGULAR_RATIO:g} of the largest, to a factor of 6): the pose is singular, the wires cannot "
             f"balance every wrench and the null space is not (m - 6)-dimensional; move away "
             f"from the singular pose")
 

@@ -13,11 +13,14 @@ in a compiled function's own file.
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 __all__ = [
+    "SINGULAR_RATIO", "structure_is_singular", "structures_are_singular",
     "min_norm_tensions", "tracked_null_space", "lambda_bounds", "null_space_residual",
     "assemble_tensions", "all_finite", "best_polygon_vertex",
+    "null_space_of_pose", "feasible_2d", "feasible_2d_of_problems",
+    "null_space_and_feasibility_of_poses",
 ]
 
 
@@ -57,6 +60,50 @@ def _cholesky_factor(A, n):
     return True
 
 
+#: A structure matrix J (6, m) has rank < 6 when its condition number may exceed the inverse
+#: of this: when the Frobenius condition number ||L||_F ||L^-1||_F of the Cholesky factor L of
+#: J J^T (L's singular values are J's) is above 1 / SINGULAR_RATIO. As
+#: cond_2(J) <= cond_F(L) <= n cond_2(J), every J with sigma_min < SINGULAR_RATIO sigma_max is
+#: refused and none with sigma_min > 6 SINGULAR_RATIO sigma_max; the one test of every
+#: function, scalar or batch, that needs rank 6 (:func:`structure_is_singular`). It is well
+#: above sqrt(eps) ~ 1.5e-8, below which forming J J^T would lose the smallest singular value.
+SINGULAR_RATIO = 1e-6
+
+
+@njit(cache=True, error_model="numpy")
+def _singular_factor(L, n):
+    # The Cholesky factor L of J J^T (lower triangle): cond_F(L) > 1 / SINGULAR_RATIO?
+    norm_l = 0.0
+    for i in range(n):
+        for k in range(i + 1):
+            norm_l += L[i, k] * L[i, k]
+    norm_inverse = 0.0
+    x = np.empty(n)
+    for j in range(n):            # column j of L^-1: L x = e_j, x[:j] = 0
+        for i in range(j, n):
+            s = 1.0 if i == j else 0.0
+            for k in range(j, i):
+                s -= L[i, k] * x[k]
+            x[i] = s / L[i, i]
+            norm_inverse += x[i] * x[i]
+    return not norm_l * norm_inverse * SINGULAR_RATIO * SINGULAR_RATIO <= 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def structure_is_singular(J):
+    """True when J (6, m) has rank < 6 to :data:`SINGULAR_RATIO` (or a non-finite entry)."""
+    n = J.shape[0]
+    G = _gram(J)
+    return not _cholesky_factor(G, n) or _singular_factor(G, n)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def structures_are_singular(J, out):
+    """:func:`structure_is_singular` of each J (N, 6, m) into ``out`` (N,), in parallel."""
+    for k in prange(J.shape[0]):
+        out[k] = structure_is_singular(J[k])
+
+
 @njit(cache=True, error_model="numpy")
 def _cholesky_solve(L, b, n, out):
     # out = (L L^T)^-1 b for the factor L in the lower triangle of L.
@@ -79,7 +126,7 @@ def min_norm_tensions(J, F, out):
     definite to rounding (a singular pose) or the result is not finite."""
     n, m = J.shape
     G = _gram(J)
-    if not _cholesky_factor(G, n):
+    if not _cholesky_factor(G, n) or _singular_factor(G, n):
         return False
     y = np.empty(n)
     _cholesky_solve(G, F, n, y)
@@ -108,19 +155,13 @@ def tracked_null_space(J, previous, out):
     nearby pose. Returns False (``out`` meaningless), so that the caller falls back to an
     SVD, when that test fails, when J J^T is singular or ill-conditioned (the ratio of the
     smallest to the largest Cholesky pivot of J J^T, a bound on the conditioning it can
-    see, below 1e-12, i.e. J's singular values below ~1e-6 of each other), or when the
+    see, below :data:`SINGULAR_RATIO`: J's singular values about 1e-6 of each other), or when the
     iteration does not reach 1e-14."""
     n, m = J.shape
     k = previous.shape[1]
     G = _gram(J)
-    if not _cholesky_factor(G, n):
-        return False
-    smallest, largest = np.inf, 0.0
-    for a in range(n):
-        smallest = min(smallest, G[a, a])
-        largest = max(largest, G[a, a])
-    if not smallest * smallest >= 1e-12 * largest * largest:
-        return False   # pivots^2 ratio: J nearly singular, the projector would be inaccurate
+    if not _cholesky_factor(G, n) or _singular_factor(G, n):
+        return False   # J (nearly) singular: the projector would be inaccurate
     JP = np.empty(n)
     y = np.empty(n)
     for c in range(k):   # out = previous - J^T (J J^T)^-1 J previous, column by column
@@ -289,3 +330,233 @@ def best_polygon_vertex(N, lo, hi, c, tol, out):
                     out[1] = lam1
                     found = True
     return found
+
+
+# --------------------------------------------------------------------------------------------
+# Many poses at once (cdpr_drake.batch): the null space, T_bar and the 2-D feasibility per pose,
+# compiled, in parallel over poses.
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def null_space_of_pose(J, F, T_bar, basis, G, K, d, y):
+    """At one pose with J (6, m): T_bar = -J^T (J J^T)^-1 F (m) into ``T_bar`` and an orthonormal
+    basis of Null(J) (m, k) into ``basis``, by pivoted Gram-Schmidt on the columns of the
+    projector P = I - J^T (J J^T)^-1 J: the column of the largest remaining diagonal first,
+    normalised, re-orthogonalised against the vectors already taken, and P -= q q^T (only the
+    diagonal and the chosen columns of P are formed). Scratch: G (6, 6), K (6, m), d (m),
+    y (6). Returns False when J J^T is not positive definite to rounding (rank J < 6)."""
+    n, m = J.shape
+    k = basis.shape[1]
+    for a in range(n):
+        for b in range(a + 1):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * J[b, i]
+            G[a, b] = s
+            G[b, a] = s
+    if not _cholesky_factor(G, n) or _singular_factor(G, n):
+        return False
+    # J^T (J J^T)^-1 = K^T L^-1 with J J^T = L L^T and K = L^-1 J: T_bar = -K^T (L^-1 F),
+    # P = I - K^T K.
+    for a in range(n):
+        inv = 1.0 / G[a, a]
+        s = F[a]
+        for b in range(a):
+            s -= G[a, b] * y[b]
+        y[a] = s * inv
+        for i in range(m):
+            s = J[a, i]
+            for b in range(a):
+                s -= G[a, b] * K[b, i]
+            K[a, i] = s * inv
+    for i in range(m):
+        s = 0.0
+        t = 0.0
+        for a in range(n):
+            s += K[a, i] * y[a]
+            t += K[a, i] * K[a, i]
+        T_bar[i] = -s
+        d[i] = 1.0 - t                      # diag P
+    for j in range(k):
+        c = 0
+        for i in range(1, m):
+            if d[i] > d[c]:
+                c = i
+        norm = math.sqrt(max(d[c], 1e-300))
+        for i in range(m):                  # column c of P after the j updates, normalised
+            s = 0.0
+            for a in range(n):
+                s += K[a, i] * K[a, c]
+            v = (1.0 if i == c else 0.0) - s
+            for q in range(j):
+                v -= basis[i, q] * basis[c, q]
+            basis[i, j] = v / norm
+        for q in range(j):
+            s = 0.0
+            for i in range(m):
+                s += basis[i, q] * basis[i, j]
+            for i in range(m):
+                basis[i, j] -= basis[i, q] * s
+        s = 0.0
+        for i in range(m):
+            s += basis[i, j] * basis[i, j]
+        s = math.sqrt(s)
+        for i in range(m):
+            basis[i, j] /= s
+            d[i] -= basis[i, j] * basis[i, j]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def feasible_2d(a, b, lo, hi, lam, work):
+    """Is there (x, y) with lo_i <= a_i x + b_i y <= hi_i for every i (m slabs)? Exact, by
+    Fourier-Motzkin elimination (the method of :mod:`cdpr_drake.batch`): the axes are turned so
+    that the eliminated one bisects the largest gap between the slab normals' directions (mod
+    pi), y is eliminated, and the m^2 pair bounds on x must overlap. Writes a witness into
+    ``lam`` (2) -- the middle of the x interval, then of the y interval there -- or NaN, and
+    returns the verdict. Rows with |(a_i, b_i)| <= 1e-12 of the largest are constants: they
+    need lo_i <= 0 <= hi_i. ``work``: scratch of at least 6 m floats."""
+    m = a.shape[0]
+    const = work[0:m]          # 1.0 for a constant row
+    srt = work[m:2 * m]
+    sl = work[2 * m:3 * m]
+    low = work[3 * m:4 * m]
+    up = work[4 * m:5 * m]
+    nmax = 0.0
+    for i in range(m):
+        nmax = max(nmax, math.sqrt(a[i] * a[i] + b[i] * b[i]))
+    nvalid = 0
+    for i in range(m):
+        is_const = math.sqrt(a[i] * a[i] + b[i] * b[i]) <= 1e-12 * nmax
+        const[i] = 1.0 if is_const else 0.0
+        v = np.inf if is_const else math.atan2(b[i], a[i]) % np.pi
+        if not is_const:
+            nvalid += 1
+        j = i                  # insertion sort: the angles ascending, constants (inf) last
+        while j > 0 and srt[j - 1] > v:
+            srt[j] = srt[j - 1]
+            j -= 1
+        srt[j] = v
+    last = srt[max(nvalid - 1, 0)]
+    best_gap, jmax = -np.inf, 0
+    for j in range(m):
+        if j < m - 1:
+            gap = srt[j + 1] - srt[j] if j + 1 < nvalid else -1.0
+        else:
+            gap = srt[0] + np.pi - last if nvalid > 0 else np.pi
+        if gap > best_gap:
+            best_gap, jmax = gap, j
+    start = last if jmax == m - 1 else srt[jmax]
+    theta = start + 0.5 * best_gap if nvalid > 0 else 0.0
+    c, s = math.cos(theta), math.sin(theta)
+    ok = True
+    for i in range(m):
+        if const[i] == 1.0:
+            if not (lo[i] <= 0.0 and hi[i] >= 0.0):
+                ok = False
+            sl[i], low[i], up[i] = 0.0, -np.inf, np.inf
+            continue
+        a2 = a[i] * c + b[i] * s
+        b2 = -a[i] * s + b[i] * c
+        lo2, hi2 = lo[i], hi[i]
+        if b2 < 0.0:
+            a2, b2, lo2, hi2 = -a2, -b2, -hi[i], -lo[i]
+        sl[i] = a2 / b2
+        low[i] = lo2 / b2
+        up[i] = hi2 / b2
+        if not low[i] <= up[i]:
+            ok = False
+    x_low, x_up = -np.inf, np.inf
+    for i in range(m):
+        for j in range(i + 1, m):
+            dsl = sl[j] - sl[i]
+            d1 = up[j] - low[i]
+            d2 = low[j] - up[i]
+            if dsl == 0.0:
+                if d1 < 0.0 or d2 > 0.0:
+                    ok = False
+                continue
+            r = 1.0 / dsl
+            q1, q2 = d1 * r, d2 * r
+            x_up = min(x_up, max(q1, q2))
+            x_low = max(x_low, min(q1, q2))
+    if not (ok and x_low <= x_up):
+        lam[0] = lam[1] = np.nan
+        return False
+    xm = _middle(x_low, x_up)
+    y_low, y_up = -np.inf, np.inf
+    for i in range(m):
+        y_low = max(y_low, low[i] - sl[i] * xm)
+        y_up = min(y_up, up[i] - sl[i] * xm)
+    ym = _middle(y_low, y_up)
+    lam[0] = c * xm - s * ym
+    lam[1] = s * xm + c * ym
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _middle(low, up):
+    if math.isfinite(low) and math.isfinite(up):
+        return 0.5 * (low + up)
+    if math.isfinite(low):
+        return low
+    if math.isfinite(up):
+        return up
+    return 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def feasible_2d_of_problems(a, b, lo, hi, feasible, lam):
+    """:func:`feasible_2d` for N problems: a, b, lo, hi (N, m); feasible (N,) bool, lam (N, 2)."""
+    work = np.empty(6 * a.shape[1])
+    for n in range(a.shape[0]):
+        feasible[n] = feasible_2d(a[n], b[n], lo[n], hi[n], lam[n], work)
+
+
+#: Poses per task of the parallel loops (each task allocates its scratch once).
+POSE_BLOCK = 256
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def null_space_and_feasibility_of_poses(J, F, eta, phi, feasibility_tol, decide, T_bar, basis,
+                                        feasible, tensions, tolerance):
+    """Per pose n, in parallel: :func:`null_space_of_pose` (T_bar (N, m), basis (N, m, k)) and,
+    when ``decide`` (k == 2), the tension feasibility eta - tol <= T_bar + N lam <= phi + tol
+    (:func:`feasible_2d` on the rows of N) with tol = feasibility_tol * max(1, |eta|, |phi|,
+    |T_bar|): feasible (N,), a witness T = T_bar + N lam into tensions (N, m), NaN where
+    infeasible, and tol into tolerance (N,). J (N, 6, m), F (N, 6), eta, phi (N, m). Returns
+    the number of singular poses (their T_bar and basis rows are NaN)."""
+    n_poses, _, m = J.shape
+    n_blocks = (n_poses + POSE_BLOCK - 1) // POSE_BLOCK
+    bad = 0
+    for block in prange(n_blocks):
+        work = np.empty(6 * m)
+        G, K, d, y = np.empty((6, 6)), np.empty((6, m)), np.empty(m), np.empty(6)
+        lo = np.empty(m)
+        hi = np.empty(m)
+        lam = np.empty(2)
+        for n in range(block * POSE_BLOCK, min(n_poses, (block + 1) * POSE_BLOCK)):
+            if not null_space_of_pose(J[n], F[n], T_bar[n], basis[n], G, K, d, y):
+                bad += 1
+                T_bar[n, :] = np.nan
+                basis[n, :, :] = np.nan
+                feasible[n] = False
+                tensions[n, :] = np.nan
+                tolerance[n] = np.nan
+                continue
+            scale = 1.0
+            for i in range(m):
+                scale = max(scale, abs(eta[n, i]), abs(phi[n, i]), abs(T_bar[n, i]))
+            tol = feasibility_tol * scale
+            tolerance[n] = tol
+            if not decide:
+                continue
+            for i in range(m):
+                lo[i] = eta[n, i] - T_bar[n, i] - tol
+                hi[i] = phi[n, i] - T_bar[n, i] + tol
+            feasible[n] = feasible_2d(basis[n, :, 0], basis[n, :, 1], lo, hi, lam, work)
+            for i in range(m):
+                tensions[n, i] = (T_bar[n, i] + basis[n, i, 0] * lam[0]
+                                  + basis[n, i, 1] * lam[1])
+    return bad

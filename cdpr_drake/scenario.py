@@ -45,6 +45,7 @@ from cdpr_drake.balance import BalanceConfig
 from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
 from cdpr_drake.bounds import (
     CONFIG_BOUNDS, MAX_LOG_SAMPLES, MAX_WEIGHT_RATIO, SCENARIO_BOUNDS, SLOT_FIELDS, out_of_bounds)
+from cdpr_drake.dense_log import LOG_MODES
 from cdpr_drake.health import HealthLimits
 from cdpr_drake.layering import (
     OverrideError, dump_document, find_bad_field, keep_union_members, override_document,
@@ -79,8 +80,8 @@ class ScenarioError(ValueError):
 
 
 def _default_simulator_config():
-    return SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-3,
-                           max_step_size=2e-3, use_error_control=True,
+    return SimulatorConfig(integration_scheme="runge_kutta3", accuracy=2e-4,
+                           max_step_size=1.25e-3, use_error_control=True,
                            target_realtime_rate=0.0, publish_every_time_step=False)
 
 
@@ -91,7 +92,11 @@ class Scenario:
     ``plugins``: the user's Python files (absolute once loaded) or module names whose
     registered blocks the tags may name; imported before the rest of a layer is read.
     ``rig`` is a rig file path ("" = the seed rig).
-    ``log_period`` is the sampling period of the logged signals [s].
+    ``log_period`` is the sampling period of the logged signals [s]; ``log_mode`` how they
+    are sampled: "dense" (from the end of each integrator step, the continuous state
+    interpolated by a cubic Hermite inside a step; no step ends for logging) or "periodic"
+    (Drake's VectorLogSink: each sample a timed event that ends a step); see
+    :mod:`cdpr_drake.dense_log`.
     ``reference_period`` is the sampling period of the joint-space reference's inverse
     kinematics (Taylor-held in between, see JointSpaceReference); 0 evaluates it at
     every integrator stage.
@@ -110,6 +115,7 @@ class Scenario:
     duration: float = 4.0
     random_seed: int = 0
     log_period: float = 0.002
+    log_mode: str = "dense"
     reference_period: float = 0.01
     simulator_config: SimulatorConfig = field(default_factory=_default_simulator_config)
     trajectory: config_union("trajectory") = field(default_factory=PitchRampTrajectory)
@@ -387,6 +393,9 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
         fail("duration", f"is {s.duration}; give a positive time [s]")
     if not (finite(s.log_period) and s.log_period > 0):
         fail("log_period", f"is {s.log_period}; give a positive period [s]")
+    if s.log_mode not in LOG_MODES:
+        fail("log_mode", f"is {s.log_mode!r}; use one of {list(LOG_MODES)} (dense: samples "
+                         f"that do not end integrator steps; periodic: Drake's VectorLogSink)")
     if not (finite(s.reference_period) and s.reference_period >= 0):
         fail("reference_period", f"is {s.reference_period}; give 0 (continuous) or a positive "
                                  f"period [s]")

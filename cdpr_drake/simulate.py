@@ -218,8 +218,9 @@ def _columns_of(built: WindTunnelDiagram) -> dict:
 
 
 class _LogCollector:
-    """Takes the samples the logger gathered since the last call, appends them to the run
-    folder's log stream and keeps them; the logger is cleared, so each sample is copied once."""
+    """Takes the samples logged since the last call (from the VectorLogSink, which is then
+    cleared, or from the DenseLog), appends them to the run folder's log stream and keeps
+    them: each sample is copied once."""
 
     def __init__(self, built: WindTunnelDiagram, context, folder: Optional[RunFolder]):
         self.built, self.context, self.folder = built, context, folder
@@ -229,11 +230,18 @@ class _LogCollector:
             folder.start_log(self.columns)
 
     def pull(self) -> None:
-        log = self.built.logger.FindLog(self.context)
-        if log.num_samples() == 0:
+        dense = self.built.dense_log
+        if dense is not None:
+            t, rows = dense.take()
+            data = rows.T
+        else:
+            log = self.built.logger.FindLog(self.context)
+            if log.num_samples() == 0:
+                return
+            t, data = log.sample_times().copy(), log.data().copy()
+            log.Clear()
+        if t.size == 0:
             return
-        t, data = log.sample_times().copy(), log.data().copy()
-        log.Clear()
         if self.times and self.times[-1].size and t[0] <= self.times[-1][-1]:
             keep = t > self.times[-1][-1]  # a forced sample at the time of the last one
             t, data = t[keep], data[:, keep]
@@ -241,6 +249,23 @@ class _LogCollector:
         self.blocks.append(data)
         if self.folder is not None:
             self.folder.append_log(np.column_stack([t, data.T]))
+
+    def finish(self, last_state: bool) -> None:
+        """The last pull of a run: the samples still waiting for step ends, and with
+        ``last_state`` (a run stopped at the end of a step) the state it stopped in. After a
+        failure the samples the failed state cannot give are dropped."""
+        dense = self.built.dense_log
+        try:
+            if dense is not None:
+                dense.finish(self.context)
+                if last_state:
+                    dense.sample_now(self.context)
+            elif last_state:
+                self.built.diagram.ForcedPublish(self.context)
+        except Exception:  # noqa: BLE001 -- only after a failure can the state not be evaluated
+            if last_state:
+                raise
+        self.pull()
 
     def results(self, scenario_yaml, stats, complete) -> Results:
         width = sum(len(c) for c in self.columns.values())
@@ -385,10 +410,12 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
                 max_wall: Optional[float] = None) -> Results:
     """Simulate a built diagram for its scenario's duration and return its logs.
 
-    The run advances in ``chunks`` steps (at most :data:`FLUSH_INTERVAL` of simulated time
-    each); after each, ``progress(t, t_end)`` is called and the new samples are appended to
-    ``folder``'s log stream. See the module docstring for how a run ends; ``max_wall`` [s]
-    bounds its wall-clock time."""
+    A simulator monitor runs after every step: the diagram's
+    :class:`~cdpr_drake.dense_log.DenseLog` (when it logs densely), ``progress(t, t_end)``
+    ``chunks`` times along the run, and the guard that ends a run early (see the module
+    docstring; ``max_wall`` [s] bounds its wall-clock time). The run advances in pieces of at
+    most :data:`FLUSH_INTERVAL` of simulated time; after each, the new samples are appended to
+    ``folder``'s log stream (each piece's end is a step boundary: few, so few extra steps)."""
     if max_wall is not None and not (isinstance(max_wall, (int, float)) and max_wall > 0
                                      and math.isfinite(max_wall)):
         raise ValueError(f"max_wall is {max_wall!r}; give a positive number of seconds or None")
@@ -401,23 +428,26 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
     context.SetTime(t0)
     built.set_initial_conditions(context)
     t_end = t0 + scenario.duration
-    steps = max(int(chunks), int(math.ceil(scenario.duration / FLUSH_INTERVAL)))
+    pieces = max(1, int(math.ceil(scenario.duration / FLUSH_INTERVAL)))
     wall0 = _time.perf_counter()
     guard = _Guard(built, context, max_wall, wall0)
-    simulator.set_monitor(guard)
+    monitors = []
+    if built.dense_log is not None:
+        monitors.append(built.dense_log.attach(simulator))
+    if progress is not None:
+        monitors.append(_progress_monitor(progress, t0, t_end, chunks))
+    simulator.set_monitor(_monitor_of(monitors, guard))
     log = _LogCollector(built, context, folder)
     handlers = _SignalHandlers(guard)
     try:
         with handlers, _Watchdog(guard, handlers.active):
             try:
-                simulator.Initialize()
-                for k in range(1, steps + 1):
-                    simulator.AdvanceTo(t0 + scenario.duration * k / steps)
+                simulator.Initialize()  # the monitor's first call: the DenseLog's first sample
+                for k in range(1, pieces + 1):
+                    simulator.AdvanceTo(t0 + scenario.duration * k / pieces)
                     log.pull()
                     if guard.stop is not None:
                         break
-                    if progress is not None:
-                        progress(context.get_time(), t_end)
             except _StopNow:
                 pass  # guard.stop says why; the context may be inside a step
             except KeyboardInterrupt:
@@ -425,16 +455,13 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
             except OutputError:
                 raise
             except Exception as e:  # keep what was computed so far
-                log.pull()
+                log.finish(last_state=False)
                 stats = _stats(simulator, wall0)
                 stats["failed"] = {"error": f"{type(e).__name__}: {e}", "time": context.get_time()}
                 raise SimulationError(f"simulation of {scenario.name!r} failed at t = "
                                       f"{context.get_time():.6f} s: {e}",
                                       log.results(scenario_yaml, stats, False)) from e
-            if guard.stop is not None and not guard.escalated:
-                built.diagram.ForcedPublish(context)  # the last state, at the stop
-            if guard.stop is not None:
-                log.pull()
+            log.finish(last_state=guard.stop is not None and not guard.escalated)
     finally:
         if folder is not None:
             folder.close_log()
@@ -450,6 +477,31 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
     raise SimulationInterrupted(f"{reason} at t = {t:.3f} s of {t_end:g} s: run {scenario.name!r} "
                                 f"interrupted; the logs up to then are kept (complete: false)",
                                 log.results(scenario_yaml, stats, False), guard.signum)
+
+
+def _monitor_of(monitors, guard):
+    """One simulator monitor: each of ``monitors(context)`` in order, then ``guard``, whose
+    status (end the run, or None) is the step's."""
+    def monitor(context):
+        for m in monitors:
+            m(context)
+        return guard(context)
+    return monitor
+
+
+def _progress_monitor(progress, t_start, t_end, chunks):
+    """Calls ``progress(t, t_end)`` when t passes each of ``chunks`` equal parts of the run."""
+    marks = [t_start + (t_end - t_start) * k / max(1, int(chunks))
+             for k in range(1, max(1, int(chunks)) + 1)]
+    state = {"next": 0}
+
+    def monitor(context):
+        t = context.get_time()
+        if state["next"] < len(marks) and t >= marks[state["next"]] - 1e-12:
+            while state["next"] < len(marks) and t >= marks[state["next"]] - 1e-12:
+                state["next"] += 1
+            progress(t, t_end)
+    return monitor
 
 
 def _stats(simulator, wall0):

@@ -59,8 +59,10 @@ def test_the_balance_part_is_in_the_diagram_and_logged_and_the_replay_reproduces
                                   results["estimated_aero_wrench"][1:])
     np.testing.assert_array_equal(replay.motion["in_loop"]["fk"],
                                   results["estimated_motion"][1:])
-    # The balance does not act on the loop: the body moves as without it.
-    plain = cd.simulate(cd.load_scenario(overrides=["duration=0.2", "random_seed=5"]))
+    # The balance does not act on the loop: the body moves as without it. (Its samples at
+    # the log period are step ends; without it, so are periodic log samples.)
+    plain = cd.simulate(cd.load_scenario(overrides=["duration=0.2", "random_seed=5",
+                                                    "log_mode=periodic"]))
     np.testing.assert_array_equal(plain["aircraft_state"], results["aircraft_state"])
 
 
@@ -124,8 +126,8 @@ def test_with_ideal_sensors_the_fk_estimate_is_within_2_percent_of_the_force_ran
     rms = {k: np.sqrt(np.mean(v ** 2)) for k, v in errors.items()}
     if key == "stiffness":
         assert rms["desired"] > 10 * rms["fk"]
-    else:
-        assert rms["desired"] < 2 * rms["fk"]
+    else:   # minimum tension: K_g is small, so is the desired-pose estimate's error
+        assert rms["desired"] < 0.002 * force_range
 
 
 def test_the_stiffness_criterion_makes_the_desired_pose_estimate_worse(manoeuvre):

@@ -48,7 +48,9 @@ def test_blocks_are_labelled_with_their_short_name_and_config(paper_dot):
     nodes = _node_texts(paper_dot)
     assert set(nodes) == {"control__desired_trajectory", "control__tension_optimizer",
                           "control__joint_reference", "control__controller", "rig__drives",
-                          "rig__wires", "rig__aircraft", "rig__wind"}
+                          "rig__wires", "rig__aircraft", "rig__wind",
+                          "rig__drive_state_split", "rig__wire_forces_split"}
+    assert nodes["rig__wire_forces_split"] == ["wire_forces_split", "Demultiplexer"]
     joined = {k: " ".join(v) for k, v in nodes.items()}
     assert joined["control__tension_optimizer"].startswith("tension_optimizer TensionOptimizer")
     assert ("tension: StiffnessCriterion (weights=(0.3, 0.3, 0.4), normalization=elastic)"
@@ -74,11 +76,15 @@ def test_the_edges_are_the_connections_of_diagram_py(paper_dot):
         (f"{c}tension_optimizer", f"{c}controller", "desired_tension"),
         (f"{c}joint_reference", f"{c}controller", "joint_reference"),
         (f"{c}controller", f"{r}drives", "torque"),
-        (f"{r}drives", f"{c}controller", "drive_state"),
-        (f"{r}wires", f"{r}drives", "wire_tension"),
-        (f"{r}drives", f"{r}wires", "drive_state"),
+        # The drives' continuous state and the wires' forces vector, each split by a
+        # Demultiplexer (two Python callbacks fewer per derivative evaluation).
+        (f"{r}drives", f"{r}drive_state_split", "u0"),
+        (f"{r}drive_state_split", f"{c}controller", "drive_state"),
+        (f"{r}drive_state_split", f"{r}wires", "drive_state"),
+        (f"{r}wires", f"{r}wire_forces_split", "u0"),
+        (f"{r}wire_forces_split", f"{r}drives", "wire_tension"),
         (f"{r}aircraft", f"{r}wires", "aircraft_state"),
-        (f"{r}wires", f"{r}aircraft", "wire_wrench"),
+        (f"{r}wire_forces_split", f"{r}aircraft", "wire_wrench"),
         (f"{r}wind", f"{r}aircraft", "aero_wrench"),
         (f"{r}aircraft", f"{r}wind", "aircraft_state"),
     }

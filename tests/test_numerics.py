@@ -91,6 +91,35 @@ def test_tracked_null_space_refuses_what_newton_schulz_cannot_do_and_falls_back(
         null_space_basis(J, previous)
 
 
+@pytest.mark.parametrize("m", [7, 8, 12])
+def test_the_rank_test_brackets_the_svd_condition_number(m):
+    """structure_is_singular refuses every J with sigma_min / sigma_max < SINGULAR_RATIO (by
+    the SVD) and none above 6 SINGULAR_RATIO, whatever the singular vectors; the batch test
+    gives the same verdicts."""
+    rng = np.random.default_rng(m)
+    ratios = np.geomspace(1e-12, 1e-3, 37)
+    Js, expected = [], []
+    for ratio in ratios:
+        for _ in range(20):
+            u, _, vt = np.linalg.svd(rng.normal(size=(6, m)))
+            sigma = np.sort(rng.uniform(ratio, 1.0, size=6))[::-1] * 3.0
+            sigma[-1] = ratio * sigma[0]
+            J = (u * sigma) @ vt[:6]
+            s = np.linalg.svd(J, compute_uv=False)
+            Js.append(J)
+            expected.append(s[-1] / s[0])
+    Js, expected = np.array(Js), np.array(expected)
+    verdicts = np.array([numerics.structure_is_singular(J) for J in Js])
+    assert verdicts[expected < 0.999 * numerics.SINGULAR_RATIO].all()
+    assert not verdicts[expected > 6.001 * numerics.SINGULAR_RATIO].any()
+    batch = np.empty(len(Js), dtype=bool)
+    numerics.structures_are_singular(Js, batch)
+    np.testing.assert_array_equal(batch, verdicts)
+    J = Js[0].copy()
+    J[0, 0] = np.nan
+    assert numerics.structure_is_singular(J)
+
+
 def test_null_space_residual_and_lambda_bounds():
     J = _random_J(RNG)
     N = np.linalg.svd(J)[2][6:].T

@@ -9,7 +9,13 @@
                         [--max-wall SECONDS]
     cdpr-drake scenario [SCENARIO] [--set key.path=value ...]   print the layered scenario
     cdpr-drake diagrams [--output diagrams]       write the block diagrams (.dot, .svg)
+    cdpr-drake plot RUN_DIR ... --output DIR      the figures of saved runs
+    cdpr-drake replay RUN_DIR [--output HTML] [--screenshot PNG]   the 3-D replay of a run
+    cdpr-drake linearize [SCENARIO] [--pose X Y Z ROLL PITCH YAW]  the closed loop, linearised
+    cdpr-drake map [SCENARIO|RIG] [--x MIN MAX] [--z MIN MAX] ...  stiffness/feasibility maps
     cdpr-drake faults [SCENARIO] [--output DIR]   survivability: each wire broken in turn
+    cdpr-drake sweep SWEEP.yaml --output DIR [--workers N | --scheduler ADDRESS]
+                                                  many runs on Dask, a table row per run
 
 SCENARIO is a scenario YAML file or the name of a shipped one (default: paper_section6); its
 ``plugins`` are imported before it is read. Each ``--set`` overrides one field on top, with a
@@ -29,7 +35,7 @@ __all__ = ["main", "ProgressBar", "COMMANDS"]
 
 #: Subcommand modules of this package, in the order ``--help`` lists them.
 COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams", "plot", "replay",
-            "linearize", "map", "faults")
+            "linearize", "map", "faults", "sweep")
 
 
 def main(argv=None) -> int:

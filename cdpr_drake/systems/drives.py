@@ -90,6 +90,7 @@ def DriveUnits_(T):
             - applied_torque
             - torque_saturated
             - saturated_time
+            - continuous_state
 
         Inputs:
             torque (m): commanded motor torques [N m].
@@ -110,6 +111,9 @@ def DriveUnits_(T):
             saturated_time (m): how long [s] drive i's command has been outside its
                 limits since the start (the integral of torque_saturated, so saturation
                 between log samples counts too); no direct feedthrough.
+            continuous_state (3m): ``[theta, theta_dot, saturated_time]``, the continuous
+                state itself (computed by Drake without a Python callback); with a locked
+                reel its theta_dot is the frozen velocity state, not ``state``'s 0.
 
         Continuous state (3m): m generalized positions theta, m velocities theta_dot,
         then m miscellaneous states, the saturated times; default zero. (A state, not a
@@ -145,7 +149,7 @@ def DriveUnits_(T):
                 self._locked = self.DeclareVectorInputPort("reel_locked", m)
                 only_torque.add(self._free.ticket())
                 state_inputs.add(self._locked.ticket())
-            self.DeclareContinuousState(m, m, m)
+            continuous = self.DeclareContinuousState(m, m, m)
             self._state = self.DeclareVectorOutputPort(
                 "state", 2 * m, self._calc_state, prerequisites_of_calc=state_inputs)
             self._applied = self.DeclareVectorOutputPort(
@@ -154,6 +158,10 @@ def DriveUnits_(T):
                 "torque_saturated", m, self._calc_saturated, prerequisites_of_calc=only_torque)
             self.DeclareVectorOutputPort("saturated_time", m, self._calc_saturated_time,
                                          prerequisites_of_calc=xc)
+            # The whole continuous state [theta, theta_dot, saturated time] computed by Drake
+            # (no Python callback): the rig splits it into state and saturated_time with a
+            # Demultiplexer, a callback fewer on every derivative evaluation.
+            self.DeclareStateOutputPort("continuous_state", continuous)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, other._free is not None, converter=converter)
