@@ -102,6 +102,23 @@ def _index(rig, name, field_name, tag) -> int:
     return names.index(name)
 
 
+def _declare_fault_switch(system, time: float):
+    """Declare on ``system`` the switch of a fault that starts at ``time`` [s]: a discrete flag,
+    0.0 before ``time`` and 1.0 from then on, set by the initialization event (at a start time
+    >= ``time``) and by a periodic event whose offset is ``time``, output as ``fault_active``.
+    Returns the flag's discrete state index."""
+    active = system.DeclareDiscreteState(1)
+
+    def switch(context, discrete_state):
+        on = 1.0 if value_of(context.get_time()) >= time else 0.0
+        discrete_state.get_mutable_vector(active).SetFromVector([on])
+
+    system.DeclareInitializationDiscreteUpdateEvent(switch)
+    system.DeclarePeriodicDiscreteUpdateEvent(_ONCE, time, switch)
+    system.DeclareStateOutputPort("fault_active", active)
+    return active
+
+
 @TemplateSystem.define("FaultSwitch_", T_list=[float, AutoDiffXd])
 def FaultSwitch_(T):
     """Template over the scalar type; use :data:`FaultSwitch` (float)."""
@@ -132,10 +149,7 @@ def FaultSwitch_(T):
             if not (0 <= index < m):
                 raise ValueError(f"FaultSwitch: index {index} is not a wire index (0..{m - 1})")
             self._m, self._index, self._time, self._output = int(m), int(index), float(time), output
-            self._active = self.DeclareDiscreteState(1)
-            self.DeclareInitializationDiscreteUpdateEvent(self._switch)
-            self.DeclarePeriodicDiscreteUpdateEvent(_ONCE, self._time, self._switch)
-            self.DeclareStateOutputPort("fault_active", self._active)
+            self._active = _declare_fault_switch(self, self._time)
             self.DeclareVectorOutputPort(output, self._m, self._calc_flags,
                                          prerequisites_of_calc={
                                              self.discrete_state_ticket(self._active)})
@@ -147,10 +161,6 @@ def FaultSwitch_(T):
         @property
         def time(self) -> float:
             return self._time
-
-        def _switch(self, context, discrete_state):
-            on = 1.0 if value_of(context.get_time()) >= self._time else 0.0
-            discrete_state.get_mutable_vector(self._active).SetFromVector([on])
 
         def _calc_flags(self, context, output):
             flags = np.zeros(self._m)
@@ -198,10 +208,7 @@ def EncoderFaultBlock_(T):
             self._random = (self.DeclareVectorInputPort("encoder_noise", 1,
                                                         RandomDistribution.kGaussian)
                             if self._noise > 0 else None)
-            self._active = self.DeclareDiscreteState(1)
-            self.DeclareInitializationDiscreteUpdateEvent(self._switch)
-            self.DeclarePeriodicDiscreteUpdateEvent(_ONCE, self._time, self._switch)
-            self.DeclareStateOutputPort("fault_active", self._active)
+            self._active = _declare_fault_switch(self, self._time)
             prerequisites = {self._drive.ticket(), self.discrete_state_ticket(self._active)}
             if self._random is not None:
                 prerequisites.add(self._random.ticket())
@@ -215,10 +222,6 @@ def EncoderFaultBlock_(T):
         @property
         def time(self) -> float:
             return self._time
-
-        def _switch(self, context, discrete_state):
-            on = 1.0 if value_of(context.get_time()) >= self._time else 0.0
-            discrete_state.get_mutable_vector(self._active).SetFromVector([on])
 
         def _calc_reading(self, context, output):
             reading = np.array(self._drive.Eval(context), copy=True)
