@@ -184,20 +184,21 @@ def run_metrics(results, rig, k_desired=None, k_actual=None) -> dict:
 
 
 def _health_verdict(results):
-    """The verdict of ``results.health`` (a dict or an object with ``verdict``, or a string),
-    None when the results have none."""
+    """``verdict (detail)`` of ``results.health``, None when the results have none: for a
+    :class:`~cdpr_drake.health.HealthReport` the names of the checks that fired (its
+    ``format()`` gives their messages), for a dict its ``verdict`` and ``summary``."""
+    from cdpr_drake.health import HealthReport
+
     health = getattr(results, "health", None)
     if health is None:
         return None
-    if isinstance(health, dict):
-        verdict = health.get("verdict", health.get("status"))
-        detail = health.get("summary") or health.get("message")
+    if isinstance(health, HealthReport):
+        verdict, detail = health.verdict, ", ".join(c.name for c in health.fired)
+    elif isinstance(health, dict):
+        verdict, detail = health.get("verdict"), health.get("summary")
     else:
-        verdict = getattr(health, "verdict", None)
-        detail = getattr(health, "summary", None)
-        verdict = health if verdict is None and isinstance(health, str) else verdict
-    if verdict is None:
-        return str(health)
+        raise TypeError(f"results.health is a {type(health).__name__}; expected the "
+                        f"HealthReport of cdpr_drake.health.assess (or a dict with 'verdict')")
     return f"{verdict}" + (f" ({detail})" if detail else "")
 
 

@@ -70,6 +70,18 @@ def test_summary_names_missing_signals_and_shows_the_health_verdict(rig):
     assert text.endswith("health: degraded (2 slack samples)")
 
 
+def test_summary_names_the_checks_that_fired_in_a_health_report(rig):
+    from cdpr_drake.health import assess
+
+    run = _known_run(rig)
+    run.health = assess(run, rig=rig)
+    fired = [c.name for c in run.health.fired]
+    assert "tension_above_max" in fired          # the known run's actual tension reaches 1250 N
+    text = report.format_run_summary(run, rig)
+    assert text.endswith(f"health: {run.health.verdict} ({', '.join(fired)})")
+    assert "bound method" not in text
+
+
 def test_simulate_prints_the_summary_and_writes_the_replay(tmp_path, capsys):
     scenario = tmp_path / "short.yaml"
     scenario.write_text("name: short\nduration: 0.05\n")
