@@ -126,7 +126,8 @@ def as_rotations(rotations=None, rpy=None, n=None) -> np.ndarray:
     """(N, 3, 3) rotation matrices from ``rotations`` (N, 3, 3) or ``rpy`` (N, 3).
 
     Exactly one of the two is given, or neither (then ``n`` identity rotations).
-    Rotation matrices are used as given (not re-orthonormalised).
+    Rotation matrices are used as given (not re-orthonormalised), and refused unless
+    R R^T = I to ``ROTATION_TOLERANCE`` entry by entry and det R > 0.
     """
     if rotations is not None and rpy is not None:
         raise ValueError("pass either rotations (N, 3, 3) or rpy (N, 3), not both")
@@ -146,8 +147,10 @@ def as_rotations(rotations=None, rpy=None, n=None) -> np.ndarray:
                          f"^W R_B, or rpy (N, 3) angles")
     if not np.all(np.isfinite(R)):
         raise ValueError("rotations has non-finite entries")
-    error = np.abs(R @ np.swapaxes(R, 1, 2) - np.eye(3)).max(axis=(1, 2)) if len(R) else R[:, 0, 0]
-    bad = np.flatnonzero(~((error <= ROTATION_TOLERANCE) & (np.linalg.det(R) > 0)))
+    R = np.ascontiguousarray(R)
+    error, det = np.empty(len(R)), np.empty(len(R))
+    formulas.rotation_defects_of_poses(R, error, det)
+    bad = np.flatnonzero(~((error <= ROTATION_TOLERANCE) & (det > 0)))
     if bad.size:
         raise ValueError(f"rotations[{bad[0]}] = {np.round(R[bad[0]], 6).tolist()} is not a "
                          f"rotation matrix (R R^T = I to {ROTATION_TOLERANCE:g}, det R = +1)"

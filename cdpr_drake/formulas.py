@@ -57,6 +57,7 @@ __all__ = [
     # loops over poses (cdpr_drake.batch)
     "wire_geometry_of_poses", "diagonal_stiffness_of_poses", "stiffness_matrix_of_poses",
     "gravity_wrench_of_poses", "rotations_of_quaternions", "rotations_of_rpy",
+    "rotation_defects_of_poses",
 ]
 
 
@@ -1117,3 +1118,23 @@ def rotations_of_rpy(rpy, out):
         for i in range(3):
             for j in range(3):
                 out[n, i, j] = R[3 * i + j]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def rotation_defects_of_poses(rotations, error, det):
+    """How far each of N matrices (N, 3, 3) is from a rotation: ``error`` (N) the largest
+    |(R R^T - I)_ij| and ``det`` (N) det R (cofactors of the first row). NaN where R has a
+    non-finite entry."""
+    for n in prange(rotations.shape[0]):
+        R = rotations[n]
+        worst = 0.0
+        for i in range(3):
+            for j in range(3):
+                e = R[i, 0] * R[j, 0] + R[i, 1] * R[j, 1] + R[i, 2] * R[j, 2]
+                e = abs(e - 1.0) if i == j else abs(e)
+                if e > worst or e != e:   # a NaN, once taken, stays
+                    worst = e
+        error[n] = worst
+        det[n] = (R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
+                  - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+                  + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
