@@ -65,6 +65,9 @@ from cdpr_drake.kinematics import (
     ROTATION_TOLERANCE, singular_message, singular_structure, zero_length_message)
 from cdpr_drake.scalars import compiled
 
+#: The first of the six rows of the structure matrix J in the wire geometry rows
+#: (:data:`cdpr_drake.formulas.WIRE_GEOMETRY_ROWS`: r_i, L_i, l_i, u_i, r_i x u_i).
+J_ROW = formulas.WIRE_GEOMETRY_ROWS - 6
 __all__ = [
     "BatchWireGeometry",
     "BatchFeasibility",
@@ -242,7 +245,7 @@ def wire_geometry_batch(rig, positions, rotations=None, *, rpy=None) -> BatchWir
                          f"pose {n}: {zero_length_message(rig, wire, p[n])}")
     return BatchWireGeometry(p, R, rows[:, 0:3].transpose(0, 2, 1),
                              rows[:, 3:6].transpose(0, 2, 1), rows[:, 6],
-                             rows[:, 7:10].transpose(0, 2, 1), rows[:, 7:13], rows)
+                             rows[:, 7:10].transpose(0, 2, 1), rows[:, J_ROW:J_ROW + 6], rows)
 
 
 def _structure(geometry_or_J):
@@ -262,12 +265,17 @@ def _structure(geometry_or_J):
 
 
 def _null_space_pass(J, F=None, eta=None, phi=None, feasibility_tol=1e-9, decide=False,
-                     out=None):
+                     out=None, geometry_rows=None, J_out=None):
     """The compiled pass over poses (:func:`cdpr_drake.numerics.null_space_and_feasibility_of_poses`):
     (T_bar (N, m), basis (N, m, k), feasible (N,), witness tensions (N, m), tol (N,)), written
-    into ``out`` (those five arrays) when given. Raises ValueError naming the singular poses
-    (rank J < 6)."""
-    n, _, m = J.shape
+    into ``out`` (those five arrays) when given. J is read from ``geometry_rows`` (N,
+    WIRE_GEOMETRY_ROWS, m) when given (then ``J`` is None) and copied into ``J_out`` (N, 6, m)
+    when that is given. Raises ValueError naming the singular poses (rank J < 6)."""
+    if geometry_rows is None:
+        source, first_row = np.ascontiguousarray(J, dtype=float), 0
+    else:
+        source, first_row = geometry_rows, J_ROW
+    n, _, m = source.shape
     k = m - 6
     F = np.zeros((n, 6)) if F is None else np.asarray(F, dtype=float)
     eta = np.zeros((n, m)) if eta is None else np.asarray(eta, dtype=float)
@@ -276,12 +284,13 @@ def _null_space_pass(J, F=None, eta=None, phi=None, feasibility_tol=1e-9, decide
         out = (np.empty((n, m)), np.empty((n, m, max(k, 0))), np.zeros(n, dtype=bool),
                np.full((n, m), np.nan), np.empty(n))
     bad = numerics.null_space_and_feasibility_of_poses(
-        np.asarray(J, dtype=float), F, eta, phi, float(feasibility_tol), bool(decide and k == 2),
-        *out)
+        source, first_row, F, eta, phi, float(feasibility_tol), bool(decide and k == 2), *out,
+        np.empty((0, 6, m)) if J_out is None else J_out)
     if bad:
         # The scalar functions' test (numerics.structure_is_singular), pose by pose.
         rows = np.flatnonzero(np.isnan(out[0][:, 0]))
-        raise ValueError(singular_message(J, rows) + "; remove those poses")
+        raise ValueError(singular_message(source[:, first_row:first_row + 6], rows)
+                         + "; remove those poses")
     return out
 
 
@@ -496,7 +505,7 @@ def _rows(geometry):
     rows[:, 0:3] = np.swapaxes(geometry.attachment_vectors, 1, 2)
     rows[:, 3:6] = np.swapaxes(geometry.vectors, 1, 2)
     rows[:, 6] = geometry.lengths
-    rows[:, 7:13] = geometry.J
+    rows[:, J_ROW:J_ROW + 6] = geometry.J
     return rows
 
 
@@ -608,14 +617,14 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
     chunk = max(1, min(n, int(chunk)))
     k = m - 6
     lengths, wrench = np.empty((n, m)), np.empty((n, 6))
-    T_bar, witness = np.empty((n, m)), np.full((n, m), np.nan)
+    T_bar, witness = np.empty((n, m)), np.empty((n, m))
     # The tensions K is evaluated with: T_bar itself by default (no copy).
     used = T_bar if given_t is None and stiffness_tensions == "min_norm" else np.empty((n, m))
     feasible, tolerance, Kd = np.zeros(n, dtype=bool), np.empty(n), np.empty((n, 6))
-    # One chunk's geometry rows are reused; J is copied out of them contiguous (the compiled
-    # pass runs ~40 % slower on a strided view), kept for every pose with keep_structure.
+    # One chunk's geometry rows are reused; the compiled pass reads J in them and copies it
+    # out for every pose with keep_structure.
     rows = np.empty((chunk, formulas.WIRE_GEOMETRY_ROWS, m))
-    J_all = np.empty((n if keep_structure else chunk, 6, m))
+    J_all = np.empty((n, 6, m)) if keep_structure else None
     N_all = np.empty((n if keep_structure else chunk, m, k))
     eta_all, phi_all = np.ascontiguousarray(eta_all), np.ascontiguousarray(phi_all)
     R = np.ascontiguousarray(R)
@@ -629,19 +638,18 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
         if (formulas.wire_geometry_of_poses(p[s:e], R[s:e], rig.attachments, rig.pulleys, g)
                 or not np.isfinite(g[:, 6]).all()):
             wire_geometry_batch(rig, p[s:e], R[s:e])    # raises, naming the bad poses
-        J = J_all[here]
-        J[:] = g[:, 7:13]
         F = wrench[s:e]
         if F_all is None:
             formulas.gravity_wrench_of_poses(R[s:e], inertia, F)
         else:
             F[:] = F_all[s:e]
         Nb = N_all[here]
-        _null_space_pass(J, F, eta_all[s:e], phi_all[s:e], decide=True,
-                         out=(T_bar[s:e], Nb, feasible[s:e], witness[s:e], tolerance[s:e]))
+        _null_space_pass(None, F, eta_all[s:e], phi_all[s:e], decide=True,
+                         out=(T_bar[s:e], Nb, feasible[s:e], witness[s:e], tolerance[s:e]),
+                         geometry_rows=g, J_out=J_all[here] if keep_structure else None)
         if k != 2:
-            feas = feasibility_batch(rig, J, F, eta_all[s:e], phi_all[s:e], null_basis=Nb,
-                                     T_bar=T_bar[s:e])
+            feas = feasibility_batch(rig, g[:, J_ROW:J_ROW + 6], F, eta_all[s:e], phi_all[s:e],
+                                     null_basis=Nb, T_bar=T_bar[s:e])
             feasible[s:e], witness[s:e], method = feas.feasible, feas.tensions, feas.method
         if given_t is not None:
             used[s:e] = given_t[s:e]
@@ -649,7 +657,6 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
             used[s:e] = np.where(feasible[s:e, None], witness[s:e], 0.0)
         formulas.diagonal_stiffness_of_poses(g, ea, used[s:e], Kd[s:e])
         lengths[s:e] = g[:, 6]
-    J_all = J_all if keep_structure else None
     N_all = N_all if keep_structure else None
     if given_t is None and stiffness_tensions == "feasible":
         Kd[~feasible] = np.nan

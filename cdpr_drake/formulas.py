@@ -1058,6 +1058,9 @@ def aero_load_estimate(p, R, V, A, tensions, attachments, pulleys, inertia, geom
 # Loops over many poses (float only, compiled, parallel over poses): cdpr_drake.batch.
 # --------------------------------------------------------------------------------------------
 
+#: Poses per task of the parallel loops that need scratch (allocated once per task).
+POSE_BLOCK = 256
+
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def wire_geometry_of_poses(positions, rotations, attachments, pulleys, out):
@@ -1075,17 +1078,18 @@ def wire_geometry_of_poses(positions, rotations, attachments, pulleys, out):
 @njit(cache=True, parallel=True, error_model="numpy")
 def diagonal_stiffness_of_poses(geometry, ea, tensions, out):
     """diag K (N, 6) at N poses from their geometry rows (N, >= 13, m) and tensions (N, m)."""
-    m = geometry.shape[2]
-    for n in prange(geometry.shape[0]):
+    n_poses, _, m = geometry.shape
+    for block in prange((n_poses + POSE_BLOCK - 1) // POSE_BLOCK):
         offset = np.empty(6)
         slope = np.empty((6, m))
-        g = geometry[n]
-        diagonal_stiffness(g[0:3].T, g[7:10].T, g[6], ea, offset, slope)
-        for j in range(6):
-            s = offset[j]
-            for i in range(m):
-                s += slope[j, i] * tensions[n, i]
-            out[n, j] = s
+        for n in range(block * POSE_BLOCK, min(n_poses, (block + 1) * POSE_BLOCK)):
+            g = geometry[n]
+            diagonal_stiffness(g[0:3].T, g[7:10].T, g[6], ea, offset, slope)
+            for j in range(6):
+                s = offset[j]
+                for i in range(m):
+                    s += slope[j, i] * tensions[n, i]
+                out[n, j] = s
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

@@ -25,10 +25,9 @@ __all__ = [
 
 
 @njit(cache=True, error_model="numpy")
-def _gram(J):
-    # G = J J^T (n x n), symmetric.
+def _gram_into(J, G):
+    # G = J J^T (n x n), symmetric, into G.
     n, m = J.shape
-    G = np.empty((n, n))
     for a in range(n):
         for b in range(a + 1):
             s = 0.0
@@ -36,6 +35,12 @@ def _gram(J):
                 s += J[a, i] * J[b, i]
             G[a, b] = s
             G[b, a] = s
+
+
+@njit(cache=True, error_model="numpy")
+def _gram(J):
+    G = np.empty((J.shape[0], J.shape[0]))
+    _gram_into(J, G)
     return G
 
 
@@ -71,14 +76,14 @@ SINGULAR_RATIO = 1e-6
 
 
 @njit(cache=True, error_model="numpy")
-def _singular_factor(L, n):
+def _singular_factor(L, n, x):
     # The Cholesky factor L of J J^T (lower triangle): cond_F(L) > 1 / SINGULAR_RATIO?
+    # x: scratch (n).
     norm_l = 0.0
     for i in range(n):
         for k in range(i + 1):
             norm_l += L[i, k] * L[i, k]
     norm_inverse = 0.0
-    x = np.empty(n)
     for j in range(n):            # column j of L^-1: L x = e_j, x[:j] = 0
         for i in range(j, n):
             s = 1.0 if i == j else 0.0
@@ -94,7 +99,7 @@ def structure_is_singular(J):
     """True when J (6, m) has rank < 6 to :data:`SINGULAR_RATIO` (or a non-finite entry)."""
     n = J.shape[0]
     G = _gram(J)
-    return not _cholesky_factor(G, n) or _singular_factor(G, n)
+    return not _cholesky_factor(G, n) or _singular_factor(G, n, np.empty(n))
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -126,7 +131,7 @@ def min_norm_tensions(J, F, out):
     definite to rounding (a singular pose) or the result is not finite."""
     n, m = J.shape
     G = _gram(J)
-    if not _cholesky_factor(G, n) or _singular_factor(G, n):
+    if not _cholesky_factor(G, n) or _singular_factor(G, n, np.empty(n)):
         return False
     y = np.empty(n)
     _cholesky_solve(G, F, n, y)
@@ -160,7 +165,7 @@ def tracked_null_space(J, previous, out):
     n, m = J.shape
     k = previous.shape[1]
     G = _gram(J)
-    if not _cholesky_factor(G, n) or _singular_factor(G, n):
+    if not _cholesky_factor(G, n) or _singular_factor(G, n, np.empty(n)):
         return False   # J (nearly) singular: the projector would be inaccurate
     JP = np.empty(n)
     y = np.empty(n)
@@ -348,14 +353,8 @@ def null_space_of_pose(J, F, T_bar, basis, G, K, d, y):
     y (6). Returns False when J J^T is not positive definite to rounding (rank J < 6)."""
     n, m = J.shape
     k = basis.shape[1]
-    for a in range(n):
-        for b in range(a + 1):
-            s = 0.0
-            for i in range(m):
-                s += J[a, i] * J[b, i]
-            G[a, b] = s
-            G[b, a] = s
-    if not _cholesky_factor(G, n) or _singular_factor(G, n):
+    _gram_into(J, G)
+    if not _cholesky_factor(G, n) or _singular_factor(G, n, y):   # y is set after
         return False
     # J^T (J J^T)^-1 = K^T L^-1 with J J^T = L L^T and K = L^-1 J: T_bar = -K^T (L^-1 F),
     # P = I - K^T K.
@@ -519,15 +518,19 @@ POSE_BLOCK = 256
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def null_space_and_feasibility_of_poses(J, F, eta, phi, feasibility_tol, decide, T_bar, basis,
-                                        feasible, tensions, tolerance):
-    """Per pose n, in parallel: :func:`null_space_of_pose` (T_bar (N, m), basis (N, m, k)) and,
+def null_space_and_feasibility_of_poses(rows, first_row, F, eta, phi, feasibility_tol, decide,
+                                        T_bar, basis, feasible, tensions, tolerance, J_out):
+    """Per pose n, in parallel, with J = rows[n, first_row:first_row + 6] (rows (N, >= 6, m): J
+    itself with first_row 0, or the wire geometry rows) copied into J_out[n] when J_out has N
+    rows (pass an empty (0, 6, m) array otherwise): :func:`null_space_of_pose`
+    (T_bar (N, m), basis (N, m, k)) and,
     when ``decide`` (k == 2), the tension feasibility eta - tol <= T_bar + N lam <= phi + tol
     (:func:`feasible_2d` on the rows of N) with tol = feasibility_tol * max(1, |eta|, |phi|,
     |T_bar|): feasible (N,), a witness T = T_bar + N lam into tensions (N, m), NaN where
-    infeasible, and tol into tolerance (N,). J (N, 6, m), F (N, 6), eta, phi (N, m). Returns
-    the number of singular poses (their T_bar and basis rows are NaN)."""
-    n_poses, _, m = J.shape
+    infeasible, and tol into tolerance (N,). F (N, 6), eta, phi (N, m). Returns the number of
+    singular poses (their T_bar and basis rows are NaN)."""
+    n_poses, _, m = rows.shape
+    copy_out = J_out.shape[0] == n_poses
     n_blocks = (n_poses + POSE_BLOCK - 1) // POSE_BLOCK
     bad = 0
     for block in prange(n_blocks):
@@ -537,7 +540,10 @@ def null_space_and_feasibility_of_poses(J, F, eta, phi, feasibility_tol, decide,
         hi = np.empty(m)
         lam = np.empty(2)
         for n in range(block * POSE_BLOCK, min(n_poses, (block + 1) * POSE_BLOCK)):
-            if not null_space_of_pose(J[n], F[n], T_bar[n], basis[n], G, K, d, y):
+            J = rows[n, first_row:first_row + 6]
+            if copy_out:
+                J_out[n, :, :] = J
+            if not null_space_of_pose(J, F[n], T_bar[n], basis[n], G, K, d, y):
                 bad += 1
                 T_bar[n, :] = np.nan
                 basis[n, :, :] = np.nan
