@@ -34,8 +34,10 @@ for any other m it falls back to a loop over the poses with the least-violation 
 Fourier-Motzkin for two null-space coordinates: wire i gives the slab
 ``lo_i <= a_i l1 + b_i l2 <= hi_i`` (lo = eta - tol - T_bar, hi = phi + tol - T_bar).
 The lambda axes are first rotated, per pose, so that no slab is nearly parallel to the
-eliminated axis (the rotation bisects the largest gap between the slabs' normal
-directions, so every |b_i| >= sin(pi / 2m) |(a_i, b_i)|). With b_i > 0 (flip the slab
+eliminated axis: the kept axis is put in the middle of the largest gap between the slabs'
+normal directions, measured in the pseudo-angle p = 1 - a / (|a| + b) of the normal turned
+into the upper half plane (dp / dangle lies in [1/2, 1], no trigonometry), so every
+|b_i| >= sin(1 / m) |(a_i, b_i)|. With b_i > 0 (flip the slab
 otherwise), l2 must lie in [(lo_i - a_i l1) / b_i, (hi_i - a_i l1) / b_i] for every i,
 which is possible iff every lower end is below every upper end: for all pairs (i, j)
 ``(s_j - s_i) l1 <= hi_j / b_j - lo_i / b_i`` with s = a / b, m^2 inequalities in l1

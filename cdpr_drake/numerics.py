@@ -411,8 +411,10 @@ def null_space_of_pose(J, F, T_bar, basis, G, K, d, y):
 def feasible_2d(a, b, lo, hi, lam, work):
     """Is there (x, y) with lo_i <= a_i x + b_i y <= hi_i for every i (m slabs)? Exact, by
     Fourier-Motzkin elimination (the method of :mod:`cdpr_drake.batch`): the axes are turned so
-    that the eliminated one bisects the largest gap between the slab normals' directions (mod
-    pi), y is eliminated, and the m^2 pair bounds on x must overlap. Writes a witness into
+    that the kept one lies in the largest gap between the slab normals' directions (mod pi) --
+    the middle of the gap in a pseudo-angle, a monotone function of the angle that needs no
+    trigonometry -- so that no normal is perpendicular to the eliminated one; y is eliminated,
+    and the m^2 pair bounds on x must overlap. Writes a witness into
     ``lam`` (2) -- the middle of the x interval, then of the y interval there -- or NaN, and
     returns the verdict. Rows with |(a_i, b_i)| <= 1e-12 of the largest are constants: they
     need lo_i <= 0 <= hi_i. ``work``: scratch of at least 6 m floats."""
@@ -424,12 +426,17 @@ def feasible_2d(a, b, lo, hi, lam, work):
     up = work[4 * m:5 * m]
     nmax = 0.0
     for i in range(m):
-        nmax = max(nmax, math.sqrt(a[i] * a[i] + b[i] * b[i]))
+        nmax = max(nmax, a[i] * a[i] + b[i] * b[i])
     nvalid = 0
     for i in range(m):
-        is_const = math.sqrt(a[i] * a[i] + b[i] * b[i]) <= 1e-12 * nmax
+        is_const = a[i] * a[i] + b[i] * b[i] <= 1e-24 * nmax
         const[i] = 1.0 if is_const else 0.0
-        v = np.inf if is_const else math.atan2(b[i], a[i]) % np.pi
+        # The normal's direction mod pi as a pseudo-angle in [0, 2): the normal turned into
+        # the upper half plane, 1 - its x component in the 1-norm.
+        ai, bi = a[i], b[i]
+        if bi < 0.0 or (bi == 0.0 and ai < 0.0):
+            ai, bi = -ai, -bi
+        v = np.inf if is_const else 1.0 - ai / (abs(ai) + bi)
         if not is_const:
             nvalid += 1
         j = i                  # insertion sort: the angles ascending, constants (inf) last
@@ -443,12 +450,17 @@ def feasible_2d(a, b, lo, hi, lam, work):
         if j < m - 1:
             gap = srt[j + 1] - srt[j] if j + 1 < nvalid else -1.0
         else:
-            gap = srt[0] + np.pi - last if nvalid > 0 else np.pi
+            gap = srt[0] + 2.0 - last if nvalid > 0 else 2.0
         if gap > best_gap:
             best_gap, jmax = gap, j
     start = last if jmax == m - 1 else srt[jmax]
     theta = start + 0.5 * best_gap if nvalid > 0 else 0.0
-    c, s = math.cos(theta), math.sin(theta)
+    if theta >= 2.0:
+        theta -= 2.0
+    c = 1.0 - theta                    # the unit direction of pseudo-angle theta
+    s = 1.0 - abs(c)
+    r = math.sqrt(c * c + s * s)
+    c, s = c / r, s / r
     ok = True
     for i in range(m):
         if const[i] == 1.0:
