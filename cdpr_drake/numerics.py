@@ -517,16 +517,19 @@ def _middle(low, up):
     return 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def feasible_2d_of_problems(a, b, lo, hi, feasible, lam):
-    """:func:`feasible_2d` for N problems: a, b, lo, hi (N, m); feasible (N,) bool, lam (N, 2)."""
-    work = np.empty(6 * a.shape[1])
-    for n in range(a.shape[0]):
-        feasible[n] = feasible_2d(a[n], b[n], lo[n], hi[n], lam[n], work)
-
-
 #: Poses per task of the parallel loops (each task allocates its scratch once).
 POSE_BLOCK = 256
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def feasible_2d_of_problems(a, b, lo, hi, feasible, lam):
+    """:func:`feasible_2d` for N problems, in parallel: a, b, lo, hi (N, m); feasible (N,)
+    bool, lam (N, 2)."""
+    n_problems = a.shape[0]
+    for block in prange((n_problems + POSE_BLOCK - 1) // POSE_BLOCK):
+        work = np.empty(6 * a.shape[1])
+        for n in range(block * POSE_BLOCK, min(n_problems, (block + 1) * POSE_BLOCK)):
+            feasible[n] = feasible_2d(a[n], b[n], lo[n], hi[n], lam[n], work)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
