@@ -45,6 +45,8 @@ state (``|q|`` may differ from 1 by the integrator's error); use
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.eigen_geometry import Quaternion_
@@ -161,7 +163,8 @@ def _check_rig(rig, who):
                             f"cdpr_drake.load_rig()")
 
 
-@TemplateSystem.define("AircraftPlant_", T_list=[float, AutoDiffXd, Expression])
+@TemplateSystem.define("AircraftPlant_", T_list=[float, AutoDiffXd, Expression],
+                       scope=sys.modules[__name__])
 def AircraftPlant_(T):
     """Template over the scalar type; use :data:`AircraftPlant` (float)."""
 

@@ -22,6 +22,7 @@ registered for the ``controller`` slot here (:mod:`cdpr_drake.blocks`).
 """
 
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -74,7 +75,8 @@ def _servo_period(servo_period):
 
 
 def _define(name, feedforward, description):
-    @TemplateSystem.define(f"{name}_", T_list=[float, AutoDiffXd, Expression])
+    @TemplateSystem.define(f"{name}_", T_list=[float, AutoDiffXd, Expression],
+                           scope=sys.modules[__name__])
     def Template(T):
 
         class Impl(LeafSystem_[T]):

@@ -16,6 +16,8 @@ limits inside the block: that is a physical limit, not a controller choice.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression
@@ -70,7 +72,8 @@ def drive_constants(rig) -> np.ndarray:
         [arrays["tau_min"], arrays["tau_max"], arrays["c"], arrays["r"], 1.0 / arrays["a"]]))
 
 
-@TemplateSystem.define("DriveUnits_", T_list=[float, AutoDiffXd, Expression])
+@TemplateSystem.define("DriveUnits_", T_list=[float, AutoDiffXd, Expression],
+                       scope=sys.modules[__name__])
 def DriveUnits_(T):
     """Template over the scalar type; use :data:`DriveUnits` (float)."""
 

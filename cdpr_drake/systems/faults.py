@@ -26,6 +26,7 @@ exactly that instant still shows the state before the update.
 """
 
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -119,7 +120,7 @@ def _declare_fault_switch(system, time: float):
     return active
 
 
-@TemplateSystem.define("FaultSwitch_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("FaultSwitch_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__])
 def FaultSwitch_(T):
     """Template over the scalar type; use :data:`FaultSwitch` (float)."""
 
@@ -174,7 +175,8 @@ FaultSwitch = FaultSwitch_[None]
 """The float instantiation of :data:`FaultSwitch_`."""
 
 
-@TemplateSystem.define("EncoderFaultBlock_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("EncoderFaultBlock_", T_list=[float, AutoDiffXd],
+                       scope=sys.modules[__name__])
 def EncoderFaultBlock_(T):
     """Template over the scalar type; use :data:`EncoderFaultBlock` (float)."""
 

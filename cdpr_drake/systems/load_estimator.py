@@ -37,6 +37,7 @@ derivative). The two configs are registered for the ``estimator`` slot here.
 
 import copy
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,7 +110,8 @@ def _validate_forward_kinematics(config: ForwardKinematicsPose) -> None:
                          f"{config.stretch_compensation!r}; give true or false")
 
 
-@TemplateSystem.define("AeroLoadEstimator_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("AeroLoadEstimator_", T_list=[float, AutoDiffXd],
+                       scope=sys.modules[__name__])
 def AeroLoadEstimator_(T):
     """Template over the scalar type; use :data:`AeroLoadEstimator` (float)."""
 

@@ -15,6 +15,7 @@ wraps in a :class:`DesiredTrajectorySource`.
 """
 
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -48,7 +49,8 @@ def unpack_motion(x):
     return x[:3], R, x[7:13], x[13:19]
 
 
-@TemplateSystem.define("DesiredTrajectorySource_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("DesiredTrajectorySource_", T_list=[float, AutoDiffXd],
+                       scope=sys.modules[__name__])
 def DesiredTrajectorySource_(T):
     """Template over the scalar type; use :data:`DesiredTrajectorySource` (float)."""
 
@@ -103,7 +105,8 @@ DesiredTrajectorySource = DesiredTrajectorySource_[None]
 """The float instantiation of :data:`DesiredTrajectorySource_`."""
 
 
-@TemplateSystem.define("JointSpaceReference_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("JointSpaceReference_", T_list=[float, AutoDiffXd],
+                       scope=sys.modules[__name__])
 def JointSpaceReference_(T):
     """Template over the scalar type; use :data:`JointSpaceReference` (float)."""
 

@@ -27,6 +27,7 @@ scenario's ``balance.tension_sensor`` and ``balance.encoder`` name one each.
 
 import copy
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -149,7 +150,7 @@ def encoder_constants(rig, config: QuantizedEncoder) -> np.ndarray:
                                                  np.broadcast_to(bias, (m,))]))
 
 
-@TemplateSystem.define("StrainGauges_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("StrainGauges_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__])
 def StrainGauges_(T):
     """Template over the scalar type; use :data:`StrainGauges` (float)."""
 
@@ -228,7 +229,7 @@ StrainGauges = StrainGauges_[None]
 """The float instantiation of :data:`StrainGauges_`."""
 
 
-@TemplateSystem.define("Encoders_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("Encoders_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__])
 def Encoders_(T):
     """Template over the scalar type; use :data:`Encoders` (float)."""
 
@@ -280,7 +281,7 @@ Encoders = Encoders_[None]
 """The float instantiation of :data:`Encoders_`."""
 
 
-@TemplateSystem.define("IdealSensor_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("IdealSensor_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__])
 def IdealSensor_(T):
     """Template over the scalar type; use :data:`IdealSensor` (float)."""
 

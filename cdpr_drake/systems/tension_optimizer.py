@@ -33,6 +33,7 @@ each solve, so outputs are functions of the context alone.
 
 import copy
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -104,7 +105,8 @@ def validate_tension_config(config: TensionOptimizerConfig) -> None:
         raise ValueError(f"fault_aware is {config.fault_aware!r}; give true or false")
 
 
-@TemplateSystem.define("TensionOptimizer_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("TensionOptimizer_", T_list=[float, AutoDiffXd],
+                       scope=sys.modules[__name__])
 def TensionOptimizer_(T):
     """Template over the scalar type; use :data:`TensionOptimizer` (float)."""
 

@@ -24,6 +24,7 @@ import copy
 import csv
 import math
 import os
+import sys
 from dataclasses import dataclass, field
 from typing import List, Union
 
@@ -160,7 +161,7 @@ def load_wind_csv(path: str):
     return times, wrenches
 
 
-@TemplateSystem.define("WindLoad_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("WindLoad_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__])
 def WindLoad_(T):
     class Impl(LeafSystem_[T]):
         """The aerodynamic wrench on the model about O', world frame (force N, then moment N m).

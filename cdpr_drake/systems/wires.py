@@ -25,6 +25,8 @@ that produces it is ``theta = (l0_ref - l0) / r`` (:func:`reel_angles_for`).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
@@ -121,7 +123,7 @@ def wire_constants(rig, unstretched_length_at_zero=None, damping=None) -> np.nda
         np.array(rig.r, float), reference_lengths(rig, unstretched_length_at_zero)]))
 
 
-@TemplateSystem.define("ElasticWires_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define("ElasticWires_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__])
 def ElasticWires_(T):
     """Template over the scalar type (float, AutoDiffXd); use :data:`ElasticWires`."""
 
