@@ -231,6 +231,22 @@ def test_long_run_in_a_fresh_process():
     assert out["process_peak_rss_mb"] >= out["peak_rss_mb"] > 0
 
 
+def test_fresh_process_timings_include_the_set_up_and_the_run():
+    out = bench.first_run_timings(overrides=("duration=0.05",))
+    # Python, pydrake and numba cannot be imported in under 10 ms.
+    assert out["scenario"] == "paper_section6" and out["import_s"] > 0.01
+    # Each cd.simulate is the simulator's run plus set-up (load, build, health), never less.
+    assert out["first_simulate_s"] > out["first_run_wall_time_s"] > 0
+    assert out["warm_simulate_s"] > out["warm_run_wall_time_s"] > 0
+    assert out["first_call_extra_s"] == pytest.approx(
+        out["first_simulate_s"] - out["warm_simulate_s"])
+
+
+def test_fresh_process_timings_say_why_they_failed():
+    with pytest.raises(RuntimeError, match="fresh-process run failed"):
+        bench.first_run_timings("no_such_scenario")
+
+
 def test_main_quick_writes_json_and_png(tmp_path, capsys):
     calls = []
 

@@ -34,6 +34,8 @@
    (:mod:`~cdpr_drake.bench.memory` says how memory is measured).
 7. **Sweep** (:mod:`~cdpr_drake.bench.sweep_runs`) -- runs per minute of
    :func:`cdpr_drake.sweep.sweep` with 1 and 2 local Dask workers.
+8. **A fresh process** (:mod:`~cdpr_drake.bench.first_run`; not with ``quick``) -- what a
+   user waits for: the import, the first ``cd.simulate`` and a warm one.
 
 :mod:`~cdpr_drake.bench.settings` holds what is run and the targets,
 :mod:`~cdpr_drake.bench.report` the printed report, the README section and the JSON. Speed
@@ -43,6 +45,7 @@ the optimisation steps, with their before/after figures, is ``docs/performance.m
 
 from cdpr_drake.bench.batch_api import batch_benchmark
 from cdpr_drake.bench.blocks import DERIVATIVE_PATH_OUTPUTS, block_timings, time_budget
+from cdpr_drake.bench.first_run import first_run_timings
 from cdpr_drake.bench.long_run import long_run_memory, long_run_scenario
 from cdpr_drake.bench.manoeuvre import (
     SETTLING_TIME, accuracy_against, fastest_within, manoeuvre_benchmark, meets_limits,
@@ -65,7 +68,7 @@ __all__ = [
     "manoeuvre_poses", "tension_benchmark",
     "batch_benchmark",
     "DERIVATIVE_PATH_OUTPUTS", "block_timings", "time_budget",
-    "long_run_scenario", "long_run_memory",
+    "long_run_scenario", "long_run_memory", "first_run_timings",
     "PERFORMANCE_RECORD", "README_START", "README_END", "format_report",
     "render_readme_section",
     "main",

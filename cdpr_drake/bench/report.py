@@ -178,6 +178,14 @@ def format_report(results) -> str:
         if lr.get("error"):
             lines.append(f"   FAILED: {lr['error']}")
         lines.append("")
+    fr = results.get("first_run")
+    if fr:
+        lines.append(f"8. A fresh process ({fr['scenario']}): import cdpr_drake "
+                     f"{fr['import_s']:.2f} s, first cd.simulate {fr['first_simulate_s']:.2f} s "
+                     f"(run {fr['first_run_wall_time_s']:.2f} s), a warm one "
+                     f"{fr['warm_simulate_s']:.2f} s (run {fr['warm_run_wall_time_s']:.2f} s): "
+                     f"the first call costs {fr['first_call_extra_s']:.2f} s more")
+        lines.append("")
     lines.append("Targets:")
     for key, t in results["targets"].items():
         if t.get("measured") is None:
@@ -223,6 +231,11 @@ def render_readme_section(results) -> str:
               f"which filters the wire mode's settling transient). Accuracy against "
               f"{REFERENCE_SETTING.describe()}; pointwise: max |e - e_ref| of the pitch error in "
               f"% of max |e_ref|. Each run is the fastest of {repeats} (the machine is shared)."]
+    fr = results.get("first_run")
+    if fr:
+        lines += ["", f"A new process: `import cdpr_drake` {fr['import_s']:.2f} s; the first "
+                  f"`cd.simulate(\"{fr['scenario']}\")` {fr['first_simulate_s']:.2f} s "
+                  f"(set-up included), a second one {fr['warm_simulate_s']:.2f} s."]
     sw = results.get("sweep")
     if sw:
         lines += ["", "| `cdpr-drake sweep`, local Dask cluster | runs per minute (cold: "

@@ -10,6 +10,7 @@ import time
 
 from cdpr_drake.bench.batch_api import batch_benchmark
 from cdpr_drake.bench.blocks import block_timings, time_budget
+from cdpr_drake.bench.first_run import first_run_timings
 from cdpr_drake.bench.long_run import long_run_memory
 from cdpr_drake.bench.manoeuvre import (
     fastest_within, manoeuvre_benchmark, plot_work_precision, reference_runs, work_precision)
@@ -45,7 +46,8 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     ``work_precision.png`` into ``output_folder``; return the results dict.
 
     ``quick``: a 1-s manoeuvre, three integrator settings, 200 poses for the tension
-    block, N = 1e4 for the batch API, a 2-run sweep and no 60-s run (a smoke test, not the
+    block, N = 1e4 for the batch API, a 2-run sweep, no 60-s run and no fresh-process
+    timing (a smoke test, not the
     benchmark).
     ``progress_factory(label)`` returns a callable ``(done, total)`` shown while each
     simulation runs (e.g. :class:`cdpr_drake.cli.ProgressBar`).
@@ -95,6 +97,7 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     results["optimisation_log"] = PERFORMANCE_RECORD
     if not quick:
         results["long_run"] = long_run_memory(60.0)
+        results["first_run"] = first_run_timings()
     results["targets"] = target_table(results)
     results["bench_wall_time"] = time.perf_counter() - t_start
     write_results(os.path.join(output_folder, "bench.json"), results)
