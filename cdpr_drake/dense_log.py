@@ -81,11 +81,12 @@ class DenseLog:
         self._pending = []      # grid times inside steps, not yet evaluated
         return self.on_step
 
-    def on_step(self, context) -> None:
+    def on_step(self, context, x=None) -> None:
         """After a step: sample a grid time at its end, note those inside it, and evaluate the
-        waiting ones that now have two step ends after them."""
+        waiting ones that now have two step ends after them. ``x``: the context's continuous
+        state, if the caller has copied it already (it is kept: do not modify it)."""
         t_b = context.get_time()
-        x_b = context.get_continuous_state_vector().CopyToVector()
+        x_b = context.get_continuous_state_vector().CopyToVector() if x is None else x
         if not self._started:
             self._started = True
             self._t0 = t_b

@@ -283,10 +283,10 @@ class _Guard:
     def __init__(self, built: WindTunnelDiagram, context, max_wall, wall0):
         self.diagram = built.diagram
         self.max_wall, self.wall0 = max_wall, wall0
-        aircraft = built.systems.get("aircraft")
-        self.aircraft_context = (aircraft.GetMyContextFromRoot(context)
-                                 if aircraft is not None else None)
-        self.lo, self.hi = built.rig.workspace_bounds()
+        self.origin_rows = _origin_rows(built, context)
+        lo, hi = built.rig.workspace_bounds()
+        self.lo, self.hi = np.asarray(lo, float), np.asarray(hi, float)
+        self._bounds = tuple(zip(self.origin_rows or (), self.lo.tolist(), self.hi.tolist()))
         self.stop = None       # ("stopped" | "interrupted", reason)
         self.signum = None
         self.requested_at = None  # wall time of the stop request
@@ -306,30 +306,47 @@ class _Guard:
         if self.stop is None:
             self.stop, self.requested_at = stop, _time.perf_counter()
 
-    def __call__(self, context):
+    def __call__(self, context, x=None):
+        """After a step: ``x`` is the context's continuous state (copied when not given)."""
         self.last_step = _time.perf_counter()
         if self.stop is None:
-            self.request(self._check(context))
+            self.request(self._check(context, x))
         if self.stop is not None:
             self.acknowledged = True
             return EventStatus.ReachedTermination(self.diagram, self.stop[1])
         return None
 
-    def _check(self, context):
+    def _check(self, context, x=None):
+        # Once per step on a state of a few dozen entries: Python floats and one dot product
+        # (finite exactly when every entry is, unless it overflows) instead of numpy calls.
         if self.max_wall is not None and _time.perf_counter() - self.wall0 > self.max_wall:
             return ("stopped", f"the wall-clock limit of {self.max_wall:g} s was reached "
                                f"(max_wall)")
-        x = context.get_continuous_state_vector().CopyToVector()
-        if not np.all(np.isfinite(x)):
+        if x is None:
+            x = context.get_continuous_state_vector().CopyToVector()
+        if not math.isfinite(x.dot(x)) and not np.all(np.isfinite(x)):
             return ("stopped", "the state is not finite (the simulation diverged)")
-        if self.aircraft_context is not None:
-            p = self.aircraft_context.get_continuous_state_vector().CopyToVector()[:3]
-            if np.any(p < self.lo) or np.any(p > self.hi):
+        for row, lo, hi in self._bounds:
+            if not lo <= x[row] <= hi:
+                p = x[list(self.origin_rows)]
                 return ("stopped", f"the body left the rig's workspace bound: O' at "
                                    f"{np.round(p, 3).tolist()} m, outside the box "
                                    f"{np.round(self.lo, 3).tolist()} .. "
                                    f"{np.round(self.hi, 3).tolist()} m")
         return None
+
+
+def _origin_rows(built: WindTunnelDiagram, context) -> Optional[tuple[int, int, int]]:
+    """The rows of the body's origin O' (the aircraft's state [0:3]) in the root context's
+    continuous state vector, found by numbering the rows of a copy; None without an
+    aircraft."""
+    aircraft = built.systems.get("aircraft")
+    if aircraft is None or context.num_continuous_states() == 0:
+        return None
+    probe = context.Clone()
+    probe.SetContinuousState(np.arange(probe.num_continuous_states(), dtype=float))
+    rows = aircraft.GetMyContextFromRoot(probe).get_continuous_state_vector().CopyToVector()
+    return tuple(int(r) for r in rows[:3])
 
 
 class _StopNow(BaseException):
@@ -432,11 +449,10 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
     wall0 = _time.perf_counter()
     guard = _Guard(built, context, max_wall, wall0)
     monitors = []
-    if built.dense_log is not None:
-        monitors.append(built.dense_log.attach(simulator))
+    dense_log = built.dense_log.attach(simulator) if built.dense_log is not None else None
     if progress is not None:
         monitors.append(_progress_monitor(progress, t0, t_end, chunks))
-    simulator.set_monitor(_monitor_of(monitors, guard))
+    simulator.set_monitor(_monitor_of(monitors, guard, dense_log))
     log = _LogCollector(built, context, folder)
     handlers = _SignalHandlers(guard)
     try:
@@ -479,13 +495,17 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
                                 log.results(scenario_yaml, stats, False), guard.signum)
 
 
-def _monitor_of(monitors, guard):
-    """One simulator monitor: each of ``monitors(context)`` in order, then ``guard``, whose
-    status (end the run, or None) is the step's."""
+def _monitor_of(monitors, guard, dense_log=None):
+    """One simulator monitor: ``dense_log`` (a DenseLog's ``on_step``), each of
+    ``monitors(context)`` in order, then ``guard``, whose status (end the run, or None) is
+    the step's. The continuous state is copied once per step for the DenseLog and the guard."""
     def monitor(context):
+        x = context.get_continuous_state_vector().CopyToVector()
+        if dense_log is not None:
+            dense_log(context, x)
         for m in monitors:
             m(context)
-        return guard(context)
+        return guard(context, x)
     return monitor
 
 

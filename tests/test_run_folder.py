@@ -325,3 +325,27 @@ def test_the_monitor_stops_on_a_non_finite_state():
     assert status.severity() == EventStatus.Severity.kReachedTermination
     assert guard.stop == ("stopped", "the state is not finite (the simulation diverged)")
     assert "not finite" in status.message()
+
+
+def test_the_monitor_reads_the_body_origin_from_the_shared_state_copy():
+    """The guard finds O' by its rows in the root state vector: moving only the aircraft's
+    own x past the bound (in its subsystem context) stops the run, naming that position."""
+    import importlib
+    import time as _time
+
+    from cdpr_drake.diagram import build_diagram
+
+    simulate_module = importlib.import_module("cdpr_drake.simulate")
+    built = build_diagram(load_scenario(overrides=["duration=0.1"]))
+    context = built.diagram.CreateDefaultContext()
+    built.set_initial_conditions(context)
+    guard = simulate_module._Guard(built, context, None, _time.perf_counter())
+    aircraft = built.systems["aircraft"]
+    own = aircraft.GetMyMutableContextFromRoot(context).get_mutable_continuous_state_vector()
+    lo, hi = built.rig.workspace_bounds()
+    own.SetAtIndex(1, float(hi[1]) + 0.25)
+    x = context.get_continuous_state_vector().CopyToVector()
+    assert guard(context, x) is not None
+    kind, reason = guard.stop
+    assert kind == "stopped" and "workspace bound" in reason
+    assert f"{float(hi[1]) + 0.25:.3f}".rstrip("0") in reason
