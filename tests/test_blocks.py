@@ -227,9 +227,8 @@ def test_criterion_contract(clean_registry):
     with pytest.raises(BlockError, match=r"!ShortTensions.*shape \(3,\); they must be \(8,\)"):
         build_block("criterion", ShortTensions(), RIG)._solve_trusted(*args)
     assert isinstance(good, TensionResult)
-    # The built-in solvers are used as they are (no wrapper on the 100 Hz path); on the seed
-    # rig (m - 6 = 2) the stiffness LP is solved by its polygon's vertices.
-    assert type(build_block("criterion", StiffnessCriterion(), RIG)).__name__ == "PolygonSolver"
+    # The built-in solvers are used as they are (no wrapper on the 100 Hz path).
+    assert type(build_block("criterion", StiffnessCriterion(), RIG)).__name__ == "StiffnessLp"
 
 
 def test_validate_hooks_run_when_a_scenario_loads(clean_registry):

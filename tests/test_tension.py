@@ -533,20 +533,17 @@ def test_autodiff_geometry_gets_a_clear_error_not_a_numba_traceback():
         minimum_norm_tensions(geo, np.zeros(6))
 
 
-def test_the_scenario_stiffness_criterion_is_the_lp_optimum_on_the_seed_rig(rig):
-    """StiffnessCriterion builds the vertex enumeration on a rig with m - 6 = 2 and Clp
-    otherwise. On the seed rig its optimum is the LP's: objective (from the full K of
-    stiffness.py) equal to Clp's and scipy HiGHS's, tensions equal to Clp's, on the paper's
-    manoeuvre and random poses, with and without the continuity bound; infeasible bounds
-    are infeasible for both."""
-    from cdpr_drake.blocks import build_block
-    from cdpr_drake.tension.criteria import StiffnessCriterion
+def test_the_polygon_method_is_the_stiffness_lp_optimum_on_the_seed_rig(rig):
+    """With m - 6 = 2 the stiffness LP over lambda is a linear objective on a polygon: the
+    vertex enumeration (PolygonSolver, the `!PolygonCriterion` block) gives its optimum.
+    Objective (from the full K of stiffness.py) equal to Clp's and scipy HiGHS's, tensions
+    equal to Clp's, on the paper's manoeuvre and random poses, with and without the
+    continuity bound; infeasible bounds are infeasible for both."""
     from cdpr_drake.tension.polygon import PolygonSolver
 
     eta, phi = tension_bounds(rig)
     for eps in (None, 40.0):
-        block = build_block("criterion", StiffnessCriterion(max_tension_step=eps), rig)
-        assert isinstance(block, PolygonSolver)
+        polygon = PolygonSolver(rig, epsilon=eps)
         clp = StiffnessLp(rig, epsilon=eps)
         tracker = NullSpaceTracker()
         previous = None
@@ -554,7 +551,7 @@ def test_the_scenario_stiffness_criterion_is_the_lp_optimum_on_the_seed_rig(rig)
         for p, R, F in samples:
             geo = wire_geometry(rig, p, R)
             N = tracker(geo.J)
-            a = block.solve(geo, F, eta, phi, N, previous)
+            a = polygon.solve(geo, F, eta, phi, N, previous)
             b = clp.solve(geo, F, eta, phi, N, previous)
             assert a.feasible and b.feasible
             f_a, f_b = (stiffness_value(rig, p, R, r.tensions) for r in (a, b))
@@ -567,10 +564,5 @@ def test_the_scenario_stiffness_criterion_is_the_lp_optimum_on_the_seed_rig(rig)
     geo = wire_geometry(rig, rig.home_position, np.eye(3))
     F = gravity_wrench(rig, np.eye(3))
     high = np.full(rig.num_wires, 1e5)
-    block = build_block("criterion", StiffnessCriterion(), rig)
-    assert not block.solve(geo, F, high, high + 1.0).feasible
+    assert not PolygonSolver(rig).solve(geo, F, high, high + 1.0).feasible
     assert not StiffnessLp(rig).solve(geo, F, high, high + 1.0).feasible
-    seven = rig.replace(**{k: np.asarray(getattr(rig, k))[1:] for k in (
-        "pulleys", "attachments", "ea", "t_min", "t_max", "damping", "a", "c", "r", "tau_min",
-        "tau_max")}, wire_names=rig.wire_names[1:])
-    assert isinstance(build_block("criterion", StiffnessCriterion(), seven), StiffnessLp)

@@ -15,7 +15,7 @@ from typing import Optional
 import numpy as np
 
 from cdpr_drake.blocks import register_block
-from cdpr_drake.tension.common import NORMALIZATIONS, StiffnessSolverBase
+from cdpr_drake.tension.common import NORMALIZATIONS
 from cdpr_drake.tension.min_tension import MinTensionQp
 from cdpr_drake.tension.paper import PaperSolver
 from cdpr_drake.tension.polygon import PolygonSolver
@@ -26,9 +26,7 @@ __all__ = ["StiffnessCriterion", "MinTensionCriterion", "PaperCriterion", "Polyg
 
 @dataclass
 class StiffnessCriterion:
-    """Eq. 21: maximise g1 K_XX + g2 K_ZZ + g3 K_beta_beta, an LP over lambda: with
-    m - 6 = 2 (the seed rig) solved exactly by enumerating the vertices of its polygon, the
-    LP's optimum (:func:`build_stiffness`), otherwise a MathematicalProgram solved by Clp.
+    """Eq. 21: maximise g1 K_XX + g2 K_ZZ + g3 K_beta_beta, an LP (MathematicalProgram + Clp).
 
     normalization: "elastic" divides each term by the zero-tension elastic stiffness of
     that axis at the current pose (docs/model.md §8.3), "none" uses the raw weighted sum.
@@ -89,15 +87,9 @@ def _validate_min_tension(config: MinTensionCriterion) -> None:
 
 
 @register_block("criterion", StiffnessCriterion, validate=_validate_stiffness_options)
-def build_stiffness(config: StiffnessCriterion, rig) -> StiffnessSolverBase:
-    """The LP of Eq. 21; on a rig with m - 6 = 2 solved by vertex enumeration of its
-    lambda polygon (:class:`PolygonSolver`: the LP's optimum is one of its vertices, found
-    exactly and without Clp's set-up per solve), else by Clp (:class:`StiffnessLp`)."""
-    options = dict(weights=tuple(config.weights), normalization=config.normalization,
-                   epsilon=config.max_tension_step)
-    if rig.num_redundant == 2:
-        return PolygonSolver(rig, **options)
-    return StiffnessLp(rig, **options)
+def build_stiffness(config: StiffnessCriterion, rig) -> StiffnessLp:
+    return StiffnessLp(rig, weights=tuple(config.weights), normalization=config.normalization,
+                       epsilon=config.max_tension_step)
 
 
 @register_block("criterion", MinTensionCriterion, validate=_validate_min_tension)
