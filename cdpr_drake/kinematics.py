@@ -30,7 +30,7 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from cdpr_drake import formulas, numerics
-from cdpr_drake.scalars import formula_for_dtype, formula_inputs
+from cdpr_drake.scalars import compiled, formula_for_dtype, formula_inputs
 
 __all__ = [
     "ROTATION_TOLERANCE",
@@ -313,18 +313,19 @@ class ForwardKinematicsResult:
 
 def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations=50,
                        ) -> ForwardKinematicsResult:
-    """Pose from measured wire lengths by damped Gauss-Newton (Levenberg-Marquardt).
-
-    Starts at (p0, R0), the home pose by default. The residual e = l(pose) - l_meas
-    has Jacobian -J^T with respect to [dp; d_theta] (world small rotation); each
-    step solves (J J^T + mu I) delta = J e and updates p += dp, R = exp(d_theta) R.
+    """The pose whose wire lengths are ``lengths`` (m) [m]: Gauss-Newton from (p0, R0), the
+    home pose by default (:func:`cdpr_drake.formulas.forward_kinematics_least_squares`,
+    compiled: each step solves (J J^T) delta = J e, e = l(pose) - lengths, and updates
+    p += delta_p, R <- exp([delta_theta]x) R), then the exact-fit check max |e| <= ``tol`` [m].
 
     Returns at once (``iterations == 0``) if the seed already fits within ``tol``.
 
     Raises:
-        ForwardKinematicsError: no pose within ``tol`` [m] after ``max_iterations``,
-            or the iteration stalls at a local minimum of the length error (the
-            lengths are unreachable), or the lengths are not finite and > 0.
+        ForwardKinematicsError: no pose within ``tol`` [m] after ``max_iterations`` steps,
+            or the steps stop at a pose whose lengths misfit by more than ``tol`` (a local
+            minimum of the length error: the lengths are unreachable), or an iterate is
+            singular or puts an attachment on its pulley, or the lengths are not finite
+            and > 0. Its ``residual`` is max |e| [m] where the iteration ended.
         ValueError: ``lengths`` has the wrong shape or ``max_iterations`` < 1.
     """
     lengths = np.asarray(lengths, float)
@@ -337,68 +338,50 @@ def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations
     if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) \
             or max_iterations < 1:
         raise ValueError(f"max_iterations is {max_iterations!r}; pass an integer >= 1")
-    p = np.array(rig.home_position if p0 is None else _as_position(p0), float)
-    Rm = rig.home_rotation() if R0 is None else as_rotation_matrix(R0).astype(float)
-    mu = 1e-9
-    geo = _geometry_or_none(rig, p, Rm)
-    if geo is None:
+    p0 = np.array(rig.home_position if p0 is None else _as_position(p0), float)
+    R0 = rig.home_rotation() if R0 is None else as_rotation_matrix(R0).astype(float)
+    residual = _length_misfit(rig, p0, R0, lengths)
+    if not np.isfinite(residual):
         raise ForwardKinematicsError("forward kinematics: the seed pose (p0, R0) puts an "
                                      "attachment on its pulley; pass another seed", np.inf)
-    e = geo.lengths - lengths
-    cost = e @ e
-    residual = float(np.max(np.abs(e)))
     if residual <= tol:
-        return ForwardKinematicsResult(p, Rm, 0, residual)
-    for it in range(1, max_iterations + 1):
-        A = geo.J @ geo.J.T
-        g = geo.J @ e
-        while True:
-            delta = np.linalg.solve(A + mu * np.eye(6), g)
-            p_new = p + delta[:3]
-            R_new = _exp_so3(delta[3:]) @ Rm
-            geo_new = _geometry_or_none(rig, p_new, R_new)
-            if geo_new is not None:
-                e_new = geo_new.lengths - lengths
-                cost_new = e_new @ e_new
-                if np.isfinite(cost_new) and cost_new <= cost:
-                    break
-            if mu > 1e8:
-                # No step, however short, lowers the error: a local minimum of the
-                # length misfit with a non-zero residual.
-                raise ForwardKinematicsError(
-                    f"forward kinematics stalled after {it} iterations at residual "
-                    f"{residual:.3e} m > tol {tol:.1e} m (a local minimum of the length "
-                    f"error): the lengths are probably unreachable, or pass a seed pose "
-                    f"(p0, R0) nearer the answer", residual)
-            mu *= 10.0
-        p, Rm, geo, e, cost = p_new, R_new, geo_new, e_new, cost_new
-        mu = max(mu / 10.0, 1e-12)
-        residual = float(np.max(np.abs(e)))
-        if residual <= tol:
-            # Re-orthonormalise the rotation accumulated from many small updates.
-            u_, _, vt = np.linalg.svd(Rm)
-            return ForwardKinematicsResult(p, u_ @ vt, it, residual)
+        return ForwardKinematicsResult(p0, R0, 0, residual)
+    m = rig.num_wires
+    p, R = np.empty(3), np.empty((3, 3))
+    # Gauss-Newton converges quadratically: steps well below tol leave a misfit below it.
+    code = compiled(formulas.forward_kinematics_least_squares)(
+        p0, np.ascontiguousarray(R0), lengths, rig.attachments, rig.pulleys,
+        min(float(tol), 1e-3 * float(tol) + 1e-15), int(max_iterations),
+        np.empty((formulas.WIRE_GEOMETRY_ROWS, m)), np.empty((6, 7)), np.zeros(6), p, R)
+    residual = _length_misfit(rig, p, R, lengths) if code > -3 else np.inf
+    if residual <= tol:
+        u_, _, vt = np.linalg.svd(R)     # re-orthonormalise many small updates
+        return ForwardKinematicsResult(p, u_ @ vt, int(code) if code > 0 else max_iterations,
+                                       residual)
+    misfit = f"residual {residual:.3e} m > tol {tol:.1e} m"
+    if code > 0:
+        raise ForwardKinematicsError(
+            f"forward kinematics stalled after {code} iterations at {misfit} (a local minimum "
+            f"of the length error): the lengths are probably unreachable, or pass a seed pose "
+            f"(p0, R0) nearer the answer", residual)
+    if code == formulas.FK_NOT_CONVERGED:
+        raise ForwardKinematicsError(
+            f"forward kinematics did not converge: {misfit} after {max_iterations} iterations; "
+            f"pass a seed pose (p0, R0) nearer the answer or check the lengths are reachable",
+            residual)
+    where = ("J J^T is singular at an iterate" if code == formulas.FK_SINGULAR else
+             f"an iterate puts wire {rig.wire_names[-3 - code]}'s attachment on its pulley")
     raise ForwardKinematicsError(
-        f"forward kinematics did not converge: residual {residual:.3e} m > tol {tol:.1e} m after "
-        f"{max_iterations} iterations; pass a seed pose (p0, R0) nearer the answer or check the "
-        f"lengths are reachable", residual)
+        f"forward kinematics failed: {where} ({misfit}); the lengths are probably unreachable, "
+        f"or pass a seed pose (p0, R0) nearer the answer", residual)
 
 
-def _geometry_or_none(rig, p, Rm):
-    # A trial pose with an attachment on its pulley has no geometry: the step is rejected.
+def _length_misfit(rig, p, R, lengths) -> float:
+    """max |l_i(p, R) - lengths_i| [m]; inf where the pose has no geometry."""
     try:
-        return _wire_rows(rig, p, Rm)[0]
+        return float(np.max(np.abs(_wire_rows(rig, p, R)[0].lengths - lengths)))
     except ValueError:
-        return None
-
-
-def _exp_so3(w) -> np.ndarray:
-    angle = float(np.sqrt(w @ w))
-    if angle < 1e-300:
-        return np.eye(3)
-    k = w / angle
-    K = skew(k)
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+        return float("inf")
 
 
 def null_space_basis(J, previous: Optional[np.ndarray] = None) -> np.ndarray:

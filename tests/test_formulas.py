@@ -101,7 +101,7 @@ class _Motion:
         self.V, self.A = x[7:13], rng.normal(size=6)
 
     def pose(self, t):
-        from cdpr_drake.kinematics import _exp_so3
+        from rotations import exp_so3 as _exp_so3
 
         p = self.p0 + self.V[:3] * t + 0.5 * self.A[:3] * t * t
         # With w(t) = w0 + alpha t about the fixed world axes, integrate R_dot = [w]x R by
@@ -524,12 +524,12 @@ def test_rotation_exp_log_and_quaternion_are_drakes():
 
 
 def test_forward_kinematics_least_squares_fits_consistent_and_inconsistent_lengths():
-    """Consistent lengths: the pose they come from (and the same pose as
-    kinematics.forward_kinematics, the exact-fit Levenberg-Marquardt). Inconsistent ones: the
-    least-squares optimum, J e = 0, the point scipy's least_squares finds."""
+    """Consistent lengths: the pose they come from. Inconsistent ones: the least-squares
+    optimum, J e = 0, the point scipy's least_squares finds."""
     from scipy.optimize import least_squares
 
-    from cdpr_drake.kinematics import _exp_so3, forward_kinematics, wire_geometry
+    from cdpr_drake.kinematics import wire_geometry
+    from rotations import exp_so3 as _exp_so3
 
     rng = np.random.default_rng(9)
     for _ in range(5):
@@ -539,8 +539,6 @@ def test_forward_kinematics_least_squares_fits_consistent_and_inconsistent_lengt
         assert code > 0
         np.testing.assert_allclose(p, p_true, atol=1e-12)
         np.testing.assert_allclose(R, R_true, atol=1e-12)
-        exact = forward_kinematics(RIG, lengths)
-        np.testing.assert_allclose(p, exact.position, atol=1e-11)
         # Warm-started from a pose 0.1 mm away it takes a few steps.
         assert 0 < _fk(p_true + 1e-4, R_true, lengths)[0] <= 4
         noisy = lengths + rng.normal(scale=2e-5, size=M)
@@ -669,7 +667,7 @@ def test_filtered_motion_difference_by_hand():
     """Constant velocity and angular velocity: the raw difference is exact; the low-passes
     follow y_k = a y_(k-1) + (1 - a) x_k, so from V_prev = 0 the velocity is (1 - a) V and
     the acceleration (1 - a)^2 V / T."""
-    from cdpr_drake.kinematics import _exp_so3
+    from rotations import exp_so3 as _exp_so3
 
     v, w, T = np.array([0.1, -0.2, 0.05]), np.array([0.3, -1.1, 0.4]), 0.002
     p_prev, R_prev = _pose(np.random.default_rng(4))

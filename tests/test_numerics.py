@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from cdpr_drake import load_rig, numerics
-from cdpr_drake.kinematics import _exp_so3, null_space_basis, wire_geometry
+from cdpr_drake.kinematics import null_space_basis, wire_geometry
 from cdpr_drake.systems.aircraft import aircraft_state_vector, rotation_from_quaternion
 from cdpr_drake.tension.polygon import polygon_vertices
+from rotations import exp_so3 as _exp_so3
 
 RIG = load_rig()
 M = RIG.num_wires
