@@ -5,9 +5,9 @@ numba's disk cache, building the diagram, the run) and a second, warm one."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import time
+
+from cdpr_drake.bench.long_run import run_in_fresh_process
 
 __all__ = ["first_run_timings"]
 
@@ -39,13 +39,7 @@ def first_run_timings(scenario_name="paper_section6", overrides=(), timeout=600)
     code = ("import time; t0 = time.perf_counter(); "
             "from cdpr_drake.bench.first_run import run_child; "
             f"run_child({scenario_name!r}, {tuple(overrides)!r}, t0)")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=timeout)
-    for line in proc.stdout.splitlines():
-        if line.startswith("BENCH-JSON "):
-            out = json.loads(line[len("BENCH-JSON "):])
-            out["scenario"] = scenario_name
-            out["first_call_extra_s"] = out["first_simulate_s"] - out["warm_simulate_s"]
-            return out
-    raise RuntimeError(f"the fresh-process run failed (exit {proc.returncode}): "
-                       f"{proc.stderr.strip().splitlines()[-1:] or proc.stdout[-300:]}")
+    out = run_in_fresh_process(code, timeout, "the fresh-process run")
+    out["scenario"] = scenario_name
+    out["first_call_extra_s"] = out["first_simulate_s"] - out["warm_simulate_s"]
+    return out

@@ -56,13 +56,19 @@ def long_run_memory(duration=60.0, setting_name=None, timeout=3600) -> dict:
                          f"integrator) or one of {tuple(_SETTINGS)}")
     code = ("from cdpr_drake.bench.long_run import run_child; "
             f"run_child({float(duration)!r}, {setting_name!r})")
+    out = run_in_fresh_process(code, timeout, "the long run")
+    out["duration"] = float(duration)
+    out["setting"] = setting_name or "scenario"
+    return out
+
+
+def run_in_fresh_process(code, timeout, what) -> dict:
+    """Run ``code`` in a new Python process; return the dict of its ``BENCH-JSON`` line.
+    Raises RuntimeError naming ``what`` and the child's last error line when it has none."""
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=timeout)
     for line in proc.stdout.splitlines():
         if line.startswith("BENCH-JSON "):
-            out = json.loads(line[len("BENCH-JSON "):])
-            out["duration"] = float(duration)
-            out["setting"] = setting_name or "scenario"
-            return out
-    raise RuntimeError(f"the long run failed (exit {proc.returncode}): "
+            return json.loads(line[len("BENCH-JSON "):])
+    raise RuntimeError(f"{what} failed (exit {proc.returncode}): "
                        f"{proc.stderr.strip().splitlines()[-1:] or proc.stdout[-300:]}")
