@@ -190,6 +190,9 @@ def test_block_timings_cover_every_block():
     assert "tension_optimizer" in out["per_sample_us"]
     assert out["diagram_derivative_us"] > 0
     assert out["log_sample_us"] >= 0.0
+    # A sample between step ends evaluates every logged signal afresh: never cheaper than
+    # the part a step-end sample adds to the derivative it shares.
+    assert out["log_sample_inside_step_us"] > out["log_sample_us"]
 
 
 def test_time_budget_adds_up_the_per_call_costs():
@@ -211,6 +214,12 @@ def test_time_budget_adds_up_the_per_call_costs():
     # Per-call costs that add up to more than the wall time leave nothing, not less, for other.
     slow = bench.time_budget({**entry, "wall_time": 0.3}, blocks, s)
     assert slow["seconds"]["other"] == 0.0 and slow["estimated_over_wall"] > 1.0
+    # Dense logging under error control: the samples fall inside steps, at that price.
+    inside = {**blocks, "log_sample_inside_step_us": 55.0}
+    dense = bench.time_budget({**entry, "log_mode": "dense", "error_control": True}, inside, s)
+    assert dense["seconds"]["logging"] == pytest.approx(401 * 55e-6)
+    fixed = bench.time_budget({**entry, "log_mode": "dense", "error_control": False}, inside, s)
+    assert fixed["seconds"]["logging"] == pytest.approx(401 * 30e-6)
     # Without a log period of its own the entry logs at the scenario's 2 ms: 2001 samples.
     del entry["log_period"]
     assert bench.time_budget(entry, blocks, s)["counts"]["log_samples"] == 2001

@@ -154,6 +154,10 @@ def block_timings(scenario, n=2000, repeats=5, t_sample=1.0) -> dict:
     without = per_call(lctx,
                        lambda: logged.diagram.CalcTimeDerivatives(lctx, lder))
     out["log_sample_us"] = max(0.0, with_log - without)
+    # A sample between two step ends (dense logging with error control): every logged
+    # signal evaluated afresh at an interpolated state, nothing shared with a derivative.
+    out["log_sample_inside_step_us"] = per_call(
+        lctx, lambda: mux.get_output_port().Eval(mux_ctx))
     return out
 
 
@@ -161,8 +165,11 @@ def time_budget(entry, blocks, scenario) -> dict:
     """Where the wall time of a manoeuvre run (an entry of :func:`manoeuvre_benchmark`) goes,
     estimated from the per-call costs of :func:`block_timings`: derivative evaluations x the
     whole-diagram derivative, tension and joint-reference samples x their per-sample costs,
-    log samples x a log sample's own cost; ``other`` is the rest of the wall time (Drake's
-    stepping and event handling, cache bookkeeping). Seconds, and fractions of the wall time."""
+    log samples x a log sample's own cost (at a step end it shares the derivative's cached
+    results; with dense logging and error control the samples fall between step ends and each
+    is a fresh evaluation of the logged signals); ``other`` is the rest of the wall time
+    (Drake's stepping and event handling, cache bookkeeping, the dense log's interpolation).
+    Seconds, and fractions of the wall time."""
     duration = scenario.duration
     log_period = entry.get("log_period") or scenario.log_period
     n_tension = math.floor(duration / scenario.tension.period + 1e-9) + 1
@@ -174,7 +181,9 @@ def time_budget(entry, blocks, scenario) -> dict:
         "derivatives": entry["derivative_evaluations"] * blocks["diagram_derivative_us"],
         "tension_samples": n_tension * per_sample.get("tension_optimizer", 0.0),
         "reference_samples": n_reference * per_sample.get("joint_reference", 0.0),
-        "logging": n_log * blocks.get("log_sample_us", 0.0),
+        "logging": n_log * blocks.get(
+            "log_sample_inside_step_us" if entry.get("log_mode") == "dense"
+            and entry.get("error_control") else "log_sample_us", 0.0),
     }
     seconds = {k: v * 1e-6 for k, v in parts.items()}
     wall = entry["wall_time"]

@@ -156,6 +156,8 @@ def manoeuvre_benchmark(scenario, references: dict, settings=None, criteria=("st
                     for _ in range(max(1, int(repeats)))]
             res, stats = min(runs, key=lambda r: r[1].get("wall_time", float("inf")))
             entry = {"criterion": crit, "setting": label, "log_period": s.log_period,
+                     "log_mode": s.log_mode,
+                     "error_control": bool(s.simulator_config.use_error_control),
                      **stats, "integrator_class": stats.get("integrator"),
                      "integrator": describe_config(s),
                      "wall_times": [r[1].get("wall_time", float("nan")) for r in runs]}
