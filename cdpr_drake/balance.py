@@ -96,7 +96,8 @@ def _add_block(builder, name, slot, config, rig, needs=None):
     return block
 
 
-def build_balance(config: BalanceConfig, rig, *, estimators=None) -> Diagram:
+def build_balance(config: BalanceConfig, rig, *, estimators=None,
+                  tension_faults: bool = False) -> Diagram:
     """The balance part of ``config``, a Diagram named "balance": the tension sensor
     ("tension_sensor"), the encoder ("encoder"), RandomSources for their random inputs, and
     the estimator ("load_estimator").
@@ -105,9 +106,14 @@ def build_balance(config: BalanceConfig, rig, *, estimators=None) -> Diagram:
     the same sensors, each a subsystem ``name`` with outputs ``<name>_estimated_aero_wrench``
     and ``<name>_estimated_motion``.
 
+    ``tension_faults``: the tension sensor's reading leaves the part as ``sensor_tension``
+    instead (to the rig's tension-sensor faults, :mod:`cdpr_drake.systems.faults`) and the
+    estimators read the input ``measured_tension`` (the faulted reading).
+
     Inputs: every input of the blocks that the part does not feed itself, exported under its
     own name (``wire_tension``, ``drive_state``, ``desired_motion``, ...); outputs
-    :data:`BALANCE_OUTPUTS`.
+    :data:`BALANCE_OUTPUTS` (with ``tension_faults``, ``sensor_tension`` for
+    ``measured_tension``).
     """
     builder = DiagramBuilder()
     tension = _add_block(builder, "tension_sensor", "sensor", config.tension_sensor, rig,
@@ -115,6 +121,8 @@ def build_balance(config: BalanceConfig, rig, *, estimators=None) -> Diagram:
     encoder = _add_block(builder, "encoder", "sensor", config.encoder, rig, "measured_angle")
     measured = {"measured_tension": tension.GetOutputPort("measured_tension"),
                 "measured_angle": encoder.GetOutputPort("measured_angle")}
+    if tension_faults:
+        builder.ExportOutput(measured.pop("measured_tension"), "sensor_tension")
     for port_name, port in measured.items():
         builder.ExportOutput(port, port_name)
     named = {"": config.estimator} if estimators is None else dict(estimators)
@@ -151,9 +159,18 @@ def build_balance(config: BalanceConfig, rig, *, estimators=None) -> Diagram:
 def add_balance(builder, parts) -> None:
     """The :func:`cdpr_drake.diagram.build_diagram` callback of a scenario whose
     ``balance.enabled``: the balance part "balance", its inputs connected to the rig's and the
-    control part's outputs of the same name, its outputs logged."""
+    control part's outputs of the same name, its outputs logged. With tension-sensor faults
+    (a rig input ``sensor_tension``) the sensor's reading goes through them: the rig's
+    ``measured_tension`` is the one the estimator reads (logged with the rig's outputs), the
+    sensor's own is logged as ``sensor_tension``."""
+    tension_faults = parts.rig.HasInputPort("sensor_tension")
     part = builder.AddNamedSystem("balance", build_balance(parts.scenario.balance,
-                                                           parts.rig_model))
+                                                           parts.rig_model,
+                                                           tension_faults=tension_faults))
+    if tension_faults:
+        builder.Connect(part.GetOutputPort("sensor_tension"),
+                        parts.rig.GetInputPort("sensor_tension"))
+        parts.logged["sensor_tension"] = part.GetOutputPort("sensor_tension")
     for i in range(part.num_input_ports()):
         port = part.get_input_port(i)
         for source in (parts.rig, parts.control):

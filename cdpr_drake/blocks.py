@@ -49,9 +49,11 @@ The slots (m = number of wires; sizes are of vector-valued ports):
     where the reel cannot turn. Optional input ``drive_state`` (2m) [theta, theta_dot], the
     true drive state or, with output ``measured_drive_state`` (2m), the previous sensor
     fault's reading: such blocks are chained in list order and the last reading is the
-    ``drive_state`` the controller sees. Random input ports are fed by RandomSources seeded
-    from the scenario's ``random_seed``, sampled every ``noise_period`` [s] of the block's
-    config (1 ms when it has none).
+    ``drive_state`` the controller sees. Likewise optional input ``sensor_tension`` (m) N, the
+    balance's tension sensor reading, with output ``measured_tension`` (m), chained: the last
+    is the ``measured_tension`` the balance's estimator reads. Random input ports are fed by
+    RandomSources seeded from the scenario's ``random_seed``, sampled every ``noise_period``
+    [s] of the block's config (1 ms when it has none).
 ``sensor``
     A System of the balance (a scenario's ``balance.tension_sensor`` and ``balance.encoder``,
     docs/model.md §14). Inputs named like rig outputs are connected to them: ``wire_tension``
@@ -509,13 +511,17 @@ declare_slot(Slot(
 declare_slot(Slot(
     "fault", "a fault injected into the rig from a time on, a System",
     inputs=(Port("drive_state", "2m", meaning="[theta, theta_dot] rad, rad/s: the true state "
-                                              "or the previous sensor fault's reading"),),
+                                              "or the previous sensor fault's reading"),
+            Port("sensor_tension", "m", meaning="N: the balance's tension sensor reading or "
+                                                "the previous tension-sensor fault's")),
     outputs=(Port("fault_active", "1", required=True, meaning="1.0 once the fault acts"),
              Port("wire_broken", "m", meaning="1.0 where the wire carries no tension"),
              Port("motor_free", "m", meaning="1.0 where the motor applies no torque"),
              Port("reel_locked", "m", meaning="1.0 where the reel cannot turn"),
              Port("measured_drive_state", "2m", meaning="the [theta, theta_dot] the "
-                                                        "controller sees"))))
+                                                        "controller sees"),
+             Port("measured_tension", "m", meaning="N: the tensions the balance's load "
+                                                   "estimator sees"))))
 
 declare_slot(Slot(
     "sensor", "a balance sensor, a System reading rig outputs by input-port name; random input "

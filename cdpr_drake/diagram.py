@@ -54,6 +54,7 @@ from cdpr_drake.rig import Rig, load_rig
 from cdpr_drake.scenario import Scenario
 from cdpr_drake.systems.aircraft import AircraftPlant
 from cdpr_drake.systems.drives import DriveUnits
+from cdpr_drake.systems.faults import check_faults_for_scenario
 from cdpr_drake.systems.reference import JointSpaceReference
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
 from cdpr_drake.systems.wires import ElasticWires
@@ -407,9 +408,37 @@ def _add_faults(builder, scenario, rig, faults) -> None:
             reading = block.GetOutputPort("measured_drive_state")
     if reading.get_system().get_name() != "drives":
         builder.ExportOutput(reading, "measured_drive_state")
+    _chain_tension_sensor_faults(builder, scenario, faults, m)
     mux = builder.AddNamedSystem("fault_mux", Multiplexer([1] * len(faults)))
     for j, block in enumerate(faults):
         c(block.GetOutputPort("fault_active"), mux.get_input_port(j))
+
+
+def _chain_tension_sensor_faults(builder, scenario, faults, m) -> None:
+    """Chain the faults with an input ``sensor_tension`` in list order: the first reads the
+    rig input ``sensor_tension`` (the balance's tension sensor, connected by
+    :func:`cdpr_drake.balance.add_balance`), each next the previous one's
+    ``measured_tension``, and the last one's is the rig output ``measured_tension``."""
+    reading, exported = None, False
+    for k, block in enumerate(faults, start=1):
+        has_input = block.HasInputPort("sensor_tension")
+        if block.HasOutputPort("measured_tension") and not has_input:
+            raise BlockError(f"fault block !{type(scenario.faults[k - 1]).__name__} (fault_{k}) "
+                             f"has an output 'measured_tension' but no input 'sensor_tension' "
+                             f"to read; the fault contract: {SLOTS['fault'].contract(m)}")
+        if not has_input:
+            continue
+        if reading is None and exported:
+            builder.ConnectInput("sensor_tension", block.GetInputPort("sensor_tension"))
+        elif reading is None:
+            builder.ExportInput(block.GetInputPort("sensor_tension"), "sensor_tension")
+            exported = True
+        else:
+            builder.Connect(reading, block.GetInputPort("sensor_tension"))
+        if block.HasOutputPort("measured_tension"):
+            reading = block.GetOutputPort("measured_tension")
+    if reading is not None:
+        builder.ExportOutput(reading, "measured_tension")
 
 
 def build_control(scenario: Scenario, rig: Rig) -> Diagram:
@@ -517,6 +546,7 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
                         f"{type(scenario).__name__}")
     if rig is None:
         rig = load_rig(scenario.rig) if scenario.rig else load_rig()
+    check_faults_for_scenario(scenario, rig)
     builder = DiagramBuilder()
     make_control = build_control if control is None else control
     control_system = make_control(scenario, rig)

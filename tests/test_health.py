@@ -236,7 +236,8 @@ def test_the_readme_yaml_of_when_things_go_wrong_loads():
     import re
 
     from cdpr_drake.scenario import scenario_from_yaml
-    from cdpr_drake.systems.faults import EncoderFault, MotorFailure, WireBreak
+    from cdpr_drake.systems.faults import (EncoderFault, MotorFailure, TensionSensorFault,
+                                           WireBreak)
 
     with open(os.path.join(os.path.dirname(os.path.dirname(__file__)), "README.md")) as f:
         text = f.read()
@@ -246,5 +247,7 @@ def test_the_readme_yaml_of_when_things_go_wrong_loads():
     health = scenario_from_yaml(blocks[0]).health
     assert health == HealthLimits()  # the README states the defaults
     s = scenario_from_yaml(blocks[1])
-    assert [type(f) for f in s.faults] == [WireBreak, MotorFailure, EncoderFault]
+    assert [type(f) for f in s.faults] == [WireBreak, MotorFailure, EncoderFault,
+                                           TensionSensorFault]
     assert s.tension.fault_aware and s.faults[1].mode == "locked"
+    assert s.faults[3].mode == "stuck" and s.balance.enabled

@@ -3,7 +3,7 @@
 Model blocks (TemplateSystems: float, AutoDiffXd; plant and drives also Expression):
 AircraftPlant, DriveUnits, ElasticWires, WindLoad. Control blocks: TensionOptimizer,
 PdFeedforwardController, PdController, DesiredTrajectorySource, JointSpaceReference. Fault
-blocks (the ``fault`` slot): FaultSwitch, EncoderFaultBlock. The
+blocks (the ``fault`` slot): FaultSwitch, EncoderFaultBlock, TensionSensorFaultBlock. The
 balance's blocks (docs/model.md §14): StrainGauges, Encoders, IdealSensor, AeroLoadEstimator.
 
 Names are imported from their modules on first use, so that importing one block
@@ -20,7 +20,7 @@ _WHERE = {
     "TensionOptimizer": "tension_optimizer",
     "PdFeedforwardController": "controller", "PdController": "controller",
     "DesiredTrajectorySource": "reference", "JointSpaceReference": "reference",
-    "FaultSwitch": "faults", "EncoderFaultBlock": "faults",
+    "FaultSwitch": "faults", "EncoderFaultBlock": "faults", "TensionSensorFaultBlock": "faults",
     "StrainGauges": "sensors", "Encoders": "sensors", "IdealSensor": "sensors",
     "AeroLoadEstimator": "load_estimator",
 }

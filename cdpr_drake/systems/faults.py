@@ -6,6 +6,7 @@ A scenario lists them under ``faults:``, each a tagged config::
     - !WireBreak {wire: w1, time: 0.5}
     - !MotorFailure {drive: w3, time: 1.0, mode: locked}
     - !EncoderFault {drive: w2, time: 0.0, bias: 0.01, noise: 1.0e-4}
+    - !TensionSensorFault {wire: w2, time: 0.5, mode: offset, bias: 20.0}
 
 Wires and drives are named by the rig's wire names (drive i reels wire i). Each entry becomes
 one block of the rig part, ``fault_<k>`` (k = 1, 2, ... in list order;
@@ -23,6 +24,12 @@ exactly that instant still shows the state before the update.
   the controller reads theta_i + bias + noise for that drive, the noise a Gaussian of
   standard deviation ``noise`` [rad] held for ``noise_period`` [s], drawn by a RandomSource
   seeded from the scenario's ``random_seed``. theta_dot is passed through unchanged.
+* :class:`TensionSensorFault` -- input ``sensor_tension`` (m), output ``measured_tension``
+  (m): the balance's tension sensor (docs/model.md §14) of one wire reads wrong from then on
+  (``mode``: ``offset``, ``stuck`` or ``dead``). The plant's tensions are untouched; only the
+  balance's load estimator reads the fault. It needs ``balance.enabled`` (checked with the
+  wire and the time against the scenario by :func:`check_faults_for_scenario`, when the
+  diagram is built).
 """
 
 import math
@@ -38,11 +45,14 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from cdpr_drake.blocks import register_block
 from cdpr_drake.scalars import value_of
 
-__all__ = ["WireBreak", "MotorFailure", "EncoderFault", "MOTOR_FAILURE_MODES",
-           "FaultSwitch", "FaultSwitch_", "EncoderFaultBlock", "EncoderFaultBlock_",
-           "FLAG_OUTPUTS", "describe_fault"]
+__all__ = ["WireBreak", "MotorFailure", "EncoderFault", "TensionSensorFault",
+           "MOTOR_FAILURE_MODES", "TENSION_SENSOR_FAULT_MODES", "FaultSwitch", "FaultSwitch_",
+           "EncoderFaultBlock", "EncoderFaultBlock_", "TensionSensorFaultBlock",
+           "TensionSensorFaultBlock_", "FLAG_OUTPUTS", "describe_fault",
+           "check_faults_for_scenario"]
 
 MOTOR_FAILURE_MODES = ("free", "locked")
+TENSION_SENSOR_FAULT_MODES = ("offset", "stuck", "dead")
 #: The outputs of the flag faults (m each), in the order the rig sums them.
 FLAG_OUTPUTS = ("wire_broken", "motor_free", "reel_locked")
 
@@ -85,6 +95,26 @@ class EncoderFault:
     noise_period: float = 1e-3
 
 
+@dataclass
+class TensionSensorFault:
+    """From ``time`` [s] on, the balance's tension sensor on wire ``wire`` reads wrong.
+
+    ``mode``: "offset", the sensor's reading + ``bias`` [N] + ``drift`` [N/s] times the time
+    since the fault + Gaussian noise of standard deviation ``noise`` [N], a new sample every
+    ``noise_period`` [s] (seeded from the scenario's ``random_seed``); "stuck", the reading
+    at ``time``, held (so ``time`` > 0); "dead", 0 N. ``bias``, ``drift`` and ``noise``
+    belong to "offset" only. Needs ``balance.enabled``: the fault is on the balance's
+    sensor, not on the wire."""
+
+    wire: str = "w1"
+    time: float = 0.0
+    mode: str = "offset"
+    bias: float = 0.0
+    drift: float = 0.0
+    noise: float = 0.0
+    noise_period: float = 0.002
+
+
 def describe_fault(config) -> str:
     """A short human-readable name of a fault config, e.g. "WireBreak w1 at 0.5 s"."""
     name = type(config).__name__
@@ -103,15 +133,19 @@ def _index(rig, name, field_name, tag) -> int:
     return names.index(name)
 
 
-def _declare_fault_switch(system, time: float):
+def _declare_fault_switch(system, time: float, on_switch=None):
     """Declare on ``system`` the switch of a fault that starts at ``time`` [s]: a discrete flag,
     0.0 before ``time`` and 1.0 from then on, set by the initialization event (at a start time
     >= ``time``) and by a periodic event whose offset is ``time``, output as ``fault_active``.
-    Returns the flag's discrete state index."""
+    ``on_switch(context, discrete_state)``, when given, runs in the update that turns the flag
+    on (it reads the inputs of that instant). Returns the flag's discrete state index."""
     active = system.DeclareDiscreteState(1)
 
     def switch(context, discrete_state):
         on = 1.0 if value_of(context.get_time()) >= time else 0.0
+        was_on = value_of(context.get_discrete_state(active)[0]) > 0.5
+        if on and not was_on and on_switch is not None:
+            on_switch(context, discrete_state)
         discrete_state.get_mutable_vector(active).SetFromVector([on])
 
     system.DeclareInitializationDiscreteUpdateEvent(switch)
@@ -241,6 +275,95 @@ EncoderFaultBlock = EncoderFaultBlock_[None]
 """The float instantiation of :data:`EncoderFaultBlock_`."""
 
 
+@TemplateSystem.define("TensionSensorFaultBlock_", T_list=[float, AutoDiffXd],
+                       scope=sys.modules[__name__])
+def TensionSensorFaultBlock_(T):
+    """Template over the scalar type; use :data:`TensionSensorFaultBlock` (float)."""
+
+    class Impl(LeafSystem_[T]):
+        """A faulty tension sensor on wire ``index`` from ``time`` [s] on.
+
+        .. pydrake_system::
+
+            name: TensionSensorFaultBlock
+            input_ports:
+            - sensor_tension
+            - tension_fault_noise (mode offset with noise > 0)
+            output_ports:
+            - fault_active
+            - measured_tension
+
+        ``sensor_tension`` (m) [N], the balance's tension sensor reading (or the previous
+        tension-sensor fault's); ``tension_fault_noise`` (1, random, Gaussian, unit variance);
+        ``measured_tension`` (m) [N] is ``sensor_tension`` with entry ``index`` replaced, while
+        ``fault_active`` (1) is 1.0, by: "offset", sensor_tension + bias + drift (t - time) +
+        noise * tension_fault_noise; "stuck", the sensor_tension of the instant the fault
+        switched on (the update reads the reading before any sample of that instant); "dead",
+        0 (direct feedthrough). The switch is as in :class:`FaultSwitch`.
+
+        Constructor: ``TensionSensorFaultBlock(m, index, time, mode, bias, drift, noise)``.
+        """
+
+        def _construct(self, m, index, time, mode, bias=0.0, drift=0.0, noise=0.0,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if mode not in TENSION_SENSOR_FAULT_MODES:
+                raise ValueError(f"TensionSensorFaultBlock: mode is {mode!r}; use one of "
+                                 f"{list(TENSION_SENSOR_FAULT_MODES)}")
+            if not (0 <= index < m):
+                raise ValueError(f"TensionSensorFaultBlock: index {index} is not a wire index "
+                                 f"(0..{m - 1})")
+            self._m, self._index, self._time, self._mode = int(m), int(index), float(time), mode
+            self._bias, self._drift, self._noise = float(bias), float(drift), float(noise)
+            self._reading = self.DeclareVectorInputPort("sensor_tension", self._m)
+            self._random = (self.DeclareVectorInputPort("tension_fault_noise", 1,
+                                                        RandomDistribution.kGaussian)
+                            if mode == "offset" and self._noise > 0 else None)
+            self._held = self.DeclareDiscreteState(1)
+            self._active = _declare_fault_switch(self, self._time, self._hold)
+            prerequisites = {self._reading.ticket(), self.discrete_state_ticket(self._active),
+                             self.discrete_state_ticket(self._held)}
+            if self._drift != 0.0:
+                prerequisites.add(self.time_ticket())
+            if self._random is not None:
+                prerequisites.add(self._random.ticket())
+            self.DeclareVectorOutputPort("measured_tension", self._m, self._calc_reading,
+                                         prerequisites_of_calc=prerequisites)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._m, other._index, other._time, other._mode,
+                            other._bias, other._drift, other._noise, converter=converter)
+
+        @property
+        def time(self) -> float:
+            return self._time
+
+        def _hold(self, context, discrete_state):
+            held = self._reading.Eval(context)[self._index]
+            discrete_state.get_mutable_vector(self._held).SetFromVector([held])
+
+        def _calc_reading(self, context, output):
+            reading = np.array(self._reading.Eval(context), copy=True)
+            if value_of(context.get_discrete_state(self._active)[0]) > 0.5:
+                i = self._index
+                if self._mode == "dead":
+                    reading[i] = 0.0 * reading[i]
+                elif self._mode == "stuck":
+                    reading[i] = context.get_discrete_state(self._held)[0]
+                else:
+                    error = self._bias + self._drift * (context.get_time() - self._time)
+                    if self._random is not None:
+                        error = error + self._noise * self._random.Eval(context)[0]
+                    reading[i] = reading[i] + error
+            output.SetFromVector(reading)
+
+    return Impl
+
+
+TensionSensorFaultBlock = TensionSensorFaultBlock_[None]
+"""The float instantiation of :data:`TensionSensorFaultBlock_`."""
+
+
 # ---- the fault slot ------------------------------------------------------------------------
 
 def _finite(x) -> bool:
@@ -277,6 +400,56 @@ def _validate_encoder_fault(config: EncoderFault) -> None:
                          f"period [s]")
 
 
+def _validate_tension_sensor_fault(config: TensionSensorFault) -> None:
+    _validate_common(config, "wire")
+    if config.mode not in TENSION_SENSOR_FAULT_MODES:
+        raise ValueError(f"mode is {config.mode!r}; use one of "
+                         f"{list(TENSION_SENSOR_FAULT_MODES)} (offset: reading + bias + drift "
+                         f"+ noise; stuck: the last reading held; dead: 0 N)")
+    for name, unit in (("bias", "N"), ("drift", "N/s")):
+        if not _finite(getattr(config, name)):
+            raise ValueError(f"{name} is {getattr(config, name)!r}; give a finite value [{unit}]")
+    if not (_finite(config.noise) and config.noise >= 0):
+        raise ValueError(f"noise is {config.noise!r}; give a standard deviation >= 0 [N]")
+    if not (_finite(config.noise_period) and config.noise_period > 0):
+        raise ValueError(f"noise_period is {config.noise_period!r}; give a positive sampling "
+                         f"period [s]")
+    if config.mode == "stuck" and config.time <= 0:
+        raise ValueError(f"time is {config.time!r} with mode 'stuck': a sensor sticks at its "
+                         f"last reading, and at the start it has none; give a time > 0 [s]")
+    if config.mode != "offset":
+        for name in ("bias", "drift", "noise"):
+            if getattr(config, name) != 0:
+                raise ValueError(f"{name} is {getattr(config, name)!r} with mode "
+                                 f"{config.mode!r}, which ignores it; set mode: offset, or "
+                                 f"{name}: 0")
+
+
+def check_faults_for_scenario(scenario, rig) -> None:
+    """The checks of ``scenario.faults`` that need the rest of the scenario and the rig,
+    raising ScenarioError naming the field: a TensionSensorFault needs ``balance.enabled``
+    (the sensors it faults), a wire of the rig and a time before ``duration``. Run when the
+    diagram is built (:func:`cdpr_drake.diagram.build_diagram`), before any simulation: a
+    scenario is validated layer by layer, and the next ``--set`` may enable the balance."""
+    from cdpr_drake.scenario import ScenarioError
+
+    for k, config in enumerate(scenario.faults):
+        if not isinstance(config, TensionSensorFault):
+            continue
+        where = f"faults[{k}] (!TensionSensorFault {config.wire})"
+        if not scenario.balance.enabled:
+            raise ScenarioError(f"{where}: the scenario has no tension sensors to fault: "
+                                f"balance.enabled is false; set balance.enabled: true "
+                                f"(--set balance.enabled=true)")
+        if config.wire not in list(rig.wire_names):
+            raise ScenarioError(f"{where}: wire is {config.wire!r}: the rig {rig.name!r} has no "
+                                f"wire of that name; use one of {list(rig.wire_names)}")
+        if not config.time < scenario.duration:
+            raise ScenarioError(f"{where}: time is {config.time!r}, not before the end of the "
+                                f"run (duration {scenario.duration} s); give a time in "
+                                f"[0, {scenario.duration}) [s]")
+
+
 @register_block("fault", WireBreak, validate=_validate_wire_break)
 def build_wire_break(config: WireBreak, rig) -> FaultSwitch:
     return FaultSwitch(rig.num_wires, _index(rig, config.wire, "wire", "WireBreak"), config.time,
@@ -295,3 +468,11 @@ def build_motor_failure(config: MotorFailure, rig) -> FaultSwitch:
 def build_encoder_fault(config: EncoderFault, rig) -> EncoderFaultBlock:
     return EncoderFaultBlock(rig.num_wires, _index(rig, config.drive, "drive", "EncoderFault"),
                              config.time, config.bias, config.noise)
+
+
+@register_block("fault", TensionSensorFault, validate=_validate_tension_sensor_fault)
+def build_tension_sensor_fault(config: TensionSensorFault, rig) -> TensionSensorFaultBlock:
+    return TensionSensorFaultBlock(rig.num_wires,
+                                   _index(rig, config.wire, "wire", "TensionSensorFault"),
+                                   config.time, config.mode, config.bias, config.drift,
+                                   config.noise)

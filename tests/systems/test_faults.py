@@ -1,5 +1,6 @@
 """Faults (docs/model.md §13): the blocks, the fault inputs of the wires and drives, and
-closed-loop runs with a broken wire, a failed motor and a faulty encoder."""
+closed-loop runs with a broken wire, a failed motor, a faulty encoder and faulty tension
+sensors."""
 
 import numpy as np
 import pytest
@@ -12,7 +13,8 @@ from cdpr_drake.simulate import simulate
 from cdpr_drake.systems.aircraft import aircraft_state_vector
 from cdpr_drake.systems.drives import DriveUnits
 from cdpr_drake.systems.faults import (EncoderFault, EncoderFaultBlock, FaultSwitch,
-                                       MotorFailure, WireBreak)
+                                       MotorFailure, TensionSensorFault,
+                                       TensionSensorFaultBlock, WireBreak)
 from cdpr_drake.systems.wires import ElasticWires
 
 RIG = load_rig()
@@ -58,7 +60,43 @@ def test_encoder_fault_adds_bias_and_noise_to_one_angle_only():
     assert EncoderFaultBlock(M, 1, 0.0, 0.01, 0.0).num_input_ports() == 1  # no noise port
 
 
+def test_tension_sensor_fault_modes_replace_one_reading_only():
+    readings = 900.0 + np.arange(M, dtype=float)
+    for mode, kwargs, noise, expected in (
+            ("offset", dict(bias=20.0, drift=100.0, noise=2.0), [1.5],
+             902.0 + 20.0 + 100.0 * (0.5 - 0.3) + 2.0 * 1.5),
+            ("stuck", {}, None, 902.0),        # the reading when it switched on
+            ("dead", {}, None, 0.0)):
+        block = TensionSensorFaultBlock(M, 2, 0.3, mode, **kwargs)
+        ctx = block.CreateDefaultContext()
+        port = block.GetInputPort("sensor_tension")
+        port.FixValue(ctx, readings)
+        if noise is not None:
+            block.GetInputPort("tension_fault_noise").FixValue(ctx, noise)
+        ctx.SetTime(0.2)
+        block.ExecuteInitializationEvents(ctx)
+        np.testing.assert_array_equal(block.GetOutputPort("measured_tension").Eval(ctx), readings)
+        ctx.SetTime(0.3)   # switches on here and, stuck, keeps this reading
+        block.ExecuteInitializationEvents(ctx)
+        ctx.SetTime(0.5)
+        port.FixValue(ctx, readings + 7.0)   # later readings move; a stuck one does not
+        later = readings + 7.0
+        expected_out = later.copy()
+        expected_out[2] = expected if mode != "offset" else expected + 7.0
+        np.testing.assert_allclose(block.GetOutputPort("measured_tension").Eval(ctx),
+                                   expected_out, rtol=0, atol=1e-12)
+        assert block.GetOutputPort("fault_active").Eval(ctx)[0] == 1.0
+        assert block.ToAutoDiffXd() is not None
+    assert TensionSensorFaultBlock(M, 2, 0.3, "stuck").num_input_ports() == 1  # no noise port
+
+
 @pytest.mark.parametrize("bad, field_name", [
+    ("!TensionSensorFault {wire: w1, mode: frozen}", "mode"),
+    ("!TensionSensorFault {wire: w1, time: 0.5, mode: stuck, bias: 5.0}", "bias"),
+    ("!TensionSensorFault {wire: w1, drift: .inf}", "drift"),
+    ("!TensionSensorFault {wire: w1, noise: -1.0}", "noise"),
+    ("!TensionSensorFault {wire: w1, time: .nan}", "time"),
+    ("!TensionSensorFault {wire: w1, time: 0.0, mode: stuck}", "time"),
     ("!WireBreak {wire: w1, time: -1}", "time"),
     ("!WireBreak {wire: '', time: 1}", "wire"),
     ("!MotorFailure {drive: w1, mode: stuck}", "mode"),
@@ -81,12 +119,14 @@ def test_an_unknown_wire_is_refused_when_the_diagram_is_built():
 def test_faults_round_trip_through_yaml_with_their_tags():
     s = load_scenario(overrides=["faults=[!WireBreak {wire: w2, time: 0.5}, "
                                  "!MotorFailure {drive: w3, mode: locked}, "
-                                 "!EncoderFault {drive: w1, bias: 0.01}]"])
+                                 "!EncoderFault {drive: w1, bias: 0.01}, "
+                                 "!TensionSensorFault {wire: w4, time: 0.2, mode: dead}]"])
     text = scenario_to_yaml(s)
     assert "- !WireBreak" in text and "- !MotorFailure" in text and "- !EncoderFault" in text
+    assert "- !TensionSensorFault" in text
     back = scenario_from_yaml(text)
     assert back.faults == [WireBreak("w2", 0.5), MotorFailure("w3", 0.0, "locked"),
-                           EncoderFault("w1", 0.0, 0.01)]
+                           EncoderFault("w1", 0.0, 0.01), TensionSensorFault("w4", 0.2, "dead")]
 
 
 def test_a_fault_block_that_reads_no_drive_state_cannot_output_a_reading(clean_registry):
@@ -288,3 +328,112 @@ def test_faults_change_nothing_before_they_act():
     for name in ("aircraft_state", "wire_tension", "drive_state"):
         np.testing.assert_allclose(late[name], plain[name], rtol=0, atol=1e-9)
     assert late.health.check("faults").level == "ok"
+
+
+# ---- tension-sensor faults: what the balance sees ---------------------------------------
+
+_BALANCE = ["balance.enabled=true", "duration=0.1"]
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["faults=[!TensionSensorFault {wire: w2}]"],
+     r"faults\[0\] \(!TensionSensorFault w2\): the scenario has no tension sensors to "
+     r"fault: balance.enabled is false; set balance.enabled: true"),
+    (_BALANCE + ["faults=[!TensionSensorFault {wire: w9}]"], r"wire is 'w9'.*\['w1', 'w2'"),
+    (_BALANCE + ["faults=[!TensionSensorFault {wire: w2, time: 0.1}]"],
+     r"time is 0.1, not before the end of the run \(duration 0.1 s\)"),
+])
+def test_a_tension_sensor_fault_the_scenario_cannot_have_is_refused_before_running(
+        overrides, message):
+    from cdpr_drake.diagram import build_diagram
+
+    with pytest.raises(ScenarioError, match=message):
+        build_diagram(load_scenario(overrides=overrides))
+
+
+@pytest.fixture(scope="module")
+def sensor_fault_runs():
+    """The same run with the balance's ideal sensors and the desired pose, without and with a
+    20 N bias on w2's tension sensor from 0.04 s; and with the default strain gauges and four
+    faults chained (stuck w1, drifting w3, dead w5, biased and noisy w2)."""
+    ideal = _BALANCE + ["balance.tension_sensor=!IdealTensionSensor {}",
+                        "balance.estimator=!DesiredPose {}"]
+    plain = simulate(overrides=ideal)
+    biased = simulate(overrides=ideal + ["faults=[!TensionSensorFault {wire: w2, time: 0.04, "
+                                         "bias: 20.0}]"])
+    chained = simulate(overrides=_BALANCE + [
+        "faults=[!TensionSensorFault {wire: w1, time: 0.041, mode: stuck}, "
+        "!TensionSensorFault {wire: w3, time: 0.04, drift: 100.0}, "
+        "!TensionSensorFault {wire: w5, time: 0.06, mode: dead}, "
+        "!TensionSensorFault {wire: w2, time: 0.04, bias: 5.0, noise: 2.0}]"])
+    return plain, biased, chained
+
+
+def test_a_faulty_tension_sensor_reads_its_mode_and_the_plant_is_untouched(sensor_fault_runs):
+    plain, biased, chained = sensor_fault_runs
+    # The balance does not act on the loop: the wires carry the same tensions. (The fault
+    # switches end integrator steps, so the runs differ at the integrator's accuracy.)
+    for run in (biased, chained):
+        np.testing.assert_allclose(run["wire_tension"], plain["wire_tension"], rtol=0,
+                                   atol=1e-3)
+    t, measured, sensor = chained.time, chained["measured_tension"], chained["sensor_tension"]
+    error = measured - sensor
+    np.testing.assert_array_equal(error[t < 0.04], 0.0)
+    np.testing.assert_array_equal(np.delete(error, [0, 1, 2, 4], axis=1), 0.0)
+    late = t > 0.041 + 1e-9
+    first = np.flatnonzero(late)[0]   # the gauges hold their reading between samples
+    np.testing.assert_array_equal(measured[late, 0], sensor[first, 0])
+    assert np.ptp(sensor[late, 0]) > 1.0                      # while the true reading moves
+    drift = t > 0.04 + 1e-9
+    np.testing.assert_allclose(error[drift, 2], 100.0 * (t[drift] - 0.04), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(measured[t > 0.06 + 1e-9, 4], 0.0)
+    assert np.all(measured[t < 0.06, 4] > 500.0)
+    noise = error[drift, 1] - 5.0
+    assert abs(noise.mean()) < 4 * 2.0 / np.sqrt(noise.size) and 1.0 < noise.std() < 3.0
+    faults = chained.health.check("faults")
+    assert faults.level == "warn" and "TensionSensorFault w5 (dead) at 0.06 s" in faults.message
+    assert faults.message.count("TensionSensorFault") == 4
+
+
+def test_a_tension_sensor_bias_shifts_the_load_estimate_by_minus_b_times_its_column_of_J(
+        sensor_fault_runs):
+    """W_aero = ... - J t (docs/model.md §14): a bias b on wire i moves the estimate by
+    -b J_i, J_i = [u_i; (R a_i) x u_i] by numpy at the pose the estimator used."""
+    from cdpr_drake.report import rotation_matrices
+
+    plain, biased, _ = sensor_fault_runs
+    t = biased.time
+    shift = biased["estimated_aero_wrench"] - plain["estimated_aero_wrench"]
+    # The estimate logged at t_(k+1) is that of t_k; the bias is read from 0.04 s on.
+    before, after = t < 0.04 + 1e-9, t > 0.042 + 1e-9
+    np.testing.assert_allclose(shift[before & np.isfinite(shift[:, 0])], 0.0, atol=1e-2)
+    motion = biased["estimated_motion"][after]
+    Rm = rotation_matrices(motion[:, 3:7])
+    ra = np.einsum("kij,j->ki", Rm, RIG.attachments[1])
+    L = RIG.pulleys[1] - motion[:, :3] - ra
+    u = L / np.linalg.norm(L, axis=1)[:, None]
+    column = np.hstack([u, np.cross(ra, u)])
+    np.testing.assert_allclose(shift[after], -20.0 * column, rtol=0, atol=1e-2)
+    assert np.abs(shift[after, :3]).max() > 5.0   # a shift the tolerance cannot hide
+
+
+def test_simulate_cli_runs_a_tension_sensor_fault_with_the_balance(tmp_path, capsys):
+    from cdpr_drake.cli import main
+
+    fault = "faults=[!TensionSensorFault {wire: w2, time: 0.02, mode: dead}]"
+    # Not 2 (refused): the run completes (its health verdict is the run's own business).
+    assert main(["simulate", "--set", "balance.enabled=true", "--set", "duration=0.05",
+                 "--set", fault, "--output", str(tmp_path / "run"), "--quiet"]) in (0, 1, 3)
+    from cdpr_drake.simulate import Results
+    r = Results.load(tmp_path / "run")
+    assert np.all(r["measured_tension"][r.time > 0.02 + 1e-9, 1] == 0.0)
+    import json
+    checks = json.load(open(tmp_path / "run" / "health.json"))["checks"]
+    faults = next(c for c in checks if c["name"] == "faults")
+    assert "TensionSensorFault w2 (dead) at 0.02 s" in faults["message"]
+    capsys.readouterr()
+    assert main(["simulate", "--set", "duration=0.05", "--set", fault, "--output",
+                 str(tmp_path / "refused")]) == 2
+    err = capsys.readouterr().err
+    assert "balance.enabled is false; set balance.enabled: true" in err
+    assert "Traceback" not in err and not (tmp_path / "refused" / "logs.npz").exists()
