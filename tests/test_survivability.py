@@ -68,13 +68,59 @@ def test_unknown_wires_are_refused(tmp_path, capsys):
     assert "w9" in capsys.readouterr().err
 
 
-def test_the_readme_and_model_show_the_survivability_table():
-    for name in ("README.md", os.path.join("docs", "model.md")):
-        with open(os.path.join(REPO, name), encoding="utf-8") as f:
-            text = f.read()
-        start, end = text.index(SURVIVABILITY_START), text.index(SURVIVABILITY_END)
-        block = text[start:end]
-        assert all(f"| w{i} |" in block for i in range(1, 9)), name
+def _committed_section(name) -> str:
+    with open(os.path.join(REPO, name), encoding="utf-8") as f:
+        text = f.read()
+    start, end = text.index(SURVIVABILITY_START), text.index(SURVIVABILITY_END)
+    return text[start + len(SURVIVABILITY_START):end].strip("\n")
+
+
+def _rows(section) -> dict:
+    """{wire: [cell, ...]} of the table's rows, each "a / b" cell split in two."""
+    rows = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if cells and cells[0].startswith("w") and cells[0][1:].isdigit():
+            rows[cells[0]] = [part.strip() for c in cells[1:] for part in c.split(" / ")]
+    return rows
+
+
+def _same_cell(committed: str, fresh: str) -> bool:
+    """Numbers within 1.5 units of their last printed digit (a rounding flip, not a stale
+    value: the README's 0.59 against today's 0.67 fails); words exactly."""
+    try:
+        a, b = float(committed), float(fresh)
+    except ValueError:
+        return committed == fresh
+    decimals = len(committed.split(".")[1]) if "." in committed else 0
+    return abs(a - b) <= 1.5 * 10.0 ** -decimals
+
+
+#: Recomputed by the test (2 runs of 1.5 s each): a corner wire and a wingtip wire.
+CHECKED_WIRES = ("w1", "w5")
+
+
+@pytest.fixture(scope="module")
+def fresh_section():
+    from cdpr_drake.survivability import render_survivability_section, run_survivability
+
+    return render_survivability_section(run_survivability(wires=list(CHECKED_WIRES)))
+
+
+@pytest.mark.parametrize("name", ["README.md", os.path.join("docs", "model.md")])
+def test_the_survivability_tables_are_what_the_study_computes_today(name, fresh_section):
+    """The committed tables are `cdpr-drake faults`' output: the same text around the
+    table, the same table in both files, and the rows of CHECKED_WIRES recomputed."""
+    committed = _committed_section(name)
+    assert committed == _committed_section("README.md")
+    assert committed.split("\n")[0] == fresh_section.split("\n")[0]
+    rows, fresh = _rows(committed), _rows(fresh_section)
+    assert list(rows) == [f"w{i}" for i in range(1, 9)], name
+    stale = "run `cdpr-drake faults --update README.md --update docs/model.md` and commit"
+    for wire in CHECKED_WIRES:
+        assert len(rows[wire]) == len(fresh[wire]), (name, wire)
+        bad = [(c, f) for c, f in zip(rows[wire], fresh[wire]) if not _same_cell(c, f)]
+        assert not bad, f"{name}: the {wire} row is stale (committed, today): {bad}; {stale}"
 
 
 def test_static_minimum_tensions_are_the_max_min_lp_at_home():
