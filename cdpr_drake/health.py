@@ -228,10 +228,19 @@ def _completion(results, scenario) -> HealthCheck:
                        unit="s", rule="completed")
 
 
+#: Logged estimates that hold NaN until their first sample (the balance's load estimate,
+#: docs/model.md §14): NaN rows before their first finite one are "no estimate yet".
+NOT_YET_ESTIMATED = ("estimated_aero_wrench",)
+
+
 def _non_finite(results) -> HealthCheck:
     first, signals = None, []
     for name, data in results.signals.items():
         bad = ~np.isfinite(np.asarray(data, float))
+        if name.endswith(NOT_YET_ESTIMATED) and bad.ndim > 1:
+            finite_rows = np.flatnonzero(~bad.any(axis=1))
+            if finite_rows.size:                 # an estimate that never comes still fails
+                bad[:finite_rows[0]] = False
         if bad.any():
             k = int(np.flatnonzero(bad.any(axis=1))[0]) if bad.ndim > 1 else int(
                 np.flatnonzero(bad)[0])

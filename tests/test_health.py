@@ -178,6 +178,22 @@ def test_any_non_finite_value_fails():
     assert "aircraft_state" in c.message
 
 
+def test_an_estimate_before_its_first_sample_is_not_a_non_finite_value():
+    """The balance's load estimate is NaN until its first sample (docs/model.md §14): those
+    leading rows pass; a NaN after an estimate exists fails, as in any other signal."""
+    r = _healthy()
+    estimate = np.ones((len(r.time), 6))
+    estimate[:3] = np.nan
+    r.signals["balance_estimated_aero_wrench"] = estimate
+    assert assess(r, rig=RIG).check("non_finite").level == "ok"
+    estimate[400, 1] = np.nan
+    c = assess(r, rig=RIG).check("non_finite")
+    assert c.level == "fail" and c.time == pytest.approx(400 * DT)
+    assert "balance_estimated_aero_wrench" in c.message
+    r.signals["balance_estimated_aero_wrench"] = np.full((len(r.time), 6), np.nan)
+    assert assess(r, rig=RIG).check("non_finite").level == "fail"
+
+
 def test_stopped_and_incomplete_runs_fail():
     r = _healthy()
     r.stats["stopped"] = {"reason": "the body left the workspace", "time": 0.42}

@@ -421,9 +421,9 @@ def test_simulate_cli_runs_a_tension_sensor_fault_with_the_balance(tmp_path, cap
     from cdpr_drake.cli import main
 
     fault = "faults=[!TensionSensorFault {wire: w2, time: 0.02, mode: dead}]"
-    # Not 2 (refused): the run completes (its health verdict is the run's own business).
+    # The run completes; its verdict warns of the active fault, which does not fail a run.
     assert main(["simulate", "--set", "balance.enabled=true", "--set", "duration=0.05",
-                 "--set", fault, "--output", str(tmp_path / "run"), "--quiet"]) in (0, 1, 3)
+                 "--set", fault, "--output", str(tmp_path / "run"), "--quiet"]) == 0
     from cdpr_drake.simulate import Results
     r = Results.load(tmp_path / "run")
     assert np.all(r["measured_tension"][r.time > 0.02 + 1e-9, 1] == 0.0)
