@@ -111,9 +111,11 @@ def stiffness_series(results, rig, source="desired") -> np.ndarray:
 
     ``source="desired"``: desired pose (``desired_motion``) with desired tensions
     (``desired_tension``); ``"actual"``: actual pose (``aircraft_state``) with the wires'
-    tensions (``wire_tension``).
+    tensions (``wire_tension``). Only the wires that carry tension at a sample count: a
+    slack or broken wire adds no stiffness (docs/model.md §7,
+    :func:`cdpr_drake.stiffness.taut_wire_stiffness_matrix`).
     """
-    from cdpr_drake.stiffness import stiffness_matrix
+    from cdpr_drake.stiffness import taut_wire_stiffness_matrix
 
     if source == "desired":
         pose, tensions = results["desired_motion"], results["desired_tension"]
@@ -125,7 +127,7 @@ def stiffness_series(results, rig, source="desired") -> np.ndarray:
     Rs = rotation_matrices(pose[:, 3:7])
     out = np.empty((len(pose), 3))
     for i in range(len(pose)):
-        K = stiffness_matrix(rig, pose[i, :3], Rs[i], tensions[i])
+        K = taut_wire_stiffness_matrix(rig, pose[i, :3], Rs[i], tensions[i])
         out[i] = K[0, 0], K[2, 2], K[4, 4]
     return out
 

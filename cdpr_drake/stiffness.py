@@ -32,6 +32,7 @@ from cdpr_drake.scalars import formula_for_dtype, formula_inputs
 
 __all__ = [
     "stiffness_matrix",
+    "taut_wire_stiffness_matrix",
     "stiffness_from_geometry",
     "elastic_stiffness",
     "geometric_stiffness",
@@ -61,12 +62,30 @@ def stiffness_matrix(rig, p, R, t) -> np.ndarray:
     return stiffness_from_geometry(rig, wire_geometry(rig, p, R), _tensions(rig, t))
 
 
+def taut_wire_stiffness_matrix(rig, p, R, t) -> np.ndarray:
+    """6x6 K = K_e + K_g at pose (p, R) from the wires that carry tension, t_i > 0 [N].
+
+    A slack or broken wire (t_i <= 0) exerts no force and is not stretched, so it adds
+    neither its elastic term EA/l0_i J_i J_i^T nor a geometric term (docs/model.md §6, §7):
+    this is the stiffness of the rig without it. Use it with measured tensions; with every
+    wire taut it equals :func:`stiffness_matrix`.
+    """
+    t = _tensions(rig, t)
+    taut = t > 0.0
+    return _stiffness(wire_geometry(rig, p, R), np.where(taut, np.asarray(rig.ea, float), 0.0),
+                      np.where(taut, t, 0.0))
+
+
 def stiffness_from_geometry(rig, geo: WireGeometry, t) -> np.ndarray:
     """K = K_e + K_g (6, 6) for the geometry ``geo`` under tensions t [N]
     (:func:`cdpr_drake.formulas.stiffness_matrix`)."""
+    return _stiffness(geo, np.asarray(rig.ea, float), t)
+
+
+def _stiffness(geo: WireGeometry, ea, t) -> np.ndarray:
     dtype, (r, u, l, t) = formula_inputs(geo.attachment_vectors, geo.unit_vectors, geo.lengths, t)
     K = np.empty((6, 6), dtype)
-    formula_for_dtype(formulas.stiffness_matrix, dtype)(r, u, l, np.asarray(rig.ea, float), t, K)
+    formula_for_dtype(formulas.stiffness_matrix, dtype)(r, u, l, ea, t, K)
     return K
 
 

@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+from pydrake.common.eigen_geometry import Quaternion
 
 from cdpr_drake import report
 from cdpr_drake.rig import load_rig
@@ -87,6 +88,25 @@ def test_stiffness_series_uses_the_requested_pose_and_tensions(rig):
     np.testing.assert_allclose(ka[:, 1] - kd[:, 1], expected, rtol=1e-9)
     with pytest.raises(ValueError, match="source"):
         report.stiffness_series(res, rig, "measured")
+
+
+def test_actual_stiffness_leaves_out_a_wire_that_carries_no_tension(rig):
+    from cdpr_drake.stiffness import stiffness_matrix
+
+    res = _fake_results(rig, n=3)
+    res.signals["wire_tension"][:, 2] = 0.0  # w3 broken: no tension
+    ka = report.stiffness_series(res, rig, "actual")
+    keep = [i for i in range(rig.num_wires) if i != 2]
+    per_wire = ("pulleys", "attachments", "ea", "t_min", "t_max", "damping", "a", "c", "r",
+                "tau_min", "tau_max")
+    rig7 = rig.replace(wire_names=[rig.wire_names[i] for i in keep],
+                       **{k: getattr(rig, k)[keep] for k in per_wire})
+    state = res["aircraft_state"]
+    for i in range(3):
+        w, x, y, z = state[i, 3:7]
+        R = Quaternion(w, x, y, z).rotation()
+        K = stiffness_matrix(rig7, state[i, :3], R, res["wire_tension"][i, keep])
+        np.testing.assert_allclose(ka[i], [K[0, 0], K[2, 2], K[4, 4]], rtol=1e-12)
 
 
 def test_improvement_percent_reproduces_the_papers_numbers():

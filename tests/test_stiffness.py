@@ -13,6 +13,7 @@ from cdpr_drake.stiffness import (
     diagonal_stiffness_model,
     geometric_stiffness,
     stiffness_matrix,
+    taut_wire_stiffness_matrix,
 )
 
 RIG = load_rig()
@@ -231,3 +232,34 @@ def test_null_space_pretension_leaves_pitch_stiffness_unchanged_on_paper_traject
 def test_bad_tension_shape_is_rejected():
     with pytest.raises(ValueError, match="one tension per wire"):
         stiffness_matrix(RIG, RIG.home_position, np.eye(3), np.ones(7))
+
+
+def rig_without(rig, wire):
+    """The rig with wire ``wire`` (0-based) removed: 7 wires for the seed rig."""
+    keep = [i for i in range(rig.num_wires) if i != wire]
+    per_wire = ("pulleys", "attachments", "ea", "t_min", "t_max", "damping", "a", "c", "r",
+                "tau_min", "tau_max")
+    return rig.replace(wire_names=[rig.wire_names[i] for i in keep],
+                       **{k: getattr(rig, k)[keep] for k in per_wire})
+
+
+@pytest.mark.parametrize("case", range(3))
+def test_a_wire_without_tension_adds_no_stiffness(case):
+    p, R, t = list(random_cases(n=3, seed=7))[case]
+    t = t.copy()
+    t[2] = 0.0  # w3 slack or broken
+    keep = [i for i in range(RIG.num_wires) if i != 2]
+    expected = stiffness_matrix(rig_without(RIG, 2), p, R, t[keep])
+    np.testing.assert_allclose(taut_wire_stiffness_matrix(RIG, p, R, t), expected,
+                               rtol=1e-12, atol=1e-9)
+    # The slack wire's own elastic term EA/l J J^T is what the all-wire K wrongly keeps.
+    r, l, u = wires(RIG, p, R)
+    J3 = np.concatenate([u[2], np.cross(r[2], u[2])])
+    np.testing.assert_allclose(stiffness_matrix(RIG, p, R, t) - expected,
+                               RIG.ea[2] / l[2] * np.outer(J3, J3), rtol=1e-9, atol=1e-6)
+
+
+def test_with_every_wire_taut_the_taut_wire_stiffness_is_the_full_one():
+    p, R, t = next(random_cases(n=1, seed=3))
+    np.testing.assert_allclose(taut_wire_stiffness_matrix(RIG, p, R, t),
+                               stiffness_matrix(RIG, p, R, t), rtol=1e-14)
