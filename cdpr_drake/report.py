@@ -46,7 +46,7 @@ __all__ = [
     "improvement_percent", "compare_criteria",
     "format_results_table", "render_note", "render_readme_section", "update_readme",
     "format_sensitivity_table", "render_report", "make_figures", "write_json",
-    "render_health", "failed_runs",
+    "render_health", "failed_runs", "withheld_balance_text",
     "BALANCE_README_START", "BALANCE_README_END", "BALANCE_KEYS", "balance_errors",
     "aero_ranges", "balance_metrics", "balance_summary_keys", "format_balance_table",
     "render_balance_note", "render_balance_section", "format_balance_sweep_table",
@@ -478,12 +478,24 @@ def render_health(summary) -> list:
                              f"`{check['name']}`: {check['message']} ({check['rule']})")
     failed = failed_runs(summary)
     if failed:
-        names = ", ".join(CRITERION_LABELS.get(k, k) for k in failed)
-        lines += ["", f"**The comparison table is not shown: the run(s) {names} failed their "
-                      f"health checks**, so their numbers do not describe the suspension "
-                      f"working as intended. Fix the scenario (or the limits in its "
-                      f"`health:` section) and run again; the logs are kept for diagnosis."]
+        lines += ["", f"**The comparison table is not shown: {_failed_names(failed)}**, so "
+                      f"their numbers do not describe the suspension working as intended. Fix "
+                      f"the scenario (or the limits in its `health:` section) and run again; "
+                      f"the logs are kept for diagnosis."]
     return lines
+
+
+def _failed_names(failed) -> str:
+    names = ", ".join(CRITERION_LABELS.get(k, k) for k in failed)
+    return f"the run(s) {names} failed their health checks"
+
+
+def withheld_balance_text(summary) -> str:
+    """Why the balance comparison is not presented: the runs that failed (call only then)."""
+    return (f"**The balance comparison (measured vs true load, and whether the stiffness "
+            f"criterion improves it) is withheld: {_failed_names(failed_runs(summary))}**, so "
+            f"the loads measured on them say nothing about the balance working as intended. "
+            f"Its numbers stay in summary.json, for diagnosis only.")
 
 
 def _smaller(ours, axis) -> str:
@@ -956,8 +968,10 @@ def render_balance_section(summary, image=None) -> str:
     """The Markdown block the README shows between the balance markers."""
     balance = summary["balance"]
     text = [f"Measured by `cdpr-drake run` on the runs of the results table (regenerate with "
-            f"`cdpr-drake run --update-readme README.md`).", "",
-            format_balance_table(balance), "", render_balance_note(balance)]
+            f"`cdpr-drake run --update-readme README.md`).", ""]
+    if failed_runs(summary):
+        return "\n".join(text + [withheld_balance_text(summary)]) + "\n"
+    text += [format_balance_table(balance), "", render_balance_note(balance)]
     if image:
         text += ["", f"![Estimated and true lift and pitching moment, both criteria]({image})"]
     return "\n".join(text) + "\n"
@@ -967,8 +981,10 @@ def render_balance_report(summary) -> list:
     """The report's balance section (lines): table, note, and, after a full run, the
     sensor-error sweep and the load measurement in each wind of the sensitivity study."""
     balance = summary["balance"]
-    out = ["## The suspension as a balance: measured load vs true load", "",
-           format_balance_table(balance), "", render_balance_note(balance), ""]
+    out = ["## The suspension as a balance: measured load vs true load", ""]
+    if failed_runs(summary):
+        return out + [withheld_balance_text(summary), ""]
+    out += [format_balance_table(balance), "", render_balance_note(balance), ""]
     if balance.get("sweep"):
         out += ["### Load-measurement error vs the tension sensors' errors", "",
                 "One error at a time (the others zero, ideal encoders, FK pose); RMS of the "

@@ -29,6 +29,23 @@ def test_simulate_a_scenario_file(tmp_path, capsys):
     assert os.path.exists(tmp_path / "out" / "logs.npz")
 
 
+def test_run_whose_runs_fail_exits_3_and_withholds_the_balance_comparison(tmp_path, capsys):
+    """A 200 m/s wind overloads the stiffness runs and slackens the minimum-tension run: every
+    verdict is fail, so the exit status is 3 (as simulate) and no comparison or verdict on the
+    balance is presented."""
+    out = tmp_path / "storm"
+    assert main(["run", "--quick", "--set", "wind.airspeed=200", "--duration", "1.2",
+                 "--output", str(out)]) == 3
+    captured = capsys.readouterr()
+    assert "health verdict fail for stiffness LP, minimum tension" in captured.err
+    for name in ("summary.md", "readme_balance_section.md"):
+        text = (out / name).read_text()
+        assert "balance comparison" in text and "is withheld" in text, name
+        assert "improves the measured loads" not in text, name
+        assert "Measured load vs true load" not in text, name
+    assert "is withheld" in captured.out
+
+
 def test_diagrams_without_svg(tmp_path):
     assert main(["diagrams", "--output", str(tmp_path), "--no-svg"]) == 0
     assert sorted(os.listdir(tmp_path)) == ["wind_tunnel_min_tension.dot",

@@ -1,6 +1,13 @@
-"""``cdpr-drake run``: the paper's Section 6 experiment (what ``make run`` calls)."""
+"""``cdpr-drake run``: the paper's Section 6 experiment (what ``make run`` calls).
+
+Exit status as ``cdpr-drake simulate``: 3 when any run's health verdict is fail (the report
+then withholds the comparisons, saying why), else 0; 2 for an error.
+"""
+
+import sys
 
 from cdpr_drake.cli.common import ProgressBar, add_scenario_arguments, scenario_of
+from cdpr_drake.cli.simulate import EXIT_FAIL
 
 
 def add_parser(sub):
@@ -17,8 +24,16 @@ def add_parser(sub):
 
 def run(args):
     from cdpr_drake.experiment import run_paper_experiment
+    from cdpr_drake.report import CRITERION_LABELS, failed_runs
 
     scenario = scenario_of(args) if args.scenario is not None or args.set else None
-    run_paper_experiment(args.output, quick=args.quick, progress_factory=ProgressBar,
-                         scenario=scenario, duration=args.duration, readme=args.update_readme)
+    summary = run_paper_experiment(args.output, quick=args.quick, progress_factory=ProgressBar,
+                                   scenario=scenario, duration=args.duration,
+                                   readme=args.update_readme)
+    failed = failed_runs(summary)
+    if failed:
+        names = ", ".join(CRITERION_LABELS.get(k, k) for k in failed)
+        print(f"cdpr-drake run: health verdict fail for {names}; the comparisons are withheld "
+              f"(see summary.md)", file=sys.stderr)
+        return EXIT_FAIL
     return 0
