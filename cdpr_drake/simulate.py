@@ -37,7 +37,7 @@ import signal
 import threading
 import time as _time
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
@@ -49,6 +49,9 @@ from cdpr_drake.run_folder import (
     read_log_stream)
 from cdpr_drake.scenario import Scenario, load_scenario, scenario_from_yaml, scenario_to_yaml
 from cdpr_drake.scenario import apply_overrides
+
+if TYPE_CHECKING:
+    from cdpr_drake.health import HealthReport
 
 __all__ = ["Results", "SimulationError", "SimulationInterrupted", "OutputError", "simulate",
            "run_diagram", "signal_columns"]
@@ -93,6 +96,9 @@ class Results:
 
     ``complete`` is False for a run that did not reach its end (stopped early, interrupted,
     failed); ``stats`` then says why (``"stopped"``, ``"interrupted"`` or ``"failed"``).
+    ``health`` is the run-health verdict (:class:`cdpr_drake.health.HealthReport`), or None
+    when none was assessed (loaded from a folder without ``health.json``: ``stats["health"]``
+    then says so).
     """
 
     time: np.ndarray
@@ -101,6 +107,7 @@ class Results:
     scenario_yaml: str
     stats: dict = field(default_factory=dict)
     complete: bool = True
+    health: Optional["HealthReport"] = field(default=None, repr=False, compare=False)
 
     def __getitem__(self, name) -> np.ndarray:
         try:
@@ -158,7 +165,8 @@ class Results:
     @classmethod
     def load(cls, folder) -> "Results":
         """The Results saved in ``folder``: a finished run, or the logs a run left when it was
-        stopped, interrupted, failed or killed (then ``complete`` is False)."""
+        stopped, interrupted, failed or killed (then ``complete`` is False), with its
+        ``health`` from ``health.json`` (None, and a note in ``stats["health"]``, without)."""
         folder = os.fspath(folder)
         if not os.path.isdir(folder):
             raise FileNotFoundError(f"run folder {folder!r} does not exist (or is not a folder)")
@@ -187,7 +195,14 @@ class Results:
             raise FileNotFoundError(f"run folder {folder!r} has no logs (logs.npz or "
                                     f"{LOG_STREAM}): its run stopped before logging began")
         stats["complete"] = complete
-        return cls(time, arrays, columns, scenario_yaml, stats, complete)
+        from cdpr_drake.health import read_health
+
+        health = read_health(folder)
+        if health is None:
+            stats["health"] = (f"no health.json in {folder}: the run ended before its verdict "
+                               f"was written (killed, or an older run); assess it with "
+                               f"cdpr_drake.health.assess(results)")
+        return cls(time, arrays, columns, scenario_yaml, stats, complete, health)
 
 
 class SimulationError(RuntimeError):

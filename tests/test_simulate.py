@@ -45,6 +45,21 @@ def test_save_and_load_round_trip(short_run, tmp_path):
     assert not [n for n in os.listdir(folder) if n.startswith(".tmp")]
 
 
+def test_a_loaded_run_carries_its_health_verdict(tmp_path):
+    run = simulate(scenario_from_yaml("duration: 0.02\n"), output=tmp_path / "run")
+    back = Results.load(tmp_path / "run")
+    with open(tmp_path / "run" / "health.json") as f:
+        on_disk = json.load(f)
+    assert back.health is not None and back.health.to_dict() == on_disk
+    assert back.health.to_dict() == run.health.to_dict()
+    assert "health" not in back.stats
+    # A folder without health.json (a killed or older run): None, and a note saying why.
+    os.unlink(tmp_path / "run" / "health.json")
+    bare = Results.load(tmp_path / "run")
+    assert bare.health is None
+    assert "no health.json" in bare.stats["health"] and "assess" in bare.stats["health"]
+
+
 def test_csv_has_column_names(short_run, tmp_path):
     path = short_run.save_csv(tmp_path / "run.csv", signals=["wire_tension", "aircraft_rpy"])
     with open(path) as f:
