@@ -31,7 +31,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-__all__ = ["OutputError", "RunFolder", "check_output", "RUN_FILES", "COMPLETE_MARKER",
+__all__ = ["OutputError", "RunFolderError", "RunFolder", "check_output", "RUN_FILES", "COMPLETE_MARKER",
            "LOG_STREAM", "read_log_stream"]
 
 COMPLETE_MARKER = "COMPLETE"
@@ -56,6 +56,19 @@ _HINTS = {
 
 class OutputError(RuntimeError):
     """The output folder cannot be used, or a file in it cannot be written."""
+
+
+class RunFolderError(ValueError):
+    """A file of a saved run cannot be read: damaged, truncated, or not what a run writes."""
+
+
+def unreadable(folder, name, reason) -> RunFolderError:
+    """The one-line error for a damaged file ``name`` of the run folder ``folder``."""
+    folder = os.path.abspath(os.fspath(folder))
+    return RunFolderError(
+        f"{os.path.join(folder, name)} is unreadable ({reason}): the file is damaged or "
+        f"truncated; run the scenario again with `cdpr-drake simulate "
+        f"{os.path.join(folder, 'scenario.yaml')} --output {folder} --overwrite`")
 
 
 def _os_error(e: OSError, path, doing="write") -> OutputError:

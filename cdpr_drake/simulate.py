@@ -46,7 +46,7 @@ from pydrake.systems.framework import EventStatus
 from cdpr_drake.diagram import WindTunnelDiagram, build_diagram
 from cdpr_drake.run_folder import (
     COMPLETE_MARKER, LOG_STREAM, OutputError, RunFolder, atomic_write, check_output,
-    read_log_stream)
+    read_log_stream, unreadable)
 from cdpr_drake.scenario import Scenario, load_scenario, scenario_from_yaml, scenario_to_yaml
 from cdpr_drake.scenario import apply_overrides
 
@@ -175,19 +175,15 @@ class Results:
             if not os.path.exists(path(name)):
                 raise FileNotFoundError(f"run folder {folder!r} has no {name}: it is not a run "
                                         f"folder, or its run stopped before logging began")
-        with open(path("logs_columns.json")) as f:
-            columns = json.load(f)
+        columns = _read_columns(folder)
         with open(path("scenario.yaml")) as f:
             scenario_yaml = f.read()
         stats = {}
         if os.path.exists(path("stats.json")):
-            with open(path("stats.json")) as f:
-                stats = json.load(f)
+            stats = _read_json(folder, "stats.json", dict, "an object of statistics")
         complete = os.path.exists(path(COMPLETE_MARKER))
         if os.path.exists(path("logs.npz")):
-            with np.load(path("logs.npz")) as z:
-                arrays = {k: z[k] for k in z.files}
-            time = arrays.pop("time")
+            time, arrays = _read_logs(folder, columns)
         elif os.path.exists(path(LOG_STREAM)):  # the run was killed: what it had appended
             time, arrays = read_log_stream(path(LOG_STREAM), columns)
             stats.setdefault("killed", {"time": float(time[-1]) if time.size else None})
@@ -195,14 +191,61 @@ class Results:
             raise FileNotFoundError(f"run folder {folder!r} has no logs (logs.npz or "
                                     f"{LOG_STREAM}): its run stopped before logging began")
         stats["complete"] = complete
-        from cdpr_drake.health import read_health
+        from cdpr_drake.health import HEALTH_FILE, read_health
 
-        health = read_health(folder)
+        try:
+            health = read_health(folder)
+        except (ValueError, KeyError, TypeError) as e:
+            raise unreadable(folder, HEALTH_FILE, f"not a health verdict: {e}") from None
         if health is None:
             stats["health"] = (f"no health.json in {folder}: the run ended before its verdict "
                                f"was written (killed, or an older run); assess it with "
                                f"cdpr_drake.health.assess(results)")
         return cls(time, arrays, columns, scenario_yaml, stats, complete, health)
+
+
+def _read_json(folder, name, kind, what):
+    try:
+        with open(os.path.join(folder, name), encoding="utf-8") as f:
+            data = json.load(f)
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError is a ValueError
+        raise unreadable(folder, name, f"not JSON: {e}") from None
+    if not isinstance(data, kind):
+        raise unreadable(folder, name, f"holds a {type(data).__name__}, not {what}")
+    return data
+
+
+def _read_columns(folder) -> dict:
+    """``logs_columns.json``: {signal: [column names]}."""
+    columns = _read_json(folder, "logs_columns.json", dict,
+                         "an object of signal names and their column names")
+    for name, cols in columns.items():
+        if not (isinstance(cols, list) and all(isinstance(c, str) for c in cols)):
+            raise unreadable(folder, "logs_columns.json",
+                             f"signal {name!r} has {cols!r}, not a list of column names")
+    return columns
+
+
+def _read_logs(folder, columns) -> tuple:
+    """``(time, {signal: (n, width)})`` from ``logs.npz``, checked against ``columns``."""
+    import zipfile
+    import zlib
+
+    try:
+        with np.load(os.path.join(folder, "logs.npz")) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError) as e:
+        raise unreadable(folder, "logs.npz", f"not a whole NumPy archive: {e}") from None
+    time = arrays.pop("time", None)
+    if time is None or time.ndim != 1:
+        raise unreadable(folder, "logs.npz", "no time array")
+    for name, data in arrays.items():
+        width = len(columns.get(name, ()))
+        if data.shape != (time.shape[0], width):
+            raise unreadable(folder, "logs.npz",
+                             f"signal {name!r} has shape {data.shape}, but logs_columns.json "
+                             f"gives {time.shape[0]} samples of {width} columns")
+    return time, arrays
 
 
 class SimulationError(RuntimeError):

@@ -195,6 +195,50 @@ def test_a_killed_run_leaves_its_appended_samples_loadable(tmp_path, short):
     folder.close_log()
 
 
+@pytest.fixture(scope="module")
+def saved_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("saved") / "run"
+    simulate(load_scenario(overrides=["duration=0.02", "name=saved"]), output=folder)
+    return folder
+
+
+def _damaged_copy(saved_run, tmp_path, name, damage):
+    folder = tmp_path / "damaged"
+    shutil.copytree(saved_run, folder)
+    damage(folder / name)
+    return folder
+
+
+def _truncate(path):
+    with open(path, "r+b") as f:
+        f.truncate(os.path.getsize(path) // 2)
+
+
+@pytest.mark.parametrize("name, damage, reason", [
+    ("logs.npz", _truncate, "not a whole NumPy archive"),
+    ("logs_columns.json", lambda p: p.write_text('{"time": ['), "not JSON"),
+    ("logs_columns.json", lambda p: p.write_text('["w1"]'), "holds a list"),
+    ("health.json", lambda p: p.write_text('{"verdict": "ok"}'), "not a health verdict"),
+])
+def test_a_damaged_run_file_is_one_line_naming_it_and_the_fix(saved_run, tmp_path, capsys,
+                                                              name, damage, reason):
+    from cdpr_drake.cli import main
+    from cdpr_drake.run_folder import RunFolderError
+
+    folder = _damaged_copy(saved_run, tmp_path, name, damage)
+    with pytest.raises(RunFolderError) as info:
+        Results.load(folder)
+    message = str(info.value)
+    assert str(folder / name) in message and reason in message
+    assert "--overwrite" in message and "\n" not in message
+    for argv in (["plot", str(folder), "--output", str(tmp_path / "figs")],
+                 ["replay", str(folder)]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and str(folder / name) in err and "Traceback" not in err
+    assert not (folder / "replay.html").exists()
+
+
 def test_disk_errors_are_one_line_naming_the_file(tmp_path):
     def no_space(f):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
