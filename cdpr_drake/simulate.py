@@ -126,10 +126,11 @@ class Results:
             raise KeyError(f"signal {signal!r} has no column {name!r}; columns: {cols}")
         return self.signals[signal][:, cols.index(name)]
 
-    def save(self, folder) -> str:
+    def save(self, folder, *, marker: bool = True) -> str:
         """Write logs.npz, logs_columns.json, scenario.yaml and stats.json into ``folder``,
-        and the completion marker ``COMPLETE`` last when the run is complete (a marker of an
-        earlier run there is removed first). Disk errors raise OutputError naming the file."""
+        and the completion marker ``COMPLETE`` last when the run is complete and ``marker``
+        (a marker of an earlier run there is removed first; ``marker=False`` leaves it to
+        the caller, who adds files first). Disk errors raise OutputError naming the file."""
         folder = os.fspath(folder)
         try:
             os.makedirs(folder, exist_ok=True)
@@ -140,18 +141,25 @@ class Results:
             raise OutputError(f"cannot write in {folder}: {e.strerror}; choose another "
                               f"folder") from None
         arrays = {"time": self.time, **{k: v for k, v in self.signals.items()}}
-        stats = {**self.stats, "complete": bool(self.complete)}
         atomic_write(os.path.join(folder, "logs.npz"),
                      lambda f: np.savez_compressed(f, **arrays), binary=True)
         atomic_write(os.path.join(folder, "logs_columns.json"),
                      lambda f: json.dump(self.columns, f, indent=1))
         atomic_write(os.path.join(folder, "scenario.yaml"), lambda f: f.write(self.scenario_yaml))
+        self._save_stats(folder)
+        if self.complete and marker:
+            self._mark_complete(folder)
+        return folder
+
+    def _save_stats(self, folder):
+        stats = {**self.stats, "complete": bool(self.complete)}
         atomic_write(os.path.join(folder, "stats.json"),
                      lambda f: json.dump(stats, f, indent=1, default=float))
-        if self.complete:
-            atomic_write(os.path.join(folder, COMPLETE_MARKER),
-                         lambda f: f.write("the run reached its end; its logs are whole\n"))
-        return folder
+
+    @staticmethod
+    def _mark_complete(folder):
+        atomic_write(os.path.join(folder, COMPLETE_MARKER),
+                     lambda f: f.write("the run reached its end; its files are whole\n"))
 
     def save_csv(self, path, signals=None) -> str:
         """One CSV with a ``time`` column and ``signal.column`` headers (all signals by default)."""
@@ -597,7 +605,8 @@ def _stats(simulator, wall0):
 
 
 def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(),
-             control=None, callbacks=(), overwrite=False, max_wall=None) -> Results:
+             control=None, callbacks=(), overwrite=False, max_wall=None,
+             extra_files=()) -> Results:
     """Build and run ``scenario``: a Scenario, a scenario YAML path or the name of a shipped
     scenario (default: the paper's Section 6), with ``overrides`` (``"key.path=value"``)
     layered on top.
@@ -608,6 +617,11 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
     The returned Results (and a failure's ``partial``) carry the run-health verdict as
     ``.health`` (:func:`cdpr_drake.health.assess`), written as ``health.json`` in the folder.
     ``control`` and ``callbacks`` are passed to :func:`~cdpr_drake.diagram.build_diagram`.
+    ``extra_files``: callables ``write(results, folder_path)`` that add files to the run
+    folder after the logs of a run that was not stopped by an error, before ``COMPLETE``
+    (the command line's ``replay.html``). A SIGINT or SIGTERM while they write raises
+    :class:`SimulationInterrupted` with ``stats["interrupted"]["after_the_run"]`` True: the
+    logs are whole, the marker is not written.
 
     Returns the Results (``complete`` False when the run was stopped early); raises
     :class:`SimulationInterrupted` (SIGINT/SIGTERM) or :class:`SimulationError` (a failure)
@@ -631,15 +645,16 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
         if e.partial is not None:
             _end_of_run(e.partial, folder, built, outside)
         raise
-    _end_of_run(results, folder, built, outside)
+    _end_of_run(results, folder, built, outside, extra_files)
     return results
 
 
-def _end_of_run(results: Results, folder: Optional[RunFolder], built, outside=()) -> None:
+def _end_of_run(results: Results, folder: Optional[RunFolder], built, outside=(),
+                extra_files=()) -> None:
     """Everything a run does after its last step, whichever way it ended: what the scenario
     does not hold noted in the stats, the run-health verdict assessed from ``results``
-    (``results.health``) and written into the folder before the logs, whose ``save`` writes
-    the completion marker last."""
+    (``results.health``) and written into the folder before the logs, then the
+    ``extra_files``, then the completion marker last."""
     from cdpr_drake.health import assess, write_health
 
     if outside:
@@ -648,4 +663,32 @@ def _end_of_run(results: Results, folder: Optional[RunFolder], built, outside=()
     results.health = assess(results, rig=built.rig, scenario=built.scenario)
     if folder is not None:
         write_health(results.health, folder.path)
-        results.save(folder.path)
+        results.save(folder.path, marker=False)
+        _write_extra_files(results, folder.path, extra_files)
+        if results.complete:
+            Results._mark_complete(folder.path)
+
+
+def _write_extra_files(results: Results, path, extra_files) -> None:
+    """Run the ``extra_files`` writers; a stop signal while they run (KeyboardInterrupt from
+    SIGINT, SystemExit(128 + SIGTERM) from the command line's handler) leaves the logs whole
+    and the folder without its marker, and raises SimulationInterrupted saying so."""
+    try:
+        for write in extra_files:
+            write(results, path)
+    except (KeyboardInterrupt, SystemExit) as e:
+        if isinstance(e, KeyboardInterrupt):
+            signum = signal.SIGINT
+        elif e.code == 128 + signal.SIGTERM:
+            signum = signal.SIGTERM
+        else:
+            raise
+        name = signal.Signals(signum).name
+        results.complete = False
+        results.stats["interrupted"] = {"signal": name, "time": float(results.time[-1]),
+                                        "after_the_run": True}
+        results._save_stats(path)
+        raise SimulationInterrupted(
+            f"{name} after the run's end, while writing the files that follow its logs: the "
+            f"logs are whole and kept, the {COMPLETE_MARKER} marker is not written",
+            results, signum) from None

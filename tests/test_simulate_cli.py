@@ -102,6 +102,43 @@ def test_simulate_prints_the_summary_and_writes_the_replay(tmp_path, capsys):
     assert rms == pytest.approx(1e3 * np.sqrt(np.mean(pitch ** 2)), rel=1e-3)
 
 
+def test_the_replay_is_written_before_the_completion_marker(tmp_path, monkeypatch):
+    from cdpr_drake import visualization
+
+    write_replay, seen = visualization.write_replay, []
+
+    def watched(results, folder, *args, **kwargs):
+        seen.append(os.path.exists(os.path.join(folder, "COMPLETE")))
+        return write_replay(results, folder, *args, **kwargs)
+
+    monkeypatch.setattr(visualization, "write_replay", watched)
+    out = tmp_path / "o"
+    assert main(["simulate", "--set", "duration=0.02", "--quiet", "--output", str(out)]) == 0
+    assert seen == [False]
+    assert (out / "COMPLETE").exists() and (out / "replay.html").exists()
+
+
+def test_ctrl_c_while_the_replay_is_written_says_what_was_kept(tmp_path, monkeypatch, capsys):
+    """SIGINT after the run's end (KeyboardInterrupt inside the replay writer): exit 130, the
+    logs whole and loadable, no replay and no COMPLETE, and one line saying so."""
+    from cdpr_drake import visualization
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(visualization, "write_replay", interrupted)
+    out = tmp_path / "o"
+    assert main(["simulate", "--set", "duration=0.02", "--quiet", "--output", str(out)]) == 130
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "Traceback" not in err
+    assert "SIGINT while writing replay.html" in err and "logs are whole and kept" in err
+    assert f"cdpr-drake replay {out}" in err
+    assert not (out / "COMPLETE").exists() and not (out / "replay.html").exists()
+    saved = Results.load(out)
+    assert not saved.complete and saved.stats["interrupted"]["after_the_run"]
+    assert saved.time[-1] == pytest.approx(0.02)
+
+
 def test_quiet_prints_nothing(tmp_path, capsys):
     scenario = tmp_path / "short.yaml"
     scenario.write_text("duration: 0.02\n")

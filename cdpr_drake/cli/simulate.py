@@ -3,7 +3,9 @@
 Prints the run-health verdict (:mod:`cdpr_drake.health`, also in ``health.json``). Exit status:
 0 when the verdict is ok or warn; 3 when it is fail (a run stopped early, by ``--max-wall`` or
 because the body left the rig, is a fail too; the logs are kept); 128 + the signal number when
-SIGINT or SIGTERM stopped it (the logs up to then are kept, marked incomplete); 2 for an error.
+SIGINT or SIGTERM stopped it (the logs up to then are kept, marked incomplete; after the
+run, while replay.html is written, the logs are whole but neither it nor COMPLETE is
+written); 2 for an error.
 """
 
 import math
@@ -55,16 +57,27 @@ def run(args):
     if args.meshcat:
         callbacks, meshcat = _live_view(scenario)
     progress = None if args.quiet else ProgressBar(scenario.name)
+    from cdpr_drake.visualization import write_replay
+
+    def replay(results, path):
+        write_replay(results, path, rig)
+
     try:
         # simulate() checks and claims the folder before the run, writes scenario.yaml then,
-        # the logs during and after it, and the completion marker last.
+        # the logs during and after it, then the replay, and the completion marker last.
         results = simulate(scenario, rig=rig, progress=progress, output=args.output,
                            callbacks=callbacks, overwrite=args.overwrite,
-                           max_wall=args.max_wall)
+                           max_wall=args.max_wall, extra_files=[replay])
     except SimulationInterrupted as e:
         if progress is not None:
             progress.end_line()
-        print(f"cdpr-drake simulate: {e}; logs written to {folder}", file=sys.stderr)
+        if e.partial is not None and e.partial.stats["interrupted"].get("after_the_run"):
+            print(f"cdpr-drake simulate: {e.partial.stats['interrupted']['signal']} while "
+                  f"writing replay.html, after the run's end: its logs are whole and kept in "
+                  f"{folder}; replay.html and COMPLETE are not written (`cdpr-drake replay "
+                  f"{folder}` writes the replay)", file=sys.stderr)
+        else:
+            print(f"cdpr-drake simulate: {e}; logs written to {folder}", file=sys.stderr)
         return 128 + int(e.signum)
     stopped = results.stats.get("stopped")
     if stopped is not None:
@@ -73,9 +86,7 @@ def run(args):
         print(f"cdpr-drake simulate: stopped at t = {stopped['time']:.3f} s: "
               f"{stopped['reason']}; logs (complete: false) written to {folder}",
               file=sys.stderr)
-    from cdpr_drake.visualization import write_replay
-
-    replay = write_replay(results, args.output, rig)
+    replay = os.path.join(folder, "replay.html")
     if not args.quiet:
         from cdpr_drake.report import format_run_summary
 
