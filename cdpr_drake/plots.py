@@ -127,17 +127,24 @@ def _wire_names(results, signal, rig):
 # ---------------------------------------------------------------------------
 
 def pitch_figure(runs, path, colors=None, title="Pitch angle (Fig. 8)") -> list:
-    """Pitch angle beta [rad] of every run with the desired beta_d (of the first run that
-    logged one), and the pitch error beta - beta_d [mrad]."""
+    """Pitch angle beta [rad] of every run with its desired beta_d, and the pitch error
+    beta - beta_d [mrad]. Runs whose beta_d are the same draw one black dashed line, labelled
+    so when there are several; else each run's beta_d is dashed in its colour."""
     from cdpr_drake.report import tracking_errors
 
     colors = colors or run_colors(runs)
     notes, drawn = [], False
     fig, (ax1, ax2) = new_figure(2)
-    reference = next((r for r in runs.values() if _has(r, "desired_rpy")), None)
-    if reference is not None:
-        ax1.plot(reference.time, reference.column("desired_rpy", "pitch"), "k--", lw=2.2,
-                 label="desired β_d")
+    desired = {label: (r.time, r.column("desired_rpy", "pitch")) for label, r in runs.items()
+               if _has(r, "desired_rpy")}
+    if desired and _all_same(list(desired.values())):
+        time, beta_d = next(iter(desired.values()))
+        ax1.plot(time, beta_d, "k--", lw=2.2, label="desired β_d" if len(desired) == 1 else
+                 f"desired β_d (the same for {', '.join(desired)})")
+    else:
+        for label, (time, beta_d) in desired.items():
+            ax1.plot(time, beta_d, "--", color=colors[label], lw=1.6,
+                     label=f"desired β_d, {label}")
     for label, res in runs.items():
         if not _has(res, "aircraft_rpy"):
             notes.append(_missing_note("pitch", label, ["aircraft_rpy"]))
@@ -159,6 +166,13 @@ def pitch_figure(runs, path, colors=None, title="Pitch angle (Fig. 8)") -> list:
     _finish((ax1, ax2))
     save_figure(fig, path)
     return notes
+
+
+def _all_same(curves, atol=1e-12) -> bool:
+    """Whether every (time, values) curve equals the first, to ``atol`` [s] and [rad]."""
+    t0, v0 = curves[0]
+    return all(t.shape == t0.shape and np.allclose(t, t0, rtol=0, atol=atol)
+               and np.allclose(v, v0, rtol=0, atol=atol) for t, v in curves[1:])
 
 
 def position_error_figure(runs, path, colors=None,

@@ -52,6 +52,28 @@ def _pixels_near(image, rgb, tol=0.08):
     return int(np.count_nonzero(np.all(np.abs(image - np.asarray(rgb)) < tol, axis=-1)))
 
 
+def _pitch_lines(monkeypatch, runs, tmp_path):
+    """{legend label: (x, y)} of the pitch figure's upper axes."""
+    figures = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path: figures.append(fig))
+    plots.pitch_figure(runs, tmp_path / "pitch.png")
+    (fig,) = figures
+    return {line.get_label(): (line.get_xdata(), line.get_ydata())
+            for line in fig.axes[0].get_lines()}
+
+
+def test_overlaid_runs_draw_each_runs_desired_pitch(monkeypatch, tmp_path, rig):
+    a, b = _fake_run(rig), _fake_run(rig)
+    b.signals["desired_rpy"][:, 1] = 0.2 - 0.05 * b.time  # another manoeuvre
+    lines = _pitch_lines(monkeypatch, {"a": a, "b": b}, tmp_path)
+    np.testing.assert_array_equal(lines["desired β_d, a"][1], 0.1 - 0.05 * a.time)
+    np.testing.assert_array_equal(lines["desired β_d, b"][1], 0.2 - 0.05 * b.time)
+    # The same manoeuvre: one desired line, and the legend says it is shared.
+    lines = _pitch_lines(monkeypatch, {"a": a, "c": _fake_run(rig)}, tmp_path)
+    desired = [label for label in lines if label.startswith("desired")]
+    assert desired == ["desired β_d (the same for a, c)"]
+
+
 def test_one_run_gives_every_figure(tmp_path, rig):
     out = plots.plot_runs({"only": _fake_run(rig)}, tmp_path, rig)
     assert set(out.files) == {"pitch", "position_error", "tension_only", "torque", "stiffness",
