@@ -204,12 +204,13 @@ def _health_verdict(results):
     return f"{verdict}" + (f" ({detail})" if detail else "")
 
 
-def format_run_summary(results, rig) -> str:
+def format_run_summary(results, rig, with_health=True) -> str:
     """A short text summary of one run (what ``cdpr-drake simulate`` prints): the tracking
     errors (max |e| and RMS, actual minus desired, as :func:`tracking_errors`) of pitch [mrad],
     x and z of O' [mm]; the desired and actual tension ranges [N] and the motor torque
-    command range [N m] against the rig's limits; the health verdict when ``results`` has
-    one. Signals the run did not log are named as missing."""
+    command range [N m] against the rig's limits; with ``with_health`` the health verdict
+    when ``results`` has one (``simulate`` prints ``results.health.format()`` instead).
+    Signals the run did not log are named as missing."""
     stats = results.stats or {}
     duration = float(results.time[-1] - results.time[0]) if len(results.time) else 0.0
     head = f"{duration:g} s simulated"
@@ -250,7 +251,7 @@ def format_run_summary(results, rig) -> str:
         slack = int(np.count_nonzero(np.any(results["wire_slack"] > 0.5, axis=1)))
         if slack:
             lines.append(f"slack wire in {slack} of {len(results.time)} samples")
-    verdict = _health_verdict(results)
+    verdict = _health_verdict(results) if with_health else None
     if verdict is not None:
         lines.append(f"health: {verdict}")
     return "\n".join(lines)

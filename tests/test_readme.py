@@ -3,6 +3,8 @@
 import os
 import re
 
+import pytest
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -18,6 +20,29 @@ def test_readme_python_examples_run(capsys):
         exec(compile(code, "README.md", "exec"), {})
     out = capsys.readouterr().out
     assert "K_XX =" in out
+
+
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?|\.\.\.(?=x| s)")
+
+
+def test_readme_simulate_sample_is_what_simulate_prints(tmp_path, monkeypatch, capsys):
+    """The sample output under "`cdpr-drake simulate` prints a short summary" is today's: the
+    same lines, the same words, every number within 1 % ("..." stands for the wall time)."""
+    from cdpr_drake.cli import main
+
+    text = _readme()
+    start = text.index("```text\n", text.index("`cdpr-drake simulate` prints a short summary"))
+    sample = text[start + len("```text\n"):text.index("```", start + 8)].rstrip("\n")
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate"]) == 0  # the default scenario into results/simulation
+    printed = capsys.readouterr().out.rstrip("\n").replace(f"{tmp_path}{os.sep}", "")
+    sample_lines, printed_lines = sample.split("\n"), printed.split("\n")
+    assert len(sample_lines) == len(printed_lines), (sample, printed)
+    for ours, theirs in zip(sample_lines, printed_lines):
+        assert _NUMBER.sub("#", ours).split() == _NUMBER.sub("#", theirs).split(), (ours, theirs)
+        for a, b in zip(_NUMBER.findall(ours), _NUMBER.findall(theirs)):
+            if a != "...":
+                assert float(b) == pytest.approx(float(a), rel=0.01), (ours, theirs)
 
 
 def test_readme_yaml_example_is_a_valid_scenario():

@@ -94,6 +94,7 @@ def test_simulate_prints_the_summary_and_writes_the_replay(tmp_path, capsys):
                   f"3-D replay: {out / 'replay.html'}"):
         assert piece in text, piece
     assert {"logs.npz", "scenario.yaml", "replay.html"} <= set(os.listdir(out))
+    assert text.count("health") == 1 and "run health: OK" in text  # the verdict once
     # The printed errors are the logs' (recomputed here from the saved file).
     saved = Results.load(out)
     pitch = saved.column("aircraft_rpy", "pitch") - saved.column("desired_rpy", "pitch")

@@ -90,7 +90,7 @@ def run(args):
     if not args.quiet:
         from cdpr_drake.report import format_run_summary
 
-        print(f"{scenario.name}: " + format_run_summary(results, rig))
+        print(f"{scenario.name}: " + format_run_summary(results, rig, with_health=False))
         print(f"logs written to {folder}")
         print(f"3-D replay: {os.path.abspath(replay)} (open it in a browser)")
         print(results.health.format())
