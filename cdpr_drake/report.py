@@ -46,7 +46,7 @@ __all__ = [
     "improvement_percent", "compare_criteria",
     "format_results_table", "render_note", "render_readme_section", "update_readme",
     "format_sensitivity_table", "render_report", "make_figures", "write_json",
-    "render_health", "failed_runs",
+    "render_health", "failed_runs", "withheld_balance_text",
     "BALANCE_README_START", "BALANCE_README_END", "BALANCE_KEYS", "balance_errors",
     "aero_ranges", "balance_metrics", "balance_summary_keys", "format_balance_table",
     "render_balance_note", "render_balance_section", "format_balance_sweep_table",
@@ -111,9 +111,11 @@ def stiffness_series(results, rig, source="desired") -> np.ndarray:
 
     ``source="desired"``: desired pose (``desired_motion``) with desired tensions
     (``desired_tension``); ``"actual"``: actual pose (``aircraft_state``) with the wires'
-    tensions (``wire_tension``).
+    tensions (``wire_tension``). Only the wires that carry tension at a sample count: a
+    slack or broken wire adds no stiffness (docs/model.md §7,
+    :func:`cdpr_drake.stiffness.taut_wire_stiffness_matrix`).
     """
-    from cdpr_drake.stiffness import stiffness_matrix
+    from cdpr_drake.stiffness import taut_wire_stiffness_matrix
 
     if source == "desired":
         pose, tensions = results["desired_motion"], results["desired_tension"]
@@ -125,7 +127,7 @@ def stiffness_series(results, rig, source="desired") -> np.ndarray:
     Rs = rotation_matrices(pose[:, 3:7])
     out = np.empty((len(pose), 3))
     for i in range(len(pose)):
-        K = stiffness_matrix(rig, pose[i, :3], Rs[i], tensions[i])
+        K = taut_wire_stiffness_matrix(rig, pose[i, :3], Rs[i], tensions[i])
         out[i] = K[0, 0], K[2, 2], K[4, 4]
     return out
 
@@ -202,12 +204,13 @@ def _health_verdict(results):
     return f"{verdict}" + (f" ({detail})" if detail else "")
 
 
-def format_run_summary(results, rig) -> str:
+def format_run_summary(results, rig, with_health=True) -> str:
     """A short text summary of one run (what ``cdpr-drake simulate`` prints): the tracking
     errors (max |e| and RMS, actual minus desired, as :func:`tracking_errors`) of pitch [mrad],
     x and z of O' [mm]; the desired and actual tension ranges [N] and the motor torque
-    command range [N m] against the rig's limits; the health verdict when ``results`` has
-    one. Signals the run did not log are named as missing."""
+    command range [N m] against the rig's limits; with ``with_health`` the health verdict
+    when ``results`` has one (``simulate`` prints ``results.health.format()`` instead).
+    Signals the run did not log are named as missing."""
     stats = results.stats or {}
     duration = float(results.time[-1] - results.time[0]) if len(results.time) else 0.0
     head = f"{duration:g} s simulated"
@@ -248,7 +251,7 @@ def format_run_summary(results, rig) -> str:
         slack = int(np.count_nonzero(np.any(results["wire_slack"] > 0.5, axis=1)))
         if slack:
             lines.append(f"slack wire in {slack} of {len(results.time)} samples")
-    verdict = _health_verdict(results)
+    verdict = _health_verdict(results) if with_health else None
     if verdict is not None:
         lines.append(f"health: {verdict}")
     return "\n".join(lines)
@@ -476,12 +479,24 @@ def render_health(summary) -> list:
                              f"`{check['name']}`: {check['message']} ({check['rule']})")
     failed = failed_runs(summary)
     if failed:
-        names = ", ".join(CRITERION_LABELS.get(k, k) for k in failed)
-        lines += ["", f"**The comparison table is not shown: the run(s) {names} failed their "
-                      f"health checks**, so their numbers do not describe the suspension "
-                      f"working as intended. Fix the scenario (or the limits in its "
-                      f"`health:` section) and run again; the logs are kept for diagnosis."]
+        lines += ["", f"**The comparison table is not shown: {_failed_names(failed)}**, so "
+                      f"their numbers do not describe the suspension working as intended. Fix "
+                      f"the scenario (or the limits in its `health:` section) and run again; "
+                      f"the logs are kept for diagnosis."]
     return lines
+
+
+def _failed_names(failed) -> str:
+    names = ", ".join(CRITERION_LABELS.get(k, k) for k in failed)
+    return f"the run(s) {names} failed their health checks"
+
+
+def withheld_balance_text(summary) -> str:
+    """Why the balance comparison is not presented: the runs that failed (call only then)."""
+    return (f"**The balance comparison (measured vs true load, and whether the stiffness "
+            f"criterion improves it) is withheld: {_failed_names(failed_runs(summary))}**, so "
+            f"the loads measured on them say nothing about the balance working as intended. "
+            f"Its numbers stay in summary.json, for diagnosis only.")
 
 
 def _smaller(ours, axis) -> str:
@@ -954,8 +969,10 @@ def render_balance_section(summary, image=None) -> str:
     """The Markdown block the README shows between the balance markers."""
     balance = summary["balance"]
     text = [f"Measured by `cdpr-drake run` on the runs of the results table (regenerate with "
-            f"`cdpr-drake run --update-readme README.md`).", "",
-            format_balance_table(balance), "", render_balance_note(balance)]
+            f"`cdpr-drake run --update-readme README.md`).", ""]
+    if failed_runs(summary):
+        return "\n".join(text + [withheld_balance_text(summary)]) + "\n"
+    text += [format_balance_table(balance), "", render_balance_note(balance)]
     if image:
         text += ["", f"![Estimated and true lift and pitching moment, both criteria]({image})"]
     return "\n".join(text) + "\n"
@@ -965,8 +982,10 @@ def render_balance_report(summary) -> list:
     """The report's balance section (lines): table, note, and, after a full run, the
     sensor-error sweep and the load measurement in each wind of the sensitivity study."""
     balance = summary["balance"]
-    out = ["## The suspension as a balance: measured load vs true load", "",
-           format_balance_table(balance), "", render_balance_note(balance), ""]
+    out = ["## The suspension as a balance: measured load vs true load", ""]
+    if failed_runs(summary):
+        return out + [withheld_balance_text(summary), ""]
+    out += [format_balance_table(balance), "", render_balance_note(balance), ""]
     if balance.get("sweep"):
         out += ["### Load-measurement error vs the tension sensors' errors", "",
                 "One error at a time (the others zero, ideal encoders, FK pose); RMS of the "

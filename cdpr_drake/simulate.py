@@ -37,7 +37,7 @@ import signal
 import threading
 import time as _time
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
@@ -46,9 +46,12 @@ from pydrake.systems.framework import EventStatus
 from cdpr_drake.diagram import WindTunnelDiagram, build_diagram
 from cdpr_drake.run_folder import (
     COMPLETE_MARKER, LOG_STREAM, OutputError, RunFolder, atomic_write, check_output,
-    read_log_stream)
+    read_log_stream, unreadable)
 from cdpr_drake.scenario import Scenario, load_scenario, scenario_from_yaml, scenario_to_yaml
 from cdpr_drake.scenario import apply_overrides
+
+if TYPE_CHECKING:
+    from cdpr_drake.health import HealthReport
 
 __all__ = ["Results", "SimulationError", "SimulationInterrupted", "OutputError", "simulate",
            "run_diagram", "signal_columns"]
@@ -93,6 +96,9 @@ class Results:
 
     ``complete`` is False for a run that did not reach its end (stopped early, interrupted,
     failed); ``stats`` then says why (``"stopped"``, ``"interrupted"`` or ``"failed"``).
+    ``health`` is the run-health verdict (:class:`cdpr_drake.health.HealthReport`), or None
+    when none was assessed (loaded from a folder without ``health.json``: ``stats["health"]``
+    then says so).
     """
 
     time: np.ndarray
@@ -101,6 +107,7 @@ class Results:
     scenario_yaml: str
     stats: dict = field(default_factory=dict)
     complete: bool = True
+    health: Optional["HealthReport"] = field(default=None, repr=False, compare=False)
 
     def __getitem__(self, name) -> np.ndarray:
         try:
@@ -119,10 +126,11 @@ class Results:
             raise KeyError(f"signal {signal!r} has no column {name!r}; columns: {cols}")
         return self.signals[signal][:, cols.index(name)]
 
-    def save(self, folder) -> str:
+    def save(self, folder, *, marker: bool = True) -> str:
         """Write logs.npz, logs_columns.json, scenario.yaml and stats.json into ``folder``,
-        and the completion marker ``COMPLETE`` last when the run is complete (a marker of an
-        earlier run there is removed first). Disk errors raise OutputError naming the file."""
+        and the completion marker ``COMPLETE`` last when the run is complete and ``marker``
+        (a marker of an earlier run there is removed first; ``marker=False`` leaves it to
+        the caller, who adds files first). Disk errors raise OutputError naming the file."""
         folder = os.fspath(folder)
         try:
             os.makedirs(folder, exist_ok=True)
@@ -133,18 +141,25 @@ class Results:
             raise OutputError(f"cannot write in {folder}: {e.strerror}; choose another "
                               f"folder") from None
         arrays = {"time": self.time, **{k: v for k, v in self.signals.items()}}
-        stats = {**self.stats, "complete": bool(self.complete)}
         atomic_write(os.path.join(folder, "logs.npz"),
                      lambda f: np.savez_compressed(f, **arrays), binary=True)
         atomic_write(os.path.join(folder, "logs_columns.json"),
                      lambda f: json.dump(self.columns, f, indent=1))
         atomic_write(os.path.join(folder, "scenario.yaml"), lambda f: f.write(self.scenario_yaml))
+        self._save_stats(folder)
+        if self.complete and marker:
+            self._mark_complete(folder)
+        return folder
+
+    def _save_stats(self, folder):
+        stats = {**self.stats, "complete": bool(self.complete)}
         atomic_write(os.path.join(folder, "stats.json"),
                      lambda f: json.dump(stats, f, indent=1, default=float))
-        if self.complete:
-            atomic_write(os.path.join(folder, COMPLETE_MARKER),
-                         lambda f: f.write("the run reached its end; its logs are whole\n"))
-        return folder
+
+    @staticmethod
+    def _mark_complete(folder):
+        atomic_write(os.path.join(folder, COMPLETE_MARKER),
+                     lambda f: f.write("the run reached its end; its files are whole\n"))
 
     def save_csv(self, path, signals=None) -> str:
         """One CSV with a ``time`` column and ``signal.column`` headers (all signals by default)."""
@@ -158,7 +173,8 @@ class Results:
     @classmethod
     def load(cls, folder) -> "Results":
         """The Results saved in ``folder``: a finished run, or the logs a run left when it was
-        stopped, interrupted, failed or killed (then ``complete`` is False)."""
+        stopped, interrupted, failed or killed (then ``complete`` is False), with its
+        ``health`` from ``health.json`` (None, and a note in ``stats["health"]``, without)."""
         folder = os.fspath(folder)
         if not os.path.isdir(folder):
             raise FileNotFoundError(f"run folder {folder!r} does not exist (or is not a folder)")
@@ -167,19 +183,15 @@ class Results:
             if not os.path.exists(path(name)):
                 raise FileNotFoundError(f"run folder {folder!r} has no {name}: it is not a run "
                                         f"folder, or its run stopped before logging began")
-        with open(path("logs_columns.json")) as f:
-            columns = json.load(f)
+        columns = _read_columns(folder)
         with open(path("scenario.yaml")) as f:
             scenario_yaml = f.read()
         stats = {}
         if os.path.exists(path("stats.json")):
-            with open(path("stats.json")) as f:
-                stats = json.load(f)
+            stats = _read_json(folder, "stats.json", dict, "an object of statistics")
         complete = os.path.exists(path(COMPLETE_MARKER))
         if os.path.exists(path("logs.npz")):
-            with np.load(path("logs.npz")) as z:
-                arrays = {k: z[k] for k in z.files}
-            time = arrays.pop("time")
+            time, arrays = _read_logs(folder, columns)
         elif os.path.exists(path(LOG_STREAM)):  # the run was killed: what it had appended
             time, arrays = read_log_stream(path(LOG_STREAM), columns)
             stats.setdefault("killed", {"time": float(time[-1]) if time.size else None})
@@ -187,7 +199,61 @@ class Results:
             raise FileNotFoundError(f"run folder {folder!r} has no logs (logs.npz or "
                                     f"{LOG_STREAM}): its run stopped before logging began")
         stats["complete"] = complete
-        return cls(time, arrays, columns, scenario_yaml, stats, complete)
+        from cdpr_drake.health import HEALTH_FILE, read_health
+
+        try:
+            health = read_health(folder)
+        except (ValueError, KeyError, TypeError) as e:
+            raise unreadable(folder, HEALTH_FILE, f"not a health verdict: {e}") from None
+        if health is None:
+            stats["health"] = (f"no health.json in {folder}: the run ended before its verdict "
+                               f"was written (killed, or an older run); assess it with "
+                               f"cdpr_drake.health.assess(results)")
+        return cls(time, arrays, columns, scenario_yaml, stats, complete, health)
+
+
+def _read_json(folder, name, kind, what):
+    try:
+        with open(os.path.join(folder, name), encoding="utf-8") as f:
+            data = json.load(f)
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError is a ValueError
+        raise unreadable(folder, name, f"not JSON: {e}") from None
+    if not isinstance(data, kind):
+        raise unreadable(folder, name, f"holds a {type(data).__name__}, not {what}")
+    return data
+
+
+def _read_columns(folder) -> dict:
+    """``logs_columns.json``: {signal: [column names]}."""
+    columns = _read_json(folder, "logs_columns.json", dict,
+                         "an object of signal names and their column names")
+    for name, cols in columns.items():
+        if not (isinstance(cols, list) and all(isinstance(c, str) for c in cols)):
+            raise unreadable(folder, "logs_columns.json",
+                             f"signal {name!r} has {cols!r}, not a list of column names")
+    return columns
+
+
+def _read_logs(folder, columns) -> tuple:
+    """``(time, {signal: (n, width)})`` from ``logs.npz``, checked against ``columns``."""
+    import zipfile
+    import zlib
+
+    try:
+        with np.load(os.path.join(folder, "logs.npz")) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError) as e:
+        raise unreadable(folder, "logs.npz", f"not a whole NumPy archive: {e}") from None
+    time = arrays.pop("time", None)
+    if time is None or time.ndim != 1:
+        raise unreadable(folder, "logs.npz", "no time array")
+    for name, data in arrays.items():
+        width = len(columns.get(name, ()))
+        if data.shape != (time.shape[0], width):
+            raise unreadable(folder, "logs.npz",
+                             f"signal {name!r} has shape {data.shape}, but logs_columns.json "
+                             f"gives {time.shape[0]} samples of {width} columns")
+    return time, arrays
 
 
 class SimulationError(RuntimeError):
@@ -539,7 +605,8 @@ def _stats(simulator, wall0):
 
 
 def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(),
-             control=None, callbacks=(), overwrite=False, max_wall=None) -> Results:
+             control=None, callbacks=(), overwrite=False, max_wall=None,
+             extra_files=()) -> Results:
     """Build and run ``scenario``: a Scenario, a scenario YAML path or the name of a shipped
     scenario (default: the paper's Section 6), with ``overrides`` (``"key.path=value"``)
     layered on top.
@@ -550,6 +617,11 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
     The returned Results (and a failure's ``partial``) carry the run-health verdict as
     ``.health`` (:func:`cdpr_drake.health.assess`), written as ``health.json`` in the folder.
     ``control`` and ``callbacks`` are passed to :func:`~cdpr_drake.diagram.build_diagram`.
+    ``extra_files``: callables ``write(results, folder_path)`` that add files to the run
+    folder after the logs of a run that was not stopped by an error, before ``COMPLETE``
+    (the command line's ``replay.html``). A SIGINT or SIGTERM while they write raises
+    :class:`SimulationInterrupted` with ``stats["interrupted"]["after_the_run"]`` True: the
+    logs are whole, the marker is not written.
 
     Returns the Results (``complete`` False when the run was stopped early); raises
     :class:`SimulationInterrupted` (SIGINT/SIGTERM) or :class:`SimulationError` (a failure)
@@ -573,15 +645,16 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
         if e.partial is not None:
             _end_of_run(e.partial, folder, built, outside)
         raise
-    _end_of_run(results, folder, built, outside)
+    _end_of_run(results, folder, built, outside, extra_files)
     return results
 
 
-def _end_of_run(results: Results, folder: Optional[RunFolder], built, outside=()) -> None:
+def _end_of_run(results: Results, folder: Optional[RunFolder], built, outside=(),
+                extra_files=()) -> None:
     """Everything a run does after its last step, whichever way it ended: what the scenario
     does not hold noted in the stats, the run-health verdict assessed from ``results``
-    (``results.health``) and written into the folder before the logs, whose ``save`` writes
-    the completion marker last."""
+    (``results.health``) and written into the folder before the logs, then the
+    ``extra_files``, then the completion marker last."""
     from cdpr_drake.health import assess, write_health
 
     if outside:
@@ -590,4 +663,32 @@ def _end_of_run(results: Results, folder: Optional[RunFolder], built, outside=()
     results.health = assess(results, rig=built.rig, scenario=built.scenario)
     if folder is not None:
         write_health(results.health, folder.path)
-        results.save(folder.path)
+        results.save(folder.path, marker=False)
+        _write_extra_files(results, folder.path, extra_files)
+        if results.complete:
+            Results._mark_complete(folder.path)
+
+
+def _write_extra_files(results: Results, path, extra_files) -> None:
+    """Run the ``extra_files`` writers; a stop signal while they run (KeyboardInterrupt from
+    SIGINT, SystemExit(128 + SIGTERM) from the command line's handler) leaves the logs whole
+    and the folder without its marker, and raises SimulationInterrupted saying so."""
+    try:
+        for write in extra_files:
+            write(results, path)
+    except (KeyboardInterrupt, SystemExit) as e:
+        if isinstance(e, KeyboardInterrupt):
+            signum = signal.SIGINT
+        elif e.code == 128 + signal.SIGTERM:
+            signum = signal.SIGTERM
+        else:
+            raise
+        name = signal.Signals(signum).name
+        results.complete = False
+        results.stats["interrupted"] = {"signal": name, "time": float(results.time[-1]),
+                                        "after_the_run": True}
+        results._save_stats(path)
+        raise SimulationInterrupted(
+            f"{name} after the run's end, while writing the files that follow its logs: the "
+            f"logs are whole and kept, the {COMPLETE_MARKER} marker is not written",
+            results, signum) from None
