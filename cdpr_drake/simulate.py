@@ -85,7 +85,7 @@ def signal_columns(rig) -> dict[str, list[str]]:
         "wire_broken": w, "motor_free": w, "reel_locked": w,
         "measured_drive_state": [f"theta_{n}" for n in w] + [f"theta_dot_{n}" for n in w],
         "fault_status": ["failed_wires", "min_tension", "distribution_exists"],
-        "measured_tension": w, "measured_angle": [f"theta_{n}" for n in w],
+        "measured_tension": w, "sensor_tension": w, "measured_angle": [f"theta_{n}" for n in w],
         "estimated_aero_wrench": wrench, "estimated_motion": motion,
     }
 
