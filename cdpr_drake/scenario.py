@@ -305,6 +305,8 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
             except PluginError as e:
                 raise ScenarioError(str(e)) from e
         document["plugins"] = base.plugins + [e for e in resolved if e not in base.plugins]
+    if "faults" in document:
+        _require_fault_list(document["faults"], where)
     keep_union_members(Scenario, document, base)
     try:
         require_mappings(Scenario, document)
@@ -323,6 +325,41 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
     if validate:
         validate_scenario(scenario, where=where)
     return scenario
+
+
+_FAULT_FORM = "faults: [!WireBreak {wire: w3, time: 0.5}]"
+
+
+def _require_fault_list(value, where: str) -> None:
+    """Refuse a ``faults`` value (untyped YAML) that is not a list of tagged fault configs.
+
+    pydrake's typed loader does not: it reads a mapping's keys, a string or a bare tagged
+    mapping as list items, each into the Union's first member, so ``faults: {w2: 3.0}`` broke
+    wire w2 at t = 0. Requiring the tag on every entry keeps ``[w3]`` and ``[{w1: 1}]`` from
+    becoming WireBreaks too."""
+    if not isinstance(value, list):
+        raise ScenarioError(f"{where}: faults is {_shown(value)}; give a list of tagged "
+                            f"faults, e.g. {_FAULT_FORM} (faults: [] for none)")
+    for k, item in enumerate(value):
+        if not (isinstance(item, dict) and "_tag" in item):
+            raise ScenarioError(f"{where}: faults[{k}] is {_shown(item)}; each fault is a "
+                                f"tagged mapping (!WireBreak, !MotorFailure, !EncoderFault, "
+                                f"...), e.g. {_FAULT_FORM}")
+
+
+def _shown(value) -> str:
+    """``value`` (untyped YAML) as one line of YAML flow text, its tags written."""
+    if isinstance(value, dict):
+        tag = value.get("_tag")
+        body = ", ".join(f"{k}: {_shown(v)}" for k, v in value.items() if k != "_tag")
+        return (f"{tag} " if tag else "") + "{" + body + "}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_shown(v) for v in value) + "]"
+    if value is None:
+        return "null"
+    if isinstance(value, str):
+        return value if value.strip() and value.strip() == value else repr(value)
+    return str(value)
 
 
 def _resolve_relative_paths(scenario: Scenario, document: dict, folder: str) -> None:

@@ -271,3 +271,64 @@ def test_docs_input_bounds_is_the_table_of_the_code():
         text = f.read()
     start = text.index("<!-- bounds:start -->\n") + len("<!-- bounds:start -->\n")
     assert text[start:text.index("<!-- bounds:end -->")] == bounds.markdown_tables()
+
+
+# ---- faults: must be a list of tagged fault configs ----------------------------------------
+
+#: (YAML text of the faults value, what the message shows as given)
+NOT_A_FAULT_LIST = [
+    ("{w2: 3.0}", "faults is {w2: 3.0}"),
+    ("[w3]", "faults[0] is w3"),
+    ("!MotorFailure {drive: w1, time: 0.5}", "faults is !MotorFailure {drive: w1, time: 0.5}"),
+    ("[{wire: w1, time: 0.5}]", "faults[0] is {wire: w1, time: 0.5}"),
+    ("w1", "faults is w1"),
+]
+FAULT_FORM = "faults: [!WireBreak {wire: w3, time: 0.5}]"
+
+
+def _refused_fault_value(message, given):
+    assert given in message and FAULT_FORM in message and "\n" not in message
+
+
+@pytest.mark.parametrize("value, given", NOT_A_FAULT_LIST, ids=[v for v, _ in NOT_A_FAULT_LIST])
+def test_a_faults_value_that_is_not_a_list_of_tagged_faults_is_refused(tmp_path, value, given):
+    path = tmp_path / "s.yaml"
+    path.write_text(f"duration: 1.0\nfaults: {value}\n")
+    with pytest.raises(ScenarioError) as from_file:
+        load_scenario(path)
+    _refused_fault_value(str(from_file.value), given)
+    assert "s.yaml" in str(from_file.value)
+    with pytest.raises(ScenarioError) as from_set:
+        load_scenario(overrides=[f"faults={value}"])
+    _refused_fault_value(str(from_set.value), given)
+    assert "--set faults=" in str(from_set.value)
+
+
+def test_a_faults_value_that_is_not_a_list_is_refused_in_a_sweep_file(tmp_path):
+    from cdpr_drake.sweep import SweepError, load_sweep, sweep_runs
+
+    path = tmp_path / "sweep.yaml"
+    path.write_text("base: paper_section6\ngrid:\n  faults: [{w1: 1}]\n")
+    with pytest.raises(SweepError) as info:
+        sweep_runs(load_sweep(str(path)))
+    _refused_fault_value(str(info.value), "faults is {w1: 1}")
+
+
+def test_the_cli_refuses_a_faults_mapping_before_simulating(tmp_path, capsys):
+    from cdpr_drake.cli import main
+
+    code = main(["simulate", "--set", "faults={w2: 3.0}", "--set", "duration=0.2",
+                 "--output", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2
+    _refused_fault_value(err.strip().splitlines()[-1], "faults is {w2: 3.0}")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_list_of_tagged_faults_and_an_empty_list_still_load():
+    from cdpr_drake.systems.faults import MotorFailure, WireBreak
+
+    s = load_scenario(overrides=["faults=[!WireBreak {wire: w3, time: 0.5}, "
+                                 "!MotorFailure {drive: w1, time: 1.0}]"])
+    assert s.faults == [WireBreak("w3", 0.5), MotorFailure("w1", 1.0)]
+    assert load_scenario(overrides=["faults=[]"]).faults == []
