@@ -12,7 +12,8 @@ This module imports no other module of the package.
 import math
 from dataclasses import dataclass
 
-__all__ = ["Bound", "MAX_LOAD", "RIG_BOUNDS", "SCENARIO_BOUNDS", "CONFIG_BOUNDS", "MAX_LOG_SAMPLES",
+__all__ = ["Bound", "MAX_LOAD", "RIG_BOUNDS", "SCENARIO_BOUNDS", "CONFIG_BOUNDS",
+           "REPLAY_CSV_BOUNDS", "MAX_LOG_SAMPLES",
            "MAX_WEIGHT_RATIO", "SLOT_FIELDS", "out_of_bounds", "markdown_tables"]
 
 
@@ -166,6 +167,12 @@ CONFIG_BOUNDS = {
 }
 CONFIG_BOUNDS[("controller", "PdConfig")] = CONFIG_BOUNDS[("controller", "PdFeedforwardConfig")]
 
+REPLAY_CSV_BOUNDS = {
+    "time": _mag(1e5, "s", "a day either way"),
+    **{name: _mag(1e6, "N", "a hundred tonnes-force") for name in ("fx", "fy", "fz")},
+    **{name: _mag(1e6, "N m") for name in ("mx", "my", "mz")},
+}
+
 
 def _numbers(value):
     """The numbers in ``value`` (a number, or nested lists of numbers), or None when it holds
@@ -219,4 +226,6 @@ def markdown_tables() -> str:
             parts += [f"### `{SLOT_FIELDS[slot]}: !{tag}`", "",
                       table((f"{SLOT_FIELDS[slot]}.{name}", b) for name, b in fields.items()),
                       ""]
+    parts += ["### The columns of a `wind: !ReplayWind` CSV", "",
+              table(REPLAY_CSV_BOUNDS.items()), ""]
     return "\n".join(parts)

@@ -45,6 +45,7 @@ from cdpr_drake.aero import (
     formula_arrays,
 )
 from cdpr_drake.blocks import register_block
+from cdpr_drake.bounds import REPLAY_CSV_BOUNDS
 from cdpr_drake.scalars import Scratch, formula_for
 
 __all__ = [
@@ -113,7 +114,8 @@ def load_wind_csv(path: str):
     """Read a wind-load CSV; return (times (n,), wrenches (n, 6)) as float arrays.
 
     Raises :class:`WindConfigError` naming the problem: missing file or columns, non-numeric or
-    non-finite cells, no data rows, time not strictly increasing.
+    non-finite cells, a value outside ``bounds.REPLAY_CSV_BOUNDS`` (a force beyond 1e6 N), no
+    data rows, time not strictly increasing.
     """
     resolved = _resolve_csv(path)
     with open(resolved, newline="") as f:
@@ -145,6 +147,12 @@ def load_wind_csv(path: str):
             if not math.isfinite(v):
                 raise WindConfigError(f"{resolved}, line {line}: column {name!r} = {cell!r} is "
                                       f"not finite")
+            bound = REPLAY_CSV_BOUNDS[name]
+            if not bound.holds(v):
+                raise WindConfigError(
+                    f"{resolved}, line {line}: column {name!r} = {v:g} is outside "
+                    f"{bound.describe()} (docs/input-bounds.md), far beyond a wind-tunnel "
+                    f"load; check the value and its unit (time in s, force in N, moment in N m)")
             vals.append(v)
         data.append((line, vals))
     if not data:

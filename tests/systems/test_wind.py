@@ -285,3 +285,23 @@ def test_wind_load_takes_the_rig_like_the_other_blocks():
         np.testing.assert_allclose([float(getattr(v, "value", lambda: v)()) for v in out],
                                    [1, 2, 3, 0.1, 0.2, 0.3])
     assert type(WindLoad(rig).config()).__name__ == "QuasiSteadyWind"
+
+
+@pytest.mark.parametrize("column, value, unit", [("fx", 1e300, "N"), ("mz", -2e6, "N m"),
+                                                 ("time", 1e300, "s")])
+def test_a_replay_csv_with_a_non_physical_value_is_refused_at_load(tmp_path, column, value,
+                                                                   unit):
+    from cdpr_drake.scenario import ScenarioError, load_scenario
+
+    good = ["time", "fx", "fy", "fz", "mx", "my", "mz"]
+    row = [0.5, -1.0, 0.0, 8.0, 0.0, 0.1, 0.0]
+    row[good.index(column)] = value
+    p = write_csv(tmp_path / "huge.csv", good, [[0, -1.0, 0, 8.0, 0, 0.1, 0], row])
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=[f"wind=!ReplayWind {{csv_path: {p}}}"])
+    message = str(info.value)
+    assert (f"huge.csv, line 3: column {column!r} = {value:g}" in message
+            and f"{unit} " in message and "wind" in message and "\n" not in message)
+    # The shipped example and a rig-sized load still load.
+    assert load_wind_csv(write_csv(tmp_path / "ok.csv", good, [[0.5] + [9e5] * 6]))[1][0, 0] \
+        == 9e5
