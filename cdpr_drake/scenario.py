@@ -70,7 +70,8 @@ __all__ = [
     "QuasiSteadyWind", "ConstantWind", "ReplayWind",
     "WireBreak", "MotorFailure", "EncoderFault", "HealthLimits",
     "Scenario", "ScenarioError", "load_scenario", "save_scenario", "scenario_to_yaml",
-    "scenario_from_yaml", "apply_overrides", "validate_scenario", "shipped_scenarios",
+    "scenario_from_yaml", "apply_overrides", "validate_scenario", "check_consistency",
+    "shipped_scenarios",
     "PAPER_SCENARIO",
 ]
 
@@ -232,9 +233,13 @@ def load_scenario(name_or_path: "Optional[str | os.PathLike]" = None, *,
     if isinstance(document, dict) and "name" not in document:
         # A file that names no scenario runs under its own name, not the paper's.
         document["name"] = os.path.splitext(os.path.basename(path))[0]
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    overrides = list(overrides)
     scenario = _layer(copy.deepcopy(defaults) if defaults is not None else Scenario(),
-                      document, where, os.path.dirname(os.path.abspath(path)))
-    return apply_overrides(scenario, overrides)
+                      document, where, os.path.dirname(os.path.abspath(path)),
+                      whole=not overrides)
+    return apply_overrides(scenario, overrides, where=where)
 
 
 def scenario_from_yaml(text: str, defaults: Optional[Scenario] = None, *,
@@ -245,21 +250,30 @@ def scenario_from_yaml(text: str, defaults: Optional[Scenario] = None, *,
                   _parse(text, "scenario"), "scenario", base_dir)
 
 
-def apply_overrides(scenario: Scenario, overrides: Iterable[str]) -> Scenario:
+def apply_overrides(scenario: Scenario, overrides: Iterable[str], *,
+                    where: str = "scenario") -> Scenario:
     """``scenario`` with each ``"key.path=value"`` override layered on top, in order (a copy).
 
     The value is YAML: ``wind.airspeed=20``, ``controller.kp=[1, 1, 1, 1, 1, 1, 1, 1]``,
     ``controller=!PdConfig {}``. A path or value the scenario rejects raises ScenarioError
-    naming the override."""
+    naming the override. The checks that relate fields to each other (a fault's time to the
+    duration, the tension margin to the rig's wires, ...) run once, after the last override,
+    so that ``--set duration=60 --set trajectory.beta_rate=-0.01`` is judged as a whole;
+    their message names ``where`` (the scenario's source) and the overrides."""
     if isinstance(overrides, str):
         overrides = [overrides]
+    overrides = list(overrides)
     for item in overrides:
         try:
             document = override_document(item)
         except OverrideError as e:
             raise ScenarioError(str(e)) from None
         # File names on the command line are relative to where the user stands.
-        scenario = _layer(copy.deepcopy(scenario), document, f"--set {item}", os.getcwd())
+        scenario = _layer(copy.deepcopy(scenario), document, f"--set {item}", os.getcwd(),
+                          whole=False)
+    if overrides:
+        given = ", ".join(f"--set {item}" for item in overrides)
+        check_consistency(scenario, where=f"{where} with {given}")
     return scenario
 
 
@@ -286,9 +300,10 @@ def _parse_file(path: str, where: str):
 
 
 def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
-           validate: bool = True) -> Scenario:
+           validate: bool = True, whole: bool = True) -> Scenario:
     """``document`` (untyped YAML) merged onto ``base``: plugins first, union members kept
-    unless a tag is named, relative file names resolved against ``base_dir``."""
+    unless a tag is named, relative file names resolved against ``base_dir``. ``whole``: also
+    run the checks between fields (False for a layer that more layers follow)."""
     if not isinstance(document, dict):
         raise ScenarioError(f"{where}: the document is a {type(document).__name__}; a scenario "
                             f"is a mapping of field names (name:, duration:, controller:, ...)")
@@ -323,7 +338,7 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
     if base_dir is not None:
         _resolve_relative_paths(scenario, document, base_dir)
     if validate:
-        validate_scenario(scenario, where=where)
+        validate_scenario(scenario, where=where, consistency=whole)
     return scenario
 
 
@@ -408,11 +423,13 @@ _BLOCK_FIELDS = (("trajectory", "trajectory"), ("wind", "wind"),
                  ("balance.estimator", "estimator"))
 
 
-def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
+def validate_scenario(s: Scenario, where: str = "scenario", *,
+                      consistency: bool = True) -> Scenario:
     """Check values the dataclass types cannot; raise ScenarioError naming the field.
 
     Each block's config is checked by the ``validate`` function it was registered with.
     Rig-dependent sizes (one gain per drive) are checked when the blocks are built.
+    ``consistency``: also run :func:`check_consistency` (the checks between fields).
     """
     def fail(field_name, message):
         raise ScenarioError(f"{where}: {field_name} {message}")
@@ -486,6 +503,26 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
         if not (finite(getattr(sc, name)) and getattr(sc, name) > 0):
             fail(f"simulator_config.{name}", f"is {getattr(sc, name)}; give a positive number")
     _check_bounds(s, fail)
+    if consistency:
+        check_consistency(s, where)
+    return s
+
+
+def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
+    """The checks of a field against others (a field-by-field valid ``s``): every fault
+    switches on within the run. Raises ScenarioError naming the fields."""
+    def fail(field_name, message):
+        raise ScenarioError(f"{where}: {field_name} {message}")
+
+    start = s.simulator_config.start_time
+    end = start + s.duration
+    for k, config in enumerate(s.faults):
+        time = getattr(config, "time", None)
+        if isinstance(time, (int, float)) and time > end:
+            fail(f"faults[{k}] (!{type(config).__name__}):",
+                 f"time is {time:g} s, after the run's end at {end:g} s (simulator_config."
+                 f"start_time {start:g} s + duration {s.duration:g} s), so it would never "
+                 f"happen; give a time within the run or a longer duration")
     return s
 
 

@@ -332,3 +332,20 @@ def test_a_list_of_tagged_faults_and_an_empty_list_still_load():
                                  "!MotorFailure {drive: w1, time: 1.0}]"])
     assert s.faults == [WireBreak("w3", 0.5), MotorFailure("w1", 1.0)]
     assert load_scenario(overrides=["faults=[]"]).faults == []
+
+
+# ---- values that only make sense against the rest of the scenario --------------------------
+
+def test_a_fault_after_the_end_of_the_run_is_refused_naming_it_and_the_duration():
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=["duration=2.0",
+                                 "faults=[!WireBreak {wire: w1, time: 0.5}, "
+                                 "!MotorFailure {drive: w3, time: 2.5}]"])
+    message = str(info.value)
+    assert ("faults[1] (!MotorFailure): time is 2.5 s, after the run's end at "
+            "2 s" in message and "duration" in message and "\n" not in message)
+    # Within the run (the end included) it loads; a later start time moves the end.
+    assert load_scenario(overrides=["duration=2.0",
+                                    "faults=[!MotorFailure {drive: w3, time: 2.0}]"]).faults
+    assert load_scenario(overrides=["duration=2.0", "simulator_config.start_time=1.0",
+                                    "faults=[!MotorFailure {drive: w3, time: 2.5}]"]).faults

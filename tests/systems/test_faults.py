@@ -281,10 +281,14 @@ def test_an_encoder_bias_moves_the_servo_by_the_bias_and_the_noise_is_seeded():
 
 
 def test_faults_change_nothing_before_they_act():
-    """A fault at a time after the end leaves the run identical to the plain one."""
+    """Faults at 0.15 s leave the run identical to the plain one up to the integrator step
+    that their event shortens (max_step_size 1.25 ms before it; a fault after the end of
+    the run is refused at load)."""
     plain = simulate(overrides=["duration=0.2"])
-    late = simulate(overrides=["duration=0.2", "faults=[!WireBreak {wire: w1, time: 5.0}, "
-                               "!MotorFailure {drive: w2, time: 5.0, mode: locked}]"])
+    late = simulate(overrides=["duration=0.2", "faults=[!WireBreak {wire: w1, time: 0.15}, "
+                               "!MotorFailure {drive: w2, time: 0.15, mode: locked}]"])
+    before = plain.time < 0.14
+    assert np.array_equal(late.time, plain.time) and before.sum() > 50
     for name in ("aircraft_state", "wire_tension", "drive_state"):
-        np.testing.assert_allclose(late[name], plain[name], rtol=0, atol=1e-9)
-    assert late.health.check("faults").level == "ok"
+        np.testing.assert_allclose(late[name][before], plain[name][before], rtol=0, atol=1e-9)
+    assert np.abs(late["wire_tension"][-1, 0]) < 1e-9 < np.abs(plain["wire_tension"][-1, 0])
