@@ -38,6 +38,8 @@ from dataclasses import dataclass, field
 from importlib import resources
 from typing import Iterable, Optional
 
+import numpy as np
+
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
@@ -509,10 +511,25 @@ def validate_scenario(s: Scenario, where: str = "scenario", *,
 
 
 def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
-    """The checks of a field against others (a field-by-field valid ``s``): every fault
-    switches on within the run. Raises ScenarioError naming the fields."""
+    """The checks of a field against others (a field-by-field valid ``s``) and against its
+    rig: the rig loads; ``tension.bound_margin`` leaves every wire a non-empty band
+    [t_min + margin, t_max - margin]; every fault switches on within the run. Raises
+    ScenarioError naming the fields."""
     def fail(field_name, message):
         raise ScenarioError(f"{where}: {field_name} {message}")
+
+    rig = _rig_of(s, fail)
+    margin = s.tension.bound_margin
+    low, high = rig.t_min + margin, rig.t_max - margin
+    empty = np.flatnonzero(low > high)
+    if empty.size:
+        i = empty[0]
+        largest = float(np.min(rig.t_max - rig.t_min)) / 2
+        fail("tension.bound_margin",
+             f"is {margin:g} N: wire {rig.wire_names[i]}'s band [t_min + margin, t_max - "
+             f"margin] is [{low[i]:g}, {high[i]:g}] N, empty, so no tension is admissible "
+             f"(rig {s.rig or 'the seed rig'!r}); give a margin of at most {largest:g} N, "
+             f"half the narrowest wire's t_max - t_min")
 
     start = s.simulator_config.start_time
     end = start + s.duration
@@ -524,6 +541,33 @@ def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
                  f"start_time {start:g} s + duration {s.duration:g} s), so it would never "
                  f"happen; give a time within the run or a longer duration")
     return s
+
+
+_RIGS = {}  # (path, mtime_ns, size) -> Rig: a scenario is checked at every layer
+
+
+def _rig_of(s: Scenario, fail):
+    """The scenario's rig (loaded once per file version); a rig that does not load fails
+    naming ``rig``."""
+    from cdpr_drake.rig import RigError, load_rig
+
+    try:
+        if not s.rig:
+            key = ("",)
+        else:
+            info = os.stat(s.rig)
+            key = (os.path.abspath(s.rig), info.st_mtime_ns, info.st_size)
+    except (OSError, TypeError, ValueError):
+        key = None  # load_rig names the problem
+    if key is None or key not in _RIGS:
+        try:
+            rig = load_rig(s.rig) if s.rig else load_rig()
+        except RigError as e:
+            fail("rig", f"is {s.rig!r}, which does not load: {e}")
+        if key is None:
+            return rig
+        _RIGS[key] = rig
+    return _RIGS[key]
 
 
 def _field(owner, dotted: str):

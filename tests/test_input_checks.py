@@ -349,3 +349,24 @@ def test_a_fault_after_the_end_of_the_run_is_refused_naming_it_and_the_duration(
                                     "faults=[!MotorFailure {drive: w3, time: 2.0}]"]).faults
     assert load_scenario(overrides=["duration=2.0", "simulator_config.start_time=1.0",
                                     "faults=[!MotorFailure {drive: w3, time: 2.5}]"]).faults
+
+
+def test_a_tension_margin_that_empties_a_wires_band_is_refused_with_the_largest_allowed():
+    # The seed rig's wires: t_min 10 N, t_max 1200 N; a margin of 700 N leaves [710, 500] N.
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=["tension.bound_margin=700"])
+    message = str(info.value)
+    assert ("tension.bound_margin is 700 N: wire w1's band [t_min + margin, t_max - margin] "
+            "is [710, 500] N, empty" in message and "at most 595 N" in message
+            and "\n" not in message)
+    assert load_scenario(overrides=["tension.bound_margin=595"]).tension.bound_margin == 595
+
+
+def test_the_tension_margin_is_checked_against_the_scenarios_own_rig(tmp_path):
+    rig = copy.deepcopy(SEED)
+    rig["wires"][2]["wire"] = {"t_min": 100.0, "t_max": 300.0}
+    (tmp_path / "narrow.yaml").write_text(yaml.safe_dump(rig, sort_keys=False))
+    (tmp_path / "s.yaml").write_text("rig: narrow.yaml\ntension: {bound_margin: 120}\n")
+    with pytest.raises(ScenarioError, match=r"s\.yaml'.*wire w3's band .* is \[220, 180\] N, "
+                                            r"empty.*at most 100 N"):
+        load_scenario(tmp_path / "s.yaml")

@@ -165,7 +165,7 @@ def test_sweep_through_a_scheduler_and_worker_started_on_loopback(tmp_path):
             client.wait_for_workers(1, timeout=120)
         (tmp_path / "sweep.yaml").write_text(
             "base: paper_section6\noverrides: [duration=0.05, tension.infeasible_policy=fail]\n"
-            "grid:\n  tension.bound_margin: [15.0, 700.0]\n")
+            "grid:\n  tension.bound_margin: [15.0, 590.0]\n")
         code = main(["sweep", str(tmp_path / "sweep.yaml"), "--output", str(tmp_path / "out"),
                      "--scheduler", address, "--no-figures"])
         table = _read_csv(tmp_path / "out" / "sweep.csv")
@@ -182,7 +182,7 @@ def test_sweep_through_a_scheduler_and_worker_started_on_loopback(tmp_path):
     assert [row["status"] for row in table] == ["ok", "failed"]
     assert table[0]["error"] == "" and float(table[0]["pitch_err_rms"]) > 0
     assert "no feasible tensions" in table[1]["error"]
-    assert table[1]["tension.bound_margin"] == "700.0"
+    assert table[1]["tension.bound_margin"] == "590.0"
 
 
 def test_the_readme_sweep_example_is_a_valid_sweep(tmp_path):
