@@ -44,7 +44,8 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.balance import BalanceConfig
-from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
+from cdpr_drake.blocks import (
+    BlockError, bind_config_field, build_block, config_union, registration_for)
 from cdpr_drake.bounds import (
     CONFIG_BOUNDS, MAX_LOG_SAMPLES, MAX_WEIGHT_RATIO, SCENARIO_BOUNDS, SLOT_FIELDS, out_of_bounds)
 from cdpr_drake.dense_log import LOG_MODES
@@ -54,6 +55,7 @@ from cdpr_drake.layering import (
     require_mappings)
 from cdpr_drake.plugins import (
     PluginError, import_plugin, is_file_entry, plugin_module_name, resolve_plugin)
+from cdpr_drake.pose_check import first_unholdable_pose
 from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
 from cdpr_drake.systems.faults import EncoderFault, MotorFailure, WireBreak
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
@@ -513,8 +515,9 @@ def validate_scenario(s: Scenario, where: str = "scenario", *,
 def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
     """The checks of a field against others (a field-by-field valid ``s``) and against its
     rig: the rig loads; ``tension.bound_margin`` leaves every wire a non-empty band
-    [t_min + margin, t_max - margin]; every fault switches on within the run. Raises
-    ScenarioError naming the fields."""
+    [t_min + margin, t_max - margin]; the rig can hold every desired pose of the run
+    (:mod:`cdpr_drake.pose_check`, sampled every ``reference_period``); every fault switches
+    on within the run. Raises ScenarioError naming the fields."""
     def fail(field_name, message):
         raise ScenarioError(f"{where}: {field_name} {message}")
 
@@ -532,6 +535,7 @@ def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
              f"half the narrowest wire's t_max - t_min")
 
     start = s.simulator_config.start_time
+    _check_desired_poses(s, rig, start, fail)
     end = start + s.duration
     for k, config in enumerate(s.faults):
         time = getattr(config, "time", None)
@@ -541,6 +545,28 @@ def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
                  f"start_time {start:g} s + duration {s.duration:g} s), so it would never "
                  f"happen; give a time within the run or a longer duration")
     return s
+
+
+#: The trajectory fields that set the desired attitude, by config type.
+_ATTITUDE_FIELDS = {PitchRampTrajectory: "trajectory.beta_start or trajectory.beta_rate",
+                    SplineTrajectory: "trajectory.rpy or trajectory.positions"}
+
+
+def _check_desired_poses(s: Scenario, rig, start: float, fail) -> None:
+    """Refuse a run whose desired trajectory reaches a pose the rig cannot hold (the run would
+    stop there); sampled at the reference rate (``reference_period``, else the tension
+    period). A trajectory System with input ports is not a function of time only: skipped."""
+    trajectory = build_block("trajectory", s.trajectory, rig)
+    if trajectory.num_input_ports():
+        return
+    period = s.reference_period or s.tension.period
+    pose = first_unholdable_pose(trajectory, rig, start, s.duration, period)
+    if pose is None:
+        return
+    tag = registration_for("trajectory", s.trajectory).tag
+    fields = _ATTITUDE_FIELDS.get(type(s.trajectory), "trajectory")
+    fail(f"trajectory (!{tag}):", f"{pose.describe()}; the run would stop there. Change "
+         f"{fields}, or give a duration below {pose.time - start:g} s")
 
 
 _RIGS = {}  # (path, mtime_ns, size) -> Rig: a scenario is checked at every layer

@@ -2,6 +2,7 @@
 
 import copy
 import dataclasses
+import math
 import os
 import typing
 from importlib import resources
@@ -370,3 +371,34 @@ def test_the_tension_margin_is_checked_against_the_scenarios_own_rig(tmp_path):
     with pytest.raises(ScenarioError, match=r"s\.yaml'.*wire w3's band .* is \[220, 180\] N, "
                                             r"empty.*at most 100 N"):
         load_scenario(tmp_path / "s.yaml")
+
+
+def test_a_pitch_ramp_stretched_past_minus_90_deg_is_refused_at_the_singular_pose():
+    # beta(t) = pi/30 - pi/45 t reaches -pi/2 at t = 24 s; J is singular there on the seed rig.
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=["duration=60"])
+    message = str(info.value)
+    assert ("trajectory (!PitchRampTrajectory): at t = 24 s the desired pose (position "
+            "[0, 0, 0.42] m, roll-pitch-yaw [0.0, -90.0, 0.0] deg) has a structure matrix J of "
+            "rank < 6" in message and "trajectory.beta_rate" in message
+            and "duration below 24 s" in message and "\n" not in message)
+    assert load_scenario(overrides=["duration=23.9"]).duration == 23.9
+
+
+def test_a_singular_pose_between_two_reference_samples_is_found_at_its_time():
+    from pydrake.math import RollPitchYaw
+
+    from cdpr_drake.rig import load_rig
+
+    # beta(t) = 0.5 t crosses +pi/2 at t = pi s, between samples 0.3 s apart.
+    rig = load_rig()
+    R = RollPitchYaw([0.0, math.pi / 2, 0.0]).ToRotationMatrix().matrix()
+    r = rig.attachments @ R.T + rig.home_position - rig.pulleys   # (m, 3) pulley to attachment
+    u = r / np.linalg.norm(r, axis=1, keepdims=True)
+    J = np.vstack([u.T, np.cross(rig.attachments @ R.T, u).T])
+    s = np.linalg.svd(J, compute_uv=False)
+    assert s[-1] / s[0] < 1e-9                     # singular by the SVD, independently
+    with pytest.raises(ScenarioError, match=r"at t = 3\.142 s .*\[0\.0, 90\.0, 0\.0\] deg\) "
+                                            r"has a structure matrix J of rank < 6"):
+        load_scenario(overrides=["trajectory=!PitchRampTrajectory {beta_start: 0.0, "
+                                 "beta_rate: 0.5}", "reference_period=0.3", "duration=5"])

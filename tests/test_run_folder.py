@@ -236,10 +236,10 @@ def test_hopeless_runs_stop_cleanly_with_a_reason(tmp_path):
     assert not back.complete and back.stats["stopped"] == stopped
     assert not (tmp_path / "blown" / COMPLETE_MARKER).exists()
 
-    slow = load_scenario(overrides=["duration=30.0"])
+    slow = load_scenario(overrides=["duration=20.0"])
     r = simulate(slow, max_wall=0.5)
     assert not r.complete and "max_wall" in r.stats["stopped"]["reason"]
-    assert r.time[-1] < 30.0
+    assert r.time[-1] < 20.0
     with pytest.raises(ValueError, match="max_wall"):
         simulate(slow, max_wall=-1)
 
