@@ -56,7 +56,8 @@ from cdpr_drake.layering import (
 from cdpr_drake.plugins import (
     PluginError, import_plugin, is_file_entry, plugin_module_name, resolve_plugin)
 from cdpr_drake.pose_check import first_unholdable_pose
-from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
+from cdpr_drake.systems.controller import (
+    PdConfig, PdFeedforwardConfig, check_gains_for_rig)
 from cdpr_drake.systems.faults import EncoderFault, MotorFailure, WireBreak
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
 from cdpr_drake.systems.tension_optimizer import (
@@ -327,6 +328,7 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
     if "faults" in document:
         _require_fault_list(document["faults"], where)
     keep_union_members(Scenario, document, base)
+    _require_gain_lists(document, base, where)
     try:
         require_mappings(Scenario, document)
     except ValueError as e:
@@ -344,6 +346,35 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
     if validate:
         validate_scenario(scenario, where=where, consistency=whole)
     return scenario
+
+
+_SERVO_TAGS = ("!PdFeedforwardConfig", "!PdConfig")
+
+
+def _require_gain_lists(document: dict, base: Scenario, where: str) -> None:
+    """Refuse a scalar kp or kd of a built-in servo config (untyped YAML, tags kept), which
+    the typed loader rejects as "'int' object is not iterable": a scenario gives one gain per
+    drive."""
+    controller = document.get("controller")
+    if not (isinstance(controller, dict) and controller.get("_tag") in _SERVO_TAGS):
+        return
+    for name in ("kp", "kd"):
+        value = controller.get(name)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            rig_file = document.get("rig", base.rig)
+            try:
+                m = _rig_of(dataclasses.replace(base, rig=rig_file), _raise_message).num_wires
+            except ScenarioError:
+                m = None
+            count = f" ({m} on {'the seed rig' if not rig_file else 'its rig'})" if m else ""
+            example = ", ".join([f"{value:g}"] * (m or 2)) + ("" if m else ", ...")
+            raise ScenarioError(f"{where}: controller.{name} is {value:g}; a scenario gives "
+                                f"one gain per drive, as a list{count}, e.g. "
+                                f"controller.{name}=[{example}]")
+
+
+def _raise_message(field_name, message):
+    raise ScenarioError(message)
 
 
 _FAULT_FORM = "faults: [!WireBreak {wire: w3, time: 0.5}]"
@@ -533,6 +564,14 @@ def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
              f"margin] is [{low[i]:g}, {high[i]:g}] N, empty, so no tension is admissible "
              f"(rig {s.rig or 'the seed rig'!r}); give a margin of at most {largest:g} N, "
              f"half the narrowest wire's t_max - t_min")
+
+    if isinstance(s.controller, (PdFeedforwardConfig, PdConfig)):
+        tag = type(s.controller).__name__
+        try:
+            check_gains_for_rig(s.controller, rig, label=lambda names: (
+                names.replace("k", "controller.k") + f" (!{tag})"))
+        except ValueError as e:
+            raise ScenarioError(f"{where}: {e}") from None
 
     start = s.simulator_config.start_time
     _check_desired_poses(s, rig, start, fail)

@@ -402,3 +402,60 @@ def test_a_singular_pose_between_two_reference_samples_is_found_at_its_time():
                                             r"has a structure matrix J of rank < 6"):
         load_scenario(overrides=["trajectory=!PitchRampTrajectory {beta_start: 0.0, "
                                  "beta_rate: 0.5}", "reference_period=0.3", "duration=5"])
+
+
+# ---- advice that is true -------------------------------------------------------------------
+
+def _twelve_wire_rig(tmp_path):
+    import importlib.util
+
+    examples = os.path.join(os.path.dirname(DOCS), "examples", "another_rig.py")
+    spec = importlib.util.spec_from_file_location("another_rig", examples)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    path = tmp_path / "twelve.yaml"
+    path.write_text(module.RIG_12_WIRES)
+    return path
+
+
+def test_gains_for_another_number_of_drives_are_refused_at_load_with_advice_that_works(
+        tmp_path):
+    rig = _twelve_wire_rig(tmp_path)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=[f"rig={rig}"])
+    message = str(info.value)
+    assert ("controller.kp and controller.kd (!PdFeedforwardConfig) have 8 and 8 gains, but "
+            "the rig 'twelve_wire_cube' has 12 drives; give a list of 12 gains, one per drive"
+            in message and "scalar" not in message)
+    # The advice, followed, loads.
+    s = load_scenario(overrides=[f"rig={rig}",
+                                 f"controller={{kp: {[20.0] * 12}, kd: {[0.5] * 12}}}"])
+    assert s.controller.kp == [20.0] * 12 and s.controller.kd == [0.5] * 12
+
+
+def test_a_scalar_gain_in_a_scenario_is_refused_naming_the_list_form():
+    from cdpr_drake.scenario import validate_scenario
+    from cdpr_drake.systems.controller import PdFeedforwardConfig
+
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=["controller.kp=5"])
+    message = str(info.value)
+    assert ("controller.kp is 5; a scenario gives one gain per drive, as a list (8 on the "
+            "seed rig), e.g. controller.kp=[5, 5, 5, 5, 5, 5, 5, 5]" in message
+            and "iterable" not in message)
+    with pytest.raises(ScenarioError, match=r"kp is 5\.0; give a list of gains, one per "
+                                            r"drive") as info:
+        validate_scenario(Scenario(controller=PdFeedforwardConfig(kp=5.0)))
+    assert "iterable" not in str(info.value)
+
+
+def test_the_controller_constructor_takes_the_scalar_its_message_offers(tmp_path):
+    from cdpr_drake.rig import load_rig
+    from cdpr_drake.systems.controller import PdFeedforwardController
+
+    rig = load_rig(_twelve_wire_rig(tmp_path))
+    with pytest.raises(ValueError, match=r"kp has 8 entries; give one gain per drive \(12\) "
+                                         r"or a scalar"):
+        PdFeedforwardController(rig, [1.0] * 8, 0.5)
+    controller = PdFeedforwardController(rig, 20.0, 0.5)       # the scalar, as offered
+    assert controller.num_output_ports() == 1

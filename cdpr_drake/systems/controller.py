@@ -230,6 +230,10 @@ def validate_servo_config(config) -> None:
 
     for name in ("kp", "kd"):
         gains = getattr(config, name)
+        if not isinstance(gains, (list, tuple)):
+            raise ValueError(f"{name} is {gains!r}; give a list of gains, one per drive (a "
+                             f"config holds them per drive; the controller's constructor "
+                             f"takes a scalar)")
         if not gains or not all(finite(g) and g >= 0 for g in gains):
             raise ValueError(f"{name} is {gains}; give finite gains >= 0, one per drive")
     if len(config.kp) != len(config.kd):
@@ -242,11 +246,30 @@ def validate_servo_config(config) -> None:
                          f"is unstable)")
 
 
+def check_gains_for_rig(config, rig, *, label=lambda names: names) -> None:
+    """Raise ValueError when a servo config (a valid one) does not give one gain per drive of
+    ``rig``; the scenario loader runs it once the rig is known. The message starts with
+    ``label("kp and kd")`` (the fields that are wrong)."""
+    m = rig.num_wires
+    wrong = [name for name in ("kp", "kd") if len(getattr(config, name)) != m]
+    if not wrong:
+        return
+    sizes = " and ".join(f"{len(getattr(config, name))}" for name in wrong)
+    example = ", ".join(f"{name}: [{', '.join(['%g' % getattr(config, name)[0]] * 2)}, ...]"
+                        for name in ("kp", "kd"))
+    raise ValueError(f"{label(' and '.join(wrong))} {'has' if len(wrong) == 1 else 'have'} {sizes} "
+                     f"gains, but the rig {rig.name!r} has {m} drives; give a list of {m} "
+                     f"gains, one per drive (e.g. controller: {{{example}}} with {m} "
+                     f"entries each)")
+
+
 @register_block("controller", PdFeedforwardConfig, validate=validate_servo_config)
 def build_pd_feedforward(config: PdFeedforwardConfig, rig) -> PdFeedforwardController:
+    check_gains_for_rig(config, rig)
     return PdFeedforwardController(rig, config.kp, config.kd, config.servo_period)
 
 
 @register_block("controller", PdConfig, validate=validate_servo_config)
 def build_pd(config: PdConfig, rig) -> PdController:
+    check_gains_for_rig(config, rig)
     return PdController(rig, config.kp, config.kd, config.servo_period)
