@@ -274,3 +274,18 @@ def test_misuse_raises_instead_of_aborting_the_process():
     assert "discrete state" in done.stdout and "servo_period" in done.stdout
     assert "returned" not in done.stdout and done.returncode != 0
     assert "has_only_continuous_state" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_a_scenario_with_faults_is_refused_naming_faults_not_the_turbulence(capsys, tmp_path):
+    from cdpr_drake.cli import main
+
+    scenario = cd.load_scenario(overrides=["faults=[!WireBreak {wire: w1, time: 0}]"])
+    with pytest.raises(ValueError) as info:
+        linearize_closed_loop(scenario)
+    message = str(info.value)
+    assert ("faults [WireBreak w1 at 0 s] cannot be linearised" in message
+            and "remove faults (--set faults=[])" in message and "turbulence" not in message)
+    assert main(["linearize", "--set", "faults=[!WireBreak {wire: w1, time: 0}]",
+                 "--output", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot be linearised" in err and "turbulence" not in err

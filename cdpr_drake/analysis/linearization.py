@@ -30,7 +30,7 @@ in series with the wires, the stiffness a slowly applied load meets (docs/model.
 
 Anything Drake's ``Linearize`` would abort on (a diagram with discrete state, e.g. a sampled
 servo or turbulence) is refused here with a ValueError naming the block and the fix, before any
-Drake call; :func:`linearize` is Drake's ``Linearize`` with the same checks first.
+Drake call, and so are a scenario's faults (a loop that switches at a time has no one rest point); :func:`linearize` is Drake's ``Linearize`` with the same checks first.
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ from cdpr_drake.diagram import RIG_OUTPUTS, build_diagram
 from cdpr_drake.kinematics import as_rotation_matrix
 from cdpr_drake.rig import Rig, load_rig
 from cdpr_drake.scenario import Scenario
+from cdpr_drake.systems.faults import describe_fault
 from cdpr_drake.systems.reference import MOTION_SIZE, JointSpaceReference
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
 
@@ -332,13 +333,25 @@ def _stateful_leaves(system, context, kind):
     return names
 
 
+def _refuse_faults(scenario, who) -> None:
+    """A fault switches the loop at its time (a discrete flag): no rest point of a smooth
+    loop describes it, before or after."""
+    if scenario.faults:
+        names = ", ".join(describe_fault(f) for f in scenario.faults)
+        raise ValueError(f"{who}: the scenario's faults [{names}] cannot be linearised: each "
+                         f"switches the loop at its time (a discrete event), which no "
+                         f"linearisation about a rest point represents; remove faults "
+                         f"(--set faults=[]) to linearise the healthy loop")
+
+
 def _refuse_non_continuous(diagram, context, who) -> None:
     discrete = _stateful_leaves(diagram, context, "discrete")
     abstract = _stateful_leaves(diagram, context, "abstract")
     if not discrete and not abstract:
         return
     hint = ""
-    if any("wind" in n or "turbulence" in n for n in discrete):
+    leaves = [n.rsplit("::", 1)[-1] for n in discrete]   # not the diagram's "wind_tunnel"
+    if any("wind" in n or "turbulence" in n for n in leaves):
         hint = ("; turbulence is a discrete gust state fed by a random source: set "
                 "wind.turbulence.std=[0, 0, 0] to linearise (the gust is an input, not part "
                 "of the loop's dynamics)")
@@ -497,7 +510,8 @@ def linearize_closed_loop(scenario: Scenario, pose=None, *, rig: Optional[Rig] =
         rig: overrides ``scenario.rig``.
 
     Raises:
-        ValueError: a sampled servo or turbulence (discrete state: the message names the fix),
+        ValueError: faults (they switch the loop at a time: remove them), a sampled servo or
+            turbulence (discrete state: the message names the fix),
             a pose without feasible tensions, a block that does not convert to AutoDiffXd, an
             input left unconnected, a saturated drive or a slack wire at the rest point.
         RuntimeError: no rest point found near the pose (Newton's method does not converge).
@@ -505,6 +519,8 @@ def linearize_closed_loop(scenario: Scenario, pose=None, *, rig: Optional[Rig] =
     if not isinstance(scenario, Scenario):
         raise TypeError(f"linearize_closed_loop needs a Scenario (cdpr_drake.load_scenario()), "
                         f"not a {type(scenario).__name__}")
+    who = "linearize_closed_loop"
+    _refuse_faults(scenario, who)
     if rig is None:
         rig = load_rig(scenario.rig) if scenario.rig else load_rig()
     p_d, R_d = rest_pose(scenario, rig, pose)
@@ -514,7 +530,6 @@ def linearize_closed_loop(scenario: Scenario, pose=None, *, rig: Optional[Rig] =
                           control=lambda s, r: _rest_control(s, r, motion, tension))
     diagram = built.diagram
     context = diagram.CreateDefaultContext()
-    who = "linearize_closed_loop"
     _refuse_non_continuous(diagram, context, who)
     if diagram.num_input_ports():
         names = [diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())]
