@@ -306,3 +306,35 @@ def test_registry_errors_that_point_to_the_fix():
             pickle.dumps(scenario)
     finally:
         unregister_block("controller", ScriptPd)
+
+
+def test_non_finite_tensions_from_a_criterion_block_are_named_with_the_sample_time(
+        clean_registry):
+    from pydrake.systems.framework import FixedInputPortValue  # noqa: F401 -- the port is fixed
+
+    from cdpr_drake.systems.tension_optimizer import TensionOptimizer, TensionOptimizerConfig
+    from cdpr_drake.trajectory import PitchRamp
+
+    @dataclass
+    class NanTensions:
+        pass
+
+    inner = make_tension_solver(RIG, "min_tension")
+
+    class Solver:
+        m = M
+
+        def solve(self, geometry, F, eta, phi, N=None, previous_tensions=None):
+            result = inner.solve(geometry, F, eta, phi, N, previous_tensions)
+            return dataclasses.replace(result, tensions=np.full(M, np.nan))
+
+    cd.register_block("criterion", NanTensions)(lambda c, rig: Solver())
+    block = TensionOptimizer(RIG, TensionOptimizerConfig(criterion=NanTensions()))
+    context = block.CreateDefaultContext()
+    block.get_input_port(0).FixValue(context, PitchRamp(RIG.home_position).motion_vector(0.25))
+    context.SetTime(0.25)
+    with pytest.raises(BlockError) as info:
+        block.initialize_state(context)
+    message = str(info.value)
+    assert ("criterion block !NanTensions returned non-finite tensions" in message
+            and "at t = 0.25 s" in message and "previous_tensions" not in message)

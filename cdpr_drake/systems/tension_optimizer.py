@@ -42,7 +42,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import numerics
-from cdpr_drake.blocks import bind_config_field, build_block, config_union
+from cdpr_drake.blocks import BlockError, bind_config_field, build_block, config_union
 from cdpr_drake.dynamics import inertia_constants
 from cdpr_drake.scalars import float_values, value_of
 from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
@@ -235,6 +235,14 @@ def TensionOptimizer_(T):
             result = self._solver._solve_trusted(*problem.args(),
                                                  prev_T if have_previous else None)
             tensions = result.tensions
+            if not numerics.all_finite(np.asarray(tensions, float)):
+                # Named here: stored, they would fail the next sample as its previous_tensions.
+                tag = type(self._config.criterion).__name__
+                raise BlockError(
+                    f"TensionOptimizer: the criterion block !{tag} returned non-finite "
+                    f"tensions {np.asarray(tensions).tolist()} at t = {time:.6g} s (a tension "
+                    f"sample); its solve() must return finite tensions [N], one per wire, also "
+                    f"when the problem is infeasible (feasible=False)")
             infeasible_count = status[1]
             if not result.feasible:
                 if time != last_time:
