@@ -195,3 +195,14 @@ def test_a_controller_with_its_own_state_is_refused(loops):
     loop = replace(loops["stiffness"], controller_states=1)
     with pytest.raises(ValueError, match="state"):
         servo_spectral_radius(loop, 1e-3)
+
+
+@pytest.mark.parametrize("period", [100.0, 1.0, np.inf])
+def test_a_servo_period_outside_the_analysed_range_is_refused_naming_it(loops, period):
+    with pytest.raises(ValueError) as info:
+        servo_spectral_radius(loops["stiffness"], period)
+    message = str(info.value)
+    assert (f"period is {period!r}" in message and "(0, 0.1] s" in message
+            and "Hz" in message and "LinAlgError" not in type(info.value).__name__)
+    # The slowest period allowed still gives a finite radius (unstable: docs/model.md §9.4).
+    assert 1.0 < servo_spectral_radius(loops["stiffness"], 0.1) < np.inf

@@ -33,7 +33,7 @@ from cdpr_drake.analysis.linearization import LinearizedLoop, linearize_closed_l
 from cdpr_drake.scenario import Scenario, apply_overrides
 
 __all__ = ["servo_spectral_radius", "sampled_loop_matrix", "zero_order_hold",
-           "servo_rate_sweep", "GainMap", "gain_map", "SERVO_RATES"]
+           "servo_rate_sweep", "GainMap", "gain_map", "SERVO_RATES", "MAX_SERVO_PERIOD"]
 
 #: The servo rates of the sweep figure [Hz]: 100 Hz to 10 kHz, log-spaced.
 SERVO_RATES = np.logspace(2.0, 4.0, 61)
@@ -63,13 +63,26 @@ def _loop_of(scenario_or_loop, pose=None, rig=None) -> LinearizedLoop:
     return loop
 
 
+#: The longest servo period analysed [s] (a 10 Hz servo), ten times the slowest rate of the
+#: sweep. On the seed rig the loop held that long is far past the limit (spectral radius ~120
+#: at 0.1 s against 2.7 at 100 Hz, docs/model.md §9.4): a longer hold only says "unstable"
+#: louder, and the open loop's unstable mode (Re lambda ~ 16 /s) makes exp(A T) overflow
+#: past ~40 s (at 100 s the eigenvalue solver met infinities).
+MAX_SERVO_PERIOD = 0.1
+
+_PERIOD_RANGE = (f"give a servo period in (0, {MAX_SERVO_PERIOD:g}] s, i.e. a rate of at "
+                 f"least {1 / MAX_SERVO_PERIOD:g} Hz (1e-3 for 1 kHz; a period, not a rate)")
+
+
 def _period(period) -> float:
     try:
         T = float(period)
     except (TypeError, ValueError):
-        raise ValueError(f"period is {period!r}; give the servo period [s] > 0") from None
-    if not (np.isfinite(T) and T > 0):
-        raise ValueError(f"period is {period!r}; give the servo period [s] > 0 (1e-3 for 1 kHz)")
+        raise ValueError(f"period is {period!r}; {_PERIOD_RANGE}") from None
+    if not (np.isfinite(T) and 0 < T <= MAX_SERVO_PERIOD):
+        raise ValueError(f"period is {period!r}; {_PERIOD_RANGE}: a longer hold is far "
+                         f"past the stability limit (docs/model.md §9.4), and (on the seed rig) "
+                         f"from ~40 s on the held loop's exp(A T) overflows")
     return T
 
 
@@ -78,8 +91,13 @@ def zero_order_hold(A, B, period) -> tuple[np.ndarray, np.ndarray]:
     period [s] (Drake's ``DiscreteTimeApproximation`` of a LinearSystem)."""
     n, k = np.shape(B)
     system = LinearSystem(A, B, np.zeros((0, n)), np.zeros((0, k)))
-    discrete = DiscreteTimeApproximation(system, _period(period))
-    return discrete.A(), discrete.B()
+    T = _period(period)
+    discrete = DiscreteTimeApproximation(system, T)
+    Phi, Gamma = discrete.A(), discrete.B()
+    if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(Gamma))):
+        raise ValueError(f"period is {period!r}: the loop held over it overflows (exp(A T) is "
+                         f"not finite); give a shorter servo period")
+    return Phi, Gamma
 
 
 def _gain(loop, kp_scale, kd_scale) -> np.ndarray:
@@ -113,8 +131,10 @@ def servo_rate_sweep(scenario_or_loop, rates=SERVO_RATES) -> tuple[np.ndarray, n
     """``(rates [Hz], spectral radii)`` of the sampled loop at each servo rate."""
     loop = _loop_of(scenario_or_loop)
     rates = np.asarray(rates, float)
-    if rates.ndim != 1 or not np.all(np.isfinite(rates)) or np.any(rates <= 0):
-        raise ValueError(f"rates are {rates.tolist()}; give servo rates [Hz] > 0")
+    if (rates.ndim != 1 or not np.all(np.isfinite(rates))
+            or np.any(rates < 1 / MAX_SERVO_PERIOD)):
+        raise ValueError(f"rates are {rates.tolist()}; give servo rates [Hz] >= "
+                         f"{1 / MAX_SERVO_PERIOD:g} (periods up to {MAX_SERVO_PERIOD:g} s)")
     radii = np.array([servo_spectral_radius(loop, 1.0 / f) for f in rates])
     return rates, radii
 
