@@ -38,11 +38,14 @@ from dataclasses import dataclass, field
 from importlib import resources
 from typing import Iterable, Optional
 
+import numpy as np
+
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.balance import BalanceConfig
-from cdpr_drake.blocks import BlockError, bind_config_field, config_union, registration_for
+from cdpr_drake.blocks import (
+    BlockError, bind_config_field, build_block, config_union, registration_for)
 from cdpr_drake.bounds import (
     CONFIG_BOUNDS, MAX_LOG_SAMPLES, MAX_WEIGHT_RATIO, SCENARIO_BOUNDS, SLOT_FIELDS, out_of_bounds)
 from cdpr_drake.dense_log import LOG_MODES
@@ -52,7 +55,9 @@ from cdpr_drake.layering import (
     require_mappings)
 from cdpr_drake.plugins import (
     PluginError, import_plugin, is_file_entry, plugin_module_name, resolve_plugin)
-from cdpr_drake.systems.controller import PdConfig, PdFeedforwardConfig
+from cdpr_drake.pose_check import first_unholdable_pose
+from cdpr_drake.systems.controller import (
+    PdConfig, PdFeedforwardConfig, check_gains_for_rig)
 from cdpr_drake.systems.faults import EncoderFault, MotorFailure, WireBreak
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
 from cdpr_drake.systems.tension_optimizer import (
@@ -70,7 +75,8 @@ __all__ = [
     "QuasiSteadyWind", "ConstantWind", "ReplayWind",
     "WireBreak", "MotorFailure", "EncoderFault", "HealthLimits",
     "Scenario", "ScenarioError", "load_scenario", "save_scenario", "scenario_to_yaml",
-    "scenario_from_yaml", "apply_overrides", "validate_scenario", "shipped_scenarios",
+    "scenario_from_yaml", "apply_overrides", "validate_scenario", "check_consistency",
+    "shipped_scenarios",
     "PAPER_SCENARIO",
 ]
 
@@ -232,9 +238,13 @@ def load_scenario(name_or_path: "Optional[str | os.PathLike]" = None, *,
     if isinstance(document, dict) and "name" not in document:
         # A file that names no scenario runs under its own name, not the paper's.
         document["name"] = os.path.splitext(os.path.basename(path))[0]
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    overrides = list(overrides)
     scenario = _layer(copy.deepcopy(defaults) if defaults is not None else Scenario(),
-                      document, where, os.path.dirname(os.path.abspath(path)))
-    return apply_overrides(scenario, overrides)
+                      document, where, os.path.dirname(os.path.abspath(path)),
+                      whole=not overrides)
+    return apply_overrides(scenario, overrides, where=where)
 
 
 def scenario_from_yaml(text: str, defaults: Optional[Scenario] = None, *,
@@ -245,21 +255,30 @@ def scenario_from_yaml(text: str, defaults: Optional[Scenario] = None, *,
                   _parse(text, "scenario"), "scenario", base_dir)
 
 
-def apply_overrides(scenario: Scenario, overrides: Iterable[str]) -> Scenario:
+def apply_overrides(scenario: Scenario, overrides: Iterable[str], *,
+                    where: str = "scenario") -> Scenario:
     """``scenario`` with each ``"key.path=value"`` override layered on top, in order (a copy).
 
     The value is YAML: ``wind.airspeed=20``, ``controller.kp=[1, 1, 1, 1, 1, 1, 1, 1]``,
     ``controller=!PdConfig {}``. A path or value the scenario rejects raises ScenarioError
-    naming the override."""
+    naming the override. The checks that relate fields to each other (a fault's time to the
+    duration, the tension margin to the rig's wires, ...) run once, after the last override,
+    so that ``--set duration=60 --set trajectory.beta_rate=-0.01`` is judged as a whole;
+    their message names ``where`` (the scenario's source) and the overrides."""
     if isinstance(overrides, str):
         overrides = [overrides]
+    overrides = list(overrides)
     for item in overrides:
         try:
             document = override_document(item)
         except OverrideError as e:
             raise ScenarioError(str(e)) from None
         # File names on the command line are relative to where the user stands.
-        scenario = _layer(copy.deepcopy(scenario), document, f"--set {item}", os.getcwd())
+        scenario = _layer(copy.deepcopy(scenario), document, f"--set {item}", os.getcwd(),
+                          whole=False)
+    if overrides:
+        given = ", ".join(f"--set {item}" for item in overrides)
+        check_consistency(scenario, where=f"{where} with {given}")
     return scenario
 
 
@@ -286,9 +305,10 @@ def _parse_file(path: str, where: str):
 
 
 def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
-           validate: bool = True) -> Scenario:
+           validate: bool = True, whole: bool = True) -> Scenario:
     """``document`` (untyped YAML) merged onto ``base``: plugins first, union members kept
-    unless a tag is named, relative file names resolved against ``base_dir``."""
+    unless a tag is named, relative file names resolved against ``base_dir``. ``whole``: also
+    run the checks between fields (False for a layer that more layers follow)."""
     if not isinstance(document, dict):
         raise ScenarioError(f"{where}: the document is a {type(document).__name__}; a scenario "
                             f"is a mapping of field names (name:, duration:, controller:, ...)")
@@ -305,7 +325,10 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
             except PluginError as e:
                 raise ScenarioError(str(e)) from e
         document["plugins"] = base.plugins + [e for e in resolved if e not in base.plugins]
+    if "faults" in document:
+        _require_fault_list(document["faults"], where)
     keep_union_members(Scenario, document, base)
+    _require_gain_lists(document, base, where)
     try:
         require_mappings(Scenario, document)
     except ValueError as e:
@@ -321,8 +344,72 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
     if base_dir is not None:
         _resolve_relative_paths(scenario, document, base_dir)
     if validate:
-        validate_scenario(scenario, where=where)
+        validate_scenario(scenario, where=where, consistency=whole)
     return scenario
+
+
+_SERVO_TAGS = ("!PdFeedforwardConfig", "!PdConfig")
+
+
+def _require_gain_lists(document: dict, base: Scenario, where: str) -> None:
+    """Refuse a scalar kp or kd of a built-in servo config (untyped YAML, tags kept), which
+    the typed loader rejects as "'int' object is not iterable": a scenario gives one gain per
+    drive."""
+    controller = document.get("controller")
+    if not (isinstance(controller, dict) and controller.get("_tag") in _SERVO_TAGS):
+        return
+    for name in ("kp", "kd"):
+        value = controller.get(name)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            rig_file = document.get("rig", base.rig)
+            try:
+                m = _rig_of(dataclasses.replace(base, rig=rig_file), _raise_message).num_wires
+            except ScenarioError:
+                m = None
+            count = f" ({m} on {'the seed rig' if not rig_file else 'its rig'})" if m else ""
+            example = ", ".join([f"{value:g}"] * (m or 2)) + ("" if m else ", ...")
+            raise ScenarioError(f"{where}: controller.{name} is {value:g}; a scenario gives "
+                                f"one gain per drive, as a list{count}, e.g. "
+                                f"controller.{name}=[{example}]")
+
+
+def _raise_message(field_name, message):
+    raise ScenarioError(message)
+
+
+_FAULT_FORM = "faults: [!WireBreak {wire: w3, time: 0.5}]"
+
+
+def _require_fault_list(value, where: str) -> None:
+    """Refuse a ``faults`` value (untyped YAML) that is not a list of tagged fault configs.
+
+    pydrake's typed loader does not: it reads a mapping's keys, a string or a bare tagged
+    mapping as list items, each into the Union's first member, so ``faults: {w2: 3.0}`` broke
+    wire w2 at t = 0. Requiring the tag on every entry keeps ``[w3]`` and ``[{w1: 1}]`` from
+    becoming WireBreaks too."""
+    if not isinstance(value, list):
+        raise ScenarioError(f"{where}: faults is {_shown(value)}; give a list of tagged "
+                            f"faults, e.g. {_FAULT_FORM} (faults: [] for none)")
+    for k, item in enumerate(value):
+        if not (isinstance(item, dict) and "_tag" in item):
+            raise ScenarioError(f"{where}: faults[{k}] is {_shown(item)}; each fault is a "
+                                f"tagged mapping (!WireBreak, !MotorFailure, !EncoderFault, "
+                                f"...), e.g. {_FAULT_FORM}")
+
+
+def _shown(value) -> str:
+    """``value`` (untyped YAML) as one line of YAML flow text, its tags written."""
+    if isinstance(value, dict):
+        tag = value.get("_tag")
+        body = ", ".join(f"{k}: {_shown(v)}" for k, v in value.items() if k != "_tag")
+        return (f"{tag} " if tag else "") + "{" + body + "}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_shown(v) for v in value) + "]"
+    if value is None:
+        return "null"
+    if isinstance(value, str):
+        return value if value.strip() and value.strip() == value else repr(value)
+    return str(value)
 
 
 def _resolve_relative_paths(scenario: Scenario, document: dict, folder: str) -> None:
@@ -371,11 +458,13 @@ _BLOCK_FIELDS = (("trajectory", "trajectory"), ("wind", "wind"),
                  ("balance.estimator", "estimator"))
 
 
-def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
+def validate_scenario(s: Scenario, where: str = "scenario", *,
+                      consistency: bool = True) -> Scenario:
     """Check values the dataclass types cannot; raise ScenarioError naming the field.
 
     Each block's config is checked by the ``validate`` function it was registered with.
     Rig-dependent sizes (one gain per drive) are checked when the blocks are built.
+    ``consistency``: also run :func:`check_consistency` (the checks between fields).
     """
     def fail(field_name, message):
         raise ScenarioError(f"{where}: {field_name} {message}")
@@ -449,7 +538,101 @@ def validate_scenario(s: Scenario, where: str = "scenario") -> Scenario:
         if not (finite(getattr(sc, name)) and getattr(sc, name) > 0):
             fail(f"simulator_config.{name}", f"is {getattr(sc, name)}; give a positive number")
     _check_bounds(s, fail)
+    if consistency:
+        check_consistency(s, where)
     return s
+
+
+def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
+    """The checks of a field against others (a field-by-field valid ``s``) and against its
+    rig: the rig loads; ``tension.bound_margin`` leaves every wire a non-empty band
+    [t_min + margin, t_max - margin]; the rig can hold every desired pose of the run
+    (:mod:`cdpr_drake.pose_check`, sampled every ``reference_period``); every fault switches
+    on within the run. Raises ScenarioError naming the fields."""
+    def fail(field_name, message):
+        raise ScenarioError(f"{where}: {field_name} {message}")
+
+    rig = _rig_of(s, fail)
+    margin = s.tension.bound_margin
+    low, high = rig.t_min + margin, rig.t_max - margin
+    empty = np.flatnonzero(low > high)
+    if empty.size:
+        i = empty[0]
+        largest = float(np.min(rig.t_max - rig.t_min)) / 2
+        fail("tension.bound_margin",
+             f"is {margin:g} N: wire {rig.wire_names[i]}'s band [t_min + margin, t_max - "
+             f"margin] is [{low[i]:g}, {high[i]:g}] N, empty, so no tension is admissible "
+             f"(rig {s.rig or 'the seed rig'!r}); give a margin of at most {largest:g} N, "
+             f"half the narrowest wire's t_max - t_min")
+
+    if isinstance(s.controller, (PdFeedforwardConfig, PdConfig)):
+        tag = type(s.controller).__name__
+        try:
+            check_gains_for_rig(s.controller, rig, label=lambda names: (
+                names.replace("k", "controller.k") + f" (!{tag})"))
+        except ValueError as e:
+            raise ScenarioError(f"{where}: {e}") from None
+
+    start = s.simulator_config.start_time
+    _check_desired_poses(s, rig, start, fail)
+    end = start + s.duration
+    for k, config in enumerate(s.faults):
+        time = getattr(config, "time", None)
+        if isinstance(time, (int, float)) and time > end:
+            fail(f"faults[{k}] (!{type(config).__name__}):",
+                 f"time is {time:g} s, after the run's end at {end:g} s (simulator_config."
+                 f"start_time {start:g} s + duration {s.duration:g} s), so it would never "
+                 f"happen; give a time within the run or a longer duration")
+    return s
+
+
+#: The trajectory fields that set the desired attitude, by config type.
+_ATTITUDE_FIELDS = {PitchRampTrajectory: "trajectory.beta_start or trajectory.beta_rate",
+                    SplineTrajectory: "trajectory.rpy or trajectory.positions"}
+
+
+def _check_desired_poses(s: Scenario, rig, start: float, fail) -> None:
+    """Refuse a run whose desired trajectory reaches a pose the rig cannot hold (the run would
+    stop there); sampled at the reference rate (``reference_period``, else the tension
+    period). A trajectory System with input ports is not a function of time only: skipped."""
+    trajectory = build_block("trajectory", s.trajectory, rig)
+    if trajectory.num_input_ports():
+        return
+    period = s.reference_period or s.tension.period
+    pose = first_unholdable_pose(trajectory, rig, start, s.duration, period)
+    if pose is None:
+        return
+    tag = registration_for("trajectory", s.trajectory).tag
+    fields = _ATTITUDE_FIELDS.get(type(s.trajectory), "trajectory")
+    fail(f"trajectory (!{tag}):", f"{pose.describe()}; the run would stop there. Change "
+         f"{fields}, or give a duration below {pose.time - start:g} s")
+
+
+_RIGS = {}  # (path, mtime_ns, size) -> Rig: a scenario is checked at every layer
+
+
+def _rig_of(s: Scenario, fail):
+    """The scenario's rig (loaded once per file version); a rig that does not load fails
+    naming ``rig``."""
+    from cdpr_drake.rig import RigError, load_rig
+
+    try:
+        if not s.rig:
+            key = ("",)
+        else:
+            info = os.stat(s.rig)
+            key = (os.path.abspath(s.rig), info.st_mtime_ns, info.st_size)
+    except (OSError, TypeError, ValueError):
+        key = None  # load_rig names the problem
+    if key is None or key not in _RIGS:
+        try:
+            rig = load_rig(s.rig) if s.rig else load_rig()
+        except RigError as e:
+            fail("rig", f"is {s.rig!r}, which does not load: {e}")
+        if key is None:
+            return rig
+        _RIGS[key] = rig
+    return _RIGS[key]
 
 
 def _field(owner, dotted: str):

@@ -2,6 +2,7 @@
 
 import copy
 import dataclasses
+import math
 import os
 import typing
 from importlib import resources
@@ -271,3 +272,190 @@ def test_docs_input_bounds_is_the_table_of_the_code():
         text = f.read()
     start = text.index("<!-- bounds:start -->\n") + len("<!-- bounds:start -->\n")
     assert text[start:text.index("<!-- bounds:end -->")] == bounds.markdown_tables()
+
+
+# ---- faults: must be a list of tagged fault configs ----------------------------------------
+
+#: (YAML text of the faults value, what the message shows as given)
+NOT_A_FAULT_LIST = [
+    ("{w2: 3.0}", "faults is {w2: 3.0}"),
+    ("[w3]", "faults[0] is w3"),
+    ("!MotorFailure {drive: w1, time: 0.5}", "faults is !MotorFailure {drive: w1, time: 0.5}"),
+    ("[{wire: w1, time: 0.5}]", "faults[0] is {wire: w1, time: 0.5}"),
+    ("w1", "faults is w1"),
+]
+FAULT_FORM = "faults: [!WireBreak {wire: w3, time: 0.5}]"
+
+
+def _refused_fault_value(message, given):
+    assert given in message and FAULT_FORM in message and "\n" not in message
+
+
+@pytest.mark.parametrize("value, given", NOT_A_FAULT_LIST, ids=[v for v, _ in NOT_A_FAULT_LIST])
+def test_a_faults_value_that_is_not_a_list_of_tagged_faults_is_refused(tmp_path, value, given):
+    path = tmp_path / "s.yaml"
+    path.write_text(f"duration: 1.0\nfaults: {value}\n")
+    with pytest.raises(ScenarioError) as from_file:
+        load_scenario(path)
+    _refused_fault_value(str(from_file.value), given)
+    assert "s.yaml" in str(from_file.value)
+    with pytest.raises(ScenarioError) as from_set:
+        load_scenario(overrides=[f"faults={value}"])
+    _refused_fault_value(str(from_set.value), given)
+    assert "--set faults=" in str(from_set.value)
+
+
+def test_a_faults_value_that_is_not_a_list_is_refused_in_a_sweep_file(tmp_path):
+    from cdpr_drake.sweep import SweepError, load_sweep, sweep_runs
+
+    path = tmp_path / "sweep.yaml"
+    path.write_text("base: paper_section6\ngrid:\n  faults: [{w1: 1}]\n")
+    with pytest.raises(SweepError) as info:
+        sweep_runs(load_sweep(str(path)))
+    _refused_fault_value(str(info.value), "faults is {w1: 1}")
+
+
+def test_the_cli_refuses_a_faults_mapping_before_simulating(tmp_path, capsys):
+    from cdpr_drake.cli import main
+
+    code = main(["simulate", "--set", "faults={w2: 3.0}", "--set", "duration=0.2",
+                 "--output", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2
+    _refused_fault_value(err.strip().splitlines()[-1], "faults is {w2: 3.0}")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_list_of_tagged_faults_and_an_empty_list_still_load():
+    from cdpr_drake.systems.faults import MotorFailure, WireBreak
+
+    s = load_scenario(overrides=["faults=[!WireBreak {wire: w3, time: 0.5}, "
+                                 "!MotorFailure {drive: w1, time: 1.0}]"])
+    assert s.faults == [WireBreak("w3", 0.5), MotorFailure("w1", 1.0)]
+    assert load_scenario(overrides=["faults=[]"]).faults == []
+
+
+# ---- values that only make sense against the rest of the scenario --------------------------
+
+def test_a_fault_after_the_end_of_the_run_is_refused_naming_it_and_the_duration():
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=["duration=2.0",
+                                 "faults=[!WireBreak {wire: w1, time: 0.5}, "
+                                 "!MotorFailure {drive: w3, time: 2.5}]"])
+    message = str(info.value)
+    assert ("faults[1] (!MotorFailure): time is 2.5 s, after the run's end at "
+            "2 s" in message and "duration" in message and "\n" not in message)
+    # Within the run (the end included) it loads; a later start time moves the end.
+    assert load_scenario(overrides=["duration=2.0",
+                                    "faults=[!MotorFailure {drive: w3, time: 2.0}]"]).faults
+    assert load_scenario(overrides=["duration=2.0", "simulator_config.start_time=1.0",
+                                    "faults=[!MotorFailure {drive: w3, time: 2.5}]"]).faults
+
+
+def test_a_tension_margin_that_empties_a_wires_band_is_refused_with_the_largest_allowed():
+    # The seed rig's wires: t_min 10 N, t_max 1200 N; a margin of 700 N leaves [710, 500] N.
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=["tension.bound_margin=700"])
+    message = str(info.value)
+    assert ("tension.bound_margin is 700 N: wire w1's band [t_min + margin, t_max - margin] "
+            "is [710, 500] N, empty" in message and "at most 595 N" in message
+            and "\n" not in message)
+    assert load_scenario(overrides=["tension.bound_margin=595"]).tension.bound_margin == 595
+
+
+def test_the_tension_margin_is_checked_against_the_scenarios_own_rig(tmp_path):
+    rig = copy.deepcopy(SEED)
+    rig["wires"][2]["wire"] = {"t_min": 100.0, "t_max": 300.0}
+    (tmp_path / "narrow.yaml").write_text(yaml.safe_dump(rig, sort_keys=False))
+    (tmp_path / "s.yaml").write_text("rig: narrow.yaml\ntension: {bound_margin: 120}\n")
+    with pytest.raises(ScenarioError, match=r"s\.yaml'.*wire w3's band .* is \[220, 180\] N, "
+                                            r"empty.*at most 100 N"):
+        load_scenario(tmp_path / "s.yaml")
+
+
+def test_a_pitch_ramp_stretched_past_minus_90_deg_is_refused_at_the_singular_pose():
+    # beta(t) = pi/30 - pi/45 t reaches -pi/2 at t = 24 s; J is singular there on the seed rig.
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=["duration=60"])
+    message = str(info.value)
+    assert ("trajectory (!PitchRampTrajectory): at t = 24 s the desired pose (position "
+            "[0, 0, 0.42] m, roll-pitch-yaw [0.0, -90.0, 0.0] deg) has a structure matrix J of "
+            "rank < 6" in message and "trajectory.beta_rate" in message
+            and "duration below 24 s" in message and "\n" not in message)
+    assert load_scenario(overrides=["duration=23.9"]).duration == 23.9
+
+
+def test_a_singular_pose_between_two_reference_samples_is_found_at_its_time():
+    from pydrake.math import RollPitchYaw
+
+    from cdpr_drake.rig import load_rig
+
+    # beta(t) = 0.5 t crosses +pi/2 at t = pi s, between samples 0.3 s apart.
+    rig = load_rig()
+    R = RollPitchYaw([0.0, math.pi / 2, 0.0]).ToRotationMatrix().matrix()
+    r = rig.attachments @ R.T + rig.home_position - rig.pulleys   # (m, 3) pulley to attachment
+    u = r / np.linalg.norm(r, axis=1, keepdims=True)
+    J = np.vstack([u.T, np.cross(rig.attachments @ R.T, u).T])
+    s = np.linalg.svd(J, compute_uv=False)
+    assert s[-1] / s[0] < 1e-9                     # singular by the SVD, independently
+    with pytest.raises(ScenarioError, match=r"at t = 3\.142 s .*\[0\.0, 90\.0, 0\.0\] deg\) "
+                                            r"has a structure matrix J of rank < 6"):
+        load_scenario(overrides=["trajectory=!PitchRampTrajectory {beta_start: 0.0, "
+                                 "beta_rate: 0.5}", "reference_period=0.3", "duration=5"])
+
+
+# ---- advice that is true -------------------------------------------------------------------
+
+def _twelve_wire_rig(tmp_path):
+    import importlib.util
+
+    examples = os.path.join(os.path.dirname(DOCS), "examples", "another_rig.py")
+    spec = importlib.util.spec_from_file_location("another_rig", examples)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    path = tmp_path / "twelve.yaml"
+    path.write_text(module.RIG_12_WIRES)
+    return path
+
+
+def test_gains_for_another_number_of_drives_are_refused_at_load_with_advice_that_works(
+        tmp_path):
+    rig = _twelve_wire_rig(tmp_path)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=[f"rig={rig}"])
+    message = str(info.value)
+    assert ("controller.kp and controller.kd (!PdFeedforwardConfig) have 8 and 8 gains, but "
+            "the rig 'twelve_wire_cube' has 12 drives; give a list of 12 gains, one per drive"
+            in message and "scalar" not in message)
+    # The advice, followed, loads.
+    s = load_scenario(overrides=[f"rig={rig}",
+                                 f"controller={{kp: {[20.0] * 12}, kd: {[0.5] * 12}}}"])
+    assert s.controller.kp == [20.0] * 12 and s.controller.kd == [0.5] * 12
+
+
+def test_a_scalar_gain_in_a_scenario_is_refused_naming_the_list_form():
+    from cdpr_drake.scenario import validate_scenario
+    from cdpr_drake.systems.controller import PdFeedforwardConfig
+
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=["controller.kp=5"])
+    message = str(info.value)
+    assert ("controller.kp is 5; a scenario gives one gain per drive, as a list (8 on the "
+            "seed rig), e.g. controller.kp=[5, 5, 5, 5, 5, 5, 5, 5]" in message
+            and "iterable" not in message)
+    with pytest.raises(ScenarioError, match=r"kp is 5\.0; give a list of gains, one per "
+                                            r"drive") as info:
+        validate_scenario(Scenario(controller=PdFeedforwardConfig(kp=5.0)))
+    assert "iterable" not in str(info.value)
+
+
+def test_the_controller_constructor_takes_the_scalar_its_message_offers(tmp_path):
+    from cdpr_drake.rig import load_rig
+    from cdpr_drake.systems.controller import PdFeedforwardController
+
+    rig = load_rig(_twelve_wire_rig(tmp_path))
+    with pytest.raises(ValueError, match=r"kp has 8 entries; give one gain per drive \(12\) "
+                                         r"or a scalar"):
+        PdFeedforwardController(rig, [1.0] * 8, 0.5)
+    controller = PdFeedforwardController(rig, 20.0, 0.5)       # the scalar, as offered
+    assert controller.num_output_ports() == 1
