@@ -51,12 +51,13 @@ loop of :mod:`cdpr_drake.numerics` (``null_space_and_feasibility_of_poses``: a C
 factor of J J^T, the projector's diagonal and pivot columns, the 2-D elimination), so
 :func:`analyze_poses` makes one pass over each chunk per stage, without numpy temporaries.
 ``cdpr-drake bench`` reports its poses per second (N = 1e5). Memory: about 0.7 kB per pose
-with ``keep_structure`` (J and the null bases), ``chunk`` poses of scratch without.
+with ``keep_structure`` (the null bases; J, 0.4 kB more, when it is read), ``chunk`` poses
+of scratch without.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
@@ -267,12 +268,12 @@ def _structure(geometry_or_J):
 
 
 def _null_space_pass(J, F=None, eta=None, phi=None, feasibility_tol=1e-9, decide=False,
-                     out=None, geometry_rows=None, J_out=None):
+                     out=None, geometry_rows=None):
     """The compiled pass over poses (:func:`cdpr_drake.numerics.null_space_and_feasibility_of_poses`):
     (T_bar (N, m), basis (N, m, k), feasible (N,), witness tensions (N, m), tol (N,)), written
     into ``out`` (those five arrays) when given. J is read from ``geometry_rows`` (N,
-    WIRE_GEOMETRY_ROWS, m) when given (then ``J`` is None) and copied into ``J_out`` (N, 6, m)
-    when that is given. Raises ValueError naming the singular poses (rank J < 6)."""
+    WIRE_GEOMETRY_ROWS, m) when given (then ``J`` is None). Raises ValueError naming the
+    singular poses (rank J < 6)."""
     if geometry_rows is None:
         source, first_row = np.ascontiguousarray(J, dtype=float), 0
     else:
@@ -286,8 +287,7 @@ def _null_space_pass(J, F=None, eta=None, phi=None, feasibility_tol=1e-9, decide
         out = (np.empty((n, m)), np.empty((n, m, max(k, 0))), np.zeros(n, dtype=bool),
                np.full((n, m), np.nan), np.empty(n))
     bad = numerics.null_space_and_feasibility_of_poses(
-        source, first_row, F, eta, phi, float(feasibility_tol), bool(decide and k == 2), *out,
-        np.empty((0, 6, m)) if J_out is None else J_out)
+        source, first_row, F, eta, phi, float(feasibility_tol), bool(decide and k == 2), *out)
     if bad:
         # The scalar functions' test (numerics.structure_is_singular), pose by pose.
         rows = np.flatnonzero(np.isnan(out[0][:, 0]))
@@ -555,7 +555,9 @@ class PoseBatchAnalysis:
     """:func:`analyze_poses` output for N poses (m wires, k = m - 6).
 
     Attributes:
-        lengths (N, m) [m]; J (N, 6, m) (None with ``keep_structure=False``);
+        lengths (N, m) [m]; J (N, 6, m), formed from the poses when first read (the pass
+        computes every J but does not keep them: 48 doubles per pose for m = 8; None with
+        ``keep_structure=False``);
         null_basis (N, m, k) orthonormal (None with ``keep_structure=False``);
         wrench (N, 6) the F used; min_norm_tensions (N, m) T_bar = -J^+ F [N];
         feasible (N,) bool; feasible_tensions (N, m) a feasible T (NaN if infeasible);
@@ -566,7 +568,6 @@ class PoseBatchAnalysis:
     """
 
     lengths: np.ndarray
-    J: Optional[np.ndarray]
     null_basis: Optional[np.ndarray]
     wrench: np.ndarray
     min_norm_tensions: np.ndarray
@@ -576,9 +577,29 @@ class PoseBatchAnalysis:
     stiffness_diagonal: np.ndarray
     k_beta_beta: np.ndarray
     feasibility_method: str
+    #: (rig, positions, rotations) that J is formed from, or None (keep_structure=False).
+    poses: Optional[tuple] = field(default=None, repr=False, compare=False)
 
     def __len__(self):
         return self.lengths.shape[0]
+
+    @property
+    def J(self) -> Optional[np.ndarray]:
+        """(N, 6, m) structure matrices, formed once from the poses when first read."""
+        if self.poses is None:
+            return None
+        if "_J" not in self.__dict__:
+            rig, p, R = self.poses
+            J = np.empty((p.shape[0], 6, rig.num_wires))
+            for s in range(0, p.shape[0], _J_CHUNK):
+                e = min(p.shape[0], s + _J_CHUNK)
+                J[s:e] = wire_geometry_batch(rig, p[s:e], R[s:e]).J
+            object.__setattr__(self, "_J", J)      # a cache: the result stays immutable
+        return self.__dict__["_J"]
+
+
+#: Poses per geometry pass when PoseBatchAnalysis.J is formed (bounds its scratch).
+_J_CHUNK = 20000
 
 
 def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=None,
@@ -594,8 +615,8 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
             witness; NaN stiffness where infeasible) or an (N, m) / (m,) array [N].
         chunk: poses per vectorised chunk (bounds the temporary memory: about
             3 kB per pose).
-        keep_structure: keep J and the null bases in the result (N * 64 doubles for
-            m = 8); False keeps only the per-pose summaries.
+        keep_structure: keep the null bases (N * 16 doubles for m = 8) and the poses J is
+            formed from when it is first read; False keeps only the per-pose summaries.
     """
     _check_rig(rig)
     p = as_positions(positions)
@@ -623,10 +644,10 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
     # The tensions K is evaluated with: T_bar itself by default (no copy).
     used = T_bar if given_t is None and stiffness_tensions == "min_norm" else np.empty((n, m))
     feasible, tolerance, Kd = np.zeros(n, dtype=bool), np.empty(n), np.empty((n, 6))
-    # One chunk's geometry rows are reused; the compiled pass reads J in them and copies it
-    # out for every pose with keep_structure.
+    # One chunk's geometry rows are reused; the compiled pass reads J in them. J is not kept:
+    # writing 48 fresh doubles per pose costs more than the pass (first-touch page faults),
+    # and PoseBatchAnalysis.J forms it again when it is read.
     rows = np.empty((chunk, formulas.WIRE_GEOMETRY_ROWS, m))
-    J_all = np.empty((n, 6, m)) if keep_structure else None
     N_all = np.empty((n if keep_structure else chunk, m, k))
     eta_all, phi_all = np.ascontiguousarray(eta_all), np.ascontiguousarray(phi_all)
     R = np.ascontiguousarray(R)
@@ -648,7 +669,7 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
         Nb = N_all[here]
         _null_space_pass(None, F, eta_all[s:e], phi_all[s:e], decide=True,
                          out=(T_bar[s:e], Nb, feasible[s:e], witness[s:e], tolerance[s:e]),
-                         geometry_rows=g, J_out=J_all[here] if keep_structure else None)
+                         geometry_rows=g)
         if k != 2:
             feas = feasibility_batch(rig, g[:, J_ROW:J_ROW + 6], F, eta_all[s:e], phi_all[s:e],
                                      null_basis=Nb, T_bar=T_bar[s:e])
@@ -663,5 +684,6 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
     if given_t is None and stiffness_tensions == "feasible":
         Kd[~feasible] = np.nan
         used = witness
-    return PoseBatchAnalysis(lengths, J_all, N_all, wrench, T_bar, feasible, witness, used,
-                             Kd, Kd[:, 4].copy(), method)
+    return PoseBatchAnalysis(lengths, N_all, wrench, T_bar, feasible, witness, used, Kd,
+                             Kd[:, 4].copy(), method,
+                             poses=(rig, p.copy(), R.copy()) if keep_structure else None)

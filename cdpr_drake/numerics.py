@@ -534,10 +534,9 @@ def feasible_2d_of_problems(a, b, lo, hi, feasible, lam):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def null_space_and_feasibility_of_poses(rows, first_row, F, eta, phi, feasibility_tol, decide,
-                                        T_bar, basis, feasible, tensions, tolerance, J_out):
+                                        T_bar, basis, feasible, tensions, tolerance):
     """Per pose n, in parallel, with J = rows[n, first_row:first_row + 6] (rows (N, >= 6, m): J
-    itself with first_row 0, or the wire geometry rows) copied into J_out[n] when J_out has N
-    rows (pass an empty (0, 6, m) array otherwise): :func:`null_space_of_pose`
+    itself with first_row 0, or the wire geometry rows): :func:`null_space_of_pose`
     (T_bar (N, m), basis (N, m, k)) and,
     when ``decide`` (k == 2), the tension feasibility eta - tol <= T_bar + N lam <= phi + tol
     (:func:`feasible_2d` on the rows of N) with tol = feasibility_tol * max(1, |eta|, |phi|,
@@ -545,7 +544,6 @@ def null_space_and_feasibility_of_poses(rows, first_row, F, eta, phi, feasibilit
     infeasible, and tol into tolerance (N,). F (N, 6), eta, phi (N, m). Returns the number of
     singular poses (their T_bar and basis rows are NaN)."""
     n_poses, _, m = rows.shape
-    copy_out = J_out.shape[0] == n_poses
     n_blocks = (n_poses + POSE_BLOCK - 1) // POSE_BLOCK
     bad = 0
     for block in prange(n_blocks):
@@ -556,8 +554,6 @@ def null_space_and_feasibility_of_poses(rows, first_row, F, eta, phi, feasibilit
         lam = np.empty(2)
         for n in range(block * POSE_BLOCK, min(n_poses, (block + 1) * POSE_BLOCK)):
             J = rows[n, first_row:first_row + 6]
-            if copy_out:
-                J_out[n, :, :] = J
             if not null_space_of_pose(J, F[n], T_bar[n], basis[n], G, K, d, y):
                 bad += 1
                 T_bar[n, :] = np.nan

@@ -286,3 +286,15 @@ def test_a_singular_pose_is_named_by_the_compiled_pass():
         batch.null_space_batch(J)
     with pytest.raises(ValueError, match=r"rank < 6 at pose\(s\) \[1\]"):
         batch.feasibility_batch(RIG, J, np.zeros(6))
+
+
+def test_the_structure_matrices_are_formed_from_a_copy_of_the_poses():
+    # J is formed when first read; changing the caller's arrays afterwards changes nothing.
+    p, rpy = _poses(30, 21, spread=0.04, angles=0.2)
+    R = batch.rotations_from_rpy(rpy)
+    a = batch.analyze_poses(RIG, p, R)
+    expected = np.array([wire_geometry(RIG, p[i], R[i]).J for i in range(30)])
+    p += 0.1
+    R[:] = np.eye(3)
+    np.testing.assert_array_equal(a.J, expected)
+    assert a.J is a.J                                  # formed once
