@@ -223,11 +223,13 @@ def _scenario_path(name_or_path) -> str:
 
 
 def load_scenario(name_or_path: "Optional[str | os.PathLike]" = None, *,
-                  defaults: Optional[Scenario] = None, overrides: Iterable[str] = ()
-                  ) -> Scenario:
+                  defaults: Optional[Scenario] = None, overrides: Iterable[str] = (),
+                  consistency: bool = True) -> Scenario:
     """The scenario of a YAML file, or of a shipped scenario by name (default: the paper's
     Section 6, ``"paper_section6"``), layered onto ``defaults`` (default ``Scenario()``, the
     paper's values), then the ``overrides`` (``"key.path=value"`` strings, YAML values) on top.
+    ``consistency=False`` leaves out :func:`check_consistency` (the checks that relate fields
+    to each other), for a layer that more layers will complete (a sweep's base).
 
     The file's ``plugins`` are imported before the rest of it is read; file names in it
     (``rig``, plugins, a ReplayWind's ``csv_path``) are relative to the file.
@@ -243,20 +245,21 @@ def load_scenario(name_or_path: "Optional[str | os.PathLike]" = None, *,
     overrides = list(overrides)
     scenario = _layer(copy.deepcopy(defaults) if defaults is not None else Scenario(),
                       document, where, os.path.dirname(os.path.abspath(path)),
-                      whole=not overrides)
-    return apply_overrides(scenario, overrides, where=where)
+                      whole=consistency and not overrides)
+    return apply_overrides(scenario, overrides, where=where, consistency=consistency)
 
 
 def scenario_from_yaml(text: str, defaults: Optional[Scenario] = None, *,
-                       base_dir: Optional[str] = None) -> Scenario:
-    """Parse a scenario from a YAML string (same rules as :func:`load_scenario`; relative file
-    names are relative to ``base_dir``, default the working directory)."""
+                       base_dir: Optional[str] = None, consistency: bool = True) -> Scenario:
+    """Parse a scenario from a YAML string (same rules as :func:`load_scenario`, and its
+    ``consistency``; relative file names are relative to ``base_dir``, default the working
+    directory)."""
     return _layer(copy.deepcopy(defaults) if defaults is not None else Scenario(),
-                  _parse(text, "scenario"), "scenario", base_dir)
+                  _parse(text, "scenario"), "scenario", base_dir, whole=consistency)
 
 
 def apply_overrides(scenario: Scenario, overrides: Iterable[str], *,
-                    where: str = "scenario") -> Scenario:
+                    where: str = "scenario", consistency: bool = True) -> Scenario:
     """``scenario`` with each ``"key.path=value"`` override layered on top, in order (a copy).
 
     The value is YAML: ``wind.airspeed=20``, ``controller.kp=[1, 1, 1, 1, 1, 1, 1, 1]``,
@@ -276,7 +279,7 @@ def apply_overrides(scenario: Scenario, overrides: Iterable[str], *,
         # File names on the command line are relative to where the user stands.
         scenario = _layer(copy.deepcopy(scenario), document, f"--set {item}", os.getcwd(),
                           whole=False)
-    if overrides:
+    if overrides and consistency:
         given = ", ".join(f"--set {item}" for item in overrides)
         check_consistency(scenario, where=f"{where} with {given}")
     return scenario

@@ -195,16 +195,17 @@ def _load_base(base, overrides, source, base_dir):
             if isinstance(base, str) and base_dir and not os.path.isabs(base) and \
                     os.path.isfile(os.path.join(base_dir, base)):
                 name = os.path.join(base_dir, base)
-            return load_scenario(name, overrides=overrides)
+            return load_scenario(name, overrides=overrides, consistency=False)
         if isinstance(base, Scenario):
             from cdpr_drake.scenario import apply_overrides
 
-            return apply_overrides(base, overrides)
+            return apply_overrides(base, overrides, consistency=False)
         if isinstance(base, dict):
-            scenario = scenario_from_yaml(dump_document(base), base_dir=base_dir)
+            scenario = scenario_from_yaml(dump_document(base), base_dir=base_dir,
+                                          consistency=False)
             from cdpr_drake.scenario import apply_overrides
 
-            return apply_overrides(scenario, overrides)
+            return apply_overrides(scenario, overrides, consistency=False)
     except ScenarioError as e:
         raise SweepError(f"{source}: base: {e}") from None
     raise SweepError(f"{source}: base is a {type(base).__name__}; give a shipped scenario name, "
@@ -312,7 +313,9 @@ def _layered(base, values: dict, where: str):
     if not values:
         return copy.deepcopy(base)
     try:
-        return scenario_from_yaml(dump_document(_nested(values)), defaults=base)
+        # The checks between fields wait for the last layer (sweep_runs).
+        return scenario_from_yaml(dump_document(_nested(values)), defaults=base,
+                                  consistency=False)
     except ScenarioError as e:
         raise SweepError(f"{where}: {e}") from None
 
@@ -321,7 +324,7 @@ def sweep_runs(spec) -> list:
     """Every :class:`SweepRun` of a sweep, in run order: each variant (or none) crossed with
     each grid point or sample. Raises SweepError naming the first run whose values the
     scenario rejects."""
-    from cdpr_drake.scenario import scenario_to_yaml
+    from cdpr_drake.scenario import ScenarioError, check_consistency, scenario_to_yaml
 
     spec = load_sweep(spec)
     variants = list(spec.variants.items()) or [(None, {})]
@@ -331,6 +334,10 @@ def sweep_runs(spec) -> list:
         with_variant = _layered(spec.base, changes, where)
         for point in _points(spec):
             scenario = _layered(with_variant, point, f"{where}, values {point}")
+            try:
+                check_consistency(scenario, where="scenario")
+            except ScenarioError as e:
+                raise SweepError(f"{where}, values {point}: {e}") from None
             text = scenario_to_yaml(scenario)
             run_id = hashlib.sha1(text.encode()).hexdigest()[:12]
             if run_id in seen:

@@ -49,6 +49,28 @@ def test_grid_is_the_full_product_crossed_with_the_variants():
             "MinTensionCriterion" if r.variant == "qp" else "StiffnessCriterion")
 
 
+def test_the_checks_between_fields_judge_each_run_as_a_whole(tmp_path):
+    """A fault time, a pose limit or a margin is checked on each run's whole scenario (base,
+    overrides, variant and values), not on a layer the next one completes."""
+    spec = tmp_path / "s.yaml"
+    spec.write_text("base: paper_section6_fast\noverrides: [duration=1.0]\n"
+                    "grid: {duration: [6.0, 8.0]}\n"
+                    "variants:\n  broken: {faults: [!WireBreak {wire: w1, time: 5.0}]}\n"
+                    "  intact: {faults: []}\n")
+    runs = sweep_runs(str(spec))
+    assert sorted((r.variant, r.scenario.duration) for r in runs) == [
+        ("broken", 6.0), ("broken", 8.0), ("intact", 6.0), ("intact", 8.0)]
+    # A base stretched past the pitch ramp's -90 deg at 24 s, brought back by the grid.
+    spec.write_text("base: paper_section6\noverrides: [duration=60.0]\n"
+                    "grid: {duration: [2.0, 4.0]}\n")
+    assert [r.scenario.duration for r in sweep_runs(str(spec))] == [2.0, 4.0]
+    # A run that is inconsistent as a whole is still refused, naming its values.
+    spec.write_text("base: paper_section6\ngrid: {duration: [2.0, 4.0]}\n"
+                    "variants:\n  late: {faults: [!WireBreak {wire: w1, time: 3.0}]}\n")
+    with pytest.raises(SweepError, match=r"variant late, values \{'duration': 2\.0\}.*faults"):
+        sweep_runs(str(spec))
+
+
 def test_samples_repeat_for_a_seed_and_stay_in_their_ranges():
     spec = _spec(samples={"count": 50, "seed": 7, "parameters": {
         "wind.airspeed": {"uniform": [20.0, 40.0]}, "random_seed": {"integers": [3, 5]},
