@@ -317,6 +317,9 @@ def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations
     home pose by default (:func:`cdpr_drake.formulas.forward_kinematics_least_squares`,
     compiled: each step solves (J J^T) delta = J e, e = l(pose) - lengths, and updates
     p += delta_p, R <- exp([delta_theta]x) R), then the exact-fit check max |e| <= ``tol`` [m].
+    When that fails from the seed (undamped steps from near a singular pose can diverge), it
+    runs again from the home pose. The rig may have several poses with the same lengths (a
+    symmetric one does); the answer is the one the iteration reaches.
 
     Returns at once (``iterations == 0``) if the seed already fits within ``tol``.
 
@@ -346,6 +349,44 @@ def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations
                                      "attachment on its pulley; pass another seed", np.inf)
     if residual <= tol:
         return ForwardKinematicsResult(p0, R0, 0, residual)
+    code, p, R, residual = _gauss_newton(rig, p0, R0, lengths, tol, max_iterations)
+    home_p, home_R = np.asarray(rig.home_position, float), rig.home_rotation()
+    retried = residual > tol and not (np.array_equal(p0, home_p) and np.array_equal(R0, home_R))
+    if retried:
+        # Undamped steps from a poor seed (near a singular pose, far away) can diverge; the
+        # home pose is well conditioned by design: the same formula from there.
+        code_h, p_h, R_h, residual_h = _gauss_newton(rig, home_p, home_R, lengths, tol,
+                                                     max_iterations)
+        if residual_h <= tol:
+            code, p, R, residual = code_h, p_h, R_h, residual_h
+    if residual <= tol:
+        u_, _, vt = np.linalg.svd(R)     # re-orthonormalise many small updates
+        return ForwardKinematicsResult(p, u_ @ vt, int(code) if code > 0 else max_iterations,
+                                       residual)
+    misfit = f"residual {residual:.3e} m > tol {tol:.1e} m"
+    also = " (and again from the home pose)" if retried else ""
+    if code > 0:
+        raise ForwardKinematicsError(
+            f"forward kinematics stalled after {code} iterations at {misfit}{also} (a local "
+            f"minimum of the length error): the lengths are probably unreachable, or pass a "
+            f"seed pose (p0, R0) nearer the answer", residual)
+    if code == formulas.FK_NOT_CONVERGED:
+        raise ForwardKinematicsError(
+            f"forward kinematics did not converge: {misfit} after {max_iterations} "
+            f"iterations{also}; pass a seed pose (p0, R0) nearer the answer or check the "
+            f"lengths are reachable", residual)
+    where = ("J J^T is singular at an iterate" if code == formulas.FK_SINGULAR else
+             f"an iterate puts wire {rig.wire_names[-3 - code]}'s attachment on its pulley")
+    if code == formulas.FK_SINGULAR and singular_structure(_wire_rows(rig, p0, R0)[0].J):
+        where = "the seed pose (p0, R0) is singular (rank J < 6)"
+    raise ForwardKinematicsError(
+        f"forward kinematics failed: {where} ({misfit}){also}; the lengths are probably "
+        f"unreachable, or pass a seed pose (p0, R0) nearer the answer", residual)
+
+
+def _gauss_newton(rig, p0, R0, lengths, tol, max_iterations):
+    """(code, p, R, residual) of the compiled formula from (p0, R0); residual max |e| [m]
+    where it ended (inf at a pose without geometry)."""
     m = rig.num_wires
     p, R = np.empty(3), np.empty((3, 3))
     # Gauss-Newton converges quadratically: steps well below tol leave a misfit below it.
@@ -354,26 +395,7 @@ def forward_kinematics(rig, lengths, p0=None, R0=None, tol=1e-10, max_iterations
         min(float(tol), 1e-3 * float(tol) + 1e-15), int(max_iterations),
         np.empty((formulas.WIRE_GEOMETRY_ROWS, m)), np.empty((6, 7)), np.zeros(6), p, R)
     residual = _length_misfit(rig, p, R, lengths) if code > -3 else np.inf
-    if residual <= tol:
-        u_, _, vt = np.linalg.svd(R)     # re-orthonormalise many small updates
-        return ForwardKinematicsResult(p, u_ @ vt, int(code) if code > 0 else max_iterations,
-                                       residual)
-    misfit = f"residual {residual:.3e} m > tol {tol:.1e} m"
-    if code > 0:
-        raise ForwardKinematicsError(
-            f"forward kinematics stalled after {code} iterations at {misfit} (a local minimum "
-            f"of the length error): the lengths are probably unreachable, or pass a seed pose "
-            f"(p0, R0) nearer the answer", residual)
-    if code == formulas.FK_NOT_CONVERGED:
-        raise ForwardKinematicsError(
-            f"forward kinematics did not converge: {misfit} after {max_iterations} iterations; "
-            f"pass a seed pose (p0, R0) nearer the answer or check the lengths are reachable",
-            residual)
-    where = ("J J^T is singular at an iterate" if code == formulas.FK_SINGULAR else
-             f"an iterate puts wire {rig.wire_names[-3 - code]}'s attachment on its pulley")
-    raise ForwardKinematicsError(
-        f"forward kinematics failed: {where} ({misfit}); the lengths are probably unreachable, "
-        f"or pass a seed pose (p0, R0) nearer the answer", residual)
+    return code, p, R, residual
 
 
 def _length_misfit(rig, p, R, lengths) -> float:

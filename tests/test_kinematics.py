@@ -390,3 +390,24 @@ def test_rotation_and_position_inputs_are_checked_and_quaternion_arrays_accepted
         wire_geometry(rig, p, np.diag([1.0, 1.0, -1.0]))
     with pytest.raises(ValueError, match="not finite"):
         wire_geometry(rig, [0.0, np.nan, 0.4], np.eye(3))
+
+
+def test_forward_kinematics_recovers_from_a_singular_or_poor_seed():
+    # A seed at pitch -90 deg has rank J < 6 and undamped steps from near it diverge; the
+    # formula is run again from the home pose, which is well conditioned. Halfway between
+    # two poses with the same lengths (the rig is symmetric: pitch b and -pi - b fit alike)
+    # either is an answer; from the singular seed itself it is the one nearer home.
+    down = eq1(0.0, -np.pi / 2, 0.0)
+    home = RIG.home_position
+    for rpy in ([0.0, 0.0, 0.0], [0.0, -np.pi / 3, 0.0], [0.05, -0.4, 0.1]):
+        R = eq1(*rpy)
+        lengths = hand_geometry(RIG, home, R)[0]
+        fk = forward_kinematics(RIG, lengths, p0=home, R0=down)
+        assert np.abs(fk.position - home).max() < 5e-9
+        assert rotation_angle(fk.rotation, R) < 5e-9
+        near = forward_kinematics(RIG, lengths, p0=home, R0=eq1(0.0, -np.pi / 2 + 1e-4, 0.0))
+        assert np.abs(hand_geometry(RIG, near.position, near.rotation)[0] - lengths).max() \
+            <= 1e-10
+    with pytest.raises(ForwardKinematicsError, match="residual") as info:
+        forward_kinematics(RIG, np.full(8, 10.0), p0=home, R0=down)
+    assert "again from the home pose" in str(info.value)
