@@ -31,8 +31,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-__all__ = ["OutputError", "RunFolderError", "RunFolder", "check_output", "RUN_FILES", "COMPLETE_MARKER",
-           "LOG_STREAM", "read_log_stream"]
+__all__ = ["OutputError", "RunFolderError", "RunFolder", "check_output", "RUN_FILES",
+           "COMPLETE_MARKER", "LOG_STREAM", "read_log_stream"]
 
 COMPLETE_MARKER = "COMPLETE"
 LOG_STREAM = "logs.stream"

@@ -30,7 +30,8 @@ in series with the wires, the stiffness a slowly applied load meets (docs/model.
 
 Anything Drake's ``Linearize`` would abort on (a diagram with discrete state, e.g. a sampled
 servo or turbulence) is refused here with a ValueError naming the block and the fix, before any
-Drake call, and so are a scenario's faults (a loop that switches at a time has no one rest point); :func:`linearize` is Drake's ``Linearize`` with the same checks first.
+Drake call, and so are a scenario's faults (a loop that switches at a time has no one rest
+point); :func:`linearize` is Drake's ``Linearize`` with the same checks first.
 """
 
 from __future__ import annotations
