@@ -32,7 +32,8 @@ from pydrake.systems.primitives import (
     AddRandomInputs, LogVectorOutput, RandomSource, TrajectorySource)
 from pydrake.trajectories import PiecewisePolynomial
 
-from cdpr_drake.blocks import BlockError, bind_config_field, build_block, config_union
+from cdpr_drake.blocks import (
+    BlockError, bind_config_field, build_block, config_union, name_random_sources)
 from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
 from cdpr_drake.systems.sensors import (
     IdealEncoder, IdealTensionSensor, QuantizedEncoder, StrainGaugeSensor)
@@ -82,7 +83,6 @@ def _add_block(builder, name, slot, config, rig, needs=None):
         outputs = [block.get_output_port(i).get_name() for i in range(block.num_output_ports())]
         raise BlockError(f"{what}, whose block has no output {needs!r} (its outputs: "
                          f"{outputs}); the {name} of the balance must output {needs!r}")
-    before = {id(s) for s in builder.GetSystems()}
     attribute = block.GetUniquePeriodicDiscreteUpdateAttribute()
     if AddRandomInputs(attribute.period_sec() if attribute is not None else 1.0, builder) == 0:
         return block
@@ -90,9 +90,7 @@ def _add_block(builder, name, slot, config, rig, needs=None):
         raise BlockError(f"{what}, whose block declares a random input port but no unique "
                          f"periodic discrete update to sample it at; declare one (the "
                          f"RandomSource feeding the port is sampled at that period)")
-    for (system, index), (source, _) in builder.connection_map().items():
-        if id(source) not in before:
-            source.set_name(f"{name}_{system.get_input_port(index).get_name()}_source")
+    name_random_sources(builder, block, name)
     return block
 
 

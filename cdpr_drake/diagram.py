@@ -48,7 +48,8 @@ from pydrake.systems.primitives import (
     RandomSource, VectorLogSink)
 
 from cdpr_drake.balance import add_balance
-from cdpr_drake.blocks import SLOTS, BlockError, block_builders, build_block
+from cdpr_drake.blocks import (
+    SLOTS, BlockError, block_builders, build_block, name_random_sources)
 from cdpr_drake.dense_log import DenseLog
 from cdpr_drake.rig import Rig, load_rig
 from cdpr_drake.scenario import Scenario
@@ -298,7 +299,6 @@ def _feed_random_inputs(builder, wind, scenario) -> None:
     """A RandomSource for each unconnected random input port of the builder's systems (the
     wind's), sampled at the wind block's periodic update period and named
     ``<port>_source``."""
-    before = set(id(s) for s in builder.GetSystems())
     attribute = wind.GetUniquePeriodicDiscreteUpdateAttribute()
     period = attribute.period_sec() if attribute is not None else 1.0
     if AddRandomInputs(period, builder) == 0:
@@ -308,9 +308,9 @@ def _feed_random_inputs(builder, wind, scenario) -> None:
         raise BlockError(f"wind block !{tag}: it declares a random input port but no unique "
                          f"periodic discrete update to sample it at; declare one (the "
                          f"RandomSource feeding the port is sampled at that period)")
-    sources = {id(s): s for s in builder.GetSystems() if id(s) not in before}
+    # The wind's are the builder's only random inputs yet (the faults' come later).
     for (system, index), (source, _) in builder.connection_map().items():
-        if id(source) in sources:
+        if isinstance(source, RandomSource):
             source.set_name(f"{system.get_input_port(index).get_name()}_source")
 
 
@@ -378,11 +378,8 @@ def _add_faults(builder, scenario, rig, faults) -> None:
     for k, (config, block) in enumerate(zip(scenario.faults, faults), start=1):
         builder.AddNamedSystem(f"fault_{k}", block)
         # Its random inputs (the only unconnected ones now), sampled at its noise period.
-        before = set(id(x) for x in builder.GetSystems())
         if AddRandomInputs(float(getattr(config, "noise_period", FAULT_NOISE_PERIOD)), builder):
-            for (system, index), (source, _) in builder.connection_map().items():
-                if id(source) not in before and system is block:
-                    source.set_name(f"fault_{k}_{block.get_input_port(index).get_name()}_source")
+            name_random_sources(builder, block, f"fault_{k}")
     for flag, (consumer, sum_name) in _FAULT_FLAGS.items():
         target = builder.GetSubsystemByName(consumer)
         if not target.HasInputPort(flag):
