@@ -8,7 +8,11 @@ load estimator (``estimator`` slot, :mod:`cdpr_drake.systems.load_estimator`)::
       enabled: true
       tension_sensor: !StrainGaugeSensor {noise_std: 0.5}   # or !IdealTensionSensor {}
       encoder: !QuantizedEncoder {counts_per_turn: 4096}   # or !IdealEncoder {}
+      accelerometer: !Accelerometer {}                     # or !IdealAccelerometer {}
       estimator: !ForwardKinematicsPose {}                 # or !DesiredPose {}
+
+The accelerometer is built only for an estimator that reads it
+(``!ForwardKinematicsPose {acceleration: accelerometer}``).
 
 :func:`build_balance` makes them one Diagram, the *balance part*; with ``enabled``,
 :func:`cdpr_drake.diagram.build_diagram` adds it beside the rig and control parts
@@ -36,11 +40,14 @@ from cdpr_drake.blocks import (
     BlockError, bind_config_field, build_block, config_union, name_random_sources)
 from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
 from cdpr_drake.systems.sensors import (
-    IdealEncoder, IdealTensionSensor, QuantizedEncoder, StrainGaugeSensor)
+    Accelerometer, IdealAccelerometer, IdealEncoder, IdealTensionSensor, QuantizedEncoder,
+    StrainGaugeSensor)
 
 __all__ = ["BalanceConfig", "BALANCE_OUTPUTS", "build_balance", "add_balance",
-           "replay_balance", "BalanceReplay", "DesiredPose", "ForwardKinematicsPose",
-           "StrainGaugeSensor", "IdealTensionSensor", "QuantizedEncoder", "IdealEncoder"]
+           "replay_balance", "BalanceReplay", "logged_acceleration", "DesiredPose",
+           "ForwardKinematicsPose", "StrainGaugeSensor", "IdealTensionSensor",
+           "QuantizedEncoder", "IdealEncoder",
+           "Accelerometer", "IdealAccelerometer"]
 
 #: The balance part's path in build_diagram's closed loop (the diagram "wind_tunnel", the part
 #: "balance"): replay_balance seeds its random sources as they are seeded there.
@@ -48,29 +55,35 @@ BALANCE_PATH_IN_LOOP = "::wind_tunnel::balance"
 
 #: The balance part's outputs (with one estimator; with several, the estimators' outputs are
 #: ``<name>_estimated_aero_wrench`` and ``<name>_estimated_motion``).
-BALANCE_OUTPUTS = ("measured_tension", "measured_angle", "estimated_aero_wrench",
-                   "estimated_motion")
+BALANCE_OUTPUTS = ("measured_tension", "measured_angle", "measured_acceleration",
+                   "estimated_aero_wrench", "estimated_motion")
 
 
 @dataclass
 class BalanceConfig:
     """The balance of a scenario (docs/model.md §14); off unless ``enabled``.
 
-    ``tension_sensor`` and ``encoder``: ``sensor``-slot configs, the first with an output
-    ``measured_tension``, the second with ``measured_angle``; ``estimator``: an
+    ``tension_sensor``, ``encoder`` and ``accelerometer``: ``sensor``-slot configs, with an
+    output ``measured_tension``, ``measured_angle`` and ``measured_acceleration`` (the last
+    built only for an estimator with an input of that name); ``estimator``: an
     ``estimator``-slot config. The defaults are the realistic sensors of
-    :class:`StrainGaugeSensor` and :class:`QuantizedEncoder` and the forward-kinematics pose.
+    :class:`StrainGaugeSensor`, :class:`QuantizedEncoder` and :class:`Accelerometer` and the
+    forward-kinematics pose.
     """
 
     enabled: bool = False
     tension_sensor: config_union("sensor") = field(default_factory=StrainGaugeSensor)
     encoder: config_union("sensor") = field(default_factory=QuantizedEncoder)
+    accelerometer: config_union("sensor") = field(default_factory=Accelerometer)
     estimator: config_union("estimator") = field(default_factory=ForwardKinematicsPose)
 
 
 for _name, _slot in (("tension_sensor", "sensor"), ("encoder", "sensor"),
-                     ("estimator", "estimator")):
+                     ("accelerometer", "sensor"), ("estimator", "estimator")):
     bind_config_field(BalanceConfig, _name, _slot)
+
+
+_SENSOR_NAMES = ("tension_sensor", "encoder", "accelerometer")
 
 
 def _add_block(builder, name, slot, config, rig, needs=None):
@@ -97,8 +110,9 @@ def _add_block(builder, name, slot, config, rig, needs=None):
 def build_balance(config: BalanceConfig, rig, *, estimators=None,
                   tension_faults: bool = False) -> Diagram:
     """The balance part of ``config``, a Diagram named "balance": the tension sensor
-    ("tension_sensor"), the encoder ("encoder"), RandomSources for their random inputs, and
-    the estimator ("load_estimator").
+    ("tension_sensor"), the encoder ("encoder"), the accelerometer ("accelerometer", only when
+    an estimator has an input ``measured_acceleration``), RandomSources for their random
+    inputs, and the estimator ("load_estimator").
 
     ``estimators``: ``{name: estimator config}`` instead of ``config.estimator``, all fed by
     the same sensors, each a subsystem ``name`` with outputs ``<name>_estimated_aero_wrench``
@@ -124,13 +138,21 @@ def build_balance(config: BalanceConfig, rig, *, estimators=None,
     for port_name, port in measured.items():
         builder.ExportOutput(port, port_name)
     named = {"": config.estimator} if estimators is None else dict(estimators)
+    blocks = {}
     for name, estimator_config in named.items():
         if estimators is not None and (not isinstance(name, str) or not name.isidentifier()
-                                       or name in ("tension_sensor", "encoder")):
+                                       or name in _SENSOR_NAMES):
             raise ValueError(f"build_balance: estimator name {name!r}; give identifiers "
-                             f"other than 'tension_sensor' and 'encoder'")
-        block = _add_block(builder, name or "load_estimator", "estimator", estimator_config,
-                           rig)
+                             f"other than {', '.join(map(repr, _SENSOR_NAMES))}")
+        blocks[name] = _add_block(builder, name or "load_estimator", "estimator",
+                                  estimator_config, rig)
+    if any(block.HasInputPort("measured_acceleration") for block in blocks.values()):
+        accelerometer = _add_block(builder, "accelerometer", "sensor", config.accelerometer,
+                                   rig, "measured_acceleration")
+        measured["measured_acceleration"] = accelerometer.GetOutputPort(
+            "measured_acceleration")
+        builder.ExportOutput(measured["measured_acceleration"], "measured_acceleration")
+    for name, block in blocks.items():
         for port_name, port in measured.items():
             if block.HasInputPort(port_name):
                 builder.Connect(port, block.GetInputPort(port_name))
@@ -201,6 +223,33 @@ def _period_of(config):
     return getattr(config, "period", None)
 
 
+def logged_acceleration(results, rig) -> np.ndarray:
+    """(n, 6) [a_WO m/s^2; alpha_WB rad/s^2], world: the body's acceleration at each log
+    sample of ``results``, from the AircraftPlant's ``acceleration`` output on the logged
+    ``aircraft_state``, ``wire_wrench`` and ``aero_wrench`` (what the closed loop's
+    accelerometer reads when the balance is enabled)."""
+    from cdpr_drake.systems.aircraft import AircraftPlant
+
+    missing = [s for s in ("aircraft_state", "wire_wrench", "aero_wrench")
+               if s not in results.signals]
+    if missing:
+        raise ValueError(f"replay_balance: the accelerometer's input needs the logged "
+                         f"{missing}, which the run did not log")
+    plant = AircraftPlant(rig)
+    context = plant.CreateDefaultContext()
+    wire, aero = plant.GetInputPort("wire_wrench"), plant.GetInputPort("aero_wrench")
+    output = plant.GetOutputPort("acceleration")
+    states, wires, aeros = (np.asarray(results[s], float)
+                            for s in ("aircraft_state", "wire_wrench", "aero_wrench"))
+    out = np.empty((len(states), 6))
+    for k in range(len(states)):
+        context.SetContinuousState(states[k])
+        wire.FixValue(context, wires[k])
+        aero.FixValue(context, aeros[k])
+        out[k] = output.Eval(context)
+    return out
+
+
 def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
                    seed=None) -> BalanceReplay:
     """Run balance parts offline on ``results`` (a :class:`cdpr_drake.simulate.Results`).
@@ -225,7 +274,8 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
     if not np.allclose(np.diff(time), period, rtol=1e-6, atol=1e-12):
         raise ValueError(f"replay_balance: the run's samples are not {period} s apart "
                          f"(scenario.log_period); replay needs its uniform log")
-    configs = [c for s in sensor_sets.values() for c in (s.tension_sensor, s.encoder)]
+    configs = [c for s in sensor_sets.values()
+               for c in (s.tension_sensor, s.encoder, s.accelerometer)]
     for config in configs + list(estimators.values()):
         block_period = _period_of(config)
         if block_period is not None:
@@ -249,10 +299,13 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
             port = part.get_input_port(i)
             signal = port.get_name()
             if signal not in sources:
-                if signal not in results.signals:
+                if signal in results.signals:
+                    values = np.asarray(results[signal], float)
+                elif signal == "aircraft_acceleration":
+                    values = logged_acceleration(results, rig)
+                else:
                     raise ValueError(f"replay_balance: a balance input is {signal!r}, which the "
                                      f"run did not log (logged: {sorted(results.signals)})")
-                values = np.asarray(results[signal], float)
                 values = np.vstack([values, values[-1:]]).T
                 source = builder.AddNamedSystem(f"logged_{signal}", TrajectorySource(
                     PiecewisePolynomial.ZeroOrderHold(breaks, values)))

@@ -544,14 +544,19 @@ declare_slot(Slot(
               "ports are fed by seeded RandomSources",
     inputs=(Port("wire_tension", "m", meaning="N"),
             Port("drive_state", "2m", meaning="[theta, theta_dot] rad, rad/s"),
-            Port("aircraft_state", "13", meaning="[p_WO, quaternion wxyz, v_WO, w_WB], world")),
+            Port("aircraft_state", "13", meaning="[p_WO, quaternion wxyz, v_WO, w_WB], world"),
+            Port("aircraft_acceleration", "6", meaning="[a_WO m/s^2; alpha_WB rad/s^2], world")),
     outputs=(Port("measured_tension", "m", meaning="N"),
-             Port("measured_angle", "m", meaning="motor angles, rad"))))
+             Port("measured_angle", "m", meaning="motor angles, rad"),
+             Port("measured_acceleration", "6",
+                  meaning="[specific force of O' m/s^2; alpha rad/s^2], body axes"))))
 
 declare_slot(Slot(
     "estimator", "the balance's load estimator, a System",
     inputs=(Port("measured_tension", "m", meaning="N"),
             Port("measured_angle", "m", meaning="motor angles, rad"),
+            Port("measured_acceleration", "6",
+                 meaning="the accelerometer's [f_B m/s^2; alpha_B rad/s^2], body axes"),
             Port("desired_motion", "19", meaning="[p_WO, quaternion wxyz, V, A], world")),
     outputs=(Port("estimated_aero_wrench", "6", required=True,
                   meaning="[force N; moment about O' N m], world"),

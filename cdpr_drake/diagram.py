@@ -66,10 +66,13 @@ __all__ = ["WindTunnelDiagram", "DiagramParts", "build_diagram", "build_rig", "b
 
 #: Rig part output -> (subsystem, output port); ``gust_velocity`` only when the wind has it,
 #: the fault signals only with faults (``measured_drive_state`` with a sensor fault: the
-#: last sensor fault's reading, which the control part's ``drive_state`` then reads).
+#: last sensor fault's reading, which the control part's ``drive_state`` then reads),
+#: ``aircraft_acceleration`` only with the balance enabled (its accelerometer reads it;
+#: logged, it would cost every run an evaluation of the plant per sample).
 RIG_OUTPUTS = {
     "aircraft_state": ("aircraft", "state"),
     "aircraft_rpy": ("aircraft", "rpy"),
+    "aircraft_acceleration": ("aircraft", "acceleration"),
     "drive_state": ("drives", "state"),
     "wire_tension": ("wires", "wire_tension"),
     "wire_length": ("wires", "wire_length"),
@@ -354,6 +357,8 @@ def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
         _add_faults(builder, scenario, rig, faults)
     builder.ExportInput(drives.GetInputPort("torque"), "torque")
     for name, (system, port) in RIG_OUTPUTS.items():
+        if name == "aircraft_acceleration" and not scenario.balance.enabled:
+            continue
         split_system, split_port = _SPLIT_OUTPUTS.get(name, ("", ""))
         if split_system and builder.HasSubsystemNamed(split_system):
             system, port = split_system, split_port

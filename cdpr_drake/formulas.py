@@ -51,7 +51,8 @@ __all__ = [
     "AERO_PARAMETERS", "air_data", "interpolation_segment", "interpolate_rows",
     "interpolate_coefficients", "aero_wrench",
     # measuring the load from the wire tensions (§14)
-    "strain_gauge_sample", "encoder_sample", "reconstructed_wire_lengths",
+    "strain_gauge_sample", "encoder_sample", "accelerometer_reading",
+    "acceleration_from_reading", "reconstructed_wire_lengths",
     "rotation_exp", "rotation_log", "rotation_quaternion", "FK_NOT_CONVERGED", "FK_SINGULAR",
     "forward_kinematics_least_squares", "filtered_motion_difference", "aero_load_estimate",
     # loops over poses (cdpr_drake.batch)
@@ -857,6 +858,35 @@ def encoder_sample(drive, encoders, out):
             out[i] = step * np.floor(x / step + 0.5) + 0.0 * x
         else:
             out[i] = x
+
+
+@register_jitable
+def accelerometer_reading(q, acceleration, gravity, out):
+    """What an inertial measurement unit fixed in the body at O' reads (docs/model.md §14.1):
+    the specific force ``f_B = R^T (a_O - g)`` [m/s^2] (an accelerometer senses every force but
+    gravity) and the angular acceleration ``alpha_B = R^T alpha`` [rad/s^2], body frame, into
+    ``out`` (6); q (w, x, y, z) of ^W R_B (normalised here), ``acceleration`` (6)
+    [a_O; alpha] world, ``gravity`` (3) world [m/s^2]."""
+    R = quaternion_rotation(q[0], q[1], q[2], q[3])
+    f = rotate_transposed(R, acceleration[0] - gravity[0], acceleration[1] - gravity[1],
+                          acceleration[2] - gravity[2])
+    alpha = rotate_transposed(R, acceleration[3], acceleration[4], acceleration[5])
+    for j in range(3):
+        out[j] = f[j]
+        out[3 + j] = alpha[j]
+
+
+@register_jitable
+def acceleration_from_reading(R, reading, gravity, out):
+    """The inverse of :func:`accelerometer_reading` at an estimated attitude R (3, 3):
+    ``[a_O; alpha] = [R f_B + g; R alpha_B]`` world, into ``out`` (6), from ``reading`` (6)
+    [f_B m/s^2; alpha_B rad/s^2] and ``gravity`` (3) world [m/s^2]."""
+    Rt = matrix_tuple(R)
+    a = rotate(Rt, reading[0], reading[1], reading[2])
+    alpha = rotate(Rt, reading[3], reading[4], reading[5])
+    for j in range(3):
+        out[j] = a[j] + gravity[j]
+        out[3 + j] = alpha[j]
 
 
 @register_jitable

@@ -458,7 +458,7 @@ def save_scenario(scenario: Scenario, path) -> None:
 _BLOCK_FIELDS = (("trajectory", "trajectory"), ("wind", "wind"),
                  ("tension.criterion", "criterion"), ("controller", "controller"),
                  ("balance.tension_sensor", "sensor"), ("balance.encoder", "sensor"),
-                 ("balance.estimator", "estimator"))
+                 ("balance.accelerometer", "sensor"), ("balance.estimator", "estimator"))
 
 
 def validate_scenario(s: Scenario, where: str = "scenario", *,

@@ -12,8 +12,9 @@ from pydrake.systems.framework import LeafSystem
 
 import cdpr_drake as cd
 from cdpr_drake.balance import (
-    BalanceConfig, DesiredPose, ForwardKinematicsPose, IdealEncoder, IdealTensionSensor,
-    QuantizedEncoder, StrainGaugeSensor, build_balance, replay_balance)
+    Accelerometer, BalanceConfig, DesiredPose, ForwardKinematicsPose, IdealAccelerometer,
+    IdealEncoder, IdealTensionSensor, QuantizedEncoder, StrainGaugeSensor, build_balance,
+    logged_acceleration, replay_balance)
 from cdpr_drake.blocks import BlockError, register_block
 from cdpr_drake.experiment import experiment_scenario
 from cdpr_drake.scenario import (
@@ -21,7 +22,9 @@ from cdpr_drake.scenario import (
 
 RIG = cd.load_rig()
 M = RIG.num_wires
-IDEAL = BalanceConfig(tension_sensor=IdealTensionSensor(), encoder=IdealEncoder())
+IDEAL = BalanceConfig(tension_sensor=IdealTensionSensor(), encoder=IdealEncoder(),
+                      accelerometer=IdealAccelerometer())
+WITH_ACCELEROMETER = ForwardKinematicsPose(acceleration="accelerometer")
 
 
 def test_the_balance_section_reads_its_tags_and_round_trips():
@@ -30,11 +33,13 @@ balance:
   enabled: true
   tension_sensor: !IdealTensionSensor {}
   encoder: !QuantizedEncoder {counts_per_turn: 1024, bias: [0.001]}
+  accelerometer: !Accelerometer {linear_noise_std: 0.05}
   estimator: !DesiredPose {period: 0.004}
 """)
     assert s.balance.enabled
     assert isinstance(s.balance.tension_sensor, IdealTensionSensor)
     assert s.balance.encoder == QuantizedEncoder(counts_per_turn=1024, bias=[0.001])
+    assert s.balance.accelerometer == Accelerometer(linear_noise_std=0.05)
     assert s.balance.estimator == DesiredPose(period=0.004)
     assert scenario_from_yaml(scenario_to_yaml(s)) == s
     # An untagged mapping keeps the current block.
@@ -71,7 +76,8 @@ def test_the_balance_part_is_in_the_diagram_and_logged_and_the_replay_reproduces
     ("balance.tension_sensor.noise_std=-1", "StrainGaugeSensor.noise_std"),
     ("balance.encoder.counts_per_turn=-5", "QuantizedEncoder.counts_per_turn"),
     ("balance.encoder.bias=[]", "QuantizedEncoder.bias"),
-    ("balance.estimator.acceleration=wrong", "ForwardKinematicsPose.acceleration")])
+    ("balance.estimator.acceleration=wrong", "ForwardKinematicsPose.acceleration"),
+    ("balance.accelerometer.angular_noise_std=-1", "Accelerometer.angular_noise_std")])
 def test_bad_sensor_values_in_a_scenario_name_the_field(override, field):
     with pytest.raises(ScenarioError, match=f"{override.split('=')[0].rsplit('.', 1)[0]}.*"
                                             f"{field.replace('.', '.')}"):
@@ -96,7 +102,8 @@ def manoeuvre():
     for key in ("stiffness", "min_tension"):
         results = cd.simulate(experiment_scenario(key))
         replay = replay_balance(results, {"ideal": IDEAL},
-                                {"fk": ForwardKinematicsPose(), "desired": DesiredPose()})
+                                {"fk": ForwardKinematicsPose(), "desired": DesiredPose(),
+                                 "fk_accelerometer": WITH_ACCELEROMETER})
         out[key] = results, replay
     return out
 
@@ -128,6 +135,57 @@ def test_with_ideal_sensors_the_fk_estimate_is_within_2_percent_of_the_force_ran
         assert rms["desired"] > 10 * rms["fk"]
     else:   # minimum tension: K_g is small, so is the desired-pose estimate's error
         assert rms["desired"] < 0.002 * force_range
+
+
+@pytest.mark.parametrize("key", ["stiffness", "min_tension"])
+def test_with_the_accelerometer_the_fk_estimate_holds_over_the_whole_manoeuvre(manoeuvre, key):
+    """The issue's criterion from t = 0: ideal sensors, the FK pose and the accelerometer's
+    acceleration. At the start the wind meets a body pre-tensioned without it, so the tensions
+    do not carry the wind yet and the body's inertia does: an estimate with the desired
+    acceleration misses it by most of the wind force, one with the measured acceleration does
+    not. Errors computed here from the logs."""
+    results, replay = manoeuvre[key]
+    truth = results["aero_wrench"][:-1]
+    force_range = np.max(truth[:, :3].max(0) - truth[:, :3].min(0))
+    assert replay.time[0] == 0.0 and force_range > 30.0          # the lift's span, ~35 N
+
+    def force_errors(source):
+        return np.linalg.norm(replay.wrench["ideal"][source][:, :3] - truth[:, :3], axis=1)
+
+    with_imu, with_desired = force_errors("fk_accelerometer"), force_errors("fk")
+    assert np.all(np.isfinite(with_imu))
+    assert with_imu.max() <= 0.02 * force_range, (with_imu.max(), force_range)
+    assert with_desired[0] > 0.2 * force_range            # 8.9 N at t = 0: the wind's start
+    assert with_desired[:150].max() > 100 * with_imu.max()
+    # The accelerometer resolves the acceleration the plant had (ideal sensors, exact pose).
+    np.testing.assert_allclose(replay.motion["ideal"]["fk_accelerometer"][:, 13:],
+                               logged_acceleration(results, RIG)[:-1], rtol=1e-9, atol=1e-9)
+
+
+def test_the_accelerometer_in_the_loop_is_the_replays_and_only_built_when_read():
+    """With balance.enabled the rig exports aircraft_acceleration and the balance part builds
+    its accelerometer only for an estimator that reads it; replaying the same blocks on the
+    logs (where the acceleration comes from the logged state and wrenches) gives the closed
+    loop's estimates bit for bit."""
+    plain = cd.build_diagram(cd.load_scenario(overrides=["balance.enabled=true"]))
+    assert "accelerometer" not in plain.systems
+    assert plain.systems["rig"].HasOutputPort("aircraft_acceleration")
+    assert not cd.build_diagram(cd.load_scenario()).systems["rig"].HasOutputPort(
+        "aircraft_acceleration")
+    s = cd.load_scenario(overrides=[
+        "duration=0.2", "balance.enabled=true", "random_seed=3",
+        "balance.estimator=!ForwardKinematicsPose {acceleration: accelerometer}"])
+    assert s.balance.accelerometer == Accelerometer()
+    results = cd.simulate(s)
+    assert results.columns["measured_acceleration"] == ["fx", "fy", "fz", "alphax", "alphay",
+                                                        "alphaz"]
+    replay = replay_balance(results, {"in_loop": s.balance}, {"fk": s.balance.estimator})
+    np.testing.assert_array_equal(replay.wrench["in_loop"]["fk"],
+                                  results["estimated_aero_wrench"][1:])
+    np.testing.assert_array_equal(replay.motion["in_loop"]["fk"],
+                                  results["estimated_motion"][1:])
+    np.testing.assert_allclose(logged_acceleration(results, RIG),
+                               results["aircraft_acceleration"], rtol=0, atol=1e-12)
 
 
 def test_the_stiffness_criterion_makes_the_desired_pose_estimate_worse(manoeuvre):

@@ -193,7 +193,7 @@ def test_a_random_source_added_elsewhere_does_not_change_the_turbulence():
 def test_every_random_source_is_named_after_the_input_it_feeds_in_every_build():
     """A source's seed mixes in its path name, so the names must be the same in every build of
     a scenario, whatever else the process has built: never Drake's default name, which holds
-    the source's address. Turbulence, a sensor fault's noise and a noisy balance sensor."""
+    the source's address. Turbulence, a sensor fault's noise, and two noisy balance sensors."""
     from cdpr_drake.diagram import source_seed
 
     scenario = scenario_from_yaml("""
@@ -201,6 +201,7 @@ duration: 0.05
 wind: !QuasiSteadyWind {turbulence: {std: [1.0, 0.5, 0.5]}}
 balance:
   enabled: true
+  estimator: !ForwardKinematicsPose {acceleration: accelerometer}
 faults:
 - !TensionSensorFault {wire: w2, time: 0.01, noise: 0.5}
 """)
@@ -211,9 +212,10 @@ faults:
         garbage = [build_diagram(scenario) for _ in range(2)]    # other wrappers come and go
         del garbage
     assert names[0] == [
+        "::wind_tunnel::balance::accelerometer_acceleration_noise_source",
         "::wind_tunnel::balance::tension_sensor_tension_noise_source",
         "::wind_tunnel::rig::fault_1_tension_fault_noise_source",
         "::wind_tunnel::rig::turbulence_noise_source"], names[0]
     assert all(n == names[0] for n in names)
     seeds = {source_seed(scenario.random_seed, s) for s in built.random_sources}
-    assert len(seeds) == 3
+    assert len(seeds) == 4

@@ -663,6 +663,32 @@ def test_strain_gauge_and_encoder_samples_by_hand():
     assert out[-1] == x[-1]                                   # no quantisation
 
 
+def test_accelerometer_reading_is_drakes_rotation_of_the_specific_force_and_inverts():
+    """f_B = R^T (a - g), alpha_B = R^T alpha with Drake's Quaternion -> RotationMatrix (an
+    unnormalised quaternion reads as its direction); acceleration_from_reading at the same R
+    gives [a; alpha] back. Compiled and as written agree."""
+    rng = np.random.default_rng(7)
+    g = np.array([0.0, 0.0, -9.81])
+    for _ in range(5):
+        q = rng.normal(size=4)
+        acceleration = rng.normal(scale=3.0, size=6)
+        R = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
+        reading = np.empty(6)
+        compiled(formulas.accelerometer_reading)(2.5 * q, acceleration, g, reading)
+        np.testing.assert_allclose(reading[:3], R.T @ (acceleration[:3] - g), atol=1e-13)
+        np.testing.assert_allclose(reading[3:], R.T @ acceleration[3:], atol=1e-13)
+        python = np.empty(6)
+        formulas.accelerometer_reading(2.5 * q, acceleration, g, python)
+        np.testing.assert_allclose(python, reading, atol=1e-14)
+        back = np.empty(6)
+        compiled(formulas.acceleration_from_reading)(R, reading, g, back)
+        np.testing.assert_allclose(back, acceleration, atol=1e-13)
+    # At rest the accelerometer reads -g in body axes (1 g up when level).
+    level = np.empty(6)
+    compiled(formulas.accelerometer_reading)(np.array([1.0, 0, 0, 0]), np.zeros(6), g, level)
+    np.testing.assert_array_equal(level, [0, 0, 9.81, 0, 0, 0])
+
+
 def test_filtered_motion_difference_by_hand():
     """Constant velocity and angular velocity: the raw difference is exact; the low-passes
     follow y_k = a y_(k-1) + (1 - a) x_k, so from V_prev = 0 the velocity is (1 - a) V and

@@ -180,6 +180,7 @@ def AircraftPlant_(T):
             output_ports:
             - state
             - rpy
+            - acceleration
 
         Inputs (world frame, [force (N) (3); moment about O' (N m) (3)]):
             wire_wrench: the wires' wrench ``J t`` (from ElasticWires).
@@ -188,7 +189,12 @@ def AircraftPlant_(T):
             state (13): ``[p_WO, q_WB (w,x,y,z), v_WO, w_WB]`` (module docstring).
             rpy (3): roll, pitch (the paper's beta), yaw [rad] of the normalised
                 quaternion, pydrake's RollPitchYaw convention = the paper's Eq. 1.
-        Neither output has direct feedthrough (both depend on the state only).
+            acceleration (6): ``[a_WO (3) m/s^2; alpha_WB (3) rad/s^2]``, world: the
+                acceleration of O' and the angular acceleration the equations of motion
+                give (the derivative of ``[v_WO, w_WB]``); what the balance's
+                accelerometer senses.
+        ``state`` and ``rpy`` depend on the state only; ``acceleration`` has direct
+        feedthrough from both inputs.
 
         Continuous state: 13 *miscellaneous* variables (no q/v split: the
         quaternion rate is not the angular velocity, and pydrake cannot
@@ -226,6 +232,11 @@ def AircraftPlant_(T):
             self._state = self.DeclareStateOutputPort("state", index)
             self._rpy = self.DeclareVectorOutputPort(
                 "rpy", 3, self._calc_rpy, prerequisites_of_calc={self.xc_ticket()})
+            self._acceleration_scratch = Scratch(T, AIRCRAFT_STATE_SIZE)
+            self.DeclareVectorOutputPort(
+                "acceleration", 6, self._calc_acceleration,
+                prerequisites_of_calc={self.xc_ticket(), self._wire_wrench.ticket(),
+                                       self._aero_wrench.ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, other._lambda, converter=converter)
@@ -247,8 +258,14 @@ def AircraftPlant_(T):
             self.GetMyMutableContextFromRoot(context).SetContinuousState(x)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            derivatives.SetFromVector(self._state_rates(context, self._scratch))
+
+        def _calc_acceleration(self, context, output):
+            output.SetFromVector(self._state_rates(context, self._acceleration_scratch)[7:])
+
+        def _state_rates(self, context, scratch):
             x = context.get_continuous_state_vector().CopyToVector()
-            out, = self._scratch.arrays
+            out, = scratch.arrays
             n2 = self._rates(x, self._wire_wrench.Eval(context), self._aero_wrench.Eval(context),
                              self._body, self._lambda, out)
             if self._check_quaternion and not 0.0 < n2 < _INFINITY:
@@ -257,7 +274,7 @@ def AircraftPlant_(T):
                     f"{x[3:7].tolist()} at t = {context.get_time()} s, zero or not finite; "
                     f"set the state with set_aircraft_state() (a unit quaternion), or if a "
                     f"simulation diverged, reduce the integrator's step or accuracy")
-            derivatives.SetFromVector(out)
+            return out
 
         def _calc_rpy(self, context, output):
             out = np.empty(3, self._dtype)

@@ -17,9 +17,13 @@ Two pose sources, chosen by the config's YAML tag:
   a 0.6 m wire at 1 kN), then least-squares forward kinematics warm-started from the previous
   sample's pose (:func:`~cdpr_drake.formulas.forward_kinematics_least_squares`: measured
   lengths of more wires than degrees of freedom are never consistent, so it fits them in the
-  least-squares sense). V and A from the desired motion (``acceleration: desired``) or from
+  least-squares sense). V and A from the desired motion (``acceleration: desired``), from
   the successive poses by a filtered difference (``filtered_difference``: two first-order
-  low-passes at ``filter_bandwidth``, :func:`~cdpr_drake.formulas.filtered_motion_difference`).
+  low-passes at ``filter_bandwidth``, :func:`~cdpr_drake.formulas.filtered_motion_difference`),
+  or A from the balance's accelerometer resolved at the estimated attitude and V from the
+  desired motion (``accelerometer``, :func:`~cdpr_drake.formulas.acceleration_from_reading`):
+  the one source that holds where the body's acceleration is not the desired one, as when the
+  wind starts on a body balanced without it.
 
 The block samples its inputs every ``period`` from t0 and holds the estimate in discrete state.
 Its initialization stores the desired motion (the first forward kinematics starts from the
@@ -55,7 +59,7 @@ from cdpr_drake.systems.wires import reference_lengths
 __all__ = ["DesiredPose", "ForwardKinematicsPose", "AeroLoadEstimator", "AeroLoadEstimator_",
            "ACCELERATION_SOURCES"]
 
-ACCELERATION_SOURCES = ("desired", "filtered_difference")
+ACCELERATION_SOURCES = ("desired", "filtered_difference", "accelerometer")
 
 
 @dataclass
@@ -70,9 +74,10 @@ class DesiredPose:
 class ForwardKinematicsPose:
     """Pose source (b): forward kinematics of the wire lengths reconstructed from the motor
     angles, stretched by the measured tensions (``stretch_compensation``), sampled every
-    ``period`` [s]; V and A from ``acceleration``: "desired" (the desired motion's) or
+    ``period`` [s]; V and A from ``acceleration``: "desired" (the desired motion's),
     "filtered_difference" (of the estimated poses, each of its two first-order low-passes
-    at ``filter_bandwidth`` [Hz]). The forward kinematics stops at a Gauss-Newton step below
+    at ``filter_bandwidth`` [Hz]) or "accelerometer" (A from the balance's accelerometer, V
+    the desired motion's). The forward kinematics stops at a Gauss-Newton step below
     ``tolerance`` [m, rad] and fails after ``max_iterations``."""
 
     period: float = 0.002
@@ -124,14 +129,17 @@ def AeroLoadEstimator_(T):
             input_ports:
             - measured_tension
             - measured_angle
+            - measured_acceleration
             - desired_motion
             output_ports:
             - estimated_aero_wrench
             - estimated_motion
 
         ``measured_tension`` (m) [N]; ``measured_angle`` (m) motor angles [rad], declared with
-        :class:`ForwardKinematicsPose` only; ``desired_motion`` (19) [p, quaternion wxyz, V,
-        A], world. ``estimated_aero_wrench`` (6) [force N; moment about O' N m], world;
+        :class:`ForwardKinematicsPose` only; ``measured_acceleration`` (6) the accelerometer's
+        [f_B m/s^2; alpha_B rad/s^2], body axes, declared with ``acceleration:
+        accelerometer`` only; ``desired_motion`` (19) [p, quaternion wxyz, V, A], world.
+        ``estimated_aero_wrench`` (6) [force N; moment about O' N m], world;
         ``estimated_motion`` (19) the pose, velocity and acceleration used, laid out as
         ``desired_motion``. No direct feedthrough; no estimate (NaN) before the first periodic
         sample.
@@ -160,6 +168,8 @@ def AeroLoadEstimator_(T):
             self._l0_ref = reference_lengths(rig, unstretched_length_at_zero)
             self._fk = isinstance(config, ForwardKinematicsPose)
             self._filtered = self._fk and config.acceleration == "filtered_difference"
+            self._accelerometer = self._fk and config.acceleration == "accelerometer"
+            self._gravity = np.array(rig.gravity, float)
             self._pole = (math.exp(-2.0 * math.pi * config.filter_bandwidth * config.period)
                           if self._filtered else 0.0)
             self._attachments = np.ascontiguousarray(rig.attachments, float)
@@ -174,6 +184,7 @@ def AeroLoadEstimator_(T):
             self._solve_pose = formula_for(T, formulas.forward_kinematics_least_squares)
             self._difference = formula_for(T, formulas.filtered_motion_difference)
             self._quaternion = formula_for(T, formulas.rotation_quaternion)
+            self._from_reading = formula_for(T, formulas.acceleration_from_reading)
             self._read = vector_reader(T)
             dtype = dtype_of(T)
             # Scratch the formulas write into (SetFromVector copies what is kept).
@@ -188,6 +199,9 @@ def AeroLoadEstimator_(T):
             self._tension = self.DeclareVectorInputPort("measured_tension", m)
             self._angle = (self.DeclareVectorInputPort("measured_angle", m) if self._fk
                            else None)
+            self._measured_acceleration = (
+                self.DeclareVectorInputPort("measured_acceleration", 6)
+                if self._accelerometer else None)
             self._desired = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
             self._wrench_state = self.DeclareDiscreteState(6)
             self._motion_state = self.DeclareDiscreteState(MOTION_SIZE)
@@ -234,6 +248,10 @@ def AeroLoadEstimator_(T):
                     self._difference(p, R, previous[:3], R_prev, previous[7:13],
                                      previous[13:19], self._pole, self._config.period,
                                      motion[7:13], motion[13:19])
+                elif self._accelerometer:
+                    motion[7:13] = desired[7:13]
+                    self._from_reading(R, self._measured_acceleration.Eval(context),
+                                       self._gravity, motion[13:19])
                 else:
                     motion[7:] = desired[7:]
             else:

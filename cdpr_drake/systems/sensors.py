@@ -20,9 +20,17 @@ their formulas are :func:`cdpr_drake.formulas.strain_gauge_sample` and
   4096 counts are 15 um of wire per count.
 * :class:`IdealTensionSensor`, :class:`IdealEncoder` -> :data:`IdealSensor`: the true tension
   and motor angle, exactly and continuously (the estimator samples them).
+* :class:`Accelerometer`, :class:`IdealAccelerometer` -> :data:`Accelerometers`: an inertial
+  measurement unit fixed in the body at O', reading the specific force of O' and the angular
+  acceleration in body axes (:func:`cdpr_drake.formulas.accelerometer_reading`). The
+  realistic one is sampled through the same first-order low-pass, bias and noise as a gauge
+  (:func:`~cdpr_drake.formulas.strain_gauge_sample`, per axis, no gain error); the ideal one
+  reads the true values continuously. What the estimator's ``acceleration: accelerometer``
+  reads (docs/model.md §14).
 
-The four configs are registered for the ``sensor`` slot here (:mod:`cdpr_drake.blocks`); a
-scenario's ``balance.tension_sensor`` and ``balance.encoder`` name one each.
+The six configs are registered for the ``sensor`` slot here (:mod:`cdpr_drake.blocks`); a
+scenario's ``balance.tension_sensor``, ``balance.encoder`` and ``balance.accelerometer`` name
+one each.
 """
 
 import copy
@@ -41,8 +49,9 @@ from cdpr_drake.blocks import register_block
 from cdpr_drake.scalars import dtype_of, formula_for, vector_reader
 
 __all__ = ["StrainGaugeSensor", "IdealTensionSensor", "QuantizedEncoder", "IdealEncoder",
-           "StrainGauges", "StrainGauges_", "Encoders", "Encoders_", "IdealSensor",
-           "IdealSensor_", "gauge_constants", "encoder_constants"]
+           "Accelerometer", "IdealAccelerometer", "StrainGauges", "StrainGauges_", "Encoders",
+           "Encoders_", "IdealSensor", "IdealSensor_", "Accelerometers", "Accelerometers_",
+           "gauge_constants", "encoder_constants", "accelerometer_constants"]
 
 
 @dataclass
@@ -86,6 +95,33 @@ class IdealEncoder:
     """The motor angles exactly, with no delay."""
 
 
+@dataclass
+class Accelerometer:
+    """An inertial measurement unit fixed in the body at O', sampled every ``period`` [s]:
+    three accelerometers reading the specific force of O' and three angular accelerometers,
+    in body axes, each through a first-order low-pass (-3 dB at ``bandwidth`` [Hz], 0: none),
+    with a bias drawn once per axis (``linear_bias_std`` [m/s^2], ``angular_bias_std``
+    [rad/s^2], from numpy's ``default_rng(calibration_seed)``) and white noise per sample
+    (``linear_noise_std``, ``angular_noise_std``). The defaults are of a MEMS unit after a
+    bias calibration, read at the gauges' 500 Hz through their 100 Hz filter so that the two
+    lag alike: 0.02 m/s^2 (2 mg) bias, 0.01 m/s^2 noise; 0.05 rad/s^2 and 0.2 rad/s^2.
+    """
+
+    period: float = 0.002
+    bandwidth: float = 100.0
+    linear_bias_std: float = 0.02
+    linear_noise_std: float = 0.01
+    angular_bias_std: float = 0.05
+    angular_noise_std: float = 0.2
+    calibration_seed: int = 2
+
+
+@dataclass
+class IdealAccelerometer:
+    """The body's specific force at O' and angular acceleration, body axes, exactly and with no
+    delay."""
+
+
 def _check_period(period, owner):
     if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
         raise ValueError(f"{owner}.period is {period!r}; give the sampling period [s] > 0 "
@@ -120,6 +156,31 @@ def _validate_encoders(config: QuantizedEncoder) -> None:
             isinstance(b, (int, float)) and math.isfinite(b) for b in bias)):
         raise ValueError(f"QuantizedEncoder.bias is {bias!r}; give a list of finite angles "
                          f"[rad], one for every drive or one per drive")
+
+
+def _validate_accelerometer(config: Accelerometer) -> None:
+    _check_period(config.period, "Accelerometer")
+    for name, unit in (("bandwidth", "Hz; 0 for no filter"), ("linear_bias_std", "m/s^2"),
+                       ("linear_noise_std", "m/s^2"), ("angular_bias_std", "rad/s^2"),
+                       ("angular_noise_std", "rad/s^2")):
+        _check_non_negative(config, name, unit)
+    if isinstance(config.calibration_seed, bool) or not isinstance(config.calibration_seed, int):
+        raise ValueError(f"Accelerometer.calibration_seed is {config.calibration_seed!r}; "
+                         f"give an integer")
+
+
+def accelerometer_constants(config: Accelerometer) -> np.ndarray:
+    """The (6, 4) per-axis constants of :func:`cdpr_drake.formulas.strain_gauge_sample` for an
+    :class:`Accelerometer` (three linear axes, then three angular): filter pole, gain 1, bias
+    (drawn as the config says), noise std."""
+    _validate_accelerometer(config)
+    draws = np.random.default_rng(config.calibration_seed).standard_normal(6)
+    pole = (math.exp(-2.0 * math.pi * config.bandwidth * config.period)
+            if config.bandwidth > 0 else 0.0)
+    bias_std = np.repeat([config.linear_bias_std, config.angular_bias_std], 3)
+    noise_std = np.repeat([config.linear_noise_std, config.angular_noise_std], 3).astype(float)
+    return np.ascontiguousarray(np.column_stack([np.full(6, pole), np.ones(6),
+                                                 bias_std * draws, noise_std]))
 
 
 def gauge_constants(rig, config: StrainGaugeSensor) -> np.ndarray:
@@ -319,6 +380,100 @@ IdealSensor = IdealSensor_[None]
 """The float instantiation of :data:`IdealSensor_`."""
 
 
+@TemplateSystem.define("Accelerometers_", T_list=[float, AutoDiffXd],
+                       scope=sys.modules[__name__])
+def Accelerometers_(T):
+    """Template over the scalar type; use :data:`Accelerometers` (float)."""
+
+    class Impl(LeafSystem_[T]):
+        """The inertial measurement unit of an :class:`Accelerometer` (sampled) or of an
+        :class:`IdealAccelerometer` (``config`` None or ideal: continuous).
+
+        .. pydrake_system::
+
+            name: Accelerometers
+            input_ports:
+            - aircraft_acceleration
+            - aircraft_state
+            - acceleration_noise
+            output_ports:
+            - measured_acceleration
+
+        ``aircraft_acceleration`` (6) [a_WO m/s^2; alpha_WB rad/s^2], world (the plant's
+        ``acceleration``); ``aircraft_state`` (13) (for the attitude); ``acceleration_noise``
+        (6, random, unit Gaussian; declared only when the config has noise);
+        ``measured_acceleration`` (6) [f_B m/s^2; alpha_B rad/s^2], body axes. Ideal: direct
+        feedthrough from both inputs. Sampled: the reading of the last sample (no direct
+        feedthrough), samples at t = 0, T, 2T, ... and at initialization, where the filter
+        starts settled at the input; discrete state groups 0 the filtered values (6), 1 the
+        readings (6).
+        """
+
+        def _construct(self, rig, config=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            config = IdealAccelerometer() if config is None else copy.deepcopy(config)
+            self._rig, self._config = rig, config
+            self._gravity = np.array(rig.gravity, float)
+            self._reading_formula = formula_for(T, formulas.accelerometer_reading)
+            self._true = np.empty(6, dtype_of(T))
+            self._acceleration = self.DeclareVectorInputPort("aircraft_acceleration", 6)
+            self._state = self.DeclareVectorInputPort("aircraft_state", 13)
+            if isinstance(config, IdealAccelerometer):
+                self.DeclareVectorOutputPort(
+                    "measured_acceleration", 6, self._calc_ideal,
+                    prerequisites_of_calc={self._acceleration.ticket(), self._state.ticket()})
+                return
+            self._axes = accelerometer_constants(config)
+            self._sample_axes = formula_for(T, formulas.strain_gauge_sample)
+            self._read = vector_reader(T)
+            self._noise = (self.DeclareVectorInputPort("acceleration_noise", 6,
+                                                       RandomDistribution.kGaussian)
+                           if np.any(self._axes[:, 3] > 0) else None)
+            self._zero_noise = np.zeros(6)
+            self._filtered = self.DeclareDiscreteState(6)
+            self._reading = self.DeclareDiscreteState(6)
+            self._out = (np.empty(6, dtype_of(T)), np.empty(6, dtype_of(T)))
+            self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+            self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
+            self.DeclareStateOutputPort("measured_acceleration", self._reading)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._rig, other._config, converter=converter)
+
+        @property
+        def config(self):
+            return copy.deepcopy(self._config)
+
+        def _true_reading(self, context):
+            self._reading_formula(self._state.Eval(context)[3:7],
+                                  self._acceleration.Eval(context), self._gravity, self._true)
+            return self._true
+
+        def _calc_ideal(self, context, output):
+            output.SetFromVector(self._true_reading(context))
+
+        def _sample(self, context, discrete_state, filtered):
+            noise = self._zero_noise if self._noise is None else self._noise.Eval(context)
+            y, reading = self._out
+            self._sample_axes(self._true_reading(context), filtered, noise, self._axes, y,
+                              reading)
+            discrete_state.get_mutable_vector(self._filtered).SetFromVector(y)
+            discrete_state.get_mutable_vector(self._reading).SetFromVector(reading)
+
+        def _initialize(self, context, discrete_state):
+            self._sample(context, discrete_state, self._true_reading(context).copy())
+
+        def _update(self, context, discrete_state):
+            self._sample(context, discrete_state,
+                         self._read(context.get_discrete_state(self._filtered)))
+
+    return Impl
+
+
+Accelerometers = Accelerometers_[None]
+"""The float instantiation of :data:`Accelerometers_`."""
+
+
 # ---- the sensor slot -------------------------------------------------------------------------
 
 @register_block("sensor", StrainGaugeSensor, validate=_validate_gauges)
@@ -341,3 +496,13 @@ def build_encoders(config: QuantizedEncoder, rig):
 def build_ideal_encoder(config: IdealEncoder, rig):
     m = rig.num_wires
     return IdealSensor("drive_state", 2 * m, "measured_angle", m)
+
+
+@register_block("sensor", Accelerometer, validate=_validate_accelerometer)
+def build_accelerometer(config: Accelerometer, rig):
+    return Accelerometers(rig, config)
+
+
+@register_block("sensor", IdealAccelerometer)
+def build_ideal_accelerometer(config: IdealAccelerometer, rig):
+    return Accelerometers(rig, config)

@@ -48,15 +48,17 @@ def test_ports_sizes_and_no_feedthrough():
     assert [plant.get_input_port(i).get_name() for i in range(plant.num_input_ports())] == [
         "wire_wrench", "aero_wrench"]
     assert [plant.get_output_port(i).get_name() for i in range(plant.num_output_ports())] == [
-        "state", "rpy"]
+        "state", "rpy", "acceleration"]
     assert plant.GetInputPort("wire_wrench").size() == 6
     assert plant.GetInputPort("aero_wrench").size() == 6
     assert plant.GetOutputPort("state").size() == 13
     assert plant.GetOutputPort("rpy").size() == 3
+    assert plant.GetOutputPort("acceleration").size() == 6
     assert plant.num_continuous_states() == 13
     for i in range(2):
         for o in range(2):
             assert not plant.HasDirectFeedthrough(i, o)
+        assert plant.HasDirectFeedthrough(i, 2)
     # The default state is the home pose at rest with a unit quaternion.
     x = plant.CreateDefaultContext().get_continuous_state_vector().CopyToVector()
     np.testing.assert_allclose(x, np.r_[RIG.home_position, 1, 0, 0, 0, np.zeros(6)])
@@ -249,3 +251,37 @@ def test_symbolic_derivatives_evaluate_to_float_ones():
     value = Evaluate(expr, env).ravel()
     ref = plant.EvalTimeDerivatives(_context(plant, x, wrench)).CopyToVector()
     np.testing.assert_allclose(value, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_the_acceleration_output_is_the_finite_difference_of_the_simulated_velocity():
+    """Under a wrench held fixed, the output at t is (v(t+h) - v(t-h)) / 2h of the body
+    simulated from t - h (the velocity part of the state: v_WO and w_WB, world)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    wire = np.array([1.5, -2.0, 12.0, 0.3, -0.2, 0.1])
+    aero = np.array([-3.0, 0.4, 6.0, 0.05, 0.4, -0.02])
+    start = aircraft_state_vector([0.01, -0.02, 0.43], [0.1, -0.3, 0.2],
+                                  velocity=[0.2, -0.1, 0.3], angular_velocity=[0.8, -1.1, 0.6])
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(AircraftPlant(RIG))
+    for port, value in (("wire_wrench", wire), ("aero_wrench", aero)):
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(0), plant.GetInputPort(port))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-13)
+    context = simulator.get_mutable_context()
+    plant_context = plant.GetMyContextFromRoot(context)
+    context.SetContinuousState(start)
+    h = 1e-4
+    velocities, accelerations = [], []
+    for t in (0.0, h, 2 * h):
+        simulator.AdvanceTo(t)
+        velocities.append(plant_context.get_continuous_state_vector().CopyToVector()[7:])
+        accelerations.append(plant.GetOutputPort("acceleration").Eval(plant_context))
+    central = (velocities[2] - velocities[0]) / (2 * h)
+    np.testing.assert_allclose(accelerations[1], central, rtol=1e-6, atol=1e-7)
+    # The body spins and is pushed: the check is not of a zero.
+    assert np.linalg.norm(central[:3]) > 1.0 and np.linalg.norm(central[3:]) > 1.0

@@ -32,11 +32,13 @@ def _measurements(p, R, t):
     return (L0_REF - lengths * RIG.ea / (RIG.ea + t)) / RIG.r
 
 
-def _run(estimator, tension, angle, motion):
+def _run(estimator, tension, angle, motion, acceleration=None):
     ctx = estimator.CreateDefaultContext()
     estimator.GetInputPort("measured_tension").FixValue(ctx, tension)
     if estimator.HasInputPort("measured_angle"):
         estimator.GetInputPort("measured_angle").FixValue(ctx, angle)
+    if estimator.HasInputPort("measured_acceleration"):
+        estimator.GetInputPort("measured_acceleration").FixValue(ctx, acceleration)
     estimator.GetInputPort("desired_motion").FixValue(ctx, motion)
     estimator.ExecuteInitializationEvents(ctx)
     assert np.all(np.isnan([_value(v) for v in
@@ -87,6 +89,39 @@ def test_forward_kinematics_recovers_the_pose_and_the_load_at_rest(acceleration)
     else:
         np.testing.assert_allclose(motion[7:], 0.0)
         np.testing.assert_allclose(wrench, _hand_estimate(p, R, t), rtol=1e-12, atol=1e-9)
+
+
+def test_with_the_accelerometer_the_load_on_an_accelerating_body_is_recovered():
+    """A body whose wires do not carry the wind: the AircraftPlant gives its acceleration under
+    J t and the true aerodynamic wrench W, the accelerometer reads R^T (a - g), R^T alpha
+    (numpy here), and the estimate is W, where the desired acceleration (zero) misses M A."""
+    from cdpr_drake.systems.aircraft import AircraftPlant, aircraft_state_vector
+
+    rng = np.random.default_rng(4)
+    p, R = _state(rng)
+    t = rng.uniform(50, 1100, M)
+    w = np.array([0.2, -0.5, 0.3])
+    aero = np.array([-4.0, 0.8, 15.0, 0.1, -0.6, 0.05])
+    plant = AircraftPlant(RIG)
+    ctx = plant.CreateDefaultContext()
+    ctx.SetContinuousState(aircraft_state_vector(p, R, angular_velocity=w))
+    plant.GetInputPort("wire_wrench").FixValue(ctx, -_hand_estimate(p, R, t)
+                                               - np.r_[RIG.mass * G,
+                                                       np.cross(R @ RIG.com, RIG.mass * G)])
+    plant.GetInputPort("aero_wrench").FixValue(ctx, aero)
+    a = plant.GetOutputPort("acceleration").Eval(ctx)
+    assert np.linalg.norm(a[:3]) > 1.0                    # the body is not in equilibrium
+    reading = np.r_[R.T @ (a[:3] - G), R.T @ a[3:]]
+    desired = _motion(RIG.home_position, np.eye(3), V=np.r_[0, 0, 0, w])
+    est = AeroLoadEstimator(RIG, ForwardKinematicsPose(acceleration="accelerometer"))
+    wrench, motion = _run(est, t, _measurements(p, R, t), desired, reading)
+    np.testing.assert_allclose(motion[13:], a, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(wrench, aero, rtol=1e-9, atol=1e-8)
+    without, _ = _run(AeroLoadEstimator(RIG, ForwardKinematicsPose()), t, _measurements(p, R, t),
+                      desired)
+    assert np.linalg.norm(without[:3] - aero[:3]) > 0.5 * RIG.mass * np.linalg.norm(a[:3])
+    assert not AeroLoadEstimator(RIG, ForwardKinematicsPose()).HasInputPort(
+        "measured_acceleration")
 
 
 def test_the_desired_pose_source_uses_the_desired_motion():

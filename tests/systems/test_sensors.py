@@ -11,8 +11,8 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Si
 
 from cdpr_drake import load_rig
 from cdpr_drake.systems.sensors import (
-    Encoders, IdealEncoder, IdealTensionSensor, QuantizedEncoder, StrainGaugeSensor,
-    StrainGauges, gauge_constants)
+    Accelerometer, IdealAccelerometer, Encoders, IdealEncoder, IdealTensionSensor,
+    QuantizedEncoder, StrainGaugeSensor, StrainGauges, gauge_constants)
 from cdpr_drake.blocks import build_block
 
 RIG = load_rig()
@@ -138,7 +138,13 @@ def test_ideal_sensors_pass_the_signal_through():
 @pytest.mark.parametrize("config, port, inputs", [
     (StrainGaugeSensor(noise_std=0.0), "measured_tension", {"wire_tension": np.full(M, 200.0)}),
     (QuantizedEncoder(), "measured_angle", {"drive_state": np.linspace(-1, 1, 2 * M)}),
-    (IdealTensionSensor(), "measured_tension", {"wire_tension": np.full(M, 200.0)})])
+    (IdealTensionSensor(), "measured_tension", {"wire_tension": np.full(M, 200.0)}),
+    (Accelerometer(linear_noise_std=0.0, angular_noise_std=0.0), "measured_acceleration",
+     {"aircraft_acceleration": np.linspace(-2, 3, 6),
+      "aircraft_state": np.r_[0, 0, 0.42, 0.9, 0.1, -0.3, 0.2, np.zeros(6)]}),
+    (IdealAccelerometer(), "measured_acceleration",
+     {"aircraft_acceleration": np.linspace(-2, 3, 6),
+      "aircraft_state": np.r_[0, 0, 0.42, 0.9, 0.1, -0.3, 0.2, np.zeros(6)]})])
 def test_sensors_convert_to_autodiff(config, port, inputs):
     block = build_block("sensor", config, RIG)
     values = []
@@ -156,3 +162,98 @@ def test_sensors_convert_to_autodiff(config, port, inputs):
 def test_a_bias_per_drive_must_have_one_value_per_drive():
     with pytest.raises(ValueError, match=r"QuantizedEncoder\.bias has 3 values.*\(8\)"):
         Encoders(RIG, QuantizedEncoder(bias=[0.0, 0.1, 0.2]))
+
+
+# ---- the accelerometer ----------------------------------------------------------------------
+
+def _body_state(rpy):
+    from cdpr_drake.systems.aircraft import aircraft_state_vector
+
+    return aircraft_state_vector(RIG.home_position, rpy)
+
+
+def test_the_ideal_accelerometer_reads_the_specific_force_in_body_axes():
+    """What an IMU reads, written out with Drake's RollPitchYaw: R^T (a - g) and R^T alpha;
+    level and at rest it reads 1 g up. Direct feedthrough from both inputs."""
+    from pydrake.math import RollPitchYaw
+
+    imu = build_block("sensor", IdealAccelerometer(), RIG)
+    ctx = imu.CreateDefaultContext()
+    rpy = [0.1, -0.4, 0.25]
+    R = RollPitchYaw(rpy).ToRotationMatrix().matrix()
+    acceleration = np.array([0.5, -1.0, 2.0, 3.0, -0.5, 0.7])
+    imu.GetInputPort("aircraft_state").FixValue(ctx, _body_state(rpy))
+    imu.GetInputPort("aircraft_acceleration").FixValue(ctx, acceleration)
+    reading = imu.GetOutputPort("measured_acceleration").Eval(ctx)
+    g = np.asarray(RIG.gravity)
+    np.testing.assert_allclose(reading[:3], R.T @ (acceleration[:3] - g), atol=1e-14)
+    np.testing.assert_allclose(reading[3:], R.T @ acceleration[3:], atol=1e-14)
+    assert imu.HasDirectFeedthrough(0, 0) and imu.HasDirectFeedthrough(1, 0)
+    imu.GetInputPort("aircraft_state").FixValue(ctx, _body_state([0, 0, 0]))
+    imu.GetInputPort("aircraft_acceleration").FixValue(ctx, np.zeros(6))
+    np.testing.assert_allclose(imu.GetOutputPort("measured_acceleration").Eval(ctx),
+                               [0, 0, -g[2], 0, 0, 0], atol=1e-15)
+
+
+def test_the_sampled_accelerometer_lags_adds_its_biases_and_seeded_noise():
+    """A step of acceleration through the first-order filter: y_k = a y_(k-1) + (1 - a) x,
+    a = exp(-2 pi f_c T), plus the biases drawn from calibration_seed; the noise is white of
+    the configured std per axis, and the same seed gives the same draw."""
+    from pydrake.systems.primitives import AddRandomInputs
+
+    config = Accelerometer(bandwidth=50.0, linear_noise_std=0.0, angular_noise_std=0.0)
+    imu = build_block("sensor", config, RIG)
+    assert not imu.HasInputPort("acceleration_noise")
+    ctx = imu.CreateDefaultContext()
+    imu.GetInputPort("aircraft_state").FixValue(ctx, _body_state([0, 0, 0]))
+    imu.GetInputPort("aircraft_acceleration").FixValue(ctx, np.zeros(6))
+    imu.ExecuteInitializationEvents(ctx)
+    bias = np.random.default_rng(config.calibration_seed).standard_normal(6) * np.repeat(
+        [config.linear_bias_std, config.angular_bias_std], 3)
+    rest = np.array([0, 0, 9.81, 0, 0, 0])
+    np.testing.assert_allclose(imu.GetOutputPort("measured_acceleration").Eval(ctx),
+                               rest + bias, atol=1e-14)
+    step = np.array([1.0, 2.0, -3.0, 4.0, -5.0, 6.0])
+    imu.GetInputPort("aircraft_acceleration").FixValue(ctx, step)
+    a = np.exp(-2 * np.pi * config.bandwidth * config.period)
+    target = np.r_[step[:3] + rest[:3], step[3:]]
+    for k in range(1, 4):
+        ctx.SetDiscreteState(imu.EvalUniquePeriodicDiscreteUpdate(ctx))
+        expected = target + a ** k * (rest - target) + bias
+        np.testing.assert_allclose(imu.GetOutputPort("measured_acceleration").Eval(ctx),
+                                   expected, atol=1e-13)
+
+    noisy = Accelerometer(bandwidth=0.0, linear_bias_std=0.0, angular_bias_std=0.0,
+                          linear_noise_std=0.03, angular_noise_std=0.4)
+
+    def draws(seed):
+        builder = DiagramBuilder()
+        block = builder.AddSystem(build_block("sensor", noisy, RIG))
+        builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(6))).get_output_port(0),
+                        block.GetInputPort("aircraft_acceleration"))
+        builder.Connect(builder.AddSystem(ConstantVectorSource(_body_state([0, 0, 0])))
+                        .get_output_port(0), block.GetInputPort("aircraft_state"))
+        AddRandomInputs(noisy.period, builder)
+        log = LogVectorOutput(block.GetOutputPort("measured_acceleration"), builder, T)
+        diagram = builder.Build()
+        sim = Simulator(diagram)
+        diagram.SetRandomContext(sim.get_mutable_context(), RandomGenerator(seed))
+        sim.AdvanceTo(4.0)
+        return log.FindLog(sim.get_context()).data().T[2:] - rest
+
+    first = draws(3)
+    std = first.std(axis=0)
+    np.testing.assert_allclose(std, np.repeat([0.03, 0.4], 3), rtol=0.08)
+    assert abs(np.corrcoef(first[1:, 0], first[:-1, 0])[0, 1]) < 0.1     # white
+    np.testing.assert_array_equal(draws(3), first)
+    assert not np.array_equal(draws(4), first)
+
+
+@pytest.mark.parametrize("override, field", [
+    (dict(period=0.0), "Accelerometer.period"),
+    (dict(linear_noise_std=-1.0), "Accelerometer.linear_noise_std"),
+    (dict(angular_bias_std=float("nan")), "Accelerometer.angular_bias_std"),
+    (dict(calibration_seed=1.5), "Accelerometer.calibration_seed")])
+def test_bad_accelerometer_values_name_the_field(override, field):
+    with pytest.raises(ValueError, match=field.replace(".", r"\.")):
+        build_block("sensor", Accelerometer(**override), RIG)
