@@ -38,8 +38,8 @@ import numpy as np
 from cdpr_drake import report
 from cdpr_drake.health import write_health
 from cdpr_drake.balance import (
-    BalanceConfig, DesiredPose, ForwardKinematicsPose, IdealEncoder, IdealTensionSensor,
-    StrainGaugeSensor, replay_balance)
+    BalanceConfig, DesiredPose, ForwardKinematicsPose, IdealAccelerometer, IdealEncoder,
+    IdealTensionSensor, StrainGaugeSensor, replay_balance)
 from cdpr_drake.scenario import (
     ConstantWind, MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion,
     load_scenario, validate_scenario)
@@ -257,16 +257,19 @@ def paper_agreement(lp_results, paper_results, rig, repeats=3) -> dict:
 #: The balance's errors are taken from this time on [s]: the wind starts on a body balanced
 #: without it and the wire mode rings for ~0.3 s (docs/model.md §9.3, §11).
 BALANCE_SETTLE_TIME = 0.5
-#: Sensor sets: exact tensions and motor angles, and the realistic defaults of
-#: StrainGaugeSensor (0.2 % gain, 0.5 N bias, 0.2 N noise, 100 Hz, 500 Hz sampling) and
-#: QuantizedEncoder (4096 counts per motor turn, no bias).
+#: Sensor sets: exact tensions, motor angles and accelerations, and the realistic defaults of
+#: StrainGaugeSensor (0.2 % gain, 0.5 N bias, 0.2 N noise, 100 Hz, 500 Hz sampling),
+#: QuantizedEncoder (4096 counts per motor turn, no bias) and Accelerometer (2 mg bias,
+#: 0.01 m/s^2 noise; 0.05 and 0.2 rad/s^2; 100 Hz, 500 Hz sampling).
 BALANCE_SENSOR_SETS = {
-    "ideal": BalanceConfig(tension_sensor=IdealTensionSensor(), encoder=IdealEncoder()),
+    "ideal": BalanceConfig(tension_sensor=IdealTensionSensor(), encoder=IdealEncoder(),
+                           accelerometer=IdealAccelerometer()),
     "realistic": BalanceConfig(),
 }
 #: Pose sources of the estimate (docs/model.md §14).
 BALANCE_ESTIMATORS = {
     "fk": ForwardKinematicsPose(),
+    "fk_accelerometer": ForwardKinematicsPose(acceleration="accelerometer"),
     "desired": DesiredPose(),
     "fk_filtered": ForwardKinematicsPose(acceleration="filtered_difference"),
     "fk_no_stretch": ForwardKinematicsPose(stretch_compensation=False),
@@ -576,7 +579,8 @@ def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
             progress_factory, f"{report.CRITERION_LABELS[key]}, no wind (balance tare)"))
         off.save(os.path.join(output, "logs", f"{key}_wind_off"))
         tare = replay_balance(off, {"realistic": BALANCE_SENSOR_SETS["realistic"]},
-                              {k: BALANCE_ESTIMATORS[k] for k in ("fk", "desired")}, rig,
+                              {k: BALANCE_ESTIMATORS[k] for k in ("fk", "fk_accelerometer",
+                                                                  "desired")}, rig,
                               seed=off_scenario.random_seed + 1)
         if not np.array_equal(tare.time, replay.time):
             raise RuntimeError("the wind-off run's samples are not the run's")
@@ -591,17 +595,23 @@ def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
         balance[key], replays[key] = entry, replay
     gauges = BALANCE_SENSOR_SETS["realistic"].tension_sensor
     encoder = BALANCE_SENSOR_SETS["realistic"].encoder
+    imu = BALANCE_SENSOR_SETS["realistic"].accelerometer
     balance["settle_time"] = balance["stiffness"]["window"][0]
     balance["realistic_description"] = (
         f"strain gauges sampled every {1e3 * gauges.period:g} ms through a "
         f"{gauges.bandwidth:g} Hz first-order filter, per-gauge gain errors of std "
         f"{100 * gauges.gain_error_std:g} % and biases of std {gauges.bias_std:g} N, white "
         f"noise {gauges.noise_std:g} N; encoders of {encoder.counts_per_turn} counts per motor "
-        f"turn")
+        f"turn; an accelerometer at O' with biases of std {imu.linear_bias_std:g} m/s² and "
+        f"{imu.angular_bias_std:g} rad/s², white noise {imu.linear_noise_std:g} m/s² and "
+        f"{imu.angular_noise_std:g} rad/s², through the gauges' filter")
     balance["sensor_sets"] = {k: {"tension_sensor": type(v.tension_sensor).__name__,
-                                  "encoder": type(v.encoder).__name__}
+                                  "encoder": type(v.encoder).__name__,
+                                  "accelerometer": type(v.accelerometer).__name__}
                               for k, v in BALANCE_SENSOR_SETS.items()}
-    balance["estimators"] = {k: type(v).__name__ for k, v in BALANCE_ESTIMATORS.items()}
+    balance["estimators"] = {k: type(v).__name__ + (
+        f" ({v.acceleration} acceleration)" if hasattr(v, "acceleration") else "")
+        for k, v in BALANCE_ESTIMATORS.items()}
     path = os.path.join("figures", "balance_lift_moment.png")
     report.balance_figure(runs, replays, os.path.join(output, path), balance["settle_time"])
     return balance, path

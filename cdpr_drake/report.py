@@ -730,10 +730,13 @@ BALANCE_README_END = "<!-- balance-table:end -->"
 BALANCE_SENSOR_LABELS = {"ideal": "ideal sensors", "realistic": "realistic sensors",
                          "realistic_tared": "realistic, wind-off tare"}
 BALANCE_ESTIMATOR_LABELS = {"fk": "forward kinematics", "desired": "desired pose",
+                            "fk_accelerometer": "FK, accelerometer A",
                             "fk_no_stretch": "FK without stretch compensation",
                             "fk_filtered": "FK, filtered-difference V and A"}
-#: The summary keys of each criterion entry (realistic sensors; ``..._ideal`` ideal ones).
-BALANCE_KEYS = tuple(f"balance_{q}_err_{s}_{p}" for p in ("fk", "desired")
+#: The summary keys of each criterion entry (realistic sensors; ``..._ideal`` ideal ones), over
+#: the window from the settle time; ``balance_force_err_max_whole_run_<source>`` and
+#: ``aero_force_range_whole_run`` are the same over the whole run.
+BALANCE_KEYS = tuple(f"balance_{q}_err_{s}_{p}" for p in ("fk", "desired", "fk_accelerometer")
                      for q in ("force", "moment") for s in ("rms", "max")) + (
     "aero_force_range", "aero_moment_range")
 
@@ -792,10 +795,16 @@ def balance_metrics(results, replay, settle_time) -> dict:
     time = replay.time
     entry = {"window": [float(settle_time), float(time[-1])],
              **aero_ranges(results, time, settle_time)}
+    start = float(time[0])
+    whole = {"window": [start, float(time[-1])], **aero_ranges(results, time, start)}
     for sensors, estimates in replay.wrench.items():
         entry[sensors] = {name: balance_errors(results, time, wrench,
                                                replay.motion[sensors][name], settle_time)
                           for name, wrench in estimates.items()}
+        whole[sensors] = {name: balance_errors(results, time, wrench,
+                                               replay.motion[sensors][name], start)
+                          for name, wrench in estimates.items()}
+    entry["whole_run"] = whole
     return entry
 
 
@@ -809,7 +818,14 @@ def balance_summary_keys(entry) -> dict:
             continue
         for key in BALANCE_KEYS[:-2]:
             _, q, _, stat, source = key.split("_", 4)
-            keys[key + suffix] = entry[sensors][source][f"{q}_err_{stat}"]
+            if source in entry[sensors]:
+                keys[key + suffix] = entry[sensors][source][f"{q}_err_{stat}"]
+        whole = entry.get("whole_run", {}).get(sensors, {})
+        for source, errors in whole.items():
+            if source in ("fk", "desired", "fk_accelerometer"):
+                keys[f"balance_force_err_max_whole_run_{source}{suffix}"] = errors["force_err_max"]
+    if "whole_run" in entry:
+        keys["aero_force_range_whole_run"] = entry["whole_run"]["aero_force_range"]
     keys["aero_force_range"] = entry["aero_force_range"]
     keys["aero_moment_range"] = entry["aero_moment_range"]
     return keys
@@ -836,12 +852,12 @@ def format_balance_table(balance) -> str:
         return out
 
     rows = []
-    for source in ("fk", "desired", "fk_filtered", "fk_no_stretch"):
+    for source in ("fk", "fk_accelerometer", "desired", "fk_filtered", "fk_no_stretch"):
         if source not in balance["stiffness"]["ideal"]:
             continue
         label = BALANCE_ESTIMATOR_LABELS[source]
         rows.append((f"Force error [N], {label}", cells(source, lambda e, b: _pair(e, "force"))))
-        if source in ("fk", "desired"):
+        if source in ("fk", "desired", "fk_accelerometer"):
             rows.append((f"Moment error [N m], {label}",
                          cells(source, lambda e, b: _pair(e, "moment"))))
             rows.append((f"Max force error / force range [%], {label}", cells(
@@ -849,6 +865,17 @@ def format_balance_table(balance) -> str:
         if source != "desired":
             rows.append((f"Max position error [µm], {label}", cells(
                 source, lambda e, b: f"{1e6 * e['position_err_max']:.2g}")))
+    def whole_run_percent(source, c, s):
+        whole = balance[c]["whole_run"]
+        if source not in whole.get(s, {}):
+            return "—"
+        return f"{100 * whole[s][source]['force_err_max'] / whole['aero_force_range']:.2g}"
+
+    for source in ("fk", "fk_accelerometer", "desired"):
+        if "whole_run" in balance["stiffness"] and source in balance["stiffness"]["ideal"]:
+            rows.append((f"Max force error / force range from the start [%], "
+                         f"{BALANCE_ESTIMATOR_LABELS[source]}",
+                         [whole_run_percent(source, c, s) for c, s in columns]))
     return header + "\n" + "\n".join(f"| {label} | " + " | ".join(c) + " |"
                                       for label, c in rows)
 
@@ -891,19 +918,36 @@ def render_balance_note(balance) -> str:
         f"*How.* The suspension as a balance (docs/model.md §14): W_aero = M A + b − W_g − J t "
         f"from the measured tensions t, at the pose of forward kinematics (FK: wire lengths "
         f"from the encoders, stretched by the measured tensions) or the desired pose, V and A "
-        f"from the desired motion. Estimated offline on the logs of the runs above "
+        f"from the desired motion (*FK, accelerometer A*: A from an accelerometer at O', "
+        f"resolved at the FK attitude). Estimated offline on the logs of the runs above "
         f"(`cdpr_drake.balance.replay_balance`), compared with the wind block's true wrench "
         f"over {window[0]:g}–{window[1]:g} s (the wind starts on a body balanced without it, and "
-        f"the wire mode rings for ~0.3 s: that load is carried by the body's inertia). True "
+        f"the wire mode rings for ~0.3 s: there the body's inertia carries the load, which only "
+        f"a measured acceleration sees; the rows *from the start* compare from "
+        f"{s['whole_run']['window'][0]:g} s). True "
         f"load there: lift span {s['aero_force_range']:.1f} N, pitching-moment span "
         f"{s['aero_moment_range']:.2f} N m. *Ideal sensors*: exact tensions and motor angles; "
         f"*realistic*: {balance.get('realistic_description', 'see summary.json')}.",
         ""]
     ideal = max(100 * e["ideal"]["fk"]["force_err_max"] / e["aero_force_range"] for e in (s, m))
+
+    def from_start(source):
+        return max(100 * e["whole_run"]["ideal"][source]["force_err_max"]
+                   / e["whole_run"]["aero_force_range"] for e in (s, m))
+
+    whole = ""
+    if "fk_accelerometer" in s["whole_run"]["ideal"]:
+        imu = from_start("fk_accelerometer")
+        whole = (f" Over the whole manoeuvre, from the start, the largest force error with the "
+                 f"accelerometer's A is {imu:.2g} % of the force range "
+                 f"({'within' if imu <= 2.0 else '**outside**'} 2 %), against "
+                 f"{from_start('fk'):.2g} % with the desired A: at the start the tensions do not "
+                 f"yet carry the wind, the body's inertia does.")
     lines.append(
         f"*Ideal sensors, FK pose*: the largest force error is {ideal:.2g} % of the force range "
         f"({'within' if ideal <= 2.0 else '**outside**'} 2 %) with either criterion; what is left "
-        f"is the body's vibration (the accelerations are the desired ones). With the *desired "
+        f"is the body's vibration (the accelerations are the desired ones).{whole} With the "
+        f"*desired "
         f"pose* the stiffness criterion's force error is "
         f"{_times(s['ideal']['desired']['force_err_rms'], m['ideal']['desired']['force_err_rms'])} "
         f"minimum tension's (RMS {_g(s['ideal']['desired']['force_err_rms'])} vs "
