@@ -58,7 +58,8 @@ from cdpr_drake.plugins import (
 from cdpr_drake.pose_check import first_unholdable_pose
 from cdpr_drake.systems.controller import (
     PdConfig, PdFeedforwardConfig, check_gains_for_rig)
-from cdpr_drake.systems.faults import EncoderFault, MotorFailure, WireBreak
+from cdpr_drake.systems.faults import (
+    EncoderFault, MotorFailure, WireBreak, check_faults_for_scenario)
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
 from cdpr_drake.systems.tension_optimizer import (
     INFEASIBLE_POLICIES, TensionOptimizerConfig, validate_tension_config)
@@ -550,8 +551,9 @@ def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
     """The checks of a field against others (a field-by-field valid ``s``) and against its
     rig: the rig loads; ``tension.bound_margin`` leaves every wire a non-empty band
     [t_min + margin, t_max - margin]; the rig can hold every desired pose of the run
-    (:mod:`cdpr_drake.pose_check`, sampled every ``reference_period``); every fault switches
-    on within the run. Raises ScenarioError naming the fields."""
+    (:mod:`cdpr_drake.pose_check`, sampled every ``reference_period``); the faults fit the
+    rig, the balance and the run (:func:`cdpr_drake.systems.faults.check_faults_for_scenario`).
+    Raises ScenarioError naming the fields."""
     def fail(field_name, message):
         raise ScenarioError(f"{where}: {field_name} {message}")
 
@@ -578,14 +580,7 @@ def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
 
     start = s.simulator_config.start_time
     _check_desired_poses(s, rig, start, fail)
-    end = start + s.duration
-    for k, config in enumerate(s.faults):
-        time = getattr(config, "time", None)
-        if isinstance(time, (int, float)) and time > end:
-            fail(f"faults[{k}] (!{type(config).__name__}):",
-                 f"time is {time:g} s, after the run's end at {end:g} s (simulator_config."
-                 f"start_time {start:g} s + duration {s.duration:g} s), so it would never "
-                 f"happen; give a time within the run or a longer duration")
+    check_faults_for_scenario(s, rig, fail)
     return s
 
 

@@ -27,9 +27,12 @@ exactly that instant still shows the state before the update.
 * :class:`TensionSensorFault` -- input ``sensor_tension`` (m), output ``measured_tension``
   (m): the balance's tension sensor (docs/model.md §14) of one wire reads wrong from then on
   (``mode``: ``offset``, ``stuck`` or ``dead``). The plant's tensions are untouched; only the
-  balance's load estimator reads the fault. It needs ``balance.enabled`` (checked with the
-  wire and the time against the scenario by :func:`check_faults_for_scenario`, when the
-  diagram is built).
+  balance's load estimator reads the fault. It needs ``balance.enabled``.
+
+Every fault is checked against the rest of its scenario and the rig (its wire or drive exists,
+a TensionSensorFault has the balance, the time falls within the run) by
+:func:`check_faults_for_scenario`, at load (:func:`cdpr_drake.scenario.check_consistency`) and
+again when the diagram is built.
 """
 
 import math
@@ -425,29 +428,41 @@ def _validate_tension_sensor_fault(config: TensionSensorFault) -> None:
                                  f"{name}: 0")
 
 
-def check_faults_for_scenario(scenario, rig) -> None:
-    """The checks of ``scenario.faults`` that need the rest of the scenario and the rig,
-    raising ScenarioError naming the field: a TensionSensorFault needs ``balance.enabled``
-    (the sensors it faults), a wire of the rig and a time before ``duration``. Run when the
-    diagram is built (:func:`cdpr_drake.diagram.build_diagram`), before any simulation: a
-    scenario is validated layer by layer, and the next ``--set`` may enable the balance."""
+def check_faults_for_scenario(scenario, rig, fail=None) -> None:
+    """The checks of ``scenario.faults`` against the rest of the scenario and the rig: the wire
+    or drive a fault names is one of the rig's, a TensionSensorFault has the sensors it faults
+    (``balance.enabled``), and the fault switches on within the run (at the latest at its end,
+    ``simulator_config.start_time + duration``). ``fail(field, message)`` raises (default: a
+    ScenarioError of both). Run by :func:`cdpr_drake.scenario.check_consistency` on each whole
+    scenario (not layer by layer: the next ``--set`` may enable the balance or lengthen the run)
+    and by :func:`cdpr_drake.diagram.build_diagram`, for a Scenario made in Python."""
     from cdpr_drake.scenario import ScenarioError
 
+    if fail is None:
+        def fail(field_name, message):
+            raise ScenarioError(f"{field_name} {message}")
+
+    names = list(rig.wire_names)
+    start = scenario.simulator_config.start_time
+    end = start + scenario.duration
     for k, config in enumerate(scenario.faults):
-        if not isinstance(config, TensionSensorFault):
-            continue
-        where = f"faults[{k}] (!TensionSensorFault {config.wire})"
-        if not scenario.balance.enabled:
-            raise ScenarioError(f"{where}: the scenario has no tension sensors to fault: "
-                                f"balance.enabled is false; set balance.enabled: true "
-                                f"(--set balance.enabled=true)")
-        if config.wire not in list(rig.wire_names):
-            raise ScenarioError(f"{where}: wire is {config.wire!r}: the rig {rig.name!r} has no "
-                                f"wire of that name; use one of {list(rig.wire_names)}")
-        if not config.time < scenario.duration:
-            raise ScenarioError(f"{where}: time is {config.time!r}, not before the end of the "
-                                f"run (duration {scenario.duration} s); give a time in "
-                                f"[0, {scenario.duration}) [s]")
+        tag = type(config).__name__
+        for attribute in ("wire", "drive"):
+            name = getattr(config, attribute, None)
+            if isinstance(name, str) and name not in names:
+                fail(f"faults[{k}] (!{tag}):",
+                     f"{attribute} is {name!r}: the rig {rig.name!r} has no {attribute} of that "
+                     f"name; use one of {names}")
+        if isinstance(config, TensionSensorFault) and not scenario.balance.enabled:
+            fail(f"faults[{k}] (!{tag} {config.wire}):",
+                 "the scenario has no tension sensors to fault: balance.enabled is false; set "
+                 "balance.enabled: true (--set balance.enabled=true)")
+        time = getattr(config, "time", None)
+        if isinstance(time, (int, float)) and time > end:
+            fail(f"faults[{k}] (!{tag}):",
+                 f"time is {time:g} s, after the run's end at {end:g} s (simulator_config."
+                 f"start_time {start:g} s + duration {scenario.duration:g} s), so it would "
+                 f"never happen; give a time within the run or a longer duration")
 
 
 @register_block("fault", WireBreak, validate=_validate_wire_break)

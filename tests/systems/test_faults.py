@@ -108,19 +108,12 @@ def test_bad_fault_configs_are_refused_at_load_naming_the_field(bad, field_name)
         load_scenario(overrides=[f"faults=[{bad}]"])
 
 
-def test_an_unknown_wire_is_refused_when_the_diagram_is_built():
-    from cdpr_drake.diagram import build_diagram
-
-    s = load_scenario(overrides=["faults=[!WireBreak {wire: w9}]"])
-    with pytest.raises(ValueError, match=r"wire is 'w9'.*\['w1', 'w2'"):
-        build_diagram(s)
-
-
 def test_faults_round_trip_through_yaml_with_their_tags():
     s = load_scenario(overrides=["faults=[!WireBreak {wire: w2, time: 0.5}, "
                                  "!MotorFailure {drive: w3, mode: locked}, "
                                  "!EncoderFault {drive: w1, bias: 0.01}, "
-                                 "!TensionSensorFault {wire: w4, time: 0.2, mode: dead}]"])
+                                 "!TensionSensorFault {wire: w4, time: 0.2, mode: dead}]",
+                                 "balance.enabled=true"])
     text = scenario_to_yaml(s)
     assert "- !WireBreak" in text and "- !MotorFailure" in text and "- !EncoderFault" in text
     assert "- !TensionSensorFault" in text
@@ -344,15 +337,27 @@ _BALANCE = ["balance.enabled=true", "duration=0.1"]
      r"faults\[0\] \(!TensionSensorFault w2\): the scenario has no tension sensors to "
      r"fault: balance.enabled is false; set balance.enabled: true"),
     (_BALANCE + ["faults=[!TensionSensorFault {wire: w9}]"], r"wire is 'w9'.*\['w1', 'w2'"),
-    (_BALANCE + ["faults=[!TensionSensorFault {wire: w2, time: 0.1}]"],
-     r"time is 0.1, not before the end of the run \(duration 0.1 s\)"),
+    (_BALANCE + ["faults=[!TensionSensorFault {wire: w2, time: 0.15}]"],
+     r"time is 0.15 s, after the run's end at 0.1 s"),
+    (["faults=[!WireBreak {wire: w9, time: 0.1}]"],
+     r"faults\[0\] \(!WireBreak\): wire is 'w9': the rig .* has no wire of that name; use "
+     r"one of \['w1'"),
+    (["faults=[!MotorFailure {drive: d3}]"],
+     r"faults\[0\] \(!MotorFailure\): drive is 'd3'.*has no drive of that name"),
 ])
-def test_a_tension_sensor_fault_the_scenario_cannot_have_is_refused_before_running(
-        overrides, message):
+def test_a_fault_the_scenario_cannot_have_is_refused_at_load(overrides, message):
+    """Refused by load_scenario, naming the fault, before any diagram is built; a scenario
+    made in Python meets the same check in build_diagram."""
     from cdpr_drake.diagram import build_diagram
+    from cdpr_drake.scenario import apply_overrides
 
     with pytest.raises(ScenarioError, match=message):
-        build_diagram(load_scenario(overrides=overrides))
+        load_scenario(overrides=overrides)
+    from cdpr_drake.scenario import Scenario
+
+    unchecked = apply_overrides(Scenario(), overrides, consistency=False)
+    with pytest.raises(ScenarioError, match=message):
+        build_diagram(unchecked)
 
 
 @pytest.fixture(scope="module")
