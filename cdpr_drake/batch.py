@@ -69,8 +69,8 @@ from cdpr_drake.kinematics import (
 from cdpr_drake.scalars import compiled
 
 #: The first of the six rows of the structure matrix J in the wire geometry rows
-#: (:data:`cdpr_drake.formulas.WIRE_GEOMETRY_ROWS`: r_i, L_i, l_i, u_i, r_i x u_i).
-J_ROW = formulas.WIRE_GEOMETRY_ROWS - 6
+#: (:data:`cdpr_drake.formulas.ROWS_J`).
+J_ROW = formulas.ROWS_J.start
 __all__ = [
     "BatchWireGeometry",
     "BatchFeasibility",
@@ -231,24 +231,26 @@ def wire_geometry_batch(rig, positions, rotations=None, *, rpy=None) -> BatchWir
     rows = np.empty((p.shape[0], formulas.WIRE_GEOMETRY_ROWS, rig.num_wires))
     bad = formulas.wire_geometry_of_poses(p, np.ascontiguousarray(R), rig.attachments,
                                           rig.pulleys, rows)
-    lengths_ok = np.isfinite(rows[:, 6]) & (rows[:, 6] > 0) if bad == 0 else None
+    lengths = rows[:, formulas.ROW_LENGTH]
+    lengths_ok = np.isfinite(lengths) & (lengths > 0) if bad == 0 else None
     if bad or not lengths_ok.all():
         # The same answer as the scalar wire_geometry: which pose, which wire.
         for n in range(p.shape[0]):
             one = np.empty((formulas.WIRE_GEOMETRY_ROWS, rig.num_wires))
             wire = compiled(formulas.wire_kinematics)(p[n], R[n], np.zeros(6), np.zeros(6),
                                             rig.attachments, rig.pulleys, one)
-            if wire < 0 and not np.all(np.isfinite(one[6])):
-                wire = int(np.flatnonzero(~np.isfinite(one[6]))[0])
+            if wire < 0 and not np.all(np.isfinite(one[formulas.ROW_LENGTH])):
+                wire = int(np.flatnonzero(~np.isfinite(one[formulas.ROW_LENGTH]))[0])
             if wire >= 0:
                 break
         count = bad or int(np.sum(~lengths_ok.all(axis=1)))
         raise ValueError(f"pose {n} (and {count - 1} more of the {p.shape[0]}): "
                          f"{zero_length_message(rig, wire, p[n])}" if count > 1 else
                          f"pose {n}: {zero_length_message(rig, wire, p[n])}")
-    return BatchWireGeometry(p, R, rows[:, 0:3].transpose(0, 2, 1),
-                             rows[:, 3:6].transpose(0, 2, 1), rows[:, 6],
-                             rows[:, 7:10].transpose(0, 2, 1), rows[:, J_ROW:J_ROW + 6], rows)
+    return BatchWireGeometry(p, R, rows[:, formulas.ROWS_R].transpose(0, 2, 1),
+                             rows[:, formulas.ROWS_L].transpose(0, 2, 1), lengths,
+                             rows[:, formulas.ROWS_U].transpose(0, 2, 1),
+                             rows[:, formulas.ROWS_J], rows)
 
 
 def _structure(geometry_or_J):
@@ -504,10 +506,10 @@ def _rows(geometry):
         return geometry.rows
     n, m = geometry.lengths.shape
     rows = np.empty((n, formulas.WIRE_GEOMETRY_ROWS, m))
-    rows[:, 0:3] = np.swapaxes(geometry.attachment_vectors, 1, 2)
-    rows[:, 3:6] = np.swapaxes(geometry.vectors, 1, 2)
-    rows[:, 6] = geometry.lengths
-    rows[:, J_ROW:J_ROW + 6] = geometry.J
+    rows[:, formulas.ROWS_R] = np.swapaxes(geometry.attachment_vectors, 1, 2)
+    rows[:, formulas.ROWS_L] = np.swapaxes(geometry.vectors, 1, 2)
+    rows[:, formulas.ROW_LENGTH] = geometry.lengths
+    rows[:, formulas.ROWS_J] = geometry.J
     return rows
 
 

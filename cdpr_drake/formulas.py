@@ -37,7 +37,9 @@ __all__ = [
     "quaternion_rotation", "rotate", "rotate_transposed", "cross", "matrix_tuple",
     "skew", "rotation_matrix", "roll_pitch_yaw", "rpy_rotation",
     # wires (§3, §6)
-    "WIRE_GEOMETRY_ROWS", "WIRE_KINEMATICS_ROWS", "wire_vector", "wire_kinematics",
+    "WIRE_GEOMETRY_ROWS", "WIRE_KINEMATICS_ROWS", "ROWS_R", "ROWS_L", "ROW_LENGTH", "ROWS_U",
+    "ROWS_J", "ROW_LENGTH_RATE", "ROW_LENGTH_ACCELERATION", "ROWS_J_DOT", "wire_vector",
+    "wire_kinematics",
     "wire_lengths", "wire_tension", "wire_forces", "unstretched_length",
     # rigid body (§4) and the Eq. 19 wrenches (§9.3)
     "body_accelerations", "rigid_body_rates", "gravity_wrench", "inertial_wrench",
@@ -174,6 +176,10 @@ def rpy_rotation(roll, pitch, yaw):
 WIRE_GEOMETRY_ROWS = 13
 #: ... and with them: l_dot_i, l_ddot_i, u_dot_i (3), (r_i x u_i)_dot (3).
 WIRE_KINEMATICS_ROWS = 21
+#: Where each quantity sits in those rows (column i per wire), for the callers that read them.
+ROWS_R, ROWS_L, ROW_LENGTH, ROWS_U = slice(0, 3), slice(3, 6), 6, slice(7, 10)
+ROWS_J = slice(7, 13)
+ROW_LENGTH_RATE, ROW_LENGTH_ACCELERATION, ROWS_J_DOT = 13, 14, slice(15, 21)
 
 
 @register_jitable

@@ -214,11 +214,13 @@ def _wire_rows(rig, p, Rm, V=None, A=None):
     buf = np.empty((rows, rig.num_wires), dtype=dtype)
     bad = formula_for_dtype(formulas.wire_kinematics, dtype)(p, Rm, V, A, rig.attachments,
                                                              rig.pulleys, buf)
-    if bad < 0 and dtype is np.float64 and not np.all(np.isfinite(buf[6])):
-        bad = int(np.flatnonzero(~np.isfinite(buf[6]))[0])   # a length overflowed (|p| huge)
+    lengths = buf[formulas.ROW_LENGTH]
+    if bad < 0 and dtype is np.float64 and not np.all(np.isfinite(lengths)):
+        bad = int(np.flatnonzero(~np.isfinite(lengths))[0])   # a length overflowed (|p| huge)
     if bad >= 0:
         raise ValueError(zero_length_message(rig, bad, p))
-    geo = WireGeometry(p, Rm, buf[0:3].T, buf[3:6].T, buf[6], buf[7:10].T, buf[7:13])
+    geo = WireGeometry(p, Rm, buf[formulas.ROWS_R].T, buf[formulas.ROWS_L].T, lengths,
+                       buf[formulas.ROWS_U].T, buf[formulas.ROWS_J])
     return geo, buf
 
 
@@ -237,7 +239,7 @@ def structure_matrix_derivative(geo: WireGeometry, V) -> np.ndarray:
                        np.asarray(geo.position) + np.asarray(geo.attachment_vectors)
                        + np.asarray(geo.vectors))
     _, buf = _wire_rows(rig, np.asarray(geo.position), R, V, np.zeros(6, dtype=V.dtype))
-    return buf[15:21].copy()
+    return buf[formulas.ROWS_J_DOT].copy()
 
 
 class _GeometryRig:
@@ -278,7 +280,8 @@ def trusted_inverse_kinematics(rig, p, Rm, V, V_dot) -> WireKinematics:
     """:func:`inverse_kinematics` for arrays already checked (p (3,), Rm (3, 3) orthonormal,
     V and V_dot (6,)): what the 100 Hz blocks call."""
     geo, buf = _wire_rows(rig, p, Rm, V, V_dot)
-    return WireKinematics(geo, geo.lengths, buf[13], buf[14])
+    return WireKinematics(geo, geo.lengths, buf[formulas.ROW_LENGTH_RATE],
+                          buf[formulas.ROW_LENGTH_ACCELERATION])
 
 
 def angular_velocity_from_rpy_rates(rpy, rpy_dot) -> np.ndarray:

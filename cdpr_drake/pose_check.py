@@ -85,7 +85,7 @@ def _singular(rig, motions) -> np.ndarray:
     formulas.wire_geometry_of_poses(np.ascontiguousarray(motions[:, :3]),
                                     _rotations(motions[:, 3:7]), rig.attachments, rig.pulleys,
                                     rows)
-    return singular_structure(np.ascontiguousarray(rows[:, 7:13]))
+    return singular_structure(np.ascontiguousarray(rows[:, formulas.ROWS_J]))
 
 
 def _crossing(sample, t0, t1, side) -> float:
