@@ -56,7 +56,7 @@ BALANCE_PATH_IN_LOOP = "::wind_tunnel::balance"
 #: The balance part's outputs (with one estimator; with several, the estimators' outputs are
 #: ``<name>_estimated_aero_wrench`` and ``<name>_estimated_motion``).
 BALANCE_OUTPUTS = ("measured_tension", "measured_angle", "measured_acceleration",
-                   "estimated_aero_wrench", "estimated_motion")
+                   "estimated_aero_wrench", "estimated_motion", "length_residual")
 
 
 @dataclass
@@ -115,8 +115,8 @@ def build_balance(config: BalanceConfig, rig, *, estimators=None,
     inputs, and the estimator ("load_estimator").
 
     ``estimators``: ``{name: estimator config}`` instead of ``config.estimator``, all fed by
-    the same sensors, each a subsystem ``name`` with outputs ``<name>_estimated_aero_wrench``
-    and ``<name>_estimated_motion``.
+    the same sensors, each a subsystem ``name`` with outputs ``<name>_estimated_aero_wrench``,
+    ``<name>_estimated_motion`` (and ``<name>_length_residual`` with forward kinematics).
 
     ``tension_faults``: the tension sensor's reading leaves the part as ``sensor_tension``
     instead (to the rig's tension-sensor faults, :mod:`cdpr_drake.systems.faults`) and the
@@ -157,7 +157,7 @@ def build_balance(config: BalanceConfig, rig, *, estimators=None,
             if block.HasInputPort(port_name):
                 builder.Connect(port, block.GetInputPort(port_name))
         prefix = f"{name}_" if name else ""
-        for output in ("estimated_aero_wrench", "estimated_motion"):
+        for output in ("estimated_aero_wrench", "estimated_motion", "length_residual"):
             if block.HasOutputPort(output):
                 builder.ExportOutput(block.GetOutputPort(output), prefix + output)
     exported = set()

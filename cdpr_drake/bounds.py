@@ -101,6 +101,7 @@ SCENARIO_BOUNDS = {
     "health.max_position_error": Bound(0.0, 100.0, "m", lo_open=True),
     "health.max_pitch_error": Bound(0.0, 3.1416, "rad", lo_open=True),
     "health.max_attitude_error": Bound(0.0, 3.1416, "rad", lo_open=True),
+    "health.max_length_residual": Bound(0.0, 1.0, "m", lo_open=True),
     "simulator_config.accuracy": Bound(0.0, 1.0, "", lo_open=True),
     "simulator_config.max_step_size": Bound(1e-7, 1.0, "s"),
     "simulator_config.start_time": _mag(1e5, "s"),

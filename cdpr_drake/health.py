@@ -28,6 +28,11 @@ worst sample and how long the rule's condition held. The checks, in order:
     (``tension_status`` infeasible count); their duration is count x ``tension.period``.
 ``faults``
     ``warn`` naming every fault of the scenario that became active (``fault_active``).
+``balance_consistency``
+    With the balance's forward kinematics: ``warn`` when its wire lengths disagree with every
+    pose by more than ``max_length_residual`` (``length_residual``, docs/model.md §14.5),
+    naming the wire whose reading (tension sensor or encoder) best explains the disagreement.
+    The load estimate is then suspect; the run itself is judged by the other rules.
 
 The duration rules: a condition that holds for 0 s is ``ok``, for at most ``brief_duration``
 in total a brief excursion (``warn``), for longer a sustained one (``fail``). Durations sum
@@ -66,6 +71,9 @@ class HealthLimits:
     max_pitch_error: bound on |beta - beta_d| [rad].
     max_attitude_error: bound on the angle of the rotation from the desired attitude to the
         actual one [rad].
+    max_length_residual: bound on the balance's length residual |l(X̂) - l̂| [m]; the default
+        is about 3x the largest the default realistic sensors leave on the paper's manoeuvre
+        (18 µm); a dead gauge leaves 0.05-2.7 mm (docs/model.md §14.5).
 
     The tracking bounds default to just above the paper's worst published errors (pitch
     0.0619 rad and X 0.0185 m, its minimum-tension run): errors the paper's own suspension
@@ -77,6 +85,7 @@ class HealthLimits:
     max_position_error: float = 0.025
     max_pitch_error: float = 0.08
     max_attitude_error: float = 0.1
+    max_length_residual: float = 5e-5
 
 
 @dataclass
@@ -230,7 +239,7 @@ def _completion(results, scenario) -> HealthCheck:
 
 #: Logged estimates that hold NaN until their first sample (the balance's load estimate,
 #: docs/model.md §14): NaN rows before their first finite one are "no estimate yet".
-NOT_YET_ESTIMATED = ("estimated_aero_wrench",)
+NOT_YET_ESTIMATED = ("estimated_aero_wrench", "length_residual")
 
 
 def _non_finite(results) -> HealthCheck:
@@ -453,6 +462,55 @@ def _fault_check(results, scenario, rig) -> HealthCheck:
                        rule="an active fault warns; its effects are judged by the other rules")
 
 
+def _consistency_check(results, rig, limits) -> HealthCheck:
+    if "length_residual" not in results.signals:
+        return HealthCheck("balance_consistency", "ok", "not checked: no balance with forward "
+                           "kinematics in the loop", rule="not logged")
+    residual = np.asarray(results["length_residual"], float)
+    sampled = np.isfinite(residual).all(axis=1)
+    size = np.where(sampled, np.abs(np.where(sampled[:, None], residual, 0.0)).max(axis=1), 0.0)
+    k = int(np.argmax(size))
+    worst, limit = float(size[k]), float(limits.max_length_residual)
+    rule = "a residual above max_length_residual warns: the load estimate is suspect"
+    if worst <= limit:
+        return HealthCheck("balance_consistency", "ok", f"the balance's wire lengths fit one "
+                           f"pose to {1e3 * worst:.3g} mm", value=worst, limit=limit, unit="m",
+                           rule=rule)
+    suspects = _suspect_wires(rig, residual[k], results["estimated_motion"][k])
+    first = float(results.time[np.flatnonzero(size > limit)[0]])
+    return HealthCheck(
+        "balance_consistency", "warn",
+        f"the balance's wire lengths disagree with every pose by up to {1e3 * worst:.3g} mm "
+        f"(health.max_length_residual {1e3 * limit:g} mm) at t = {results.time[k]:.4g} s, from "
+        f"t = {first:.4g} s; best explained by {_suspects_text(suspects)}: the load estimate "
+        f"is suspect", value=worst, limit=limit,
+        unit="m", wires=suspects, time=first, rule=rule)
+
+
+def _suspects_text(suspects) -> str:
+    if len(suspects) == 1:
+        return f"the reading of {suspects[0]} (its tension sensor or encoder)"
+    return (f"the reading of one of {', '.join(suspects)} (a tension sensor or encoder; "
+            f"their errors leave the same residual, the redundant lengths cannot tell them "
+            f"apart)")
+
+
+def _suspect_wires(rig, residual, motion) -> list:
+    """The wires whose single length error best explains ``residual`` at the pose of
+    ``motion``: to first order a length error d on wire i leaves the residual -d P e_i, P the
+    projector onto the lengths no pose change can make (the null space of J); the score of
+    wire i is |e . P e_i| / |P e_i|, and wires within 1 % of the best score are named."""
+    from cdpr_drake.kinematics import as_rotation_matrix, wire_geometry
+    from cdpr_drake.systems.aircraft import rotation_from_quaternion
+
+    J = np.asarray(wire_geometry(rig, motion[:3], as_rotation_matrix(
+        rotation_from_quaternion(motion[3:7]))).J)
+    P = np.eye(rig.num_wires) - J.T @ np.linalg.solve(J @ J.T, J)
+    norms = np.linalg.norm(P, axis=0)
+    scores = np.where(norms > 1e-9, np.abs(residual @ P) / np.maximum(norms, 1e-300), 0.0)
+    return [rig.wire_names[i] for i in np.flatnonzero(scores >= 0.99 * scores.max())]
+
+
 def assess(results, rig=None, scenario=None) -> HealthReport:
     """The health verdict of ``results`` (a :class:`cdpr_drake.Results`, complete or partial).
 
@@ -478,5 +536,6 @@ def assess(results, rig=None, scenario=None) -> HealthReport:
         checks += _tracking_checks(results, limits, w)
         checks.append(_infeasible_check(results, scenario, limits))
         checks.append(_fault_check(results, scenario, rig))
+        checks.append(_consistency_check(results, rig, limits))
     verdict = max((c.level for c in checks), key=LEVELS.index)
     return HealthReport(verdict, checks)

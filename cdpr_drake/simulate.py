@@ -86,7 +86,7 @@ def signal_columns(rig) -> dict[str, list[str]]:
         "measured_drive_state": [f"theta_{n}" for n in w] + [f"theta_dot_{n}" for n in w],
         "fault_status": ["failed_wires", "min_tension", "distribution_exists"],
         "measured_tension": w, "sensor_tension": w, "measured_angle": [f"theta_{n}" for n in w],
-        "estimated_aero_wrench": wrench, "estimated_motion": motion,
+        "estimated_aero_wrench": wrench, "estimated_motion": motion, "length_residual": w,
         "aircraft_acceleration": ["ax", "ay", "az", "alphax", "alphay", "alphaz"],
         "measured_acceleration": ["fx", "fy", "fz", "alphax", "alphay", "alphaz"],
     }

@@ -60,8 +60,33 @@ def test_a_healthy_run_is_ok_with_every_check_passed():
     assert [c.name for c in report.checks] == [
         "completion", "non_finite", "tension_above_max", "tension_below_min", "slack",
         "torque_saturation", "position_error", "pitch_error", "attitude_error",
-        "infeasible_tension", "faults"]
+        "infeasible_tension", "faults", "balance_consistency"]
     assert report.summary() == "ok: every check passed"
+
+
+def test_a_length_residual_above_the_limit_warns_naming_the_wires_that_explain_it():
+    """The residual a length error d on w3 leaves at home, -d P e_3 (P the projector onto the
+    null space of J, from numpy here): the check warns at d = 0.5 mm, names w3 among the wires
+    whose errors leave the same residual, and is ok below the limit."""
+    u = (RIG.pulleys - RIG.home_position - RIG.attachments) / RIG_HOME_LENGTHS[:, None]
+    J = np.vstack([u.T, np.cross(RIG.attachments, u).T])
+    P = np.eye(M) - J.T @ np.linalg.solve(J @ J.T, J)
+    for d, level in ((5e-4, "warn"), (1e-4, "ok")):
+        results = _healthy()
+        results.signals["estimated_motion"][:, :3] = RIG.home_position
+        results.signals["estimated_motion"][:, 3] = 1.0
+        results.signals["length_residual"][:] = -d * P[:, 2]
+        results.signals["length_residual"][:3] = np.nan          # no estimate yet
+        check = assess(results, rig=RIG).check("balance_consistency")
+        assert check.level == level, check.message
+        np.testing.assert_allclose(check.value, d * np.abs(P[:, 2]).max(), rtol=1e-12)
+    results.signals["length_residual"][:] = -5e-4 * P[:, 2]
+    warned = assess(results, rig=RIG).check("balance_consistency")
+    assert "w3" in warned.wires and len(warned.wires) < M
+    # The wires named are those whose P e_i is parallel to P e_3 (2 redundant lengths).
+    cosine = np.abs(P[:, 2] @ P) / (np.linalg.norm(P[:, 2]) * np.linalg.norm(P, axis=0))
+    assert warned.wires == [RIG.wire_names[i] for i in np.flatnonzero(cosine > 0.995)]
+    assert "health.max_length_residual 0.05 mm" in warned.message
 
 
 @pytest.mark.parametrize("samples, level", [(10, "warn"), (100, "fail")])
@@ -222,7 +247,8 @@ def test_report_round_trips_through_health_json(tmp_path):
 
 @pytest.mark.parametrize("field_name, value", [("brief_duration", -1.0),
                                                ("max_position_error", 0.0),
-                                               ("max_pitch_error", float("nan"))])
+                                               ("max_pitch_error", float("nan")),
+                                               ("max_length_residual", 0.0)])
 def test_bad_health_limits_are_refused_naming_the_field(field_name, value):
     with pytest.raises(ScenarioError, match=f"health.{field_name}"):
         load_scenario(overrides=[f"health.{field_name}={value}"])

@@ -134,6 +134,7 @@ def AeroLoadEstimator_(T):
             output_ports:
             - estimated_aero_wrench
             - estimated_motion
+            - length_residual
 
         ``measured_tension`` (m) [N]; ``measured_angle`` (m) motor angles [rad], declared with
         :class:`ForwardKinematicsPose` only; ``measured_acceleration`` (6) the accelerometer's
@@ -141,10 +142,13 @@ def AeroLoadEstimator_(T):
         accelerometer`` only; ``desired_motion`` (19) [p, quaternion wxyz, V, A], world.
         ``estimated_aero_wrench`` (6) [force N; moment about O' N m], world;
         ``estimated_motion`` (19) the pose, velocity and acceleration used, laid out as
-        ``desired_motion``. No direct feedthrough; no estimate (NaN) before the first periodic
-        sample.
+        ``desired_motion``; ``length_residual`` (m) [m], with :class:`ForwardKinematicsPose`
+        only, the wire lengths at the estimated pose minus the measured ones, l(X̂) - l̂: the
+        part of the measurements no pose explains (docs/model.md §14.5). No direct
+        feedthrough; no estimate and no residual (NaN) before the first periodic sample.
 
-        Discrete state groups: 0 the wrench (6), 1 the motion (19). Constructor:
+        Discrete state groups: 0 the wrench (6), 1 the motion (19), 2 with FK the residual
+        (m). Constructor:
         ``AeroLoadEstimator(rig, config, unstretched_length_at_zero=None)``; l0_ref [m] as
         the ElasticWires block's (default: the wire lengths at the home pose).
 
@@ -207,8 +211,12 @@ def AeroLoadEstimator_(T):
             self._motion_state = self.DeclareDiscreteState(MOTION_SIZE)
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
             self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
+            self._residual_state = self.DeclareDiscreteState(m) if self._fk else None
             self.DeclareStateOutputPort("estimated_aero_wrench", self._wrench_state)
             self.DeclareStateOutputPort("estimated_motion", self._motion_state)
+            if self._fk:
+                self.DeclareStateOutputPort("length_residual", self._residual_state)
+                self._residual = np.empty(m, dtype)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, other._config, other._l0_ref,
@@ -225,6 +233,9 @@ def AeroLoadEstimator_(T):
                 np.full(6, np.nan))
             discrete_state.get_mutable_vector(self._motion_state).SetFromVector(
                 self._desired.Eval(context))
+            if self._fk:
+                discrete_state.get_mutable_vector(self._residual_state).SetFromVector(
+                    np.full(self._m, np.nan))
 
         def _update(self, context, discrete_state):
             self._sample(context, discrete_state, self._desired.Eval(context),
@@ -263,6 +274,11 @@ def AeroLoadEstimator_(T):
                            self._pulleys, self._inertia, s["geometry"], wrench)
             discrete_state.get_mutable_vector(self._wrench_state).SetFromVector(wrench)
             discrete_state.get_mutable_vector(self._motion_state).SetFromVector(motion)
+            if self._fk:
+                # The estimate's wire kinematics at the estimated pose left the lengths there.
+                residual = self._residual
+                residual[:] = s["geometry"][formulas.ROW_LENGTH] - s["lengths"]
+                discrete_state.get_mutable_vector(self._residual_state).SetFromVector(residual)
 
         def _pose_from_measurements(self, context, tension, previous, p, R):
             s, config = self._scratch, self._config

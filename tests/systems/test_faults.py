@@ -440,6 +440,10 @@ def test_simulate_cli_runs_a_tension_sensor_fault_with_the_balance(tmp_path, cap
     checks = json.load(open(tmp_path / "run" / "health.json"))["checks"]
     faults = next(c for c in checks if c["name"] == "faults")
     assert "TensionSensorFault w2 (dead) at 0.02 s" in faults["message"]
+    # The balance's redundant lengths see it: they no longer fit one pose.
+    consistency = next(c for c in checks if c["name"] == "balance_consistency")
+    assert consistency["level"] == "warn" and "w2" in consistency["wires"], consistency
+    assert consistency["value"] > 1e-3 and consistency["time"] >= 0.02
     capsys.readouterr()
     assert main(["simulate", "--set", "duration=0.05", "--set", fault, "--output",
                  str(tmp_path / "refused")]) == 2

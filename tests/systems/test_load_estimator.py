@@ -124,6 +124,42 @@ def test_with_the_accelerometer_the_load_on_an_accelerating_body_is_recovered():
         "measured_acceleration")
 
 
+def test_the_length_residual_is_the_part_of_a_length_error_no_pose_explains():
+    """Consistent lengths leave no residual. A length error d on one wire leaves, to first
+    order, -d P e_i with P = I - J^T (J J^T)^-1 J the projector onto the null space of J (J
+    written out here from the wires' unit vectors and moment arms)."""
+    rng = np.random.default_rng(5)
+    p, R = _state(rng)
+    t = rng.uniform(50, 1100, M)
+    angle = _measurements(p, R, t)
+    est = AeroLoadEstimator(RIG, ForwardKinematicsPose())
+    _, _ = _run(est, t, angle, _motion(p, R))
+    ctx = est.CreateDefaultContext()
+
+    def residual(angles):
+        est.GetInputPort("measured_tension").FixValue(ctx, t)
+        est.GetInputPort("measured_angle").FixValue(ctx, angles)
+        est.GetInputPort("desired_motion").FixValue(ctx, _motion(p, R))
+        est.ExecuteInitializationEvents(ctx)
+        assert np.all(np.isnan(est.GetOutputPort("length_residual").Eval(ctx)))
+        ctx.SetDiscreteState(est.EvalUniquePeriodicDiscreteUpdate(ctx))
+        return est.GetOutputPort("length_residual").Eval(ctx)
+
+    np.testing.assert_allclose(residual(angle), 0.0, atol=1e-12)
+    r = RIG.attachments @ R.T
+    L = RIG.pulleys - p - r
+    u = L / np.linalg.norm(L, axis=1)[:, None]
+    J = np.vstack([u.T, np.cross(r, u).T])
+    P = np.eye(M) - J.T @ np.linalg.solve(J @ J.T, J)
+    d, i = 2e-5, 3
+    # A longer unstretched length (the reel paid out d / (1 + t/EA) more) reads d longer.
+    wrong = angle.copy()
+    wrong[i] -= d / (1 + t[i] / RIG.ea[i]) / RIG.r[i]
+    # Second order: d^2 / l ~ 1e-9 m.
+    np.testing.assert_allclose(residual(wrong), -d * P[:, i], rtol=1e-3, atol=1e-9)
+    assert not AeroLoadEstimator(RIG, DesiredPose()).HasOutputPort("length_residual")
+
+
 def test_the_desired_pose_source_uses_the_desired_motion():
     rng = np.random.default_rng(2)
     p, R = _state(rng)
