@@ -135,14 +135,19 @@ def _check_non_negative(config, name, unit):
                          f">= 0 [{unit}]")
 
 
+def _check_seed(config) -> None:
+    seed = config.calibration_seed
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"{type(config).__name__}.calibration_seed is {seed!r}; give an "
+                         f"integer >= 0 (it seeds numpy's default_rng)")
+
+
 def _validate_gauges(config: StrainGaugeSensor) -> None:
     _check_period(config.period, "StrainGaugeSensor")
     for name, unit in (("bandwidth", "Hz; 0 for no filter"), ("gain_error_std", "relative"),
                        ("bias_std", "N"), ("noise_std", "N")):
         _check_non_negative(config, name, unit)
-    if isinstance(config.calibration_seed, bool) or not isinstance(config.calibration_seed, int):
-        raise ValueError(f"StrainGaugeSensor.calibration_seed is {config.calibration_seed!r}; "
-                         f"give an integer")
+    _check_seed(config)
 
 
 def _validate_encoders(config: QuantizedEncoder) -> None:
@@ -164,9 +169,7 @@ def _validate_accelerometer(config: Accelerometer) -> None:
                        ("linear_noise_std", "m/s^2"), ("angular_bias_std", "rad/s^2"),
                        ("angular_noise_std", "rad/s^2")):
         _check_non_negative(config, name, unit)
-    if isinstance(config.calibration_seed, bool) or not isinstance(config.calibration_seed, int):
-        raise ValueError(f"Accelerometer.calibration_seed is {config.calibration_seed!r}; "
-                         f"give an integer")
+    _check_seed(config)
 
 
 def accelerometer_constants(config: Accelerometer) -> np.ndarray:
