@@ -52,6 +52,9 @@ __all__ = ["BalanceConfig", "BALANCE_OUTPUTS", "build_balance", "add_balance",
 #: The balance part's path in build_diagram's closed loop (the diagram "wind_tunnel", the part
 #: "balance"): replay_balance seeds its random sources as they are seeded there.
 BALANCE_PATH_IN_LOOP = "::wind_tunnel::balance"
+#: ... and the rig part's, where the faults are: replay_balance seeds the tension-sensor faults'
+#: random sources as they are seeded there.
+RIG_PATH_IN_LOOP = "::wind_tunnel::rig"
 
 #: The balance part's outputs (with one estimator; with several, the estimators' outputs are
 #: ``<name>_estimated_aero_wrench`` and ``<name>_estimated_motion``).
@@ -176,10 +179,17 @@ def build_balance(config: BalanceConfig, rig, *, estimators=None,
     return diagram
 
 
+#: Inputs of the balance part read from another rig output when the rig has it: with encoder
+#: faults the balance's encoders read the faulted motor encoders, as the servos do.
+_LOOP_SOURCES = {"drive_state": "measured_drive_state"}
+
+
 def add_balance(builder, parts) -> None:
     """The :func:`cdpr_drake.diagram.build_diagram` callback of a scenario whose
     ``balance.enabled``: the balance part "balance", its inputs connected to the rig's and the
-    control part's outputs of the same name, its outputs logged. With tension-sensor faults
+    control part's outputs of the same name (``drive_state`` from the rig's
+    ``measured_drive_state`` when encoder faults give it one), its outputs logged; an input
+    that neither part outputs is a BlockError. With tension-sensor faults
     (a rig input ``sensor_tension``) the sensor's reading goes through them: the rig's
     ``measured_tension`` is the one the estimator reads (logged with the rig's outputs), the
     sensor's own is logged as ``sensor_tension``."""
@@ -193,10 +203,20 @@ def add_balance(builder, parts) -> None:
         parts.logged["sensor_tension"] = part.GetOutputPort("sensor_tension")
     for i in range(part.num_input_ports()):
         port = part.get_input_port(i)
+        name = _LOOP_SOURCES.get(port.get_name(), port.get_name())
+        if not parts.rig.HasOutputPort(name):
+            name = port.get_name()
         for source in (parts.rig, parts.control):
-            if source.HasOutputPort(port.get_name()):
-                builder.Connect(source.GetOutputPort(port.get_name()), port)
+            if source.HasOutputPort(name):
+                builder.Connect(source.GetOutputPort(name), port)
                 break
+        else:
+            offered = sorted({source.get_output_port(j).get_name()
+                              for source in (parts.rig, parts.control)
+                              for j in range(source.num_output_ports())})
+            raise BlockError(f"balance: a block of the balance has an input {port.get_name()!r}, "
+                             f"which neither the rig nor the control part outputs (they output "
+                             f"{offered}); name the block's inputs after one of those")
     parts.systems.update({s.get_name(): s for s in part.GetSystems()})
     parts.systems["balance"] = part
     for name in BALANCE_OUTPUTS:
@@ -221,6 +241,40 @@ class BalanceReplay:
 
 def _period_of(config):
     return getattr(config, "period", None)
+
+
+def _tension_sensor_faults(scenario, rig) -> list:
+    """[(k, config)] the scenario's faults whose block acts on the balance's tension sensor
+    (an input ``sensor_tension``), k their 1-based place among the faults (fault_k in the
+    loop)."""
+    return [(k, config) for k, config in enumerate(scenario.faults or [], start=1)
+            if build_block("fault", config, rig).HasInputPort("sensor_tension")]
+
+
+def _add_sensor_faults(builder, part, set_name, sensor_faults, rig) -> dict:
+    """Chain blocks of ``sensor_faults`` between ``part``'s ``sensor_tension`` output and its
+    ``measured_tension`` input, as :func:`cdpr_drake.diagram.build_diagram` chains them in the
+    loop. Returns their RandomSources, ``{name: (source, its path in the loop)}``."""
+    from pydrake.systems.primitives import RandomSource
+
+    from cdpr_drake.diagram import FAULT_NOISE_PERIOD
+
+    reading, out = part.GetOutputPort("sensor_tension"), {}
+    for k, config in sensor_faults:
+        block = builder.AddNamedSystem(f"{set_name}_fault_{k}",
+                                       build_block("fault", config, rig))
+        builder.Connect(reading, block.GetInputPort("sensor_tension"))
+        if block.HasOutputPort("measured_tension"):
+            reading = block.GetOutputPort("measured_tension")
+        if AddRandomInputs(float(getattr(config, "noise_period", FAULT_NOISE_PERIOD)), builder):
+            name_random_sources(builder, block, f"{set_name}_fault_{k}")
+            for (system, index), (source, _) in builder.connection_map().items():
+                if system.get_name() == block.get_name() and isinstance(source, RandomSource):
+                    port = system.get_input_port(index).get_name()
+                    out[source.get_name()] = (source,
+                                              f"{RIG_PATH_IN_LOOP}::fault_{k}_{port}_source")
+    builder.Connect(reading, part.GetInputPort("measured_tension"))
+    return out
 
 
 def logged_acceleration(results, rig) -> np.ndarray:
@@ -254,13 +308,19 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
                    seed=None) -> BalanceReplay:
     """Run balance parts offline on ``results`` (a :class:`cdpr_drake.simulate.Results`).
 
-    ``sensor_sets``: ``{name: BalanceConfig}`` (its tension sensor and encoder; ``enabled``
-    and ``estimator`` are not used); ``estimators``: ``{name: estimator config}``, each fed
-    by every sensor set. The parts read the logged ``wire_tension``, ``drive_state``,
-    ``desired_motion`` (and any other logged signal an input is named after), each held
-    over its log sample; RandomSources are seeded as in the closed loop, from ``seed``
-    (default the run's ``random_seed``) and their path there. Sensor and estimator periods
-    must be multiples of the log period.
+    ``sensor_sets``: ``{name: BalanceConfig}`` (its tension sensor, encoder and
+    accelerometer; ``enabled`` and ``estimator`` are not used); ``estimators``: ``{name:
+    estimator config}``, each fed by every sensor set. The parts read the logged
+    ``wire_tension``, ``drive_state`` (``measured_drive_state`` when the run's encoder faults
+    logged one), ``desired_motion`` (and any other logged signal an input is named after),
+    each held over its log sample; ``aircraft_acceleration``, when not logged, is the plant's
+    on the logged state and wrenches (:func:`logged_acceleration`). The run's tension-sensor
+    faults act between each set's gauges and its estimators as in the closed loop. (An
+    encoder fault's noise does not replay exactly: the log holds the reading after each noise
+    sample, the loop's encoders sample it before.)
+    RandomSources are seeded as in the closed loop, from ``seed`` (default the run's
+    ``random_seed``) and their path there. Sensor and estimator periods must be multiples of
+    the log period.
     """
     from cdpr_drake.rig import load_rig
 
@@ -290,14 +350,23 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
     # sample time computed with other rounding still reads its own sample.
     breaks = np.r_[time - 0.5 * period, time[-1] + 0.5 * period]
     sources = {}
-    parts = {name: builder.AddNamedSystem(name, build_balance(config, rig,
-                                                               estimators=estimators))
+    sensor_faults = _tension_sensor_faults(scenario, rig)
+    parts = {name: builder.AddNamedSystem(name, build_balance(
+                 config, rig, estimators=estimators, tension_faults=bool(sensor_faults)))
              for name, config in sensor_sets.items()}
+    fault_sources = {}
+    for set_name, part in parts.items():
+        if sensor_faults:
+            fault_sources.update(_add_sensor_faults(builder, part, set_name, sensor_faults, rig))
     loggers = {}
     for set_name, part in parts.items():
         for i in range(part.num_input_ports()):
             port = part.get_input_port(i)
+            if builder.IsConnectedOrExported(port):
+                continue
             signal = port.get_name()
+            if _LOOP_SOURCES.get(signal) in results.signals:
+                signal = _LOOP_SOURCES[signal]
             if signal not in sources:
                 if signal in results.signals:
                     values = np.asarray(results[signal], float)
@@ -322,14 +391,16 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
     seed = int(scenario.random_seed if seed is None else seed)
     from cdpr_drake.diagram import source_seed
 
-    for part in parts.values():
-        for source in part.GetSystems():
-            if isinstance(source, RandomSource):
-                # The seed the same source has in the closed loop's balance part.
-                loop_path = source.GetSystemPathname().replace(part.GetSystemPathname(),
-                                                                BALANCE_PATH_IN_LOOP, 1)
-                source.SetRandomContext(source.GetMyMutableContextFromRoot(context),
-                                        RandomGenerator(source_seed(seed, source, loop_path)))
+    seeded = [(source, source.GetSystemPathname().replace(part.GetSystemPathname(),
+                                                          BALANCE_PATH_IN_LOOP, 1))
+              for part in parts.values() for source in part.GetSystems()
+              if isinstance(source, RandomSource)]
+    seeded += [(builder_source, loop_path) for builder_source, loop_path
+               in fault_sources.values()]
+    for source, loop_path in seeded:
+        # The seed the same source has in the closed loop.
+        source.SetRandomContext(source.GetMyMutableContextFromRoot(context),
+                                RandomGenerator(source_seed(seed, source, loop_path)))
     simulator.Initialize()
     simulator.AdvanceTo(float(time[-1]))
     wrench = {name: {} for name in sensor_sets}

@@ -77,7 +77,9 @@ def test_the_balance_part_is_in_the_diagram_and_logged_and_the_replay_reproduces
     ("balance.encoder.counts_per_turn=-5", "QuantizedEncoder.counts_per_turn"),
     ("balance.encoder.bias=[]", "QuantizedEncoder.bias"),
     ("balance.estimator.acceleration=wrong", "ForwardKinematicsPose.acceleration"),
-    ("balance.accelerometer.angular_noise_std=-1", "Accelerometer.angular_noise_std")])
+    ("balance.accelerometer.angular_noise_std=-1", "Accelerometer.angular_noise_std"),
+    ("balance.accelerometer.calibration_seed=-1", "Accelerometer.calibration_seed"),
+    ("balance.tension_sensor.calibration_seed=-3", "StrainGaugeSensor.calibration_seed")])
 def test_bad_sensor_values_in_a_scenario_name_the_field(override, field):
     with pytest.raises(ScenarioError, match=f"{override.split('=')[0].rsplit('.', 1)[0]}.*"
                                             f"{field.replace('.', '.')}"):
@@ -259,3 +261,50 @@ def test_the_replay_seeds_its_sources_by_their_path_in_the_closed_loop():
     balance = [src.GetSystemPathname() for src in built.random_sources
                if src.GetSystemPathname().startswith(BALANCE_PATH_IN_LOOP + "::")]
     assert balance   # the realistic tension sensor's noise source
+
+
+@pytest.mark.parametrize("faults", [
+    "[!TensionSensorFault {wire: w2, time: 0.05, mode: offset, bias: 15.0, noise: 0.4}, "
+    "!TensionSensorFault {wire: w6, time: 0.08, mode: stuck}]",
+    "[!EncoderFault {drive: w3, time: 0.04, bias: 0.02}]"])
+def test_the_replay_of_a_faulted_run_is_the_closed_loops(faults):
+    """Tension-sensor faults act between the gauges and the estimator in the replay as in the
+    loop (their noise seeded alike); with an encoder fault the balance reads the faulted motor
+    encoders, the servos' measured_drive_state, in the loop and offline. (Not an encoder
+    fault's noise: its log holds each noise sample's reading after the sample, the loop's
+    encoders read it before.)"""
+    s = cd.load_scenario(overrides=["duration=0.15", "balance.enabled=true", "random_seed=4",
+                                    f"faults={faults}"])
+    results = cd.simulate(s)
+    replay = replay_balance(results, {"in_loop": s.balance}, {"fk": s.balance.estimator})
+    np.testing.assert_array_equal(replay.wrench["in_loop"]["fk"],
+                                  results["estimated_aero_wrench"][1:])
+    late = results.time[1:] > 0.1
+    if "EncoderFault" in faults:
+        # The faulted encoder's wire is misplaced by r b = 0.2 mm: the lengths disagree.
+        assert np.abs(results["length_residual"][1:][late]).max() > 2e-5
+    else:
+        assert np.abs(results["measured_tension"][1:][late][:, 1]
+                      - results["sensor_tension"][1:][late][:, 1]).min() > 10.0
+
+
+def test_a_balance_block_with_an_input_no_part_outputs_is_refused_when_built(clean_registry):
+    from pydrake.systems.framework import LeafSystem
+
+    @dataclass
+    class NeedsStrain:
+        pass
+
+    class StrainReader(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorInputPort("wire_strain", M)
+            self.DeclareVectorOutputPort("measured_tension", M,
+                                         lambda context, out: out.SetFromVector(np.zeros(M)))
+
+    register_block("sensor", NeedsStrain)(lambda config, rig: StrainReader())
+    s = cd.load_scenario(overrides=["balance.enabled=true"])
+    s.balance.tension_sensor = NeedsStrain()
+    with pytest.raises(BlockError, match=r"input 'wire_strain', which neither the rig nor the "
+                                         r"control part outputs .*'wire_tension'"):
+        cd.build_diagram(s)
