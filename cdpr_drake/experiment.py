@@ -384,7 +384,8 @@ def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progre
                 turbulence_std=case.turbulence_std, seed=case.seed)
             metrics, comparison, _, _ = _comparison_entry(runs, _rig_of(base))
             balance = {k: measure_loads(runs[k], _rig_of(base), estimators={
-                e: BALANCE_ESTIMATORS[e] for e in ("fk", "desired")})[0] for k in runs}
+                e: BALANCE_ESTIMATORS[e] for e in ("fk", "fk_accelerometer", "desired")})[0]
+                for k in runs}
         keep = ("pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms", "z_err_max",
                 "z_err_rms", "tension_min", "tension_max", "actual_tension_min",
                 "actual_tension_max", "torque_abs_max", "infeasible_samples", "slack_samples",

@@ -862,7 +862,7 @@ def format_balance_table(balance) -> str:
                          cells(source, lambda e, b: _pair(e, "moment"))))
             rows.append((f"Max force error / force range [%], {label}", cells(
                 source, lambda e, b: f"{100 * e['force_err_max'] / b['aero_force_range']:.2g}")))
-        if source != "desired":
+        if source not in ("desired", "fk_accelerometer"):   # the accelerometer's pose is FK's
             rows.append((f"Max position error [µm], {label}", cells(
                 source, lambda e, b: f"{1e6 * e['position_err_max']:.2g}")))
     def whole_run_percent(source, c, s):
@@ -873,7 +873,7 @@ def format_balance_table(balance) -> str:
 
     for source in ("fk", "fk_accelerometer", "desired"):
         if "whole_run" in balance["stiffness"] and source in balance["stiffness"]["ideal"]:
-            rows.append((f"Max force error / force range from the start [%], "
+            rows.append((f"Max force error from the start / the run's force range [%], "
                          f"{BALANCE_ESTIMATOR_LABELS[source]}",
                          [whole_run_percent(source, c, s) for c, s in columns]))
     return header + "\n" + "\n".join(f"| {label} | " + " | ".join(c) + " |"
@@ -944,8 +944,9 @@ def render_balance_note(balance) -> str:
                  f"{from_start('fk'):.2g} % with the desired A: at the start the tensions do not "
                  f"yet carry the wind, the body's inertia does.")
     lines.append(
-        f"*Ideal sensors, FK pose*: the largest force error is {ideal:.2g} % of the force range "
-        f"({'within' if ideal <= 2.0 else '**outside**'} 2 %) with either criterion; what is left "
+        f"*Ideal sensors, FK pose*: the largest force error is at most {ideal:.2g} % of the "
+        f"force range with either criterion "
+        f"({'within' if ideal <= 2.0 else '**outside**'} 2 %); what is left "
         f"is the body's vibration (the accelerations are the desired ones).{whole} With the "
         f"*desired "
         f"pose* the stiffness criterion's force error is "
@@ -1061,17 +1062,22 @@ def format_balance_sweep_table(rows) -> str:
 def format_balance_airspeed_table(rows) -> str:
     """Markdown table of the balance's error in each wind of the sensitivity study."""
     out = ["| Wind | criterion | lift span [N] | force RMS, FK ideal / realistic [N] | force "
-           "RMS, desired ideal / realistic [N] | moment RMS, FK realistic [N m] |",
-           "|---|---|---:|---:|---:|---:|"]
+           "RMS, FK + accelerometer ideal / realistic [N] | force RMS, desired ideal / "
+           "realistic [N] | moment RMS, FK realistic [N m] |",
+           "|---|---|---:|---:|---:|---:|---:|"]
+
+    def pair(b, source):
+        if source not in b["ideal"]:
+            return "—"
+        return (f"{_g(b['ideal'][source]['force_err_rms'])} / "
+                f"{_g(b['realistic'][source]['force_err_rms'])}")
+
     for r in rows:
         for c in ("stiffness", "min_tension"):
             b = r["balance"][c]
             out.append(
                 f"| {r['case']} | {CRITERION_LABELS[c]} | {b['aero_force_range']:.1f} | "
-                f"{_g(b['ideal']['fk']['force_err_rms'])} / "
-                f"{_g(b['realistic']['fk']['force_err_rms'])} | "
-                f"{_g(b['ideal']['desired']['force_err_rms'])} / "
-                f"{_g(b['realistic']['desired']['force_err_rms'])} | "
+                f"{pair(b, 'fk')} | {pair(b, 'fk_accelerometer')} | {pair(b, 'desired')} | "
                 f"{_g(b['realistic']['fk']['moment_err_rms'])} |")
     return "\n".join(out)
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem
 
 import cdpr_drake as cd
@@ -244,13 +245,29 @@ def test_an_unregistered_balance_tag_names_the_field():
         cd.load_scenario(overrides=["balance.estimator=!NoSuchEstimator {}"])
 
 
-def test_the_closed_loop_with_the_balance_converts_to_autodiff():
-    s = cd.load_scenario(overrides=["balance.enabled=true"])
+@pytest.mark.parametrize("accelerometer", ["!Accelerometer {}", "!IdealAccelerometer {}"])
+def test_the_closed_loop_with_the_balance_converts_to_autodiff(accelerometer):
+    s = cd.load_scenario(overrides=[
+        "balance.enabled=true", f"balance.accelerometer={accelerometer}",
+        "balance.estimator=!ForwardKinematicsPose {acceleration: accelerometer}"])
     built = cd.build_diagram(s, log=False)
     ad = built.diagram.ToAutoDiffXd()
-    names = {ad.GetSubsystemByName("balance").GetSubsystemByName(n).get_name()
-             for n in ("tension_sensor", "encoder", "load_estimator")}
-    assert names == {"tension_sensor", "encoder", "load_estimator"}
+    balance = ad.GetSubsystemByName("balance")
+    names = {balance.GetSubsystemByName(n).get_name()
+             for n in ("tension_sensor", "encoder", "accelerometer", "load_estimator")}
+    assert names == {"tension_sensor", "encoder", "accelerometer", "load_estimator"}
+    # The converted plant's acceleration output is the float one's at the same state.
+    plant, plant_ad = built.systems["aircraft"], ad.GetSubsystemByName("rig").GetSubsystemByName(
+        "aircraft")
+    ctx, ctx_ad = plant.CreateDefaultContext(), plant_ad.CreateDefaultContext()
+    wrench = np.array([1.0, -2.0, 14.0, 0.2, 0.1, -0.3])
+    for system, context in ((plant, ctx), (plant_ad, ctx_ad)):
+        for port in ("wire_wrench", "aero_wrench"):
+            value = wrench if system is plant else np.array([AutoDiffXd(v) for v in wrench])
+            system.GetInputPort(port).FixValue(context, value)
+    np.testing.assert_allclose(
+        [v.value() for v in plant_ad.GetOutputPort("acceleration").Eval(ctx_ad)],
+        plant.GetOutputPort("acceleration").Eval(ctx), rtol=1e-14, atol=1e-14)
 
 
 def test_the_replay_seeds_its_sources_by_their_path_in_the_closed_loop():

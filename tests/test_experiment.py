@@ -279,6 +279,25 @@ def test_the_balance_keys_match_an_independent_recomputation_from_the_logs(exper
         window = res.time[:-1] >= start - 1e-9
         lift = res["aero_wrench"][:-1][window, 2]
         assert entry["aero_force_range"] >= lift.max() - lift.min() - 1e-12
+        # From the start: the whole-run span is the logged wrench's; at t = 0 the desired-A
+        # estimate (numpy here) misses the wind the tensions do not carry yet, and the
+        # summary's whole-run maximum holds that miss; the accelerometer's does not.
+        truth = res["aero_wrench"][:-1]
+        span = np.max(truth[:, :3].max(0) - truth[:, :3].min(0))
+        assert entry["aero_force_range_whole_run"] == pytest.approx(span, rel=1e-12)
+        x0, t0 = res["aircraft_state"][0], res["wire_tension"][0]
+        R0 = _rotation(x0[3:7])
+        r = rig.attachments @ R0.T
+        u = (rig.pulleys - x0[:3] - r) / np.linalg.norm(rig.pulleys - x0[:3] - r, axis=1)[:, None]
+        Jt = np.r_[u.T @ t0, np.cross(r, u).T @ t0]
+        weight = rig.mass * g
+        Wg = np.r_[weight, np.cross(R0 @ rig.com, weight)]
+        d0 = res["desired_motion"][0]
+        miss = np.linalg.norm((_hand_inertial_wrench(rig, R0, d0[7:13], d0[13:19]) - Wg - Jt
+                               - truth[0])[:3])
+        assert miss > 0.2 * span
+        assert entry["balance_force_err_max_whole_run_fk_ideal"] >= miss - 1e-6
+        assert entry["balance_force_err_max_whole_run_fk_accelerometer_ideal"] < 1e-3 * span
     # The table and the README block render from the summary.
     with open(os.path.join(out, "summary.md")) as f:
         md = f.read()
