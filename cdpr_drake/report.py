@@ -926,7 +926,8 @@ def render_balance_note(balance) -> str:
         f"a measured acceleration sees; the rows *from the start* compare from "
         f"{s['whole_run']['window'][0]:g} s). True "
         f"load there: lift span {s['aero_force_range']:.1f} N, pitching-moment span "
-        f"{s['aero_moment_range']:.2f} N m. *Ideal sensors*: exact tensions and motor angles; "
+        f"{s['aero_moment_range']:.2f} N m. *Ideal sensors*: exact tensions, motor angles and "
+        f"accelerations; "
         f"*realistic*: {balance.get('realistic_description', 'see summary.json')}.",
         ""]
     ideal = max(100 * e["ideal"]["fk"]["force_err_max"] / e["aero_force_range"] for e in (s, m))
