@@ -476,8 +476,9 @@ def _execute(todo, workers, scheduler):
     cluster = None
     if scheduler is None:
         n = min(len(todo), workers or os.cpu_count() or 1)
+        # The dashboard on a free port: Dask's own 8787 warns when another cluster holds it.
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=":0")
         client = Client(cluster)
     else:
         try:

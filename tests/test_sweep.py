@@ -143,8 +143,22 @@ def test_a_two_by_two_grid_on_two_local_workers_equals_single_runs(tmp_path):
 
 
 def test_a_sweep_row_equals_the_same_scenario_run_alone(tmp_path):
+    """... also while another program holds Dask's default dashboard port, without a warning
+    about it (the local cluster's dashboard takes a free port)."""
+    import warnings
+
     spec = _spec(variants={"qp": {"tension.criterion": "!MinTensionCriterion {}"}})
-    (row,) = sweep(spec, str(tmp_path / "sweep"), workers=1, figures=False).rows
+    holder = socket.socket()
+    try:
+        holder.bind(("127.0.0.1", 8787))
+        holder.listen()
+    except OSError:
+        pass                                   # held already: the same condition
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        (row,) = sweep(spec, str(tmp_path / "sweep"), workers=1, figures=False).rows
+    holder.close()
+    assert not [w for w in caught if "8787" in str(w.message)]
     (run,) = sweep_runs(spec)
     alone = cd.simulate(run.scenario, output=str(tmp_path / "alone"))
     metrics = run_metrics(alone, _rig_of(run.scenario))

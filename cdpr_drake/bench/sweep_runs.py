@@ -48,7 +48,7 @@ def sweep_benchmark(scenario, runs=8, workers=(1, 2)) -> dict:
             cold = sweep(spec, os.path.join(folder, "cold"), workers=n, figures=False)
             entry["cold_wall_time"] = time.perf_counter() - start
             with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                              dashboard_address=None) as cluster, Client(cluster) as client:
+                              dashboard_address=":0") as cluster, Client(cluster) as client:
                 client.run(_warm_up)
                 start = time.perf_counter()
                 warm = sweep(spec, os.path.join(folder, "warm"),
