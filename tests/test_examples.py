@@ -67,3 +67,16 @@ def test_wind_tunnel_pitch_example_is_the_run_command(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "| Quantity | Paper, stiffness | Ours, stiffness |" in out.stdout
     assert (tmp_path / "r" / "summary.json").exists()
+
+
+def test_the_balance_example_measures_the_load_from_the_start_with_the_accelerometer(capsys):
+    """Ideal sensors over the first 0.6 s: with the accelerometer's acceleration the estimate
+    holds from t = 0; with the desired one it misses the wind the tensions do not carry yet
+    (more than the whole span of the true force over so short a run)."""
+    rows = _load("balance").main(["--duration", "0.6", "--ideal"])
+    assert set(rows) == {"fk_accelerometer", "fk", "fk_filtered", "desired"}
+    assert rows["fk_accelerometer"][0] < 0.01                  # % of the span, from 0 s
+    assert rows["fk"][0] > 50 and rows["desired"][0] > 50
+    assert rows["fk_accelerometer"][2] < 1e-3 < rows["fk"][2]  # RMS [N]
+    out = capsys.readouterr().out
+    assert "FK pose, accelerometer A" in out and "run health: ok" in out
