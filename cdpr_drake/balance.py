@@ -36,8 +36,8 @@ from pydrake.systems.primitives import (
     AddRandomInputs, LogVectorOutput, RandomSource, TrajectorySource)
 from pydrake.trajectories import PiecewisePolynomial
 
-from cdpr_drake.blocks import (
-    BlockError, bind_config_field, build_block, config_union, name_random_sources)
+from cdpr_drake.blocks import BlockError, bind_config_field, build_block, config_union
+from cdpr_drake.random_inputs import name_random_sources, source_seed
 from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
 from cdpr_drake.systems.sensors import (
     Accelerometer, IdealAccelerometer, IdealEncoder, IdealTensionSensor, QuantizedEncoder,
@@ -257,7 +257,7 @@ def _add_sensor_faults(builder, part, set_name, sensor_faults, rig) -> dict:
     loop. Returns their RandomSources, ``{name: (source, its path in the loop)}``."""
     from pydrake.systems.primitives import RandomSource
 
-    from cdpr_drake.diagram import FAULT_NOISE_PERIOD
+    from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
 
     reading, out = part.GetOutputPort("sensor_tension"), {}
     for k, config in sensor_faults:
@@ -389,8 +389,6 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
     context = simulator.get_mutable_context()
     context.SetTime(float(time[0]))
     seed = int(scenario.random_seed if seed is None else seed)
-    from cdpr_drake.diagram import source_seed
-
     seeded = [(source, source.GetSystemPathname().replace(part.GetSystemPathname(),
                                                           BALANCE_PATH_IN_LOOP, 1))
               for part in parts.values() for source in part.GetSystems()

@@ -88,27 +88,11 @@ from pydrake.systems.framework import PortDataType, System
 
 __all__ = ["BlockError", "Port", "Slot", "Registration", "SLOTS", "declare_slot",
            "register_block", "unregister_block", "build_block", "registration_for",
-           "registered_configs", "block_builders", "config_union", "bind_config_field",
-           "name_random_sources"]
+           "registered_configs", "block_builders", "config_union", "bind_config_field"]
 
 
 class BlockError(TypeError, ValueError):
     """A block registration, or a built block, that breaks its slot's contract."""
-
-
-def name_random_sources(builder, block, prefix: str) -> int:
-    """Name each RandomSource that feeds an input of ``block`` (a system of ``builder``, found
-    by its name) ``<prefix>_<input port>_source``; returns how many. The sources' seeds mix in
-    their path names (:func:`cdpr_drake.diagram.source_seed`), so a name must not depend on
-    which other sources the builder holds, nor on the address Drake names a source by."""
-    from pydrake.systems.primitives import RandomSource
-
-    named = 0
-    for (system, index), (source, _) in builder.connection_map().items():
-        if system.get_name() == block.get_name() and isinstance(source, RandomSource):
-            source.set_name(f"{prefix}_{system.get_input_port(index).get_name()}_source")
-            named += 1
-    return named
 
 
 @dataclass(frozen=True)

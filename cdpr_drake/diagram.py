@@ -34,7 +34,6 @@ of each integrator step, the state interpolated inside a step) or by a VectorLog
 (``log_mode: periodic``: each sample a timed event that ends an integrator step).
 """
 
-import zlib
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Optional
 
@@ -48,14 +47,14 @@ from pydrake.systems.primitives import (
     RandomSource, VectorLogSink)
 
 from cdpr_drake.balance import add_balance
-from cdpr_drake.blocks import (
-    SLOTS, BlockError, block_builders, build_block, name_random_sources)
+from cdpr_drake.blocks import SLOTS, BlockError, block_builders, build_block
 from cdpr_drake.dense_log import DenseLog
+from cdpr_drake.random_inputs import name_random_sources, source_seed
 from cdpr_drake.rig import Rig, load_rig
-from cdpr_drake.scenario import Scenario
+from cdpr_drake.scenario import Scenario, ScenarioError
 from cdpr_drake.systems.aircraft import AircraftPlant
 from cdpr_drake.systems.drives import DriveUnits
-from cdpr_drake.systems.faults import check_faults_for_scenario
+from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD, check_faults_for_scenario
 from cdpr_drake.systems.reference import JointSpaceReference
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
 from cdpr_drake.systems.wires import ElasticWires
@@ -99,8 +98,6 @@ _SPLIT_OUTPUTS = {"drive_state": ("drive_state_split", "y0"),
 #: The rig's fault inputs: the fault slot's flag output -> (consumer, summing block name).
 _FAULT_FLAGS = {"wire_broken": ("wires", "wire_faults"), "motor_free": ("drives", "motor_faults"),
                 "reel_locked": ("drives", "reel_faults")}
-#: Sampling period [s] of a fault block's random inputs when its config has no noise_period.
-FAULT_NOISE_PERIOD = 1e-3
 
 #: Built-in control part output -> (subsystem, output port); ``fault_status`` only with
 #: ``tension.fault_aware``.
@@ -187,7 +184,8 @@ class WindTunnelDiagram:
     logger: Optional[VectorLogSink] = None
     #: Logged signal name -> its rows of the logger's data.
     log_rows: dict[str, slice] = field(default_factory=dict)
-    #: Every RandomSource in the diagram (each seeded by :func:`source_seed`).
+    #: Every RandomSource in the diagram (each seeded by
+    #: :func:`cdpr_drake.random_inputs.source_seed`).
     random_sources: list = field(default_factory=list)
     #: With ``scenario.log_mode == "dense"`` (the default): the log_mux sampled on the same
     #: grid from the end of each step (:class:`cdpr_drake.dense_log.DenseLog`); a simulator
@@ -223,9 +221,10 @@ class WindTunnelDiagram:
 
     def set_initial_conditions(self, diagram_context) -> None:
         """A consistent start at the context's time: random sources seeded from
-        ``scenario.random_seed`` (each from the seed and its own name, see :func:`source_seed`),
-        the body at the pose and twist of the control part's ``desired_motion``, and the drives
-        at the ``joint_reference``'s theta_d and theta_dot_d with no saturated time yet. The
+        ``scenario.random_seed`` (each from the seed and its own name, see
+        :func:`cdpr_drake.random_inputs.source_seed`), the body at the pose and twist of the
+        control part's ``desired_motion``, and the drives at the ``joint_reference``'s theta_d
+        and theta_dot_d with no saturated time yet. The
         control part's initialization events run first (a trajectory with state, the tension
         block's solve, the reference's sample), again once the body is placed, and a last time
         once the drives are, so that a sampled servo holds the torque of that start. The wires
@@ -258,14 +257,6 @@ class WindTunnelDiagram:
             theta, theta_dot = x[:m], x[m:]
         drives.set_drive_state(diagram_context, theta, theta_dot, saturated_time=0.0)
         control.ExecuteInitializationEvents(control_context)
-
-
-def source_seed(seed: int, source, path: Optional[str] = None) -> int:
-    """The seed of one random source: ``seed`` mixed with the source's full path name in the
-    closed loop (``path``, default its own), so that adding a random block elsewhere does not
-    change this source's numbers, and an offline replay of a part can reproduce them."""
-    name = (source.GetSystemPathname() if path is None else path).encode()
-    return (int(seed) * 1_000_003 + zlib.crc32(name)) % (2 ** 32)
 
 
 def _start_rotation(control, control_context, motion) -> RotationMatrix:
@@ -521,6 +512,10 @@ def _check_control(control, rig: Rig, origin: str) -> None:
 _RIG_SOURCE_OF = {"wind_estimate": "aero_wrench", "drive_state": "measured_drive_state"}
 
 
+def _refuse(field_name, message):
+    raise ScenarioError(f"{field_name} {message}")
+
+
 def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
                   control: Optional[Callable[[Scenario, Rig], System]] = None,
                   callbacks: Iterable[Callable[[DiagramBuilder, DiagramParts], None]] = ()
@@ -548,7 +543,7 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
                         f"{type(scenario).__name__}")
     if rig is None:
         rig = load_rig(scenario.rig) if scenario.rig else load_rig()
-    check_faults_for_scenario(scenario, rig)
+    check_faults_for_scenario(scenario, rig, _refuse)
     builder = DiagramBuilder()
     make_control = build_control if control is None else control
     control_system = make_control(scenario, rig)

@@ -194,7 +194,7 @@ def test_every_random_source_is_named_after_the_input_it_feeds_in_every_build():
     """A source's seed mixes in its path name, so the names must be the same in every build of
     a scenario, whatever else the process has built: never Drake's default name, which holds
     the source's address. Turbulence, a sensor fault's noise, and two noisy balance sensors."""
-    from cdpr_drake.diagram import source_seed
+    from cdpr_drake.random_inputs import source_seed
 
     scenario = scenario_from_yaml("""
 duration: 0.05

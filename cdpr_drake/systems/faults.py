@@ -52,7 +52,7 @@ __all__ = ["WireBreak", "MotorFailure", "EncoderFault", "TensionSensorFault",
            "MOTOR_FAILURE_MODES", "TENSION_SENSOR_FAULT_MODES", "FaultSwitch", "FaultSwitch_",
            "EncoderFaultBlock", "EncoderFaultBlock_", "TensionSensorFaultBlock",
            "TensionSensorFaultBlock_", "FLAG_OUTPUTS", "describe_fault",
-           "check_faults_for_scenario"]
+           "check_faults_for_scenario", "FAULT_NOISE_PERIOD"]
 
 MOTOR_FAILURE_MODES = ("free", "locked")
 TENSION_SENSOR_FAULT_MODES = ("offset", "stuck", "dead")
@@ -428,20 +428,18 @@ def _validate_tension_sensor_fault(config: TensionSensorFault) -> None:
                                  f"{name}: 0")
 
 
-def check_faults_for_scenario(scenario, rig, fail=None) -> None:
+#: Sampling period [s] of a fault block's random inputs when its config has no noise_period.
+FAULT_NOISE_PERIOD = 1e-3
+
+
+def check_faults_for_scenario(scenario, rig, fail) -> None:
     """The checks of ``scenario.faults`` against the rest of the scenario and the rig: the wire
     or drive a fault names is one of the rig's, a TensionSensorFault has the sensors it faults
     (``balance.enabled``), and the fault switches on within the run (at the latest at its end,
-    ``simulator_config.start_time + duration``). ``fail(field, message)`` raises (default: a
-    ScenarioError of both). Run by :func:`cdpr_drake.scenario.check_consistency` on each whole
+    ``simulator_config.start_time + duration``). ``fail(field, message)`` raises (the
+    callers' ScenarioError). Run by :func:`cdpr_drake.scenario.check_consistency` on each whole
     scenario (not layer by layer: the next ``--set`` may enable the balance or lengthen the run)
     and by :func:`cdpr_drake.diagram.build_diagram`, for a Scenario made in Python."""
-    from cdpr_drake.scenario import ScenarioError
-
-    if fail is None:
-        def fail(field_name, message):
-            raise ScenarioError(f"{field_name} {message}")
-
     names = list(rig.wire_names)
     start = scenario.simulator_config.start_time
     end = start + scenario.duration
