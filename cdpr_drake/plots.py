@@ -8,12 +8,12 @@ written and says so in its notes; nothing here raises for a missing signal.
 
 Signals and units (names of :data:`cdpr_drake.diagram.LOGGED_SIGNALS`, SI inside, the axes
 in the units they name): pitch from ``aircraft_rpy`` and ``desired_rpy`` [rad]; errors are
-actual minus desired (:func:`cdpr_drake.report.tracking_errors`), pitch in mrad, x and z of
+actual minus desired (:func:`cdpr_drake.run_series.tracking_errors`), pitch in mrad, x and z of
 O' in mm (world); tensions ``desired_tension`` and ``wire_tension`` [N] with the rig's
 t_min and t_max; motor torques ``torque_command`` [N m] with the rig's limits; stiffness
 K_XX, K_ZZ [N/m] and K_beta_beta [N m/rad] (docs/model.md §7.2) at the desired pose with
 the desired tensions and at the actual pose with the wire tensions
-(:func:`cdpr_drake.report.stiffness_series`); the aerodynamic wrench ``aero_wrench``
+(:func:`cdpr_drake.run_series.stiffness_series`); the aerodynamic wrench ``aero_wrench``
 [N; N m about O'], world frame.
 
 Figures use matplotlib's Agg canvas (no pyplot state), :data:`FIGURE_SIZE` inches at
@@ -130,7 +130,7 @@ def pitch_figure(runs, path, colors=None, title="Pitch angle (Fig. 8)") -> list:
     """Pitch angle beta [rad] of every run with its desired beta_d, and the pitch error
     beta - beta_d [mrad]. Runs whose beta_d are the same draw one black dashed line, labelled
     so when there are several; else each run's beta_d is dashed in its colour."""
-    from cdpr_drake.report import tracking_errors
+    from cdpr_drake.run_series import tracking_errors
 
     colors = colors or run_colors(runs)
     notes, drawn = [], False
@@ -178,7 +178,7 @@ def _all_same(curves, atol=1e-12) -> bool:
 def position_error_figure(runs, path, colors=None,
                           title="Position error of O' (Fig. 9)") -> list:
     """x - x_d and z - z_d of O' [mm], world frame."""
-    from cdpr_drake.report import tracking_errors
+    from cdpr_drake.run_series import tracking_errors
 
     colors = colors or run_colors(runs)
     notes, drawn = [], False
@@ -264,9 +264,9 @@ def stiffness_figure(runs, rig, path, colors=None, k_desired=None, k_actual=None
     """K_XX, K_ZZ [N/m] and K_beta_beta [N m/rad] along each run: at the desired pose with the
     desired tensions (solid) and at the actual pose with the wire tensions (dashed).
 
-    ``k_desired``/``k_actual``: {label: (n, 3) :func:`~cdpr_drake.report.stiffness_series`}
+    ``k_desired``/``k_actual``: {label: (n, 3) :func:`~cdpr_drake.run_series.stiffness_series`}
     already computed (the rest is computed here)."""
-    from cdpr_drake.report import stiffness_series
+    from cdpr_drake.run_series import stiffness_series
 
     colors = colors or run_colors(runs)
     if rig is None:
