@@ -78,7 +78,6 @@ A new slot is one :func:`declare_slot` call (plus the place in the diagram that 
 import collections.abc
 import dataclasses
 import difflib
-import math
 import sys
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Union
@@ -88,7 +87,8 @@ from pydrake.systems.framework import PortDataType, System
 
 __all__ = ["BlockError", "Port", "Slot", "Registration", "SLOTS", "declare_slot",
            "register_block", "unregister_block", "build_block", "registration_for",
-           "registered_configs", "block_builders", "config_union", "bind_config_field"]
+           "registered_configs", "block_builders", "config_union", "bind_config_field",
+           "set_slot_adapter", "contract_error"]
 
 
 class BlockError(TypeError, ValueError):
@@ -326,6 +326,20 @@ def _describe_system(system) -> str:
     return f"{type(system).__name__} named {system.get_name()!r}"
 
 
+def set_slot_adapter(slot: str, adapt: Callable) -> None:
+    """Give ``slot`` its :attr:`Slot.adapt`; set by the module that owns what the slot's blocks
+    may be besides Systems (:mod:`cdpr_drake.systems.reference` for pose trajectories,
+    :mod:`cdpr_drake.tension.criteria` for tension solvers), so this registry imports
+    neither."""
+    _slot(slot).adapt = adapt
+
+
+def contract_error(slot: str, reg: Registration, m: int, problem: str) -> BlockError:
+    """The BlockError of a block of ``slot`` built by ``reg`` that breaks its contract on a rig
+    of m wires: names the tag, the build function, the problem and the contract."""
+    return _contract_error(_slot(slot), reg, m, problem)
+
+
 def _contract_error(s: Slot, reg: Registration, m: int, problem: str) -> BlockError:
     return BlockError(f"{s.name} block !{reg.tag} (built by {reg.build.__module__}."
                       f"{reg.build.__qualname__}): {problem}. The {s.name} contract: "
@@ -411,75 +425,6 @@ def _refresh_fields(s: Slot) -> None:
 
 # ---- the slots -------------------------------------------------------------------------------
 
-def _wrap_pose_trajectory(result, reg, rig):
-    """A pose trajectory (callable t -> PoseSample) becomes a DesiredTrajectorySource,
-    probed once at t = 0 so that a wrong return value is named now, not mid-run."""
-    s = SLOTS["trajectory"]
-    m = rig.num_wires
-    if not callable(result):
-        raise _contract_error(s, reg, m, f"returned a {type(result).__name__} ({result!r}), "
-                                         f"neither a Drake System nor a pose trajectory "
-                                         f"(a callable t -> PoseSample)")
-    from cdpr_drake.systems.reference import DesiredTrajectorySource
-
-    source = DesiredTrajectorySource(result)
-    context = source.CreateDefaultContext()
-    try:
-        motion = source.GetOutputPort("desired_motion").Eval(context)
-        source.GetOutputPort("desired_rpy").Eval(context)
-    except Exception as e:  # noqa: BLE001 -- any failure of the user's callable is reported
-        raise _contract_error(s, reg, m, f"its pose trajectory failed at t = 0 s: "
-                                         f"{type(e).__name__}: {e}; a pose trajectory returns "
-                                         f"a cdpr_drake.trajectory.PoseSample") from e
-    if not all(math.isfinite(x) for x in motion):
-        raise _contract_error(s, reg, m, f"its pose trajectory gives a non-finite desired "
-                                         f"motion at t = 0 s: {list(motion)}")
-    return source
-
-
-_RESULT_FIELDS = ("tensions", "feasible", "violation", "violated_wires", "objective", "lam")
-
-
-class _CheckedSolver:
-    """A user's tension solver behind the call the tension block makes (``_solve_trusted``),
-    with each result checked against the TensionResult interface."""
-
-    def __init__(self, solver, reg, m):
-        self._solver, self._reg, self.m = solver, reg, m
-
-    def solve(self, geometry, F, eta, phi, N=None, previous_tensions=None):
-        result = self._solver.solve(geometry, F, eta, phi, N, previous_tensions)
-        missing = [f for f in _RESULT_FIELDS if not hasattr(result, f)]
-        problem = None
-        if missing:
-            problem = (f"solve() returned a {type(result).__name__} without {missing}; return a "
-                       f"cdpr_drake.tension.TensionResult")
-        elif getattr(result.tensions, "shape", None) != (self.m,):
-            problem = (f"solve() returned tensions of shape "
-                       f"{getattr(result.tensions, 'shape', None)}; they must be ({self.m},)")
-        if problem:
-            raise _contract_error(SLOTS["criterion"], self._reg, self.m, problem)
-        return result
-
-    _solve_trusted = solve
-
-
-def _check_tension_solver(result, reg, rig):
-    from cdpr_drake.tension import TensionSolver
-
-    s = SLOTS["criterion"]
-    m = rig.num_wires
-    if not callable(getattr(result, "solve", None)):
-        raise _contract_error(s, reg, m, f"returned a {type(result).__name__} ({result!r}) "
-                                         f"without a solve() method")
-    if getattr(result, "m", None) != m:
-        raise _contract_error(s, reg, m, f"the solver's m is {getattr(result, 'm', None)!r}; "
-                                         f"it must be the rig's number of wires, {m}")
-    if isinstance(result, TensionSolver):
-        return result
-    return _CheckedSolver(result, reg, m)
-
-
 declare_slot(Slot(
     "controller", "the drive controller, a System",
     inputs=(Port("joint_reference", "3m", meaning="[theta_d, theta_dot_d, theta_ddot_d] rad, "
@@ -500,13 +445,12 @@ declare_slot(Slot(
     "trajectory", "the desired motion, a System or a pose trajectory (callable t -> PoseSample)",
     outputs=(Port("desired_motion", "19", required=True,
                   meaning="[p_WO, quaternion wxyz, V, A], world"),
-             Port("desired_rpy", "3", meaning="rad")),
-    adapt=_wrap_pose_trajectory))
+             Port("desired_rpy", "3", meaning="rad"))))
 
 declare_slot(Slot(
     "criterion", "the tension distribution, an object with m (number of wires) and "
                  "solve(geometry, F, eta, phi, N=None, previous_tensions=None) -> TensionResult",
-    system=False, adapt=_check_tension_solver))
+    system=False))
 
 declare_slot(Slot(
     "fault", "a fault injected into the rig from a time on, a System",

@@ -26,7 +26,7 @@ from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake import formulas
-from cdpr_drake.blocks import register_block
+from cdpr_drake.blocks import contract_error, register_block, set_slot_adapter
 from cdpr_drake.kinematics import trusted_inverse_kinematics
 from cdpr_drake.scalars import (
     dtype_of, formula_for, formula_for_dtype, formula_inputs, value_of, vector_reader)
@@ -35,7 +35,7 @@ from cdpr_drake.trajectory import PiecewisePolynomialPose, PitchRamp
 
 __all__ = ["DesiredTrajectorySource", "DesiredTrajectorySource_", "JointSpaceReference",
            "JointSpaceReference_", "MOTION_SIZE", "unpack_motion", "PitchRampTrajectory",
-           "SplineTrajectory"]
+           "SplineTrajectory", "wrap_pose_trajectory"]
 
 MOTION_SIZE = 19
 
@@ -288,3 +288,33 @@ def _validate_spline(config: SplineTrajectory) -> None:
 @register_block("trajectory", SplineTrajectory, validate=_validate_spline)
 def build_spline(config: SplineTrajectory, rig) -> PiecewisePolynomialPose:
     return PiecewisePolynomialPose(config.times, config.positions, config.rpy)
+
+
+def wrap_pose_trajectory(result, reg, rig):
+    """The trajectory slot's adapter (:func:`cdpr_drake.blocks.set_slot_adapter`): a pose
+    trajectory (callable t -> PoseSample) a build function returns becomes a
+    DesiredTrajectorySource, probed once at t = 0 so that a wrong return value is named now,
+    not mid-run."""
+    m = rig.num_wires
+    if not callable(result):
+        raise contract_error("trajectory", reg, m, f"returned a {type(result).__name__} "
+                                                   f"({result!r}), neither a Drake System nor "
+                                                   f"a pose trajectory (a callable t -> "
+                                                   f"PoseSample)")
+    source = DesiredTrajectorySource(result)
+    context = source.CreateDefaultContext()
+    try:
+        motion = source.GetOutputPort("desired_motion").Eval(context)
+        source.GetOutputPort("desired_rpy").Eval(context)
+    except Exception as e:  # noqa: BLE001 -- any failure of the user's callable is reported
+        raise contract_error("trajectory", reg, m, f"its pose trajectory failed at t = 0 s: "
+                                                   f"{type(e).__name__}: {e}; a pose trajectory "
+                                                   f"returns a cdpr_drake.trajectory.PoseSample"
+                             ) from e
+    if not all(math.isfinite(x) for x in motion):
+        raise contract_error("trajectory", reg, m, f"its pose trajectory gives a non-finite "
+                                                   f"desired motion at t = 0 s: {list(motion)}")
+    return source
+
+
+set_slot_adapter("trajectory", wrap_pose_trajectory)

@@ -14,14 +14,15 @@ from typing import Optional
 
 import numpy as np
 
-from cdpr_drake.blocks import register_block
-from cdpr_drake.tension.common import NORMALIZATIONS
+from cdpr_drake.blocks import contract_error, register_block, set_slot_adapter
+from cdpr_drake.tension.common import NORMALIZATIONS, TensionSolver
 from cdpr_drake.tension.min_tension import MinTensionQp
 from cdpr_drake.tension.paper import PaperSolver
 from cdpr_drake.tension.polygon import PolygonSolver
 from cdpr_drake.tension.stiffness_lp import StiffnessLp
 
-__all__ = ["StiffnessCriterion", "MinTensionCriterion", "PaperCriterion", "PolygonCriterion"]
+__all__ = ["StiffnessCriterion", "MinTensionCriterion", "PaperCriterion", "PolygonCriterion",
+           "check_tension_solver"]
 
 
 @dataclass
@@ -107,3 +108,52 @@ def build_paper(config: PaperCriterion, rig) -> PaperSolver:
 @register_block("criterion", PolygonCriterion, validate=_validate_stiffness_options)
 def build_polygon(config: PolygonCriterion, rig) -> PolygonSolver:
     return PolygonSolver(rig, weights=tuple(config.weights), normalization=config.normalization)
+
+
+# ---- the criterion slot's contract -----------------------------------------------------------
+
+_RESULT_FIELDS = ("tensions", "feasible", "violation", "violated_wires", "objective", "lam")
+
+
+class _CheckedSolver:
+    """A user's tension solver behind the call the tension block makes (``_solve_trusted``),
+    with each result checked against the TensionResult interface."""
+
+    def __init__(self, solver, reg, m):
+        self._solver, self._reg, self.m = solver, reg, m
+
+    def solve(self, geometry, F, eta, phi, N=None, previous_tensions=None):
+        result = self._solver.solve(geometry, F, eta, phi, N, previous_tensions)
+        missing = [f for f in _RESULT_FIELDS if not hasattr(result, f)]
+        problem = None
+        if missing:
+            problem = (f"solve() returned a {type(result).__name__} without {missing}; return a "
+                       f"cdpr_drake.tension.TensionResult")
+        elif getattr(result.tensions, "shape", None) != (self.m,):
+            problem = (f"solve() returned tensions of shape "
+                       f"{getattr(result.tensions, 'shape', None)}; they must be ({self.m},)")
+        if problem:
+            raise contract_error("criterion", self._reg, self.m, problem)
+        return result
+
+    _solve_trusted = solve
+
+
+def check_tension_solver(result, reg, rig):
+    """The criterion slot's adapter (:func:`cdpr_drake.blocks.set_slot_adapter`): the solver
+    object a build function returns, checked against the contract (its m, a solve()); one that
+    is not a :class:`~cdpr_drake.tension.common.TensionSolver` has each result checked too."""
+    m = rig.num_wires
+    if not callable(getattr(result, "solve", None)):
+        raise contract_error("criterion", reg, m, f"returned a {type(result).__name__} "
+                                                  f"({result!r}) without a solve() method")
+    if getattr(result, "m", None) != m:
+        raise contract_error("criterion", reg, m, f"the solver's m is "
+                                                  f"{getattr(result, 'm', None)!r}; it must be "
+                                                  f"the rig's number of wires, {m}")
+    if isinstance(result, TensionSolver):
+        return result
+    return _CheckedSolver(result, reg, m)
+
+
+set_slot_adapter("criterion", check_tension_solver)
