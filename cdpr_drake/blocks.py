@@ -55,17 +55,20 @@ The slots (m = number of wires; sizes are of vector-valued ports):
     RandomSources seeded from the scenario's ``random_seed``, sampled every ``noise_period``
     [s] of the block's config (1 ms when it has none).
 ``sensor``
-    A System of the balance (a scenario's ``balance.tension_sensor`` and ``balance.encoder``,
-    docs/model.md §14). Inputs named like rig outputs are connected to them: ``wire_tension``
-    (m) N, ``drive_state`` (2m), ``aircraft_state`` (13), ...; random input ports are fed like
-    the wind's, sampled at the block's periodic update period. Outputs ``measured_tension`` (m)
-    N (a tension sensor) and/or ``measured_angle`` (m) rad, the motor angles (an encoder).
+    A System of the balance (a scenario's ``balance.tension_sensor``, ``balance.encoder`` and
+    ``balance.accelerometer``, docs/model.md §14). Inputs named like rig outputs are connected
+    to them: ``wire_tension`` (m) N, ``drive_state`` (2m), ``aircraft_state`` (13),
+    ``aircraft_acceleration`` (6), ...; random input ports are fed like the wind's, sampled at
+    the block's periodic update period. Outputs ``measured_tension`` (m) N (a tension sensor),
+    ``measured_angle`` (m) rad, the motor angles (an encoder), ``measured_acceleration`` (6)
+    (an accelerometer).
 ``estimator``
     A System of the balance (``balance.estimator``): inputs ``measured_tension`` (m),
     ``measured_angle`` (m) and ``desired_motion`` (19), each connected when declared (other
-    inputs named like rig outputs too); output ``estimated_aero_wrench`` (6) [force N; moment
-    about O' N m], world, and optionally ``estimated_motion`` (19), the pose, velocity and
-    acceleration it used, laid out as ``desired_motion``.
+    inputs named like rig outputs too, ``measured_acceleration`` (6) from the accelerometer);
+    output ``estimated_aero_wrench`` (6) [force N; moment about O' N m], world, and optionally
+    ``estimated_motion`` (19), the pose, velocity and acceleration it used, laid out as
+    ``desired_motion``, and ``length_residual`` (m) [m], which the run health checks.
 
 Input ports a block does not declare are left unconnected; input ports outside the contract are
 exported from the diagram (see :func:`cdpr_drake.diagram.build_diagram`). A block that breaks its
@@ -488,4 +491,6 @@ declare_slot(Slot(
             Port("desired_motion", "19", meaning="[p_WO, quaternion wxyz, V, A], world")),
     outputs=(Port("estimated_aero_wrench", "6", required=True,
                   meaning="[force N; moment about O' N m], world"),
-             Port("estimated_motion", "19", meaning="[p_WO, quaternion wxyz, V, A], world"))))
+             Port("estimated_motion", "19", meaning="[p_WO, quaternion wxyz, V, A], world"),
+             Port("length_residual", "m", meaning="m, the measured wire lengths' misfit to the "
+                                                  "estimated pose (run health checks it)"))))

@@ -30,8 +30,9 @@ worst sample and how long the rule's condition held. The checks, in order:
     ``warn`` naming every fault of the scenario that became active (``fault_active``).
 ``balance_consistency``
     With the balance's forward kinematics: ``warn`` when its wire lengths disagree with every
-    pose by more than ``max_length_residual`` (``length_residual``, docs/model.md §14.5),
-    naming the wire whose reading (tension sensor or encoder) best explains the disagreement.
+    pose (``length_residual``, docs/model.md §14.5) by more than the sensors' healthy errors
+    can (or ``max_length_residual``), naming the wires whose reading (tension sensor or
+    encoder) best explains the disagreement; samples with a slack or broken wire are left out.
     The load estimate is then suspect; the run itself is judged by the other rules.
 
 The duration rules: a condition that holds for 0 s is ``ok``, for at most ``brief_duration``
@@ -71,9 +72,9 @@ class HealthLimits:
     max_pitch_error: bound on |beta - beta_d| [rad].
     max_attitude_error: bound on the angle of the rotation from the desired attitude to the
         actual one [rad].
-    max_length_residual: bound on the balance's length residual |l(X̂) - l̂| [m]; the default
-        is about 3x the largest the default realistic sensors leave on the paper's manoeuvre
-        (18 µm); a dead gauge leaves 0.05-2.7 mm (docs/model.md §14.5).
+    max_length_residual: bound on the balance's length residual |l(X̂) - l̂| [m]; None (the
+        default) derives it at each sample from the balance's sensors (one encoder count plus
+        4 sigma of the gauges' errors through the stretch compensation, docs/model.md §14.5).
 
     The tracking bounds default to just above the paper's worst published errors (pitch
     0.0619 rad and X 0.0185 m, its minimum-tension run): errors the paper's own suspension
@@ -85,7 +86,7 @@ class HealthLimits:
     max_position_error: float = 0.025
     max_pitch_error: float = 0.08
     max_attitude_error: float = 0.1
-    max_length_residual: float = 5e-5
+    max_length_residual: Optional[float] = None
 
 
 @dataclass
@@ -462,29 +463,81 @@ def _fault_check(results, scenario, rig) -> HealthCheck:
                        rule="an active fault warns; its effects are judged by the other rules")
 
 
-def _consistency_check(results, rig, limits) -> HealthCheck:
+def _consistency_check(results, scenario, rig, limits) -> HealthCheck:
+    name = "balance_consistency"
     if "length_residual" not in results.signals:
-        return HealthCheck("balance_consistency", "ok", "not checked: no balance with forward "
-                           "kinematics in the loop", rule="not logged")
+        return HealthCheck(name, "ok", "not checked: no length_residual logged (the balance's "
+                           "forward kinematics gives one)", rule="not logged")
     residual = np.asarray(results["length_residual"], float)
-    sampled = np.isfinite(residual).all(axis=1)
+    m = residual.shape[1]
+    # A slack or broken wire is not straight: its length is no measurement of the pose.
+    taut = _intact(results, m).all(axis=1)
+    if "wire_slack" in results.signals:
+        taut &= ~(np.asarray(results["wire_slack"]) > 0.5).any(axis=1)
+    sampled = np.isfinite(residual).all(axis=1) & taut
+    if not sampled.any():
+        return HealthCheck(name, "ok", "not checked: no residual sample with every wire taut",
+                           rule="no sample")
+    limit, how = _residual_limit(results, scenario, rig, limits)
     size = np.where(sampled, np.abs(np.where(sampled[:, None], residual, 0.0)).max(axis=1), 0.0)
-    k = int(np.argmax(size))
-    worst, limit = float(size[k]), float(limits.max_length_residual)
-    rule = "a residual above max_length_residual warns: the load estimate is suspect"
-    if worst <= limit:
-        return HealthCheck("balance_consistency", "ok", f"the balance's wire lengths fit one "
-                           f"pose to {1e3 * worst:.3g} mm", value=worst, limit=limit, unit="m",
-                           rule=rule)
-    suspects = _suspect_wires(rig, residual[k], results["estimated_motion"][k])
-    first = float(results.time[np.flatnonzero(size > limit)[0]])
+    excess = size / limit
+    k = int(np.argmax(excess))
+    worst, at = float(size[k]), float(limit[k])
+    rule = (f"a residual above {how} warns: the load estimate is suspect "
+            f"(health.max_length_residual sets a fixed limit)")
+    if excess[k] <= 1.0:
+        return HealthCheck(name, "ok", f"the balance's wire lengths fit one pose to "
+                           f"{1e3 * float(size.max()):.3g} mm (limit {1e3 * float(limit.min()):.3g}"
+                           f" mm or more, {how})", value=float(size.max()),
+                           limit=float(limit.min()), unit="m", rule=rule)
+    motion = (results["estimated_motion"][k] if "estimated_motion" in results.signals
+              else results["desired_motion"][k] if "desired_motion" in results.signals else None)
+    suspects = [] if motion is None else _suspect_wires(rig, residual[k], motion)
+    first = float(results.time[np.flatnonzero(excess > 1.0)[0]])
+    blame = (f"; best explained by {_suspects_text(suspects)}" if suspects else
+             "; no pose is logged to tell which wire's reading")
     return HealthCheck(
-        "balance_consistency", "warn",
-        f"the balance's wire lengths disagree with every pose by up to {1e3 * worst:.3g} mm "
-        f"(health.max_length_residual {1e3 * limit:g} mm) at t = {results.time[k]:.4g} s, from "
-        f"t = {first:.4g} s; best explained by {_suspects_text(suspects)}: the load estimate "
-        f"is suspect", value=worst, limit=limit,
-        unit="m", wires=suspects, time=first, rule=rule)
+        name, "warn", f"the balance's wire lengths disagree with every pose by up to "
+        f"{1e3 * worst:.3g} mm at t = {results.time[k]:.4g} s (limit {1e3 * at:.3g} mm there, "
+        f"{how}), from t = {first:.4g} s{blame}: the load estimate is suspect", value=worst,
+        limit=at, unit="m", wires=suspects, time=first, rule=rule)
+
+
+#: How many standard deviations of the gauges' errors (through the stretch compensation) the
+#: derived length-residual limit allows, on top of one encoder count.
+RESIDUAL_SIGMAS = 4.0
+#: The smallest derived limit [m]: exact sensors leave only rounding.
+RESIDUAL_FLOOR = 1e-6
+
+
+def _residual_limit(results, scenario, rig, limits):
+    """(limit per sample (n,) [m], how it was set). ``health.max_length_residual`` when given;
+    else from the balance's sensors: a healthy reading of wire i is off by at most about one
+    encoder count of wire, rho 2 pi / counts, plus the gauge's error through the stretch
+    compensation, l0 / EA times sqrt(bias_std^2 + (gain_error_std t_i)^2 + noise_std^2), and the
+    residual's entries are no larger than the errors of the lengths (P is a projector); the
+    limit is one count plus RESIDUAL_SIGMAS of the gauge part at the largest measured tension."""
+    n = len(results.time)
+    if limits.max_length_residual is not None:
+        value = float(limits.max_length_residual)
+        return np.full(n, value), f"health.max_length_residual {1e3 * value:g} mm"
+    balance = scenario.balance
+    counts = getattr(balance.encoder, "counts_per_turn", 0) or 0
+    count = 2.0 * np.pi * float(np.max(rig.r)) / counts if counts > 0 else 0.0
+    gauges = balance.tension_sensor
+    bias, gain, noise = (float(getattr(gauges, f, 0.0) or 0.0)
+                         for f in ("bias_std", "gain_error_std", "noise_std"))
+    signal = "measured_tension" if "measured_tension" in results.signals else "wire_tension"
+    tension = (np.nanmax(np.abs(np.asarray(results[signal], float)), axis=1)
+               if signal in results.signals else np.full(n, float(np.max(rig.t_max))))
+    lengths = (np.asarray(results["wire_length"], float) if "wire_length" in results.signals
+               else np.full((n, rig.num_wires), float(np.max(np.linalg.norm(
+                   rig.pulleys - rig.home_position - rig.attachments, axis=1)))))
+    compliance = np.max(lengths / np.asarray(rig.ea, float), axis=1)       # l0 / EA [m/N]
+    sigma = np.sqrt(bias ** 2 + (gain * np.nan_to_num(tension)) ** 2 + noise ** 2)
+    limit = np.maximum(count + RESIDUAL_SIGMAS * compliance * sigma, RESIDUAL_FLOOR)
+    return limit, (f"one encoder count, {1e6 * count:.3g} µm, + {RESIDUAL_SIGMAS:g} sigma of "
+                   f"the gauges' errors through the stretch compensation")
 
 
 def _suspects_text(suspects) -> str:
@@ -536,6 +589,6 @@ def assess(results, rig=None, scenario=None) -> HealthReport:
         checks += _tracking_checks(results, limits, w)
         checks.append(_infeasible_check(results, scenario, limits))
         checks.append(_fault_check(results, scenario, rig))
-        checks.append(_consistency_check(results, rig, limits))
+        checks.append(_consistency_check(results, scenario, rig, limits))
     verdict = max((c.level for c in checks), key=LEVELS.index)
     return HealthReport(verdict, checks)

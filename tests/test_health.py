@@ -64,29 +64,70 @@ def test_a_healthy_run_is_ok_with_every_check_passed():
     assert report.summary() == "ok: every check passed"
 
 
-def test_a_length_residual_above_the_limit_warns_naming_the_wires_that_explain_it():
-    """The residual a length error d on w3 leaves at home, -d P e_3 (P the projector onto the
-    null space of J, from numpy here): the check warns at d = 0.5 mm, names w3 among the wires
-    whose errors leave the same residual, and is ok below the limit."""
+def _residual_results(residual, **limits):
+    """Healthy logs at home with the balance's length residual and estimated motion."""
+    results = _healthy(_scenario(health=HealthLimits(**limits)) if limits else None)
+    results.signals["estimated_motion"][:, :3] = RIG.home_position
+    results.signals["estimated_motion"][:, 3] = 1.0
+    results.signals["measured_tension"][:] = 500.0
+    results.signals["length_residual"][:] = residual
+    results.signals["length_residual"][:3] = np.nan          # no estimate yet
+    return results
+
+
+def _home_null_space_projector():
     u = (RIG.pulleys - RIG.home_position - RIG.attachments) / RIG_HOME_LENGTHS[:, None]
     J = np.vstack([u.T, np.cross(RIG.attachments, u).T])
-    P = np.eye(M) - J.T @ np.linalg.solve(J @ J.T, J)
-    for d, level in ((5e-4, "warn"), (1e-4, "ok")):
-        results = _healthy()
-        results.signals["estimated_motion"][:, :3] = RIG.home_position
-        results.signals["estimated_motion"][:, 3] = 1.0
-        results.signals["length_residual"][:] = -d * P[:, 2]
-        results.signals["length_residual"][:3] = np.nan          # no estimate yet
-        check = assess(results, rig=RIG).check("balance_consistency")
+    return np.eye(M) - J.T @ np.linalg.solve(J @ J.T, J)
+
+
+def test_a_length_residual_above_the_sensors_limit_warns_naming_the_wires_that_explain_it():
+    """The residual a length error d on w3 leaves at home, -d P e_3 (P the projector onto the
+    null space of J, from numpy here), against the limit the default sensors give, written
+    out: one encoder count of wire plus 4 sigma of a gauge's errors at 500 N through l0 / EA
+    (wire_length 1 m in these logs). Above it the check warns and names w3 with the wires
+    whose errors leave the same residual; below it, ok."""
+    P = _home_null_space_projector()
+    count = 2 * np.pi * np.max(RIG.r) / 4096
+    sigma = np.sqrt(0.5 ** 2 + (0.002 * 500.0) ** 2 + 0.2 ** 2)
+    limit = count + 4 * sigma * np.max(1.0 / RIG.ea)
+    top = np.abs(P[:, 2]).max()
+    for factor, level in ((1.5, "warn"), (0.7, "ok")):
+        d = factor * limit / top
+        check = assess(_residual_results(-d * P[:, 2]), rig=RIG).check("balance_consistency")
         assert check.level == level, check.message
-        np.testing.assert_allclose(check.value, d * np.abs(P[:, 2]).max(), rtol=1e-12)
-    results.signals["length_residual"][:] = -5e-4 * P[:, 2]
-    warned = assess(results, rig=RIG).check("balance_consistency")
-    assert "w3" in warned.wires and len(warned.wires) < M
+        np.testing.assert_allclose(check.value, factor * limit, rtol=1e-12)
+        np.testing.assert_allclose(check.limit, limit, rtol=1e-12)
+    warned = assess(_residual_results(-1.5 * limit / top * P[:, 2]), rig=RIG).check(
+        "balance_consistency")
     # The wires named are those whose P e_i is parallel to P e_3 (2 redundant lengths).
     cosine = np.abs(P[:, 2] @ P) / (np.linalg.norm(P[:, 2]) * np.linalg.norm(P, axis=0))
+    assert "w3" in warned.wires and len(warned.wires) < M
     assert warned.wires == [RIG.wire_names[i] for i in np.flatnonzero(cosine > 0.995)]
-    assert "health.max_length_residual 0.05 mm" in warned.message
+    # A fixed limit replaces the derived one.
+    fixed = assess(_residual_results(-1.5 * limit / top * P[:, 2], max_length_residual=1e-3),
+                   rig=RIG).check("balance_consistency")
+    assert fixed.level == "ok" and fixed.limit == 1e-3
+
+
+def test_the_residual_check_leaves_out_slack_wires_and_says_when_it_has_no_sample():
+    P = _home_null_space_projector()
+    results = _residual_results(-1e-2 * P[:, 2])
+    assert assess(results, rig=RIG).check("balance_consistency").level == "warn"
+    results.signals["wire_slack"][:, 4] = 1.0                 # w5 slack all along
+    check = assess(results, rig=RIG).check("balance_consistency")
+    assert check.level == "ok" and "not checked" in check.message, check.message
+    results = _residual_results(np.nan)
+    check = assess(results, rig=RIG).check("balance_consistency")
+    assert check.level == "ok" and "not checked: no residual sample" in check.message
+    # Without the estimator's motion the desired pose tells the wires; without either it
+    # still warns, naming none (a user's estimator need not output estimated_motion).
+    results = _residual_results(-1e-2 * P[:, 2])
+    del results.signals["estimated_motion"]
+    assert "w3" in assess(results, rig=RIG).check("balance_consistency").wires
+    del results.signals["desired_motion"]
+    check = assess(results, rig=RIG).check("balance_consistency")
+    assert check.level == "warn" and check.wires == [] and "no pose is logged" in check.message
 
 
 @pytest.mark.parametrize("samples, level", [(10, "warn"), (100, "fail")])
@@ -248,7 +289,8 @@ def test_report_round_trips_through_health_json(tmp_path):
 @pytest.mark.parametrize("field_name, value", [("brief_duration", -1.0),
                                                ("max_position_error", 0.0),
                                                ("max_pitch_error", float("nan")),
-                                               ("max_length_residual", 0.0)])
+                                               ("max_length_residual", 0.0),
+                                               ("max_length_residual", -1e-3)])
 def test_bad_health_limits_are_refused_naming_the_field(field_name, value):
     with pytest.raises(ScenarioError, match=f"health.{field_name}"):
         load_scenario(overrides=[f"health.{field_name}={value}"])
