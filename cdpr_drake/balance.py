@@ -39,6 +39,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from cdpr_drake.blocks import BlockError, bind_config_field, build_block, config_union
 from cdpr_drake.random_inputs import name_random_sources, source_seed
 from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
+from cdpr_drake.systems.reference import MOTION_SIZE
 from cdpr_drake.systems.sensors import (
     Accelerometer, IdealAccelerometer, IdealEncoder, IdealTensionSensor, QuantizedEncoder,
     StrainGaugeSensor)
@@ -254,15 +255,17 @@ def _tension_sensor_faults(scenario, rig) -> list:
 def _add_sensor_faults(builder, part, set_name, sensor_faults, rig) -> dict:
     """Chain blocks of ``sensor_faults`` between ``part``'s ``sensor_tension`` output and its
     ``measured_tension`` input, as :func:`cdpr_drake.diagram.build_diagram` chains them in the
-    loop. Returns their RandomSources, ``{name: (source, its path in the loop)}``."""
+    loop. Returns the blocks (their other inputs are the caller's to feed) and their
+    RandomSources, ``{name: (source, its path in the loop)}``."""
     from pydrake.systems.primitives import RandomSource
 
     from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
 
-    reading, out = part.GetOutputPort("sensor_tension"), {}
+    reading, out, blocks = part.GetOutputPort("sensor_tension"), {}, []
     for k, config in sensor_faults:
         block = builder.AddNamedSystem(f"{set_name}_fault_{k}",
                                        build_block("fault", config, rig))
+        blocks.append(block)
         builder.Connect(reading, block.GetInputPort("sensor_tension"))
         if block.HasOutputPort("measured_tension"):
             reading = block.GetOutputPort("measured_tension")
@@ -274,7 +277,7 @@ def _add_sensor_faults(builder, part, set_name, sensor_faults, rig) -> dict:
                     out[source.get_name()] = (source,
                                               f"{RIG_PATH_IN_LOOP}::fault_{k}_{port}_source")
     builder.Connect(reading, part.GetInputPort("measured_tension"))
-    return out
+    return blocks, out
 
 
 def logged_acceleration(results, rig) -> np.ndarray:
@@ -328,12 +331,16 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
     if rig is None:
         rig = load_rig(scenario.rig) if scenario.rig else load_rig()
     time = np.asarray(results.time, float)
-    if len(time) < 2:
-        raise ValueError("replay_balance: the run has fewer than 2 logged samples")
     period = float(scenario.log_period)
-    if not np.allclose(np.diff(time), period, rtol=1e-6, atol=1e-12):
+    on_grid = np.isclose(np.diff(time), period, rtol=1e-6, atol=1e-12)
+    if not results.complete and len(on_grid) and not on_grid[-1] and on_grid[:-1].all():
+        time = time[:-1]        # a run stopped early logs its last sample at the stop
+    elif not on_grid.all():
         raise ValueError(f"replay_balance: the run's samples are not {period} s apart "
                          f"(scenario.log_period); replay needs its uniform log")
+    if len(time) < 2:
+        raise ValueError("replay_balance: the run has fewer than 2 logged samples")
+    n = len(time)
     configs = [c for s in sensor_sets.values()
                for c in (s.tension_sensor, s.encoder, s.accelerometer)]
     for config in configs + list(estimators.values()):
@@ -354,14 +361,15 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
     parts = {name: builder.AddNamedSystem(name, build_balance(
                  config, rig, estimators=estimators, tension_faults=bool(sensor_faults)))
              for name, config in sensor_sets.items()}
-    fault_sources = {}
+    fault_sources, consumers = {}, list(parts.values())
     for set_name, part in parts.items():
         if sensor_faults:
-            fault_sources.update(_add_sensor_faults(builder, part, set_name, sensor_faults, rig))
-    loggers = {}
-    for set_name, part in parts.items():
-        for i in range(part.num_input_ports()):
-            port = part.get_input_port(i)
+            blocks, named = _add_sensor_faults(builder, part, set_name, sensor_faults, rig)
+            fault_sources.update(named)
+            consumers += blocks
+    for consumer in consumers:
+        for i in range(consumer.num_input_ports()):
+            port = consumer.get_input_port(i)
             if builder.IsConnectedOrExported(port):
                 continue
             signal = port.get_name()
@@ -369,20 +377,24 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
                 signal = _LOOP_SOURCES[signal]
             if signal not in sources:
                 if signal in results.signals:
-                    values = np.asarray(results[signal], float)
+                    values = np.asarray(results[signal], float)[:n]
                 elif signal == "aircraft_acceleration":
-                    values = logged_acceleration(results, rig)
+                    values = logged_acceleration(results, rig)[:n]
                 else:
-                    raise ValueError(f"replay_balance: a balance input is {signal!r}, which the "
-                                     f"run did not log (logged: {sorted(results.signals)})")
+                    raise ValueError(f"replay_balance: the input {signal!r} of "
+                                     f"{consumer.get_name()} is a signal the run did not log "
+                                     f"(logged: {sorted(results.signals)})")
                 values = np.vstack([values, values[-1:]]).T
                 source = builder.AddNamedSystem(f"logged_{signal}", TrajectorySource(
                     PiecewisePolynomial.ZeroOrderHold(breaks, values)))
                 sources[signal] = source.get_output_port(0)
             builder.Connect(sources[signal], port)
+    loggers = {}
+    for set_name, part in parts.items():
         for name in estimators:
             loggers[set_name, name] = tuple(
                 LogVectorOutput(part.GetOutputPort(f"{name}_{output}"), builder, period)
+                if part.HasOutputPort(f"{name}_{output}") else None
                 for output in ("estimated_aero_wrench", "estimated_motion"))
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -404,7 +416,11 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
     wrench = {name: {} for name in sensor_sets}
     motion = {name: {} for name in sensor_sets}
     for (set_name, name), (wrench_log, motion_log) in loggers.items():
+        if motion_log is None:      # a user's estimator need not output its motion
+            motion[set_name][name] = np.full((n - 1, MOTION_SIZE), np.nan)
         for log, out in ((wrench_log, wrench), (motion_log, motion)):
+            if log is None:
+                continue
             data = log.FindLog(context)
             values = data.data().T
             if data.sample_times().shape != time.shape or not np.allclose(

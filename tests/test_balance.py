@@ -209,7 +209,8 @@ def test_replay_refuses_periods_off_the_log_grid_and_unlogged_inputs(manoeuvre):
             tension_sensor=StrainGaugeSensor(period=0.003))}, {"fk": ForwardKinematicsPose()})
     partial = dataclasses.replace(results, signals={k: v for k, v in results.signals.items()
                                                     if k != "drive_state"})
-    with pytest.raises(ValueError, match="'drive_state', which the run did not log"):
+    with pytest.raises(ValueError, match="input 'drive_state' of x is a signal the run did "
+                                         "not log"):
         replay_balance(partial, {"x": IDEAL}, {"fk": ForwardKinematicsPose()})
 
 
@@ -325,3 +326,61 @@ def test_a_balance_block_with_an_input_no_part_outputs_is_refused_when_built(cle
     with pytest.raises(BlockError, match=r"input 'wire_strain', which neither the rig nor the "
                                          r"control part outputs .*'wire_tension'"):
         cd.build_diagram(s)
+
+
+def test_the_replay_of_a_run_stopped_early_ends_at_its_last_whole_sample():
+    """A run stopped early (max_wall) may log a last sample at its stop time, off the log grid;
+    the replay takes the run up to the sample before it (a tension-sensor fault included),
+    while a complete run with an off-grid sample is still refused."""
+    s = cd.load_scenario(overrides=["duration=2.0", "balance.enabled=true", "random_seed=2",
+                                    "faults=[!TensionSensorFault {wire: w2, time: 0.01, "
+                                    "noise: 1.0}]"])
+    results = cd.simulate(s, max_wall=0.1)
+    assert not results.complete
+    # The same run on the grid (where it stopped depends on the machine) ...
+    keep = len(results.time) - (0 if np.isclose(results.time[-1] - results.time[-2], 0.002)
+                                else 1)
+    aligned = dataclasses.replace(results, time=results.time[:keep],
+                                  signals={k: v[:keep] for k, v in results.signals.items()})
+    # ... and stopped between two log samples.
+    stopped = dataclasses.replace(
+        aligned, time=np.r_[aligned.time, aligned.time[-1] + 0.0007],
+        signals={k: np.vstack([v, v[-1:]]) for k, v in aligned.signals.items()})
+    for run in (aligned, stopped):
+        replay = replay_balance(run, {"in_loop": s.balance}, {"fk": s.balance.estimator})
+        assert replay.time[-1] == aligned.time[-2]
+        np.testing.assert_array_equal(replay.wrench["in_loop"]["fk"],
+                                      aligned["estimated_aero_wrench"][1:])
+    with pytest.raises(ValueError, match="samples are not 0.002 s apart"):
+        replay_balance(dataclasses.replace(stopped, complete=True), {"in_loop": s.balance},
+                       {"fk": s.balance.estimator})
+
+
+def test_a_users_tension_sensor_fault_reading_the_drives_replays_like_the_loop(clean_registry):
+    """A user's fault block with both inputs of the fault contract, drive_state and
+    sensor_tension: the replay feeds the drive state from the logs, as the loop does."""
+    @dataclass
+    class ScaledGauge:
+        time: float = 0.04
+
+    class ScaledGaugeBlock(LeafSystem):
+        def __init__(self, time):
+            super().__init__()
+            self._time = time
+            drive = self.DeclareVectorInputPort("drive_state", 2 * M)
+            gauge = self.DeclareVectorInputPort("sensor_tension", M)
+            self.DeclareVectorOutputPort("fault_active", 1, lambda c, o: o.SetAtIndex(
+                0, float(c.get_time() >= self._time)))
+            self.DeclareVectorOutputPort(
+                "measured_tension", M, lambda c, o: o.SetFromVector(
+                    gauge.Eval(c) * (1.0 + (c.get_time() >= self._time) * drive.Eval(c)[:M])))
+
+    register_block("fault", ScaledGauge)(lambda config, rig: ScaledGaugeBlock(config.time))
+    s = cd.load_scenario(overrides=["duration=0.1", "balance.enabled=true"])
+    s.faults = [ScaledGauge()]
+    results = cd.simulate(s)
+    replay = replay_balance(results, {"in_loop": s.balance}, {"fk": s.balance.estimator})
+    np.testing.assert_array_equal(replay.wrench["in_loop"]["fk"],
+                                  results["estimated_aero_wrench"][1:])
+    late = results.time > 0.06
+    assert np.abs(results["measured_tension"][late] - results["sensor_tension"][late]).max() > 0.1
