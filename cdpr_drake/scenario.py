@@ -579,8 +579,8 @@ def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
             raise ScenarioError(f"{where}: {e}") from None
 
     start = s.simulator_config.start_time
-    _check_desired_poses(s, rig, start, fail)
     check_faults_for_scenario(s, rig, fail)
+    _check_desired_poses(s, rig, start, fail)
     return s
 
 

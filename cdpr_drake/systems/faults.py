@@ -430,13 +430,15 @@ def _validate_tension_sensor_fault(config: TensionSensorFault) -> None:
 
 #: Sampling period [s] of a fault block's random inputs when its config has no noise_period.
 FAULT_NOISE_PERIOD = 1e-3
+#: The fault configs of this module, whose ``wire`` and ``drive`` name one of the rig's.
+_BUILT_IN = (WireBreak, MotorFailure, EncoderFault, TensionSensorFault)
 
 
 def check_faults_for_scenario(scenario, rig, fail) -> None:
     """The checks of ``scenario.faults`` against the rest of the scenario and the rig: the wire
-    or drive a fault names is one of the rig's, a TensionSensorFault has the sensors it faults
-    (``balance.enabled``), and the fault switches on within the run (at the latest at its end,
-    ``simulator_config.start_time + duration``). ``fail(field, message)`` raises (the
+    or drive a built-in fault names is one of the rig's, a TensionSensorFault has the sensors it
+    faults (``balance.enabled``) and, stuck, a start to stick after, and every fault switches
+    on within the run (at the latest at its end, ``simulator_config.start_time + duration``). ``fail(field, message)`` raises (the
     callers' ScenarioError). Run by :func:`cdpr_drake.scenario.check_consistency` on each whole
     scenario (not layer by layer: the next ``--set`` may enable the balance or lengthen the run)
     and by :func:`cdpr_drake.diagram.build_diagram`, for a Scenario made in Python."""
@@ -445,7 +447,8 @@ def check_faults_for_scenario(scenario, rig, fail) -> None:
     end = start + scenario.duration
     for k, config in enumerate(scenario.faults):
         tag = type(config).__name__
-        for attribute in ("wire", "drive"):
+        # A user's fault config may mean something else by these fields: its own validator.
+        for attribute in ("wire", "drive") if isinstance(config, _BUILT_IN) else ():
             name = getattr(config, attribute, None)
             if isinstance(name, str) and name not in names:
                 fail(f"faults[{k}] (!{tag}):",
@@ -455,6 +458,12 @@ def check_faults_for_scenario(scenario, rig, fail) -> None:
             fail(f"faults[{k}] (!{tag} {config.wire}):",
                  "the scenario has no tension sensors to fault: balance.enabled is false; set "
                  "balance.enabled: true (--set balance.enabled=true)")
+        if (isinstance(config, TensionSensorFault) and config.mode == "stuck"
+                and config.time <= start):
+            fail(f"faults[{k}] (!{tag} {config.wire}):",
+                 f"time is {config.time:g} s with mode 'stuck', not after the run's start at "
+                 f"{start:g} s (simulator_config.start_time): the sensor would stick before it "
+                 f"read anything; give a time after the start")
         time = getattr(config, "time", None)
         if isinstance(time, (int, float)) and time > end:
             fail(f"faults[{k}] (!{tag}):",

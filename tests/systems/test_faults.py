@@ -344,6 +344,9 @@ _BALANCE = ["balance.enabled=true", "duration=0.1"]
      r"one of \['w1'"),
     (["faults=[!MotorFailure {drive: d3}]"],
      r"faults\[0\] \(!MotorFailure\): drive is 'd3'.*has no drive of that name"),
+    (_BALANCE + ["simulator_config.start_time=2.0",
+                 "faults=[!TensionSensorFault {wire: w2, time: 0.5, mode: stuck}]"],
+     r"time is 0.5 s with mode 'stuck', not after the run's start at 2 s"),
 ])
 def test_a_fault_the_scenario_cannot_have_is_refused_at_load(overrides, message):
     """Refused by load_scenario, naming the fault, before any diagram is built; a scenario
@@ -450,3 +453,20 @@ def test_simulate_cli_runs_a_tension_sensor_fault_with_the_balance(tmp_path, cap
     err = capsys.readouterr().err
     assert "balance.enabled is false; set balance.enabled: true" in err
     assert "Traceback" not in err and not (tmp_path / "refused" / "logs.npz").exists()
+
+
+def test_a_users_fault_config_may_mean_its_own_thing_by_drive(clean_registry):
+    """Only the built-in faults' wire and drive must name one of the rig's: a user's config
+    with drive: all is its own validator's to judge, and loads."""
+    from dataclasses import dataclass
+
+    import cdpr_drake as cd
+
+    @dataclass
+    class AllDrivesSag:
+        drive: str = "all"
+        time: float = 0.1
+
+    cd.register_block("fault", AllDrivesSag)(lambda config, rig: None)
+    s = load_scenario(overrides=["faults=[!AllDrivesSag {drive: all}]"])
+    assert s.faults == [AllDrivesSag()]
