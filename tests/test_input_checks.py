@@ -427,10 +427,16 @@ def test_gains_for_another_number_of_drives_are_refused_at_load_with_advice_that
     assert ("controller.kp and controller.kd (!PdFeedforwardConfig) have 8 and 8 gains, but "
             "the rig 'twelve_wire_cube' has 12 drives; give a list of 12 gains, one per drive"
             in message and "scalar" not in message)
-    # The advice, followed, loads.
+    # The advice, followed, loads, in one override or in two.
     s = load_scenario(overrides=[f"rig={rig}",
                                  f"controller={{kp: {[20.0] * 12}, kd: {[0.5] * 12}}}"])
     assert s.controller.kp == [20.0] * 12 and s.controller.kd == [0.5] * 12
+    assert load_scenario(overrides=[f"rig={rig}", f"controller.kp={[20.0] * 12}",
+                                    f"controller.kd={[0.5] * 12}"]).controller == s.controller
+    # Only kp moved: kd is named, with its size.
+    with pytest.raises(ScenarioError, match=r"controller\.kd \(!PdFeedforwardConfig\) has 8 "
+                                            r"gains, but the rig 'twelve_wire_cube' has 12"):
+        load_scenario(overrides=[f"rig={rig}", f"controller.kp={[20.0] * 12}"])
 
 
 def test_a_scalar_gain_in_a_scenario_is_refused_naming_the_list_form():

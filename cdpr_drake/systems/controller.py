@@ -224,7 +224,10 @@ class PdConfig:
 
 
 def validate_servo_config(config) -> None:
-    """The checks that need no rig (one gain per drive is checked when the block is built)."""
+    """The checks that need no rig. One gain per drive, for kp and kd alike, is a check against
+    the rig (:func:`check_gains_for_rig`, run on the whole scenario): layer by layer kp and kd
+    may differ in size, as when ``--set controller.kp=[...]`` and ``--set
+    controller.kd=[...]`` move a scenario to another rig one after the other."""
     def finite(x):
         return isinstance(x, (int, float)) and math.isfinite(x)
 
@@ -236,9 +239,6 @@ def validate_servo_config(config) -> None:
                              f"takes a scalar)")
         if not gains or not all(finite(g) and g >= 0 for g in gains):
             raise ValueError(f"{name} is {gains}; give finite gains >= 0, one per drive")
-    if len(config.kp) != len(config.kd):
-        raise ValueError(f"kd has {len(config.kd)} gains but kp has {len(config.kp)}; give one "
-                         f"of each per drive")
     period = config.servo_period
     if not (period == 0 or (finite(period) and 0 < period <= MAX_SERVO_PERIOD)):
         raise ValueError(f"servo_period is {period}; use 0 (continuous) or a period <= "
