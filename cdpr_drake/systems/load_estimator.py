@@ -54,6 +54,7 @@ from cdpr_drake.blocks import register_block
 from cdpr_drake.dynamics import inertia_constants
 from cdpr_drake.scalars import dtype_of, formula_for, value_of, vector_reader
 from cdpr_drake.systems.reference import MOTION_SIZE
+from cdpr_drake.systems.sensors import first_order_pole
 from cdpr_drake.systems.wires import reference_lengths
 
 __all__ = ["DesiredPose", "ForwardKinematicsPose", "AeroLoadEstimator", "AeroLoadEstimator_",
@@ -174,7 +175,7 @@ def AeroLoadEstimator_(T):
             self._filtered = self._fk and config.acceleration == "filtered_difference"
             self._accelerometer = self._fk and config.acceleration == "accelerometer"
             self._gravity = np.array(rig.gravity, float)
-            self._pole = (math.exp(-2.0 * math.pi * config.filter_bandwidth * config.period)
+            self._pole = (first_order_pole(config.filter_bandwidth, config.period)
                           if self._filtered else 0.0)
             self._attachments = np.ascontiguousarray(rig.attachments, float)
             self._pulleys = np.ascontiguousarray(rig.pulleys, float)

@@ -51,7 +51,8 @@ from cdpr_drake.scalars import dtype_of, formula_for, vector_reader
 __all__ = ["StrainGaugeSensor", "IdealTensionSensor", "QuantizedEncoder", "IdealEncoder",
            "Accelerometer", "IdealAccelerometer", "StrainGauges", "StrainGauges_", "Encoders",
            "Encoders_", "IdealSensor", "IdealSensor_", "Accelerometers", "Accelerometers_",
-           "gauge_constants", "encoder_constants", "accelerometer_constants"]
+           "gauge_constants", "encoder_constants", "accelerometer_constants",
+           "first_order_pole"]
 
 
 @dataclass
@@ -172,14 +173,20 @@ def _validate_accelerometer(config: Accelerometer) -> None:
     _check_seed(config)
 
 
+def first_order_pole(bandwidth: float, period: float) -> float:
+    """The pole a = exp(-2 pi f_c T) of a first-order low-pass of -3 dB frequency ``bandwidth``
+    f_c [Hz] sampled every ``period`` T [s], exact for an input held over each period
+    (docs/model.md §14.1); 0 (no filter) for f_c = 0."""
+    return math.exp(-2.0 * math.pi * bandwidth * period) if bandwidth > 0 else 0.0
+
+
 def accelerometer_constants(config: Accelerometer) -> np.ndarray:
     """The (6, 4) per-axis constants of :func:`cdpr_drake.formulas.strain_gauge_sample` for an
     :class:`Accelerometer` (three linear axes, then three angular): filter pole, gain 1, bias
     (drawn as the config says), noise std."""
     _validate_accelerometer(config)
     draws = np.random.default_rng(config.calibration_seed).standard_normal(6)
-    pole = (math.exp(-2.0 * math.pi * config.bandwidth * config.period)
-            if config.bandwidth > 0 else 0.0)
+    pole = first_order_pole(config.bandwidth, config.period)
     bias_std = np.repeat([config.linear_bias_std, config.angular_bias_std], 3)
     noise_std = np.repeat([config.linear_noise_std, config.angular_noise_std], 3).astype(float)
     return np.ascontiguousarray(np.column_stack([np.full(6, pole), np.ones(6),
@@ -193,8 +200,7 @@ def gauge_constants(rig, config: StrainGaugeSensor) -> np.ndarray:
     _validate_gauges(config)
     m = rig.num_wires
     draws = np.random.default_rng(config.calibration_seed).standard_normal((2, m))
-    pole = (math.exp(-2.0 * math.pi * config.bandwidth * config.period)
-            if config.bandwidth > 0 else 0.0)
+    pole = first_order_pole(config.bandwidth, config.period)
     return np.ascontiguousarray(np.column_stack([
         np.full(m, pole), 1.0 + config.gain_error_std * draws[0], config.bias_std * draws[1],
         np.full(m, float(config.noise_std))]))
