@@ -257,8 +257,6 @@ def _add_sensor_faults(builder, part, set_name, sensor_faults, rig) -> dict:
     ``measured_tension`` input, as :func:`cdpr_drake.diagram.build_diagram` chains them in the
     loop. Returns the blocks (their other inputs are the caller's to feed) and their
     RandomSources, ``{name: (source, its path in the loop)}``."""
-    from pydrake.systems.primitives import RandomSource
-
     from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
 
     reading, out, blocks = part.GetOutputPort("sensor_tension"), {}, []
@@ -270,12 +268,8 @@ def _add_sensor_faults(builder, part, set_name, sensor_faults, rig) -> dict:
         if block.HasOutputPort("measured_tension"):
             reading = block.GetOutputPort("measured_tension")
         if AddRandomInputs(float(getattr(config, "noise_period", FAULT_NOISE_PERIOD)), builder):
-            name_random_sources(builder, block, f"{set_name}_fault_{k}")
-            for (system, index), (source, _) in builder.connection_map().items():
-                if system.get_name() == block.get_name() and isinstance(source, RandomSource):
-                    port = system.get_input_port(index).get_name()
-                    out[source.get_name()] = (source,
-                                              f"{RIG_PATH_IN_LOOP}::fault_{k}_{port}_source")
+            for source, port in name_random_sources(builder, block, f"{set_name}_fault_{k}"):
+                out[source.get_name()] = (source, f"{RIG_PATH_IN_LOOP}::fault_{k}_{port}_source")
     builder.Connect(reading, part.GetInputPort("measured_tension"))
     return blocks, out
 

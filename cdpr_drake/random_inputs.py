@@ -23,14 +23,15 @@ def source_seed(seed: int, source, path: Optional[str] = None) -> int:
     return (int(seed) * 1_000_003 + zlib.crc32(name)) % (2 ** 32)
 
 
-def name_random_sources(builder, block, prefix: str) -> int:
+def name_random_sources(builder, block, prefix: str) -> list:
     """Name each RandomSource that feeds an input of ``block`` (a system of ``builder``, found
-    by its name) ``<prefix>_<input port>_source``; returns how many. The sources' seeds mix in
-    their path names (:func:`source_seed`), so a name must not depend on which other sources
-    the builder holds, nor on the address Drake names a source by."""
-    named = 0
+    by its name) ``<prefix>_<input port>_source``; returns [(source, input port name)]. The
+    sources' seeds mix in their path names (:func:`source_seed`), so a name must not depend on
+    which other sources the builder holds, nor on the address Drake names a source by."""
+    named = []
     for (system, index), (source, _) in builder.connection_map().items():
         if system.get_name() == block.get_name() and isinstance(source, RandomSource):
-            source.set_name(f"{prefix}_{system.get_input_port(index).get_name()}_source")
-            named += 1
+            port = system.get_input_port(index).get_name()
+            source.set_name(f"{prefix}_{port}_source")
+            named.append((source, port))
     return named
