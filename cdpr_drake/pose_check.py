@@ -19,6 +19,7 @@ import numpy as np
 
 from cdpr_drake import formulas
 from cdpr_drake.kinematics import singular_structure
+from cdpr_drake.run_series import rotation_matrices
 from cdpr_drake.scalars import compiled
 
 __all__ = ["UnholdablePose", "first_unholdable_pose", "MAX_POSE_SAMPLES"]
@@ -59,23 +60,9 @@ class _Sampler:
         if self._rpy is not None:
             rpy = np.array(self._rpy.Eval(self._context), float)
         else:
-            rpy = _rpy_of_quaternion(motion[3:7])
+            rpy = np.empty(3)
+            compiled(formulas.roll_pitch_yaw)(np.ascontiguousarray(motion[3:7]), rpy)
         return motion, rpy
-
-
-def _rpy_of_quaternion(q) -> np.ndarray:
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-                     math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))),
-                     math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))])
-
-
-def _rotations(quaternions) -> np.ndarray:
-    rotation = compiled(formulas.rotation_matrix)
-    out = np.empty((quaternions.shape[0], 3, 3))
-    for q, R in zip(np.ascontiguousarray(quaternions, dtype=float), out):
-        rotation(q, R)
-    return out
 
 
 def _singular(rig, motions) -> np.ndarray:
@@ -83,8 +70,8 @@ def _singular(rig, motions) -> np.ndarray:
     n = motions.shape[0]
     rows = np.empty((n, formulas.WIRE_GEOMETRY_ROWS, rig.num_wires))
     formulas.wire_geometry_of_poses(np.ascontiguousarray(motions[:, :3]),
-                                    _rotations(motions[:, 3:7]), rig.attachments, rig.pulleys,
-                                    rows)
+                                    rotation_matrices(motions[:, 3:7]), rig.attachments,
+                                    rig.pulleys, rows)
     return singular_structure(np.ascontiguousarray(rows[:, formulas.ROWS_J]))
 
 
