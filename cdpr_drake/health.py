@@ -479,7 +479,7 @@ def _consistency_check(results, scenario, rig, limits) -> HealthCheck:
         return HealthCheck(name, "ok", "not checked: no residual sample with every wire taut",
                            rule="no sample")
     limit, how = _residual_limit(results, scenario, rig, limits)
-    size = np.where(sampled, np.abs(np.where(sampled[:, None], residual, 0.0)).max(axis=1), 0.0)
+    size = np.where(sampled, np.abs(np.nan_to_num(residual)).max(axis=1), 0.0)
     excess = size / limit
     k = int(np.argmax(excess))
     worst, at = float(size[k]), float(limit[k])
@@ -517,6 +517,8 @@ def _residual_limit(results, scenario, rig, limits):
     compensation, l0 / EA times sqrt(bias_std^2 + (gain_error_std t_i)^2 + noise_std^2), and the
     residual's entries are no larger than the errors of the lengths (P is a projector); the
     limit is one count plus RESIDUAL_SIGMAS of the gauge part at the largest measured tension."""
+    from cdpr_drake.systems.wires import home_wire_lengths
+
     n = len(results.time)
     if limits.max_length_residual is not None:
         value = float(limits.max_length_residual)
@@ -531,8 +533,7 @@ def _residual_limit(results, scenario, rig, limits):
     tension = (np.nanmax(np.abs(np.asarray(results[signal], float)), axis=1)
                if signal in results.signals else np.full(n, float(np.max(rig.t_max))))
     lengths = (np.asarray(results["wire_length"], float) if "wire_length" in results.signals
-               else np.full((n, rig.num_wires), float(np.max(np.linalg.norm(
-                   rig.pulleys - rig.home_position - rig.attachments, axis=1)))))
+               else np.tile(home_wire_lengths(rig), (n, 1)))
     compliance = np.max(lengths / np.asarray(rig.ea, float), axis=1)       # l0 / EA [m/N]
     sigma = np.sqrt(bias ** 2 + (gain * np.nan_to_num(tension)) ** 2 + noise ** 2)
     limit = np.maximum(count + RESIDUAL_SIGMAS * compliance * sigma, RESIDUAL_FLOOR)
