@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import Quaternion
 
-from cdpr_drake import report
+from cdpr_drake import report, run_series
 from cdpr_drake.rig import load_rig
 from cdpr_drake.scenario import load_scenario, scenario_to_yaml
 from cdpr_drake.simulate import Results, signal_columns
@@ -71,14 +71,14 @@ def test_pitch_error_is_wrapped_across_pi(rig):
     res = _fake_results(rig, n=4)
     res.signals["desired_rpy"][:, 1] = math.pi - 0.01
     res.signals["aircraft_rpy"][:, 1] = -math.pi + 0.01
-    assert report.tracking_errors(res)["pitch"] == pytest.approx(np.full(4, 0.02))
+    assert run_series.tracking_errors(res)["pitch"] == pytest.approx(np.full(4, 0.02))
 
 
 def test_stiffness_series_uses_the_requested_pose_and_tensions(rig):
     res = _fake_results(rig, n=3)
     res.signals["aircraft_state"][:] = res["desired_motion"][:, :13]  # same pose
-    kd = report.stiffness_series(res, rig, "desired")
-    ka = report.stiffness_series(res, rig, "actual")
+    kd = run_series.stiffness_series(res, rig, "desired")
+    ka = run_series.stiffness_series(res, rig, "actual")
     # Same pose, actual tensions 5 N higher on every wire. With k_i = (EA + t_i)/l_i and
     # K_g,XX = sum t_i (1 - u_x^2)/l_i, dK_XX/dt_i = u_x^2/l_i + (1 - u_x^2)/l_i = 1/l_i
     # (likewise K_ZZ), so K_XX(actual) - K_XX(desired) = 5 sum 1/l_i.
@@ -87,7 +87,7 @@ def test_stiffness_series_uses_the_requested_pose_and_tensions(rig):
     np.testing.assert_allclose(ka[:, 0] - kd[:, 0], expected, rtol=1e-9)
     np.testing.assert_allclose(ka[:, 1] - kd[:, 1], expected, rtol=1e-9)
     with pytest.raises(ValueError, match="source"):
-        report.stiffness_series(res, rig, "measured")
+        run_series.stiffness_series(res, rig, "measured")
 
 
 def test_actual_stiffness_leaves_out_a_wire_that_carries_no_tension(rig):

@@ -248,7 +248,7 @@ def test_a_wire_break_run_shows_zero_tension_from_its_time_on_and_names_it(broke
 def test_the_broken_wire_drops_out_of_the_plant_wrench(broken_w3):
     """The logged wires' wrench equals J t of the other wires' logged tensions at the logged
     pose (J by numpy from the rig's pulleys and attachments)."""
-    from cdpr_drake.report import rotation_matrices
+    from cdpr_drake.run_series import rotation_matrices
 
     r = broken_w3
     k = np.flatnonzero(r.time > 0.4)[0]
@@ -411,7 +411,7 @@ def test_a_tension_sensor_bias_shifts_the_load_estimate_by_minus_b_times_its_col
         sensor_fault_runs):
     """W_aero = ... - J t (docs/model.md §14): a bias b on wire i moves the estimate by
     -b J_i, J_i = [u_i; (R a_i) x u_i] by numpy at the pose the estimator used."""
-    from cdpr_drake.report import rotation_matrices
+    from cdpr_drake.run_series import rotation_matrices
 
     plain, biased, _ = sensor_fault_runs
     t = biased.time
