@@ -21,8 +21,8 @@ Conventions: SI units; world frame z up; wrenches are [force; moment about O'] i
 world coordinates; J t is the wires' wrench on the body, so J t + F = 0 in statics.
 """
 
-from cdpr_drake import scalars as _scalars  # noqa: F401 -- first: numba's cache fallback
-from cdpr_drake.kinematics import (
+from cdpr_drake.model import scalars as _scalars  # noqa: F401 -- first: numba's cache fallback
+from cdpr_drake.model.kinematics import (
     ForwardKinematicsError,
     WireGeometry,
     forward_kinematics,
@@ -30,25 +30,21 @@ from cdpr_drake.kinematics import (
     null_space_basis,
     wire_geometry,
 )
-from cdpr_drake.rig import Rig, RigError, load_rig
-from cdpr_drake.stiffness import stiffness_matrix
-from cdpr_drake.tension import (
+from cdpr_drake.model.rig import Rig, RigError, load_rig
+from cdpr_drake.model.stiffness import stiffness_matrix
+from cdpr_drake.model.tension import (
     TensionResult,
     distribute_tensions,
     make_tension_solver,
     minimum_norm_tensions,
     tension_bounds,
 )
-
-from cdpr_drake.blocks import BlockError, register_block
-
-# Imported after the core. ``simulate`` the function shadows the module of the same name
-# (``from cdpr_drake.simulate import ...`` still reads the module): its public names are
-# exported here.
-from cdpr_drake.scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
-from cdpr_drake.diagram import build_control, build_diagram, build_rig  # noqa: E402
-from cdpr_drake.simulate import Results, SimulationError, simulate  # noqa: E402
-from cdpr_drake.sweep import SweepError, sweep  # noqa: E402  (Dask is imported when it runs)
+from cdpr_drake.model.registry import BlockError, register_block
+from cdpr_drake.scenario.scenario import Scenario, ScenarioError, load_scenario
+from cdpr_drake.sim.diagram import build_control, build_diagram, build_rig
+from cdpr_drake.sim.results import Results
+from cdpr_drake.sim.simulate import SimulationError, simulate
+from cdpr_drake.studies.sweep import SweepError, sweep  # Dask is imported when a sweep runs
 
 __all__ = [
     "Rig", "RigError", "load_rig",

@@ -9,8 +9,8 @@ stiffness, tension distribution, the Drake blocks) follows from it.
 import os
 import tempfile
 
-from cdpr_drake.analysis import format_pose_analysis, pose_analysis
-from cdpr_drake.rig import load_rig
+from cdpr_drake.studies.analysis import format_pose_analysis, pose_analysis
+from cdpr_drake.model.rig import load_rig
 
 RIG_12_WIRES = """
 name: twelve_wire_cube

@@ -16,9 +16,9 @@ import argparse
 import numpy as np
 
 import cdpr_drake as cd
-from cdpr_drake.balance import (
-    DesiredPose, ForwardKinematicsPose, IdealAccelerometer, IdealEncoder, IdealTensionSensor,
-    replay_balance)
+from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
+from cdpr_drake.systems.sensors import IdealAccelerometer, IdealEncoder, IdealTensionSensor
+from cdpr_drake.studies.balance_replay import replay_balance
 
 #: The estimates compared, by the acceleration they take: name -> (label, config).
 ESTIMATORS = {

@@ -7,7 +7,7 @@ the scenario then selects the block with the tag ``controller: !MyPidConfig {...
     tau = A theta_ddot_d + C theta_dot_d + r T_d                      (feed-forward, optional)
           + Kp e + Kd e_dot + Ki integral(e dt),   e = theta_d - theta
 
-Ports (m drives), the controller slot's contract (cdpr_drake.blocks): inputs
+Ports (m drives), the controller slot's contract (cdpr_drake.model.registry): inputs
 ``joint_reference`` (3m) [theta_d, theta_dot_d, theta_ddot_d], ``drive_state`` (2m)
 [theta, theta_dot], ``desired_tension`` (m, only with the feed-forward); output ``torque`` (m)
 N m. The integral of e (m, rad s) is the block's continuous state; it starts at zero.

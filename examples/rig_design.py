@@ -30,11 +30,11 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 
 import cdpr_drake as cd
-from cdpr_drake.analysis.figures import new_figure, save_figure
-from cdpr_drake.scenario import MinTensionCriterion, StiffnessCriterion, TensionOptimizerConfig
-from cdpr_drake.stiffness import stiffness_matrix
+from cdpr_drake.studies.analysis.figures import new_figure, save_figure
+from cdpr_drake.scenario.scenario import MinTensionCriterion, StiffnessCriterion, TensionOptimizerConfig
+from cdpr_drake.model.stiffness import stiffness_matrix
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
-from cdpr_drake.trajectory import PitchRamp
+from cdpr_drake.model.trajectory import PitchRamp
 
 COMMAND = "python examples/rig_design.py"
 README_START = "<!-- rig-design:start -->"

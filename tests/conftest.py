@@ -2,7 +2,7 @@
 
 import pytest
 
-from cdpr_drake import blocks
+from cdpr_drake.model import registry as blocks
 
 
 @pytest.fixture

@@ -3,8 +3,8 @@
 import numpy as np
 from pydrake.math import RollPitchYaw
 
-from cdpr_drake.scenario import load_scenario, scenario_to_yaml
-from cdpr_drake.simulate import Results, signal_columns
+from cdpr_drake.scenario.scenario import load_scenario, scenario_to_yaml
+from cdpr_drake.sim.results import Results, signal_columns
 
 
 def moving_run(rig, duration=4.0, dt=0.002):

@@ -1,5 +1,5 @@
 """A rotation helper of the tests, computed by Drake (an independent route to the library's
-own :func:`cdpr_drake.formulas.rotation_exp`)."""
+own :func:`cdpr_drake.model.formulas.rotation_exp`)."""
 
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis

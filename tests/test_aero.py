@@ -1,4 +1,4 @@
-"""Tests of cdpr_drake.aero: the quasi-steady aerodynamic model (pure functions).
+"""Tests of cdpr_drake.model.aero: the quasi-steady aerodynamic model (pure functions).
 
 Expected values are computed here from the aerodynamic formulas (q S C, rotations written out by
 hand, cross products with numpy), not with the module's own functions.
@@ -13,9 +13,9 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from cdpr_drake import aero, formulas
-from cdpr_drake.scalars import compiled
-from cdpr_drake.aero import QuasiSteadyWind, WindConfigError
+from cdpr_drake.model import aero, formulas
+from cdpr_drake.model.scalars import compiled
+from cdpr_drake.model.aero import QuasiSteadyWind, WindConfigError
 
 DEG = math.pi / 180.0
 RHO, V, S, C, B = 1.225, 30.0, 0.051, 0.100, 0.510

@@ -8,7 +8,7 @@ import shlex
 
 import numpy as np
 
-from cdpr_drake.analysis.figures import data_digest, figure_metadata
+from cdpr_drake.studies.analysis.figures import data_digest, figure_metadata
 from cdpr_drake.cli import main
 
 WIND_OFF = "wind=!ConstantWind {force: [0, 0, 0], moment: [0, 0, 0]}"

@@ -5,11 +5,11 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from cdpr_drake import batch
-from cdpr_drake.kinematics import null_space_basis, singular_structure, wire_geometry
-from cdpr_drake.rig import load_rig
-from cdpr_drake.stiffness import stiffness_matrix
-from cdpr_drake.tension import distribute_tensions, make_tension_solver, minimum_norm_tensions
+from cdpr_drake.model import batch
+from cdpr_drake.model.kinematics import null_space_basis, singular_structure, wire_geometry
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.model.stiffness import stiffness_matrix
+from cdpr_drake.model.tension import distribute_tensions, make_tension_solver, minimum_norm_tensions
 
 RIG = load_rig()
 HOME = RIG.home_position

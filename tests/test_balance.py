@@ -12,13 +12,15 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem
 
 import cdpr_drake as cd
-from cdpr_drake.balance import (
-    Accelerometer, BalanceConfig, DesiredPose, ForwardKinematicsPose, IdealAccelerometer,
-    IdealEncoder, IdealTensionSensor, QuantizedEncoder, StrainGaugeSensor, build_balance,
-    logged_acceleration, replay_balance)
-from cdpr_drake.blocks import BlockError, register_block
-from cdpr_drake.experiment import experiment_scenario
-from cdpr_drake.scenario import (
+from cdpr_drake.systems.sensors import (
+    Accelerometer, IdealAccelerometer, IdealEncoder, IdealTensionSensor, QuantizedEncoder, StrainGaugeSensor)
+from cdpr_drake.scenario.balance_config import BalanceConfig
+from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
+from cdpr_drake.sim.balance import build_balance
+from cdpr_drake.studies.balance_replay import logged_acceleration, replay_balance
+from cdpr_drake.model.registry import BlockError, register_block
+from cdpr_drake.studies.experiment import experiment_scenario
+from cdpr_drake.scenario.scenario import (
     ScenarioError, load_scenario, scenario_from_yaml, scenario_to_yaml)
 
 RIG = cd.load_rig()
@@ -116,7 +118,7 @@ def test_with_ideal_sensors_the_fk_estimate_is_within_2_percent_of_the_force_ran
                                                                                    key):
     """The issue's criterion, from 0.5 s on (the wind starts on a body balanced without it
     and the wire mode rings for ~0.3 s). The errors are computed here from the logs, not by
-    cdpr_drake.report; the desired-pose estimate is reported beside, and with the stiffness
+    cdpr_drake.studies.report; the desired-pose estimate is reported beside, and with the stiffness
     criterion's ~1 kN tensions its error is many times the FK one (K_g times the tracking
     error, docs/model.md §14)."""
     results, replay = manoeuvre[key]
@@ -272,7 +274,7 @@ def test_the_closed_loop_with_the_balance_converts_to_autodiff(accelerometer):
 
 
 def test_the_replay_seeds_its_sources_by_their_path_in_the_closed_loop():
-    from cdpr_drake.balance import BALANCE_PATH_IN_LOOP
+    from cdpr_drake.sim.balance import BALANCE_PATH_IN_LOOP
 
     s = cd.load_scenario(overrides=["duration=0.01", "balance.enabled=true"])
     built = cd.build_diagram(s)

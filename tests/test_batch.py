@@ -1,4 +1,4 @@
-"""cdpr_drake.batch against the scalar functions of the library, pose by pose, and against
+"""cdpr_drake.model.batch against the scalar functions of the library, pose by pose, and against
 independent routes (pydrake's RollPitchYaw, numpy's pinv/SVD, scipy's LP for the 2-D
 feasibility problems)."""
 
@@ -7,12 +7,12 @@ import pytest
 from pydrake.math import RollPitchYaw
 from scipy.optimize import linprog
 
-from cdpr_drake import batch
-from cdpr_drake.dynamics import gravity_wrench
-from cdpr_drake.kinematics import null_space_basis, wire_geometry
-from cdpr_drake.rig import load_rig
-from cdpr_drake.stiffness import stiffness_from_geometry, stiffness_matrix
-from cdpr_drake.tension import distribute_tensions, minimum_norm_tensions
+from cdpr_drake.model import batch
+from cdpr_drake.model.dynamics import gravity_wrench
+from cdpr_drake.model.kinematics import null_space_basis, wire_geometry
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.model.stiffness import stiffness_from_geometry, stiffness_matrix
+from cdpr_drake.model.tension import distribute_tensions, minimum_norm_tensions
 
 RIG = load_rig()
 PER_WIRE = ("pulleys", "attachments", "ea", "t_min", "t_max", "damping", "a", "c", "r",

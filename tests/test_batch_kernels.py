@@ -1,8 +1,8 @@
-"""The compiled loops behind cdpr_drake.batch that have no scalar twin, against numpy."""
+"""The compiled loops behind cdpr_drake.model.batch that have no scalar twin, against numpy."""
 
 import numpy as np
 
-from cdpr_drake import formulas
+from cdpr_drake.model import formulas
 
 
 def test_rotation_defects_are_numpys_orthogonality_error_and_determinant():

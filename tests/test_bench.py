@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from cdpr_drake import bench
-from cdpr_drake.rig import load_rig
-from cdpr_drake.scenario import load_scenario
-from cdpr_drake.simulate import Results, signal_columns
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.scenario.scenario import load_scenario
+from cdpr_drake.sim.results import Results, signal_columns
 
 RIG = load_rig()
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -158,7 +158,7 @@ def test_tension_benchmark_methods_agree():
 
 
 def test_manoeuvre_poses_balance_the_feedforward_wrench():
-    from cdpr_drake.tension import make_tension_solver
+    from cdpr_drake.model.tension import make_tension_solver
 
     problems = bench.manoeuvre_poses(_tiny(4.0), RIG, n_poses=5)
     solver = make_tension_solver(RIG, "stiffness")

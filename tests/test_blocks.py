@@ -10,12 +10,12 @@ import pytest
 from pydrake.systems.framework import LeafSystem
 
 import cdpr_drake as cd
-from cdpr_drake import blocks
-from cdpr_drake.blocks import BlockError, build_block
-from cdpr_drake.scenario import (
+from cdpr_drake.model import registry as blocks
+from cdpr_drake.model.registry import BlockError, build_block
+from cdpr_drake.scenario.scenario import (
     PdConfig, PdFeedforwardConfig, Scenario, ScenarioError, StiffnessCriterion,
     TensionOptimizerConfig, scenario_from_yaml, scenario_to_yaml)
-from cdpr_drake.tension import TensionResult, make_tension_solver
+from cdpr_drake.model.tension import TensionResult, make_tension_solver
 
 RIG = cd.load_rig()
 M = RIG.num_wires
@@ -248,9 +248,9 @@ def test_validate_hooks_run_when_a_scenario_loads(clean_registry):
 
 
 def test_read_only_views_of_the_registry():
-    from cdpr_drake.diagram import CONTROLLER_FACTORIES, TRAJECTORY_FACTORIES
+    from cdpr_drake.sim.diagram import CONTROLLER_FACTORIES, TRAJECTORY_FACTORIES
     from cdpr_drake.systems.reference import PitchRampTrajectory
-    from cdpr_drake.trajectory import PitchRamp
+    from cdpr_drake.model.trajectory import PitchRamp
 
     ramp = TRAJECTORY_FACTORIES[PitchRampTrajectory](PitchRampTrajectory(), RIG)
     assert isinstance(ramp, PitchRamp)
@@ -271,9 +271,9 @@ def test_registry_errors_that_point_to_the_fix():
     from pydrake.systems.framework import LeafSystem
 
     import cdpr_drake as cd
-    from cdpr_drake.blocks import BlockError, build_block, register_block, unregister_block
-    from cdpr_drake.diagram import CONTROLLER_FACTORIES
-    from cdpr_drake.scenario import load_scenario
+    from cdpr_drake.model.registry import BlockError, build_block, register_block, unregister_block
+    from cdpr_drake.sim.diagram import CONTROLLER_FACTORIES
+    from cdpr_drake.scenario.scenario import load_scenario
 
     @dataclasses.dataclass
     class StringTyped:
@@ -313,7 +313,7 @@ def test_non_finite_tensions_from_a_criterion_block_are_named_with_the_sample_ti
     from pydrake.systems.framework import FixedInputPortValue  # noqa: F401 -- the port is fixed
 
     from cdpr_drake.systems.tension_optimizer import TensionOptimizer, TensionOptimizerConfig
-    from cdpr_drake.trajectory import PitchRamp
+    from cdpr_drake.model.trajectory import PitchRamp
 
     @dataclass
     class NanTensions:

@@ -14,8 +14,8 @@ from matplotlib.image import imread
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 
-from cdpr_drake import browser, visualization as vis
-from cdpr_drake.rig import load_rig
+from cdpr_drake.view import browser, replay as vis
+from cdpr_drake.model.rig import load_rig
 from replay_runs import moving_run
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

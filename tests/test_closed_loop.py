@@ -10,9 +10,9 @@ signals pointwise to 5 % of their peak.
 import numpy as np
 import pytest
 
-from cdpr_drake.scenario import MinTensionCriterion, load_scenario
-from cdpr_drake.simulate import simulate
-from cdpr_drake.stiffness import stiffness_matrix
+from cdpr_drake.scenario.scenario import MinTensionCriterion, load_scenario
+from cdpr_drake.sim.simulate import simulate
+from cdpr_drake.model.stiffness import stiffness_matrix
 
 PITCH_BOUND = 1e-3  # rad
 POSITION_BOUND = 1e-3  # m
@@ -78,9 +78,9 @@ def test_manoeuvre_tracks_the_pitch_ramp_without_slack(run, request):
 
 def test_desired_tensions_balance_the_feedforward_wrench(stiffness_run):
     """Eq. 19 along the run: J(X_d) T_d = M A_d + bias - W_g (no wind in the feed-forward)."""
-    from cdpr_drake.dynamics import gravity_wrench, inertial_wrench
-    from cdpr_drake.kinematics import wire_geometry
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.dynamics import gravity_wrench, inertial_wrench
+    from cdpr_drake.model.kinematics import wire_geometry
+    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.systems.reference import unpack_motion
 
     rig = load_rig()
@@ -94,7 +94,7 @@ def test_desired_tensions_balance_the_feedforward_wrench(stiffness_run):
 
 
 def test_stiffness_criterion_is_stiffer_than_min_tension(stiffness_run, min_tension_run):
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.systems.reference import unpack_motion
 
     rig = load_rig()

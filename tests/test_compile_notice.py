@@ -1,11 +1,11 @@
 """The one line before the first compilation of the model formulas (scalars.compiled; the
 tests compile functions of a module of their own through its private _compile, since
-compiled() takes only cdpr_drake.formulas' functions)."""
+compiled() takes only cdpr_drake.model.formulas' functions)."""
 
 import importlib.util
 import os
 
-from cdpr_drake import scalars
+from cdpr_drake.model import scalars
 
 
 def _module(path, name, source):
@@ -52,5 +52,5 @@ def test_a_source_newer_than_its_cache_counts_as_missing(tmp_path, monkeypatch):
 def test_only_the_formulas_module_is_compiled():
     import pytest
 
-    with pytest.raises(TypeError, match="cdpr_drake.formulas"):
+    with pytest.raises(TypeError, match="cdpr_drake.model.formulas"):
         scalars.compiled(os.path.join)

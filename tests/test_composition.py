@@ -11,12 +11,12 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import Gain
 
 import cdpr_drake as cd
-from cdpr_drake.blocks import BlockError
-from cdpr_drake.scenario import load_scenario, scenario_from_yaml
+from cdpr_drake.model.registry import BlockError
+from cdpr_drake.scenario.scenario import load_scenario, scenario_from_yaml
 from cdpr_drake.systems.reference import JointSpaceReference
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
 from cdpr_drake.systems.wires import ElasticWires
-from cdpr_drake.trajectory import PitchRamp
+from cdpr_drake.model.trajectory import PitchRamp
 
 RIG = cd.load_rig()
 M = RIG.num_wires
@@ -123,7 +123,7 @@ def test_a_control_part_replaced_from_python():
     assert built.diagram.num_input_ports() == 0  # drive_state and aircraft_state connected
     assert "desired_tension" not in built.log_rows and "joint_reference" not in built.log_rows
     assert "body_height" in built.log_rows and "torque_command" in built.log_rows
-    from cdpr_drake.simulate import run_diagram
+    from cdpr_drake.sim.simulate import run_diagram
 
     r = run_diagram(built)
     np.testing.assert_array_equal(r["body_height"][:, 0], r.column("aircraft_state", "z"))
@@ -219,7 +219,7 @@ def test_random_inputs_of_a_user_wind_are_fed_and_seeded(clean_registry):
         built = cd.build_diagram(s)
         assert [r.get_name() for r in built.random_sources] == ["gust_noise_source"]
         assert built.systems["gust_noise_source"].get_output_port().size() == 1
-        from cdpr_drake.simulate import run_diagram
+        from cdpr_drake.sim.simulate import run_diagram
 
         runs.setdefault(seed, []).append(run_diagram(built).column("aero_wrench", "fz"))
     a, b = runs[1]

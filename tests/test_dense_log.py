@@ -1,12 +1,12 @@
-"""cdpr_drake.dense_log: samples on the log grid that do not end integrator steps, against
+"""cdpr_drake.sim.dense_log: samples on the log grid that do not end integrator steps, against
 Drake's periodic VectorLogSink (whose every sample is a step end) on the same diagram."""
 
 import numpy as np
 import pytest
 
-from cdpr_drake.dense_log import _interpolate
-from cdpr_drake.scenario import load_scenario
-from cdpr_drake.simulate import simulate
+from cdpr_drake.sim.dense_log import _interpolate
+from cdpr_drake.scenario.scenario import load_scenario
+from cdpr_drake.sim.simulate import simulate
 
 
 def _run(*overrides, duration=0.1):
@@ -73,7 +73,7 @@ def test_an_error_controlled_run_takes_fewer_steps_with_dense_logging():
 
 
 def test_bad_log_mode_is_refused_naming_the_field():
-    from cdpr_drake.scenario import ScenarioError
+    from cdpr_drake.scenario.scenario import ScenarioError
 
     with pytest.raises(ScenarioError, match="log_mode"):
         load_scenario(overrides=["log_mode=sometimes"])
@@ -92,7 +92,7 @@ def test_a_run_stopped_part_way_keeps_the_dense_samples_up_to_the_stop():
 
 
 def test_a_diagram_without_a_simulator_says_how_to_log():
-    from cdpr_drake.diagram import build_diagram
+    from cdpr_drake.sim.diagram import build_diagram
 
     built = build_diagram(load_scenario())
     with pytest.raises(ValueError, match="set_monitor"):

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from cdpr_drake.diagram import build_diagram
-from cdpr_drake.scenario import (
+from cdpr_drake.sim.diagram import build_diagram
+from cdpr_drake.scenario.scenario import (
     PdConfig, ScenarioError,
     load_scenario, scenario_from_yaml)
-from cdpr_drake.simulate import run_diagram, simulate
+from cdpr_drake.sim.simulate import run_diagram, simulate
 from cdpr_drake.systems.controller import PdController, PdFeedforwardController
 
 PARTS = {"rig": {"drives", "wires", "aircraft", "wind", "drive_state_split", "wire_forces_split"},
@@ -117,7 +117,7 @@ def test_initial_conditions_set_the_rigs_plant_even_if_the_control_part_has_an_a
     from pydrake.systems.framework import DiagramBuilder
 
     from cdpr_drake import load_rig
-    from cdpr_drake.diagram import build_control
+    from cdpr_drake.sim.diagram import build_control
     from cdpr_drake.systems.aircraft import AircraftPlant
 
     def control_with_a_predictor(scenario, rig):
@@ -168,7 +168,7 @@ def test_a_random_source_added_elsewhere_does_not_change_the_turbulence():
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import RandomSource
 
-    from cdpr_drake.diagram import build_control
+    from cdpr_drake.sim.diagram import build_control
 
     scenario = scenario_from_yaml("duration: 0.05\nwind: !QuasiSteadyWind {turbulence: "
                                   "{std: [1.0, 0.5, 0.5]}}")
@@ -194,7 +194,7 @@ def test_every_random_source_is_named_after_the_input_it_feeds_in_every_build():
     """A source's seed mixes in its path name, so the names must be the same in every build of
     a scenario, whatever else the process has built: never Drake's default name, which holds
     the source's address. Turbulence, a sensor fault's noise, and two noisy balance sensors."""
-    from cdpr_drake.random_inputs import source_seed
+    from cdpr_drake.sim.random_inputs import source_seed
 
     scenario = scenario_from_yaml("""
 duration: 0.05

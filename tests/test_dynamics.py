@@ -11,9 +11,9 @@ from pydrake.multibody.tree import (
     JacobianWrtVariable, MultibodyForces, RotationalInertia, SpatialInertia, UnitInertia)
 
 from cdpr_drake import load_rig
-from cdpr_drake.dynamics import (
+from cdpr_drake.model.dynamics import (
     feedforward_external_wrench, gravity_wrench, inertial_wrench, mass_matrix)
-from cdpr_drake.kinematics import wire_geometry
+from cdpr_drake.model.kinematics import wire_geometry
 from cdpr_drake.systems import aircraft
 
 SEED = load_rig()

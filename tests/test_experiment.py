@@ -3,7 +3,7 @@
 The same code path as ``cdpr-drake run`` (run_paper_experiment with a sensitivity case),
 only shorter. The table's numbers are recomputed here from the saved logs by code
 written in this file (pydrake for the rotations, the stiffness diagonal by hand from
-docs/model.md §7.2), not by cdpr_drake.report.
+docs/model.md §7.2), not by cdpr_drake.studies.report.
 """
 
 import json
@@ -15,10 +15,10 @@ from matplotlib.image import imread
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from cdpr_drake.experiment import SensitivityCase, experiment_scenario, run_paper_experiment, \
+from cdpr_drake.studies.experiment import SensitivityCase, experiment_scenario, run_paper_experiment, \
     run_scenario
-from cdpr_drake.rig import load_rig
-from cdpr_drake.simulate import Results
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.sim.results import Results
 
 DURATION = 0.5
 TURBULENT = SensitivityCase("30 m/s turbulent", 30.0, [1.5, 0.0, 1.5], seed=7)
@@ -198,9 +198,9 @@ def test_runs_with_the_same_seed_have_identical_logs(experiment):
 def test_the_offline_re_solve_is_the_tension_blocks_problem():
     """solve_offline poses the block's own problem (bound margin included): re-solving the
     logged desired poses with the scenario's criterion gives the logged desired tensions."""
-    from cdpr_drake.experiment import _tension_samples, solve_offline
-    from cdpr_drake.scenario import scenario_from_yaml
-    from cdpr_drake.simulate import simulate
+    from cdpr_drake.studies.experiment import _tension_samples, solve_offline
+    from cdpr_drake.scenario.scenario import scenario_from_yaml
+    from cdpr_drake.sim.simulate import simulate
 
     scenario = scenario_from_yaml("duration: 0.1\nlog_period: 0.001")
     results = simulate(scenario)

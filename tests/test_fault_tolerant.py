@@ -1,4 +1,4 @@
-"""The distribution over the remaining wires (cdpr_drake.tension.fault_tolerant) and the
+"""The distribution over the remaining wires (cdpr_drake.model.tension.fault_tolerant) and the
 fault-aware tension block (docs/model.md §13), against scipy's linprog and the seed rig's
 facts computed by an independent model."""
 
@@ -7,15 +7,15 @@ import pytest
 from scipy.optimize import linprog
 
 from cdpr_drake import load_rig
-from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.scenario import MinTensionCriterion, StiffnessCriterion, TensionOptimizerConfig
-from cdpr_drake.simulate import simulate
-from cdpr_drake.stiffness import stiffness_matrix
+from cdpr_drake.model.kinematics import wire_geometry
+from cdpr_drake.scenario.scenario import MinTensionCriterion, StiffnessCriterion, TensionOptimizerConfig
+from cdpr_drake.sim.simulate import simulate
+from cdpr_drake.model.stiffness import stiffness_matrix
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
-from cdpr_drake.tension import tension_bounds
-from cdpr_drake.tension.fault_tolerant import (
+from cdpr_drake.model.tension import tension_bounds
+from cdpr_drake.model.tension.fault_tolerant import (
     FaultTolerantTensions, _relaxed_bounds, best_minimum_tension)
-from cdpr_drake.trajectory import PitchRamp
+from cdpr_drake.model.trajectory import PitchRamp
 
 RIG = load_rig()
 M = RIG.num_wires
@@ -85,7 +85,7 @@ def test_redistribution_balances_the_weight_or_says_that_none_exists(wire):
 
 def _stiffness_slope(rig, p, weights=(0.3, 0.0, 0.3, 0.0, 0.4, 0.0)):
     """The elastic-normalised Eq. 21 objective's gradient in T, from the full stiffness
-    matrix (cdpr_drake.stiffness, checked against finite differences of J t elsewhere):
+    matrix (cdpr_drake.model.stiffness, checked against finite differences of J t elsewhere):
     K is affine in T, so column i is K(e_i) - K(0)."""
     m = rig.num_wires
     K0 = np.diag(stiffness_matrix(rig, p, np.eye(3), np.zeros(m)))
@@ -208,7 +208,7 @@ def test_fault_aware_without_faults_is_the_plain_block():
                                  "tension.fault_min_tension_floor=.nan",
                                  "tension.fault_aware=3"])
 def test_bad_fault_aware_settings_are_refused(bad):
-    from cdpr_drake.scenario import ScenarioError, load_scenario
+    from cdpr_drake.scenario.scenario import ScenarioError, load_scenario
 
     with pytest.raises(ScenarioError, match=bad.split("=")[0].split(".")[1]):
         load_scenario(overrides=[bad])

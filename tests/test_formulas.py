@@ -1,4 +1,4 @@
-"""The model formulas (cdpr_drake.formulas) against independent routes: numpy written here,
+"""The model formulas (cdpr_drake.model.formulas) against independent routes: numpy written here,
 Drake's RotationMatrix and RollPitchYaw, finite differences, hand values; and the compiled
 float version against the same source run uncompiled (numba and Python must agree, branches
 included), the AutoDiffXd run against the float one."""
@@ -12,9 +12,10 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from cdpr_drake import formulas, load_rig
-from cdpr_drake.aero import MIN_AIRSPEED, QuasiSteadyWind, compile_aero_model, formula_arrays
-from cdpr_drake.scalars import compiled
+from cdpr_drake.model import formulas
+from cdpr_drake import load_rig
+from cdpr_drake.model.aero import MIN_AIRSPEED, QuasiSteadyWind, compile_aero_model, formula_arrays
+from cdpr_drake.model.scalars import compiled
 from cdpr_drake.systems.aircraft import aircraft_state_vector, body_constants
 from cdpr_drake.systems.drives import drive_constants
 from cdpr_drake.systems.wires import wire_constants
@@ -294,7 +295,7 @@ def test_joint_angles_make_the_tension_law_give_the_tension_back():
 # ---- Eq. 19 wrenches (docs/model.md §9.3) --------------------------------------------------
 
 def test_feedforward_wrench_is_gravity_minus_the_inertial_wrench():
-    from cdpr_drake.dynamics import inertia_constants
+    from cdpr_drake.model.dynamics import inertia_constants
 
     inertia = inertia_constants(RIG)
     for _ in range(20):
@@ -426,7 +427,7 @@ def test_compiled_code_lives_in_modules_that_import_no_other_package_module():
 def test_functions_on_arrays_promote_integers_and_lists_to_compiled_float():
     """Integer or list inputs are floats (compiled, float64 out), not object arrays; only
     AutoDiffXd or Expression entries take the uncompiled route."""
-    from cdpr_drake import aero, dynamics
+    from cdpr_drake.model import aero, dynamics
     from cdpr_drake.systems.controller import PdController
 
     a = dynamics.inertial_wrench(RIG, np.eye(3, dtype=int), [0] * 6, [0, 0, 1, 0, 0, 0])
@@ -528,7 +529,7 @@ def test_forward_kinematics_least_squares_fits_consistent_and_inconsistent_lengt
     optimum, J e = 0, the point scipy's least_squares finds."""
     from scipy.optimize import least_squares
 
-    from cdpr_drake.kinematics import wire_geometry
+    from cdpr_drake.model.kinematics import wire_geometry
     from rotations import exp_so3 as _exp_so3
 
     rng = np.random.default_rng(9)
@@ -569,7 +570,7 @@ def test_forward_kinematics_least_squares_reports_failures():
 def test_forward_kinematics_least_squares_in_autodiff_is_the_implicit_function_derivative():
     """d pose / d lengths at a consistent fit is (J^T)^+ with a minus: l(pose) = lengths and
     dl = -J^T [dp; dtheta], so [dp; dtheta] = -(J J^T)^-1 J dl."""
-    from cdpr_drake.kinematics import wire_geometry
+    from cdpr_drake.model.kinematics import wire_geometry
 
     rng = np.random.default_rng(21)
     p_true, R_true = _pose(rng)
@@ -617,8 +618,8 @@ def test_aero_load_estimate_returns_the_wrench_the_plant_was_given():
     """The plant block (Newton-Euler solved through the centre of gravity, checked against
     MultibodyPlant) accelerates the body under wires J t plus an aerodynamic wrench W; the
     estimate from t at that pose, velocity and acceleration is W."""
-    from cdpr_drake.dynamics import inertia_constants
-    from cdpr_drake.kinematics import wire_geometry
+    from cdpr_drake.model.dynamics import inertia_constants
+    from cdpr_drake.model.kinematics import wire_geometry
     from cdpr_drake.systems.aircraft import AircraftPlant
 
     rng = np.random.default_rng(8)
@@ -707,7 +708,7 @@ def test_filtered_motion_difference_by_hand():
 
 
 def test_the_load_formulas_compiled_equal_the_same_source_uncompiled():
-    from cdpr_drake.dynamics import inertia_constants
+    from cdpr_drake.model.dynamics import inertia_constants
 
     rng = np.random.default_rng(6)
     p, R = _pose(rng)

@@ -12,10 +12,10 @@ from typing import Optional
 
 import pytest
 
-from cdpr_drake import graphviz
+from cdpr_drake.view import diagrams as graphviz
 from cdpr_drake.cli import main
-from cdpr_drake.graphviz import EXAMPLE_DIAGRAMS, describe_config, diagram_dot
-from cdpr_drake.scenario import load_scenario
+from cdpr_drake.view.diagrams import EXAMPLE_DIAGRAMS, describe_config, diagram_dot
+from cdpr_drake.scenario.scenario import load_scenario
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

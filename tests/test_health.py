@@ -1,4 +1,4 @@
-"""The run-health verdict (cdpr_drake.health) on synthetic logs with known answers, and on
+"""The run-health verdict (cdpr_drake.sim.health) on synthetic logs with known answers, and on
 real runs: the 200 m/s wind exits 3 naming the tension limit."""
 
 import json
@@ -8,11 +8,11 @@ import os
 import numpy as np
 import pytest
 
-from cdpr_drake.health import (HealthLimits, HealthReport, assess, attitude_errors,
-                               read_health, write_health)
-from cdpr_drake.rig import load_rig
-from cdpr_drake.scenario import ScenarioError, load_scenario, scenario_to_yaml
-from cdpr_drake.simulate import Results, signal_columns
+from cdpr_drake.scenario.health_limits import HealthLimits
+from cdpr_drake.sim.health import HealthReport, assess, attitude_errors, read_health, write_health
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.scenario.scenario import ScenarioError, load_scenario, scenario_to_yaml
+from cdpr_drake.sim.results import Results, signal_columns
 
 RIG = load_rig()
 M = RIG.num_wires
@@ -310,7 +310,7 @@ def test_a_200_m_per_s_wind_run_exits_3_naming_the_tension_limit(tmp_path, capsy
 
 
 def test_the_paper_run_is_healthy():
-    from cdpr_drake.simulate import simulate
+    from cdpr_drake.sim.simulate import simulate
 
     results = simulate(overrides=["duration=1.0"])
     assert results.health.verdict == "ok", results.health.summary()
@@ -319,7 +319,7 @@ def test_the_paper_run_is_healthy():
 def test_the_readme_yaml_of_when_things_go_wrong_loads():
     import re
 
-    from cdpr_drake.scenario import scenario_from_yaml
+    from cdpr_drake.scenario.scenario import scenario_from_yaml
     from cdpr_drake.systems.faults import (EncoderFault, MotorFailure, TensionSensorFault,
                                            WireBreak)
 

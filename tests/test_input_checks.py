@@ -12,11 +12,11 @@ import pytest
 import yaml
 from scipy.optimize import linprog
 
-from cdpr_drake import bounds
-from cdpr_drake.blocks import registered_configs
-from cdpr_drake.rig import BodySpec, DriveProperties, PoseSpec, RigError, RigFile, WireProperties
-from cdpr_drake.rig import WireSpec, load_rig
-from cdpr_drake.scenario import Scenario, ScenarioError, load_scenario
+from cdpr_drake.model import bounds
+from cdpr_drake.model.registry import registered_configs
+from cdpr_drake.model.rig import BodySpec, DriveProperties, PoseSpec, RigError, RigFile, WireProperties
+from cdpr_drake.model.rig import WireSpec, load_rig
+from cdpr_drake.scenario.scenario import Scenario, ScenarioError, load_scenario
 
 SEED_TEXT = (resources.files("cdpr_drake") / "data" / "wind_tunnel_8wire.yaml").read_text()
 SEED = yaml.safe_load(SEED_TEXT)
@@ -96,9 +96,9 @@ def test_a_bad_rig_value_is_refused_naming_its_yaml_field(tmp_path, edit, match)
 def _best_margin(rig):
     """The least uniform violation s of eta - s <= T <= phi + s with J T = -W at home, by
     scipy's linprog (independent of the library's Clp LP)."""
-    from cdpr_drake.batch import gravity_wrenches
-    from cdpr_drake.kinematics import wire_geometry
-    from cdpr_drake.tension import tension_bounds
+    from cdpr_drake.model.batch import gravity_wrenches
+    from cdpr_drake.model.kinematics import wire_geometry
+    from cdpr_drake.model.tension import tension_bounds
 
     R = rig.home_rotation()
     J = wire_geometry(rig, rig.home_position, R).J
@@ -116,7 +116,7 @@ def _best_margin(rig):
 
 
 def _without_home_check(tmp_path, edit):
-    from cdpr_drake.rig import rig_from_file_data
+    from cdpr_drake.model.rig import rig_from_file_data
     from pydrake.common.yaml import yaml_load_typed
 
     path = _rig_file(tmp_path, edit)
@@ -306,7 +306,7 @@ def test_a_faults_value_that_is_not_a_list_of_tagged_faults_is_refused(tmp_path,
 
 
 def test_a_faults_value_that_is_not_a_list_is_refused_in_a_sweep_file(tmp_path):
-    from cdpr_drake.sweep import SweepError, load_sweep, sweep_runs
+    from cdpr_drake.studies.sweep import SweepError, load_sweep, sweep_runs
 
     path = tmp_path / "sweep.yaml"
     path.write_text("base: paper_section6\ngrid:\n  faults: [{w1: 1}]\n")
@@ -388,7 +388,7 @@ def test_a_pitch_ramp_stretched_past_minus_90_deg_is_refused_at_the_singular_pos
 def test_a_singular_pose_between_two_reference_samples_is_found_at_its_time():
     from pydrake.math import RollPitchYaw
 
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.rig import load_rig
 
     # beta(t) = 0.5 t crosses +pi/2 at t = pi s, between samples 0.3 s apart.
     rig = load_rig()
@@ -440,7 +440,7 @@ def test_gains_for_another_number_of_drives_are_refused_at_load_with_advice_that
 
 
 def test_a_scalar_gain_in_a_scenario_is_refused_naming_the_list_form():
-    from cdpr_drake.scenario import validate_scenario
+    from cdpr_drake.scenario.scenario import validate_scenario
     from cdpr_drake.systems.controller import PdFeedforwardConfig
 
     with pytest.raises(ScenarioError) as info:
@@ -456,7 +456,7 @@ def test_a_scalar_gain_in_a_scenario_is_refused_naming_the_list_form():
 
 
 def test_the_controller_constructor_takes_the_scalar_its_message_offers(tmp_path):
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.systems.controller import PdFeedforwardController
 
     rig = load_rig(_twelve_wire_rig(tmp_path))

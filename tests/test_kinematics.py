@@ -1,4 +1,4 @@
-"""Tests of cdpr_drake.kinematics against hand computation, finite differences and
+"""Tests of cdpr_drake.model.kinematics against hand computation, finite differences and
 the paper's explicit formulas (Eq. 1-3) and the geometry facts of docs/model.md §2."""
 
 import numpy as np
@@ -9,7 +9,7 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
-from cdpr_drake.kinematics import (
+from cdpr_drake.model.kinematics import (
     ForwardKinematicsError,
     angular_velocity_from_rpy_rates,
     as_rotation_matrix,
@@ -20,7 +20,7 @@ from cdpr_drake.kinematics import (
     structure_matrix_derivative,
     wire_geometry,
 )
-from cdpr_drake.rig import load_rig
+from cdpr_drake.model.rig import load_rig
 
 RIG = load_rig()
 N_POSES = 20
@@ -374,8 +374,8 @@ def test_rotation_and_position_inputs_are_checked_and_quaternion_arrays_accepted
     import pytest
     from pydrake.math import RollPitchYaw
 
-    from cdpr_drake.kinematics import wire_geometry
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.kinematics import wire_geometry
+    from cdpr_drake.model.rig import load_rig
 
     rig = load_rig()
     p = rig.home_position

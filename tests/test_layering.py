@@ -11,7 +11,7 @@ from pydrake.systems.analysis import SimulatorConfig
 
 import cdpr_drake as cd
 from cdpr_drake.cli import main
-from cdpr_drake.scenario import (
+from cdpr_drake.scenario.scenario import (
     ConstantWind, MinTensionCriterion, PaperCriterion, PdConfig, PdFeedforwardConfig,
     QuasiSteadyWind, Scenario, ScenarioError, apply_overrides, load_scenario,
     scenario_from_yaml, scenario_to_yaml, shipped_scenarios)
@@ -169,7 +169,7 @@ def test_scenarios_pickle_through_yaml():
 def test_a_scalar_for_a_block_or_section_is_refused_naming_the_field(override, field):
     """pydrake would read `wind: 12` into the Union's first member's first field (a silent
     QuasiSteadyWind(airspeed=12)); a scenario refuses it, naming the field."""
-    from cdpr_drake.scenario import ScenarioError, load_scenario
+    from cdpr_drake.scenario.scenario import ScenarioError, load_scenario
 
     with pytest.raises(ScenarioError, match=rf"{field} is .*give a mapping"):
         load_scenario(overrides=[override])

@@ -14,10 +14,10 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import LinearSystem, Linearize
 
 import cdpr_drake as cd
-from cdpr_drake.analysis import linearize, linearize_closed_loop
-from cdpr_drake.dynamics import mass_matrix
-from cdpr_drake.kinematics import skew, wire_geometry
-from cdpr_drake.stiffness import elastic_stiffness, geometric_stiffness
+from cdpr_drake.studies.analysis import linearize, linearize_closed_loop
+from cdpr_drake.model.dynamics import mass_matrix
+from cdpr_drake.model.kinematics import skew, wire_geometry
+from cdpr_drake.model.stiffness import elastic_stiffness, geometric_stiffness
 from cdpr_drake.systems.aircraft import rotation_from_quaternion
 from cdpr_drake.systems.controller import PAPER_KD, PAPER_KP
 
@@ -252,7 +252,7 @@ def test_misuse_raises_instead_of_aborting_the_process():
     same diagram kills the child with its C++ failure (the abort the guard prevents)."""
     script = textwrap.dedent("""
         import cdpr_drake as cd
-        from cdpr_drake.analysis import linearize, linearize_closed_loop
+        from cdpr_drake.studies.analysis import linearize, linearize_closed_loop
         from pydrake.systems.primitives import Linearize
         scenario = cd.load_scenario()
         built = cd.build_diagram(scenario, log=False)

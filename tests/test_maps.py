@@ -1,4 +1,4 @@
-"""Workspace and stiffness maps over pose grids (cdpr_drake.analysis.maps, ``cdpr-drake map``)."""
+"""Workspace and stiffness maps over pose grids (cdpr_drake.studies.analysis.maps, ``cdpr-drake map``)."""
 
 import os
 
@@ -7,10 +7,10 @@ import pytest
 import scipy.optimize
 
 import cdpr_drake as cd
-from cdpr_drake.analysis.maps import stiffness_map, xz_slice, z_pitch_slice
+from cdpr_drake.studies.analysis.maps import stiffness_map, xz_slice, z_pitch_slice
 from cdpr_drake.cli import main
-from cdpr_drake.dynamics import gravity_wrench
-from cdpr_drake.kinematics import as_rotation_matrix, wire_geometry
+from cdpr_drake.model.dynamics import gravity_wrench
+from cdpr_drake.model.kinematics import as_rotation_matrix, wire_geometry
 
 SCENARIO = cd.load_scenario()     # the paper's: 30 m/s quasi-steady wind, 15 N bound margin
 

@@ -5,7 +5,7 @@ import shutil
 import subprocess
 import sys
 
-from cdpr_drake.scalars import CACHE_FALLBACK_WARNING
+from cdpr_drake.model.scalars import CACHE_FALLBACK_WARNING
 
 PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -1,14 +1,15 @@
-"""The compiled numerics of the tension distribution (cdpr_drake.numerics) against
+"""The compiled numerics of the tension distribution (cdpr_drake.model.numerics) against
 independent routes: the pseudo-inverse, the SVD Procrustes basis, the numpy vertex enumeration
 of the polygon, numpy written here."""
 
 import numpy as np
 import pytest
 
-from cdpr_drake import load_rig, numerics
-from cdpr_drake.kinematics import null_space_basis, wire_geometry
+from cdpr_drake import load_rig
+from cdpr_drake.model import numerics
+from cdpr_drake.model.kinematics import null_space_basis, wire_geometry
 from cdpr_drake.systems.aircraft import aircraft_state_vector, rotation_from_quaternion
-from cdpr_drake.tension.polygon import polygon_vertices
+from cdpr_drake.model.tension.polygon import polygon_vertices
 from rotations import exp_so3 as _exp_so3
 
 RIG = load_rig()

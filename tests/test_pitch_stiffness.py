@@ -9,8 +9,8 @@ import pytest
 import scipy.optimize
 
 import cdpr_drake as cd
-from cdpr_drake.kinematics import null_space_basis, wire_geometry
-from cdpr_drake.stiffness import diagonal_stiffness_model
+from cdpr_drake.model.kinematics import null_space_basis, wire_geometry
+from cdpr_drake.model.stiffness import diagonal_stiffness_model
 
 RNG = np.random.default_rng(74)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -178,7 +178,7 @@ def test_rig_design_pitch_lp_is_the_largest_feasible_k_bb(design):
     """Independent route at one sample: maximise K_bb over the tensions that balance the same
     load within the same bounds (scipy linprog, K_bb's tension slope by the finite-difference
     oracle), side pulleys moved 0.1 m, beta = pi/30 at rest."""
-    from cdpr_drake.dynamics import gravity_wrench
+    from cdpr_drake.model.dynamics import gravity_wrench
 
     module, _ = design
     rig = module.moved_rig(cd.load_rig(), module.MOVES[list(module.MOVES)[0]], 0.1)

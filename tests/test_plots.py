@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from cdpr_drake import plots
+from cdpr_drake.view import plots
 from cdpr_drake.cli import main
-from cdpr_drake.rig import load_rig
-from cdpr_drake.scenario import load_scenario, scenario_to_yaml
-from cdpr_drake.simulate import Results, signal_columns, simulate
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.scenario.scenario import load_scenario, scenario_to_yaml
+from cdpr_drake.sim.results import Results, signal_columns
+from cdpr_drake.sim.simulate import simulate
 
 
 @pytest.fixture(scope="module")

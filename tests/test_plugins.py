@@ -13,7 +13,7 @@ import pytest
 
 import cdpr_drake as cd
 from cdpr_drake.cli import main
-from cdpr_drake.scenario import ScenarioError, load_scenario, scenario_from_yaml
+from cdpr_drake.scenario.scenario import ScenarioError, load_scenario, scenario_from_yaml
 
 PID_PLUGIN = '''
 from dataclasses import dataclass, field
@@ -94,7 +94,7 @@ CRITERION_PLUGIN = '''
 from dataclasses import dataclass
 
 import cdpr_drake as cd
-from cdpr_drake.tension import make_tension_solver
+from cdpr_drake.model.tension import make_tension_solver
 
 
 @dataclass

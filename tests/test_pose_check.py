@@ -1,4 +1,4 @@
-"""cdpr_drake.pose_check on a trajectory block built here that has no desired_rpy output, so
+"""cdpr_drake.scenario.pose_check on a trajectory block built here that has no desired_rpy output, so
 that its attitude is read from the quaternion: the singular pose of a pitch through 90 deg is
 found at its analytic time when a sample falls on it, and a pitch that stays below passes."""
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from cdpr_drake.pose_check import first_unholdable_pose
-from cdpr_drake.rig import load_rig
+from cdpr_drake.scenario.pose_check import first_unholdable_pose
+from cdpr_drake.model.rig import load_rig
 
 RIG = load_rig()
 

@@ -14,14 +14,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import cdpr_drake
-from cdpr_drake import batch
-from cdpr_drake.bounds import MAX_LOAD
-from cdpr_drake.diagram import build_diagram
-from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.rig import RigError, load_rig
-from cdpr_drake.scenario import ScenarioError, load_scenario
-from cdpr_drake.stiffness import stiffness_matrix
-from cdpr_drake.tension import distribute_tensions, tension_bounds
+from cdpr_drake.model import batch
+from cdpr_drake.model.bounds import MAX_LOAD
+from cdpr_drake.sim.diagram import build_diagram
+from cdpr_drake.model.kinematics import wire_geometry
+from cdpr_drake.model.rig import RigError, load_rig
+from cdpr_drake.scenario.scenario import ScenarioError, load_scenario
+from cdpr_drake.model.stiffness import stiffness_matrix
+from cdpr_drake.model.tension import distribute_tensions, tension_bounds
 
 # 60 examples each keeps the file near 20 s; CDPR_PROPERTY_EXAMPLES=400 for a deeper search.
 SETTINGS = settings(max_examples=int(os.environ.get("CDPR_PROPERTY_EXAMPLES", 60)),
@@ -135,7 +135,7 @@ def test_a_mutated_rig_file_loads_valid_or_is_refused_naming_a_field(tmp_path, d
 def _scenario_leaves():
     from pydrake.common.yaml import yaml_load
 
-    with open(cdpr_drake.scenario.shipped_scenarios()["paper_section6"]) as f:
+    with open(cdpr_drake.scenario.scenario.shipped_scenarios()["paper_section6"]) as f:
         document = yaml_load(data=f.read())
     out = [(".".join(map(str, p)), v) for p, v in _leaves(document)
            if not any(isinstance(k, int) for k in p)]

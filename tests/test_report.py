@@ -1,4 +1,4 @@
-"""cdpr_drake.report on synthetic logs with known answers (no simulation)."""
+"""cdpr_drake.studies.report on synthetic logs with known answers (no simulation)."""
 
 import json
 import math
@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import Quaternion
 
-from cdpr_drake import report, run_series
-from cdpr_drake.rig import load_rig
-from cdpr_drake.scenario import load_scenario, scenario_to_yaml
-from cdpr_drake.simulate import Results, signal_columns
+from cdpr_drake.studies import report
+from cdpr_drake.model import run_series
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.scenario.scenario import load_scenario, scenario_to_yaml
+from cdpr_drake.sim.results import Results, signal_columns
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +92,7 @@ def test_stiffness_series_uses_the_requested_pose_and_tensions(rig):
 
 
 def test_actual_stiffness_leaves_out_a_wire_that_carries_no_tension(rig):
-    from cdpr_drake.stiffness import stiffness_matrix
+    from cdpr_drake.model.stiffness import stiffness_matrix
 
     res = _fake_results(rig, n=3)
     res.signals["wire_tension"][:, 2] = 0.0  # w3 broken: no tension

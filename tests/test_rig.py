@@ -1,4 +1,4 @@
-"""Tests of cdpr_drake.rig: the seed rig against the paper, other rig files, validation.
+"""Tests of cdpr_drake.model.rig: the seed rig against the paper, other rig files, validation.
 
 Expected values are typed from the paper (Table 1 in mm, Section 6), never taken from
 the code under test.
@@ -12,7 +12,7 @@ import pytest
 import yaml
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 
-from cdpr_drake.rig import Rig, RigError, load_rig
+from cdpr_drake.model.rig import Rig, RigError, load_rig
 
 # Table 1 of the paper, mm. Wire i runs from pulley B_i to attachment P_i.
 TABLE1_P_MM = {1: (-438, 0, 0), 3: (-438, 0, 0), 7: (-438, 0, 0),

@@ -14,11 +14,12 @@ import time
 import numpy as np
 import pytest
 
-from cdpr_drake.rig import load_rig
-from cdpr_drake.run_folder import (
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.sim.run_folder import (
     COMPLETE_MARKER, LOG_STREAM, OutputError, RunFolder, atomic_write, check_output)
-from cdpr_drake.scenario import load_scenario
-from cdpr_drake.simulate import Results, simulate
+from cdpr_drake.scenario.scenario import load_scenario
+from cdpr_drake.sim.results import Results
+from cdpr_drake.sim.simulate import simulate
 
 CLI = [sys.executable, "-c", "import sys; from cdpr_drake.cli import main; sys.exit(main())"]
 
@@ -223,7 +224,7 @@ def _truncate(path):
 def test_a_damaged_run_file_is_one_line_naming_it_and_the_fix(saved_run, tmp_path, capsys,
                                                               name, damage, reason):
     from cdpr_drake.cli import main
-    from cdpr_drake.run_folder import RunFolderError
+    from cdpr_drake.sim.run_folder import RunFolderError
 
     folder = _damaged_copy(saved_run, tmp_path, name, damage)
     with pytest.raises(RunFolderError) as info:
@@ -332,7 +333,7 @@ class _SlowTorqueAfter:
 def test_a_run_stuck_inside_a_step_is_stopped_by_the_watchdog(tmp_path, monkeypatch):
     import importlib
 
-    simulate_module = importlib.import_module("cdpr_drake.simulate")  # not the function
+    simulate_module = importlib.import_module("cdpr_drake.sim.simulate")  # not the function
     monkeypatch.setattr(simulate_module, "STOP_GRACE", 0.3)
     monkeypatch.setattr(simulate_module, "STALL_LIMIT", 1.0)
     scenario = load_scenario(overrides=["duration=0.5"])
@@ -355,9 +356,9 @@ def test_the_monitor_stops_on_a_non_finite_state():
 
     from pydrake.systems.framework import EventStatus
 
-    from cdpr_drake.diagram import build_diagram
+    from cdpr_drake.sim.diagram import build_diagram
 
-    simulate_module = importlib.import_module("cdpr_drake.simulate")
+    simulate_module = importlib.import_module("cdpr_drake.sim.simulate")
     built = build_diagram(load_scenario(overrides=["duration=0.1"]))
     context = built.diagram.CreateDefaultContext()
     built.set_initial_conditions(context)
@@ -377,9 +378,9 @@ def test_the_monitor_reads_the_body_origin_from_the_shared_state_copy():
     import importlib
     import time as _time
 
-    from cdpr_drake.diagram import build_diagram
+    from cdpr_drake.sim.diagram import build_diagram
 
-    simulate_module = importlib.import_module("cdpr_drake.simulate")
+    simulate_module = importlib.import_module("cdpr_drake.sim.simulate")
     built = build_diagram(load_scenario(overrides=["duration=0.1"]))
     context = built.diagram.CreateDefaultContext()
     built.set_initial_conditions(context)

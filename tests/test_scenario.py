@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from cdpr_drake.scenario import (
+from cdpr_drake.scenario.scenario import (
     MinTensionCriterion, PaperCriterion, PdConfig, PdFeedforwardConfig, PitchRampTrajectory,
     PolygonCriterion, Scenario, ScenarioError, SplineTrajectory, StiffnessCriterion,
     load_scenario, save_scenario, scenario_from_yaml, scenario_to_yaml)
@@ -199,7 +199,7 @@ def test_file_names_in_a_scenario_file_are_relative_to_it(tmp_path):
     import shutil
     from importlib import resources
 
-    from cdpr_drake.scenario import load_scenario
+    from cdpr_drake.scenario.scenario import load_scenario
 
     sub = tmp_path / "study"
     sub.mkdir()

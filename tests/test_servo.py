@@ -9,11 +9,11 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 import cdpr_drake as cd
-from cdpr_drake.analysis import linearize_closed_loop
-from cdpr_drake.analysis.servo import (
+from cdpr_drake.studies.analysis import linearize_closed_loop
+from cdpr_drake.studies.analysis.servo import (
     gain_map, sampled_loop_matrix, servo_rate_sweep, servo_spectral_radius, zero_order_hold)
-from cdpr_drake.kinematics import skew, wire_geometry
-from cdpr_drake.stiffness import elastic_stiffness, geometric_stiffness
+from cdpr_drake.model.kinematics import skew, wire_geometry
+from cdpr_drake.model.stiffness import elastic_stiffness, geometric_stiffness
 from cdpr_drake.systems.aircraft import rotation_from_quaternion
 from cdpr_drake.systems.controller import PAPER_KD, PAPER_KP
 

@@ -6,9 +6,10 @@ import os
 import numpy as np
 import pytest
 
-from cdpr_drake.scenario import load_scenario
-from cdpr_drake.scenario import scenario_from_yaml
-from cdpr_drake.simulate import Results, SimulationError, simulate
+from cdpr_drake.scenario.scenario import load_scenario
+from cdpr_drake.scenario.scenario import scenario_from_yaml
+from cdpr_drake.sim.results import Results
+from cdpr_drake.sim.simulate import SimulationError, simulate
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +116,7 @@ def test_turbulent_runs_repeat_for_a_seed_and_differ_across_seeds():
 
 
 def test_simulate_accepts_a_path_and_build_diagram_names_the_type(tmp_path):
-    from cdpr_drake.diagram import build_diagram
+    from cdpr_drake.sim.diagram import build_diagram
 
     path = tmp_path / "s.yaml"
     path.write_text("duration: 0.01\n")
@@ -154,7 +155,7 @@ def test_results_and_register_block_are_top_level_names():
 
     import cdpr_drake as cd
 
-    assert cd.Results is importlib.import_module("cdpr_drake.simulate").Results is Results
+    assert cd.Results is importlib.import_module("cdpr_drake.sim.results").Results is Results
     assert cd.SimulationError is SimulationError
     assert callable(cd.simulate) and callable(cd.register_block)
     for name in ("load_rig", "wire_geometry", "stiffness_matrix", "distribute_tensions",

@@ -7,11 +7,11 @@ import re
 import numpy as np
 import pytest
 
-from cdpr_drake import report
+from cdpr_drake.studies import report
 from cdpr_drake.cli import main
-from cdpr_drake.rig import load_rig
-from cdpr_drake.scenario import load_scenario, scenario_to_yaml
-from cdpr_drake.simulate import Results, signal_columns
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.scenario.scenario import load_scenario, scenario_to_yaml
+from cdpr_drake.sim.results import Results, signal_columns
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +71,7 @@ def test_summary_names_missing_signals_and_shows_the_health_verdict(rig):
 
 
 def test_summary_names_the_checks_that_fired_in_a_health_report(rig):
-    from cdpr_drake.health import assess
+    from cdpr_drake.sim.health import assess
 
     run = _known_run(rig)
     run.health = assess(run, rig=rig)
@@ -104,7 +104,7 @@ def test_simulate_prints_the_summary_and_writes_the_replay(tmp_path, capsys):
 
 
 def test_the_replay_is_written_before_the_completion_marker(tmp_path, monkeypatch):
-    from cdpr_drake import visualization
+    from cdpr_drake.view import replay as visualization
 
     write_replay, seen = visualization.write_replay, []
 
@@ -122,7 +122,7 @@ def test_the_replay_is_written_before_the_completion_marker(tmp_path, monkeypatc
 def test_ctrl_c_while_the_replay_is_written_says_what_was_kept(tmp_path, monkeypatch, capsys):
     """SIGINT after the run's end (KeyboardInterrupt inside the replay writer): exit 130, the
     logs whole and loadable, no replay and no COMPLETE, and one line saying so."""
-    from cdpr_drake import visualization
+    from cdpr_drake.view import replay as visualization
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

@@ -1,4 +1,4 @@
-"""Tests of cdpr_drake.stiffness: K = K_e + K_g (docs/model.md §7.2) against a central finite
+"""Tests of cdpr_drake.model.stiffness: K = K_e + K_g (docs/model.md §7.2) against a central finite
 difference of the elastic wires' wrench with the reels locked, written here from B, P, R."""
 
 import numpy as np
@@ -6,9 +6,9 @@ import pytest
 import scipy.linalg
 from scipy.spatial.transform import Rotation
 
-from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.rig import load_rig
-from cdpr_drake.stiffness import (
+from cdpr_drake.model.kinematics import wire_geometry
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.model.stiffness import (
     AXIS_INDEX,
     diagonal_stiffness_model,
     geometric_stiffness,

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from cdpr_drake.cli import main
-from cdpr_drake.simulate import Results
-from cdpr_drake.survivability import SURVIVABILITY_END, SURVIVABILITY_START
+from cdpr_drake.sim.results import Results
+from cdpr_drake.studies.survivability import SURVIVABILITY_END, SURVIVABILITY_START
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -102,7 +102,7 @@ CHECKED_WIRES = ("w1", "w5")
 
 @pytest.fixture(scope="module")
 def fresh_section():
-    from cdpr_drake.survivability import render_survivability_section, run_survivability
+    from cdpr_drake.studies.survivability import render_survivability_section, run_survivability
 
     return render_survivability_section(run_survivability(wires=list(CHECKED_WIRES)))
 
@@ -125,8 +125,8 @@ def test_the_survivability_tables_are_what_the_study_computes_today(name, fresh_
 
 def test_static_minimum_tensions_are_the_max_min_lp_at_home():
     """One value per wire; the facts themselves are checked in tests/test_fault_tolerant.py."""
-    from cdpr_drake.rig import load_rig
-    from cdpr_drake.survivability import static_min_tensions
+    from cdpr_drake.model.rig import load_rig
+    from cdpr_drake.studies.survivability import static_min_tensions
 
     values = static_min_tensions(load_rig())
     assert list(values) == [f"w{i}" for i in range(1, 9)]

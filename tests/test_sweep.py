@@ -1,4 +1,4 @@
-"""cdpr_drake.sweep: sweep files, the runs they name, and sweeps on real Dask clusters (a local
+"""cdpr_drake.studies.sweep: sweep files, the runs they name, and sweeps on real Dask clusters (a local
 one and a scheduler plus a worker started as processes on loopback)."""
 
 import csv
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import cdpr_drake as cd
-from cdpr_drake.experiment import _rig_of
-from cdpr_drake.report import run_metrics
-from cdpr_drake.sweep import METRIC_COLUMNS, SweepError, load_sweep, sweep, sweep_runs
+from cdpr_drake.studies.experiment import _rig_of
+from cdpr_drake.studies.report import run_metrics
+from cdpr_drake.studies.sweep import METRIC_COLUMNS, SweepError, load_sweep, sweep, sweep_runs
 
 COMPARED = ("pitch_err_rms", "pitch_err_max", "x_err_rms", "z_err_rms", "tension_min",
             "tension_max", "actual_tension_max", "torque_abs_max", "k_beta_beta_min",
@@ -167,7 +167,7 @@ def test_a_sweep_row_equals_the_same_scenario_run_alone(tmp_path):
     logged = cd.Results.load(row["folder"])
     np.testing.assert_array_equal(logged["aircraft_state"], alone["aircraft_state"])
     assert row["variant"] == "qp" and row["status"] == "ok"
-    # The run-health verdict of the run (cdpr_drake.health) is in its row.
+    # The run-health verdict of the run (cdpr_drake.sim.health) is in its row.
     assert row["health"] == alone.health.verdict
 
 

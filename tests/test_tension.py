@@ -1,9 +1,9 @@
-"""Tension distribution (cdpr_drake.tension): statics, bounds, optimality against
+"""Tension distribution (cdpr_drake.model.tension): statics, bounds, optimality against
 independent solvers (scipy HiGHS, KKT enumeration), the paper's trajectory,
 infeasibility reports, the torque part of Eq. 20, continuity, and errors.
 
 Independent routes used here: the stiffness objective is always re-evaluated
-from the full 6x6 K of ``cdpr_drake.stiffness.stiffness_matrix``; the oracle
+from the full 6x6 K of ``cdpr_drake.model.stiffness.stiffness_matrix``; the oracle
 LPs are assembled from ``stiffness.diagonal_stiffness_model`` and
 ``numpy.linalg.pinv`` and solved by ``scipy.optimize.linprog`` (HiGHS); the QP
 oracle is a brute-force KKT active-set enumeration.
@@ -16,10 +16,10 @@ import pytest
 from pydrake.math import RollPitchYaw
 from scipy.optimize import linprog, minimize
 
-from cdpr_drake.kinematics import NullSpaceTracker, null_space_basis, wire_geometry
-from cdpr_drake.rig import load_rig
-from cdpr_drake.stiffness import diagonal_stiffness_model, stiffness_matrix
-from cdpr_drake.tension import (
+from cdpr_drake.model.kinematics import NullSpaceTracker, null_space_basis, wire_geometry
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.model.stiffness import diagonal_stiffness_model, stiffness_matrix
+from cdpr_drake.model.tension import (
     TENSION_CRITERIA,
     MinTensionQp,
     StiffnessLp,
@@ -522,7 +522,7 @@ def test_errors_name_the_argument(rig, solvers):
 def test_autodiff_geometry_gets_a_clear_error_not_a_numba_traceback():
     from pydrake.autodiffutils import InitializeAutoDiff
 
-    from cdpr_drake.tension import StiffnessObjective, minimum_norm_tensions
+    from cdpr_drake.model.tension import StiffnessObjective, minimum_norm_tensions
 
     rig = load_rig()
     p = InitializeAutoDiff(np.asarray(rig.home_position, float)).ravel()
@@ -539,7 +539,7 @@ def test_the_polygon_method_is_the_stiffness_lp_optimum_on_the_seed_rig(rig):
     Objective (from the full K of stiffness.py) equal to Clp's and scipy HiGHS's, tensions
     equal to Clp's, on the paper's manoeuvre and random poses, with and without the
     continuity bound; infeasible bounds are infeasible for both."""
-    from cdpr_drake.tension.polygon import PolygonSolver
+    from cdpr_drake.model.tension.polygon import PolygonSolver
 
     eta, phi = tension_bounds(rig)
     for eps in (None, 40.0):

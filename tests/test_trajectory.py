@@ -6,7 +6,7 @@ input validation."""
 import numpy as np
 import pytest
 
-from cdpr_drake.trajectory import (
+from cdpr_drake.model.trajectory import (
     CallablePose, PiecewisePolynomialPose, PitchRamp, rpy_motion_to_spatial)
 
 HOME = np.array([0.0, 0.0, 0.42])

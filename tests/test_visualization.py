@@ -12,8 +12,8 @@ from pydrake.geometry import Meshcat
 from pydrake.math import RollPitchYaw
 
 import cdpr_drake as cd
-from cdpr_drake import visualization as vis
-from cdpr_drake.rig import load_rig
+from cdpr_drake.view import replay as vis
+from cdpr_drake.model.rig import load_rig
 from replay_runs import moving_run
 
 

@@ -23,7 +23,7 @@
    Steps 1-4, the polygon method, the minimum-tension QP and scipy.optimize.linprog
    (HiGHS) as an outside reference; and their agreement (max relative objective
    difference to the LP).
-4. **Batch analysis** (:mod:`~cdpr_drake.bench.batch_api`) -- :mod:`cdpr_drake.batch` on
+4. **Batch analysis** (:mod:`~cdpr_drake.bench.batch_api`) -- :mod:`cdpr_drake.model.batch` on
    N = 1e5 random poses: poses per second for the geometry and J, the null space,
    feasibility under gravity, K_beta_beta, and all together.
 5. **Blocks** (:mod:`~cdpr_drake.bench.blocks`) -- microseconds per evaluation of each
@@ -33,7 +33,7 @@
    simulation in a fresh process: its peak resident memory
    (:mod:`~cdpr_drake.bench.memory` says how memory is measured).
 7. **Sweep** (:mod:`~cdpr_drake.bench.sweep_runs`) -- runs per minute of
-   :func:`cdpr_drake.sweep.sweep` with 1 and 2 local Dask workers.
+   :func:`cdpr_drake.studies.sweep.sweep` with 1 and 2 local Dask workers.
 8. **A fresh process** (:mod:`~cdpr_drake.bench.first_run`; not with ``quick``) -- what a
    user waits for: the import, the first ``cd.simulate`` and a warm one.
 

@@ -1,4 +1,4 @@
-"""Part 4 of the benchmark: :mod:`cdpr_drake.batch` on many random poses, timed, and checked
+"""Part 4 of the benchmark: :mod:`cdpr_drake.model.batch` on many random poses, timed, and checked
 against the scalar functions of the library on the first of them."""
 
 from __future__ import annotations
@@ -11,13 +11,13 @@ __all__ = ["batch_benchmark"]
 
 
 def batch_benchmark(rig, n=100000, seed=0, repeats=3, check=200) -> dict:
-    """Part 4: poses per second of :mod:`cdpr_drake.batch` on ``n`` random poses near home
+    """Part 4: poses per second of :mod:`cdpr_drake.model.batch` on ``n`` random poses near home
     (positions within ~5 cm, angles ~0.2 rad), and agreement with the scalar functions on
     the first ``check`` poses."""
-    from cdpr_drake import batch
-    from cdpr_drake.kinematics import null_space_basis, wire_geometry
-    from cdpr_drake.stiffness import stiffness_from_geometry
-    from cdpr_drake.tension import distribute_tensions
+    from cdpr_drake.model import batch
+    from cdpr_drake.model.kinematics import null_space_basis, wire_geometry
+    from cdpr_drake.model.stiffness import stiffness_from_geometry
+    from cdpr_drake.model.tension import distribute_tensions
 
     rng = np.random.default_rng(seed)
     p = np.asarray(rig.home_position) + rng.normal(scale=0.05, size=(n, 3))

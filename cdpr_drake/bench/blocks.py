@@ -41,7 +41,7 @@ def block_timings(scenario, n=2000, repeats=5, t_sample=1.0) -> dict:
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-    from cdpr_drake.diagram import build_diagram
+    from cdpr_drake.sim.diagram import build_diagram
 
     s = copy.deepcopy(scenario)
     s.duration = t_sample

@@ -32,7 +32,7 @@ def run_child(scenario_name, overrides, t0):  # pragma: no cover - runs in a sub
 def first_run_timings(scenario_name="paper_section6", overrides=(), timeout=600) -> dict:
     """Wall times [s] in a fresh process: ``import_s`` (``import cdpr_drake``),
     ``first_simulate_s`` and ``warm_simulate_s`` (two ``cd.simulate(scenario_name)`` calls,
-    set-up included; ``overrides`` as :func:`cdpr_drake.simulate`'s),
+    set-up included; ``overrides`` as :func:`cdpr_drake.sim.simulate`'s),
     ``first_run_wall_time_s`` / ``warm_run_wall_time_s`` (the simulator's part of each) and
     ``first_call_extra_s`` (first minus warm). The compiled formulas are expected in numba's
     disk cache (the rest of the benchmark has loaded them by then); a cold cache adds the

@@ -18,7 +18,7 @@ def long_run_scenario(duration=60.0, scenario=None):
     """The paper's scenario stretched to ``duration`` s: the pitch ramp is slowed so that it
     sweeps the same angles (+6 to -10 deg) over the longer time (at the paper's rate the
     body would reach pitch -90 deg, a singular pose, at t = 24 s)."""
-    from cdpr_drake.scenario import PitchRampTrajectory, load_scenario
+    from cdpr_drake.scenario.scenario import PitchRampTrajectory, load_scenario
 
     s = load_scenario() if scenario is None else copy.deepcopy(scenario)
     if isinstance(s.trajectory, PitchRampTrajectory):

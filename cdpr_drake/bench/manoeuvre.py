@@ -1,7 +1,7 @@
 """Parts 1 and 2 of the benchmark: the paper's manoeuvre with the full diagram, and
 work-precision of Drake's integrators, each run's accuracy against a reference run.
 
-A run (:func:`run_timed`) builds the whole diagram (:func:`cdpr_drake.diagram.build_diagram`,
+A run (:func:`run_timed`) builds the whole diagram (:func:`cdpr_drake.sim.diagram.build_diagram`,
 loggers included) and simulates it; its stats are the simulator's (wall time, steps,
 derivative evaluations, real-time factor), microseconds per derivative evaluation (wall /
 evaluations: everything the run does, divided by the evaluations) and its peak memory
@@ -9,7 +9,7 @@ evaluations: everything the run does, divided by the evaluations) and its peak m
 
 Accuracy (:func:`accuracy_against`) compares two runs of the same scenario on their common
 log times: the relative difference of the pitch, X and Z tracking-error RMS
-(:func:`cdpr_drake.report.tracking_errors`: actual minus desired, world frame, pitch in rad,
+(:func:`cdpr_drake.studies.report.tracking_errors`: actual minus desired, world frame, pitch in rad,
 X and Z of O' in m), max |pitch - pitch_ref| and max |p - p_ref|, and the pitch error's
 pointwise difference max_t |e(t) - e_ref(t)| in percent of max_t |e_ref(t)|, over the whole
 run and from 0.5 s on (after the wires' settling transient).
@@ -24,7 +24,7 @@ import numpy as np
 from cdpr_drake.bench.memory import MemoryProbe
 from cdpr_drake.bench.settings import (
     REFERENCE_SETTING, WORK_PRECISION_CONFIGS, configure, describe_config, with_criterion)
-from cdpr_drake.report import _rms, tracking_errors
+from cdpr_drake.studies.report import _rms, tracking_errors
 
 __all__ = ["run_timed", "accuracy_against", "meets_limits", "reference_runs",
            "manoeuvre_benchmark", "work_precision", "fastest_within", "plot_work_precision",
@@ -100,8 +100,8 @@ def run_timed(scenario, progress=None):
     The stats are the simulator's (wall_time, steps, derivative_evaluations,
     realtime_factor, ...) plus ``us_per_derivative`` (wall / evaluations) and the memory
     fields; a failed run (diverging integrator) gives (None, stats with ``error``)."""
-    from cdpr_drake.diagram import build_diagram
-    from cdpr_drake.simulate import SimulationError, run_diagram
+    from cdpr_drake.sim.diagram import build_diagram
+    from cdpr_drake.sim.simulate import SimulationError, run_diagram
 
     with MemoryProbe() as mem:
         built = build_diagram(scenario)

@@ -8,7 +8,7 @@ the optimisation steps and their figures is ``docs/performance.md``
 from __future__ import annotations
 
 from cdpr_drake.bench.settings import REFERENCE_SETTING, TARGETS
-from cdpr_drake.report import write_json
+from cdpr_drake.studies.report import write_json
 
 __all__ = ["PERFORMANCE_RECORD", "README_START", "README_END", "target_table", "format_report",
            "render_readme_section", "write_results"]

@@ -49,7 +49,7 @@ REFERENCE_SETTING = IntegratorSetting("reference", "runge_kutta5", accuracy=1e-8
 #: wires, damping ratio ~0.001) bounds explicit steps: RK3 is stable up to about 1.28 ms, RK2
 #: not at 1 ms. The implicit rows step at the 100 Hz tension and reference samples or an
 #: integer fraction of them, and log at their own step ends. Rows without a log period log
-#: every 2 ms (the scenario's) densely, without ending steps (cdpr_drake.dense_log).
+#: every 2 ms (the scenario's) densely, without ending steps (cdpr_drake.sim.dense_log).
 WORK_PRECISION_CONFIGS = (
     IntegratorSetting("rk2_fixed_0.5ms", "runge_kutta2", max_step_size=5e-4,
                       use_error_control=False),
@@ -131,7 +131,7 @@ TARGETS = {
 
 def fast_setting() -> IntegratorSetting:
     """The integrator and log period of the shipped :data:`FAST_SCENARIO`, as a setting."""
-    from cdpr_drake.scenario import load_scenario
+    from cdpr_drake.scenario.scenario import load_scenario
 
     s = load_scenario(FAST_SCENARIO)
     c = s.simulator_config
@@ -157,7 +157,7 @@ def configure(scenario, setting: IntegratorSetting):
 def with_criterion(scenario, criterion: str):
     """A deep copy of ``scenario`` whose tension block uses ``criterion`` ("stiffness" or
     "min_tension") with that criterion's default config."""
-    from cdpr_drake.scenario import MinTensionCriterion, StiffnessCriterion
+    from cdpr_drake.scenario.scenario import MinTensionCriterion, StiffnessCriterion
 
     factories = {"stiffness": StiffnessCriterion, "min_tension": MinTensionCriterion}
     if criterion not in factories:

@@ -52,8 +52,8 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     ``progress_factory(label)`` returns a callable ``(done, total)`` shown while each
     simulation runs (e.g. :class:`cdpr_drake.cli.ProgressBar`).
     """
-    from cdpr_drake.rig import load_rig
-    from cdpr_drake.scenario import load_scenario
+    from cdpr_drake.model.rig import load_rig
+    from cdpr_drake.scenario.scenario import load_scenario
 
     stream = sys.stdout if stream is None else stream
     os.makedirs(output_folder, exist_ok=True)

@@ -3,7 +3,7 @@
 :func:`sweep_benchmark` runs the same sweep (``runs`` airspeeds of the scenario) with each
 worker count, twice, into fresh folders:
 
-* *cold*: the whole :func:`cdpr_drake.sweep.sweep` call with ``workers=n``, as a user runs
+* *cold*: the whole :func:`cdpr_drake.studies.sweep.sweep` call with ``workers=n``, as a user runs
   it: the LocalCluster's start, each worker's first run importing Drake and loading the
   compiled formulas, the runs and the table (no figures);
 * *warm*: the same sweep sent to a cluster of ``n`` workers already started and warmed by a
@@ -20,8 +20,8 @@ __all__ = ["sweep_benchmark"]
 
 
 def _warm_up():  # pragma: no cover - runs in a Dask worker
-    from cdpr_drake.scenario import load_scenario
-    from cdpr_drake.simulate import simulate
+    from cdpr_drake.scenario.scenario import load_scenario
+    from cdpr_drake.sim.simulate import simulate
 
     simulate(load_scenario(overrides=["duration=0.01"]))
     return os.getpid()
@@ -34,8 +34,8 @@ def sweep_benchmark(scenario, runs=8, workers=(1, 2)) -> dict:
     from distributed import Client, LocalCluster
     from pydrake.common.yaml import yaml_load
 
-    from cdpr_drake.scenario import scenario_to_yaml
-    from cdpr_drake.sweep import sweep
+    from cdpr_drake.scenario.scenario import scenario_to_yaml
+    from cdpr_drake.studies.sweep import sweep
 
     base = yaml_load(data=scenario_to_yaml(scenario))
     speeds = [25.0 + 10.0 * k / max(1, runs - 1) for k in range(runs)]

@@ -11,16 +11,16 @@ import time
 
 import numpy as np
 
-from cdpr_drake.tension.problem import TensionProblem, tension_problem
+from cdpr_drake.model.tension.problem import TensionProblem, tension_problem
 
 __all__ = ["TensionProblem", "manoeuvre_poses", "tension_benchmark"]
 
 
 def manoeuvre_poses(scenario, rig, n_poses=1000) -> list:
     """``n_poses`` tension problems along the scenario's desired trajectory, as the tension
-    block builds them (:func:`cdpr_drake.tension.problem.tension_problem`, the scenario's
+    block builds them (:func:`cdpr_drake.model.tension.problem.tension_problem`, the scenario's
     bound margin included)."""
-    from cdpr_drake.diagram import TRAJECTORY_FACTORIES
+    from cdpr_drake.sim.diagram import TRAJECTORY_FACTORIES
 
     traj = TRAJECTORY_FACTORIES[type(scenario.trajectory)](scenario.trajectory, rig)
     start = scenario.simulator_config.start_time
@@ -47,7 +47,7 @@ def _time_loop(fn, problems, repeats):
 
 def _methods(rig, weights, normalization):
     """Method key -> (label, solve function of a TensionProblem)."""
-    from cdpr_drake.tension import StiffnessObjective, make_tension_solver
+    from cdpr_drake.model.tension import StiffnessObjective, make_tension_solver
 
     opts = dict(weights=weights, normalization=normalization)
 

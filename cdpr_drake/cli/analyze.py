@@ -8,8 +8,8 @@ def add_parser(sub):
 
 
 def run(args):
-    from cdpr_drake.analysis import format_pose_analysis, pose_analysis
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.studies.analysis import format_pose_analysis, pose_analysis
+    from cdpr_drake.model.rig import load_rig
 
     rig = load_rig(args.rig)
     print(format_pose_analysis(pose_analysis(rig), rig.wire_names))

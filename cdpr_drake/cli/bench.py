@@ -18,7 +18,7 @@ def run(args):
     results = bench_main(args.output, quick=args.quick, progress_factory=ProgressBar)
     if args.update_readme:
         from cdpr_drake.bench import README_END, README_START, render_readme_section
-        from cdpr_drake.report import update_readme
+        from cdpr_drake.studies.report import update_readme
 
         update_readme(args.update_readme, render_readme_section(results), README_START,
                       README_END)

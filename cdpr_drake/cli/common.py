@@ -86,6 +86,6 @@ def add_scenario_arguments(parser, positional=True):
 
 def scenario_of(args):
     """The scenario the arguments of :func:`add_scenario_arguments` name, layered."""
-    from cdpr_drake.scenario import load_scenario
+    from cdpr_drake.scenario.scenario import load_scenario
 
     return load_scenario(args.scenario, overrides=args.set)

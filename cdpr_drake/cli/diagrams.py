@@ -15,7 +15,7 @@ def add_parser(sub):
 
 
 def run(args):
-    from cdpr_drake.graphviz import write_diagrams
+    from cdpr_drake.view.diagrams import write_diagrams
 
     for path in write_diagrams(args.output, args.scenarios or None, svg=not args.no_svg,
                                echo=print):

@@ -24,8 +24,8 @@ def add_parser(sub):
 
 
 def run(args):
-    from cdpr_drake import report
-    from cdpr_drake.survivability import (
+    from cdpr_drake.studies import report
+    from cdpr_drake.studies.survivability import (
         DEFAULT_BREAK_TIME, DEFAULT_DURATION, SURVIVABILITY_END, SURVIVABILITY_START,
         render_survivability_section, run_survivability)
 

@@ -36,11 +36,11 @@ def command_of(args) -> str:
 
 
 def run(args):
-    from cdpr_drake.analysis import linearize_closed_loop
-    from cdpr_drake.analysis.figures import (
+    from cdpr_drake.studies.analysis import linearize_closed_loop
+    from cdpr_drake.studies.analysis.figures import (
         gain_map_figure, pole_map_figure, servo_rate_figure)
-    from cdpr_drake.analysis.servo import gain_map, servo_rate_sweep, servo_spectral_radius
-    from cdpr_drake.scenario import apply_overrides
+    from cdpr_drake.studies.analysis.servo import gain_map, servo_rate_sweep, servo_spectral_radius
+    from cdpr_drake.scenario.scenario import apply_overrides
 
     scenario = scenario_of(args)
     pose = None if args.pose is None else (args.pose[:3], args.pose[3:])

@@ -40,8 +40,8 @@ def scenario_and_rig_of(source, overrides):
     ``wires``) with the paper scenario's other settings."""
     from pydrake.common.yaml import yaml_load_file
 
-    from cdpr_drake.rig import load_rig
-    from cdpr_drake.scenario import apply_overrides, load_scenario
+    from cdpr_drake.model.rig import load_rig
+    from cdpr_drake.scenario.scenario import apply_overrides, load_scenario
 
     is_rig = False
     if source is not None and os.path.isfile(source):
@@ -76,9 +76,9 @@ def command_of(args) -> str:
 
 
 def run(args):
-    from cdpr_drake.analysis.figures import stiffness_map_figure
-    from cdpr_drake.analysis.maps import save_maps_npz, stiffness_map, xz_slice, z_pitch_slice
-    from cdpr_drake.scenario import apply_overrides
+    from cdpr_drake.studies.analysis.figures import stiffness_map_figure
+    from cdpr_drake.studies.analysis.maps import save_maps_npz, stiffness_map, xz_slice, z_pitch_slice
+    from cdpr_drake.scenario.scenario import apply_overrides
 
     if args.points < 2:
         raise ValueError(f"--points is {args.points}; give at least 2 grid points per axis")

@@ -2,7 +2,7 @@
 
 import os
 
-from cdpr_drake.plots import FIGURES
+from cdpr_drake.view.plots import FIGURES
 
 
 def add_parser(sub):
@@ -20,7 +20,7 @@ def add_parser(sub):
 
 
 def run(args):
-    from cdpr_drake.plots import load_runs, plot_runs
+    from cdpr_drake.view.plots import load_runs, plot_runs
 
     runs = load_runs(args.runs, args.label)
     written = plot_runs(runs, args.output)

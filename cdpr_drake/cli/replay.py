@@ -21,8 +21,8 @@ def add_parser(sub):
 
 
 def run(args):
-    from cdpr_drake.plots import load_runs
-    from cdpr_drake.visualization import write_replay
+    from cdpr_drake.view.plots import load_runs
+    from cdpr_drake.view.replay import write_replay
 
     (results,) = load_runs([args.run_dir]).values()
     duration = float(results.time[-1] - results.time[0])
@@ -34,7 +34,7 @@ def run(args):
                         filename=os.path.basename(output))
     print(f"replay written to {os.path.abspath(path)} ({os.path.getsize(path) / 1e6:.1f} MB)")
     if args.screenshot:
-        from cdpr_drake.browser import screenshot_replay
+        from cdpr_drake.view.browser import screenshot_replay
 
         screenshot_replay(path, args.screenshot, at_time=args.at)
         print(f"screenshot at t = {args.at:g} s written to {os.path.abspath(args.screenshot)}")

@@ -23,8 +23,8 @@ def add_parser(sub):
 
 
 def run(args):
-    from cdpr_drake.experiment import run_paper_experiment
-    from cdpr_drake.report import CRITERION_LABELS, failed_runs
+    from cdpr_drake.studies.experiment import run_paper_experiment
+    from cdpr_drake.studies.report import CRITERION_LABELS, failed_runs
 
     scenario = scenario_of(args) if args.scenario is not None or args.set else None
     summary = run_paper_experiment(args.output, quick=args.quick, progress_factory=ProgressBar,

@@ -12,7 +12,7 @@ def add_parser(sub):
 
 
 def run(args):
-    from cdpr_drake.scenario import scenario_to_yaml
+    from cdpr_drake.scenario.scenario import scenario_to_yaml
 
     sys.stdout.write(scenario_to_yaml(scenario_of(args)))
     return 0

@@ -1,6 +1,6 @@
 """``cdpr-drake simulate``: run one scenario, save its logs and its 3-D replay, print a summary.
 
-Prints the run-health verdict (:mod:`cdpr_drake.health`, also in ``health.json``). Exit status:
+Prints the run-health verdict (:mod:`cdpr_drake.sim.health`, also in ``health.json``). Exit status:
 0 when the verdict is ok or warn; 3 when it is fail (a run stopped early, by ``--max-wall`` or
 because the body left the rig, is a fail too; the logs are kept); 128 + the signal number when
 SIGINT or SIGTERM stopped it (the logs up to then are kept, marked incomplete; after the
@@ -48,7 +48,7 @@ def add_parser(sub):
 
 
 def run(args):
-    from cdpr_drake.simulate import SimulationInterrupted, simulate
+    from cdpr_drake.sim.simulate import SimulationInterrupted, simulate
 
     scenario = scenario_of(args)
     rig = _rig(scenario)
@@ -57,7 +57,7 @@ def run(args):
     if args.meshcat:
         callbacks, meshcat = _live_view(scenario)
     progress = None if args.quiet else ProgressBar(scenario.name)
-    from cdpr_drake.visualization import write_replay
+    from cdpr_drake.view.replay import write_replay
 
     def replay(results, path):
         write_replay(results, path, rig)
@@ -88,7 +88,7 @@ def run(args):
               file=sys.stderr)
     replay = os.path.join(folder, "replay.html")
     if not args.quiet:
-        from cdpr_drake.report import format_run_summary
+        from cdpr_drake.studies.report import format_run_summary
 
         print(f"{scenario.name}: " + format_run_summary(results, rig, with_health=False))
         print(f"logs written to {folder}")
@@ -100,7 +100,7 @@ def run(args):
 
 
 def _rig(scenario):
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.rig import load_rig
 
     return load_rig(scenario.rig) if scenario.rig else load_rig()
 
@@ -108,7 +108,7 @@ def _rig(scenario):
 def _live_view(scenario):
     from pydrake.geometry import Meshcat
 
-    from cdpr_drake.visualization import meshcat_callback
+    from cdpr_drake.view.replay import meshcat_callback
 
     meshcat = Meshcat()
     print(f"Meshcat: open {meshcat.web_url()} to watch the run", flush=True)
@@ -120,7 +120,7 @@ def _live_view(scenario):
 def _replay_live(meshcat, scenario, rig, results, quiet):
     """After the run, the live viewer plays the recording of it; wait for Enter on a
     terminal, so that the viewer stays up."""
-    from cdpr_drake.visualization import RigScene, record_replay
+    from cdpr_drake.view.replay import RigScene, record_replay
 
     record_replay(RigScene(meshcat, rig, scenario.wind), results)
     if sys.stdin is not None and sys.stdin.isatty():

@@ -21,7 +21,7 @@ def add_parser(sub):
 
 
 def run(args):
-    from cdpr_drake.sweep import sweep
+    from cdpr_drake.studies.sweep import sweep
 
     bar = ProgressBar("sweep runs")
     result = sweep(args.sweep_file, args.output, workers=args.workers, scheduler=args.scheduler,

@@ -1,6 +1,6 @@
 """The suspended aircraft model as a 6-DOF rigid body (the paper's Eq. 10-11).
 
-Frames and conventions (see :mod:`cdpr_drake.rig`): world W, z up; body frame
+Frames and conventions (see :mod:`cdpr_drake.model.rig`): world W, z up; body frame
 B with origin O' (the point the wires' wrench and the inertia ``I_o`` refer
 to); centre of gravity C at ``rig.com`` in B.
 
@@ -55,9 +55,9 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import formulas
-from cdpr_drake.kinematics import as_rotation_matrix
-from cdpr_drake.scalars import Scratch, dtype_of, formula_for
+from cdpr_drake.model import formulas
+from cdpr_drake.model.kinematics import as_rotation_matrix
+from cdpr_drake.model.scalars import Scratch, dtype_of, formula_for
 
 __all__ = [
     "AIRCRAFT_STATE_SIZE",
@@ -84,7 +84,7 @@ def aircraft_state_vector(position, rotation, velocity=None, angular_velocity=No
 
     Args:
         position: (3,) p_WO [m].
-        rotation: ^W R_B in any form :func:`cdpr_drake.kinematics.as_rotation_matrix`
+        rotation: ^W R_B in any form :func:`cdpr_drake.model.kinematics.as_rotation_matrix`
             accepts (3x3, RotationMatrix, RollPitchYaw, Quaternion, or 3
             roll-pitch-yaw angles [rad], R = Rz(yaw) Ry(pitch) Rx(roll)).
         velocity: (3,) v_WO [m/s], default zero.
@@ -115,14 +115,14 @@ def aircraft_accelerations(rig, R, w, wrench):
     """Forward dynamics: ``(a_O, alpha)`` in world from the applied wrench.
 
     Args:
-        rig: the :class:`cdpr_drake.rig.Rig` (mass, com, inertia_com, gravity).
+        rig: the :class:`cdpr_drake.model.rig.Rig` (mass, com, inertia_com, gravity).
         R: (3, 3) ^W R_B.  w: (3,) w_WB in world [rad/s].
         wrench: (6,) total non-gravity wrench [force (N); moment about O' (N m)],
             world frame (wires + aerodynamics). Gravity is added here.
 
     Returns:
         a_O (3,) acceleration of O' [m/s^2] and alpha (3,) angular acceleration
-        [rad/s^2], both in world (:func:`cdpr_drake.formulas.body_accelerations`).
+        [rad/s^2], both in world (:func:`cdpr_drake.model.formulas.body_accelerations`).
     """
     a = formulas.body_accelerations(formulas.matrix_tuple(np.asarray(R)), *w, *wrench,
                                     body_constants(rig))
@@ -130,7 +130,7 @@ def aircraft_accelerations(rig, R, w, wrench):
 
 
 def body_constants(rig) -> np.ndarray:
-    """The rigid body's constants in the layout of :func:`cdpr_drake.formulas.body_accelerations`:
+    """The rigid body's constants in the layout of :func:`cdpr_drake.model.formulas.body_accelerations`:
     com c_B (3) [m], I_c (9) [kg m^2], I_c^-1 (9), 1/m [1/kg], gravity (3) [m/s^2]."""
     inertia_c = np.array(rig.inertia_com, float)
     return np.concatenate([np.array(rig.com, float), inertia_c.ravel(),

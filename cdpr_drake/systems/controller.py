@@ -5,7 +5,7 @@
     tau = A theta_ddot_d + C theta_dot_d + r T_d + Kp (theta_d - theta) + Kd (theta_dot_d - theta_dot),
 
 and :class:`PdController` the same servo without the feed-forward terms (a baseline), both
-:func:`cdpr_drake.formulas.servo_torque`. Both are continuous (``servo_period = 0``, direct
+:func:`cdpr_drake.model.formulas.servo_torque`. Both are continuous (``servo_period = 0``, direct
 feedthrough) or sampled with a zero-order hold every ``servo_period`` seconds (samples at
 t = 0, T, 2T, ... and at initialization), with the torque held in discrete state (no direct
 feedthrough). With the paper's gains a 100 Hz sampled servo is unstable on these drives
@@ -18,7 +18,7 @@ output ``torque`` (m) N m at the motor shafts, before the drives' saturation.
 
 Both are TemplateSystems over float, AutoDiffXd and Expression (the law has no branch).
 Their scenario configs, :class:`PdFeedforwardConfig` (the default) and :class:`PdConfig`, are
-registered for the ``controller`` slot here (:mod:`cdpr_drake.blocks`).
+registered for the ``controller`` slot here (:mod:`cdpr_drake.model.registry`).
 """
 
 import math
@@ -31,9 +31,9 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import formulas
-from cdpr_drake.blocks import register_block
-from cdpr_drake.scalars import Scratch, formula_for, formula_for_dtype, formula_inputs
+from cdpr_drake.model import formulas
+from cdpr_drake.model.registry import register_block
+from cdpr_drake.model.scalars import Scratch, formula_for, formula_for_dtype, formula_inputs
 
 __all__ = ["PdFeedforwardController", "PdFeedforwardController_", "PdController",
            "PdController_", "PdFeedforwardConfig", "PdConfig", "MAX_SERVO_PERIOD", "PAPER_KP",
@@ -47,7 +47,7 @@ PAPER_KD = (0.25, 0.25, 0.15, 0.15, 0.15, 0.15, 0.15, 0.15)
 
 
 def _servo_constants(rig, kp, kd):
-    """(m, 5) constants of :func:`cdpr_drake.formulas.servo_torque`: kp, kd, a, c, r."""
+    """(m, 5) constants of :func:`cdpr_drake.model.formulas.servo_torque`: kp, kd, a, c, r."""
     m = rig.num_wires
     if kp is None or kd is None:
         if m != len(PAPER_KP):

@@ -24,8 +24,8 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import formulas
-from cdpr_drake.scalars import Scratch, dtype_of, float_values, formula_for, formula_inputs
+from cdpr_drake.model import formulas
+from cdpr_drake.model.scalars import Scratch, dtype_of, float_values, formula_for, formula_inputs
 
 __all__ = ["DriveUnits", "DriveUnits_", "drive_constants", "drive_state_vector",
            "saturate_torque"]
@@ -34,7 +34,7 @@ __all__ = ["DriveUnits", "DriveUnits_", "drive_constants", "drive_state_vector",
 def saturate_torque(tau, tau_min, tau_max):
     """``(tau_sat, saturated)``: the torques clipped to [tau_min, tau_max] and
     1.0 where the command was outside the limits, else 0.0 (element-wise,
-    :func:`cdpr_drake.formulas.saturate`; float, AutoDiffXd or Expression entries)."""
+    :func:`cdpr_drake.model.formulas.saturate`; float, AutoDiffXd or Expression entries)."""
     dtype, (tau,) = formula_inputs(tau)
     pairs = [formulas.saturate(u, lo, hi) for u, lo, hi in zip(tau, tau_min, tau_max)]
     return (np.array([p[0] for p in pairs], dtype=dtype),
@@ -52,7 +52,7 @@ def drive_state_vector(theta, theta_dot=None) -> np.ndarray:
 
 
 def drive_constants(rig) -> np.ndarray:
-    """The (m, 5) drive constants of :func:`cdpr_drake.formulas.drive_rates`: tau_min,
+    """The (m, 5) drive constants of :func:`cdpr_drake.model.formulas.drive_rates`: tau_min,
     tau_max [N m], c [N m s], r [m/rad], 1/a [1/(kg m^2)], checked."""
     arrays = {}
     m = rig.num_wires

@@ -10,7 +10,7 @@ A scenario lists them under ``faults:``, each a tagged config::
 
 Wires and drives are named by the rig's wire names (drive i reels wire i). Each entry becomes
 one block of the rig part, ``fault_<k>`` (k = 1, 2, ... in list order;
-:func:`cdpr_drake.diagram.build_rig` wires it). A fault switches on at its ``time`` [s] by a
+:func:`cdpr_drake.sim.diagram.build_rig` wires it). A fault switches on at its ``time`` [s] by a
 discrete update at that instant (an event, so the integrator steps to it exactly) and stays
 on; its ``fault_active`` output is 0.0 before and 1.0 from then on. The log sample taken at
 exactly that instant still shows the state before the update.
@@ -31,7 +31,7 @@ exactly that instant still shows the state before the update.
 
 Every fault is checked against the rest of its scenario and the rig (its wire or drive exists,
 a TensionSensorFault has the balance, the time falls within the run) by
-:func:`check_faults_for_scenario`, at load (:func:`cdpr_drake.scenario.check_consistency`) and
+:func:`check_faults_for_scenario`, at load (:func:`cdpr_drake.scenario.scenario.check_consistency`) and
 again when the diagram is built.
 """
 
@@ -45,8 +45,8 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake.blocks import register_block
-from cdpr_drake.scalars import value_of
+from cdpr_drake.model.registry import register_block
+from cdpr_drake.model.scalars import value_of
 
 __all__ = ["WireBreak", "MotorFailure", "EncoderFault", "TensionSensorFault",
            "MOTOR_FAILURE_MODES", "TENSION_SENSOR_FAULT_MODES", "FaultSwitch", "FaultSwitch_",
@@ -439,9 +439,9 @@ def check_faults_for_scenario(scenario, rig, fail) -> None:
     or drive a built-in fault names is one of the rig's, a TensionSensorFault has the sensors it
     faults (``balance.enabled``) and, stuck, a start to stick after, and every fault switches
     on within the run (at the latest at its end, ``simulator_config.start_time + duration``). ``fail(field, message)`` raises (the
-    callers' ScenarioError). Run by :func:`cdpr_drake.scenario.check_consistency` on each whole
+    callers' ScenarioError). Run by :func:`cdpr_drake.scenario.scenario.check_consistency` on each whole
     scenario (not layer by layer: the next ``--set`` may enable the balance or lengthen the run)
-    and by :func:`cdpr_drake.diagram.build_diagram`, for a Scenario made in Python."""
+    and by :func:`cdpr_drake.sim.diagram.build_diagram`, for a Scenario made in Python."""
     names = list(rig.wire_names)
     start = scenario.simulator_config.start_time
     end = start + scenario.duration

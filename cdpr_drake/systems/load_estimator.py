@@ -1,7 +1,7 @@
 """AeroLoadEstimator: the aerodynamic load on the model, measured from the wire tensions.
 
 The body's Newton-Euler equations (docs/model.md §4) solved for the aerodynamic wrench
-(§14, :func:`cdpr_drake.formulas.aero_load_estimate`)::
+(§14, :func:`cdpr_drake.model.formulas.aero_load_estimate`)::
 
     W_aero = M(X) A + b(X, V) - W_g(X) - J(X) t
 
@@ -12,16 +12,16 @@ Two pose sources, chosen by the config's YAML tag:
   the pose to be. Exact only as far as the body tracks.
 * :class:`ForwardKinematicsPose` -- X from the measured motor angles and tensions: the wire
   lengths ``l = (l0_ref - r theta) (1 + t / EA)`` (the unstretched length from the reel, then
-  the stretch, :func:`~cdpr_drake.formulas.reconstructed_wire_lengths`; without
+  the stretch, :func:`~cdpr_drake.model.formulas.reconstructed_wire_lengths`; without
   ``stretch_compensation`` the lengths are the unstretched ones, short by t l0 / EA, 6.4 mm on
   a 0.6 m wire at 1 kN), then least-squares forward kinematics warm-started from the previous
-  sample's pose (:func:`~cdpr_drake.formulas.forward_kinematics_least_squares`: measured
+  sample's pose (:func:`~cdpr_drake.model.formulas.forward_kinematics_least_squares`: measured
   lengths of more wires than degrees of freedom are never consistent, so it fits them in the
   least-squares sense). V and A from the desired motion (``acceleration: desired``), from
   the successive poses by a filtered difference (``filtered_difference``: two first-order
-  low-passes at ``filter_bandwidth``, :func:`~cdpr_drake.formulas.filtered_motion_difference`),
+  low-passes at ``filter_bandwidth``, :func:`~cdpr_drake.model.formulas.filtered_motion_difference`),
   or A from the balance's accelerometer resolved at the estimated attitude and V from the
-  desired motion (``accelerometer``, :func:`~cdpr_drake.formulas.acceleration_from_reading`):
+  desired motion (``accelerometer``, :func:`~cdpr_drake.model.formulas.acceleration_from_reading`):
   the one source that holds where the body's acceleration is not the desired one, as when the
   wind starts on a body balanced without it.
 
@@ -49,10 +49,10 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import formulas
-from cdpr_drake.blocks import register_block
-from cdpr_drake.dynamics import inertia_constants
-from cdpr_drake.scalars import dtype_of, formula_for, value_of, vector_reader
+from cdpr_drake.model import formulas
+from cdpr_drake.model.registry import register_block
+from cdpr_drake.model.dynamics import inertia_constants
+from cdpr_drake.model.scalars import dtype_of, formula_for, value_of, vector_reader
 from cdpr_drake.systems.reference import MOTION_SIZE
 from cdpr_drake.systems.sensors import first_order_pole
 from cdpr_drake.systems.wires import reference_lengths

@@ -10,7 +10,7 @@ Both blocks are TemplateSystems over float and AutoDiffXd.
 
 The trajectory configs of a scenario, :class:`PitchRampTrajectory` (the default, the paper's
 manoeuvre) and :class:`SplineTrajectory`, are registered for the ``trajectory`` slot here
-(:mod:`cdpr_drake.blocks`); their build functions return pose trajectories that the library
+(:mod:`cdpr_drake.model.registry`); their build functions return pose trajectories that the library
 wraps in a :class:`DesiredTrajectorySource`.
 """
 
@@ -25,13 +25,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import formulas
-from cdpr_drake.blocks import contract_error, register_block, set_slot_adapter
-from cdpr_drake.kinematics import trusted_inverse_kinematics
-from cdpr_drake.scalars import (
+from cdpr_drake.model import formulas
+from cdpr_drake.model.registry import contract_error, register_block, set_slot_adapter
+from cdpr_drake.model.kinematics import trusted_inverse_kinematics
+from cdpr_drake.model.scalars import (
     dtype_of, formula_for, formula_for_dtype, formula_inputs, value_of, vector_reader)
 from cdpr_drake.systems.wires import reference_lengths
-from cdpr_drake.trajectory import PiecewisePolynomialPose, PitchRamp
+from cdpr_drake.model.trajectory import PiecewisePolynomialPose, PitchRamp
 
 __all__ = ["DesiredTrajectorySource", "DesiredTrajectorySource_", "JointSpaceReference",
            "JointSpaceReference_", "MOTION_SIZE", "unpack_motion", "PitchRampTrajectory",
@@ -64,9 +64,9 @@ def DesiredTrajectorySource_(T):
             - desired_motion
             - desired_rpy
 
-        ``trajectory`` is any callable ``t -> PoseSample`` (see :mod:`cdpr_drake.trajectory`);
+        ``trajectory`` is any callable ``t -> PoseSample`` (see :mod:`cdpr_drake.model.trajectory`);
         when it also has ``motion_vector(t)`` and ``rpy(t)`` methods (e.g.
-        :class:`~cdpr_drake.trajectory.PitchRamp`, in closed form) those give the outputs.
+        :class:`~cdpr_drake.model.trajectory.PitchRamp`, in closed form) those give the outputs.
         ``desired_rpy`` (3) is roll, pitch, yaw [rad] for plotting. The trajectory is a float
         function: in the AutoDiffXd instantiation the outputs are its values at the time's
         value, with zero derivatives.
@@ -112,7 +112,7 @@ def JointSpaceReference_(T):
 
     class Impl(LeafSystem_[T]):
         """Inverse kinematics plus the elastic pre-stretch of Eq. 16: theta_d from l_d and T_d
-        (docs/model.md §9.1, :func:`cdpr_drake.formulas.joint_reference`).
+        (docs/model.md §9.1, :func:`cdpr_drake.model.formulas.joint_reference`).
 
         With l0_ref the unstretched lengths at theta = 0 (default: home-pose lengths),
         the unstretched length that gives tension T_d at geometric length l_d is
@@ -291,7 +291,7 @@ def build_spline(config: SplineTrajectory, rig) -> PiecewisePolynomialPose:
 
 
 def wrap_pose_trajectory(result, reg, rig):
-    """The trajectory slot's adapter (:func:`cdpr_drake.blocks.set_slot_adapter`): a pose
+    """The trajectory slot's adapter (:func:`cdpr_drake.model.registry.set_slot_adapter`): a pose
     trajectory (callable t -> PoseSample) a build function returns becomes a
     DesiredTrajectorySource, probed once at t = 0 so that a wrong return value is named now,
     not mid-run."""
@@ -309,7 +309,7 @@ def wrap_pose_trajectory(result, reg, rig):
     except Exception as e:  # noqa: BLE001 -- any failure of the user's callable is reported
         raise contract_error("trajectory", reg, m, f"its pose trajectory failed at t = 0 s: "
                                                    f"{type(e).__name__}: {e}; a pose trajectory "
-                                                   f"returns a cdpr_drake.trajectory.PoseSample"
+                                                   f"returns a cdpr_drake.model.trajectory.PoseSample"
                              ) from e
     if not all(math.isfinite(x) for x in motion):
         raise contract_error("trajectory", reg, m, f"its pose trajectory gives a non-finite "

@@ -4,8 +4,8 @@ The suspension doubles as a wind-tunnel balance (docs/model.md §14): the load o
 computed from what these blocks measure. Each block is sampled at its config's ``period`` and
 holds its reading in discrete state between samples (no direct feedthrough); the ideal ones
 pass the true signal through unchanged. All are TemplateSystems over float and AutoDiffXd, and
-their formulas are :func:`cdpr_drake.formulas.strain_gauge_sample` and
-:func:`~cdpr_drake.formulas.encoder_sample`.
+their formulas are :func:`cdpr_drake.model.formulas.strain_gauge_sample` and
+:func:`~cdpr_drake.model.formulas.encoder_sample`.
 
 * :class:`StrainGaugeSensor` -> :data:`StrainGauges`: per wire i, the gauge amplifier's
   first-order low-pass y of the tension t (-3 dB at ``bandwidth``), read as
@@ -22,13 +22,13 @@ their formulas are :func:`cdpr_drake.formulas.strain_gauge_sample` and
   and motor angle, exactly and continuously (the estimator samples them).
 * :class:`Accelerometer`, :class:`IdealAccelerometer` -> :data:`Accelerometers`: an inertial
   measurement unit fixed in the body at O', reading the specific force of O' and the angular
-  acceleration in body axes (:func:`cdpr_drake.formulas.accelerometer_reading`). The
+  acceleration in body axes (:func:`cdpr_drake.model.formulas.accelerometer_reading`). The
   realistic one is sampled through the same first-order low-pass, bias and noise as a gauge
-  (:func:`~cdpr_drake.formulas.strain_gauge_sample`, per axis, no gain error); the ideal one
+  (:func:`~cdpr_drake.model.formulas.strain_gauge_sample`, per axis, no gain error); the ideal one
   reads the true values continuously. What the estimator's ``acceleration: accelerometer``
   reads (docs/model.md §14).
 
-The six configs are registered for the ``sensor`` slot here (:mod:`cdpr_drake.blocks`); a
+The six configs are registered for the ``sensor`` slot here (:mod:`cdpr_drake.model.registry`); a
 scenario's ``balance.tension_sensor``, ``balance.encoder`` and ``balance.accelerometer`` name
 one each.
 """
@@ -44,9 +44,9 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import formulas
-from cdpr_drake.blocks import register_block
-from cdpr_drake.scalars import dtype_of, formula_for, vector_reader
+from cdpr_drake.model import formulas
+from cdpr_drake.model.registry import register_block
+from cdpr_drake.model.scalars import dtype_of, formula_for, vector_reader
 
 __all__ = ["StrainGaugeSensor", "IdealTensionSensor", "QuantizedEncoder", "IdealEncoder",
            "Accelerometer", "IdealAccelerometer", "StrainGauges", "StrainGauges_", "Encoders",
@@ -181,7 +181,7 @@ def first_order_pole(bandwidth: float, period: float) -> float:
 
 
 def accelerometer_constants(config: Accelerometer) -> np.ndarray:
-    """The (6, 4) per-axis constants of :func:`cdpr_drake.formulas.strain_gauge_sample` for an
+    """The (6, 4) per-axis constants of :func:`cdpr_drake.model.formulas.strain_gauge_sample` for an
     :class:`Accelerometer` (three linear axes, then three angular): filter pole, gain 1, bias
     (drawn as the config says), noise std."""
     _validate_accelerometer(config)
@@ -194,7 +194,7 @@ def accelerometer_constants(config: Accelerometer) -> np.ndarray:
 
 
 def gauge_constants(rig, config: StrainGaugeSensor) -> np.ndarray:
-    """The (m, 4) constants of :func:`cdpr_drake.formulas.strain_gauge_sample`: filter pole
+    """The (m, 4) constants of :func:`cdpr_drake.model.formulas.strain_gauge_sample`: filter pole
     a = exp(-2 pi f_c T) (0 without a filter), gain 1 + g_i, bias b_i [N], noise std [N], with
     g_i and b_i drawn as the config says."""
     _validate_gauges(config)
@@ -207,7 +207,7 @@ def gauge_constants(rig, config: StrainGaugeSensor) -> np.ndarray:
 
 
 def encoder_constants(rig, config: QuantizedEncoder) -> np.ndarray:
-    """The (m, 2) constants of :func:`cdpr_drake.formulas.encoder_sample`: count size
+    """The (m, 2) constants of :func:`cdpr_drake.model.formulas.encoder_sample`: count size
     2 pi / counts_per_turn [rad] (0 without quantisation) and bias [rad]."""
     _validate_encoders(config)
     m = rig.num_wires

@@ -10,7 +10,7 @@ At each sample it reads the desired motion, forms
   theta_ddot_d = -l_ddot_d / r (rigid-wire rates; the elastic correction is of
   relative size T/EA < 1.3 %),
 
-and solves the configured criterion with the :mod:`cdpr_drake.tension` library.
+and solves the configured criterion with the :mod:`cdpr_drake.model.tension` library.
 The result is held in discrete state, so ``desired_tension`` has no direct
 feedthrough and the block breaks no loop.
 
@@ -20,7 +20,7 @@ least-violating tensions clipped into [eta, phi]), "hold_previous", or "fail"
 
 With ``fault_aware`` the block reads the rig's ``wire_broken`` flags and, once a wire has
 been seen broken for ``fault_detection_delay`` seconds, distributes the tensions over the
-remaining wires (:class:`cdpr_drake.tension.fault_tolerant.FaultTolerantTensions`,
+remaining wires (:class:`cdpr_drake.model.tension.fault_tolerant.FaultTolerantTensions`,
 docs/model.md §13): the criterion with the full bounds where it can, else with a relaxed
 minimum tension (the largest any balancing distribution has), else "no distribution exists"
 (only then does ``infeasible_policy: fail`` stop the run). Samples below the full bounds
@@ -41,14 +41,14 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import numerics
-from cdpr_drake.blocks import BlockError, bind_config_field, build_block, config_union
-from cdpr_drake.dynamics import inertia_constants
-from cdpr_drake.scalars import float_values, value_of
+from cdpr_drake.model import numerics
+from cdpr_drake.model.registry import BlockError, bind_config_field, build_block, config_union
+from cdpr_drake.model.dynamics import inertia_constants
+from cdpr_drake.model.scalars import float_values, value_of
 from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
-from cdpr_drake.tension.criteria import StiffnessCriterion
-from cdpr_drake.tension.fault_tolerant import FaultTolerantTensions
-from cdpr_drake.tension.problem import tension_problem
+from cdpr_drake.model.tension.criteria import StiffnessCriterion
+from cdpr_drake.model.tension.fault_tolerant import FaultTolerantTensions
+from cdpr_drake.model.tension.problem import tension_problem
 
 __all__ = ["TensionOptimizer", "TensionOptimizer_", "TensionOptimizerConfig",
            "INFEASIBLE_POLICIES", "STATUS_FIELDS", "FAULT_STATUS_FIELDS",
@@ -65,7 +65,7 @@ class TensionOptimizerConfig:
     """The discrete tension block. ``period`` [s] (100 Hz in the paper).
 
     criterion: the tension criterion, a config registered for the ``criterion`` slot
-    (:mod:`cdpr_drake.tension.criteria`, or a user's).
+    (:mod:`cdpr_drake.model.tension.criteria`, or a user's).
     infeasible_policy: what a step with no feasible lambda does — "keep_nearest"
     (default: use the least-violating tensions, clipped to [t_min, t_max], and count
     the event), "hold_previous" (keep the last feasible tensions), or "fail" (stop
@@ -100,7 +100,7 @@ bind_config_field(TensionOptimizerConfig, "criterion", "criterion")
 
 def validate_tension_config(config: TensionOptimizerConfig) -> None:
     """The fault-awareness switch (ValueError naming the field); the numeric fields' ranges
-    are :mod:`cdpr_drake.bounds`'."""
+    are :mod:`cdpr_drake.model.bounds`'."""
     if not isinstance(config.fault_aware, bool):
         raise ValueError(f"fault_aware is {config.fault_aware!r}; give true or false")
 

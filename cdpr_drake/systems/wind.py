@@ -4,7 +4,7 @@ Three modes, chosen by the type of the configuration dataclass (all YAML-loadabl
 :func:`pydrake.common.yaml.yaml_load_typed`; this module must not use
 ``from __future__ import annotations``):
 
-* :class:`QuasiSteadyWind` (default; defined in :mod:`cdpr_drake.aero`, which documents the
+* :class:`QuasiSteadyWind` (default; defined in :mod:`cdpr_drake.model.aero`, which documents the
   geometry, signs and coefficients): the load from the air velocity relative to the moving model,
   so it depends on the ``aircraft_state`` input (direct feedthrough) and supplies aerodynamic
   damping. Optional seeded turbulence (:class:`Turbulence`).
@@ -16,7 +16,7 @@ Output ``aero_wrench`` (6) = [force (3) N; moment about O' (3) N m], world frame
 wrench J t. The system is a TemplateSystem (``WindLoad_[float]``, ``WindLoad_[AutoDiffXd]``;
 ``WindLoad`` is the float one) and converts with ``ToAutoDiffXd()`` in every mode.
 
-The three configs are registered for the ``wind`` slot here (:mod:`cdpr_drake.blocks`),
+The three configs are registered for the ``wind`` slot here (:mod:`cdpr_drake.model.registry`),
 QuasiSteadyWind first (the default).
 """
 
@@ -35,8 +35,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.primitives import RandomSource
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import formulas
-from cdpr_drake.aero import (
+from cdpr_drake.model import formulas
+from cdpr_drake.model.aero import (
     MIN_AIRSPEED,
     QuasiSteadyWind,
     Turbulence,
@@ -44,9 +44,9 @@ from cdpr_drake.aero import (
     compile_aero_model,
     formula_arrays,
 )
-from cdpr_drake.blocks import register_block
-from cdpr_drake.bounds import REPLAY_CSV_BOUNDS
-from cdpr_drake.scalars import Scratch, formula_for
+from cdpr_drake.model.registry import register_block
+from cdpr_drake.model.bounds import REPLAY_CSV_BOUNDS
+from cdpr_drake.model.scalars import Scratch, formula_for
 
 __all__ = [
     "QuasiSteadyWind",
@@ -90,7 +90,7 @@ class ReplayWind:
     the first and after the last row the end values are held. ``csv_path`` is tried as given
     (absolute, or relative to the working directory) and then relative to the package's ``data``
     directory; the default is the shipped example (the quasi-steady model along the paper's
-    trajectory, written by :func:`cdpr_drake.aero.generate_replay_example`).
+    trajectory, written by :func:`cdpr_drake.model.aero.generate_replay_example`).
     """
 
     csv_path: str = "wind_replay_example.csv"
@@ -291,7 +291,7 @@ def WindLoad_(T):
             return copy.deepcopy(self._config)
 
         def aero_model(self):
-            """The compiled :class:`cdpr_drake.aero.AeroModel` (quasi-steady mode), else None."""
+            """The compiled :class:`cdpr_drake.model.aero.AeroModel` (quasi-steady mode), else None."""
             return self._model
 
         def turbulence_enabled(self) -> bool:

@@ -1,6 +1,6 @@
 """Elastic wires between the drives and the aircraft (the paper's Eq. 13-16).
 
-Wire i (SI; geometry as in :mod:`cdpr_drake.kinematics`):
+Wire i (SI; geometry as in :mod:`cdpr_drake.model.kinematics`):
 
 * geometric length ``l_i = |B_i - p - R P_i|`` and rate ``l_dot = -J^T V``,
   ``V = [v_WO; w_WB]`` (world);
@@ -32,9 +32,9 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cdpr_drake import formulas
-from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.scalars import (
+from cdpr_drake.model import formulas
+from cdpr_drake.model.kinematics import wire_geometry
+from cdpr_drake.model.scalars import (
     Scratch, all_finite, dtype_of, float_values, formula_for, formula_inputs, value_of)
 from cdpr_drake.systems.aircraft import AIRCRAFT_STATE_SIZE
 
@@ -51,7 +51,7 @@ __all__ = [
 
 def wire_tension_law(lengths, length_rates, unstretched_lengths, unstretched_length_rates,
                      ea, damping):
-    """Tensions [N] of elastic wires that only pull (:func:`cdpr_drake.formulas.wire_tension`,
+    """Tensions [N] of elastic wires that only pull (:func:`cdpr_drake.model.formulas.wire_tension`,
     wire by wire): ``t = max(0, ea / l0 (l - l0) + damping (l_dot - l0_dot))`` where
     ``l > l0`` and ``t = 0`` where ``l <= l0`` (slack). Args are arrays of equal length:
     geometric lengths l [m], their rates [m/s], unstretched lengths l0 [m] (> 0), their rates
@@ -114,7 +114,7 @@ def reference_lengths(rig, unstretched_length_at_zero=None):
 
 
 def wire_constants(rig, unstretched_length_at_zero=None, damping=None) -> np.ndarray:
-    """The (m, 10) wire constants of :func:`cdpr_drake.formulas.wire_forces`: attachment P_i
+    """The (m, 10) wire constants of :func:`cdpr_drake.model.formulas.wire_forces`: attachment P_i
     (3), pulley B_i (3), EA, damping (default ``rig.damping``), r, l0_ref."""
     damping = rig.damping if damping is None else damping
     return np.ascontiguousarray(np.column_stack([
@@ -167,8 +167,8 @@ def ElasticWires_(T):
         (wire_length from ``aircraft_state`` only, the others from both
         inputs). A diagram closing the loop through AircraftPlant and
         DriveUnits has no algebraic loop because those have no feedthrough.
-        Each output evaluates its formula (:func:`cdpr_drake.formulas.wire_forces`,
-        :func:`~cdpr_drake.formulas.wire_lengths`) on the inputs it depends on: for float
+        Each output evaluates its formula (:func:`cdpr_drake.model.formulas.wire_forces`,
+        :func:`~cdpr_drake.model.formulas.wire_lengths`) on the inputs it depends on: for float
         that costs ~1 us, less than a shared cache entry's bookkeeping.
 
         Constructor: ``ElasticWires(rig, unstretched_length_at_zero=None,

@@ -12,7 +12,7 @@ from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.symbolic import Evaluate, Variable
 
 from cdpr_drake import load_rig
-from cdpr_drake.dynamics import gravity_wrench, inertial_wrench
+from cdpr_drake.model.dynamics import gravity_wrench, inertial_wrench
 from cdpr_drake.systems.aircraft import (
     AircraftPlant,
     aircraft_state_vector,

@@ -180,7 +180,7 @@ def test_bad_gains_raise(kp, kd, name):
 def test_outputs_are_identical_with_caching_disabled():
     import numpy as np
 
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.systems.controller import PdController, PdFeedforwardController
 
     rig = load_rig()
@@ -208,7 +208,7 @@ def test_default_gains_are_the_papers_for_eight_drives_and_required_otherwise(tm
     import numpy as np
     import pytest
 
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.systems.controller import PdFeedforwardController
 
     rig = load_rig()

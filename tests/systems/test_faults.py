@@ -7,9 +7,9 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd
 
 from cdpr_drake import load_rig
-from cdpr_drake.blocks import BlockError
-from cdpr_drake.scenario import ScenarioError, load_scenario, scenario_from_yaml, scenario_to_yaml
-from cdpr_drake.simulate import simulate
+from cdpr_drake.model.registry import BlockError
+from cdpr_drake.scenario.scenario import ScenarioError, load_scenario, scenario_from_yaml, scenario_to_yaml
+from cdpr_drake.sim.simulate import simulate
 from cdpr_drake.systems.aircraft import aircraft_state_vector
 from cdpr_drake.systems.drives import DriveUnits
 from cdpr_drake.systems.faults import (EncoderFault, EncoderFaultBlock, FaultSwitch,
@@ -248,7 +248,7 @@ def test_a_wire_break_run_shows_zero_tension_from_its_time_on_and_names_it(broke
 def test_the_broken_wire_drops_out_of_the_plant_wrench(broken_w3):
     """The logged wires' wrench equals J t of the other wires' logged tensions at the logged
     pose (J by numpy from the rig's pulleys and attachments)."""
-    from cdpr_drake.run_series import rotation_matrices
+    from cdpr_drake.model.run_series import rotation_matrices
 
     r = broken_w3
     k = np.flatnonzero(r.time > 0.4)[0]
@@ -351,12 +351,12 @@ _BALANCE = ["balance.enabled=true", "duration=0.1"]
 def test_a_fault_the_scenario_cannot_have_is_refused_at_load(overrides, message):
     """Refused by load_scenario, naming the fault, before any diagram is built; a scenario
     made in Python meets the same check in build_diagram."""
-    from cdpr_drake.diagram import build_diagram
-    from cdpr_drake.scenario import apply_overrides
+    from cdpr_drake.sim.diagram import build_diagram
+    from cdpr_drake.scenario.scenario import apply_overrides
 
     with pytest.raises(ScenarioError, match=message):
         load_scenario(overrides=overrides)
-    from cdpr_drake.scenario import Scenario
+    from cdpr_drake.scenario.scenario import Scenario
 
     unchecked = apply_overrides(Scenario(), overrides, consistency=False)
     with pytest.raises(ScenarioError, match=message):
@@ -411,7 +411,7 @@ def test_a_tension_sensor_bias_shifts_the_load_estimate_by_minus_b_times_its_col
         sensor_fault_runs):
     """W_aero = ... - J t (docs/model.md §14): a bias b on wire i moves the estimate by
     -b J_i, J_i = [u_i; (R a_i) x u_i] by numpy at the pose the estimator used."""
-    from cdpr_drake.run_series import rotation_matrices
+    from cdpr_drake.model.run_series import rotation_matrices
 
     plain, biased, _ = sensor_fault_runs
     t = biased.time
@@ -436,7 +436,7 @@ def test_simulate_cli_runs_a_tension_sensor_fault_with_the_balance(tmp_path, cap
     # The run completes; its verdict warns of the active fault, which does not fail a run.
     assert main(["simulate", "--set", "balance.enabled=true", "--set", "duration=0.05",
                  "--set", fault, "--output", str(tmp_path / "run"), "--quiet"]) == 0
-    from cdpr_drake.simulate import Results
+    from cdpr_drake.sim.results import Results
     r = Results.load(tmp_path / "run")
     assert np.all(r["measured_tension"][r.time > 0.02 + 1e-9, 1] == 0.0)
     import json

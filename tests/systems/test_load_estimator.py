@@ -1,5 +1,5 @@
 """AeroLoadEstimator: both pose sources against states built by hand, the stretch
-compensation and the pose sensitivity of docs/model.md §14 against cdpr_drake.stiffness's K_g,
+compensation and the pose sensitivity of docs/model.md §14 against cdpr_drake.model.stiffness's K_g,
 AutoDiffXd derivatives against finite differences, and the errors it names."""
 
 import numpy as np
@@ -8,12 +8,12 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.math import RollPitchYaw
 
 from cdpr_drake import distribute_tensions, load_rig
-from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.stiffness import geometric_stiffness
+from cdpr_drake.model.kinematics import wire_geometry
+from cdpr_drake.model.stiffness import geometric_stiffness
 from cdpr_drake.systems.load_estimator import (
     AeroLoadEstimator, AeroLoadEstimator_, DesiredPose, ForwardKinematicsPose)
 from cdpr_drake.systems.wires import home_wire_lengths
-from cdpr_drake.trajectory import PitchRamp
+from cdpr_drake.model.trajectory import PitchRamp
 
 RIG = load_rig()
 M = RIG.num_wires
@@ -202,7 +202,7 @@ def test_without_stretch_compensation_the_pose_is_off_by_about_a_millimetre_at_1
                                                    ("min_tension", 0.2, 0.4)])
 def test_a_1_mm_pose_error_moves_the_estimate_by_K_g_delta_X(criterion, low, high):
     """At fixed measured tensions, a desired pose off by dX moves the estimate by K_g dX
-    (cdpr_drake.stiffness.geometric_stiffness, the reels-locked stiffness's tension part) plus
+    (cdpr_drake.model.stiffness.geometric_stiffness, the reels-locked stiffness's tension part) plus
     the small change of the weight's moment: ~8-11 N per mm with the stiffness criterion's
     tensions, ~0.25-0.35 N per mm with minimum tension's (docs/model.md §14). The change's
     size lies between the extreme eigenvalues of K_g's translational block (times 1 mm)."""

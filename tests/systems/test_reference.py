@@ -11,7 +11,7 @@ from cdpr_drake.systems.aircraft import aircraft_state_vector
 from cdpr_drake.systems.reference import (
     MOTION_SIZE, DesiredTrajectorySource, JointSpaceReference, unpack_motion)
 from cdpr_drake.systems.wires import ElasticWires, reel_angles_for, unstretched_lengths_for
-from cdpr_drake.trajectory import CallablePose, PitchRamp
+from cdpr_drake.model.trajectory import CallablePose, PitchRamp
 
 RIG = load_rig()
 M = RIG.num_wires
@@ -215,9 +215,9 @@ def test_sampled_reference_holds_a_taylor_polynomial_of_the_continuous_one():
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.systems.reference import DesiredTrajectorySource, JointSpaceReference
-    from cdpr_drake.trajectory import PiecewisePolynomialPose
+    from cdpr_drake.model.trajectory import PiecewisePolynomialPose
 
     rig = load_rig()
     home = rig.home_position
@@ -253,7 +253,7 @@ def test_sampled_reference_holds_a_taylor_polynomial_of_the_continuous_one():
         worst_step = max(worst_step, np.max(np.abs(a[m:2 * m] - b[m:2 * m])))
     # Taylor bound: |theta error| <= max|d3l/dt3| tau^3 / 6 / r with tau <= 10 ms, the third
     # derivative taken by finite differences of the continuous block's lengths.
-    from cdpr_drake.kinematics import wire_geometry
+    from cdpr_drake.model.kinematics import wire_geometry
 
     h = 1e-3
     ts = np.arange(0.0, 1.0, h)

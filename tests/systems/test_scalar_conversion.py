@@ -10,12 +10,12 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.symbolic import Evaluate, Expression, Variable
 
 import cdpr_drake as cd
-from cdpr_drake.scenario import TensionOptimizerConfig
+from cdpr_drake.scenario.scenario import TensionOptimizerConfig
 from cdpr_drake.systems.controller import PdController_, PdFeedforwardController_
 from cdpr_drake.systems.reference import (
     DesiredTrajectorySource_, JointSpaceReference_, MOTION_SIZE)
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer_
-from cdpr_drake.trajectory import PitchRamp
+from cdpr_drake.model.trajectory import PitchRamp
 
 RIG = cd.load_rig()
 M = RIG.num_wires

@@ -13,7 +13,7 @@ from cdpr_drake import load_rig
 from cdpr_drake.systems.sensors import (
     Accelerometer, IdealAccelerometer, Encoders, IdealEncoder, IdealTensionSensor,
     QuantizedEncoder, StrainGaugeSensor, StrainGauges, gauge_constants)
-from cdpr_drake.blocks import build_block
+from cdpr_drake.model.registry import build_block
 
 RIG = load_rig()
 M = RIG.num_wires

@@ -11,15 +11,15 @@ from pydrake.systems.framework import DiagramBuilder
 from scipy.optimize import minimize
 
 from cdpr_drake import load_rig
-from cdpr_drake.dynamics import feedforward_external_wrench
-from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.scenario import (
+from cdpr_drake.model.dynamics import feedforward_external_wrench
+from cdpr_drake.model.kinematics import wire_geometry
+from cdpr_drake.scenario.scenario import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion,
     TensionOptimizerConfig)
 from cdpr_drake.systems.reference import DesiredTrajectorySource, unpack_motion
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
-from cdpr_drake.tension import distribute_tensions, make_tension_solver
-from cdpr_drake.trajectory import PiecewisePolynomialPose, PitchRamp
+from cdpr_drake.model.tension import distribute_tensions, make_tension_solver
+from cdpr_drake.model.trajectory import PiecewisePolynomialPose, PitchRamp
 
 RIG = load_rig()
 
@@ -405,10 +405,10 @@ def test_state_update_is_identical_with_caching_disabled():
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
 
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.systems.reference import DesiredTrajectorySource
     from cdpr_drake.systems.tension_optimizer import TensionOptimizer
-    from cdpr_drake.trajectory import PitchRamp
+    from cdpr_drake.model.trajectory import PitchRamp
 
     rig = load_rig()
     runs = []

@@ -9,7 +9,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from cdpr_drake.aero import REPLAY_EXAMPLE_PATH
+from cdpr_drake.model.aero import REPLAY_EXAMPLE_PATH
 from cdpr_drake.systems.wind import (
     ConstantWind,
     QuasiSteadyWind,
@@ -273,7 +273,7 @@ def test_gust_acts_like_relative_air_velocity():
 
 
 def test_wind_load_takes_the_rig_like_the_other_blocks():
-    from cdpr_drake.rig import load_rig
+    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.systems.wind import ConstantWind, WindLoad
 
     rig = load_rig()
@@ -291,7 +291,7 @@ def test_wind_load_takes_the_rig_like_the_other_blocks():
                                                  ("time", 1e300, "s")])
 def test_a_replay_csv_with_a_non_physical_value_is_refused_at_load(tmp_path, column, value,
                                                                    unit):
-    from cdpr_drake.scenario import ScenarioError, load_scenario
+    from cdpr_drake.scenario.scenario import ScenarioError, load_scenario
 
     good = ["time", "fx", "fy", "fz", "mx", "my", "mz"]
     row = [0.5, -1.0, 0.0, 8.0, 0.0, 0.1, 0.0]

@@ -1,6 +1,6 @@
 """ElasticWires: feedthrough per port pair, tensions and wrench by hand and
 against the kinematics module, damping, caching, AutoDiff, and the
-reels-locked stiffness of cdpr_drake.stiffness as minus the finite difference
+reels-locked stiffness of cdpr_drake.model.stiffness as minus the finite difference
 of the block's wrench."""
 
 import numpy as np
@@ -8,8 +8,8 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
 
 from cdpr_drake import load_rig
-from cdpr_drake.kinematics import wire_geometry
-from cdpr_drake.stiffness import stiffness_matrix
+from cdpr_drake.model.kinematics import wire_geometry
+from cdpr_drake.model.stiffness import stiffness_matrix
 from cdpr_drake.systems.aircraft import aircraft_state_vector
 from cdpr_drake.systems.wires import (
     ElasticWires,

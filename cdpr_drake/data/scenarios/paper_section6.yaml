@@ -1,6 +1,6 @@
 # The paper's Section 6 experiment (Liu, Qiu & Duan 2011): home position, pitch ramp
 # beta_d = pi/30 - (pi/45) t for 4 s, 30 m/s wind, the paper's gains and weights.
-# Tags (!Name) choose the block for each Union field; see cdpr_drake/scenario.py.
+# Tags (!Name) choose the block for each Union field; see cdpr_drake/scenario/scenario.py.
 name: paper_section6_stiffness
 rig: ""                       # "" = the seed rig shipped with the package
 duration: 4.0

@@ -1,0 +1,170 @@
+"""The scalar-type plumbing between the blocks and :mod:`cdpr_drake.model.formulas`.
+
+A formula is one plain Python function. :func:`formula_for` gives a block the version for its
+scalar type: numba's compilation for ``float`` (built once per formula, cached on disk), the
+function itself for ``AutoDiffXd`` and ``Expression``. :func:`dtype_of` is the dtype of the output
+arrays a formula writes into (float64, or object for the other scalar types), and
+:func:`vector_reader` reads a state vector. Every choice by scalar type lives here, so the blocks
+have none.
+
+numba keeps its compilations in a cache directory (``NUMBA_CACHE_DIR``, else the package's
+``__pycache__``, else the user's cache folder). When none of them is writable (a read-only
+install and HOME), numba refuses to define a cached function at all; this module makes it compile
+in memory instead, for this process only, and says so once on stderr. The fallback is installed
+when this module is imported, which the package does first.
+"""
+
+import os
+import sys
+import threading
+
+import numpy as np
+from numba import njit
+from numba.core import caching as _numba_caching
+from numba.core import dispatcher as _numba_dispatcher
+
+__all__ = ["compiled", "formula_for", "Scratch", "vector_reader", "formula_inputs",
+           "formula_for_dtype", "dtype_of", "cache_missing", "COMPILE_NOTICE",
+           "all_finite", "value_of", "float_values"]
+
+_COMPILED = {}
+
+#: The one line on stderr before the first compilation of the formulas in a process.
+COMPILE_NOTICE = "compiling the model formulas, once, ~10 s"
+_notice = {"shown": False}
+
+
+def cache_missing(dispatcher) -> bool:
+    """True when numba's disk cache has no index for ``dispatcher``'s function, or an index
+    older than the function's source file: its first call will compile (seconds) rather than
+    load. One stat per file; False when the dispatcher keeps no disk cache."""
+    try:
+        index = dispatcher._cache._cache_file._index_path
+        source = dispatcher.py_func.__code__.co_filename
+    except AttributeError:  # no disk cache, or a numba that keeps it elsewhere: say nothing
+        return False
+    try:
+        return os.path.getmtime(index) < os.path.getmtime(source)
+    except OSError:
+        return True
+
+#: The line printed (once) when numba has no writable cache directory.
+CACHE_FALLBACK_WARNING = ("cdpr_drake: warning: numba has no writable cache directory "
+                          "(NUMBA_CACHE_DIR, the package's __pycache__, the user's cache folder); "
+                          "compiling in memory for this process (every start compiles again; set "
+                          "NUMBA_CACHE_DIR to a writable folder to keep the compilations)")
+
+
+def _install_cache_fallback():
+    """Make ``njit(cache=True)`` compile in memory when numba finds no cache locator."""
+    enable_caching = _numba_dispatcher.Dispatcher.enable_caching
+    if getattr(enable_caching, "_cdpr_fallback", False):
+        return
+    warned = []
+
+    def enable_caching_or_memory(self):
+        try:
+            enable_caching(self)
+        except RuntimeError as e:
+            if "no locator available" not in str(e):
+                raise
+            self._cache = _numba_caching.NullCache()
+            if not warned:
+                warned.append(True)
+                print(CACHE_FALLBACK_WARNING, file=sys.stderr)
+
+    enable_caching_or_memory._cdpr_fallback = True
+    _numba_dispatcher.Dispatcher.enable_caching = enable_caching_or_memory
+
+
+_install_cache_fallback()
+
+
+def compiled(formula):
+    """The numba compilation of ``formula``, a function of :mod:`cdpr_drake.model.formulas`
+    (``njit(cache=True, error_model="numpy")``: a division by zero gives inf or NaN as in
+    numpy, never an exception).
+
+    When the disk cache of a formula is missing (:func:`cache_missing`: the first run on a
+    machine, or after formulas.py changed), :data:`COMPILE_NOTICE` goes to stderr once per
+    process, before the compilation starts."""
+    try:
+        return _COMPILED[formula]
+    except KeyError:
+        pass
+    if getattr(formula, "__module__", None) != "cdpr_drake.model.formulas":
+        # numba's disk cache sees edits to a compiled function's own file only: everything
+        # compiled together must live in formulas.py (see its module docstring).
+        raise TypeError(f"scalars.compiled compiles the functions of cdpr_drake.model.formulas; "
+                        f"{formula!r} is from {getattr(formula, '__module__', None)!r}")
+    return _compile(formula)
+
+
+def _compile(function):
+    _COMPILED[function] = dispatcher = njit(cache=True, error_model="numpy")(function)
+    if not _notice["shown"] and cache_missing(dispatcher):
+        _notice["shown"] = True
+        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+    return dispatcher
+
+
+def formula_for(T, formula):
+    """``formula`` for the scalar type T: compiled for float, as written for the others."""
+    return compiled(formula) if T is float else formula
+
+
+class Scratch(threading.local):
+    """Output arrays a block's formula writes into, one set per thread (``.arrays``): allocated
+    once, not at every evaluation, and safe when one System is evaluated from several threads
+    with different contexts. The caller copies a buffer out (SetFromVector) before it returns."""
+
+    def __init__(self, T, *shapes):
+        dtype = dtype_of(T)
+        self.arrays = tuple(np.empty(shape, dtype) for shape in shapes)
+
+
+def vector_reader(T):
+    """A function BasicVector_[T] -> its values as a numpy array: in place for float (no copy),
+    copied for the other scalar types (pydrake cannot reference an object array)."""
+    from pydrake.systems.framework import BasicVector_
+
+    return BasicVector_[T].get_value if T is float else BasicVector_[T].CopyToVector
+
+
+def formula_inputs(*arrays):
+    """``(dtype, arrays)`` for a formula called on arrays rather than by a block: float64 arrays
+    when no entry is an AutoDiffXd or an Expression (lists, integers and float32 are promoted),
+    else object arrays (their float entries are fine for the uncompiled formula)."""
+    arrays = [np.asarray(a) for a in arrays]
+    if any(a.dtype == object for a in arrays):
+        return object, [a.astype(object, copy=False) for a in arrays]
+    return np.float64, [np.asarray(a, dtype=np.float64) for a in arrays]
+
+
+def formula_for_dtype(formula, dtype):
+    """``formula`` compiled for float64 arrays, as written for object arrays."""
+    return compiled(formula) if dtype is np.float64 else formula
+
+
+def dtype_of(T):
+    """The numpy dtype of a formula's output arrays for scalar type T (blocks allocate with
+    ``np.empty(shape, dtype_of(T))``): float64, or object for AutoDiffXd and Expression."""
+    return np.float64 if T is float else object
+
+
+def all_finite(values) -> bool:
+    """True when every entry of ``values`` (float or AutoDiffXd) is finite."""
+    return all(bool(v - v == 0.0) for v in values)
+
+
+def value_of(x) -> float:
+    """The float value of a float or AutoDiffXd scalar."""
+    return float(x.value()) if hasattr(x, "value") else float(x)
+
+
+def float_values(values) -> np.ndarray:
+    """``values`` as a float64 array: the values of AutoDiffXd entries (no copy for float64)."""
+    a = np.asarray(values)
+    if a.dtype == np.float64:
+        return a
+    return np.array([value_of(v) for v in a.ravel()], dtype=np.float64).reshape(a.shape)
