@@ -18,6 +18,7 @@ run: $(STAMP)
 	$(BIN)/cdpr-drake run --output $(RESULTS)
 
 test: $(STAMP)
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
