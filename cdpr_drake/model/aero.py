@@ -87,6 +87,7 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from cdpr_drake.model import formulas
+from cdpr_drake.model.checks import finite_number
 from cdpr_drake.model.scalars import formula_for_dtype, formula_inputs
 
 __all__ = [
@@ -234,18 +235,9 @@ class AeroModel:
         return formulas.interpolate_coefficients(alpha, alphas, table)
 
 
-def _finite(name, value, positive=False, nonnegative=False):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise WindConfigError(f"{name} = {value!r} is not a number; give a float in SI units")
-    if not math.isfinite(v):
-        raise WindConfigError(f"{name} = {value!r} is not finite; give a finite value")
-    if positive and v <= 0.0:
-        raise WindConfigError(f"{name} = {v} must be > 0")
-    if nonnegative and v < 0.0:
-        raise WindConfigError(f"{name} = {v} must be >= 0")
-    return v
+def _number(name, value, positive=False, nonnegative=False):
+    return finite_number(value, name, "(SI units)", positive=positive, nonnegative=nonnegative,
+                         error=WindConfigError)
 
 
 def _vec3(name, value):
@@ -303,22 +295,22 @@ def coefficient_tables(config: QuasiSteadyWind):
                 f"follows {arrays[0][k]}")
         return tuple(arrays)
 
-    span = _finite("span", config.span, positive=True)
-    area = _finite("area", config.area, positive=True)
+    span = _number("span", config.span, positive=True)
+    area = _number("area", config.area, positive=True)
     ar = span * span / area
-    a = finite_wing_lift_slope(ar) if config.lift_slope is None else _finite(
+    a = finite_wing_lift_slope(ar) if config.lift_slope is None else _number(
         "lift_slope", config.lift_slope, positive=True)
-    a0 = _finite("zero_lift_alpha", config.zero_lift_alpha)
-    a_s = _finite("stall_alpha", config.stall_alpha)
+    a0 = _number("zero_lift_alpha", config.zero_lift_alpha)
+    a_s = _number("stall_alpha", config.stall_alpha)
     if not (a0 < a_s < 0.5 * math.pi):
         raise WindConfigError(f"stall_alpha = {a_s} rad must lie between zero_lift_alpha = {a0} "
                               f"and pi/2")
-    m = _finite("stall_sharpness", config.stall_sharpness, positive=True)
-    cd0 = _finite("cd0", config.cd0, nonnegative=True)
-    e = _finite("oswald_efficiency", config.oswald_efficiency, positive=True)
-    cd90 = _finite("cd90", config.cd90, nonnegative=True)
-    cm0 = _finite("cm0", config.cm0)
-    x_cp = _finite("stall_cp_offset", config.stall_cp_offset)
+    m = _number("stall_sharpness", config.stall_sharpness, positive=True)
+    cd0 = _number("cd0", config.cd0, nonnegative=True)
+    e = _number("oswald_efficiency", config.oswald_efficiency, positive=True)
+    cd90 = _number("cd90", config.cd90, nonnegative=True)
+    cm0 = _number("cm0", config.cm0)
+    x_cp = _number("stall_cp_offset", config.stall_cp_offset)
 
     deg = np.concatenate([np.arange(-180.0, -30.0, 5.0), np.arange(-30.0, 30.0, 0.5),
                           np.arange(30.0, 180.0 + 1e-9, 5.0)])
@@ -337,7 +329,7 @@ def compile_aero_model(config: QuasiSteadyWind) -> AeroModel:
     """Validate ``config`` and precompute its tables into an :class:`AeroModel`."""
     if not isinstance(config, QuasiSteadyWind):
         raise WindConfigError(f"expected a QuasiSteadyWind, got {type(config).__name__}")
-    speed = _finite("airspeed", config.airspeed, nonnegative=True)
+    speed = _number("airspeed", config.airspeed, nonnegative=True)
     d = np.array(_vec3("flow_direction", config.flow_direction))
     n = float(np.linalg.norm(d))
     if n == 0.0:
@@ -347,21 +339,21 @@ def compile_aero_model(config: QuasiSteadyWind) -> AeroModel:
     return AeroModel(
         free_stream=tuple(float(v) for v in speed * d / n),
         airspeed=speed,
-        air_density=_finite("air_density", config.air_density, positive=True),
-        area=_finite("area", config.area, positive=True),
-        chord=_finite("chord", config.chord, positive=True),
-        span=_finite("span", config.span, positive=True),
+        air_density=_number("air_density", config.air_density, positive=True),
+        area=_number("area", config.area, positive=True),
+        chord=_number("chord", config.chord, positive=True),
+        span=_number("span", config.span, positive=True),
         reference_point=_vec3("reference_point", config.reference_point),
         alpha=tuple(float(v) for v in alpha),
         cl=tuple(float(v) for v in cl),
         cd=tuple(float(v) for v in cd),
         cm=tuple(float(v) for v in cm),
-        cy_beta=_finite("cy_beta", config.cy_beta),
-        cl_beta=_finite("cl_beta", config.cl_beta),
-        cn_beta=_finite("cn_beta", config.cn_beta),
-        cm_q=_finite("cm_q", config.cm_q),
-        cl_p=_finite("cl_p", config.cl_p),
-        cn_r=_finite("cn_r", config.cn_r),
+        cy_beta=_number("cy_beta", config.cy_beta),
+        cl_beta=_number("cl_beta", config.cl_beta),
+        cn_beta=_number("cn_beta", config.cn_beta),
+        cm_q=_number("cm_q", config.cm_q),
+        cl_p=_number("cl_p", config.cl_p),
+        cn_r=_number("cn_r", config.cn_r),
     )
 
 

@@ -21,6 +21,8 @@ import numpy as np
 from pydrake.math import RollPitchYaw
 from pydrake.trajectories import PiecewisePolynomial
 
+from cdpr_drake.model.checks import finite_array, finite_number
+
 __all__ = ["PoseSample", "PitchRamp", "PiecewisePolynomialPose", "CallablePose",
            "rpy_motion_to_spatial"]
 
@@ -59,11 +61,11 @@ class PitchRamp:
     """beta(t) = beta_start + beta_rate * t at fixed position (the paper: pi/30, -pi/45 rad/s)."""
 
     def __init__(self, position, beta_start=np.pi / 30, beta_rate=-np.pi / 45):
-        self.position = _finite_array(position, "PitchRamp position", "3 coordinates [m]")
+        self.position = finite_array(position, "PitchRamp position", "3 coordinates [m]")
         if self.position.shape != (3,):
             raise ValueError(f"PitchRamp position {position!r}: give 3 coordinates [m]")
-        self.beta_start = _finite_scalar(beta_start, "PitchRamp beta_start", "[rad]")
-        self.beta_rate = _finite_scalar(beta_rate, "PitchRamp beta_rate", "[rad/s]")
+        self.beta_start = finite_number(beta_start, "PitchRamp beta_start", "[rad]")
+        self.beta_rate = finite_number(beta_rate, "PitchRamp beta_rate", "[rad/s]")
 
     def __call__(self, t) -> PoseSample:
         beta = self.beta_start + self.beta_rate * t
@@ -98,9 +100,9 @@ class PiecewisePolynomialPose:
     """
 
     def __init__(self, times, positions, rpy):
-        times = _finite_array(times, "trajectory times", "strictly increasing times [s]")
-        positions = _finite_array(positions, "trajectory positions", "rows of 3 coordinates [m]")
-        rpy = _finite_array(rpy, "trajectory rpy", "rows of roll, pitch, yaw [rad]")
+        times = finite_array(times, "trajectory times", "strictly increasing times [s]")
+        positions = finite_array(positions, "trajectory positions", "rows of 3 coordinates [m]")
+        rpy = finite_array(rpy, "trajectory rpy", "rows of roll, pitch, yaw [rad]")
         k = times.shape[0] if times.ndim == 1 else 0
         if k < 2 or np.any(np.diff(times) <= 0):
             raise ValueError(f"trajectory times {times.tolist()} must be >= 2 strictly increasing values")
@@ -139,7 +141,7 @@ class CallablePose:
             raise ValueError(f"CallablePose f is {f!r}; give a function t -> (position (3,), "
                              f"rpy (3,))")
         self._f = f
-        self._h = _finite_scalar(h, "CallablePose h", "[s]")
+        self._h = finite_number(h, "CallablePose h", "[s]")
         if not self._h > 0:
             raise ValueError(f"CallablePose h is {h!r}; give a positive difference step [s] "
                              f"(default 1e-4)")
@@ -165,23 +167,3 @@ class CallablePose:
         w, alpha = rpy_motion_to_spatial(r0, rd, rdd)
         R = RollPitchYaw(r0).ToRotationMatrix().matrix()
         return PoseSample(p0, R, np.concatenate([v, w]), np.concatenate([a, alpha]), r0)
-
-
-def _finite_array(value, name, what):
-    try:
-        arr = np.asarray(value, float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} is {value!r}; give {what}") from None
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} has non-finite entries {arr.tolist()}; give {what}")
-    return arr
-
-
-def _finite_scalar(value, name, unit):
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} is {value!r}; give a number {unit}") from None
-    if not np.isfinite(x):
-        raise ValueError(f"{name} is {value!r}; give a finite number {unit}")
-    return x

@@ -35,7 +35,6 @@ a TensionSensorFault has the balance, the time falls within the run) by
 again when the diagram is built.
 """
 
-import math
 import sys
 from dataclasses import dataclass
 
@@ -45,6 +44,7 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cdpr_drake.model.checks import is_finite_number
 from cdpr_drake.model.registry import register_block
 from cdpr_drake.model.scalars import value_of
 
@@ -369,12 +369,8 @@ TensionSensorFaultBlock = TensionSensorFaultBlock_[None]
 
 # ---- the fault slot ------------------------------------------------------------------------
 
-def _finite(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
 def _validate_common(config, target) -> None:
-    if not (_finite(config.time) and config.time >= 0):
+    if not (is_finite_number(config.time) and config.time >= 0):
         raise ValueError(f"time is {config.time!r}; give the time the fault starts, >= 0 [s]")
     name = getattr(config, target)
     if not (isinstance(name, str) and name):
@@ -394,11 +390,11 @@ def _validate_motor_failure(config: MotorFailure) -> None:
 
 def _validate_encoder_fault(config: EncoderFault) -> None:
     _validate_common(config, "drive")
-    if not _finite(config.bias):
+    if not is_finite_number(config.bias):
         raise ValueError(f"bias is {config.bias!r}; give a finite angle [rad]")
-    if not (_finite(config.noise) and config.noise >= 0):
+    if not (is_finite_number(config.noise) and config.noise >= 0):
         raise ValueError(f"noise is {config.noise!r}; give a standard deviation >= 0 [rad]")
-    if not (_finite(config.noise_period) and config.noise_period > 0):
+    if not (is_finite_number(config.noise_period) and config.noise_period > 0):
         raise ValueError(f"noise_period is {config.noise_period!r}; give a positive sampling "
                          f"period [s]")
 
@@ -410,11 +406,11 @@ def _validate_tension_sensor_fault(config: TensionSensorFault) -> None:
                          f"{list(TENSION_SENSOR_FAULT_MODES)} (offset: reading + bias + drift "
                          f"+ noise; stuck: the last reading held; dead: 0 N)")
     for name, unit in (("bias", "N"), ("drift", "N/s")):
-        if not _finite(getattr(config, name)):
+        if not is_finite_number(getattr(config, name)):
             raise ValueError(f"{name} is {getattr(config, name)!r}; give a finite value [{unit}]")
-    if not (_finite(config.noise) and config.noise >= 0):
+    if not (is_finite_number(config.noise) and config.noise >= 0):
         raise ValueError(f"noise is {config.noise!r}; give a standard deviation >= 0 [N]")
-    if not (_finite(config.noise_period) and config.noise_period > 0):
+    if not (is_finite_number(config.noise_period) and config.noise_period > 0):
         raise ValueError(f"noise_period is {config.noise_period!r}; give a positive sampling "
                          f"period [s]")
     if config.mode == "stuck" and config.time <= 0:

@@ -40,7 +40,6 @@ derivative). The two configs are registered for the ``estimator`` slot here.
 """
 
 import copy
-import math
 import sys
 from dataclasses import dataclass
 
@@ -50,6 +49,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake.model import formulas
+from cdpr_drake.model.checks import is_finite_number
 from cdpr_drake.model.registry import register_block
 from cdpr_drake.model.dynamics import inertia_constants
 from cdpr_drake.model.scalars import dtype_of, formula_for, value_of, vector_reader
@@ -90,8 +90,7 @@ class ForwardKinematicsPose:
 
 
 def _positive(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and \
-        math.isfinite(value) and value > 0
+    return is_finite_number(value) and value > 0
 
 
 def _validate_desired(config: DesiredPose) -> None:

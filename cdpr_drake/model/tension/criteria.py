@@ -8,12 +8,12 @@ rules; the tension block only calls ``solve`` on whatever solver the registry bu
 knows no criterion by name. StiffnessCriterion is the default (registered first).
 """
 
-import math
 from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
 
+from cdpr_drake.model.checks import is_finite_number
 from cdpr_drake.model.registry import contract_error, register_block, set_slot_adapter
 from cdpr_drake.model.tension.common import NORMALIZATIONS, TensionSolver
 from cdpr_drake.model.tension.min_tension import MinTensionQp
@@ -63,26 +63,22 @@ class PolygonCriterion:
     normalization: str = "elastic"
 
 
-def _finite(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
 def _validate_stiffness_options(config) -> None:
     if config.normalization not in NORMALIZATIONS:
         raise ValueError(f"normalization is {config.normalization!r}; use one of "
                          f"{list(NORMALIZATIONS)}")
-    if len(config.weights) != 3 or not all(_finite(w) and w >= 0 for w in config.weights):
+    if len(config.weights) != 3 or not all(is_finite_number(w) and w >= 0 for w in config.weights):
         raise ValueError(f"weights is {config.weights}; give 3 numbers >= 0 (g1 for K_XX, g2 "
                          f"for K_ZZ, g3 for K_beta_beta)")
     for name in ("max_tension_step", "epsilon"):
         value = getattr(config, name, None)
-        if value is not None and not (_finite(value) and value > 0):
+        if value is not None and not (is_finite_number(value) and value > 0):
             raise ValueError(f"{name} is {value}; give a positive tension step [N] or null")
 
 
 def _validate_min_tension(config: MinTensionCriterion) -> None:
     if config.weights is not None and not (
-            config.weights and all(_finite(w) and w > 0 for w in config.weights)):
+            config.weights and all(is_finite_number(w) and w > 0 for w in config.weights)):
         raise ValueError(f"weights is {config.weights}; give positive weights (one per wire, "
                          f"diag(W)) or null for the identity")
 
