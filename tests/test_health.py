@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from cdpr_drake.scenario.health_limits import HealthLimits
-from cdpr_drake.sim.health import HealthReport, assess, attitude_errors, read_health, write_health
+from cdpr_drake.model.run_series import attitude_errors
+from cdpr_drake.sim.health import HealthReport, assess, read_health, write_health
 from cdpr_drake.model.rig import load_rig
 from cdpr_drake.scenario.scenario import ScenarioError, load_scenario, scenario_to_yaml
 from cdpr_drake.sim.results import Results, signal_columns

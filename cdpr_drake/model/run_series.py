@@ -10,7 +10,8 @@ import numpy as np
 
 from cdpr_drake.model import formulas
 
-__all__ = ["rotation_matrices", "tracking_errors", "stiffness_series"]
+__all__ = ["rotation_matrices", "rotation_angles", "attitude_errors", "tracking_errors",
+           "stiffness_series"]
 
 
 def rotation_matrices(quaternions) -> np.ndarray:
@@ -20,6 +21,24 @@ def rotation_matrices(quaternions) -> np.ndarray:
     R = np.empty((len(q), 3, 3))
     formulas.rotations_of_quaternions(q, R)
     return R
+
+
+def rotation_angles(Ra, Rb) -> np.ndarray:
+    """(n,) angles [rad, 0..pi] of the relative rotations Ra Rb^T, (n, 3, 3) each (the angle of
+    Rb^T Ra is the same). atan2(|a|, (tr D - 1) / 2) with a the axial vector of D = Ra Rb^T
+    (sin and cos of the angle): accurate to rounding at every angle, where arccos of the
+    cosine loses half the digits near 0 and pi."""
+    D = np.asarray(Ra, float) @ np.transpose(np.asarray(Rb, float), (0, 2, 1))
+    s = 0.5 * np.stack([D[:, 2, 1] - D[:, 1, 2], D[:, 0, 2] - D[:, 2, 0],
+                        D[:, 1, 0] - D[:, 0, 1]], axis=1)
+    return np.arctan2(np.linalg.norm(s, axis=1), 0.5 * (np.trace(D, axis1=1, axis2=2) - 1.0))
+
+
+def attitude_errors(q, q_desired) -> np.ndarray:
+    """(n,) angle [rad] of the rotation from the desired attitude to the actual one, from
+    (n, 4) quaternions [w, x, y, z] each (normalised here; either sign):
+    :func:`rotation_angles` of their rotation matrices."""
+    return rotation_angles(rotation_matrices(q), rotation_matrices(q_desired))
 
 
 def tracking_errors(results) -> dict:

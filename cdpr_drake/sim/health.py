@@ -52,6 +52,7 @@ from typing import Optional
 
 import numpy as np
 
+from cdpr_drake.model.run_series import attitude_errors
 from cdpr_drake.scenario.health_limits import HealthLimits
 
 __all__ = ["HealthLimits", "HealthCheck", "HealthReport", "LEVELS", "assess", "write_health",
@@ -365,16 +366,6 @@ def _tracking_checks(results, limits, w) -> list:
     else:
         out.append(_not_checked("attitude_error", "desired_motion"))
     return out
-
-
-def attitude_errors(q, q_desired) -> np.ndarray:
-    """(n,) angle [rad] of the rotation from the desired attitude to the actual one, from
-    quaternions (w, x, y, z) (normalised here): 2 acos |<q, q_d>|."""
-    q = np.asarray(q, float)
-    qd = np.asarray(q_desired, float)
-    dot = np.abs(np.sum(q * qd, axis=1)) / (np.linalg.norm(q, axis=1)
-                                           * np.linalg.norm(qd, axis=1))
-    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
 
 
 def _bound_check(name, error, bound, unit, time, w, limits, what) -> HealthCheck:

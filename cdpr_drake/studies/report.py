@@ -38,7 +38,7 @@ from cdpr_drake.view import plots
 from cdpr_drake.view.plots import FIGURE_DPI, FIGURE_SIZE  # noqa: F401 (re-exported)
 from cdpr_drake.sim.run_folder import atomic_write
 from cdpr_drake.model.run_series import (  # noqa: F401 (re-exported)
-    rotation_matrices, stiffness_series, tracking_errors)
+    attitude_errors, rotation_matrices, stiffness_series, tracking_errors)
 
 __all__ = [
     "PAPER_VALUES", "PAPER_IMPROVEMENT_PERCENT", "CRITERION_LABELS", "METRIC_KEYS",
@@ -707,14 +707,6 @@ def _balance_window(time, settle_time):
     return window
 
 
-def _rotation_angles(Ra, Rb):
-    """Angles [rad] of Ra Rb^T, (n, 3, 3) each: atan2(|sin|, cos), accurate near zero."""
-    D = Ra @ np.transpose(Rb, (0, 2, 1))
-    s = 0.5 * np.stack([D[:, 2, 1] - D[:, 1, 2], D[:, 0, 2] - D[:, 2, 0],
-                        D[:, 1, 0] - D[:, 0, 1]], axis=1)
-    return np.arctan2(np.linalg.norm(s, axis=1), 0.5 * (np.trace(D, axis1=1, axis2=2) - 1.0))
-
-
 def balance_errors(results, time, wrench, motion, settle_time) -> dict:
     """Errors of one estimate ``wrench`` (n, 6), with the ``motion`` (n, 19) it used, held
     at the sample times ``time`` (the first n of ``results``), against the run's true
@@ -727,8 +719,7 @@ def balance_errors(results, time, wrench, motion, settle_time) -> dict:
     state = results["aircraft_state"][:n][window]
     motion = np.asarray(motion)[window]
     position = np.linalg.norm(motion[:, :3] - state[:, :3], axis=1)
-    rotation = _rotation_angles(rotation_matrices(motion[:, 3:7]),
-                                rotation_matrices(state[:, 3:7]))
+    rotation = attitude_errors(motion[:, 3:7], state[:, 3:7])
     return {"force_err_rms": _rms(force), "force_err_max": float(force.max()),
             "moment_err_rms": _rms(moment), "moment_err_max": float(moment.max()),
             "force_err_max_per_axis": np.abs(e[:, :3]).max(0).tolist(),

@@ -35,7 +35,8 @@ import numpy as np
 
 from cdpr_drake.view import plots
 from cdpr_drake.studies import report
-from cdpr_drake.sim.health import attitude_errors, write_health
+from cdpr_drake.model.run_series import attitude_errors
+from cdpr_drake.sim.health import write_health
 from cdpr_drake.systems.faults import WireBreak
 
 __all__ = ["SURVIVABILITY_START", "SURVIVABILITY_END", "DEFAULT_BREAK_TIME",
