@@ -35,10 +35,10 @@ from importlib import resources
 from typing import Optional
 
 import numpy as np
-from pydrake.common.yaml import yaml_load, yaml_load_typed
+from pydrake.common.yaml import yaml_load_typed
 
 from cdpr_drake.model.bounds import RIG_BOUNDS, out_of_bounds
-from cdpr_drake.model.yaml_text import YamlTextError, read_yaml_file
+from cdpr_drake.model.yaml_text import YamlTextError, read_yaml_document
 
 __all__ = [
     "RigError",
@@ -273,13 +273,9 @@ def load_rig(path: "Optional[str | os.PathLike]" = None) -> Rig:
                        f"or call load_rig() for the seed rig")
     where = f"rig file {path!r}"
     try:
-        text = read_yaml_file(path, where)
+        text, raw = read_yaml_document(path, where)
     except YamlTextError as e:
         raise RigError(str(e)) from None
-    try:
-        raw = yaml_load(data=text)
-    except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base we can name
-        raise RigError(f"{where}: not valid YAML: {' '.join(str(e).split())}") from None
     _check_schema(raw, RigFile, "", where)
     try:
         data = yaml_load_typed(schema=RigFile, data=text)

@@ -2,16 +2,20 @@
 with the file name and the line, before any loader resolves them silently.
 
 PyYAML (and so ``pydrake.common.yaml``) keeps the last of two equal keys of a mapping without
-a word, and its error messages do not name the file. :func:`read_yaml_file` and
-:func:`check_yaml_text` raise :class:`YamlTextError` instead; the rig and scenario loaders turn
-it into their own error type.
+a word, and its error messages do not name the file. :func:`yaml_document` (text) and
+:func:`read_yaml_document` (a file) are the one reader of the rig, scenario and sweep files:
+they raise :class:`YamlTextError` naming the file (``where``) and the line, and the loaders turn
+it into their own error type. Tags stay unresolved (``{"_tag": "!PdConfig", ...}``, as
+``pydrake.common.yaml.yaml_load`` gives them): the typed loaders resolve them.
 """
 
 import os
 
 import yaml
+from pydrake.common.yaml import yaml_load
 
-__all__ = ["YamlTextError", "read_yaml_file", "check_yaml_text"]
+__all__ = ["YamlTextError", "read_yaml_file", "check_yaml_text", "yaml_document",
+           "read_yaml_document"]
 
 
 class YamlTextError(ValueError):
@@ -33,6 +37,25 @@ def read_yaml_file(path, where: str) -> str:
                             f"text; save the file as UTF-8") from None
     check_yaml_text(text, where)
     return text
+
+
+def yaml_document(text: str, where: str):
+    """The untyped document of the YAML ``text`` (mappings, lists, scalars; ``None`` for an
+    empty text), checked first by :func:`check_yaml_text`; every error names ``where``."""
+    if not text.strip():
+        return None
+    check_yaml_text(text, where)
+    try:
+        return yaml_load(data=text)
+    except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base we can name
+        raise YamlTextError(f"{where}: not valid YAML: {' '.join(str(e).split())}") from None
+
+
+def read_yaml_document(path, where: str):
+    """``(text, document)`` of the YAML file ``path``: :func:`read_yaml_file` then
+    :func:`yaml_document`."""
+    text = read_yaml_file(path, where)
+    return text, yaml_document(text, where)
 
 
 def check_yaml_text(text: str, where: str) -> None:

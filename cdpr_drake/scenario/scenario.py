@@ -65,7 +65,7 @@ from cdpr_drake.systems.tension_optimizer import (
 from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
 from cdpr_drake.model.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
-from cdpr_drake.model.yaml_text import YamlTextError, check_yaml_text, read_yaml_file
+from cdpr_drake.model.yaml_text import YamlTextError, read_yaml_document, yaml_document
 
 __all__ = [
     "PitchRampTrajectory", "SplineTrajectory",
@@ -290,25 +290,19 @@ def apply_overrides(scenario: Scenario, overrides: Iterable[str], *,
 
 
 def _parse(text: str, where: str):
-    if not text or not text.strip():
-        return {}
     try:
-        check_yaml_text(text, where)  # duplicate keys and syntax, with the line
+        document = yaml_document(text or "", where)
     except YamlTextError as e:
         raise ScenarioError(str(e)) from None
-    try:
-        document = yaml_load(data=text)
-    except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base we can name
-        raise ScenarioError(f"{where}: not valid YAML: {e}") from None
     return {} if document is None else document
 
 
 def _parse_file(path: str, where: str):
     try:
-        text = read_yaml_file(path, where)
+        _, document = read_yaml_document(path, where)
     except YamlTextError as e:
         raise ScenarioError(str(e)) from None
-    return _parse(text, where)
+    return {} if document is None else document
 
 
 def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,

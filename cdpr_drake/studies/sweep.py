@@ -46,6 +46,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from cdpr_drake.model.yaml_text import YamlTextError, read_yaml_document
+
 __all__ = ["SweepError", "SweepSpec", "SweepRun", "SweepResult", "load_sweep", "sweep_runs",
            "sweep", "run_one", "METRIC_COLUMNS", "DISTRIBUTIONS"]
 
@@ -121,8 +123,6 @@ def load_sweep(spec, base_dir: Optional[str] = None) -> SweepSpec:
     pydrake's untyped loader gives them, ``{"_tag": "!Name", ...}``) or a SweepSpec. The base
     scenario is loaded here; ``base_dir`` resolves a relative base file (default: the sweep
     file's folder, or the working directory for a mapping)."""
-    from pydrake.common.yaml import yaml_load
-
     if isinstance(spec, SweepSpec):
         return spec
     source = "sweep"
@@ -132,12 +132,11 @@ def load_sweep(spec, base_dir: Optional[str] = None) -> SweepSpec:
             raise SweepError(f"sweep file {path!r} does not exist; pass a sweep YAML file "
                              f"(base:, grid: or samples:, variants:)")
         source = f"sweep {path!r}"
-        with open(path) as f:
-            text = f.read()
         try:
-            document = yaml_load(data=text) if text.strip() else {}
-        except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base
-            raise SweepError(f"{source}: not valid YAML: {' '.join(str(e).split())}") from None
+            _, document = read_yaml_document(path, source)
+        except YamlTextError as e:
+            raise SweepError(str(e)) from None
+        document = {} if document is None else document
         base_dir = os.path.dirname(os.path.abspath(path)) if base_dir is None else base_dir
     else:
         document = copy.deepcopy(spec)
