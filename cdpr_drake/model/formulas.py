@@ -17,7 +17,9 @@ servos) use branch-free formulas, except :func:`saturate`, which builds the if-t
 and the plant's roll-pitch-yaw output, for which the plant uses Drake's own RollPitchYaw.
 Every helper is ``register_jitable``: plain Python when called from Python, compiled inline when
 called from a compiled formula. All formulas and the compiled loops that call them live in this one
-module: numba's disk cache notices a change only in a compiled function's own file.
+module: numba's disk cache notices a change only in a compiled function's own file. The one other
+module whose compiled functions call these, :mod:`cdpr_drake.model.numerics`, has its cache
+stamped with this file too (:data:`cdpr_drake.model.scalars.COMPILED_TOGETHER`).
 
 Conventions (docs/model.md §1): SI units; world frame W with z up; body frame B with origin O';
 rotations ``R = ^W R_B`` passed as 9-tuples ``(r00, r01, r02, r10, ..., r22)`` between helpers and as
@@ -56,6 +58,7 @@ __all__ = [
     "strain_gauge_sample", "encoder_sample", "accelerometer_reading",
     "acceleration_from_reading", "reconstructed_wire_lengths",
     "rotation_exp", "rotation_log", "rotation_quaternion", "FK_NOT_CONVERGED", "FK_SINGULAR",
+    "cholesky_factor", "cholesky_solve",
     "forward_kinematics_least_squares", "filtered_motion_difference", "aero_load_estimate",
     # loops over poses (cdpr_drake.model.batch)
     "wire_geometry_of_poses", "diagonal_stiffness_of_poses", "stiffness_matrix_of_poses",
@@ -973,6 +976,46 @@ def rotation_quaternion(R, out):
 
 
 @register_jitable
+def cholesky_factor(A, n):
+    """In place: the lower triangle of ``A[:n, :n]``, symmetric positive definite, becomes its
+    Cholesky factor L (A = L L^T; the strict upper triangle is not read or written). Returns
+    False, A then part-written, when a pivot is not > 0 (A singular or indefinite to
+    rounding, or not finite). The one Cholesky of the package: the Gauss-Newton step of
+    :func:`forward_kinematics_least_squares` and the compiled tension numerics
+    (:mod:`cdpr_drake.model.numerics`) factor with it."""
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if not d > 0.0:
+            return False
+        d = np.sqrt(d)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    return True
+
+
+@register_jitable
+def cholesky_solve(L, b, n, out):
+    """``out = (L L^T)^-1 b`` (n) for the factor L in the lower triangle of ``L[:n, :n]``
+    (:func:`cholesky_factor`): L y = b forward, then L^T x = y back. ``out`` may be ``b``."""
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+
+
+@register_jitable
 def forward_kinematics_least_squares(p0, R0, lengths, attachments, pulleys, tolerance,
                                      max_iterations, geometry, work, zero, p, R):
     """Forward kinematics in the least-squares sense (docs/model.md §3, §14): the pose (p, R)
@@ -1008,30 +1051,10 @@ def forward_kinematics_least_squares(p0, R0, lengths, attachments, pulleys, tole
             for i in range(m):
                 g += geometry[7 + a, i] * (geometry[6, i] - lengths[i])
             work[a, 6] = g
-        # Cholesky J J^T = L L^T in the lower triangle, then L y = J e and L^T delta = y.
-        for j in range(6):
-            d = work[j, j]
-            for k in range(j):
-                d -= work[j, k] * work[j, k]
-            if not d > 0.0:
-                return FK_SINGULAR
-            d = np.sqrt(d)
-            work[j, j] = d
-            for i in range(j + 1, 6):
-                s = work[i, j]
-                for k in range(j):
-                    s -= work[i, k] * work[j, k]
-                work[i, j] = s / d
-        for i in range(6):
-            s = work[i, 6]
-            for k in range(i):
-                s -= work[i, k] * work[k, 6]
-            work[i, 6] = s / work[i, i]
-        for i in range(5, -1, -1):
-            s = work[i, 6]
-            for k in range(i + 1, 6):
-                s -= work[k, i] * work[k, 6]
-            work[i, 6] = s / work[i, i]
+        # J J^T delta = J e by Cholesky, in the lower triangle and in place in column 6.
+        if not cholesky_factor(work, 6):
+            return FK_SINGULAR
+        cholesky_solve(work, work[:, 6], 6, work[:, 6])
         step2 = 0.0 * work[0, 6]
         for j in range(6):
             step2 += work[j, 6] * work[j, 6]

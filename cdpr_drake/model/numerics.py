@@ -6,14 +6,18 @@ vertex. They are not model formulas (those are :mod:`cdpr_drake.model.formulas`)
 float: the tension distribution is an optimisation on float poses. Compiled with numba
 (``cache=True``, ``error_model="numpy"``: they never raise; where the input is unusable they return
 a code or NaN that the caller turns into its error). Functions that call one another stay in this
-one module, and it imports no other module of the package: numba's disk cache notices a change only
-in a compiled function's own file.
+one module; the one routine it takes from elsewhere is the package's Cholesky
+(:func:`cdpr_drake.model.formulas.cholesky_factor`, :func:`~cdpr_drake.model.formulas.cholesky_solve`).
+numba's disk cache notices a change only in a compiled function's own file, so the cache of this
+module is stamped with formulas.py as well (:data:`cdpr_drake.model.scalars.COMPILED_TOGETHER`).
 """
 
 import math
 
 import numpy as np
 from numba import njit, prange
+
+from cdpr_drake.model.formulas import cholesky_factor, cholesky_solve
 
 __all__ = [
     "SINGULAR_RATIO", "structure_is_singular", "structures_are_singular",
@@ -42,27 +46,6 @@ def _gram(J):
     G = np.empty((J.shape[0], J.shape[0]))
     _gram_into(J, G)
     return G
-
-
-@njit(cache=True, error_model="numpy")
-def _cholesky_factor(A, n):
-    # In place: the lower triangle of A (n, n), symmetric positive definite, becomes its
-    # Cholesky factor L (A = L L^T). False when a pivot is not > 0 (A singular or
-    # indefinite to rounding).
-    for j in range(n):
-        d = A[j, j]
-        for k in range(j):
-            d -= A[j, k] * A[j, k]
-        if not d > 0.0:
-            return False
-        d = math.sqrt(d)
-        A[j, j] = d
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s / d
-    return True
 
 
 #: A structure matrix J (6, m) has rank < 6 when its condition number may exceed the inverse
@@ -99,7 +82,7 @@ def structure_is_singular(J):
     """True when J (6, m) has rank < 6 to :data:`SINGULAR_RATIO` (or a non-finite entry)."""
     n = J.shape[0]
     G = _gram(J)
-    return not _cholesky_factor(G, n) or _singular_factor(G, n, np.empty(n))
+    return not cholesky_factor(G, n) or _singular_factor(G, n, np.empty(n))
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -110,31 +93,16 @@ def structures_are_singular(J, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _cholesky_solve(L, b, n, out):
-    # out = (L L^T)^-1 b for the factor L in the lower triangle of L.
-    for i in range(n):             # L y = b
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * out[k]
-        out[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):  # L^T x = y
-        s = out[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * out[k]
-        out[i] = s / L[i, i]
-
-
-@njit(cache=True, error_model="numpy")
 def min_norm_tensions(J, F, out):
     """Eq. 19's particular solution T_bar = -J^T (J J^T)^-1 F (m) into ``out``, by a
     Cholesky factorisation of J J^T (6 x 6). Returns False when J J^T is not positive
     definite to rounding (a singular pose) or the result is not finite."""
     n, m = J.shape
     G = _gram(J)
-    if not _cholesky_factor(G, n) or _singular_factor(G, n, np.empty(n)):
+    if not cholesky_factor(G, n) or _singular_factor(G, n, np.empty(n)):
         return False
     y = np.empty(n)
-    _cholesky_solve(G, F, n, y)
+    cholesky_solve(G, F, n, y)
     ok = True
     for i in range(m):
         s = 0.0
@@ -165,7 +133,7 @@ def tracked_null_space(J, previous, out):
     n, m = J.shape
     k = previous.shape[1]
     G = _gram(J)
-    if not _cholesky_factor(G, n) or _singular_factor(G, n, np.empty(n)):
+    if not cholesky_factor(G, n) or _singular_factor(G, n, np.empty(n)):
         return False   # J (nearly) singular: the projector would be inaccurate
     JP = np.empty(n)
     y = np.empty(n)
@@ -175,7 +143,7 @@ def tracked_null_space(J, previous, out):
             for i in range(m):
                 s += J[a, i] * previous[i, c]
             JP[a] = s
-        _cholesky_solve(G, JP, n, y)
+        cholesky_solve(G, JP, n, y)
         for i in range(m):
             s = 0.0
             for a in range(n):
@@ -354,7 +322,7 @@ def null_space_of_pose(J, F, T_bar, basis, G, K, d, y):
     n, m = J.shape
     k = basis.shape[1]
     _gram_into(J, G)
-    if not _cholesky_factor(G, n) or _singular_factor(G, n, y):   # y is set after
+    if not cholesky_factor(G, n) or _singular_factor(G, n, y):   # y is set after
         return False
     # J^T (J J^T)^-1 = K^T L^-1 with J J^T = L L^T and K = L^-1 J: T_bar = -K^T (L^-1 F),
     # P = I - K^T K.

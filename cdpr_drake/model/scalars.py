@@ -10,10 +10,14 @@ have none.
 numba keeps its compilations in a cache directory (``NUMBA_CACHE_DIR``, else the package's
 ``__pycache__``, else the user's cache folder). When none of them is writable (a read-only
 install and HOME), numba refuses to define a cached function at all; this module makes it compile
-in memory instead, for this process only, and says so once on stderr. The fallback is installed
-when this module is imported, which the package does first.
+in memory instead, for this process only, and says so once on stderr. numba also checks a cache
+against its function's own source file only; the compiled functions of the files in
+:data:`COMPILED_TOGETHER` call one another, so each one's cache is stamped with all of them. Both
+are installed when this module is imported, which the package does first.
 """
 
+import functools
+import hashlib
 import os
 import sys
 import threading
@@ -24,6 +28,7 @@ from numba.core import caching as _numba_caching
 from numba.core import dispatcher as _numba_dispatcher
 
 __all__ = ["compiled", "formula_for", "Scratch", "vector_reader", "formula_inputs",
+           "COMPILED_TOGETHER", "compiled_together_stamp",
            "formula_for_dtype", "dtype_of", "cache_missing", "COMPILE_NOTICE",
            "all_finite", "value_of", "float_values"]
 
@@ -37,14 +42,18 @@ _notice = {"shown": False}
 def cache_missing(dispatcher) -> bool:
     """True when numba's disk cache has no index for ``dispatcher``'s function, or an index
     older than the function's source file: its first call will compile (seconds) rather than
-    load. One stat per file; False when the dispatcher keeps no disk cache."""
+    load (for a file of :data:`COMPILED_TOGETHER`, older than the newest of them). One stat per
+    file; False when the dispatcher keeps no disk cache."""
     try:
         index = dispatcher._cache._cache_file._index_path
         source = dispatcher.py_func.__code__.co_filename
     except AttributeError:  # no disk cache, or a numba that keeps it elsewhere: say nothing
         return False
+    together = {os.path.normcase(path) for path in COMPILED_TOGETHER}
+    sources = COMPILED_TOGETHER if os.path.normcase(os.path.abspath(source)) in together \
+        else (source,)
     try:
-        return os.path.getmtime(index) < os.path.getmtime(source)
+        return os.path.getmtime(index) < max(os.path.getmtime(path) for path in sources)
     except OSError:
         return True
 
@@ -78,6 +87,48 @@ def _install_cache_fallback():
 
 
 _install_cache_fallback()
+
+_MODEL_DIR = os.path.dirname(os.path.abspath(__file__))
+
+#: The files whose compiled functions call one another's (numerics.py calls formulas.py's
+#: Cholesky): a change to any of them invalidates the disk cache of each.
+COMPILED_TOGETHER = tuple(os.path.join(_MODEL_DIR, name) for name in ("formulas.py", "numerics.py"))
+
+
+def compiled_together_stamp() -> tuple:
+    """The disk-cache stamp of a function of a :data:`COMPILED_TOGETHER` file: the sha256 of
+    each of those files (numba's stamp of one file is the sha256 of its own)."""
+    stamp = []
+    for path in COMPILED_TOGETHER:
+        st = os.stat(path)
+        stamp.append(_file_sha256(path, st.st_mtime_ns, st.st_size))
+    return tuple(stamp)
+
+
+@functools.lru_cache(maxsize=None)
+def _file_sha256(path, mtime_ns, size) -> bytes:
+    # mtime and size in the key: a file edited while the process runs is hashed again.
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).digest()
+
+
+def _install_joint_source_stamp():
+    mixin = _numba_caching._SourceFileBackedLocatorMixin
+    own_stamp = mixin.get_source_stamp
+    if getattr(own_stamp, "_cdpr_joint", False):
+        return
+    together = {os.path.normcase(path) for path in COMPILED_TOGETHER}
+
+    def source_stamp(self):
+        if os.path.normcase(os.path.abspath(self._py_file)) in together:
+            return compiled_together_stamp()
+        return own_stamp(self)
+
+    source_stamp._cdpr_joint = True
+    mixin.get_source_stamp = source_stamp
+
+
+_install_joint_source_stamp()
 
 
 def compiled(formula):
