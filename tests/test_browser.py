@@ -2,7 +2,8 @@
 canvas draws the scene with the wires in their tension colours where the logs put them, and
 the animation plays. Also: the README's screenshot is what the code draws today.
 
-Skipped only where no Chromium is installed (.ci/run installs Debian's chromium)."""
+Skipped only where no Chromium or ChromeDriver is installed (.ci/run installs Debian's
+chromium and chromium-driver)."""
 
 import colorsys
 import io
@@ -21,8 +22,9 @@ from replay_runs import moving_run
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 pytestmark = pytest.mark.skipif(
-    browser.find_chromium() is None,
-    reason="no Chromium on this machine: apt-get install chromium (.ci/run installs it)")
+    browser.find_chromium() is None or browser.find_chromedriver() is None,
+    reason="no Chromium or ChromeDriver on this machine: apt-get install chromium "
+           "chromium-driver (.ci/run installs them)")
 
 SIZE = (960, 720)
 
@@ -155,3 +157,10 @@ def test_the_readme_screenshot_is_what_the_replay_draws_today(tmp_path):
     differs = np.any(np.abs(fresh - old) > 24 / 255, axis=-1).mean()
     assert differs < 0.005, (f"diagrams/replay.png differs from today's replay in "
                              f"{100 * differs:.2f} % of its pixels: run `make diagrams`")
+
+
+def test_a_missing_chromedriver_says_what_to_install(monkeypatch):
+    monkeypatch.setenv("CDPR_CHROMEDRIVER", "no-such-chromedriver")
+    assert browser.find_chromedriver() is None
+    with pytest.raises(browser.BrowserError, match="apt-get install chromium-driver"):
+        browser.HeadlessChromium()

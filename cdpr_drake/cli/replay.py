@@ -8,8 +8,8 @@ def add_parser(sub):
                        description="Write the Meshcat replay of a saved run (a folder with "
                                    "logs.npz) from its logs: an HTML file that plays in any "
                                    "browser from disk. --screenshot also renders one frame "
-                                   "to PNG with headless Chromium (needs chromium and the "
-                                   "test extra's websocket-client).")
+                                   "to PNG with headless Chromium through Selenium (needs "
+                                   "chromium and chromium-driver).")
     p.add_argument("run_dir", metavar="RUN_DIR", help="saved run folder")
     p.add_argument("--output", default=None, metavar="HTML",
                    help="the HTML file (default: RUN_DIR/replay.html)")
