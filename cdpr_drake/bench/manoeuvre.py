@@ -24,7 +24,8 @@ import numpy as np
 from cdpr_drake.bench.memory import MemoryProbe
 from cdpr_drake.bench.settings import (
     REFERENCE_SETTING, WORK_PRECISION_CONFIGS, configure, describe_config, with_criterion)
-from cdpr_drake.studies.report import _rms, tracking_errors
+from cdpr_drake.model.run_series import tracking_errors
+from cdpr_drake.studies.metrics import rms
 
 __all__ = ["run_timed", "accuracy_against", "meets_limits", "reference_runs",
            "manoeuvre_benchmark", "work_precision", "fastest_within", "plot_work_precision",
@@ -57,7 +58,7 @@ def accuracy_against(results, reference) -> dict:
     out = {"common_samples": int(i.size)}
     worst = 0.0
     for k in ("pitch", "x", "z", "position"):
-        a, b = (_rms(e[k][i]), _rms(er[k][j])) if i.size else (math.nan, math.nan)
+        a, b = (rms(e[k][i]), rms(er[k][j])) if i.size else (math.nan, math.nan)
         rel = abs(a - b) / b * 100.0 if b > 0 else (0.0 if a == b else float("inf"))
         out[f"{k}_err_rms"] = a
         out[f"{k}_err_rms_reference"] = b

@@ -1,24 +1,10 @@
-"""Metrics, tables and figures of the paper's Section 6 experiment, from saved logs.
+"""Text, tables and figures of the paper's Section 6 experiment and of the balance.
 
-Everything here is a pure function of :class:`~cdpr_drake.sim.simulate.Results` (or of
-the summary dictionary built from them); :mod:`cdpr_drake.studies.experiment` runs the
-simulations and calls these.
+The numbers come from :mod:`cdpr_drake.studies.metrics` (re-exported here), whose docstring
+defines them; this module renders them: a summary dictionary (built by
+:mod:`cdpr_drake.studies.experiment`) becomes the Markdown of summary.md and of the README's
+sections, and saved runs become the paper's figures.
 
-Definitions (SI units throughout):
-
-* Tracking errors are *actual minus desired*: pitch error = pitch(aircraft_rpy) -
-  pitch(desired_rpy) [rad] (wrapped to (-pi, pi]), X and Z errors = x - x_d,
-  z - z_d of O' [m] (world). "max" is max |e| over the logged samples, "RMS" is
-  sqrt(mean(e^2)) over the same uniformly spaced samples (t = 0 included).
-* Stiffness K = K_e + K_g (docs/model.md §7.2, :func:`cdpr_drake.model.stiffness.stiffness_matrix`),
-  reels locked. ``source="desired"``: at the *desired* pose with the *desired*
-  (optimiser) tensions -- what the tension criterion achieves, as the paper's
-  Figs. 5 and 7; the table uses this one. ``source="actual"``: at the actual pose
-  with the actual wire tensions. K_XX = K[0, 0] [N/m], K_ZZ = K[2, 2] [N/m],
-  K_beta_beta = K[4, 4] [N m/rad].
-* RMS improvement of the stiffness criterion over minimum tension, in percent:
-  100 (RMS_min_tension - RMS_stiffness) / RMS_min_tension (positive = smaller error
-  with the stiffness criterion), as the paper's 31.44 %, 25 %, 18 %.
 * Run health: the summary's ``health`` holds each run's verdict (:mod:`cdpr_drake.sim.health`).
   The report opens with it; when a run's verdict is ``fail`` the comparison table and its
   note are not shown (a sentence says which run failed and why instead). The README
@@ -31,6 +17,7 @@ for any saved run), under the paper's figure names (:func:`make_figures`).
 import json
 import math
 import os
+from string import Template
 
 import numpy as np
 
@@ -38,7 +25,11 @@ from cdpr_drake.view import plots
 from cdpr_drake.view.plots import FIGURE_DPI, FIGURE_SIZE  # noqa: F401 (re-exported)
 from cdpr_drake.sim.run_folder import atomic_write
 from cdpr_drake.model.run_series import (  # noqa: F401 (re-exported)
-    attitude_errors, rotation_matrices, stiffness_series, tracking_errors)
+    rotation_matrices, stiffness_series, tracking_errors)
+from cdpr_drake.studies.metrics import (  # noqa: F401 (re-exported)
+    BALANCE_KEYS, METRIC_KEYS, PAPER_IMPROVEMENT_PERCENT, PAPER_VALUES, aero_ranges,
+    balance_errors, balance_metrics, balance_summary_keys, compare_criteria, failed_runs,
+    improvement_percent, rms, run_metrics, translational_kg_range)
 
 __all__ = [
     "PAPER_VALUES", "PAPER_IMPROVEMENT_PERCENT", "CRITERION_LABELS", "METRIC_KEYS",
@@ -56,91 +47,15 @@ __all__ = [
     "translational_kg_range",
 ]
 
-#: The paper's Section 6 numbers (SI).
-PAPER_VALUES = {
-    "stiffness": {"k_beta_beta_min": 8300.0, "k_beta_beta_max": 8700.0,
-                  "pitch_err_max": 0.039, "pitch_err_rms": 0.0157,
-                  "x_err_max": 0.0111, "x_err_rms": 0.0057,
-                  "z_err_max": 0.013, "z_err_rms": 0.0041},
-    "min_tension": {"k_beta_beta_min": 7600.0, "k_beta_beta_max": 8000.0,
-                    "pitch_err_max": 0.0619, "pitch_err_rms": 0.0229,
-                    "x_err_max": 0.0185, "x_err_rms": 0.0076,
-                    "z_err_max": 0.0178, "z_err_rms": 0.005},
-}
-#: The paper's RMS reductions with the stiffness criterion [%].
-PAPER_IMPROVEMENT_PERCENT = {"pitch_err_rms": 31.44, "x_err_rms": 25.0, "z_err_rms": 18.0}
 
 CRITERION_LABELS = {"stiffness": "stiffness LP", "min_tension": "minimum tension",
                     "paper": "paper Steps 1-4"}
-
-#: The keys every criterion entry of the summary has (SI values).
-METRIC_KEYS = ("k_beta_beta_min", "k_beta_beta_max", "k_xx_min", "k_xx_max", "k_zz_min",
-               "k_zz_max", "pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms",
-               "z_err_max", "z_err_rms", "tension_min", "tension_max", "torque_abs_max")
 
 
 README_START = "<!-- results-table:start -->"
 README_END = "<!-- results-table:end -->"
 
-_STIFFNESS_NAMES = ("k_xx", "k_zz", "k_beta_beta")
 _COLORS = {"stiffness": "tab:blue", "min_tension": "tab:orange", "paper": "tab:green"}
-
-
-# ---------------------------------------------------------------------------
-# Metrics
-# ---------------------------------------------------------------------------
-
-def _rms(e):
-    return float(np.sqrt(np.mean(np.square(e))))
-
-
-def _range(values, prefix, out):
-    out[f"{prefix}_min"] = float(np.min(values))
-    out[f"{prefix}_max"] = float(np.max(values))
-
-
-def run_metrics(results, rig, k_desired=None, k_actual=None) -> dict:
-    """The summary entry of one run (keys :data:`METRIC_KEYS` plus extras), SI values.
-
-    ``k_desired``/``k_actual``: precomputed :func:`stiffness_series` (computed when None).
-    Extras: ``actual`` (K ranges at the actual pose/tensions), per-wire tension ranges
-    ``tension_range_per_wire`` (desired) and ``actual_tension_range_per_wire``
-    ([min, max] per wire), ``actual_tension_min/max``, ``torque_applied_abs_max``,
-    ``torque_saturated_samples``, ``torque_saturated_time_s`` (the longest time any drive
-    spent saturated), ``slack_samples``, ``infeasible_samples``.
-    """
-    if k_desired is None:
-        k_desired = stiffness_series(results, rig, "desired")
-    if k_actual is None:
-        k_actual = stiffness_series(results, rig, "actual")
-    m = {}
-    for j, name in enumerate(_STIFFNESS_NAMES):
-        _range(k_desired[:, j], name, m)
-    err = tracking_errors(results)
-    for name in ("pitch", "x", "z"):
-        m[f"{name}_err_max"] = float(np.max(np.abs(err[name])))
-        m[f"{name}_err_rms"] = _rms(err[name])
-    Td, T = results["desired_tension"], results["wire_tension"]
-    _range(Td, "tension", m)
-    m["torque_abs_max"] = float(np.max(np.abs(results["torque_command"])))
-    actual = {}
-    for j, name in enumerate(_STIFFNESS_NAMES):
-        _range(k_actual[:, j], name, actual)
-    m["actual"] = actual
-    m["tension_range_per_wire"] = np.column_stack([Td.min(0), Td.max(0)]).tolist()
-    _range(T, "actual_tension", m)
-    m["actual_tension_range_per_wire"] = np.column_stack([T.min(0), T.max(0)]).tolist()
-    m["torque_applied_abs_max"] = float(np.max(np.abs(results["torque_applied"])))
-    m["torque_saturated_samples"] = int(np.count_nonzero(np.any(
-        results["torque_saturated"] > 0.5, axis=1)))
-    if "saturated_time" in results.signals:  # integrated inside DriveUnits, between samples too
-        m["torque_saturated_time_s"] = float(results["saturated_time"][-1].max())
-    m["slack_samples"] = int(np.count_nonzero(np.any(results["wire_slack"] > 0.5, axis=1)))
-    m["infeasible_samples"] = int(round(float(results.column("tension_status",
-                                                             "infeasible_count")[-1])))
-    m["samples"] = int(len(results.time))
-    m["duration"] = float(results.time[-1] - results.time[0])
-    return m
 
 
 def _health_verdict(results):
@@ -186,7 +101,7 @@ def format_run_summary(results, rig, with_health=True) -> str:
         for key, label, scale in (("pitch", "pitch [mrad]", 1e3), ("x", "x of O' [mm]", 1e3),
                                   ("z", "z of O' [mm]", 1e3)):
             e = scale * err[key]
-            lines.append(f"  {label:<32} {np.max(np.abs(e)):>9.4g} {_rms(e):>10.4g}")
+            lines.append(f"  {label:<32} {np.max(np.abs(e)):>9.4g} {rms(e):>10.4g}")
     t_min, t_max = float(np.min(rig.t_min)), float(np.max(rig.t_max))
     for name, label in (("desired_tension", "desired tension"), ("wire_tension",
                                                                  "actual tension")):
@@ -213,51 +128,6 @@ def format_run_summary(results, rig, with_health=True) -> str:
     if verdict is not None:
         lines.append(f"health: {verdict}")
     return "\n".join(lines)
-
-
-def improvement_percent(baseline, improved) -> float:
-    """100 (baseline - improved) / baseline: positive when ``improved`` is smaller."""
-    return float(100.0 * (baseline - improved) / baseline) if baseline != 0 else float("nan")
-
-
-def compare_criteria(stiff, mint, k_stiff, k_min, rig) -> dict:
-    """Comparison of the stiffness run against the minimum-tension run.
-
-    ``stiff``/``mint``: :func:`run_metrics` entries; ``k_stiff``/``k_min``: their desired
-    :func:`stiffness_series` on the same time grid. Returns RMS improvements [%],
-    stiffness gains along the run ([min, max] of 100 (K_s / K_m - 1) and of K_s - K_m),
-    and the checks the experiment must show.
-    """
-    n = min(len(k_stiff), len(k_min))
-    ratio = 100.0 * (k_stiff[:n] / k_min[:n] - 1.0)
-    diff = k_stiff[:n] - k_min[:n]
-    gain = {name: [float(ratio[:, j].min()), float(ratio[:, j].max())]
-            for j, name in enumerate(_STIFFNESS_NAMES)}
-    difference = {name: [float(diff[:, j].min()), float(diff[:, j].max())]
-                  for j, name in enumerate(_STIFFNESS_NAMES)}
-    improvement = {k: improvement_percent(mint[k], stiff[k])
-                   for k in ("pitch_err_rms", "x_err_rms", "z_err_rms")}
-    tol = 1e-6  # N, N m: solver rounding
-    t_min, t_max = float(np.min(rig.t_min)), float(np.max(rig.t_max))
-    tau_max = float(np.min(np.minimum(np.abs(rig.tau_min), np.abs(rig.tau_max))))
-    checks = {
-        # Stiffness higher along the whole manoeuvre (strictly, beyond rounding).
-        "k_xx_higher_everywhere": bool(diff[:, 0].min() > 1e-6 * np.abs(k_min[:n, 0]).max()),
-        "k_zz_higher_everywhere": bool(diff[:, 1].min() > 1e-6 * np.abs(k_min[:n, 1]).max()),
-        "k_beta_beta_higher_everywhere": bool(diff[:, 2].min() > 1e-6 * np.abs(k_min[:n, 2]).max()),
-        "k_beta_beta_max_abs_difference": float(np.abs(diff[:, 2]).max()),
-        "t_min": t_min, "t_max": t_max, "tau_limit": tau_max,
-    }
-    for key, entry in (("stiffness", stiff), ("min_tension", mint)):
-        checks[f"{key}_desired_tensions_within_limits"] = bool(
-            entry["tension_min"] >= t_min - tol and entry["tension_max"] <= t_max + tol)
-        checks[f"{key}_actual_tensions_within_limits"] = bool(
-            entry["actual_tension_min"] >= t_min - tol and entry["actual_tension_max"] <= t_max + tol)
-        checks[f"{key}_torques_within_limits"] = bool(entry["torque_abs_max"] <= tau_max + tol)
-    for k in ("pitch_err_rms", "x_err_rms", "z_err_rms"):
-        checks[f"{k}_reduced"] = bool(stiff[k] < mint[k])
-    return {"improvement_percent": improvement, "stiffness_gain_percent": gain,
-            "stiffness_difference": difference, "checks": checks}
 
 
 # ---------------------------------------------------------------------------
@@ -328,98 +198,110 @@ def _wind_description(summary) -> str:
     return text
 
 
+_NOTE_WIND = Template("*Wind:* ${wind}, the same for both criteria${along}. Duration ${duration} s.")
+_NOTE_WIND_ALONG = Template(
+    " (along the run: vertical force F_z ${fz_min} to ${fz_max} N, F_x ${fx_min} to ${fx_max} N, "
+    "moment about y ${my_min} to ${my_max} N m, world frame)")
+_NOTE_STIFFNESS = Template(
+    "*Stiffness* is K = K_e + K_g (docs/model.md §7.2) at the **desired** pose with the "
+    "**desired** (optimiser) tensions, as in the paper's Figs. 5/7; at the actual pose with "
+    "the actual wire tensions: K_ββ ${kbb_s} (stiffness) vs ${kbb_m} (min-tension) N m/rad, "
+    "K_XX ${kxx_s} vs ${kxx_m} N/m, K_ZZ ${kzz_s} vs ${kzz_m} N/m.")
+_NOTE_WHY = Template(
+    "*Why absolute values differ from the paper.* (docs/model.md §12) Table 1's wire data "
+    "(EA = 94 247 N) give an elastic K_ββ of about 23.6 kN m/rad, about 3x the paper's "
+    "8.3–8.7 kN m/rad, so the paper's absolute stiffness cannot be reproduced from its own "
+    "data. (docs/model.md §12) The paper's wind loads came from unpublished measurements; with "
+    "our wind model, the Eq. 19 feed-forward and a continuous PD servo our RMS tracking "
+    "errors (stiffness criterion) are ${pitch} (pitch), ${x} (X) and ${z} (Z) than the "
+    "paper's. The start is in equilibrium with gravity and inertia only (the wind is not in the "
+    "feed-forward, docs/model.md §9.3), so the first ~0.3 s show the wires settling under the "
+    "wind. Comparable are the *ratios* between the criteria: the stiffness gains and the RMS "
+    "reductions in percent.")
+_NOTE_CRITERION = Template(
+    "*Stiffness criterion vs minimum tension.* Along the whole manoeuvre K_XX is ${kxx} "
+    "(+${kxx_lo} to +${kxx_hi} %), K_ZZ is ${kzz} (+${kzz_lo} to +${kzz_hi} %), and K_ββ is "
+    "${kbb}: on this rig at the home position the null-space tensions have zero gradient on "
+    "K_ββ (to ~1e-12), so the LP can only raise K_XX and K_ZZ, which it does by maximising "
+    "sum t_i/l_i and driving wires to their upper bound (desired tensions up to ${t_hi} N; "
+    "t_max = ${t_max} N). ${kbb_claim}")
+_NOTE_KBB_CLAIM = ("**The paper's pitch-stiffness gain (7600–8000 → 8300–8700 N m/rad) is not "
+                   "reproduced.**")
+_NOTE_TRACKING_AXIS = Template("${axis} RMS ${change} (paper: drops by ${paper} %)")
+_NOTE_NOT_REPRODUCED = Template(" **The paper's claim of a lower ${axes} RMS error with the "
+                                "stiffness criterion is not reproduced by our model.**")
+_NOTE_LIMITS_RUN = Template(
+    "${label}: desired ${t_lo}–${t_hi} N (${t_in} [${t_min}, ${t_max}] N), actual "
+    "${a_lo}–${a_hi} N (${a_in}), max |τ| ${tau} N m (${tau_in} ±${tau_limit} N m), "
+    "${infeasible} infeasible tension samples, ${slack} samples with a slack wire")
+_NOTE_MARGIN = Template(
+    " The optimiser keeps the desired tensions ${margin} N inside the limits "
+    "(`tension.bound_margin`), so that the wind, which the Eq. 19 feed-forward leaves out, "
+    "does not push the actual tensions past them.")
+_AXES = (("pitch_err_rms", "pitch"), ("x_err_rms", "X"), ("z_err_rms", "Z"))
+
+
+def _inside(ok) -> str:
+    return "inside" if ok else "**outside**"
+
+
 def render_note(summary) -> str:
     """The note under the table: which K, why absolute values differ, what is comparable,
-    and which of the paper's claims our model does not reproduce (generated from the numbers)."""
+    and which of the paper's claims our model does not reproduce (the ``_NOTE_*`` templates
+    filled from the numbers)."""
     s, mt, c = summary["stiffness"], summary["min_tension"], summary["comparison"]
     chk, gain, imp = c["checks"], c["stiffness_gain_percent"], c["improvement_percent"]
     wind = summary.get("wind_range", {})
-    lines = [
-        f"*Wind:* {_wind_description(summary)}, the same for both criteria"
-        + (f" (along the run: vertical force F_z {wind['fz_min']:.1f} to {wind['fz_max']:.1f} N, "
-           f"F_x {wind['fx_min']:.2f} to {wind['fx_max']:.2f} N, moment about y "
-           f"{wind['my_min']:.2f} to {wind['my_max']:.2f} N m, world frame)" if wind else "")
-        + ". Duration " f"{summary['scenario']['duration']:g} s.",
-        "",
-        "*Stiffness* is K = K_e + K_g (docs/model.md §7.2) at the **desired** pose with the "
-        "**desired** (optimiser) tensions, as in the paper's Figs. 5/7; at the actual pose with "
-        "the actual wire tensions: K_ββ "
-        f"{_rng(s['actual']['k_beta_beta_min'], s['actual']['k_beta_beta_max'])} (stiffness) vs "
-        f"{_rng(mt['actual']['k_beta_beta_min'], mt['actual']['k_beta_beta_max'])} (min-tension) "
-        f"N m/rad, K_XX {_rng(s['actual']['k_xx_min'], s['actual']['k_xx_max'])} vs "
-        f"{_rng(mt['actual']['k_xx_min'], mt['actual']['k_xx_max'])} N/m, K_ZZ "
-        f"{_rng(s['actual']['k_zz_min'], s['actual']['k_zz_max'])} vs "
-        f"{_rng(mt['actual']['k_zz_min'], mt['actual']['k_zz_max'])} N/m.",
-        "",
-        "*Why absolute values differ from the paper.* (docs/model.md §12) Table 1's wire data "
-        "(EA = 94 247 N) give an elastic K_ββ of about 23.6 kN m/rad, about 3x the paper's "
-        "8.3–8.7 kN m/rad, so the paper's absolute stiffness cannot be reproduced from its own "
-        "data. (docs/model.md §12) The paper's wind loads came from unpublished measurements; with "
-        "our wind model, the Eq. 19 feed-forward and a continuous PD servo our RMS tracking "
-        f"errors (stiffness criterion) are {_smaller(s, 'pitch')} (pitch), {_smaller(s, 'x')} (X) "
-        f"and {_smaller(s, 'z')} (Z) than the paper's. The start is in equilibrium with gravity "
-        "and inertia only (the wind is not in the feed-forward, docs/model.md §9.3), so the first "
-        "~0.3 s show the wires settling under the wind. Comparable are the *ratios* between the "
-        "criteria: the stiffness gains and the RMS reductions in percent.",
-        "",
-    ]
-    # What the stiffness criterion does.
-    kbb_text = (
-        "higher" if chk["k_beta_beta_higher_everywhere"] else
-        f"**not higher** (largest difference {chk['k_beta_beta_max_abs_difference']:.3g} N m/rad)")
-    lines.append(
-        f"*Stiffness criterion vs minimum tension.* Along the whole manoeuvre K_XX is "
-        f"{'higher' if chk['k_xx_higher_everywhere'] else '**not** everywhere higher'} "
-        f"(+{gain['k_xx'][0]:.1f} to +{gain['k_xx'][1]:.1f} %), K_ZZ is "
-        f"{'higher' if chk['k_zz_higher_everywhere'] else '**not** everywhere higher'} "
-        f"(+{gain['k_zz'][0]:.1f} to +{gain['k_zz'][1]:.1f} %), and K_ββ is {kbb_text}: on this "
-        f"rig at the home position the null-space tensions have zero gradient on K_ββ (to "
-        f"~1e-12), so the LP can only raise K_XX and K_ZZ, which it does by maximising "
-        f"sum t_i/l_i and driving wires to their upper bound (desired tensions up to "
-        f"{s['tension_max']:.0f} N; t_max = {chk['t_max']:g} N). "
-        + ("**The paper's pitch-stiffness gain (7600–8000 → 8300–8700 N m/rad) is not "
-           "reproduced.**" if not chk["k_beta_beta_higher_everywhere"] else ""))
-    lines.append("")
+    along = _NOTE_WIND_ALONG.substitute(
+        {k: f"{wind[k]:.1f}" if k.startswith("fz") else f"{wind[k]:.2f}"
+         for k in ("fz_min", "fz_max", "fx_min", "fx_max", "my_min", "my_max")}) if wind else ""
+    sa, ma = s["actual"], mt["actual"]
+    stiffness = _NOTE_STIFFNESS.substitute(
+        {f"{k}_{who}": _rng(e[f"{name}_min"], e[f"{name}_max"])
+         for k, name in (("kbb", "k_beta_beta"), ("kxx", "k_xx"), ("kzz", "k_zz"))
+         for who, e in (("s", sa), ("m", ma))})
+    higher = {True: "higher", False: "**not** everywhere higher"}
+    kbb_higher = chk["k_beta_beta_higher_everywhere"]
+    criterion = _NOTE_CRITERION.substitute(
+        kxx=higher[chk["k_xx_higher_everywhere"]], kzz=higher[chk["k_zz_higher_everywhere"]],
+        kxx_lo=f"{gain['k_xx'][0]:.1f}", kxx_hi=f"{gain['k_xx'][1]:.1f}",
+        kzz_lo=f"{gain['k_zz'][0]:.1f}", kzz_hi=f"{gain['k_zz'][1]:.1f}",
+        kbb="higher" if kbb_higher else (f"**not higher** (largest difference "
+                                         f"{chk['k_beta_beta_max_abs_difference']:.3g} N m/rad)"),
+        t_hi=f"{s['tension_max']:.0f}", t_max=f"{chk['t_max']:g}",
+        kbb_claim="" if kbb_higher else _NOTE_KBB_CLAIM)
     parts = []
-    for key, label in (("pitch_err_rms", "pitch"), ("x_err_rms", "X"), ("z_err_rms", "Z")):
+    for key, label in _AXES:
         ours = imp[key]
-        if abs(ours) < 0.05:
-            change = "is unchanged (0.0 %)"
-        else:
-            change = f"{'drops' if ours > 0 else '**rises**'} by {abs(ours):.1f} %"
-        parts.append(f"{label} RMS {change} (paper: drops by "
-                     f"{PAPER_IMPROVEMENT_PERCENT[key]:g} %)")
-    lines.append("*Tracking.* With the stiffness criterion the " + "; ".join(parts) + ".")
-    not_reproduced = [label for key, label in (("pitch_err_rms", "pitch"), ("x_err_rms", "X"),
-                                               ("z_err_rms", "Z")) if imp[key] <= 0]
+        change = ("is unchanged (0.0 %)" if abs(ours) < 0.05 else
+                  f"{'drops' if ours > 0 else '**rises**'} by {abs(ours):.1f} %")
+        parts.append(_NOTE_TRACKING_AXIS.substitute(
+            axis=label, change=change, paper=f"{PAPER_IMPROVEMENT_PERCENT[key]:g}"))
+    tracking = "*Tracking.* With the stiffness criterion the " + "; ".join(parts) + "."
+    not_reproduced = [label for key, label in _AXES if imp[key] <= 0]
     if not_reproduced:
-        lines[-1] += (" **The paper's claim of a lower " + ", ".join(not_reproduced)
-                      + " RMS error with the stiffness criterion is not reproduced by our model.**")
-    lines.append("")
-    lim = []
-    for key, label in (("stiffness", "stiffness"), ("min_tension", "min-tension")):
-        e = summary[key]
-        lim.append(
-            f"{label}: desired {e['tension_min']:.1f}–{e['tension_max']:.1f} N "
-            f"({'inside' if chk[f'{key}_desired_tensions_within_limits'] else '**outside**'} "
-            f"[{chk['t_min']:g}, {chk['t_max']:g}] N), actual {e['actual_tension_min']:.1f}–"
-            f"{e['actual_tension_max']:.1f} N "
-            f"({'inside' if chk[f'{key}_actual_tensions_within_limits'] else '**outside**'}), "
-            f"max |τ| {e['torque_abs_max']:.3g} N m "
-            f"({'inside' if chk[f'{key}_torques_within_limits'] else '**outside**'} "
-            f"±{chk['tau_limit']:g} N m), {e['infeasible_samples']} infeasible tension samples, "
-            f"{e['slack_samples']} samples with a slack wire")
+        tracking += _NOTE_NOT_REPRODUCED.substitute(axes=", ".join(not_reproduced))
+    lim = [_NOTE_LIMITS_RUN.substitute(
+        label=label, t_lo=f"{e['tension_min']:.1f}", t_hi=f"{e['tension_max']:.1f}",
+        t_in=_inside(chk[f"{key}_desired_tensions_within_limits"]),
+        t_min=f"{chk['t_min']:g}", t_max=f"{chk['t_max']:g}",
+        a_lo=f"{e['actual_tension_min']:.1f}", a_hi=f"{e['actual_tension_max']:.1f}",
+        a_in=_inside(chk[f"{key}_actual_tensions_within_limits"]),
+        tau=f"{e['torque_abs_max']:.3g}", tau_in=_inside(chk[f"{key}_torques_within_limits"]),
+        tau_limit=f"{chk['tau_limit']:g}", infeasible=e["infeasible_samples"],
+        slack=e["slack_samples"])
+        for key, label, e in (("stiffness", "stiffness", s), ("min_tension", "min-tension", mt))]
     margin = summary.get("scenario", {}).get("tension_bound_margin", 0.0)
-    why = (f" The optimiser keeps the desired tensions {margin:g} N inside the limits "
-           f"(`tension.bound_margin`), so that the wind, which the Eq. 19 feed-forward leaves "
-           f"out, does not push the actual tensions past them." if margin else "")
-    lines.append("*Limits.* " + "; ".join(lim) + "." + why)
-    return "\n".join(lines)
-
-
-def failed_runs(summary) -> dict:
-    """``{run key: health entry}`` of the runs whose verdict is ``fail``."""
-    return {k: h for k, h in (summary.get("health") or {}).items() if h.get("verdict") == "fail"}
+    why = _NOTE_MARGIN.substitute(margin=f"{margin:g}") if margin else ""
+    return "\n".join([
+        _NOTE_WIND.substitute(wind=_wind_description(summary), along=along,
+                              duration=f"{summary['scenario']['duration']:g}"), "",
+        stiffness, "",
+        _NOTE_WHY.substitute(pitch=_smaller(s, "pitch"), x=_smaller(s, "x"), z=_smaller(s, "z")),
+        "",
+        criterion, "",
+        tracking, "",
+        "*Limits.* " + "; ".join(lim) + "." + why])
 
 
 def render_health(summary) -> list:
@@ -691,93 +573,6 @@ BALANCE_ESTIMATOR_LABELS = {"fk": "forward kinematics", "desired": "desired pose
                             "fk_accelerometer": "FK, accelerometer A",
                             "fk_no_stretch": "FK without stretch compensation",
                             "fk_filtered": "FK, filtered-difference V and A"}
-#: The summary keys of each criterion entry (realistic sensors; ``..._ideal`` ideal ones), over
-#: the window from the settle time; ``balance_force_err_max_whole_run_<source>`` and
-#: ``aero_force_range_whole_run`` are the same over the whole run.
-BALANCE_KEYS = tuple(f"balance_{q}_err_{s}_{p}" for p in ("fk", "desired", "fk_accelerometer")
-                     for q in ("force", "moment") for s in ("rms", "max")) + (
-    "aero_force_range", "aero_moment_range")
-
-
-def _balance_window(time, settle_time):
-    window = np.asarray(time) >= settle_time - 1e-9
-    if not np.any(window):
-        raise ValueError(f"the run ends at {time[-1]:g} s, before the balance's settle time "
-                         f"{settle_time:g} s: run longer or settle earlier")
-    return window
-
-
-def balance_errors(results, time, wrench, motion, settle_time) -> dict:
-    """Errors of one estimate ``wrench`` (n, 6), with the ``motion`` (n, 19) it used, held
-    at the sample times ``time`` (the first n of ``results``), against the run's true
-    load and actual pose, over the window from ``settle_time``."""
-    n = len(time)
-    window = _balance_window(time, settle_time)
-    truth = results["aero_wrench"][:n][window]
-    e = np.asarray(wrench)[window] - truth
-    force, moment = np.linalg.norm(e[:, :3], axis=1), np.linalg.norm(e[:, 3:], axis=1)
-    state = results["aircraft_state"][:n][window]
-    motion = np.asarray(motion)[window]
-    position = np.linalg.norm(motion[:, :3] - state[:, :3], axis=1)
-    rotation = attitude_errors(motion[:, 3:7], state[:, 3:7])
-    return {"force_err_rms": _rms(force), "force_err_max": float(force.max()),
-            "moment_err_rms": _rms(moment), "moment_err_max": float(moment.max()),
-            "force_err_max_per_axis": np.abs(e[:, :3]).max(0).tolist(),
-            "moment_err_max_per_axis": np.abs(e[:, 3:]).max(0).tolist(),
-            "position_err_max": float(position.max()), "rotation_err_max": float(rotation.max())}
-
-
-def aero_ranges(results, time, settle_time) -> dict:
-    """The true load over the window: per-component spans and the two ranges [N], [N m]."""
-    window = _balance_window(time, settle_time)
-    truth = results["aero_wrench"][:len(time)][window]
-    span = truth.max(0) - truth.min(0)
-    return {"aero_force_range": float(span[:3].max()), "aero_moment_range": float(span[3:].max()),
-            "aero_force_span": span[:3].tolist(), "aero_moment_span": span[3:].tolist(),
-            "aero_min": truth.min(0).tolist(), "aero_max": truth.max(0).tolist()}
-
-
-def balance_metrics(results, replay, settle_time) -> dict:
-    """The balance entry of one run: the window, :func:`aero_ranges`, and per sensor set and
-    estimator of ``replay`` (a :class:`cdpr_drake.studies.balance_replay.BalanceReplay`)
-    :func:`balance_errors`."""
-    time = replay.time
-    entry = {"window": [float(settle_time), float(time[-1])],
-             **aero_ranges(results, time, settle_time)}
-    start = float(time[0])
-    whole = {"window": [start, float(time[-1])], **aero_ranges(results, time, start)}
-    for sensors, estimates in replay.wrench.items():
-        entry[sensors] = {name: balance_errors(results, time, wrench,
-                                               replay.motion[sensors][name], settle_time)
-                          for name, wrench in estimates.items()}
-        whole[sensors] = {name: balance_errors(results, time, wrench,
-                                               replay.motion[sensors][name], start)
-                          for name, wrench in estimates.items()}
-    entry["whole_run"] = whole
-    return entry
-
-
-def balance_summary_keys(entry) -> dict:
-    """The :data:`BALANCE_KEYS` of one criterion's balance entry (realistic sensors), and the
-    same with ``_ideal`` for ideal sensors and ``_tared`` for realistic ones with the wind-off
-    tare subtracted."""
-    keys = {}
-    for sensors, suffix in (("realistic", ""), ("ideal", "_ideal"), ("realistic_tared", "_tared")):
-        if sensors not in entry:
-            continue
-        for key in BALANCE_KEYS[:-2]:
-            _, q, _, stat, source = key.split("_", 4)
-            if source in entry[sensors]:
-                keys[key + suffix] = entry[sensors][source][f"{q}_err_{stat}"]
-        whole = entry.get("whole_run", {}).get(sensors, {})
-        for source, errors in whole.items():
-            if source in ("fk", "desired", "fk_accelerometer"):
-                keys[f"balance_force_err_max_whole_run_{source}{suffix}"] = errors["force_err_max"]
-    if "whole_run" in entry:
-        keys["aero_force_range_whole_run"] = entry["whole_run"]["aero_force_range"]
-    keys["aero_force_range"] = entry["aero_force_range"]
-    keys["aero_moment_range"] = entry["aero_moment_range"]
-    return keys
 
 
 def _pair(entry, what):
@@ -839,22 +634,6 @@ def _times(a, b):
 def _kg(entry):
     lo, hi = entry["kg_translational_range"]
     return f"{lo / 1e3:.2g}–{hi / 1e3:.2g} N/mm"
-
-
-def translational_kg_range(results, rig, step=50) -> list:
-    """[min, max] [N/m] of the eigenvalues of the translational block of K_g (docs/model.md
-    §7.2, symmetric part) at the desired pose with the desired tensions, every ``step``-th
-    logged sample: the force error per metre of pose error at fixed tensions (§14)."""
-    from cdpr_drake.model.kinematics import wire_geometry
-    from cdpr_drake.model.stiffness import geometric_stiffness
-
-    motion, tensions = results["desired_motion"], results["desired_tension"]
-    rotations = rotation_matrices(motion[::step, 3:7])
-    values = []
-    for R, p, t in zip(rotations, motion[::step, :3], tensions[::step]):
-        block = geometric_stiffness(wire_geometry(rig, p, R), t)[:3, :3]
-        values.extend(np.linalg.eigvalsh(0.5 * (block + block.T)))
-    return [float(min(values)), float(max(values))]
 
 
 def render_balance_note(balance) -> str:

@@ -360,7 +360,7 @@ def run_one(scenario, folder: str, extra: Optional[dict] = None) -> dict:
     ``error``. The row is also written to ``folder/sweep_row.json`` (last, so that a folder
     with it holds a finished run). Never raises for a failing simulation."""
     from cdpr_drake.studies.experiment import _rig_of
-    from cdpr_drake.studies.report import run_metrics
+    from cdpr_drake.studies.metrics import run_metrics
     from cdpr_drake.sim.simulate import simulate
 
     row = dict(extra or {})
