@@ -15,3 +15,15 @@ def clean_registry():
             slot._registrations.clear()
             slot._registrations.update(before[name])
             blocks._refresh_fields(slot)
+
+
+# ---- simulated runs shared by the tests of a session --------------------------------------
+
+@pytest.fixture(scope="session")
+def quick_experiment(tmp_path_factory):
+    """`cdpr-drake run --quick` into a session folder: (its folder, its summary). The README's
+    results and balance tables are renderings of this summary."""
+    from cdpr_drake.studies.experiment import run_paper_experiment
+
+    out = tmp_path_factory.mktemp("quick_experiment")
+    return out, run_paper_experiment(str(out), quick=True, echo=None)

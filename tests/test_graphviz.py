@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import pytest
+from committed_numbers import REGENERATE, Tolerance, compare
 
 from cdpr_drake.view import diagrams as graphviz
 from cdpr_drake.cli import main
@@ -106,15 +107,18 @@ def test_committed_diagrams_are_fresh(name):
     with open(path) as f:
         committed = f.read()
     fresh = diagram_dot(EXAMPLE_DIAGRAMS[name]())
-    assert committed == fresh, f"{path} is stale: run `make diagrams` and commit the result"
-    # The committed SVG is the drawing of this text: every line of every label is in it.
+    # The labels echo configs and rig data (exact to print, a limit such as 15.8 N m derived
+    # from the rig): 1e-9 relative.
+    problems = compare(committed, fresh, default=Tolerance(rel=1e-9), what=f"diagrams/{name}.dot")
+    assert not problems, "\n".join(problems)
+    # The committed SVG is the drawing of the committed text: every line of every label is in it.
     with open(os.path.join(REPO, "diagrams", f"{name}.svg")) as f:
         svg_texts = {html.unescape(t).strip() for t in re.findall(r"<text[^>]*>(.*?)</text>",
                                                                   f.read())}
-    for node, lines in _node_texts(fresh).items():
+    for node, lines in _node_texts(committed).items():
         for line in lines:
-            assert line in svg_texts, (f"diagrams/{name}.svg lacks {line!r} of {node}: run "
-                                       f"`make diagrams` and commit the result")
+            assert line in svg_texts, (f"diagrams/{name}.svg lacks {line!r} of {node} in "
+                                       f"diagrams/{name}.dot: {REGENERATE}")
 
 
 @pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz's dot is not installed "

@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+from committed_numbers import Tolerance, compare, exact
 import scipy.optimize
 
 import cdpr_drake as cd
@@ -209,6 +210,9 @@ def test_readme_rig_design_table_is_what_the_study_prints_today(design):
         text = f.read()
     start = text.index(module.README_START) + len(module.README_START)
     committed = text[start:text.index(module.README_END)].strip("\n")
-    assert committed == module.render_readme_section(rows).strip("\n"), (
-        "the README's rig-design table is stale: run `python examples/rig_design.py --output "
-        "docs/figures --update-readme README.md` and commit")
+    # K_bb and its gains are LP vertices and closed-form stiffness: 1e-6 relative (PHYSICS),
+    # with the gains' rounding-level zeros (the plane's, docs/model.md §7.4) within 1e-6 N m/rad.
+    problems = compare(committed, module.render_readme_section([exact(r) for r in rows]),
+                       [(r"gain, .* \[N m/rad\]", Tolerance(rel=1e-6, abs=1e-6))],
+                       what="README.md, rig-design table")
+    assert not problems, "\n".join(problems)

@@ -3,9 +3,11 @@ the saved logs."""
 
 import json
 import os
+import re
 
 import numpy as np
 import pytest
+from committed_numbers import LEFT_OUT, REGENERATE, Tolerance, compare, exact
 
 from cdpr_drake.cli import main
 from cdpr_drake.sim.results import Results
@@ -75,52 +77,67 @@ def _committed_section(name) -> str:
     return text[start + len(SURVIVABILITY_START):end].strip("\n")
 
 
-def _rows(section) -> dict:
-    """{wire: [cell, ...]} of the table's rows, each "a / b" cell split in two."""
-    rows = {}
-    for line in section.splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if cells and cells[0].startswith("w") and cells[0][1:].isdigit():
-            rows[cells[0]] = [part.strip() for c in cells[1:] for part in c.split(" / ")]
-    return rows
-
-
-def _same_cell(committed: str, fresh: str) -> bool:
-    """Numbers within 1.5 units of their last printed digit (a rounding flip, not a stale
-    value: the README's 0.59 against today's 0.67 fails); words exactly."""
-    try:
-        a, b = float(committed), float(fresh)
-    except ValueError:
-        return committed == fresh
-    decimals = len(committed.split(".")[1]) if "." in committed else 0
-    return abs(a - b) <= 1.5 * 10.0 ** -decimals
-
-
 #: Recomputed by the test (2 runs of 1.5 s each): a corner wire and a wingtip wire.
 CHECKED_WIRES = ("w1", "w5")
+
+#: Tolerances by column. Before the break and in its first milliseconds the run is as
+#: deterministic as any (PHYSICS, 1e-6 relative): the static LP and the first slack. After it
+#: the body tumbles and the motion is chaotic: another machine's rounding moves the maxima by
+#: a few percent and the slack time by a few samples, and the final deviations (0.1 against
+#: 0.5 mm, 14 against 15 degrees) anywhere: those are left out.
+SURVIVABILITY_TOLERANCES = [
+    (r"final ", LEFT_OUT),
+    (r"/ max ", Tolerance(rel=0.05)),
+    (r"slack for \[s\]", Tolerance(rel=0.0, abs=0.05)),
+]
+
+
+def _checked_rows_only(section) -> str:
+    """The section without the table rows of the wires not in CHECKED_WIRES."""
+    def kept(line):
+        first = line.strip().strip("|").split("|")[0].strip()
+        return not (re.fullmatch(r"w\d+", first) and first not in CHECKED_WIRES)
+    return "\n".join(line for line in section.split("\n") if kept(line))
 
 
 @pytest.fixture(scope="module")
 def fresh_section():
     from cdpr_drake.studies.survivability import render_survivability_section, run_survivability
 
-    return render_survivability_section(run_survivability(wires=list(CHECKED_WIRES)))
+    return render_survivability_section(exact(run_survivability(wires=list(CHECKED_WIRES))))
 
 
 @pytest.mark.parametrize("name", ["README.md", os.path.join("docs", "model.md")])
 def test_the_survivability_tables_are_what_the_study_computes_today(name, fresh_section):
-    """The committed tables are `cdpr-drake faults`' output: the same text around the
-    table, the same table in both files, and the rows of CHECKED_WIRES recomputed."""
+    """The committed tables are `cdpr-drake faults`' output: the same table in both files, a
+    row per wire, and the rows of CHECKED_WIRES recomputed within SURVIVABILITY_TOLERANCES."""
     committed = _committed_section(name)
-    assert committed == _committed_section("README.md")
-    assert committed.split("\n")[0] == fresh_section.split("\n")[0]
-    rows, fresh = _rows(committed), _rows(fresh_section)
-    assert list(rows) == [f"w{i}" for i in range(1, 9)], name
-    stale = "run `cdpr-drake faults --update README.md --update docs/model.md` and commit"
-    for wire in CHECKED_WIRES:
-        assert len(rows[wire]) == len(fresh[wire]), (name, wire)
-        bad = [(c, f) for c, f in zip(rows[wire], fresh[wire]) if not _same_cell(c, f)]
-        assert not bad, f"{name}: the {wire} row is stale (committed, today): {bad}; {stale}"
+    assert committed == _committed_section("README.md"), (
+        f"{name} and README.md hold different survivability tables: {REGENERATE}")
+    wires = re.findall(r"^\| (w\d+) \|", committed, flags=re.M)
+    assert wires == [f"w{i}" for i in range(1, 9)], (name, wires)
+    problems = compare(_checked_rows_only(committed), fresh_section, SURVIVABILITY_TOLERANCES,
+                       what=f"{name}, survivability table")
+    assert not problems, "\n".join(problems)
+
+
+def test_the_survivability_comparison_leaves_out_the_final_deviations(fresh_section):
+    """A final deviation may differ at will; a max deviation 10 % off may not."""
+    line = next(l for l in fresh_section.split("\n") if l.startswith("| w1 |"))
+    cells = line.split("|")
+    header = fresh_section.split("\n")[2]
+    heads = [c.strip() for c in re.split(r"(?<!\\)\|", header)]
+    final, peak = heads.index("final \\|p − p_d\\| [mm]"), heads.index("max \\|p − p_d\\| [mm]")
+    table = "\n".join(fresh_section.split("\n")[2:4])
+
+    def with_cell(col, text):
+        return "\n".join([table, "|".join(cells[:col] + [text] + cells[col + 1:])])
+    assert not compare(with_cell(final, " 999.0 / 999.0 "), "\n".join([table, line]),
+                       SURVIVABILITY_TOLERANCES)
+    plain = float(cells[peak].split("/")[0])
+    wrong = compare(with_cell(peak, f" {1.1 * plain:.1f} / {cells[peak].split('/')[1]}"),
+                    "\n".join([table, line]), SURVIVABILITY_TOLERANCES)
+    assert len(wrong) == 1 and "max \\|p − p_d\\| [mm]" in wrong[0], wrong
 
 
 def test_static_minimum_tensions_are_the_max_min_lp_at_home():
