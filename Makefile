@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 RESULTS ?= results
 
-.PHONY: run test bench diagrams clean
+.PHONY: run test bench diagrams docs clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -30,6 +30,19 @@ diagrams: $(STAMP)
 	$(BIN)/cdpr-drake diagrams --output diagrams
 	$(BIN)/cdpr-drake simulate paper_section6 --quiet --output $(RESULTS)/readme_replay
 	$(BIN)/cdpr-drake replay $(RESULTS)/readme_replay --screenshot diagrams/replay.png --at 2
+
+# Every committed figure and table a test compares with today's computation: the README's
+# results, balance, rig-design and survivability tables (and docs/model.md's copy of the last),
+# the analysis figures of docs/figures (each PNG records the command below that draws it), the
+# block diagrams and the replay screenshot.
+WIND_OFF := wind=!ConstantWind {force: [0, 0, 0], moment: [0, 0, 0]}
+docs: diagrams
+	$(BIN)/cdpr-drake run --quick --output $(RESULTS)/docs_run --update-readme README.md
+	$(BIN)/cdpr-drake faults --output $(RESULTS)/faults --update README.md --update docs/model.md
+	$(BIN)/python examples/rig_design.py --output docs/figures --update-readme README.md
+	$(BIN)/cdpr-drake linearize --set '$(WIND_OFF)' --output docs/figures
+	$(BIN)/cdpr-drake map --criteria stiffness min_tension --pitch-deg -45.0 45.0 \
+	    --rpy-deg 0.0 0.0 0.0 --points 41 --output docs/figures
 
 clean:
 	rm -rf $(VENV) $(RESULTS) .pytest_cache
