@@ -21,30 +21,48 @@ Conventions: SI units; world frame z up; wrenches are [force; moment about O'] i
 world coordinates; J t is the wires' wrench on the body, so J t + F = 0 in statics.
 """
 
-from cdpr_drake.model import scalars as _scalars  # noqa: F401 -- first: numba's cache fallback
-from cdpr_drake.model.kinematics import (
-    ForwardKinematicsError,
-    WireGeometry,
-    forward_kinematics,
-    inverse_kinematics,
-    null_space_basis,
-    wire_geometry,
-)
-from cdpr_drake.model.rig import Rig, RigError, load_rig
-from cdpr_drake.model.stiffness import stiffness_matrix
-from cdpr_drake.model.tension import (
-    TensionResult,
-    distribute_tensions,
-    make_tension_solver,
-    minimum_norm_tensions,
-    tension_bounds,
-)
-from cdpr_drake.model.registry import BlockError, register_block
-from cdpr_drake.scenario.scenario import Scenario, ScenarioError, load_scenario
-from cdpr_drake.sim.diagram import build_control, build_diagram, build_rig
-from cdpr_drake.sim.results import Results
-from cdpr_drake.sim.simulate import SimulationError, simulate
-from cdpr_drake.studies.sweep import SweepError, sweep  # Dask is imported when a sweep runs
+# The names are imported on first use (PEP 562), so that ``import cdpr_drake.cli`` is quick
+# and the command line can answer Ctrl-C during the seconds Drake and numba take to import.
+_WHERE = {
+    "ForwardKinematicsError": "cdpr_drake.model.kinematics",
+    "WireGeometry": "cdpr_drake.model.kinematics",
+    "forward_kinematics": "cdpr_drake.model.kinematics",
+    "inverse_kinematics": "cdpr_drake.model.kinematics",
+    "null_space_basis": "cdpr_drake.model.kinematics",
+    "wire_geometry": "cdpr_drake.model.kinematics",
+    "Rig": "cdpr_drake.model.rig", "RigError": "cdpr_drake.model.rig",
+    "load_rig": "cdpr_drake.model.rig",
+    "stiffness_matrix": "cdpr_drake.model.stiffness",
+    "TensionResult": "cdpr_drake.model.tension",
+    "distribute_tensions": "cdpr_drake.model.tension",
+    "make_tension_solver": "cdpr_drake.model.tension",
+    "minimum_norm_tensions": "cdpr_drake.model.tension",
+    "tension_bounds": "cdpr_drake.model.tension",
+    "BlockError": "cdpr_drake.model.registry", "register_block": "cdpr_drake.model.registry",
+    "Scenario": "cdpr_drake.scenario.scenario", "ScenarioError": "cdpr_drake.scenario.scenario",
+    "load_scenario": "cdpr_drake.scenario.scenario",
+    "build_control": "cdpr_drake.sim.diagram", "build_diagram": "cdpr_drake.sim.diagram",
+    "build_rig": "cdpr_drake.sim.diagram",
+    "Results": "cdpr_drake.sim.results",
+    "SimulationError": "cdpr_drake.sim.simulate", "simulate": "cdpr_drake.sim.simulate",
+    "SweepError": "cdpr_drake.studies.sweep", "sweep": "cdpr_drake.studies.sweep",
+}
+
+
+def __getattr__(name):
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'cdpr_drake' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE))
+
 
 __all__ = [
     "Rig", "RigError", "load_rig",

@@ -8,3 +8,5 @@ many poses at once. :mod:`.registry` is the one mechanism that swaps a block: th
 the tension criteria register their configs there, so it sits at the bottom. The blocks, the
 batch analysis, the benchmark and the tests all call this layer.
 """
+
+from cdpr_drake.model import scalars as _scalars  # noqa: F401,E402 -- first: numba's set-up

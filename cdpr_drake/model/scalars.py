@@ -11,7 +11,8 @@ numba keeps its compilations in a cache directory (``NUMBA_CACHE_DIR``, else the
 ``__pycache__``, else the user's cache folder). When none of them is writable (a read-only
 install and HOME), numba refuses to define a cached function at all; this module makes it compile
 in memory instead, for this process only, and says so once on stderr. The fallback is installed
-when this module is imported, which the package does first.
+when this module is imported, which the package does first; so is the choice of a fork-safe
+threading layer for numba's parallel kernels (:data:`FORK_SAFE_THREADING_LAYER`).
 """
 
 import os
@@ -78,6 +79,25 @@ def _install_cache_fallback():
 
 
 _install_cache_fallback()
+
+#: numba's threading layer for the parallel kernels of the batch API, unless the user chose one
+#: (``NUMBA_THREADING_LAYER``): "forksafe" takes TBB when installed, else an OpenMP other than
+#: GNU's, else numba's own workqueue. GNU OpenMP's thread pool cannot survive ``fork()``: a
+#: ``multiprocessing`` fork pool after any batch call (``load_rig`` makes one) would end its
+#: children ("fork() called from a process already using GNU OpenMP"). The workqueue layer
+#: runs one parallel kernel at a time per process: call the batch API from one thread (or use
+#: processes, as ``cd.sweep`` does).
+FORK_SAFE_THREADING_LAYER = "forksafe"
+
+
+def _choose_fork_safe_threading_layer():
+    from numba import config
+
+    if "NUMBA_THREADING_LAYER" not in os.environ and config.THREADING_LAYER == "default":
+        config.THREADING_LAYER = FORK_SAFE_THREADING_LAYER
+
+
+_choose_fork_safe_threading_layer()
 
 
 def compiled(formula):

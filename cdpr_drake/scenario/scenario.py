@@ -660,6 +660,10 @@ def _check_bounds(s: Scenario, fail) -> None:
     if 0 < s.reference_period < 1e-5:
         fail("reference_period", f"is {s.reference_period}; give 0 (continuous) or a period "
                                  f">= 1e-5 s")
+    if s.log_period > s.duration:
+        fail("log_period", f"is {s.log_period} s, longer than duration {s.duration} s: the run "
+                           f"would log its first sample only; give a log_period <= duration "
+                           f"(the paper's scenario logs every 0.002 s)")
     samples = s.duration / s.log_period
     if samples > MAX_LOG_SAMPLES:
         fail("log_period", f"is {s.log_period} s: {samples:.3g} samples over duration "

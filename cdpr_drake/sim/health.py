@@ -36,7 +36,9 @@ worst sample and how long the rule's condition held. The checks, in order:
     The load estimate is then suspect; the run itself is judged by the other rules.
 
 The duration rules: a condition that holds for 0 s is ``ok``, for at most ``brief_duration``
-in total a brief excursion (``warn``), for longer a sustained one (``fail``). Durations sum
+in total a brief excursion (``warn``), for longer a sustained one (``fail``); a condition that
+holds for more than half the run (:data:`SUSTAINED_FRACTION`) is sustained whatever the run's
+length, so that a run shorter than ``brief_duration`` can fail too. Durations sum
 the log intervals of the samples where the condition holds (a sample stands for the interval
 to the next one), so they resolve to the log period. A signal that is not logged is reported
 as not checked (``ok``).
@@ -163,10 +165,19 @@ def read_health(folder) -> Optional[HealthReport]:
 # The checks
 # ---------------------------------------------------------------------------
 
-def _by_duration(duration, limits) -> tuple:
-    """(level, rule) of a condition that held for ``duration`` seconds."""
+#: A condition holding for more than this fraction of the run's logged time is sustained
+#: whatever its length: a short run cannot hide a failure behind ``brief_duration``.
+SUSTAINED_FRACTION = 0.5
+
+
+def _by_duration(duration, limits, span) -> tuple:
+    """(level, rule) of a condition that held for ``duration`` seconds of a run whose samples
+    stand for ``span`` seconds (the sum of :func:`_weights`)."""
     if duration <= 0:
         return "ok", "never"
+    if span > 0 and duration > SUSTAINED_FRACTION * span:
+        return "fail", (f"sustained: {duration:.3g} s, more than {SUSTAINED_FRACTION:.0%} of "
+                        f"the run's {span:.3g} s")
     if duration <= limits.brief_duration:
         return "warn", f"brief: {duration:.3g} s <= brief_duration {limits.brief_duration:g} s"
     return "fail", f"sustained: {duration:.3g} s > brief_duration {limits.brief_duration:g} s"
@@ -266,7 +277,7 @@ def _tension_checks(results, rig, limits, w) -> list:
 
 def _tension_check(name, mask, excess, T, limit, time, w, rig, limits, what, worst):
     duration = float(np.sum(w[mask.any(axis=1)]))
-    level, rule = _by_duration(duration, limits)
+    level, rule = _by_duration(duration, limits, float(np.sum(w)))
     if not mask.any():
         return HealthCheck(name, "ok", f"no intact wire {what}", unit="N", rule=rule,
                            limit=float(limit.max() if name.endswith("max") else limit.min()))
@@ -281,7 +292,7 @@ def _tension_check(name, mask, excess, T, limit, time, w, rig, limits, what, wor
 
 def _slack_check(results, rig, limits, slack, w) -> HealthCheck:
     duration = float(np.sum(w[slack.any(axis=1)]))
-    level, rule = _by_duration(duration, limits)
+    level, rule = _by_duration(duration, limits, float(np.sum(w)))
     if not slack.any():
         return HealthCheck("slack", "ok", "no intact wire went slack", unit="m", rule=rule)
     wires = _names(rig, slack.any(axis=0))
@@ -323,7 +334,7 @@ def _saturation_check(results, rig, limits, w) -> HealthCheck:
     else:
         return _not_checked("torque_saturation", "saturated_time")
     duration = float(per_drive.max()) if per_drive.size else 0.0
-    level, rule = _by_duration(duration, limits)
+    level, rule = _by_duration(duration, limits, float(np.sum(w)))
     if duration <= 0:
         return HealthCheck("torque_saturation", "ok", "no drive saturated", unit="s", rule=rule)
     i = int(np.argmax(per_drive))
@@ -383,7 +394,7 @@ def _bound_check(name, error, bound, unit, time, w, limits, what) -> HealthCheck
     finite = np.where(np.isfinite(error), error, np.inf)
     over = finite > bound
     duration = float(np.sum(w[over]))
-    level, rule = _by_duration(duration, limits)
+    level, rule = _by_duration(duration, limits, float(np.sum(w)))
     k = int(np.argmax(finite))
     message = (f"max {what} = {finite[k]:.3g} {unit} at t = {time[k]:.4g} s (bound {bound:g} "
                f"{unit})" + (f", above it for {duration:.3g} s" if duration > 0 else ""))
@@ -398,7 +409,7 @@ def _infeasible_check(results, scenario, limits) -> HealthCheck:
     total = int(round(float(count[-1]))) if len(count) else 0
     period = float(scenario.tension.period)
     duration = total * period
-    level, rule = _by_duration(duration, limits)
+    level, rule = _by_duration(duration, limits, float(np.sum(_weights(results.time))))
     if total <= 0:
         return HealthCheck("infeasible_tension", "ok", "every tension sample was feasible",
                            value=0.0, rule=rule)
