@@ -28,7 +28,7 @@ CLI = [sys.executable, "-c", "import sys; from cdpr_drake.cli import main; sys.e
 FAST = """\
 name: fast_probe
 duration: {duration}
-log_period: 0.05
+log_period: {log_period}
 trajectory: !PitchRampTrajectory {{beta_rate: 0.0}}
 controller: !PdConfig {{}}
 wind: !ConstantWind {{}}
@@ -39,7 +39,7 @@ simulator_config: {{max_step_size: 0.004}}
 
 def _fast(tmp_path, duration):
     path = tmp_path / "fast.yaml"
-    path.write_text(FAST.format(duration=duration))
+    path.write_text(FAST.format(duration=duration, log_period=min(0.05, duration)))
     return path
 
 
@@ -251,7 +251,7 @@ def test_disk_errors_are_one_line_naming_the_file(tmp_path):
     assert "\n" not in str(info.value)
     assert os.listdir(tmp_path) == []  # no temporary file left behind
 
-    # EFBIG for real: a file-size limit the log stream outgrows mid-run.
+    # A file-size limit the log stream would outgrow: refused before the run, nothing written.
     scenario = _fast(tmp_path, 20.0)
 
     def limit():
@@ -263,7 +263,9 @@ def test_disk_errors_are_one_line_naming_the_file(tmp_path):
     assert "Traceback" not in done.stderr
     lines = [line for line in done.stderr.splitlines() if line.startswith("cdpr-drake")]
     assert len(lines) == 1, done.stderr
-    assert f"cannot write {tmp_path / 'run' / LOG_STREAM}: File too large (EFBIG)" in lines[0]
+    assert f"cannot write the run into {tmp_path / 'run'}: its largest file needs" in lines[0]
+    assert "the file-size limit (ulimit -f) is 200 kB" in lines[0]
+    assert not (tmp_path / "run").exists()
 
 
 def test_hopeless_runs_stop_cleanly_with_a_reason(tmp_path):

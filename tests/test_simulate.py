@@ -43,7 +43,7 @@ def test_save_and_load_round_trip(short_run, tmp_path):
     assert back.columns == short_run.columns
     assert back.scenario.tension.period == pytest.approx(0.01)
     # No temporary files are left behind by the atomic writes.
-    assert not [n for n in os.listdir(folder) if n.startswith(".tmp")]
+    assert not [n for n in os.listdir(folder) if n.startswith(".tmp") or ".partial-" in n]
 
 
 def test_a_loaded_run_carries_its_health_verdict(tmp_path):

@@ -17,7 +17,8 @@ import numpy as np
 
 from cdpr_drake.scenario.scenario import Scenario, scenario_from_yaml
 from cdpr_drake.sim.run_folder import (
-    COMPLETE_MARKER, LOG_STREAM, OutputError, atomic_write, read_log_stream, unreadable)
+    COMPLETE_MARKER, LOG_STREAM, OutputError, atomic_write, describe_leftovers, leftovers,
+    read_log_stream, unreadable)
 
 if TYPE_CHECKING:
     from cdpr_drake.sim.health import HealthReport
@@ -97,19 +98,15 @@ class Results:
         """Write logs.npz, logs_columns.json, scenario.yaml and stats.json into ``folder``,
         and the completion marker ``COMPLETE`` last when the run is complete and ``marker``
         (a marker of an earlier run there is removed first; ``marker=False`` leaves it to
-        the caller, who adds files first). Disk errors raise OutputError naming the file."""
+        the caller, who adds files first). A ``logs.stream`` there is removed only once
+        ``logs.npz`` is on the disk: a disk error on the final write keeps the samples
+        loadable. Disk errors raise OutputError naming the file."""
         folder = os.fspath(folder)
-        try:
-            os.makedirs(folder, exist_ok=True)
-            for stale in (COMPLETE_MARKER, LOG_STREAM):
-                if os.path.exists(os.path.join(folder, stale)):
-                    os.unlink(os.path.join(folder, stale))
-        except OSError as e:
-            raise OutputError(f"cannot write in {folder}: {e.strerror}; choose another "
-                              f"folder") from None
+        _remove(folder, COMPLETE_MARKER)
         arrays = {"time": self.time, **{k: v for k, v in self.signals.items()}}
         atomic_write(os.path.join(folder, "logs.npz"),
                      lambda f: np.savez_compressed(f, **arrays), binary=True)
+        _remove(folder, LOG_STREAM)
         atomic_write(os.path.join(folder, "logs_columns.json"),
                      lambda f: json.dump(self.columns, f, indent=1))
         atomic_write(os.path.join(folder, "scenario.yaml"), lambda f: f.write(self.scenario_yaml))
@@ -146,10 +143,15 @@ class Results:
         if not os.path.isdir(folder):
             raise FileNotFoundError(f"run folder {folder!r} does not exist (or is not a folder)")
         path = lambda name: os.path.join(folder, name)  # noqa: E731
+        left = leftovers(folder)
         for name in ("scenario.yaml", "logs_columns.json"):
             if not os.path.exists(path(name)):
+                mine = [n for n in left if n.startswith(name + ".partial-")]
+                why = (f"; it holds {describe_leftovers(mine)}" if mine else
+                       f"; it holds leftovers: {describe_leftovers(left)}" if left else "")
                 raise FileNotFoundError(f"run folder {folder!r} has no {name}: it is not a run "
-                                        f"folder, or its run stopped before logging began")
+                                        f"folder, or its run stopped before logging "
+                                        f"began{why}")
         columns = _read_columns(folder)
         with open(path("scenario.yaml")) as f:
             scenario_yaml = f.read()
@@ -166,6 +168,9 @@ class Results:
             raise FileNotFoundError(f"run folder {folder!r} has no logs (logs.npz or "
                                     f"{LOG_STREAM}): its run stopped before logging began")
         stats["complete"] = complete
+        if left:
+            stats["leftovers"] = (f"{describe_leftovers(left)}; the other files are whole, "
+                                  f"delete the leftovers")
         from cdpr_drake.sim.health import HEALTH_FILE, read_health
 
         try:
@@ -177,6 +182,18 @@ class Results:
                                f"was written (killed, or an older run); assess it with "
                                f"cdpr_drake.sim.health.assess(results)")
         return cls(time, arrays, columns, scenario_yaml, stats, complete, health)
+
+
+def _remove(folder, name) -> None:
+    """Create ``folder`` if missing and remove its file ``name`` if present."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+        os.unlink(os.path.join(folder, name))
+    except FileNotFoundError:
+        pass
+    except OSError as e:
+        raise OutputError(f"cannot write in {folder}: {e.strerror}; choose another "
+                          f"folder") from None
 
 
 def _read_json(folder, name, kind, what):

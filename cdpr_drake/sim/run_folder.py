@@ -17,22 +17,37 @@ of simulated time, so a run killed hard (SIGKILL, a power cut) keeps every sampl
 last chunk; a run that ends in any other way (complete, stopped early, interrupted, failed)
 replaces it by ``logs.npz``. :meth:`cdpr_drake.sim.simulate.Results.load` reads either.
 
-Every file is written under a temporary name in the folder and renamed, so a reader never
-sees half a file; the temporary names start with ``.tmp-`` and are removed on every error.
+Every file is written under a temporary name in the folder, flushed to the disk (fsync) and
+renamed, so a reader never sees half a file; the temporary name says what it is,
+``<name>.partial-<pid>`` (``scenario.yaml.partial-4242``), and is removed on every error. Only a
+process killed between the write and the rename (SIGKILL, a power cut) leaves one:
+:func:`leftovers` finds them, and :func:`check_output` and ``Results.load`` name them. At the
+end of a run ``logs.stream`` is removed only once ``logs.npz`` is on the disk, so a disk that
+fills up on the final write leaves the samples in the stream.
+
 Files follow the process umask. Every OSError (no space left, file too large, read-only) is
-raised as :class:`OutputError`, one line naming the file and the fix.
+raised as :class:`OutputError`, one line naming the file and the fix. :func:`check_space`
+refuses, before a run, a folder that cannot be written or whose disk (or the file-size limit,
+``ulimit -f``) cannot take what the run will write.
+
+:class:`StudyFolder` is the folder of a study of many runs (``cdpr-drake run``): its own files
+(``INCOMPLETE`` while it is written, ``COMPLETE`` last) and the previous study's files moved
+aside, so that it never mixes two studies.
 """
 
 import errno
 import json
 import os
+import re
 import shutil
+import time
 from typing import Callable, Optional
 
 import numpy as np
 
 __all__ = ["OutputError", "RunFolderError", "RunFolder", "check_output", "RUN_FILES",
-           "COMPLETE_MARKER", "LOG_STREAM", "read_log_stream"]
+           "COMPLETE_MARKER", "INCOMPLETE_MARKER", "LOG_STREAM", "read_log_stream", "leftovers",
+           "describe_leftovers", "check_space", "run_bytes", "StudyFolder"]
 
 COMPLETE_MARKER = "COMPLETE"
 LOG_STREAM = "logs.stream"
@@ -40,7 +55,33 @@ LOG_STREAM = "logs.stream"
 #: ``replay.html``: its 3-D replay, written by the command line and the main job).
 RUN_FILES = ("scenario.yaml", "logs_columns.json", LOG_STREAM, "logs.npz", "stats.json",
              "health.json", "replay.html", COMPLETE_MARKER)
+#: Written first into a study's folder and removed after its ``COMPLETE``.
+INCOMPLETE_MARKER = "INCOMPLETE"
 _TMP_PREFIX = ".tmp-"
+_PARTIAL = re.compile(r"^(?P<name>.+)\.partial-(?P<pid>\d+)$")
+
+
+def partial_name(path) -> str:
+    """The temporary name of a file being written: ``<path>.partial-<pid>``."""
+    return f"{os.fspath(path)}.partial-{os.getpid()}"
+
+
+def leftovers(folder) -> list:
+    """The names in ``folder`` of files a killed process was writing (``*.partial-<pid>``)."""
+    try:
+        return sorted(n for n in os.listdir(folder) if _PARTIAL.match(n))
+    except OSError:
+        return []
+
+
+def describe_leftovers(names) -> str:
+    """One phrase naming each leftover: what it was to become and who wrote it."""
+    parts = []
+    for n in names:
+        m = _PARTIAL.match(n)
+        parts.append(f"{n} (an unfinished write of {m['name']} by process {m['pid']}, killed "
+                     f"before it finished)" if m else n)
+    return ", ".join(parts)
 
 _HINTS = {
     errno.ENOSPC: "free some disk space or choose another --output",
@@ -99,7 +140,8 @@ def check_output(folder, overwrite: bool = False) -> str:
                           f"created if missing)")
     if os.path.isdir(path):
         names = _entries(path)
-        foreign = [n for n in names if n not in RUN_FILES and not n.startswith(_TMP_PREFIX)]
+        foreign = [n for n in names if n not in RUN_FILES and not n.startswith(_TMP_PREFIX)
+                   and not _PARTIAL.match(n)]
         if foreign:
             shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
             raise OutputError(f"output {path} is not empty and holds files that are not a "
@@ -107,6 +149,9 @@ def check_output(folder, overwrite: bool = False) -> str:
         if names and not overwrite:
             what = ("a completed run" if COMPLETE_MARKER in names else
                     "an incomplete run")
+            left = [n for n in names if _PARTIAL.match(n)]
+            if left:
+                what += f" with leftovers of a killed write: {describe_leftovers(left)}"
             raise OutputError(f"output {path} holds {what}; pass --overwrite (overwrite=True) "
                               f"to replace it whole, or choose another folder")
         if not os.access(path, os.W_OK | os.X_OK):
@@ -208,12 +253,15 @@ def atomic_write(path, write: Callable, binary: bool = False) -> str:
     removed and an OSError becomes an :class:`OutputError` naming ``path``."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(folder, f"{_TMP_PREFIX}{os.getpid()}-{os.path.basename(path)}")
+    tmp = partial_name(os.path.join(folder, os.path.basename(path)))
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)  # the umask applies
         with os.fdopen(fd, "wb" if binary else "w", encoding=None if binary else "utf-8") as f:
             write(f)
+            f.flush()
+            os.fsync(f.fileno())  # on the disk before the name says it is whole
         os.replace(tmp, path)
+        _sync_folder(folder)
     except BaseException as e:
         try:
             os.unlink(tmp)
@@ -223,6 +271,84 @@ def atomic_write(path, write: Callable, binary: bool = False) -> str:
             raise _os_error(e, path) from None
         raise
     return path
+
+
+def _sync_folder(folder) -> None:
+    """Flush a folder's entries (a rename) to the disk; a no-op where folders cannot be
+    opened."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _existing_parent(path) -> str:
+    parent = os.path.abspath(os.fspath(path))
+    while not os.path.isdir(parent):
+        parent = os.path.dirname(parent)
+    return parent
+
+
+def _size(n) -> str:
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{int(n)} bytes"
+
+
+#: Bytes of a run folder besides its logs: the scenario, statistics and verdict, and
+#: replay.html (~2.5 MB of Meshcat's page, plus its recording, per simulated second).
+RUN_FOLDER_OVERHEAD = 3_000_000
+REPLAY_BYTES_PER_SECOND = 100_000
+
+
+def run_bytes(duration: float, log_period: float, width: int) -> tuple:
+    """``(needed, largest)`` [bytes] of one run folder: at its peak (the final write, when
+    ``logs.stream`` and ``logs.npz``, at most as large, are both on the disk) and its largest
+    file (the stream: float64 rows of the time and ``width`` columns, one per log period)."""
+    samples = int(duration / log_period) + 2
+    stream = samples * (1 + int(width)) * 8
+    return (2 * stream + RUN_FOLDER_OVERHEAD + int(REPLAY_BYTES_PER_SECOND * duration),
+            stream)
+
+
+def check_space(folder, needed: int, largest: Optional[int] = None) -> None:
+    """Refuse, before a run, a ``folder`` (or the parent it would be created in) that cannot
+    be written (a probe file is created and removed: a read-only file system says so even to
+    root), whose disk has less than ``needed`` bytes free, or whose file-size limit
+    (``ulimit -f``) is below ``largest`` bytes (the largest file the run writes; default
+    ``needed``). Raises :class:`OutputError` naming the folder and the space needed."""
+    where = _existing_parent(folder)
+    probe = os.path.join(where, f".write-probe-{os.getpid()}")
+    try:
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+        os.unlink(probe)
+    except OSError as e:
+        raise _os_error(e, where, "write in") from None
+    free = shutil.disk_usage(where).free
+    if free < needed:
+        raise OutputError(f"cannot write the run into {os.path.abspath(os.fspath(folder))}: "
+                          f"it needs about {_size(needed)}, and the disk of {where} has "
+                          f"{_size(free)} free; free some disk space, log less often "
+                          f"(log_period) or choose another --output")
+    largest = needed if largest is None else largest
+    try:
+        import resource
+
+        limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    except (ImportError, OSError, ValueError):
+        return
+    if limit != resource.RLIM_INFINITY and 0 <= limit < largest:
+        raise OutputError(f"cannot write the run into {os.path.abspath(os.fspath(folder))}: "
+                          f"its largest file needs about {_size(largest)}, and the file-size "
+                          f"limit (ulimit -f) is {_size(limit)}; raise the limit, log less "
+                          f"often (log_period) or shorten the run")
 
 
 def read_log_stream(path, columns: dict) -> tuple:
@@ -242,3 +368,66 @@ def read_log_stream(path, columns: dict) -> tuple:
 def stream_path(folder) -> Optional[str]:
     path = os.path.join(os.fspath(folder), LOG_STREAM)
     return path if os.path.exists(path) else None
+
+
+class StudyFolder:
+    """The folder of a study of many runs (``cdpr-drake run``), claimed whole.
+
+    ``StudyFolder(path, entries, overwrite=False, needed=0)`` checks the folder
+    (:func:`check_space` with ``needed`` bytes), then clears it of a previous study: the
+    names in ``entries`` (the study's files and folders) and the markers are moved into a new
+    sibling folder ``<path>.previous-<YYYYmmdd-HHMMSS>`` (``previous``), or, with
+    ``overwrite``, deleted. Other files in the folder (another tool's) are left alone. The
+    previous ``COMPLETE`` goes first, so that a folder caught half-cleared is visibly not
+    whole. It then writes ``INCOMPLETE``; :meth:`complete` writes ``COMPLETE`` and removes it.
+    A study interrupted at any point thus leaves ``INCOMPLETE`` and no ``COMPLETE``."""
+
+    def __init__(self, path, entries, overwrite: bool = False, needed: int = 0):
+        self.path = os.path.abspath(os.fspath(path))
+        if os.path.lexists(self.path) and not os.path.isdir(self.path):
+            raise OutputError(f"output {self.path} is a file, not a folder; choose a folder "
+                              f"(it is created if missing)")
+        check_space(self.path, needed)
+        self.previous = None
+        names = ((COMPLETE_MARKER, INCOMPLETE_MARKER) + tuple(n for n in entries if n not in (
+            COMPLETE_MARKER, INCOMPLETE_MARKER)))
+        try:
+            os.makedirs(self.path, exist_ok=True)
+            used = [n for n in names if os.path.lexists(os.path.join(self.path, n))]
+            if used:
+                self._clear(used, overwrite)
+        except OSError as e:
+            raise _os_error(e, self.path, "prepare") from None
+        atomic_write(os.path.join(self.path, INCOMPLETE_MARKER), lambda f: f.write(
+            f"written by process {os.getpid()} at {time.strftime('%Y-%m-%d %H:%M:%S')}: this "
+            f"folder is being written, or its study was interrupted; its files are not a "
+            f"whole study until COMPLETE replaces this file\n"))
+
+    def _clear(self, used, overwrite):
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        target = f"{self.path}.previous-{stamp}"
+        if os.path.lexists(target):
+            target = f"{target}-{os.getpid()}"
+        if overwrite:
+            target = os.path.join(os.path.dirname(self.path),
+                                  f"{_TMP_PREFIX}{os.path.basename(self.path)}-{os.getpid()}")
+        os.makedirs(target)
+        for name in used:  # COMPLETE first: the names are in that order
+            os.rename(os.path.join(self.path, name), os.path.join(target, name))
+        if overwrite:
+            shutil.rmtree(target, ignore_errors=True)
+        else:
+            self.previous = target
+
+    def file(self, name) -> str:
+        return os.path.join(self.path, name)
+
+    def complete(self, note: str = "the study reached its end; its files are whole") -> None:
+        """Write ``COMPLETE`` (last of all the study's files) and remove ``INCOMPLETE``."""
+        atomic_write(self.file(COMPLETE_MARKER), lambda f: f.write(note + "\n"))
+        try:
+            os.unlink(self.file(INCOMPLETE_MARKER))
+        except FileNotFoundError:
+            pass
+        except OSError as e:
+            raise _os_error(e, self.file(INCOMPLETE_MARKER), "remove") from None

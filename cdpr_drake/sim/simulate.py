@@ -41,7 +41,8 @@ from pydrake.systems.framework import EventStatus
 from cdpr_drake.scenario.scenario import apply_overrides, load_scenario, scenario_to_yaml
 from cdpr_drake.sim.diagram import WindTunnelDiagram, build_diagram
 from cdpr_drake.sim.results import Results, signal_columns
-from cdpr_drake.sim.run_folder import COMPLETE_MARKER, OutputError, RunFolder, check_output
+from cdpr_drake.sim.run_folder import (
+    COMPLETE_MARKER, OutputError, RunFolder, check_output, check_space, run_bytes)
 
 __all__ = ["SimulationError", "SimulationInterrupted", "OutputError", "simulate", "run_diagram"]
 
@@ -429,6 +430,7 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
     built = build_diagram(scenario, rig=rig, control=control, callbacks=callbacks)
     folder = None
     if output is not None:
+        _check_room(built, output)
         folder = RunFolder(output, scenario_to_yaml(scenario), overwrite=overwrite)
     outside = [name for name, given in (("rig", rig is not None), ("control", control is not None),
                                         ("callbacks", bool(callbacks))) if given]
@@ -440,6 +442,14 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
         raise
     _end_of_run(results, folder, built, outside, extra_files)
     return results
+
+
+def _check_room(built: WindTunnelDiagram, output) -> None:
+    """Refuse, before the run, an ``output`` that cannot be written or cannot hold the run
+    (:func:`~cdpr_drake.sim.run_folder.check_space`)."""
+    width = sum(len(c) for c in _columns_of(built).values())
+    needed, largest = run_bytes(built.scenario.duration, built.scenario.log_period, width)
+    check_space(output, needed, largest)
 
 
 def _end_of_run(results: Results, folder: Optional[RunFolder], built, outside=(),
