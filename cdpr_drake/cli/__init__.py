@@ -27,9 +27,10 @@ parser's ``func``); :data:`COMMANDS` lists them in the order ``--help`` shows.
 
 import argparse
 import importlib
+import signal
 import sys
 
-from cdpr_drake.cli.common import ProgressBar, route_stop_signals
+from cdpr_drake.cli.common import ProgressBar, route_stop_signals, stop_signals_deferred
 
 __all__ = ["main", "ProgressBar", "COMMANDS"]
 
@@ -46,12 +47,18 @@ def main(argv=None) -> int:
         route_stop_signals()
     try:
         return _main(argv)
-    except KeyboardInterrupt:
-        print("cdpr-drake: interrupted", file=sys.stderr)
+    except KeyboardInterrupt:  # before a subcommand ran: while Python imports the libraries
+        print("cdpr-drake: interrupted (SIGINT)", file=sys.stderr)
         return 130
+    except SystemExit as e:
+        if e.code == 128 + signal.SIGTERM:
+            print("cdpr-drake: terminated (SIGTERM)", file=sys.stderr)
+        raise
 
 
 def _main(argv) -> int:
+    with stop_signals_deferred():
+        import pydrake  # noqa: F401 -- its C++ initialisation must not see a KeyboardInterrupt
     parser = argparse.ArgumentParser(prog="cdpr-drake", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
@@ -60,8 +67,13 @@ def _main(argv) -> int:
     try:
         return args.func(args)
     except KeyboardInterrupt:
-        print(f"cdpr-drake {args.command}: interrupted", file=sys.stderr)
+        print(f"cdpr-drake {args.command}: interrupted (SIGINT)", file=sys.stderr)
         return 130
+    except SystemExit as e:  # SIGTERM outside a run (route_stop_signals)
+        if e.code == 128 + signal.SIGTERM:
+            print(f"cdpr-drake {args.command}: terminated (SIGTERM)", file=sys.stderr)
+            return e.code
+        raise
     except (ValueError, OSError, RuntimeError) as e:
         # SimulationError is a RuntimeError; its logs up to the failure are in e.partial.
         print(f"cdpr-drake {args.command}: {e}", file=sys.stderr)

@@ -1,12 +1,14 @@
 """What several subcommands share: the progress bar and the scenario arguments."""
 
 import _thread
+import contextlib
 import signal
 import sys
 import threading
 import time
 
-__all__ = ["ProgressBar", "add_scenario_arguments", "scenario_of", "route_stop_signals"]
+__all__ = ["ProgressBar", "add_scenario_arguments", "scenario_of", "route_stop_signals",
+           "stop_signals_deferred"]
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _ROUTED = False
@@ -35,10 +37,37 @@ def route_stop_signals() -> bool:
 
     def wait():
         while True:
-            _thread.interrupt_main(signal.sigwait(_STOP_SIGNALS))
+            signum = signal.sigwait(_STOP_SIGNALS)
+            with _DEFERRED["lock"]:
+                if _DEFERRED["active"]:
+                    _DEFERRED["pending"] = _DEFERRED["pending"] or signum
+                    continue
+            _thread.interrupt_main(signum)
 
     threading.Thread(target=wait, name="stop-signals", daemon=True).start()
     return True
+
+
+_DEFERRED = {"lock": threading.Lock(), "active": False, "pending": None}
+
+
+@contextlib.contextmanager
+def stop_signals_deferred():
+    """Hold SIGINT and SIGTERM (routed by :func:`route_stop_signals`) while the block runs and
+    act on the first one after it: for code that must not be interrupted, such as the
+    initialisation of pydrake's C++ module, which turns a KeyboardInterrupt raised inside it
+    into a "Could not initialize pydrake" error with a trace. Without routing it only runs
+    the block."""
+    with _DEFERRED["lock"]:
+        _DEFERRED["active"], _DEFERRED["pending"] = True, None
+    try:
+        yield
+    finally:
+        with _DEFERRED["lock"]:
+            _DEFERRED["active"] = False
+            pending, _DEFERRED["pending"] = _DEFERRED["pending"], None
+    if pending is not None:
+        _thread.interrupt_main(pending)
 
 
 class ProgressBar:

@@ -6,7 +6,8 @@
    times in the same wind: with the stiffness LP (``stiffness``), with the
    minimum-tension criterion (``min_tension``) and with the paper's fast
    algorithm, Steps 1-4 (``paper``), as the tension block;
-2. saves each run's logs (``output/logs/<key>/``, :meth:`Results.save`);
+2. saves each run in its run folder ``output/logs/<key>/`` (logs, verdict, 3-D replay, then
+   ``COMPLETE``; :func:`cdpr_drake.sim.simulate.simulate`);
 3. computes the metrics (:mod:`cdpr_drake.studies.report`), the comparison and checks,
    the paper algorithm's agreement with the LP (closed loop, and offline on the
    logged desired poses with solve times), and the figures (``output/figures``);
@@ -19,7 +20,9 @@
    measurement too, and sweeps the tension sensors' noise and gain errors;
 6. writes ``output/summary.json`` and ``output/summary.md`` and prints the report, which
    opens with each run's health verdict (:mod:`cdpr_drake.sim.health`; ``health.json`` in each
-   run's log folder) and leaves the comparison table out when a run fails.
+   run's log folder) and leaves the comparison table out when a run fails;
+7. writes ``output/COMPLETE`` last (``output/INCOMPLETE`` until then, see
+   :func:`run_paper_experiment`).
 
 Every run goes through :func:`run_scenario`, which seeds the turbulence source from
 ``scenario.random_seed`` so that a run is reproducible (same seed, same logs).
@@ -27,8 +30,9 @@ Every run goes through :func:`run_scenario`, which seeds the turbulence source f
 
 import copy
 import os
-import shutil
 import re
+import shutil
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -36,7 +40,6 @@ from typing import Callable, Optional
 import numpy as np
 
 from cdpr_drake.studies import report
-from cdpr_drake.sim.health import write_health
 from cdpr_drake.scenario.balance_config import BalanceConfig
 from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
 from cdpr_drake.systems.sensors import (
@@ -132,11 +135,25 @@ def experiment_scenario(criterion: str, base: Optional[Scenario] = None, *,
     return s
 
 
-def run_scenario(scenario: Scenario, progress: Optional[Callable[[float, float], None]] = None):
-    """Build and simulate ``scenario`` (turbulence seeded from ``scenario.random_seed``)."""
+def run_scenario(scenario: Scenario, progress: Optional[Callable[[float, float], None]] = None,
+                 output: Optional[str] = None):
+    """Build and simulate ``scenario`` (turbulence seeded from ``scenario.random_seed``).
+
+    ``output``: the run's folder (replaced whole if it holds a run), written as
+    :func:`cdpr_drake.sim.simulate.simulate` does with the run's 3-D ``replay.html`` before
+    ``COMPLETE``: a run interrupted or failed there is saved without the marker."""
     from cdpr_drake.sim.simulate import simulate
 
-    return simulate(scenario, progress=progress)
+    if output is None:
+        return simulate(scenario, progress=progress)
+    return simulate(scenario, progress=progress, output=output, overwrite=True,
+                    extra_files=(_replay_writer(scenario),))
+
+
+def _replay_writer(scenario):
+    from cdpr_drake.view.replay import write_replay
+
+    return lambda results, folder: write_replay(results, folder, _rig_of(scenario))
 
 
 def _rig_of(scenario):
@@ -334,20 +351,16 @@ def run_comparison(base: Scenario, folder: str, progress_factory=None, label_pre
                    turbulence_std=None, seed=None):
     """Run ``criteria`` on variants of ``base`` in the same wind; save logs under ``folder``.
 
-    Each run folder also gets its 3-D replay.html (from the logs). Returns
-    ({key: Results}, {key: scenario}).
+    Each run folder (``folder/<key>``, :func:`run_scenario`) holds the run's logs, verdict and
+    3-D replay.html, then ``COMPLETE``. Returns ({key: Results}, {key: scenario}).
     """
-    from cdpr_drake.view.replay import write_replay
-
     runs, scenarios = {}, {}
     for key in criteria:
         s = experiment_scenario(key, base, duration=duration, airspeed=airspeed,
                                 turbulence_std=turbulence_std, seed=seed)
         label = f"{label_prefix}{report.CRITERION_LABELS[key]}"
-        runs[key] = run_scenario(s, progress=_progress(progress_factory, label))
-        runs[key].save(os.path.join(folder, key))
-        write_replay(runs[key], os.path.join(folder, key), _rig_of(s))
-        write_health(runs[key].health, os.path.join(folder, key))
+        runs[key] = run_scenario(s, progress=_progress(progress_factory, label),
+                                 output=os.path.join(folder, key))
         scenarios[key] = s
     return runs, scenarios
 
@@ -447,15 +460,42 @@ def _scenario_info(s: Scenario) -> dict:
     return info
 
 
+#: What ``run_paper_experiment`` writes into its folder (besides the markers).
+RUN_ENTRIES = ("summary.json", "summary.md", "readme_section.md", "readme_balance_section.md",
+               "figures", "logs", "diagrams")
+#: Bytes of the figures and block diagrams of one experiment (a bound).
+FIGURE_BYTES = 20_000_000
+
+
+def _experiment_bytes(base: Scenario, rig, runs: int) -> int:
+    """A bound on the bytes an experiment of ``runs`` simulations of ``base`` writes."""
+    from cdpr_drake.sim.results import signal_columns
+    from cdpr_drake.sim.run_folder import run_bytes
+
+    # 1.5: room for the signals a scenario adds (the balance's, the faults').
+    width = int(1.5 * sum(len(c) for c in signal_columns(rig).values()))
+    needed, _ = run_bytes(base.duration, base.log_period, width)
+    return runs * needed + FIGURE_BYTES
+
+
 def run_paper_experiment(output: str = "results", quick: bool = False,
                          progress_factory: Optional[Callable[[str], Callable]] = None, *,
                          scenario: Optional[Scenario] = None, duration: Optional[float] = None,
                          sensitivity_cases=SENSITIVITY_CASES, readme: Optional[str] = None,
-                         echo: Optional[Callable[[str], None]] = print) -> dict:
+                         echo: Optional[Callable[[str], None]] = print,
+                         overwrite: bool = False) -> dict:
     """Run the Section 6 experiment into ``output``; return the summary (also summary.json).
 
+    The folder is a :class:`~cdpr_drake.sim.run_folder.StudyFolder`: checked first (writable,
+    room for every run), cleared of a previous experiment's files (:data:`RUN_ENTRIES`),
+    which are moved into ``<output>.previous-<timestamp>`` (deleted with ``overwrite``);
+    other files there are left alone. It holds ``INCOMPLETE`` while the experiment runs and
+    ``COMPLETE``, written last, once it is whole. Each run's folder under ``logs/`` is
+    complete (logs, ``health.json``, ``replay.html``, ``COMPLETE``) or, interrupted or failed,
+    saved without ``COMPLETE``.
+
     Args:
-        output: results folder (created; files in it are overwritten).
+        output: results folder (created if missing).
         quick: skip the sensitivity study.
         progress_factory: ``progress_factory(label)`` returns a ``(done, total)`` callable,
             one per simulation (e.g. :class:`cdpr_drake.cli.ProgressBar`).
@@ -464,14 +504,23 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         sensitivity_cases: the winds of the sensitivity study.
         readme: a README path whose results-table markers are refreshed (optional).
         echo: where the report text goes (None: silent).
+        overwrite: delete a previous experiment's files rather than move them aside.
     """
+    from cdpr_drake.sim.run_folder import StudyFolder
+
     wall0 = time.perf_counter()
     base = load_scenario() if scenario is None else copy.deepcopy(scenario)
     if duration is not None:
         base.duration = float(duration)
         validate_scenario(base, where="cdpr-drake run --duration")
     rig = _rig_of(base)
-    os.makedirs(output, exist_ok=True)
+    simulations = 5 + (0 if quick else 2 * len(sensitivity_cases))
+    study = StudyFolder(output, RUN_ENTRIES, overwrite=overwrite,
+                        needed=_experiment_bytes(base, rig, simulations))
+    if study.previous is not None and echo is not None:
+        print(f"cdpr-drake run: the previous run's files in {study.path} are moved to "
+              f"{study.previous}", file=sys.stderr)
+    output = study.path
     logs = os.path.join(output, "logs")
     runs, scenarios = run_comparison(base, logs, progress_factory,
                                      criteria=("stiffness", "min_tension", "paper"))
@@ -549,6 +598,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         shutil.copyfile(os.path.join(output, summary["figures"]["fig8_pitch"]), target)
         report.update_readme(readme, report.render_readme_section(summary, image=image))
         _update_readme_balance(readme, output, summary)
+    study.complete("the experiment reached its end; every file of it is whole")
     if echo is not None:
         echo(text)
         echo(f"Results written to {os.path.abspath(output)} (summary.md, summary.json, "
@@ -579,8 +629,8 @@ def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
         entry, replay = measure_loads(runs[key], rig)
         off_scenario = wind_off_scenario(scenarios[key])
         off = run_scenario(off_scenario, progress=_progress(
-            progress_factory, f"{report.CRITERION_LABELS[key]}, no wind (balance tare)"))
-        off.save(os.path.join(output, "logs", f"{key}_wind_off"))
+            progress_factory, f"{report.CRITERION_LABELS[key]}, no wind (balance tare)"),
+            output=os.path.join(output, "logs", f"{key}_wind_off"))
         tare = replay_balance(off, {"realistic": BALANCE_SENSOR_SETS["realistic"]},
                               {k: BALANCE_ESTIMATORS[k] for k in ("fk", "fk_accelerometer",
                                                                   "desired")}, rig,
