@@ -20,7 +20,9 @@
    measurement too, and sweeps the tension sensors' noise and gain errors;
 6. writes ``output/summary.json`` and ``output/summary.md`` and prints the report, which
    opens with each run's health verdict (:mod:`cdpr_drake.sim.health`; ``health.json`` in each
-   run's log folder) and leaves the comparison table out when a run fails;
+   run's log folder) and leaves the comparison table out when a run fails (a failed run's
+   balance is "not measured" when its logs cannot be replayed: an unstable run's forward
+   kinematics does not converge);
 7. writes ``output/COMPLETE`` last (``output/INCOMPLETE`` until then, see
    :func:`run_paper_experiment`).
 
@@ -309,6 +311,20 @@ def measure_loads(results, rig, sensor_sets=None, estimators=None):
     return report.balance_metrics(results, replay, balance_settle_time(results)), replay
 
 
+def _measure_unless_failed(results, rig, **kw):
+    """:func:`measure_loads` of one run, or ``(None, reason)`` when the replay of the balance
+    cannot be run on the logs of a run whose health verdict is fail (the forward kinematics of
+    a run gone unstable does not converge): its balance is "not measured", and the report
+    withholds the balance of a failed run anyway. On a healthy run the error is raised."""
+    try:
+        return measure_loads(results, rig, **kw)
+    except Exception as e:  # noqa: BLE001 -- any error of a replay on a failed run's logs
+        if results.health is None or results.health.verdict != "fail":
+            raise
+        return None, (f"not measured: the balance cannot be replayed on the logs of this "
+                      f"failed run ({type(e).__name__}: {e})")
+
+
 def balance_settle_time(results) -> float:
     """Where the balance's errors start: :data:`BALANCE_SETTLE_TIME` after the start, or half
     way through a run shorter than twice that."""
@@ -398,9 +414,11 @@ def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progre
                 label_prefix=f"sensitivity {number}/{len(cases)}: ", duration=duration, airspeed=case.airspeed,
                 turbulence_std=case.turbulence_std, seed=case.seed)
             metrics, comparison, _, _ = _comparison_entry(runs, _rig_of(base))
-            balance = {k: measure_loads(runs[k], _rig_of(base), estimators={
-                e: BALANCE_ESTIMATORS[e] for e in ("fk", "fk_accelerometer", "desired")})[0]
-                for k in runs}
+            balance = {}
+            for k in runs:
+                entry, why = _measure_unless_failed(runs[k], _rig_of(base), estimators={
+                    e: BALANCE_ESTIMATORS[e] for e in ("fk", "fk_accelerometer", "desired")})
+                balance[k] = {"not_measured": why} if entry is None else entry
         keep = ("pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms", "z_err_max",
                 "z_err_rms", "tension_min", "tension_max", "actual_tension_min",
                 "actual_tension_max", "torque_abs_max", "infeasible_samples", "slack_samples",
@@ -532,10 +550,13 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
     figures = report.make_figures({k: runs[k] for k in ("stiffness", "min_tension")}, rig,
                                   os.path.join(output, "figures"), kd, ka)
     figures = {k: os.path.join("figures", v) for k, v in figures.items()}
-    balance, figures["balance_lift_moment"] = _measure_main_loads(runs, scenarios, rig, output,
-                                                                  progress_factory)
+    balance, balance_figure = _measure_main_loads(runs, scenarios, rig, output,
+                                                  progress_factory)
+    if balance_figure is not None:
+        figures["balance_lift_moment"] = balance_figure
     for key in ("stiffness", "min_tension"):
-        metrics[key].update(report.balance_summary_keys(balance[key]))
+        if "not_measured" not in balance[key]:
+            metrics[key].update(report.balance_summary_keys(balance[key]))
     aero = runs["stiffness"]
     summary = {
         "scenario": _scenario_info(scenarios["stiffness"]),
@@ -571,8 +592,9 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         rows = run_sensitivity(base, os.path.join(logs, "sensitivity"), sensitivity_cases,
                                progress_factory, reuse=reuse)
         summary["sensitivity"] = rows
-        balance["sweep"] = run_balance_sweep({k: runs[k] for k in ("stiffness", "min_tension")},
-                                             rig)
+        if not report.failed_runs({"health": {k: runs[k].health.to_dict() for k in runs}}):
+            balance["sweep"] = run_balance_sweep(
+                {k: runs[k] for k in ("stiffness", "min_tension")}, rig)
         summary["sensitivity_conclusion"] = _sensitivity_conclusion(rows) + (
             "" if base.tension.include_wind_estimate else
             " The desired tensions, hence the stiffness at the desired pose, do not depend on "
@@ -626,7 +648,10 @@ def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
     (``realistic_tared``; the tare run's noise is another draw, seed + 1)."""
     balance, replays = {}, {}
     for key in ("stiffness", "min_tension"):
-        entry, replay = measure_loads(runs[key], rig)
+        entry, replay = _measure_unless_failed(runs[key], rig)
+        if entry is None:
+            balance[key] = {"not_measured": replay}
+            continue
         off_scenario = wind_off_scenario(scenarios[key])
         off = run_scenario(off_scenario, progress=_progress(
             progress_factory, f"{report.CRITERION_LABELS[key]}, no wind (balance tare)"),
@@ -646,6 +671,8 @@ def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
         entry["kg_translational_range"] = report.translational_kg_range(runs[key], rig)
         entry["desired_tension_max"] = float(runs[key]["desired_tension"].max())
         balance[key], replays[key] = entry, replay
+    if len(replays) < 2:
+        return balance, None  # a run failed: no comparison, no figure
     gauges = BALANCE_SENSOR_SETS["realistic"].tension_sensor
     encoder = BALANCE_SENSOR_SETS["realistic"].encoder
     imu = BALANCE_SENSOR_SETS["realistic"].accelerometer
@@ -671,9 +698,11 @@ def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
 
 
 def _update_readme_balance(readme, output, summary):
-    target = os.path.join(os.path.dirname(os.path.abspath(readme)), BALANCE_README_IMAGE)
-    os.makedirs(os.path.dirname(target), exist_ok=True)
-    shutil.copyfile(os.path.join(output, summary["figures"]["balance_lift_moment"]), target)
+    figure = summary["figures"].get("balance_lift_moment")  # none when a run failed
+    if figure is not None:
+        target = os.path.join(os.path.dirname(os.path.abspath(readme)), BALANCE_README_IMAGE)
+        os.makedirs(os.path.dirname(target), exist_ok=True)
+        shutil.copyfile(os.path.join(output, figure), target)
     report.update_readme(readme, report.render_balance_section(summary,
                                                                image=BALANCE_README_IMAGE),
                          start=report.BALANCE_README_START, end=report.BALANCE_README_END)

@@ -1034,6 +1034,10 @@ def format_balance_airspeed_table(rows) -> str:
     for r in rows:
         for c in ("stiffness", "min_tension"):
             b = r["balance"][c]
+            if "not_measured" in b:  # a failed run whose logs the balance cannot replay
+                out.append(f"| {r['case']} | {CRITERION_LABELS[c]} | not measured (the run "
+                           f"failed its health checks) | — | — | — | — |")
+                continue
             out.append(
                 f"| {r['case']} | {CRITERION_LABELS[c]} | {b['aero_force_range']:.1f} | "
                 f"{pair(b, 'fk')} | {pair(b, 'fk_accelerometer')} | {pair(b, 'desired')} | "
