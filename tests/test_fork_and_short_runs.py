@@ -104,3 +104,47 @@ def test_a_brief_excursion_in_a_short_run_still_warns():
     assert SUSTAINED_FRACTION * 26 > 3
     check = assess(r, rig=RIG).check("tension_above_max")
     assert check.level == "warn" and "brief" in check.rule
+
+
+STIFF_SERVO = ["duration=0.02", "controller.kd=[1e3, 1e3, 1e3, 1e3, 1e3, 1e3, 1e3, 1e3]"]
+
+
+def test_a_stiff_servo_that_makes_the_run_crawl_is_named_as_the_cause(monkeypatch, capsys):
+    from cdpr_drake.sim import simulate as sim
+
+    monkeypatch.setattr(sim, "PACE_WINDOW", 0.5)  # the run lasts seconds, not minutes
+    results = cd.simulate(load_scenario(overrides=STIFF_SERVO))
+    slow = results.stats["slow"]
+    assert slow["realtime_factor"] < sim.CRAWL_FACTOR
+    assert "a stiff servo beyond the integrator's step" in slow["reason"]
+    assert f"cdpr_drake: warning: {slow['reason']}" in capsys.readouterr().err
+    # Independently: the error control settles at RK3's stability limit on the drives'
+    # damping pole, h ~ 2.5 a / (kd + c) (a = 7.52e-4 kg m^2: 1.9e-6 s).
+    bound = 2.5 * RIG.a[0] / (1e3 + RIG.c[0])
+    assert 0.3 * bound < slow["mean_step"] < 1.5 * bound
+
+
+def test_the_paper_servo_is_not_blamed_for_a_slow_run():
+    from cdpr_drake.sim import simulate as sim
+    from cdpr_drake.sim.diagram import build_diagram
+
+    pace = sim._Pace(build_diagram(load_scenario(overrides=["duration=0.02"])))
+    reason = pace.diagnosis(0.001, 1e-6)
+    assert "stiff servo" not in reason and "a stiff or fast mode" in reason
+
+
+def test_the_progress_line_shows_the_real_time_factor_collapsing(monkeypatch):
+    import io
+
+    from cdpr_drake.cli import common
+
+    clock = iter([0.0, 1.0, 2.0, 12.0])
+    monkeypatch.setattr(common.time, "perf_counter", lambda: next(clock))
+    out = io.StringIO()
+    bar = common.ProgressBar("stiff", stream=out)
+    bar.LOG_INTERVAL = 0.0  # a line per update
+    for done in (0.01, 0.02, 0.0201):
+        bar(done, 1.0)
+    lines = out.getvalue().splitlines()
+    assert "real time" not in lines[0]
+    assert lines[1].endswith("0.01x real time") and lines[2].endswith("1e-05x real time")

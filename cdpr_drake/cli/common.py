@@ -79,21 +79,36 @@ class ProgressBar:
         self.width = width
         self.start = time.perf_counter()
 
+    #: Seconds between two lines in a log file, when no quarter of the run passes.
+    LOG_INTERVAL = 30.0
+
     def __call__(self, done, total):
         frac = 0.0 if total <= 0 else min(1.0, done / total)
         n = int(round(frac * self.width))
-        elapsed = time.perf_counter() - self.start
+        now = time.perf_counter()
+        elapsed = now - self.start
         line = (f"{self.label:<28} [{'#' * n}{'.' * (self.width - n)}] "
-                f"{100 * frac:5.1f}%  {elapsed:6.1f} s")
+                f"{100 * frac:5.1f}%  {elapsed:6.1f} s{self._pace(done, now)}")
         if getattr(self.stream, "isatty", lambda: False)():
             self.stream.write("\r" + line + ("\n" if frac >= 1.0 else ""))
-        else:  # a log file: one line per quarter, not one per update
+        else:  # a log file: one line per quarter (or LOG_INTERVAL), not one per update
             quarter = int(frac * 4)
-            if quarter == getattr(self, "_last_quarter", -1):
+            if (quarter == getattr(self, "_last_quarter", -1)
+                    and now - getattr(self, "_last_line", now) < self.LOG_INTERVAL):
                 return
-            self._last_quarter = quarter
+            self._last_quarter, self._last_line = quarter, now
             self.stream.write(line + "\n")
         self.stream.flush()
+
+    def _pace(self, done, now) -> str:
+        """The real-time factor since the previous update (simulated s per wall s), so that a
+        run that starts to crawl shows it at once; the first update has none to compare."""
+        previous = getattr(self, "_previous", None)
+        self._previous = (done, now)
+        if previous is None or now <= previous[1]:
+            return ""
+        factor = (done - previous[0]) / (now - previous[1])
+        return f"  {factor:.2g}x real time"
 
     def end_line(self):
         """End a partly drawn bar on a terminal, so that a message starts on its own line."""

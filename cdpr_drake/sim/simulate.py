@@ -153,6 +153,7 @@ class _Guard:
         self.acknowledged = False  # the monitor has ended the step loop
         self.escalated = False     # the watchdog ended it from inside a step
         self.last_step = None      # wall time the monitor last ran (a step ended)
+        self.pace = _Pace(built)
 
     def request_interrupt(self, signum) -> None:
         if self.escalated:
@@ -169,6 +170,7 @@ class _Guard:
     def __call__(self, context, x=None):
         """After a step: ``x`` is the context's continuous state (copied when not given)."""
         self.last_step = _time.perf_counter()
+        self.pace(self.last_step, context.get_time())
         if self.stop is None:
             self.request(self._check(context, x))
         if self.stop is not None:
@@ -194,6 +196,71 @@ class _Guard:
                                    f"{np.round(self.lo, 3).tolist()} .. "
                                    f"{np.round(self.hi, 3).tolist()} m")
         return None
+
+
+#: Wall-clock seconds over which the guard measures the run's pace, and the real-time factor
+#: below which it says why the run crawls (once per run, on stderr and in ``stats["slow"]``).
+PACE_WINDOW = 5.0
+CRAWL_FACTOR = 0.01
+#: The step h * pole at which an explicit Runge-Kutta method of order <= 3 stops being
+#: stable on a real pole (2 for Euler, 2.5 for RK3); beyond it the error control shrinks h.
+EXPLICIT_STABILITY = 2.5
+
+
+class _Pace:
+    """The guard's measure of how fast a run advances: after :data:`PACE_WINDOW` s of wall
+    time at less than :data:`CRAWL_FACTOR` x real time it says why, once (:meth:`diagnosis`):
+    a servo whose damping pole is beyond the explicit integrator's step, or else steps shrunk
+    by another stiff or fast mode."""
+
+    def __init__(self, built: WindTunnelDiagram):
+        self.built = built
+        self.mark = None  # (wall, simulated time, steps) at the window's start
+        self.steps = 0
+        self.slow = None  # the diagnosis, once made
+
+    def __call__(self, wall, t):
+        self.steps += 1
+        if self.mark is None:
+            self.mark = (wall, t, self.steps)
+            return
+        w0, t0, n0 = self.mark
+        if wall - w0 < PACE_WINDOW:
+            return
+        factor = (t - t0) / (wall - w0)
+        if self.slow is None and factor < CRAWL_FACTOR:
+            step = (t - t0) / max(1, self.steps - n0)
+            self.slow = {"realtime_factor": factor, "mean_step": step, "time": t,
+                         "reason": self.diagnosis(factor, step)}
+            import sys
+
+            print(f"cdpr_drake: warning: {self.slow['reason']}", file=sys.stderr, flush=True)
+        self.mark = (wall, t, self.steps)
+
+    def diagnosis(self, factor, step) -> str:
+        scenario, rig = self.built.scenario, self.built.rig
+        config = scenario.simulator_config
+        head = (f"run {scenario.name!r} advances at {factor:.2g}x real time, in steps of "
+                f"{step:.2g} s on average (max_step_size {config.max_step_size:g} s)")
+        kd = getattr(scenario.controller, "kd", None)
+        if kd is not None and config.integration_scheme not in IMPLICIT_SCHEMES:
+            a, c = np.asarray(rig.a, float), np.asarray(rig.c, float)
+            pole = float(np.max((np.asarray(kd, float) * np.ones_like(a) + c) / a))
+            limit = EXPLICIT_STABILITY / pole
+            if limit < config.max_step_size:
+                return (f"{head}: a stiff servo beyond the integrator's step: controller.kd "
+                        f"up to {np.max(kd):g} N m s/rad on drives of inertia a = "
+                        f"{a.min():g} kg m^2 puts the drives' damping pole at (kd + c) / a = "
+                        f"{pole:.3g} 1/s, which the explicit {config.integration_scheme} "
+                        f"follows only in steps below {limit:.2g} s; lower controller.kd, or "
+                        f"choose an implicit integrator (simulator_config.integration_scheme: "
+                        f"radau3)")
+        return (f"{head}: a stiff or fast mode holds the integrator's step down (see "
+                f"docs/model.md on the wire mode and the servo)")
+
+
+#: Drake's integration schemes that are stable on stiff poles.
+IMPLICIT_SCHEMES = ("implicit_euler", "radau1", "radau3", "velocity_implicit_euler", "cenic")
 
 
 def _origin_rows(built: WindTunnelDiagram, context) -> Optional[tuple[int, int, int]]:
@@ -342,6 +409,8 @@ def run_diagram(built: WindTunnelDiagram, progress: Optional[Callable[[float, fl
         if folder is not None:
             folder.close_log()
     stats = _stats(simulator, wall0)
+    if guard.pace.slow is not None:
+        stats["slow"] = guard.pace.slow
     if guard.stop is None:
         return log.results(scenario_yaml, stats, True)
     kind, reason = guard.stop
