@@ -113,7 +113,8 @@ def test_a_stiff_servo_that_makes_the_run_crawl_is_named_as_the_cause(monkeypatc
     from cdpr_drake.sim import simulate as sim
 
     monkeypatch.setattr(sim, "PACE_WINDOW", 0.5)  # the run lasts seconds, not minutes
-    results = cd.simulate(load_scenario(overrides=STIFF_SERVO))
+    # sim.simulate, not cd.simulate: the module patched (another test may re-import modules).
+    results = sim.simulate(load_scenario(overrides=STIFF_SERVO))
     slow = results.stats["slow"]
     assert slow["realtime_factor"] < sim.CRAWL_FACTOR
     assert "a stiff servo beyond the integrator's step" in slow["reason"]

@@ -327,7 +327,7 @@ def check_space(folder, needed: int, largest: Optional[int] = None) -> None:
     where = _existing_parent(folder)
     probe = os.path.join(where, f".write-probe-{os.getpid()}")
     try:
-        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600))
         os.unlink(probe)
     except OSError as e:
         raise _os_error(e, where, "write in") from None
