@@ -1,12 +1,14 @@
 """What several subcommands share: the progress bar and the scenario arguments."""
 
 import _thread
+import contextlib
 import signal
 import sys
 import threading
 import time
 
-__all__ = ["ProgressBar", "add_scenario_arguments", "scenario_of", "route_stop_signals"]
+__all__ = ["ProgressBar", "add_scenario_arguments", "scenario_of", "route_stop_signals",
+           "stop_signals_deferred"]
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _ROUTED = False
@@ -35,10 +37,37 @@ def route_stop_signals() -> bool:
 
     def wait():
         while True:
-            _thread.interrupt_main(signal.sigwait(_STOP_SIGNALS))
+            signum = signal.sigwait(_STOP_SIGNALS)
+            with _DEFERRED["lock"]:
+                if _DEFERRED["active"]:
+                    _DEFERRED["pending"] = _DEFERRED["pending"] or signum
+                    continue
+            _thread.interrupt_main(signum)
 
     threading.Thread(target=wait, name="stop-signals", daemon=True).start()
     return True
+
+
+_DEFERRED = {"lock": threading.Lock(), "active": False, "pending": None}
+
+
+@contextlib.contextmanager
+def stop_signals_deferred():
+    """Hold SIGINT and SIGTERM (routed by :func:`route_stop_signals`) while the block runs and
+    act on the first one after it: for code that must not be interrupted, such as the
+    initialisation of pydrake's C++ module, which turns a KeyboardInterrupt raised inside it
+    into a "Could not initialize pydrake" error with a trace. Without routing it only runs
+    the block."""
+    with _DEFERRED["lock"]:
+        _DEFERRED["active"], _DEFERRED["pending"] = True, None
+    try:
+        yield
+    finally:
+        with _DEFERRED["lock"]:
+            _DEFERRED["active"] = False
+            pending, _DEFERRED["pending"] = _DEFERRED["pending"], None
+    if pending is not None:
+        _thread.interrupt_main(pending)
 
 
 class ProgressBar:
@@ -50,21 +79,36 @@ class ProgressBar:
         self.width = width
         self.start = time.perf_counter()
 
+    #: Seconds between two lines in a log file, when no quarter of the run passes.
+    LOG_INTERVAL = 30.0
+
     def __call__(self, done, total):
         frac = 0.0 if total <= 0 else min(1.0, done / total)
         n = int(round(frac * self.width))
-        elapsed = time.perf_counter() - self.start
+        now = time.perf_counter()
+        elapsed = now - self.start
         line = (f"{self.label:<28} [{'#' * n}{'.' * (self.width - n)}] "
-                f"{100 * frac:5.1f}%  {elapsed:6.1f} s")
+                f"{100 * frac:5.1f}%  {elapsed:6.1f} s{self._pace(done, now)}")
         if getattr(self.stream, "isatty", lambda: False)():
             self.stream.write("\r" + line + ("\n" if frac >= 1.0 else ""))
-        else:  # a log file: one line per quarter, not one per update
+        else:  # a log file: one line per quarter (or LOG_INTERVAL), not one per update
             quarter = int(frac * 4)
-            if quarter == getattr(self, "_last_quarter", -1):
+            if (quarter == getattr(self, "_last_quarter", -1)
+                    and now - getattr(self, "_last_line", now) < self.LOG_INTERVAL):
                 return
-            self._last_quarter = quarter
+            self._last_quarter, self._last_line = quarter, now
             self.stream.write(line + "\n")
         self.stream.flush()
+
+    def _pace(self, done, now) -> str:
+        """The real-time factor since the previous update (simulated s per wall s), so that a
+        run that starts to crawl shows it at once; the first update has none to compare."""
+        previous = getattr(self, "_previous", None)
+        self._previous = (done, now)
+        if previous is None or now <= previous[1]:
+            return ""
+        factor = (done - previous[0]) / (now - previous[1])
+        return f"  {factor:.2g}x real time"
 
     def end_line(self):
         """End a partly drawn bar on a terminal, so that a message starts on its own line."""

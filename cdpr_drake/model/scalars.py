@@ -13,7 +13,8 @@ install and HOME), numba refuses to define a cached function at all; this module
 in memory instead, for this process only, and says so once on stderr. numba also checks a cache
 against its function's own source file only; the compiled functions of the files in
 :data:`COMPILED_TOGETHER` call one another, so each one's cache is stamped with all of them. Both
-are installed when this module is imported, which the package does first.
+are installed when this module is imported, which the package does first; so is the choice of a
+fork-safe threading layer for numba's parallel kernels (:data:`FORK_SAFE_THREADING_LAYER`).
 """
 
 import functools
@@ -129,6 +130,25 @@ def _install_joint_source_stamp():
 
 
 _install_joint_source_stamp()
+
+#: numba's threading layer for the parallel kernels of the batch API, unless the user chose one
+#: (``NUMBA_THREADING_LAYER``): "forksafe" takes TBB when installed, else an OpenMP other than
+#: GNU's, else numba's own workqueue. GNU OpenMP's thread pool cannot survive ``fork()``: a
+#: ``multiprocessing`` fork pool after any batch call (``load_rig`` makes one) would end its
+#: children ("fork() called from a process already using GNU OpenMP"). The workqueue layer
+#: runs one parallel kernel at a time per process: call the batch API from one thread (or use
+#: processes, as ``cd.sweep`` does).
+FORK_SAFE_THREADING_LAYER = "forksafe"
+
+
+def _choose_fork_safe_threading_layer():
+    from numba import config
+
+    if "NUMBA_THREADING_LAYER" not in os.environ and config.THREADING_LAYER == "default":
+        config.THREADING_LAYER = FORK_SAFE_THREADING_LAYER
+
+
+_choose_fork_safe_threading_layer()
 
 
 def compiled(formula):
