@@ -116,7 +116,7 @@ def manoeuvre():
 @pytest.mark.parametrize("key", ["stiffness", "min_tension"])
 def test_with_ideal_sensors_the_fk_estimate_is_within_2_percent_of_the_force_range(manoeuvre,
                                                                                    key):
-    """The issue's criterion, from 0.5 s on (the wind starts on a body balanced without it
+    """The balance's accuracy criterion, from 0.5 s on (the wind starts on a body balanced without it
     and the wire mode rings for ~0.3 s). The errors are computed here from the logs, not by
     cdpr_drake.studies.report; the desired-pose estimate is reported beside, and with the stiffness
     criterion's ~1 kN tensions its error is many times the FK one (K_g times the tracking
@@ -144,7 +144,7 @@ def test_with_ideal_sensors_the_fk_estimate_is_within_2_percent_of_the_force_ran
 
 @pytest.mark.parametrize("key", ["stiffness", "min_tension"])
 def test_with_the_accelerometer_the_fk_estimate_holds_over_the_whole_manoeuvre(manoeuvre, key):
-    """The issue's criterion from t = 0: ideal sensors, the FK pose and the accelerometer's
+    """The balance's accuracy criterion from t = 0: ideal sensors, the FK pose and the accelerometer's
     acceleration. At the start the wind meets a body pre-tensioned without it, so the tensions
     do not carry the wind yet and the body's inertia does: an estimate with the desired
     acceleration misses it by most of the wind force, one with the measured acceleration does

@@ -42,7 +42,7 @@ def test_the_dataclass_defaults_are_the_shipped_paper_scenario():
     assert _differences(Scenario(), paper) == []
     assert Scenario() == paper
     assert load_scenario() == paper
-    # The values that used to differ, against the paper (Section 6) and the shipped file.
+    # Spot checks against the paper (Section 6) and the shipped file.
     assert Scenario().tension.bound_margin == 15.0
     assert leaves["simulator_config.integration_scheme"] == "runge_kutta3"
     assert leaves["trajectory.beta_rate"] == pytest.approx(-math.pi / 45, rel=1e-15)

@@ -1,4 +1,4 @@
-"""``cdpr-drake bench``: the performance benchmark (issue 5), measured in one run on this machine.
+"""``cdpr-drake bench``: the performance benchmark, measured in one run on this machine.
 
 :func:`main` runs every part, prints a report and writes ``bench.json`` and
 ``work_precision.png`` into the output folder:
@@ -39,8 +39,8 @@
 
 :mod:`~cdpr_drake.bench.settings` holds what is run and the targets,
 :mod:`~cdpr_drake.bench.report` the printed report, the README section and the JSON. Speed
-figures live in the output only (the tests check structure and agreement); the record of
-the optimisation steps, with their before/after figures, is ``docs/performance.md``.
+figures live in the output only (the tests check structure and agreement); where the time
+goes and why is ``docs/performance.md``.
 """
 
 from cdpr_drake.bench.batch_api import batch_benchmark

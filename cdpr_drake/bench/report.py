@@ -1,8 +1,7 @@
 """The benchmark's outputs: the printed report, the README section and ``bench.json``.
 
-Pure functions of the results dict that :func:`cdpr_drake.bench.main` builds; the record of
-the optimisation steps and their figures is ``docs/performance.md``
-(:data:`PERFORMANCE_RECORD`), not part of the output.
+Pure functions of the results dict that :func:`cdpr_drake.bench.main` builds; where the time
+goes and why is ``docs/performance.md`` (:data:`PERFORMANCE_RECORD`), not part of the output.
 """
 
 from __future__ import annotations
@@ -156,8 +155,7 @@ def format_report(results) -> str:
                             f" (the per-call timings add up to "
                             f"{100 * tb['estimated_over_wall']:.0f} % of the wall time: the "
                             f"machine was slower while they ran)"))
-        lines.append(f"   the optimisation steps, each with its before/after figures: "
-                     f"{PERFORMANCE_RECORD}")
+        lines.append(f"   where the time goes, and why: {PERFORMANCE_RECORD}")
         lines.append("")
     sw = results.get("sweep")
     if sw:

@@ -113,7 +113,7 @@ ACCURACY_LIMITS = {
     "fast": {"pitch_err_rms_diff_percent": 1.0, "pitch_pointwise_after_0_5s_percent": 2.0},
 }
 
-#: The issue's targets: key in the results -> (comparison, value, what is measured).
+#: The performance targets: key in the results -> (comparison, value, what is measured).
 TARGETS = {
     "default_realtime_factor": (">=", 10.0, "x real time, default scenario (explicit RK3, "
                                             "error-controlled), pitch error within 2 % "
