@@ -205,3 +205,14 @@ def test_two_scenarios_with_one_file_name_are_refused(tmp_path):
         (folder / "same.yaml").write_text("duration: 1\n")
     with pytest.raises(ValueError, match="same file"):
         graphviz.write_diagrams(tmp_path / "out", [a / "same.yaml", b / "same.yaml"], svg=False)
+
+
+def test_make_run_says_in_one_line_when_it_writes_no_svg(tmp_path, monkeypatch):
+    from cdpr_drake.studies.experiment import write_block_diagrams
+
+    monkeypatch.setattr(graphviz.shutil, "which", lambda name: None)
+    lines = []
+    written = write_block_diagrams(str(tmp_path), [load_scenario()], echo=lines.append)
+    assert [os.path.splitext(p) for p in written] == [
+        (os.path.join("diagrams", "paper_section6_stiffness"), ".dot")]
+    assert lines == [graphviz.SVG_NEEDS_GRAPHVIZ]

@@ -49,6 +49,7 @@ from cdpr_drake.scenario.scenario import (
 __all__ = ["CRITERIA", "SensitivityCase", "SENSITIVITY_CASES", "SENSITIVITY_SEED",
            "experiment_scenario", "run_scenario", "solve_offline", "paper_agreement",
            "run_comparison", "run_sensitivity", "run_paper_experiment",
+           "write_block_diagrams",
            "BALANCE_SETTLE_TIME", "BALANCE_SENSOR_SETS", "BALANCE_ESTIMATORS",
            "BALANCE_NOISE_STD", "BALANCE_GAIN_ERROR_STD", "measure_loads", "run_balance_sweep",
            "wind_off_scenario", "balance_settle_time"]
@@ -528,11 +529,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
             "" if base.tension.include_wind_estimate else
             " The desired tensions, hence the stiffness at the desired pose, do not depend on "
             "the wind here: the Eq. 19 feed-forward leaves the wind out (docs/model.md §9.3).")
-    from cdpr_drake.view.diagrams import write_diagrams
-
-    summary["diagrams"] = [os.path.relpath(p, output) for p in write_diagrams(
-        os.path.join(output, "diagrams"), list(scenarios.values()),
-        svg=shutil.which("dot") is not None)]
+    summary["diagrams"] = write_block_diagrams(output, list(scenarios.values()), echo)
     summary["wall_time"] = time.perf_counter() - wall0
     report.write_json(os.path.join(output, "summary.json"), summary)
     text = report.render_report(summary)
@@ -554,6 +551,16 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         echo(f"Results written to {os.path.abspath(output)} (summary.md, summary.json, "
              f"figures/, logs/, diagrams/).")
     return summary
+
+
+def write_block_diagrams(output, scenarios, echo=print) -> list:
+    """The block diagram of each scenario into ``output/diagrams``: ``.dot`` always, ``.svg``
+    when Graphviz's ``dot`` is on PATH, else one line through ``echo`` says that SVG needs
+    it. Returns the paths written, relative to ``output``."""
+    from cdpr_drake.view.diagrams import write_diagrams
+
+    return [os.path.relpath(p, output) for p in write_diagrams(
+        os.path.join(output, "diagrams"), scenarios, svg=True, echo=echo)]
 
 
 #: The README's copy of the balance figure, relative to the README.
