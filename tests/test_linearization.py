@@ -289,3 +289,19 @@ def test_a_scenario_with_faults_is_refused_naming_faults_not_the_turbulence(caps
                  "--output", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "cannot be linearised" in err and "turbulence" not in err
+
+
+def test_the_command_accepts_a_sampled_servo_with_a_note(tmp_path, capsys):
+    """What the README says: `cdpr-drake linearize` takes a sampled servo, says in one line
+    that the modes are of the same servo continuous, and linearises that loop."""
+    from cdpr_drake.cli import main
+
+    assert main(["linearize", "--set", WIND_OFF, "--set", "controller.servo_period=0.001",
+                 "--output", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out
+    note = [line for line in printed.splitlines() if "servo_period = 0.001 s" in line]
+    assert len(note) == 1 and "continuous" in note[0], printed
+    assert "servo sampled at   1000 Hz: spectral radius" in printed
+    with np.load(tmp_path / "linearization.npz") as arrays:
+        A = arrays["A"]
+    np.testing.assert_allclose(A, linearize_closed_loop(_scenario()).A, rtol=1e-12, atol=1e-9)
