@@ -245,3 +245,29 @@ def test_workers_import_the_scenarios_plugins(tmp_path):
     for row, run in zip(result.rows, sweep_runs(spec)):
         assert type(run.scenario.controller).__name__ == "MyPidConfig"
         assert cd.Results.load(row["folder"]).scenario.controller.ki == run.values["controller.ki"]
+
+
+def test_sweep_figures_draw_each_variant_in_its_own_colour_with_a_legend(tmp_path):
+    from matplotlib.colors import to_hex
+
+    from cdpr_drake.studies.sweep import FIGURE_METRICS, plot_sweep, sweep_figure
+
+    rows = [{"status": "ok", "variant": variant, "wind.airspeed": v,
+             **{metric: v * (k + 1) for metric in FIGURE_METRICS}}
+            for k, variant in enumerate(["stiffness", "min_tension"]) for v in (20.0, 30.0)]
+    fig = sweep_figure(rows, "wind.airspeed")
+    for ax in fig.axes[:len(FIGURE_METRICS)]:
+        lines = ax.get_lines()
+        assert [line.get_label() for line in lines] == ["stiffness", "min_tension"]
+        assert len({to_hex(line.get_color()) for line in lines}) == 2
+        # Each variant's points are its own rows: y = v (k + 1).
+        np.testing.assert_allclose(lines[1].get_ydata(), [40.0, 60.0])
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["stiffness", "min_tension"]
+    assert legend.get_title().get_text() == "variant"
+    # Without variants: one colour, no legend; plot_sweep writes the PNG.
+    plain = [dict(r, variant="") for r in rows[:2]]
+    assert sweep_figure(plain, "wind.airspeed").legends == []
+    paths = plot_sweep(rows, ["wind.airspeed"], str(tmp_path))
+    with open(paths["wind.airspeed"], "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"

@@ -27,7 +27,7 @@ after the varied values, whose columns are their dotted paths, and ``variant``),
 runs finish; a run that fails is a row with ``status`` ``failed`` and its ``error``. A run
 folder with a ``sweep_row.json`` of status ``ok`` is finished: running the same sweep again
 skips it (the run id is a hash of the run's whole scenario, so an edited sweep re-runs only
-what changed). ``DIR/figures/<path>.png`` plots each metric against each varied parameter.
+what changed). ``DIR/figures/<path>.png`` plots each metric against each varied parameter, a colour per variant.
 """
 
 from __future__ import annotations
@@ -47,7 +47,8 @@ from typing import Callable, Optional
 import numpy as np
 
 __all__ = ["SweepError", "SweepSpec", "SweepRun", "SweepResult", "load_sweep", "sweep_runs",
-           "sweep", "run_one", "METRIC_COLUMNS", "DISTRIBUTIONS"]
+           "sweep", "run_one", "plot_sweep", "sweep_figure", "METRIC_COLUMNS",
+           "DISTRIBUTIONS"]
 
 #: Metric columns of ``sweep.csv`` (SI; see :func:`cdpr_drake.studies.report.run_metrics`), after the
 #: run id, the variant and the varied values.
@@ -573,43 +574,58 @@ def _cell(value):
 
 
 def plot_sweep(rows, parameters, folder) -> dict:
-    """One PNG per varied parameter (``<folder>/<path>.png``): each metric of
-    :data:`FIGURE_METRICS` against it (finished runs; categorical values on an evenly spaced
-    axis). Returns {parameter: path}."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
+    """One PNG per varied parameter (``<folder>/<path>.png``, :func:`sweep_figure`) of the
+    finished runs. Returns {parameter: path}."""
     ok = [r for r in rows if r.get("status") == "ok"]
     if not ok or not parameters:
         return {}
     os.makedirs(folder, exist_ok=True)
     out = {}
     for parameter in parameters:
-        values = [r.get(parameter) for r in ok]
-        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
-        if numeric:
-            x, ticks = np.asarray(values, float), None
-        else:
-            labels = sorted({str(v) for v in values})
-            x = np.asarray([labels.index(str(v)) for v in values], float)
-            ticks = labels
-        fig = Figure(figsize=(10, 6), dpi=90)
-        FigureCanvasAgg(fig)
-        axes = fig.subplots(2, 4).ravel()
-        for ax, (metric, unit) in zip(axes, FIGURE_METRICS.items()):
-            y = np.asarray([r.get(metric, np.nan) if r.get(metric) is not None else np.nan
-                            for r in ok], float)
-            ax.plot(x, y, "o")
-            ax.set_title(f"{metric} [{unit}]", fontsize=8)
-            ax.tick_params(labelsize=7)
-            if ticks is not None:
-                ax.set_xticks(range(len(ticks)))
-                ax.set_xticklabels([t[:16] for t in ticks], rotation=30, fontsize=6)
-            ax.grid(True, alpha=0.3)
-        fig.suptitle(f"sweep: metrics against {parameter} ({len(ok)} finished runs)",
-                     fontsize=9)
-        fig.tight_layout()
+        fig = sweep_figure(ok, parameter)
         path = os.path.join(folder, re.sub(r"[^A-Za-z0-9_.-]+", "_", parameter) + ".png")
         fig.savefig(path)
         out[parameter] = path
     return out
+
+
+def sweep_figure(rows, parameter):
+    """Each metric of :data:`FIGURE_METRICS` against ``parameter`` over ``rows`` (finished
+    runs; categorical values on an evenly spaced axis), each variant in its own colour, named
+    in the figure's legend. Returns the matplotlib Figure."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    values = [r.get(parameter) for r in rows]
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+    if numeric:
+        x, ticks = np.asarray(values, float), None
+    else:
+        labels = sorted({str(v) for v in values})
+        x = np.asarray([labels.index(str(v)) for v in values], float)
+        ticks = labels
+    variants = list(dict.fromkeys(r.get("variant") or "" for r in rows))
+    of_variant = np.asarray([variants.index(r.get("variant") or "") for r in rows])
+    fig = Figure(figsize=(10, 6), dpi=90)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 4).ravel()
+    for ax, (metric, unit) in zip(axes, FIGURE_METRICS.items()):
+        y = np.asarray([r.get(metric, np.nan) if r.get(metric) is not None else np.nan
+                        for r in rows], float)
+        for k, variant in enumerate(variants):
+            mask = of_variant == k
+            ax.plot(x[mask], y[mask], "o", color=f"C{k % 10}", label=variant or "runs")
+        ax.set_title(f"{metric} [{unit}]", fontsize=8)
+        ax.tick_params(labelsize=7)
+        if ticks is not None:
+            ax.set_xticks(range(len(ticks)))
+            ax.set_xticklabels([t[:16] for t in ticks], rotation=30, fontsize=6)
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"sweep: metrics against {parameter} ({len(rows)} finished runs)",
+                 fontsize=9)
+    fig.tight_layout(rect=(0, 0, 0.86 if variants != [""] else 1, 1))
+    if variants != [""]:
+        handles, names = axes[0].get_legend_handles_labels()
+        fig.legend(handles, names, loc="center right", title="variant", fontsize=7,
+                   title_fontsize=8)
+    return fig
