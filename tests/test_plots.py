@@ -153,3 +153,18 @@ def test_plot_command_on_saved_runs(tmp_path, capsys):
     assert os.path.exists(tmp_path / "two" / "tension_min_tension.png")
     assert main(["plot", str(tmp_path / "runs"), "--output", str(tmp_path / "x")]) == 2
     assert "inside it have logs: lp, qp" in capsys.readouterr().err
+
+
+def test_runs_with_the_same_curves_do_not_hide_each_other(tmp_path, rig):
+    """Two runs of the same criterion give the same curves (the stiffness at the desired
+    pose exactly): the later run, drawn on top, must leave the earlier one visible."""
+    runs = {"first": _fake_run(rig), "again": _fake_run(rig)}
+    widths = plots.run_widths(runs)
+    assert widths["first"] > 2 * widths["again"]
+    out = plots.plot_runs(runs, tmp_path, rig)
+    blue, orange = (0.12, 0.47, 0.71), (1.0, 0.5, 0.05)      # tab:blue, tab:orange
+    for name in ("pitch", "position_error", "stiffness"):
+        image = _image(out.files[name])
+        assert _pixels_near(image, blue) > 300, name           # the earlier run shows
+        assert _pixels_near(image, orange) > 200, name
+    assert plots.run_widths(["only"]) == {"only": plots.NARROWEST}

@@ -1,7 +1,8 @@
 """Figures of saved runs, from their logs alone: what ``cdpr-drake plot`` and the main job draw.
 
 Every figure function takes ``runs``, a dict ``{label: Results}`` (one run, or several drawn
-over each other in the order given), and writes one PNG; it draws what the runs logged and
+over each other in the order given, each in its colour, the first widest: :func:`run_widths`),
+and writes one PNG; it draws what the runs logged and
 returns the notes on what it left out (a run without ``desired_rpy`` has no pitch error, a
 user's control part may log no ``desired_tension``). A figure with nothing to draw is not
 written and says so in its notes; nothing here raises for a missing signal.
@@ -26,7 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FIGURE_SIZE", "FIGURE_DPI", "FIGURES", "PlotSet", "run_colors", "pitch_figure",
+__all__ = ["FIGURE_SIZE", "FIGURE_DPI", "FIGURES", "PlotSet", "run_colors", "run_widths",
+           "pitch_figure",
            "position_error_figure", "tension_figure", "torque_figure", "stiffness_figure",
            "wind_figure", "plot_runs", "load_runs", "rig_of_results"]
 
@@ -61,6 +63,24 @@ def run_colors(labels) -> dict:
     """One matplotlib colour per run label, in order (the main job's two runs get blue and
     orange, as they always had)."""
     return {label: _CYCLE[i % len(_CYCLE)] for i, label in enumerate(labels)}
+
+
+#: Line widths [pt] of the first and the last of several overlaid runs.
+WIDEST, NARROWEST = 3.2, 1.0
+
+
+def run_widths(labels, narrowest=NARROWEST) -> dict:
+    """One line width per run label, in order: the first run widest, the last
+    ``narrowest``. Later runs are drawn on top, so a run whose curve is the same as an
+    earlier one's (two runs of the same criterion have the same desired tensions, hence the
+    same stiffness at the desired pose) shows as a line inside a wider line of the other
+    colour instead of hiding it."""
+    labels = list(labels)
+    n = len(labels)
+    if n <= 1:
+        return {label: narrowest for label in labels}
+    widest = narrowest * WIDEST / NARROWEST
+    return {label: widest - (widest - narrowest) * i / (n - 1) for i, label in enumerate(labels)}
 
 
 # ---------------------------------------------------------------------------
@@ -133,6 +153,7 @@ def pitch_figure(runs, path, colors=None, title="Pitch angle (Fig. 8)") -> list:
     from cdpr_drake.model.run_series import tracking_errors
 
     colors = colors or run_colors(runs)
+    widths = run_widths(runs)
     notes, drawn = [], False
     fig, (ax1, ax2) = new_figure(2)
     desired = {label: (r.time, r.column("desired_rpy", "pitch")) for label, r in runs.items()
@@ -149,12 +170,12 @@ def pitch_figure(runs, path, colors=None, title="Pitch angle (Fig. 8)") -> list:
         if not _has(res, "aircraft_rpy"):
             notes.append(_missing_note("pitch", label, ["aircraft_rpy"]))
             continue
-        ax1.plot(res.time, res.column("aircraft_rpy", "pitch"), color=colors[label], lw=1.0,
-                 label=label)
+        ax1.plot(res.time, res.column("aircraft_rpy", "pitch"), color=colors[label],
+                 lw=widths[label], label=label)
         drawn = True
         if _has(res, "desired_rpy", "aircraft_state", "desired_motion"):
             ax2.plot(res.time, 1e3 * tracking_errors(res)["pitch"], color=colors[label],
-                     lw=1.0, label=label)
+                     lw=widths[label], label=label)
         else:
             notes.append(_missing_note("pitch error", label, ["desired_rpy", "desired_motion"]))
     if not drawn:
@@ -181,6 +202,7 @@ def position_error_figure(runs, path, colors=None,
     from cdpr_drake.model.run_series import tracking_errors
 
     colors = colors or run_colors(runs)
+    widths = run_widths(runs)
     notes, drawn = [], False
     fig, (ax1, ax2) = new_figure(2)
     for label, res in runs.items():
@@ -189,8 +211,8 @@ def position_error_figure(runs, path, colors=None,
                                        ["aircraft_state", "desired_motion"]))
             continue
         err = tracking_errors(res)
-        ax1.plot(res.time, 1e3 * err["x"], color=colors[label], lw=1.0, label=label)
-        ax2.plot(res.time, 1e3 * err["z"], color=colors[label], lw=1.0, label=label)
+        ax1.plot(res.time, 1e3 * err["x"], color=colors[label], lw=widths[label], label=label)
+        ax2.plot(res.time, 1e3 * err["z"], color=colors[label], lw=widths[label], label=label)
         drawn = True
     if not drawn:
         return notes + [f"position error: no run logged both the actual and the desired "
@@ -288,12 +310,13 @@ def stiffness_figure(runs, rig, path, colors=None, k_desired=None, k_actual=None
                         f"{os.path.basename(path)} not written"]
     fig, axes = new_figure(3)
     units = ("K_XX [N/m]", "K_ZZ [N/m]", "K_ββ [N m/rad]")
-    styles = {"desired": dict(lw=1.6, ls="-"), "actual": dict(lw=0.9, ls="--")}
+    widths = {"desired": run_widths(runs, 1.6), "actual": run_widths(runs, 0.9)}
+    styles = {"desired": "-", "actual": "--"}
     what = {"desired": "desired pose & tensions", "actual": "actual pose & tensions"}
     for j, ax in enumerate(axes):
         for (label, source), k in series.items():
-            ax.plot(runs[label].time, k[:, j], color=colors[label],
-                    label=f"{label}, {what[source]}", **styles[source])
+            ax.plot(runs[label].time, k[:, j], color=colors[label], ls=styles[source],
+                    lw=widths[source][label], label=f"{label}, {what[source]}")
         ax.set_ylabel(units[j])
         ax.grid(True, alpha=0.3)
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useOffset=False)
