@@ -305,3 +305,17 @@ def test_the_balance_keys_match_an_independent_recomputation_from_the_logs(exper
     assert "Load-measurement error in each wind" in md
     assert "Load-measurement error vs the tension sensors' errors" in md
     assert len(on_disk["balance"]["sweep"]) == 5
+
+
+def test_the_sensitivity_progress_counts_every_simulated_wind():
+    """The 30 m/s case reuses the main run and is not simulated: the progress numbers the
+    other three 1/3, 2/3, 3/3, with no gap."""
+    from cdpr_drake.studies.experiment import SENSITIVITY_CASES, sensitivity_labels
+
+    labels = sensitivity_labels(SENSITIVITY_CASES, reused_airspeed=30.0)
+    assert [case for case, _ in labels] == list(SENSITIVITY_CASES)
+    assert [prefix for _, prefix in labels] == [
+        "sensitivity 1/3: ", None, "sensitivity 2/3: ", "sensitivity 3/3: "]
+    # Nothing to reuse (a turbulent or non-quasi-steady base wind): all four are simulated.
+    assert [prefix for _, prefix in sensitivity_labels(SENSITIVITY_CASES)] == [
+        f"sensitivity {k}/4: " for k in range(1, 5)]

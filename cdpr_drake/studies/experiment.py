@@ -49,7 +49,7 @@ from cdpr_drake.scenario.scenario import (
 __all__ = ["CRITERIA", "SensitivityCase", "SENSITIVITY_CASES", "SENSITIVITY_SEED",
            "experiment_scenario", "run_scenario", "solve_offline", "paper_agreement",
            "run_comparison", "run_sensitivity", "run_paper_experiment",
-           "write_block_diagrams",
+           "write_block_diagrams", "sensitivity_labels",
            "BALANCE_SETTLE_TIME", "BALANCE_SENSOR_SETS", "BALANCE_ESTIMATORS",
            "BALANCE_NOISE_STD", "BALANCE_GAIN_ERROR_STD", "measure_loads", "run_balance_sweep",
            "wind_off_scenario", "balance_settle_time"]
@@ -366,6 +366,24 @@ def _slug(text):
     return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_")
 
 
+def _turbulent(case) -> bool:
+    return any(float(x) != 0.0 for x in case.turbulence_std)
+
+
+def sensitivity_labels(cases, reused_airspeed=None) -> list:
+    """``(case, progress label prefix)`` for each case, in order; the prefix is None for the
+    case that reuses the main run (``reused_airspeed``, no turbulence), which is not
+    simulated. The others count ``sensitivity k/n: `` over the simulated cases only, so the
+    progress shows every number from 1 to n."""
+    simulated = [not (reused_airspeed is not None and not _turbulent(case)
+                      and case.airspeed == reused_airspeed) for case in cases]
+    n, k, out = sum(simulated), 0, []
+    for case, runs in zip(cases, simulated):
+        k += runs
+        out.append((case, f"sensitivity {k}/{n}: " if runs else None))
+    return out
+
+
 def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progress_factory=None,
                     duration=None, reuse=None) -> list:
     """The stiffness / min-tension comparison for each :class:`SensitivityCase`.
@@ -375,15 +393,15 @@ def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progre
     ``balance`` is {criterion: :func:`measure_loads` entry}.
     """
     rows = []
-    for number, case in enumerate(cases, start=1):
-        turbulent = any(float(x) != 0.0 for x in case.turbulence_std)
-        if reuse is not None and not turbulent and case.airspeed == reuse[0]:
+    for case, label_prefix in sensitivity_labels(cases, None if reuse is None else reuse[0]):
+        turbulent = _turbulent(case)
+        if label_prefix is None:
             metrics, comparison = reuse[1], reuse[2]
             balance = reuse[3] if len(reuse) > 3 else None
         else:
             runs, _ = run_comparison(
                 base, os.path.join(folder, _slug(case.name)), progress_factory,
-                label_prefix=f"sensitivity {number}/{len(cases)}: ", duration=duration, airspeed=case.airspeed,
+                label_prefix=label_prefix, duration=duration, airspeed=case.airspeed,
                 turbulence_std=case.turbulence_std, seed=case.seed)
             metrics, comparison, _, _ = _comparison_entry(runs, _rig_of(base))
             balance = {k: measure_loads(runs[k], _rig_of(base), estimators={
