@@ -67,7 +67,8 @@ def test_blocks_are_labelled_with_their_short_name_and_config(paper_dot):
 
 def test_the_edges_are_the_connections_of_diagram_py(paper_dot):
     """The wiring of build_rig/build_control (diagram.py), written out by hand; an arrow is
-    labelled with the input it feeds."""
+    labelled with the input it feeds, or, into a Demultiplexer's numbered input, with the
+    output that feeds it: the signal's name, never "u0"."""
     c, r = "control__", "rig__"
     expected = {
         (f"{c}desired_trajectory", f"{c}tension_optimizer", "desired_motion"),
@@ -78,10 +79,10 @@ def test_the_edges_are_the_connections_of_diagram_py(paper_dot):
         (f"{c}controller", f"{r}drives", "torque"),
         # The drives' continuous state and the wires' forces vector, each split by a
         # Demultiplexer (two Python callbacks fewer per derivative evaluation).
-        (f"{r}drives", f"{r}drive_state_split", "u0"),
+        (f"{r}drives", f"{r}drive_state_split", "continuous_state"),
         (f"{r}drive_state_split", f"{c}controller", "drive_state"),
         (f"{r}drive_state_split", f"{r}wires", "drive_state"),
-        (f"{r}wires", f"{r}wire_forces_split", "u0"),
+        (f"{r}wires", f"{r}wire_forces_split", "wire_forces"),
         (f"{r}wire_forces_split", f"{r}drives", "wire_tension"),
         (f"{r}aircraft", f"{r}wires", "aircraft_state"),
         (f"{r}wire_forces_split", f"{r}aircraft", "wire_wrench"),
@@ -89,6 +90,7 @@ def test_the_edges_are_the_connections_of_diagram_py(paper_dot):
         (f"{r}aircraft", f"{r}wind", "aircraft_state"),
     }
     assert _edges(paper_dot) == expected
+    assert not any(re.fullmatch(r"[uy]\d+", label) for _, _, label in _edges(paper_dot))
 
 
 def test_the_min_tension_scenario_names_its_criterion_and_draws_differently(paper_dot):

@@ -27,7 +27,8 @@ from cdpr_drake.sim.diagram import build_diagram
 from cdpr_drake.scenario.scenario import MinTensionCriterion, PdConfig, load_scenario
 
 __all__ = ["EXAMPLE_DIAGRAMS", "LABEL_WIDTH", "short_class_name", "describe_config",
-           "block_details", "diagram_dot", "write_diagrams", "SVG_NEEDS_GRAPHVIZ"]
+           "block_details", "edge_label", "diagram_dot", "write_diagrams",
+           "SVG_NEEDS_GRAPHVIZ"]
 
 #: Characters per line of a block's wrapped text.
 LABEL_WIDTH = 40
@@ -196,6 +197,17 @@ def _inner_inputs(part, index):
             part.GetInputPortLocators(part.get_input_port(index).get_index())]
 
 
+#: Input port names Drake's primitives number instead of naming (Demultiplexer's ``u0``).
+_NUMBERED_PORT = re.compile(r"u\d+")
+
+
+def edge_label(src_port, dst_port) -> str:
+    """The signal's name on an edge: the input port's name, or the output port's when the
+    input is a primitive's numbered port (the ``u0`` of a Demultiplexer)."""
+    name = dst_port.get_name()
+    return src_port.get_name() if _NUMBERED_PORT.fullmatch(name) else name
+
+
 def diagram_dot(scenario, rig=None) -> str:
     """The Graphviz text of ``build_diagram(scenario)`` (no logger), see the module docstring."""
     built = build_diagram(scenario, rig=rig, log=False)
@@ -209,22 +221,22 @@ def diagram_dot(scenario, rig=None) -> str:
 
     edges = set()
 
-    def edge(src_system, dst_system, dst_port):
-        edges.add((ids[id(src_system)], ids[id(dst_system)], dst_port.get_name()))
+    def edge(src_system, src_port, dst_system, dst_port):
+        edges.add((ids[id(src_system)], ids[id(dst_system)], edge_label(src_port, dst_port)))
 
     from pydrake.systems.framework import Diagram
 
     for part in parts.values():
         if isinstance(part, Diagram):
-            for (dst, index), (src, _) in part.connection_map().items():
-                edge(src, dst, dst.get_input_port(index))
+            for (dst, index), (src, out) in part.connection_map().items():
+                edge(src, src.get_output_port(out), dst, dst.get_input_port(index))
     by_id = {id(p): p for p in parts.values()}
     for (dst_part, in_index), (src_part, out_index) in top.connection_map().items():
         if id(dst_part) not in by_id or id(src_part) not in by_id:
             continue
-        src, _ = _inner_output(src_part, out_index)
+        src, src_port = _inner_output(src_part, out_index)
         for dst, port in _inner_inputs(dst_part, in_index):
-            edge(src, dst, port)
+            edge(src, src_port, dst, port)
 
     title = f"{scenario.name}: the closed loop of cd.build_diagram (rig {rig.name})"
     lines += ["digraph wind_tunnel {",
