@@ -96,3 +96,33 @@ def test_every_subcommand_module_registers_its_parser():
         assert callable(sub.choices[name].get_default("func"))
     with pytest.raises(SystemExit):
         main(["no-such-command"])
+
+
+def test_help_opens_with_what_the_tool_does_for_its_user(capsys):
+    from cdpr_drake.cli import main
+
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    first_paragraph = " ".join(text.split("\n\n")[1].split())
+    assert first_paragraph.startswith("Simulate and analyse the 6-DOF, 8-wire wind-tunnel "
+                                      "suspension of Liu, Qiu and Duan (2011)"), first_paragraph
+    assert "one module per subcommand" not in text and "linearise the closed loop" in " ".join(
+        text.split())
+
+
+def test_version_names_the_package_version_of_pyproject_and_drake(capsys):
+    import tomllib
+    from importlib import metadata
+
+    from cdpr_drake.cli import main
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(root, "pyproject.toml"), "rb") as f:
+        version = tomllib.load(f)["project"]["version"]
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip().startswith(
+        f"cdpr-drake {version} (drake {metadata.version('drake')}, Python ")

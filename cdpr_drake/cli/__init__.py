@@ -31,7 +31,36 @@ import sys
 
 from cdpr_drake.cli.common import ProgressBar, route_stop_signals
 
-__all__ = ["main", "ProgressBar", "COMMANDS"]
+__all__ = ["main", "ProgressBar", "COMMANDS", "DESCRIPTION", "version_text"]
+
+#: What ``cdpr-drake --help`` opens with: what the tool does for its user.
+DESCRIPTION = (
+    "Simulate and analyse the 6-DOF, 8-wire wind-tunnel suspension of Liu, Qiu and Duan "
+    "(2011), a redundantly actuated cable-driven parallel robot, on Drake: run the paper's "
+    "experiment and compare its tension criteria, simulate your own scenarios and replay them "
+    "in 3-D, draw their block diagrams, linearise the closed loop, map the workspace and its "
+    "stiffness, break wires, and sweep parameters on Dask.")
+
+EPILOG = (
+    "SCENARIO is a scenario YAML file or the name of a shipped one (default: paper_section6); "
+    "--set key.path=value overrides one field with a YAML value. `cdpr-drake COMMAND --help` "
+    "describes each command.")
+
+
+def version_text() -> str:
+    """``cdpr-drake X (drake Y, Python Z)``: this package's version and the versions it runs
+    on (Drake's from its installed metadata, so that pydrake is not imported for it)."""
+    import platform
+    from importlib import metadata
+
+    from cdpr_drake import __version__
+
+    try:
+        drake = metadata.version("drake")
+    except metadata.PackageNotFoundError:
+        drake = "not installed"
+    return f"cdpr-drake {__version__} (drake {drake}, Python {platform.python_version()})"
+
 
 #: Subcommand modules of this package, in the order ``--help`` lists them.
 COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams", "plot", "replay",
@@ -52,7 +81,8 @@ def main(argv=None) -> int:
 
 
 def _main(argv) -> int:
-    parser = argparse.ArgumentParser(prog="cdpr-drake", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="cdpr-drake", description=DESCRIPTION, epilog=EPILOG)
+    parser.add_argument("--version", action="version", version=version_text())
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
         importlib.import_module(f"cdpr_drake.cli.{name}").add_parser(sub)
