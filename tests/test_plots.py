@@ -135,7 +135,8 @@ def test_rig_of_a_run_whose_plugin_is_gone_is_read_from_its_yaml(rig):
 
 
 def test_plot_command_on_saved_runs(tmp_path, capsys):
-    """One real saved run (the KeyError 'stiffness' of the old figure code), then two."""
+    """One real saved run, whose label is not one of the main job's criterion keys, then
+    two."""
     for name, criterion in (("lp", "StiffnessCriterion"), ("qp", "MinTensionCriterion")):
         scenario = tmp_path / f"{name}.yaml"
         scenario.write_text(f"name: {name}\nduration: 0.05\n"
