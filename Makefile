@@ -24,10 +24,10 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/cdpr-drake bench --output $(RESULTS)/bench
 
-# The block diagrams of the example scenarios, and the README's screenshot of the 3-D replay
-# (the paper's scenario at t = 2 s; needs Chromium).
+# The block diagrams of the example scenarios, the README's table of the blocks' ports, and
+# the README's screenshot of the 3-D replay (the paper's scenario at t = 2 s; needs Chromium).
 diagrams: $(STAMP)
-	$(BIN)/cdpr-drake diagrams --output diagrams
+	$(BIN)/cdpr-drake diagrams --output diagrams --update-readme README.md
 	$(BIN)/cdpr-drake simulate paper_section6 --quiet --output $(RESULTS)/readme_replay
 	$(BIN)/cdpr-drake replay $(RESULTS)/readme_replay --screenshot diagrams/replay.png --at 2
 

@@ -38,8 +38,8 @@ def test_the_readme_block_table_is_the_blocks_ports(rows):
     assert not missing and not stale, (
         "README.md's block table does not list the ports the blocks have.\nRows of the "
         "blocks not in the README:\n  " + "\n  ".join(missing) + "\nREADME rows no block "
-        "has:\n  " + "\n  ".join(stale) + "\nRegenerate it with `cdpr-drake diagrams "
-        "--update-readme README.md`.")
+        "has:\n  " + "\n  ".join(stale) + "\nRegenerate it with `make diagrams` (or `cdpr-drake "
+        "diagrams --update-readme README.md`).")
     assert readme == expected       # and in the diagram's order
 
 
