@@ -14,4 +14,3 @@ def clean_registry():
         if slot._registrations != before[name]:
             slot._registrations.clear()
             slot._registrations.update(before[name])
-            blocks._refresh_fields(slot)

@@ -1,7 +1,8 @@
-"""The block registry: registration rules, the Union fields that follow it, and the contract
-checks that name the slot, the tag and the port."""
+"""The block registry: registration rules, the schema it builds for the scenario's slot
+fields, and the contract checks that name the slot, the tag and the port."""
 
 import dataclasses
+import re
 import typing
 from dataclasses import dataclass
 
@@ -11,11 +12,13 @@ from pydrake.systems.framework import LeafSystem
 
 import cdpr_drake as cd
 from cdpr_drake.model import registry as blocks
-from cdpr_drake.model.registry import BlockError, build_block
+from cdpr_drake.model.registry import BlockConfig, BlockError, build_block, schema
+from cdpr_drake.scenario.balance_config import BalanceConfig
 from cdpr_drake.scenario.scenario import (
-    PdConfig, PdFeedforwardConfig, Scenario, ScenarioError, StiffnessCriterion,
-    TensionOptimizerConfig, scenario_from_yaml, scenario_to_yaml)
+    MinTensionCriterion, PdConfig, PdFeedforwardConfig, Scenario, ScenarioError,
+    StiffnessCriterion, TensionOptimizerConfig, scenario_from_yaml, scenario_to_yaml)
 from cdpr_drake.model.tension import TensionResult, make_tension_solver
+from cdpr_drake.systems.sensors import Accelerometer, QuantizedEncoder, StrainGaugeSensor
 
 RIG = cd.load_rig()
 M = RIG.num_wires
@@ -47,12 +50,38 @@ def test_built_in_blocks_are_registered_defaults_first():
                                                              "SplineTrajectory"]
     assert list(blocks.registered_configs("criterion")) == [
         "StiffnessCriterion", "MinTensionCriterion", "PaperCriterion", "PolygonCriterion"]
-    # The scenario's fields are the Unions of the registry, the default first (pydrake's
+    # The schema's fields are the Unions of the registry, the field's default first (pydrake's
     # loader reads an untagged mapping into the first member).
-    assert typing.get_args(_field_type(Scenario, "controller")) == (PdFeedforwardConfig,
-                                                                    PdConfig)
-    assert typing.get_args(_field_type(TensionOptimizerConfig, "criterion"))[0] is \
-        StiffnessCriterion
+    assert typing.get_args(_field_type(schema(Scenario), "controller")) == (PdFeedforwardConfig,
+                                                                            PdConfig)
+    tension = _field_type(schema(Scenario), "tension")
+    assert typing.get_args(_field_type(tension, "criterion"))[0] is StiffnessCriterion
+
+
+def test_each_slot_field_names_its_default_and_the_dataclasses_are_never_changed():
+    balance = schema(BalanceConfig)
+    for name, default in (("tension_sensor", StrainGaugeSensor), ("encoder", QuantizedEncoder),
+                          ("accelerometer", Accelerometer)):
+        assert type(getattr(BalanceConfig(), name)) is default
+        assert typing.get_args(_field_type(balance, name))[0] is default
+    assert type(Scenario().controller) is PdFeedforwardConfig
+    assert type(TensionOptimizerConfig().criterion) is StiffnessCriterion
+    # The dataclasses keep their own annotation; only the schema follows the registry.
+    assert _field_type(Scenario, "controller") is BlockConfig
+    assert _field_type(TensionOptimizerConfig, "criterion") is BlockConfig
+    assert schema(TensionOptimizerConfig) is not TensionOptimizerConfig
+    assert schema(PdConfig) is PdConfig  # no slot fields: itself
+    with pytest.raises(BlockError, match="default of a controller field"):
+        blocks.unregister_block("controller", PdFeedforwardConfig)
+    # A registered block that is no field's default can go (and come back).
+    registration = blocks.registration_for("criterion", MinTensionCriterion())
+    blocks.unregister_block("criterion", MinTensionCriterion)
+    try:
+        assert MinTensionCriterion not in typing.get_args(
+            _field_type(_field_type(schema(Scenario), "tension"), "criterion"))
+    finally:
+        cd.register_block("criterion", MinTensionCriterion,
+                          validate=registration.validate)(registration.build)
 
 
 def test_registering_adds_the_tag_to_the_scenario_field_and_the_yaml(clean_registry):
@@ -64,16 +93,16 @@ def test_registering_adds_the_tag_to_the_scenario_field_and_the_yaml(clean_regis
     def build(config, rig):
         return _Ports([("drive_state", 2 * M)], [("torque", M)])
 
-    args = typing.get_args(_field_type(Scenario, "controller"))
+    args = typing.get_args(_field_type(schema(Scenario), "controller"))
     assert args == (PdFeedforwardConfig, PdConfig, RegistryTestConfig)
-    assert typing.get_type_hints(Scenario)["controller"] == typing.Union[args]
+    assert typing.get_type_hints(schema(Scenario))["controller"] == typing.Union[args]
     s = scenario_from_yaml("controller: !RegistryTestConfig {gain: 3.5}\n")
     assert type(s.controller) is RegistryTestConfig and s.controller.gain == 3.5
     assert "controller: !RegistryTestConfig\n  gain: 3.5\n" in scenario_to_yaml(s)
     assert build_block("controller", s.controller, RIG).GetOutputPort("torque").size() == M
     blocks.unregister_block("controller", RegistryTestConfig)
-    assert typing.get_args(_field_type(Scenario, "controller")) == (PdFeedforwardConfig,
-                                                                    PdConfig)
+    assert typing.get_args(_field_type(schema(Scenario), "controller")) == (PdFeedforwardConfig,
+                                                                            PdConfig)
     with pytest.raises(ScenarioError, match="controller"):
         scenario_from_yaml("controller: !RegistryTestConfig {}\n")
 
@@ -99,6 +128,24 @@ def test_a_duplicate_tag_is_refused_naming_the_first_registration(clean_registry
 def test_bad_config_types_are_refused(config_type, message, clean_registry):
     with pytest.raises(BlockError, match=message):
         cd.register_block("controller", config_type)
+
+
+@pytest.mark.parametrize("annotation, fix", [
+    (list, "write `list[float]`"), (dict, "write `dict[str, float]`"),
+    (typing.Optional[list], "write `list[float]`"), (dict[str, list], "write `list[float]`"),
+])
+def test_a_bare_list_or_dict_field_is_refused_with_the_annotation_to_write(annotation, fix,
+                                                                          clean_registry):
+    config = dataclasses.make_dataclass("BareGains", [
+        ("kp", annotation, dataclasses.field(default_factory=lambda: None))])
+    pattern = r"field 'kp' is annotated bare .*; " + re.escape(fix)
+    with pytest.raises(BlockError, match=pattern) as info:
+        cd.register_block("controller", config)
+    assert "Drake" not in str(info.value) and "<class" not in str(info.value)
+    typed = dataclasses.make_dataclass("TypedGains", [
+        ("kp", list[float], dataclasses.field(default_factory=lambda: [1.0, 2.0]))])
+    cd.register_block("controller", typed)(lambda c, rig: _Ports([], [("torque", M)]))
+    assert scenario_from_yaml("controller: !TypedGains {kp: [3, 4]}").controller.kp == [3, 4]
 
 
 def test_an_unknown_slot_lists_the_slots():
@@ -247,23 +294,10 @@ def test_validate_hooks_run_when_a_scenario_loads(clean_registry):
         scenario_from_yaml("controller: !CheckedConfig {limit: -1.0}")
 
 
-def test_read_only_views_of_the_registry():
-    from cdpr_drake.sim.diagram import CONTROLLER_FACTORIES, TRAJECTORY_FACTORIES
-    from cdpr_drake.systems.reference import PitchRampTrajectory
-    from cdpr_drake.model.trajectory import PitchRamp
-
-    ramp = TRAJECTORY_FACTORIES[PitchRampTrajectory](PitchRampTrajectory(), RIG)
-    assert isinstance(ramp, PitchRamp)
-    np.testing.assert_array_equal(ramp.position, RIG.home_position)
-    assert list(CONTROLLER_FACTORIES) == [PdFeedforwardConfig, PdConfig]
-    with pytest.raises(TypeError):
-        CONTROLLER_FACTORIES[PdConfig] = None
-
-
 def test_registry_errors_that_point_to_the_fix():
-    """String annotations (from __future__ import annotations), assigning into the old factory
-    tables, a contract input misspelt, and pickling a scenario whose block a worker could not
-    import: each is refused with the fix in the message."""
+    """String annotations (from __future__ import annotations), a contract input misspelt,
+    and pickling a scenario whose block a worker could not import: each is refused with the
+    fix in the message."""
     import dataclasses
     import pickle
 
@@ -272,7 +306,6 @@ def test_registry_errors_that_point_to_the_fix():
 
     import cdpr_drake as cd
     from cdpr_drake.model.registry import BlockError, build_block, register_block, unregister_block
-    from cdpr_drake.sim.diagram import CONTROLLER_FACTORIES
     from cdpr_drake.scenario.scenario import load_scenario
 
     @dataclasses.dataclass
@@ -285,9 +318,6 @@ def test_registry_errors_that_point_to_the_fix():
     @dataclasses.dataclass
     class ScriptPd:
         gain: float = 1.0
-
-    with pytest.raises(BlockError, match="register_block"):
-        CONTROLLER_FACTORIES[ScriptPd] = lambda c, rig: None
 
     class Misspelt(LeafSystem):
         def __init__(self, m):

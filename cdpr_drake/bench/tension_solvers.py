@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from cdpr_drake.model.registry import registration_for
 from cdpr_drake.model.tension.problem import TensionProblem, tension_problem
 
 __all__ = ["TensionProblem", "manoeuvre_poses", "tension_benchmark"]
@@ -20,9 +21,7 @@ def manoeuvre_poses(scenario, rig, n_poses=1000) -> list:
     """``n_poses`` tension problems along the scenario's desired trajectory, as the tension
     block builds them (:func:`cdpr_drake.model.tension.problem.tension_problem`, the scenario's
     bound margin included)."""
-    from cdpr_drake.sim.diagram import TRAJECTORY_FACTORIES
-
-    traj = TRAJECTORY_FACTORIES[type(scenario.trajectory)](scenario.trajectory, rig)
+    traj = registration_for("trajectory", scenario.trajectory).build(scenario.trajectory, rig)
     start = scenario.simulator_config.start_time
     problems, N = [], None
     for t in np.linspace(start, start + scenario.duration, n_poses):

@@ -78,10 +78,10 @@ raises :class:`BlockError` when the diagram is built, naming the slot, the tag a
 A new slot is one :func:`declare_slot` call (plus the place in the diagram that builds it).
 """
 
-import collections.abc
 import dataclasses
 import difflib
 import sys
+import typing
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Union
 
@@ -90,8 +90,8 @@ from pydrake.systems.framework import PortDataType, System
 
 __all__ = ["BlockError", "Port", "Slot", "Registration", "SLOTS", "declare_slot",
            "register_block", "unregister_block", "build_block", "registration_for",
-           "registered_configs", "block_builders", "config_union", "bind_config_field",
-           "set_slot_adapter", "contract_error"]
+           "registered_configs", "BlockConfig", "slot_field", "schema", "set_slot_adapter",
+           "contract_error"]
 
 
 class BlockError(TypeError, ValueError):
@@ -153,7 +153,7 @@ class Slot:
     system: bool = True
     adapt: Optional[Callable] = None
     _registrations: dict = field(default_factory=dict, repr=False)
-    _fields: list = field(default_factory=list, repr=False)
+    _defaults: set = field(default_factory=set, repr=False)
 
     def contract(self, m: Optional[int] = None) -> str:
         def ports(kind, specs):
@@ -216,13 +216,20 @@ def register_block(slot: str, config_type: type, *, validate: Optional[Callable]
                          f"strings, as 'from __future__ import annotations' makes them in "
                          f"{config_type.__module__}; the YAML loader needs the types themselves: "
                          f"remove that import from the file that defines {tag}")
+    for f in dataclasses.fields(config_type):
+        bare = _bare_collection(f.type)
+        if bare is not None:
+            raise BlockError(f"register_block({slot!r}, {tag}): field {f.name!r} is annotated "
+                             f"bare `{bare.__name__}`, which the YAML loader cannot read; "
+                             f"write `{_TYPED_COLLECTION[bare]}` (or the item type it holds)")
     try:
         yaml_dump_typed(config_type())
     except Exception as e:  # noqa: BLE001 -- any failure means the config cannot be a scenario field
         raise BlockError(f"register_block({slot!r}, {tag}): the config must be constructible "
                          f"with no arguments and readable from YAML (every field with a default "
-                         f"of a YAML type: bool, int, float, str, list, dict, Optional, nested "
-                         f"dataclasses): {type(e).__name__}: {e}") from None
+                         f"of a YAML type: bool, int, float, str, list[float], "
+                         f"dict[str, float], Optional[...], nested dataclasses): "
+                         f"{type(e).__name__}: {e}") from None
     existing = s._registrations.get(tag)
     if existing is not None and not _same_definition(existing.config_type, config_type):
         raise BlockError(f"register_block({slot!r}, {tag}): the tag !{tag} is already registered "
@@ -237,56 +244,43 @@ def register_block(slot: str, config_type: type, *, validate: Optional[Callable]
             raise BlockError(f"register_block({slot!r}, {tag}) decorates {build!r}; decorate a "
                              f"function build(config, rig)")
         s._registrations[tag] = Registration(slot, config_type, build, validate)
-        _refresh_fields(s)
         return build
 
     return decorator
 
 
+_TYPED_COLLECTION = {list: "list[float]", dict: "dict[str, float]"}
+
+
+def _bare_collection(annotation) -> Optional[type]:
+    """``list`` or ``dict`` when ``annotation`` is one of them without item types (also inside
+    an Optional or a Union), else None."""
+    if annotation in (list, dict, typing.List, typing.Dict):
+        return dict if annotation in (dict, typing.Dict) else list
+    for arg in typing.get_args(annotation):
+        bare = _bare_collection(arg)
+        if bare is not None:
+            return bare
+    return None
+
+
 def unregister_block(slot: str, config_type: type) -> None:
-    """Remove a registration (for tests and interactive sessions); the built-in default
-    block of a slot cannot be removed."""
+    """Remove a registration (for tests and interactive use); a config type that is the
+    default of a slot field (:func:`slot_field`) cannot be removed."""
     s = _slot(slot)
     tag = config_type.__name__
     reg = s._registrations.get(tag)
     if reg is None or reg.config_type is not config_type:
         raise BlockError(f"unregister_block({slot!r}, {tag}): not registered for this slot")
-    if next(iter(s._registrations)) == tag:
-        raise BlockError(f"unregister_block({slot!r}, {tag}): the slot's default block cannot "
-                         f"be removed")
+    if config_type in s._defaults:
+        raise BlockError(f"unregister_block({slot!r}, {tag}): it is the default of a "
+                         f"{slot} field and cannot be removed")
     del s._registrations[tag]
-    _refresh_fields(s)
 
 
 def registered_configs(slot: str) -> dict:
-    """``{tag: config type}`` of a slot, the default (built-in) first."""
+    """``{tag: config type}`` of a slot, in registration order (the built-in blocks first)."""
     return {tag: r.config_type for tag, r in _slot(slot)._registrations.items()}
-
-
-def block_builders(slot: str):
-    """A read-only live view ``{config type: build function}`` of a slot."""
-    s = _slot(slot)
-
-    class _View(collections.abc.Mapping):
-        def __getitem__(self, config_type):
-            reg = s._registrations.get(getattr(config_type, "__name__", None))
-            if reg is None or reg.config_type is not config_type:
-                raise KeyError(config_type)
-            return reg.build
-
-        def __iter__(self):
-            return iter([r.config_type for r in s._registrations.values()])
-
-        def __len__(self):
-            return len(s._registrations)
-
-        def __setitem__(self, config_type, build):
-            raise BlockError(f"the {slot} factories are a view of the block registry: register "
-                             f"a block with @cdpr_drake.register_block({slot!r}, "
-                             f"{getattr(config_type, '__name__', 'YourConfig')}) on its build "
-                             f"function instead")
-
-    return _View()
 
 
 def registration_for(slot: str, config) -> Registration:
@@ -383,47 +377,102 @@ def _check_ports(s: Slot, reg: Registration, system, m: int) -> None:
                                                  f" for this rig ({m} wires)")
 
 
-# ---- the Union fields of the scenario ------------------------------------------------------
+# ---- slot fields and the schema built from the registry ---------------------------------------
+
+#: The annotation of a slot field: a config of any block registered for the slot. The type
+#: the YAML loader reads is the Union that :func:`schema` builds from the registry.
+BlockConfig = typing.Any
+
+_SLOT = "cdpr_drake.slot"
+
+
+@dataclass(frozen=True)
+class _SlotField:
+    slot: str
+    default: Optional[type]
+    many: bool
+
+
+def slot_field(slot: str, default: Optional[type] = None, *, many: bool = False):
+    """A dataclass field filled by a block of ``slot``: ``default`` (a config type registered
+    for the slot) builds its default value; ``many=True`` makes a list of configs (default
+    empty, ``default`` left out). The field's default is named here and nowhere else; the
+    loader reads the field as a Union of every registered config, this default first (the
+    type of an untagged mapping)::
+
+        controller: BlockConfig = slot_field("controller", PdFeedforwardConfig)
+    """
+    s = _slot(slot)
+    if many:
+        if default is not None:
+            raise BlockError(f"slot_field({slot!r}, many=True) is a list, empty by default; "
+                             f"leave out the default {default.__name__}")
+        return field(default_factory=list, metadata={_SLOT: _SlotField(slot, None, True)})
+    if not isinstance(default, type) or default.__name__ not in s._registrations:
+        raise BlockError(f"slot_field({slot!r}, {default!r}): the default must be a config "
+                         f"type registered for the {slot} slot (registered: "
+                         f"{list(s._registrations)}); import the module that registers it "
+                         f"first")
+    s._defaults.add(default)
+    return field(default_factory=default, metadata={_SLOT: _SlotField(slot, default, False)})
+
 
 @dataclass
 class _NoOtherBlock:
     """Placeholder member that keeps a one-block slot's field a Union (so tags still parse)."""
 
 
-def config_union(slot: str):
-    """``Union[...]`` of the slot's config types, the default (built-in) first: the type of
-    the scenario fields bound to the slot."""
-    members = tuple(r.config_type for r in _slot(slot)._registrations.values())
-    if not members:
-        raise BlockError(f"the {slot} slot has no registered block yet")
+def _union(slot: str, default: Optional[type]):
+    members = [r.config_type for r in _slot(slot)._registrations.values()]
+    if default is not None:
+        members.remove(default)
+        members.insert(0, default)
     if len(members) == 1:
-        members += (_NoOtherBlock,)
-    return Union[members]
+        members.append(_NoOtherBlock)
+    return Union[tuple(members)]
 
 
-def bind_config_field(owner: type, field_name: str, slot: str, *, many: bool = False) -> None:
-    """Make ``owner.field_name`` (a dataclass field) follow the slot's registrations: its type
-    is :func:`config_union` (``list[config_union]`` when ``many``) now and after every
-    registration.
-
-    pydrake's ``yaml_load_typed``/``yaml_dump_typed`` read ``dataclasses.fields(owner)[i].type``
-    each time they run, so a tag registered later (a plugin) loads and dumps like a built-in.
-    """
-    s = _slot(slot)
-    if field_name not in {f.name for f in dataclasses.fields(owner)}:
-        raise BlockError(f"bind_config_field: {owner.__name__} has no field {field_name!r}")
-    s._fields.append((owner, field_name, bool(many)))
-    _refresh_fields(s)
+def _has_slot_fields(cls) -> bool:
+    return dataclasses.is_dataclass(cls) and any(
+        _SLOT in f.metadata or (isinstance(f.type, type) and _has_slot_fields(f.type))
+        for f in dataclasses.fields(cls))
 
 
-def _refresh_fields(s: Slot) -> None:
-    if not s._registrations:
-        return
-    union = config_union(s.name)
-    for owner, name, many in s._fields:
-        kind = list[union] if many else union
-        owner.__dataclass_fields__[name].type = kind
-        owner.__annotations__[name] = kind
+def _state() -> tuple:
+    return tuple((name, tuple(r.config_type for r in s._registrations.values()))
+                 for name, s in SLOTS.items())
+
+
+_SCHEMAS: dict = {}
+
+
+def schema(cls: type) -> type:
+    """The type the YAML loader and dumper read for dataclass ``cls``: ``cls`` itself when it
+    has no slot fields, else a dataclass of the same field names in which each slot field is
+    the Union of the slot's registered configs (its default first; a list of them for
+    ``many``) and each nested dataclass with slot fields is its own schema. Built from the
+    registry as it is at the call, so a block registered later (a plugin) loads and dumps
+    like a built-in; ``cls`` itself is never changed. Pass it as pydrake's
+    ``yaml_load_typed(schema=...)``/``yaml_dump_typed(schema=...)``; the objects loaded are
+    instances of ``cls`` (pass ``defaults=``)."""
+    if not _has_slot_fields(cls):
+        return cls
+    key = (cls, _state())
+    if key not in _SCHEMAS:
+        specs = []
+        for f in dataclasses.fields(cls):
+            spec = f.metadata.get(_SLOT)
+            if spec is not None:
+                union = _union(spec.slot, spec.default)
+                kind = list[union] if spec.many else union
+            elif isinstance(f.type, type) and _has_slot_fields(f.type):
+                kind = schema(f.type)
+            else:
+                kind = f.type
+            specs.append((f.name, kind))
+        _SCHEMAS[key] = dataclasses.make_dataclass(cls.__name__, specs,
+                                                   namespace={"__module__": cls.__module__})
+    return _SCHEMAS[key]
 
 
 # ---- the slots -------------------------------------------------------------------------------

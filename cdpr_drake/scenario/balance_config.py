@@ -1,8 +1,8 @@
 """The balance section of a scenario (docs/model.md §14): which sensors and load estimator."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from cdpr_drake.model.registry import bind_config_field, config_union
+from cdpr_drake.model.registry import BlockConfig, slot_field
 from cdpr_drake.systems.load_estimator import ForwardKinematicsPose
 from cdpr_drake.systems.sensors import Accelerometer, QuantizedEncoder, StrainGaugeSensor
 
@@ -22,12 +22,7 @@ class BalanceConfig:
     """
 
     enabled: bool = False
-    tension_sensor: config_union("sensor") = field(default_factory=StrainGaugeSensor)
-    encoder: config_union("sensor") = field(default_factory=QuantizedEncoder)
-    accelerometer: config_union("sensor") = field(default_factory=Accelerometer)
-    estimator: config_union("estimator") = field(default_factory=ForwardKinematicsPose)
-
-
-for _name, _slot in (("tension_sensor", "sensor"), ("encoder", "sensor"),
-                     ("accelerometer", "sensor"), ("estimator", "estimator")):
-    bind_config_field(BalanceConfig, _name, _slot)
+    tension_sensor: BlockConfig = slot_field("sensor", StrainGaugeSensor)
+    encoder: BlockConfig = slot_field("sensor", QuantizedEncoder)
+    accelerometer: BlockConfig = slot_field("sensor", Accelerometer)
+    estimator: BlockConfig = slot_field("estimator", ForwardKinematicsPose)

@@ -45,7 +45,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.scenario.balance_config import BalanceConfig
 from cdpr_drake.model.registry import (
-    BlockError, bind_config_field, build_block, config_union, registration_for)
+    BlockConfig, BlockError, build_block, registration_for, schema, slot_field)
 from cdpr_drake.model.bounds import (
     CONFIG_BOUNDS, MAX_LOG_SAMPLES, MAX_WEIGHT_RATIO, SCENARIO_BOUNDS, SLOT_FIELDS, out_of_bounds)
 from cdpr_drake.scenario.health_limits import HealthLimits
@@ -65,6 +65,7 @@ from cdpr_drake.systems.tension_optimizer import (
 from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
 from cdpr_drake.model.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
+from cdpr_drake.model.rig import RigError, load_rig
 from cdpr_drake.model.yaml_text import YamlTextError, check_yaml_text, read_yaml_file
 
 __all__ = [
@@ -128,11 +129,11 @@ class Scenario:
     log_mode: str = "dense"
     reference_period: float = 0.01
     simulator_config: SimulatorConfig = field(default_factory=_default_simulator_config)
-    trajectory: config_union("trajectory") = field(default_factory=PitchRampTrajectory)
-    wind: config_union("wind") = field(default_factory=QuasiSteadyWind)
+    trajectory: BlockConfig = slot_field("trajectory", PitchRampTrajectory)
+    wind: BlockConfig = slot_field("wind", QuasiSteadyWind)
     tension: TensionOptimizerConfig = field(default_factory=TensionOptimizerConfig)
-    controller: config_union("controller") = field(default_factory=PdFeedforwardConfig)
-    faults: list[config_union("fault")] = field(default_factory=list)
+    controller: BlockConfig = slot_field("controller", PdFeedforwardConfig)
+    faults: list = slot_field("fault", many=True)
     health: HealthLimits = field(default_factory=HealthLimits)
     balance: BalanceConfig = field(default_factory=BalanceConfig)
 
@@ -153,17 +154,18 @@ class Scenario:
             raise pickle.PicklingError(f"scenario {self.name!r} cannot be pickled: {problem}")
         return _scenario_from_pickle, (scenario_to_yaml(self),)
 
+    def load_rig(self):
+        """The rig this scenario runs on: the file ``rig`` names, or the seed rig when it is
+        empty; loaded once per file version and shared (a Rig is immutable). Raises
+        :class:`~cdpr_drake.model.rig.RigError` when the file does not load."""
+        return _cached_rig(self.rig)
+
     def __copy__(self):
         return Scenario(**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
 
     def __deepcopy__(self, memo):
         return Scenario(**{f.name: copy.deepcopy(getattr(self, f.name), memo)
                            for f in dataclasses.fields(self)})
-
-
-for _name, _slot in (("trajectory", "trajectory"), ("wind", "wind"), ("controller", "controller")):
-    bind_config_field(Scenario, _name, _slot)
-bind_config_field(Scenario, "faults", "fault", many=True)
 
 
 def _block_configs(scenario):
@@ -334,16 +336,17 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
         document["plugins"] = base.plugins + [e for e in resolved if e not in base.plugins]
     if "faults" in document:
         _require_fault_list(document["faults"], where)
-    keep_union_members(Scenario, document, base)
+    loaded_as = schema(Scenario)  # after the plugins: their tags are in it
+    keep_union_members(loaded_as, document, base)
     _require_gain_lists(document, base, where)
     try:
-        require_mappings(Scenario, document)
+        require_mappings(loaded_as, document)
     except ValueError as e:
         raise ScenarioError(f"{where}: {e}") from None
     if document:
         text = dump_document(document)
         try:
-            scenario = yaml_load_typed(schema=Scenario, data=text, defaults=base)
+            scenario = yaml_load_typed(schema=loaded_as, data=text, defaults=base)
         except (RuntimeError, AssertionError, KeyError, TypeError, ValueError) as e:
             raise ScenarioError(f"{where}: {_locate(e, document)}") from None
     else:
@@ -437,7 +440,7 @@ def _locate(error, document) -> str:
     """The loader's message, prefixed with the dotted path of the offending field when it
     can be found (pydrake's loader does not always say which field failed)."""
     try:
-        where = find_bad_field(Scenario, document, "")
+        where = find_bad_field(schema(Scenario), document, "")
     except Exception:  # noqa: BLE001 -- an odd document: keep the loader's message
         where = None
     return f"field {where!r}: {error}" if where else str(error)
@@ -446,8 +449,9 @@ def _locate(error, document) -> str:
 def scenario_to_yaml(scenario: Scenario) -> str:
     """The whole scenario as YAML, every block with its tag (so the text reloads to the same
     blocks onto any defaults)."""
-    document = yaml_load(data=yaml_dump_typed(scenario))
-    keep_union_members(Scenario, document, scenario)
+    dumped_as = schema(Scenario)
+    document = yaml_load(data=yaml_dump_typed(scenario, schema=dumped_as))
+    keep_union_members(dumped_as, document, scenario)
     for item, config in zip(document.get("faults") or [], scenario.faults):
         if isinstance(item, dict) and "_tag" not in item:  # the union's first member
             item["_tag"] = "!" + type(config).__name__
@@ -612,28 +616,28 @@ def _check_desired_poses(s: Scenario, rig, start: float, fail) -> None:
 _RIGS = {}  # (path, mtime_ns, size) -> Rig: a scenario is checked at every layer
 
 
-def _rig_of(s: Scenario, fail):
-    """The scenario's rig (loaded once per file version); a rig that does not load fails
-    naming ``rig``."""
-    from cdpr_drake.model.rig import RigError, load_rig
-
+def _cached_rig(path: str):
+    """The rig of a scenario's ``rig`` field ("" = the seed rig), loaded once per file version
+    (its path, modification time and size); a Rig is immutable, so it is shared."""
     try:
-        if not s.rig:
+        if not path:
             key = ("",)
         else:
-            info = os.stat(s.rig)
-            key = (os.path.abspath(s.rig), info.st_mtime_ns, info.st_size)
+            info = os.stat(path)
+            key = (os.path.abspath(path), info.st_mtime_ns, info.st_size)
     except (OSError, TypeError, ValueError):
-        key = None  # load_rig names the problem
-    if key is None or key not in _RIGS:
-        try:
-            rig = load_rig(s.rig) if s.rig else load_rig()
-        except RigError as e:
-            fail("rig", f"is {s.rig!r}, which does not load: {e}")
-        if key is None:
-            return rig
-        _RIGS[key] = rig
+        return load_rig(path)  # names the problem
+    if key not in _RIGS:
+        _RIGS[key] = load_rig(path) if path else load_rig()
     return _RIGS[key]
+
+
+def _rig_of(s: Scenario, fail):
+    """The scenario's rig; a rig that does not load fails naming ``rig``."""
+    try:
+        return s.load_rig()
+    except RigError as e:
+        fail("rig", f"is {s.rig!r}, which does not load: {e}")
 
 
 def _field(owner, dotted: str):

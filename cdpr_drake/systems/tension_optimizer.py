@@ -34,7 +34,7 @@ each solve, so outputs are functions of the context alone.
 import copy
 import math
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
@@ -42,7 +42,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake.model import numerics
-from cdpr_drake.model.registry import BlockError, bind_config_field, build_block, config_union
+from cdpr_drake.model.registry import BlockConfig, BlockError, build_block, slot_field
 from cdpr_drake.model.dynamics import inertia_constants
 from cdpr_drake.model.scalars import float_values, value_of
 from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
@@ -86,16 +86,13 @@ class TensionOptimizerConfig:
     """
 
     period: float = 0.01
-    criterion: config_union("criterion") = field(default_factory=StiffnessCriterion)
+    criterion: BlockConfig = slot_field("criterion", StiffnessCriterion)
     infeasible_policy: str = "keep_nearest"
     include_wind_estimate: bool = False
     bound_margin: float = 15.0
     fault_aware: bool = False
     fault_detection_delay: float = 0.02
     fault_min_tension_floor: float = 0.0
-
-
-bind_config_field(TensionOptimizerConfig, "criterion", "criterion")
 
 
 def validate_tension_config(config: TensionOptimizerConfig) -> None:
