@@ -1,5 +1,5 @@
-"""Composition like Drake's station: the rig and control parts and their ports, a control part
-replaced from Python, callbacks, unconnected inputs exported, random inputs fed and seeded, and
+"""Composition like Drake's station: the rig and control parts and their ports, a registered
+controller reading a rig output, callbacks, unconnected inputs exported, random inputs fed and seeded, and
 the start state worked out independently."""
 
 from dataclasses import dataclass
@@ -98,7 +98,7 @@ def test_the_start_state_is_the_trajectory_pose_with_pre_stretched_wires():
 
 
 class _HoldTension(LeafSystem):
-    """A user's control part: tau = r t_hold (the drives hold a fixed tension), reading the
+    """A user's controller: tau = r t_hold (the drives hold a fixed tension), reading the
     rig's aircraft_state through an input named like the rig output."""
 
     def __init__(self, rig, tension=12.0):
@@ -107,31 +107,32 @@ class _HoldTension(LeafSystem):
         self.DeclareVectorInputPort("drive_state", 2 * rig.num_wires)
         self._state = self.DeclareVectorInputPort("aircraft_state", 13)
         self.DeclareVectorOutputPort("torque", rig.num_wires, self._calc)
-        self.DeclareVectorOutputPort("body_height", 1, self._height)
 
     def _calc(self, context, output):
+        self._state.Eval(context)  # the rig output reaches the controller
         output.SetFromVector(self._tau)
 
-    def _height(self, context, output):
-        output.SetFromVector(self._state.Eval(context)[2:3])
+
+@dataclass
+class HoldTensionConfig:
+    tension: float = 12.0
 
 
-def test_a_control_part_replaced_from_python():
-    s = load_scenario()
-    s.duration = 0.01
-    built = cd.build_diagram(s, control=lambda scenario, rig: _HoldTension(rig))
+def test_a_controller_reading_a_rig_output_is_connected_to_it(clean_registry):
+    cd.register_block("controller", HoldTensionConfig)(
+        lambda config, rig: _HoldTension(rig, config.tension))
+    s = load_scenario(overrides=["duration=0.01", "controller=!HoldTensionConfig {}"])
+    built = cd.build_diagram(s)
     assert built.diagram.num_input_ports() == 0  # drive_state and aircraft_state connected
-    assert "desired_tension" not in built.log_rows and "joint_reference" not in built.log_rows
-    assert "body_height" in built.log_rows and "torque_command" in built.log_rows
+    assert "aircraft_state" in _ports(built.systems["control"], "in")
     from cdpr_drake.sim.simulate import run_diagram
 
     r = run_diagram(built)
-    np.testing.assert_array_equal(r["body_height"][:, 0], r.column("aircraft_state", "z"))
     np.testing.assert_allclose(r["torque_command"], np.tile(RIG.r * 12.0, (len(r.time), 1)))
-    assert "desired_motion" not in r.signals
-    with pytest.raises(BlockError, match=r"control part .* needs an output port 'torque' of "
-                                         r"size m = 8"):
-        cd.build_diagram(s, control=lambda scenario, rig: Gain(1.0, 3))
+    with pytest.raises(BlockError, match=r"controller block !HoldTensionConfig.*no output "
+                                         r"port 'torque'"):
+        cd.register_block("controller", HoldTensionConfig)(lambda config, rig: Gain(1.0, 3))
+        cd.build_diagram(s)
 
 
 def test_callbacks_add_blocks_and_unconnected_inputs_are_exported():

@@ -112,12 +112,13 @@ def test_unknown_yaml_key_names_the_field():
 
 
 def test_initial_conditions_set_the_rigs_plant_even_if_the_control_part_has_an_aircraft():
-    """A user's control part holding its own block named "aircraft" (a predictor, say) must
-    not receive the start state meant for the rig's plant."""
+    """A control part of an analysis's own (closed around the rig with connect_parts) holding
+    its own block named "aircraft" (a predictor, say) must not receive the start state meant
+    for the rig's plant."""
     from pydrake.systems.framework import DiagramBuilder
 
     from cdpr_drake import load_rig
-    from cdpr_drake.sim.diagram import build_control
+    from cdpr_drake.sim.diagram import build_control, build_rig, closed_loop, connect_parts
     from cdpr_drake.systems.aircraft import AircraftPlant
 
     def control_with_a_predictor(scenario, rig):
@@ -133,7 +134,14 @@ def test_initial_conditions_set_the_rigs_plant_even_if_the_control_part_has_an_a
         return builder.Build()
 
     scenario = load_scenario()
-    built = build_diagram(scenario, control=control_with_a_predictor, log=False)
+    rig = scenario.load_rig()
+    builder = DiagramBuilder()
+    control = builder.AddNamedSystem("control", control_with_a_predictor(scenario, rig))
+    rig_part = builder.AddNamedSystem("rig", build_rig(scenario, rig))
+    connect_parts(builder, control, rig_part)
+    for port in ("wire_wrench", "aero_wrench"):
+        builder.ExportInput(control.GetInputPort(f"predictor_{port}"), port)
+    built = closed_loop(builder.Build(), scenario, rig)
     ctx = built.diagram.CreateDefaultContext()
     built.set_initial_conditions(ctx)
     plant = built.systems["rig"].GetSubsystemByName("aircraft")
@@ -162,30 +170,24 @@ def test_initial_conditions_give_a_sampled_servo_the_torque_of_the_start():
 
 
 def test_a_random_source_added_elsewhere_does_not_change_the_turbulence():
-    """A noise source in a user's control part (ahead of the rig in the diagram) must not
-    change the turbulence of the same random_seed."""
+    """A noise source a callback adds must not change the turbulence of the same
+    random_seed."""
     from pydrake.common import RandomDistribution
-    from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import RandomSource
-
-    from cdpr_drake.sim.diagram import build_control
 
     scenario = scenario_from_yaml("duration: 0.05\nwind: !QuasiSteadyWind {turbulence: "
                                   "{std: [1.0, 0.5, 0.5]}}")
 
-    def control_with_noise(scenario, rig):
-        builder = DiagramBuilder()
-        inner = builder.AddNamedSystem("inner", build_control(scenario, rig))
-        builder.AddNamedSystem("sensor_noise", RandomSource(RandomDistribution.kGaussian, 2,
-                                                            0.01))
-        for i in range(inner.num_input_ports()):
-            builder.ExportInput(inner.get_input_port(i), inner.get_input_port(i).get_name())
-        for i in range(inner.num_output_ports()):
-            builder.ExportOutput(inner.get_output_port(i), inner.get_output_port(i).get_name())
-        return builder.Build()
+    def add_noise(builder, parts):
+        noise = builder.AddNamedSystem("sensor_noise",
+                                       RandomSource(RandomDistribution.kGaussian, 2, 0.01))
+        parts.logged["sensor_noise"] = noise.get_output_port()
 
     plain = simulate(scenario)
-    with_noise = run_diagram(build_diagram(scenario, control=control_with_noise))
+    built = build_diagram(scenario, callbacks=[add_noise])
+    with_noise = run_diagram(built)
+    assert any(source.get_name() == "sensor_noise" for source in built.random_sources)
+    assert np.abs(with_noise["sensor_noise"]).max() > 0
     assert np.abs(plain["gust_velocity"]).max() > 0.1
     np.testing.assert_array_equal(plain["gust_velocity"], with_noise["gust_velocity"])
 

@@ -1,5 +1,6 @@
 """Run folders: claimed before the run, logs kept through signals, stops and disk errors."""
 
+import dataclasses
 import errno
 import json
 import os
@@ -304,41 +305,49 @@ def test_the_cli_exits_3_on_an_early_stop_and_takes_overwrite(tmp_path, capsys):
     assert Results.load(out).complete
 
 
-class _SlowTorqueAfter:
-    """A control part whose every evaluation takes ``delay`` seconds of wall-clock time from
+@dataclasses.dataclass
+class SlowTorqueAfter:
+    """A controller whose every evaluation takes ``delay`` seconds of wall-clock time from
     ``t0`` on (a user's block stuck in a slow call): a step then lasts several seconds, and no
     monitor runs in between."""
 
-    def __init__(self, t0, delay):
-        self.t0, self.delay = t0, delay
-
-    def __call__(self, scenario, rig):
-        from pydrake.systems.framework import LeafSystem
-
-        t0, delay, torque = self.t0, self.delay, np.full(rig.num_wires, 0.1)
-
-        class SlowTorque(LeafSystem):
-            def __init__(self):
-                super().__init__()
-                self.DeclareVectorOutputPort("torque", rig.num_wires, self.calc)
-
-            def calc(self, context, out):
-                if context.get_time() > t0:
-                    time.sleep(delay)
-                out.SetFromVector(torque)
-
-        return SlowTorque()
+    t0: float = 0.1
+    delay: float = 5.0
 
 
-def test_a_run_stuck_inside_a_step_is_stopped_by_the_watchdog(tmp_path, monkeypatch):
+def _slow_torque(config, rig):
+    from pydrake.systems.framework import LeafSystem
+
+    t0, delay, torque = config.t0, config.delay, np.full(rig.num_wires, 0.1)
+
+    class SlowTorque(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort("torque", rig.num_wires, self.calc)
+
+        def calc(self, context, out):
+            if context.get_time() > t0:
+                time.sleep(delay)
+            out.SetFromVector(torque)
+
+    return SlowTorque()
+
+
+def test_a_run_stuck_inside_a_step_is_stopped_by_the_watchdog(tmp_path, monkeypatch,
+                                                               clean_registry):
     import importlib
+
+    import cdpr_drake as cd
+
+    cd.register_block("controller", SlowTorqueAfter)(_slow_torque)
 
     simulate_module = importlib.import_module("cdpr_drake.sim.simulate")  # not the function
     monkeypatch.setattr(simulate_module, "STOP_GRACE", 0.3)
     monkeypatch.setattr(simulate_module, "STALL_LIMIT", 1.0)
     scenario = load_scenario(overrides=["duration=0.5"])
+    scenario.controller = SlowTorqueAfter(0.1, 5.0)
     start = time.monotonic()
-    r = simulate(scenario, control=_SlowTorqueAfter(0.1, 5.0), output=tmp_path / "stuck")
+    r = simulate(scenario, output=tmp_path / "stuck")
     assert time.monotonic() - start < 60  # not 0.4 s x 500 steps x 3 evaluations x 5 s
     assert not r.complete and "no integration step ended in 1 s" in r.stats["stopped"]["reason"]
     assert r.stats["stopped"]["time"] == pytest.approx(0.1, abs=0.01)
@@ -346,7 +355,8 @@ def test_a_run_stuck_inside_a_step_is_stopped_by_the_watchdog(tmp_path, monkeypa
     assert Results.load(tmp_path / "stuck").stats["stopped"] == r.stats["stopped"]
     # max_wall is kept inside a long step too.
     monkeypatch.setattr(simulate_module, "STALL_LIMIT", 1e9)
-    r = simulate(scenario, control=_SlowTorqueAfter(0.05, 5.0), max_wall=1.0)
+    scenario.controller = SlowTorqueAfter(0.05, 5.0)
+    r = simulate(scenario, max_wall=1.0)
     assert "max_wall" in r.stats["stopped"]["reason"] and r.time[-1] <= 0.05 + 1e-9
 
 

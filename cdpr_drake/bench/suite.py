@@ -52,7 +52,6 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     ``progress_factory(label)`` returns a callable ``(done, total)`` shown while each
     simulation runs (e.g. :class:`cdpr_drake.cli.ProgressBar`).
     """
-    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.scenario.scenario import load_scenario
 
     stream = sys.stdout if stream is None else stream
@@ -60,7 +59,7 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     base = load_scenario() if scenario is None else copy.deepcopy(scenario)
     if quick:
         base.duration = min(base.duration, 1.0)
-    rig = load_rig(base.rig) if base.rig else load_rig()
+    rig = base.load_rig()
     t_start = time.perf_counter()
     results = {"machine": machine(), "quick": bool(quick), "scenario": base.name,
                "duration": base.duration,

@@ -40,7 +40,6 @@ def scenario_and_rig_of(source, overrides):
     ``wires``) with the paper scenario's other settings."""
     from pydrake.common.yaml import yaml_load_file
 
-    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.scenario.scenario import apply_overrides, load_scenario
 
     is_rig = False
@@ -56,7 +55,7 @@ def scenario_and_rig_of(source, overrides):
         scenario = apply_overrides(scenario, overrides)
     else:
         scenario = load_scenario(source, overrides=overrides)
-    return scenario, load_rig(scenario.rig) if scenario.rig else load_rig()
+    return scenario, scenario.load_rig()
 
 
 def command_of(args) -> str:

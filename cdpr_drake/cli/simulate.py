@@ -51,7 +51,7 @@ def run(args):
     from cdpr_drake.sim.simulate import SimulationInterrupted, simulate
 
     scenario = scenario_of(args)
-    rig = _rig(scenario)
+    rig = scenario.load_rig()
     folder = os.path.abspath(args.output)
     callbacks, meshcat = (), None
     if args.meshcat:
@@ -97,12 +97,6 @@ def run(args):
     if meshcat is not None:
         _replay_live(meshcat, scenario, rig, results, quiet=args.quiet)
     return EXIT_FAIL if results.health.verdict == "fail" else 0
-
-
-def _rig(scenario):
-    from cdpr_drake.model.rig import load_rig
-
-    return load_rig(scenario.rig) if scenario.rig else load_rig()
 
 
 def _live_view(scenario):

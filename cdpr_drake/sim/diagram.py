@@ -19,11 +19,11 @@ RussTedrake/manipulation's station::
   ``joint_reference`` and ``controller``. Input ``drive_state`` (and ``wind_estimate`` when
   ``tension.include_wind_estimate``); outputs :data:`CONTROL_OUTPUTS` (``torque`` first).
 
-``build_diagram(scenario, control=f)`` replaces the control part whole by ``f(scenario, rig)``,
-any System with a ``torque`` output (m): its inputs named like rig outputs are connected to
-them (``wind_estimate`` to ``aero_wrench``). ``callbacks`` run before ``Build`` with the builder
-and the parts, to add and connect more blocks. Every input port still unconnected at the end
-is exported from the top diagram, never a build error. A scenario whose ``balance.enabled``
+Blocks are swapped through the scenario (the block registry, :mod:`cdpr_drake.model.registry`).
+``callbacks`` are the one Python hook, as in the manipulation station: each runs before
+``Build`` with the builder and the parts, to add and connect more blocks (a live viewer, a
+probe). Every input port still unconnected at the end is exported from the top diagram, never
+a build error. A scenario whose ``balance.enabled``
 gets a third part, ``balance`` (:mod:`cdpr_drake.sim.balance`: sensors and load estimator).
 
 Exported diagram outputs (stable, when the parts have them): :data:`EXPORTED_OUTPUTS`. The
@@ -47,10 +47,10 @@ from pydrake.systems.primitives import (
     RandomSource, VectorLogSink)
 
 from cdpr_drake.sim.balance import add_balance
-from cdpr_drake.model.registry import SLOTS, BlockError, block_builders, build_block
+from cdpr_drake.model.registry import SLOTS, BlockError, build_block
 from cdpr_drake.sim.dense_log import DenseLog
 from cdpr_drake.sim.random_inputs import name_random_sources, source_seed
-from cdpr_drake.model.rig import Rig, load_rig
+from cdpr_drake.model.rig import Rig
 from cdpr_drake.scenario.scenario import Scenario, ScenarioError
 from cdpr_drake.systems.aircraft import AircraftPlant
 from cdpr_drake.systems.drives import DriveUnits
@@ -60,8 +60,8 @@ from cdpr_drake.systems.tension_optimizer import TensionOptimizer
 from cdpr_drake.systems.wires import ElasticWires
 
 __all__ = ["WindTunnelDiagram", "DiagramParts", "build_diagram", "build_rig", "build_control",
-           "RIG_OUTPUTS", "CONTROL_OUTPUTS", "EXPORTED_OUTPUTS", "LOGGED_SIGNALS",
-           "TRAJECTORY_FACTORIES", "CONTROLLER_FACTORIES"]
+           "connect_parts", "closed_loop", "RIG_OUTPUTS", "CONTROL_OUTPUTS", "EXPORTED_OUTPUTS",
+           "LOGGED_SIGNALS"]
 
 #: Rig part output -> (subsystem, output port); ``gust_velocity`` only when the wind has it,
 #: the fault signals only with faults (``measured_drive_state`` with a sensor fault: the
@@ -147,11 +147,6 @@ LOGGED_SIGNALS = {
     "desired_wire_length": ("control", "desired_wire_length"),
     "wire_wrench": ("rig", "wire_wrench"),
 }
-
-#: Read-only views of the block registry (register blocks with cdpr_drake.register_block).
-TRAJECTORY_FACTORIES = block_builders("trajectory")
-CONTROLLER_FACTORIES = block_builders("controller")
-
 
 @dataclass
 class DiagramParts:
@@ -494,20 +489,6 @@ def _random_sources(system) -> list:
     return []
 
 
-def _check_control(control, rig: Rig, origin: str) -> None:
-    m = rig.num_wires
-    if not isinstance(control, System):
-        raise BlockError(f"build_diagram: the control part {origin} returned a "
-                         f"{type(control).__name__}, not a Drake System with an output "
-                         f"'torque' ({m})")
-    if not control.HasOutputPort("torque") or control.GetOutputPort("torque").size() != m:
-        outputs = [control.get_output_port(i).get_name() for i in range(control.num_output_ports())]
-        size = control.GetOutputPort("torque").size() if control.HasOutputPort("torque") else None
-        raise BlockError(f"build_diagram: the control part {origin} needs an output port "
-                         f"'torque' of size m = {m} (N m at the motor shafts); its outputs are "
-                         f"{outputs}" + ("" if size is None else f" and 'torque' has size {size}"))
-
-
 #: Control part inputs fed by a rig output of another name.
 _RIG_SOURCE_OF = {"wind_estimate": "aero_wrench", "drive_state": "measured_drive_state"}
 
@@ -516,21 +497,40 @@ def _refuse(field_name, message):
     raise ScenarioError(f"{field_name} {message}")
 
 
+def connect_parts(builder: DiagramBuilder, control_part: System, rig_part: System) -> None:
+    """Close the loop between a control part and a rig part already in ``builder``: the
+    control part's ``torque`` into the rig's, and each control input into the rig output of
+    its name (``wind_estimate`` from ``aero_wrench``; ``drive_state`` from
+    ``measured_drive_state`` when a sensor fault has it, else from the true ``drive_state``).
+    Inputs with no such rig output are left unconnected."""
+    builder.Connect(control_part.GetOutputPort("torque"), rig_part.GetInputPort("torque"))
+    for i in range(control_part.num_input_ports()):
+        port = control_part.get_input_port(i)
+        source = _RIG_SOURCE_OF.get(port.get_name(), port.get_name())
+        if source == "measured_drive_state" and not rig_part.HasOutputPort(source):
+            source = "drive_state"  # no sensor fault: the controller reads the true state
+        if rig_part.HasOutputPort(source):
+            builder.Connect(rig_part.GetOutputPort(source), port)
+
+
+def _part_systems(control_part, rig_part) -> dict:
+    # The rig's names win: a control part may hold a block called "aircraft" too.
+    return {**_subsystems(control_part), **_subsystems(rig_part),
+            "rig": rig_part, "control": control_part}
+
+
 def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
-                  control: Optional[Callable[[Scenario, Rig], System]] = None,
                   callbacks: Iterable[Callable[[DiagramBuilder, DiagramParts], None]] = ()
                   ) -> WindTunnelDiagram:
     """Build the wind-tunnel closed loop of ``scenario`` (the paper's Fig. 3).
 
     Args:
-        scenario: the Scenario. ``rig`` overrides ``scenario.rig``.
+        scenario: the Scenario; its blocks are those its configs name in the registry.
+            ``rig`` overrides ``scenario.rig``.
         log: False leaves out the logger (for drawing).
-        control: ``control(scenario, rig) -> System`` replaces the control part whole
-            (default :func:`build_control`); it needs an output ``torque`` (m), and its inputs
-            named like rig outputs are connected to them (``wind_estimate`` to ``aero_wrench``).
-        callbacks: ``callback(builder, parts)`` each, run before ``Build`` (``parts`` is a
-            :class:`DiagramParts`), to add and connect blocks (and log their outputs:
-            ``parts.logged[name] = port``).
+        callbacks: the one Python hook: ``callback(builder, parts)`` each, run before
+            ``Build`` (``parts`` is a :class:`DiagramParts`), to add and connect blocks (and
+            log their outputs: ``parts.logged[name] = port``).
 
     With ``scenario.balance.enabled`` the balance part (:func:`cdpr_drake.sim.balance.add_balance`)
     is added before the callbacks run, its outputs logged.
@@ -542,25 +542,13 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
         raise TypeError(f"build_diagram needs a Scenario (cdpr_drake.load_scenario()), not a "
                         f"{type(scenario).__name__}")
     if rig is None:
-        rig = load_rig(scenario.rig) if scenario.rig else load_rig()
+        rig = scenario.load_rig()
     check_faults_for_scenario(scenario, rig, _refuse)
     builder = DiagramBuilder()
-    make_control = build_control if control is None else control
-    control_system = make_control(scenario, rig)
-    _check_control(control_system, rig, getattr(make_control, "__qualname__", repr(make_control)))
-    control_part = builder.AddNamedSystem("control", control_system)
+    control_part = builder.AddNamedSystem("control", build_control(scenario, rig))
     rig_part = builder.AddNamedSystem("rig", build_rig(scenario, rig))
-    builder.Connect(control_part.GetOutputPort("torque"), rig_part.GetInputPort("torque"))
-    for i in range(control_part.num_input_ports()):
-        port = control_part.get_input_port(i)
-        source = _RIG_SOURCE_OF.get(port.get_name(), port.get_name())
-        if source == "measured_drive_state" and not rig_part.HasOutputPort(source):
-            source = "drive_state"  # no sensor fault: the controller reads the true state
-        if rig_part.HasOutputPort(source):
-            builder.Connect(rig_part.GetOutputPort(source), port)
-    # The rig's names win: a user's control part may hold a block called "aircraft" too.
-    systems = {**_subsystems(control_part), **_subsystems(rig_part),
-               "rig": rig_part, "control": control_part}
+    connect_parts(builder, control_part, rig_part)
+    systems = _part_systems(control_part, rig_part)
     parts = DiagramParts(rig_part, control_part, systems, scenario, rig)
     if scenario.balance.enabled:
         add_balance(builder, parts)
@@ -583,6 +571,19 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
              if mux is not None and logger is None else None)
     return WindTunnelDiagram(diagram, rig, scenario, systems, logger, log_rows,
                              _random_sources(diagram), dense)
+
+
+def closed_loop(diagram: Diagram, scenario: Scenario, rig: Rig) -> WindTunnelDiagram:
+    """The :class:`WindTunnelDiagram` handles of a built ``diagram`` that holds a part named
+    "control" and one named "rig" joined by :func:`connect_parts` (no logger): for analyses
+    that close the scenario's rig around a control part of their own
+    (:func:`cdpr_drake.studies.analysis.linearization.linearize_closed_loop` holds its rest
+    point with constant signals). Swapping a block of a simulation goes through the scenario
+    (the block registry) instead."""
+    systems = _part_systems(diagram.GetSubsystemByName("control"),
+                            diagram.GetSubsystemByName("rig"))
+    return WindTunnelDiagram(diagram, rig, scenario, systems,
+                             random_sources=_random_sources(diagram))
 
 
 def _add_logger(builder, rig_part, control_part, log_period, extra, periodic=True):

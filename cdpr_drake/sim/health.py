@@ -546,9 +546,7 @@ def assess(results, rig=None, scenario=None) -> HealthReport:
     if scenario is None:
         scenario = results.scenario
     if rig is None:
-        from cdpr_drake.model.rig import load_rig
-
-        rig = load_rig(scenario.rig) if scenario.rig else load_rig()
+        rig = scenario.load_rig()
     limits = getattr(scenario, "health", None) or HealthLimits()
     time = np.asarray(results.time, float)
     checks = [_completion(results, scenario)]

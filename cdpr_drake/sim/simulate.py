@@ -398,7 +398,7 @@ def _stats(simulator, wall0):
 
 
 def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(),
-             control=None, callbacks=(), overwrite=False, max_wall=None,
+             callbacks=(), overwrite=False, max_wall=None,
              extra_files=()) -> Results:
     """Build and run ``scenario``: a Scenario, a scenario YAML path or the name of a shipped
     scenario (default: the paper's Section 6), with ``overrides`` (``"key.path=value"``)
@@ -409,7 +409,8 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
     ``max_wall``: stop the run cleanly after this many seconds of wall-clock time.
     The returned Results (and a failure's ``partial``) carry the run-health verdict as
     ``.health`` (:func:`cdpr_drake.sim.health.assess`), written as ``health.json`` in the folder.
-    ``control`` and ``callbacks`` are passed to :func:`~cdpr_drake.sim.diagram.build_diagram`.
+    ``callbacks`` are passed to :func:`~cdpr_drake.sim.diagram.build_diagram` (its one
+    Python hook for adding blocks; blocks are swapped through the scenario).
     ``extra_files``: callables ``write(results, folder_path)`` that add files to the run
     folder after the logs of a run that was not stopped by an error, before ``COMPLETE``
     (the command line's ``replay.html``). A SIGINT or SIGTERM while they write raises
@@ -426,12 +427,12 @@ def simulate(scenario=None, *, rig=None, progress=None, output=None, overrides=(
         scenario = apply_overrides(scenario, overrides)
     if output is not None:
         check_output(output, overwrite)  # before building: one clear line, nothing simulated
-    built = build_diagram(scenario, rig=rig, control=control, callbacks=callbacks)
+    built = build_diagram(scenario, rig=rig, callbacks=callbacks)
     folder = None
     if output is not None:
         folder = RunFolder(output, scenario_to_yaml(scenario), overwrite=overwrite)
-    outside = [name for name, given in (("rig", rig is not None), ("control", control is not None),
-                                        ("callbacks", bool(callbacks))) if given]
+    outside = [name for name, given in (("rig", rig is not None), ("callbacks", bool(callbacks)))
+               if given]
     try:
         results = run_diagram(built, progress=progress, folder=folder, max_wall=max_wall)
     except SimulationError as e:

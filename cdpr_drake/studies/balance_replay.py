@@ -117,11 +117,9 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
     ``random_seed``) and their path there. Sensor and estimator periods must be multiples of
     the log period.
     """
-    from cdpr_drake.model.rig import load_rig
-
     scenario = results.scenario
     if rig is None:
-        rig = load_rig(scenario.rig) if scenario.rig else load_rig()
+        rig = scenario.load_rig()
     time = np.asarray(results.time, float)
     period = float(scenario.log_period)
     on_grid = np.isclose(np.diff(time), period, rtol=1e-6, atol=1e-12)

@@ -139,12 +139,6 @@ def run_scenario(scenario: Scenario, progress: Optional[Callable[[float, float],
     return simulate(scenario, progress=progress)
 
 
-def _rig_of(scenario):
-    from cdpr_drake.model.rig import load_rig
-
-    return load_rig(scenario.rig) if scenario.rig else load_rig()
-
-
 # ---------------------------------------------------------------------------
 # The paper's fast algorithm against the LP
 # ---------------------------------------------------------------------------
@@ -346,7 +340,7 @@ def run_comparison(base: Scenario, folder: str, progress_factory=None, label_pre
         label = f"{label_prefix}{report.CRITERION_LABELS[key]}"
         runs[key] = run_scenario(s, progress=_progress(progress_factory, label))
         runs[key].save(os.path.join(folder, key))
-        write_replay(runs[key], os.path.join(folder, key), _rig_of(s))
+        write_replay(runs[key], os.path.join(folder, key), s.load_rig())
         write_health(runs[key].health, os.path.join(folder, key))
         scenarios[key] = s
     return runs, scenarios
@@ -384,8 +378,8 @@ def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progre
                 base, os.path.join(folder, _slug(case.name)), progress_factory,
                 label_prefix=f"sensitivity {number}/{len(cases)}: ", duration=duration, airspeed=case.airspeed,
                 turbulence_std=case.turbulence_std, seed=case.seed)
-            metrics, comparison, _, _ = _comparison_entry(runs, _rig_of(base))
-            balance = {k: measure_loads(runs[k], _rig_of(base), estimators={
+            metrics, comparison, _, _ = _comparison_entry(runs, base.load_rig())
+            balance = {k: measure_loads(runs[k], base.load_rig(), estimators={
                 e: BALANCE_ESTIMATORS[e] for e in ("fk", "fk_accelerometer", "desired")})[0]
                 for k in runs}
         keep = ("pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms", "z_err_max",
@@ -470,7 +464,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
     if duration is not None:
         base.duration = float(duration)
         validate_scenario(base, where="cdpr-drake run --duration")
-    rig = _rig_of(base)
+    rig = base.load_rig()
     os.makedirs(output, exist_ok=True)
     logs = os.path.join(output, "logs")
     runs, scenarios = run_comparison(base, logs, progress_factory,

@@ -134,13 +134,12 @@ def run_survivability(scenario=None, output: Optional[str] = None, wires=None,
                       progress_factory: Optional[Callable[[str], Callable]] = None) -> dict:
     """Run the study (2 runs per wire) and return its summary; with ``output``, write the
     table, the JSON, the figure and the logs there."""
-    from cdpr_drake.model.rig import load_rig
     from cdpr_drake.scenario.scenario import load_scenario
     from cdpr_drake.sim.simulate import simulate
 
     wall0 = _time.perf_counter()
     base = load_scenario() if scenario is None else scenario
-    rig = load_rig(base.rig) if base.rig else load_rig()
+    rig = base.load_rig()
     names = list(rig.wire_names) if wires is None else list(wires)
     unknown = [w for w in names if w not in rig.wire_names]
     if unknown:

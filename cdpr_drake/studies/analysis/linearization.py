@@ -47,9 +47,9 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, PortDataType
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
 
 from cdpr_drake.model.registry import build_block
-from cdpr_drake.sim.diagram import RIG_OUTPUTS, build_diagram
+from cdpr_drake.sim.diagram import RIG_OUTPUTS, build_rig, closed_loop, connect_parts
 from cdpr_drake.model.kinematics import as_rotation_matrix
-from cdpr_drake.model.rig import Rig, load_rig
+from cdpr_drake.model.rig import Rig
 from cdpr_drake.scenario.scenario import Scenario
 from cdpr_drake.systems.faults import describe_fault
 from cdpr_drake.systems.reference import MOTION_SIZE, JointSpaceReference
@@ -523,20 +523,32 @@ def linearize_closed_loop(scenario: Scenario, pose=None, *, rig: Optional[Rig] =
     who = "linearize_closed_loop"
     _refuse_faults(scenario, who)
     if rig is None:
-        rig = load_rig(scenario.rig) if scenario.rig else load_rig()
+        rig = scenario.load_rig()
     p_d, R_d = rest_pose(scenario, rig, pose)
     motion = _motion_at_rest(p_d, R_d)
     tension = _rest_tensions(scenario, rig, motion)
-    built = build_diagram(scenario, rig, log=False,
-                          control=lambda s, r: _rest_control(s, r, motion, tension))
+    builder = DiagramBuilder()
+    control_part = builder.AddNamedSystem("control", _rest_control(scenario, rig, motion,
+                                                                   tension))
+    rig_part = builder.AddNamedSystem("rig", build_rig(scenario, rig))
+    connect_parts(builder, control_part, rig_part)
+    for i in range(control_part.num_input_ports()):
+        port = control_part.get_input_port(i)
+        if not builder.IsConnectedOrExported(port):
+            builder.ExportInput(port, f"control_{port.get_name()}")
+    for i in range(rig_part.num_input_ports()):
+        port = rig_part.get_input_port(i)
+        if not builder.IsConnectedOrExported(port):
+            builder.ExportInput(port, f"rig_{port.get_name()}")
+    built = closed_loop(builder.Build(), scenario, rig)
     diagram = built.diagram
     context = diagram.CreateDefaultContext()
     _refuse_non_continuous(diagram, context, who)
     if diagram.num_input_ports():
         names = [diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())]
         raise ValueError(f"{who}: the closed loop has unconnected inputs {names} (a block "
-                         f"declares ports outside its slot's contract); connect them, e.g. "
-                         f"with build_diagram's callbacks, before linearising")
+                         f"declares ports outside its slot's contract); give the block only "
+                         f"contract inputs to linearise it")
     built.set_initial_conditions(context)
     try:
         ad = diagram.ToAutoDiffXd()

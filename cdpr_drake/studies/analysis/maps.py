@@ -27,7 +27,7 @@ from cdpr_drake.model.batch import feasibility_batch, stiffness_diagonal_batch, 
 from cdpr_drake.model.batch import gravity_wrenches
 from cdpr_drake.model.registry import build_block
 from cdpr_drake.model.kinematics import null_space_basis, wire_geometry
-from cdpr_drake.model.rig import Rig, load_rig
+from cdpr_drake.model.rig import Rig
 from cdpr_drake.scenario.scenario import Scenario
 from cdpr_drake.model.tension import tension_bounds
 from cdpr_drake.model.tension.criteria import (
@@ -153,7 +153,7 @@ def stiffness_map(scenario: Scenario, grid: PoseGrid, *, rig: Optional[Rig] = No
     if not isinstance(scenario, Scenario):
         raise TypeError(f"stiffness_map needs a Scenario, not a {type(scenario).__name__}")
     if rig is None:
-        rig = load_rig(scenario.rig) if scenario.rig else load_rig()
+        rig = scenario.load_rig()
     configs = criterion_configs(scenario, criteria)
     shape = grid.shape
     p = grid.positions.reshape(-1, 3)
