@@ -6,7 +6,8 @@ The public API (stable names)::
     rig = cd.load_rig()                                   # the seed rig (Liu, Qiu & Duan 2011)
     geo = cd.wire_geometry(rig, p, R)                     # lengths, unit vectors, J (6 x m)
     K = cd.stiffness_matrix(rig, p, R, t)                 # 6x6, reels locked
-    res = cd.distribute_tensions(rig, p, R, F, criterion="stiffness")
+    res = cd.distribute_tensions(rig, p, R, F)             # the stiffness LP (Eq. 21)
+    res = cd.distribute_tensions(rig, p, R, F, criterion=cd.MinTensionCriterion())
     scenario = cd.load_scenario()                         # the paper's Section 6 scenario
     scenario = cd.load_scenario("my.yaml", overrides=["wind.airspeed=20"])   # layered
     built = cd.build_diagram(scenario)                    # Drake Diagram (rig + control parts)
@@ -33,6 +34,10 @@ from cdpr_drake.model.kinematics import (
 from cdpr_drake.model.rig import Rig, RigError, load_rig
 from cdpr_drake.model.stiffness import stiffness_matrix
 from cdpr_drake.model.tension import (
+    MinTensionCriterion,
+    PaperCriterion,
+    PolygonCriterion,
+    StiffnessCriterion,
     TensionResult,
     distribute_tensions,
     make_tension_solver,
@@ -53,6 +58,7 @@ __all__ = [
     "stiffness_matrix",
     "TensionResult", "distribute_tensions", "make_tension_solver", "minimum_norm_tensions",
     "tension_bounds",
+    "StiffnessCriterion", "MinTensionCriterion", "PaperCriterion", "PolygonCriterion",
     "register_block", "BlockError",
     "Scenario", "ScenarioError", "load_scenario",
     "build_diagram", "build_rig", "build_control",

@@ -36,7 +36,8 @@ def main():
         with open(path, "w") as f:
             f.write(RIG_12_WIRES)
         rig = load_rig(path)
-    analysis = pose_analysis(rig, criteria=("stiffness", "min_tension"))
+    analysis = pose_analysis(rig, criteria={"stiffness": cd.StiffnessCriterion(),
+                                            "min_tension": cd.MinTensionCriterion()})
     print(format_pose_analysis(analysis, rig.wire_names))
     return rig, analysis
 

@@ -9,7 +9,9 @@ from cdpr_drake.model import batch
 from cdpr_drake.model.kinematics import null_space_basis, singular_structure, wire_geometry
 from cdpr_drake.model.rig import load_rig
 from cdpr_drake.model.stiffness import stiffness_matrix
-from cdpr_drake.model.tension import distribute_tensions, make_tension_solver, minimum_norm_tensions
+from cdpr_drake.model.tension import (
+    MinTensionCriterion, MinTensionQp, PolygonCriterion, StiffnessCriterion, distribute_tensions,
+    make_tension_solver, minimum_norm_tensions)
 
 RIG = load_rig()
 HOME = RIG.home_position
@@ -80,7 +82,7 @@ def test_singular_structure_matrices_get_one_answer_everywhere():
         calls = (lambda: null_space_basis(Js), lambda: minimum_norm_tensions(Js, WEIGHT),
                  lambda: batch.null_space_batch(Js[None]),
                  lambda: batch.minimum_norm_tensions_batch(Js[None], WEIGHT),
-                 lambda: make_tension_solver(RIG, "min_tension").solve(Js, WEIGHT,
+                 lambda: make_tension_solver(RIG, MinTensionCriterion()).solve(Js, WEIGHT,
                                                                       np.full(8, 10.0),
                                                                       np.full(8, 1200.0)))
         for call in calls:
@@ -139,17 +141,18 @@ def test_empty_batches_give_empty_results():
 @pytest.mark.parametrize("weights", [(1e300, 0.3, 0.4), (0.3, 0.3, 1e300), (1e-12, 0.3, 0.4)])
 def test_weights_the_lp_cannot_resolve_are_refused(weights):
     with pytest.raises(ValueError, match="comparable size"):
-        distribute_tensions(RIG, HOME, np.eye(3), WEIGHT, weights=weights)
+        distribute_tensions(RIG, HOME, np.eye(3), WEIGHT,
+                            criterion=StiffnessCriterion(weights=list(weights)))
     with pytest.raises(ValueError, match="comparable size"):
-        make_tension_solver(RIG, "polygon", weights=weights)
+        make_tension_solver(RIG, PolygonCriterion(weights=weights))
 
 
 def test_min_tension_weights_the_qp_cannot_resolve_are_refused():
     with pytest.raises(ValueError, match="comparable size"):
-        make_tension_solver(RIG, "min_tension", W=[1e300] + [1.0] * 7)
+        make_tension_solver(RIG, MinTensionCriterion(weights=[1e300] + [1.0] * 7))
     with pytest.raises(ValueError, match="comparable size"):
-        make_tension_solver(RIG, "min_tension", W=np.diag([1e12] + [1.0] * 7))
+        MinTensionQp(RIG, weights=np.diag([1e12] + [1.0] * 7))
     # Weights of comparable size still work: the lighter wire takes more of the load.
-    res = distribute_tensions(RIG, HOME, np.eye(3), WEIGHT, criterion="min_tension",
-                              W=[1.0] * 7 + [100.0])
+    res = distribute_tensions(RIG, HOME, np.eye(3), WEIGHT,
+                              criterion=MinTensionCriterion(weights=[1.0] * 7 + [100.0]))
     assert res.feasible

@@ -161,7 +161,7 @@ def test_manoeuvre_poses_balance_the_feedforward_wrench():
     from cdpr_drake.model.tension import make_tension_solver
 
     problems = bench.manoeuvre_poses(_tiny(4.0), RIG, n_poses=5)
-    solver = make_tension_solver(RIG, "stiffness")
+    solver = make_tension_solver(RIG)
     for p in problems:
         np.testing.assert_allclose(p.geometry.J @ p.N, 0.0, atol=1e-12)
         res = solver.solve(p.geometry, p.F, p.eta, p.phi, p.N)

@@ -258,7 +258,7 @@ def test_criterion_contract(clean_registry):
     class ShortTensions:
         pass
 
-    inner = make_tension_solver(RIG, "min_tension")
+    inner = make_tension_solver(RIG, MinTensionCriterion())
     good = inner.solve(cd.wire_geometry(RIG, RIG.home_position, np.eye(3)),
                        np.array([0, 0, -10.0, 0, 0, 0]), np.full(M, 10.0), np.full(M, 1200.0))
     cd.register_block("criterion", WrongM)(lambda c, rig: _Solver(6, good))
@@ -349,7 +349,7 @@ def test_non_finite_tensions_from_a_criterion_block_are_named_with_the_sample_ti
     class NanTensions:
         pass
 
-    inner = make_tension_solver(RIG, "min_tension")
+    inner = make_tension_solver(RIG, MinTensionCriterion())
 
     class Solver:
         m = M

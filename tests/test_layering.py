@@ -78,7 +78,7 @@ def test_set_overrides_a_field_and_keeps_the_rest():
 def test_set_keeps_the_union_member_unless_it_names_a_tag(tmp_path):
     path = tmp_path / "pd.yaml"
     path.write_text("controller: !PdConfig {servo_period: 0.001}\n"
-                    "tension: {criterion: !PaperCriterion {epsilon: 20.0}}\n"
+                    "tension: {criterion: !PaperCriterion {max_tension_step: 20.0}}\n"
                     "wind: !ConstantWind {force: [0, 0, 2.0]}\n")
     s = load_scenario(path, overrides=["controller.kp=[1,1,1,1,1,1,1,1]",
                                        "tension.criterion.weights=[0.5, 0.5, 0]",
@@ -87,7 +87,7 @@ def test_set_keeps_the_union_member_unless_it_names_a_tag(tmp_path):
     assert s.controller.kp == [1.0] * 8 and s.controller.servo_period == 0.001
     assert s.controller.kd == PdConfig().kd
     assert type(s.tension.criterion) is PaperCriterion
-    assert s.tension.criterion.weights == [0.5, 0.5, 0.0] and s.tension.criterion.epsilon == 20.0
+    assert s.tension.criterion.weights == [0.5, 0.5, 0.0] and s.tension.criterion.max_tension_step == 20.0
     assert type(s.wind) is ConstantWind
     assert s.wind.force == [0.0, 0.0, 2.0] and s.wind.moment == [0.0, 0.2, 0.0]
     # A tag switches the member, which starts from its own defaults.

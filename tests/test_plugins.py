@@ -94,7 +94,7 @@ CRITERION_PLUGIN = '''
 from dataclasses import dataclass
 
 import cdpr_drake as cd
-from cdpr_drake.model.tension import make_tension_solver
+from cdpr_drake.model.tension import MinTensionCriterion, make_tension_solver
 
 
 @dataclass
@@ -106,7 +106,7 @@ class Wrapper:
     """The built-in min-tension QP behind its public solve()."""
 
     def __init__(self, rig):
-        self._inner = make_tension_solver(rig, "min_tension")
+        self._inner = make_tension_solver(rig, MinTensionCriterion())
         self.m = rig.num_wires
         self.calls = 0
 

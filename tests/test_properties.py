@@ -21,7 +21,9 @@ from cdpr_drake.model.kinematics import wire_geometry
 from cdpr_drake.model.rig import RigError, load_rig
 from cdpr_drake.scenario.scenario import ScenarioError, load_scenario
 from cdpr_drake.model.stiffness import stiffness_matrix
-from cdpr_drake.model.tension import distribute_tensions, tension_bounds
+from cdpr_drake.model.tension import (
+    MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion,
+    distribute_tensions, tension_bounds)
 
 # 60 examples each keeps the file near 20 s; CDPR_PROPERTY_EXAMPLES=400 for a deeper search.
 SETTINGS = settings(max_examples=int(os.environ.get("CDPR_PROPERTY_EXAMPLES", 60)),
@@ -247,10 +249,12 @@ def test_the_stiffness_is_finite_or_refused(t):
        criterion=st.sampled_from(["stiffness", "min_tension", "paper", "polygon"]))
 def test_tension_distribution_balances_within_bounds_or_says_so(F, weights, criterion):
     F = np.array(F, dtype=float) + [0, 0, -RIG.mass * 9.81, 0, 0, 0]
-    options = {} if criterion == "min_tension" else {"weights": weights}
+    configs = {"stiffness": StiffnessCriterion, "paper": PaperCriterion,
+               "polygon": PolygonCriterion}
     try:
-        res = distribute_tensions(RIG, RIG.home_position, np.eye(3), F, criterion=criterion,
-                                  **options)
+        config = (MinTensionCriterion() if criterion == "min_tension"
+                  else configs[criterion](weights=weights))
+        res = distribute_tensions(RIG, RIG.home_position, np.eye(3), F, criterion=config)
     except ValueError as e:
         assert _refused_by_the_project(e), traceback.format_exc()
         return

@@ -56,7 +56,7 @@ def test_dataclass_defaults_are_the_paper_values_too():
     ("tension: {criterion: !StiffnessCriterion {normalization: none}}", "criterion",
      StiffnessCriterion),
     ("tension: {criterion: !MinTensionCriterion {}}", "criterion", MinTensionCriterion),
-    ("tension: {criterion: !PaperCriterion {epsilon: 5.0}}", "criterion", PaperCriterion),
+    ("tension: {criterion: !PaperCriterion {max_tension_step: 5.0}}", "criterion", PaperCriterion),
     ("tension: {criterion: !PolygonCriterion {}}", "criterion", PolygonCriterion),
     ("controller: !PdFeedforwardConfig {servo_period: 0.001}", "controller",
      PdFeedforwardConfig),
@@ -71,11 +71,11 @@ def test_tags_select_each_union_alternative(yaml_text, field, cls):
 def test_tagged_values_are_read():
     s = scenario_from_yaml(
         "trajectory: !PitchRampTrajectory {position: [0.0, 0.01, 0.42], beta_rate: 0.1}\n"
-        "tension: {criterion: !PaperCriterion {epsilon: 5.0}, period: 0.02}\n"
+        "tension: {criterion: !PaperCriterion {max_tension_step: 5.0}, period: 0.02}\n"
         "controller: !PdConfig {kp: [1, 2, 3, 4, 5, 6, 7, 8], servo_period: 0.0005}\n")
     assert s.trajectory.position == [0.0, 0.01, 0.42] and s.trajectory.beta_rate == 0.1
     assert s.trajectory.beta_start == pytest.approx(math.pi / 30)  # default kept
-    assert s.tension.criterion.epsilon == 5.0 and s.tension.period == 0.02
+    assert s.tension.criterion.max_tension_step == 5.0 and s.tension.period == 0.02
     assert s.controller.kp == [1, 2, 3, 4, 5, 6, 7, 8] and s.controller.servo_period == 5e-4
 
 
@@ -162,7 +162,7 @@ def test_unknown_keys_raise_naming_the_field(yaml_text, field):
     ("tension: {criterion: !StiffnessCriterion {normalization: max}}", "normalization"),
     ("tension: {criterion: !StiffnessCriterion {weights: [0.5, 0.5]}}", "weights"),
     ("tension: {criterion: !StiffnessCriterion {weights: 3}}", "weights"),
-    ("tension: {criterion: !PaperCriterion {epsilon: -2.0}}", "epsilon"),
+    ("tension: {criterion: !PaperCriterion {max_tension_step: -2.0}}", "max_tension_step"),
     ("tension: {criterion: !MinTensionCriterion {weights: [1, -1, 1, 1, 1, 1, 1, 1]}}",
      "weights"),
     ("controller: !PdFeedforwardConfig {servo_period: 0.01}", "servo_period"),

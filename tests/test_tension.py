@@ -20,8 +20,11 @@ from cdpr_drake.model.kinematics import NullSpaceTracker, null_space_basis, wire
 from cdpr_drake.model.rig import load_rig
 from cdpr_drake.model.stiffness import diagonal_stiffness_model, stiffness_matrix
 from cdpr_drake.model.tension import (
-    TENSION_CRITERIA,
+    MinTensionCriterion,
     MinTensionQp,
+    PaperCriterion,
+    PolygonCriterion,
+    StiffnessCriterion,
     StiffnessLp,
     StiffnessObjective,
     TensionResult,
@@ -33,6 +36,9 @@ from cdpr_drake.model.tension import (
 )
 
 WEIGHTS = np.array([0.3, 0.3, 0.4])
+#: The library's criteria, each a config with its defaults.
+CRITERIA = {"stiffness": StiffnessCriterion(), "min_tension": MinTensionCriterion(),
+            "paper": PaperCriterion(), "polygon": PolygonCriterion()}
 AXES = [0, 2, 4]  # K_XX, K_ZZ, K_beta_beta
 
 
@@ -43,7 +49,7 @@ def rig():
 
 @pytest.fixture(scope="module")
 def solvers(rig):
-    return {c: make_tension_solver(rig, c) for c in TENSION_CRITERIA}
+    return {name: make_tension_solver(rig, config) for name, config in CRITERIA.items()}
 
 
 def gravity_wrench(rig, R):
@@ -213,8 +219,8 @@ def test_min_tension_matches_kkt_enumeration_and_scipy(rig):
     A = rng.normal(size=(8, 8))
     W_spd = A @ A.T + 8 * np.eye(8)
     for W in (np.eye(8), W_spd):
-        qp = MinTensionQp(rig, W=W)
-        qp_osqp = MinTensionQp(rig, W=W, solver="osqp")
+        qp = MinTensionQp(rig, weights=W)
+        qp_osqp = MinTensionQp(rig, weights=W, solver="osqp")
         for p, R, F in random_instances(rig, 15, seed=6):
             geo = wire_geometry(rig, p, R)
             T_ref = kkt_min_tension(geo.J, F, eta, phi, W)
@@ -236,10 +242,10 @@ def test_min_tension_matches_kkt_enumeration_and_scipy(rig):
 
 def test_lp_is_at_least_as_stiff_as_min_tension_on_paper_trajectory(rig):
     eta, phi = tension_bounds(rig)
-    lp = make_tension_solver(rig, "stiffness")
-    qp = make_tension_solver(rig, "min_tension")
-    paper = make_tension_solver(rig, "paper")
-    polygon = make_tension_solver(rig, "polygon")
+    lp = make_tension_solver(rig)
+    qp = make_tension_solver(rig, MinTensionCriterion())
+    paper = make_tension_solver(rig, PaperCriterion())
+    polygon = make_tension_solver(rig, PolygonCriterion())
     tracker = NullSpaceTracker()
     ratios = []
     # At the home position K_beta_beta does not depend on the internal forces at all
@@ -354,13 +360,14 @@ def test_continuity_constraint_exact_and_paper_step4(rig):
     N = null_space_basis(geo.J)
     eta, phi = tension_bounds(rig)
     F = gravity_wrench(rig, R)
-    T_prev = make_tension_solver(rig, "min_tension").solve(geo, F, eta, phi, N).tensions
+    T_prev = make_tension_solver(rig, MinTensionCriterion()).solve(geo, F, eta, phi,
+                                                                     N).tensions
     eps = 50.0
-    free = make_tension_solver(rig, "stiffness").solve(geo, F, eta, phi, N)
+    free = make_tension_solver(rig).solve(geo, F, eta, phi, N)
     assert np.abs(free.tensions - T_prev).max() > 500  # the constraint binds
-    lp = make_tension_solver(rig, "stiffness", epsilon=eps).solve(geo, F, eta, phi, N, T_prev)
-    poly = make_tension_solver(rig, "polygon", epsilon=eps).solve(geo, F, eta, phi, N, T_prev)
-    paper = make_tension_solver(rig, "paper", epsilon=eps).solve(geo, F, eta, phi, N, T_prev)
+    lp, poly, paper = (make_tension_solver(rig, config(max_tension_step=eps)).solve(
+        geo, F, eta, phi, N, T_prev) for config in (StiffnessCriterion, PolygonCriterion,
+                                                     PaperCriterion))
     T_ref = oracle_lp(rig, p, R, F, eta, phi, t_prev=T_prev, eps=eps)
     f_ref = stiffness_value(rig, p, R, T_ref)
     for res in (lp, poly, paper):
@@ -393,7 +400,8 @@ def test_continuity_is_relaxed_to_the_smallest_feasible_epsilon(rig):
     eta, phi = tension_bounds(rig)
     F = gravity_wrench(rig, R)
     T_prev = np.full(8, 300.0)  # not an equilibrium at this pose
-    res = make_tension_solver(rig, "stiffness", epsilon=1.0).solve(geo, F, eta, phi, N, T_prev)
+    res = make_tension_solver(rig, StiffnessCriterion(max_tension_step=1.0)).solve(
+        geo, F, eta, phi, N, T_prev)
     # oracle: min ||T - T_prev||_inf over the admissible tensions (scipy)
     T_bar = -np.linalg.pinv(geo.J) @ F
     ones = np.ones((8, 1))
@@ -416,17 +424,17 @@ def test_null_basis_choice_does_not_change_tensions(rig):
     N = null_space_basis(geo.J)
     c, s = np.cos(1.0), np.sin(1.0)
     N2 = N @ np.array([[c, -s], [s, c]]) @ np.diag([-1.0, 1.0])
-    for criterion in TENSION_CRITERIA:
-        a = distribute_tensions(rig, p, R, F, criterion=criterion, null_basis=N)
-        b = distribute_tensions(rig, p, R, F, criterion=criterion, null_basis=N2)
+    for criterion, config in CRITERIA.items():
+        a = distribute_tensions(rig, p, R, F, criterion=config, null_basis=N)
+        b = distribute_tensions(rig, p, R, F, criterion=config, null_basis=N2)
         assert np.abs(a.tensions - b.tensions).max() < 1e-6, criterion
         assert not np.allclose(a.lam, b.lam)
 
 
 def test_raw_normalisation_maximises_the_raw_weighted_sum(rig):
     eta, phi = tension_bounds(rig)
-    lp = make_tension_solver(rig, "stiffness", normalization="none")
-    poly = make_tension_solver(rig, "polygon", normalization="none")
+    lp = make_tension_solver(rig, StiffnessCriterion(normalization="none"))
+    poly = make_tension_solver(rig, PolygonCriterion(normalization="none"))
     for p, R, F in random_instances(rig, 10, seed=8):
         geo = wire_geometry(rig, p, R)
         T_ref = oracle_lp(rig, p, R, F, eta, phi, normalization="none")
@@ -459,8 +467,8 @@ def add_wire(rig, pulley, attachment):
 def test_nine_wires_lp_and_qp_work_and_2d_methods_refuse(rig):
     rig9 = add_wire(rig, [0.3, 0.0, 0.84], [0.275, 0.0, 0.0])
     eta, phi = tension_bounds(rig9)
-    lp = make_tension_solver(rig9, "stiffness")
-    qp = make_tension_solver(rig9, "min_tension")
+    lp = make_tension_solver(rig9)
+    qp = make_tension_solver(rig9, MinTensionCriterion())
     for p, R, F in random_instances(rig9, 5, seed=9):
         geo = wire_geometry(rig9, p, R)
         a = lp.solve(geo, F, eta, phi)
@@ -471,17 +479,21 @@ def test_nine_wires_lp_and_qp_work_and_2d_methods_refuse(rig):
         b = qp.solve(geo, F, eta, phi)
         T_ref = kkt_min_tension(geo.J, F, eta, phi, np.eye(9))
         assert b.objective == pytest.approx(T_ref @ T_ref, rel=1e-8)
-    for criterion in ("paper", "polygon"):
+    for config in (PaperCriterion(), PolygonCriterion()):
         with pytest.raises(ValueError, match=r"m - 6 == 2"):
-            make_tension_solver(rig9, criterion)
+            make_tension_solver(rig9, config)
 
 
 def test_errors_name_the_argument(rig, solvers):
     geo = wire_geometry(rig, rig.home_position, np.eye(3))
     eta, phi = tension_bounds(rig)
     F = gravity_wrench(rig, np.eye(3))
-    with pytest.raises(ValueError, match=r"stiffness.*min_tension.*paper.*polygon"):
-        make_tension_solver(rig, "max_tension")
+    # A criterion is a config: a name string is refused with the configs to pass instead.
+    with pytest.raises(ValueError, match=r"criterion is 'min_tension'; pass a criterion config: "
+                                         r"one of StiffnessCriterion\(\), "
+                                         r"MinTensionCriterion\(\), PaperCriterion\(\), "
+                                         r"PolygonCriterion\(\)"):
+        make_tension_solver(rig, "min_tension")
     with pytest.raises(ValueError, match="criterion"):
         distribute_tensions(rig, rig.home_position, np.eye(3), F, criterion="nope")
     lp = solvers["stiffness"]
@@ -502,15 +514,15 @@ def test_errors_name_the_argument(rig, solvers):
     with pytest.raises(ValueError, match="theta_ddot_d"):
         tension_bounds(rig, None, np.zeros(3))
     with pytest.raises(ValueError, match="normalization"):
-        make_tension_solver(rig, "stiffness", normalization="unit")
+        make_tension_solver(rig, StiffnessCriterion(normalization="unit"))
     with pytest.raises(ValueError, match="weights"):
-        make_tension_solver(rig, "polygon", weights=(1.0, 2.0))
-    with pytest.raises(ValueError, match="epsilon"):
-        make_tension_solver(rig, "paper", epsilon=-1.0)
-    with pytest.raises(ValueError, match="does not take option"):
-        make_tension_solver(rig, "stiffness", W=np.eye(8))
-    with pytest.raises(ValueError, match="positive definite"):
-        make_tension_solver(rig, "min_tension", W=-np.eye(8))
+        make_tension_solver(rig, PolygonCriterion(weights=(1.0, 2.0)))
+    with pytest.raises(ValueError, match=r"PaperCriterion: max_tension_step is -1\.0"):
+        make_tension_solver(rig, PaperCriterion(max_tension_step=-1.0))
+    with pytest.raises(ValueError, match="max_tension_step is -1.0"):
+        StiffnessLp(rig, max_tension_step=-1.0)
+    with pytest.raises(ValueError, match="weights is not positive definite"):
+        MinTensionQp(rig, weights=-np.eye(8))
     with pytest.raises(ValueError, match="F has shape"):
         minimum_norm_tensions(geo, np.zeros(5))
     # J alone is enough for min_tension, and the particular solution is the pinv one
@@ -543,8 +555,8 @@ def test_the_polygon_method_is_the_stiffness_lp_optimum_on_the_seed_rig(rig):
 
     eta, phi = tension_bounds(rig)
     for eps in (None, 40.0):
-        polygon = PolygonSolver(rig, epsilon=eps)
-        clp = StiffnessLp(rig, epsilon=eps)
+        polygon = PolygonSolver(rig, max_tension_step=eps)
+        clp = StiffnessLp(rig, max_tension_step=eps)
         tracker = NullSpaceTracker()
         previous = None
         samples = list(trajectory_samples(rig)) + list(random_instances(rig, 60, seed=7))

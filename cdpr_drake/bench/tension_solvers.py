@@ -46,7 +46,8 @@ def _time_loop(fn, problems, repeats):
 
 def _methods(rig, weights, normalization):
     """Method key -> (label, solve function of a TensionProblem)."""
-    from cdpr_drake.model.tension import StiffnessObjective, make_tension_solver
+    from cdpr_drake.model.tension import (
+        MinTensionQp, PaperSolver, PolygonSolver, StiffnessLp, StiffnessObjective)
 
     opts = dict(weights=weights, normalization=normalization)
 
@@ -54,18 +55,16 @@ def _methods(rig, weights, normalization):
         return lambda p: solver.solve(p.geometry, p.F, p.eta, p.phi, p.N)
 
     def rebuilt(p):
-        return make_tension_solver(rig, "stiffness", **opts).solve(p.geometry, p.F, p.eta,
-                                                                    p.phi, p.N)
+        return StiffnessLp(rig, **opts).solve(p.geometry, p.F, p.eta, p.phi, p.N)
 
     methods = {
         "stiffness_lp": ("stiffness LP, program reused (updated per solve)",
-                         solver_fn(make_tension_solver(rig, "stiffness", **opts))),
+                         solver_fn(StiffnessLp(rig, **opts))),
         "stiffness_lp_rebuilt": ("stiffness LP, new solver object per call", rebuilt),
-        "paper": ("the paper's Steps 1-4", solver_fn(make_tension_solver(rig, "paper", **opts))),
-        "polygon": ("polygon vertex enumeration",
-                    solver_fn(make_tension_solver(rig, "polygon", **opts))),
+        "paper": ("the paper's Steps 1-4", solver_fn(PaperSolver(rig, **opts))),
+        "polygon": ("polygon vertex enumeration", solver_fn(PolygonSolver(rig, **opts))),
         "min_tension": ("minimum-tension QP (Clarabel + KKT polish), for comparison",
-                        solver_fn(make_tension_solver(rig, "min_tension"))),
+                        solver_fn(MinTensionQp(rig))),
     }
     try:
         from scipy.optimize import linprog

@@ -131,8 +131,8 @@ CONFIG_BOUNDS = {
         "rpy": _mag(100.0, "rad"),
     },
     ("criterion", "StiffnessCriterion"): {"weights": _WEIGHT, "max_tension_step": _STEP},
-    ("criterion", "PaperCriterion"): {"weights": _WEIGHT, "epsilon": _STEP},
-    ("criterion", "PolygonCriterion"): {"weights": _WEIGHT},
+    ("criterion", "PaperCriterion"): {"weights": _WEIGHT, "max_tension_step": _STEP},
+    ("criterion", "PolygonCriterion"): {"weights": _WEIGHT, "max_tension_step": _STEP},
     ("criterion", "MinTensionCriterion"): {
         "weights": Bound(0.0, 1e6, "", f"per wire; largest/smallest <= {MAX_WEIGHT_RATIO:g}",
                          lo_open=True)},

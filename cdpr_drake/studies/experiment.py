@@ -61,9 +61,9 @@ CRITERIA = {
 }
 
 SENSITIVITY_SEED = 2011
-#: Step 4's threshold ||T_k - T_{k-1}||_inf <= epsilon for the paper's algorithm [N] (the
+#: Step 4's threshold ||T_k - T_{k-1}||_inf for the paper's algorithm [N] (the
 #: paper gives no value; 50 N per 10 ms sample is well above the smooth LP solution's steps).
-PAPER_STEP4_EPSILON = 50.0
+PAPER_STEP4_MAX_TENSION_STEP = 50.0
 
 
 @dataclass
@@ -102,8 +102,8 @@ def experiment_scenario(criterion: str, base: Optional[Scenario] = None, *,
         new.normalization = current.normalization
     if criterion == "min_tension" and isinstance(current, MinTensionCriterion):
         new = copy.deepcopy(current)
-    if criterion == "paper" and new.epsilon is None:
-        new.epsilon = PAPER_STEP4_EPSILON  # so that Step 4's continuity check runs
+    if criterion == "paper" and new.max_tension_step is None:
+        new.max_tension_step = PAPER_STEP4_MAX_TENSION_STEP  # so that Step 4's continuity check runs
     s.tension.criterion = new
     base_name = re.sub(r"_(stiffness|min_tension|paper)$", "", s.name)
     s.name = f"{base_name}_{criterion}"

@@ -7,7 +7,7 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.math import RollPitchYaw
 
-from cdpr_drake import distribute_tensions, load_rig
+from cdpr_drake import MinTensionCriterion, StiffnessCriterion, distribute_tensions, load_rig
 from cdpr_drake.model.kinematics import wire_geometry
 from cdpr_drake.model.stiffness import geometric_stiffness
 from cdpr_drake.systems.load_estimator import (
@@ -186,7 +186,7 @@ def test_without_stretch_compensation_the_pose_is_off_by_about_a_millimetre_at_1
     p, R = RIG.home_position, np.eye(3)
     weight = RIG.mass * G
     F = np.r_[weight, np.cross(R @ RIG.com, weight)]
-    t = distribute_tensions(RIG, p, R, F, criterion="stiffness").tensions
+    t = distribute_tensions(RIG, p, R, F).tensions
     assert t.max() > 1000
     theta = _measurements(p, R, t)
     seed = _motion(p, R)
@@ -196,6 +196,9 @@ def test_without_stretch_compensation_the_pose_is_off_by_about_a_millimetre_at_1
     assert np.linalg.norm(good[:3] - p) < 1e-12
     error = np.linalg.norm(bad[:3] - p)
     assert 0.5e-3 < error < 2e-3, error
+
+
+CRITERIA = {"stiffness": StiffnessCriterion(), "min_tension": MinTensionCriterion()}
 
 
 @pytest.mark.parametrize("criterion, low, high", [("stiffness", 7.0, 11.5),
@@ -211,7 +214,7 @@ def test_a_1_mm_pose_error_moves_the_estimate_by_K_g_delta_X(criterion, low, hig
     # The paper scenario's tensions: 15 N inside [t_min, t_max] (tension.bound_margin).
     rig = RIG.replace(t_min=np.asarray(RIG.t_min) + 15.0, t_max=np.asarray(RIG.t_max) - 15.0)
     t = distribute_tensions(rig, p, R, np.r_[weight, np.cross(R @ RIG.com, weight)],
-                            criterion=criterion).tensions
+                            criterion=CRITERIA[criterion]).tensions
     est = AeroLoadEstimator(RIG, DesiredPose())
     at_pose, _ = _run(est, t, None, _motion(p, R))
     Kg = geometric_stiffness(wire_geometry(RIG, p, R), t)

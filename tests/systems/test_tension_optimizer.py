@@ -73,7 +73,7 @@ def _hand_bounds(rig, th_dot, th_ddot):
             np.minimum(T_MAX, (rig.tau_max - drive) / R_WIRE))
 
 
-def _library(rig, traj, t, criterion="stiffness", wind=None, **kw):
+def _library(rig, traj, t, criterion=None, wind=None, **kw):
     s = traj(t)
     F = feedforward_external_wrench(rig, s.rotation, s.velocity, s.acceleration, wind)
     th_dot, th_ddot = _drive_rates(traj, t)
@@ -130,7 +130,7 @@ def test_the_default_bound_margin_is_the_papers_15_n_on_both_sides():
     s = SWAY(t)
     eta, phi = _hand_bounds(rig, *_drive_rates(SWAY, t))
     F = feedforward_external_wrench(rig, s.rotation, s.velocity, s.acceleration)
-    solver = make_tension_solver(rig, "stiffness")
+    solver = make_tension_solver(rig)
     ref = solver.solve(wire_geometry(rig, s.position, s.rotation), F, eta + 15.0, phi - 15.0)
     np.testing.assert_allclose(T, ref.tensions, rtol=1e-9, atol=1e-7)
     assert np.all(T >= eta + 15.0 - 1e-7) and np.all(T <= phi - 15.0 + 1e-7)
@@ -239,7 +239,7 @@ def test_every_criterion_and_the_stiffness_ones_agree(t):
         np.testing.assert_allclose(J @ T + F, 0, atol=1e-8)
         assert status[0] == 1.0
         assert np.all(T >= T_MIN - 1e-7) and np.all(T <= T_MAX + 1e-7)
-        np.testing.assert_allclose(T, _library(RIG, SWAY, t, name)[1].tensions, rtol=1e-9,
+        np.testing.assert_allclose(T, _library(RIG, SWAY, t, crit)[1].tensions, rtol=1e-9,
                                    atol=1e-6)
         results[name] = T
     np.testing.assert_allclose(results["paper"], results["stiffness"], atol=1e-4)
@@ -274,7 +274,7 @@ def test_min_tension_against_scipy(weights):
 
 def test_stiffness_max_tension_step_uses_the_previous_sample():
     """With max_tension_step the block passes its held tensions as the previous ones:
-    each sample equals the library given the same previous tensions and epsilon."""
+    each sample equals the library given the same previous tensions and max_tension_step."""
     eps = 5.0
     crit = StiffnessCriterion(max_tension_step=eps)
     sim, opt = _diagram(SWAY, _config(criterion=crit))
@@ -285,7 +285,7 @@ def test_stiffness_max_tension_step_uses_the_previous_sample():
     for k in range(1, 8):
         sim.AdvanceTo(k * 0.01 + 0.001)
         T = _out(opt, sim)
-        _, ref = _library(RIG, SWAY, k * 0.01, epsilon=eps, previous_tensions=prev)
+        _, ref = _library(RIG, SWAY, k * 0.01, crit, previous_tensions=prev)
         np.testing.assert_allclose(T, ref.tensions, rtol=1e-9, atol=1e-6)
         if not ref.continuity_relaxed:
             assert np.max(np.abs(T - prev)) <= eps + 1e-6

@@ -5,27 +5,31 @@ external wrench on the body about O' in world coordinates *including
 gravity*, so that ``J T + F = 0``; N a basis of Null(J); and the bounds
 ``eta <= T <= phi`` of Eq. 20 (wire limits and motor-torque limits).
 
-Criteria (all return a :class:`TensionResult`):
+Criteria, each a config (:mod:`cdpr_drake.model.tension.criteria`, the same
+that a scenario's ``tension.criterion`` holds) and a solver (all return a
+:class:`TensionResult`):
 
-* ``"stiffness"`` -- :class:`StiffnessLp`: maximise the weighted stiffness
+* ``StiffnessCriterion`` -- :class:`StiffnessLp`: maximise the weighted stiffness
   sum of Eq. 21 (K_XX, K_ZZ, K_beta_beta with the corrected K of
   docs/model.md §7.2), a MathematicalProgram LP over lambda solved by Clp, built
-  once and updated in place; optional exact continuity |T - T_prev|_inf <= eps.
-* ``"min_tension"`` -- :class:`MinTensionQp`: minimise T^T W T (Clarabel or
-  OSQP, then an exact KKT active-set polish).
-* ``"paper"`` -- :class:`PaperSolver`: the paper's Steps 1-4 (m - 6 == 2).
-* ``"polygon"`` -- :class:`PolygonSolver`: exact vertex enumeration of the
+  once and updated in place; optional exact continuity
+  |T - T_prev|_inf <= max_tension_step.
+* ``MinTensionCriterion`` -- :class:`MinTensionQp`: minimise T^T W T (Clarabel or
+  OSQP, then an exact KKT active-set polish); ``weights`` is W or its diagonal.
+* ``PaperCriterion`` -- :class:`PaperSolver`: the paper's Steps 1-4 (m - 6 == 2).
+* ``PolygonCriterion`` -- :class:`PolygonSolver`: exact vertex enumeration of the
   lambda polygon (m - 6 == 2).
 
 Quick use::
 
-    from cdpr_drake.model.tension import distribute_tensions
+    from cdpr_drake.model.tension import MinTensionCriterion, distribute_tensions
     res = distribute_tensions(rig, p, R, F)             # stiffness LP
+    res = distribute_tensions(rig, p, R, F, criterion=MinTensionCriterion())
     res.tensions, res.feasible, res.active_constraints
 
 For repeated solves (a controller at 100 Hz) build the solver once::
 
-    solver = make_tension_solver(rig, "stiffness", weights=(0.3, 0.3, 0.4))
+    solver = make_tension_solver(rig, StiffnessCriterion(weights=[0.3, 0.3, 0.4]))
     eta, phi = tension_bounds(rig, theta_dot_d, theta_ddot_d)
     res = solver.solve(wire_geometry(rig, p, R), F, eta, phi, N, previous_tensions)
 
@@ -37,6 +41,8 @@ the least-violating lambda (still balancing F).
 from __future__ import annotations
 
 from cdpr_drake.model.kinematics import wire_geometry
+from cdpr_drake.model.registry import (
+    BlockError, build_block, registered_configs, registration_for)
 from cdpr_drake.model.tension.common import (
     NORMALIZATIONS,
     LeastViolationLp,
@@ -75,7 +81,6 @@ __all__ = [
     "PaperSolver",
     "PolygonSolver",
     "polygon_vertices",
-    "TENSION_CRITERIA",
     "NORMALIZATIONS",
     "QP_SOLVERS",
     "make_tension_solver",
@@ -86,47 +91,38 @@ __all__ = [
     "PolygonCriterion",
 ]
 
-#: criterion name -> solver class.
-TENSION_CRITERIA = {
-    "stiffness": StiffnessLp,
-    "min_tension": MinTensionQp,
-    "paper": PaperSolver,
-    "polygon": PolygonSolver,
-}
-
-
-def make_tension_solver(rig, criterion="stiffness", **options) -> TensionSolver:
-    """Build the solver object for ``criterion`` (see :data:`TENSION_CRITERIA`).
-
-    Options are the solver class's keyword arguments: ``weights``,
-    ``normalization``, ``epsilon`` (all stiffness criteria); ``W``,
-    ``solver``, ``epsilon``, ``polish`` (min_tension); ``bisection_tol``
-    (paper). The object's ``solve(geometry, F, eta, phi, N=None,
-    previous_tensions=None)`` returns a :class:`TensionResult`.
+def make_tension_solver(rig, criterion=None) -> TensionSolver:
+    """The solver object of a criterion config (default ``StiffnessCriterion()``), built by
+    the block registry as a scenario's tension block builds it: ``StiffnessCriterion``,
+    ``MinTensionCriterion``, ``PaperCriterion``, ``PolygonCriterion`` or a user's config
+    registered for the ``criterion`` slot. Its ``solve(geometry, F, eta, phi, N=None,
+    previous_tensions=None)`` returns a :class:`TensionResult`. For options the configs do
+    not hold (``solver``, ``polish``, ``bisection_tol``), build the solver class itself
+    (:class:`MinTensionQp`, :class:`PaperSolver`, ...).
 
     Raises:
-        ValueError: unknown criterion (the message lists the valid ones), an
-            option the criterion does not take, or a bad option value.
+        ValueError: ``criterion`` is not a registered criterion config (the message lists
+            them), or the config's values are refused (the message names the field).
     """
+    if criterion is None:
+        criterion = StiffnessCriterion()
     try:
-        cls = TENSION_CRITERIA[criterion]
-    except (KeyError, TypeError):
-        raise ValueError(f"criterion is {criterion!r}; use one of "
-                         f"{tuple(TENSION_CRITERIA)}") from None
-    import inspect
+        registration = registration_for("criterion", criterion)
+    except BlockError:
+        known = ", ".join(f"{tag}()" for tag in registered_configs("criterion"))
+        raise ValueError(f"criterion is {criterion!r}; pass a criterion config: one of "
+                         f"{known}, e.g. criterion=MinTensionCriterion(weights=[...]) "
+                         f"(from cdpr_drake.model.tension)") from None
+    if registration.validate is not None:
+        try:
+            registration.validate(criterion)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"criterion !{registration.tag}: {e}") from None
+    return build_block("criterion", criterion, rig)
 
-    accepted = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "rig")]
-    unknown = sorted(set(options) - set(accepted))
-    if unknown:
-        raise ValueError(f"criterion {criterion!r} does not take option(s) {unknown}; its "
-                         f"options are {accepted}")
-    return cls(rig, **options)
 
-
-def distribute_tensions(rig, p, R, F, criterion="stiffness", theta_dot_d=None, theta_ddot_d=None,
-                        weights=(0.3, 0.3, 0.4), normalization="elastic", null_basis=None,
-                        previous_tensions=None, epsilon=None, W=None, **options
-                        ) -> TensionResult:
+def distribute_tensions(rig, p, R, F, criterion=None, theta_dot_d=None, theta_ddot_d=None,
+                        null_basis=None, previous_tensions=None) -> TensionResult:
     """Wire tensions that balance F at pose (p, R) by one criterion.
 
     Args:
@@ -134,29 +130,19 @@ def distribute_tensions(rig, p, R, F, criterion="stiffness", theta_dot_d=None, t
             RotationMatrix, RollPitchYaw, Quaternion or 3 rpy angles).
         F: (6,) external wrench on the body about O' in world coordinates,
             [force N; moment N m], gravity included: J T + F = 0.
-        criterion: "stiffness" (LP, default), "min_tension", "paper", "polygon".
+        criterion: a criterion config with its options (default ``StiffnessCriterion()``,
+            the LP of Eq. 21; ``MinTensionCriterion(weights=...)``, ``PaperCriterion()``,
+            ``PolygonCriterion()``), see :func:`make_tension_solver`.
         theta_dot_d, theta_ddot_d: (m,) desired motor rates/accelerations for
             the torque part of the bounds (Eq. 20); None = 0.
-        weights, normalization: the stiffness objective (stiffness criteria).
         null_basis: (m, m-6) basis of Null(J) (e.g. aligned to the previous
             one); None computes one by SVD.
-        previous_tensions: (m,) tensions of the previous instant, used with
-            ``epsilon`` [N] for continuity.
-        W: min_tension weight (m, m) or (m,); None is the identity.
-        **options: further solver options (``bisection_tol``, ``solver``, ...).
+        previous_tensions: (m,) tensions of the previous instant, used with the
+            criterion's ``max_tension_step`` [N] for continuity.
 
     Builds a solver per call; for repeated calls use :func:`make_tension_solver`.
     """
-    if criterion in ("stiffness", "paper", "polygon"):
-        options.update(weights=weights, normalization=normalization)
-        if W is not None:
-            raise ValueError(f"W is the min_tension weight; criterion {criterion!r} uses "
-                             f"weights/normalization instead")
-    elif criterion == "min_tension":
-        options.update(W=W)
-    if epsilon is not None:
-        options.update(epsilon=epsilon)
-    solver = make_tension_solver(rig, criterion, **options)
+    solver = make_tension_solver(rig, criterion)
     geo = wire_geometry(rig, p, R)
     eta, phi = tension_bounds(rig, theta_dot_d, theta_ddot_d)
     return solver.solve(geo, F, eta, phi, null_basis, previous_tensions)

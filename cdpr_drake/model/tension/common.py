@@ -86,7 +86,7 @@ class TensionResult:
         continuity_epsilon: the bound on ||T - T_prev||_inf actually enforced
             (None when no continuity was asked for or no previous tensions
             were given).
-        continuity_relaxed: True when the requested epsilon could not be met
+        continuity_relaxed: True when the requested max_tension_step could not be met
             and was enlarged (exact methods) or the paper's Step 4 could not
             reach it.
         message: a short human-readable note (empty when all is well).
@@ -414,7 +414,7 @@ class TensionSolver:
     None when the bounds ``lo <= N lam <= hi`` are infeasible.
 
     Args:
-        epsilon: continuity threshold [N] on ||T - T_prev||_inf (None: off).
+        max_tension_step: continuity threshold [N] on ||T - T_prev||_inf (None: off).
         feasibility_tol: relative tolerance (times the largest |bound| or
             |T_bar|, at least 1 N) for calling a bound active and for calling
             a least violation zero.
@@ -426,17 +426,18 @@ class TensionSolver:
     #: Exact methods enforce continuity by tightening the bounds; "paper" overrides.
     exact_continuity = True
 
-    def __init__(self, rig, epsilon=None, feasibility_tol=1e-9):
+    def __init__(self, rig, max_tension_step=None, feasibility_tol=1e-9):
         self.rig = rig
         self.m = rig.num_wires
         self.k = rig.num_redundant
-        if epsilon is not None:
-            epsilon = float(epsilon)
-            if not epsilon > 0 or not np.isfinite(epsilon):
-                raise ValueError(f"epsilon is {epsilon}; the continuity threshold "
-                                 f"||T - T_prev||_inf <= epsilon must be a finite value > 0 N "
+        if max_tension_step is not None:
+            max_tension_step = float(max_tension_step)
+            if not max_tension_step > 0 or not np.isfinite(max_tension_step):
+                raise ValueError(f"max_tension_step is {max_tension_step}; the continuity "
+                                 f"threshold ||T - T_prev||_inf <= max_tension_step must be "
+                                 f"a finite value > 0 N "
                                  f"(or None for no continuity constraint)")
-        self.epsilon = epsilon
+        self.max_tension_step = max_tension_step
         self.feasibility_tol = float(feasibility_tol)
         self._violation_lp = LeastViolationLp(self.m, self.k)
 
@@ -453,8 +454,8 @@ class TensionSolver:
             N: (m, m-6) null-space basis of J; None computes one (SVD, not
                 aligned to any previous basis).
             previous_tensions: (m,) T of the previous instant, for the
-                continuity constraint (only used when the solver has an
-                ``epsilon``).
+                continuity constraint (only used when the solver has a
+                ``max_tension_step``).
         """
         start = time.perf_counter()
         prob = self._prepare(geometry, F, eta, phi, N, previous_tensions)
@@ -507,7 +508,7 @@ class TensionSolver:
         return _Problem(geometry, J, F, eta, phi, N, T_bar, lo, hi, previous, scale)
 
     def _solve_prepared(self, prob: _Problem) -> TensionResult:
-        eps = self.epsilon if prob.previous is not None else None
+        eps = self.max_tension_step if prob.previous is not None else None
         if eps is None or not self.exact_continuity:
             out = self._optimize(prob, prob.lo, prob.hi)
             if out is None:
@@ -532,7 +533,7 @@ class TensionSolver:
             out = self._optimize(prob, lo_c, hi_c)
             if out is None:  # numerically on the edge: take the distance LP's point
                 out = (dist[0], self.criterion_solver_name + "+least-distance-LP")
-            message = (f"continuity epsilon {eps:g} N infeasible at this instant; relaxed to "
+            message = (f"continuity bound max_tension_step {eps:g} N infeasible at this instant; relaxed to "
                        f"{eps_new:g} N")
             eps, relaxed = eps_new, True
         lam, name = out
@@ -606,9 +607,10 @@ class StiffnessSolverBase(TensionSolver):
     the objective of :class:`StiffnessObjective`, attached to each prepared problem
     as ``objective_const + objective_slope @ T`` and its lambda gradient ``c``."""
 
-    def __init__(self, rig, weights=(0.3, 0.3, 0.4), normalization="elastic", epsilon=None,
-                 feasibility_tol=1e-9):
-        super().__init__(rig, epsilon=epsilon, feasibility_tol=feasibility_tol)
+    def __init__(self, rig, weights=(0.3, 0.3, 0.4), normalization="elastic",
+                 max_tension_step=None, feasibility_tol=1e-9):
+        super().__init__(rig, max_tension_step=max_tension_step,
+                         feasibility_tol=feasibility_tol)
         self.stiffness = StiffnessObjective(weights, normalization)
 
     def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):

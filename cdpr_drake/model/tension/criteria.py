@@ -5,7 +5,9 @@ TensionOptimizer block calls.
 They live beside the solvers, not beside the block, because each config is the solver's own
 option set (weights, normalisation, continuity threshold) and its checks are the solver's
 rules; the tension block only calls ``solve`` on whatever solver the registry builds, so it
-knows no criterion by name. StiffnessCriterion is the default (registered first).
+knows no criterion by name. The library's calls take these configs too
+(``cdpr_drake.distribute_tensions(..., criterion=MinTensionCriterion())``); the default,
+StiffnessCriterion, is named by the fields that hold a criterion.
 """
 
 import math
@@ -48,19 +50,23 @@ class MinTensionCriterion:
 
 @dataclass
 class PaperCriterion:
-    """The paper's Steps 1-4 (Section 5); epsilon is the Step 4 continuity threshold [N]."""
+    """The paper's Steps 1-4 (Section 5); max_tension_step is the Step 4 continuity
+    threshold on |T - T_prev|_inf [N] (docs/model.md §8.4)."""
 
     weights: list[float] = field(default_factory=lambda: [0.3, 0.3, 0.4])
     normalization: str = "elastic"
-    epsilon: Optional[float] = None
+    max_tension_step: Optional[float] = None
 
 
 @dataclass
 class PolygonCriterion:
-    """Exact vertex enumeration of the 2-D feasible lambda polygon (m = 8 only)."""
+    """Exact vertex enumeration of the 2-D feasible lambda polygon (m = 8 only);
+    max_tension_step: optional |T - T_prev|_inf bound [N] per sample, exact as in
+    StiffnessCriterion (docs/model.md §8.4)."""
 
     weights: list[float] = field(default_factory=lambda: [0.3, 0.3, 0.4])
     normalization: str = "elastic"
+    max_tension_step: Optional[float] = None
 
 
 def _finite(x) -> bool:
@@ -74,10 +80,10 @@ def _validate_stiffness_options(config) -> None:
     if len(config.weights) != 3 or not all(_finite(w) and w >= 0 for w in config.weights):
         raise ValueError(f"weights is {config.weights}; give 3 numbers >= 0 (g1 for K_XX, g2 "
                          f"for K_ZZ, g3 for K_beta_beta)")
-    for name in ("max_tension_step", "epsilon"):
-        value = getattr(config, name, None)
-        if value is not None and not (_finite(value) and value > 0):
-            raise ValueError(f"{name} is {value}; give a positive tension step [N] or null")
+    value = getattr(config, "max_tension_step", None)
+    if value is not None and not (_finite(value) and value > 0):
+        raise ValueError(f"max_tension_step is {value}; give a positive tension step [N] or "
+                         f"null")
 
 
 def _validate_min_tension(config: MinTensionCriterion) -> None:
@@ -90,24 +96,25 @@ def _validate_min_tension(config: MinTensionCriterion) -> None:
 @register_block("criterion", StiffnessCriterion, validate=_validate_stiffness_options)
 def build_stiffness(config: StiffnessCriterion, rig) -> StiffnessLp:
     return StiffnessLp(rig, weights=tuple(config.weights), normalization=config.normalization,
-                       epsilon=config.max_tension_step)
+                       max_tension_step=config.max_tension_step)
 
 
 @register_block("criterion", MinTensionCriterion, validate=_validate_min_tension)
 def build_min_tension(config: MinTensionCriterion, rig) -> MinTensionQp:
-    W = None if config.weights is None else np.asarray(config.weights, float)
-    return MinTensionQp(rig, W=W)
+    weights = None if config.weights is None else np.asarray(config.weights, float)
+    return MinTensionQp(rig, weights=weights)
 
 
 @register_block("criterion", PaperCriterion, validate=_validate_stiffness_options)
 def build_paper(config: PaperCriterion, rig) -> PaperSolver:
     return PaperSolver(rig, weights=tuple(config.weights), normalization=config.normalization,
-                       epsilon=config.epsilon)
+                       max_tension_step=config.max_tension_step)
 
 
 @register_block("criterion", PolygonCriterion, validate=_validate_stiffness_options)
 def build_polygon(config: PolygonCriterion, rig) -> PolygonSolver:
-    return PolygonSolver(rig, weights=tuple(config.weights), normalization=config.normalization)
+    return PolygonSolver(rig, weights=tuple(config.weights), normalization=config.normalization,
+                         max_tension_step=config.max_tension_step)
 
 
 # ---- the criterion slot's contract -----------------------------------------------------------

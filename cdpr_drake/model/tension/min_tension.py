@@ -27,21 +27,22 @@ class MinTensionQp(TensionSolver):
 
     Args:
         rig: the Rig.
-        W: (m, m) symmetric positive-definite weight, or (m,) positive
+        weights: W of T^T W T, (m, m) symmetric positive-definite, or (m,) positive
             diagonal; None is the identity.
         solver: "clarabel" (default) or "osqp".
-        epsilon: optional continuity threshold [N] (exact, as in StiffnessLp).
+        max_tension_step: optional continuity threshold [N] (exact, as in StiffnessLp).
         polish: refine the QP solver's answer by an exact KKT solve on its
             active set (default True).
     """
 
     criterion = "min_tension"
 
-    def __init__(self, rig, W=None, solver="clarabel", epsilon=None, polish=True,
+    def __init__(self, rig, weights=None, solver="clarabel", max_tension_step=None, polish=True,
                  feasibility_tol=1e-9):
-        super().__init__(rig, epsilon=epsilon, feasibility_tol=feasibility_tol)
+        super().__init__(rig, max_tension_step=max_tension_step,
+                         feasibility_tol=feasibility_tol)
         m, k = self.m, self.k
-        self.W = _weight_matrix(W, m)
+        self.W = _weight_matrix(weights, m)
         if solver not in QP_SOLVERS:
             raise ValueError(f"solver is {solver!r}; use one of {QP_SOLVERS}")
         self.polish = bool(polish)
@@ -96,20 +97,20 @@ def _weight_matrix(W, m):
     W = np.asarray(W, dtype=float)
     if W.shape == (m,):
         if not np.all(W > 0) or not np.all(np.isfinite(W)):
-            raise ValueError(f"W (diagonal tension weights) is {W.tolist()}; all entries must "
+            raise ValueError(f"weights (the diagonal of W) is {W.tolist()}; all entries must "
                              f"be finite and > 0")
-        _check_weight_range(W, "W (diagonal tension weights)")
+        _check_weight_range(W, "weights (the diagonal of W)")
         return np.diag(W)
     if W.shape != (m, m):
-        raise ValueError(f"W has shape {W.shape}; pass an ({m}, {m}) symmetric positive-definite "
-                         f"matrix, {m} positive diagonal weights, or None for the identity")
+        raise ValueError(f"weights has shape {W.shape}; pass an ({m}, {m}) symmetric "
+                         f"positive-definite matrix, {m} positive diagonal weights, or None for the identity")
     if not np.all(np.isfinite(W)) or not np.allclose(W, W.T, rtol=1e-12, atol=1e-12 * np.abs(W).max()):
-        raise ValueError("W must be a finite symmetric matrix (T^T W T); symmetrise it")
+        raise ValueError("weights must be a finite symmetric matrix W (T^T W T); symmetrise it")
     try:
         np.linalg.cholesky(W)
     except np.linalg.LinAlgError:
-        raise ValueError("W is not positive definite; T^T W T needs an SPD weight") from None
-    _check_weight_range(np.linalg.eigvalsh(W), "W's eigenvalues")
+        raise ValueError("weights is not positive definite; T^T W T needs an SPD weight") from None
+    _check_weight_range(np.linalg.eigvalsh(W), "the eigenvalues of weights")
     return W
 
 

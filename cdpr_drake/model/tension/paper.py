@@ -39,8 +39,8 @@ Step 3 (line search). Along the direction, take steps of doubling length
     no feasible edge direction improves (the optimum of a linear objective
     over a convex polygon), or on an edge parallel to the objective's level
     lines (every point of which is optimal).
-Step 4 (tension continuity, with ``epsilon`` and previous tensions). If
-    ``||T - T_prev||_inf <= epsilon`` the optimum is kept. Otherwise the paper
+Step 4 (tension continuity, with ``max_tension_step`` and previous tensions). If
+    ``||T - T_prev||_inf <= max_tension_step`` the optimum is kept. Otherwise the paper
     "moves back to the feasible region ... and the inferior solution is
     obtained". *Reading*: the region is the one where continuity holds; the
     search moves from the optimum lam* back toward the previous solution
@@ -48,11 +48,11 @@ Step 4 (tension continuity, with ``epsilon`` and previous tensions). If
     squares sense: lam_prev = argmin ||T_bar + N lam - T_prev||_2) along the
     segment lam(s) = lam* + s (lam_prev - lam*), and takes, by bisection, the
     smallest s (hence the best objective on the segment) with
-    ``||T(s) - T_prev||_inf <= epsilon`` and T(s) within the bounds. If no
-    point of the segment meets epsilon, the point of the feasible part of the
+    ``||T(s) - T_prev||_inf <= max_tension_step`` and T(s) within the bounds. If no
+    point of the segment meets that bound, the point of the feasible part of the
     segment closest to lam_prev is returned with ``continuity_relaxed`` set
     and ``continuity_epsilon`` the distance actually achieved. This is a
-    heuristic: the exact best point within epsilon is the continuity LP of
+    heuristic: the exact best point within the bound is the continuity LP of
     :class:`~cdpr_drake.model.tension.stiffness_lp.StiffnessLp` (docs/model.md §8.4),
     whose objective is never lower.
 """
@@ -74,7 +74,7 @@ class PaperSolver(StiffnessSolverBase):
 
     Args:
         rig, weights, normalization: as :class:`StiffnessLp`.
-        epsilon: Step 4 continuity threshold [N], or None to skip Step 4.
+        max_tension_step: Step 4 continuity threshold [N], or None to skip Step 4.
         bisection_tol: bisection stops when the bracket is shorter than this
             times the polygon size (default 1e-12: the objective then agrees
             with the LP to ~1e-12 relative, far inside the 1e-7 asked for).
@@ -88,10 +88,10 @@ class PaperSolver(StiffnessSolverBase):
     criterion_solver_name = "paper-bisection"
     exact_continuity = False
 
-    def __init__(self, rig, weights=(0.3, 0.3, 0.4), normalization="elastic", epsilon=None,
-                 bisection_tol=1e-12, max_edges=None, feasibility_tol=1e-9):
+    def __init__(self, rig, weights=(0.3, 0.3, 0.4), normalization="elastic",
+                 max_tension_step=None, bisection_tol=1e-12, max_edges=None, feasibility_tol=1e-9):
         _require_two(rig, "paper")
-        super().__init__(rig, weights, normalization, epsilon, feasibility_tol)
+        super().__init__(rig, weights, normalization, max_tension_step, feasibility_tol)
         if not 0 < bisection_tol < 1e-3:
             raise ValueError(f"bisection_tol is {bisection_tol}; use a value in (0, 1e-3), "
                              f"e.g. 1e-12")
@@ -210,7 +210,7 @@ class PaperSolver(StiffnessSolverBase):
             achieved = cont(s_f)
             base = self._result(prob, lam, "paper-bisection+step4", continuity_epsilon=achieved,
                                 continuity_relaxed=True,
-                                message=f"Step 4: epsilon {eps:g} N not reachable along the "
+                                message=f"Step 4: max_tension_step {eps:g} N not reachable along the "
                                         f"segment to the previous solution; "
                                         f"||T - T_prev||_inf = {achieved:g} N")
             return base

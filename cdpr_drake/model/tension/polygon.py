@@ -122,10 +122,10 @@ class PolygonSolver(StiffnessSolverBase):
     criterion = "polygon"
     criterion_solver_name = "polygon-vertices"
 
-    def __init__(self, rig, weights=(0.3, 0.3, 0.4), normalization="elastic", epsilon=None,
-                 feasibility_tol=1e-9):
+    def __init__(self, rig, weights=(0.3, 0.3, 0.4), normalization="elastic",
+                 max_tension_step=None, feasibility_tol=1e-9):
         _require_two(rig, "polygon")
-        super().__init__(rig, weights, normalization, epsilon, feasibility_tol)
+        super().__init__(rig, weights, normalization, max_tension_step, feasibility_tol)
 
     def _optimize(self, prob, lo, hi):
         lam = np.empty(2)

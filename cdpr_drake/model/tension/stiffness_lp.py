@@ -3,7 +3,7 @@
 maximise ``f(lam) = sum_j w_j K_jj(T_bar + N lam) / s_j`` (see
 :class:`~cdpr_drake.model.tension.common.StiffnessObjective`) subject to
 ``eta - T_bar <= N lam <= phi - T_bar`` and, optionally, the continuity rows
-``|T_bar + N lam - T_prev|_inf <= epsilon`` (docs/model.md §8.4), which tighten the
+``|T_bar + N lam - T_prev|_inf <= max_tension_step`` (docs/model.md §8.4), which tighten the
 same rows (no extra constraints). The program is built once in the
 constructor; each :meth:`StiffnessLp.solve` updates the cost and the
 constraint binding in place (``UpdateCoefficients``) and calls Clp.
@@ -28,7 +28,7 @@ class StiffnessLp(StiffnessSolverBase):
             diagonal of K. Default (0.3, 0.3, 0.4), Section 6.
         normalization: "elastic" (divide K_jj by the zero-tension elastic
             stiffness at the pose, docs/model.md §8.3) or "none".
-        epsilon: continuity threshold [N] on ||T - T_prev||_inf, or None. When
+        max_tension_step: continuity threshold [N] on ||T - T_prev||_inf, or None. When
             the threshold cannot be met with the bounds, it is enlarged to the
             smallest value that can (``continuity_relaxed`` in the result).
 
@@ -39,9 +39,9 @@ class StiffnessLp(StiffnessSolverBase):
     criterion = "stiffness"
     criterion_solver_name = "Clp"
 
-    def __init__(self, rig, weights=(0.3, 0.3, 0.4), normalization="elastic", epsilon=None,
-                 feasibility_tol=1e-9):
-        super().__init__(rig, weights, normalization, epsilon, feasibility_tol)
+    def __init__(self, rig, weights=(0.3, 0.3, 0.4), normalization="elastic",
+                 max_tension_step=None, feasibility_tol=1e-9):
+        super().__init__(rig, weights, normalization, max_tension_step, feasibility_tol)
         m, k = self.m, self.k
         self.prog = MathematicalProgram()
         self.lam = self.prog.NewContinuousVariables(k, "lam")

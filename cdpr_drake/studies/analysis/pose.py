@@ -11,7 +11,8 @@ import numpy as np
 from cdpr_drake.model.dynamics import gravity_wrench
 from cdpr_drake.model.kinematics import null_space_basis, wire_geometry
 from cdpr_drake.model.stiffness import stiffness_matrix
-from cdpr_drake.model.tension import distribute_tensions
+from cdpr_drake.model.tension import (
+    MinTensionCriterion, StiffnessCriterion, distribute_tensions)
 
 __all__ = ["PoseAnalysis", "pose_analysis", "format_pose_analysis"]
 
@@ -26,12 +27,18 @@ class PoseAnalysis:
     singular_values: np.ndarray
     null_basis: np.ndarray
     external_wrench: np.ndarray
-    tensions: dict  # criterion -> TensionResult
-    stiffness: dict  # criterion -> 6x6 K
+    tensions: dict  # criterion label -> TensionResult
+    stiffness: dict  # criterion label -> 6x6 K
 
 
-def pose_analysis(rig, position=None, rpy=None, criteria=("stiffness", "min_tension")):
-    """Analyse ``rig`` at (position, rpy) (home by default) under its own weight."""
+def _default_criteria() -> dict:
+    return {"stiffness": StiffnessCriterion(), "min_tension": MinTensionCriterion()}
+
+
+def pose_analysis(rig, position=None, rpy=None, criteria=None):
+    """Analyse ``rig`` at (position, rpy) (home by default) under its own weight, with the
+    tensions of each criterion of ``criteria`` ({label: criterion config}; default the
+    stiffness LP and the minimum tensions)."""
     from pydrake.math import RollPitchYaw
 
     p = rig.home_position if position is None else np.asarray(position, float)
@@ -41,8 +48,8 @@ def pose_analysis(rig, position=None, rpy=None, criteria=("stiffness", "min_tens
     sv = np.linalg.svd(geo.J, compute_uv=False)
     F = gravity_wrench(rig, R)
     tensions, stiffness = {}, {}
-    for c in criteria:
-        res = distribute_tensions(rig, p, R, F, criterion=c)
+    for c, config in (_default_criteria() if criteria is None else criteria).items():
+        res = distribute_tensions(rig, p, R, F, criterion=config)
         tensions[c] = res
         stiffness[c] = stiffness_matrix(rig, p, R, res.tensions)
     return PoseAnalysis(rig.name, p, rpy, geo.lengths, int(np.sum(sv > 1e-10 * sv[0])), sv,
