@@ -15,8 +15,15 @@ keys, its class name the YAML tag) and a function ``build(config, rig)`` that ma
         return MyPidController(rig, config.ki)     # a Drake System honouring the contract
 
 A scenario then selects it with ``controller: !MyPidConfig {ki: 1.0}`` (list the file under
-``plugins:`` so that loading the scenario imports it). The built-in blocks register through the
-same call, beside their blocks.
+``plugins:`` so that loading the scenario imports it); ``--set 'controller=!MyPidConfig {}'`` and
+``scenario.controller = MyPidConfig()`` are the same choice. The built-in blocks register
+through the same call, beside their blocks.
+
+A dataclass field that a block fills is a :func:`slot_field`, which names the field's default
+config once (``controller: BlockConfig = slot_field("controller", PdFeedforwardConfig)``). The
+dataclass itself is never changed: :func:`schema` builds, from the registry as it is when a
+scenario loads, the type the YAML loader and dumper read (each slot field the Union of the
+slot's registered configs, its default first).
 
 The slots (m = number of wires; sizes are of vector-valued ports):
 
@@ -24,7 +31,11 @@ The slots (m = number of wires; sizes are of vector-valued ports):
     A System. Inputs, each connected when the block declares it: ``joint_reference`` (3m)
     [theta_d, theta_dot_d, theta_ddot_d] rad, rad/s, rad/s^2; ``drive_state`` (2m)
     [theta, theta_dot]; ``desired_tension`` (m) N. Output ``torque`` (m) N m at the motor
-    shafts, before the drives' saturation.
+    shafts, before the drives' saturation. A Drake state-feedback controller (inputs
+    ``estimated_state``, ``desired_state``, output ``control``, as
+    ``pydrake.systems.controllers.PidController``) fits through
+    :func:`cdpr_drake.systems.controller_adapter.adapt_state_feedback`, which renames the ports
+    and adds the paper's feed-forward A theta_ddot_d + C theta_dot_d + r T_d.
 ``wind``
     A System. Output ``aero_wrench`` (6) [force N; moment about O' N m], world frame; optional
     output ``gust_velocity`` (3) m/s, world; optional input ``aircraft_state`` (13)
