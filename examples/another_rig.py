@@ -9,8 +9,9 @@ stiffness, tension distribution, the Drake blocks) follows from it.
 import os
 import tempfile
 
-from cdpr_drake.studies.analysis import format_pose_analysis, pose_analysis
 from cdpr_drake.model.rig import load_rig
+from cdpr_drake.model.tension import MinTensionCriterion, StiffnessCriterion
+from cdpr_drake.studies.analysis import format_pose_analysis, pose_analysis
 
 RIG_12_WIRES = """
 name: twelve_wire_cube
@@ -36,8 +37,8 @@ def main():
         with open(path, "w") as f:
             f.write(RIG_12_WIRES)
         rig = load_rig(path)
-    analysis = pose_analysis(rig, criteria={"stiffness": cd.StiffnessCriterion(),
-                                            "min_tension": cd.MinTensionCriterion()})
+    analysis = pose_analysis(rig, criteria={"stiffness": StiffnessCriterion(),
+                                            "min_tension": MinTensionCriterion()})
     print(format_pose_analysis(analysis, rig.wire_names))
     return rig, analysis
 

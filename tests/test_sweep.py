@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 import cdpr_drake as cd
-from cdpr_drake.studies.experiment import _rig_of
 from cdpr_drake.studies.report import run_metrics
 from cdpr_drake.studies.sweep import METRIC_COLUMNS, SweepError, load_sweep, sweep, sweep_runs
 
@@ -129,7 +128,7 @@ def test_a_two_by_two_grid_on_two_local_workers_equals_single_runs(tmp_path):
     assert set(METRIC_COLUMNS) <= set(table[0])
     for run, row in zip(sweep_runs(spec), result.rows):
         alone = cd.simulate(run.scenario)
-        metrics = run_metrics(alone, _rig_of(run.scenario))
+        metrics = run_metrics(alone, run.scenario.load_rig())
         for key in COMPARED:
             assert row[key] == pytest.approx(metrics[key], rel=0.01), key
         assert os.path.isfile(os.path.join(row["folder"], "logs.npz"))
@@ -161,7 +160,7 @@ def test_a_sweep_row_equals_the_same_scenario_run_alone(tmp_path):
     assert not [w for w in caught if "8787" in str(w.message)]
     (run,) = sweep_runs(spec)
     alone = cd.simulate(run.scenario, output=str(tmp_path / "alone"))
-    metrics = run_metrics(alone, _rig_of(run.scenario))
+    metrics = run_metrics(alone, run.scenario.load_rig())
     for key in COMPARED:
         assert row[key] == pytest.approx(metrics[key], rel=1e-12), key
     logged = cd.Results.load(row["folder"])

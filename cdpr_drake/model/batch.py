@@ -67,6 +67,7 @@ from cdpr_drake.model.bounds import MAX_LOAD
 from cdpr_drake.model.kinematics import (
     ROTATION_TOLERANCE, singular_message, singular_structure, zero_length_message)
 from cdpr_drake.model.scalars import compiled
+from cdpr_drake.model.tension import LeastViolationLp, tension_bounds
 
 #: The first of the six rows of the structure matrix J in the wire geometry rows
 #: (:data:`cdpr_drake.model.formulas.ROWS_J`).
@@ -363,8 +364,6 @@ class BatchFeasibility:
 
 def _bounds(rig, n, eta, phi):
     if eta is None or phi is None:
-        from cdpr_drake.model.tension import tension_bounds
-
         e0, p0 = tension_bounds(rig)
         eta = e0 if eta is None else eta
         phi = p0 if phi is None else phi
@@ -461,8 +460,6 @@ def _fourier_motzkin_2d(a, b, lo, hi):
 
 
 def _loop_lp(Nb, T_bar, eta, phi, tol):
-    from cdpr_drake.model.tension import LeastViolationLp
-
     n, m, k = Nb.shape
     lp = LeastViolationLp(m, k)
     inf = np.full(m, np.inf)

@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from cdpr_drake.model import formulas
+from cdpr_drake.model.stiffness import taut_wire_stiffness_matrix
 
 __all__ = ["rotation_matrices", "tracking_errors", "stiffness_series"]
 
@@ -40,8 +41,6 @@ def stiffness_series(results, rig, source="desired") -> np.ndarray:
     slack or broken wire adds no stiffness (docs/model.md §7,
     :func:`cdpr_drake.model.stiffness.taut_wire_stiffness_matrix`).
     """
-    from cdpr_drake.model.stiffness import taut_wire_stiffness_matrix
-
     if source == "desired":
         pose, tensions = results["desired_motion"], results["desired_tension"]
     elif source == "actual":

@@ -11,16 +11,20 @@ experiment, and every layer overrides only what it names:
    ``data/scenarios/``);
 3. ``--set key.path=value`` overrides (``load_scenario(..., overrides=[...])``, the CLI).
 
-The swappable blocks (trajectory, wind, tension criterion, controller) are ``Union`` fields
-whose YAML tag names the config class, as in RussTedrake/manipulation's station::
+The swappable blocks (trajectory, wind, tension criterion, controller, faults, the balance's
+sensors and estimator) are fields whose YAML tag names the config class, as in
+RussTedrake/manipulation's station::
 
     plugins: [my_pid.py]          # user files whose blocks the tags below may name
     tension:
       criterion: !MinTensionCriterion {}
     controller: !MyPidConfig {ki: 20.0}
 
-The Unions follow the block registry (:mod:`cdpr_drake.model.registry`): a config registered with
-``@cdpr_drake.register_block`` loads and dumps like a built-in. A mapping without a tag keeps
+Each block field is a :func:`~cdpr_drake.model.registry.slot_field` that names its default
+block; the types the YAML loader reads are built from the block registry when a layer is read
+(:func:`~cdpr_drake.model.registry.schema`), so a config registered with
+``@cdpr_drake.register_block`` loads and dumps like a built-in. A tag, ``--set
+controller=!PdConfig {}`` and ``scenario.controller = PdConfig()`` are the same choice. A mapping without a tag keeps
 the current block (``--set controller.kp=[...]`` on a PdConfig scenario stays a PdConfig).
 ``plugins`` are imported before the rest of a layer is read; file entries are stored as
 absolute paths, so a saved scenario reloads the same blocks from anywhere. A Scenario pickles

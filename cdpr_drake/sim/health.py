@@ -53,6 +53,11 @@ from typing import Optional
 import numpy as np
 
 from cdpr_drake.scenario.health_limits import HealthLimits
+from cdpr_drake.model.kinematics import as_rotation_matrix, wire_geometry
+from cdpr_drake.sim.run_folder import atomic_write
+from cdpr_drake.systems.aircraft import rotation_from_quaternion
+from cdpr_drake.systems.faults import describe_fault
+from cdpr_drake.systems.wires import home_wire_lengths
 
 __all__ = ["HealthLimits", "HealthCheck", "HealthReport", "LEVELS", "assess", "write_health",
            "read_health", "HEALTH_FILE"]
@@ -143,8 +148,6 @@ def _plain(v):
 
 def write_health(report: HealthReport, folder) -> str:
     """Write ``folder/health.json`` (atomically) and return its path."""
-    from cdpr_drake.sim.run_folder import atomic_write
-
     os.makedirs(folder, exist_ok=True)
     return atomic_write(os.path.join(folder, HEALTH_FILE),
                         lambda f: json.dump(report.to_dict(), f, indent=1))
@@ -308,8 +311,6 @@ def _slack_depth(results, rig):
     unstretched lengths at theta = 0 equal to their home lengths (the diagram's default)."""
     if "drive_state" not in results.signals or "wire_length" not in results.signals:
         return None
-    from cdpr_drake.systems.wires import home_wire_lengths
-
     m = rig.num_wires
     l0 = home_wire_lengths(rig) - np.asarray(rig.r) * np.asarray(results["drive_state"])[:, :m]
     return l0 - np.asarray(results["wire_length"])
@@ -416,8 +417,6 @@ def _fault_check(results, scenario, rig) -> HealthCheck:
         return HealthCheck("faults", "ok", "no faults in the scenario", value=0.0, rule="none")
     if "fault_active" not in results.signals:
         return _not_checked("faults", "fault_active")
-    from cdpr_drake.systems.faults import describe_fault
-
     active = np.asarray(results["fault_active"]) > 0.5
     named, wires, first = [], [], None
     for k, config in enumerate(configs):
@@ -490,8 +489,6 @@ def _residual_limit(results, scenario, rig, limits):
     compensation, l0 / EA times sqrt(bias_std^2 + (gain_error_std t_i)^2 + noise_std^2), and the
     residual's entries are no larger than the errors of the lengths (P is a projector); the
     limit is one count plus RESIDUAL_SIGMAS of the gauge part at the largest measured tension."""
-    from cdpr_drake.systems.wires import home_wire_lengths
-
     n = len(results.time)
     if limits.max_length_residual is not None:
         value = float(limits.max_length_residual)
@@ -527,9 +524,6 @@ def _suspect_wires(rig, residual, motion) -> list:
     ``motion``: to first order a length error d on wire i leaves the residual -d P e_i, P the
     projector onto the lengths no pose change can make (the null space of J); the score of
     wire i is |e . P e_i| / |P e_i|, and wires within 1 % of the best score are named."""
-    from cdpr_drake.model.kinematics import as_rotation_matrix, wire_geometry
-    from cdpr_drake.systems.aircraft import rotation_from_quaternion
-
     J = np.asarray(wire_geometry(rig, motion[:3], as_rotation_matrix(
         rotation_from_quaternion(motion[3:7]))).J)
     P = np.eye(rig.num_wires) - J.T @ np.linalg.solve(J @ J.T, J)

@@ -21,6 +21,8 @@ from cdpr_drake.sim.balance import (
     BALANCE_PATH_IN_LOOP, LOOP_SOURCES, RIG_PATH_IN_LOOP, build_balance)
 from cdpr_drake.sim.random_inputs import name_random_sources, source_seed
 from cdpr_drake.systems.reference import MOTION_SIZE
+from cdpr_drake.systems.aircraft import AircraftPlant
+from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
 
 __all__ = ["replay_balance", "BalanceReplay", "logged_acceleration"]
 
@@ -55,8 +57,6 @@ def _add_sensor_faults(builder, part, set_name, sensor_faults, rig) -> dict:
     ``measured_tension`` input, as :func:`cdpr_drake.sim.diagram.build_diagram` chains them in the
     loop. Returns the blocks (their other inputs are the caller's to feed) and their
     RandomSources, ``{name: (source, its path in the loop)}``."""
-    from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
-
     reading, out, blocks = part.GetOutputPort("sensor_tension"), {}, []
     for k, config in sensor_faults:
         block = builder.AddNamedSystem(f"{set_name}_fault_{k}",
@@ -77,8 +77,6 @@ def logged_acceleration(results, rig) -> np.ndarray:
     sample of ``results``, from the AircraftPlant's ``acceleration`` output on the logged
     ``aircraft_state``, ``wire_wrench`` and ``aero_wrench`` (what the closed loop's
     accelerometer reads when the balance is enabled)."""
-    from cdpr_drake.systems.aircraft import AircraftPlant
-
     missing = [s for s in ("aircraft_state", "wire_wrench", "aero_wrench")
                if s not in results.signals]
     if missing:

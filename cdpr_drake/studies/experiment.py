@@ -45,6 +45,12 @@ from cdpr_drake.studies.balance_replay import replay_balance
 from cdpr_drake.scenario.scenario import (
     ConstantWind, MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion,
     load_scenario, validate_scenario)
+from cdpr_drake.model.registry import build_block
+from cdpr_drake.model.tension.problem import tension_problem
+from cdpr_drake.sim.simulate import simulate
+from cdpr_drake.systems.reference import unpack_motion
+from cdpr_drake.view.diagrams import write_diagrams
+from cdpr_drake.view.replay import write_replay
 
 __all__ = ["CRITERIA", "SensitivityCase", "SENSITIVITY_CASES", "SENSITIVITY_SEED",
            "experiment_scenario", "run_scenario", "solve_offline", "paper_agreement",
@@ -134,8 +140,6 @@ def experiment_scenario(criterion: str, base: Optional[Scenario] = None, *,
 
 def run_scenario(scenario: Scenario, progress: Optional[Callable[[float, float], None]] = None):
     """Build and simulate ``scenario`` (turbulence seeded from ``scenario.random_seed``)."""
-    from cdpr_drake.sim.simulate import simulate
-
     return simulate(scenario, progress=progress)
 
 
@@ -161,10 +165,6 @@ def solve_offline(results, rig, criteria=None, repeats=3) -> dict:
     (default: the stiffness LP, the paper's Steps 1-4 and the min-tension QP).
     Returns {label: {"tensions": (k, m), "objective": (k,), "solve_time": (repeats, k) s}}.
     """
-    from cdpr_drake.model.registry import build_block
-    from cdpr_drake.systems.reference import unpack_motion
-    from cdpr_drake.model.tension.problem import tension_problem
-
     scenario = results.scenario
     if criteria is None:
         base = scenario.tension.criterion
@@ -331,8 +331,6 @@ def run_comparison(base: Scenario, folder: str, progress_factory=None, label_pre
     Each run folder also gets its 3-D replay.html (from the logs). Returns
     ({key: Results}, {key: scenario}).
     """
-    from cdpr_drake.view.replay import write_replay
-
     runs, scenarios = {}, {}
     for key in criteria:
         s = experiment_scenario(key, base, duration=duration, airspeed=airspeed,
@@ -522,8 +520,6 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
             "" if base.tension.include_wind_estimate else
             " The desired tensions, hence the stiffness at the desired pose, do not depend on "
             "the wind here: the Eq. 19 feed-forward leaves the wind out (docs/model.md §9.3).")
-    from cdpr_drake.view.diagrams import write_diagrams
-
     summary["diagrams"] = [os.path.relpath(p, output) for p in write_diagrams(
         os.path.join(output, "diagrams"), list(scenarios.values()),
         svg=shutil.which("dot") is not None)]

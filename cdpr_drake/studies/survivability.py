@@ -37,6 +37,11 @@ from cdpr_drake.view import plots
 from cdpr_drake.studies import report
 from cdpr_drake.sim.health import attitude_errors, write_health
 from cdpr_drake.systems.faults import WireBreak
+from cdpr_drake.model.dynamics import gravity_wrench
+from cdpr_drake.model.kinematics import wire_geometry
+from cdpr_drake.model.tension.fault_tolerant import best_minimum_tension
+from cdpr_drake.scenario.scenario import load_scenario, validate_scenario
+from cdpr_drake.sim.simulate import simulate
 
 __all__ = ["SURVIVABILITY_START", "SURVIVABILITY_END", "DEFAULT_BREAK_TIME",
            "DEFAULT_DURATION", "survivability_scenario", "case_metrics",
@@ -56,8 +61,6 @@ def survivability_scenario(base, wire: str, fault_aware: bool, break_time=DEFAUL
                            duration=DEFAULT_DURATION):
     """A copy of ``base`` whose only fault is ``!WireBreak {wire, time: break_time}``, run for
     ``duration`` [s], with ``tension.fault_aware`` set as given."""
-    from cdpr_drake.scenario.scenario import validate_scenario
-
     s = copy.deepcopy(base)
     s.faults = [WireBreak(wire=wire, time=float(break_time))]
     s.duration = float(duration)
@@ -114,10 +117,6 @@ def case_metrics(results, rig, wire: str, break_time: float) -> dict:
 def static_min_tensions(rig) -> dict:
     """``{wire: s}``: the best minimum tension [N] of the other wires holding the weight at
     the home pose with t <= t_max (max-min LP)."""
-    from cdpr_drake.model.dynamics import gravity_wrench
-    from cdpr_drake.model.kinematics import wire_geometry
-    from cdpr_drake.model.tension.fault_tolerant import best_minimum_tension
-
     R = rig.home_rotation()
     J = wire_geometry(rig, rig.home_position, R).J
     F = gravity_wrench(rig, R)
@@ -134,9 +133,6 @@ def run_survivability(scenario=None, output: Optional[str] = None, wires=None,
                       progress_factory: Optional[Callable[[str], Callable]] = None) -> dict:
     """Run the study (2 runs per wire) and return its summary; with ``output``, write the
     table, the JSON, the figure and the logs there."""
-    from cdpr_drake.scenario.scenario import load_scenario
-    from cdpr_drake.sim.simulate import simulate
-
     wall0 = _time.perf_counter()
     base = load_scenario() if scenario is None else scenario
     rig = base.load_rig()

@@ -45,6 +45,12 @@ from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
+from cdpr_drake.scenario.layering import dump_document
+from cdpr_drake.scenario.scenario import (
+    Scenario, ScenarioError, apply_overrides, check_consistency, load_scenario,
+    scenario_from_yaml, scenario_to_yaml)
+from cdpr_drake.sim.simulate import simulate
+from cdpr_drake.studies.report import run_metrics
 
 __all__ = ["SweepError", "SweepSpec", "SweepRun", "SweepResult", "load_sweep", "sweep_runs",
            "sweep", "run_one", "METRIC_COLUMNS", "DISTRIBUTIONS"]
@@ -181,9 +187,6 @@ def load_sweep(spec, base_dir: Optional[str] = None) -> SweepSpec:
 
 
 def _load_base(base, overrides, source, base_dir):
-    from cdpr_drake.scenario.scenario import Scenario, ScenarioError, load_scenario, scenario_from_yaml
-    from cdpr_drake.scenario.layering import dump_document
-
     if isinstance(overrides, str):
         overrides = [overrides]
     if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
@@ -197,14 +200,10 @@ def _load_base(base, overrides, source, base_dir):
                 name = os.path.join(base_dir, base)
             return load_scenario(name, overrides=overrides, consistency=False)
         if isinstance(base, Scenario):
-            from cdpr_drake.scenario.scenario import apply_overrides
-
             return apply_overrides(base, overrides, consistency=False)
         if isinstance(base, dict):
             scenario = scenario_from_yaml(dump_document(base), base_dir=base_dir,
                                           consistency=False)
-            from cdpr_drake.scenario.scenario import apply_overrides
-
             return apply_overrides(scenario, overrides, consistency=False)
     except ScenarioError as e:
         raise SweepError(f"{source}: base: {e}") from None
@@ -307,9 +306,6 @@ def _tagged(value):
 
 
 def _layered(base, values: dict, where: str):
-    from cdpr_drake.scenario.layering import dump_document
-    from cdpr_drake.scenario.scenario import ScenarioError, scenario_from_yaml
-
     if not values:
         return copy.deepcopy(base)
     try:
@@ -324,8 +320,6 @@ def sweep_runs(spec) -> list:
     """Every :class:`SweepRun` of a sweep, in run order: each variant (or none) crossed with
     each grid point or sample. Raises SweepError naming the first run whose values the
     scenario rejects."""
-    from cdpr_drake.scenario.scenario import ScenarioError, check_consistency, scenario_to_yaml
-
     spec = load_sweep(spec)
     variants = list(spec.variants.items()) or [(None, {})]
     runs, seen = [], {}
@@ -360,10 +354,6 @@ def run_one(scenario, folder: str, extra: Optional[dict] = None) -> dict:
     verdict when the run has one (``results.health``); a failure gives status "failed" and
     ``error``. The row is also written to ``folder/sweep_row.json`` (last, so that a folder
     with it holds a finished run). Never raises for a failing simulation."""
-    from cdpr_drake.studies.experiment import _rig_of
-    from cdpr_drake.studies.report import run_metrics
-    from cdpr_drake.sim.simulate import simulate
-
     row = dict(extra or {})
     row["folder"] = os.path.abspath(folder)
     start = time.perf_counter()
@@ -372,7 +362,7 @@ def run_one(scenario, folder: str, extra: Optional[dict] = None) -> dict:
             results = simulate(scenario, output=folder)
         row["wall_time"] = time.perf_counter() - start
         row["realtime_factor"] = results.stats.get("realtime_factor")
-        metrics = run_metrics(results, _rig_of(scenario))
+        metrics = run_metrics(results, scenario.load_rig())
         row.update({k: v for k, v in metrics.items() if k in METRIC_COLUMNS})
         health = getattr(results, "health", None)
         if health is not None:

@@ -25,6 +25,7 @@ import textwrap
 
 from cdpr_drake.sim.diagram import build_diagram
 from cdpr_drake.scenario.scenario import MinTensionCriterion, PdConfig, load_scenario
+from cdpr_drake.scenario.scenario import Scenario
 
 __all__ = ["EXAMPLE_DIAGRAMS", "LABEL_WIDTH", "short_class_name", "describe_config",
            "block_details", "diagram_dot", "write_diagrams", "SVG_NEEDS_GRAPHVIZ"]
@@ -273,8 +274,6 @@ def write_diagrams(folder="diagrams", scenarios=None, svg=True, echo=None) -> li
     Scenario objects, each drawn under its file stem or its ``name``; None draws
     :data:`EXAMPLE_DIAGRAMS`. ``echo``: where the one line that SVG needs Graphviz goes
     when ``dot`` is missing (None: nowhere)."""
-    from cdpr_drake.scenario.scenario import Scenario
-
     os.makedirs(folder, exist_ok=True)
     if scenarios is None:
         items = [(name, make()) for name, make in EXAMPLE_DIAGRAMS.items()]

@@ -25,6 +25,10 @@ import re
 from dataclasses import dataclass, field
 
 import numpy as np
+from cdpr_drake.model.rig import load_rig
+from cdpr_drake.model.run_series import stiffness_series, tracking_errors
+from cdpr_drake.sim.results import Results
+from cdpr_drake.sim.run_folder import atomic_write
 
 __all__ = ["FIGURE_SIZE", "FIGURE_DPI", "FIGURES", "PlotSet", "run_colors", "pitch_figure",
            "position_error_figure", "tension_figure", "torque_figure", "stiffness_figure",
@@ -78,8 +82,6 @@ def new_figure(nrows):
 
 
 def save_figure(fig, path):
-    from cdpr_drake.sim.run_folder import atomic_write
-
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     return atomic_write(path, lambda f: fig.savefig(f, dpi=FIGURE_DPI, format="png"),
@@ -130,8 +132,6 @@ def pitch_figure(runs, path, colors=None, title="Pitch angle (Fig. 8)") -> list:
     """Pitch angle beta [rad] of every run with its desired beta_d, and the pitch error
     beta - beta_d [mrad]. Runs whose beta_d are the same draw one black dashed line, labelled
     so when there are several; else each run's beta_d is dashed in its colour."""
-    from cdpr_drake.model.run_series import tracking_errors
-
     colors = colors or run_colors(runs)
     notes, drawn = [], False
     fig, (ax1, ax2) = new_figure(2)
@@ -178,8 +178,6 @@ def _all_same(curves, atol=1e-12) -> bool:
 def position_error_figure(runs, path, colors=None,
                           title="Position error of O' (Fig. 9)") -> list:
     """x - x_d and z - z_d of O' [mm], world frame."""
-    from cdpr_drake.model.run_series import tracking_errors
-
     colors = colors or run_colors(runs)
     notes, drawn = [], False
     fig, (ax1, ax2) = new_figure(2)
@@ -266,8 +264,6 @@ def stiffness_figure(runs, rig, path, colors=None, k_desired=None, k_actual=None
 
     ``k_desired``/``k_actual``: {label: (n, 3) :func:`~cdpr_drake.model.run_series.stiffness_series`}
     already computed (the rest is computed here)."""
-    from cdpr_drake.model.run_series import stiffness_series
-
     colors = colors or run_colors(runs)
     if rig is None:
         return [f"stiffness: no rig to compute K from; {os.path.basename(path)} not written"]
@@ -341,8 +337,6 @@ def rig_of_results(results):
     """The rig a saved run used (its scenario's ``rig``, "" = the seed rig). When the
     scenario cannot be rebuilt (a plugin file that is gone) the ``rig:`` line of its YAML
     is read directly."""
-    from cdpr_drake.model.rig import load_rig
-
     try:
         path = results.scenario.rig
     except Exception:  # noqa: BLE001 -- any failure to rebuild: fall back to the YAML line
@@ -356,8 +350,6 @@ def load_runs(folders, labels=None) -> dict:
     and ``run`` write them). Labels default to the folder names (their paths when two
     names repeat). A folder without logs raises FileNotFoundError naming the subfolders
     that have some."""
-    from cdpr_drake.sim.results import Results
-
     folders = [os.fspath(f) for f in folders]
     if labels is not None and len(labels) != len(folders):
         raise ValueError(f"--label is given {len(labels)} times for {len(folders)} run folders; "

@@ -52,6 +52,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from cdpr_drake.sim.run_folder import atomic_write
+from cdpr_drake.view.plots import rig_of_results
 
 __all__ = ["ROOT", "WIRE_STATUS", "WITHIN", "BELOW", "ABOVE", "SLACK", "SLACK_RGB", "ABOVE_RGB",
            "REPLAY_FPS", "REPLAY_MAX_FRAMES", "wire_status", "wire_colors", "frame_samples",
@@ -428,8 +429,6 @@ def write_replay(results, folder, rig=None, *, fps: float = REPLAY_FPS,
     """Write ``folder/replay.html``: the run's 3-D replay from its logs (see the module
     docstring), playable in a browser from disk. ``rig``: the run's rig (default: its
     scenario's, :func:`cdpr_drake.view.plots.rig_of_results`). Returns the path."""
-    from cdpr_drake.view.plots import rig_of_results
-
     rig = rig_of_results(results) if rig is None else rig
     drake_log = logging.getLogger("drake")
     level = drake_log.level

@@ -29,7 +29,7 @@ import numpy as np
 from pydrake.solvers import ClpSolver, MathematicalProgram
 
 from cdpr_drake.model import formulas, numerics
-from cdpr_drake.model.bounds import MAX_LOAD
+from cdpr_drake.model.bounds import CONFIG_BOUNDS, MAX_LOAD, MAX_WEIGHT_RATIO
 from cdpr_drake.model.scalars import compiled
 from cdpr_drake.model.kinematics import (
     WireGeometry, null_space_basis, singular_message, singular_structure)
@@ -247,8 +247,6 @@ def _check_weight_range(w, name) -> None:
     """Weights the LP can resolve: each <= 1e6 and the largest at most
     :data:`cdpr_drake.model.bounds.MAX_WEIGHT_RATIO` times the smallest positive one (a weight of
     1e300 made the solver return wrong "feasible" tensions)."""
-    from cdpr_drake.model.bounds import CONFIG_BOUNDS, MAX_WEIGHT_RATIO
-
     top = CONFIG_BOUNDS["criterion", "StiffnessCriterion"]["weights"].hi
     positive = w[w > 0]
     if w.max() > top or (positive.size and positive.max() > MAX_WEIGHT_RATIO * positive.min()):

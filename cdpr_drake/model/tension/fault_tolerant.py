@@ -31,6 +31,8 @@ import numpy as np
 
 from cdpr_drake.model.kinematics import WireGeometry, null_space_basis
 from cdpr_drake.model.tension.common import LeastViolationLp
+from cdpr_drake.model.registry import build_block
+from cdpr_drake.model.tension.criteria import StiffnessCriterion
 
 __all__ = ["Redistribution", "FaultTolerantTensions", "best_minimum_tension"]
 
@@ -160,9 +162,6 @@ class FaultTolerantTensions:
         return self._solvers[key]
 
     def _build(self, keep):
-        from cdpr_drake.model.registry import build_block
-        from cdpr_drake.model.tension.criteria import StiffnessCriterion
-
         rig = self.rig
         per_wire = ("pulleys", "attachments", "ea", "t_min", "t_max", "damping", "a", "c", "r",
                     "tau_min", "tau_max")

@@ -17,6 +17,7 @@ import json
 import os
 
 import numpy as np
+from cdpr_drake.sim.run_folder import atomic_write
 
 __all__ = ["data_digest", "figure_metadata", "new_figure", "save_figure", "pole_map_figure",
            "servo_rate_figure", "gain_map_figure", "stiffness_map_figure", "DIGEST_DIGITS",
@@ -61,8 +62,6 @@ def new_figure(nrows, ncols, size):
 
 
 def save_figure(fig, path, command, *data) -> str:
-    from cdpr_drake.sim.run_folder import atomic_write
-
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     metadata = {"Software": None, "Command": command, "Data": data_digest(*data)}
