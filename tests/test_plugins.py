@@ -209,6 +209,31 @@ def test_a_missing_plugin_file_names_the_file_and_the_scenario(tmp_path):
         load_scenario(path)
 
 
+def test_a_plugin_config_with_a_bare_list_field_is_told_the_annotation_to_write(tmp_path):
+    _write(tmp_path, "bare_pid.py", """
+        from dataclasses import dataclass, field
+
+        import cdpr_drake as cd
+
+
+        @dataclass
+        class BarePidConfig:
+            kp: list = field(default_factory=lambda: [1.0] * 8)
+
+
+        @cd.register_block("controller", BarePidConfig)
+        def build(config, rig):
+            raise AssertionError("never built")
+    """)
+    path = _write(tmp_path, "s.yaml", "plugins: [bare_pid.py]\ncontroller: !BarePidConfig {}\n")
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    message = str(info.value)
+    assert "bare_pid.py" in message and "(line 12)" in message  # the decorator's line
+    assert "field 'kp' is annotated bare `list`" in message and "write `list[float]`" in message
+    assert "<class 'list'>" not in message
+
+
 def test_a_plugin_that_fails_to_import_names_the_file_line_and_scenario(tmp_path, capsys):
     _write(tmp_path, "broken.py", "import math\n\nx = 1 / 0\n")
     path = _write(tmp_path, "s.yaml", "plugins: [broken.py]\n")
