@@ -58,7 +58,8 @@ def test_built_in_blocks_are_registered_defaults_first():
     assert typing.get_args(_field_type(tension, "criterion"))[0] is StiffnessCriterion
 
 
-def test_each_slot_field_names_its_default_and_the_dataclasses_are_never_changed():
+def test_each_slot_field_names_its_default_and_the_dataclasses_are_never_changed(
+        clean_registry):
     balance = schema(BalanceConfig)
     for name, default in (("tension_sensor", StrainGaugeSensor), ("encoder", QuantizedEncoder),
                           ("accelerometer", Accelerometer)):
@@ -73,15 +74,10 @@ def test_each_slot_field_names_its_default_and_the_dataclasses_are_never_changed
     assert schema(PdConfig) is PdConfig  # no slot fields: itself
     with pytest.raises(BlockError, match="default of a controller field"):
         blocks.unregister_block("controller", PdFeedforwardConfig)
-    # A registered block that is no field's default can go (and come back).
-    registration = blocks.registration_for("criterion", MinTensionCriterion())
+    # A registered block that is no field's default can go (clean_registry brings it back).
     blocks.unregister_block("criterion", MinTensionCriterion)
-    try:
-        assert MinTensionCriterion not in typing.get_args(
-            _field_type(_field_type(schema(Scenario), "tension"), "criterion"))
-    finally:
-        cd.register_block("criterion", MinTensionCriterion,
-                          validate=registration.validate)(registration.build)
+    assert MinTensionCriterion not in typing.get_args(
+        _field_type(_field_type(schema(Scenario), "tension"), "criterion"))
 
 
 def test_registering_adds_the_tag_to_the_scenario_field_and_the_yaml(clean_registry):
