@@ -14,7 +14,6 @@ def clean_registry():
         if slot._registrations != before[name]:
             slot._registrations.clear()
             slot._registrations.update(before[name])
-            blocks._refresh_fields(slot)
 
 
 # ---- simulated runs shared by the tests of a session --------------------------------------

@@ -50,6 +50,14 @@ from cdpr_drake.studies.balance_replay import replay_balance
 from cdpr_drake.scenario.scenario import (
     ConstantWind, MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion,
     load_scenario, validate_scenario)
+from cdpr_drake.model.registry import build_block
+from cdpr_drake.model.tension.problem import tension_problem
+from cdpr_drake.sim.results import signal_columns
+from cdpr_drake.sim.run_folder import StudyFolder, run_bytes
+from cdpr_drake.sim.simulate import simulate
+from cdpr_drake.systems.reference import unpack_motion
+from cdpr_drake.view.diagrams import write_diagrams
+from cdpr_drake.view.replay import write_replay
 
 __all__ = ["CRITERIA", "SensitivityCase", "SENSITIVITY_CASES", "SENSITIVITY_SEED",
            "experiment_scenario", "run_scenario", "solve_offline", "paper_agreement",
@@ -67,9 +75,9 @@ CRITERIA = {
 }
 
 SENSITIVITY_SEED = 2011
-#: Step 4's threshold ||T_k - T_{k-1}||_inf <= epsilon for the paper's algorithm [N] (the
+#: Step 4's threshold ||T_k - T_{k-1}||_inf for the paper's algorithm [N] (the
 #: paper gives no value; 50 N per 10 ms sample is well above the smooth LP solution's steps).
-PAPER_STEP4_EPSILON = 50.0
+PAPER_STEP4_MAX_TENSION_STEP = 50.0
 
 
 @dataclass
@@ -108,8 +116,8 @@ def experiment_scenario(criterion: str, base: Optional[Scenario] = None, *,
         new.normalization = current.normalization
     if criterion == "min_tension" and isinstance(current, MinTensionCriterion):
         new = copy.deepcopy(current)
-    if criterion == "paper" and new.epsilon is None:
-        new.epsilon = PAPER_STEP4_EPSILON  # so that Step 4's continuity check runs
+    if criterion == "paper" and new.max_tension_step is None:
+        new.max_tension_step = PAPER_STEP4_MAX_TENSION_STEP  # so that Step 4's continuity check runs
     s.tension.criterion = new
     base_name = re.sub(r"_(stiffness|min_tension|paper)$", "", s.name)
     s.name = f"{base_name}_{criterion}"
@@ -145,8 +153,6 @@ def run_scenario(scenario: Scenario, progress: Optional[Callable[[float, float],
     ``output``: the run's folder (replaced whole if it holds a run), written as
     :func:`cdpr_drake.sim.simulate.simulate` does with the run's 3-D ``replay.html`` before
     ``COMPLETE``: a run interrupted or failed there is saved without the marker."""
-    from cdpr_drake.sim.simulate import simulate
-
     if output is None:
         return simulate(scenario, progress=progress)
     return simulate(scenario, progress=progress, output=output, overwrite=True,
@@ -154,15 +160,7 @@ def run_scenario(scenario: Scenario, progress: Optional[Callable[[float, float],
 
 
 def _replay_writer(scenario):
-    from cdpr_drake.view.replay import write_replay
-
-    return lambda results, folder: write_replay(results, folder, _rig_of(scenario))
-
-
-def _rig_of(scenario):
-    from cdpr_drake.model.rig import load_rig
-
-    return load_rig(scenario.rig) if scenario.rig else load_rig()
+    return lambda results, folder: write_replay(results, folder, scenario.load_rig())
 
 
 # ---------------------------------------------------------------------------
@@ -187,10 +185,6 @@ def solve_offline(results, rig, criteria=None, repeats=3) -> dict:
     (default: the stiffness LP, the paper's Steps 1-4 and the min-tension QP).
     Returns {label: {"tensions": (k, m), "objective": (k,), "solve_time": (repeats, k) s}}.
     """
-    from cdpr_drake.model.registry import build_block
-    from cdpr_drake.systems.reference import unpack_motion
-    from cdpr_drake.model.tension.problem import tension_problem
-
     scenario = results.scenario
     if criteria is None:
         base = scenario.tension.criterion
@@ -432,10 +426,10 @@ def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progre
                 base, os.path.join(folder, _slug(case.name)), progress_factory,
                 label_prefix=label_prefix, duration=duration, airspeed=case.airspeed,
                 turbulence_std=case.turbulence_std, seed=case.seed)
-            metrics, comparison, _, _ = _comparison_entry(runs, _rig_of(base))
+            metrics, comparison, _, _ = _comparison_entry(runs, base.load_rig())
             balance = {}
             for k in runs:
-                entry, why = _measure_unless_failed(runs[k], _rig_of(base), estimators={
+                entry, why = _measure_unless_failed(runs[k], base.load_rig(), estimators={
                     e: BALANCE_ESTIMATORS[e] for e in ("fk", "fk_accelerometer", "desired")})
                 balance[k] = {"not_measured": why} if entry is None else entry
         keep = ("pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms", "z_err_max",
@@ -506,8 +500,6 @@ FIGURE_BYTES = 20_000_000
 
 def _experiment_bytes(base: Scenario, rig, runs: int) -> int:
     """A bound on the bytes an experiment of ``runs`` simulations of ``base`` writes."""
-    from cdpr_drake.sim.results import signal_columns
-    from cdpr_drake.sim.run_folder import run_bytes
 
     # 1.5: room for the signals a scenario adds (the balance's, the faults').
     width = int(1.5 * sum(len(c) for c in signal_columns(rig).values()))
@@ -543,14 +535,13 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         echo: where the report text goes (None: silent).
         overwrite: delete a previous experiment's files rather than move them aside.
     """
-    from cdpr_drake.sim.run_folder import StudyFolder
 
     wall0 = time.perf_counter()
     base = load_scenario() if scenario is None else copy.deepcopy(scenario)
     if duration is not None:
         base.duration = float(duration)
         validate_scenario(base, where="cdpr-drake run --duration")
-    rig = _rig_of(base)
+    rig = base.load_rig()
     simulations = 5 + (0 if quick else 2 * len(sensitivity_cases))
     study = StudyFolder(output, RUN_ENTRIES, overwrite=overwrite,
                         needed=_experiment_bytes(base, rig, simulations))
@@ -647,8 +638,6 @@ def write_block_diagrams(output, scenarios, echo=print) -> list:
     """The block diagram of each scenario into ``output/diagrams``: ``.dot`` always, ``.svg``
     when Graphviz's ``dot`` is on PATH, else one line through ``echo`` says that SVG needs
     it. Returns the paths written, relative to ``output``."""
-    from cdpr_drake.view.diagrams import write_diagrams
-
     return [os.path.relpath(p, output) for p in write_diagrams(
         os.path.join(output, "diagrams"), scenarios, svg=True, echo=echo)]
 
