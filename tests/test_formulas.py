@@ -12,7 +12,7 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from cdpr_drake.model import formulas
+from cdpr_drake.model import formulas, scalars
 from cdpr_drake import load_rig
 from cdpr_drake.model.aero import MIN_AIRSPEED, QuasiSteadyWind, compile_aero_model, formula_arrays
 from cdpr_drake.model.scalars import compiled
@@ -404,11 +404,13 @@ def test_formulas_on_autodiff_carry_derivatives_equal_to_finite_differences():
 
 # ---- the cache rule --------------------------------------------------------------------------
 
-def test_compiled_code_lives_in_modules_that_import_no_other_package_module():
+def test_compiled_code_lives_in_modules_that_import_only_what_is_compiled_together():
     """numba's disk cache notices a change only in a compiled function's own file: a compiled
-    function must not call one from another module of the package, or an edit there would run
-    stale code. So only formulas.py and numerics.py define compiled code (scalars.py compiles
-    formulas' own functions), and neither imports another module of the package."""
+    function must not call one from another module of the package unless both files stamp each
+    other's caches (scalars.COMPILED_TOGETHER), or an edit there would run stale code. So only
+    formulas.py and numerics.py define compiled code (scalars.py compiles formulas' own
+    functions), formulas.py imports no other module of the package, and numerics.py imports
+    formulas.py alone."""
     package = pathlib.Path(formulas.__file__).parent
     compiling = set()
     for path in package.rglob("*.py"):
@@ -416,10 +418,16 @@ def test_compiled_code_lives_in_modules_that_import_no_other_package_module():
         if "njit" in text or "register_jitable" in text or "@overload" in text:
             compiling.add(path.relative_to(package).as_posix())
     assert compiling == {"formulas.py", "numerics.py", "scalars.py"}
-    for name in ("formulas.py", "numerics.py"):
+    together = {pathlib.Path(p).name for p in scalars.COMPILED_TOGETHER}
+    assert together == {"formulas.py", "numerics.py"}
+    allowed = {"formulas.py": set(), "numerics.py": {"cdpr_drake.model.formulas"}}
+    for name, may_import in allowed.items():
         for node in ast.walk(ast.parse((package / name).read_text())):
             if isinstance(node, ast.ImportFrom):
-                assert not (node.module or "").startswith("cdpr_drake"), (name, node.module)
+                module = node.module or ""
+                if module == "cdpr_drake.model" and all(a.name == "formulas" for a in node.names):
+                    module = "cdpr_drake.model.formulas"
+                assert not module.startswith("cdpr_drake") or module in may_import, (name, module)
             if isinstance(node, ast.Import):
                 assert not any(a.name.startswith("cdpr_drake") for a in node.names), name
 
