@@ -54,12 +54,14 @@ from cdpr_drake.scenario.layering import (
     require_mappings)
 from cdpr_drake.scenario.plugins import (
     PluginError, import_plugin, is_file_entry, plugin_module_name, resolve_plugin)
+from cdpr_drake.scenario.motion_check import check_test_motion
 from cdpr_drake.scenario.pose_check import first_unholdable_pose
 from cdpr_drake.systems.controller import (
     PdConfig, PdFeedforwardConfig, check_gains_for_rig)
 from cdpr_drake.systems.faults import (
     EncoderFault, MotorFailure, WireBreak, check_faults_for_scenario)
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
+from cdpr_drake.systems.test_motions import ForcedOscillation, PitchPause
 from cdpr_drake.systems.tension_optimizer import (
     INFEASIBLE_POLICIES, TensionOptimizerConfig, validate_tension_config)
 from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
@@ -584,11 +586,14 @@ def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
     start = s.simulator_config.start_time
     check_faults_for_scenario(s, rig, fail)
     _check_desired_poses(s, rig, start, fail)
+    check_test_motion(s, rig, fail)
     return s
 
 
 #: The trajectory fields that set the desired attitude, by config type.
 _ATTITUDE_FIELDS = {PitchRampTrajectory: "trajectory.beta_start or trajectory.beta_rate",
+                    PitchPause: "trajectory.alphas_deg",
+                    ForcedOscillation: "trajectory.mean_deg, mean_m or amplitude",
                     SplineTrajectory: "trajectory.rpy or trajectory.positions"}
 
 
