@@ -13,6 +13,7 @@ The public API (stable names)::
     results = cd.simulate(scenario)                       # a cd.Results: time + named signals
     results = cd.Results.load("results/simulation")       # a saved run
     table = cd.sweep("sweep.yaml", "results/sweep", workers=2)   # many runs on Dask
+    result = cd.tunnel_test("forced_pitch")               # a cd.TunnelTestResult (docs/model.md §15)
 
     @cd.register_block("controller", MyConfig)            # a block from the user's own file
     def build(config, rig): ...
@@ -58,5 +59,20 @@ __all__ = [
     "build_diagram", "build_rig", "build_control",
     "simulate", "Results", "SimulationError",
     "sweep", "SweepError",
+    "tunnel_test", "TunnelTest", "TunnelTestResult", "load_tunnel_test",
 ]
+
+#: Names imported on first use (the tunnel test pulls in the whole studies layer).
+_LAZY = {"tunnel_test": "cdpr_drake.studies.tunnel_test",
+         "TunnelTest": "cdpr_drake.studies.tunnel_test",
+         "TunnelTestResult": "cdpr_drake.studies.tunnel_test",
+         "load_tunnel_test": "cdpr_drake.studies.tunnel_test"}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'cdpr_drake' has no attribute {name!r}")
 __version__ = "0.1.0"

@@ -45,16 +45,17 @@ def test_95_percent_interval_covers_the_truth_in_93_to_97_percent_of_400_repeats
     # The interval is exact for white Gaussian residuals; the count of 400 draws itself
     # scatters by +-1.1 %, so the band 93-97 % holds for most seeds, this one included.
     rng = np.random.default_rng(1)
-    hits = {name: 0 for name in ("Cm_alpha", "Cm_q_plus_alphadot")}
+    hits = {(name, batches): 0 for name in ("Cm_alpha", "Cm_q_plus_alphadot")
+            for batches in (None, 5)}
     for _ in range(400):
         t, Y, A, w = _synthetic(-0.45, -10.3, 4.51, 3.2, noise=0.01, rng=rng)
-        d = oscillation_derivatives(fit_harmonic(t, Y, w), "pitch", A, w, airspeed=V,
-                                    chord=C, span=B)
-        hits["Cm_alpha"] += abs(d["Cm_alpha"][0] + 0.45) <= d["Cm_alpha"][1]
-        hits["Cm_q_plus_alphadot"] += abs(d["Cm_q_plus_alphadot"][0] + 10.3) <= \
-            d["Cm_q_plus_alphadot"][1]
-    for name, n in hits.items():
-        assert 0.93 <= n / 400 <= 0.97, (name, n)
+        for batches in (None, 5):
+            d = oscillation_derivatives(fit_harmonic(t, Y, w, batches=batches), "pitch", A, w,
+                                        airspeed=V, chord=C, span=B)
+            for name, truth in (("Cm_alpha", -0.45), ("Cm_q_plus_alphadot", -10.3)):
+                hits[name, batches] += abs(d[name][0] - truth) <= d[name][1]
+    for key, n in hits.items():
+        assert 0.93 <= n / 400 <= 0.97, (key, n)
 
 
 def test_wind_axes_of_the_tunnel():

@@ -82,7 +82,8 @@ def test_unknown_command_exits_with_usage():
 
 
 def test_every_subcommand_module_registers_its_parser():
-    """Each module named in cli.COMMANDS adds the subcommand of its own name, with a handler."""
+    """Each module named in cli.COMMANDS adds the subcommand of its own name (underscores
+    spelled as hyphens: tunnel_test adds tunnel-test), with a handler."""
     import argparse
     import importlib
 
@@ -92,7 +93,8 @@ def test_every_subcommand_module_registers_its_parser():
         parser = argparse.ArgumentParser()
         sub = parser.add_subparsers(dest="command")
         importlib.import_module(f"cdpr_drake.cli.{name}").add_parser(sub)
-        assert list(sub.choices) == [name]
-        assert callable(sub.choices[name].get_default("func"))
+        command = name.replace("_", "-")
+        assert list(sub.choices) == [command]
+        assert callable(sub.choices[command].get_default("func"))
     with pytest.raises(SystemExit):
         main(["no-such-command"])

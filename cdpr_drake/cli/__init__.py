@@ -16,6 +16,7 @@
     cdpr-drake faults [SCENARIO] [--output DIR]   survivability: each wire broken in turn
     cdpr-drake sweep SWEEP.yaml --output DIR [--workers N | --scheduler ADDRESS]
                                                   many runs on Dask, a table row per run
+    cdpr-drake tunnel-test TEST.yaml|NAME [--output DIR]   a polar or forced oscillation
 
 SCENARIO is a scenario YAML file or the name of a shipped one (default: paper_section6); its
 ``plugins`` are imported before it is read. Each ``--set`` overrides one field on top, with a
@@ -35,7 +36,7 @@ __all__ = ["main", "ProgressBar", "COMMANDS"]
 
 #: Subcommand modules of this package, in the order ``--help`` lists them.
 COMMANDS = ("run", "bench", "analyze", "simulate", "scenario", "diagrams", "plot", "replay",
-            "linearize", "map", "faults", "sweep")
+            "linearize", "map", "faults", "sweep", "tunnel_test")
 
 
 def main(argv=None) -> int:

@@ -13,8 +13,14 @@ downstream, Cm = -M_y / (q S c), nose-up positive, the quasi-steady model's sign
 
 A forced oscillation x(t) = x_0 + A sin(omega (t - t_0)) is reduced by least squares over whole
 cycles: C(t) = C_0 + C_in sin(omega (t - t_0)) + C_out cos(omega (t - t_0)) + residual, the 95 %
-intervals from the residuals (Student t with n - 3 degrees of freedom, the covariance
-s^2 (X^T X)^-1). For pitch, x = alpha and q = alpha_dot, so C_alpha = C_in / A and
+intervals from the spread of the same fit cycle by cycle (batch means, Student t with
+cycles - 1 degrees of freedom: filtered sensor noise is not white) or, for one cycle, from the
+residuals (Student t with n - 3 degrees of freedom, the covariance s^2 (X^T X)^-1).
+A balance whose readings pass a known linear response H(omega) (its sensors' filter and
+sampling delay, :func:`sampled_sensor_response`) is corrected by dividing the phasor
+C_in + j C_out by H (:func:`corrected_for_response`).
+
+For pitch, x = alpha and q = alpha_dot, so C_alpha = C_in / A and
 C_q + C_alphadot = C_out / (A k), k = omega c / (2 V); :data:`DERIVATIVES` names them per axis.
 """
 
@@ -26,7 +32,7 @@ from scipy import stats
 
 __all__ = ["COEFFICIENTS", "DERIVATIVES", "wind_axes", "coefficients_in_wind_axes",
            "HarmonicFit", "fit_harmonic", "oscillation_derivatives", "reduced_frequency",
-           "dwell_means"]
+           "dwell_means", "sampled_sensor_response", "corrected_for_response"]
 
 #: The columns of :func:`coefficients_in_wind_axes`.
 COEFFICIENTS = ("CL", "CD", "CY", "Cl", "Cm", "Cn")
@@ -97,23 +103,41 @@ class HarmonicFit:
     samples: int
 
 
-def fit_harmonic(times, values, omega, t0=0.0) -> HarmonicFit:
+def _least_squares(t, Y, omega):
+    X = np.column_stack([np.ones_like(t), np.sin(omega * t), np.cos(omega * t)])
+    beta, *_ = np.linalg.lstsq(X, Y, rcond=None)
+    return X, beta
+
+
+def fit_harmonic(times, values, omega, t0=0.0, batches=None) -> HarmonicFit:
     """Least-squares fit of the first harmonic at ``omega`` [rad/s] (tau = t - t0) to each
-    column of ``values`` (n,) or (n, k) sampled at ``times`` (n,) (module doc)."""
+    column of ``values`` (n,) or (n, k) sampled at ``times`` (n,) (module doc).
+
+    The 95 % intervals: with ``batches`` (>= 2) whole cycles in the data, from the spread of the
+    coefficients fitted cycle by cycle (batch means: t with batches - 1 degrees of freedom times
+    their standard error), which holds for noise correlated within a cycle; otherwise from the
+    residuals (t with n - 3 degrees of freedom, covariance s^2 (X^T X)^-1), exact for white
+    noise."""
     t = np.asarray(times, float) - t0
     Y = np.asarray(values, float)
     one = Y.ndim == 1
     Y = Y.reshape(len(t), -1)
-    X = np.column_stack([np.ones_like(t), np.sin(omega * t), np.cos(omega * t)])
     n = len(t)
     if n <= 3:
         raise ValueError(f"fit_harmonic: {n} samples; give more than 3")
-    beta, *_ = np.linalg.lstsq(X, Y, rcond=None)
+    X, beta = _least_squares(t, Y, omega)
     residual = Y - X @ beta
-    dof = n - 3
-    s2 = np.sum(residual ** 2, axis=0) / dof
-    cov_unit = np.linalg.inv(X.T @ X)
-    half = stats.t.ppf(0.975, dof) * np.sqrt(np.outer(np.diag(cov_unit), s2))
+    s2 = np.sum(residual ** 2, axis=0) / (n - 3)
+    if batches is not None and batches >= 2:
+        phase = omega * (t - t[0]) / (2 * math.pi)
+        index = np.minimum((phase + 1e-9).astype(int), batches - 1)
+        per_cycle = np.array([_least_squares(t[index == b], Y[index == b], omega)[1]
+                              for b in range(batches)])
+        half = (stats.t.ppf(0.975, batches - 1) * per_cycle.std(axis=0, ddof=1)
+                / math.sqrt(batches))
+    else:
+        cov_unit = np.linalg.inv(X.T @ X)
+        half = stats.t.ppf(0.975, n - 3) * np.sqrt(np.outer(np.diag(cov_unit), s2))
 
     def pick(a, i):
         return a[i, 0] if one else a[i].copy()
@@ -121,6 +145,26 @@ def fit_harmonic(times, values, omega, t0=0.0) -> HarmonicFit:
     return HarmonicFit(pick(beta, 0), pick(beta, 1), pick(beta, 2), pick(half, 0),
                        pick(half, 1), pick(half, 2),
                        np.sqrt(s2)[0] if one else np.sqrt(s2), n)
+
+
+def sampled_sensor_response(omega, period, bandwidth, delay_periods=1) -> complex:
+    """H(omega) of a sensor sampled every ``period`` [s] through the first-order low-pass
+    y_k = a y_(k-1) + (1 - a) u_k, a = exp(-2 pi bandwidth period) (0: no filter), read
+    ``delay_periods`` samples late: H = (1 - a) / (1 - a z^-1) z^-d, z = exp(j omega period)."""
+    z = np.exp(1j * omega * period)
+    a = math.exp(-2.0 * math.pi * bandwidth * period) if bandwidth > 0 else 0.0
+    return complex((1.0 - a) / (1.0 - a / z) * z ** (-delay_periods))
+
+
+def corrected_for_response(fit: HarmonicFit, response: complex) -> HarmonicFit:
+    """``fit`` with its first harmonic divided by the response H (phasor C_in + j C_out, so a
+    lag has a negative phase); the intervals scale by 1 / |H|."""
+    z = (fit.in_phase + 1j * fit.out_of_phase) / response
+    g = 1.0 / abs(response)
+    # The in- and out-of-phase intervals mix under the rotation: take the larger for both.
+    ci = np.maximum(fit.in_phase_ci95, fit.out_of_phase_ci95) * g
+    return HarmonicFit(fit.mean, np.real(z), np.imag(z), fit.mean_ci95, ci, ci,
+                       fit.residual_std, fit.samples)
 
 
 def reduced_frequency(omega, length, airspeed) -> float:

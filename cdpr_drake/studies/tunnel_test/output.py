@@ -1,0 +1,199 @@
+"""A tunnel test's files: ``polar.csv`` or ``derivatives.json``, ``summary.md``, ``figures/``.
+
+``derivatives.json`` holds, for a forced oscillation, each derivative of the axis (pitch:
+``Cm_alpha``, ``Cm_q_plus_alphadot``, ``CL_alpha``, ``CL_q_plus_alphadot``) as a mapping
+source -> {value, ci95}, and the test's record: ``motion`` {axis, mean_deg, amplitude_deg,
+frequency_hz, cycles}, ``airspeed``, ``air_density``, ``area``, ``chord``,
+``reduced_frequency``, ``moment_reference_point`` (body, m), so that the reduction can be redone.
+"""
+
+import csv
+import json
+import os
+
+import numpy as np
+
+from cdpr_drake.model.aero_reduction import COEFFICIENTS
+
+__all__ = ["write_tunnel_test", "derivative_table", "polar_table", "error_budget",
+           "derivatives_document"]
+
+
+def derivatives_document(result) -> dict:
+    """The content of ``derivatives.json`` (module doc)."""
+    r = result.record
+    m = r["motion"]
+    amplitude = "amplitude_deg" if m["axis"] != "heave" else "amplitude_m"
+    doc = {name: {source: {"value": v["value"], "ci95": v["ci95"]}
+                  for source, v in per_source.items()}
+           for name, per_source in result.derivatives.items()}
+    doc["motion"] = {"axis": m["axis"],
+                     "mean_deg" if m["axis"] != "heave" else "mean_m":
+                         m["mean_deg"] if m["axis"] != "heave" else m["mean_m"],
+                     amplitude: m[amplitude], "frequency_hz": m["frequency_hz"],
+                     "cycles": m["cycles"]}
+    for key in ("airspeed", "air_density", "area", "chord", "reduced_frequency",
+                "moment_reference_point"):
+        doc[key] = r[key]
+    return doc
+
+
+def _shown_sources(result):
+    return list(result.coefficients)
+
+
+def derivative_table(result) -> str:
+    """Markdown: one row per source, value +- 95 % half-width of each derivative, and the
+    difference from ``truth_commanded`` [%]."""
+    names = list(result.derivatives)
+    head = "| source | " + " | ".join(names) + " |"
+    rows = [head, "|" + "---|" * (len(names) + 1)]
+    for source in _shown_sources(result):
+        cells = []
+        for name in names:
+            v = result.derivatives[name][source]
+            truth = result.derivatives[name]["truth_commanded"]["value"]
+            rel = (f" ({100 * (v['value'] - truth) / abs(truth):+.2f} %)"
+                   if source != "truth_commanded" and truth != 0 else "")
+            cells.append(f"{v['value']:.4g} ± {v['ci95']:.2g}{rel}")
+        rows.append(f"| {source} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def error_budget(result) -> str:
+    """Markdown: each derivative's balance error split into the body not following the command
+    (truth_actual - truth_commanded) and the balance itself (source - truth_actual)."""
+    names = list(result.derivatives)
+    rows = ["| source | " + " | ".join(f"{n}: tracking / balance" for n in names) + " |",
+            "|" + "---|" * (len(names) + 1)]
+    for source in _shown_sources(result):
+        if not source.startswith("balance_"):
+            continue
+        cells = []
+        for name in names:
+            d = result.derivatives[name]
+            track = d["truth_actual"]["value"] - d["truth_commanded"]["value"]
+            balance = d[source]["value"] - d["truth_actual"]["value"]
+            cells.append(f"{track:+.3g} / {balance:+.3g}")
+        rows.append(f"| {source} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def polar_table(result, coefficients=("CL", "CD", "Cm")) -> str:
+    """Markdown: alpha, then each coefficient of each source (mean +- 95 %)."""
+    sources = _shown_sources(result)
+    head = ["alpha [deg]"] + [f"{c} {s}" for s in sources for c in coefficients]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    alphas = result.polar[sources[0]]["alpha_deg"]
+    for k, alpha in enumerate(alphas):
+        cells = [f"{alpha:g}"]
+        for s in sources:
+            for c in coefficients:
+                j = COEFFICIENTS.index(c)
+                cells.append(f"{result.polar[s]['mean'][k, j]:.4f} ± "
+                             f"{result.polar[s]['ci95'][k, j]:.1g}")
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def _write_polar_csv(result, path):
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["alpha_deg", "source"] + [x for c in COEFFICIENTS for x in (c, f"{c}_ci95")])
+        for source, p in result.polar.items():
+            for k, alpha in enumerate(p["alpha_deg"]):
+                w.writerow([f"{alpha:g}", source] + [
+                    f"{v:.9g}" for j in range(len(COEFFICIENTS))
+                    for v in (p["mean"][k, j], p["ci95"][k, j])])
+
+
+def _figure(size=(6.4, 4.4)):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, dpi=110)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _figure_sources(result):
+    wanted = [s for s in result.coefficients if s.startswith("truth") or "_tared_" in s]
+    return wanted or list(result.coefficients)
+
+
+def _polar_figure(result, path):
+    fig = _figure((12.0, 4.2))
+    axes = fig.subplots(1, 3)
+    pairs = (("alpha", "CL"), ("alpha", "Cm"), ("CL", "CD"))
+    for ax, (x, y) in zip(axes, pairs):
+        for source in _figure_sources(result):
+            p = result.polar[source]
+            jy = COEFFICIENTS.index(y)
+            if x == "alpha":
+                xs, xerr = p["alpha_deg"], None
+            else:
+                jx = COEFFICIENTS.index(x)
+                xs, xerr = p["mean"][:, jx], p["ci95"][:, jx]
+            ax.errorbar(xs, p["mean"][:, jy], yerr=p["ci95"][:, jy], xerr=xerr, marker="o",
+                        ms=3, capsize=2, label=source)
+        ax.set_xlabel("alpha [deg]" if x == "alpha" else x)
+        ax.set_ylabel(y)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{result.test.name}: polars (error bars: 95 % of each dwell's mean)")
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def _loop_figure(result, path):
+    import math
+
+    fig = _figure()
+    ax = fig.gca()
+    inside = np.isfinite(result.variable)
+    for source in _figure_sources(result):
+        C = result.coefficients[source][:, COEFFICIENTS.index("Cm")]
+        ok = inside & np.isfinite(C)
+        ax.plot(np.degrees(result.variable[ok]) if result.record["motion"]["axis"] != "heave"
+                else result.variable[ok], C[ok], lw=0.8, label=source)
+    ax.set_xlabel(f"{result.record['motion']['axis']} test variable "
+                  f"[{'m' if result.record['motion']['axis'] == 'heave' else 'deg'}]")
+    ax.set_ylabel("Cm")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"{result.test.name}: Cm loops, k = {result.record['reduced_frequency']:.3g}")
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def write_tunnel_test(result, folder: str) -> dict:
+    """Write the test's files into ``folder``; returns ``{what: path}``."""
+    os.makedirs(os.path.join(folder, "figures"), exist_ok=True)
+    paths = {}
+    lines = [f"# Tunnel test {result.test.name}", "",
+             f"Scenario {result.test.scenario!r}, airspeed {result.record['airspeed']:g} m/s, "
+             f"moments about {result.record['moment_reference_point']} m (body), "
+             f"{result.wall_time:.1f} s of wall time.", ""]
+    if result.kind == "polar":
+        paths["polar"] = os.path.join(folder, "polar.csv")
+        _write_polar_csv(result, paths["polar"])
+        paths["polar_figure"] = os.path.join(folder, "figures", "polar.png")
+        _polar_figure(result, paths["polar_figure"])
+        lines += ["## Polar", "", polar_table(result), ""]
+    else:
+        paths["derivatives"] = os.path.join(folder, "derivatives.json")
+        with open(paths["derivatives"], "w") as f:
+            json.dump(derivatives_document(result), f, indent=2)
+        paths["loop_figure"] = os.path.join(folder, "figures", "cm_loops.png")
+        _loop_figure(result, paths["loop_figure"])
+        m = result.record["motion"]
+        lines += [f"Forced {m['axis']} oscillation, k = {result.record['reduced_frequency']:.4g} "
+                  f"({m['frequency_hz']:.4g} Hz), {m['cycles']} cycles, "
+                  f"{m['discard_cycles']} discarded.", "", "## Derivatives (value ± 95 %, "
+                  "difference from truth_commanded)", "", derivative_table(result), "",
+                  "## Error budget (tracking = truth_actual - truth_commanded; "
+                  "balance = source - truth_actual)", "", error_budget(result), ""]
+    paths["summary"] = os.path.join(folder, "summary.md")
+    with open(paths["summary"], "w") as f:
+        f.write("\n".join(lines))
+    return paths

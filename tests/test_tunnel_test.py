@@ -1,0 +1,139 @@
+"""The tunnel test through the wires: the accuracy the balance reaches against the rigid-sting
+truth, the files it writes, and the test files it refuses."""
+
+import copy
+import json
+import os
+
+import numpy as np
+import pytest
+
+from cdpr_drake.cli import main
+from cdpr_drake.studies.tunnel_test import (
+    Tare, TunnelTestError, load_tunnel_test, shipped_tunnel_tests, tunnel_test)
+from cdpr_drake.studies.tunnel_test.output import write_tunnel_test
+from cdpr_drake.systems.test_motions import ForcedOscillation
+
+BEST = "balance_fk_accelerometer_tared_ideal"
+REALISTIC = "balance_fk_accelerometer_tared_realistic"
+
+
+@pytest.fixture(scope="module")
+def forced_pitch():
+    """The shipped forced_pitch (30 m/s, k = 0.05 about alpha = 0), FK + accelerometer."""
+    test = load_tunnel_test("forced_pitch")
+    test.estimators = ["fk_accelerometer"]
+    return tunnel_test(test)
+
+
+def _relative(result, name, source):
+    d = result.derivatives[name]
+    truth = d["truth_commanded"]["value"]
+    return (d[source]["value"] - truth) / abs(truth)
+
+
+def test_shipped_tests_load_by_name():
+    assert {"forced_pitch", "pitch_polar"} <= set(shipped_tunnel_tests())
+    assert load_tunnel_test("pitch_polar").motion.alphas_deg[0] == -6.0
+
+
+def test_truth_commanded_is_the_quasi_steady_models_derivatives(forced_pitch):
+    """An independent route: pitching about O' moves the reference point A (0.035 m behind)
+    down at q 0.035, so alpha_A grows by q-hat 2 (0.035) / c = 0.7 q-hat; moments about C,
+    0.01 m ahead of A, add -0.1 CL. Cm_q + Cm_alphadot = cm_q - 0.1 CL_q."""
+    d = forced_pitch.derivatives
+    cl_alpha = d["CL_alpha"]["truth_commanded"]["value"]
+    assert cl_alpha == pytest.approx(4.513, rel=1e-3)           # the finite-wing slope
+    assert d["CL_q_plus_alphadot"]["truth_commanded"]["value"] == pytest.approx(
+        0.7 * cl_alpha, rel=0.02)
+    assert d["Cm_q_plus_alphadot"]["truth_commanded"]["value"] == pytest.approx(
+        -9.96 - 0.1 * d["CL_q_plus_alphadot"]["truth_commanded"]["value"], rel=2e-3)
+    assert d["Cm_alpha"]["truth_commanded"]["value"] == pytest.approx(-0.1 * cl_alpha, rel=0.01)
+
+
+def test_ideal_balance_fk_accelerometer_with_tare_reaches_the_issues_accuracy(forced_pitch):
+    assert forced_pitch.record["reduced_frequency"] == pytest.approx(0.05)
+    assert abs(_relative(forced_pitch, "Cm_alpha", BEST)) < 0.01
+    assert abs(_relative(forced_pitch, "Cm_q_plus_alphadot", BEST)) < 0.03
+    # With ideal sensors the balance reads the load along the actual motion exactly.
+    for name in forced_pitch.derivatives:
+        assert forced_pitch.derivatives[name][BEST]["value"] == pytest.approx(
+            forced_pitch.derivatives[name]["truth_actual"]["value"], rel=1e-5)
+
+
+def test_realistic_intervals_contain_truth_commanded(forced_pitch):
+    for name, per_source in forced_pitch.derivatives.items():
+        v, truth = per_source[REALISTIC], per_source["truth_commanded"]["value"]
+        assert abs(v["value"] - truth) <= v["ci95"], (name, v, truth)
+        assert v["ci95"] > 10 * per_source[BEST]["ci95"]     # noise shows in the width
+
+
+def test_files_have_the_keys_the_issue_names(forced_pitch, tmp_path):
+    paths = write_tunnel_test(forced_pitch, str(tmp_path))
+    doc = json.load(open(paths["derivatives"]))
+    assert set(doc) == {"Cm_alpha", "Cm_q_plus_alphadot", "CL_alpha", "CL_q_plus_alphadot",
+                        "motion", "airspeed", "air_density", "area", "chord",
+                        "reduced_frequency", "moment_reference_point"}
+    assert set(doc["motion"]) == {"axis", "mean_deg", "amplitude_deg", "frequency_hz", "cycles"}
+    assert set(doc["Cm_alpha"][BEST]) == {"value", "ci95"}
+    assert {"truth_commanded", "truth_actual", BEST, REALISTIC,
+            "balance_fk_accelerometer_ideal"} <= set(doc["Cm_alpha"])
+    assert os.path.getsize(paths["loop_figure"]) > 10_000
+    assert "| truth_commanded |" in open(paths["summary"]).read()
+
+
+POLAR = """
+name: short_polar
+scenario: paper_section6
+overrides: ["tension.period=0.002", "reference_period=0.002"]
+motion: !PitchPause {alphas_deg: [-4.0, 0.0, 4.0, 8.0], dwell: 0.6, transition: 0.3}
+moment_reference_point: [-0.025, 0.0, 0.0]
+reduction: {averaging_window: 0.3}
+sensor_sets: [ideal]
+estimators: [fk_accelerometer]
+"""
+
+
+def test_pitch_pause_polar_through_the_command_line(tmp_path, capsys):
+    path = tmp_path / "short_polar.yaml"
+    path.write_text(POLAR)
+    assert main(["tunnel-test", str(path), "--output", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "| alpha [deg] |" in out
+    rows = [line.split(",") for line in open(tmp_path / "out" / "polar.csv")][1:]
+    table = {(float(r[0]), r[1]): [float(x) for x in r[2:]] for r in rows}
+    alphas = [-4.0, 0.0, 4.0, 8.0]
+    for c in (0, 8):                       # CL and Cm columns (value, ci95 pairs)
+        truth = np.array([table[a, "truth_commanded"][c] for a in alphas])
+        span = truth.max() - truth.min()
+        measured = np.array([table[a, BEST][c] for a in alphas])
+        assert np.all(np.abs(measured - truth) <= 0.005 * span), (c, measured, truth)
+    assert os.path.getsize(tmp_path / "out" / "figures" / "polar.png") > 10_000
+
+
+def test_a_tare_with_another_motion_is_refused():
+    from cdpr_drake.studies.tunnel_test.config import check_tunnel_test
+
+    test = load_tunnel_test("forced_pitch")
+    test.tare = Tare(motion=ForcedOscillation(amplitude=1.0))
+    with pytest.raises(TunnelTestError, match=r"tare.motion is .*not the test's motion"):
+        check_tunnel_test(test)
+
+
+@pytest.mark.parametrize("yaml_motion, match", [
+    ("!ForcedOscillation {frequency_hz: 25.0, amplitude: 0.2, cycles: 3, ramp_cycles: 1}",
+     r"motion \(!ForcedOscillation\)\.frequency_hz is 25 Hz, above what the servo"),
+    ("!PitchPause {alphas_deg: [0.0, 20.0], dwell: 0.5, transition: 0.5}",
+     r"motion \(!PitchPause\)\.alphas_deg reach alpha = 0 \.\. 20 deg, beyond the wind's"),
+    ("!PitchPause {alphas_deg: [0.0, 5.0], dwell: 0.5, transition: 0.5, position: [0, 0, 1.9]}",
+     r"motion \(!PitchPause\) needs at t = 0 s .* no tensions"),
+])
+def test_a_wrong_test_file_is_refused_at_load_naming_the_field(tmp_path, yaml_motion, match):
+    # A base scenario beside the test file (named relative to it) with tables to +-11.5 deg.
+    (tmp_path / "tables.yaml").write_text(
+        "wind: !QuasiSteadyWind {alpha_table: [-0.2, 0.2], cl_table: [-0.8, 1.0], "
+        "cd_table: [0.05, 0.05], cm_table: [0.02, 0.02]}\n")
+    path = tmp_path / "wrong.yaml"
+    path.write_text(f"scenario: tables.yaml\nmotion: {yaml_motion}\n")
+    with pytest.raises(TunnelTestError, match=match):
+        load_tunnel_test(str(path))
