@@ -137,3 +137,18 @@ def test_a_wrong_test_file_is_refused_at_load_naming_the_field(tmp_path, yaml_mo
     path.write_text(f"scenario: tables.yaml\nmotion: {yaml_motion}\n")
     with pytest.raises(TunnelTestError, match=match):
         load_tunnel_test(str(path))
+
+
+def test_criterion_study_splits_the_error_and_minimum_tension_tracks_closer(tmp_path):
+    from cdpr_drake.studies.tunnel_test.study import criterion_study, study_text, write_study
+
+    rows = criterion_study(ks=(0.05,), airspeeds=(30.0,), sensor_sets=("ideal",), cycles=3)
+    assert {r["criterion"] for r in rows} == {"stiffness", "min_tension"}
+    damping = {r["criterion"]: r for r in rows if r["derivative"] == "Cm_q_plus_alphadot"}
+    # With ideal sensors the balance adds nothing: its error is the tracking.
+    for r in damping.values():
+        assert abs(r["balance_ideal"]) < 1e-4 * abs(r["truth_commanded"])
+    # The stiffness criterion's high tensions make the body follow the command less closely.
+    assert abs(damping["min_tension"]["tracking"]) < abs(damping["stiffness"]["tracking"])
+    assert "Mean |tracking error|" in study_text(rows)
+    assert os.path.getsize(write_study(rows, str(tmp_path))["figure"]) > 10_000

@@ -16,7 +16,15 @@ import numpy as np
 from cdpr_drake.model.aero_reduction import COEFFICIENTS
 
 __all__ = ["write_tunnel_test", "derivative_table", "polar_table", "error_budget",
-           "derivatives_document"]
+           "derivatives_document", "update_readme_tunnel", "key_sources", "readme_sources", "README_MARKERS",
+           "README_POLAR_IMAGE"]
+
+#: kind -> (start, end) markers of the README sections that :func:`update_readme_tunnel` fills.
+README_MARKERS = {"polar": ("<!-- tunnel-polar:start -->", "<!-- tunnel-polar:end -->"),
+                  "oscillation": ("<!-- tunnel-derivatives:start -->",
+                                  "<!-- tunnel-derivatives:end -->"),
+                  "study": ("<!-- tunnel-criteria:start -->", "<!-- tunnel-criteria:end -->")}
+README_POLAR_IMAGE = "diagrams/tunnel_polar.png"
 
 
 def derivatives_document(result) -> dict:
@@ -42,13 +50,13 @@ def _shown_sources(result):
     return list(result.coefficients)
 
 
-def derivative_table(result) -> str:
-    """Markdown: one row per source, value +- 95 % half-width of each derivative, and the
-    difference from ``truth_commanded`` [%]."""
+def derivative_table(result, sources=None) -> str:
+    """Markdown: one row per source (default all), value +- 95 % half-width of each
+    derivative, and the difference from ``truth_commanded`` [%]."""
     names = list(result.derivatives)
     head = "| source | " + " | ".join(names) + " |"
     rows = [head, "|" + "---|" * (len(names) + 1)]
-    for source in _shown_sources(result):
+    for source in sources or _shown_sources(result):
         cells = []
         for name in names:
             v = result.derivatives[name][source]
@@ -79,9 +87,10 @@ def error_budget(result) -> str:
     return "\n".join(rows)
 
 
-def polar_table(result, coefficients=("CL", "CD", "Cm")) -> str:
-    """Markdown: alpha, then each coefficient of each source (mean +- 95 %)."""
-    sources = _shown_sources(result)
+def polar_table(result, coefficients=("CL", "Cm"), sources=None) -> str:
+    """Markdown: alpha, then each coefficient of each source (mean +- 95 %); default sources:
+    the truths and the tared balance readings (polar.csv has every source)."""
+    sources = sources or key_sources(result)
     head = ["alpha [deg]"] + [f"{c} {s}" for s in sources for c in coefficients]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     alphas = result.polar[sources[0]]["alpha_deg"]
@@ -116,7 +125,16 @@ def _figure(size=(6.4, 4.4)):
     return fig
 
 
-def _figure_sources(result):
+def readme_sources(result):
+    """The truths and FK + accelerometer, tared, with each sensor set (the README's
+    columns); :func:`key_sources` when the test has none of those."""
+    wanted = [s for s in result.coefficients if s.startswith("truth")
+              or s.startswith("balance_fk_accelerometer_tared_")]
+    return wanted if len(wanted) > 2 else key_sources(result)
+
+
+def key_sources(result):
+    """The truths and the tared balance sources (all sources when there is no tare)."""
     wanted = [s for s in result.coefficients if s.startswith("truth") or "_tared_" in s]
     return wanted or list(result.coefficients)
 
@@ -126,7 +144,7 @@ def _polar_figure(result, path):
     axes = fig.subplots(1, 3)
     pairs = (("alpha", "CL"), ("alpha", "Cm"), ("CL", "CD"))
     for ax, (x, y) in zip(axes, pairs):
-        for source in _figure_sources(result):
+        for source in key_sources(result):
             p = result.polar[source]
             jy = COEFFICIENTS.index(y)
             if x == "alpha":
@@ -146,22 +164,32 @@ def _polar_figure(result, path):
 
 
 def _loop_figure(result, path):
-    import math
-
+    """Cm against the test variable: each reported source's fitted first-harmonic loop (the
+    balance's corrected for its sensors' response), over the raw realistic reading."""
     fig = _figure()
     ax = fig.gca()
-    inside = np.isfinite(result.variable)
-    for source in _figure_sources(result):
-        C = result.coefficients[source][:, COEFFICIENTS.index("Cm")]
-        ok = inside & np.isfinite(C)
-        ax.plot(np.degrees(result.variable[ok]) if result.record["motion"]["axis"] != "heave"
-                else result.variable[ok], C[ok], lw=0.8, label=source)
-    ax.set_xlabel(f"{result.record['motion']['axis']} test variable "
-                  f"[{'m' if result.record['motion']['axis'] == 'heave' else 'deg'}]")
+    m = result.record["motion"]
+    heave = m["axis"] == "heave"
+    mean = m["mean_m"] if heave else m["mean_deg"]
+    amplitude = m["amplitude_m"] if heave else m["amplitude_deg"]
+    j = COEFFICIENTS.index("Cm")
+    theta = np.linspace(0.0, 2 * np.pi, 181)
+    x = mean + amplitude * np.sin(theta)
+    for source in readme_sources(result):
+        fit = result.fits[source]
+        if source.endswith("_realistic"):
+            C = result.coefficients[source][:, j]
+            ok = np.isfinite(C)
+            raw = result.variable[ok] if heave else np.degrees(result.variable[ok])
+            ax.plot(raw, C[ok], lw=0.3, alpha=0.25, color="0.5")
+        ax.plot(x, fit.mean[j] + fit.in_phase[j] * np.sin(theta)
+                + fit.out_of_phase[j] * np.cos(theta), lw=1.4, label=f"{source} (fit)")
+    ax.set_xlabel(f"{m['axis']} test variable [{'m' if heave else 'deg'}]")
     ax.set_ylabel("Cm")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    ax.set_title(f"{result.test.name}: Cm loops, k = {result.record['reduced_frequency']:.3g}")
+    ax.set_title(f"{result.test.name}: Cm loops, k = {result.record['reduced_frequency']:.3g} "
+                 f"(grey: the realistic reading)")
     fig.tight_layout()
     fig.savefig(path)
 
@@ -197,3 +225,19 @@ def write_tunnel_test(result, folder: str) -> dict:
     with open(paths["summary"], "w") as f:
         f.write("\n".join(lines))
     return paths
+
+
+def update_readme_tunnel(readme, kind, text, figure=None) -> None:
+    """Replace the README section of ``kind`` (:data:`README_MARKERS`) by ``text``; a polar's
+    ``figure`` is copied to :data:`README_POLAR_IMAGE` beside the README and shown."""
+    import shutil
+
+    from cdpr_drake.studies.report import update_readme
+
+    if figure is not None:
+        target = os.path.join(os.path.dirname(os.path.abspath(readme)), README_POLAR_IMAGE)
+        os.makedirs(os.path.dirname(target), exist_ok=True)
+        shutil.copyfile(figure, target)
+        text += f"\n\n![Polars of the pitch-pause test, each source]({README_POLAR_IMAGE})"
+    start, end = README_MARKERS[kind]
+    update_readme(readme, "\n" + text + "\n", start=start, end=end)
