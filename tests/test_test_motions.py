@@ -128,3 +128,21 @@ def test_config_fields_are_checked():
         _validate_forced_oscillation(ForcedOscillation(axis="surge"))
     with pytest.raises(ValueError, match="ForcedOscillation.cycles is 0"):
         _validate_forced_oscillation(ForcedOscillation(cycles=0))
+
+
+def test_the_frequency_limits_by_hand_and_against_the_linearised_loop():
+    from cdpr_drake.model.batch import feasibility_batch, wire_geometry_batch
+    from cdpr_drake.scenario.motion_check import (
+        lowest_wire_mode_frequency, servo_corner_frequency)
+
+    rig = load_rig()
+    s = load_scenario("paper_section6", consistency=False)
+    # The slowest drive: kp = 5.5 N m/rad on a = 7.52e-4 kg m^2 (docs/model.md §5, §9.2).
+    assert servo_corner_frequency(s.controller, rig) == pytest.approx(
+        math.sqrt(5.5 / 7.52e-4) / (2 * math.pi), rel=1e-9)
+    geometry = wire_geometry_batch(rig, rig.home_position[None], np.eye(3)[None])
+    tensions = feasibility_batch(rig, geometry).tensions[0]
+    # The closed loop's slowest body-on-wires pair is at 344-363 rad/s (docs/model.md §11,
+    # tests/test_linearization.py); the locked-reel estimate lands within 5 % of 344.
+    assert lowest_wire_mode_frequency(rig, rig.home_position, np.eye(3), tensions) == \
+        pytest.approx(344.0 / (2 * math.pi), rel=0.05)

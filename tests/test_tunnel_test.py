@@ -152,3 +152,17 @@ def test_criterion_study_splits_the_error_and_minimum_tension_tracks_closer(tmp_
     assert abs(damping["min_tension"]["tracking"]) < abs(damping["stiffness"]["tracking"])
     assert "Mean |tracking error|" in study_text(rows)
     assert os.path.getsize(write_study(rows, str(tmp_path))["figure"]) > 10_000
+
+
+def test_seeded_repeats_report_the_mean_and_the_spread():
+    test = load_tunnel_test("forced_pitch")
+    test.sensor_sets, test.estimators = ["realistic"], ["fk_accelerometer"]
+    test.motion.cycles, test.repeats = 3, 2
+    result = tunnel_test(test)
+    values = [r["Cm_alpha"][REALISTIC]["value"] for r in result.repeats]
+    assert len(values) == 2 and values[0] != values[1]      # another noise draw
+    combined = result.derivatives["Cm_alpha"][REALISTIC]
+    assert combined["value"] == pytest.approx(np.mean(values))
+    # t(0.975, 1) = 12.71 times the standard error of two values.
+    assert combined["ci95"] == pytest.approx(12.706 * abs(values[0] - values[1]) / 2, rel=1e-3)
+    assert combined["repeats"] == 2

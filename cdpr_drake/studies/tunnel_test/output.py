@@ -69,21 +69,28 @@ def derivative_table(result, sources=None) -> str:
 
 
 def error_budget(result) -> str:
-    """Markdown: each derivative's balance error split into the body not following the command
-    (truth_actual - truth_commanded) and the balance itself (source - truth_actual)."""
+    """Markdown: each derivative's error against truth_commanded split into the body not
+    following the command (tracking = truth_actual - truth_commanded), the estimator's pose
+    and acceleration (the ideal-sensor reading - truth_actual) and the sensors (realistic -
+    ideal reading), per estimator and tare."""
     names = list(result.derivatives)
-    rows = ["| source | " + " | ".join(f"{n}: tracking / balance" for n in names) + " |",
-            "|" + "---|" * (len(names) + 1)]
-    for source in _shown_sources(result):
-        if not source.startswith("balance_"):
-            continue
+    readings = sorted({s[len("balance_"):].rsplit("_", 1)[0] for s in result.coefficients
+                       if s.startswith("balance_")})
+    rows = ["| estimator | " + " | ".join(f"{n}: tracking / estimator / sensors" for n in names)
+            + " |", "|" + "---|" * (len(names) + 1)]
+    for reading in readings:
         cells = []
         for name in names:
             d = result.derivatives[name]
-            track = d["truth_actual"]["value"] - d["truth_commanded"]["value"]
-            balance = d[source]["value"] - d["truth_actual"]["value"]
-            cells.append(f"{track:+.3g} / {balance:+.3g}")
-        rows.append(f"| {source} | " + " | ".join(cells) + " |")
+            actual = d["truth_actual"]["value"]
+            track = actual - d["truth_commanded"]["value"]
+            ideal = d.get(f"balance_{reading}_ideal")
+            realistic = d.get(f"balance_{reading}_realistic")
+            estimator = f"{ideal['value'] - actual:+.3g}" if ideal else "—"
+            sensors = (f"{realistic['value'] - ideal['value']:+.3g}" if ideal and realistic
+                       else "—")
+            cells.append(f"{track:+.3g} / {estimator} / {sensors}")
+        rows.append(f"| {reading} | " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
 
@@ -219,8 +226,9 @@ def write_tunnel_test(result, folder: str) -> dict:
                   f"({m['frequency_hz']:.4g} Hz), {m['cycles']} cycles, "
                   f"{m['discard_cycles']} discarded.", "", "## Derivatives (value ± 95 %, "
                   "difference from truth_commanded)", "", derivative_table(result), "",
-                  "## Error budget (tracking = truth_actual - truth_commanded; "
-                  "balance = source - truth_actual)", "", error_budget(result), ""]
+                  "## Error budget (tracking = truth_actual - truth_commanded; estimator = "
+                  "ideal-sensor reading - truth_actual; sensors = realistic - ideal reading)",
+                  "", error_budget(result), ""]
     paths["summary"] = os.path.join(folder, "summary.md")
     with open(paths["summary"], "w") as f:
         f.write("\n".join(lines))

@@ -53,8 +53,8 @@ class TunnelTestResult:
     :data:`~cdpr_drake.model.aero_reduction.COEFFICIENTS`; polar: ``polar[source]`` =
     ``{"alpha_deg", "mean" (k, 6), "ci95" (k, 6)}``; oscillation: ``fits[source]`` and
     ``derivatives[name][source]`` = ``{"value", "ci95"}`` (with repeats, the mean of the
-    repeats and the interval of that mean from their spread, beside ``ci95_residuals``);
-    ``runs``: the wind-on and wind-off Results; ``wall_time`` [s]."""
+    repeats and the interval of that mean from their spread, beside ``ci95_single_run``,
+    the first run's own interval); ``repeats``: each repeat's derivatives; ``runs``: the wind-on and wind-off Results; ``wall_time`` [s]."""
 
     test: TunnelTest
     kind: str
@@ -253,7 +253,7 @@ def _combine(repeats: list) -> dict:
             half = float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1)
                          / math.sqrt(len(values)))
             combined[name][source] = {"value": float(values.mean()), "ci95": half,
-                                      "ci95_residuals": repeats[0][name][source]["ci95"],
+                                      "ci95_single_run": repeats[0][name][source]["ci95"],
                                       "repeats": len(values)}
     return combined
 
