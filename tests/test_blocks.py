@@ -43,8 +43,8 @@ def test_built_in_blocks_are_registered_defaults_first():
     assert list(blocks.registered_configs("controller")) == ["PdFeedforwardConfig", "PdConfig"]
     assert list(blocks.registered_configs("wind")) == ["QuasiSteadyWind", "ConstantWind",
                                                        "ReplayWind"]
-    assert list(blocks.registered_configs("trajectory")) == ["PitchRampTrajectory",
-                                                             "SplineTrajectory"]
+    assert list(blocks.registered_configs("trajectory")) == [
+        "PitchRampTrajectory", "SplineTrajectory", "PitchPause", "ForcedOscillation"]
     assert list(blocks.registered_configs("criterion")) == [
         "StiffnessCriterion", "MinTensionCriterion", "PaperCriterion", "PolygonCriterion"]
     # The scenario's fields are the Unions of the registry, the default first (pydrake's

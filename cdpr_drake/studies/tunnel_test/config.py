@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from typing import Optional, Union
 
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 from cdpr_drake.model.rig import load_rig
 from cdpr_drake.scenario.scenario import (
@@ -83,6 +83,7 @@ class TunnelTest:
     random_seed: int = 0
     repeats: int = 0
     workers: int = 0
+    #: The folder relative scenario paths start from (set by load_tunnel_test: the file's).
     base_dir: str = ""
 
 
@@ -113,9 +114,11 @@ def load_tunnel_test(name_or_path) -> TunnelTest:
         text = f.read()
     try:
         test = yaml_load_typed(schema=TunnelTest, data=text)
+        named = "name" in (yaml_load(data=text) or {})
     except (RuntimeError, ValueError) as e:
         raise TunnelTestError(f"tunnel test {path!r}: {e}") from None
-    if "name:" not in text:
+    if not named:
+        # A file that names no test runs under its own name.
         test.name = os.path.splitext(os.path.basename(path))[0]
     test.base_dir = os.path.dirname(os.path.abspath(path))
     check_tunnel_test(test, where=f"tunnel test {path!r}")
