@@ -1,7 +1,6 @@
 """The tunnel test through the wires: the accuracy the balance reaches against the rigid-sting
 truth, the files it writes, and the test files it refuses."""
 
-import copy
 import json
 import os
 
