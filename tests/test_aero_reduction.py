@@ -105,3 +105,32 @@ def test_dwell_means_average_the_end_of_each_dwell():
     means, ci = dwell_means(t, y[:, None], [(0.0, 0.99), (1.0, 1.99)], 0.4)
     np.testing.assert_allclose(means[:, 0], [1.0, 2.0])
     np.testing.assert_allclose(ci[:, 0], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("axis, column, amplitude, expect", [
+    # yaw: x = beta_s, r = -beta_s_dot: Cn = Cn_beta x + (Cn_r - Cn_betadot) r b / 2V.
+    ("yaw", "Cn", 0.03, {"Cn_beta": 0.071, "Cn_r_minus_betadot": -0.125}),
+    ("roll", "Cl", 0.05, {"Cl_phi": 0.0, "Cl_p": -0.41}),
+    ("heave", "CL", 0.002, {"CL_alpha": 4.5, "CL_alphadot": 1.5}),
+])
+def test_the_other_axes_derivatives_from_their_definitions(axis, column, amplitude, expect):
+    f = 3.0
+    w = 2 * math.pi * f
+    t = np.arange(0.0, 4 / f, 1e-3)
+    t = t[t < 4 / f - 1e-12]
+    s, c = np.sin(w * t), np.cos(w * t)
+    Y = np.zeros((len(t), 6))
+    j = COEFFICIENTS.index(column)
+    k_b = w * B / (2 * V)
+    if axis == "yaw":
+        # r b / 2V = -x_dot b / 2V = -A k_b cos.
+        Y[:, j] = 0.071 * amplitude * s + (-0.125) * (-amplitude * k_b * c)
+    elif axis == "roll":
+        Y[:, j] = -0.41 * amplitude * k_b * c
+    else:
+        # alpha = -z_dot / V = -A w cos / V; alpha_dot c / 2V = A w^2 c sin / (2 V^2).
+        Y[:, j] = 4.5 * (-amplitude * w * c / V) + 1.5 * amplitude * w ** 2 * C * s / (2 * V ** 2)
+    d = oscillation_derivatives(fit_harmonic(t, Y, w), axis, amplitude, w, airspeed=V,
+                                chord=C, span=B)
+    for name, value in expect.items():
+        assert d[name][0] == pytest.approx(value, abs=1e-9)
