@@ -11,7 +11,7 @@ from cdpr_drake.cli import main
 from cdpr_drake.studies.tunnel_test import (
     Tare, TunnelTestError, load_tunnel_test, shipped_tunnel_tests, tunnel_test)
 from cdpr_drake.studies.tunnel_test.output import write_tunnel_test
-from cdpr_drake.systems.test_motions import ForcedOscillation
+from cdpr_drake.systems.tunnel_motions import ForcedOscillation
 
 BEST = "balance_fk_accelerometer_tared_ideal"
 REALISTIC = "balance_fk_accelerometer_tared_realistic"

@@ -1,7 +1,7 @@
 """A scenario's test motion checked against its rig, wind and servo (docs/model.md §15.1).
 
-For a ``trajectory`` of :class:`~cdpr_drake.systems.test_motions.PitchPause` or
-:class:`~cdpr_drake.systems.test_motions.ForcedOscillation`, :func:`check_test_motion` refuses,
+For a ``trajectory`` of :class:`~cdpr_drake.systems.tunnel_motions.PitchPause` or
+:class:`~cdpr_drake.systems.tunnel_motions.ForcedOscillation`, :func:`check_test_motion` refuses,
 naming the field:
 
 * an angle of attack (pitch axis) outside the wind's coefficient tables (QuasiSteadyWind);
@@ -27,7 +27,7 @@ from cdpr_drake.model.batch import feasibility_batch, gravity_wrenches, wire_geo
 from cdpr_drake.model.dynamics import inertial_wrench, mass_matrix
 from cdpr_drake.model.stiffness import stiffness_matrix
 from cdpr_drake.model.tension import tension_bounds
-from cdpr_drake.systems.test_motions import (
+from cdpr_drake.systems.tunnel_motions import (
     ForcedOscillation, PitchPause, build_test_motion, test_variable_range)
 from cdpr_drake.systems.wind import QuasiSteadyWind
 

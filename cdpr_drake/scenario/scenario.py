@@ -65,7 +65,7 @@ from cdpr_drake.systems.controller import (
 from cdpr_drake.systems.faults import (
     EncoderFault, MotorFailure, WireBreak, check_faults_for_scenario)
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
-from cdpr_drake.systems.test_motions import ForcedOscillation, PitchPause
+from cdpr_drake.systems.tunnel_motions import ForcedOscillation, PitchPause
 from cdpr_drake.systems.tension_optimizer import (
     INFEASIBLE_POLICIES, TensionOptimizerConfig, validate_tension_config)
 from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind

@@ -34,7 +34,7 @@ from cdpr_drake.model.rig import load_rig
 from cdpr_drake.scenario.scenario import (
     QuasiSteadyWind, Scenario, ScenarioError, check_consistency, load_scenario)
 from cdpr_drake.studies.experiment import BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS
-from cdpr_drake.systems.test_motions import ForcedOscillation, PitchPause, build_test_motion
+from cdpr_drake.systems.tunnel_motions import ForcedOscillation, PitchPause, build_test_motion
 
 __all__ = ["Reduction", "Tare", "TunnelTest", "TunnelTestError", "load_tunnel_test",
            "shipped_tunnel_tests", "test_scenario", "tare_scenario"]

@@ -35,7 +35,7 @@ from cdpr_drake.studies.balance_replay import replay_balance
 from cdpr_drake.studies.experiment import BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS
 from cdpr_drake.studies.tunnel_test.config import (
     TunnelTest, load_tunnel_test, tare_scenario, test_scenario)
-from cdpr_drake.systems.test_motions import ForcedOscillation, build_test_motion
+from cdpr_drake.systems.tunnel_motions import ForcedOscillation, build_test_motion
 
 __all__ = ["TunnelTestResult", "tunnel_test", "wind_block_loads", "TRUTH_SOURCES"]
 

@@ -5,7 +5,7 @@ angle of attack in turn; ``trajectory: !ForcedOscillation {axis: pitch, mean_deg
 amplitude: 2, frequency_hz: 4.77, cycles: 6, ramp_cycles: 2}`` oscillates one attitude angle
 (or the height, ``axis: heave``, ``mean_m`` and ``amplitude`` in m) about the rig's home
 position. Their build functions return the pose trajectories of
-:mod:`cdpr_drake.model.test_motions`, which the slot wraps in a DesiredTrajectorySource.
+:mod:`cdpr_drake.model.tunnel_motions`, which the slot wraps in a DesiredTrajectorySource.
 
 Each config checks its own fields here; the checks against the rig, the wind and the servo
 (reach, feasible tensions, frequency against the servo and the wire modes) run when a scenario
@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from cdpr_drake.model.registry import register_block
-from cdpr_drake.model.test_motions import AXES, ForcedOscillationMotion, PitchPauseMotion
+from cdpr_drake.model.tunnel_motions import AXES, ForcedOscillationMotion, PitchPauseMotion
 
 __all__ = ["PitchPause", "ForcedOscillation", "build_test_motion", "test_variable_range"]
 

@@ -8,10 +8,10 @@ import pytest
 from pydrake.math import RollPitchYaw
 
 from cdpr_drake.model.rig import load_rig
-from cdpr_drake.model.test_motions import (
+from cdpr_drake.model.tunnel_motions import (
     ForcedOscillationMotion, PitchPauseMotion, septic_blend)
 from cdpr_drake.scenario.scenario import ScenarioError, check_consistency, load_scenario
-from cdpr_drake.systems.test_motions import (
+from cdpr_drake.systems.tunnel_motions import (
     ForcedOscillation, PitchPause, _validate_forced_oscillation, build_test_motion)
 
 HOME = [0.0, 0.0, 0.42]
