@@ -52,6 +52,10 @@ _WHERE = {
     "Results": "cdpr_drake.sim.results",
     "SimulationError": "cdpr_drake.sim.simulate", "simulate": "cdpr_drake.sim.simulate",
     "SweepError": "cdpr_drake.studies.sweep", "sweep": "cdpr_drake.studies.sweep",
+    "tunnel_test": "cdpr_drake.studies.tunnel_test",
+    "TunnelTest": "cdpr_drake.studies.tunnel_test",
+    "TunnelTestResult": "cdpr_drake.studies.tunnel_test",
+    "load_tunnel_test": "cdpr_drake.studies.tunnel_test",
 }
 
 
@@ -86,17 +90,4 @@ __all__ = [
     "tunnel_test", "TunnelTest", "TunnelTestResult", "load_tunnel_test",
 ]
 
-#: Names imported on first use (the tunnel test pulls in the whole studies layer).
-_LAZY = {"tunnel_test": "cdpr_drake.studies.tunnel_test",
-         "TunnelTest": "cdpr_drake.studies.tunnel_test",
-         "TunnelTestResult": "cdpr_drake.studies.tunnel_test",
-         "load_tunnel_test": "cdpr_drake.studies.tunnel_test"}
-
-
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'cdpr_drake' has no attribute {name!r}")
 __version__ = "0.1.0"
