@@ -17,14 +17,36 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from cdpr_drake.model.registry import build_block
+from cdpr_drake.scenario.balance_config import BalanceConfig
 from cdpr_drake.sim.balance import (
     BALANCE_PATH_IN_LOOP, LOOP_SOURCES, RIG_PATH_IN_LOOP, build_balance)
 from cdpr_drake.sim.random_inputs import name_random_sources, source_seed
+from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
 from cdpr_drake.systems.reference import MOTION_SIZE
+from cdpr_drake.systems.sensors import IdealAccelerometer, IdealEncoder, IdealTensionSensor
 from cdpr_drake.systems.aircraft import AircraftPlant
 from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
 
-__all__ = ["replay_balance", "BalanceReplay", "logged_acceleration"]
+__all__ = ["replay_balance", "BalanceReplay", "logged_acceleration", "BALANCE_SENSOR_SETS",
+           "BALANCE_ESTIMATORS"]
+
+#: Sensor sets: exact tensions, motor angles and accelerations, and the realistic defaults of
+#: StrainGaugeSensor (0.2 % gain, 0.5 N bias, 0.2 N noise, 100 Hz, 500 Hz sampling),
+#: QuantizedEncoder (4096 counts per motor turn, no bias) and Accelerometer (2 mg bias,
+#: 0.01 m/s^2 noise; 0.05 and 0.2 rad/s^2; 100 Hz, 500 Hz sampling).
+BALANCE_SENSOR_SETS = {
+    "ideal": BalanceConfig(tension_sensor=IdealTensionSensor(), encoder=IdealEncoder(),
+                           accelerometer=IdealAccelerometer()),
+    "realistic": BalanceConfig(),
+}
+#: Pose sources of the estimate (docs/model.md §14).
+BALANCE_ESTIMATORS = {
+    "fk": ForwardKinematicsPose(),
+    "fk_accelerometer": ForwardKinematicsPose(acceleration="accelerometer"),
+    "desired": DesiredPose(),
+    "fk_filtered": ForwardKinematicsPose(acceleration="filtered_difference"),
+    "fk_no_stretch": ForwardKinematicsPose(stretch_compensation=False),
+}
 
 
 @dataclass

@@ -33,7 +33,7 @@ from pydrake.common.yaml import yaml_load, yaml_load_typed
 from cdpr_drake.model.rig import load_rig
 from cdpr_drake.scenario.scenario import (
     QuasiSteadyWind, Scenario, ScenarioError, check_consistency, load_scenario)
-from cdpr_drake.studies.experiment import BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS
+from cdpr_drake.studies.balance_replay import BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS
 from cdpr_drake.systems.tunnel_motions import ForcedOscillation, PitchPause, build_test_motion
 
 __all__ = ["Reduction", "Tare", "TunnelTest", "TunnelTestError", "load_tunnel_test",

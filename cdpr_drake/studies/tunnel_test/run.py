@@ -32,7 +32,7 @@ from cdpr_drake.model.registry import build_block
 from cdpr_drake.model.rig import load_rig
 from cdpr_drake.model.run_series import rotation_matrices
 from cdpr_drake.studies.balance_replay import replay_balance
-from cdpr_drake.studies.experiment import BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS
+from cdpr_drake.studies.balance_replay import BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS
 from cdpr_drake.studies.tunnel_test.config import (
     TunnelTest, load_tunnel_test, tare_scenario, test_scenario)
 from cdpr_drake.systems.tunnel_motions import ForcedOscillation, build_test_motion
