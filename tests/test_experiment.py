@@ -37,10 +37,28 @@ def experiment(tmp_path_factory):
         return progress
 
     summary = run_paper_experiment(out, progress_factory=progress_factory, duration=DURATION,
-                                   sensitivity_cases=[TURBULENT], echo=None)
+                                   sensitivity_cases=[TURBULENT], echo=None,
+                                   tunnel_tests=("forced_pitch",))
     with open(os.path.join(out, "summary.json")) as f:
         on_disk = json.load(f)
     return out, summary, on_disk, calls
+
+
+def test_the_main_job_runs_the_tunnel_test_and_puts_its_derivatives_in_the_summary(experiment):
+    """The summary holds what the tunnel test wrote into its folder (derivatives.json), and
+    summary.md shows the table; a quick run (the README tables' fixture) runs none."""
+    out, summary, on_disk, _ = experiment
+    entry = on_disk["tunnel_tests"]["forced_pitch"]
+    assert entry["kind"] == "oscillation" and entry["folder"] == "tunnel_tests/forced_pitch"
+    with open(os.path.join(out, entry["folder"], "derivatives.json")) as f:
+        written = json.load(f)
+    assert entry["document"] == written
+    truth = written["Cm_alpha"]["truth_commanded"]["value"]
+    assert truth == pytest.approx(entry["document"]["Cm_alpha"]["truth_commanded"]["value"])
+    with open(os.path.join(out, "summary.md")) as f:
+        text = f.read()
+    assert "## Tunnel tests through the wires" in text and f"{truth:.4g}" in text
+    assert "| balance_fk_accelerometer_tared_realistic |" in text
 
 
 # ---- independent recomputation --------------------------------------------------------

@@ -43,16 +43,19 @@ import numpy as np
 
 from cdpr_drake.studies import report
 from cdpr_drake.scenario.balance_config import BalanceConfig
-from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
-from cdpr_drake.systems.sensors import (
-    IdealAccelerometer, IdealEncoder, IdealTensionSensor, StrainGaugeSensor)
-from cdpr_drake.studies.balance_replay import replay_balance
+from cdpr_drake.systems.sensors import IdealEncoder, StrainGaugeSensor
+from cdpr_drake.studies.balance_replay import (
+    BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS, replay_balance)
 from cdpr_drake.scenario.scenario import (
     ConstantWind, MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion,
     load_scenario, validate_scenario)
 from cdpr_drake.model.registry import build_block
 from cdpr_drake.model.tension.problem import tension_problem
 from cdpr_drake.sim.results import signal_columns
+from cdpr_drake.studies.tunnel_test import load_tunnel_test, tunnel_test
+from cdpr_drake.studies.tunnel_test.output import (
+    derivative_table, derivatives_document, polar_table, readme_sources, write_tunnel_test)
+from cdpr_drake.systems.tunnel_motions import PitchPause
 from cdpr_drake.sim.run_folder import StudyFolder, run_bytes
 from cdpr_drake.sim.simulate import simulate
 from cdpr_drake.systems.reference import unpack_motion
@@ -62,7 +65,7 @@ from cdpr_drake.view.replay import write_replay
 __all__ = ["CRITERIA", "SensitivityCase", "SENSITIVITY_CASES", "SENSITIVITY_SEED",
            "experiment_scenario", "run_scenario", "solve_offline", "paper_agreement",
            "run_comparison", "run_sensitivity", "run_paper_experiment",
-           "write_block_diagrams", "sensitivity_labels",
+           "write_block_diagrams", "sensitivity_labels", "run_tunnel_tests", "MAIN_TUNNEL_TESTS",
            "BALANCE_SETTLE_TIME", "BALANCE_SENSOR_SETS", "BALANCE_ESTIMATORS",
            "BALANCE_NOISE_STD", "BALANCE_GAIN_ERROR_STD", "measure_loads", "run_balance_sweep",
            "wind_off_scenario", "balance_settle_time"]
@@ -273,23 +276,6 @@ def paper_agreement(lp_results, paper_results, rig, repeats=3) -> dict:
 #: The balance's errors are taken from this time on [s]: the wind starts on a body balanced
 #: without it and the wire mode rings for ~0.3 s (docs/model.md §9.3, §11).
 BALANCE_SETTLE_TIME = 0.5
-#: Sensor sets: exact tensions, motor angles and accelerations, and the realistic defaults of
-#: StrainGaugeSensor (0.2 % gain, 0.5 N bias, 0.2 N noise, 100 Hz, 500 Hz sampling),
-#: QuantizedEncoder (4096 counts per motor turn, no bias) and Accelerometer (2 mg bias,
-#: 0.01 m/s^2 noise; 0.05 and 0.2 rad/s^2; 100 Hz, 500 Hz sampling).
-BALANCE_SENSOR_SETS = {
-    "ideal": BalanceConfig(tension_sensor=IdealTensionSensor(), encoder=IdealEncoder(),
-                           accelerometer=IdealAccelerometer()),
-    "realistic": BalanceConfig(),
-}
-#: Pose sources of the estimate (docs/model.md §14).
-BALANCE_ESTIMATORS = {
-    "fk": ForwardKinematicsPose(),
-    "fk_accelerometer": ForwardKinematicsPose(acceleration="accelerometer"),
-    "desired": DesiredPose(),
-    "fk_filtered": ForwardKinematicsPose(acceleration="filtered_difference"),
-    "fk_no_stretch": ForwardKinematicsPose(stretch_compensation=False),
-}
 #: The sweep of the tension sensors' errors, one at a time (ideal encoders): white noise
 #: std [N] and gain error std (relative).
 BALANCE_NOISE_STD = (0.3, 1.0, 3.0)
@@ -493,7 +479,7 @@ def _scenario_info(s: Scenario) -> dict:
 
 #: What ``run_paper_experiment`` writes into its folder (besides the markers).
 RUN_ENTRIES = ("summary.json", "summary.md", "readme_section.md", "readme_balance_section.md",
-               "figures", "logs", "diagrams")
+               "figures", "logs", "diagrams", "tunnel_tests")
 #: Bytes of the figures and block diagrams of one experiment (a bound).
 FIGURE_BYTES = 20_000_000
 
@@ -512,7 +498,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
                          scenario: Optional[Scenario] = None, duration: Optional[float] = None,
                          sensitivity_cases=SENSITIVITY_CASES, readme: Optional[str] = None,
                          echo: Optional[Callable[[str], None]] = print,
-                         overwrite: bool = False) -> dict:
+                         overwrite: bool = False, tunnel_tests=None) -> dict:
     """Run the Section 6 experiment into ``output``; return the summary (also summary.json).
 
     The folder is a :class:`~cdpr_drake.sim.run_folder.StudyFolder`: checked first (writable,
@@ -525,7 +511,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
 
     Args:
         output: results folder (created if missing).
-        quick: skip the sensitivity study.
+        quick: skip the sensitivity study and the tunnel tests.
         progress_factory: ``progress_factory(label)`` returns a ``(done, total)`` callable,
             one per simulation (e.g. :class:`cdpr_drake.cli.ProgressBar`).
         scenario: the base scenario (default: the paper's, :func:`load_scenario`).
@@ -534,6 +520,9 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         readme: a README path whose results-table markers are refreshed (optional).
         echo: where the report text goes (None: silent).
         overwrite: delete a previous experiment's files rather than move them aside.
+        tunnel_tests: the tunnel tests run after the manoeuvre (default
+            :data:`MAIN_TUNNEL_TESTS`, none with ``quick``), each into
+            ``tunnel_tests/<name>``; their tables go into the summary.
     """
 
     wall0 = time.perf_counter()
@@ -609,10 +598,15 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
             "" if base.tension.include_wind_estimate else
             " The desired tensions, hence the stiffness at the desired pose, do not depend on "
             "the wind here: the Eq. 19 feed-forward leaves the wind out (docs/model.md §9.3).")
+    if tunnel_tests is None:
+        tunnel_tests = () if quick else MAIN_TUNNEL_TESTS
+    if tunnel_tests:
+        summary["tunnel_tests"] = run_tunnel_tests(os.path.join(output, "tunnel_tests"),
+                                                   tunnel_tests, echo)
     summary["diagrams"] = write_block_diagrams(output, list(scenarios.values()), echo)
     summary["wall_time"] = time.perf_counter() - wall0
     report.write_json(os.path.join(output, "summary.json"), summary)
-    text = report.render_report(summary)
+    text = report.render_report(summary) + render_tunnel_tests(summary.get("tunnel_tests"))
     report._atomic_text(os.path.join(output, "summary.md"), text)
     report._atomic_text(os.path.join(output, "readme_section.md"),
                         report.render_readme_section(summary))
@@ -632,6 +626,54 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         echo(f"Results written to {os.path.abspath(output)} (summary.md, summary.json, "
              f"figures/, logs/, diagrams/).")
     return summary
+
+
+#: The tunnel tests of the main job: the shipped forced pitch oscillation as it is, and the
+#: pitch-pause polar at five of its angles (-6 .. 10 deg in 4-deg steps), to keep the job short.
+MAIN_TUNNEL_TESTS = ("forced_pitch", "pitch_polar")
+MAIN_POLAR_ALPHAS_DEG = (-6.0, -2.0, 2.0, 6.0, 10.0)
+
+
+def run_tunnel_tests(folder, names=MAIN_TUNNEL_TESTS, echo=print) -> dict:
+    """Run the shipped tunnel tests ``names`` (a pitch-pause test at
+    :data:`MAIN_POLAR_ALPHAS_DEG`) into ``folder/<name>``; returns ``{name: entry}`` with the
+    test's kind, its Markdown table (the derivatives of a forced oscillation, the polar of a
+    pitch pause), its document (``derivatives.json``'s content, or the polar's rows), its
+    folder and its wall time [s]."""
+    entries = {}
+    for k, name in enumerate(names, start=1):
+        test = load_tunnel_test(name)
+        if isinstance(test.motion, PitchPause):
+            test.motion.alphas_deg = list(MAIN_POLAR_ALPHAS_DEG)
+        if echo is not None:
+            print(f"tunnel test {k}/{len(names)}: {name}", file=sys.stderr)
+        result = tunnel_test(test)
+        write_tunnel_test(result, os.path.join(folder, name))
+        sources = readme_sources(result)
+        if result.kind == "polar":
+            table, document = polar_table(result, sources=sources), {
+                s: {"alpha_deg": [float(a) for a in p["alpha_deg"]],
+                    "mean": np.asarray(p["mean"]).tolist(), "ci95": np.asarray(p["ci95"]).tolist()}
+                for s, p in result.polar.items() if s in sources}
+        else:
+            table, document = derivative_table(result, sources), derivatives_document(result)
+        entries[name] = {"kind": result.kind, "table": table, "document": document,
+                         "folder": os.path.join("tunnel_tests", name),
+                         "wall_time": float(result.wall_time)}
+    return entries
+
+
+def render_tunnel_tests(entries) -> str:
+    """The summary's section of the tunnel tests (empty without them)."""
+    if not entries:
+        return ""
+    parts = ["", "## Tunnel tests through the wires (docs/model.md §15)", ""]
+    for name, entry in entries.items():
+        what = ("derivatives, value ± 95 % (difference from truth_commanded)"
+                if entry["kind"] == "oscillation" else "polar, mean ± 95 %")
+        parts += [f"### {name}: {what}; {entry['wall_time']:.1f} s of wall time; files in "
+                  f"`{entry['folder']}`", "", entry["table"], ""]
+    return "\n".join(parts)
 
 
 def write_block_diagrams(output, scenarios, echo=print) -> list:
