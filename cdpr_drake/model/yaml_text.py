@@ -15,7 +15,17 @@ import yaml
 from pydrake.common.yaml import yaml_load
 
 __all__ = ["YamlTextError", "read_yaml_file", "check_yaml_text", "yaml_document",
-           "read_yaml_document"]
+           "read_yaml_document", "shipped_yaml_files"]
+
+
+def shipped_yaml_files(folder: str) -> dict:
+    """``{stem: path}`` of the YAML files the package ships in ``cdpr_drake/data/<folder>``,
+    sorted by name (the shipped scenarios, the shipped tunnel tests)."""
+    from importlib import resources
+
+    files = resources.files("cdpr_drake").joinpath("data", folder)
+    return {os.path.splitext(p.name)[0]: os.fspath(p)
+            for p in sorted(files.iterdir(), key=lambda p: p.name) if p.name.endswith(".yaml")}
 
 
 class YamlTextError(ValueError):

@@ -39,7 +39,6 @@ import dataclasses
 import math
 import os
 from dataclasses import dataclass, field
-from importlib import resources
 from typing import Iterable, Optional
 
 import numpy as np
@@ -72,7 +71,8 @@ from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
 from cdpr_drake.model.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
 from cdpr_drake.model.rig import RigError, load_rig
-from cdpr_drake.model.yaml_text import YamlTextError, read_yaml_document, yaml_document
+from cdpr_drake.model.yaml_text import (
+    YamlTextError, read_yaml_document, shipped_yaml_files, yaml_document)
 
 __all__ = [
     "PitchRampTrajectory", "SplineTrajectory",
@@ -210,15 +210,11 @@ def _scenario_from_pickle(text):
 
 
 PAPER_SCENARIO = "paper_section6.yaml"
-_SCENARIO_DIR = ("data", "scenarios")
 
 
 def shipped_scenarios() -> dict:
     """``{name: path}`` of the scenarios shipped in ``cdpr_drake/data/scenarios`` (name = stem)."""
-    folder = resources.files("cdpr_drake").joinpath(*_SCENARIO_DIR)
-    return {os.path.splitext(p.name)[0]: os.fspath(p) for p in sorted(folder.iterdir(),
-                                                                      key=lambda p: p.name)
-            if p.name.endswith(".yaml")}
+    return shipped_yaml_files("scenarios")
 
 
 def _scenario_path(name_or_path) -> str:

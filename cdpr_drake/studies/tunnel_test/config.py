@@ -25,12 +25,12 @@ import copy
 import math
 import os
 from dataclasses import dataclass, field
-from importlib import resources
 from typing import Optional, Union
 
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 from cdpr_drake.model.rig import load_rig
+from cdpr_drake.model.yaml_text import shipped_yaml_files
 from cdpr_drake.scenario.scenario import (
     QuasiSteadyWind, Scenario, ScenarioError, check_consistency, load_scenario)
 from cdpr_drake.studies.balance_replay import BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS
@@ -39,7 +39,6 @@ from cdpr_drake.systems.tunnel_motions import ForcedOscillation, PitchPause, bui
 __all__ = ["Reduction", "Tare", "TunnelTest", "TunnelTestError", "load_tunnel_test",
            "shipped_tunnel_tests", "test_scenario", "tare_scenario"]
 
-_TEST_DIR = ("data", "tunnel_tests")
 
 
 class TunnelTestError(ValueError):
@@ -89,10 +88,7 @@ class TunnelTest:
 
 def shipped_tunnel_tests() -> dict:
     """``{name: path}`` of the tests shipped in ``cdpr_drake/data/tunnel_tests``."""
-    folder = resources.files("cdpr_drake").joinpath(*_TEST_DIR)
-    return {os.path.splitext(p.name)[0]: os.fspath(p) for p in sorted(folder.iterdir(),
-                                                                      key=lambda p: p.name)
-            if p.name.endswith(".yaml")}
+    return shipped_yaml_files("tunnel_tests")
 
 
 def _path_of(name_or_path) -> str:
