@@ -6,6 +6,7 @@ that way, without simulating again. Sensors and estimators sampled at the log pe
 see exactly what they would see in the closed loop.
 """
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,17 +19,19 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from cdpr_drake.model.registry import build_block
 from cdpr_drake.scenario.balance_config import BalanceConfig
+from cdpr_drake.scenario.scenario import Scenario
 from cdpr_drake.sim.balance import (
     BALANCE_PATH_IN_LOOP, LOOP_SOURCES, RIG_PATH_IN_LOOP, build_balance)
 from cdpr_drake.sim.random_inputs import name_random_sources, source_seed
 from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
 from cdpr_drake.systems.reference import MOTION_SIZE
 from cdpr_drake.systems.sensors import IdealAccelerometer, IdealEncoder, IdealTensionSensor
+from cdpr_drake.systems.wind import ConstantWind
 from cdpr_drake.systems.aircraft import AircraftPlant
 from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
 
 __all__ = ["replay_balance", "BalanceReplay", "logged_acceleration", "BALANCE_SENSOR_SETS",
-           "BALANCE_ESTIMATORS"]
+           "BALANCE_ESTIMATORS", "wind_off_scenario"]
 
 #: Sensor sets: exact tensions, motor angles and accelerations, and the realistic defaults of
 #: StrainGaugeSensor (0.2 % gain, 0.5 N bias, 0.2 N noise, 100 Hz, 500 Hz sampling),
@@ -239,3 +242,11 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
                                    "run's log times")
             out[set_name][name] = values[1:].copy()
     return BalanceReplay(time[:-1].copy(), wrench, motion)
+
+
+def wind_off_scenario(scenario: Scenario) -> Scenario:
+    """A copy of ``scenario`` without wind (a zero ConstantWind): the balance's tare run."""
+    s = copy.deepcopy(scenario)
+    s.wind = ConstantWind(force=[0.0, 0.0, 0.0], moment=[0.0, 0.0, 0.0])
+    s.name = f"{s.name}_wind_off"
+    return s

@@ -45,9 +45,9 @@ from cdpr_drake.studies import report
 from cdpr_drake.scenario.balance_config import BalanceConfig
 from cdpr_drake.systems.sensors import IdealEncoder, StrainGaugeSensor
 from cdpr_drake.studies.balance_replay import (
-    BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS, replay_balance)
+    BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS, replay_balance, wind_off_scenario)
 from cdpr_drake.scenario.scenario import (
-    ConstantWind, MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion,
+    MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion,
     load_scenario, validate_scenario)
 from cdpr_drake.model.registry import build_block
 from cdpr_drake.model.tension.problem import tension_problem
@@ -686,14 +686,6 @@ def write_block_diagrams(output, scenarios, echo=print) -> list:
 
 #: The README's copy of the balance figure, relative to the README.
 BALANCE_README_IMAGE = os.path.join("diagrams", "balance_lift_moment.png")
-
-
-def wind_off_scenario(scenario: Scenario) -> Scenario:
-    """A copy of ``scenario`` without wind (a zero ConstantWind): the balance's tare run."""
-    s = copy.deepcopy(scenario)
-    s.wind = ConstantWind(force=[0.0, 0.0, 0.0], moment=[0.0, 0.0, 0.0])
-    s.name = f"{s.name}_wind_off"
-    return s
 
 
 def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):

@@ -33,7 +33,8 @@ from cdpr_drake.model.rig import load_rig
 from cdpr_drake.model.yaml_text import shipped_yaml_files
 from cdpr_drake.scenario.scenario import (
     QuasiSteadyWind, Scenario, ScenarioError, check_consistency, load_scenario)
-from cdpr_drake.studies.balance_replay import BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS
+from cdpr_drake.studies.balance_replay import (
+    BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS, wind_off_scenario)
 from cdpr_drake.systems.tunnel_motions import ForcedOscillation, PitchPause, build_test_motion
 
 __all__ = ["Reduction", "Tare", "TunnelTest", "TunnelTestError", "load_tunnel_test",
@@ -144,8 +145,6 @@ def test_scenario(test: TunnelTest, seed_offset: int = 0) -> Scenario:
 
 def tare_scenario(scenario: Scenario) -> Scenario:
     """``scenario`` without wind (a zero ConstantWind), the same motion: the tare run."""
-    from cdpr_drake.studies.experiment import wind_off_scenario
-
     return wind_off_scenario(scenario)
 
 
