@@ -2,7 +2,9 @@
 with the file name and the line, before any loader resolves them silently.
 
 PyYAML (and so ``pydrake.common.yaml``) keeps the last of two equal keys of a mapping without
-a word, and its error messages do not name the file. :func:`read_yaml_file` and
+a word, and its error messages do not name the file. Aliases (``*name``) that expand the document
+beyond :data:`MAX_EXPANDED_NODES` nodes (nested anchors, a "billion laughs" file) are refused
+before any loader expands them. :func:`read_yaml_file` and
 :func:`check_yaml_text` raise :class:`YamlTextError` instead; the rig and scenario loaders turn
 it into their own error type.
 """
@@ -11,7 +13,12 @@ import os
 
 import yaml
 
-__all__ = ["YamlTextError", "read_yaml_file", "check_yaml_text"]
+__all__ = ["YamlTextError", "MAX_EXPANDED_NODES", "read_yaml_file", "check_yaml_text",
+           "is_empty_yaml"]
+
+#: The most nodes a YAML document may hold once its aliases are expanded: a rig or scenario
+#: written out has a few thousand; nine anchors nested nine deep have 9^9.
+MAX_EXPANDED_NODES = 100_000
 
 
 class YamlTextError(ValueError):
@@ -19,7 +26,8 @@ class YamlTextError(ValueError):
 
 
 def read_yaml_file(path, where: str) -> str:
-    """The text of the YAML file ``path`` (UTF-8), checked by :func:`check_yaml_text`."""
+    """The text of the YAML file ``path`` (UTF-8), checked by :func:`check_yaml_text` (see
+    :func:`is_empty_yaml` for a file that holds nothing)."""
     try:
         with open(path, "rb") as f:
             raw = f.read()
@@ -35,9 +43,17 @@ def read_yaml_file(path, where: str) -> str:
     return text
 
 
+def is_empty_yaml(text: str) -> bool:
+    """True when ``text`` (valid YAML) holds no value: empty, only comments, or ``null``/``~``."""
+    node = yaml.compose(text, Loader=yaml.SafeLoader)
+    return node is None or (isinstance(node, yaml.ScalarNode)
+                            and node.tag == "tag:yaml.org,2002:null")
+
+
 def check_yaml_text(text: str, where: str) -> None:
-    """Raise :class:`YamlTextError` when ``text`` is not valid YAML or a mapping in it has a
-    key twice (tags are not resolved here: ``!PdConfig {}`` is fine)."""
+    """Raise :class:`YamlTextError` when ``text`` is not valid YAML, its aliases expand it
+    beyond :data:`MAX_EXPANDED_NODES` nodes, or a mapping in it has a key twice (tags are not
+    resolved here: ``!PdConfig {}`` is fine)."""
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.MarkedYAMLError as e:
@@ -47,10 +63,45 @@ def check_yaml_text(text: str, where: str) -> None:
         raise YamlTextError(f"{where}{line}: not valid YAML: {problem}") from None
     except yaml.YAMLError as e:
         raise YamlTextError(f"{where}: not valid YAML: {' '.join(str(e).split())}") from None
-    _check_node(node, where, "")
+    except RecursionError:
+        raise YamlTextError(f"{where}: its values are nested too deep to read; a rig or "
+                            f"scenario nests a few levels") from None
+    if node is None:
+        return
+    try:
+        expanded = _expanded_size(node, {})
+    except RecursionError:
+        raise YamlTextError(f"{where}: its values are nested too deep to read; a rig or "
+                            f"scenario nests a few levels") from None
+    if expanded > MAX_EXPANDED_NODES:
+        raise YamlTextError(
+            f"{where}: its aliases (*name) expand it to {expanded:.3g} values, more than "
+            f"{MAX_EXPANDED_NODES}; write the values out or nest fewer anchors (&name)")
+    _check_node(node, where, "", set())
 
 
-def _check_node(node, where, path):
+def _expanded_size(node, sizes) -> int:
+    """The number of nodes under ``node`` with every alias expanded; an alias is the same
+    node object as its anchor, so each distinct node is counted once (``sizes``, by id)."""
+    known = sizes.get(id(node))
+    if known is not None:
+        return known
+    sizes[id(node)] = 1  # an anchor inside itself (recursive YAML) counts once
+    if isinstance(node, yaml.MappingNode):
+        size = 1 + sum(_expanded_size(k, sizes) + _expanded_size(v, sizes)
+                       for k, v in node.value)
+    elif isinstance(node, yaml.SequenceNode):
+        size = 1 + sum(_expanded_size(item, sizes) for item in node.value)
+    else:
+        size = 1
+    sizes[id(node)] = size
+    return size
+
+
+def _check_node(node, where, path, checked):
+    if id(node) in checked:  # an alias of a node already checked
+        return
+    checked.add(id(node))
     if isinstance(node, yaml.MappingNode):
         seen = {}
         for key, value in node.value:
@@ -62,7 +113,8 @@ def _check_node(node, where, path):
                         f"{where}, line {key.start_mark.line + 1}: the key {field!r} is given "
                         f"twice (first on line {seen[name] + 1}); keep one of them")
                 seen[name] = key.start_mark.line
-            _check_node(value, where, f"{path}.{name}" if path and name else (name or path))
+            _check_node(value, where, f"{path}.{name}" if path and name else (name or path),
+                        checked)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _check_node(item, where, f"{path}[{i}]")
+            _check_node(item, where, f"{path}[{i}]", checked)
