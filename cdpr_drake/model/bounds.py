@@ -44,7 +44,6 @@ def _mag(hi, unit="", why=""):
 
 
 _LENGTH = _mag(1e3, "m", "a rig of up to a kilometre")
-_ANGLE = _mag(2 * math.pi, "rad", "one turn either way")
 
 #: Rig file fields (``wire.*`` and ``drive.*`` hold for ``wire_defaults``/``drive_defaults``
 #: and for each wire's own ``wires[i].wire``/``wires[i].drive``). Lengths in m after
@@ -55,7 +54,8 @@ RIG_BOUNDS = {
     "body.com": _LENGTH,
     "body.inertia": Bound(1e-9, 1e7, "kg m^2", "each principal moment"),
     "home.position": _LENGTH,
-    "home.rpy": _ANGLE,
+    "home.rpy": _mag(math.pi, "rad", "and pitch in [-pi/2, pi/2]: each attitude written one "
+                                     "way"),
     "wires[i].pulley": _LENGTH,
     "wires[i].attachment": _LENGTH,
     "wire.ea": Bound(10.0, 1e10, "N", "E A of a rubber cord to a 100 mm steel rope"),

@@ -28,6 +28,7 @@ Conventions (the whole library follows them):
 
 import dataclasses
 import difflib
+import math
 import os
 import typing
 from dataclasses import dataclass, field
@@ -38,7 +39,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 from cdpr_drake.model.bounds import RIG_BOUNDS, out_of_bounds
-from cdpr_drake.model.yaml_text import YamlTextError, read_yaml_file
+from cdpr_drake.model.yaml_text import YamlTextError, is_empty_yaml, read_yaml_file
 
 __all__ = [
     "RigError",
@@ -276,6 +277,9 @@ def load_rig(path: "Optional[str | os.PathLike]" = None) -> Rig:
         text = read_yaml_file(path, where)
     except YamlTextError as e:
         raise RigError(str(e)) from None
+    if is_empty_yaml(text):
+        raise RigError(f"{where} is empty (no keys, only comments or null); write the rig's "
+                       f"body and wires, or call load_rig() for the seed rig")
     try:
         raw = yaml_load(data=text)
     except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base we can name
@@ -395,7 +399,10 @@ def rig_from_file_data(data: RigFile, source: str = "<rig>", *,
     if data.body.mass is None:
         raise RigError(f"{where}: body.mass is not set; give the body's mass in kg")
     bounded(float(data.body.mass), "body.mass", "body.mass")
-    inertia = np.asarray(data.body.inertia, dtype=float)
+    try:
+        inertia = np.asarray(data.body.inertia, dtype=float)
+    except (TypeError, ValueError):  # ragged rows
+        inertia = np.empty(0)
     if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
         raise RigError(f"{where}: body.inertia is {data.body.inertia!r}; give a 3x3 list of "
                        f"rows of finite numbers [kg m^2]")
@@ -483,7 +490,7 @@ def rig_from_file_data(data: RigFile, source: str = "<rig>", *,
         mass=mass, com=com, inertia_origin=inertia_o, inertia_com=inertia_c,
         gravity=vec3(data.gravity, "gravity", "gravity"),
         home_position=vec3(data.home.position, "home.position", "home.position", s),
-        home_rpy=vec3(data.home.rpy, "home.rpy", "home.rpy"),
+        home_rpy=_principal_home_rpy(vec3(data.home.rpy, "home.rpy"), where),
         wire_names=tuple(names),
     )
     rig = Rig(**{f.name: _frozen(getattr(rig, f.name)) for f in dataclasses.fields(rig)})
@@ -491,6 +498,29 @@ def rig_from_file_data(data: RigFile, source: str = "<rig>", *,
     if check_home_statics:
         check_home_statics_of(rig, where, sources)
     return rig
+
+
+def _principal_home_rpy(rpy, where) -> np.ndarray:
+    """``rpy`` [rad] when it is the principal roll-pitch-yaw of its attitude (roll and yaw in
+    [-pi, pi], pitch in [-pi/2, pi/2]); otherwise RigError giving that principal form. Every
+    attitude has one such form, so a home attitude is written one way only (pitch = pi is the
+    body upside down and turned, roll = yaw = pi)."""
+    limits = np.array([math.pi, math.pi / 2, math.pi])
+    if np.all(np.abs(rpy) <= limits * (1 + 1e-12)):
+        return rpy
+    from pydrake.math import RollPitchYaw, RotationMatrix
+
+    message = (f"{where}: home.rpy is {np.round(rpy, 6).tolist()} rad, outside roll, yaw in "
+               f"[-pi, pi] and pitch in [-pi/2, pi/2]")
+    bound = RIG_BOUNDS["home.rpy"]
+    if np.max(np.abs(rpy)) > 10 * bound.hi:  # not a turn too many: a slip (degrees, 1e300)
+        bad = rpy[np.argmax(np.abs(rpy))]
+        raise RigError(f"{where}: home.rpy has {bad:g}; it must lie in {bound.describe()} "
+                       f"({bound.why})")
+    principal = RollPitchYaw(RotationMatrix(RollPitchYaw(rpy))).vector()
+    raise RigError(f"{message}; the same attitude is home.rpy: "
+                   f"{(np.round(principal, 6) + 0.0).tolist()}: write that (each attitude has "
+                   f"one roll-pitch-yaw in those ranges)")
 
 
 def _scaled(bound, factor):
@@ -558,9 +588,15 @@ def check_home_statics_of(rig: Rig, where: str = "rig", sources: Optional[dict] 
                       f" from {source(low, i)} and {source(high, i)}"
                       + (f": torque_max / (winch_radius / reducer_ratio) = "
                          f"{torque_bound[i]:.4g} N" if high == "torque_max" else "") + ")")
+    at_origin = [i for i in range(rig.num_wires) if not np.any(rig.attachments[i])]
+    slip = "".join(f" wires[{i}].attachment (wire {rig.wire_names[i]}) is [0, 0, 0], at O' "
+                   f"itself: its wire exerts no moment on the body, a likely slip."
+                   for i in at_origin)
     raise RigError(f"{where}: the rig cannot hold its body at the home pose: no wire tensions "
                    f"within their limits balance its weight; the best distribution misses them "
-                   f"by {margin:.4g} N on wire(s) {', '.join(limits)}. Move the pulleys or "
+                   f"by {margin:.4g} N on wire(s) {', '.join(limits)}.{slip} Check the wires' "
+                   f"attachment and pulley points (wires[i].attachment, wires[i].pulley; an "
+                   f"attachment zeroed or with a flipped sign breaks the balance) and "
                    f"home.position, or change the wires' t_min/t_max or the drives' torque "
                    f"limits")
 
@@ -646,7 +682,8 @@ def _validated(rig: Rig, where: str = "rig") -> Rig:
     if not np.all(np.isfinite(rig.gravity)):
         raise RigError(f"{where}: gravity {rig.gravity} is not finite")
     # The structure matrix must have full rank at home, else the rig is not controllable there.
-    from cdpr_drake.model.kinematics import wire_geometry  # late: kinematics imports this module
+    # late: kinematics imports this module
+    from cdpr_drake.model.kinematics import singular_structure, wire_geometry
 
     R_home = rig.home_rotation()
     home_lengths = np.linalg.norm(
@@ -657,13 +694,14 @@ def _validated(rig: Rig, where: str = "rig") -> Rig:
                        f"attachment coincides with its pulley); move the pulley or home pose")
     geo = wire_geometry(rig, rig.home_position, R_home)
     sv = np.linalg.svd(geo.J, compute_uv=False)
-    if sv[-1] < 1e-9 * sv[0]:
+    if singular_structure(geo.J):  # the test every rank-6 user applies, so it is refused here
         dup = [(names[i], names[j]) for i in range(m) for j in range(i + 1, m)
                if np.allclose(rig.pulleys[i], rig.pulleys[j])
                and np.allclose(rig.attachments[i], rig.attachments[j])]
         hint = f" (wires {dup} share both pulley and attachment)" if dup else ""
-        rank = int(np.sum(sv > 1e-9 * sv[0]))
-        raise RigError(f"{where}: the structure matrix J has rank {rank} < 6 at the home "
-                       f"pose{hint}; "
-                       f"move pulleys or attachments so the wires span all 6 directions")
+        raise RigError(f"{where}: the structure matrix J has rank < 6 at the home pose (its "
+                       f"smallest singular value is {sv[-1] / sv[0]:.2g} of its largest){hint}: "
+                       f"the wires cannot balance every wrench there; move pulleys or "
+                       f"attachments so the wires span all 6 directions, or change home.rpy "
+                       f"and home.position")
     return rig
