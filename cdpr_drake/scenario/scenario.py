@@ -65,7 +65,8 @@ from cdpr_drake.systems.tension_optimizer import (
 from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
 from cdpr_drake.model.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
-from cdpr_drake.model.yaml_text import YamlTextError, check_yaml_text, read_yaml_file
+from cdpr_drake.model.yaml_text import (
+    YamlTextError, check_yaml_text, is_empty_yaml, read_yaml_file)
 
 __all__ = [
     "PitchRampTrajectory", "SplineTrajectory",
@@ -308,6 +309,10 @@ def _parse_file(path: str, where: str):
         text = read_yaml_file(path, where)
     except YamlTextError as e:
         raise ScenarioError(str(e)) from None
+    if is_empty_yaml(text):
+        # An empty file is a slip (a failed save, the wrong file), not a wish for the defaults.
+        raise ScenarioError(f"{where} is empty (no fields, only comments or null); write at "
+                            f"least one field, or load no file for the paper's defaults")
     return _parse(text, where)
 
 
@@ -334,6 +339,7 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
         document["plugins"] = base.plugins + [e for e in resolved if e not in base.plugins]
     if "faults" in document:
         _require_fault_list(document["faults"], where)
+    _check_plain_tags(Scenario, document, where)
     keep_union_members(Scenario, document, base)
     _require_gain_lists(document, base, where)
     try:
@@ -353,6 +359,29 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
     if validate:
         validate_scenario(scenario, where=where, consistency=whole)
     return scenario
+
+
+def _check_plain_tags(schema, document, where: str, path: str = "") -> None:
+    """In place: drop a YAML tag on a field that holds one type only (``tension:
+    !TensionOptimizerConfig {...}``, which the typed loader reads as an unknown key ``_tag``)
+    when it names that type; refuse any other tag there, naming the field."""
+    if not (isinstance(document, dict) and dataclasses.is_dataclass(schema)):
+        return
+    for f in dataclasses.fields(schema):
+        value = document.get(f.name)
+        plain = isinstance(f.type, type) and (dataclasses.is_dataclass(f.type)
+                                              or f.type is SimulatorConfig)
+        if not (plain and isinstance(value, dict)):
+            continue
+        name = f"{path}.{f.name}" if path else f.name
+        tag = value.get("_tag")
+        if tag is not None:
+            if tag != "!" + f.type.__name__:
+                raise ScenarioError(f"{where}: {name} is tagged {tag}, but it is always a "
+                                    f"{f.type.__name__} (no other block fits there); remove "
+                                    f"the tag")
+            del value["_tag"]
+        _check_plain_tags(f.type, value, where, name)
 
 
 _SERVO_TAGS = ("!PdFeedforwardConfig", "!PdConfig")

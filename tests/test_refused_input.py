@@ -1,0 +1,153 @@
+"""Input that used to load silently, hang or fail with someone else's message is refused at
+once, naming the file, the field and the fix."""
+
+import copy
+import math
+import time
+from importlib import resources
+
+import numpy as np
+import pytest
+import yaml
+
+from cdpr_drake.model.rig import RigError, load_rig
+from cdpr_drake.model.yaml_text import MAX_EXPANDED_NODES
+from cdpr_drake.scenario.scenario import ScenarioError, load_scenario
+
+SEED = yaml.safe_load((resources.files("cdpr_drake") / "data" / "wind_tunnel_8wire.yaml")
+                      .read_text())
+
+
+def _rig_file(tmp_path, edit):
+    data = copy.deepcopy(SEED)
+    edit(data)
+    path = tmp_path / "rig.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def _home_rpy(rpy):
+    def edit(d):
+        d["home"]["rpy"] = list(rpy)
+    return edit
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "null\n", "~\n", "---\n"])
+def test_an_empty_scenario_file_is_refused_naming_the_file_and_the_fix(tmp_path, text):
+    path = tmp_path / "empty.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=r"empty\.yaml.* is empty.*write at least one field, "
+                                            r"or load no file for the paper's defaults"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("text", ["", "# a rig\n", "null\n"])
+def test_an_empty_rig_file_is_refused_as_empty(tmp_path, text):
+    path = tmp_path / "rig.yaml"
+    path.write_text(text)
+    with pytest.raises(RigError, match=r"rig\.yaml.* is empty.*body and wires") as info:
+        load_rig(path)
+    assert "NoneType" not in str(info.value)
+
+
+@pytest.mark.parametrize("rpy, principal", [
+    ((0.0, math.pi, 0.0), (math.pi, 0.0, math.pi)),
+    ((2 * math.pi, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    ((0.0, 2.0, 0.0), (math.pi, math.pi - 2.0, math.pi)),
+])
+def test_a_home_attitude_written_another_way_is_refused_with_its_principal_form(
+        tmp_path, rpy, principal):
+    with pytest.raises(RigError, match=r"home\.rpy is .* outside roll, yaw in \[-pi, pi\] and "
+                                       r"pitch in \[-pi/2, pi/2\]") as info:
+        load_rig(_rig_file(tmp_path, _home_rpy(rpy)))
+    shown = str(info.value).split("the same attitude is home.rpy: ")[1].split("]")[0] + "]"
+    given = np.array(yaml.safe_load(shown))
+    # Independent route: the rotation matrices of both angle triples agree.
+    from pydrake.math import RollPitchYaw
+    R_given = RollPitchYaw(given).ToRotationMatrix().matrix()
+    assert np.allclose(R_given, RollPitchYaw(rpy).ToRotationMatrix().matrix(), atol=1e-5)
+    assert np.allclose(np.abs(given), np.abs(principal), atol=1e-5)
+
+
+def test_principal_home_attitudes_still_load(tmp_path):
+    rig = load_rig(_rig_file(tmp_path, _home_rpy((0.0, 0.05, 0.0))))
+    assert rig.home_rpy.tolist() == [0.0, 0.05, 0.0]
+
+
+@pytest.mark.parametrize("yaw", [1.5708, math.pi / 2])
+def test_a_singular_home_gets_a_rig_level_message(tmp_path, yaw):
+    with pytest.raises(RigError, match=r"rig 'rig\.yaml'|rig\.yaml") as info:
+        load_rig(_rig_file(tmp_path, _home_rpy((0.0, 0.0, yaw))))
+    message = str(info.value)
+    assert "rank < 6 at the home pose" in message and "home.rpy" in message
+    assert "remove those poses" not in message
+
+
+def _alias_bomb(levels=9, width=9):
+    lines = ["a0: &a0 [" + ", ".join(["1"] * width) + "]"]
+    for k in range(1, levels):
+        lines.append(f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * width) + "]")
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("kind", ["rig", "scenario"])
+def test_a_yaml_alias_bomb_is_refused_quickly(tmp_path, kind):
+    path = tmp_path / f"{kind}.yaml"
+    path.write_text(_alias_bomb())
+    # Expanded: level 0 is a list of 9 scalars (10 nodes), level k a list of 9 level k - 1;
+    # the root mapping adds itself and one key per level.
+    sizes = [10]
+    for _ in range(8):
+        sizes.append(1 + 9 * sizes[-1])
+    expanded = 1 + sum(1 + size for size in sizes)
+    start = time.perf_counter()
+    with pytest.raises((RigError, ScenarioError),
+                       match=rf"{kind}\.yaml.*aliases \(\*name\) expand it to "
+                             rf"{expanded:.3g}".replace("+", r"\+")
+                             + rf" values, more than {MAX_EXPANDED_NODES}") as info:
+        (load_rig if kind == "rig" else load_scenario)(path)
+    assert time.perf_counter() - start < 30.0, "the refusal must not expand the aliases"
+    assert "nest fewer anchors" in str(info.value)
+
+
+def test_aliases_of_a_small_document_still_load(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("duration: &d 1.0\nhealth: {brief_duration: *d}\n")
+    assert load_scenario(path).health.brief_duration == 1.0
+
+
+def test_a_zeroed_attachment_is_named(tmp_path):
+    def edit(d):
+        d["wires"][2]["attachment"] = [0.0, 0.0, 0.0]
+    with pytest.raises(RigError, match=r"cannot hold its body at the home pose.*"
+                                       r"wires\[2\]\.attachment \(wire w3\) is \[0, 0, 0\]"):
+        load_rig(_rig_file(tmp_path, edit))
+
+
+def test_a_negated_attachment_points_at_the_attachments(tmp_path):
+    def edit(d):
+        d["wires"][2]["attachment"] = [-x for x in d["wires"][2]["attachment"]]
+    with pytest.raises(RigError, match=r"cannot hold its body.*wires\[i\]\.attachment.*"
+                                       r"flipped sign"):
+        load_rig(_rig_file(tmp_path, edit))
+
+
+def test_ragged_inertia_rows_name_the_file_and_field(tmp_path):
+    def edit(d):
+        d["body"]["inertia"][1] = [1.0, 2.0]
+    with pytest.raises(RigError, match=r"rig\.yaml.*body\.inertia is .*give a 3x3 list"):
+        load_rig(_rig_file(tmp_path, edit))
+
+
+def test_the_right_tag_on_a_plain_field_loads_and_a_wrong_one_is_named(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("tension: !TensionOptimizerConfig {period: 0.02}\n")
+    assert load_scenario(path).tension.period == 0.02
+    path.write_text("simulator_config: !Nonsense {}\n")
+    with pytest.raises(ScenarioError, match=r"simulator_config is tagged !Nonsense, but it is "
+                                            r"always a SimulatorConfig.*remove the tag") as info:
+        load_scenario(path)
+    assert "['_tag']" not in str(info.value)
+    path.write_text("health: {}\ntension: !PdConfig {}\n")
+    with pytest.raises(ScenarioError, match=r"tension is tagged !PdConfig"):
+        load_scenario(path)
