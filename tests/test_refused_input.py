@@ -151,3 +151,29 @@ def test_the_right_tag_on_a_plain_field_loads_and_a_wrong_one_is_named(tmp_path)
     path.write_text("health: {}\ntension: !PdConfig {}\n")
     with pytest.raises(ScenarioError, match=r"tension is tagged !PdConfig"):
         load_scenario(path)
+
+
+def _edited_in_python(edit):
+    import cdpr_drake as cd
+    scenario = cd.load_scenario()
+    edit(scenario)
+    return scenario
+
+
+@pytest.mark.parametrize("entry", ["build_diagram", "simulate"])
+@pytest.mark.parametrize("edit, match", [
+    (lambda s: setattr(s.controller, "kp", [1e6] * 8),
+     r"controller\.kp \(!PdFeedforwardConfig\) is .*it must lie in \[0, 100000\]"),
+    (lambda s: setattr(s.trajectory, "beta_rate", -1.0),
+     r"trajectory \(!PitchRampTrajectory\): at t = 1\.676 s .*roll-pitch-yaw \[0\.0, -90\.0"),
+    (lambda s: setattr(s, "duration", -1.0), r"duration is -1\.0; give a positive time"),
+])
+def test_a_scenario_edited_in_python_gets_the_checks_of_its_yaml(entry, edit, match):
+    import cdpr_drake as cd
+    scenario = _edited_in_python(edit)
+    # The same edit as text is refused with the same message.
+    from cdpr_drake.scenario.scenario import scenario_from_yaml, scenario_to_yaml
+    with pytest.raises(ScenarioError, match=match):
+        scenario_from_yaml(scenario_to_yaml(scenario))
+    with pytest.raises(ScenarioError, match=r"scenario 'paper_section6_stiffness': " + match):
+        getattr(cd, entry)(scenario)

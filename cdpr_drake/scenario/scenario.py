@@ -495,12 +495,17 @@ _BLOCK_FIELDS = (("trajectory", "trajectory"), ("wind", "wind"),
 
 
 def validate_scenario(s: Scenario, where: str = "scenario", *,
-                      consistency: bool = True) -> Scenario:
+                      consistency: bool = True, rig=None) -> Scenario:
     """Check values the dataclass types cannot; raise ScenarioError naming the field.
 
+    The one entry point of the scenario checks, run by the loaders on every layer and by
+    :func:`cdpr_drake.sim.diagram.build_diagram` (and so :func:`cdpr_drake.sim.simulate.simulate`)
+    on the scenario it is given, however it was made: a Scenario edited in Python gets the
+    same checks as its YAML text or ``--set``.
     Each block's config is checked by the ``validate`` function it was registered with.
     Rig-dependent sizes (one gain per drive) are checked when the blocks are built.
-    ``consistency``: also run :func:`check_consistency` (the checks between fields).
+    ``consistency``: also run :func:`check_consistency` (the checks between fields), against
+    ``rig`` when given (else the scenario's own rig).
     """
     def fail(field_name, message):
         raise ScenarioError(f"{where}: {field_name} {message}")
@@ -575,21 +580,22 @@ def validate_scenario(s: Scenario, where: str = "scenario", *,
             fail(f"simulator_config.{name}", f"is {getattr(sc, name)}; give a positive number")
     _check_bounds(s, fail)
     if consistency:
-        check_consistency(s, where)
+        check_consistency(s, where, rig=rig)
     return s
 
 
-def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
+def check_consistency(s: Scenario, where: str = "scenario", *, rig=None) -> Scenario:
     """The checks of a field against others (a field-by-field valid ``s``) and against its
     rig: the rig loads; ``tension.bound_margin`` leaves every wire a non-empty band
     [t_min + margin, t_max - margin]; the rig can hold every desired pose of the run
     (:mod:`cdpr_drake.scenario.pose_check`, sampled every ``reference_period``); the faults fit the
     rig, the balance and the run (:func:`cdpr_drake.systems.faults.check_faults_for_scenario`).
+    ``rig``: the Rig to check against instead of the scenario's ``rig`` file.
     Raises ScenarioError naming the fields."""
     def fail(field_name, message):
         raise ScenarioError(f"{where}: {field_name} {message}")
 
-    rig = _rig_of(s, fail)
+    rig = _rig_of(s, fail) if rig is None else rig
     margin = s.tension.bound_margin
     low, high = rig.t_min + margin, rig.t_max - margin
     empty = np.flatnonzero(low > high)

@@ -51,10 +51,10 @@ from cdpr_drake.model.registry import SLOTS, BlockError, block_builders, build_b
 from cdpr_drake.sim.dense_log import DenseLog
 from cdpr_drake.sim.random_inputs import name_random_sources, source_seed
 from cdpr_drake.model.rig import Rig, load_rig
-from cdpr_drake.scenario.scenario import Scenario, ScenarioError
+from cdpr_drake.scenario.scenario import Scenario, validate_scenario
 from cdpr_drake.systems.aircraft import AircraftPlant
 from cdpr_drake.systems.drives import DriveUnits
-from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD, check_faults_for_scenario
+from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
 from cdpr_drake.systems.reference import JointSpaceReference
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
 from cdpr_drake.systems.wires import ElasticWires
@@ -512,10 +512,6 @@ def _check_control(control, rig: Rig, origin: str) -> None:
 _RIG_SOURCE_OF = {"wind_estimate": "aero_wrench", "drive_state": "measured_drive_state"}
 
 
-def _refuse(field_name, message):
-    raise ScenarioError(f"{field_name} {message}")
-
-
 def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
                   control: Optional[Callable[[Scenario, Rig], System]] = None,
                   callbacks: Iterable[Callable[[DiagramBuilder, DiagramParts], None]] = ()
@@ -543,7 +539,8 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
                         f"{type(scenario).__name__}")
     if rig is None:
         rig = load_rig(scenario.rig) if scenario.rig else load_rig()
-    check_faults_for_scenario(scenario, rig, _refuse)
+    # The scenario may have been made or edited in Python: the loaders' checks, once more.
+    validate_scenario(scenario, f"scenario {scenario.name!r}", rig=rig)
     builder = DiagramBuilder()
     make_control = build_control if control is None else control
     control_system = make_control(scenario, rig)
