@@ -153,6 +153,43 @@ def test_the_right_tag_on_a_plain_field_loads_and_a_wrong_one_is_named(tmp_path)
         load_scenario(path)
 
 
+def _replay_scenario(tmp_path, csv_bytes, duration=4.0):
+    (tmp_path / "loads.csv").write_bytes(csv_bytes)
+    path = tmp_path / "s.yaml"
+    path.write_text(f"duration: {duration}\nwind: !ReplayWind {{csv_path: loads.csv}}\n")
+    return path
+
+
+def _loads_csv(times):
+    return ("time,fx,fy,fz,mx,my,mz\n"
+            + "".join(f"{t:g},1,0,-2,0,0.1,0\n" for t in times)).encode()
+
+
+def test_a_wind_csv_in_milliseconds_is_refused_naming_the_column_and_the_fix(tmp_path):
+    path = _replay_scenario(tmp_path, _loads_csv(np.arange(0, 4001, 100)))
+    with pytest.raises(ScenarioError, match=r"wind\.csv_path .*loads\.csv.*the time column "
+                                            r"spans \[0, 4000\] s, 1000 times the run's 4 s.*"
+                                            r"in ms, divide it by 1000"):
+        load_scenario(path)
+    # The same rows in seconds load.
+    assert load_scenario(_replay_scenario(tmp_path, _loads_csv(np.arange(0, 4.01, 0.1))))
+
+
+def test_a_wind_csv_of_only_negative_times_is_refused(tmp_path):
+    path = _replay_scenario(tmp_path, _loads_csv(np.arange(-10.0, -1.0)))
+    with pytest.raises(ScenarioError, match=r"the time column spans \[-10, -2\] s, but the run "
+                                            r"lasts \[0, 4\] s: no row falls in it"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("content", [bytes(range(256)) * 4, b"time,fx\x00,fy\n1,2\x00\n"])
+def test_a_binary_wind_csv_names_the_file(tmp_path, content):
+    path = _replay_scenario(tmp_path, content)
+    with pytest.raises(ScenarioError, match=r"loads\.csv.*(not UTF-8 text|NUL bytes)") as info:
+        load_scenario(path)
+    assert "codec" not in str(info.value)
+
+
 def _edited_in_python(edit):
     import cdpr_drake as cd
     scenario = cd.load_scenario()

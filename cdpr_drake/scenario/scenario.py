@@ -62,7 +62,8 @@ from cdpr_drake.systems.faults import (
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
 from cdpr_drake.systems.tension_optimizer import (
     INFEASIBLE_POLICIES, TensionOptimizerConfig, validate_tension_config)
-from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
+from cdpr_drake.systems.wind import (
+    ConstantWind, QuasiSteadyWind, ReplayWind, check_replay_times_for_run, load_wind_csv)
 from cdpr_drake.model.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
 from cdpr_drake.model.yaml_text import (
@@ -589,7 +590,9 @@ def check_consistency(s: Scenario, where: str = "scenario", *, rig=None) -> Scen
     rig: the rig loads; ``tension.bound_margin`` leaves every wire a non-empty band
     [t_min + margin, t_max - margin]; the rig can hold every desired pose of the run
     (:mod:`cdpr_drake.scenario.pose_check`, sampled every ``reference_period``); the faults fit the
-    rig, the balance and the run (:func:`cdpr_drake.systems.faults.check_faults_for_scenario`).
+    rig, the balance and the run (:func:`cdpr_drake.systems.faults.check_faults_for_scenario`);
+    a ReplayWind's time column covers the run
+    (:func:`cdpr_drake.systems.wind.check_replay_times_for_run`).
     ``rig``: the Rig to check against instead of the scenario's ``rig`` file.
     Raises ScenarioError naming the fields."""
     def fail(field_name, message):
@@ -618,6 +621,12 @@ def check_consistency(s: Scenario, where: str = "scenario", *, rig=None) -> Scen
 
     start = s.simulator_config.start_time
     check_faults_for_scenario(s, rig, fail)
+    if isinstance(s.wind, ReplayWind):
+        try:
+            check_replay_times_for_run(load_wind_csv(s.wind.csv_path)[0], start, s.duration,
+                                       f"wind.csv_path {s.wind.csv_path!r}")
+        except ValueError as e:
+            raise ScenarioError(f"{where}: {e}") from None
     _check_desired_poses(s, rig, start, fail)
     return s
 

@@ -22,6 +22,7 @@ QuasiSteadyWind first (the default).
 
 import copy
 import csv
+import io
 import math
 import os
 import sys
@@ -58,6 +59,8 @@ __all__ = [
     "WindLoad",
     "WindLoad_",
     "load_wind_csv",
+    "check_replay_times_for_run",
+    "MAX_REPLAY_SPAN_RATIO",
     "add_turbulence",
     "seed_turbulence",
     "WIND_CSV_COLUMNS",
@@ -118,8 +121,22 @@ def load_wind_csv(path: str):
     data rows, time not strictly increasing.
     """
     resolved = _resolve_csv(path)
-    with open(resolved, newline="") as f:
-        rows = list(csv.reader(f))
+    try:
+        with open(resolved, "rb") as f:
+            raw = f.read()
+    except OSError as e:
+        raise WindConfigError(f"{resolved}: cannot read the wind CSV: {e.strerror}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise WindConfigError(f"{resolved}, line {line}: byte 0x{raw[e.start]:02x} is not UTF-8 "
+                              f"text; a wind CSV is text (save it as UTF-8 CSV with columns "
+                              f"{','.join(WIND_CSV_COLUMNS)})") from None
+    if "\0" in text:
+        raise WindConfigError(f"{resolved}: the file holds NUL bytes, so it is not a CSV text "
+                              f"file; give a CSV with columns {','.join(WIND_CSV_COLUMNS)}")
+    rows = list(csv.reader(io.StringIO(text, newline="")))
     rows = [(k + 1, r) for k, r in enumerate(rows) if any(c.strip() for c in r)]
     if not rows:
         raise WindConfigError(f"{resolved}: the file is empty; it needs a header row "
@@ -167,6 +184,31 @@ def load_wind_csv(path: str):
     times.flags.writeable = False
     wrenches.flags.writeable = False
     return times, wrenches
+
+
+#: A replay CSV whose time span is more than this many times the run's duration is refused:
+#: the run would replay a sliver of it (times in ms for a run in s span 1000 times the run).
+MAX_REPLAY_SPAN_RATIO = 500.0
+
+
+def check_replay_times_for_run(times, start: float, duration: float, where: str) -> None:
+    """Refuse a replay whose ``time`` column [s] misses the run [start, start + duration]:
+    no row inside it (only negative times for a run from 0: the loads would be one held row),
+    or a span more than :data:`MAX_REPLAY_SPAN_RATIO` times the run (a time column in ms)."""
+    end = start + duration
+    first, last = float(times[0]), float(times[-1])
+    shown = f"the time column spans [{first:g}, {last:g}] s"
+    if last < start or first > end or not np.any((times >= start) & (times <= end)):
+        raise WindConfigError(
+            f"{where}: {shown}, but the run lasts [{start:g}, {end:g}] s: no row falls in it, "
+            f"so the run would replay one held row; give times [s] from the run's start "
+            f"(simulator_config.start_time) on")
+    if last - first > MAX_REPLAY_SPAN_RATIO * duration:
+        raise WindConfigError(
+            f"{where}: {shown}, {(last - first) / duration:.4g} times the run's {duration:g} "
+            f"s, so the run replays only its first rows; if the time column is in ms, divide "
+            f"it by 1000 (times are in s); to replay part of a long record, cut the CSV to the "
+            f"run")
 
 
 @TemplateSystem.define("WindLoad_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__])
