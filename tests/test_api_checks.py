@@ -62,12 +62,13 @@ def test_an_attachment_on_its_pulley_is_refused_the_same_way_scalar_and_batch():
         batch.analyze_poses(RIG, ON_W5[None], rpy=np.zeros((1, 3)))
     with pytest.raises(ValueError, match="wire w5 has no direction"):
         distribute_tensions(RIG, ON_W5, np.eye(3), WEIGHT)
-    # A pose too far for its lengths to be represented: the same refusal in both.
+    # A pose too far for its lengths to mean anything: refused naming the position in both.
     far = np.array([1e300, 0.0, 0.0])
-    with pytest.raises(ValueError, match="length overflows"):
+    with pytest.raises(ValueError, match=r"position p = \[1e\+300, .* beyond 1e\+06 m"):
         wire_geometry(RIG, far, np.eye(3))
-    with pytest.raises(ValueError, match="pose 0: .*length overflows"):
-        batch.wire_geometry_batch(RIG, far[None], np.eye(3)[None])
+    for call in (batch.wire_geometry_batch, batch.analyze_poses):
+        with pytest.raises(ValueError, match=r"positions\[0\] = \[1e\+300, .*at most 1e\+06 m"):
+            call(RIG, far[None], np.eye(3)[None])
 
 
 def test_singular_structure_matrices_get_one_answer_everywhere():
@@ -153,3 +154,49 @@ def test_min_tension_weights_the_qp_cannot_resolve_are_refused():
     res = distribute_tensions(RIG, HOME, np.eye(3), WEIGHT, criterion="min_tension",
                               W=[1.0] * 7 + [100.0])
     assert res.feasible
+
+
+@pytest.mark.parametrize("p, kind", [
+    (HOME + 1j, "complex numbers"), ([True, False, True], "booleans"), (["0", "0", "1"], "text")])
+def test_positions_that_are_not_real_numbers_are_refused_naming_them(p, kind):
+    with pytest.raises(ValueError, match=rf"position p: {kind} given"):
+        wire_geometry(RIG, p, np.eye(3))
+    with pytest.raises(ValueError, match=rf"positions: {kind} given"):
+        batch.analyze_poses(RIG, [p], rpy=np.zeros((1, 3)))
+
+
+@pytest.mark.parametrize("rpy, match", [
+    ([1e300, 0.0, 0.0], r"roll-pitch-yaw angles \[1e\+300, 0\.0, 0\.0\] exceed 100 rad"),
+    ([True, False, False], r"roll-pitch-yaw angles: booleans given"),
+    (np.array([0.1j, 0, 0]), r"roll-pitch-yaw angles: complex numbers given"),
+])
+def test_angles_that_are_not_real_or_absurd_are_refused(rpy, match):
+    with pytest.raises(ValueError, match=match):
+        wire_geometry(RIG, HOME, rpy)
+    with pytest.raises(ValueError, match=r"rpy(\[0\] = .*at most 100 rad|: )"):
+        batch.analyze_poses(RIG, HOME[None], rpy=[rpy])
+
+
+def test_stiffness_of_text_tensions_names_the_tensions():
+    with pytest.raises(ValueError, match=r"tensions t: text given \(\['abc'\]\); pass one "
+                                         r"tension per wire \(8\)"):
+        stiffness_matrix(RIG, HOME, np.eye(3), t="abc")
+
+
+@pytest.mark.parametrize("eta, phi, match", [
+    (np.full(8, 500.0), np.full(8, 100.0), r"eta\[0, 0\] = 500 N is above phi\[0, 0\] = 100 N"),
+    (np.full(8, -5.0), None, r"eta\[0, 0\] = -5 N: tension bounds lie in \[0, "),
+])
+def test_analyze_poses_refuses_crossed_or_negative_tension_bounds(eta, phi, match):
+    with pytest.raises(ValueError, match=match):
+        batch.analyze_poses(RIG, HOME[None], rpy=np.zeros((1, 3)), eta=eta, phi=phi)
+
+
+def test_min_tension_refuses_the_stiffness_weights_instead_of_ignoring_them():
+    with pytest.raises(ValueError, match=r"weights is the stiffness criteria's objective; "
+                                         r"criterion 'min_tension' .* pass W"):
+        distribute_tensions(RIG, HOME, np.eye(3), WEIGHT, criterion="min_tension",
+                            weights=[-5, np.nan, 1])
+    with pytest.raises(ValueError, match=r"W \(diagonal tension weights\) is .*finite and > 0"):
+        distribute_tensions(RIG, HOME, np.eye(3), WEIGHT, criterion="min_tension",
+                            W=[-5, np.nan] + [1.0] * 6)

@@ -65,7 +65,8 @@ import numpy as np
 from cdpr_drake.model import dynamics, formulas, numerics
 from cdpr_drake.model.bounds import MAX_LOAD
 from cdpr_drake.model.kinematics import (
-    ROTATION_TOLERANCE, singular_message, singular_structure, zero_length_message)
+    MAX_ANGLE, MAX_POSITION, ROTATION_TOLERANCE, real_values, singular_message,
+    singular_structure, zero_length_message)
 from cdpr_drake.model.scalars import compiled
 
 #: The first of the six rows of the structure matrix J in the wire geometry rows
@@ -97,7 +98,7 @@ __all__ = [
 
 def as_positions(positions) -> np.ndarray:
     """``positions`` as a float (N, 3) array (a single (3,) position gives N = 1)."""
-    p = np.asarray(positions, dtype=float)
+    p = real_values(positions, "positions", "(N, 3) world coordinates [m] of O'")
     if p.size == 0 and p.ndim <= 2:
         p = p.reshape(0, 3)  # no poses
     if p.ndim == 1:
@@ -107,6 +108,12 @@ def as_positions(positions) -> np.ndarray:
                          f"coordinates [m] of O', one row per pose")
     if not np.all(np.isfinite(p)):
         raise ValueError("positions has non-finite entries; pass finite coordinates [m]")
+    bad = np.flatnonzero(~np.all(np.abs(p) <= MAX_POSITION, axis=1))
+    if bad.size:
+        raise ValueError(f"positions[{bad[0]}] = {p[bad[0]].tolist()}: each coordinate must be "
+                         f"finite and at most {MAX_POSITION:g} m"
+                         f"{f' ({bad.size - 1} more rows too)' if bad.size > 1 else ''}; pass "
+                         f"positions [m] of O' near the rig")
     return p
 
 
@@ -114,7 +121,7 @@ def rotations_from_rpy(rpy) -> np.ndarray:
     """(N, 3, 3) rotations R = Rz(yaw) Ry(pitch) Rx(roll) from (N, 3) [roll, pitch, yaw] [rad]
     (pydrake.math.RollPitchYaw's convention, the paper's Eq. 1;
     :func:`cdpr_drake.model.formulas.rpy_rotation`)."""
-    a = np.asarray(rpy, dtype=float)
+    a = real_values(rpy, "rpy", "(N, 3) roll, pitch, yaw [rad]")
     if a.size == 0 and a.ndim <= 2:
         a = a.reshape(0, 3)  # no poses
     if a.ndim == 1:
@@ -123,6 +130,10 @@ def rotations_from_rpy(rpy) -> np.ndarray:
         raise ValueError(f"rpy has shape {np.shape(rpy)}; pass (N, 3) roll, pitch, yaw [rad]")
     if not np.all(np.isfinite(a)):
         raise ValueError("rpy has non-finite entries; pass finite angles [rad]")
+    bad = np.flatnonzero(~np.all(np.abs(a) <= MAX_ANGLE, axis=1))
+    if bad.size:
+        raise ValueError(f"rpy[{bad[0]}] = {a[bad[0]].tolist()}: each angle must be at most "
+                         f"{MAX_ANGLE:g} rad; pass roll, pitch, yaw [rad]")
     R = np.empty((a.shape[0], 3, 3))
     formulas.rotations_of_rpy(np.ascontiguousarray(a), R)
     return R
@@ -143,7 +154,7 @@ def as_rotations(rotations=None, rpy=None, n=None) -> np.ndarray:
         if n is None:
             raise ValueError("pass rotations (N, 3, 3) or rpy (N, 3)")
         return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
-    R = np.asarray(rotations, dtype=float)
+    R = real_values(rotations, "rotations", "(N, 3, 3) rotation matrices")
     if R.size == 0 and R.ndim <= 3:
         R = R.reshape(0, 3, 3)  # no poses
     if R.ndim == 2:
@@ -167,7 +178,7 @@ def as_rotations(rotations=None, rpy=None, n=None) -> np.ndarray:
 
 def _per_pose(value, n, width, name, what):
     """``value`` as (n, width): a (width,) row is broadcast to every pose."""
-    arr = np.asarray(value, dtype=float)
+    arr = real_values(value, name, what)
     if arr.shape == (width,):
         arr = np.broadcast_to(arr, (n, width))
     if arr.shape != (n, width):
@@ -362,6 +373,9 @@ class BatchFeasibility:
 
 
 def _bounds(rig, n, eta, phi):
+    """(n, m) eta and phi: the given bounds (checked: 0 <= eta <= phi <= MAX_LOAD) or, where
+    None, ``tension_bounds(rig)``, which a rig's own data may leave empty (eta > phi)."""
+    given = (eta is not None, phi is not None)
     if eta is None or phi is None:
         from cdpr_drake.model.tension import tension_bounds
 
@@ -369,8 +383,23 @@ def _bounds(rig, n, eta, phi):
         eta = e0 if eta is None else eta
         phi = p0 if phi is None else phi
     m = rig.num_wires
-    return (_per_pose(eta, n, m, "eta", "lower tension bounds [N]"),
-            _per_pose(phi, n, m, "phi", "upper tension bounds [N]"))
+    eta = _per_pose(eta, n, m, "eta", "lower tension bounds [N]")
+    phi = _per_pose(phi, n, m, "phi", "upper tension bounds [N]")
+    for name, values in (name_values for name_values, g in zip((("eta", eta), ("phi", phi)),
+                                                                given) if g):
+        bad = np.argwhere((values < 0) | (values > MAX_LOAD))
+        if bad.size:
+            k, i = bad[0]
+            raise ValueError(f"{name}[{k}, {i}] = {values[k, i]:g} N: tension bounds lie in "
+                             f"[0, {MAX_LOAD:g}] N (a wire only pulls, docs/model.md §1); pass "
+                             f"bounds >= 0, e.g. tension_bounds(rig)")
+    bad = np.argwhere(eta > phi) if any(given) else ()
+    if len(bad):
+        k, i = bad[0]
+        raise ValueError(f"eta[{k}, {i}] = {eta[k, i]:g} N is above phi[{k}, {i}] = "
+                         f"{phi[k, i]:g} N (wire {rig.wire_names[i]}): the lower tension bound "
+                         f"must not exceed the upper one")
+    return eta, phi
 
 
 def feasibility_batch(rig, geometry_or_J, F=None, eta=None, phi=None, *, null_basis=None,

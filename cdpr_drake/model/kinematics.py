@@ -34,6 +34,9 @@ from cdpr_drake.model.scalars import compiled, formula_for_dtype, formula_inputs
 
 __all__ = [
     "ROTATION_TOLERANCE",
+    "MAX_POSITION",
+    "MAX_ANGLE",
+    "real_values",
     "SINGULAR_RATIO",
     "singular_structure",
     "WireGeometry",
@@ -82,6 +85,37 @@ def singular_structure(J) -> np.ndarray:
     return out
 
 
+#: The largest |coordinate| [m] of a pose the API takes: beyond it no rig holds the body and the
+#: wire lengths lose their millimetres to rounding.
+MAX_POSITION = 1e6
+
+#: The largest |angle| [rad] of a roll-pitch-yaw the API takes: sixteen turns; an angle of
+#: 1e300 rad has no meaningful sine.
+MAX_ANGLE = 100.0
+
+
+def real_values(value, name: str, what: str) -> np.ndarray:
+    """``value`` as a float array, refusing what ``np.asarray(..., float)`` would take silently
+    or reject obscurely: booleans, complex numbers, strings and ragged lists. The message names
+    ``name`` and says to pass ``what``. AutoDiffXd (object) arrays are returned as they are."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
+        raise ValueError(f"{name} is {value!r}, not an array of numbers; pass {what}") from None
+    if arr.dtype == object:
+        if all(isinstance(v, (bool, np.bool_, complex, np.complexfloating, str))
+               for v in arr.ravel()):
+            arr = arr.astype(str) if arr.size else arr.astype(float)
+        else:
+            return arr
+    if arr.dtype.kind not in "iuf":
+        kind = {"b": "booleans", "c": "complex numbers", "U": "text", "S": "bytes"}.get(
+            arr.dtype.kind, f"{arr.dtype} values")
+        raise ValueError(f"{name}: {kind} given ({np.asarray(value).ravel()[:6].tolist()}); "
+                         f"pass {what} as real numbers")
+    return arr.astype(float)
+
+
 def _float_values(values) -> np.ndarray:
     a = np.asarray(values)
     if a.dtype != object:
@@ -127,16 +161,21 @@ def as_rotation_matrix(R) -> np.ndarray:
         return Rm
     arr = np.asarray(R)
     if arr.shape == (3, 3):
+        if arr.dtype != object:
+            arr = real_values(arr, "rotation", "a 3x3 rotation matrix")
         _check_rotation(arr, "3x3 array")
         return arr if arr.dtype == object else arr.astype(float, copy=False)
     if arr.shape == (3,) and arr.dtype != object:
-        angles = arr.astype(float)
+        angles = real_values(arr, "roll-pitch-yaw angles", "3 angles [rad]")
         if not np.all(np.isfinite(angles)):
             raise ValueError(f"roll-pitch-yaw angles {angles.tolist()} are not finite; pass 3 "
                              f"finite angles [rad]")
+        if not np.all(np.abs(angles) <= MAX_ANGLE):
+            raise ValueError(f"roll-pitch-yaw angles {angles.tolist()} exceed {MAX_ANGLE:g} rad; "
+                             f"pass 3 angles [rad] (an angle that large has no accurate sine)")
         return RollPitchYaw(angles).ToRotationMatrix().matrix()
     if arr.shape == (4,) and arr.dtype != object:
-        q = arr.astype(float)
+        q = real_values(arr, "quaternion", "(w, x, y, z)")
         n = float(np.sqrt(q @ q))
         if not (np.isfinite(n) and n > 0):
             raise ValueError(f"quaternion {q.tolist()} has no direction; pass (w, x, y, z) != 0")
@@ -147,15 +186,17 @@ def as_rotation_matrix(R) -> np.ndarray:
 
 
 def _as_position(p) -> np.ndarray:
-    arr = np.asarray(p)
+    arr = real_values(p, "position p", "the 3 world coordinates [m] of O'")
     if arr.shape != (3,):
         raise ValueError(f"position p has shape {arr.shape}; pass the 3 world coordinates "
                          f"[m] of the body origin O'")
     if arr.dtype == object:
         return arr
-    arr = arr.astype(float)
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"position p = {arr.tolist()} is not finite; pass 3 numbers [m]")
+    if not np.all(np.abs(arr) <= MAX_POSITION):
+        raise ValueError(f"position p = {arr.tolist()} has a coordinate beyond {MAX_POSITION:g} "
+                         f"m; pass the position [m] of O' near the rig")
     return arr
 
 

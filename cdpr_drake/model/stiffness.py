@@ -27,7 +27,7 @@ import numpy as np
 
 from cdpr_drake.model import formulas
 from cdpr_drake.model.bounds import MAX_LOAD
-from cdpr_drake.model.kinematics import WireGeometry, wire_geometry
+from cdpr_drake.model.kinematics import WireGeometry, real_values, wire_geometry
 from cdpr_drake.model.scalars import formula_for_dtype, formula_inputs
 
 __all__ = [
@@ -46,7 +46,7 @@ AXIS_INDEX = {"xx": 0, "yy": 1, "zz": 2, "phi_phi": 3, "beta_beta": 4, "psi_psi"
 
 
 def _tensions(rig, t):
-    t = np.asarray(t, float)
+    t = real_values(t, "tensions t", f"one tension per wire ({rig.num_wires}) [N]")
     if t.shape != (rig.num_wires,):
         raise ValueError(f"tensions t has shape {t.shape}; pass one tension per wire "
                          f"({rig.num_wires}) in N")

@@ -124,7 +124,7 @@ def make_tension_solver(rig, criterion="stiffness", **options) -> TensionSolver:
 
 
 def distribute_tensions(rig, p, R, F, criterion="stiffness", theta_dot_d=None, theta_ddot_d=None,
-                        weights=(0.3, 0.3, 0.4), normalization="elastic", null_basis=None,
+                        weights=None, normalization=None, null_basis=None,
                         previous_tensions=None, epsilon=None, W=None, **options
                         ) -> TensionResult:
     """Wire tensions that balance F at pose (p, R) by one criterion.
@@ -137,7 +137,8 @@ def distribute_tensions(rig, p, R, F, criterion="stiffness", theta_dot_d=None, t
         criterion: "stiffness" (LP, default), "min_tension", "paper", "polygon".
         theta_dot_d, theta_ddot_d: (m,) desired motor rates/accelerations for
             the torque part of the bounds (Eq. 20); None = 0.
-        weights, normalization: the stiffness objective (stiffness criteria).
+        weights, normalization: the stiffness objective (stiffness criteria; None is
+            (0.3, 0.3, 0.4) and "elastic"); refused for min_tension, which weighs with W.
         null_basis: (m, m-6) basis of Null(J) (e.g. aligned to the previous
             one); None computes one by SVD.
         previous_tensions: (m,) tensions of the previous instant, used with
@@ -148,11 +149,19 @@ def distribute_tensions(rig, p, R, F, criterion="stiffness", theta_dot_d=None, t
     Builds a solver per call; for repeated calls use :func:`make_tension_solver`.
     """
     if criterion in ("stiffness", "paper", "polygon"):
-        options.update(weights=weights, normalization=normalization)
+        options.update(weights=(0.3, 0.3, 0.4) if weights is None else weights,
+                       normalization="elastic" if normalization is None else normalization)
         if W is not None:
             raise ValueError(f"W is the min_tension weight; criterion {criterion!r} uses "
                              f"weights/normalization instead")
     elif criterion == "min_tension":
+        given = [name for name, value in (("weights", weights), ("normalization", normalization))
+                 if value is not None]
+        if given:
+            raise ValueError(f"{' and '.join(given)} {'is' if len(given) == 1 else 'are'} the "
+                             f"stiffness criteria's objective; criterion 'min_tension' minimises "
+                             f"T^T W T: pass W ({len(rig.pulleys)} positive per-wire weights, "
+                             f"or an SPD matrix) instead")
         options.update(W=W)
     if epsilon is not None:
         options.update(epsilon=epsilon)
