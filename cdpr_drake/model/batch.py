@@ -15,6 +15,8 @@ batch                          scalar counterpart
 :func:`stiffness_diagonal_batch`, :func:`stiffness_matrices_batch`
                                :func:`cdpr_drake.model.stiffness.stiffness_matrix` (K = K_e + K_g,
                                docs/model.md §7.2; K_beta_beta is K[4, 4])
+:func:`wire_clearance_batch`   :func:`cdpr_drake.model.kinematics.wire_clearance` (the closest
+                               two wire segments; feasibility does not include it)
 :func:`analyze_poses`          all of the above for N poses, one compiled pass per chunk
 ============================  ==============================================================
 
@@ -65,8 +67,8 @@ import numpy as np
 from cdpr_drake.model import dynamics, formulas, numerics
 from cdpr_drake.model.bounds import MAX_LOAD
 from cdpr_drake.model.kinematics import (
-    MAX_ANGLE, MAX_POSITION, ROTATION_TOLERANCE, real_values, singular_message,
-    singular_structure, zero_length_message)
+    MAX_ANGLE, MAX_POSITION, ROTATION_TOLERANCE, WIRE_CLEARANCE, real_values, segment_distances,
+    singular_message, singular_structure, wire_pairs, zero_length_message)
 from cdpr_drake.model.scalars import compiled
 
 #: The first of the six rows of the structure matrix J in the wire geometry rows
@@ -88,6 +90,8 @@ __all__ = [
     "stiffness_diagonal_batch",
     "stiffness_matrices_batch",
     "analyze_poses",
+    "BatchWireClearance",
+    "wire_clearance_batch",
 ]
 
 
@@ -347,6 +351,50 @@ def gravity_wrenches(rig, rotations=None, *, rpy=None) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True)
+class BatchWireClearance:
+    """The closest two wire segments at each of N poses.
+
+    Attributes:
+        distance: (N,) the smallest distance [m] between two wire segments (attachment point
+            to pulley exit point); pairs that share an end point are left out
+            (:func:`cdpr_drake.model.kinematics.wire_pairs`); inf when no pair is left.
+        pair: (N, 2) the two wires' indices (-1 when no pair is left).
+    """
+
+    distance: np.ndarray
+    pair: np.ndarray
+
+    def touching(self, clearance: float = WIRE_CLEARANCE) -> np.ndarray:
+        """(N,) bool: the closest wires are nearer than ``clearance`` [m]."""
+        return self.distance < clearance
+
+
+def wire_clearance_batch(rig, positions, rotations=None, *, rpy=None,
+                         chunk: int = 20000) -> BatchWireClearance:
+    """The closest two wire segments at N poses (vectorised
+    :func:`cdpr_drake.model.kinematics.wire_clearance`, the same segment distance)."""
+    _check_rig(rig)
+    p = as_positions(positions)
+    R = as_rotations(rotations, rpy, n=p.shape[0])
+    if R.shape[0] != p.shape[0]:
+        raise ValueError(f"{p.shape[0]} positions but {R.shape[0]} rotations")
+    n, pairs = p.shape[0], wire_pairs(rig)
+    distance, pair = np.full(n, np.inf), np.full((n, 2), -1, dtype=int)
+    if not len(pairs) or not n:
+        return BatchWireClearance(distance, pair)
+    i, j = pairs[:, 0], pairs[:, 1]
+    for s in range(0, n, chunk):
+        e = min(n, s + chunk)
+        start = p[s:e, None, :] + np.einsum("nab,mb->nma", R[s:e], rig.attachments)
+        end = np.broadcast_to(rig.pulleys, start.shape)
+        d = segment_distances(start[:, i], end[:, i], start[:, j], end[:, j])
+        k = np.argmin(d, axis=1)
+        distance[s:e] = d[np.arange(e - s), k]
+        pair[s:e] = pairs[k]
+    return BatchWireClearance(distance, pair)
+
+
 # --------------------------------------------------------------------------
 # Feasibility.
 # --------------------------------------------------------------------------
@@ -364,6 +412,9 @@ class BatchFeasibility:
         method: "fourier-motzkin" (m - 6 == 2), "intervals" (m - 6 == 1) or "loop-lp"
             (other m: a Python loop over the poses, one Clp LP each).
         tolerance: (N,) the tolerance tol [N] used per pose.
+
+    Feasibility is the tensions' only: two wires that touch are not seen here
+    (:func:`wire_clearance_batch`, ``PoseBatchAnalysis.wire_clearance``).
     """
 
     feasible: np.ndarray
@@ -596,6 +647,10 @@ class PoseBatchAnalysis:
         ``stiffness_tensions="min_norm"`` the same array as min_norm_tensions);
         stiffness_diagonal (N, 6) diag(K); k_beta_beta (N,) K[4, 4] [N m/rad];
         feasibility_method: see :class:`BatchFeasibility`.
+        wire_clearance: the closest two wires at each pose (:class:`BatchWireClearance`),
+        formed when first read (None with ``keep_structure=False``). ``feasible`` is the
+        tensions' only; ``wire_clearance.touching()`` says where two wires come nearer than
+        :data:`cdpr_drake.model.kinematics.WIRE_CLEARANCE`.
     """
 
     lengths: np.ndarray
@@ -627,6 +682,16 @@ class PoseBatchAnalysis:
                 J[s:e] = wire_geometry_batch(rig, p[s:e], R[s:e]).J
             object.__setattr__(self, "_J", J)      # a cache: the result stays immutable
         return self.__dict__["_J"]
+
+    @property
+    def wire_clearance(self) -> Optional[BatchWireClearance]:
+        """The closest two wire segments at each pose, found when first read."""
+        if self.poses is None:
+            return None
+        if "_clearance" not in self.__dict__:
+            rig, p, R = self.poses
+            object.__setattr__(self, "_clearance", wire_clearance_batch(rig, p, R))
+        return self.__dict__["_clearance"]
 
 
 #: Poses per geometry pass when PoseBatchAnalysis.J is formed (bounds its scratch).

@@ -52,6 +52,10 @@ __all__ = [
     "null_space_basis",
     "NullSpaceTracker",
     "skew",
+    "WIRE_CLEARANCE",
+    "segment_distances",
+    "wire_pairs",
+    "wire_clearance",
 ]
 
 
@@ -448,6 +452,66 @@ def _length_misfit(rig, p, R, lengths) -> float:
         return float(np.max(np.abs(_wire_rows(rig, p, R)[0].lengths - lengths)))
     except ValueError:
         return float("inf")
+
+
+#: The default clearance [m] below which two wire segments count as touching: a few wire
+#: diameters (the rig file gives none). Tension feasibility does not see it.
+WIRE_CLEARANCE = 0.005
+
+
+def segment_distances(a0, a1, b0, b1) -> np.ndarray:
+    """The minimum distance between segments [a0, a1] and [b0, b1] (points (..., 3), each
+    segment of non-zero length), over any leading shape: (...,).
+
+    The closest points are a0 + s (a1 - a0) and b0 + t (b1 - b0) with (s, t) the minimiser of
+    the squared distance over [0, 1]^2: the unconstrained s of the two lines (the segments'
+    plane, parallel lines take s = 0) clamped to [0, 1], t the projection of that point onto
+    the second segment, clamped, and s projected again when t was clamped (docs/model.md §3)."""
+    a0, a1, b0, b1 = (np.asarray(x, float) for x in (a0, a1, b0, b1))
+    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
+    a = np.einsum("...k,...k", d1, d1)
+    e = np.einsum("...k,...k", d2, d2)
+    b = np.einsum("...k,...k", d1, d2)
+    c = np.einsum("...k,...k", d1, r)
+    f = np.einsum("...k,...k", d2, r)
+    denom = a * e - b * b
+    parallel = denom <= 1e-12 * a * e
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(parallel, 0.0, np.clip((b * f - c * e) / np.where(parallel, 1.0, denom),
+                                            0.0, 1.0))
+        t = (b * s + f) / e
+        s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0),
+                     np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    gap = (a0 + s[..., None] * d1) - (b0 + t[..., None] * d2)
+    return np.sqrt(np.einsum("...k,...k", gap, gap))
+
+
+def wire_pairs(rig) -> np.ndarray:
+    """(K, 2) the wire pairs (i < j) whose segments can touch: every pair but those that share
+    a pulley exit point or an attachment point, where they meet by design."""
+    m = rig.num_wires
+    return np.array([(i, j) for i in range(m) for j in range(i + 1, m)
+                     if not (np.allclose(rig.pulleys[i], rig.pulleys[j], rtol=0, atol=1e-9)
+                             or np.allclose(rig.attachments[i], rig.attachments[j], rtol=0,
+                                            atol=1e-9))], dtype=int).reshape(-1, 2)
+
+
+def wire_clearance(rig, geo: WireGeometry) -> tuple:
+    """``(distance [m], (i, j))``: the smallest distance between two wire segments (attachment
+    point to pulley exit point) at the pose of ``geo``, and the pair (wire indices); pairs that
+    share an end point are left out (:func:`wire_pairs`). ``(inf, None)`` when no pair is left.
+    Tension feasibility does not include it: compare it with a clearance such as
+    :data:`WIRE_CLEARANCE`."""
+    pairs = wire_pairs(rig)
+    if not len(pairs):
+        return float("inf"), None
+    start = np.asarray(geo.position, float) + np.asarray(geo.attachment_vectors, float)
+    end = start + np.asarray(geo.vectors, float)
+    d = segment_distances(start[pairs[:, 0]], end[pairs[:, 0]], start[pairs[:, 1]],
+                          end[pairs[:, 1]])
+    k = int(np.argmin(d))
+    return float(d[k]), (int(pairs[k, 0]), int(pairs[k, 1]))
 
 
 def null_space_basis(J, previous: Optional[np.ndarray] = None) -> np.ndarray:

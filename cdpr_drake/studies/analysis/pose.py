@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from cdpr_drake.model.dynamics import gravity_wrench
-from cdpr_drake.model.kinematics import null_space_basis, wire_geometry
+from cdpr_drake.model.kinematics import (
+    WIRE_CLEARANCE, null_space_basis, wire_clearance, wire_geometry)
 from cdpr_drake.model.stiffness import stiffness_matrix
 from cdpr_drake.model.tension import distribute_tensions
 
@@ -28,6 +29,10 @@ class PoseAnalysis:
     external_wrench: np.ndarray
     tensions: dict  # criterion -> TensionResult
     stiffness: dict  # criterion -> 6x6 K
+    #: The smallest distance [m] between two wire segments and the pair (indices, or None):
+    #: the tensions' feasibility does not include it.
+    wire_clearance: float = float("inf")
+    closest_wires: tuple = None
 
 
 def pose_analysis(rig, position=None, rpy=None, criteria=("stiffness", "min_tension")):
@@ -45,8 +50,9 @@ def pose_analysis(rig, position=None, rpy=None, criteria=("stiffness", "min_tens
         res = distribute_tensions(rig, p, R, F, criterion=c)
         tensions[c] = res
         stiffness[c] = stiffness_matrix(rig, p, R, res.tensions)
+    clearance, pair = wire_clearance(rig, geo)
     return PoseAnalysis(rig.name, p, rpy, geo.lengths, int(np.sum(sv > 1e-10 * sv[0])), sv,
-                        null_space_basis(geo.J), F, tensions, stiffness)
+                        null_space_basis(geo.J), F, tensions, stiffness, clearance, pair)
 
 
 def format_pose_analysis(a: PoseAnalysis, wire_names) -> str:
@@ -69,4 +75,10 @@ def format_pose_analysis(a: PoseAnalysis, wire_names) -> str:
         K = a.stiffness[c]
         lines.append(f"  {c:<14} {str(bool(res.feasible)):<8} {K[0, 0]:11.1f}  {K[2, 2]:11.1f}  "
                      f"{K[4, 4]:13.1f}   {res.solver:<7} {res.solve_time * 1e6:9.1f}")
+    if a.closest_wires is not None:
+        i, j = a.closest_wires
+        touch = (f": nearer than {WIRE_CLEARANCE * 1e3:g} mm, the wires may touch (feasible "
+                 f"above counts tensions only)" if a.wire_clearance < WIRE_CLEARANCE else "")
+        lines += ["", f"  closest wires: {wire_names[i]} and {wire_names[j]}, "
+                      f"{a.wire_clearance * 1e3:.3g} mm apart{touch}"]
     return "\n".join(lines)
