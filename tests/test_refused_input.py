@@ -214,3 +214,15 @@ def test_a_scenario_edited_in_python_gets_the_checks_of_its_yaml(entry, edit, ma
         scenario_from_yaml(scenario_to_yaml(scenario))
     with pytest.raises(ScenarioError, match=r"scenario 'paper_section6_stiffness': " + match):
         getattr(cd, entry)(scenario)
+
+
+@pytest.mark.parametrize("override, match", [
+    ("tension.criterion.weights=[0, 0, 0]",
+     r"tension\.criterion \(!StiffnessCriterion\): weights is \[0\.0, 0\.0, 0\.0\]; give 3 "
+     r"numbers >= 0, at least one > 0"),
+    ("simulator_config.accuracy=1e-300",
+     r"simulator_config\.accuracy is 1e-300; it must lie in \[1e-12, 1\]"),
+])
+def test_values_the_fuzzer_found_accepted_are_refused_at_load(override, match):
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(overrides=[override])

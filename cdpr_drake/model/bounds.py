@@ -102,7 +102,7 @@ SCENARIO_BOUNDS = {
     "health.max_pitch_error": Bound(0.0, 3.1416, "rad", lo_open=True),
     "health.max_attitude_error": Bound(0.0, 3.1416, "rad", lo_open=True),
     "health.max_length_residual": Bound(0.0, 1.0, "m", lo_open=True),
-    "simulator_config.accuracy": Bound(0.0, 1.0, "", lo_open=True),
+    "simulator_config.accuracy": Bound(1e-12, 1.0, "", "finer asks for steps at rounding"),
     "simulator_config.max_step_size": Bound(1e-7, 1.0, "s"),
     "simulator_config.start_time": _mag(1e5, "s"),
     "simulator_config.target_realtime_rate": Bound(0.0, 1e6, "", "0 runs as fast as it can"),

@@ -71,9 +71,10 @@ def _validate_stiffness_options(config) -> None:
     if config.normalization not in NORMALIZATIONS:
         raise ValueError(f"normalization is {config.normalization!r}; use one of "
                          f"{list(NORMALIZATIONS)}")
-    if len(config.weights) != 3 or not all(_finite(w) and w >= 0 for w in config.weights):
-        raise ValueError(f"weights is {config.weights}; give 3 numbers >= 0 (g1 for K_XX, g2 "
-                         f"for K_ZZ, g3 for K_beta_beta)")
+    if (len(config.weights) != 3 or not all(_finite(w) and w >= 0 for w in config.weights)
+            or not any(w > 0 for w in config.weights)):
+        raise ValueError(f"weights is {config.weights}; give 3 numbers >= 0, at least one > 0 "
+                         f"(g1 for K_XX, g2 for K_ZZ, g3 for K_beta_beta)")
     for name in ("max_tension_step", "epsilon"):
         value = getattr(config, name, None)
         if value is not None and not (_finite(value) and value > 0):
