@@ -124,12 +124,29 @@ def test_a_zeroed_attachment_is_named(tmp_path):
         load_rig(_rig_file(tmp_path, edit))
 
 
-def test_a_negated_attachment_points_at_the_attachments(tmp_path):
+@pytest.mark.parametrize("wire", range(8))
+def test_a_negated_attachment_is_named_among_the_sign_slips(tmp_path, wire):
     def edit(d):
-        d["wires"][2]["attachment"] = [-x for x in d["wires"][2]["attachment"]]
-    with pytest.raises(RigError, match=r"cannot hold its body.*wires\[i\]\.attachment.*"
-                                       r"flipped sign"):
+        d["wires"][wire]["attachment"] = [-x for x in d["wires"][wire]["attachment"]]
+    with pytest.raises(RigError, match=r"cannot hold its body") as info:
         load_rig(_rig_file(tmp_path, edit))
+    message = str(info.value)
+    flips = message.split("Flipping ")[1].split(" would let the rig hold its body")[0]
+    named = flips.split(" or ")
+    assert 1 <= len(named) <= 3
+    axis = "xyz"[int(np.flatnonzero(SEED["wires"][wire]["attachment"])[0])]
+    assert f"the sign of {axis} of wires[{wire}].attachment" in named
+    # Each named slip, undone, does let the rig load (the message does not guess).
+    for slip in named:
+        what, field = slip.split(" of wires[")
+        index, key = int(field.split("]")[0]), field.split(".")[1]
+
+        def undo(d, index=index, key=key, what=what):
+            edit(d)
+            point = d["wires"][index][key]
+            d["wires"][index][key] = [-x if what == "all signs" or what[-1] == "xyz"[k] else x
+                                      for k, x in enumerate(point)]
+        load_rig(_rig_file(tmp_path, undo))
 
 
 def test_ragged_inertia_rows_name_the_file_and_field(tmp_path):

@@ -554,7 +554,8 @@ def check_home_statics_of(rig: Rig, where: str = "rig", sources: Optional[dict] 
     limits and the motor torques, :func:`cdpr_drake.model.tension.tension_bounds`) balance the
     body's weight at the home pose (docs/model.md §8.1). The message names the wires that
     miss their bounds at the least-violating distribution, and by how much (the margin
-    [N] the best distribution lacks)."""
+    [N] the best distribution lacks), an attachment at O', and the sign slips of one
+    attachment or pulley that would let the rig hold its body (:func:`_sign_slips`)."""
     from cdpr_drake.model.batch import feasibility_batch, wire_geometry_batch
     from cdpr_drake.model.tension import LeastViolationLp, tension_bounds
 
@@ -592,6 +593,10 @@ def check_home_statics_of(rig: Rig, where: str = "rig", sources: Optional[dict] 
     slip = "".join(f" wires[{i}].attachment (wire {rig.wire_names[i]}) is [0, 0, 0], at O' "
                    f"itself: its wire exerts no moment on the body, a likely slip."
                    for i in at_origin)
+    flips = _sign_slips(rig)
+    if flips:
+        slip += (f" Flipping {' or '.join(flips)} would let the rig hold its body: check "
+                 f"{'that sign' if len(flips) == 1 else 'those signs'}.")
     raise RigError(f"{where}: the rig cannot hold its body at the home pose: no wire tensions "
                    f"within their limits balance its weight; the best distribution misses them "
                    f"by {margin:.4g} N on wire(s) {', '.join(limits)}.{slip} Check the wires' "
@@ -599,6 +604,51 @@ def check_home_statics_of(rig: Rig, where: str = "rig", sources: Optional[dict] 
                    f"attachment zeroed or with a flipped sign breaks the balance) and "
                    f"home.position, or change the wires' t_min/t_max or the drives' torque "
                    f"limits")
+
+
+_AXES = ("x", "y", "z")
+
+
+def _sign_slips(rig: Rig, most: int = 3) -> list:
+    """The sign slips of one point that would let ``rig`` hold its body at home: for each
+    wire, its attachment or pulley with all of its signs or the sign of one coordinate
+    flipped, tested by the statics of Eq. 20 at rest (:func:`feasibility_batch`). Each as
+    "the sign of x of wires[i].attachment"; [] when more than ``most`` fields would do (the
+    rig is then not one slip away from holding)."""
+    from cdpr_drake.model.batch import feasibility_batch, gravity_wrenches
+    from cdpr_drake.model.kinematics import singular_structure
+
+    R = rig.home_rotation()
+    candidates, structures = [], []
+    for i in range(rig.num_wires):
+        for field_name in ("attachment", "pulley"):
+            point = (rig.attachments if field_name == "attachment" else rig.pulleys)[i]
+            flips = [(np.array([-1.0, -1.0, -1.0]), "all signs")] + [
+                (np.where(np.arange(3) == k, -1.0, 1.0), f"the sign of {_AXES[k]}")
+                for k in range(3)]
+            for flip, what in flips:
+                if np.allclose(point * flip, point) or (what == "all signs"
+                                                        and np.count_nonzero(point) < 2):
+                    continue  # no change, or the same as flipping its one non-zero coordinate
+                attachments, pulleys = np.array(rig.attachments), np.array(rig.pulleys)
+                (attachments if field_name == "attachment" else pulleys)[i] *= flip
+                r = attachments @ R.T
+                L = pulleys - rig.home_position - r
+                lengths = np.linalg.norm(L, axis=1)
+                if not np.all(lengths > 1e-9):
+                    continue
+                u = L / lengths[:, None]
+                J = np.vstack([u.T, np.cross(r, u).T])
+                if singular_structure(J):
+                    continue
+                candidates.append(f"{what} of wires[{i}].{field_name}")
+                structures.append(J)
+    if not structures:
+        return []
+    F = gravity_wrenches(rig, R[None])[0]
+    holds = feasibility_batch(rig, np.array(structures), F).feasible
+    found = [c for c, ok in zip(candidates, holds) if ok]
+    return found if len(found) <= most else []
 
 
 def _shift_inertia(inertia, mass, com, to_com):
