@@ -108,13 +108,16 @@ def test_a_file_without_tags_keeps_the_members_of_its_defaults(tmp_path):
 
 
 @pytest.mark.parametrize("item, pattern", [
-    ("controller.kpp=1", r"--set controller\.kpp=1: field 'controller\.kpp'"),
-    ("duration=abc", r"--set duration=abc: field 'duration'"),
+    ("controller.kpp=1", r"--set controller\.kpp=1: controller\.kpp is not a field of "
+                         r"PdFeedforwardConfig; did you mean 'kp'\? its fields are \['kp', "),
+    ("duration=abc", r"--set duration=abc: duration is abc; give a number"),
     ("wind.airspeed=-5", r"--set wind\.airspeed=-5: wind\.airspeed \(!QuasiSteadyWind\) is -5"),
     ("duration", r"--set 'duration': write key\.path=value"),
     ("tension..period=1", r"not a dotted path of field names"),
     ("duration=[1", r"--set 'duration=\[1': the value '\[1' is not valid YAML"),
-    ("controller=!NoSuchConfig {}", r"--set controller=!NoSuchConfig \{\}: field 'controller'"),
+    ("controller=!NoSuchConfig {}", r"--set controller=!NoSuchConfig \{\}: controller is "
+                                    r"!NoSuchConfig \{\}; give a mapping tagged with one of "
+                                    r"!PdFeedforwardConfig, !PdConfig"),
 ])
 def test_bad_set_names_the_path_and_the_value(item, pattern):
     with pytest.raises(ScenarioError, match=pattern):
@@ -132,7 +135,8 @@ def test_the_cli_layers_set_on_a_shipped_scenario(tmp_path, capsys):
     saved = cd.Results.load(tmp_path / "run").scenario
     assert saved.name == "short" and saved.duration == 0.01
     assert main(["simulate", "--set", "durration=1", "--output", str(tmp_path / "x")]) == 2
-    assert "--set durration=1: field 'durration'" in capsys.readouterr().err
+    assert ("--set durration=1: durration is not a field of Scenario; did you mean "
+            "'duration'?") in capsys.readouterr().err
 
 
 def test_dumps_tag_every_block_and_reload_onto_other_defaults():

@@ -243,3 +243,22 @@ def test_a_scenario_edited_in_python_gets_the_checks_of_its_yaml(entry, edit, ma
 def test_values_the_fuzzer_found_accepted_are_refused_at_load(override, match):
     with pytest.raises(ScenarioError, match=match):
         load_scenario(overrides=[override])
+
+
+@pytest.mark.parametrize("override, message", [
+    ("simulator_config=null", "simulator_config is null; give a mapping of SimulatorConfig's "
+                              "fields (integration_scheme, max_step_size, accuracy,"),
+    ("controller.kd=null", "controller.kd is null; give a list of numbers"),
+    ("controller.kp=[abc, 1]", "controller.kp[0] is abc; give a number"),
+    ("tension.criterion.weights=12", "tension.criterion.weights is 12; give a list of numbers"),
+    ("tension.criterion={colour: 3}", "tension.criterion.colour is not a field of "
+                                      "StiffnessCriterion; its fields are ['weights', "),
+    ("faults=[!WireBreak {wire: 3, time: 1}]", "faults[0].wire is 3; give a string"),
+    ("random_seed=1.5", "random_seed is 1.5; give an integer"),
+])
+def test_values_the_typed_loader_refuses_name_the_field_and_what_it_takes(override, message):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides=[override])
+    assert str(info.value) == f"--set {override}: {message}" or message in str(info.value)
+    assert "unknown to the schema" not in str(info.value)
+    assert "could not convert" not in str(info.value)

@@ -30,10 +30,13 @@ The block configs live beside their blocks and are re-exported here.
 """
 
 import copy
+import difflib
 import pickle
 import dataclasses
 import math
 import os
+import types
+import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Iterable, Optional
@@ -464,13 +467,98 @@ def _resolve_relative_paths(scenario: Scenario, document: dict, folder: str) -> 
 
 
 def _locate(error, document) -> str:
-    """The loader's message, prefixed with the dotted path of the offending field when it
-    can be found (pydrake's loader does not always say which field failed)."""
+    """What the typed loader refused, as "<field> is <value>; give <what the field takes>"
+    (pydrake's loader does not always say which field failed, nor what it takes); the
+    loader's own message, prefixed with the field, when the field's type cannot be found."""
     try:
         where = find_bad_field(Scenario, document, "")
     except Exception:  # noqa: BLE001 -- an odd document: keep the loader's message
         where = None
-    return f"field {where!r}: {error}" if where else str(error)
+    if not where:
+        return str(error)
+    try:
+        found = _schema_at(Scenario, document, where)
+    except Exception:  # noqa: BLE001 -- as above
+        found = None
+    if found is None:
+        return f"field {where!r}: {error}"
+    owner, schema, value = found
+    if schema is None:
+        names = _field_names(owner)
+        key = where.rsplit(".", 1)[-1]
+        close = difflib.get_close_matches(key, names, n=1)
+        return (f"{where} is not a field of {owner.__name__}; "
+                + (f"did you mean {close[0]!r}? " if close else "") + f"its fields are {names}")
+    return f"{where} is {_shown(value)}; give {_expected(schema)}"
+
+
+def _field_names(schema) -> list:
+    if dataclasses.is_dataclass(schema):
+        return [f.name for f in dataclasses.fields(schema)]
+    return [f.name for f in getattr(schema, "__fields__", ())]
+
+
+def _field_type(schema, key):
+    if dataclasses.is_dataclass(schema):
+        return typing.get_type_hints(schema).get(key)
+    return {f.name: f.type for f in getattr(schema, "__fields__", ())}.get(key)
+
+
+def _schema_at(schema, node, path: str):
+    """``(owner, type, value)`` of the dotted ``path`` (``a.b[2].c``) in the untyped document
+    ``node`` read against ``schema``: the field's type (None when ``owner`` has no such
+    field) and its value; Unions follow the document's tags. None when the path leaves the
+    schema."""
+    owner, value = schema, node
+    steps = path.replace("[", ".[").split(".")
+    for step in steps:
+        schema = _member_of(schema, value)
+        if step.startswith("["):
+            if typing.get_origin(schema) is not list or not isinstance(value, list):
+                return None
+            schema, value = typing.get_args(schema)[0], value[int(step[1:-1])]
+            continue
+        if not isinstance(value, dict):
+            return None
+        owner, schema, value = schema, _field_type(schema, step), value.get(step)
+        if schema is None:
+            return owner, None, value
+    return owner, schema, value
+
+
+def _member_of(schema, value):
+    """The member of a Union ``schema`` that ``value`` (untyped YAML) names by its tag
+    (an untagged mapping fills the first member), else ``schema``."""
+    if typing.get_origin(schema) not in (typing.Union, types.UnionType):
+        return schema
+    members = [a for a in typing.get_args(schema) if a is not type(None)]
+    if isinstance(value, dict):
+        tag = str(value.get("_tag", "!" + members[0].__name__))[1:]
+        return next((m for m in members if m.__name__ == tag), members[0])
+    return members[0] if len(members) == 1 else schema
+
+
+def _expected(schema) -> str:
+    """What a field of type ``schema`` takes, in words."""
+    origin, args = typing.get_origin(schema), typing.get_args(schema)
+    if origin in (typing.Union, types.UnionType):
+        members = [a for a in args if a is not type(None)]
+        optional = " or null" if len(members) < len(args) else ""
+        if len(members) == 1:
+            return _expected(members[0]) + optional
+        return ("a mapping tagged with one of "
+                + ", ".join(f"!{m.__name__}" for m in members) + optional)
+    if origin is list:
+        item = _expected(args[0]) if args else "values"
+        return "a list of " + {"a number": "numbers", "an integer": "integers",
+                               "a string": "strings"}.get(item, f"items, each {item}")
+    words = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
+    if schema in words:
+        return words[schema]
+    names = _field_names(schema)
+    if names:
+        return f"a mapping of {schema.__name__}'s fields ({', '.join(names)})"
+    return f"a {getattr(schema, '__name__', schema)}"
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
