@@ -259,6 +259,6 @@ def test_values_the_fuzzer_found_accepted_are_refused_at_load(override, match):
 def test_values_the_typed_loader_refuses_name_the_field_and_what_it_takes(override, message):
     with pytest.raises(ScenarioError) as info:
         load_scenario(overrides=[override])
-    assert str(info.value) == f"--set {override}: {message}" or message in str(info.value)
+    assert str(info.value).startswith(f"--set {override}: ") and message in str(info.value)
     assert "unknown to the schema" not in str(info.value)
     assert "could not convert" not in str(info.value)
