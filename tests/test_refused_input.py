@@ -262,3 +262,11 @@ def test_values_the_typed_loader_refuses_name_the_field_and_what_it_takes(overri
     assert str(info.value).startswith(f"--set {override}: ") and message in str(info.value)
     assert "unknown to the schema" not in str(info.value)
     assert "could not convert" not in str(info.value)
+
+
+def test_an_asymmetric_inertia_names_the_two_entries(tmp_path):
+    def edit(d):
+        d["body"]["inertia"][2][1] = 3.0
+    with pytest.raises(RigError, match=r"body\.inertia\[1\]\[2\] = 0\.0001578 but "
+                                       r"body\.inertia\[2\]\[1\] = 3 kg m\^2.*give both the same"):
+        load_rig(_rig_file(tmp_path, edit))

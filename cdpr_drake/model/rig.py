@@ -459,8 +459,11 @@ def rig_from_file_data(data: RigFile, source: str = "<rig>", *,
                         for i, w in enumerate(data.wires)])
     com = vec3(body.com, "body.com", "body.com", s)
     if not np.allclose(inertia, inertia.T, rtol=1e-9, atol=1e-12):
-        raise RigError(f"{where}: body.inertia {inertia.tolist()} is not symmetric; an inertia "
-                       f"tensor equals its transpose")
+        i, j = np.unravel_index(np.argmax(np.abs(inertia - inertia.T)), inertia.shape)
+        raise RigError(f"{where}: body.inertia {inertia.tolist()} is not symmetric: "
+                       f"body.inertia[{i}][{j}] = {inertia[i, j]:g} but body.inertia[{j}][{i}] = "
+                       f"{inertia[j, i]:g} kg m^2; an inertia tensor equals its transpose, so "
+                       f"give both the same value")
     if body.inertia_about == "origin":
         inertia_o = inertia
         inertia_c = _shift_inertia(inertia, mass, com, to_com=True)
