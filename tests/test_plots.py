@@ -135,7 +135,8 @@ def test_rig_of_a_run_whose_plugin_is_gone_is_read_from_its_yaml(rig):
 
 
 def test_plot_command_on_saved_runs(tmp_path, capsys):
-    """One real saved run (the KeyError 'stiffness' of the old figure code), then two."""
+    """One real saved run, whose label is not one of the main job's criterion keys, then
+    two."""
     for name, criterion in (("lp", "StiffnessCriterion"), ("qp", "MinTensionCriterion")):
         scenario = tmp_path / f"{name}.yaml"
         scenario.write_text(f"name: {name}\nduration: 0.05\n"
@@ -153,3 +154,18 @@ def test_plot_command_on_saved_runs(tmp_path, capsys):
     assert os.path.exists(tmp_path / "two" / "tension_min_tension.png")
     assert main(["plot", str(tmp_path / "runs"), "--output", str(tmp_path / "x")]) == 2
     assert "inside it have logs: lp, qp" in capsys.readouterr().err
+
+
+def test_runs_with_the_same_curves_do_not_hide_each_other(tmp_path, rig):
+    """Two runs of the same criterion give the same curves (the stiffness at the desired
+    pose exactly): the later run, drawn on top, must leave the earlier one visible."""
+    runs = {"first": _fake_run(rig), "again": _fake_run(rig)}
+    widths = plots.run_widths(runs)
+    assert widths["first"] > 2 * widths["again"]
+    out = plots.plot_runs(runs, tmp_path, rig)
+    blue, orange = (0.12, 0.47, 0.71), (1.0, 0.5, 0.05)      # tab:blue, tab:orange
+    for name in ("pitch", "position_error", "stiffness"):
+        image = _image(out.files[name])
+        assert _pixels_near(image, blue) > 300, name           # the earlier run shows
+        assert _pixels_near(image, orange) > 200, name
+    assert plots.run_widths(["only"]) == {"only": plots.NARROWEST}

@@ -2,19 +2,22 @@
 with the file name and the line, before any loader resolves them silently.
 
 PyYAML (and so ``pydrake.common.yaml``) keeps the last of two equal keys of a mapping without
-a word, and its error messages do not name the file. Aliases (``*name``) that expand the document
-beyond :data:`MAX_EXPANDED_NODES` nodes (nested anchors, a "billion laughs" file) are refused
-before any loader expands them. :func:`read_yaml_file` and
-:func:`check_yaml_text` raise :class:`YamlTextError` instead; the rig and scenario loaders turn
-it into their own error type.
+a word, and its error messages do not name the file. :func:`yaml_document` (text) and
+:func:`read_yaml_document` (a file) are the one reader of the rig, scenario and sweep files:
+they raise :class:`YamlTextError` naming the file (``where``) and the line, and the loaders turn
+it into their own error type. Tags stay unresolved (``{"_tag": "!PdConfig", ...}``, as
+``pydrake.common.yaml.yaml_load`` gives them): the typed loaders resolve them. Aliases
+(``*name``) that expand a document beyond :data:`MAX_EXPANDED_NODES` values (nested anchors, a
+"billion laughs" file) are refused before any loader expands them.
 """
 
 import os
 
 import yaml
+from pydrake.common.yaml import yaml_load
 
 __all__ = ["YamlTextError", "MAX_EXPANDED_NODES", "read_yaml_file", "check_yaml_text",
-           "is_empty_yaml"]
+           "is_empty_yaml", "yaml_document", "read_yaml_document"]
 
 #: The most nodes a YAML document may hold once its aliases are expanded: a rig or scenario
 #: written out has a few thousand; nine anchors nested nine deep have 9^9.
@@ -48,6 +51,26 @@ def is_empty_yaml(text: str) -> bool:
     node = yaml.compose(text, Loader=yaml.SafeLoader)
     return node is None or (isinstance(node, yaml.ScalarNode)
                             and node.tag == "tag:yaml.org,2002:null")
+
+
+def yaml_document(text: str, where: str):
+    """The untyped document of the YAML ``text`` (mappings, lists, scalars; ``None`` for a
+    text that holds no value, :func:`is_empty_yaml`), checked first by
+    :func:`check_yaml_text`; every error names ``where``."""
+    check_yaml_text(text, where)
+    if is_empty_yaml(text):
+        return None
+    try:
+        return yaml_load(data=text)
+    except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base we can name
+        raise YamlTextError(f"{where}: not valid YAML: {' '.join(str(e).split())}") from None
+
+
+def read_yaml_document(path, where: str):
+    """``(text, document)`` of the YAML file ``path``: :func:`read_yaml_file` then
+    :func:`yaml_document`."""
+    text = read_yaml_file(path, where)
+    return text, yaml_document(text, where)
 
 
 def check_yaml_text(text: str, where: str) -> None:

@@ -69,8 +69,7 @@ from cdpr_drake.systems.wind import (
     ConstantWind, QuasiSteadyWind, ReplayWind, check_replay_times_for_run, load_wind_csv)
 from cdpr_drake.model.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
-from cdpr_drake.model.yaml_text import (
-    YamlTextError, check_yaml_text, is_empty_yaml, read_yaml_file)
+from cdpr_drake.model.yaml_text import YamlTextError, read_yaml_document, yaml_document
 
 __all__ = [
     "PitchRampTrajectory", "SplineTrajectory",
@@ -295,29 +294,23 @@ def apply_overrides(scenario: Scenario, overrides: Iterable[str], *,
 
 
 def _parse(text: str, where: str):
-    if not text or not text.strip():
-        return {}
     try:
-        check_yaml_text(text, where)  # duplicate keys and syntax, with the line
+        document = yaml_document(text or "", where)
     except YamlTextError as e:
         raise ScenarioError(str(e)) from None
-    try:
-        document = yaml_load(data=text)
-    except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base we can name
-        raise ScenarioError(f"{where}: not valid YAML: {e}") from None
     return {} if document is None else document
 
 
 def _parse_file(path: str, where: str):
     try:
-        text = read_yaml_file(path, where)
+        _, document = read_yaml_document(path, where)
     except YamlTextError as e:
         raise ScenarioError(str(e)) from None
-    if is_empty_yaml(text):
+    if document is None:
         # An empty file is a slip (a failed save, the wrong file), not a wish for the defaults.
         raise ScenarioError(f"{where} is empty (no fields, only comments or null); write at "
                             f"least one field, or load no file for the paper's defaults")
-    return _parse(text, where)
+    return document
 
 
 def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
@@ -792,6 +785,10 @@ def _check_bounds(s: Scenario, fail) -> None:
     if 0 < s.reference_period < 1e-5:
         fail("reference_period", f"is {s.reference_period}; give 0 (continuous) or a period "
                                  f">= 1e-5 s")
+    if s.log_period > s.duration:
+        fail("log_period", f"is {s.log_period} s, longer than duration {s.duration} s: the run "
+                           f"would log its first sample only; give a log_period <= duration "
+                           f"(the paper's scenario logs every 0.002 s)")
     samples = s.duration / s.log_period
     if samples > MAX_LOG_SAMPLES:
         fail("log_period", f"is {s.log_period} s: {samples:.3g} samples over duration "

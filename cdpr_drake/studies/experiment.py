@@ -6,7 +6,8 @@
    times in the same wind: with the stiffness LP (``stiffness``), with the
    minimum-tension criterion (``min_tension``) and with the paper's fast
    algorithm, Steps 1-4 (``paper``), as the tension block;
-2. saves each run's logs (``output/logs/<key>/``, :meth:`Results.save`);
+2. saves each run in its run folder ``output/logs/<key>/`` (logs, verdict, 3-D replay, then
+   ``COMPLETE``; :func:`cdpr_drake.sim.simulate.simulate`);
 3. computes the metrics (:mod:`cdpr_drake.studies.report`), the comparison and checks,
    the paper algorithm's agreement with the LP (closed loop, and offline on the
    logged desired poses with solve times), and the figures (``output/figures``);
@@ -19,7 +20,11 @@
    measurement too, and sweeps the tension sensors' noise and gain errors;
 6. writes ``output/summary.json`` and ``output/summary.md`` and prints the report, which
    opens with each run's health verdict (:mod:`cdpr_drake.sim.health`; ``health.json`` in each
-   run's log folder) and leaves the comparison table out when a run fails.
+   run's log folder) and leaves the comparison table out when a run fails (a failed run's
+   balance is "not measured" when its logs cannot be replayed: an unstable run's forward
+   kinematics does not converge);
+7. writes ``output/COMPLETE`` last (``output/INCOMPLETE`` until then, see
+   :func:`run_paper_experiment`).
 
 Every run goes through :func:`run_scenario`, which seeds the turbulence source from
 ``scenario.random_seed`` so that a run is reproducible (same seed, same logs).
@@ -27,8 +32,9 @@ Every run goes through :func:`run_scenario`, which seeds the turbulence source f
 
 import copy
 import os
-import shutil
 import re
+import shutil
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -36,7 +42,6 @@ from typing import Callable, Optional
 import numpy as np
 
 from cdpr_drake.studies import report
-from cdpr_drake.sim.health import write_health
 from cdpr_drake.scenario.balance_config import BalanceConfig
 from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
 from cdpr_drake.systems.sensors import (
@@ -49,6 +54,7 @@ from cdpr_drake.scenario.scenario import (
 __all__ = ["CRITERIA", "SensitivityCase", "SENSITIVITY_CASES", "SENSITIVITY_SEED",
            "experiment_scenario", "run_scenario", "solve_offline", "paper_agreement",
            "run_comparison", "run_sensitivity", "run_paper_experiment",
+           "write_block_diagrams", "sensitivity_labels",
            "BALANCE_SETTLE_TIME", "BALANCE_SENSOR_SETS", "BALANCE_ESTIMATORS",
            "BALANCE_NOISE_STD", "BALANCE_GAIN_ERROR_STD", "measure_loads", "run_balance_sweep",
            "wind_off_scenario", "balance_settle_time"]
@@ -132,11 +138,25 @@ def experiment_scenario(criterion: str, base: Optional[Scenario] = None, *,
     return s
 
 
-def run_scenario(scenario: Scenario, progress: Optional[Callable[[float, float], None]] = None):
-    """Build and simulate ``scenario`` (turbulence seeded from ``scenario.random_seed``)."""
+def run_scenario(scenario: Scenario, progress: Optional[Callable[[float, float], None]] = None,
+                 output: Optional[str] = None):
+    """Build and simulate ``scenario`` (turbulence seeded from ``scenario.random_seed``).
+
+    ``output``: the run's folder (replaced whole if it holds a run), written as
+    :func:`cdpr_drake.sim.simulate.simulate` does with the run's 3-D ``replay.html`` before
+    ``COMPLETE``: a run interrupted or failed there is saved without the marker."""
     from cdpr_drake.sim.simulate import simulate
 
-    return simulate(scenario, progress=progress)
+    if output is None:
+        return simulate(scenario, progress=progress)
+    return simulate(scenario, progress=progress, output=output, overwrite=True,
+                    extra_files=(_replay_writer(scenario),))
+
+
+def _replay_writer(scenario):
+    from cdpr_drake.view.replay import write_replay
+
+    return lambda results, folder: write_replay(results, folder, _rig_of(scenario))
 
 
 def _rig_of(scenario):
@@ -292,6 +312,20 @@ def measure_loads(results, rig, sensor_sets=None, estimators=None):
     return report.balance_metrics(results, replay, balance_settle_time(results)), replay
 
 
+def _measure_unless_failed(results, rig, **kw):
+    """:func:`measure_loads` of one run, or ``(None, reason)`` when the replay of the balance
+    cannot be run on the logs of a run whose health verdict is fail (the forward kinematics of
+    a run gone unstable does not converge): its balance is "not measured", and the report
+    withholds the balance of a failed run anyway. On a healthy run the error is raised."""
+    try:
+        return measure_loads(results, rig, **kw)
+    except Exception as e:  # noqa: BLE001 -- any error of a replay on a failed run's logs
+        if results.health is None or results.health.verdict != "fail":
+            raise
+        return None, (f"not measured: the balance cannot be replayed on the logs of this "
+                      f"failed run ({type(e).__name__}: {e})")
+
+
 def balance_settle_time(results) -> float:
     """Where the balance's errors start: :data:`BALANCE_SETTLE_TIME` after the start, or half
     way through a run shorter than twice that."""
@@ -334,20 +368,16 @@ def run_comparison(base: Scenario, folder: str, progress_factory=None, label_pre
                    turbulence_std=None, seed=None):
     """Run ``criteria`` on variants of ``base`` in the same wind; save logs under ``folder``.
 
-    Each run folder also gets its 3-D replay.html (from the logs). Returns
-    ({key: Results}, {key: scenario}).
+    Each run folder (``folder/<key>``, :func:`run_scenario`) holds the run's logs, verdict and
+    3-D replay.html, then ``COMPLETE``. Returns ({key: Results}, {key: scenario}).
     """
-    from cdpr_drake.view.replay import write_replay
-
     runs, scenarios = {}, {}
     for key in criteria:
         s = experiment_scenario(key, base, duration=duration, airspeed=airspeed,
                                 turbulence_std=turbulence_std, seed=seed)
         label = f"{label_prefix}{report.CRITERION_LABELS[key]}"
-        runs[key] = run_scenario(s, progress=_progress(progress_factory, label))
-        runs[key].save(os.path.join(folder, key))
-        write_replay(runs[key], os.path.join(folder, key), _rig_of(s))
-        write_health(runs[key].health, os.path.join(folder, key))
+        runs[key] = run_scenario(s, progress=_progress(progress_factory, label),
+                                 output=os.path.join(folder, key))
         scenarios[key] = s
     return runs, scenarios
 
@@ -365,6 +395,24 @@ def _slug(text):
     return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_")
 
 
+def _turbulent(case) -> bool:
+    return any(float(x) != 0.0 for x in case.turbulence_std)
+
+
+def sensitivity_labels(cases, reused_airspeed=None) -> list:
+    """``(case, progress label prefix)`` for each case, in order; the prefix is None for the
+    case that reuses the main run (``reused_airspeed``, no turbulence), which is not
+    simulated. The others count ``sensitivity k/n: `` over the simulated cases only, so the
+    progress shows every number from 1 to n."""
+    simulated = [not (reused_airspeed is not None and not _turbulent(case)
+                      and case.airspeed == reused_airspeed) for case in cases]
+    n, k, out = sum(simulated), 0, []
+    for case, runs in zip(cases, simulated):
+        k += runs
+        out.append((case, f"sensitivity {k}/{n}: " if runs else None))
+    return out
+
+
 def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progress_factory=None,
                     duration=None, reuse=None) -> list:
     """The stiffness / min-tension comparison for each :class:`SensitivityCase`.
@@ -374,20 +422,22 @@ def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progre
     ``balance`` is {criterion: :func:`measure_loads` entry}.
     """
     rows = []
-    for number, case in enumerate(cases, start=1):
-        turbulent = any(float(x) != 0.0 for x in case.turbulence_std)
-        if reuse is not None and not turbulent and case.airspeed == reuse[0]:
+    for case, label_prefix in sensitivity_labels(cases, None if reuse is None else reuse[0]):
+        turbulent = _turbulent(case)
+        if label_prefix is None:
             metrics, comparison = reuse[1], reuse[2]
             balance = reuse[3] if len(reuse) > 3 else None
         else:
             runs, _ = run_comparison(
                 base, os.path.join(folder, _slug(case.name)), progress_factory,
-                label_prefix=f"sensitivity {number}/{len(cases)}: ", duration=duration, airspeed=case.airspeed,
+                label_prefix=label_prefix, duration=duration, airspeed=case.airspeed,
                 turbulence_std=case.turbulence_std, seed=case.seed)
             metrics, comparison, _, _ = _comparison_entry(runs, _rig_of(base))
-            balance = {k: measure_loads(runs[k], _rig_of(base), estimators={
-                e: BALANCE_ESTIMATORS[e] for e in ("fk", "fk_accelerometer", "desired")})[0]
-                for k in runs}
+            balance = {}
+            for k in runs:
+                entry, why = _measure_unless_failed(runs[k], _rig_of(base), estimators={
+                    e: BALANCE_ESTIMATORS[e] for e in ("fk", "fk_accelerometer", "desired")})
+                balance[k] = {"not_measured": why} if entry is None else entry
         keep = ("pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms", "z_err_max",
                 "z_err_rms", "tension_min", "tension_max", "actual_tension_min",
                 "actual_tension_max", "torque_abs_max", "infeasible_samples", "slack_samples",
@@ -447,15 +497,42 @@ def _scenario_info(s: Scenario) -> dict:
     return info
 
 
+#: What ``run_paper_experiment`` writes into its folder (besides the markers).
+RUN_ENTRIES = ("summary.json", "summary.md", "readme_section.md", "readme_balance_section.md",
+               "figures", "logs", "diagrams")
+#: Bytes of the figures and block diagrams of one experiment (a bound).
+FIGURE_BYTES = 20_000_000
+
+
+def _experiment_bytes(base: Scenario, rig, runs: int) -> int:
+    """A bound on the bytes an experiment of ``runs`` simulations of ``base`` writes."""
+    from cdpr_drake.sim.results import signal_columns
+    from cdpr_drake.sim.run_folder import run_bytes
+
+    # 1.5: room for the signals a scenario adds (the balance's, the faults').
+    width = int(1.5 * sum(len(c) for c in signal_columns(rig).values()))
+    needed, _ = run_bytes(base.duration, base.log_period, width)
+    return runs * needed + FIGURE_BYTES
+
+
 def run_paper_experiment(output: str = "results", quick: bool = False,
                          progress_factory: Optional[Callable[[str], Callable]] = None, *,
                          scenario: Optional[Scenario] = None, duration: Optional[float] = None,
                          sensitivity_cases=SENSITIVITY_CASES, readme: Optional[str] = None,
-                         echo: Optional[Callable[[str], None]] = print) -> dict:
+                         echo: Optional[Callable[[str], None]] = print,
+                         overwrite: bool = False) -> dict:
     """Run the Section 6 experiment into ``output``; return the summary (also summary.json).
 
+    The folder is a :class:`~cdpr_drake.sim.run_folder.StudyFolder`: checked first (writable,
+    room for every run), cleared of a previous experiment's files (:data:`RUN_ENTRIES`),
+    which are moved into ``<output>.previous-<timestamp>`` (deleted with ``overwrite``);
+    other files there are left alone. It holds ``INCOMPLETE`` while the experiment runs and
+    ``COMPLETE``, written last, once it is whole. Each run's folder under ``logs/`` is
+    complete (logs, ``health.json``, ``replay.html``, ``COMPLETE``) or, interrupted or failed,
+    saved without ``COMPLETE``.
+
     Args:
-        output: results folder (created; files in it are overwritten).
+        output: results folder (created if missing).
         quick: skip the sensitivity study.
         progress_factory: ``progress_factory(label)`` returns a ``(done, total)`` callable,
             one per simulation (e.g. :class:`cdpr_drake.cli.ProgressBar`).
@@ -464,14 +541,23 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         sensitivity_cases: the winds of the sensitivity study.
         readme: a README path whose results-table markers are refreshed (optional).
         echo: where the report text goes (None: silent).
+        overwrite: delete a previous experiment's files rather than move them aside.
     """
+    from cdpr_drake.sim.run_folder import StudyFolder
+
     wall0 = time.perf_counter()
     base = load_scenario() if scenario is None else copy.deepcopy(scenario)
     if duration is not None:
         base.duration = float(duration)
         validate_scenario(base, where="cdpr-drake run --duration")
     rig = _rig_of(base)
-    os.makedirs(output, exist_ok=True)
+    simulations = 5 + (0 if quick else 2 * len(sensitivity_cases))
+    study = StudyFolder(output, RUN_ENTRIES, overwrite=overwrite,
+                        needed=_experiment_bytes(base, rig, simulations))
+    if study.previous is not None and echo is not None:
+        print(f"cdpr-drake run: the previous run's files in {study.path} are moved to "
+              f"{study.previous}", file=sys.stderr)
+    output = study.path
     logs = os.path.join(output, "logs")
     runs, scenarios = run_comparison(base, logs, progress_factory,
                                      criteria=("stiffness", "min_tension", "paper"))
@@ -483,10 +569,13 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
     figures = report.make_figures({k: runs[k] for k in ("stiffness", "min_tension")}, rig,
                                   os.path.join(output, "figures"), kd, ka)
     figures = {k: os.path.join("figures", v) for k, v in figures.items()}
-    balance, figures["balance_lift_moment"] = _measure_main_loads(runs, scenarios, rig, output,
-                                                                  progress_factory)
+    balance, balance_figure = _measure_main_loads(runs, scenarios, rig, output,
+                                                  progress_factory)
+    if balance_figure is not None:
+        figures["balance_lift_moment"] = balance_figure
     for key in ("stiffness", "min_tension"):
-        metrics[key].update(report.balance_summary_keys(balance[key]))
+        if "not_measured" not in balance[key]:
+            metrics[key].update(report.balance_summary_keys(balance[key]))
     aero = runs["stiffness"]
     summary = {
         "scenario": _scenario_info(scenarios["stiffness"]),
@@ -522,17 +611,14 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         rows = run_sensitivity(base, os.path.join(logs, "sensitivity"), sensitivity_cases,
                                progress_factory, reuse=reuse)
         summary["sensitivity"] = rows
-        balance["sweep"] = run_balance_sweep({k: runs[k] for k in ("stiffness", "min_tension")},
-                                             rig)
+        if not report.failed_runs({"health": {k: runs[k].health.to_dict() for k in runs}}):
+            balance["sweep"] = run_balance_sweep(
+                {k: runs[k] for k in ("stiffness", "min_tension")}, rig)
         summary["sensitivity_conclusion"] = _sensitivity_conclusion(rows) + (
             "" if base.tension.include_wind_estimate else
             " The desired tensions, hence the stiffness at the desired pose, do not depend on "
             "the wind here: the Eq. 19 feed-forward leaves the wind out (docs/model.md §9.3).")
-    from cdpr_drake.view.diagrams import write_diagrams
-
-    summary["diagrams"] = [os.path.relpath(p, output) for p in write_diagrams(
-        os.path.join(output, "diagrams"), list(scenarios.values()),
-        svg=shutil.which("dot") is not None)]
+    summary["diagrams"] = write_block_diagrams(output, list(scenarios.values()), echo)
     summary["wall_time"] = time.perf_counter() - wall0
     report.write_json(os.path.join(output, "summary.json"), summary)
     text = report.render_report(summary)
@@ -549,11 +635,22 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         shutil.copyfile(os.path.join(output, summary["figures"]["fig8_pitch"]), target)
         report.update_readme(readme, report.render_readme_section(summary, image=image))
         _update_readme_balance(readme, output, summary)
+    study.complete("the experiment reached its end; every file of it is whole")
     if echo is not None:
         echo(text)
         echo(f"Results written to {os.path.abspath(output)} (summary.md, summary.json, "
              f"figures/, logs/, diagrams/).")
     return summary
+
+
+def write_block_diagrams(output, scenarios, echo=print) -> list:
+    """The block diagram of each scenario into ``output/diagrams``: ``.dot`` always, ``.svg``
+    when Graphviz's ``dot`` is on PATH, else one line through ``echo`` says that SVG needs
+    it. Returns the paths written, relative to ``output``."""
+    from cdpr_drake.view.diagrams import write_diagrams
+
+    return [os.path.relpath(p, output) for p in write_diagrams(
+        os.path.join(output, "diagrams"), scenarios, svg=True, echo=echo)]
 
 
 #: The README's copy of the balance figure, relative to the README.
@@ -576,11 +673,14 @@ def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
     (``realistic_tared``; the tare run's noise is another draw, seed + 1)."""
     balance, replays = {}, {}
     for key in ("stiffness", "min_tension"):
-        entry, replay = measure_loads(runs[key], rig)
+        entry, replay = _measure_unless_failed(runs[key], rig)
+        if entry is None:
+            balance[key] = {"not_measured": replay}
+            continue
         off_scenario = wind_off_scenario(scenarios[key])
         off = run_scenario(off_scenario, progress=_progress(
-            progress_factory, f"{report.CRITERION_LABELS[key]}, no wind (balance tare)"))
-        off.save(os.path.join(output, "logs", f"{key}_wind_off"))
+            progress_factory, f"{report.CRITERION_LABELS[key]}, no wind (balance tare)"),
+            output=os.path.join(output, "logs", f"{key}_wind_off"))
         tare = replay_balance(off, {"realistic": BALANCE_SENSOR_SETS["realistic"]},
                               {k: BALANCE_ESTIMATORS[k] for k in ("fk", "fk_accelerometer",
                                                                   "desired")}, rig,
@@ -596,6 +696,8 @@ def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
         entry["kg_translational_range"] = report.translational_kg_range(runs[key], rig)
         entry["desired_tension_max"] = float(runs[key]["desired_tension"].max())
         balance[key], replays[key] = entry, replay
+    if len(replays) < 2:
+        return balance, None  # a run failed: no comparison, no figure
     gauges = BALANCE_SENSOR_SETS["realistic"].tension_sensor
     encoder = BALANCE_SENSOR_SETS["realistic"].encoder
     imu = BALANCE_SENSOR_SETS["realistic"].accelerometer
@@ -621,9 +723,11 @@ def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
 
 
 def _update_readme_balance(readme, output, summary):
-    target = os.path.join(os.path.dirname(os.path.abspath(readme)), BALANCE_README_IMAGE)
-    os.makedirs(os.path.dirname(target), exist_ok=True)
-    shutil.copyfile(os.path.join(output, summary["figures"]["balance_lift_moment"]), target)
+    figure = summary["figures"].get("balance_lift_moment")  # none when a run failed
+    if figure is not None:
+        target = os.path.join(os.path.dirname(os.path.abspath(readme)), BALANCE_README_IMAGE)
+        os.makedirs(os.path.dirname(target), exist_ok=True)
+        shutil.copyfile(os.path.join(output, figure), target)
     report.update_readme(readme, report.render_balance_section(summary,
                                                                image=BALANCE_README_IMAGE),
                          start=report.BALANCE_README_START, end=report.BALANCE_README_END)

@@ -27,7 +27,7 @@ after the varied values, whose columns are their dotted paths, and ``variant``),
 runs finish; a run that fails is a row with ``status`` ``failed`` and its ``error``. A run
 folder with a ``sweep_row.json`` of status ``ok`` is finished: running the same sweep again
 skips it (the run id is a hash of the run's whole scenario, so an edited sweep re-runs only
-what changed). ``DIR/figures/<path>.png`` plots each metric against each varied parameter.
+what changed). ``DIR/figures/<path>.png`` plots each metric against each varied parameter, a colour per variant.
 """
 
 from __future__ import annotations
@@ -46,8 +46,11 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from cdpr_drake.model.yaml_text import YamlTextError, read_yaml_document
+
 __all__ = ["SweepError", "SweepSpec", "SweepRun", "SweepResult", "load_sweep", "sweep_runs",
-           "sweep", "run_one", "METRIC_COLUMNS", "DISTRIBUTIONS"]
+           "sweep", "run_one", "plot_sweep", "sweep_figure", "METRIC_COLUMNS",
+           "DISTRIBUTIONS"]
 
 #: Metric columns of ``sweep.csv`` (SI; see :func:`cdpr_drake.studies.report.run_metrics`), after the
 #: run id, the variant and the varied values.
@@ -121,8 +124,6 @@ def load_sweep(spec, base_dir: Optional[str] = None) -> SweepSpec:
     pydrake's untyped loader gives them, ``{"_tag": "!Name", ...}``) or a SweepSpec. The base
     scenario is loaded here; ``base_dir`` resolves a relative base file (default: the sweep
     file's folder, or the working directory for a mapping)."""
-    from pydrake.common.yaml import yaml_load
-
     if isinstance(spec, SweepSpec):
         return spec
     source = "sweep"
@@ -132,12 +133,11 @@ def load_sweep(spec, base_dir: Optional[str] = None) -> SweepSpec:
             raise SweepError(f"sweep file {path!r} does not exist; pass a sweep YAML file "
                              f"(base:, grid: or samples:, variants:)")
         source = f"sweep {path!r}"
-        with open(path) as f:
-            text = f.read()
         try:
-            document = yaml_load(data=text) if text.strip() else {}
-        except Exception as e:  # noqa: BLE001 -- PyYAML's errors have no common base
-            raise SweepError(f"{source}: not valid YAML: {' '.join(str(e).split())}") from None
+            _, document = read_yaml_document(path, source)
+        except YamlTextError as e:
+            raise SweepError(str(e)) from None
+        document = {} if document is None else document
         base_dir = os.path.dirname(os.path.abspath(path)) if base_dir is None else base_dir
     else:
         document = copy.deepcopy(spec)
@@ -361,7 +361,7 @@ def run_one(scenario, folder: str, extra: Optional[dict] = None) -> dict:
     ``error``. The row is also written to ``folder/sweep_row.json`` (last, so that a folder
     with it holds a finished run). Never raises for a failing simulation."""
     from cdpr_drake.studies.experiment import _rig_of
-    from cdpr_drake.studies.report import run_metrics
+    from cdpr_drake.studies.metrics import run_metrics
     from cdpr_drake.sim.simulate import simulate
 
     row = dict(extra or {})
@@ -573,43 +573,58 @@ def _cell(value):
 
 
 def plot_sweep(rows, parameters, folder) -> dict:
-    """One PNG per varied parameter (``<folder>/<path>.png``): each metric of
-    :data:`FIGURE_METRICS` against it (finished runs; categorical values on an evenly spaced
-    axis). Returns {parameter: path}."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
+    """One PNG per varied parameter (``<folder>/<path>.png``, :func:`sweep_figure`) of the
+    finished runs. Returns {parameter: path}."""
     ok = [r for r in rows if r.get("status") == "ok"]
     if not ok or not parameters:
         return {}
     os.makedirs(folder, exist_ok=True)
     out = {}
     for parameter in parameters:
-        values = [r.get(parameter) for r in ok]
-        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
-        if numeric:
-            x, ticks = np.asarray(values, float), None
-        else:
-            labels = sorted({str(v) for v in values})
-            x = np.asarray([labels.index(str(v)) for v in values], float)
-            ticks = labels
-        fig = Figure(figsize=(10, 6), dpi=90)
-        FigureCanvasAgg(fig)
-        axes = fig.subplots(2, 4).ravel()
-        for ax, (metric, unit) in zip(axes, FIGURE_METRICS.items()):
-            y = np.asarray([r.get(metric, np.nan) if r.get(metric) is not None else np.nan
-                            for r in ok], float)
-            ax.plot(x, y, "o")
-            ax.set_title(f"{metric} [{unit}]", fontsize=8)
-            ax.tick_params(labelsize=7)
-            if ticks is not None:
-                ax.set_xticks(range(len(ticks)))
-                ax.set_xticklabels([t[:16] for t in ticks], rotation=30, fontsize=6)
-            ax.grid(True, alpha=0.3)
-        fig.suptitle(f"sweep: metrics against {parameter} ({len(ok)} finished runs)",
-                     fontsize=9)
-        fig.tight_layout()
+        fig = sweep_figure(ok, parameter)
         path = os.path.join(folder, re.sub(r"[^A-Za-z0-9_.-]+", "_", parameter) + ".png")
         fig.savefig(path)
         out[parameter] = path
     return out
+
+
+def sweep_figure(rows, parameter):
+    """Each metric of :data:`FIGURE_METRICS` against ``parameter`` over ``rows`` (finished
+    runs; categorical values on an evenly spaced axis), each variant in its own colour, named
+    in the figure's legend. Returns the matplotlib Figure."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    values = [r.get(parameter) for r in rows]
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+    if numeric:
+        x, ticks = np.asarray(values, float), None
+    else:
+        labels = sorted({str(v) for v in values})
+        x = np.asarray([labels.index(str(v)) for v in values], float)
+        ticks = labels
+    variants = list(dict.fromkeys(r.get("variant") or "" for r in rows))
+    of_variant = np.asarray([variants.index(r.get("variant") or "") for r in rows])
+    fig = Figure(figsize=(10, 6), dpi=90)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 4).ravel()
+    for ax, (metric, unit) in zip(axes, FIGURE_METRICS.items()):
+        y = np.asarray([r.get(metric, np.nan) if r.get(metric) is not None else np.nan
+                        for r in rows], float)
+        for k, variant in enumerate(variants):
+            mask = of_variant == k
+            ax.plot(x[mask], y[mask], "o", color=f"C{k % 10}", label=variant or "runs")
+        ax.set_title(f"{metric} [{unit}]", fontsize=8)
+        ax.tick_params(labelsize=7)
+        if ticks is not None:
+            ax.set_xticks(range(len(ticks)))
+            ax.set_xticklabels([t[:16] for t in ticks], rotation=30, fontsize=6)
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"sweep: metrics against {parameter} ({len(rows)} finished runs)",
+                 fontsize=9)
+    fig.tight_layout(rect=(0, 0, 0.86 if variants != [""] else 1, 1))
+    if variants != [""]:
+        handles, names = axes[0].get_legend_handles_labels()
+        fig.legend(handles, names, loc="center right", title="variant", fontsize=7,
+                   title_fontsize=8)
+    return fig
