@@ -65,9 +65,10 @@ from typing import Optional
 import numpy as np
 
 from cdpr_drake.model import dynamics, formulas, numerics
+from cdpr_drake.model.checks import real_values
 from cdpr_drake.model.bounds import MAX_LOAD
 from cdpr_drake.model.kinematics import (
-    MAX_ANGLE, MAX_POSITION, ROTATION_TOLERANCE, WIRE_CLEARANCE, real_values, segment_distances,
+    MAX_ANGLE, MAX_POSITION, ROTATION_TOLERANCE, WIRE_CLEARANCE, segment_distances,
     singular_message, singular_structure, wire_pairs, zero_length_message)
 from cdpr_drake.model.scalars import compiled
 

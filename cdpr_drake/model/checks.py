@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-__all__ = ["is_finite_number", "finite_number", "finite_array"]
+__all__ = ["is_finite_number", "finite_number", "finite_array", "real_values"]
 
 
 def is_finite_number(x) -> bool:
@@ -45,3 +45,29 @@ def finite_array(value, name: str, what: str, *, error=ValueError) -> np.ndarray
     if not np.all(np.isfinite(arr)):
         raise error(f"{name} has non-finite entries {arr.tolist()}; give {what}")
     return arr
+
+
+def real_values(value, name: str, what: str) -> np.ndarray:
+    """``value`` as a float array, refusing what ``np.asarray(..., float)`` would take silently
+    or reject obscurely: booleans, complex numbers, strings and ragged lists. The message names
+    ``name`` and says to pass ``what``. AutoDiffXd (object) arrays are returned as they are."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
+        raise ValueError(f"{name} is {value!r}, not an array of numbers; pass {what}") from None
+    if arr.dtype == object:
+        items = arr.ravel()
+        if any(hasattr(v, "derivatives") for v in items):  # AutoDiffXd: the caller's to check
+            return arr
+        bad = [v for v in items if isinstance(v, (bool, np.bool_)) or not isinstance(
+            v, (int, float, np.integer, np.floating))]
+        if bad:
+            raise ValueError(f"{name} holds {bad[0]!r}, not a number; pass {what} as real "
+                             f"numbers")
+        arr = arr.astype(float)
+    if arr.dtype.kind not in "iuf":
+        kind = {"b": "booleans", "c": "complex numbers", "U": "text", "S": "bytes"}.get(
+            arr.dtype.kind, f"{arr.dtype} values")
+        raise ValueError(f"{name}: {kind} given ({np.asarray(value).ravel()[:6].tolist()}); "
+                         f"pass {what} as real numbers")
+    return arr.astype(float)

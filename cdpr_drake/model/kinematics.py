@@ -30,13 +30,13 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from cdpr_drake.model import formulas, numerics
+from cdpr_drake.model.checks import real_values
 from cdpr_drake.model.scalars import compiled, formula_for_dtype, formula_inputs
 
 __all__ = [
     "ROTATION_TOLERANCE",
     "MAX_POSITION",
     "MAX_ANGLE",
-    "real_values",
     "SINGULAR_RATIO",
     "singular_structure",
     "WireGeometry",
@@ -96,28 +96,6 @@ MAX_POSITION = 1e6
 #: The largest |angle| [rad] of a roll-pitch-yaw the API takes: sixteen turns; an angle of
 #: 1e300 rad has no meaningful sine.
 MAX_ANGLE = 100.0
-
-
-def real_values(value, name: str, what: str) -> np.ndarray:
-    """``value`` as a float array, refusing what ``np.asarray(..., float)`` would take silently
-    or reject obscurely: booleans, complex numbers, strings and ragged lists. The message names
-    ``name`` and says to pass ``what``. AutoDiffXd (object) arrays are returned as they are."""
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError):  # ragged nesting
-        raise ValueError(f"{name} is {value!r}, not an array of numbers; pass {what}") from None
-    if arr.dtype == object:
-        if all(isinstance(v, (bool, np.bool_, complex, np.complexfloating, str))
-               for v in arr.ravel()):
-            arr = arr.astype(str) if arr.size else arr.astype(float)
-        else:
-            return arr
-    if arr.dtype.kind not in "iuf":
-        kind = {"b": "booleans", "c": "complex numbers", "U": "text", "S": "bytes"}.get(
-            arr.dtype.kind, f"{arr.dtype} values")
-        raise ValueError(f"{name}: {kind} given ({np.asarray(value).ravel()[:6].tolist()}); "
-                         f"pass {what} as real numbers")
-    return arr.astype(float)
 
 
 def _float_values(values) -> np.ndarray:

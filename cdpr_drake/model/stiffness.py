@@ -27,7 +27,8 @@ import numpy as np
 
 from cdpr_drake.model import formulas
 from cdpr_drake.model.bounds import MAX_LOAD
-from cdpr_drake.model.kinematics import WireGeometry, real_values, wire_geometry
+from cdpr_drake.model.checks import real_values
+from cdpr_drake.model.kinematics import WireGeometry, wire_geometry
 from cdpr_drake.model.scalars import formula_for_dtype, formula_inputs
 
 __all__ = [
