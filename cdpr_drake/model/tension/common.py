@@ -67,7 +67,9 @@ class TensionResult:
         feasible: True when eta <= T <= phi holds (to rounding; the
             reported tensions of every criterion meet the bounds to ~1e-8 N);
             False when no lambda meets the bounds (the least uniform violation
-            exceeds ``feasibility_tol`` times the tension scale).
+            exceeds ``feasibility_tol`` times the tension scale). The tensions'
+            only: two wires that touch are not seen here
+            (:func:`cdpr_drake.model.kinematics.wire_clearance`).
         active_constraints: ((wire index, "min" | "max"), ...) bounds active
             at the solution (for an infeasible problem: the bounds violated by
             the full ``violation``).
