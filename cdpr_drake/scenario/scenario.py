@@ -11,16 +11,20 @@ experiment, and every layer overrides only what it names:
    ``data/scenarios/``);
 3. ``--set key.path=value`` overrides (``load_scenario(..., overrides=[...])``, the CLI).
 
-The swappable blocks (trajectory, wind, tension criterion, controller) are ``Union`` fields
-whose YAML tag names the config class, as in RussTedrake/manipulation's station::
+The swappable blocks (trajectory, wind, tension criterion, controller, faults, the balance's
+sensors and estimator) are fields whose YAML tag names the config class, as in
+RussTedrake/manipulation's station::
 
     plugins: [my_pid.py]          # user files whose blocks the tags below may name
     tension:
       criterion: !MinTensionCriterion {}
     controller: !MyPidConfig {ki: 20.0}
 
-The Unions follow the block registry (:mod:`cdpr_drake.model.registry`): a config registered with
-``@cdpr_drake.register_block`` loads and dumps like a built-in. A mapping without a tag keeps
+Each block field is a :func:`~cdpr_drake.model.registry.slot_field` that names its default
+block; the types the YAML loader reads are built from the block registry when a layer is read
+(:func:`~cdpr_drake.model.registry.schema`), so a config registered with
+``@cdpr_drake.register_block`` loads and dumps like a built-in. A tag, ``--set
+controller=!PdConfig {}`` and ``scenario.controller = PdConfig()`` are the same choice. A mapping without a tag keeps
 the current block (``--set controller.kp=[...]`` on a PdConfig scenario stays a PdConfig).
 ``plugins`` are imported before the rest of a layer is read; file entries are stored as
 absolute paths, so a saved scenario reloads the same blocks from anywhere. A Scenario pickles
@@ -48,7 +52,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from cdpr_drake.scenario.balance_config import BalanceConfig
 from cdpr_drake.model.registry import (
-    BlockError, bind_config_field, build_block, config_union, registration_for)
+    BlockConfig, BlockError, build_block, registration_for, schema, slot_field)
 from cdpr_drake.model.bounds import (
     CONFIG_BOUNDS, MAX_LOG_SAMPLES, MAX_WEIGHT_RATIO, SCENARIO_BOUNDS, SLOT_FIELDS, out_of_bounds)
 from cdpr_drake.scenario.health_limits import HealthLimits
@@ -57,18 +61,21 @@ from cdpr_drake.scenario.layering import (
     require_mappings)
 from cdpr_drake.scenario.plugins import (
     PluginError, import_plugin, is_file_entry, plugin_module_name, resolve_plugin)
+from cdpr_drake.scenario.motion_check import check_test_motion
 from cdpr_drake.scenario.pose_check import first_unholdable_pose
 from cdpr_drake.systems.controller import (
     PdConfig, PdFeedforwardConfig, check_gains_for_rig)
 from cdpr_drake.systems.faults import (
     EncoderFault, MotorFailure, WireBreak, check_faults_for_scenario)
 from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
+from cdpr_drake.systems.tunnel_motions import ForcedOscillation, PitchPause
 from cdpr_drake.systems.tension_optimizer import (
     INFEASIBLE_POLICIES, TensionOptimizerConfig, validate_tension_config)
 from cdpr_drake.systems.wind import (
     ConstantWind, QuasiSteadyWind, ReplayWind, check_replay_times_for_run, load_wind_csv)
 from cdpr_drake.model.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
+from cdpr_drake.model.rig import RigError, load_rig
 from cdpr_drake.model.yaml_text import YamlTextError, read_yaml_document, yaml_document
 
 __all__ = [
@@ -132,11 +139,11 @@ class Scenario:
     log_mode: str = "dense"
     reference_period: float = 0.01
     simulator_config: SimulatorConfig = field(default_factory=_default_simulator_config)
-    trajectory: config_union("trajectory") = field(default_factory=PitchRampTrajectory)
-    wind: config_union("wind") = field(default_factory=QuasiSteadyWind)
+    trajectory: BlockConfig = slot_field("trajectory", PitchRampTrajectory)
+    wind: BlockConfig = slot_field("wind", QuasiSteadyWind)
     tension: TensionOptimizerConfig = field(default_factory=TensionOptimizerConfig)
-    controller: config_union("controller") = field(default_factory=PdFeedforwardConfig)
-    faults: list[config_union("fault")] = field(default_factory=list)
+    controller: BlockConfig = slot_field("controller", PdFeedforwardConfig)
+    faults: list = slot_field("fault", many=True)
     health: HealthLimits = field(default_factory=HealthLimits)
     balance: BalanceConfig = field(default_factory=BalanceConfig)
 
@@ -157,17 +164,18 @@ class Scenario:
             raise pickle.PicklingError(f"scenario {self.name!r} cannot be pickled: {problem}")
         return _scenario_from_pickle, (scenario_to_yaml(self),)
 
+    def load_rig(self):
+        """The rig this scenario runs on: the file ``rig`` names, or the seed rig when it is
+        empty; loaded once per file version and shared (a Rig is immutable). Raises
+        :class:`~cdpr_drake.model.rig.RigError` when the file does not load."""
+        return _cached_rig(self.rig)
+
     def __copy__(self):
         return Scenario(**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
 
     def __deepcopy__(self, memo):
         return Scenario(**{f.name: copy.deepcopy(getattr(self, f.name), memo)
                            for f in dataclasses.fields(self)})
-
-
-for _name, _slot in (("trajectory", "trajectory"), ("wind", "wind"), ("controller", "controller")):
-    bind_config_field(Scenario, _name, _slot)
-bind_config_field(Scenario, "faults", "fault", many=True)
 
 
 def _block_configs(scenario):
@@ -336,17 +344,18 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
         document["plugins"] = base.plugins + [e for e in resolved if e not in base.plugins]
     if "faults" in document:
         _require_fault_list(document["faults"], where)
-    _check_plain_tags(Scenario, document, where)
-    keep_union_members(Scenario, document, base)
+    loaded_as = schema(Scenario)  # after the plugins: their tags are in it
+    _check_plain_tags(loaded_as, document, where)
+    keep_union_members(loaded_as, document, base)
     _require_gain_lists(document, base, where)
     try:
-        require_mappings(Scenario, document)
+        require_mappings(loaded_as, document)
     except ValueError as e:
         raise ScenarioError(f"{where}: {e}") from None
     if document:
         text = dump_document(document)
         try:
-            scenario = yaml_load_typed(schema=Scenario, data=text, defaults=base)
+            scenario = yaml_load_typed(schema=loaded_as, data=text, defaults=base)
         except (RuntimeError, AssertionError, KeyError, TypeError, ValueError) as e:
             raise ScenarioError(f"{where}: {_locate(e, document)}") from None
     else:
@@ -358,13 +367,13 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
     return scenario
 
 
-def _check_plain_tags(schema, document, where: str, path: str = "") -> None:
+def _check_plain_tags(hint, document, where: str, path: str = "") -> None:
     """In place: drop a YAML tag on a field that holds one type only (``tension:
     !TensionOptimizerConfig {...}``, which the typed loader reads as an unknown key ``_tag``)
     when it names that type; refuse any other tag there, naming the field."""
-    if not (isinstance(document, dict) and dataclasses.is_dataclass(schema)):
+    if not (isinstance(document, dict) and dataclasses.is_dataclass(hint)):
         return
-    for f in dataclasses.fields(schema):
+    for f in dataclasses.fields(hint):
         value = document.get(f.name)
         plain = isinstance(f.type, type) and (dataclasses.is_dataclass(f.type)
                                               or f.type is SimulatorConfig)
@@ -464,76 +473,76 @@ def _locate(error, document) -> str:
     (pydrake's loader does not always say which field failed, nor what it takes); the
     loader's own message, prefixed with the field, when the field's type cannot be found."""
     try:
-        where = find_bad_field(Scenario, document, "")
+        where = find_bad_field(schema(Scenario), document, "")
     except Exception:  # noqa: BLE001 -- an odd document: keep the loader's message
         where = None
     if not where:
         return str(error)
     try:
-        found = _schema_at(Scenario, document, where)
+        found = _schema_at(schema(Scenario), document, where)
     except Exception:  # noqa: BLE001 -- as above
         found = None
     if found is None:
         return f"field {where!r}: {error}"
-    owner, schema, value = found
-    if schema is None:
+    owner, hint, value = found
+    if hint is None:
         names = _field_names(owner)
         key = where.rsplit(".", 1)[-1]
         close = difflib.get_close_matches(key, names, n=1)
         return (f"{where} is not a field of {owner.__name__}; "
                 + (f"did you mean {close[0]!r}? " if close else "") + f"its fields are {names}")
-    return f"{where} is {_shown(value)}; give {_expected(schema)}"
+    return f"{where} is {_shown(value)}; give {_expected(hint)}"
 
 
-def _field_names(schema) -> list:
-    if dataclasses.is_dataclass(schema):
-        return [f.name for f in dataclasses.fields(schema)]
-    return [f.name for f in getattr(schema, "__fields__", ())]
+def _field_names(hint) -> list:
+    if dataclasses.is_dataclass(hint):
+        return [f.name for f in dataclasses.fields(hint)]
+    return [f.name for f in getattr(hint, "__fields__", ())]
 
 
-def _field_type(schema, key):
-    if dataclasses.is_dataclass(schema):
-        return typing.get_type_hints(schema).get(key)
-    return {f.name: f.type for f in getattr(schema, "__fields__", ())}.get(key)
+def _field_type(hint, key):
+    if dataclasses.is_dataclass(hint):
+        return typing.get_type_hints(hint).get(key)
+    return {f.name: f.type for f in getattr(hint, "__fields__", ())}.get(key)
 
 
-def _schema_at(schema, node, path: str):
+def _schema_at(hint, node, path: str):
     """``(owner, type, value)`` of the dotted ``path`` (``a.b[2].c``) in the untyped document
-    ``node`` read against ``schema``: the field's type (None when ``owner`` has no such
+    ``node`` read against ``hint``: the field's type (None when ``owner`` has no such
     field) and its value; Unions follow the document's tags. None when the path leaves the
-    schema."""
-    owner, value = schema, node
+    hint."""
+    owner, value = hint, node
     steps = path.replace("[", ".[").split(".")
     for step in steps:
-        schema = _member_of(schema, value)
+        hint = _member_of(hint, value)
         if step.startswith("["):
-            if typing.get_origin(schema) is not list or not isinstance(value, list):
+            if typing.get_origin(hint) is not list or not isinstance(value, list):
                 return None
-            schema, value = typing.get_args(schema)[0], value[int(step[1:-1])]
+            hint, value = typing.get_args(hint)[0], value[int(step[1:-1])]
             continue
         if not isinstance(value, dict):
             return None
-        owner, schema, value = schema, _field_type(schema, step), value.get(step)
-        if schema is None:
+        owner, hint, value = hint, _field_type(hint, step), value.get(step)
+        if hint is None:
             return owner, None, value
-    return owner, schema, value
+    return owner, hint, value
 
 
-def _member_of(schema, value):
-    """The member of a Union ``schema`` that ``value`` (untyped YAML) names by its tag
-    (an untagged mapping fills the first member), else ``schema``."""
-    if typing.get_origin(schema) not in (typing.Union, types.UnionType):
-        return schema
-    members = [a for a in typing.get_args(schema) if a is not type(None)]
+def _member_of(hint, value):
+    """The member of a Union ``hint`` that ``value`` (untyped YAML) names by its tag
+    (an untagged mapping fills the first member), else ``hint``."""
+    if typing.get_origin(hint) not in (typing.Union, types.UnionType):
+        return hint
+    members = [a for a in typing.get_args(hint) if a is not type(None)]
     if isinstance(value, dict):
         tag = str(value.get("_tag", "!" + members[0].__name__))[1:]
         return next((m for m in members if m.__name__ == tag), members[0])
-    return members[0] if len(members) == 1 else schema
+    return members[0] if len(members) == 1 else hint
 
 
-def _expected(schema) -> str:
-    """What a field of type ``schema`` takes, in words."""
-    origin, args = typing.get_origin(schema), typing.get_args(schema)
+def _expected(hint) -> str:
+    """What a field of type ``hint`` takes, in words."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
     if origin in (typing.Union, types.UnionType):
         members = [a for a in args if a is not type(None)]
         optional = " or null" if len(members) < len(args) else ""
@@ -546,19 +555,20 @@ def _expected(schema) -> str:
         return "a list of " + {"a number": "numbers", "an integer": "integers",
                                "a string": "strings"}.get(item, f"items, each {item}")
     words = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
-    if schema in words:
-        return words[schema]
-    names = _field_names(schema)
+    if hint in words:
+        return words[hint]
+    names = _field_names(hint)
     if names:
-        return f"a mapping of {schema.__name__}'s fields ({', '.join(names)})"
-    return f"a {getattr(schema, '__name__', schema)}"
+        return f"a mapping of {hint.__name__}'s fields ({', '.join(names)})"
+    return f"a {getattr(hint, '__name__', hint)}"
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
     """The whole scenario as YAML, every block with its tag (so the text reloads to the same
     blocks onto any defaults)."""
-    document = yaml_load(data=yaml_dump_typed(scenario))
-    keep_union_members(Scenario, document, scenario)
+    dumped_as = schema(Scenario)
+    document = yaml_load(data=yaml_dump_typed(scenario, schema=dumped_as))
+    keep_union_members(dumped_as, document, scenario)
     for item, config in zip(document.get("faults") or [], scenario.faults):
         if isinstance(item, dict) and "_tag" not in item:  # the union's first member
             item["_tag"] = "!" + type(config).__name__
@@ -709,11 +719,14 @@ def check_consistency(s: Scenario, where: str = "scenario", *, rig=None) -> Scen
         except ValueError as e:
             raise ScenarioError(f"{where}: {e}") from None
     _check_desired_poses(s, rig, start, fail)
+    check_test_motion(s, rig, fail)
     return s
 
 
 #: The trajectory fields that set the desired attitude, by config type.
 _ATTITUDE_FIELDS = {PitchRampTrajectory: "trajectory.beta_start or trajectory.beta_rate",
+                    PitchPause: "trajectory.alphas_deg",
+                    ForcedOscillation: "trajectory.mean_deg, mean_m or amplitude",
                     SplineTrajectory: "trajectory.rpy or trajectory.positions"}
 
 
@@ -737,28 +750,28 @@ def _check_desired_poses(s: Scenario, rig, start: float, fail) -> None:
 _RIGS = {}  # (path, mtime_ns, size) -> Rig: a scenario is checked at every layer
 
 
-def _rig_of(s: Scenario, fail):
-    """The scenario's rig (loaded once per file version); a rig that does not load fails
-    naming ``rig``."""
-    from cdpr_drake.model.rig import RigError, load_rig
-
+def _cached_rig(path: str):
+    """The rig of a scenario's ``rig`` field ("" = the seed rig), loaded once per file version
+    (its path, modification time and size); a Rig is immutable, so it is shared."""
     try:
-        if not s.rig:
+        if not path:
             key = ("",)
         else:
-            info = os.stat(s.rig)
-            key = (os.path.abspath(s.rig), info.st_mtime_ns, info.st_size)
+            info = os.stat(path)
+            key = (os.path.abspath(path), info.st_mtime_ns, info.st_size)
     except (OSError, TypeError, ValueError):
-        key = None  # load_rig names the problem
-    if key is None or key not in _RIGS:
-        try:
-            rig = load_rig(s.rig) if s.rig else load_rig()
-        except RigError as e:
-            fail("rig", f"is {s.rig!r}, which does not load: {e}")
-        if key is None:
-            return rig
-        _RIGS[key] = rig
+        return load_rig(path)  # names the problem
+    if key not in _RIGS:
+        _RIGS[key] = load_rig(path) if path else load_rig()
     return _RIGS[key]
+
+
+def _rig_of(s: Scenario, fail):
+    """The scenario's rig; a rig that does not load fails naming ``rig``."""
+    try:
+        return s.load_rig()
+    except RigError as e:
+        fail("rig", f"is {s.rig!r}, which does not load: {e}")
 
 
 def _field(owner, dotted: str):
