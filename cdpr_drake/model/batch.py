@@ -15,6 +15,8 @@ batch                          scalar counterpart
 :func:`stiffness_diagonal_batch`, :func:`stiffness_matrices_batch`
                                :func:`cdpr_drake.model.stiffness.stiffness_matrix` (K = K_e + K_g,
                                docs/model.md §7.2; K_beta_beta is K[4, 4])
+:func:`wire_clearance_batch`   :func:`cdpr_drake.model.kinematics.wire_clearance` (the closest
+                               two wire segments; feasibility does not include it)
 :func:`analyze_poses`          all of the above for N poses, one compiled pass per chunk
 ============================  ==============================================================
 
@@ -63,9 +65,11 @@ from typing import Optional
 import numpy as np
 
 from cdpr_drake.model import dynamics, formulas, numerics
+from cdpr_drake.model.checks import real_values
 from cdpr_drake.model.bounds import MAX_LOAD
 from cdpr_drake.model.kinematics import (
-    ROTATION_TOLERANCE, singular_message, singular_structure, zero_length_message)
+    MAX_ANGLE, MAX_POSITION, ROTATION_TOLERANCE, WIRE_CLEARANCE, segment_distances,
+    singular_message, singular_structure, wire_pairs, zero_length_message)
 from cdpr_drake.model.scalars import compiled
 from cdpr_drake.model.tension import LeastViolationLp, tension_bounds
 
@@ -88,6 +92,8 @@ __all__ = [
     "stiffness_diagonal_batch",
     "stiffness_matrices_batch",
     "analyze_poses",
+    "BatchWireClearance",
+    "wire_clearance_batch",
 ]
 
 
@@ -98,7 +104,7 @@ __all__ = [
 
 def as_positions(positions) -> np.ndarray:
     """``positions`` as a float (N, 3) array (a single (3,) position gives N = 1)."""
-    p = np.asarray(positions, dtype=float)
+    p = real_values(positions, "positions", "(N, 3) world coordinates [m] of O'")
     if p.size == 0 and p.ndim <= 2:
         p = p.reshape(0, 3)  # no poses
     if p.ndim == 1:
@@ -108,6 +114,12 @@ def as_positions(positions) -> np.ndarray:
                          f"coordinates [m] of O', one row per pose")
     if not np.all(np.isfinite(p)):
         raise ValueError("positions has non-finite entries; pass finite coordinates [m]")
+    bad = np.flatnonzero(~np.all(np.abs(p) <= MAX_POSITION, axis=1))
+    if bad.size:
+        raise ValueError(f"positions[{bad[0]}] = {p[bad[0]].tolist()}: each coordinate must be "
+                         f"finite and at most {MAX_POSITION:g} m"
+                         f"{f' ({bad.size - 1} more rows too)' if bad.size > 1 else ''}; pass "
+                         f"positions [m] of O' near the rig")
     return p
 
 
@@ -115,7 +127,7 @@ def rotations_from_rpy(rpy) -> np.ndarray:
     """(N, 3, 3) rotations R = Rz(yaw) Ry(pitch) Rx(roll) from (N, 3) [roll, pitch, yaw] [rad]
     (pydrake.math.RollPitchYaw's convention, the paper's Eq. 1;
     :func:`cdpr_drake.model.formulas.rpy_rotation`)."""
-    a = np.asarray(rpy, dtype=float)
+    a = real_values(rpy, "rpy", "(N, 3) roll, pitch, yaw [rad]")
     if a.size == 0 and a.ndim <= 2:
         a = a.reshape(0, 3)  # no poses
     if a.ndim == 1:
@@ -124,6 +136,10 @@ def rotations_from_rpy(rpy) -> np.ndarray:
         raise ValueError(f"rpy has shape {np.shape(rpy)}; pass (N, 3) roll, pitch, yaw [rad]")
     if not np.all(np.isfinite(a)):
         raise ValueError("rpy has non-finite entries; pass finite angles [rad]")
+    bad = np.flatnonzero(~np.all(np.abs(a) <= MAX_ANGLE, axis=1))
+    if bad.size:
+        raise ValueError(f"rpy[{bad[0]}] = {a[bad[0]].tolist()}: each angle must be at most "
+                         f"{MAX_ANGLE:g} rad; pass roll, pitch, yaw [rad]")
     R = np.empty((a.shape[0], 3, 3))
     formulas.rotations_of_rpy(np.ascontiguousarray(a), R)
     return R
@@ -144,7 +160,7 @@ def as_rotations(rotations=None, rpy=None, n=None) -> np.ndarray:
         if n is None:
             raise ValueError("pass rotations (N, 3, 3) or rpy (N, 3)")
         return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
-    R = np.asarray(rotations, dtype=float)
+    R = real_values(rotations, "rotations", "(N, 3, 3) rotation matrices")
     if R.size == 0 and R.ndim <= 3:
         R = R.reshape(0, 3, 3)  # no poses
     if R.ndim == 2:
@@ -168,7 +184,7 @@ def as_rotations(rotations=None, rpy=None, n=None) -> np.ndarray:
 
 def _per_pose(value, n, width, name, what):
     """``value`` as (n, width): a (width,) row is broadcast to every pose."""
-    arr = np.asarray(value, dtype=float)
+    arr = real_values(value, name, what)
     if arr.shape == (width,):
         arr = np.broadcast_to(arr, (n, width))
     if arr.shape != (n, width):
@@ -337,6 +353,50 @@ def gravity_wrenches(rig, rotations=None, *, rpy=None) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True)
+class BatchWireClearance:
+    """The closest two wire segments at each of N poses.
+
+    Attributes:
+        distance: (N,) the smallest distance [m] between two wire segments (attachment point
+            to pulley exit point); pairs that share an end point are left out
+            (:func:`cdpr_drake.model.kinematics.wire_pairs`); inf when no pair is left.
+        pair: (N, 2) the two wires' indices (-1 when no pair is left).
+    """
+
+    distance: np.ndarray
+    pair: np.ndarray
+
+    def touching(self, clearance: float = WIRE_CLEARANCE) -> np.ndarray:
+        """(N,) bool: the closest wires are nearer than ``clearance`` [m]."""
+        return self.distance < clearance
+
+
+def wire_clearance_batch(rig, positions, rotations=None, *, rpy=None,
+                         chunk: int = 20000) -> BatchWireClearance:
+    """The closest two wire segments at N poses (vectorised
+    :func:`cdpr_drake.model.kinematics.wire_clearance`, the same segment distance)."""
+    _check_rig(rig)
+    p = as_positions(positions)
+    R = as_rotations(rotations, rpy, n=p.shape[0])
+    if R.shape[0] != p.shape[0]:
+        raise ValueError(f"{p.shape[0]} positions but {R.shape[0]} rotations")
+    n, pairs = p.shape[0], wire_pairs(rig)
+    distance, pair = np.full(n, np.inf), np.full((n, 2), -1, dtype=int)
+    if not len(pairs) or not n:
+        return BatchWireClearance(distance, pair)
+    i, j = pairs[:, 0], pairs[:, 1]
+    for s in range(0, n, chunk):
+        e = min(n, s + chunk)
+        start = p[s:e, None, :] + np.einsum("nab,mb->nma", R[s:e], rig.attachments)
+        end = np.broadcast_to(rig.pulleys, start.shape)
+        d = segment_distances(start[:, i], end[:, i], start[:, j], end[:, j])
+        k = np.argmin(d, axis=1)
+        distance[s:e] = d[np.arange(e - s), k]
+        pair[s:e] = pairs[k]
+    return BatchWireClearance(distance, pair)
+
+
 # --------------------------------------------------------------------------
 # Feasibility.
 # --------------------------------------------------------------------------
@@ -354,6 +414,9 @@ class BatchFeasibility:
         method: "fourier-motzkin" (m - 6 == 2), "intervals" (m - 6 == 1) or "loop-lp"
             (other m: a Python loop over the poses, one Clp LP each).
         tolerance: (N,) the tolerance tol [N] used per pose.
+
+    Feasibility is the tensions' only: two wires that touch are not seen here
+    (:func:`wire_clearance_batch`, ``PoseBatchAnalysis.wire_clearance``).
     """
 
     feasible: np.ndarray
@@ -363,13 +426,31 @@ class BatchFeasibility:
 
 
 def _bounds(rig, n, eta, phi):
+    """(n, m) eta and phi: the given bounds (checked: 0 <= eta <= phi <= MAX_LOAD) or, where
+    None, ``tension_bounds(rig)``, which a rig's own data may leave empty (eta > phi)."""
+    given = (eta is not None, phi is not None)
     if eta is None or phi is None:
         e0, p0 = tension_bounds(rig)
         eta = e0 if eta is None else eta
         phi = p0 if phi is None else phi
     m = rig.num_wires
-    return (_per_pose(eta, n, m, "eta", "lower tension bounds [N]"),
-            _per_pose(phi, n, m, "phi", "upper tension bounds [N]"))
+    eta = _per_pose(eta, n, m, "eta", "lower tension bounds [N]")
+    phi = _per_pose(phi, n, m, "phi", "upper tension bounds [N]")
+    for name, values in (name_values for name_values, g in zip((("eta", eta), ("phi", phi)),
+                                                                given) if g):
+        bad = np.argwhere((values < 0) | (values > MAX_LOAD))
+        if bad.size:
+            k, i = bad[0]
+            raise ValueError(f"{name}[{k}, {i}] = {values[k, i]:g} N: tension bounds lie in "
+                             f"[0, {MAX_LOAD:g}] N (a wire only pulls, docs/model.md §1); pass "
+                             f"bounds >= 0, e.g. tension_bounds(rig)")
+    bad = np.argwhere(eta > phi) if any(given) else ()
+    if len(bad):
+        k, i = bad[0]
+        raise ValueError(f"eta[{k}, {i}] = {eta[k, i]:g} N is above phi[{k}, {i}] = "
+                         f"{phi[k, i]:g} N (wire {rig.wire_names[i]}): the lower tension bound "
+                         f"must not exceed the upper one")
+    return eta, phi
 
 
 def feasibility_batch(rig, geometry_or_J, F=None, eta=None, phi=None, *, null_basis=None,
@@ -564,6 +645,10 @@ class PoseBatchAnalysis:
         ``stiffness_tensions="min_norm"`` the same array as min_norm_tensions);
         stiffness_diagonal (N, 6) diag(K); k_beta_beta (N,) K[4, 4] [N m/rad];
         feasibility_method: see :class:`BatchFeasibility`.
+        wire_clearance: the closest two wires at each pose (:class:`BatchWireClearance`),
+        formed when first read (None with ``keep_structure=False``). ``feasible`` is the
+        tensions' only; ``wire_clearance.touching()`` says where two wires come nearer than
+        :data:`cdpr_drake.model.kinematics.WIRE_CLEARANCE`.
     """
 
     lengths: np.ndarray
@@ -595,6 +680,16 @@ class PoseBatchAnalysis:
                 J[s:e] = wire_geometry_batch(rig, p[s:e], R[s:e]).J
             object.__setattr__(self, "_J", J)      # a cache: the result stays immutable
         return self.__dict__["_J"]
+
+    @property
+    def wire_clearance(self) -> Optional[BatchWireClearance]:
+        """The closest two wire segments at each pose, found when first read."""
+        if self.poses is None:
+            return None
+        if "_clearance" not in self.__dict__:
+            rig, p, R = self.poses
+            object.__setattr__(self, "_clearance", wire_clearance_batch(rig, p, R))
+        return self.__dict__["_clearance"]
 
 
 #: Poses per geometry pass when PoseBatchAnalysis.J is formed (bounds its scratch).

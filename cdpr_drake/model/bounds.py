@@ -44,7 +44,6 @@ def _mag(hi, unit="", why=""):
 
 
 _LENGTH = _mag(1e3, "m", "a rig of up to a kilometre")
-_ANGLE = _mag(2 * math.pi, "rad", "one turn either way")
 
 #: Rig file fields (``wire.*`` and ``drive.*`` hold for ``wire_defaults``/``drive_defaults``
 #: and for each wire's own ``wires[i].wire``/``wires[i].drive``). Lengths in m after
@@ -55,7 +54,8 @@ RIG_BOUNDS = {
     "body.com": _LENGTH,
     "body.inertia": Bound(1e-9, 1e7, "kg m^2", "each principal moment"),
     "home.position": _LENGTH,
-    "home.rpy": _ANGLE,
+    "home.rpy": _mag(math.pi, "rad", "and pitch in [-pi/2, pi/2]: each attitude written one "
+                                     "way"),
     "wires[i].pulley": _LENGTH,
     "wires[i].attachment": _LENGTH,
     "wire.ea": Bound(10.0, 1e10, "N", "E A of a rubber cord to a 100 mm steel rope"),
@@ -102,7 +102,7 @@ SCENARIO_BOUNDS = {
     "health.max_pitch_error": Bound(0.0, 3.1416, "rad", lo_open=True),
     "health.max_attitude_error": Bound(0.0, 3.1416, "rad", lo_open=True),
     "health.max_length_residual": Bound(0.0, 1.0, "m", lo_open=True),
-    "simulator_config.accuracy": Bound(0.0, 1.0, "", lo_open=True),
+    "simulator_config.accuracy": Bound(1e-12, 1.0, "", "finer asks for steps at rounding"),
     "simulator_config.max_step_size": Bound(1e-7, 1.0, "s"),
     "simulator_config.start_time": _mag(1e5, "s"),
     "simulator_config.target_realtime_rate": Bound(0.0, 1e6, "", "0 runs as fast as it can"),

@@ -30,10 +30,13 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from cdpr_drake.model import formulas, numerics
+from cdpr_drake.model.checks import real_values
 from cdpr_drake.model.scalars import compiled, formula_for_dtype, formula_inputs
 
 __all__ = [
     "ROTATION_TOLERANCE",
+    "MAX_POSITION",
+    "MAX_ANGLE",
     "SINGULAR_RATIO",
     "singular_structure",
     "WireGeometry",
@@ -49,6 +52,10 @@ __all__ = [
     "null_space_basis",
     "NullSpaceTracker",
     "skew",
+    "WIRE_CLEARANCE",
+    "segment_distances",
+    "wire_pairs",
+    "wire_clearance",
 ]
 
 
@@ -80,6 +87,15 @@ def singular_structure(J) -> np.ndarray:
     if J.shape[0]:
         numerics.structures_are_singular(J, out)
     return out
+
+
+#: The largest |coordinate| [m] of a pose the API takes: beyond it no rig holds the body and the
+#: wire lengths lose their millimetres to rounding.
+MAX_POSITION = 1e6
+
+#: The largest |angle| [rad] of a roll-pitch-yaw the API takes: sixteen turns; an angle of
+#: 1e300 rad has no meaningful sine.
+MAX_ANGLE = 100.0
 
 
 def _float_values(values) -> np.ndarray:
@@ -127,16 +143,21 @@ def as_rotation_matrix(R) -> np.ndarray:
         return Rm
     arr = np.asarray(R)
     if arr.shape == (3, 3):
+        if arr.dtype != object:
+            arr = real_values(arr, "rotation", "a 3x3 rotation matrix")
         _check_rotation(arr, "3x3 array")
         return arr if arr.dtype == object else arr.astype(float, copy=False)
     if arr.shape == (3,) and arr.dtype != object:
-        angles = arr.astype(float)
+        angles = real_values(arr, "roll-pitch-yaw angles", "3 angles [rad]")
         if not np.all(np.isfinite(angles)):
             raise ValueError(f"roll-pitch-yaw angles {angles.tolist()} are not finite; pass 3 "
                              f"finite angles [rad]")
+        if not np.all(np.abs(angles) <= MAX_ANGLE):
+            raise ValueError(f"roll-pitch-yaw angles {angles.tolist()} exceed {MAX_ANGLE:g} rad; "
+                             f"pass 3 angles [rad] (an angle that large has no accurate sine)")
         return RollPitchYaw(angles).ToRotationMatrix().matrix()
     if arr.shape == (4,) and arr.dtype != object:
-        q = arr.astype(float)
+        q = real_values(arr, "quaternion", "(w, x, y, z)")
         n = float(np.sqrt(q @ q))
         if not (np.isfinite(n) and n > 0):
             raise ValueError(f"quaternion {q.tolist()} has no direction; pass (w, x, y, z) != 0")
@@ -147,15 +168,17 @@ def as_rotation_matrix(R) -> np.ndarray:
 
 
 def _as_position(p) -> np.ndarray:
-    arr = np.asarray(p)
+    arr = real_values(p, "position p", "the 3 world coordinates [m] of O'")
     if arr.shape != (3,):
         raise ValueError(f"position p has shape {arr.shape}; pass the 3 world coordinates "
                          f"[m] of the body origin O'")
     if arr.dtype == object:
         return arr
-    arr = arr.astype(float)
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"position p = {arr.tolist()} is not finite; pass 3 numbers [m]")
+    if not np.all(np.abs(arr) <= MAX_POSITION):
+        raise ValueError(f"position p = {arr.tolist()} has a coordinate beyond {MAX_POSITION:g} "
+                         f"m; pass the position [m] of O' near the rig")
     return arr
 
 
@@ -407,6 +430,66 @@ def _length_misfit(rig, p, R, lengths) -> float:
         return float(np.max(np.abs(_wire_rows(rig, p, R)[0].lengths - lengths)))
     except ValueError:
         return float("inf")
+
+
+#: The default clearance [m] below which two wire segments count as touching: a few wire
+#: diameters (the rig file gives none). Tension feasibility does not see it.
+WIRE_CLEARANCE = 0.005
+
+
+def segment_distances(a0, a1, b0, b1) -> np.ndarray:
+    """The minimum distance between segments [a0, a1] and [b0, b1] (points (..., 3), each
+    segment of non-zero length), over any leading shape: (...,).
+
+    The closest points are a0 + s (a1 - a0) and b0 + t (b1 - b0) with (s, t) the minimiser of
+    the squared distance over [0, 1]^2: the unconstrained s of the two lines (the segments'
+    plane, parallel lines take s = 0) clamped to [0, 1], t the projection of that point onto
+    the second segment, clamped, and s projected again when t was clamped (docs/model.md §3)."""
+    a0, a1, b0, b1 = (np.asarray(x, float) for x in (a0, a1, b0, b1))
+    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
+    a = np.einsum("...k,...k", d1, d1)
+    e = np.einsum("...k,...k", d2, d2)
+    b = np.einsum("...k,...k", d1, d2)
+    c = np.einsum("...k,...k", d1, r)
+    f = np.einsum("...k,...k", d2, r)
+    denom = a * e - b * b
+    parallel = denom <= 1e-12 * a * e
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(parallel, 0.0, np.clip((b * f - c * e) / np.where(parallel, 1.0, denom),
+                                            0.0, 1.0))
+        t = (b * s + f) / e
+        s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0),
+                     np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    gap = (a0 + s[..., None] * d1) - (b0 + t[..., None] * d2)
+    return np.sqrt(np.einsum("...k,...k", gap, gap))
+
+
+def wire_pairs(rig) -> np.ndarray:
+    """(K, 2) the wire pairs (i < j) whose segments can touch: every pair but those that share
+    a pulley exit point or an attachment point, where they meet by design."""
+    m = rig.num_wires
+    return np.array([(i, j) for i in range(m) for j in range(i + 1, m)
+                     if not (np.allclose(rig.pulleys[i], rig.pulleys[j], rtol=0, atol=1e-9)
+                             or np.allclose(rig.attachments[i], rig.attachments[j], rtol=0,
+                                            atol=1e-9))], dtype=int).reshape(-1, 2)
+
+
+def wire_clearance(rig, geo: WireGeometry) -> tuple:
+    """``(distance [m], (i, j))``: the smallest distance between two wire segments (attachment
+    point to pulley exit point) at the pose of ``geo``, and the pair (wire indices); pairs that
+    share an end point are left out (:func:`wire_pairs`). ``(inf, None)`` when no pair is left.
+    Tension feasibility does not include it: compare it with a clearance such as
+    :data:`WIRE_CLEARANCE`."""
+    pairs = wire_pairs(rig)
+    if not len(pairs):
+        return float("inf"), None
+    start = np.asarray(geo.position, float) + np.asarray(geo.attachment_vectors, float)
+    end = start + np.asarray(geo.vectors, float)
+    d = segment_distances(start[pairs[:, 0]], end[pairs[:, 0]], start[pairs[:, 1]],
+                          end[pairs[:, 1]])
+    k = int(np.argmin(d))
+    return float(d[k]), (int(pairs[k, 0]), int(pairs[k, 1]))
 
 
 def null_space_basis(J, previous: Optional[np.ndarray] = None) -> np.ndarray:

@@ -34,10 +34,13 @@ The block configs live beside their blocks and are re-exported here.
 """
 
 import copy
+import difflib
 import pickle
 import dataclasses
 import math
 import os
+import types
+import typing
 from dataclasses import dataclass, field
 from typing import Iterable, Optional
 
@@ -67,7 +70,8 @@ from cdpr_drake.systems.reference import PitchRampTrajectory, SplineTrajectory
 from cdpr_drake.systems.tunnel_motions import ForcedOscillation, PitchPause
 from cdpr_drake.systems.tension_optimizer import (
     INFEASIBLE_POLICIES, TensionOptimizerConfig, validate_tension_config)
-from cdpr_drake.systems.wind import ConstantWind, QuasiSteadyWind, ReplayWind
+from cdpr_drake.systems.wind import (
+    ConstantWind, QuasiSteadyWind, ReplayWind, check_replay_times_for_run, load_wind_csv)
 from cdpr_drake.model.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
 from cdpr_drake.model.rig import RigError, load_rig
@@ -306,7 +310,11 @@ def _parse_file(path: str, where: str):
         _, document = read_yaml_document(path, where)
     except YamlTextError as e:
         raise ScenarioError(str(e)) from None
-    return {} if document is None else document
+    if document is None:
+        # An empty file is a slip (a failed save, the wrong file), not a wish for the defaults.
+        raise ScenarioError(f"{where} is empty (no fields, only comments or null); write at "
+                            f"least one field, or load no file for the paper's defaults")
+    return document
 
 
 def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
@@ -333,6 +341,7 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
     if "faults" in document:
         _require_fault_list(document["faults"], where)
     loaded_as = schema(Scenario)  # after the plugins: their tags are in it
+    _check_plain_tags(loaded_as, document, where)
     keep_union_members(loaded_as, document, base)
     _require_gain_lists(document, base, where)
     try:
@@ -352,6 +361,29 @@ def _layer(base: Scenario, document, where: str, base_dir: Optional[str], *,
     if validate:
         validate_scenario(scenario, where=where, consistency=whole)
     return scenario
+
+
+def _check_plain_tags(hint, document, where: str, path: str = "") -> None:
+    """In place: drop a YAML tag on a field that holds one type only (``tension:
+    !TensionOptimizerConfig {...}``, which the typed loader reads as an unknown key ``_tag``)
+    when it names that type; refuse any other tag there, naming the field."""
+    if not (isinstance(document, dict) and dataclasses.is_dataclass(hint)):
+        return
+    for f in dataclasses.fields(hint):
+        value = document.get(f.name)
+        plain = isinstance(f.type, type) and (dataclasses.is_dataclass(f.type)
+                                              or f.type is SimulatorConfig)
+        if not (plain and isinstance(value, dict)):
+            continue
+        name = f"{path}.{f.name}" if path else f.name
+        tag = value.get("_tag")
+        if tag is not None:
+            if tag != "!" + f.type.__name__:
+                raise ScenarioError(f"{where}: {name} is tagged {tag}, but it is always a "
+                                    f"{f.type.__name__} (no other block fits there); remove "
+                                    f"the tag")
+            del value["_tag"]
+        _check_plain_tags(f.type, value, where, name)
 
 
 _SERVO_TAGS = ("!PdFeedforwardConfig", "!PdConfig")
@@ -433,13 +465,98 @@ def _resolve_relative_paths(scenario: Scenario, document: dict, folder: str) -> 
 
 
 def _locate(error, document) -> str:
-    """The loader's message, prefixed with the dotted path of the offending field when it
-    can be found (pydrake's loader does not always say which field failed)."""
+    """What the typed loader refused, as "<field> is <value>; give <what the field takes>"
+    (pydrake's loader does not always say which field failed, nor what it takes); the
+    loader's own message, prefixed with the field, when the field's type cannot be found."""
     try:
         where = find_bad_field(schema(Scenario), document, "")
     except Exception:  # noqa: BLE001 -- an odd document: keep the loader's message
         where = None
-    return f"field {where!r}: {error}" if where else str(error)
+    if not where:
+        return str(error)
+    try:
+        found = _schema_at(schema(Scenario), document, where)
+    except Exception:  # noqa: BLE001 -- as above
+        found = None
+    if found is None:
+        return f"field {where!r}: {error}"
+    owner, hint, value = found
+    if hint is None:
+        names = _field_names(owner)
+        key = where.rsplit(".", 1)[-1]
+        close = difflib.get_close_matches(key, names, n=1)
+        return (f"{where} is not a field of {owner.__name__}; "
+                + (f"did you mean {close[0]!r}? " if close else "") + f"its fields are {names}")
+    return f"{where} is {_shown(value)}; give {_expected(hint)}"
+
+
+def _field_names(hint) -> list:
+    if dataclasses.is_dataclass(hint):
+        return [f.name for f in dataclasses.fields(hint)]
+    return [f.name for f in getattr(hint, "__fields__", ())]
+
+
+def _field_type(hint, key):
+    if dataclasses.is_dataclass(hint):
+        return typing.get_type_hints(hint).get(key)
+    return {f.name: f.type for f in getattr(hint, "__fields__", ())}.get(key)
+
+
+def _schema_at(hint, node, path: str):
+    """``(owner, type, value)`` of the dotted ``path`` (``a.b[2].c``) in the untyped document
+    ``node`` read against ``hint``: the field's type (None when ``owner`` has no such
+    field) and its value; Unions follow the document's tags. None when the path leaves the
+    hint."""
+    owner, value = hint, node
+    steps = path.replace("[", ".[").split(".")
+    for step in steps:
+        hint = _member_of(hint, value)
+        if step.startswith("["):
+            if typing.get_origin(hint) is not list or not isinstance(value, list):
+                return None
+            hint, value = typing.get_args(hint)[0], value[int(step[1:-1])]
+            continue
+        if not isinstance(value, dict):
+            return None
+        owner, hint, value = hint, _field_type(hint, step), value.get(step)
+        if hint is None:
+            return owner, None, value
+    return owner, hint, value
+
+
+def _member_of(hint, value):
+    """The member of a Union ``hint`` that ``value`` (untyped YAML) names by its tag
+    (an untagged mapping fills the first member), else ``hint``."""
+    if typing.get_origin(hint) not in (typing.Union, types.UnionType):
+        return hint
+    members = [a for a in typing.get_args(hint) if a is not type(None)]
+    if isinstance(value, dict):
+        tag = str(value.get("_tag", "!" + members[0].__name__))[1:]
+        return next((m for m in members if m.__name__ == tag), members[0])
+    return members[0] if len(members) == 1 else hint
+
+
+def _expected(hint) -> str:
+    """What a field of type ``hint`` takes, in words."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        members = [a for a in args if a is not type(None)]
+        optional = " or null" if len(members) < len(args) else ""
+        if len(members) == 1:
+            return _expected(members[0]) + optional
+        return ("a mapping tagged with one of "
+                + ", ".join(f"!{m.__name__}" for m in members) + optional)
+    if origin is list:
+        item = _expected(args[0]) if args else "values"
+        return "a list of " + {"a number": "numbers", "an integer": "integers",
+                               "a string": "strings"}.get(item, f"items, each {item}")
+    words = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
+    if hint in words:
+        return words[hint]
+    names = _field_names(hint)
+    if names:
+        return f"a mapping of {hint.__name__}'s fields ({', '.join(names)})"
+    return f"a {getattr(hint, '__name__', hint)}"
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
@@ -466,12 +583,17 @@ _BLOCK_FIELDS = (("trajectory", "trajectory"), ("wind", "wind"),
 
 
 def validate_scenario(s: Scenario, where: str = "scenario", *,
-                      consistency: bool = True) -> Scenario:
+                      consistency: bool = True, rig=None) -> Scenario:
     """Check values the dataclass types cannot; raise ScenarioError naming the field.
 
+    The one entry point of the scenario checks, run by the loaders on every layer and by
+    :func:`cdpr_drake.sim.diagram.build_diagram` (and so :func:`cdpr_drake.sim.simulate.simulate`)
+    on the scenario it is given, however it was made: a Scenario edited in Python gets the
+    same checks as its YAML text or ``--set``.
     Each block's config is checked by the ``validate`` function it was registered with.
     Rig-dependent sizes (one gain per drive) are checked when the blocks are built.
-    ``consistency``: also run :func:`check_consistency` (the checks between fields).
+    ``consistency``: also run :func:`check_consistency` (the checks between fields), against
+    ``rig`` when given (else the scenario's own rig).
     """
     def fail(field_name, message):
         raise ScenarioError(f"{where}: {field_name} {message}")
@@ -546,21 +668,24 @@ def validate_scenario(s: Scenario, where: str = "scenario", *,
             fail(f"simulator_config.{name}", f"is {getattr(sc, name)}; give a positive number")
     _check_bounds(s, fail)
     if consistency:
-        check_consistency(s, where)
+        check_consistency(s, where, rig=rig)
     return s
 
 
-def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
+def check_consistency(s: Scenario, where: str = "scenario", *, rig=None) -> Scenario:
     """The checks of a field against others (a field-by-field valid ``s``) and against its
     rig: the rig loads; ``tension.bound_margin`` leaves every wire a non-empty band
     [t_min + margin, t_max - margin]; the rig can hold every desired pose of the run
     (:mod:`cdpr_drake.scenario.pose_check`, sampled every ``reference_period``); the faults fit the
-    rig, the balance and the run (:func:`cdpr_drake.systems.faults.check_faults_for_scenario`).
+    rig, the balance and the run (:func:`cdpr_drake.systems.faults.check_faults_for_scenario`);
+    a ReplayWind's time column covers the run
+    (:func:`cdpr_drake.systems.wind.check_replay_times_for_run`).
+    ``rig``: the Rig to check against instead of the scenario's ``rig`` file.
     Raises ScenarioError naming the fields."""
     def fail(field_name, message):
         raise ScenarioError(f"{where}: {field_name} {message}")
 
-    rig = _rig_of(s, fail)
+    rig = _rig_of(s, fail) if rig is None else rig
     margin = s.tension.bound_margin
     low, high = rig.t_min + margin, rig.t_max - margin
     empty = np.flatnonzero(low > high)
@@ -583,6 +708,12 @@ def check_consistency(s: Scenario, where: str = "scenario") -> Scenario:
 
     start = s.simulator_config.start_time
     check_faults_for_scenario(s, rig, fail)
+    if isinstance(s.wind, ReplayWind):
+        try:
+            check_replay_times_for_run(load_wind_csv(s.wind.csv_path)[0], start, s.duration,
+                                       f"wind.csv_path {s.wind.csv_path!r}")
+        except ValueError as e:
+            raise ScenarioError(f"{where}: {e}") from None
     _check_desired_poses(s, rig, start, fail)
     check_test_motion(s, rig, fail)
     return s

@@ -51,10 +51,10 @@ from cdpr_drake.model.registry import SLOTS, BlockError, build_block
 from cdpr_drake.sim.dense_log import DenseLog
 from cdpr_drake.sim.random_inputs import name_random_sources, source_seed
 from cdpr_drake.model.rig import Rig
-from cdpr_drake.scenario.scenario import Scenario, ScenarioError
+from cdpr_drake.scenario.scenario import Scenario, validate_scenario
 from cdpr_drake.systems.aircraft import AircraftPlant
 from cdpr_drake.systems.drives import DriveUnits
-from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD, check_faults_for_scenario
+from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
 from cdpr_drake.systems.reference import JointSpaceReference
 from cdpr_drake.systems.tension_optimizer import TensionOptimizer
 from cdpr_drake.systems.wires import ElasticWires
@@ -493,10 +493,6 @@ def _random_sources(system) -> list:
 _RIG_SOURCE_OF = {"wind_estimate": "aero_wrench", "drive_state": "measured_drive_state"}
 
 
-def _refuse(field_name, message):
-    raise ScenarioError(f"{field_name} {message}")
-
-
 def connect_parts(builder: DiagramBuilder, control_part: System, rig_part: System) -> None:
     """Close the loop between a control part and a rig part already in ``builder``: the
     control part's ``torque`` into the rig's, and each control input into the rig output of
@@ -543,7 +539,8 @@ def build_diagram(scenario: Scenario, rig: Rig = None, *, log: bool = True,
                         f"{type(scenario).__name__}")
     if rig is None:
         rig = scenario.load_rig()
-    check_faults_for_scenario(scenario, rig, _refuse)
+    # The scenario may have been made or edited in Python: the loaders' checks, once more.
+    validate_scenario(scenario, f"scenario {scenario.name!r}", rig=rig)
     builder = DiagramBuilder()
     control_part = builder.AddNamedSystem("control", build_control(scenario, rig))
     rig_part = builder.AddNamedSystem("rig", build_rig(scenario, rig))
