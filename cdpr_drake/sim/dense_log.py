@@ -16,10 +16,21 @@ anything the integrator does not:
   discontinuities (a new tension sample, a new torque) fall on those, so the interpolant never
   spans one. Intervals with fewer step ends use fewer (2: linear).
 
-A sample inside a step is therefore evaluated one or two steps later, once the step ends
-after it are known (at the latest when the interval between update events closes, or at
+A sample inside a step is therefore known one or two steps later, once the step ends after
+it are known (at the latest when the interval between update events closes, or at
 :meth:`DenseLog.finish`). A sample at an update time holds the values before that time's
 discrete updates (as VectorLogSink's publish at the end of the step does).
+
+Inside the step loop a sample at a step end is evaluated on the simulator's context (the next
+step's first derivative evaluation then takes what it computed from the cache). A sample inside
+a step is only placed there: its interpolation nodes (the stored step ends) and, once per
+interval between update events that has such a sample, a copy of the interval's discrete state.
+Those samples are evaluated later, in one pass, by :meth:`DenseLog.collect` (``run_diagram``
+calls it after each ``AdvanceTo`` piece; :meth:`DenseLog.data` and :meth:`DenseLog.take` call it
+too), on one scratch context given each interval's discrete state, each sample's time and its
+interpolated state. A sample depends only on the time, the state and the parameters, so it
+equals the one evaluated inside the step loop (``deferred = False``, which tests compare with)
+bit for bit. A diagram with abstract state logs inside the loop.
 """
 
 from __future__ import annotations
@@ -35,13 +46,20 @@ __all__ = ["DenseLog"]
 #: sample a timed event that ends an integrator step).
 
 
+#: Intervals between update events whose samples may wait before :meth:`DenseLog.on_step`
+#: evaluates them itself (a simulator driven without :meth:`DenseLog.collect`: the memory the
+#: stored step ends hold stays bounded).
+MAX_HELD_INTERVALS = 128
+
+
 class DenseLog:
     """Samples ``port`` (a vector output port of ``system``, a subsystem of ``diagram``) every
     ``period`` seconds from the simulator's start time, from the end of each integrator step
     (see the module doc). :meth:`attach` resets it and returns the monitor for a Simulator;
     the monitor's first call (from ``Simulator.Initialize()``) takes the first sample;
-    :meth:`finish` evaluates the samples still waiting for step ends after them; :meth:`data`
-    returns the samples in time order."""
+    :meth:`collect` evaluates the samples the steps so far have placed; :meth:`finish`
+    evaluates those still waiting for step ends after them; :meth:`data` returns the samples
+    in time order."""
 
     def __init__(self, diagram, system, port, period: float):
         if not (math.isfinite(period) and period > 0):
@@ -53,6 +71,9 @@ class DenseLog:
         self._scratch = diagram.CreateDefaultContext()
         self._scratch_port_context = system.GetMyContextFromRoot(self._scratch)
         self._schedule = _update_schedule(diagram)
+        #: Evaluate the samples inside steps after the steps (:meth:`collect`) rather than
+        #: inside the step loop; read by :meth:`attach`.
+        self.deferred = True
         self.attach(None)
         self._attached = False
 
@@ -72,16 +93,25 @@ class DenseLog:
 
     def attach(self, simulator):
         """Forget earlier samples; return the monitor (:meth:`on_step`) to call after each
-        step of ``simulator``."""
+        step of ``simulator``. With :attr:`deferred` (the default) the monitor places the
+        samples inside steps and :meth:`collect` evaluates them; without, the monitor
+        evaluates each as soon as its step ends are known (the same values, bit for bit;
+        kept to compare with)."""
         self._times, self._rows = [], []
         self._started = False
         self._attached = True
+        # Abstract state is not copied with the discrete state: such diagrams log in the loop.
+        self._deferred = bool(self.deferred) and self._scratch.num_abstract_states() == 0
         self._nodes = []        # (t, x) step ends since the last update event
-        self._pending = []      # grid times inside steps, not yet evaluated
+        self._pending = []      # grid times inside steps, not yet placed
+        self._jobs = []         # (grid time, its interpolation nodes, interval's discrete state)
+        self._interval = None   # the current interval's discrete state, once a job needs it
+        self._held = 0          # interval states the jobs hold
+        self._scratch_set = False
         return self.on_step
 
     def on_step(self, context, x=None) -> None:
-        """After a step: sample a grid time at its end, note those inside it, and evaluate the
+        """After a step: place a grid time at its end, note those inside it, and place the
         waiting ones that now have two step ends after them. ``x``: the context's continuous
         state, if the caller has copied it already (it is kept: do not modify it)."""
         t_b = context.get_time()
@@ -95,6 +125,8 @@ class DenseLog:
         next_time = self._t0 + self._k * self._period
         while next_time <= t_b + tol:
             if abs(next_time - t_b) <= tol:   # labelled with the grid time (t_b to rounding)
+                # On the simulator's context: what this evaluates, the next step's first
+                # derivative evaluation takes from the cache.
                 self._record(next_time,
                              self._port.Eval(self._system.GetMyContextFromRoot(context)))
             else:
@@ -105,12 +137,30 @@ class DenseLog:
         self._resolve(context, closing)
         if closing:
             self._nodes = [(t_b, x_b)]
+            self._interval = None
+            if self._held >= MAX_HELD_INTERVALS:
+                self.collect()
+
+    def collect(self) -> None:
+        """Evaluate the samples placed so far (a deferred log; nothing to do otherwise)."""
+        jobs, self._jobs = self._jobs, []
+        scratch, port, port_context = self._scratch, self._port, self._scratch_port_context
+        held = None
+        for t, chosen, discrete in jobs:
+            if discrete is not held:
+                scratch.SetDiscreteState(discrete)
+                held = discrete
+            scratch.SetTimeAndContinuousState(t, _interpolate_nodes(chosen, t))
+            self._record(t, port.Eval(port_context))
+        self._held = 0 if self._interval is None else 1
 
     def finish(self, context) -> None:
         """Evaluate every waiting sample with the step ends known (call after the run, also
         after a failure)."""
         if self._pending:
             self._resolve(context, True)
+        self._interval = None
+        self.collect()
 
     def sample_now(self, context) -> None:
         """Take a sample at the context's time (a run stopped between grid times: its last
@@ -122,6 +172,7 @@ class DenseLog:
     def data(self):
         """``(times (n,), samples (n, width))`` logged so far and not taken by :meth:`take`,
         in time order."""
+        self.collect()
         order = np.argsort(np.asarray(self._times, dtype=float), kind="stable")
         rows = np.array(self._rows, dtype=float).reshape(-1, self._port.size())
         return np.asarray(self._times, dtype=float)[order], rows[order]
@@ -142,10 +193,24 @@ class DenseLog:
         self._times.append(t)
         self._rows.append(np.array(value, copy=True))
 
+    def _interval_state(self, context):
+        """A copy of the current interval's discrete state (taken from ``context`` the first
+        time a sample of the interval needs it: it changes only at the update events that
+        close an interval). The scratch context takes the parameters and the rest of the
+        state once, at the first."""
+        if self._interval is None:
+            if not self._scratch_set:
+                self._scratch.SetTimeStateAndParametersFrom(context)
+                self._scratch_set = True
+            self._interval = context.get_discrete_state().Clone()
+            self._held += 1
+        return self._interval
+
     def _resolve(self, context, closing):
-        """Evaluate the waiting samples that have two step ends after them (all of them when
-        ``closing``) on the scratch context, which then holds the context's discrete state:
-        the state of the whole interval since the last update event."""
+        """Place the waiting samples that have two step ends after them (all of them when
+        ``closing``): each is evaluated at the polynomial through its interpolation nodes,
+        with the state of the whole interval since the last update event (the context's
+        discrete state now)."""
         nodes = self._nodes
         last_ready = len(self._pending) if closing else 0
         if not closing:
@@ -155,11 +220,16 @@ class DenseLog:
         if last_ready == 0:
             return
         times = [tn for tn, _ in nodes]
-        self._scratch.SetTimeStateAndParametersFrom(context)
-        for t in self._pending[:last_ready]:
-            self._scratch.SetTime(t)
-            self._scratch.SetContinuousState(_interpolate(times, nodes, t))
-            self._record(t, self._port.Eval(self._scratch_port_context))
+        if self._deferred:
+            discrete = self._interval_state(context)
+            for t in self._pending[:last_ready]:
+                self._jobs.append((t, _interpolation_nodes(times, nodes, t), discrete))
+        else:
+            self._scratch.SetTimeStateAndParametersFrom(context)
+            for t in self._pending[:last_ready]:
+                self._scratch.SetTime(t)
+                self._scratch.SetContinuousState(_interpolate(times, nodes, t))
+                self._record(t, self._port.Eval(self._scratch_port_context))
         del self._pending[:last_ready]
         if self._pending:      # keep the step ends the next waiting sample needs
             i = bisect.bisect_right(times, self._pending[0])
@@ -168,26 +238,34 @@ class DenseLog:
             del nodes[:-3]
 
 
-def _interpolate(times, nodes, t):
-    """The polynomial through the (up to) 4 nodes (time, vector) around t, at t: two before
-    and two after where the nodes allow (``times`` ascending, the nodes' times). Written as
-    the first node plus the weighted differences to it (the weights sum to 1), so that a
-    component that is the same at every node (a locked reel's angle) is that value exactly."""
+def _interpolation_nodes(times, nodes, t):
+    """The (up to) 4 nodes (time, vector) around t: two before and two after where the nodes
+    allow (``times`` ascending, the nodes' times)."""
     n = len(times)
     first = min(max(0, bisect.bisect_right(times, t) - 2), max(0, n - 4))
-    chosen = range(first, min(n, first + 4))
-    base = nodes[first][1]
+    return nodes[first:first + 4]
+
+
+def _interpolate_nodes(chosen, t):
+    """The polynomial through the nodes ``chosen`` (time, vector), at t. Written as the first
+    node plus the weighted differences to it (the weights sum to 1), so that a component that
+    is the same at every node (a locked reel's angle) is that value exactly."""
+    base = chosen[0][1]
     x = base.copy()
-    for j in chosen:
-        if j == first:
-            continue
+    for j in range(1, len(chosen)):
         w = 1.0
-        tj = times[j]
-        for i in chosen:
+        tj = chosen[j][0]
+        for i in range(len(chosen)):
             if i != j:
-                w *= (t - times[i]) / (tj - times[i])
-        x += w * (nodes[j][1] - base)
+                w *= (t - chosen[i][0]) / (tj - chosen[i][0])
+        x += w * (chosen[j][1] - base)
     return x
+
+
+def _interpolate(times, nodes, t):
+    """The polynomial through the (up to) 4 nodes (time, vector) around t, at t
+    (:func:`_interpolation_nodes`, :func:`_interpolate_nodes`)."""
+    return _interpolate_nodes(_interpolation_nodes(times, nodes, t), t)
 
 
 class _UpdateSchedule:
