@@ -68,3 +68,17 @@ def test_a_log_read_before_collect_evaluates_the_waiting_samples():
     assert not built.dense_log._jobs
     np.testing.assert_allclose(times, 0.002 * np.arange(len(times)), atol=1e-12)
     assert np.all(np.isfinite(signals["aircraft_state"]))
+
+
+def test_the_paper_run_reproduces_its_recorded_logs_bit_for_bit():
+    """The blocks' port I/O may change, their results may not: 0.5 s of the paper scenario as
+    commit f70057a logged it (tests/data), every signal and sample equal."""
+    from cdpr_drake.sim.simulate import simulate
+
+    recorded = np.load(os.path.join(os.path.dirname(__file__), "data",
+                                    "paper_section6_0.5s_f70057a.npz"))
+    results = simulate("paper_section6", overrides=["duration=0.5"])
+    assert np.array_equal(results.time, recorded["time"])
+    assert set(results.signals) == set(recorded.files) - {"time"}
+    for name, values in results.signals.items():
+        assert np.array_equal(values, recorded[name], equal_nan=True), name

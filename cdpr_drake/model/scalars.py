@@ -23,7 +23,7 @@ from numba import njit
 from numba.core import caching as _numba_caching
 from numba.core import dispatcher as _numba_dispatcher
 
-__all__ = ["compiled", "formula_for", "Scratch", "vector_reader", "formula_inputs",
+__all__ = ["compiled", "formula_for", "Scratch", "SplitScratch", "vector_reader", "formula_inputs",
            "formula_for_dtype", "dtype_of", "cache_missing", "COMPILE_NOTICE",
            "all_finite", "value_of", "float_values"]
 
@@ -121,6 +121,17 @@ class Scratch(threading.local):
     def __init__(self, T, *shapes):
         dtype = dtype_of(T)
         self.arrays = tuple(np.empty(shape, dtype) for shape in shapes)
+
+
+class SplitScratch(threading.local):
+    """One output buffer (``.whole``) and consecutive views of it (``.parts``, of ``sizes``),
+    one set per thread: a formula with several outputs writes them into the views, and the
+    caller copies the whole buffer out in one SetFromVector (no per-part copies)."""
+
+    def __init__(self, T, sizes):
+        self.whole = np.empty(sum(sizes), dtype_of(T))
+        bounds = np.cumsum((0,) + tuple(sizes))
+        self.parts = tuple(self.whole[a:b] for a, b in zip(bounds[:-1], bounds[1:]))
 
 
 def vector_reader(T):

@@ -208,10 +208,11 @@ def DriveUnits_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             out, = self._scratch.arrays
+            faults = self._free is not None
             self._rates(context.get_continuous_state_vector().CopyToVector(),
-                        self._commanded_torque(context), self._tension.Eval(context),
-                        self._drives, out)
-            locked = self._locked_reels(context)
+                        self._commanded_torque(context) if faults else self._torque.Eval(context),
+                        self._tension.Eval(context), self._drives, out)
+            locked = self._locked_reels(context) if faults else None
             if locked is not None:  # a locked reel holds theta: theta_dot = theta_ddot = 0
                 m = self._m
                 for i in np.flatnonzero(locked):

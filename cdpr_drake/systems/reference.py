@@ -29,7 +29,7 @@ from cdpr_drake.model import formulas
 from cdpr_drake.model.registry import contract_error, register_block, set_slot_adapter
 from cdpr_drake.model.kinematics import trusted_inverse_kinematics
 from cdpr_drake.model.scalars import (
-    dtype_of, formula_for, formula_for_dtype, formula_inputs, value_of, vector_reader)
+    Scratch, dtype_of, formula_for, formula_for_dtype, formula_inputs, value_of, vector_reader)
 from cdpr_drake.systems.wires import reference_lengths
 from cdpr_drake.model.trajectory import PiecewisePolynomialPose, PitchRamp
 
@@ -155,6 +155,7 @@ def JointSpaceReference_(T):
             self._wires = np.ascontiguousarray(np.column_stack([
                 np.asarray(rig.ea, float), np.asarray(rig.r, float), l0_ref]))
             self._zeros = np.zeros(m)
+            self._scratch = Scratch(T, 3 * m, m)
             self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
             self._tension = self.DeclareVectorInputPort("desired_tension", m)
             if period == 0.0:
@@ -211,16 +212,18 @@ def JointSpaceReference_(T):
             discrete_state.get_mutable_vector(self._held).SetFromVector(held)
 
         def _reference_and_lengths(self, context, tension):
-            """``(joint_reference (3m), l_d (m))`` at the context's time."""
-            out = np.empty(3 * self._m, self._dtype)
+            """``(joint_reference (3m), l_d (m))`` at the context's time, in this thread's
+            scratch buffers (copied out by the caller before it returns)."""
+            out, lengths = self._scratch.arrays
             if self._period == 0.0:
                 ik = self._ik.Eval(context)
                 self._reference(ik.lengths, ik.length_rates, ik.length_accelerations, tension,
                                 self._wires, out)
                 return out, ik.lengths
             held = self._read_held(context.get_discrete_state(self._held))
-            lengths = np.empty(self._m, self._dtype)
-            self._held_reference(held, context.get_time() - held[3 * self._m], tension,
+            # tau as a Python scalar: numba's dispatcher types a numpy scalar argument
+            # through its slow path (~1 us more per call).
+            self._held_reference(held, context.get_time() - held.item(3 * self._m), tension,
                                  self._wires, out, lengths)
             return out, lengths
 

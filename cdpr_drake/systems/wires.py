@@ -35,7 +35,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from cdpr_drake.model import formulas
 from cdpr_drake.model.kinematics import wire_geometry
 from cdpr_drake.model.scalars import (
-    Scratch, all_finite, dtype_of, float_values, formula_for, formula_inputs, value_of)
+    SplitScratch, all_finite, dtype_of, float_values, formula_for, formula_inputs, value_of)
 from cdpr_drake.systems.aircraft import AIRCRAFT_STATE_SIZE
 
 __all__ = [
@@ -194,7 +194,7 @@ def ElasticWires_(T):
             self._r = self._wires[:, 8].copy()
             self._forces = formula_for(T, formulas.wire_forces)
             self._lengths = formula_for(T, formulas.wire_lengths)
-            self._scratch = Scratch(T, m, 6, m)
+            self._scratch = SplitScratch(T, (m, 6, m))
 
             self._aircraft = self.DeclareVectorInputPort("aircraft_state", AIRCRAFT_STATE_SIZE)
             self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
@@ -214,7 +214,6 @@ def ElasticWires_(T):
                                          prerequisites_of_calc=inputs)
             # The three at once, for a diagram that splits them with a Demultiplexer: one
             # Python callback per evaluation instead of one per output.
-            self._all_out = np.empty(2 * m + 6, self._dtype)
             self.DeclareVectorOutputPort("wire_forces", 2 * m + 6, self._calc_forces,
                                          prerequisites_of_calc=inputs)
 
@@ -236,11 +235,14 @@ def ElasticWires_(T):
             return self._l0_ref - self._r * np.asarray(theta)
 
         def _wire_forces(self, context):
-            """(tensions, wrench, slack) at the context's inputs."""
+            """(tensions, wrench, slack) at the context's inputs: views of this thread's
+            ``[tensions, wrench, slack]`` scratch buffer (``wire_forces``' layout)."""
             drive = self._drive.Eval(context)
-            t, wrench, slack = self._scratch.arrays
-            bad = self._forces(self._aircraft.Eval(context), drive, self._constants(context), t,
-                               wrench, slack)
+            scratch = self._scratch
+            t, wrench, slack = scratch.parts
+            bad = self._forces(self._aircraft.Eval(context), drive,
+                               self._wires if self._broken is None else self._constants(context),
+                               t, wrench, slack)
             if bad >= 0:
                 raise RuntimeError(
                     f"ElasticWires: wire {self._rig.wire_names[bad]} has unstretched length "
@@ -275,10 +277,8 @@ def ElasticWires_(T):
             output.SetFromVector(self._wire_forces(context)[2])
 
         def _calc_forces(self, context, output):
-            t, wrench, slack = self._wire_forces(context)
-            m, out = self._m, self._all_out
-            out[:m], out[m:m + 6], out[m + 6:] = t, wrench, slack
-            output.SetFromVector(out)
+            self._wire_forces(context)
+            output.SetFromVector(self._scratch.whole)
 
         def _calc_length(self, context, output):
             x = self._aircraft.Eval(context)
