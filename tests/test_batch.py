@@ -298,3 +298,22 @@ def test_the_structure_matrices_are_formed_from_a_copy_of_the_poses():
     R[:] = np.eye(3)
     np.testing.assert_array_equal(a.J, expected)
     assert a.J is a.J                                  # formed once
+
+
+def test_small_batches_run_their_parallel_loops_on_the_calling_thread():
+    import numba
+
+    from cdpr_drake.model.scalars import PARALLEL_MIN_ITEMS, threads_for
+
+    before = numba.get_num_threads()
+    with threads_for(PARALLEL_MIN_ITEMS - 1):
+        assert numba.get_num_threads() == 1
+    assert numba.get_num_threads() == before
+    with threads_for(PARALLEL_MIN_ITEMS):
+        assert numba.get_num_threads() == before
+    try:
+        with threads_for(1):
+            raise KeyError("inside")
+    except KeyError:
+        pass
+    assert numba.get_num_threads() == before

@@ -66,7 +66,7 @@ from cdpr_drake.model import dynamics, formulas, numerics
 from cdpr_drake.model.bounds import MAX_LOAD
 from cdpr_drake.model.kinematics import (
     ROTATION_TOLERANCE, singular_message, singular_structure, zero_length_message)
-from cdpr_drake.model.scalars import compiled
+from cdpr_drake.model.scalars import compiled, threads_for
 
 #: The first of the six rows of the structure matrix J in the wire geometry rows
 #: (:data:`cdpr_drake.model.formulas.ROWS_J`).
@@ -124,7 +124,8 @@ def rotations_from_rpy(rpy) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise ValueError("rpy has non-finite entries; pass finite angles [rad]")
     R = np.empty((a.shape[0], 3, 3))
-    formulas.rotations_of_rpy(np.ascontiguousarray(a), R)
+    with threads_for(a.shape[0]):
+        formulas.rotations_of_rpy(np.ascontiguousarray(a), R)
     return R
 
 
@@ -155,7 +156,8 @@ def as_rotations(rotations=None, rpy=None, n=None) -> np.ndarray:
         raise ValueError("rotations has non-finite entries")
     R = np.ascontiguousarray(R)
     error, det = np.empty(len(R)), np.empty(len(R))
-    formulas.rotation_defects_of_poses(R, error, det)
+    with threads_for(R.shape[0]):
+        formulas.rotation_defects_of_poses(R, error, det)
     bad = np.flatnonzero(~((error <= ROTATION_TOLERANCE) & (det > 0)))
     if bad.size:
         raise ValueError(f"rotations[{bad[0]}] = {np.round(R[bad[0]], 6).tolist()} is not a "
@@ -229,8 +231,9 @@ def wire_geometry_batch(rig, positions, rotations=None, *, rpy=None) -> BatchWir
         raise ValueError(f"{p.shape[0]} positions but {R.shape[0]} rotations; pass one of each "
                          f"per pose")
     rows = np.empty((p.shape[0], formulas.WIRE_GEOMETRY_ROWS, rig.num_wires))
-    bad = formulas.wire_geometry_of_poses(p, np.ascontiguousarray(R), rig.attachments,
-                                          rig.pulleys, rows)
+    with threads_for(p.shape[0]):
+        bad = formulas.wire_geometry_of_poses(p, np.ascontiguousarray(R), rig.attachments,
+                                              rig.pulleys, rows)
     lengths = rows[:, formulas.ROW_LENGTH]
     lengths_ok = np.isfinite(lengths) & (lengths > 0) if bad == 0 else None
     if bad or not lengths_ok.all():
@@ -288,8 +291,9 @@ def _null_space_pass(J, F=None, eta=None, phi=None, feasibility_tol=1e-9, decide
     if out is None:
         out = (np.empty((n, m)), np.empty((n, m, max(k, 0))), np.zeros(n, dtype=bool),
                np.full((n, m), np.nan), np.empty(n))
-    bad = numerics.null_space_and_feasibility_of_poses(
-        source, first_row, F, eta, phi, float(feasibility_tol), bool(decide and k == 2), *out)
+    with threads_for(n):
+        bad = numerics.null_space_and_feasibility_of_poses(
+            source, first_row, F, eta, phi, float(feasibility_tol), bool(decide and k == 2), *out)
     if bad:
         # The scalar functions' test (numerics.structure_is_singular), pose by pose.
         rows = np.flatnonzero(np.isnan(out[0][:, 0]))
@@ -332,7 +336,9 @@ def gravity_wrenches(rig, rotations=None, *, rpy=None) -> np.ndarray:
     (:func:`cdpr_drake.model.formulas.gravity_wrench`)."""
     R = as_rotations(rotations, rpy)
     out = np.empty((R.shape[0], 6))
-    formulas.gravity_wrench_of_poses(np.ascontiguousarray(R), dynamics.inertia_constants(rig), out)
+    with threads_for(R.shape[0]):
+        formulas.gravity_wrench_of_poses(np.ascontiguousarray(R), dynamics.inertia_constants(rig),
+                                         out)
     return out
 
 
@@ -456,7 +462,8 @@ def _fourier_motzkin_2d(a, b, lo, hi):
     arrays = [np.ascontiguousarray(x, dtype=float) for x in (a, b, lo, hi)]
     feasible = np.zeros(arrays[0].shape[0], dtype=bool)
     lam = np.empty((arrays[0].shape[0], 2))
-    numerics.feasible_2d_of_problems(*arrays, feasible, lam)
+    with threads_for(feasible.shape[0]):
+        numerics.feasible_2d_of_problems(*arrays, feasible, lam)
     return feasible, lam
 
 
@@ -529,7 +536,8 @@ def stiffness_diagonal_batch(rig, geometry: BatchWireGeometry, tensions, *,
 def _diagonal(rig, geometry, t):
     t = np.ascontiguousarray(t)
     out = np.empty((t.shape[0], 6))
-    formulas.diagonal_stiffness_of_poses(_rows(geometry), np.asarray(rig.ea, float), t, out)
+    with threads_for(out.shape[0]):
+        formulas.diagonal_stiffness_of_poses(_rows(geometry), np.asarray(rig.ea, float), t, out)
     return out
 
 
@@ -543,7 +551,8 @@ def stiffness_matrices_batch(rig, geometry: BatchWireGeometry, tensions, *,
         raise ValueError("geometry: pass the BatchWireGeometry (wire_geometry_batch)")
     t = np.ascontiguousarray(_tensions_for(geometry, tensions, allow_negative))
     out = np.empty((t.shape[0], 6, 6))
-    formulas.stiffness_matrix_of_poses(_rows(geometry), np.asarray(rig.ea, float), t, out)
+    with threads_for(out.shape[0]):
+        formulas.stiffness_matrix_of_poses(_rows(geometry), np.asarray(rig.ea, float), t, out)
     return out
 
 
@@ -658,30 +667,31 @@ def analyze_poses(rig, positions, rotations=None, *, rpy=None, wrench=None, eta=
     method = "fourier-motzkin" if k == 2 else ""
     for s in range(0, n, chunk):
         e = min(n, s + chunk)
-        here = slice(s, e) if keep_structure else slice(0, e - s)
-        g = rows[:e - s]
-        if (formulas.wire_geometry_of_poses(p[s:e], R[s:e], rig.attachments, rig.pulleys, g)
-                or not np.isfinite(g[:, 6]).all()):
-            wire_geometry_batch(rig, p[s:e], R[s:e])    # raises, naming the bad poses
-        F = wrench[s:e]
-        if F_all is None:
-            formulas.gravity_wrench_of_poses(R[s:e], inertia, F)
-        else:
-            F[:] = F_all[s:e]
-        Nb = N_all[here]
-        _null_space_pass(None, F, eta_all[s:e], phi_all[s:e], decide=True,
-                         out=(T_bar[s:e], Nb, feasible[s:e], witness[s:e], tolerance[s:e]),
-                         geometry_rows=g)
-        if k != 2:
-            feas = feasibility_batch(rig, g[:, J_ROW:J_ROW + 6], F, eta_all[s:e], phi_all[s:e],
-                                     null_basis=Nb, T_bar=T_bar[s:e])
-            feasible[s:e], witness[s:e], method = feas.feasible, feas.tensions, feas.method
-        if given_t is not None:
-            used[s:e] = given_t[s:e]
-        elif stiffness_tensions != "min_norm":
-            used[s:e] = np.where(feasible[s:e, None], witness[s:e], 0.0)
-        formulas.diagonal_stiffness_of_poses(g, ea, used[s:e], Kd[s:e])
-        lengths[s:e] = g[:, 6]
+        with threads_for(e - s):
+            here = slice(s, e) if keep_structure else slice(0, e - s)
+            g = rows[:e - s]
+            if (formulas.wire_geometry_of_poses(p[s:e], R[s:e], rig.attachments, rig.pulleys, g)
+                    or not np.isfinite(g[:, 6]).all()):
+                wire_geometry_batch(rig, p[s:e], R[s:e])    # raises, naming the bad poses
+            F = wrench[s:e]
+            if F_all is None:
+                formulas.gravity_wrench_of_poses(R[s:e], inertia, F)
+            else:
+                F[:] = F_all[s:e]
+            Nb = N_all[here]
+            _null_space_pass(None, F, eta_all[s:e], phi_all[s:e], decide=True,
+                             out=(T_bar[s:e], Nb, feasible[s:e], witness[s:e], tolerance[s:e]),
+                             geometry_rows=g)
+            if k != 2:
+                feas = feasibility_batch(rig, g[:, J_ROW:J_ROW + 6], F, eta_all[s:e], phi_all[s:e],
+                                         null_basis=Nb, T_bar=T_bar[s:e])
+                feasible[s:e], witness[s:e], method = feas.feasible, feas.tensions, feas.method
+            if given_t is not None:
+                used[s:e] = given_t[s:e]
+            elif stiffness_tensions != "min_norm":
+                used[s:e] = np.where(feasible[s:e, None], witness[s:e], 0.0)
+            formulas.diagonal_stiffness_of_poses(g, ea, used[s:e], Kd[s:e])
+            lengths[s:e] = g[:, 6]
     N_all = N_all if keep_structure else None
     if given_t is None and stiffness_tensions == "feasible":
         Kd[~feasible] = np.nan

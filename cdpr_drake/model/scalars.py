@@ -14,16 +14,19 @@ in memory instead, for this process only, and says so once on stderr. The fallba
 when this module is imported, which the package does first.
 """
 
+import contextlib
 import os
 import sys
 import threading
 
 import numpy as np
+import numba
 from numba import njit
 from numba.core import caching as _numba_caching
 from numba.core import dispatcher as _numba_dispatcher
 
-__all__ = ["compiled", "formula_for", "Scratch", "SplitScratch", "vector_reader", "formula_inputs",
+__all__ = ["compiled", "formula_for", "Scratch", "SplitScratch", "vector_reader", "threads_for",
+           "PARALLEL_MIN_ITEMS", "formula_inputs",
            "formula_for_dtype", "dtype_of", "cache_missing", "COMPILE_NOTICE",
            "all_finite", "value_of", "float_values"]
 
@@ -179,3 +182,25 @@ def float_values(values) -> np.ndarray:
     if a.dtype == np.float64:
         return a
     return np.array([value_of(v) for v in a.ravel()], dtype=np.float64).reshape(a.shape)
+
+
+#: The fewest items (poses, problems) a compiled parallel loop spreads over numba's threads:
+#: below, the loop runs on the calling thread alone. A parallel loop's fork and join costs
+#: ~20 us on an idle machine and up to tens of ms when the other cores are busy (each worker
+#: thread waits for a time slice), while a pose costs well under 1 us.
+PARALLEL_MIN_ITEMS = 4096
+
+
+@contextlib.contextmanager
+def threads_for(items: int):
+    """Run the compiled parallel loops called inside on one thread when ``items`` <
+    :data:`PARALLEL_MIN_ITEMS` (numba's thread count is per calling thread)."""
+    if items >= PARALLEL_MIN_ITEMS:
+        yield
+        return
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous)

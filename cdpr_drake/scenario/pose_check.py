@@ -20,7 +20,7 @@ import numpy as np
 from cdpr_drake.model import formulas
 from cdpr_drake.model.kinematics import singular_structure
 from cdpr_drake.model.run_series import rotation_matrices
-from cdpr_drake.model.scalars import compiled
+from cdpr_drake.model.scalars import compiled, threads_for
 
 __all__ = ["UnholdablePose", "first_unholdable_pose", "MAX_POSE_SAMPLES"]
 
@@ -69,9 +69,10 @@ def _singular(rig, motions) -> np.ndarray:
     """The rank test of J at each desired motion (N, 19); a wire of zero length counts."""
     n = motions.shape[0]
     rows = np.empty((n, formulas.WIRE_GEOMETRY_ROWS, rig.num_wires))
-    formulas.wire_geometry_of_poses(np.ascontiguousarray(motions[:, :3]),
-                                    rotation_matrices(motions[:, 3:7]), rig.attachments,
-                                    rig.pulleys, rows)
+    with threads_for(n):
+        formulas.wire_geometry_of_poses(np.ascontiguousarray(motions[:, :3]),
+                                        rotation_matrices(motions[:, 3:7]), rig.attachments,
+                                        rig.pulleys, rows)
     return singular_structure(np.ascontiguousarray(rows[:, formulas.ROWS_J]))
 
 
