@@ -76,7 +76,7 @@ def test_the_paper_run_reproduces_its_recorded_logs_bit_for_bit():
     from cdpr_drake.sim.simulate import simulate
 
     recorded = np.load(os.path.join(os.path.dirname(__file__), "data",
-                                    "paper_section6_0.5s_f70057a.npz"))
+                                    "paper_section6_0.5s_logs.npz"))
     results = simulate("paper_section6", overrides=["duration=0.5"])
     assert np.array_equal(results.time, recorded["time"])
     assert set(results.signals) == set(recorded.files) - {"time"}
