@@ -6,13 +6,15 @@ The public API (stable names)::
     rig = cd.load_rig()                                   # the seed rig (Liu, Qiu & Duan 2011)
     geo = cd.wire_geometry(rig, p, R)                     # lengths, unit vectors, J (6 x m)
     K = cd.stiffness_matrix(rig, p, R, t)                 # 6x6, reels locked
-    res = cd.distribute_tensions(rig, p, R, F, criterion="stiffness")
+    res = cd.distribute_tensions(rig, p, R, F)             # the stiffness LP (Eq. 21)
+    res = cd.distribute_tensions(rig, p, R, F, criterion=cd.MinTensionCriterion())
     scenario = cd.load_scenario()                         # the paper's Section 6 scenario
     scenario = cd.load_scenario("my.yaml", overrides=["wind.airspeed=20"])   # layered
     built = cd.build_diagram(scenario)                    # Drake Diagram (rig + control parts)
     results = cd.simulate(scenario)                       # a cd.Results: time + named signals
     results = cd.Results.load("results/simulation")       # a saved run
     table = cd.sweep("sweep.yaml", "results/sweep", workers=2)   # many runs on Dask
+    result = cd.tunnel_test("forced_pitch")               # a cd.TunnelTestResult (docs/model.md §15)
 
     @cd.register_block("controller", MyConfig)            # a block from the user's own file
     def build(config, rig): ...
@@ -34,6 +36,10 @@ _WHERE = {
     "load_rig": "cdpr_drake.model.rig",
     "stiffness_matrix": "cdpr_drake.model.stiffness",
     "TensionResult": "cdpr_drake.model.tension",
+    "MinTensionCriterion": "cdpr_drake.model.tension",
+    "PaperCriterion": "cdpr_drake.model.tension",
+    "PolygonCriterion": "cdpr_drake.model.tension",
+    "StiffnessCriterion": "cdpr_drake.model.tension",
     "distribute_tensions": "cdpr_drake.model.tension",
     "make_tension_solver": "cdpr_drake.model.tension",
     "minimum_norm_tensions": "cdpr_drake.model.tension",
@@ -46,6 +52,10 @@ _WHERE = {
     "Results": "cdpr_drake.sim.results",
     "SimulationError": "cdpr_drake.sim.simulate", "simulate": "cdpr_drake.sim.simulate",
     "SweepError": "cdpr_drake.studies.sweep", "sweep": "cdpr_drake.studies.sweep",
+    "tunnel_test": "cdpr_drake.studies.tunnel_test",
+    "TunnelTest": "cdpr_drake.studies.tunnel_test",
+    "TunnelTestResult": "cdpr_drake.studies.tunnel_test",
+    "load_tunnel_test": "cdpr_drake.studies.tunnel_test",
 }
 
 
@@ -71,10 +81,13 @@ __all__ = [
     "stiffness_matrix",
     "TensionResult", "distribute_tensions", "make_tension_solver", "minimum_norm_tensions",
     "tension_bounds",
+    "StiffnessCriterion", "MinTensionCriterion", "PaperCriterion", "PolygonCriterion",
     "register_block", "BlockError",
     "Scenario", "ScenarioError", "load_scenario",
     "build_diagram", "build_rig", "build_control",
     "simulate", "Results", "SimulationError",
     "sweep", "SweepError",
+    "tunnel_test", "TunnelTest", "TunnelTestResult", "load_tunnel_test",
 ]
+
 __version__ = "0.1.0"

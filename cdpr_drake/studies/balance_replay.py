@@ -17,12 +17,36 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from cdpr_drake.model.registry import build_block
+from cdpr_drake.scenario.balance_config import BalanceConfig
 from cdpr_drake.sim.balance import (
     BALANCE_PATH_IN_LOOP, LOOP_SOURCES, RIG_PATH_IN_LOOP, build_balance)
 from cdpr_drake.sim.random_inputs import name_random_sources, source_seed
+from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
 from cdpr_drake.systems.reference import MOTION_SIZE
+from cdpr_drake.systems.sensors import IdealAccelerometer, IdealEncoder, IdealTensionSensor
+from cdpr_drake.systems.aircraft import AircraftPlant
+from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
 
-__all__ = ["replay_balance", "BalanceReplay", "logged_acceleration"]
+__all__ = ["replay_balance", "BalanceReplay", "logged_acceleration", "BALANCE_SENSOR_SETS",
+           "BALANCE_ESTIMATORS"]
+
+#: Sensor sets: exact tensions, motor angles and accelerations, and the realistic defaults of
+#: StrainGaugeSensor (0.2 % gain, 0.5 N bias, 0.2 N noise, 100 Hz, 500 Hz sampling),
+#: QuantizedEncoder (4096 counts per motor turn, no bias) and Accelerometer (2 mg bias,
+#: 0.01 m/s^2 noise; 0.05 and 0.2 rad/s^2; 100 Hz, 500 Hz sampling).
+BALANCE_SENSOR_SETS = {
+    "ideal": BalanceConfig(tension_sensor=IdealTensionSensor(), encoder=IdealEncoder(),
+                           accelerometer=IdealAccelerometer()),
+    "realistic": BalanceConfig(),
+}
+#: Pose sources of the estimate (docs/model.md §14).
+BALANCE_ESTIMATORS = {
+    "fk": ForwardKinematicsPose(),
+    "fk_accelerometer": ForwardKinematicsPose(acceleration="accelerometer"),
+    "desired": DesiredPose(),
+    "fk_filtered": ForwardKinematicsPose(acceleration="filtered_difference"),
+    "fk_no_stretch": ForwardKinematicsPose(stretch_compensation=False),
+}
 
 
 @dataclass
@@ -55,8 +79,6 @@ def _add_sensor_faults(builder, part, set_name, sensor_faults, rig) -> dict:
     ``measured_tension`` input, as :func:`cdpr_drake.sim.diagram.build_diagram` chains them in the
     loop. Returns the blocks (their other inputs are the caller's to feed) and their
     RandomSources, ``{name: (source, its path in the loop)}``."""
-    from cdpr_drake.systems.faults import FAULT_NOISE_PERIOD
-
     reading, out, blocks = part.GetOutputPort("sensor_tension"), {}, []
     for k, config in sensor_faults:
         block = builder.AddNamedSystem(f"{set_name}_fault_{k}",
@@ -77,8 +99,6 @@ def logged_acceleration(results, rig) -> np.ndarray:
     sample of ``results``, from the AircraftPlant's ``acceleration`` output on the logged
     ``aircraft_state``, ``wire_wrench`` and ``aero_wrench`` (what the closed loop's
     accelerometer reads when the balance is enabled)."""
-    from cdpr_drake.systems.aircraft import AircraftPlant
-
     missing = [s for s in ("aircraft_state", "wire_wrench", "aero_wrench")
                if s not in results.signals]
     if missing:
@@ -117,11 +137,9 @@ def replay_balance(results, sensor_sets: dict, estimators: dict, rig=None,
     ``random_seed``) and their path there. Sensor and estimator periods must be multiples of
     the log period.
     """
-    from cdpr_drake.model.rig import load_rig
-
     scenario = results.scenario
     if rig is None:
-        rig = load_rig(scenario.rig) if scenario.rig else load_rig()
+        rig = scenario.load_rig()
     time = np.asarray(results.time, float)
     period = float(scenario.log_period)
     on_grid = np.isclose(np.diff(time), period, rtol=1e-6, atol=1e-12)

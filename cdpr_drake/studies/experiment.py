@@ -43,18 +43,29 @@ import numpy as np
 
 from cdpr_drake.studies import report
 from cdpr_drake.scenario.balance_config import BalanceConfig
-from cdpr_drake.systems.load_estimator import DesiredPose, ForwardKinematicsPose
-from cdpr_drake.systems.sensors import (
-    IdealAccelerometer, IdealEncoder, IdealTensionSensor, StrainGaugeSensor)
-from cdpr_drake.studies.balance_replay import replay_balance
+from cdpr_drake.systems.sensors import IdealEncoder, StrainGaugeSensor
+from cdpr_drake.studies.balance_replay import (
+    BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS, replay_balance)
 from cdpr_drake.scenario.scenario import (
     ConstantWind, MinTensionCriterion, PaperCriterion, Scenario, StiffnessCriterion,
     load_scenario, validate_scenario)
+from cdpr_drake.model.registry import build_block
+from cdpr_drake.model.tension.problem import tension_problem
+from cdpr_drake.sim.results import signal_columns
+from cdpr_drake.studies.tunnel_test import load_tunnel_test, tunnel_test
+from cdpr_drake.studies.tunnel_test.output import (
+    derivative_table, derivatives_document, polar_table, readme_sources, write_tunnel_test)
+from cdpr_drake.systems.tunnel_motions import PitchPause
+from cdpr_drake.sim.run_folder import StudyFolder, run_bytes
+from cdpr_drake.sim.simulate import simulate
+from cdpr_drake.systems.reference import unpack_motion
+from cdpr_drake.view.diagrams import write_diagrams
+from cdpr_drake.view.replay import write_replay
 
 __all__ = ["CRITERIA", "SensitivityCase", "SENSITIVITY_CASES", "SENSITIVITY_SEED",
            "experiment_scenario", "run_scenario", "solve_offline", "paper_agreement",
            "run_comparison", "run_sensitivity", "run_paper_experiment",
-           "write_block_diagrams", "sensitivity_labels",
+           "write_block_diagrams", "sensitivity_labels", "run_tunnel_tests", "MAIN_TUNNEL_TESTS",
            "BALANCE_SETTLE_TIME", "BALANCE_SENSOR_SETS", "BALANCE_ESTIMATORS",
            "BALANCE_NOISE_STD", "BALANCE_GAIN_ERROR_STD", "measure_loads", "run_balance_sweep",
            "wind_off_scenario", "balance_settle_time"]
@@ -67,9 +78,9 @@ CRITERIA = {
 }
 
 SENSITIVITY_SEED = 2011
-#: Step 4's threshold ||T_k - T_{k-1}||_inf <= epsilon for the paper's algorithm [N] (the
+#: Step 4's threshold ||T_k - T_{k-1}||_inf for the paper's algorithm [N] (the
 #: paper gives no value; 50 N per 10 ms sample is well above the smooth LP solution's steps).
-PAPER_STEP4_EPSILON = 50.0
+PAPER_STEP4_MAX_TENSION_STEP = 50.0
 
 
 @dataclass
@@ -108,8 +119,8 @@ def experiment_scenario(criterion: str, base: Optional[Scenario] = None, *,
         new.normalization = current.normalization
     if criterion == "min_tension" and isinstance(current, MinTensionCriterion):
         new = copy.deepcopy(current)
-    if criterion == "paper" and new.epsilon is None:
-        new.epsilon = PAPER_STEP4_EPSILON  # so that Step 4's continuity check runs
+    if criterion == "paper" and new.max_tension_step is None:
+        new.max_tension_step = PAPER_STEP4_MAX_TENSION_STEP  # so that Step 4's continuity check runs
     s.tension.criterion = new
     base_name = re.sub(r"_(stiffness|min_tension|paper)$", "", s.name)
     s.name = f"{base_name}_{criterion}"
@@ -145,8 +156,6 @@ def run_scenario(scenario: Scenario, progress: Optional[Callable[[float, float],
     ``output``: the run's folder (replaced whole if it holds a run), written as
     :func:`cdpr_drake.sim.simulate.simulate` does with the run's 3-D ``replay.html`` before
     ``COMPLETE``: a run interrupted or failed there is saved without the marker."""
-    from cdpr_drake.sim.simulate import simulate
-
     if output is None:
         return simulate(scenario, progress=progress)
     return simulate(scenario, progress=progress, output=output, overwrite=True,
@@ -154,15 +163,7 @@ def run_scenario(scenario: Scenario, progress: Optional[Callable[[float, float],
 
 
 def _replay_writer(scenario):
-    from cdpr_drake.view.replay import write_replay
-
-    return lambda results, folder: write_replay(results, folder, _rig_of(scenario))
-
-
-def _rig_of(scenario):
-    from cdpr_drake.model.rig import load_rig
-
-    return load_rig(scenario.rig) if scenario.rig else load_rig()
+    return lambda results, folder: write_replay(results, folder, scenario.load_rig())
 
 
 # ---------------------------------------------------------------------------
@@ -187,10 +188,6 @@ def solve_offline(results, rig, criteria=None, repeats=3) -> dict:
     (default: the stiffness LP, the paper's Steps 1-4 and the min-tension QP).
     Returns {label: {"tensions": (k, m), "objective": (k,), "solve_time": (repeats, k) s}}.
     """
-    from cdpr_drake.model.registry import build_block
-    from cdpr_drake.systems.reference import unpack_motion
-    from cdpr_drake.model.tension.problem import tension_problem
-
     scenario = results.scenario
     if criteria is None:
         base = scenario.tension.criterion
@@ -279,23 +276,6 @@ def paper_agreement(lp_results, paper_results, rig, repeats=3) -> dict:
 #: The balance's errors are taken from this time on [s]: the wind starts on a body balanced
 #: without it and the wire mode rings for ~0.3 s (docs/model.md §9.3, §11).
 BALANCE_SETTLE_TIME = 0.5
-#: Sensor sets: exact tensions, motor angles and accelerations, and the realistic defaults of
-#: StrainGaugeSensor (0.2 % gain, 0.5 N bias, 0.2 N noise, 100 Hz, 500 Hz sampling),
-#: QuantizedEncoder (4096 counts per motor turn, no bias) and Accelerometer (2 mg bias,
-#: 0.01 m/s^2 noise; 0.05 and 0.2 rad/s^2; 100 Hz, 500 Hz sampling).
-BALANCE_SENSOR_SETS = {
-    "ideal": BalanceConfig(tension_sensor=IdealTensionSensor(), encoder=IdealEncoder(),
-                           accelerometer=IdealAccelerometer()),
-    "realistic": BalanceConfig(),
-}
-#: Pose sources of the estimate (docs/model.md §14).
-BALANCE_ESTIMATORS = {
-    "fk": ForwardKinematicsPose(),
-    "fk_accelerometer": ForwardKinematicsPose(acceleration="accelerometer"),
-    "desired": DesiredPose(),
-    "fk_filtered": ForwardKinematicsPose(acceleration="filtered_difference"),
-    "fk_no_stretch": ForwardKinematicsPose(stretch_compensation=False),
-}
 #: The sweep of the tension sensors' errors, one at a time (ideal encoders): white noise
 #: std [N] and gain error std (relative).
 BALANCE_NOISE_STD = (0.3, 1.0, 3.0)
@@ -432,10 +412,10 @@ def run_sensitivity(base: Scenario, folder: str, cases=SENSITIVITY_CASES, progre
                 base, os.path.join(folder, _slug(case.name)), progress_factory,
                 label_prefix=label_prefix, duration=duration, airspeed=case.airspeed,
                 turbulence_std=case.turbulence_std, seed=case.seed)
-            metrics, comparison, _, _ = _comparison_entry(runs, _rig_of(base))
+            metrics, comparison, _, _ = _comparison_entry(runs, base.load_rig())
             balance = {}
             for k in runs:
-                entry, why = _measure_unless_failed(runs[k], _rig_of(base), estimators={
+                entry, why = _measure_unless_failed(runs[k], base.load_rig(), estimators={
                     e: BALANCE_ESTIMATORS[e] for e in ("fk", "fk_accelerometer", "desired")})
                 balance[k] = {"not_measured": why} if entry is None else entry
         keep = ("pitch_err_max", "pitch_err_rms", "x_err_max", "x_err_rms", "z_err_max",
@@ -499,15 +479,13 @@ def _scenario_info(s: Scenario) -> dict:
 
 #: What ``run_paper_experiment`` writes into its folder (besides the markers).
 RUN_ENTRIES = ("summary.json", "summary.md", "readme_section.md", "readme_balance_section.md",
-               "figures", "logs", "diagrams")
+               "figures", "logs", "diagrams", "tunnel_tests")
 #: Bytes of the figures and block diagrams of one experiment (a bound).
 FIGURE_BYTES = 20_000_000
 
 
 def _experiment_bytes(base: Scenario, rig, runs: int) -> int:
     """A bound on the bytes an experiment of ``runs`` simulations of ``base`` writes."""
-    from cdpr_drake.sim.results import signal_columns
-    from cdpr_drake.sim.run_folder import run_bytes
 
     # 1.5: room for the signals a scenario adds (the balance's, the faults').
     width = int(1.5 * sum(len(c) for c in signal_columns(rig).values()))
@@ -520,7 +498,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
                          scenario: Optional[Scenario] = None, duration: Optional[float] = None,
                          sensitivity_cases=SENSITIVITY_CASES, readme: Optional[str] = None,
                          echo: Optional[Callable[[str], None]] = print,
-                         overwrite: bool = False) -> dict:
+                         overwrite: bool = False, tunnel_tests=None) -> dict:
     """Run the Section 6 experiment into ``output``; return the summary (also summary.json).
 
     The folder is a :class:`~cdpr_drake.sim.run_folder.StudyFolder`: checked first (writable,
@@ -533,7 +511,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
 
     Args:
         output: results folder (created if missing).
-        quick: skip the sensitivity study.
+        quick: skip the sensitivity study and the tunnel tests.
         progress_factory: ``progress_factory(label)`` returns a ``(done, total)`` callable,
             one per simulation (e.g. :class:`cdpr_drake.cli.ProgressBar`).
         scenario: the base scenario (default: the paper's, :func:`load_scenario`).
@@ -542,15 +520,17 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         readme: a README path whose results-table markers are refreshed (optional).
         echo: where the report text goes (None: silent).
         overwrite: delete a previous experiment's files rather than move them aside.
+        tunnel_tests: the tunnel tests run after the manoeuvre (default
+            :data:`MAIN_TUNNEL_TESTS`, none with ``quick``), each into
+            ``tunnel_tests/<name>``; their tables go into the summary.
     """
-    from cdpr_drake.sim.run_folder import StudyFolder
 
     wall0 = time.perf_counter()
     base = load_scenario() if scenario is None else copy.deepcopy(scenario)
     if duration is not None:
         base.duration = float(duration)
         validate_scenario(base, where="cdpr-drake run --duration")
-    rig = _rig_of(base)
+    rig = base.load_rig()
     simulations = 5 + (0 if quick else 2 * len(sensitivity_cases))
     study = StudyFolder(output, RUN_ENTRIES, overwrite=overwrite,
                         needed=_experiment_bytes(base, rig, simulations))
@@ -618,10 +598,15 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
             "" if base.tension.include_wind_estimate else
             " The desired tensions, hence the stiffness at the desired pose, do not depend on "
             "the wind here: the Eq. 19 feed-forward leaves the wind out (docs/model.md §9.3).")
+    if tunnel_tests is None:
+        tunnel_tests = () if quick else MAIN_TUNNEL_TESTS
+    if tunnel_tests:
+        summary["tunnel_tests"] = run_tunnel_tests(os.path.join(output, "tunnel_tests"),
+                                                   tunnel_tests, echo)
     summary["diagrams"] = write_block_diagrams(output, list(scenarios.values()), echo)
     summary["wall_time"] = time.perf_counter() - wall0
     report.write_json(os.path.join(output, "summary.json"), summary)
-    text = report.render_report(summary)
+    text = report.render_report(summary) + render_tunnel_tests(summary.get("tunnel_tests"))
     report._atomic_text(os.path.join(output, "summary.md"), text)
     report._atomic_text(os.path.join(output, "readme_section.md"),
                         report.render_readme_section(summary))
@@ -643,12 +628,58 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
     return summary
 
 
+#: The tunnel tests of the main job: the shipped forced pitch oscillation as it is, and the
+#: pitch-pause polar at five of its angles (-6 .. 10 deg in 4-deg steps), to keep the job short.
+MAIN_TUNNEL_TESTS = ("forced_pitch", "pitch_polar")
+MAIN_POLAR_ALPHAS_DEG = (-6.0, -2.0, 2.0, 6.0, 10.0)
+
+
+def run_tunnel_tests(folder, names=MAIN_TUNNEL_TESTS, echo=print) -> dict:
+    """Run the shipped tunnel tests ``names`` (a pitch-pause test at
+    :data:`MAIN_POLAR_ALPHAS_DEG`) into ``folder/<name>``; returns ``{name: entry}`` with the
+    test's kind, its Markdown table (the derivatives of a forced oscillation, the polar of a
+    pitch pause), its document (``derivatives.json``'s content, or the polar's rows), its
+    folder and its wall time [s]."""
+    entries = {}
+    for k, name in enumerate(names, start=1):
+        test = load_tunnel_test(name)
+        if isinstance(test.motion, PitchPause):
+            test.motion.alphas_deg = list(MAIN_POLAR_ALPHAS_DEG)
+        if echo is not None:
+            print(f"tunnel test {k}/{len(names)}: {name}", file=sys.stderr)
+        result = tunnel_test(test)
+        write_tunnel_test(result, os.path.join(folder, name))
+        sources = readme_sources(result)
+        if result.kind == "polar":
+            table, document = polar_table(result, sources=sources), {
+                s: {"alpha_deg": [float(a) for a in p["alpha_deg"]],
+                    "mean": np.asarray(p["mean"]).tolist(), "ci95": np.asarray(p["ci95"]).tolist()}
+                for s, p in result.polar.items() if s in sources}
+        else:
+            table, document = derivative_table(result, sources), derivatives_document(result)
+        entries[name] = {"kind": result.kind, "table": table, "document": document,
+                         "folder": os.path.join("tunnel_tests", name),
+                         "wall_time": float(result.wall_time)}
+    return entries
+
+
+def render_tunnel_tests(entries) -> str:
+    """The summary's section of the tunnel tests (empty without them)."""
+    if not entries:
+        return ""
+    parts = ["", "## Tunnel tests through the wires (docs/model.md §15)", ""]
+    for name, entry in entries.items():
+        what = ("derivatives, value ± 95 % (difference from truth_commanded)"
+                if entry["kind"] == "oscillation" else "polar, mean ± 95 %")
+        parts += [f"### {name}: {what}; {entry['wall_time']:.1f} s of wall time; files in "
+                  f"`{entry['folder']}`", "", entry["table"], ""]
+    return "\n".join(parts)
+
+
 def write_block_diagrams(output, scenarios, echo=print) -> list:
     """The block diagram of each scenario into ``output/diagrams``: ``.dot`` always, ``.svg``
     when Graphviz's ``dot`` is on PATH, else one line through ``echo`` says that SVG needs
     it. Returns the paths written, relative to ``output``."""
-    from cdpr_drake.view.diagrams import write_diagrams
-
     return [os.path.relpath(p, output) for p in write_diagrams(
         os.path.join(output, "diagrams"), scenarios, svg=True, echo=echo)]
 
