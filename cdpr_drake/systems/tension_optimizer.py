@@ -44,7 +44,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from cdpr_drake.model import numerics
 from cdpr_drake.model.registry import BlockConfig, BlockError, build_block, slot_field
 from cdpr_drake.model.dynamics import inertia_constants
-from cdpr_drake.model.scalars import float_values, value_of
+from cdpr_drake.model.scalars import Scratch, float_values, value_of
 from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
 from cdpr_drake.model.tension.criteria import StiffnessCriterion
 from cdpr_drake.model.tension.fault_tolerant import FaultTolerantTensions
@@ -171,6 +171,7 @@ def TensionOptimizer_(T):
             # instant (initialization event, initialize_state(), the periodic event at t = 0) is
             # not counted again as an infeasible sample.
             self._sample_time_state = self.DeclareDiscreteState(np.array([np.nan]))
+            self._scratch = Scratch(float, len(STATUS_FIELDS) + k, 1)
             self._broken = self._fault_tolerant = None
             if config.fault_aware:
                 self._broken = self.DeclareVectorInputPort("wire_broken", m)
@@ -257,10 +258,15 @@ def TensionOptimizer_(T):
                     tensions = np.clip(tensions, eta, np.maximum(eta, phi))
             discrete_state.get_mutable_vector(self._tension_state).SetFromVector(tensions)
             discrete_state.get_mutable_vector(self._basis_state).SetFromVector(N.ravel())
-            discrete_state.get_mutable_vector(self._status_state).SetFromVector(np.concatenate([
-                [1.0 if result.feasible else 0.0, infeasible_count, result.violation,
-                 result.objective], result.lam]))
-            discrete_state.get_mutable_vector(self._sample_time_state).SetFromVector([time])
+            # The status and the sample time written in place (no per-sample lists).
+            status_out, time_out = self._scratch.arrays
+            status_out[0] = 1.0 if result.feasible else 0.0
+            status_out[1], status_out[2], status_out[3] = (infeasible_count, result.violation,
+                                                           result.objective)
+            status_out[4:] = result.lam
+            time_out[0] = time
+            discrete_state.get_mutable_vector(self._status_state).SetFromVector(status_out)
+            discrete_state.get_mutable_vector(self._sample_time_state).SetFromVector(time_out)
             if self._broken is not None:
                 discrete_state.get_mutable_vector(self._fault_state).SetFromVector(
                     [0.0, float(np.min(eta)), 1.0])
