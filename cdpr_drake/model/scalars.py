@@ -17,6 +17,7 @@ are installed when this module is imported, which the package does first; so is 
 fork-safe threading layer for numba's parallel kernels (:data:`FORK_SAFE_THREADING_LAYER`).
 """
 
+import contextlib
 import functools
 import hashlib
 import os
@@ -24,12 +25,13 @@ import sys
 import threading
 
 import numpy as np
+import numba
 from numba import njit
 from numba.core import caching as _numba_caching
 from numba.core import dispatcher as _numba_dispatcher
 
-__all__ = ["compiled", "formula_for", "Scratch", "vector_reader", "formula_inputs",
-           "COMPILED_TOGETHER", "compiled_together_stamp",
+__all__ = ["compiled", "formula_for", "Scratch", "SplitScratch", "vector_reader", "threads_for",
+           "PARALLEL_MIN_ITEMS", "formula_inputs", "COMPILED_TOGETHER", "compiled_together_stamp",
            "formula_for_dtype", "dtype_of", "cache_missing", "COMPILE_NOTICE",
            "all_finite", "value_of", "float_values"]
 
@@ -194,6 +196,17 @@ class Scratch(threading.local):
         self.arrays = tuple(np.empty(shape, dtype) for shape in shapes)
 
 
+class SplitScratch(threading.local):
+    """One output buffer (``.whole``) and consecutive views of it (``.parts``, of ``sizes``),
+    one set per thread: a formula with several outputs writes them into the views, and the
+    caller copies the whole buffer out in one SetFromVector (no per-part copies)."""
+
+    def __init__(self, T, sizes):
+        self.whole = np.empty(sum(sizes), dtype_of(T))
+        bounds = np.cumsum((0,) + tuple(sizes))
+        self.parts = tuple(self.whole[a:b] for a, b in zip(bounds[:-1], bounds[1:]))
+
+
 def vector_reader(T):
     """A function BasicVector_[T] -> its values as a numpy array: in place for float (no copy),
     copied for the other scalar types (pydrake cannot reference an object array)."""
@@ -239,3 +252,25 @@ def float_values(values) -> np.ndarray:
     if a.dtype == np.float64:
         return a
     return np.array([value_of(v) for v in a.ravel()], dtype=np.float64).reshape(a.shape)
+
+
+#: The fewest items (poses, problems) a compiled parallel loop spreads over numba's threads:
+#: below, the loop runs on the calling thread alone. A parallel loop's fork and join costs
+#: ~20 us on an idle machine and up to tens of ms when the other cores are busy (each worker
+#: thread waits for a time slice), while a pose costs well under 1 us.
+PARALLEL_MIN_ITEMS = 4096
+
+
+@contextlib.contextmanager
+def threads_for(items: int):
+    """Run the compiled parallel loops called inside on one thread when ``items`` <
+    :data:`PARALLEL_MIN_ITEMS` (numba's thread count is per calling thread)."""
+    if items >= PARALLEL_MIN_ITEMS:
+        yield
+        return
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous)
