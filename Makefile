@@ -31,8 +31,10 @@ diagrams: $(STAMP)
 	$(BIN)/cdpr-drake simulate paper_section6 --quiet --output $(RESULTS)/readme_replay
 	$(BIN)/cdpr-drake replay $(RESULTS)/readme_replay --screenshot diagrams/replay.png --at 2
 
-# Every committed figure and table a test compares with today's computation: the README's
+# Every committed figure and table that the code computes (the tests compare them with today's
+# computation, the tunnel tests' tables apart): the README's
 # results, balance, rig-design and survivability tables (and docs/model.md's copy of the last),
+# the tunnel tests' derivative, polar and criterion tables (and the polar figure),
 # the analysis figures of docs/figures (each PNG records the command below that draws it), the
 # block diagrams and the replay screenshot.
 WIND_OFF := wind=!ConstantWind {force: [0, 0, 0], moment: [0, 0, 0]}
@@ -43,6 +45,9 @@ docs: diagrams
 	$(BIN)/cdpr-drake linearize --set '$(WIND_OFF)' --output docs/figures
 	$(BIN)/cdpr-drake map --criteria stiffness min_tension --pitch-deg -45.0 45.0 \
 	    --rpy-deg 0.0 0.0 0.0 --points 41 --output docs/figures
+	$(BIN)/cdpr-drake tunnel-test forced_pitch --output $(RESULTS)/tunnel_tests/forced_pitch --update-readme README.md
+	$(BIN)/cdpr-drake tunnel-test pitch_polar --output $(RESULTS)/tunnel_tests/pitch_polar --update-readme README.md
+	$(BIN)/cdpr-drake tunnel-test forced_pitch --study --output $(RESULTS)/tunnel_tests/criterion_study --update-readme README.md
 
 clean:
 	rm -rf $(VENV) $(RESULTS) .pytest_cache
