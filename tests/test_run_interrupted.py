@@ -44,8 +44,9 @@ def test_an_interrupted_re_run_leaves_a_visibly_incomplete_folder(tmp_path, sig)
     _old_run(folder)
     stderr = tmp_path / "stderr.txt"
     with open(stderr, "w") as err:
+        # 2 s of simulated time: the second run lasts long enough for the signal to land in it
         p = subprocess.Popen(CLI + ["run", "--output", str(folder), "--quick",
-                                    "--duration", "0.4"], stdout=subprocess.DEVNULL,
+                                    "--duration", "2"], stdout=subprocess.DEVNULL,
                              stderr=err)
         try:
             _wait_for(stderr, "minimum tension", p)  # the second run's progress: it runs

@@ -8,6 +8,7 @@ folder keeps ``INCOMPLETE``. A previous run's files in the folder are moved asid
 """
 
 import os
+import signal
 import sys
 
 from cdpr_drake.cli.common import ProgressBar, add_scenario_arguments, scenario_of
@@ -47,6 +48,16 @@ def run(args):
         print(f"cdpr-drake run: {e}; the results folder {os.path.abspath(args.output)} is "
               f"marked INCOMPLETE", file=sys.stderr)
         return 128 + int(e.signum)
+    except KeyboardInterrupt:  # between runs: every finished run is whole, the folder is not
+        print(f"cdpr-drake run: SIGINT between runs; the results folder "
+              f"{os.path.abspath(args.output)} is marked INCOMPLETE", file=sys.stderr)
+        return 128 + int(signal.SIGINT)
+    except SystemExit as e:
+        if e.code != 128 + signal.SIGTERM:
+            raise
+        print(f"cdpr-drake run: SIGTERM between runs; the results folder "
+              f"{os.path.abspath(args.output)} is marked INCOMPLETE", file=sys.stderr)
+        return e.code
     failed = failed_runs(summary)
     if failed:
         names = ", ".join(CRITERION_LABELS.get(k, k) for k in failed)
