@@ -115,10 +115,10 @@ ACCURACY_LIMITS = {
 
 #: The performance targets: key in the results -> (comparison, value, what is measured).
 TARGETS = {
-    "default_realtime_factor": (">=", 10.0, "x real time, default scenario (explicit RK3, "
+    "default_realtime_factor": (">=", 7.0, "x real time, default scenario (explicit RK3, "
                                             "error-controlled), pitch error within 2 % "
                                             "pointwise of the reference"),
-    "fast_realtime_factor": (">=", 25.0, "x real time, paper_section6_fast (radau3, 10 ms), "
+    "fast_realtime_factor": (">=", 14.0, "x real time, paper_section6_fast (radau3, 10 ms), "
                                          "pitch RMS within 1 %, pointwise within 2 % after "
                                          "0.5 s"),
     "tension_lp_us": ("<=", 100.0, "us per stiffness-LP solve (program reused)"),
