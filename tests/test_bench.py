@@ -256,15 +256,37 @@ def test_fresh_process_timings_say_why_they_failed():
         bench.first_run_timings("no_such_scenario")
 
 
-def test_main_quick_writes_json_and_png(tmp_path, capsys):
-    calls = []
+def test_the_sweep_part_runs_cold_and_on_a_warm_cluster():
+    # One worker: the two-worker Dask path is test_sweep's; here, the part's own two sweeps.
+    out = bench.sweep_benchmark(_tiny(0.05), runs=2, workers=(1,))
+    assert out["runs"] == 2 and out["duration"] == 0.05 and set(out["by_workers"]) == {"1"}
+    entry = out["by_workers"]["1"]
+    assert entry["ok_runs"] == 2
+    for kind in ("cold", "warm"):
+        assert entry[f"{kind}_runs_per_minute"] == pytest.approx(
+            60.0 * 2 / entry[f"{kind}_wall_time"])
+
+
+def test_main_quick_writes_json_and_png(tmp_path, capsys, monkeypatch):
+    calls, sweeps = [], []
 
     def factory(label):
         calls.append(label)
         return lambda done, total: None
 
+    def sweep_benchmark(scenario, runs, workers):
+        # Its Dask clusters are test_the_sweep_part_runs_cold_and_on_a_warm_cluster's: here,
+        # what main asks of it and how it reports the answer.
+        sweeps.append((scenario.duration, runs, workers))
+        entry = {"cold_wall_time": 2.0, "warm_wall_time": 1.0, "cold_runs_per_minute": 60.0,
+                 "warm_runs_per_minute": 120.0, "ok_runs": runs}
+        return {"runs": runs, "duration": scenario.duration,
+                "by_workers": {str(n): dict(entry) for n in workers}}
+
+    monkeypatch.setattr("cdpr_drake.bench.suite.sweep_benchmark", sweep_benchmark)
     s = _tiny(0.05)
     out = bench.main(str(tmp_path), quick=True, progress_factory=factory, scenario=s)
+    assert sweeps == [(0.05, 2, (1, 2))]
     data = json.loads((tmp_path / "bench.json").read_text())
     assert set(data) >= {"manoeuvre", "work_precision", "tension_block", "batch", "blocks",
                          "optimisation_log", "targets", "machine", "reference_stats"}
