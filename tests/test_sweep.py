@@ -71,7 +71,9 @@ def test_the_checks_between_fields_judge_each_run_as_a_whole(tmp_path):
 
 
 def test_samples_repeat_for_a_seed_and_stay_in_their_ranges():
-    spec = _spec(samples={"count": 50, "seed": 7, "parameters": {
+    # 20 draws reach both ends of the integers and both choices at this seed; each draw is
+    # a whole scenario, built and checked.
+    spec = _spec(samples={"count": 20, "seed": 7, "parameters": {
         "wind.airspeed": {"uniform": [20.0, 40.0]}, "random_seed": {"integers": [3, 5]},
         "tension.bound_margin": {"choice": [10.0, 15.0]}}})
     a = [r.values for r in sweep_runs(spec)]
