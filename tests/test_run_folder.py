@@ -347,17 +347,19 @@ def test_a_run_stuck_inside_a_step_is_stopped_by_the_watchdog(tmp_path, monkeypa
     monkeypatch.setattr(simulate_module, "STOP_GRACE", 0.3)
     monkeypatch.setattr(simulate_module, "STALL_LIMIT", 1.0)
     scenario = load_scenario(overrides=["duration=0.5"])
-    scenario.controller = SlowTorqueAfter(0.1, 5.0)
+    # A stuck evaluation of 2.5 s outlasts the 1-s stall limit, the 0.3-s grace and the
+    # watchdog's 0.1-s polls; the sleep itself is not cut short, so each run lasts >= 2.5 s.
+    scenario.controller = SlowTorqueAfter(0.1, 2.5)
     start = time.monotonic()
     r = simulate(scenario, output=tmp_path / "stuck")
-    assert time.monotonic() - start < 60  # not 0.4 s x 500 steps x 3 evaluations x 5 s
+    assert time.monotonic() - start < 60  # not 500 steps x 3 evaluations x 2.5 s
     assert not r.complete and "no integration step ended in 1 s" in r.stats["stopped"]["reason"]
     assert r.stats["stopped"]["time"] == pytest.approx(0.1, abs=0.01)
     assert r.time[-1] <= 0.1 + 1e-9 and np.all(np.isfinite(r["aircraft_state"]))
     assert Results.load(tmp_path / "stuck").stats["stopped"] == r.stats["stopped"]
     # max_wall is kept inside a long step too.
     monkeypatch.setattr(simulate_module, "STALL_LIMIT", 1e9)
-    scenario.controller = SlowTorqueAfter(0.05, 5.0)
+    scenario.controller = SlowTorqueAfter(0.05, 2.5)
     r = simulate(scenario, max_wall=1.0)
     assert "max_wall" in r.stats["stopped"]["reason"] and r.time[-1] <= 0.05 + 1e-9
 
