@@ -1,8 +1,23 @@
-"""Shared fixtures."""
+"""Shared fixtures, and the order in which the two pytest-xdist workers take the files."""
 
 import pytest
 
 from cdpr_drake.model import registry as blocks
+
+# `--dist loadfile` hands out whole files in collection order (`--no-loadscope-reorder`), so
+# the files that cost the most (CPU seconds, their child processes included, or waits on a
+# browser) are collected first: the run then ends on small files on both workers, not on
+# one worker alone with a long one. Files not named keep their order, after these.
+RUN_FIRST = ("test_sweep.py", "test_browser.py", "test_batch.py", "test_run_folder.py",
+             "test_readme.py", "test_numba_cache.py", "test_experiment.py", "test_bench.py",
+             "test_properties.py", "test_plots.py", "test_examples.py", "test_formulas.py",
+             "test_survivability.py", "test_api_checks.py", "test_cli.py", "test_balance.py",
+             "test_analysis_figures.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(RUN_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files stay whole
 
 
 @pytest.fixture
