@@ -2,11 +2,14 @@
 digest of the numbers it plots, so a committed figure (docs/figures) is fresh when re-running
 its command today plots the same numbers."""
 
+import contextlib
 import importlib.util
+import io
 import os
 import shlex
 
 import numpy as np
+import pytest
 
 from cdpr_drake.studies.analysis.figures import data_digest, figure_metadata
 from cdpr_drake.cli import main
@@ -16,6 +19,20 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FIGURES = os.path.join(REPO, "docs", "figures")
 EXPECTED = {"poles.png", "servo_rate.png", "gain_map.png", "map_xz.png", "map_z_pitch.png",
             "rig_design.png"}
+
+
+LINEARIZE = f"cdpr-drake linearize --set '{WIND_OFF}'"
+
+
+@pytest.fixture(scope="module")
+def linearized(tmp_path_factory):
+    """`cdpr-drake linearize --set WIND_OFF` run once: (its output folder, what it printed).
+    It is the command of three committed figures and the subject of the linearize test."""
+    out = str(tmp_path_factory.mktemp("linearize"))
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(shlex.split(LINEARIZE)[1:] + ["--output", out]) == 0
+    return out, printed.getvalue()
 
 
 def _run(command, output):
@@ -32,7 +49,7 @@ def _run(command, output):
         raise AssertionError(f"unknown figure command {command!r}")
 
 
-def test_committed_figures_are_what_their_commands_plot_today(tmp_path):
+def test_committed_figures_are_what_their_commands_plot_today(tmp_path, linearized):
     names = {n for n in os.listdir(FIGURES) if n.endswith(".png")}
     assert EXPECTED <= names
     commands = {}
@@ -40,27 +57,29 @@ def test_committed_figures_are_what_their_commands_plot_today(tmp_path):
         meta = figure_metadata(os.path.join(FIGURES, name))
         commands.setdefault(meta["Command"], []).append((name, meta["Data"]))
     for k, (command, figures) in enumerate(commands.items()):
-        out = str(tmp_path / str(k))
-        _run(command, out)
+        if command == LINEARIZE:
+            out = linearized[0]
+        else:
+            out = str(tmp_path / str(k))
+            _run(command, out)
         for name, digest in figures:
             assert figure_metadata(os.path.join(out, name))["Data"] == digest, (
                 f"docs/figures/{name} is stale: run `{command} --output docs/figures` and "
                 f"commit")
 
 
-def test_linearize_command_prints_the_modes_and_writes_its_figures(tmp_path, capsys):
-    assert main(["linearize", "--set", WIND_OFF, "--output", str(tmp_path)]) == 0
-    printed = capsys.readouterr().out
+def test_linearize_command_prints_the_modes_and_writes_its_figures(linearized):
+    folder, printed = linearized
     assert "dominant (share)" in printed and "roll (0.90)" in printed
     assert "servo sampled at    100 Hz: spectral radius 2.72" in printed
     assert "K_bb = 8454 N m/rad" in printed
-    assert sorted(os.listdir(tmp_path)) == ["gain_map.png", "linearization.npz", "poles.png",
-                                            "servo_rate.png"]
+    assert sorted(os.listdir(folder)) == ["gain_map.png", "linearization.npz", "poles.png",
+                                          "servo_rate.png"]
     for name in ("gain_map.png", "poles.png", "servo_rate.png"):
-        meta = figure_metadata(tmp_path / name)
+        meta = figure_metadata(os.path.join(folder, name))
         assert meta["Command"] == f"cdpr-drake linearize --set '{WIND_OFF}'"
         assert len(meta["Data"]) == 64
-    with np.load(tmp_path / "linearization.npz") as arrays:
+    with np.load(os.path.join(folder, "linearization.npz")) as arrays:
         assert arrays["A"].shape == (28, 28) and arrays["B"].shape == (28, 6)
         assert list(arrays["output_names"]) == ["x", "y", "z", "roll", "pitch", "yaw"]
         assert arrays["spectral_radius"][0] > 2.7 and arrays["servo_rates"][-1] == 1e4
