@@ -14,7 +14,7 @@ def _readme():
         return f.read()
 
 
-def test_readme_python_examples_run(capsys):
+def test_readme_python_examples_run(capsys, clean_registry):
     blocks = re.findall(r"```python\n(.*?)```", _readme(), flags=re.S)
     assert blocks, "the README has no Python example"
     for code in blocks:

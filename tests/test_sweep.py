@@ -235,7 +235,7 @@ def test_the_readme_sweep_example_is_a_valid_sweep(tmp_path):
     assert all(r.scenario.duration == 2.0 for r in runs)
 
 
-def test_workers_import_the_scenarios_plugins(tmp_path):
+def test_workers_import_the_scenarios_plugins(tmp_path, clean_registry):
     # The base names a user's block file (examples/my_pid.py, a PID controller); the worker
     # processes get the Scenario through its YAML text, which imports the plugin again.
     examples = os.path.join(os.path.dirname(os.path.dirname(__file__)), "examples")
