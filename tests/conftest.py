@@ -8,11 +8,13 @@ from cdpr_drake.model import registry as blocks
 # the files that cost the most (CPU seconds, their child processes included, or waits on a
 # browser) are collected first: the run then ends on small files on both workers, not on
 # one worker alone with a long one. Files not named keep their order, after these.
-RUN_FIRST = ("test_sweep.py", "test_browser.py", "test_batch.py", "test_run_folder.py",
-             "test_readme.py", "test_numba_cache.py", "test_experiment.py", "test_bench.py",
-             "test_properties.py", "test_plots.py", "test_examples.py", "test_formulas.py",
-             "test_survivability.py", "test_api_checks.py", "test_cli.py", "test_balance.py",
-             "test_analysis_figures.py")
+RUN_FIRST = ("test_sweep.py", "test_browser.py", "test_bench.py", "test_numba_cache.py",
+             "test_tunnel_test.py", "test_experiment.py", "test_readme.py", "test_run_folder.py",
+             "test_plots.py", "test_run_interrupted.py", "test_survivability.py",
+             "test_examples.py", "test_unstable_run.py", "test_closed_loop.py", "test_cli.py",
+             "test_analysis_figures.py",
+             # numba compiles the batch kernels here on a fresh clone (seconds each)
+             "test_batch.py", "test_formulas.py", "test_api_checks.py")
 
 
 def pytest_collection_modifyitems(items):
