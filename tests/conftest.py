@@ -1,8 +1,11 @@
 """Shared fixtures, and the order in which the two pytest-xdist workers take the files."""
 
+import sys
+
 import pytest
 
 from cdpr_drake.model import registry as blocks
+from cdpr_drake.scenario import plugins
 
 # `--dist loadfile` hands out whole files in collection order (`--no-loadscope-reorder`), so
 # the files that cost the most (CPU seconds, their child processes included, or waits on a
@@ -24,13 +27,21 @@ def pytest_collection_modifyitems(items):
 
 @pytest.fixture
 def clean_registry():
-    """The block registry as it was before the test (it is process-wide)."""
+    """The block registry, and the plug-in files imported, as they were before the test (both
+    are process-wide: a plug-in file is imported once per process and registers its blocks
+    then, so a plug-in the test imported is forgotten with its blocks)."""
     before = {name: dict(slot._registrations) for name, slot in blocks.SLOTS.items()}
+    imported = dict(plugins._BY_REALPATH)
     yield
     for name, slot in blocks.SLOTS.items():
         if slot._registrations != before[name]:
             slot._registrations.clear()
             slot._registrations.update(before[name])
+    for real, module in list(plugins._BY_REALPATH.items()):
+        if imported.get(real) is not module:
+            del plugins._BY_REALPATH[real]
+            if sys.modules.get(module.__name__) is module:
+                del sys.modules[module.__name__]
 
 
 # ---- simulated runs shared by the tests of a session --------------------------------------

@@ -26,7 +26,7 @@ def test_swap_blocks_runs_every_variant(capsys):
     assert "variant" in capsys.readouterr().out
 
 
-def test_custom_controller_runs_the_user_pid_by_its_tag(capsys):
+def test_custom_controller_runs_the_user_pid_by_its_tag(capsys, clean_registry):
     rows = _load("custom_controller").main(["--duration", "0.3"])
     assert list(rows) == ["MyPidConfig", "PdFeedforwardConfig"]
     (pid_drive, pid_pitch), (pd_drive, pd_pitch) = rows.values()
