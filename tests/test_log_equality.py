@@ -40,7 +40,8 @@ def _logs(scenario, overrides, deferred):
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_samples_evaluated_after_the_steps_equal_those_evaluated_in_the_step_loop(case):
+def test_samples_evaluated_after_the_steps_equal_those_evaluated_in_the_step_loop(case,
+                                                                                 clean_registry):
     scenario, overrides = CASES[case]
     after, dense = _logs(scenario, overrides, deferred=True)
     inside, _ = _logs(scenario, overrides, deferred=False)
