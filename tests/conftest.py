@@ -1,19 +1,47 @@
-"""Shared fixtures."""
+"""Shared fixtures, and the order in which the two pytest-xdist workers take the files."""
+
+import sys
 
 import pytest
 
 from cdpr_drake.model import registry as blocks
+from cdpr_drake.scenario import plugins
+
+# `--dist loadfile` hands out whole files in collection order (`--no-loadscope-reorder`), so
+# the files that cost the most (CPU seconds, their child processes included, or waits on a
+# browser) are collected first: the run then ends on small files on both workers, not on
+# one worker alone with a long one. Files not named keep their order, after these.
+RUN_FIRST = ("test_sweep.py", "test_browser.py", "test_bench.py", "test_numba_cache.py",
+             "test_tunnel_test.py", "test_experiment.py", "test_readme.py", "test_run_folder.py",
+             "test_plots.py", "test_run_interrupted.py", "test_survivability.py",
+             "test_examples.py", "test_unstable_run.py", "test_closed_loop.py", "test_cli.py",
+             "test_analysis_figures.py",
+             # numba compiles the batch kernels here on a fresh clone (seconds each)
+             "test_batch.py", "test_formulas.py", "test_api_checks.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(RUN_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files stay whole
 
 
 @pytest.fixture
 def clean_registry():
-    """The block registry as it was before the test (it is process-wide)."""
+    """The block registry, and the plug-in files imported, as they were before the test (both
+    are process-wide: a plug-in file is imported once per process and registers its blocks
+    then, so a plug-in the test imported is forgotten with its blocks)."""
     before = {name: dict(slot._registrations) for name, slot in blocks.SLOTS.items()}
+    imported = dict(plugins._BY_REALPATH)
     yield
     for name, slot in blocks.SLOTS.items():
         if slot._registrations != before[name]:
             slot._registrations.clear()
             slot._registrations.update(before[name])
+    for real, module in list(plugins._BY_REALPATH.items()):
+        if imported.get(real) is not module:
+            del plugins._BY_REALPATH[real]
+            if sys.modules.get(module.__name__) is module:
+                del sys.modules[module.__name__]
 
 
 # ---- simulated runs shared by the tests of a session --------------------------------------

@@ -71,7 +71,9 @@ def test_the_checks_between_fields_judge_each_run_as_a_whole(tmp_path):
 
 
 def test_samples_repeat_for_a_seed_and_stay_in_their_ranges():
-    spec = _spec(samples={"count": 50, "seed": 7, "parameters": {
+    # 20 draws reach both ends of the integers and both choices at this seed; each draw is
+    # a whole scenario, built and checked.
+    spec = _spec(samples={"count": 20, "seed": 7, "parameters": {
         "wind.airspeed": {"uniform": [20.0, 40.0]}, "random_seed": {"integers": [3, 5]},
         "tension.bound_margin": {"choice": [10.0, 15.0]}}})
     a = [r.values for r in sweep_runs(spec)]
@@ -233,7 +235,7 @@ def test_the_readme_sweep_example_is_a_valid_sweep(tmp_path):
     assert all(r.scenario.duration == 2.0 for r in runs)
 
 
-def test_workers_import_the_scenarios_plugins(tmp_path):
+def test_workers_import_the_scenarios_plugins(tmp_path, clean_registry):
     # The base names a user's block file (examples/my_pid.py, a PID controller); the worker
     # processes get the Scenario through its YAML text, which imports the plugin again.
     examples = os.path.join(os.path.dirname(os.path.dirname(__file__)), "examples")
