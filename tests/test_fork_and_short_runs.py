@@ -112,10 +112,11 @@ STIFF_SERVO = ["duration=0.02", "controller.kd=[1e3, 1e3, 1e3, 1e3, 1e3, 1e3, 1e
 def test_a_stiff_servo_that_makes_the_run_crawl_is_named_as_the_cause(monkeypatch, capsys):
     from cdpr_drake.sim import simulate as sim
 
-    monkeypatch.setattr(sim, "PACE_WINDOW", 0.5)  # the run lasts seconds, not minutes
-    # Its pace depends on the machine (~0.01-0.02x real time, steps of ~2 us): the threshold
-    # is set well above it, so that the test checks the diagnosis, not the machine's speed.
-    monkeypatch.setattr(sim, "CRAWL_FACTOR", 0.1)
+    # The run lasts a fraction of a second, not minutes: a short window. Its pace depends on
+    # the machine (~0.01-0.1x real time, steps of ~2 us): the threshold is set well above it,
+    # so that the test checks the diagnosis, not the machine's speed.
+    monkeypatch.setattr(sim, "PACE_WINDOW", 0.05)
+    monkeypatch.setattr(sim, "CRAWL_FACTOR", 0.5)
     # sim.simulate, not cd.simulate: the module patched (another test may re-import modules).
     results = sim.simulate(load_scenario(overrides=STIFF_SERVO))
     slow = results.stats["slow"]
