@@ -623,8 +623,9 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
     study.complete("the experiment reached its end; every file of it is whole")
     if echo is not None:
         echo(text)
+        written = "figures/, logs/, " + ("tunnel_tests/, " if tunnel_tests else "")
         echo(f"Results written to {os.path.abspath(output)} (summary.md, summary.json, "
-             f"figures/, logs/, diagrams/).")
+             f"{written}diagrams/).")
     return summary
 
 
