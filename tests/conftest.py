@@ -44,12 +44,12 @@ def clean_registry():
                 del sys.modules[module.__name__]
 
 
-# ---- simulated runs shared by the tests of a session --------------------------------------
+# ---- simulated runs shared by every test of one pytest process -----------------------------
 
 @pytest.fixture(scope="session")
 def quick_experiment(tmp_path_factory):
-    """`cdpr-drake run --quick` into a session folder: (its folder, its summary). The README's
-    results and balance tables are renderings of this summary."""
+    """`cdpr-drake run --quick` into one folder for the process: (its folder, its summary).
+    The README's results and balance tables are renderings of this summary."""
     from cdpr_drake.studies.experiment import run_paper_experiment
 
     out = tmp_path_factory.mktemp("quick_experiment")

@@ -1,6 +1,6 @@
 """The balance in the wind-tunnel diagram and offline: the scenario section and its tags, the
-part in the diagram, the offline replay against the closed loop, the measurement the issue
-asks for (ideal sensors, FK pose: within 2 % of the true force's range), and the contract
+part in the diagram, the offline replay against the closed loop, the measurement a balance
+must reach (ideal sensors, FK pose: within 2 % of the true force's range), and the contract
 errors of users' blocks."""
 
 import dataclasses

@@ -73,7 +73,7 @@ def main(output_folder="results/bench", quick=False, progress_factory=None,
     results["fastest_within_1_percent"] = best["name"] if best else None
     results["work_precision_png"] = plot_work_precision(
         rows, os.path.join(output_folder, "work_precision.png"), base.duration)
-    # The two settings the issue names: the scenario's own (explicit, error-controlled) and
+    # The two settings the targets are set for: the scenario's own (explicit, error-controlled) and
     # the shipped fast path's.
     settings = {"default": None, "fast": fast_setting()}
     results["manoeuvre"] = manoeuvre_benchmark(base, refs, settings,

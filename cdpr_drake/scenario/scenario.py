@@ -186,7 +186,7 @@ def _block_configs(scenario):
 def unreloadable_blocks(scenario) -> str:
     """Why ``scenario``'s YAML would not reload elsewhere ("" when it would): a block whose
     config class is neither the library's nor from a module its ``plugins`` import (a class
-    defined in a script, ``__main__`` or an interactive session)."""
+    defined in a script, ``__main__`` or an interactive interpreter)."""
     loaded = {plugin_module_name(entry) for entry in scenario.plugins}
     problems = []
     for path, config in _block_configs(scenario):
