@@ -284,7 +284,7 @@ def test_the_replay_seeds_its_sources_by_their_path_in_the_closed_loop():
 
 
 @pytest.mark.parametrize("faults", [
-    "[!TensionSensorFault {wire: w2, time: 0.05, mode: offset, bias: 15.0, noise: 0.4}, "
+    "[!TensionSensorFault {wire: w2, time: 0.05, mode: offset, bias: 15.0, noise_std: 0.4}, "
     "!TensionSensorFault {wire: w6, time: 0.08, mode: stuck}]",
     "[!EncoderFault {drive: w3, time: 0.04, bias: 0.02}]"])
 def test_the_replay_of_a_faulted_run_is_the_closed_loops(faults):
@@ -336,7 +336,7 @@ def test_the_replay_of_a_run_stopped_early_ends_at_its_last_whole_sample():
     while a complete run with an off-grid sample is still refused."""
     s = cd.load_scenario(overrides=["duration=2.0", "balance.enabled=true", "random_seed=2",
                                     "faults=[!TensionSensorFault {wire: w2, time: 0.01, "
-                                    "noise: 1.0}]"])
+                                    "noise_std: 1.0}]"])
     results = cd.simulate(s, max_wall=0.1)
     assert not results.complete
     # The same run on the grid (where it stopped depends on the machine) ...

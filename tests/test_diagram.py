@@ -205,7 +205,7 @@ balance:
   enabled: true
   estimator: !ForwardKinematicsPose {acceleration: accelerometer}
 faults:
-- !TensionSensorFault {wire: w2, time: 0.01, noise: 0.5}
+- !TensionSensorFault {wire: w2, time: 0.01, noise_std: 0.5}
 """)
     names = []
     for _ in range(4):

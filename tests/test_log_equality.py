@@ -16,7 +16,7 @@ EXAMPLES = os.path.join(os.path.dirname(os.path.dirname(__file__)), "examples")
 
 FAULTS = ["faults=[!WireBreak {wire: w1, time: 0.05}, "
           "!MotorFailure {drive: w3, time: 0.08, mode: locked}, "
-          "!EncoderFault {drive: w2, time: 0.0, bias: 0.01, noise: 1.0e-4}, "
+          "!EncoderFault {drive: w2, time: 0.0, bias: 0.01, noise_std: 1.0e-4}, "
           "!TensionSensorFault {wire: w2, time: 0.05, mode: stuck}]",
           "tension.fault_aware=true", "tension.fault_detection_delay=0.02",
           "balance.enabled=true"]

@@ -5,7 +5,7 @@ A scenario lists them under ``faults:``, each a tagged config::
     faults:
     - !WireBreak {wire: w1, time: 0.5}
     - !MotorFailure {drive: w3, time: 1.0, mode: locked}
-    - !EncoderFault {drive: w2, time: 0.0, bias: 0.01, noise: 1.0e-4}
+    - !EncoderFault {drive: w2, time: 0.0, bias: 0.01, noise_std: 1.0e-4}
     - !TensionSensorFault {wire: w2, time: 0.5, mode: offset, bias: 20.0}
 
 Wires and drives are named by the rig's wire names (drive i reels wire i). Each entry becomes
@@ -22,7 +22,7 @@ exactly that instant still shows the state before the update.
   the wire becomes a passive spring of fixed unstretched length (DriveUnits).
 * :class:`EncoderFault` -- input ``drive_state`` (2m), output ``measured_drive_state`` (2m):
   the controller reads theta_i + bias + noise for that drive, the noise a Gaussian of
-  standard deviation ``noise`` [rad] held for ``noise_period`` [s], drawn by a RandomSource
+  standard deviation ``noise_std`` [rad] held for ``noise_period`` [s], drawn by a RandomSource
   seeded from the scenario's ``random_seed``. theta_dot is passed through unchanged.
 * :class:`TensionSensorFault` -- input ``sensor_tension`` (m), output ``measured_tension``
   (m): the balance's tension sensor (docs/model.md §14) of one wire reads wrong from then on
@@ -88,13 +88,13 @@ class MotorFailure:
 @dataclass
 class EncoderFault:
     """From ``time`` [s] on, the encoder of drive ``drive`` reads theta + ``bias`` [rad] +
-    Gaussian noise of standard deviation ``noise`` [rad], a new sample every
+    Gaussian noise of standard deviation ``noise_std`` [rad], a new sample every
     ``noise_period`` [s] (seeded from the scenario's ``random_seed``)."""
 
     drive: str = "w1"
     time: float = 0.0
     bias: float = 0.0
-    noise: float = 0.0
+    noise_std: float = 0.0
     noise_period: float = 1e-3
 
 
@@ -103,9 +103,9 @@ class TensionSensorFault:
     """From ``time`` [s] on, the balance's tension sensor on wire ``wire`` reads wrong.
 
     ``mode``: "offset", the sensor's reading + ``bias`` [N] + ``drift`` [N/s] times the time
-    since the fault + Gaussian noise of standard deviation ``noise`` [N], a new sample every
+    since the fault + Gaussian noise of standard deviation ``noise_std`` [N], a new sample every
     ``noise_period`` [s] (seeded from the scenario's ``random_seed``); "stuck", the reading
-    at ``time``, held (so ``time`` > 0); "dead", 0 N. ``bias``, ``drift`` and ``noise``
+    at ``time``, held (so ``time`` > 0); "dead", 0 N. ``bias``, ``drift`` and ``noise_std``
     belong to "offset" only. Needs ``balance.enabled``: the fault is on the balance's
     sensor, not on the wire."""
 
@@ -114,7 +114,7 @@ class TensionSensorFault:
     mode: str = "offset"
     bias: float = 0.0
     drift: float = 0.0
-    noise: float = 0.0
+    noise_std: float = 0.0
     noise_period: float = 0.002
 
 
@@ -225,24 +225,24 @@ def EncoderFaultBlock_(T):
             name: EncoderFaultBlock
             input_ports:
             - drive_state
-            - encoder_noise (with noise > 0)
+            - encoder_noise (with noise_std > 0)
             output_ports:
             - fault_active
             - measured_drive_state
 
         ``drive_state`` (2m) [theta, theta_dot]; ``encoder_noise`` (1, random, Gaussian, unit
-        variance), declared when ``noise`` > 0; ``measured_drive_state`` (2m) is
-        ``drive_state`` with ``bias + noise * encoder_noise`` [rad] added to theta_index while
+        variance), declared when ``noise_std`` > 0; ``measured_drive_state`` (2m) is
+        ``drive_state`` with ``bias + noise_std * encoder_noise`` [rad] added to theta_index while
         ``fault_active`` (1) is 1.0 (direct feedthrough). The switch is as in
         :class:`FaultSwitch`.
 
-        Constructor: ``EncoderFaultBlock(m, index, time, bias, noise)``.
+        Constructor: ``EncoderFaultBlock(m, index, time, bias, noise_std)``.
         """
 
-        def _construct(self, m, index, time, bias, noise, converter=None):
+        def _construct(self, m, index, time, bias, noise_std, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self._m, self._index, self._time = int(m), int(index), float(time)
-            self._bias, self._noise = float(bias), float(noise)
+            self._bias, self._noise = float(bias), float(noise_std)
             self._drive = self.DeclareVectorInputPort("drive_state", 2 * self._m)
             self._random = (self.DeclareVectorInputPort("encoder_noise", 1,
                                                         RandomDistribution.kGaussian)
@@ -291,7 +291,7 @@ def TensionSensorFaultBlock_(T):
             name: TensionSensorFaultBlock
             input_ports:
             - sensor_tension
-            - tension_fault_noise (mode offset with noise > 0)
+            - tension_fault_noise (mode offset with noise_std > 0)
             output_ports:
             - fault_active
             - measured_tension
@@ -300,14 +300,14 @@ def TensionSensorFaultBlock_(T):
         tension-sensor fault's); ``tension_fault_noise`` (1, random, Gaussian, unit variance);
         ``measured_tension`` (m) [N] is ``sensor_tension`` with entry ``index`` replaced, while
         ``fault_active`` (1) is 1.0, by: "offset", sensor_tension + bias + drift (t - time) +
-        noise * tension_fault_noise; "stuck", the sensor_tension of the instant the fault
+        noise_std * tension_fault_noise; "stuck", the sensor_tension of the instant the fault
         switched on (the update reads the reading before any sample of that instant); "dead",
         0 (direct feedthrough). The switch is as in :class:`FaultSwitch`.
 
-        Constructor: ``TensionSensorFaultBlock(m, index, time, mode, bias, drift, noise)``.
+        Constructor: ``TensionSensorFaultBlock(m, index, time, mode, bias, drift, noise_std)``.
         """
 
-        def _construct(self, m, index, time, mode, bias=0.0, drift=0.0, noise=0.0,
+        def _construct(self, m, index, time, mode, bias=0.0, drift=0.0, noise_std=0.0,
                        converter=None):
             LeafSystem_[T].__init__(self, converter)
             if mode not in TENSION_SENSOR_FAULT_MODES:
@@ -317,7 +317,7 @@ def TensionSensorFaultBlock_(T):
                 raise ValueError(f"TensionSensorFaultBlock: index {index} is not a wire index "
                                  f"(0..{m - 1})")
             self._m, self._index, self._time, self._mode = int(m), int(index), float(time), mode
-            self._bias, self._drift, self._noise = float(bias), float(drift), float(noise)
+            self._bias, self._drift, self._noise = float(bias), float(drift), float(noise_std)
             self._reading = self.DeclareVectorInputPort("sensor_tension", self._m)
             self._random = (self.DeclareVectorInputPort("tension_fault_noise", 1,
                                                         RandomDistribution.kGaussian)
@@ -392,8 +392,9 @@ def _validate_encoder_fault(config: EncoderFault) -> None:
     _validate_common(config, "drive")
     if not is_finite_number(config.bias):
         raise ValueError(f"bias is {config.bias!r}; give a finite angle [rad]")
-    if not (is_finite_number(config.noise) and config.noise >= 0):
-        raise ValueError(f"noise is {config.noise!r}; give a standard deviation >= 0 [rad]")
+    if not (is_finite_number(config.noise_std) and config.noise_std >= 0):
+        raise ValueError(f"noise_std is {config.noise_std!r}; give a standard deviation >= 0 "
+                         f"[rad]")
     if not (is_finite_number(config.noise_period) and config.noise_period > 0):
         raise ValueError(f"noise_period is {config.noise_period!r}; give a positive sampling "
                          f"period [s]")
@@ -408,8 +409,9 @@ def _validate_tension_sensor_fault(config: TensionSensorFault) -> None:
     for name, unit in (("bias", "N"), ("drift", "N/s")):
         if not is_finite_number(getattr(config, name)):
             raise ValueError(f"{name} is {getattr(config, name)!r}; give a finite value [{unit}]")
-    if not (is_finite_number(config.noise) and config.noise >= 0):
-        raise ValueError(f"noise is {config.noise!r}; give a standard deviation >= 0 [N]")
+    if not (is_finite_number(config.noise_std) and config.noise_std >= 0):
+        raise ValueError(f"noise_std is {config.noise_std!r}; give a standard deviation >= 0 "
+                         f"[N]")
     if not (is_finite_number(config.noise_period) and config.noise_period > 0):
         raise ValueError(f"noise_period is {config.noise_period!r}; give a positive sampling "
                          f"period [s]")
@@ -417,7 +419,7 @@ def _validate_tension_sensor_fault(config: TensionSensorFault) -> None:
         raise ValueError(f"time is {config.time!r} with mode 'stuck': a sensor sticks at its "
                          f"last reading, and at the start it has none; give a time > 0 [s]")
     if config.mode != "offset":
-        for name in ("bias", "drift", "noise"):
+        for name in ("bias", "drift", "noise_std"):
             if getattr(config, name) != 0:
                 raise ValueError(f"{name} is {getattr(config, name)!r} with mode "
                                  f"{config.mode!r}, which ignores it; set mode: offset, or "
@@ -485,7 +487,7 @@ def build_motor_failure(config: MotorFailure, rig) -> FaultSwitch:
 @register_block("fault", EncoderFault, validate=_validate_encoder_fault)
 def build_encoder_fault(config: EncoderFault, rig) -> EncoderFaultBlock:
     return EncoderFaultBlock(rig.num_wires, _index(rig, config.drive, "drive", "EncoderFault"),
-                             config.time, config.bias, config.noise)
+                             config.time, config.bias, config.noise_std)
 
 
 @register_block("fault", TensionSensorFault, validate=_validate_tension_sensor_fault)
@@ -493,4 +495,4 @@ def build_tension_sensor_fault(config: TensionSensorFault, rig) -> TensionSensor
     return TensionSensorFaultBlock(rig.num_wires,
                                    _index(rig, config.wire, "wire", "TensionSensorFault"),
                                    config.time, config.mode, config.bias, config.drift,
-                                   config.noise)
+                                   config.noise_std)

@@ -35,7 +35,7 @@ FULL_OPTIONS = (
     "controller.servo_period=0.001",
     "faults=[!WireBreak {wire: w1, time: 0.5}, !MotorFailure {drive: w3, time: 1.0, "
     "mode: locked}, !MotorFailure {drive: w4, time: 1.0, mode: free}, "
-    "!EncoderFault {drive: w2, time: 0.1, bias: 0.01, noise: 1.0e-4}, "
+    "!EncoderFault {drive: w2, time: 0.1, bias: 0.01, noise_std: 1.0e-4}, "
     "!TensionSensorFault {wire: w2, time: 0.5, mode: offset, bias: 20.0}]",
 )
 

@@ -63,7 +63,7 @@ def test_encoder_fault_adds_bias_and_noise_to_one_angle_only():
 def test_tension_sensor_fault_modes_replace_one_reading_only():
     readings = 900.0 + np.arange(M, dtype=float)
     for mode, kwargs, noise, expected in (
-            ("offset", dict(bias=20.0, drift=100.0, noise=2.0), [1.5],
+            ("offset", dict(bias=20.0, drift=100.0, noise_std=2.0), [1.5],
              902.0 + 20.0 + 100.0 * (0.5 - 0.3) + 2.0 * 1.5),
             ("stuck", {}, None, 902.0),        # the reading when it switched on
             ("dead", {}, None, 0.0)):
@@ -94,13 +94,13 @@ def test_tension_sensor_fault_modes_replace_one_reading_only():
     ("!TensionSensorFault {wire: w1, mode: frozen}", "mode"),
     ("!TensionSensorFault {wire: w1, time: 0.5, mode: stuck, bias: 5.0}", "bias"),
     ("!TensionSensorFault {wire: w1, drift: .inf}", "drift"),
-    ("!TensionSensorFault {wire: w1, noise: -1.0}", "noise"),
+    ("!TensionSensorFault {wire: w1, noise_std: -1.0}", "noise_std"),
     ("!TensionSensorFault {wire: w1, time: .nan}", "time"),
     ("!TensionSensorFault {wire: w1, time: 0.0, mode: stuck}", "time"),
     ("!WireBreak {wire: w1, time: -1}", "time"),
     ("!WireBreak {wire: '', time: 1}", "wire"),
     ("!MotorFailure {drive: w1, mode: stuck}", "mode"),
-    ("!EncoderFault {drive: w1, noise: -0.1}", "noise"),
+    ("!EncoderFault {drive: w1, noise_std: -0.1}", "noise_std"),
     ("!EncoderFault {drive: w1, noise_period: 0}", "noise_period"),
 ])
 def test_bad_fault_configs_are_refused_at_load_naming_the_field(bad, field_name):
@@ -289,7 +289,7 @@ def test_a_locked_reel_stops():
 
 
 def test_an_encoder_bias_moves_the_servo_by_the_bias_and_the_noise_is_seeded():
-    overrides = ["faults=[!EncoderFault {drive: w2, time: 0.1, bias: 0.01, noise: 0.001}]",
+    overrides = ["faults=[!EncoderFault {drive: w2, time: 0.1, bias: 0.01, noise_std: 0.001}]",
                  "duration=0.3"]
     r = simulate(overrides=overrides)
     t = r.time
@@ -377,7 +377,7 @@ def sensor_fault_runs():
         "faults=[!TensionSensorFault {wire: w1, time: 0.041, mode: stuck}, "
         "!TensionSensorFault {wire: w3, time: 0.04, drift: 100.0}, "
         "!TensionSensorFault {wire: w5, time: 0.06, mode: dead}, "
-        "!TensionSensorFault {wire: w2, time: 0.04, bias: 5.0, noise: 2.0}]"])
+        "!TensionSensorFault {wire: w2, time: 0.04, bias: 5.0, noise_std: 2.0}]"])
     return plain, biased, chained
 
 
