@@ -18,7 +18,7 @@ def add_parser(subparsers) -> None:
                                 "(forced_pitch, pitch_polar)")
     p.add_argument("--output", default=None, help="folder for the files (default "
                                                   "results/tunnel_tests/NAME)")
-    p.add_argument("--study", action="store_true", help="the criterion study: k 0.025-0.1, "
+    p.add_argument("--study", action="store_true", help="the criterion study: k 0.01-0.1, "
                                                        "20-40 m/s, both criteria")
     p.add_argument("--update-readme", default=None, metavar="README",
                    help="paste the table into this README's tunnel-test section")
@@ -34,9 +34,9 @@ def _run(args) -> int:
 
     if args.study:
         from cdpr_drake.studies.tunnel_test.study import (
-            STUDY_AIRSPEEDS, criterion_study, study_text, write_study)
+            STUDY_AIRSPEEDS, STUDY_KS, criterion_study, study_text, write_study)
 
-        rows = criterion_study(args.test, ks=(0.025, 0.05, 0.1), airspeeds=STUDY_AIRSPEEDS)
+        rows = criterion_study(args.test, ks=STUDY_KS, airspeeds=STUDY_AIRSPEEDS)
         folder = args.output or os.path.join("results", "tunnel_tests", "criterion_study")
         paths = write_study(rows, folder)
         text = study_text(rows)
