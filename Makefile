@@ -32,7 +32,7 @@ diagrams: $(STAMP)
 	$(BIN)/cdpr-drake replay $(RESULTS)/readme_replay --screenshot diagrams/replay.png --at 2
 
 # Every committed figure and table that the code computes (the tests compare them with today's
-# computation, the tunnel tests' tables apart): the README's
+# computation, the tunnel tests' criterion table apart): the README's
 # results, balance, rig-design and survivability tables (and docs/model.md's copy of the last),
 # the tunnel tests' derivative, polar and criterion tables (and the polar figure),
 # the analysis figures of docs/figures (each PNG records the command below that draws it), the

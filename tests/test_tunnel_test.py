@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+from committed_numbers import Tolerance, compare, exact
 
 from cdpr_drake.cli import main
 from cdpr_drake.studies.tunnel_test import (
@@ -165,3 +166,47 @@ def test_seeded_repeats_report_the_mean_and_the_spread():
     # t(0.975, 1) = 12.71 times the standard error of two values.
     assert combined["ci95"] == pytest.approx(12.706 * abs(values[0] - values[1]) / 2, rel=1e-3)
     assert combined["repeats"] == 2
+
+
+# ---- the README's tunnel-test tables ---------------------------------------------------------
+
+#: Each cell holds a value, its 95 % half-width and its difference from truth_commanded in %;
+#: the half-widths of a held or noise-free quantity are rounding noise (1e-17 .. 1e-8): an
+#: absolute floor of 1e-6 beside the relative 1e-6.
+TUNNEL_README_TOLERANCE = Tolerance(rel=1e-6, abs=1e-6)
+
+
+def _readme_section(kind):
+    from cdpr_drake.studies.tunnel_test.output import README_MARKERS
+
+    start, end = README_MARKERS[kind]
+    with open(os.path.join(os.path.dirname(os.path.dirname(__file__)), "README.md")) as f:
+        text = f.read()
+    return text[text.index(start) + len(start):text.index(end)].strip("\n")
+
+
+def test_readme_derivative_table_is_what_the_test_measures_today(forced_pitch):
+    """The README's forced_pitch table is pasted by `cdpr-drake tunnel-test forced_pitch
+    --update-readme`: every number of it is today's within TUNNEL_README_TOLERANCE."""
+    from cdpr_drake.studies.tunnel_test.output import derivative_table, readme_sources
+
+    fresh = (f"`cdpr-drake tunnel-test forced_pitch`:\n\n"
+             f"{derivative_table(exact(forced_pitch), readme_sources(forced_pitch))}")
+    problems = compare(_readme_section("oscillation"), fresh, default=TUNNEL_README_TOLERANCE,
+                       what="README.md, tunnel-test derivatives")
+    assert not problems, "\n".join(problems)
+
+
+def test_readme_polar_table_is_what_the_test_measures_today():
+    from cdpr_drake.studies.tunnel_test.output import (
+        README_POLAR_IMAGE, polar_table, readme_sources)
+
+    test = load_tunnel_test("pitch_polar")
+    test.estimators = ["fk_accelerometer"]  # the README's columns
+    result = tunnel_test(test)
+    fresh = (f"`cdpr-drake tunnel-test pitch_polar`:\n\n"
+             f"{polar_table(exact(result), sources=readme_sources(result))}\n\n"
+             f"![Polars of the pitch-pause test, each source]({README_POLAR_IMAGE})")
+    problems = compare(_readme_section("polar"), fresh, default=TUNNEL_README_TOLERANCE,
+                       what="README.md, tunnel-test polar")
+    assert not problems, "\n".join(problems)
