@@ -154,11 +154,20 @@ def test_criterion_study_splits_the_error_and_minimum_tension_tracks_closer(tmp_
     assert os.path.getsize(write_study(rows, str(tmp_path))["figure"]) > 10_000
 
 
-def test_seeded_repeats_report_the_mean_and_the_spread():
+def _two_repeats(workers=0):
     test = load_tunnel_test("forced_pitch")
     test.sensor_sets, test.estimators = ["realistic"], ["fk_accelerometer"]
-    test.motion.cycles, test.repeats = 3, 2
-    result = tunnel_test(test)
+    test.motion.cycles, test.repeats, test.workers = 3, 2, workers
+    return tunnel_test(test)
+
+
+@pytest.fixture(scope="module")
+def two_repeats():
+    return _two_repeats()
+
+
+def test_seeded_repeats_report_the_mean_and_the_spread(two_repeats):
+    result = two_repeats
     values = [r["Cm_alpha"][REALISTIC]["value"] for r in result.repeats]
     assert len(values) == 2 and values[0] != values[1]      # another noise draw
     combined = result.derivatives["Cm_alpha"][REALISTIC]
@@ -166,6 +175,15 @@ def test_seeded_repeats_report_the_mean_and_the_spread():
     # t(0.975, 1) = 12.71 times the standard error of two values.
     assert combined["ci95"] == pytest.approx(12.706 * abs(values[0] - values[1]) / 2, rel=1e-3)
     assert combined["repeats"] == 2
+
+
+def test_repeats_on_a_dask_worker_equal_the_repeats_in_this_process(two_repeats):
+    """The repeats run through the sweep's Dask client: a worker process draws the same
+    seeded noise and measures the same derivatives as this process."""
+    on_dask = _two_repeats(workers=1)
+    for name, per_source in two_repeats.derivatives.items():
+        assert on_dask.derivatives[name][REALISTIC]["value"] == pytest.approx(
+            per_source[REALISTIC]["value"], rel=1e-12, abs=1e-15), name
 
 
 # ---- the README's tunnel-test tables ---------------------------------------------------------

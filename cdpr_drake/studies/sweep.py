@@ -32,6 +32,7 @@ what changed). ``DIR/figures/<path>.png`` plots each metric against each varied 
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import hashlib
@@ -459,13 +460,17 @@ def sweep(spec, output: str, *, workers: Optional[int] = None, scheduler: Option
     return SweepResult(ordered, csv_path, paths, parameters, skipped)
 
 
-def _execute(todo, workers, scheduler):
-    """Yield each run's row as it finishes, on Dask."""
-    from distributed import Client, LocalCluster, as_completed
+@contextlib.contextmanager
+def dask_client(workers: Optional[int] = None, scheduler: Optional[str] = None, tasks: int = 1):
+    """A Dask client for ``tasks`` independent runs: on the scheduler at ``scheduler`` (raises
+    :class:`SweepError` when none answers), else on a local cluster of ``workers`` processes
+    (default: the CPUs; never more than ``tasks``), one thread each, its dashboard on a free
+    port. The sweep and the tunnel test's seeded repeats both run through it."""
+    from distributed import Client, LocalCluster
 
     cluster = None
     if scheduler is None:
-        n = min(len(todo), workers or os.cpu_count() or 1)
+        n = max(1, min(tasks, workers or os.cpu_count() or 1))
         # The dashboard on a free port: Dask's own 8787 warns when another cluster holds it.
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=":0")
@@ -478,6 +483,18 @@ def _execute(todo, workers, scheduler):
                              f"with `dask scheduler` or run on local workers (--workers N)"
                              ) from None
     try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _execute(todo, workers, scheduler):
+    """Yield each run's row as it finishes, on Dask."""
+    from distributed import as_completed
+
+    with dask_client(workers, scheduler, len(todo)) as client:
         futures = {}
         for run, folder in todo:
             extra = {"run_id": run.run_id, "variant": run.variant, **_display(run.values)}
@@ -492,10 +509,6 @@ def _execute(todo, workers, scheduler):
                 row = dict(extra, folder=os.path.abspath(folder), status="failed",
                            error=" ".join(f"{type(e).__name__}: {e}".split())[:500])
             yield row
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def _parameters(runs) -> list:

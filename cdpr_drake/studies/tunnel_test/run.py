@@ -31,6 +31,7 @@ from cdpr_drake.model.aero_reduction import (
 from cdpr_drake.model.registry import build_block
 from cdpr_drake.model.rig import load_rig
 from cdpr_drake.model.run_series import rotation_matrices
+from cdpr_drake.studies.sweep import dask_client
 from cdpr_drake.studies.balance_replay import replay_balance
 from cdpr_drake.studies.balance_replay import BALANCE_ESTIMATORS, BALANCE_SENSOR_SETS
 from cdpr_drake.studies.tunnel_test.config import (
@@ -230,13 +231,11 @@ def _one(test: TunnelTest, k: int) -> dict:
 
 
 def _repeat_derivatives(test: TunnelTest, first: dict) -> list:
+    """The derivatives of each seeded repeat (the first already measured), on Dask through
+    the sweep's client (:func:`cdpr_drake.studies.sweep.dask_client`) with ``workers`` > 0."""
     count = test.repeats
     if test.workers > 0:
-        from distributed import Client, LocalCluster
-
-        with LocalCluster(n_workers=min(test.workers, count - 1), threads_per_worker=1,
-                          processes=True, dashboard_address=":0") as cluster, \
-                Client(cluster) as client:
+        with dask_client(test.workers, None, count - 1) as client:
             futures = [client.submit(_one, test, k, pure=False) for k in range(1, count)]
             rest = client.gather(futures)
     else:
