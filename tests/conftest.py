@@ -34,9 +34,14 @@ def clean_registry():
     imported = dict(plugins._BY_REALPATH)
     yield
     for name, slot in blocks.SLOTS.items():
-        if slot._registrations != before[name]:
+        # The library's own blocks stay: a module of the package imported for the first time
+        # during the test registered them once, and it is not imported again.
+        kept = dict(before[name])
+        kept.update({tag: reg for tag, reg in slot._registrations.items()
+                     if tag not in kept and reg.config_type.__module__.startswith("cdpr_drake.")})
+        if slot._registrations != kept:
             slot._registrations.clear()
-            slot._registrations.update(before[name])
+            slot._registrations.update(kept)
     for real, module in list(plugins._BY_REALPATH.items()):
         if imported.get(real) is not module:
             del plugins._BY_REALPATH[real]
