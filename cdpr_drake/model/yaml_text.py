@@ -17,7 +17,8 @@ import yaml
 from pydrake.common.yaml import yaml_load
 
 __all__ = ["YamlTextError", "MAX_EXPANDED_NODES", "read_yaml_file", "check_yaml_text",
-           "is_empty_yaml", "yaml_document", "read_yaml_document", "shipped_yaml_files"]
+           "is_empty_yaml", "yaml_document", "read_yaml_document", "shipped_yaml_files",
+           "shipped_or_file", "utf8_text"]
 
 #: The most nodes a YAML document may hold once its aliases are expanded: a rig or scenario
 #: written out has a few thousand; nine anchors nested nine deep have 9^9.
@@ -34,6 +35,27 @@ def shipped_yaml_files(folder: str) -> dict:
             for p in sorted(files.iterdir(), key=lambda p: p.name) if p.name.endswith(".yaml")}
 
 
+def shipped_or_file(name_or_path, folder: str):
+    """``name_or_path`` when it is a file, else the shipped YAML file of that stem in
+    ``cdpr_drake/data/<folder>`` (:func:`shipped_yaml_files`), else None: the caller's error
+    lists the shipped names."""
+    path = os.fspath(name_or_path)
+    if os.path.isfile(path):
+        return path
+    return shipped_yaml_files(folder).get(path)
+
+
+def utf8_text(raw: bytes, where: str, fix: str) -> str:
+    """``raw`` decoded as UTF-8 (a byte-order mark dropped); else :class:`YamlTextError`
+    ``"<where>, line N: byte 0x.. is not UTF-8 text; <fix>"``."""
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise YamlTextError(f"{where}, line {line}: byte 0x{raw[e.start]:02x} is not UTF-8 "
+                            f"text; {fix}") from None
+
+
 class YamlTextError(ValueError):
     """A YAML text that cannot be read as written; the message names the file and line."""
 
@@ -46,12 +68,7 @@ def read_yaml_file(path, where: str) -> str:
             raw = f.read()
     except OSError as e:
         raise YamlTextError(f"{where}: cannot read {os.fspath(path)}: {e.strerror}") from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise YamlTextError(f"{where}, line {line}: byte 0x{raw[e.start]:02x} is not UTF-8 "
-                            f"text; save the file as UTF-8") from None
+    text = utf8_text(raw, where, "save the file as UTF-8")
     check_yaml_text(text, where)
     return text
 

@@ -76,7 +76,7 @@ from cdpr_drake.model.tension.criteria import (
     MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion)
 from cdpr_drake.model.rig import RigError, load_rig
 from cdpr_drake.model.yaml_text import (
-    YamlTextError, read_yaml_document, shipped_yaml_files, yaml_document)
+    YamlTextError, read_yaml_document, shipped_or_file, shipped_yaml_files, yaml_document)
 
 __all__ = [
     "PitchRampTrajectory", "SplineTrajectory",
@@ -224,12 +224,10 @@ def shipped_scenarios() -> dict:
 def _scenario_path(name_or_path) -> str:
     if name_or_path is None:
         name_or_path = os.path.splitext(PAPER_SCENARIO)[0]
-    path = os.fspath(name_or_path)
-    if os.path.isfile(path):
+    path = shipped_or_file(name_or_path, "scenarios")
+    if path is not None:
         return path
-    shipped = shipped_scenarios()
-    if path in shipped:
-        return shipped[path]
+    path, shipped = os.fspath(name_or_path), shipped_scenarios()
     raise ScenarioError(f"scenario {path!r} is neither a file nor a shipped scenario (shipped: "
                         f"{list(shipped)}); pass a scenario YAML path or one of those names")
 

@@ -48,6 +48,7 @@ from cdpr_drake.model.aero import (
 from cdpr_drake.model.registry import register_block
 from cdpr_drake.model.bounds import REPLAY_CSV_BOUNDS
 from cdpr_drake.model.scalars import Scratch, formula_for
+from cdpr_drake.model.yaml_text import YamlTextError, utf8_text
 
 __all__ = [
     "QuasiSteadyWind",
@@ -127,12 +128,10 @@ def load_wind_csv(path: str):
     except OSError as e:
         raise WindConfigError(f"{resolved}: cannot read the wind CSV: {e.strerror}") from None
     try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise WindConfigError(f"{resolved}, line {line}: byte 0x{raw[e.start]:02x} is not UTF-8 "
-                              f"text; a wind CSV is text (save it as UTF-8 CSV with columns "
-                              f"{','.join(WIND_CSV_COLUMNS)})") from None
+        text = utf8_text(raw, resolved, f"a wind CSV is text (save it as UTF-8 CSV with columns "
+                                        f"{','.join(WIND_CSV_COLUMNS)})")
+    except YamlTextError as e:
+        raise WindConfigError(str(e)) from None
     if "\0" in text:
         raise WindConfigError(f"{resolved}: the file holds NUL bytes, so it is not a CSV text "
                               f"file; give a CSV with columns {','.join(WIND_CSV_COLUMNS)}")

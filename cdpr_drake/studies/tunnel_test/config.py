@@ -30,7 +30,7 @@ from typing import Optional, Union
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 from cdpr_drake.model.rig import load_rig
-from cdpr_drake.model.yaml_text import shipped_yaml_files
+from cdpr_drake.model.yaml_text import shipped_or_file, shipped_yaml_files
 from cdpr_drake.scenario.scenario import (
     QuasiSteadyWind, Scenario, ScenarioError, check_consistency, load_scenario)
 from cdpr_drake.studies.balance_replay import (
@@ -93,12 +93,10 @@ def shipped_tunnel_tests() -> dict:
 
 
 def _path_of(name_or_path) -> str:
-    path = os.fspath(name_or_path)
-    if os.path.isfile(path):
+    path = shipped_or_file(name_or_path, "tunnel_tests")
+    if path is not None:
         return path
-    shipped = shipped_tunnel_tests()
-    if path in shipped:
-        return shipped[path]
+    path, shipped = os.fspath(name_or_path), shipped_tunnel_tests()
     raise TunnelTestError(f"tunnel test {path!r} is neither a file nor a shipped test "
                           f"(shipped: {list(shipped)}); pass a test YAML path or one of those")
 
