@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import Quaternion
 
-from cdpr_drake.studies import report
+from cdpr_drake.model.run_series import stiffness_series
+from cdpr_drake.studies import metrics, report
 from cdpr_drake.model import run_series
 from cdpr_drake.model.rig import load_rig
 from cdpr_drake.scenario.scenario import load_scenario, scenario_to_yaml
@@ -49,7 +50,7 @@ def _fake_results(rig, n=80, dt=0.0125):
 def test_metrics_of_known_signals(rig):
     res = _fake_results(rig)
     zeros = np.zeros((len(res.time), 3))
-    m = report.run_metrics(res, rig, k_desired=zeros + [1.0, 2.0, 3.0], k_actual=zeros)
+    m = metrics.run_metrics(res, rig, k_desired=zeros + [1.0, 2.0, 3.0], k_actual=zeros)
     # A sin over whole periods: max |e| = A (a sample hits the peak), RMS = A / sqrt(2).
     assert m["pitch_err_max"] == pytest.approx(0.002, rel=1e-12)
     assert m["pitch_err_rms"] == pytest.approx(0.002 / math.sqrt(2), rel=1e-12)
@@ -96,7 +97,7 @@ def test_actual_stiffness_leaves_out_a_wire_that_carries_no_tension(rig):
 
     res = _fake_results(rig, n=3)
     res.signals["wire_tension"][:, 2] = 0.0  # w3 broken: no tension
-    ka = report.stiffness_series(res, rig, "actual")
+    ka = stiffness_series(res, rig, "actual")
     keep = [i for i in range(rig.num_wires) if i != 2]
     per_wire = ("pulleys", "attachments", "ea", "t_min", "t_max", "damping", "a", "c", "r",
                 "tau_min", "tau_max")
@@ -111,11 +112,11 @@ def test_actual_stiffness_leaves_out_a_wire_that_carries_no_tension(rig):
 
 
 def test_improvement_percent_reproduces_the_papers_numbers():
-    p = report.PAPER_VALUES
+    p = metrics.PAPER_VALUES
     for key in ("pitch_err_rms", "x_err_rms", "z_err_rms"):
-        got = report.improvement_percent(p["min_tension"][key], p["stiffness"][key])
-        assert got == pytest.approx(report.PAPER_IMPROVEMENT_PERCENT[key], abs=0.01)
-    assert report.improvement_percent(2.0, 3.0) == pytest.approx(-50.0)
+        got = metrics.improvement_percent(p["min_tension"][key], p["stiffness"][key])
+        assert got == pytest.approx(metrics.PAPER_IMPROVEMENT_PERCENT[key], abs=0.01)
+    assert metrics.improvement_percent(2.0, 3.0) == pytest.approx(-50.0)
 
 
 def _summary(pitch_improves):
@@ -135,7 +136,7 @@ def _summary(pitch_improves):
     s, m = entry(1.05, 1200.0), entry(1.0, 18.0)
     s["pitch_err_rms"] = 4.5e-5 if pitch_improves else 7.5e-5
     m["x_err_rms"], m["z_err_rms"] = 2.6e-5, 1.1e-4  # X and Z improve in both cases
-    imp = {k: report.improvement_percent(m[k], s[k]) for k in ("pitch_err_rms", "x_err_rms",
+    imp = {k: metrics.improvement_percent(m[k], s[k]) for k in ("pitch_err_rms", "x_err_rms",
                                                                "z_err_rms")}
     checks = {"k_xx_higher_everywhere": True, "k_zz_higher_everywhere": True,
               "k_beta_beta_higher_everywhere": False, "k_beta_beta_max_abs_difference": 0.03,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import cdpr_drake as cd
-from cdpr_drake.studies.report import run_metrics
+from cdpr_drake.studies.metrics import run_metrics
 from cdpr_drake.studies.sweep import METRIC_COLUMNS, SweepError, load_sweep, sweep, sweep_runs
 
 COMPARED = ("pitch_err_rms", "pitch_err_max", "x_err_rms", "z_err_rms", "tension_min",

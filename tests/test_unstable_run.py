@@ -7,7 +7,7 @@ import os
 
 from cdpr_drake.scenario.scenario import load_scenario
 from cdpr_drake.studies.experiment import run_paper_experiment
-from cdpr_drake.studies.report import failed_runs
+from cdpr_drake.studies.metrics import failed_runs
 
 UNSTABLE = ["controller.kp=[1e4, 1e4, 1e4, 1e4, 1e4, 1e4, 1e4, 1e4]",
             "controller.servo_period=0.001"]

@@ -9,8 +9,8 @@ evaluations: everything the run does, divided by the evaluations) and its peak m
 
 Accuracy (:func:`accuracy_against`) compares two runs of the same scenario on their common
 log times: the relative difference of the pitch, X and Z tracking-error RMS
-(:func:`cdpr_drake.studies.report.tracking_errors`: actual minus desired, world frame, pitch in rad,
-X and Z of O' in m), max |pitch - pitch_ref| and max |p - p_ref|, and the pitch error's
+(:func:`cdpr_drake.model.run_series.tracking_errors`: actual minus desired, world frame, pitch
+in rad, X and Z of O' in m), max |pitch - pitch_ref| and max |p - p_ref|, and the pitch error's
 pointwise difference max_t |e(t) - e_ref(t)| in percent of max_t |e_ref(t)|, over the whole
 run and from 0.5 s on (after the wires' settling transient).
 """

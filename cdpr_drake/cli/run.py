@@ -32,7 +32,8 @@ def add_parser(sub):
 
 def run(args):
     from cdpr_drake.studies.experiment import run_paper_experiment
-    from cdpr_drake.studies.report import CRITERION_LABELS, failed_runs
+    from cdpr_drake.studies.metrics import failed_runs
+    from cdpr_drake.studies.report import CRITERION_LABELS
 
     from cdpr_drake.sim.simulate import SimulationInterrupted
 

@@ -8,7 +8,7 @@
    algorithm, Steps 1-4 (``paper``), as the tension block;
 2. saves each run in its run folder ``output/logs/<key>/`` (logs, verdict, 3-D replay, then
    ``COMPLETE``; :func:`cdpr_drake.sim.simulate.simulate`);
-3. computes the metrics (:mod:`cdpr_drake.studies.report`), the comparison and checks,
+3. computes the metrics (:mod:`cdpr_drake.studies.metrics`), the comparison and checks,
    the paper algorithm's agreement with the LP (closed loop, and offline on the
    logged desired poses with solve times), and the figures (``output/figures``);
 4. measures the aerodynamic load from the wire tensions of the stiffness and min-tension
@@ -41,7 +41,11 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from cdpr_drake.model.run_series import stiffness_series
 from cdpr_drake.studies import report
+from cdpr_drake.studies.metrics import (
+    PAPER_IMPROVEMENT_PERCENT, PAPER_VALUES, balance_errors, balance_metrics,
+    balance_summary_keys, compare_criteria, failed_runs, run_metrics, translational_kg_range)
 from cdpr_drake.scenario.balance_config import BalanceConfig
 from cdpr_drake.systems.sensors import IdealEncoder, StrainGaugeSensor
 from cdpr_drake.studies.balance_replay import (
@@ -120,7 +124,8 @@ def experiment_scenario(criterion: str, base: Optional[Scenario] = None, *,
     if criterion == "min_tension" and isinstance(current, MinTensionCriterion):
         new = copy.deepcopy(current)
     if criterion == "paper" and new.max_tension_step is None:
-        new.max_tension_step = PAPER_STEP4_MAX_TENSION_STEP  # so that Step 4's continuity check runs
+        # so that Step 4's continuity check runs
+        new.max_tension_step = PAPER_STEP4_MAX_TENSION_STEP
     s.tension.criterion = new
     base_name = re.sub(r"_(stiffness|min_tension|paper)$", "", s.name)
     s.name = f"{base_name}_{criterion}"
@@ -284,12 +289,12 @@ BALANCE_GAIN_ERROR_STD = (0.001, 0.01)
 
 def measure_loads(results, rig, sensor_sets=None, estimators=None):
     """The balance of one run, offline on its logs: ``(entry, replay)``, the
-    :func:`cdpr_drake.studies.report.balance_metrics` entry and the
-    :class:`~cdpr_drake.studies.balance_replay.BalanceReplay` (default :data:`BALANCE_SENSOR_SETS` and
-    :data:`BALANCE_ESTIMATORS`)."""
+    :func:`cdpr_drake.studies.metrics.balance_metrics` entry and the
+    :class:`~cdpr_drake.studies.balance_replay.BalanceReplay` (default
+    :data:`BALANCE_SENSOR_SETS` and :data:`BALANCE_ESTIMATORS`)."""
     replay = replay_balance(results, BALANCE_SENSOR_SETS if sensor_sets is None else sensor_sets,
                             BALANCE_ESTIMATORS if estimators is None else estimators, rig)
-    return report.balance_metrics(results, replay, balance_settle_time(results)), replay
+    return balance_metrics(results, replay, balance_settle_time(results)), replay
 
 
 def _measure_unless_failed(results, rig, **kw):
@@ -328,7 +333,7 @@ def run_balance_sweep(runs, rig) -> list:
     """The balance's error against the tension sensors' noise and gain error, one at a time
     (:data:`BALANCE_NOISE_STD`, :data:`BALANCE_GAIN_ERROR_STD`; ideal encoders, FK pose), on
     the runs {"stiffness": Results, "min_tension": Results}: rows {case, stiffness: {fk},
-    min_tension: {fk}} of :func:`cdpr_drake.studies.report.balance_errors`."""
+    min_tension: {fk}} of :func:`cdpr_drake.studies.metrics.balance_errors`."""
     sets = _sweep_sets()
     entries = {key: measure_loads(runs[key], rig, sets, {"fk": BALANCE_ESTIMATORS["fk"]})[0]
                for key in runs}
@@ -363,10 +368,10 @@ def run_comparison(base: Scenario, folder: str, progress_factory=None, label_pre
 
 
 def _comparison_entry(runs, rig):
-    kd = {k: report.stiffness_series(runs[k], rig, "desired") for k in runs}
-    ka = {k: report.stiffness_series(runs[k], rig, "actual") for k in runs}
-    metrics = {k: report.run_metrics(runs[k], rig, kd[k], ka[k]) for k in runs}
-    comparison = report.compare_criteria(metrics["stiffness"], metrics["min_tension"],
+    kd = {k: stiffness_series(runs[k], rig, "desired") for k in runs}
+    ka = {k: stiffness_series(runs[k], rig, "actual") for k in runs}
+    metrics = {k: run_metrics(runs[k], rig, kd[k], ka[k]) for k in runs}
+    comparison = compare_criteria(metrics["stiffness"], metrics["min_tension"],
                                          kd["stiffness"], kd["min_tension"], rig)
     return metrics, comparison, kd, ka
 
@@ -543,7 +548,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
                                      criteria=("stiffness", "min_tension", "paper"))
     metrics, comparison, kd, ka = _comparison_entry(
         {k: runs[k] for k in ("stiffness", "min_tension")}, rig)
-    paper_metrics = report.run_metrics(runs["paper"], rig)
+    paper_metrics = run_metrics(runs["paper"], rig)
     agreement = paper_agreement(runs["stiffness"], runs["paper"], rig)
     agreement["metrics"] = paper_metrics
     figures = report.make_figures({k: runs[k] for k in ("stiffness", "min_tension")}, rig,
@@ -555,7 +560,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         figures["balance_lift_moment"] = balance_figure
     for key in ("stiffness", "min_tension"):
         if "not_measured" not in balance[key]:
-            metrics[key].update(report.balance_summary_keys(balance[key]))
+            metrics[key].update(balance_summary_keys(balance[key]))
     aero = runs["stiffness"]
     summary = {
         "scenario": _scenario_info(scenarios["stiffness"]),
@@ -566,8 +571,8 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         "stiffness": metrics["stiffness"],
         "min_tension": metrics["min_tension"],
         "comparison": comparison,
-        "paper": {**{k: dict(v) for k, v in report.PAPER_VALUES.items()},
-                  "improvement_percent": dict(report.PAPER_IMPROVEMENT_PERCENT)},
+        "paper": {**{k: dict(v) for k, v in PAPER_VALUES.items()},
+                  "improvement_percent": dict(PAPER_IMPROVEMENT_PERCENT)},
         "wind_range": {"fz_min": float(aero.column("aero_wrench", "fz").min()),
                        "fz_max": float(aero.column("aero_wrench", "fz").max()),
                        "fx_min": float(aero.column("aero_wrench", "fx").min()),
@@ -591,7 +596,7 @@ def run_paper_experiment(output: str = "results", quick: bool = False,
         rows = run_sensitivity(base, os.path.join(logs, "sensitivity"), sensitivity_cases,
                                progress_factory, reuse=reuse)
         summary["sensitivity"] = rows
-        if not report.failed_runs({"health": {k: runs[k].health.to_dict() for k in runs}}):
+        if not failed_runs({"health": {k: runs[k].health.to_dict() for k in runs}}):
             balance["sweep"] = run_balance_sweep(
                 {k: runs[k] for k in ("stiffness", "min_tension")}, rig)
         summary["sensitivity_conclusion"] = _sensitivity_conclusion(rows) + (
@@ -714,10 +719,10 @@ def _measure_main_loads(runs, scenarios, rig, output, progress_factory=None):
         tared = {k: replay.wrench["realistic"][k] - tare.wrench["realistic"][k]
                  for k in tare.wrench["realistic"]}
         entry["realistic_tared"] = {
-            k: report.balance_errors(runs[key], replay.time, w, replay.motion["realistic"][k],
+            k: balance_errors(runs[key], replay.time, w, replay.motion["realistic"][k],
                                      entry["window"][0]) for k, w in tared.items()}
         replay.wrench["realistic_tared"] = tared
-        entry["kg_translational_range"] = report.translational_kg_range(runs[key], rig)
+        entry["kg_translational_range"] = translational_kg_range(runs[key], rig)
         entry["desired_tension_max"] = float(runs[key]["desired_tension"].max())
         balance[key], replays[key] = entry, replay
     if len(replays) < 2:

@@ -22,29 +22,18 @@ from string import Template
 import numpy as np
 
 from cdpr_drake.view import plots
-from cdpr_drake.view.plots import FIGURE_DPI, FIGURE_SIZE  # noqa: F401 (re-exported)
 from cdpr_drake.sim.run_folder import atomic_write
-from cdpr_drake.model.run_series import (  # noqa: F401 (re-exported)
-    rotation_matrices, stiffness_series, tracking_errors)
-from cdpr_drake.studies.metrics import (  # noqa: F401 (re-exported)
-    BALANCE_KEYS, METRIC_KEYS, PAPER_IMPROVEMENT_PERCENT, PAPER_VALUES, aero_ranges,
-    balance_errors, balance_metrics, balance_summary_keys, compare_criteria, failed_runs,
-    improvement_percent, rms, run_metrics, translational_kg_range)
+from cdpr_drake.model.run_series import tracking_errors
+from cdpr_drake.studies.metrics import PAPER_IMPROVEMENT_PERCENT, PAPER_VALUES, failed_runs, rms
 
 __all__ = [
-    "PAPER_VALUES", "PAPER_IMPROVEMENT_PERCENT", "CRITERION_LABELS", "METRIC_KEYS",
-    "FIGURE_SIZE", "FIGURE_DPI", "FIGURE_FILES", "README_START", "README_END",
-    "rotation_matrices", "tracking_errors", "stiffness_series", "run_metrics",
-    "format_run_summary",
-    "improvement_percent", "compare_criteria",
-    "format_results_table", "render_note", "render_readme_section", "update_readme",
-    "format_sensitivity_table", "render_report", "make_figures", "write_json",
-    "render_health", "failed_runs", "withheld_balance_text",
-    "BALANCE_README_START", "BALANCE_README_END", "BALANCE_KEYS", "balance_errors",
-    "aero_ranges", "balance_metrics", "balance_summary_keys", "format_balance_table",
+    "CRITERION_LABELS", "FIGURE_FILES", "README_START",
+    "README_END", "format_run_summary", "format_results_table", "render_note",
+    "render_readme_section", "update_readme", "format_sensitivity_table", "render_report",
+    "make_figures", "write_json", "render_health", "withheld_balance_text",
+    "BALANCE_README_START", "BALANCE_README_END", "format_balance_table",
     "render_balance_note", "render_balance_section", "format_balance_sweep_table",
     "format_balance_airspeed_table", "balance_figure", "render_balance_report",
-    "translational_kg_range",
 ]
 
 
