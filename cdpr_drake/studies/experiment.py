@@ -70,9 +70,8 @@ __all__ = ["CRITERIA", "SensitivityCase", "SENSITIVITY_CASES", "SENSITIVITY_SEED
            "experiment_scenario", "run_scenario", "solve_offline", "paper_agreement",
            "run_comparison", "run_sensitivity", "run_paper_experiment",
            "write_block_diagrams", "sensitivity_labels", "run_tunnel_tests", "MAIN_TUNNEL_TESTS",
-           "BALANCE_SETTLE_TIME", "BALANCE_SENSOR_SETS", "BALANCE_ESTIMATORS",
-           "BALANCE_NOISE_STD", "BALANCE_GAIN_ERROR_STD", "measure_loads", "run_balance_sweep",
-           "wind_off_scenario", "balance_settle_time"]
+           "BALANCE_SETTLE_TIME", "BALANCE_NOISE_STD", "BALANCE_GAIN_ERROR_STD", "measure_loads",
+           "run_balance_sweep", "balance_settle_time"]
 
 #: Criterion key -> config factory (the scenario's ``tension.criterion``).
 CRITERIA = {
