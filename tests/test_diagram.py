@@ -10,7 +10,8 @@ from cdpr_drake.scenario.scenario import (
 from cdpr_drake.sim.simulate import run_diagram, simulate
 from cdpr_drake.systems.controller import PdController, PdFeedforwardController
 
-PARTS = {"rig": {"drives", "wires", "aircraft", "wind", "drive_state_split", "wire_forces_split"},
+PARTS = {"rig": {"drives", "wires", "aircraft", "wind", "drive_state_split", "wire_forces_split",
+                 "torque_split"},
          "control": {"desired_trajectory", "tension_optimizer", "joint_reference", "controller"}}
 EXPORTED = ["aircraft_state", "aircraft_rpy", "drive_state", "wire_tension", "desired_tension",
             "torque", "aero_wrench", "desired_motion"]

@@ -50,7 +50,7 @@ def test_blocks_are_labelled_with_their_short_name_and_config(paper_dot):
     assert set(nodes) == {"control__desired_trajectory", "control__tension_optimizer",
                           "control__joint_reference", "control__controller", "rig__drives",
                           "rig__wires", "rig__aircraft", "rig__wind",
-                          "rig__drive_state_split", "rig__wire_forces_split"}
+                          "rig__drive_state_split", "rig__wire_forces_split", "rig__torque_split"}
     assert nodes["rig__wire_forces_split"] == ["wire_forces_split", "Demultiplexer"]
     joined = {k: " ".join(v) for k, v in nodes.items()}
     assert joined["control__tension_optimizer"].startswith("tension_optimizer TensionOptimizer")
@@ -89,6 +89,9 @@ def test_the_edges_are_the_connections_of_diagram_py(paper_dot):
         (f"{r}wire_forces_split", f"{r}aircraft", "wire_wrench"),
         (f"{r}wind", f"{r}aircraft", "aero_wrench"),
         (f"{r}aircraft", f"{r}wind", "aircraft_state"),
+        # The drives' applied torque and saturation flags, split for the log (one Python
+        # callback fewer per log sample).
+        (f"{r}drives", f"{r}torque_split", "applied_and_saturated"),
     }
     assert _edges(paper_dot) == expected
     assert not any(re.fullmatch(r"[uy]\d+", label) for _, _, label in _edges(paper_dot))

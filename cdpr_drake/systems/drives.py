@@ -25,7 +25,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake.model import formulas
-from cdpr_drake.model.scalars import Scratch, dtype_of, float_values, formula_for, formula_inputs
+from cdpr_drake.model.scalars import (
+    Scratch, SplitScratch, dtype_of, float_values, formula_for, formula_inputs)
 
 __all__ = ["DriveUnits", "DriveUnits_", "drive_constants", "drive_state_vector",
            "saturate_torque"]
@@ -94,6 +95,7 @@ def DriveUnits_(T):
             - torque_saturated
             - saturated_time
             - continuous_state
+            - applied_and_saturated
 
         Inputs:
             torque (m): commanded motor torques [N m].
@@ -117,6 +119,9 @@ def DriveUnits_(T):
             continuous_state (3m): ``[theta, theta_dot, saturated_time]``, the continuous
                 state itself (computed by Drake without a Python callback); with a locked
                 reel its theta_dot is the frozen velocity state, not ``state``'s 0.
+            applied_and_saturated (2m): ``[applied_torque, torque_saturated]`` in one vector
+                (one evaluation of the saturation for the two; the rig splits it with a
+                Demultiplexer).
 
         Continuous state (3m): m generalized positions theta, m velocities theta_dot,
         then m miscellaneous states, the saturated times; default zero. (A state, not a
@@ -140,6 +145,7 @@ def DriveUnits_(T):
             self._rates = formula_for(T, formulas.drive_rates)
             self._saturation = formula_for(T, formulas.applied_torque)
             self._scratch = Scratch(T, 3 * m)
+            self._limits = SplitScratch(T, (m, m))
 
             self._torque = self.DeclareVectorInputPort("torque", m)
             self._tension = self.DeclareVectorInputPort("wire_tension", m)
@@ -165,6 +171,11 @@ def DriveUnits_(T):
             # (no Python callback): the rig splits it into state and saturated_time with a
             # Demultiplexer, a callback fewer on every derivative evaluation.
             self.DeclareStateOutputPort("continuous_state", continuous)
+            # The two torque outputs at once, for a rig that splits them with a Demultiplexer:
+            # one Python callback per log sample instead of two.
+            self.DeclareVectorOutputPort("applied_and_saturated", 2 * m,
+                                         self._calc_applied_and_saturated,
+                                         prerequisites_of_calc=only_torque)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, other._free is not None, converter=converter)
@@ -231,7 +242,9 @@ def DriveUnits_(T):
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[2 * self._m:])
 
         def _applied_and_flags(self, context):
-            applied, flags = np.empty(self._m, self._dtype), np.empty(self._m, self._dtype)
+            """(applied torque, saturation flags): views of this thread's
+            ``applied_and_saturated`` buffer (copied out by the caller before it returns)."""
+            applied, flags = self._limits.parts
             self._saturation(self._commanded_torque(context), self._drives, applied, flags)
             return applied, flags
 
@@ -240,6 +253,10 @@ def DriveUnits_(T):
 
         def _calc_saturated(self, context, output):
             output.SetFromVector(self._applied_and_flags(context)[1])
+
+        def _calc_applied_and_saturated(self, context, output):
+            self._applied_and_flags(context)
+            output.SetFromVector(self._limits.whole)
 
     return Impl
 

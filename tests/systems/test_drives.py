@@ -27,11 +27,12 @@ def _context(drives, theta, theta_dot, torque, tension, saturated_time=None):
 def test_ports_and_feedthrough_per_port_pair():
     drives = DriveUnits(RIG)
     assert [drives.get_input_port(i).get_name() for i in range(2)] == ["torque", "wire_tension"]
-    assert [drives.get_output_port(i).get_name() for i in range(5)] == [
-        "state", "applied_torque", "torque_saturated", "saturated_time", "continuous_state"]
-    assert drives.num_input_ports() == 2 and drives.num_output_ports() == 5
+    assert [drives.get_output_port(i).get_name() for i in range(6)] == [
+        "state", "applied_torque", "torque_saturated", "saturated_time", "continuous_state",
+        "applied_and_saturated"]
+    assert drives.num_input_ports() == 2 and drives.num_output_ports() == 6
     assert [drives.get_input_port(i).size() for i in range(2)] == [M, M]
-    assert [drives.get_output_port(i).size() for i in range(5)] == [2 * M, M, M, M, 3 * M]
+    assert [drives.get_output_port(i).size() for i in range(6)] == [2 * M, M, M, M, 3 * M, 2 * M]
     assert drives.num_continuous_states() == 3 * M
     state = drives.CreateDefaultContext().get_continuous_state()
     assert (state.num_q(), state.num_v(), state.num_z()) == (M, M, M)
@@ -40,7 +41,9 @@ def test_ports_and_feedthrough_per_port_pair():
                 ("wire_tension", "state"): False, ("wire_tension", "applied_torque"): False,
                 ("wire_tension", "torque_saturated"): False,
                 ("wire_tension", "saturated_time"): False,
-                ("torque", "continuous_state"): False, ("wire_tension", "continuous_state"): False}
+                ("torque", "continuous_state"): False, ("wire_tension", "continuous_state"): False,
+                ("torque", "applied_and_saturated"): True,
+                ("wire_tension", "applied_and_saturated"): False}
     for (i, o), value in expected.items():
         assert drives.HasDirectFeedthrough(drives.GetInputPort(i).get_index(),
                                            drives.GetOutputPort(o).get_index()) == value, (i, o)
@@ -88,6 +91,9 @@ def test_torque_saturation():
     np.testing.assert_allclose(drives.GetOutputPort("applied_torque").Eval(ctx), applied)
     np.testing.assert_array_equal(drives.GetOutputPort("torque_saturated").Eval(ctx),
                                   [1, 1, 0, 0, 0, 1, 0, 1])
+    np.testing.assert_array_equal(drives.GetOutputPort("applied_and_saturated").Eval(ctx),
+                                  np.concatenate([drives.GetOutputPort("applied_torque").Eval(ctx),
+                                                  [1, 1, 0, 0, 0, 1, 0, 1]]))
     xdot = drives.EvalTimeDerivatives(ctx).CopyToVector()
     np.testing.assert_allclose(xdot[M:2 * M], (applied - C * theta_dot - R * tension) / A,
                                rtol=1e-12)
@@ -109,7 +115,8 @@ def test_caching_disabled_gives_identical_results():
     drives.GetInputPort("wire_tension").FixValue(cached, args2[3])
     uncached = _context(drives, *args2, saturated_time=np.ones(M))
     uncached.DisableCaching()
-    for port in ("state", "applied_torque", "torque_saturated", "saturated_time"):
+    for port in ("state", "applied_torque", "torque_saturated", "saturated_time",
+                 "applied_and_saturated"):
         np.testing.assert_array_equal(drives.GetOutputPort(port).Eval(cached),
                                       drives.GetOutputPort(port).Eval(uncached))
     np.testing.assert_array_equal(drives.EvalTimeDerivatives(cached).CopyToVector(),
@@ -146,6 +153,10 @@ def test_autodiff_jacobian_matches_finite_differences():
     flags = ad.GetOutputPort("torque_saturated").Eval(actx)
     assert [float(v.value()) for v in flags] == [0, 0, 1, 1, 0, 0, 1, 0]
     assert isinstance(flags[0], AutoDiffXd)
+    both = ad.GetOutputPort("applied_and_saturated").Eval(actx)
+    applied = ad.GetOutputPort("applied_torque").Eval(actx)
+    np.testing.assert_array_equal(ExtractGradient(both[:M]), ExtractGradient(applied))
+    assert [float(v.value()) for v in both[M:]] == [0, 0, 1, 1, 0, 0, 1, 0]
 
 
 def test_symbolic_saturation_and_derivatives():
@@ -164,6 +175,9 @@ def test_symbolic_saturation_and_derivatives():
     clipped = np.clip(values, -TAU_MAX, TAU_MAX)
     np.testing.assert_allclose(Evaluate(applied, env).ravel(), clipped)
     np.testing.assert_array_equal(Evaluate(flags, env).ravel(), [1, 1, 0, 0, 0, 0, 0, 1])
+    both = sym.GetOutputPort("applied_and_saturated").Eval(ctx)
+    np.testing.assert_allclose(Evaluate(both, env).ravel(),
+                               np.concatenate([clipped, [1, 1, 0, 0, 0, 0, 0, 1]]))
     np.testing.assert_allclose(Evaluate(xdot, env).ravel()[M:2 * M], (clipped - R * 100.0) / A,
                                rtol=1e-12)
     np.testing.assert_array_equal(Evaluate(xdot, env).ravel()[2 * M:], [1, 1, 0, 0, 0, 0, 0, 1])
