@@ -4,7 +4,7 @@ Drake's periodic VectorLogSink (whose every sample is a step end) on the same di
 import numpy as np
 import pytest
 
-from cdpr_drake.sim.dense_log import _interpolate
+from cdpr_drake.sim.dense_log import _interpolate, _interpolate_nodes
 from cdpr_drake.scenario.scenario import load_scenario
 from cdpr_drake.sim.simulate import simulate
 
@@ -26,6 +26,35 @@ def test_interpolation_is_exact_for_cubics_and_uses_the_nodes_around_t():
         np.testing.assert_allclose(_interpolate(times, nodes, t), f(t), atol=1e-14)
     # Two nodes: the line through them.
     np.testing.assert_allclose(_interpolate(times[:2], nodes[:2], 0.15), 0.5 * (f(0) + f(0.3)))
+
+
+def _weighted_differences(chosen, t):
+    """The interpolant as numpy writes it: the first node plus each weighted difference."""
+    base = chosen[0][1]
+    x = base.copy()
+    for j in range(1, len(chosen)):
+        w = 1.0
+        for i in range(len(chosen)):
+            if i != j:
+                w *= (t - chosen[i][0]) / (chosen[j][0] - chosen[i][0])
+        x += w * (chosen[j][1] - base)
+    return x
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_compiled_interpolation_equals_numpy_bit_for_bit(n):
+    # The logs must not depend on how the interpolant is evaluated: the compiled sum is taken
+    # in numpy's order, and a component equal at every node (a locked reel) stays exact.
+    rng = np.random.default_rng(n)
+    for _ in range(50):
+        times = np.sort(rng.uniform(0.0, 4.0, n)) + np.arange(n) * 1e-3
+        chosen = [(float(t), rng.normal(scale=10.0, size=37)) for t in times]
+        for _, x in chosen:
+            x[5] = 0.123456789
+        t = float(rng.uniform(times[0], times[-1] + 1e-3))
+        got = _interpolate_nodes(chosen, t)
+        assert np.array_equal(got, _weighted_differences(chosen, t))
+        assert got[5] == 0.123456789
 
 
 def test_samples_at_step_ends_equal_the_periodic_logger():

@@ -39,6 +39,7 @@ import bisect
 import math
 
 import numpy as np
+from numba import njit
 
 __all__ = ["DenseLog"]
 
@@ -120,9 +121,10 @@ class DenseLog:
             self._started = True
             self._t0 = t_b
             self._k = 0
+            self._next_time = t_b
         tol = 1e-9 * max(1.0, abs(t_b))
         self._nodes.append((t_b, x_b))
-        next_time = self._t0 + self._k * self._period
+        next_time = self._next_time
         while next_time <= t_b + tol:
             if abs(next_time - t_b) <= tol:   # labelled with the grid time (t_b to rounding)
                 # On the simulator's context: what this evaluates, the next step's first
@@ -133,8 +135,10 @@ class DenseLog:
                 self._pending.append(next_time)
             self._k += 1
             next_time = self._t0 + self._k * self._period
+        self._next_time = next_time
         closing = self._schedule.has_update_at(t_b)
-        self._resolve(context, closing)
+        if self._pending:
+            self._resolve(context, closing)
         if closing:
             self._nodes = [(t_b, x_b)]
             self._interval = None
@@ -190,8 +194,9 @@ class DenseLog:
     # ---- internals ---------------------------------------------------------------------
 
     def _record(self, t, value):
+        # ``value`` is an output port's Eval: a fresh array, kept as it is.
         self._times.append(t)
-        self._rows.append(np.array(value, copy=True))
+        self._rows.append(value)
 
     def _interval_state(self, context):
         """A copy of the current interval's discrete state (taken from ``context`` the first
@@ -247,19 +252,32 @@ def _interpolation_nodes(times, nodes, t):
 
 
 def _interpolate_nodes(chosen, t):
-    """The polynomial through the nodes ``chosen`` (time, vector), at t. Written as the first
-    node plus the weighted differences to it (the weights sum to 1), so that a component that
-    is the same at every node (a locked reel's angle) is that value exactly."""
-    base = chosen[0][1]
-    x = base.copy()
-    for j in range(1, len(chosen)):
+    """The polynomial through the (1 to 4) nodes ``chosen`` (time, vector), at t. Written as
+    the first node plus the weighted differences to it (the weights sum to 1), so that a
+    component that is the same at every node (a locked reel's angle) is that value exactly."""
+    n = len(chosen)
+    (t0, x0), (t1, x1), (t2, x2), (t3, x3) = (chosen + [chosen[0]] * (4 - n))
+    return _lagrange(t, n, t0, x0, t1, x1, t2, x2, t3, x3, np.empty_like(x0))
+
+
+@njit(cache=True)
+def _lagrange(t, n, t0, x0, t1, x1, t2, x2, t3, x3, out):
+    """``x0 + sum_j w_j (x_j - x0)`` over the first n nodes (Lagrange weights w_j at t), into
+    ``out``; the sum taken term by term in j, as numpy's ``x += w * (x_j - x0)`` would."""
+    times = (t0, t1, t2, t3)
+    values = (x0, x1, x2, x3)
+    for k in range(x0.shape[0]):
+        out[k] = x0[k]
+    for j in range(1, n):
         w = 1.0
-        tj = chosen[j][0]
-        for i in range(len(chosen)):
+        tj = times[j]
+        for i in range(n):
             if i != j:
-                w *= (t - chosen[i][0]) / (tj - chosen[i][0])
-        x += w * (chosen[j][1] - base)
-    return x
+                w *= (t - times[i]) / (tj - times[i])
+        xj = values[j]
+        for k in range(x0.shape[0]):
+            out[k] += w * (xj[k] - x0[k])
+    return out
 
 
 def _interpolate(times, nodes, t):
