@@ -17,7 +17,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from cdpr_drake.model.formulas import cholesky_factor, cholesky_solve
+from cdpr_drake.model.formulas import (
+    ROW_LENGTH, ROW_LENGTH_ACCELERATION, ROW_LENGTH_RATE, ROWS_J, WIRE_KINEMATICS_ROWS,
+    cholesky_factor, cholesky_solve, feedforward_wrench, rotation_matrix, tension_bounds,
+    wire_kinematics)
 
 __all__ = [
     "SINGULAR_RATIO", "structure_is_singular", "structures_are_singular",
@@ -25,6 +28,9 @@ __all__ = [
     "assemble_tensions", "all_finite", "best_polygon_vertex",
     "null_space_of_pose", "feasible_2d", "feasible_2d_of_problems",
     "null_space_and_feasibility_of_poses",
+    "PROBLEM_ROWS", "ROW_ETA", "ROW_PHI", "ROW_T_BAR", "ROW_LO", "ROW_HI", "PROBLEM_OK",
+    "PROBLEM_ZERO_LENGTH", "PROBLEM_SINGULAR", "PROBLEM_RATE", "PROBLEM_ACCELERATION",
+    "tension_problem_rows",
 ]
 
 
@@ -303,6 +309,95 @@ def best_polygon_vertex(N, lo, hi, c, tol, out):
                     out[1] = lam1
                     found = True
     return found
+
+
+# --------------------------------------------------------------------------------------------
+# One tension problem, formed in place (cdpr_drake.model.tension.problem).
+# --------------------------------------------------------------------------------------------
+
+#: The rows of :func:`tension_problem_rows`' ``rows`` (rows, m) after the wire kinematics rows
+#: of :func:`cdpr_drake.model.formulas.wire_kinematics`: the bounds eta, phi of Eq. 20, the
+#: particular solution T_bar of Eq. 19, the lambda rows lo = eta - T_bar, hi = phi - T_bar of
+#: Eq. 21, and two rows of scratch (the motor rates and accelerations).
+ROW_ETA, ROW_PHI, ROW_T_BAR, ROW_LO, ROW_HI = (WIRE_KINEMATICS_ROWS + i for i in range(5))
+_ROW_THETA_DOT, _ROW_THETA_DDOT = WIRE_KINEMATICS_ROWS + 5, WIRE_KINEMATICS_ROWS + 6
+PROBLEM_ROWS = WIRE_KINEMATICS_ROWS + 7
+_J_FIRST, _J_END = ROWS_J.start, ROWS_J.stop
+
+#: :func:`tension_problem_rows`' codes: formed; wire ``index`` of zero, NaN or overflowing
+#: length; J of rank < 6; a non-finite motor rate or acceleration of wire ``index``.
+PROBLEM_OK, PROBLEM_ZERO_LENGTH, PROBLEM_SINGULAR, PROBLEM_RATE, PROBLEM_ACCELERATION = range(5)
+
+
+@njit(cache=True, error_model="numpy")
+def tension_problem_rows(motion, from_quaternion, previous, track, wind, add_wind, margin,
+                         attachments, pulleys, drives, inertia, pose, rows, N, F):
+    """One tension problem (docs/model.md §8.1, §9.3) into the caller's arrays, in one call.
+
+    ``motion`` (19) = [p, quaternion wxyz, V, A] (world, true angular velocity). With
+    ``from_quaternion`` the pose (12) = [p, R row-major] is written from it, else ``pose``
+    already holds the pose (the quaternion entries are not read). Then, in this order:
+    :func:`~cdpr_drake.model.formulas.wire_kinematics` into ``rows[:WIRE_KINEMATICS_ROWS]``;
+    the rank test of J; with ``track`` the basis of Null(J) closest to ``previous`` (m, k)
+    into N (:func:`tracked_null_space`); F of Eq. 19
+    (:func:`~cdpr_drake.model.formulas.feedforward_wrench`) plus ``wind`` (6) when
+    ``add_wind``; the bounds of Eq. 20 (:func:`~cdpr_drake.model.formulas.tension_bounds`)
+    at the rigid-wire motor rates theta_dot = -l_dot / r, theta_ddot = -l_ddot / r, each
+    moved ``margin`` [N] inside; T_bar (:func:`min_norm_tensions`) and the lambda rows
+    (:func:`lambda_bounds`). ``drives`` (7, m): a, c, r, tau_min, tau_max, t_min, t_max;
+    ``inertia`` as :func:`~cdpr_drake.model.formulas.inertial_wrench` takes it.
+
+    Returns (code, index, tracked, particular, scale): a ``PROBLEM_*`` code (the first
+    failure; nothing after it is written) and the wire it names; whether N was written
+    (False: no ``track``, or the tracked basis was not accurate, for the caller's SVD);
+    whether T_bar and the lambda rows were written (False: J J^T cannot be factored or
+    T_bar is not finite) and the tension scale of :func:`lambda_bounds`.
+    """
+    m = attachments.shape[0]
+    R = pose[3:12].reshape((3, 3))
+    if from_quaternion:
+        for i in range(3):
+            pose[i] = motion[i]
+        rotation_matrix(motion[3:7], R)
+    p = pose[0:3]
+    V = motion[7:13]
+    A = motion[13:19]
+    kinematics = rows[0:WIRE_KINEMATICS_ROWS]
+    bad = wire_kinematics(p, R, V, A, attachments, pulleys, kinematics)
+    if bad >= 0:
+        return PROBLEM_ZERO_LENGTH, bad, False, False, np.nan
+    for i in range(m):
+        if not math.isfinite(rows[ROW_LENGTH, i]):
+            return PROBLEM_ZERO_LENGTH, i, False, False, np.nan   # a length overflowed
+    J = rows[_J_FIRST:_J_END]
+    if structure_is_singular(J):
+        return PROBLEM_SINGULAR, -1, False, False, np.nan
+    tracked = track and tracked_null_space(J, previous, N)
+    feedforward_wrench(R, V, A, inertia, F)
+    if add_wind:
+        for j in range(6):
+            F[j] = F[j] + wind[j]
+    theta_dot, theta_ddot = rows[_ROW_THETA_DOT], rows[_ROW_THETA_DDOT]
+    for i in range(m):
+        theta_dot[i] = -rows[ROW_LENGTH_RATE, i] / drives[2, i]
+        theta_ddot[i] = -rows[ROW_LENGTH_ACCELERATION, i] / drives[2, i]
+    for i in range(m):
+        if not math.isfinite(theta_dot[i]):
+            return PROBLEM_RATE, i, tracked, False, np.nan
+    for i in range(m):
+        if not math.isfinite(theta_ddot[i]):
+            return PROBLEM_ACCELERATION, i, tracked, False, np.nan
+    eta, phi = rows[ROW_ETA], rows[ROW_PHI]
+    tension_bounds(theta_dot, theta_ddot, drives[0], drives[1], drives[2], drives[3], drives[4],
+                   drives[5], drives[6], eta, phi)
+    for i in range(m):
+        eta[i] = eta[i] + margin
+        phi[i] = phi[i] - margin
+    T_bar = rows[ROW_T_BAR]
+    if not min_norm_tensions(J, F, T_bar):
+        return PROBLEM_OK, -1, tracked, False, np.nan
+    scale = lambda_bounds(eta, phi, T_bar, rows[ROW_LO], rows[ROW_HI])
+    return PROBLEM_OK, -1, tracked, True, scale
 
 
 # --------------------------------------------------------------------------------------------

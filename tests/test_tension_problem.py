@@ -1,0 +1,103 @@
+"""The tension problem formed in place (cdpr_drake.model.tension.problem and its compiled
+kernel, numerics.tension_problem_rows): bit for bit the problem the step-by-step route forms
+(inverse kinematics, tracked or SVD null space, Eq. 19 feed-forward and wind, Eq. 20 bounds
+and margin, Eq. 19 particular solution, Eq. 21 lambda rows), its refusals, the buffers
+reused."""
+
+import numpy as np
+import pytest
+
+from cdpr_drake import load_rig
+from cdpr_drake.model.dynamics import feedforward_wrench_of, inertia_constants
+from cdpr_drake.model.kinematics import null_space_basis, trusted_inverse_kinematics
+from cdpr_drake.model.tension import minimum_norm_tensions, tension_bounds
+from cdpr_drake.model.tension.problem import TensionProblemBuffers, tension_problem
+from cdpr_drake.model.trajectory import PiecewisePolynomialPose
+from cdpr_drake.systems.reference import unpack_motion
+
+RIG = load_rig()
+M, K = RIG.num_wires, RIG.num_redundant
+MARGIN = 15.0
+SWAY = PiecewisePolynomialPose(
+    [0.0, 0.3, 0.6, 1.0],
+    RIG.home_position + np.array([[0, 0, 0], [0.02, 0, 0.01], [-0.01, 0.005, -0.01],
+                                  [0, 0, 0]]),
+    [[0, np.pi / 30, 0], [0.03, 0.2, -0.02], [-0.02, -0.05, 0.03], [0, 0, 0]])
+TIMES = np.linspace(0.0, 1.0, 21)
+
+
+def _motions():
+    return [np.asarray(SWAY(float(t)).motion_vector(), float) for t in TIMES]
+
+
+def _step_by_step(motion, previous, wind):
+    """The problem by the separate library calls, one quantity at a time."""
+    p, R, V, A = unpack_motion(motion)
+    ik = trusted_inverse_kinematics(RIG, p, R, V, A)
+    N = null_space_basis(ik.geometry.J, previous)
+    F = feedforward_wrench_of(inertia_constants(RIG), R, V, A, wind)
+    eta, phi = tension_bounds(RIG, -ik.length_rates / RIG.r, -ik.length_accelerations / RIG.r)
+    eta, phi = eta + MARGIN, phi - MARGIN
+    T_bar = minimum_norm_tensions(ik.geometry, F)
+    return ik.geometry, F, eta, phi, N, T_bar
+
+
+@pytest.mark.parametrize("wind", [None, np.array([3.0, -1.0, 20.0, 0.5, -2.0, 0.3])])
+def test_formed_problem_is_bit_for_bit_the_step_by_step_one(wind):
+    buffers = TensionProblemBuffers(RIG, MARGIN)
+    previous = None
+    tracked = 0
+    for motion in _motions():
+        geometry, F, eta, phi, N, T_bar = _step_by_step(motion, previous, wind)
+        problem = buffers.of_motion(motion, previous, wind)
+        p, R, V, A = unpack_motion(motion)
+        offline = tension_problem(RIG, p, R, V, A, bound_margin=MARGIN, wind=wind,
+                                  previous_basis=previous)
+        for formed in (problem, offline):
+            for name in ("position", "rotation", "attachment_vectors", "vectors", "lengths",
+                         "unit_vectors", "J"):
+                assert np.array_equal(getattr(formed.geometry, name), getattr(geometry, name)), name
+            for name, want in (("F", F), ("eta", eta), ("phi", phi), ("N", N),
+                               ("T_bar", T_bar), ("lo", eta - T_bar), ("hi", phi - T_bar)):
+                assert np.array_equal(getattr(formed, name), want), name
+            assert formed.scale == max(1.0, np.abs(eta).max(), np.abs(phi).max(),
+                                       np.abs(T_bar).max())
+        assert np.array_equal(buffers.length_rates, trusted_inverse_kinematics(
+            RIG, p, R, V, A).length_rates)
+        tracked += previous is not None
+        previous = N.copy()
+    assert tracked == TIMES.size - 1
+    # The margin moves both bounds inside, so that the shrunk bounds differ from Eq. 20's.
+    assert np.all(problem.phi - problem.eta < RIG.t_max - RIG.t_min)
+
+
+def test_buffers_are_reused_and_tension_problem_gives_new_arrays():
+    buffers = TensionProblemBuffers(RIG, MARGIN)
+    first, second = _motions()[3:5]
+    a = buffers.of_motion(first)
+    kept = a.N.copy()
+    b = buffers.of_motion(second, kept)
+    assert a is b and a.N is buffers.N and not np.array_equal(b.N, kept)
+    p, R, V, A = unpack_motion(first)
+    one = tension_problem(RIG, p, R, V, A)
+    two = tension_problem(RIG, p, R, V, A)
+    assert one.N is not two.N and one.geometry.J is not two.geometry.J
+    assert np.array_equal(one.N, two.N)
+
+
+def test_refused_poses_name_the_problem():
+    buffers = TensionProblemBuffers(RIG)
+    motion = _motions()[0]
+    on_pulley = motion.copy()
+    on_pulley[:3] = RIG.pulleys[2] - RIG.attachments[2]   # home R is the identity
+    on_pulley[3:7] = [1.0, 0.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match=f"wire {RIG.wire_names[2]} has no direction"):
+        buffers.of_motion(on_pulley)
+    racing = motion.copy()
+    racing[7:13] = 1e307
+    with pytest.raises(ValueError, match="theta_dot_d has a non-finite entry"):
+        buffers.of_motion(racing)
+    with pytest.raises(ValueError, match=r"previous basis has shape \(8, 3\); expected \(8, 2\)"):
+        tension_problem(RIG, *unpack_motion(motion), previous_basis=np.zeros((8, 3)))
+    # A refusal leaves the buffers usable.
+    assert np.all(np.isfinite(buffers.of_motion(motion).T_bar))
