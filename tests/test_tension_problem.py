@@ -2,7 +2,8 @@
 kernel, numerics.tension_problem_rows): bit for bit the problem the step-by-step route forms
 (inverse kinematics, tracked or SVD null space, Eq. 19 feed-forward and wind, Eq. 20 bounds
 and margin, Eq. 19 particular solution, Eq. 21 lambda rows), its refusals, the buffers
-reused."""
+reused; each library criterion's solve of the formed problem equals its solve of the
+arrays."""
 
 import numpy as np
 import pytest
@@ -10,7 +11,9 @@ import pytest
 from cdpr_drake import load_rig
 from cdpr_drake.model.dynamics import feedforward_wrench_of, inertia_constants
 from cdpr_drake.model.kinematics import null_space_basis, trusted_inverse_kinematics
-from cdpr_drake.model.tension import minimum_norm_tensions, tension_bounds
+from cdpr_drake.model.tension import (
+    MinTensionCriterion, PaperCriterion, PolygonCriterion, StiffnessCriterion, StiffnessLp,
+    make_tension_solver, minimum_norm_tensions, tension_bounds)
 from cdpr_drake.model.tension.problem import TensionProblemBuffers, tension_problem
 from cdpr_drake.model.trajectory import PiecewisePolynomialPose
 from cdpr_drake.systems.reference import unpack_motion
@@ -101,3 +104,54 @@ def test_refused_poses_name_the_problem():
         tension_problem(RIG, *unpack_motion(motion), previous_basis=np.zeros((8, 3)))
     # A refusal leaves the buffers usable.
     assert np.all(np.isfinite(buffers.of_motion(motion).T_bar))
+
+
+CRITERIA = {"stiffness": StiffnessCriterion(), "continuity": StiffnessCriterion(
+    max_tension_step=5.0), "min_tension": MinTensionCriterion(), "paper": PaperCriterion(),
+    "polygon": PolygonCriterion()}
+
+
+def _same_result(a, b):
+    for name in ("tensions", "lam"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    for name in ("feasible", "objective", "active_constraints", "solver", "violation",
+                 "violated_wires", "continuity_epsilon", "continuity_relaxed", "message"):
+        assert getattr(a, name) == getattr(b, name), name
+
+
+@pytest.mark.parametrize("name", sorted(CRITERIA))
+@pytest.mark.parametrize("margin", [MARGIN, 590.0])   # 590 N: no tensions meet the bounds
+def test_solve_of_the_formed_problem_equals_the_solve_of_its_arrays(name, margin):
+    solver = make_tension_solver(RIG, CRITERIA[name])
+    buffers = TensionProblemBuffers(RIG, margin)
+    previous_N = previous_T = None
+    feasible = []
+    for motion in _motions()[::4]:
+        problem = buffers.of_motion(motion, previous_N)
+        formed = solver._solve_formed(problem, previous_T)
+        _same_result(formed, solver._solve_trusted(*problem.args(), previous_T))
+        _same_result(formed, solver.solve(*problem.args(), previous_T))
+        feasible.append(formed.feasible)
+        previous_N, previous_T = problem.N.copy(), formed.tensions
+    assert feasible == [margin == MARGIN] * len(feasible)
+
+
+def test_a_solver_that_prepares_its_own_problem_is_given_the_arrays():
+    class OwnPreparation(StiffnessLp):
+        calls = 0
+
+        def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
+            OwnPreparation.calls += 1
+            return super()._prepare_valid(geometry, J, F, eta, phi, N, previous)
+
+    problem = TensionProblemBuffers(RIG, MARGIN).of_motion(_motions()[5])
+    result = OwnPreparation(RIG)._solve_formed(problem)
+    assert OwnPreparation.calls == 1
+    _same_result(result, StiffnessLp(RIG)._solve_formed(problem))
+
+
+def test_formed_problem_without_a_particular_solution_is_refused():
+    problem = TensionProblemBuffers(RIG).of_motion(_motions()[5])
+    problem.T_bar = None   # what forming gives when J J^T cannot be factored
+    with pytest.raises(ValueError, match=r"J J\^T is singular"):
+        StiffnessLp(RIG)._solve_formed(problem)

@@ -217,9 +217,12 @@ def _min_norm(J, F):
     _float_only(J, "J")
     T_bar = np.empty(J.shape[1])
     if not numerics.min_norm_tensions(J, F, T_bar):
-        raise ValueError("J J^T is singular: the pose is singular (rank J < 6) and the "
-                         "wrench cannot be balanced; move away from the singular pose")
+        raise ValueError(_SINGULAR_GRAM)
     return T_bar
+
+
+_SINGULAR_GRAM = ("J J^T is singular: the pose is singular (rank J < 6) and the wrench cannot "
+                  "be balanced; move away from the singular pose")
 
 
 # --------------------------------------------------------------------------
@@ -501,11 +504,33 @@ class TensionSolver:
         return self._prepare_valid(geometry, J, F, eta, phi, N, previous)
 
     def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
-        """The :class:`_Problem` from validated inputs (subclasses extend this)."""
+        """The :class:`_Problem` from validated inputs, completed by :meth:`_complete`."""
         T_bar = _min_norm(J, F)
         lo, hi = np.empty(self.m), np.empty(self.m)
         scale = numerics.lambda_bounds(eta, phi, T_bar, lo, hi)
-        return _Problem(geometry, J, F, eta, phi, N, T_bar, lo, hi, previous, scale)
+        prob = _Problem(geometry, J, F, eta, phi, N, T_bar, lo, hi, previous, scale)
+        self._complete(prob)
+        return prob
+
+    def _complete(self, prob: _Problem) -> None:
+        """Add the criterion's own terms to a prepared problem (subclasses extend this)."""
+
+    def _solve_formed(self, problem, previous_tensions=None) -> TensionResult:
+        """:meth:`_solve_trusted` of a :class:`~cdpr_drake.model.tension.problem.TensionProblem`
+        formed by :mod:`cdpr_drake.model.tension.problem`, whose particular solution and lambda
+        rows are reused rather than computed again; same result. A subclass that overrides
+        :meth:`_prepare_valid` is given the problem's arrays instead."""
+        if type(self)._prepare_valid is not TensionSolver._prepare_valid:
+            return self._solve_trusted(*problem.args(), previous_tensions)
+        start = time.perf_counter()
+        if problem.T_bar is None:
+            raise ValueError(_SINGULAR_GRAM)
+        geometry = problem.geometry
+        prob = _Problem(geometry, geometry.J, problem.F, problem.eta, problem.phi, problem.N,
+                        problem.T_bar, problem.lo, problem.hi, previous_tensions, problem.scale)
+        self._complete(prob)
+        prob.start = start
+        return self._solve_prepared(prob)
 
     def _solve_prepared(self, prob: _Problem) -> TensionResult:
         eps = self.max_tension_step if prob.previous is not None else None
@@ -613,12 +638,10 @@ class StiffnessSolverBase(TensionSolver):
                          feasibility_tol=feasibility_tol)
         self.stiffness = StiffnessObjective(weights, normalization)
 
-    def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
-        prob = super()._prepare_valid(geometry, J, F, eta, phi, N, previous)
+    def _complete(self, prob):
         const, s = self.stiffness.tension_coefficients(self.rig, prob.geometry)
         prob.objective_const, prob.objective_slope = const, s
         prob.c = s @ prob.N
-        return prob
 
     def _objective(self, prob, tensions):
         return float(prob.objective_const + prob.objective_slope @ tensions)

@@ -64,14 +64,12 @@ class MinTensionQp(TensionSolver):
             for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
                 self._options.SetOption(self._solver.solver_id(), key, 1e-10)
 
-    def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
-        prob = super()._prepare_valid(geometry, J, F, eta, phi, N, previous)
+    def _complete(self, prob):
         WN = self.W @ prob.N
         H = prob.N.T @ WN
         g = WN.T @ prob.T_bar
         prob.H, prob.g = H, g
         self._cost_eval.UpdateCoefficients(2.0 * H, 2.0 * g, float(prob.T_bar @ self.W @ prob.T_bar))
-        return prob
 
     def _objective(self, prob, tensions):
         return float(tensions @ self.W @ tensions)

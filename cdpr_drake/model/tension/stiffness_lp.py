@@ -52,14 +52,13 @@ class StiffnessLp(StiffnessSolverBase):
         self._constraint_eval = self._constraint.evaluator()
         self._solver = ClpSolver()
 
-    def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
-        prob = super()._prepare_valid(geometry, J, F, eta, phi, N, previous)
+    def _complete(self, prob):
+        super()._complete(prob)
         # Clp minimises: cost = -c . lam (the constant part of f is irrelevant),
         # scaled to unit norm: c is ~1e-6 with the elastic normalisation, below
         # Clp's absolute dual tolerance (1e-7), which would stop it early.
         cn = float(np.sqrt(prob.c @ prob.c))
         self._cost_eval.UpdateCoefficients(-prob.c / cn if cn > 0 else -prob.c, 0.0)
-        return prob
 
     def _optimize(self, prob, lo, hi):
         self._constraint_eval.UpdateCoefficients(prob.N, lo, hi)
