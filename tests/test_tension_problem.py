@@ -3,11 +3,14 @@ kernel, numerics.tension_problem_rows): bit for bit the problem the step-by-step
 (inverse kinematics, tracked or SVD null space, Eq. 19 feed-forward and wind, Eq. 20 bounds
 and margin, Eq. 19 particular solution, Eq. 21 lambda rows), its refusals, the buffers
 reused; each library criterion's solve of the formed problem equals its solve of the
-arrays."""
+arrays; a plug-in criterion in the block is given new arrays at each sample."""
+
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
+import cdpr_drake as cd
 from cdpr_drake import load_rig
 from cdpr_drake.model.dynamics import feedforward_wrench_of, inertia_constants
 from cdpr_drake.model.kinematics import null_space_basis, trusted_inverse_kinematics
@@ -16,7 +19,9 @@ from cdpr_drake.model.tension import (
     make_tension_solver, minimum_norm_tensions, tension_bounds)
 from cdpr_drake.model.tension.problem import TensionProblemBuffers, tension_problem
 from cdpr_drake.model.trajectory import PiecewisePolynomialPose
+from cdpr_drake.scenario.scenario import TensionOptimizerConfig
 from cdpr_drake.systems.reference import unpack_motion
+from cdpr_drake.systems.tension_optimizer import TensionOptimizer
 
 RIG = load_rig()
 M, K = RIG.num_wires, RIG.num_redundant
@@ -155,3 +160,35 @@ def test_formed_problem_without_a_particular_solution_is_refused():
     problem.T_bar = None   # what forming gives when J J^T cannot be factored
     with pytest.raises(ValueError, match=r"J J\^T is singular"):
         StiffnessLp(RIG)._solve_formed(problem)
+
+
+@dataclass
+class KeepingCriterion:
+    """A plug-in criterion that keeps every problem it is given."""
+
+
+class _KeepingSolver:
+    def __init__(self, rig):
+        self.m = rig.num_wires
+        self.inner = StiffnessLp(rig)
+        self.kept = []
+
+    def solve(self, geometry, F, eta, phi, N=None, previous_tensions=None):
+        self.kept.append((geometry.J, F, eta, phi, N, np.array(N)))
+        return self.inner.solve(geometry, F, eta, phi, N, previous_tensions)
+
+
+def test_a_plugin_criterion_is_given_new_arrays_at_each_sample(clean_registry):
+    cd.register_block("criterion", KeepingCriterion)(lambda config, rig: _KeepingSolver(rig))
+    opt = TensionOptimizer(RIG, TensionOptimizerConfig(criterion=KeepingCriterion()))
+    ctx = opt.CreateDefaultContext()
+    for t, motion in zip(TIMES[:3], _motions()[:3]):
+        ctx.SetTime(t)
+        opt.GetInputPort("desired_motion").FixValue(ctx, motion)
+        opt.initialize_state(ctx)
+    kept = opt._solver._solver.kept
+    assert len(kept) == 3
+    for arrays in zip(*kept):
+        assert len({id(a) for a in arrays}) == 3
+    for *_, N, N_then in kept:
+        assert np.array_equal(N, N_then)   # not overwritten by a later sample

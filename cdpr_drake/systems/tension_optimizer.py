@@ -26,9 +26,11 @@ minimum tension (the largest any balancing distribution has), else "no distribut
 (only then does ``infeasible_policy: fail`` stop the run). Samples below the full bounds
 count as infeasible. The detector is idealised: the flags come from the fault model itself.
 
-The solver object (a MathematicalProgram built once and updated in place) is
-scratch storage, not state: every coefficient is rewritten from the context at
-each solve, so outputs are functions of the context alone.
+The solver object (a MathematicalProgram built once and updated in place) and the
+problem's arrays (:class:`~cdpr_drake.model.tension.problem.TensionProblemBuffers`, formed in
+one compiled call) are scratch storage, not state: every coefficient is rewritten from the
+context at each solve, so outputs are functions of the context alone. A criterion that is not
+one of the library's is given new arrays at each sample.
 """
 
 import copy
@@ -45,10 +47,11 @@ from cdpr_drake.model import numerics
 from cdpr_drake.model.registry import BlockConfig, BlockError, build_block, slot_field
 from cdpr_drake.model.dynamics import inertia_constants
 from cdpr_drake.model.scalars import Scratch, float_values, value_of
-from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
+from cdpr_drake.systems.reference import MOTION_SIZE
 from cdpr_drake.model.tension.criteria import StiffnessCriterion
 from cdpr_drake.model.tension.fault_tolerant import FaultTolerantTensions
-from cdpr_drake.model.tension.problem import tension_problem
+from cdpr_drake.model.tension.common import TensionSolver
+from cdpr_drake.model.tension.problem import TensionProblemBuffers
 
 __all__ = ["TensionOptimizer", "TensionOptimizer_", "TensionOptimizerConfig",
            "INFEASIBLE_POLICIES", "STATUS_FIELDS", "FAULT_STATUS_FIELDS",
@@ -158,7 +161,11 @@ def TensionOptimizer_(T):
             self._rig = rig
             self._config = copy.deepcopy(config)
             self._solver = build_block("criterion", config.criterion, rig)
+            # The library's criteria solve the problem formed in place (its particular
+            # solution reused); any other is given new arrays at each sample, which it may keep.
+            self._trusted_solver = isinstance(self._solver, TensionSolver)
             self._inertia = inertia_constants(rig)
+            self._buffers = TensionProblemBuffers(rig, config.bound_margin, self._inertia)
             m, k = rig.num_wires, rig.num_redundant
             self._m, self._k = m, k
             self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
@@ -209,7 +216,6 @@ def TensionOptimizer_(T):
             last_time = self._state(context, self._sample_time_state)[0]
             have_previous = not math.isnan(last_time)   # NaN until the first sample is stored
             prev_T = self._state(context, self._tension_state)
-            prev_N = self._state(context, self._basis_state).reshape(m, k)
             status = self._state(context, self._status_state)
 
             motion = float_values(self._motion.Eval(context))
@@ -218,10 +224,11 @@ def TensionOptimizer_(T):
                                  f"a non-finite entry {motion.tolist()}; check the trajectory "
                                  f"(desired_motion = [p, quaternion, V, A])")
             wind = None if self._wind is None else float_values(self._wind.Eval(context))
-            problem = tension_problem(rig, *unpack_motion(motion),
-                                      bound_margin=self._config.bound_margin, wind=wind,
-                                      previous_basis=prev_N if have_previous else None,
-                                      inertia=self._inertia)
+            prev_N = (self._state(context, self._basis_state).reshape(m, k) if have_previous
+                      else None)
+            buffers = (self._buffers if self._trusted_solver
+                       else TensionProblemBuffers(rig, self._config.bound_margin, self._inertia))
+            problem = buffers.of_motion(motion, prev_N, wind)
             eta, phi, N = problem.eta, problem.phi, problem.N
             failed = self._known_failed(context, time, discrete_state)
             if failed is not None:
@@ -229,9 +236,10 @@ def TensionOptimizer_(T):
                                      have_previous, prev_T, N, problem.geometry, problem.F, eta,
                                      phi, status)
                 return
+            previous = prev_T if have_previous else None
             # Trusted solve: every argument is a float64 array built (and checked) above.
-            result = self._solver._solve_trusted(*problem.args(),
-                                                 prev_T if have_previous else None)
+            result = (self._solver._solve_formed(problem, previous) if self._trusted_solver
+                      else self._solver._solve_trusted(*problem.args(), previous))
             tensions = result.tensions
             if not numerics.all_finite(np.asarray(tensions, float)):
                 # Named here: stored, they would fail the next sample as its previous_tensions.
