@@ -207,16 +207,16 @@ def TensionOptimizer_(T):
             does)."""
             self._update(context, context.get_mutable_discrete_state())
 
-        def _state(self, context, group):
-            return float_values(context.get_discrete_state(group).CopyToVector())
-
         def _update(self, context, discrete_state):
             rig, m, k = self._rig, self._m, self._k
             time = value_of(context.get_time())
-            last_time = self._state(context, self._sample_time_state)[0]
+            # Float: read-only views of the context's values (not copies), read before any
+            # write (discrete_state can be the context's own, in initialize_state).
+            states = context.get_discrete_state()
+            last_time = float_values(states.value(self._sample_time_state))[0]
             have_previous = not math.isnan(last_time)   # NaN until the first sample is stored
-            prev_T = self._state(context, self._tension_state)
-            status = self._state(context, self._status_state)
+            prev_T = float_values(states.value(self._tension_state))
+            status = float_values(states.value(self._status_state))
 
             motion = float_values(self._motion.Eval(context))
             if not numerics.all_finite(motion):
@@ -224,8 +224,8 @@ def TensionOptimizer_(T):
                                  f"a non-finite entry {motion.tolist()}; check the trajectory "
                                  f"(desired_motion = [p, quaternion, V, A])")
             wind = None if self._wind is None else float_values(self._wind.Eval(context))
-            prev_N = (self._state(context, self._basis_state).reshape(m, k) if have_previous
-                      else None)
+            prev_N = (float_values(states.value(self._basis_state)).reshape(m, k)
+                      if have_previous else None)
             buffers = (self._buffers if self._trusted_solver
                        else TensionProblemBuffers(rig, self._config.bound_margin, self._inertia))
             problem = buffers.of_motion(motion, prev_N, wind)
@@ -264,8 +264,8 @@ def TensionOptimizer_(T):
                     tensions = prev_T
                 else:
                     tensions = np.clip(tensions, eta, np.maximum(eta, phi))
-            discrete_state.get_mutable_vector(self._tension_state).SetFromVector(tensions)
-            discrete_state.get_mutable_vector(self._basis_state).SetFromVector(N.ravel())
+            discrete_state.set_value(self._tension_state, tensions)
+            discrete_state.set_value(self._basis_state, N.ravel())
             # The status and the sample time written in place (no per-sample lists).
             status_out, time_out = self._scratch.arrays
             status_out[0] = 1.0 if result.feasible else 0.0
@@ -273,8 +273,8 @@ def TensionOptimizer_(T):
                                                            result.objective)
             status_out[4:] = result.lam
             time_out[0] = time
-            discrete_state.get_mutable_vector(self._status_state).SetFromVector(status_out)
-            discrete_state.get_mutable_vector(self._sample_time_state).SetFromVector(time_out)
+            discrete_state.set_value(self._status_state, status_out)
+            discrete_state.set_value(self._sample_time_state, time_out)
             if self._broken is not None:
                 discrete_state.get_mutable_vector(self._fault_state).SetFromVector(
                     [0.0, float(np.min(eta)), 1.0])
@@ -284,7 +284,7 @@ def TensionOptimizer_(T):
             detection delay), or None; records the first sighting in the state."""
             if self._broken is None:
                 return None
-            seen = self._state(context, self._seen_state).copy()
+            seen = float_values(context.get_discrete_state().value(self._seen_state)).copy()
             if self._broken.HasValue(context):
                 now = float_values(self._broken.Eval(context)) > 0.5
                 seen[now & np.isnan(seen)] = time
