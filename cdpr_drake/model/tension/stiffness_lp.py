@@ -65,4 +65,6 @@ class StiffnessLp(StiffnessSolverBase):
         result = self._solver.Solve(self.prog)
         if not result.is_success():
             return None
-        return result.GetSolution(self.lam), "Clp"
+        # lam are the program's first k decision variables: their values by position, without
+        # GetSolution's look-up of each variable.
+        return result.get_x_val()[:self.k], "Clp"
