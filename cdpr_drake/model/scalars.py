@@ -30,7 +30,8 @@ from numba import njit
 from numba.core import caching as _numba_caching
 from numba.core import dispatcher as _numba_dispatcher
 
-__all__ = ["compiled", "formula_for", "Scratch", "SplitScratch", "vector_reader", "threads_for",
+__all__ = ["compiled", "formula_for", "Scratch", "SplitScratch", "vector_reader",
+           "state_values_reader", "threads_for",
            "PARALLEL_MIN_ITEMS", "formula_inputs", "COMPILED_TOGETHER", "compiled_together_stamp",
            "formula_for_dtype", "dtype_of", "cache_missing", "COMPILE_NOTICE",
            "all_finite", "value_of", "float_values"]
@@ -213,6 +214,18 @@ def vector_reader(T):
     from pydrake.systems.framework import BasicVector_
 
     return BasicVector_[T].get_value if T is float else BasicVector_[T].CopyToVector
+
+
+def state_values_reader(T):
+    """A function (DiscreteValues_[T], group) -> that group's values as a float64 array: a
+    read-only view of the context's for float (no copy), the values of the entries for the
+    other scalar types (a block that optimises on float values reads its state with it)."""
+    from pydrake.systems.framework import DiscreteValues_
+
+    if T is float:
+        return DiscreteValues_[float].value
+    read = DiscreteValues_[T].value
+    return lambda values, group: float_values(read(values, group))
 
 
 def formula_inputs(*arrays):

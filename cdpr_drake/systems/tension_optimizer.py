@@ -46,7 +46,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from cdpr_drake.model import numerics
 from cdpr_drake.model.registry import BlockConfig, BlockError, build_block, slot_field
 from cdpr_drake.model.dynamics import inertia_constants
-from cdpr_drake.model.scalars import Scratch, float_values, value_of
+from cdpr_drake.model.scalars import Scratch, float_values, state_values_reader, value_of
 from cdpr_drake.systems.reference import MOTION_SIZE
 from cdpr_drake.model.tension.criteria import StiffnessCriterion
 from cdpr_drake.model.tension.fault_tolerant import FaultTolerantTensions
@@ -109,6 +109,8 @@ def validate_tension_config(config: TensionOptimizerConfig) -> None:
                        scope=sys.modules[__name__])
 def TensionOptimizer_(T):
     """Template over the scalar type; use :data:`TensionOptimizer` (float)."""
+    read_state = state_values_reader(T)
+    time_value = float if T is float else value_of
 
     class Impl(LeafSystem_[T]):
         """Desired wire tensions from the desired motion (Eq. 18-21), sampled and held.
@@ -209,14 +211,14 @@ def TensionOptimizer_(T):
 
         def _update(self, context, discrete_state):
             rig, m, k = self._rig, self._m, self._k
-            time = value_of(context.get_time())
+            time = time_value(context.get_time())
             # Float: read-only views of the context's values (not copies), read before any
             # write (discrete_state can be the context's own, in initialize_state).
             states = context.get_discrete_state()
-            last_time = float_values(states.value(self._sample_time_state))[0]
+            last_time = read_state(states, self._sample_time_state)[0]
             have_previous = not math.isnan(last_time)   # NaN until the first sample is stored
-            prev_T = float_values(states.value(self._tension_state))
-            status = float_values(states.value(self._status_state))
+            prev_T = read_state(states, self._tension_state)
+            status = read_state(states, self._status_state)
 
             motion = float_values(self._motion.Eval(context))
             if not numerics.all_finite(motion):
@@ -224,8 +226,7 @@ def TensionOptimizer_(T):
                                  f"a non-finite entry {motion.tolist()}; check the trajectory "
                                  f"(desired_motion = [p, quaternion, V, A])")
             wind = None if self._wind is None else float_values(self._wind.Eval(context))
-            prev_N = (float_values(states.value(self._basis_state)).reshape(m, k)
-                      if have_previous else None)
+            prev_N = read_state(states, self._basis_state).reshape(m, k) if have_previous else None
             buffers = (self._buffers if self._trusted_solver
                        else TensionProblemBuffers(rig, self._config.bound_margin, self._inertia))
             problem = buffers.of_motion(motion, prev_N, wind)
@@ -284,7 +285,7 @@ def TensionOptimizer_(T):
             detection delay), or None; records the first sighting in the state."""
             if self._broken is None:
                 return None
-            seen = float_values(context.get_discrete_state().value(self._seen_state)).copy()
+            seen = read_state(context.get_discrete_state(), self._seen_state).copy()
             if self._broken.HasValue(context):
                 now = float_values(self._broken.Eval(context)) > 0.5
                 seen[now & np.isnan(seen)] = time

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.symbolic import Evaluate, Expression, Variable
+from pydrake.systems.framework import LeafSystem_
 
 import cdpr_drake as cd
+from cdpr_drake.model.scalars import state_values_reader
 from cdpr_drake.scenario.scenario import TensionOptimizerConfig
 from cdpr_drake.systems.controller import PdController_, PdFeedforwardController_
 from cdpr_drake.systems.reference import (
@@ -188,3 +190,17 @@ def test_one_block_evaluated_from_two_threads_gives_each_context_its_own_values(
     finally:
         sys.setswitchinterval(interval)
     assert wrong == [0, 0]
+
+
+@pytest.mark.parametrize("T", [float, AutoDiffXd])
+def test_state_values_reader_views_float_state_and_reads_autodiff_values(T):
+    system = LeafSystem_[T]()
+    group = system.DeclareDiscreteState(np.array([1.0, 2.0, 3.0]))
+    context = system.CreateDefaultContext()
+    read = state_values_reader(T)
+    values = read(context.get_discrete_state(), group)
+    assert values.dtype == np.float64 and values.tolist() == [1.0, 2.0, 3.0]
+    context.get_mutable_discrete_state().set_value(group, np.array([4.0, 5.0, 6.0]))
+    # float: a read-only view of the context's values; AutoDiffXd: the values, copied.
+    assert values.tolist() == ([4.0, 5.0, 6.0] if T is float else [1.0, 2.0, 3.0])
+    assert not values.flags.writeable or T is not float
