@@ -11,6 +11,8 @@ constraint binding in place (``UpdateCoefficients``) and calls Clp.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.solvers import ClpSolver, MathematicalProgram
 
@@ -57,8 +59,10 @@ class StiffnessLp(StiffnessSolverBase):
         # Clp minimises: cost = -c . lam (the constant part of f is irrelevant),
         # scaled to unit norm: c is ~1e-6 with the elastic normalisation, below
         # Clp's absolute dual tolerance (1e-7), which would stop it early.
-        cn = float(np.sqrt(prob.c @ prob.c))
-        self._cost_eval.UpdateCoefficients(-prob.c / cn if cn > 0 else -prob.c, 0.0)
+        # math.sqrt is np.sqrt's correctly rounded root, and c / -cn equals -c / cn exactly,
+        # in one array operation.
+        cn = math.sqrt(prob.c @ prob.c)
+        self._cost_eval.UpdateCoefficients(np.divide(prob.c, -cn) if cn > 0 else -prob.c, 0.0)
 
     def _optimize(self, prob, lo, hi):
         self._constraint_eval.UpdateCoefficients(prob.N, lo, hi)
