@@ -414,7 +414,8 @@ class TensionSolver:
     that changes the answer. Not thread-safe (one solver per thread).
 
     Subclasses implement ``_optimize(prob, lo, hi) -> (lam, solver_name)`` or
-    None when the bounds ``lo <= N lam <= hi`` are infeasible.
+    None when the bounds ``lo <= N lam <= hi`` are infeasible, and extend
+    ``_complete(prob)`` with the terms their criterion adds to a prepared problem.
 
     Args:
         max_tension_step: continuity threshold [N] on ||T - T_prev||_inf (None: off).
