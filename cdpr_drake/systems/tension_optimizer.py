@@ -26,9 +26,11 @@ minimum tension (the largest any balancing distribution has), else "no distribut
 (only then does ``infeasible_policy: fail`` stop the run). Samples below the full bounds
 count as infeasible. The detector is idealised: the flags come from the fault model itself.
 
-The solver object (a MathematicalProgram built once and updated in place) is
-scratch storage, not state: every coefficient is rewritten from the context at
-each solve, so outputs are functions of the context alone.
+The solver object (a MathematicalProgram built once and updated in place) and the
+problem's arrays (:class:`~cdpr_drake.model.tension.problem.TensionProblemBuffers`, formed in
+one compiled call) are scratch storage, not state: every coefficient is rewritten from the
+context at each solve, so outputs are functions of the context alone. A criterion that is not
+one of the library's is given new arrays at each sample.
 """
 
 import copy
@@ -44,11 +46,12 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from cdpr_drake.model import numerics
 from cdpr_drake.model.registry import BlockConfig, BlockError, build_block, slot_field
 from cdpr_drake.model.dynamics import inertia_constants
-from cdpr_drake.model.scalars import Scratch, float_values, value_of
-from cdpr_drake.systems.reference import MOTION_SIZE, unpack_motion
+from cdpr_drake.model.scalars import Scratch, float_values, state_values_reader, value_of
+from cdpr_drake.systems.reference import MOTION_SIZE
 from cdpr_drake.model.tension.criteria import StiffnessCriterion
 from cdpr_drake.model.tension.fault_tolerant import FaultTolerantTensions
-from cdpr_drake.model.tension.problem import tension_problem
+from cdpr_drake.model.tension.common import TensionSolver
+from cdpr_drake.model.tension.problem import TensionProblemBuffers
 
 __all__ = ["TensionOptimizer", "TensionOptimizer_", "TensionOptimizerConfig",
            "INFEASIBLE_POLICIES", "STATUS_FIELDS", "FAULT_STATUS_FIELDS",
@@ -106,6 +109,8 @@ def validate_tension_config(config: TensionOptimizerConfig) -> None:
                        scope=sys.modules[__name__])
 def TensionOptimizer_(T):
     """Template over the scalar type; use :data:`TensionOptimizer` (float)."""
+    read_state = state_values_reader(T)
+    time_value = float if T is float else value_of
 
     class Impl(LeafSystem_[T]):
         """Desired wire tensions from the desired motion (Eq. 18-21), sampled and held.
@@ -158,7 +163,11 @@ def TensionOptimizer_(T):
             self._rig = rig
             self._config = copy.deepcopy(config)
             self._solver = build_block("criterion", config.criterion, rig)
+            # The library's criteria solve the problem formed in place (its particular
+            # solution reused); any other is given new arrays at each sample, which it may keep.
+            self._trusted_solver = isinstance(self._solver, TensionSolver)
             self._inertia = inertia_constants(rig)
+            self._buffers = TensionProblemBuffers(rig, config.bound_margin, self._inertia)
             m, k = rig.num_wires, rig.num_redundant
             self._m, self._k = m, k
             self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
@@ -200,17 +209,16 @@ def TensionOptimizer_(T):
             does)."""
             self._update(context, context.get_mutable_discrete_state())
 
-        def _state(self, context, group):
-            return float_values(context.get_discrete_state(group).CopyToVector())
-
         def _update(self, context, discrete_state):
             rig, m, k = self._rig, self._m, self._k
-            time = value_of(context.get_time())
-            last_time = self._state(context, self._sample_time_state)[0]
+            time = time_value(context.get_time())
+            # Float: read-only views of the context's values (not copies), read before any
+            # write (discrete_state can be the context's own, in initialize_state).
+            states = context.get_discrete_state()
+            last_time = read_state(states, self._sample_time_state)[0]
             have_previous = not math.isnan(last_time)   # NaN until the first sample is stored
-            prev_T = self._state(context, self._tension_state)
-            prev_N = self._state(context, self._basis_state).reshape(m, k)
-            status = self._state(context, self._status_state)
+            prev_T = read_state(states, self._tension_state)
+            status = read_state(states, self._status_state)
 
             motion = float_values(self._motion.Eval(context))
             if not numerics.all_finite(motion):
@@ -218,10 +226,10 @@ def TensionOptimizer_(T):
                                  f"a non-finite entry {motion.tolist()}; check the trajectory "
                                  f"(desired_motion = [p, quaternion, V, A])")
             wind = None if self._wind is None else float_values(self._wind.Eval(context))
-            problem = tension_problem(rig, *unpack_motion(motion),
-                                      bound_margin=self._config.bound_margin, wind=wind,
-                                      previous_basis=prev_N if have_previous else None,
-                                      inertia=self._inertia)
+            prev_N = read_state(states, self._basis_state).reshape(m, k) if have_previous else None
+            buffers = (self._buffers if self._trusted_solver
+                       else TensionProblemBuffers(rig, self._config.bound_margin, self._inertia))
+            problem = buffers.of_motion(motion, prev_N, wind)
             eta, phi, N = problem.eta, problem.phi, problem.N
             failed = self._known_failed(context, time, discrete_state)
             if failed is not None:
@@ -229,9 +237,10 @@ def TensionOptimizer_(T):
                                      have_previous, prev_T, N, problem.geometry, problem.F, eta,
                                      phi, status)
                 return
+            previous = prev_T if have_previous else None
             # Trusted solve: every argument is a float64 array built (and checked) above.
-            result = self._solver._solve_trusted(*problem.args(),
-                                                 prev_T if have_previous else None)
+            result = (self._solver._solve_formed(problem, previous) if self._trusted_solver
+                      else self._solver._solve_trusted(*problem.args(), previous))
             tensions = result.tensions
             if not numerics.all_finite(np.asarray(tensions, float)):
                 # Named here: stored, they would fail the next sample as its previous_tensions.
@@ -256,8 +265,8 @@ def TensionOptimizer_(T):
                     tensions = prev_T
                 else:
                     tensions = np.clip(tensions, eta, np.maximum(eta, phi))
-            discrete_state.get_mutable_vector(self._tension_state).SetFromVector(tensions)
-            discrete_state.get_mutable_vector(self._basis_state).SetFromVector(N.ravel())
+            discrete_state.set_value(self._tension_state, tensions)
+            discrete_state.set_value(self._basis_state, N.ravel())
             # The status and the sample time written in place (no per-sample lists).
             status_out, time_out = self._scratch.arrays
             status_out[0] = 1.0 if result.feasible else 0.0
@@ -265,8 +274,8 @@ def TensionOptimizer_(T):
                                                            result.objective)
             status_out[4:] = result.lam
             time_out[0] = time
-            discrete_state.get_mutable_vector(self._status_state).SetFromVector(status_out)
-            discrete_state.get_mutable_vector(self._sample_time_state).SetFromVector(time_out)
+            discrete_state.set_value(self._status_state, status_out)
+            discrete_state.set_value(self._sample_time_state, time_out)
             if self._broken is not None:
                 discrete_state.get_mutable_vector(self._fault_state).SetFromVector(
                     [0.0, float(np.min(eta)), 1.0])
@@ -276,7 +285,7 @@ def TensionOptimizer_(T):
             detection delay), or None; records the first sighting in the state."""
             if self._broken is None:
                 return None
-            seen = self._state(context, self._seen_state).copy()
+            seen = read_state(context.get_discrete_state(), self._seen_state).copy()
             if self._broken.HasValue(context):
                 now = float_values(self._broken.Eval(context)) > 0.5
                 seen[now & np.isnan(seen)] = time

@@ -11,6 +11,8 @@ constraint binding in place (``UpdateCoefficients``) and calls Clp.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.solvers import ClpSolver, MathematicalProgram
 
@@ -52,18 +54,21 @@ class StiffnessLp(StiffnessSolverBase):
         self._constraint_eval = self._constraint.evaluator()
         self._solver = ClpSolver()
 
-    def _prepare_valid(self, geometry, J, F, eta, phi, N, previous):
-        prob = super()._prepare_valid(geometry, J, F, eta, phi, N, previous)
+    def _complete(self, prob):
+        super()._complete(prob)
         # Clp minimises: cost = -c . lam (the constant part of f is irrelevant),
         # scaled to unit norm: c is ~1e-6 with the elastic normalisation, below
         # Clp's absolute dual tolerance (1e-7), which would stop it early.
-        cn = float(np.sqrt(prob.c @ prob.c))
-        self._cost_eval.UpdateCoefficients(-prob.c / cn if cn > 0 else -prob.c, 0.0)
-        return prob
+        # math.sqrt is np.sqrt's correctly rounded root, and c / -cn equals -c / cn exactly,
+        # in one array operation.
+        cn = math.sqrt(prob.c @ prob.c)
+        self._cost_eval.UpdateCoefficients(np.divide(prob.c, -cn) if cn > 0 else -prob.c, 0.0)
 
     def _optimize(self, prob, lo, hi):
         self._constraint_eval.UpdateCoefficients(prob.N, lo, hi)
         result = self._solver.Solve(self.prog)
         if not result.is_success():
             return None
-        return result.GetSolution(self.lam), "Clp"
+        # lam are the program's first k decision variables: their values by position, without
+        # GetSolution's look-up of each variable.
+        return result.get_x_val()[:self.k], "Clp"
