@@ -39,7 +39,7 @@ __all__ = ["compiled", "formula_for", "Scratch", "SplitScratch", "vector_reader"
 _COMPILED = {}
 
 #: The one line on stderr before the first compilation of the formulas in a process.
-COMPILE_NOTICE = "compiling the model formulas, once, ~10 s"
+COMPILE_NOTICE = "compiling the model formulas, once, ~15 s"
 _notice = {"shown": False}
 
 
