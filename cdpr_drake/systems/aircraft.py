@@ -57,7 +57,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake.model import formulas
 from cdpr_drake.model.kinematics import as_rotation_matrix
-from cdpr_drake.model.scalars import Scratch, dtype_of, formula_for
+from cdpr_drake.model.scalars import Scratch, dtype_of, formula_for, vector_reader
 
 __all__ = [
     "AIRCRAFT_STATE_SIZE",
@@ -224,6 +224,7 @@ def AircraftPlant_(T):
             self._roll_pitch_yaw = (_symbolic_roll_pitch_yaw if T is Expression
                                     else formula_for(T, formulas.roll_pitch_yaw))
             self._check_quaternion = T is not Expression
+            self._read_state = vector_reader(T)
 
             self._wire_wrench = self.DeclareVectorInputPort("wire_wrench", 6)
             self._aero_wrench = self.DeclareVectorInputPort("aero_wrench", 6)
@@ -264,7 +265,7 @@ def AircraftPlant_(T):
             output.SetFromVector(self._state_rates(context, self._acceleration_scratch)[7:])
 
         def _state_rates(self, context, scratch):
-            x = context.get_continuous_state_vector().CopyToVector()
+            x = self._read_state(context.get_continuous_state_vector())
             out, = scratch.arrays
             n2 = self._rates(x, self._wire_wrench.Eval(context), self._aero_wrench.Eval(context),
                              self._body, self._lambda, out)

@@ -135,20 +135,17 @@ def _define(name, feedforward, description):
                                                                 self._servo, feedforward, out)
                 return out
 
-            def _evaluate(self, context):
+            def _calc_torque(self, context, output):
                 # Without feed-forward the law does not use desired_tension: it is not read
                 # (not a prerequisite; the port may stay unconnected).
-                tension = self._tension.Eval(context) if feedforward else self._no_tension
                 out, = self._scratch.arrays
-                self._law(self._reference.Eval(context), self._drive.Eval(context), tension,
+                self._law(self._reference.Eval(context), self._drive.Eval(context),
+                          self._tension.Eval(context) if feedforward else self._no_tension,
                           self._servo, feedforward, out)
-                return out
-
-            def _calc_torque(self, context, output):
-                output.SetFromVector(self._evaluate(context))
+                output.SetFromVector(out)
 
             def _sample(self, context, discrete_state):
-                discrete_state.get_mutable_vector().SetFromVector(self._evaluate(context))
+                self._calc_torque(context, discrete_state.get_mutable_vector())
 
         return Impl
 

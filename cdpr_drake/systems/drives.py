@@ -26,7 +26,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cdpr_drake.model import formulas
 from cdpr_drake.model.scalars import (
-    Scratch, SplitScratch, dtype_of, float_values, formula_for, formula_inputs)
+    Scratch, SplitScratch, dtype_of, float_values, formula_for, formula_inputs, vector_reader)
 
 __all__ = ["DriveUnits", "DriveUnits_", "drive_constants", "drive_state_vector",
            "saturate_torque"]
@@ -145,6 +145,7 @@ def DriveUnits_(T):
             self._rates = formula_for(T, formulas.drive_rates)
             self._saturation = formula_for(T, formulas.applied_torque)
             self._scratch = Scratch(T, 3 * m)
+            self._read_state = vector_reader(T)
             self._limits = SplitScratch(T, (m, m))
 
             self._torque = self.DeclareVectorInputPort("torque", m)
@@ -219,11 +220,15 @@ def DriveUnits_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             out, = self._scratch.arrays
-            faults = self._free is not None
-            self._rates(context.get_continuous_state_vector().CopyToVector(),
-                        self._commanded_torque(context) if faults else self._torque.Eval(context),
-                        self._tension.Eval(context), self._drives, out)
-            locked = self._locked_reels(context) if faults else None
+            x = self._read_state(context.get_continuous_state_vector())
+            if self._free is None:
+                self._rates(x, self._torque.Eval(context), self._tension.Eval(context),
+                            self._drives, out)
+                derivatives.SetFromVector(out)
+                return
+            self._rates(x, self._commanded_torque(context), self._tension.Eval(context),
+                        self._drives, out)
+            locked = self._locked_reels(context)
             if locked is not None:  # a locked reel holds theta: theta_dot = theta_ddot = 0
                 m = self._m
                 for i in np.flatnonzero(locked):

@@ -235,8 +235,8 @@ def ElasticWires_(T):
             return self._l0_ref - self._r * np.asarray(theta)
 
         def _wire_forces(self, context):
-            """(tensions, wrench, slack) at the context's inputs: views of this thread's
-            ``[tensions, wrench, slack]`` scratch buffer (``wire_forces``' layout)."""
+            """This thread's scratch buffer holding ``[tensions, wrench, slack]`` at the
+            context's inputs (``wire_forces``' layout; ``.parts`` are the three)."""
             drive = self._drive.Eval(context)
             scratch = self._scratch
             t, wrench, slack = scratch.parts
@@ -250,7 +250,7 @@ def ElasticWires_(T):
                     f"at theta = {value_of(drive[bad]):.6g} rad (l0_ref = {self._l0_ref[bad]:.6g} "
                     f"m, r = {self._r[bad]:.6g} m/rad): the reel has wound in more wire than "
                     f"exists; check the drive command")
-            return t, wrench, slack
+            return scratch
 
         def _constants(self, context):
             """The wire constants, with l0_ref = BROKEN_WIRE_LENGTH for the broken wires."""
@@ -268,17 +268,16 @@ def ElasticWires_(T):
             return wires
 
         def _calc_tension(self, context, output):
-            output.SetFromVector(self._wire_forces(context)[0])
+            output.SetFromVector(self._wire_forces(context).parts[0])
 
         def _calc_wrench(self, context, output):
-            output.SetFromVector(self._wire_forces(context)[1])
+            output.SetFromVector(self._wire_forces(context).parts[1])
 
         def _calc_slack(self, context, output):
-            output.SetFromVector(self._wire_forces(context)[2])
+            output.SetFromVector(self._wire_forces(context).parts[2])
 
         def _calc_forces(self, context, output):
-            self._wire_forces(context)
-            output.SetFromVector(self._scratch.whole)
+            output.SetFromVector(self._wire_forces(context).whole)
 
         def _calc_length(self, context, output):
             x = self._aircraft.Eval(context)
