@@ -31,7 +31,7 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 
 from cdpr_drake.model import formulas, numerics
 from cdpr_drake.model.checks import real_values
-from cdpr_drake.model.scalars import compiled, formula_for_dtype, formula_inputs
+from cdpr_drake.model.scalars import compiled, formula_for_dtype, formula_inputs, threads_for
 
 __all__ = [
     "ROTATION_TOLERANCE",
@@ -85,7 +85,8 @@ def singular_structure(J) -> np.ndarray:
         return bool(numerics.structure_is_singular(J))
     out = np.empty(J.shape[0], dtype=bool)
     if J.shape[0]:
-        numerics.structures_are_singular(J, out)
+        with threads_for(J.shape[0]):
+            numerics.structures_are_singular(J, out)
     return out
 
 

@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from cdpr_drake.model import formulas
+from cdpr_drake.model.scalars import threads_for
 from cdpr_drake.model.stiffness import taut_wire_stiffness_matrix
 
 __all__ = ["rotation_matrices", "rotation_angles", "attitude_errors", "tracking_errors",
@@ -20,7 +21,8 @@ def rotation_matrices(quaternions) -> np.ndarray:
     :func:`cdpr_drake.model.formulas.rotation_matrix` pose by pose)."""
     q = np.ascontiguousarray(quaternions, dtype=float)
     R = np.empty((len(q), 3, 3))
-    formulas.rotations_of_quaternions(q, R)
+    with threads_for(len(q)):
+        formulas.rotations_of_quaternions(q, R)
     return R
 
 

@@ -274,16 +274,25 @@ def float_values(values) -> np.ndarray:
 PARALLEL_MIN_ITEMS = 4096
 
 
+#: Held while a compiled parallel loop runs: numba's workqueue threading layer (the fork-safe
+#: layer without TBB) aborts the whole process when two threads launch parallel loops at once,
+#: so the package's loops take turns, whichever layer runs them. Reentrant: a batch function
+#: may call another inside its own block.
+_PARALLEL_LOOPS = threading.RLock()
+
+
 @contextlib.contextmanager
 def threads_for(items: int):
-    """Run the compiled parallel loops called inside on one thread when ``items`` <
+    """The block every call of a compiled parallel loop runs in: one loop at a time in the
+    process (:data:`_PARALLEL_LOOPS`), and on the calling thread alone when ``items`` <
     :data:`PARALLEL_MIN_ITEMS` (numba's thread count is per calling thread)."""
-    if items >= PARALLEL_MIN_ITEMS:
-        yield
-        return
-    previous = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(previous)
+    with _PARALLEL_LOOPS:
+        if items >= PARALLEL_MIN_ITEMS:
+            yield
+            return
+        previous = numba.get_num_threads()
+        numba.set_num_threads(1)
+        try:
+            yield
+        finally:
+            numba.set_num_threads(previous)
