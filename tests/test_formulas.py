@@ -164,10 +164,14 @@ def test_wire_forces_are_the_tension_law_and_J_t_by_numpy(damping):
     for _ in range(200):
         x = _random_state(RNG)
         theta, theta_dot = RNG.normal(scale=0.3, size=M), RNG.normal(scale=5.0, size=M)
-        t, wrench, slack = np.empty(M), np.empty(6), np.empty(M)
+        t, wrench, slack, l = np.empty(M), np.empty(6), np.empty(M), np.empty(M)
         assert compiled(formulas.wire_forces)(x, np.r_[theta, theta_dot], wires, t, wrench,
-                                              slack) == -1
+                                              slack, l) == -1
         _, _, lengths, _, J = _numpy_geometry(x[:3], _drake_rotation(x[3:7]))
+        np.testing.assert_allclose(l, lengths, rtol=1e-14)
+        same = np.empty(M)
+        compiled(formulas.wire_lengths)(x, wires, same)
+        np.testing.assert_array_equal(l, same)   # the one wire_length output, either way
         l0 = l0_ref - RIG.r * theta
         stretch_rate = -J.T @ x[7:13] + RIG.r * theta_dot
         law = RIG.ea / l0 * (lengths - l0) + damping * stretch_rate
@@ -186,9 +190,13 @@ def test_wire_forces_report_the_first_impossible_reel_angle():
     wires = wire_constants(RIG)
     drive = np.zeros(2 * M)
     drive[[2, 5]] = wires[[2, 5], 9] / RIG.r[[2, 5]] + 1.0   # l0 < 0
-    out = np.empty(M), np.empty(6), np.empty(M)
-    assert compiled(formulas.wire_forces)(_random_state(RNG, 0.0), drive, wires, *out) == 2
+    out = np.empty(M), np.empty(6), np.empty(M), np.empty(M)
+    x = _random_state(RNG, 0.0)
+    assert compiled(formulas.wire_forces)(x, drive, wires, *out) == 2
     assert out[0][2] == 0.0 and out[0][5] == 0.0
+    lengths = np.empty(M)
+    compiled(formulas.wire_lengths)(x, wires, lengths)
+    np.testing.assert_array_equal(out[3], lengths)   # every length, the impossible wires' too
 
 
 # ---- the rigid body (docs/model.md §4) -----------------------------------------------------
@@ -345,7 +353,8 @@ def _cases(rng):
     r, _, lengths, u, _ = _numpy_geometry(x[:3], R)
     return [
         (formulas.wire_forces, [x, drive, wire_constants(RIG, damping=np.full(M, 300.0)),
-                                np.empty(M), np.empty(6), np.empty(M)], (3, 4, 5)),
+                                np.empty(M), np.empty(6), np.empty(M), np.empty(M)],
+         (3, 4, 5, 6)),
         (formulas.wire_lengths, [x, wire_constants(RIG), np.empty(M)], (2,)),
         (formulas.wire_kinematics, [x[:3], R, x[7:13], rng.normal(size=6), RIG.attachments,
                                     RIG.pulleys, np.empty((21, M))], (6,)),
@@ -387,13 +396,13 @@ def test_formulas_on_autodiff_carry_derivatives_equal_to_finite_differences():
     z = np.r_[x, drive]
 
     def f(zz):
-        t, w, s = np.empty(M), np.empty(6), np.empty(M)
-        forces(zz[:13], zz[13:], wires, t, w, s)
+        t, w, s, l = np.empty(M), np.empty(6), np.empty(M), np.empty(M)
+        forces(zz[:13], zz[13:], wires, t, w, s, l)
         return np.r_[t, w]
 
     zad = InitializeAutoDiff(z).ravel()
-    t, w, s = (np.empty(n, dtype=object) for n in (M, 6, M))
-    formulas.wire_forces(zad[:13], zad[13:], wires, t, w, s)
+    t, w, s, l = (np.empty(n, dtype=object) for n in (M, 6, M, M))
+    formulas.wire_forces(zad[:13], zad[13:], wires, t, w, s, l)
     y = np.array([v if isinstance(v, AutoDiffXd) else AutoDiffXd(v) for v in np.r_[t, w]])
     np.testing.assert_allclose(ExtractValue(y).ravel(), f(z), rtol=1e-13)
     h = 1e-7

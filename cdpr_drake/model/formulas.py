@@ -282,16 +282,19 @@ def wire_tension(stretch, stretch_rate, l0, ea, damping):
 
 
 @register_jitable
-def wire_forces(x, drive, wires, tensions, wrench, slack):
-    """ElasticWires: the tensions, their wrench ``J t`` and the slack flags (docs/model.md §6).
+def wire_forces(x, drive, wires, tensions, wrench, slack, lengths):
+    """ElasticWires: the tensions, their wrench ``J t``, the slack flags and the geometric
+    lengths (docs/model.md §6).
 
     x (13) aircraft state, drive (2m) [theta, theta_dot] [rad, rad/s], wires (m, 10) constants
     per wire: attachment P_i in B (3) [m], pulley B_i in W (3) [m], EA [N], damping [N s/m],
     r [m/rad], l0_ref [m]. The unstretched length is ``l0 = l0_ref - r theta`` and its rate
     ``-r theta_dot``; ``l_dot = -u . (v + w x r_i)``. Writes tensions (m) [N], wrench (6)
-    [sum t_i u_i; sum r_i x t_i u_i] (world, about O') and slack (m), 1.0 where l <= l0.
+    [sum t_i u_i; sum r_i x t_i u_i] (world, about O'), slack (m), 1.0 where l <= l0, and
+    lengths (m) l [m], as :func:`wire_lengths` computes them.
 
-    Returns -1, or the index of the first wire whose l0 <= 0 (its outputs are then zero).
+    Returns -1, or the index of the first wire whose l0 <= 0 (its tension and slack are then
+    zero).
     """
     m = wires.shape[0]
     R = quaternion_rotation(x[3], x[4], x[5], x[6])
@@ -299,6 +302,10 @@ def wire_forces(x, drive, wires, tensions, wrench, slack):
     fx = fy = fz = mx = my = mz = 0.0 * x[0]
     bad = -1
     for i in range(m):
+        rx, ry, rz, lx, ly, lz, length = wire_vector(
+            R, x[0], x[1], x[2], wires[i, 0], wires[i, 1], wires[i, 2],
+            wires[i, 3], wires[i, 4], wires[i, 5])
+        lengths[i] = length
         r = wires[i, 8]
         l0 = wires[i, 9] - r * drive[i]
         tensions[i] = 0.0 * l0
@@ -307,9 +314,6 @@ def wire_forces(x, drive, wires, tensions, wrench, slack):
             if bad < 0:
                 bad = i
             continue
-        rx, ry, rz, lx, ly, lz, length = wire_vector(
-            R, x[0], x[1], x[2], wires[i, 0], wires[i, 1], wires[i, 2],
-            wires[i, 3], wires[i, 4], wires[i, 5])
         cx, cy, cz = cross(wx, wy, wz, rx, ry, rz)
         l_dot = -(lx * (vx + cx) + ly * (vy + cy) + lz * (vz + cz)) / length
         stretch = length - l0

@@ -94,6 +94,7 @@ _SPLIT_OUTPUTS = {"drive_state": ("drive_state_split", "y0"),
                   "wire_tension": ("wire_forces_split", "y0"),
                   "wire_wrench": ("wire_forces_split", "y1"),
                   "wire_slack": ("wire_forces_split", "y2"),
+                  "wire_length": ("wire_forces_split", "y3"),
                   "torque_applied": ("torque_split", "y0"),
                   "torque_saturated": ("torque_split", "y1")}
 
@@ -320,13 +321,13 @@ def build_rig(scenario: Scenario, rig: Rig) -> Diagram:
     aircraft = add("aircraft", AircraftPlant(rig))
     wind = add("wind", build_block("wind", scenario.wind, rig))
     m = rig.num_wires
-    # Demultiplexers split the wires' one forces vector into tensions, wrench and slack, the
-    # drives' continuous state into [theta, theta_dot] and the saturated times, and the drives'
-    # applied torque and saturation flags: the same values as those blocks' own outputs, with
-    # two Python callbacks fewer per derivative evaluation and one fewer per log sample (a
-    # Demultiplexer's outputs are computed by Drake). With drive faults the drives' own state
-    # output is used (a locked reel reports theta_dot = 0 there).
-    forces = add("wire_forces_split", Demultiplexer([m, 6, m]))
+    # Demultiplexers split the wires' one forces vector into tensions, wrench, slack and
+    # lengths, the drives' continuous state into [theta, theta_dot] and the saturated times,
+    # and the drives' applied torque and saturation flags: the same values as those blocks' own
+    # outputs, with two Python callbacks fewer per derivative evaluation and two fewer per log
+    # sample (a Demultiplexer's outputs are computed by Drake). With drive faults the drives'
+    # own state output is used (a locked reel reports theta_dot = 0 there).
+    forces = add("wire_forces_split", Demultiplexer([m, 6, m, m]))
     c = builder.Connect
     c(wires.GetOutputPort("wire_forces"), forces.get_input_port(0))
     torque_split = add("torque_split", Demultiplexer([m, m]))

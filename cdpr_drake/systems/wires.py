@@ -159,9 +159,10 @@ def ElasticWires_(T):
                 state only); NaN for a non-finite state.
             slack (m): 1.0 where ``l <= l0`` (the wire carries no tension; a broken wire
                 too), else 0.0.
-            wire_forces (2m + 6): ``[wire_tension, wire_wrench, slack]`` in one vector (one
-                evaluation of the formula for the three; the rig splits it with a
-                Demultiplexer).
+            wire_forces (3m + 6): ``[wire_tension, wire_wrench, slack, wire_length]`` in one
+                vector (one evaluation of the formula for the four; the rig splits it with a
+                Demultiplexer). Its lengths are those of ``wire_length`` without its check: 0
+                for an attachment on its pulley (that wire is slack).
 
         The block is memoryless: every output has direct feedthrough
         (wire_length from ``aircraft_state`` only, the others from both
@@ -194,7 +195,7 @@ def ElasticWires_(T):
             self._r = self._wires[:, 8].copy()
             self._forces = formula_for(T, formulas.wire_forces)
             self._lengths = formula_for(T, formulas.wire_lengths)
-            self._scratch = SplitScratch(T, (m, 6, m))
+            self._scratch = SplitScratch(T, (m, 6, m, m))
 
             self._aircraft = self.DeclareVectorInputPort("aircraft_state", AIRCRAFT_STATE_SIZE)
             self._drive = self.DeclareVectorInputPort("drive_state", 2 * m)
@@ -214,7 +215,7 @@ def ElasticWires_(T):
                                          prerequisites_of_calc=inputs)
             # The three at once, for a diagram that splits them with a Demultiplexer: one
             # Python callback per evaluation instead of one per output.
-            self.DeclareVectorOutputPort("wire_forces", 2 * m + 6, self._calc_forces,
+            self.DeclareVectorOutputPort("wire_forces", 3 * m + 6, self._calc_forces,
                                          prerequisites_of_calc=inputs)
 
         def _construct_copy(self, other, converter=None):
@@ -235,14 +236,14 @@ def ElasticWires_(T):
             return self._l0_ref - self._r * np.asarray(theta)
 
         def _wire_forces(self, context):
-            """This thread's scratch buffer holding ``[tensions, wrench, slack]`` at the
-            context's inputs (``wire_forces``' layout; ``.parts`` are the three)."""
+            """This thread's scratch buffer holding ``[tensions, wrench, slack, lengths]`` at
+            the context's inputs (``wire_forces``' layout; ``.parts`` are the four)."""
             drive = self._drive.Eval(context)
             scratch = self._scratch
-            t, wrench, slack = scratch.parts
+            t, wrench, slack, lengths = scratch.parts
             bad = self._forces(self._aircraft.Eval(context), drive,
                                self._wires if self._broken is None else self._constants(context),
-                               t, wrench, slack)
+                               t, wrench, slack, lengths)
             if bad >= 0:
                 raise RuntimeError(
                     f"ElasticWires: wire {self._rig.wire_names[bad]} has unstretched length "

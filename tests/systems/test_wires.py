@@ -67,7 +67,7 @@ def test_ports_and_feedthrough_per_port_pair():
     outputs = ["wire_tension", "wire_wrench", "wire_length", "slack", "wire_forces"]
     assert [wires.get_output_port(i).get_name() for i in range(5)] == outputs
     assert [wires.get_input_port(i).size() for i in range(2)] == [13, 2 * M]
-    assert [wires.get_output_port(i).size() for i in range(5)] == [M, 6, M, M, 2 * M + 6]
+    assert [wires.get_output_port(i).size() for i in range(5)] == [M, 6, M, M, 3 * M + 6]
     assert wires.num_continuous_states() == 0
     for o in outputs:
         out = wires.GetOutputPort(o).get_index()
@@ -116,7 +116,8 @@ def test_wrench_is_J_t_from_kinematics():
         t = wires.GetOutputPort("wire_tension").Eval(ctx)
         wrench = wires.GetOutputPort("wire_wrench").Eval(ctx)
         np.testing.assert_array_equal(wires.GetOutputPort("wire_forces").Eval(ctx), np.concatenate(
-            [t, wrench, wires.GetOutputPort("slack").Eval(ctx)]))
+            [t, wrench, wires.GetOutputPort("slack").Eval(ctx),
+             wires.GetOutputPort("wire_length").Eval(ctx)]))
         geo = wire_geometry(RIG, p, R)
         np.testing.assert_allclose(wrench, geo.J @ t, rtol=1e-12, atol=1e-9)
         # And summed by hand: force t_i u_i at the attachment point R P_i.
