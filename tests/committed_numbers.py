@@ -12,6 +12,10 @@ where ``u`` is half a unit of the last digit printed (the committed rounding; fo
 number that escaped the wrapping, its own rounding too) and ``rel``, ``abs`` the quantity's
 tolerance. Numbers are paired by position; the words around them must be the same, since
 they say which quantity a number is.
+
+A committed PNG's plotted arrays (stored at full precision) are compared by name with
+:func:`compare_arrays`, entry by entry within an :class:`ArrayTolerance`; NaN and inf must be
+where they were.
 """
 
 import dataclasses
@@ -197,4 +201,85 @@ def compare(committed: str, fresh: str, tolerances: Sequence[Tuple[str, Optional
                 problems.append(f"{what}: {quantity}: committed {c}, computed today {float(f):.6g}"
                                 f" (tolerance {tol} beyond the committed rounding); "
                                 f"{REGENERATE}")
+    return problems
+
+
+# ---- arrays: the numbers a committed figure plots ----------------------------------------
+
+@dataclass(frozen=True)
+class ArrayTolerance:
+    """Entry by entry ``|committed - today| <= max(rel |today|, floor m, abs)``: ``m`` the
+    largest finite |value| of today's array, ``abs`` a floor in the quantity's unit (for an
+    array that may be all zeros)."""
+    rel: float = 1e-6
+    floor: float = 1e-6
+    abs: float = 0.0
+
+    def __str__(self):
+        return (f"rel {self.rel:g}, floor {self.floor:g} x the array's largest |value|"
+                + (f", abs {self.abs:g}" if self.abs else ""))
+
+    def allowed(self, today: np.ndarray) -> np.ndarray:
+        finite = today[np.isfinite(today)]
+        magnitude = float(np.abs(finite).max()) if finite.size else 0.0
+        return np.maximum(np.maximum(self.rel * np.abs(today), self.floor * magnitude), self.abs)
+
+
+#: Plotted physics computed deterministically: what another machine's rounding moves.
+PLOTTED = ArrayTolerance()
+
+
+def _finiteness(a: np.ndarray) -> np.ndarray:
+    """0 finite, 1 NaN, 2 inf, 3 -inf, entry by entry."""
+    return np.select([np.isnan(a), a == np.inf, a == -np.inf], [1, 2, 3], 0)
+
+
+def _first_finiteness_difference(committed: np.ndarray, today: np.ndarray) -> Optional[tuple]:
+    """The first index where one array is finite and the other not (or NaN against inf)."""
+    differ = np.argwhere(_finiteness(committed) != _finiteness(today))
+    return tuple(int(i) for i in differ[0]) if differ.size else None
+
+
+def compare_array(name: str, committed, today, tol: ArrayTolerance, what: str,
+                  regenerate: str = REGENERATE) -> Optional[str]:
+    """The difference between a committed and today's array, as a sentence naming the worst
+    entry, both values and the tolerance (None: they agree)."""
+    c, f = np.asarray(committed, float), np.asarray(today, float)
+    where = f"{what}, array {name!r}"
+    if c.shape != f.shape:
+        return f"{where}: committed shape {c.shape}, today {f.shape}; {regenerate}"
+    index = _first_finiteness_difference(c, f)
+    if index is not None:
+        return (f"{where}, entry {index}: committed {float(c[index])!r}, computed today "
+                f"{float(f[index])!r} "
+                f"(finite against NaN/inf); {regenerate}")
+    excess = np.where(np.isfinite(f), np.abs(c - f) - tol.allowed(f), -np.inf)
+    if not excess.size or excess.max() <= 0.0:
+        return None
+    index = np.unravel_index(int(np.argmax(excess)), f.shape)
+    index = tuple(int(i) for i in index)
+    return (f"{where}: worst entry {index}: committed {float(c[index])!r}, computed today "
+            f"{float(f[index])!r}, differ by {abs(c[index] - f[index]):.3g} > "
+            f"{float(tol.allowed(f)[index]):.3g} allowed ({tol}); {regenerate}")
+
+
+def compare_arrays(committed: dict, today: dict,
+                   tolerances: Sequence[Tuple[str, Optional[ArrayTolerance]]] = (),
+                   default: Optional[ArrayTolerance] = PLOTTED, what: str = "the figure",
+                   regenerate: str = REGENERATE) -> list:
+    """The differences between two sets of named arrays, as sentences (empty: they agree).
+
+    ``tolerances`` are (regular expression, ArrayTolerance or LEFT_OUT) pairs; an array's
+    tolerance is that of the first expression found in its name, else ``default``."""
+    if list(committed) != list(today):
+        return [f"{what}: committed arrays {list(committed)}, today {list(today)}; "
+                f"{regenerate}"]
+    problems = []
+    for name in committed:
+        tol = next((t for pattern, t in tolerances if re.search(pattern, name)), default)
+        if tol is LEFT_OUT:
+            continue
+        problem = compare_array(name, committed[name], today[name], tol, what, regenerate)
+        if problem:
+            problems.append(problem)
     return problems
