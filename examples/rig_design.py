@@ -158,11 +158,12 @@ def render_readme_section(rows) -> str:
 def figure(rows, path) -> str:
     fig, axes = new_figure(1, 2, (12, 4.6))
     absolute, relative = axes[0]
-    data = []
+    data = {}
     for k, move in enumerate(dict.fromkeys(r.move for r in rows)):
         mine = [r for r in rows if r.move == move]
         d = np.array([r.offset for r in mine])
         ok = np.array([r.feasible for r in mine])
+        data[f"{move}: offset [m]"] = d
         for name, style in (("pitch_only", "-"), ("paper_weights", "--")):
             gain = np.array([np.mean(r.gain(name)) if r.feasible else np.nan for r in mine])
             pct = np.array([r.mean_gain_percent(name) if r.feasible else np.nan for r in mine])
@@ -172,7 +173,8 @@ def figure(rows, path) -> str:
                 " (dashed, on the solid line)" if name == "paper_weights" else "")
             absolute.plot(d, gain, style, marker="o", ms=3, color=f"C{k}", label=label)
             relative.plot(d, pct, style, marker="o", ms=3, color=f"C{k}")
-            data += [gain, pct]
+            data[f"{move}: {name} gain [N m/rad]"] = gain
+            data[f"{move}: {name} gain [%]"] = pct
         if (~ok).any():
             absolute.plot(d[~ok], np.zeros((~ok).sum()), "x", color=f"C{k}", ms=9)
     absolute.set_xlabel("pulley offset d along x [m]")
@@ -184,7 +186,7 @@ def figure(rows, path) -> str:
     relative.set_title("the paper reports +9 % (7600–8000 → 8300–8700 N m/rad)", fontsize=9)
     for ax in axes[0]:
         ax.grid(True, alpha=0.3)
-    return save_figure(fig, path, COMMAND, *data)
+    return save_figure(fig, path, COMMAND, data)
 
 
 def update_readme(path, rows) -> None:

@@ -1,55 +1,86 @@
 """Figures of the analyses: pole map, servo-rate sweep, gain map, stiffness maps.
 
 Each figure is written with matplotlib's Agg canvas (no pyplot state) as a PNG whose text
-metadata carries the command that made it (``Command``) and a digest of the numbers it plots
-(``Data``, :func:`data_digest`: SHA-256 of the values rounded to 4 significant digits, values
-below 1e-7 of an array's largest taken as 0, so rounding noise does not change it). The pole
-map digests the well-conditioned numbers it shows: the sorted |lambda| and the real parts of
+metadata carries the command that made it (``Command``) and the numbers it plots (``Data``,
+:func:`encode_arrays`: each array by name, its shape and its values at full precision; stored
+compressed, as a zTXt chunk, when longer than :data:`TEXT_CHUNK_LIMIT` characters). The pole
+map stores the well-conditioned numbers it shows: the sorted |lambda| and the real parts of
 the oscillatory body modes.
-A committed figure is fresh when a re-run of its command plots numbers with the same digest
-(:func:`figure_metadata` reads them back).
+A committed figure is fresh when a re-run of its command plots the same numbers within a
+tolerance (:func:`figure_data` reads them back; tests/test_analysis_figures.py compares them).
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
+import math
 import os
+from typing import Mapping
 
 import numpy as np
 from cdpr_drake.sim.run_folder import atomic_write
 
-__all__ = ["data_digest", "figure_metadata", "new_figure", "save_figure", "pole_map_figure",
-           "servo_rate_figure", "gain_map_figure", "stiffness_map_figure", "DIGEST_DIGITS",
-           "DIGEST_FLOOR"]
+__all__ = ["encode_arrays", "decode_arrays", "figure_data", "figure_metadata", "new_figure",
+           "save_figure", "pole_map_figure", "servo_rate_figure", "gain_map_figure",
+           "stiffness_map_figure", "DATA_KEY", "TEXT_CHUNK_LIMIT"]
 
-DIGEST_DIGITS = 4
-DIGEST_FLOOR = 1e-7
+#: The PNG text key of the plotted numbers.
+DATA_KEY = "Data"
+#: Longer ``Data`` text [characters] is stored zlib-compressed (zTXt), shorter as plain tEXt.
+TEXT_CHUNK_LIMIT = 4096
 _DPI = 100
+_NON_FINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
 
 
-def _rounded(values) -> list:
-    a = np.asarray(values, dtype=float).ravel()
-    finite = np.isfinite(a)
-    floor = DIGEST_FLOOR * (np.abs(a[finite]).max() if finite.any() else 0.0)
-    return [None if not ok else 0.0 if abs(v) <= floor else float(f"{v:.{DIGEST_DIGITS - 1}e}")
-            for v, ok in zip(a, finite)]
+def _json_number(value: float):
+    """``value`` as JSON: the float itself (its repr reads back exactly), or "nan", "inf",
+    "-inf"."""
+    return value if math.isfinite(value) else "nan" if math.isnan(value) else (
+        "inf" if value > 0 else "-inf")
 
 
-def data_digest(*arrays) -> str:
-    """SHA-256 of the (real) arrays' values rounded to :data:`DIGEST_DIGITS` significant
-    digits, those within :data:`DIGEST_FLOOR` of the array's largest as 0, NaN and inf as
-    null."""
-    text = json.dumps([_rounded(a) for a in arrays], separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
+def _real_array(name, values) -> np.ndarray:
+    if np.iscomplexobj(values):
+        raise ValueError(f"figure data {name!r} is complex; store its real and imaginary "
+                         f"parts (or |z|) as separate real arrays")
+    return np.asarray(values, dtype=float)
+
+
+def encode_arrays(arrays: Mapping[str, object]) -> str:
+    """Compact JSON of real arrays, ``{name: {"shape": [...], "values": [...]}}`` (values
+    flattened in C order, at full precision; NaN, inf and -inf as "nan", "inf", "-inf")."""
+    out = {}
+    for name, values in arrays.items():
+        a = _real_array(name, values)
+        out[str(name)] = {"shape": list(a.shape),
+                          "values": [_json_number(v) for v in a.ravel().tolist()]}
+    return json.dumps(out, separators=(",", ":"), allow_nan=False)
+
+
+def decode_arrays(text: str) -> dict:
+    """The arrays :func:`encode_arrays` wrote, by name (float64, their shapes)."""
+    out = {}
+    for name, entry in json.loads(text).items():
+        values = [_NON_FINITE[v] if isinstance(v, str) else v for v in entry["values"]]
+        out[name] = np.array(values, dtype=float).reshape(entry["shape"])
+    return out
 
 
 def figure_metadata(path) -> dict:
-    """The text metadata of a PNG written here: ``{"Command": ..., "Data": digest}``."""
+    """The text metadata of a PNG written here: ``{"Command": ..., "Data": JSON}``."""
     from PIL import Image
 
     with Image.open(path) as image:
         return dict(image.text)
+
+
+def figure_data(path) -> dict:
+    """The numbers a PNG written here plots, by name (:func:`decode_arrays`)."""
+    meta = figure_metadata(path)
+    if DATA_KEY not in meta:
+        raise ValueError(f"{path} carries no {DATA_KEY!r} text entry (its keys: "
+                         f"{sorted(meta)}); it was not written by save_figure")
+    return decode_arrays(meta[DATA_KEY])
 
 
 def new_figure(nrows, ncols, size):
@@ -61,12 +92,20 @@ def new_figure(nrows, ncols, size):
     return fig, fig.subplots(nrows, ncols, squeeze=False)
 
 
-def save_figure(fig, path, command, *data) -> str:
+def save_figure(fig, path, command, data: Mapping[str, object]) -> str:
+    """Write ``fig`` as a PNG at ``path`` with ``command`` and the plotted ``data`` (arrays by
+    name, :func:`encode_arrays`) in its text metadata; returns ``path``."""
+    from PIL.PngImagePlugin import PngInfo
+
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    metadata = {"Software": None, "Command": command, "Data": data_digest(*data)}
+    text = encode_arrays(data)
+    info = PngInfo()
+    info.add_text("Command", command)
+    info.add_text(DATA_KEY, text, zip=len(text) > TEXT_CHUNK_LIMIT)
     return atomic_write(path, lambda f: fig.savefig(f, dpi=_DPI, format="png",
-                                                     metadata=metadata), binary=True)
+                                                     pil_kwargs={"pnginfo": info}),
+                        binary=True)
 
 
 def _is_drive(name) -> bool:
@@ -105,7 +144,8 @@ def pole_map_figure(loop, path, command="") -> str:
                    f"1/s", fontsize=10)
     body_real = [mode.eigenvalue.real for mode in loop.modes
                  if mode.is_oscillatory and not _is_drive(mode.dominant)]
-    return save_figure(fig, path, command, np.sort(np.abs(lam)), np.sort(body_real))
+    return save_figure(fig, path, command, {"abs_eigenvalues": np.sort(np.abs(lam)),
+                                             "body_mode_real_parts": np.sort(body_real)})
 
 
 def _dominant_of(loop, eigenvalue) -> str:
@@ -141,7 +181,7 @@ def servo_rate_figure(rates, radii, continuous_decay, path, command="") -> str:
     bottom.set_ylabel("decay per second [1/s]")
     bottom.legend(fontsize=8, loc="upper right")
     bottom.grid(True, which="both", alpha=0.3)
-    return save_figure(fig, path, command, rates, radii)
+    return save_figure(fig, path, command, {"servo_rates": rates, "spectral_radius": radii})
 
 
 def gain_map_figure(gmap, path, command="") -> str:
@@ -167,7 +207,9 @@ def gain_map_figure(gmap, path, command="") -> str:
         ax.set_title(f"{title}\nstable on {100 * stable:.0f} % of the grid (black: limit)",
                      fontsize=9)
         ax.legend(fontsize=8, loc="lower left")
-    return save_figure(fig, path, command, gmap.max_real_part, gmap.spectral_radius)
+    return save_figure(fig, path, command, {"kp_scales": kp, "kd_scales": kd,
+                                             "max_real_part": gmap.max_real_part,
+                                             "spectral_radius": gmap.spectral_radius})
 
 
 _ENTRIES = (("K_XX", "K_XX [N/m]"), ("K_ZZ", "K_ZZ [N/m]"), ("K_beta_beta", "K_ββ [N m/rad]"))
@@ -195,12 +237,12 @@ def stiffness_map_figure(smap, path, command="") -> str:
     xlabel = xlabel.replace("[rad]", "[deg]")
     ylabel = ylabel.replace("[rad]", "[deg]")
     feasible = smap.feasible.astype(float)
-    data = [feasible]
+    data = {f"axis {xlabel}": scale_x(x), f"axis {ylabel}": scale_y(y), "feasible": feasible}
     for r, (name, entries) in enumerate(rows):
         for c, (entry, label) in enumerate(_ENTRIES):
             ax = axes[r, c]
             values = entries[entry]
-            data.append(values)
+            data[f"{name}: {entry}"] = values
             mesh = ax.pcolormesh(scale_x(x), scale_y(y), values, shading="nearest",
                                  cmap="viridis")
             fig.colorbar(mesh, ax=ax)
@@ -213,4 +255,4 @@ def stiffness_map_figure(smap, path, command="") -> str:
             ax.set_ylabel(ylabel)
     fig.suptitle(f"{smap.grid.name} slice: wrench-feasible {100 * feasible.mean():.0f} % of the "
                  f"grid (red: boundary)", fontsize=10)
-    return save_figure(fig, path, command, *data)
+    return save_figure(fig, path, command, data)
