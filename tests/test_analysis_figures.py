@@ -6,12 +6,13 @@ import contextlib
 import importlib.util
 import io
 import os
+import re
 import shlex
 
 import numpy as np
 import pytest
 
-from committed_numbers import ArrayTolerance, PLOTTED, compare_arrays
+from committed_numbers import ArrayTolerance, PLOTTED, compare_arrays, half_unit
 from cdpr_drake.cli import main
 from cdpr_drake.studies.analysis.figures import (
     DATA_KEY, decode_arrays, encode_arrays, figure_data, figure_metadata, new_figure,
@@ -41,6 +42,15 @@ FIGURE_TOLERANCES = {
 }
 
 LINEARIZE = f"cdpr-drake linearize --set '{WIND_OFF}'"
+
+#: Documented values of the seed rig at the paper's gains, wind off, as written there: the
+#: printed number must be within the rounding of both texts.
+DOCUMENTED_K_BETA_BETA = "8454"     # N m/rad, static closed loop at beta = pi/30 (model.md §7)
+DOCUMENTED_SPECTRAL_RADII = {100: ("2.72", "2.73"), 200: ("1.03", "1.03"),    # model.md §9.4
+                             500: ("0.9994", "0.9994"), 1000: ("0.9988", "0.9988")}
+#: |lambda| [rad/s] of the lightly damped body modes (README, "Closed-loop analysis").
+DOCUMENTED_BODY_MODES = {"roll": "1354", "yaw": "1143", "pitch": "1036"}
+
 
 def _regenerate(command) -> str:
     return f"regenerate it with `{command} --output docs/figures` (or `make docs`) and commit"
@@ -101,11 +111,75 @@ def test_committed_figures_are_what_their_commands_plot_today(tmp_path, lineariz
 
 # ---- the linearize command ---------------------------------------------------------------
 
-def test_linearize_command_prints_the_modes(linearized):
-    _, printed = linearized
-    assert "dominant (share)" in printed and "roll (0.90)" in printed
-    assert "servo sampled at    100 Hz: spectral radius 2.72" in printed
-    assert "K_bb = 8454 N m/rad" in printed
+_MODE_ROW = re.compile(r"^\s*\d+\s+(\S+)\s+(\S+)\s+(\S+)\s+\S+\s+\S+\s+(.+) \((\S+)\)$")
+
+
+def _mode_rows(printed) -> list:
+    """The mode table's rows: (Re, Im, |lambda| as printed, dominant, share)."""
+    rows = [_MODE_ROW.match(line) for line in printed.splitlines()]
+    return [(float(m[1]), float(m[2]), m[3], m[4], float(m[5])) for m in rows if m]
+
+
+def _printed(pattern, printed) -> str:
+    match = re.search(pattern, printed)
+    assert match, f"the linearize command printed no line matching {pattern!r}:\n{printed}"
+    return match[1]
+
+
+def _within_documented(value, low, high) -> bool:
+    """``value`` within the printed rounding of the documented range [low, high]."""
+    return float(low) - half_unit(low) <= value <= float(high) + half_unit(high)
+
+
+def test_linearize_command_prints_the_modes_it_saves(linearized):
+    """The mode table lists each eigenvalue of the saved A once (conjugates as one row,
+    Re to 4 decimals, Im to 3), and the lightly damped body modes are where documented."""
+    folder, printed = linearized
+    with np.load(os.path.join(folder, "linearization.npz")) as arrays:
+        eigenvalues = arrays["eigenvalues"]
+    rows = _mode_rows(printed)
+    upper = eigenvalues[eigenvalues.imag >= 0]
+    assert len(rows) == len(upper)
+    for re_, im, _, dominant, _ in rows:
+        gap = np.abs(upper.real - re_) / 5e-5 + np.abs(upper.imag - im) / 5e-4
+        assert gap.min() <= 2.0 + 1e-6, f"mode {re_} + {im}j ({dominant}) is no eigenvalue of A"
+    body = {dominant: (magnitude, share) for _, _, magnitude, dominant, share in rows}
+    assert {"x", "y", "z", "roll", "pitch", "yaw"} <= set(body)
+    for coordinate, documented in DOCUMENTED_BODY_MODES.items():
+        magnitude, share = body[coordinate]
+        assert abs(float(magnitude) - float(documented)) <= half_unit(documented) + half_unit(
+            magnitude), f"{coordinate} mode at {magnitude} rad/s, documented {documented}"
+        assert share > 0.5, f"the {coordinate} mode is only {share} {coordinate}"
+
+
+def test_linearize_command_prints_the_static_stiffness_of_its_matrices(linearized):
+    """K_bb as printed is (-C A^-1 B + D)^-1 of the saved matrices, and the documented one."""
+    folder, printed = linearized
+    text = _printed(r"K_bb = (\S+) N m/rad", printed)
+    with np.load(os.path.join(folder, "linearization.npz")) as m:
+        stiffness = np.linalg.inv(-m["C"] @ np.linalg.solve(m["A"], m["B"]) + m["D"])[4, 4]
+    assert abs(float(text) - stiffness) <= half_unit(text) + 1e-6 * abs(stiffness), (
+        f"printed K_bb = {text} N m/rad, the saved matrices give {stiffness:.6g}")
+    assert abs(float(text) - float(DOCUMENTED_K_BETA_BETA)) <= (
+        half_unit(text) + half_unit(DOCUMENTED_K_BETA_BETA)), (
+        f"K_bb = {text} N m/rad, docs/model.md §7 states {DOCUMENTED_K_BETA_BETA}")
+
+
+def test_linearize_command_prints_the_spectral_radii_of_its_sweep(linearized):
+    """Each printed spectral radius is the saved sweep's at that rate (to its 5 decimals) and
+    within the range docs/model.md §9.4 states."""
+    folder, printed = linearized
+    with np.load(os.path.join(folder, "linearization.npz")) as arrays:
+        sweep = dict(zip(arrays["servo_rates"].tolist(), arrays["spectral_radius"].tolist()))
+    for rate, (low, high) in DOCUMENTED_SPECTRAL_RADII.items():
+        text = _printed(rf"servo sampled at\s+{rate} Hz: spectral radius (\S+)", printed)
+        if float(rate) in sweep:
+            saved = sweep[float(rate)]
+            assert abs(float(text) - saved) <= half_unit(text) + 1e-6 * saved, (
+                f"printed radius {text} at {rate} Hz, the saved sweep has {saved!r}")
+        assert _within_documented(float(text), low, high), (
+            f"spectral radius {text} at {rate} Hz, documented {low}-{high}")
+    assert 100.0 in sweep and 1000.0 in sweep and max(sweep) == 1e4
 
 
 def test_linearize_command_writes_its_figures_with_the_numbers_it_saves(linearized):
