@@ -186,9 +186,39 @@ def test_a_plugin_criterion_is_given_new_arrays_at_each_sample(clean_registry):
         ctx.SetTime(t)
         opt.GetInputPort("desired_motion").FixValue(ctx, motion)
         opt.initialize_state(ctx)
-    kept = opt._solver._solver.kept
+    kept = opt._solvers.solver._solver.kept
     assert len(kept) == 3
     for arrays in zip(*kept):
         assert len({id(a) for a in arrays}) == 3
     for *_, N, N_then in kept:
         assert np.array_equal(N, N_then)   # not overwritten by a later sample
+
+
+@dataclass
+class KeepingLpCriterion:
+    """A plug-in criterion whose solver subclasses the library's LP and keeps its problems."""
+
+
+class _KeepingLp(StiffnessLp):
+    def __init__(self, rig):
+        super().__init__(rig)
+        self.kept = []
+
+    def _optimize(self, prob, lo, hi):
+        self.kept.append((prob.eta, prob.N, np.array(prob.N)))
+        return super()._optimize(prob, lo, hi)
+
+
+def test_a_plugin_subclass_of_a_library_solver_is_given_new_arrays_too(clean_registry):
+    cd.register_block("criterion", KeepingLpCriterion)(lambda config, rig: _KeepingLp(rig))
+    opt = TensionOptimizer(RIG, TensionOptimizerConfig(criterion=KeepingLpCriterion()))
+    ctx = opt.CreateDefaultContext()
+    for t, motion in zip(TIMES[:3], _motions()[:3]):
+        ctx.SetTime(t)
+        opt.GetInputPort("desired_motion").FixValue(ctx, motion)
+        opt.initialize_state(ctx)
+    kept = opt._solvers.solver.kept
+    assert len(kept) == 3
+    assert len({id(eta) for eta, _, _ in kept}) == 3
+    for _, N, N_then in kept:
+        assert np.array_equal(N, N_then)

@@ -28,14 +28,16 @@ count as infeasible. The detector is idealised: the flags come from the fault mo
 
 The solver object (a MathematicalProgram built once and updated in place) and the
 problem's arrays (:class:`~cdpr_drake.model.tension.problem.TensionProblemBuffers`, formed in
-one compiled call) are scratch storage, not state: every coefficient is rewritten from the
-context at each solve, so outputs are functions of the context alone. A criterion that is not
-one of the library's is given new arrays at each sample.
+one compiled call), one set of each per thread that samples the block, are scratch storage,
+not state: every coefficient is rewritten from the context at each solve, so outputs are
+functions of the context alone. A criterion that is not one of the library's (a subclass of
+theirs too) is given new arrays at each sample.
 """
 
 import copy
 import math
 import sys
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,9 +50,8 @@ from cdpr_drake.model.registry import BlockConfig, BlockError, build_block, slot
 from cdpr_drake.model.dynamics import inertia_constants
 from cdpr_drake.model.scalars import Scratch, float_values, state_values_reader, value_of
 from cdpr_drake.systems.reference import MOTION_SIZE
-from cdpr_drake.model.tension.criteria import StiffnessCriterion
+from cdpr_drake.model.tension.criteria import LIBRARY_SOLVERS, StiffnessCriterion
 from cdpr_drake.model.tension.fault_tolerant import FaultTolerantTensions
-from cdpr_drake.model.tension.common import TensionSolver
 from cdpr_drake.model.tension.problem import TensionProblemBuffers
 
 __all__ = ["TensionOptimizer", "TensionOptimizer_", "TensionOptimizerConfig",
@@ -103,6 +104,20 @@ def validate_tension_config(config: TensionOptimizerConfig) -> None:
     are :mod:`cdpr_drake.model.bounds`'."""
     if not isinstance(config.fault_aware, bool):
         raise ValueError(f"fault_aware is {config.fault_aware!r}; give true or false")
+
+
+class _ThreadSolvers(threading.local):
+    """What the tension block solves a sample with, one set per thread: the criterion's solver
+    (``.solver``, a MathematicalProgram updated in place for the library's), the problem's
+    buffers (``.problem``) and, fault-aware, the redistribution (``.fault_tolerant``). A block
+    evaluated from several threads on different contexts solves each sample with its own."""
+
+    def __init__(self, rig, config, inertia):
+        self.solver = build_block("criterion", config.criterion, rig)
+        self.problem = TensionProblemBuffers(rig, config.bound_margin, inertia)
+        self.fault_tolerant = (FaultTolerantTensions(rig, config.criterion,
+                                                     floor=config.fault_min_tension_floor)
+                               if config.fault_aware else None)
 
 
 @TemplateSystem.define("TensionOptimizer_", T_list=[float, AutoDiffXd],
@@ -162,12 +177,12 @@ def TensionOptimizer_(T):
             validate_tension_config(config)
             self._rig = rig
             self._config = copy.deepcopy(config)
-            self._solver = build_block("criterion", config.criterion, rig)
-            # The library's criteria solve the problem formed in place (its particular
-            # solution reused); any other is given new arrays at each sample, which it may keep.
-            self._trusted_solver = isinstance(self._solver, TensionSolver)
             self._inertia = inertia_constants(rig)
-            self._buffers = TensionProblemBuffers(rig, config.bound_margin, self._inertia)
+            self._solvers = _ThreadSolvers(rig, self._config, self._inertia)
+            # The library's criteria solve the problem formed in place (its particular
+            # solution reused); any other, a subclass of theirs too, is given new arrays at
+            # each sample, which it may keep.
+            self._trusted_solver = type(self._solvers.solver) in LIBRARY_SOLVERS
             m, k = rig.num_wires, rig.num_redundant
             self._m, self._k = m, k
             self._motion = self.DeclareVectorInputPort("desired_motion", MOTION_SIZE)
@@ -181,14 +196,12 @@ def TensionOptimizer_(T):
             # not counted again as an infeasible sample.
             self._sample_time_state = self.DeclareDiscreteState(np.array([np.nan]))
             self._scratch = Scratch(float, len(STATUS_FIELDS) + k, 1)
-            self._broken = self._fault_tolerant = None
+            self._broken = None
             if config.fault_aware:
                 self._broken = self.DeclareVectorInputPort("wire_broken", m)
                 self._seen_state = self.DeclareDiscreteState(np.full(m, np.nan))
                 self._fault_state = self.DeclareDiscreteState(
                     np.array([0.0, 0.0, 1.0]))
-                self._fault_tolerant = FaultTolerantTensions(
-                    rig, config.criterion, floor=config.fault_min_tension_floor)
             self.DeclareInitializationDiscreteUpdateEvent(self._update)
             self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
             self.DeclareStateOutputPort("desired_tension", self._tension_state)
@@ -227,7 +240,8 @@ def TensionOptimizer_(T):
                                  f"(desired_motion = [p, quaternion, V, A])")
             wind = None if self._wind is None else float_values(self._wind.Eval(context))
             prev_N = read_state(states, self._basis_state).reshape(m, k) if have_previous else None
-            buffers = (self._buffers if self._trusted_solver
+            solvers = self._solvers
+            buffers = (solvers.problem if self._trusted_solver
                        else TensionProblemBuffers(rig, self._config.bound_margin, self._inertia))
             problem = buffers.of_motion(motion, prev_N, wind)
             eta, phi, N = problem.eta, problem.phi, problem.N
@@ -239,8 +253,8 @@ def TensionOptimizer_(T):
                 return
             previous = prev_T if have_previous else None
             # Trusted solve: every argument is a float64 array built (and checked) above.
-            result = (self._solver._solve_formed(problem, previous) if self._trusted_solver
-                      else self._solver._solve_trusted(*problem.args(), previous))
+            result = (solvers.solver._solve_formed(problem, previous) if self._trusted_solver
+                      else solvers.solver._solve_trusted(*problem.args(), previous))
             tensions = result.tensions
             if not numerics.all_finite(np.asarray(tensions, float)):
                 # Named here: stored, they would fail the next sample as its previous_tensions.
@@ -298,7 +312,7 @@ def TensionOptimizer_(T):
                             have_previous, prev_T, N, geometry, F, eta, phi, status):
             """The sample with the wires ``failed`` known failed (docs/model.md §13)."""
             rig, k = self._rig, self._k
-            result = self._fault_tolerant.solve(geometry, F, eta, phi, failed,
+            result = self._solvers.fault_tolerant.solve(geometry, F, eta, phi, failed,
                                                 prev_T if have_previous else None)
             tensions = result.tensions
             infeasible_count = status[1]

@@ -192,6 +192,65 @@ def test_one_block_evaluated_from_two_threads_gives_each_context_its_own_values(
     assert wrong == [0, 0]
 
 
+@pytest.mark.parametrize("criterion", ["stiffness", "polygon"])
+def test_the_tension_block_sampled_from_two_threads_gives_each_context_its_own_values(
+        criterion, monkeypatch):
+    """The tension block solves each thread's samples with its own solver and problem buffers:
+    a thread switch between forming a problem and solving it (forced here) changes nothing."""
+    import sys
+    import threading
+    import time
+
+    from cdpr_drake.model.tension.criteria import PolygonCriterion, StiffnessCriterion
+    from cdpr_drake.model.tension.problem import TensionProblemBuffers
+    from cdpr_drake.model.trajectory import PitchRamp
+    from cdpr_drake.scenario.scenario import TensionOptimizerConfig
+    from cdpr_drake.systems.tension_optimizer import TensionOptimizer
+
+    chosen = StiffnessCriterion() if criterion == "stiffness" else PolygonCriterion()
+    block = TensionOptimizer(RIG, TensionOptimizerConfig(criterion=chosen))
+    ramp = PitchRamp(RIG.home_position)
+    contexts, expected = [], []
+    for k in range(2):
+        ctx = block.CreateDefaultContext()
+        ctx.SetTime(0.5 + 1.5 * k)
+        block.GetInputPort("desired_motion").FixValue(ctx, ramp.motion_vector(ctx.get_time()))
+        contexts.append(ctx)
+        state = ctx.get_discrete_state().Clone()
+        block._update(ctx, state)
+        expected.append([state.get_vector(i).CopyToVector() for i in range(state.num_groups())])
+    assert np.abs(expected[0][0] - expected[1][0]).max() > 1.0
+    form = TensionProblemBuffers.of_motion
+
+    def form_then_switch(self, *args, **kwargs):
+        problem = form(self, *args, **kwargs)
+        time.sleep(0)   # let the other thread run between forming and solving
+        return problem
+
+    monkeypatch.setattr(TensionProblemBuffers, "of_motion", form_then_switch)
+    wrong = [0, 0]
+
+    def work(k):
+        for _ in range(400):
+            state = contexts[k].get_discrete_state().Clone()
+            block._update(contexts[k], state)
+            if not all(np.array_equal(state.get_vector(i).CopyToVector(), e)
+                       for i, e in enumerate(expected[k])):
+                wrong[k] += 1
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert wrong == [0, 0]
+
+
 @pytest.mark.parametrize("T", [float, AutoDiffXd])
 def test_state_values_reader_views_float_state_and_reads_autodiff_values(T):
     system = LeafSystem_[T]()

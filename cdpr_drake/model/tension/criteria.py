@@ -24,7 +24,7 @@ from cdpr_drake.model.tension.polygon import PolygonSolver
 from cdpr_drake.model.tension.stiffness_lp import StiffnessLp
 
 __all__ = ["StiffnessCriterion", "MinTensionCriterion", "PaperCriterion", "PolygonCriterion",
-           "check_tension_solver"]
+           "check_tension_solver", "LIBRARY_SOLVERS"]
 
 
 @dataclass
@@ -113,6 +113,12 @@ def build_paper(config: PaperCriterion, rig) -> PaperSolver:
 def build_polygon(config: PolygonCriterion, rig) -> PolygonSolver:
     return PolygonSolver(rig, weights=tuple(config.weights), normalization=config.normalization,
                          max_tension_step=config.max_tension_step)
+
+
+#: The solvers of the library's criteria (these classes exactly, not their subclasses): their
+#: solve of a formed problem keeps none of its arrays, so the tension block forms every sample's
+#: problem in the same buffers for them.
+LIBRARY_SOLVERS = (StiffnessLp, MinTensionQp, PaperSolver, PolygonSolver)
 
 
 # ---- the criterion slot's contract -----------------------------------------------------------
