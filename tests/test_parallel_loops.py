@@ -114,3 +114,47 @@ def test_batch_functions_called_from_four_threads_at_once_give_the_serial_result
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip().endswith("ok")
+
+
+FORK_SCRIPT = textwrap.dedent("""
+    import multiprocessing, threading, time
+    import numpy as np
+    from cdpr_drake.model import scalars
+    from cdpr_drake.model.run_series import rotation_matrices
+
+    rotation_matrices(np.array([[1.0, 0.0, 0.0, 0.0]]))
+    held, release = threading.Event(), threading.Event()
+
+    def holder():   # another thread inside a parallel loop's block at the fork
+        with scalars.threads_for(1):
+            held.set()
+            release.wait()
+
+    def child(queue):
+        queue.put(rotation_matrices(np.array([[0.0, 1.0, 0.0, 0.0]])).round(12).tolist())
+
+    thread = threading.Thread(target=holder)
+    thread.start()
+    held.wait()
+    fork = multiprocessing.get_context("fork")
+    queue = fork.Queue()
+    process = fork.Process(target=child, args=(queue,))
+    process.start()
+    process.join(60)
+    alive = process.is_alive()
+    if alive:
+        process.kill()
+    release.set()
+    thread.join()
+    assert not alive, "the child hung on the parallel loops' lock"
+    assert process.exitcode == 0, process.exitcode
+    assert queue.get(timeout=5) == [[[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]]
+    print("ok")
+""")
+
+
+def test_a_fork_while_another_thread_runs_a_parallel_loop_leaves_the_child_free():
+    done = subprocess.run([sys.executable, "-c", FORK_SCRIPT], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().endswith("ok")

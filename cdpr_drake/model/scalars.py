@@ -139,8 +139,7 @@ _install_joint_source_stamp()
 #: GNU's, else numba's own workqueue. GNU OpenMP's thread pool cannot survive ``fork()``: a
 #: ``multiprocessing`` fork pool after any batch call (``load_rig`` makes one) would end its
 #: children ("fork() called from a process already using GNU OpenMP"). The workqueue layer
-#: runs one parallel kernel at a time per process: call the batch API from one thread (or use
-#: processes, as ``cd.sweep`` does).
+#: runs one parallel kernel at a time per process, which :func:`threads_for` ensures.
 FORK_SAFE_THREADING_LAYER = "forksafe"
 
 
@@ -279,6 +278,16 @@ PARALLEL_MIN_ITEMS = 4096
 #: so the package's loops take turns, whichever layer runs them. Reentrant: a batch function
 #: may call another inside its own block.
 _PARALLEL_LOOPS = threading.RLock()
+
+
+def _new_parallel_loops_lock():
+    """A fork's child has only the forking thread: a lock another thread held at the fork would
+    stay held there for good, so the child starts with a new one."""
+    global _PARALLEL_LOOPS
+    _PARALLEL_LOOPS = threading.RLock()
+
+
+os.register_at_fork(after_in_child=_new_parallel_loops_lock)
 
 
 @contextlib.contextmanager
