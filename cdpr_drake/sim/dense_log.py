@@ -114,7 +114,8 @@ class DenseLog:
     def on_step(self, context, x=None) -> None:
         """After a step: place a grid time at its end, note those inside it, and place the
         waiting ones that now have two step ends after them. ``x``: the context's continuous
-        state, if the caller has copied it already (it is kept: do not modify it)."""
+        state, if the caller has copied it already, as ``CopyToVector()`` gives it (a new
+        float64 array, which is kept: do not modify it)."""
         t_b = context.get_time()
         x_b = context.get_continuous_state_vector().CopyToVector() if x is None else x
         if not self._started:
