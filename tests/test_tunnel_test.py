@@ -82,6 +82,190 @@ def test_files_have_the_keys_the_issue_names(forced_pitch, tmp_path):
     assert "| truth_commanded |" in open(paths["summary"]).read()
 
 
+# ---- yaw, roll and heave through the wires --------------------------------------------------
+
+IDEAL = "balance_fk_accelerometer_tared_ideal"
+
+
+def _axis_test(axis, amplitude, frequency_hz):
+    """forced_pitch's scenario, overrides, moment reference point C and tare with a forced
+    oscillation of ``axis``: three cycles (one discarded) between one-cycle ramps, ideal
+    sensors, FK + accelerometer; checked against the rig as a test file is."""
+    from cdpr_drake.studies.tunnel_test.config import check_tunnel_test
+
+    test = load_tunnel_test("forced_pitch")
+    test.name = f"forced_{axis}"
+    test.motion = ForcedOscillation(axis=axis, amplitude=amplitude, frequency_hz=frequency_hz,
+                                    cycles=3, ramp_cycles=1, lead_in=0.2)
+    test.sensor_sets, test.estimators = ["ideal"], ["fk_accelerometer"]
+    check_tunnel_test(test)
+    return tunnel_test(test)
+
+
+def _tracking(result):
+    """(amplitude ratio - 1, phase lead [rad]) of the test variable the body made against the
+    command, over the reduced cycles: a least-squares first harmonic of the logged state
+    (yaw psi = 2 atan2(q_z, q_w), roll phi = 2 atan2(q_x, q_w), heave z - z_home)."""
+    m = result.record["motion"]
+    n = len(result.time)
+    t = result.time
+    x = np.asarray(result.runs["wind_on"]["aircraft_state"], float)[:n]
+    home = np.asarray(result.runs["wind_on"]["desired_motion"], float)[0, :3]
+    if m["axis"] == "heave":
+        v, amplitude = x[:, 2] - home[2], m["amplitude_m"]
+    else:
+        k = {"roll": 4, "yaw": 6}[m["axis"]]
+        v, amplitude = 2.0 * np.arctan2(x[:, k], x[:, 3]), np.radians(m["amplitude_deg"])
+    period = 1.0 / m["frequency_hz"]
+    start = m["lead_in"] + (m["ramp_cycles"] + m["discard_cycles"]) * period
+    end = m["lead_in"] + (m["ramp_cycles"] + m["cycles"]) * period
+    inside = (t >= start - 1e-9) & (t < end - 1e-6)
+    w = 2.0 * np.pi * m["frequency_hz"] * (t[inside] - m["lead_in"])
+    X = np.column_stack([np.ones_like(w), np.sin(w), np.cos(w)])
+    _, a_in, a_out = np.linalg.lstsq(X, v[inside], rcond=None)[0]
+    phasor = (a_in + 1j * a_out) / amplitude
+    return abs(phasor) - 1.0, float(np.angle(phasor))
+
+
+def _aero_and_geometry(result):
+    """The wind block's own model (compiled from the scenario's QuasiSteadyWind), CD and CL at
+    alpha = 0 from its tables, a = 35 mm (A behind O') and d = 10 mm (C ahead of A)."""
+    from cdpr_drake.model.aero import compile_aero_model
+    from cdpr_drake.studies.tunnel_test.config import test_scenario
+
+    model = compile_aero_model(test_scenario(result.test).wind)
+    cl0, cd0, _ = (float(c) for c in model.coefficients(0.0))
+    a = -model.reference_point[0]
+    d = result.test.moment_reference_point[0] - model.reference_point[0]
+    assert (a, d) == pytest.approx((0.035, 0.010))
+    return model, cl0, cd0, a, d
+
+
+def _assert_balance_reads_truth_actual(result):
+    # Ideal sensors: the balance reads the load along the actual motion exactly (the absolute
+    # floor for the derivatives whose truth is zero).
+    for name, per_source in result.derivatives.items():
+        assert per_source[IDEAL]["value"] == pytest.approx(
+            per_source["truth_actual"]["value"], rel=1e-5, abs=1e-6), name
+
+
+def _assert_near_commanded(result, tolerances):
+    for name, tol in tolerances.items():
+        d = result.derivatives[name]
+        error = d[IDEAL]["value"] - d["truth_commanded"]["value"]
+        assert abs(error) <= tol, (name, d[IDEAL]["value"], d["truth_commanded"]["value"], tol)
+
+
+def test_forced_yaw_through_the_wires():
+    """psi = 0 +- 2 deg at 2 Hz (k = omega b / (2V) = 0.107 on the span, a seventh of the
+    servo's 13.6 Hz corner).
+
+    By hand (small angles): the free stream meets A, 35 mm behind O', at beta_A = psi +
+    a psi_dot / V, and the rate r = -psi_dot. The side force CY = cy_beta beta_A lies along
+    y_w; the drag CD0 along the relative wind, which turns by a psi_dot / V, so in wind axes
+    CY_w = cy_beta beta_A - CD0 a psi_dot / V. About C (d = 10 mm ahead of A) the side force
+    and the drag (arm d psi across the stream) add -(d / b)(CY_w - CD0 psi) to Cn. Per unit
+    psi and per unit r b / (2V):
+    CY_beta = cy_beta, CY_r - CY_betadot = (CD0 - cy_beta) 2a / b,
+    Cn_beta = cn_beta - (d / b)(cy_beta - CD0),
+    Cn_r - Cn_betadot = cn_r - cn_beta 2a / b - (d / b)(CY_r - CY_betadot)."""
+    result = _axis_test("yaw", 2.0, 2.0)
+    d = result.derivatives
+    k = result.record["reduced_frequency"]
+    assert k == pytest.approx(2 * np.pi * 2.0 * 0.51 / (2 * 30.0))
+    model, _, cd0, a, dc = _aero_and_geometry(result)
+    b = model.span
+    cy_r = (cd0 - model.cy_beta) * 2 * a / b
+    hand = {"CY_beta": model.cy_beta, "CY_r_minus_betadot": cy_r,
+            "Cn_beta": model.cn_beta - dc / b * (model.cy_beta - cd0),
+            "Cn_r_minus_betadot": model.cn_r - model.cn_beta * 2 * a / b - dc / b * cy_r}
+    for name, value in hand.items():
+        assert d[name]["truth_commanded"]["value"] == pytest.approx(value, rel=2e-3), name
+    _assert_balance_reads_truth_actual(result)
+    # Measured: the body's yaw is 0.11 % over the command's amplitude and leads it by 0.23 deg
+    # (delta = 4.1e-3 rad). A lead delta turns the phasor: it moves an out-of-phase
+    # derivative by -C_beta delta / k (CY_r: 0.564 x 4.1e-3 / 0.107 = +0.022, +27 %; Cn_r:
+    # -0.003, -2.3 %) and an in-phase one by C_beta eps - C_r k delta (< 0.2 %). The bounds
+    # eps < 0.3 %, delta < 0.35 deg give the tolerances below (with the sway's ~0.001 in CY_r).
+    eps, lead = _tracking(result)
+    assert abs(eps) < 3e-3 and abs(lead) < np.radians(0.35), (eps, np.degrees(lead))
+    delta = np.radians(0.35)
+    _assert_near_commanded(result, {
+        "Cn_beta": 3e-3 * abs(hand["Cn_beta"]) + abs(hand["Cn_r_minus_betadot"]) * k * delta,
+        "CY_beta": 3e-3 * abs(model.cy_beta) + abs(cy_r) * k * delta,
+        "Cn_r_minus_betadot": abs(hand["Cn_beta"]) * delta / k + 3e-3 * abs(model.cn_r),
+        "CY_r_minus_betadot": abs(model.cy_beta) * delta / k + 3e-3 * abs(cy_r) + 2e-3})
+
+
+def test_forced_roll_through_the_wires():
+    """phi = 0 +- 2 deg at 2 Hz (k = 0.107 on the span).
+
+    By hand: A and C lie on the roll axis (body x along the stream), so rolling changes
+    neither alpha nor beta_s: Cl_phi = 0 and CY_p = 0; the roll rate gives Cl_p = cl_p; the
+    lift CL0 at alpha = 0, along body z, leans to the model's right (y_w) by phi:
+    CY_phi = CL0."""
+    result = _axis_test("roll", 2.0, 2.0)
+    d = result.derivatives
+    k = result.record["reduced_frequency"]
+    model, cl0, _, _, _ = _aero_and_geometry(result)
+    hand = {"Cl_phi": 0.0, "Cl_p": model.cl_p, "CY_phi": cl0, "CY_p": 0.0}
+    for name, value in hand.items():
+        assert d[name]["truth_commanded"]["value"] == pytest.approx(
+            value, rel=2e-3, abs=1e-6), name
+    _assert_balance_reads_truth_actual(result)
+    # Measured: the roll is 0.11 % over the command and leads it by 0.23 deg. The lead moves
+    # CY_p by CY_phi delta / k (0.158 x 4.0e-3 / 0.107 = 0.0059, against a truth of 0) and
+    # Cl_phi by Cl_p k delta (1.8e-4); the amplitude scales Cl_p and CY_phi by eps. Tolerances
+    # from the bounds eps < 0.3 %, delta < 0.35 deg.
+    eps, lead = _tracking(result)
+    assert abs(eps) < 3e-3 and abs(lead) < np.radians(0.35), (eps, np.degrees(lead))
+    delta = np.radians(0.35)
+    _assert_near_commanded(result, {
+        "Cl_phi": abs(model.cl_p) * k * delta,
+        "Cl_p": 3e-3 * abs(model.cl_p),
+        "CY_phi": 3e-3 * cl0,
+        "CY_p": cl0 * delta / k})
+
+
+def test_forced_heave_through_the_wires():
+    """z = 0 +- 5 mm at 4.775 Hz (k = 0.05 on the chord, as forced_pitch; the plunge
+    velocity gives alpha = -z_dot / V up to 0.29 deg).
+
+    By hand: the relative wind tilts by alpha, so the drag CD0 along it adds CD0 alpha to the
+    lift in wind axes: CL_alpha = a_L + CD0 (a_L the tables' slope at 0); about C, 0.1 c
+    ahead of A, Cm_alpha = dCm/dalpha - (d / c) CL_alpha; the quasi-steady model has no
+    alpha_dot term: CL_alphadot = Cm_alphadot = 0."""
+    result = _axis_test("heave", 0.005, 4.7746482927568605)
+    d = result.derivatives
+    k = result.record["reduced_frequency"]
+    assert k == pytest.approx(0.05)
+    model, _, cd0, _, dc = _aero_and_geometry(result)
+    h = np.radians(0.25)
+    (cl_p, _, cm_p), (cl_m, _, cm_m) = model.coefficients(h), model.coefficients(-h)
+    cl_alpha = (cl_p - cl_m) / (2 * h) + cd0
+    hand = {"CL_alpha": cl_alpha,
+            "Cm_alpha": (cm_p - cm_m) / (2 * h) - dc / model.chord * cl_alpha,
+            "CL_alphadot": 0.0, "Cm_alphadot": 0.0}
+    for name, value in hand.items():
+        assert d[name]["truth_commanded"]["value"] == pytest.approx(
+            value, rel=2e-3, abs=1e-6), name
+    _assert_balance_reads_truth_actual(result)
+    # Measured: the heave is 0.34 % short of the command and lags it by 0.39 deg; the body
+    # also pitches by 1.8e-5 rad (0.4 % of the plunge's alpha). The lag puts CL_alpha
+    # alpha-hat's out-of-phase load in phase: CL_alphadot moves by CL_alpha delta / k (4.54 x
+    # 6.8e-3 / 0.05 = 0.62; the pitch takes 0.15 of it back, -0.47 measured), Cm_alphadot by
+    # 0.08 (the pitch's cm_q adds to Cm_alpha's 0.06). The amplitude and the pitch move
+    # CL_alpha and Cm_alpha by 0.7-0.9 %. Tolerances from eps < 0.6 %, delta < 0.5 deg, with
+    # 1.5 times the single-axis figure for the pitch the body adds.
+    eps, lead = _tracking(result)
+    assert abs(eps) < 6e-3 and abs(lead) < np.radians(0.5), (eps, np.degrees(lead))
+    delta = np.radians(0.5)
+    _assert_near_commanded(result, {
+        "CL_alpha": 2 * 6e-3 * cl_alpha, "Cm_alpha": 2 * 6e-3 * abs(hand["Cm_alpha"]),
+        "CL_alphadot": 1.5 * cl_alpha * delta / k,
+        "Cm_alphadot": 1.5 * abs(hand["Cm_alpha"]) * delta / k})
+
+
 POLAR = """
 name: short_polar
 scenario: paper_section6
