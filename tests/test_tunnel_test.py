@@ -11,7 +11,7 @@ from committed_numbers import Tolerance, compare, exact
 from cdpr_drake.cli import main
 from cdpr_drake.studies.tunnel_test import (
     Tare, TunnelTestError, load_tunnel_test, shipped_tunnel_tests, tunnel_test)
-from cdpr_drake.studies.tunnel_test.output import write_tunnel_test
+from cdpr_drake.studies.tunnel_test.output import derivative_table, write_tunnel_test
 from cdpr_drake.systems.tunnel_motions import ForcedOscillation
 
 BEST = "balance_fk_accelerometer_tared_ideal"
@@ -72,7 +72,7 @@ def test_files_have_the_keys_the_issue_names(forced_pitch, tmp_path):
     paths = write_tunnel_test(forced_pitch, str(tmp_path))
     doc = json.load(open(paths["derivatives"]))
     assert set(doc) == {"Cm_alpha", "Cm_q_plus_alphadot", "CL_alpha", "CL_q_plus_alphadot",
-                        "motion", "airspeed", "air_density", "area", "chord",
+                        "motion", "airspeed", "air_density", "area", "chord", "span",
                         "reduced_frequency", "moment_reference_point"}
     assert set(doc["motion"]) == {"axis", "mean_deg", "amplitude_deg", "frequency_hz", "cycles"}
     assert set(doc["Cm_alpha"][BEST]) == {"value", "ci95"}
@@ -225,6 +225,13 @@ def test_forced_roll_through_the_wires():
         "Cl_p": 3e-3 * abs(model.cl_p),
         "CY_phi": 3e-3 * cl0,
         "CY_p": cl0 * delta / k})
+    # The table gives the difference from a zero truth absolute, not in % of its rounding.
+    row = next(line for line in derivative_table(result).splitlines()
+               if line.startswith(f"| {IDEAL} |"))
+    cells = dict(zip(result.derivatives, row.strip("| ").split(" | ")[1:]))
+    assert cells["Cl_phi"].endswith(" absolute)") and cells["CY_p"].endswith(" absolute)")
+    assert cells["Cl_p"].endswith(" %)") and cells["CY_phi"].endswith(" %)")
+    assert result.record["motion"]["amplitude_deg"] == 2.0 and "amplitude_deg" not in result.record
 
 
 def test_forced_heave_through_the_wires():

@@ -3,8 +3,10 @@
 ``derivatives.json`` holds, for a forced oscillation, each derivative of the axis (pitch:
 ``Cm_alpha``, ``Cm_q_plus_alphadot``, ``CL_alpha``, ``CL_q_plus_alphadot``) as a mapping
 source -> {value, ci95}, and the test's record: ``motion`` {axis, mean_deg, amplitude_deg,
-frequency_hz, cycles}, ``airspeed``, ``air_density``, ``area``, ``chord``,
-``reduced_frequency``, ``moment_reference_point`` (body, m), so that the reduction can be redone.
+frequency_hz, cycles} (mean_m and amplitude_m for heave), ``airspeed``, ``air_density``,
+``area``, ``chord``, ``span``, ``reduced_frequency`` (on the chord for pitch and heave, on the
+span for yaw and roll), ``moment_reference_point`` (body, m), so that the reduction can be
+redone.
 """
 
 import csv
@@ -40,7 +42,7 @@ def derivatives_document(result) -> dict:
                          m["mean_deg"] if m["axis"] != "heave" else m["mean_m"],
                      amplitude: m[amplitude], "frequency_hz": m["frequency_hz"],
                      "cycles": m["cycles"]}
-    for key in ("airspeed", "air_density", "area", "chord", "reduced_frequency",
+    for key in ("airspeed", "air_density", "area", "chord", "span", "reduced_frequency",
                 "moment_reference_point"):
         doc[key] = r[key]
     return doc
@@ -50,9 +52,16 @@ def _shown_sources(result):
     return list(result.coefficients)
 
 
+#: A ``truth_commanded`` derivative smaller than this is one the model makes zero (a roll
+#: about an axis through the reference point, the quasi-steady model's alpha-dot terms): its
+#: difference is shown absolute, not in % of a rounding error.
+ZERO_TRUTH = 1e-6
+
+
 def derivative_table(result, sources=None) -> str:
     """Markdown: one row per source (default all), value +- 95 % half-width of each
-    derivative, and the difference from ``truth_commanded`` [%]."""
+    derivative, and the difference from ``truth_commanded`` [%] (absolute where the truth is
+    zero, :data:`ZERO_TRUTH`)."""
     names = list(result.derivatives)
     head = "| source | " + " | ".join(names) + " |"
     rows = [head, "|" + "---|" * (len(names) + 1)]
@@ -61,8 +70,10 @@ def derivative_table(result, sources=None) -> str:
         for name in names:
             v = result.derivatives[name][source]
             truth = result.derivatives[name]["truth_commanded"]["value"]
-            rel = (f" ({100 * (v['value'] - truth) / abs(truth):+.2f} %)"
-                   if source != "truth_commanded" and truth != 0 else "")
+            difference = v["value"] - truth
+            rel = ("" if source == "truth_commanded"
+                   else f" ({100 * difference / abs(truth):+.2f} %)" if abs(truth) >= ZERO_TRUTH
+                   else f" ({difference:+.2g} absolute)")
             cells.append(f"{v['value']:.4g} ± {v['ci95']:.2g}{rel}")
         rows.append(f"| {source} | " + " | ".join(cells) + " |")
     return "\n".join(rows)

@@ -113,7 +113,6 @@ def _record(test, scenario, motion):
                             "discard_cycles": int(test.reduction.discard_cycles)}
         length = w.chord if config.axis in ("pitch", "heave") else w.span
         record["reduced_frequency"] = reduced_frequency(motion.omega, length, w.airspeed)
-        record["amplitude_deg"] = float(config.amplitude)
     else:
         record["motion"] = {"axis": "pitch", "alphas_deg": [float(a) for a in config.alphas_deg],
                             "dwell": float(config.dwell), "transition": float(config.transition),
