@@ -178,15 +178,21 @@ class _KeepingSolver:
         return self.inner.solve(geometry, F, eta, phi, N, previous_tensions)
 
 
-def test_a_plugin_criterion_is_given_new_arrays_at_each_sample(clean_registry):
-    cd.register_block("criterion", KeepingCriterion)(lambda config, rig: _KeepingSolver(rig))
-    opt = TensionOptimizer(RIG, TensionOptimizerConfig(criterion=KeepingCriterion()))
+def _three_samples_with(criterion, build_solver):
+    """A tension block with the plug-in ``criterion`` (its solver from ``build_solver(rig)``),
+    sampled at three times of the manoeuvre: the solver it sampled with."""
+    cd.register_block("criterion", type(criterion))(lambda config, rig: build_solver(rig))
+    opt = TensionOptimizer(RIG, TensionOptimizerConfig(criterion=criterion))
     ctx = opt.CreateDefaultContext()
     for t, motion in zip(TIMES[:3], _motions()[:3]):
         ctx.SetTime(t)
         opt.GetInputPort("desired_motion").FixValue(ctx, motion)
         opt.initialize_state(ctx)
-    kept = opt._solvers.solver._solver.kept
+    return opt._solvers.solver
+
+
+def test_a_plugin_criterion_is_given_new_arrays_at_each_sample(clean_registry):
+    kept = _three_samples_with(KeepingCriterion(), _KeepingSolver)._solver.kept
     assert len(kept) == 3
     for arrays in zip(*kept):
         assert len({id(a) for a in arrays}) == 3
@@ -210,14 +216,7 @@ class _KeepingLp(StiffnessLp):
 
 
 def test_a_plugin_subclass_of_a_library_solver_is_given_new_arrays_too(clean_registry):
-    cd.register_block("criterion", KeepingLpCriterion)(lambda config, rig: _KeepingLp(rig))
-    opt = TensionOptimizer(RIG, TensionOptimizerConfig(criterion=KeepingLpCriterion()))
-    ctx = opt.CreateDefaultContext()
-    for t, motion in zip(TIMES[:3], _motions()[:3]):
-        ctx.SetTime(t)
-        opt.GetInputPort("desired_motion").FixValue(ctx, motion)
-        opt.initialize_state(ctx)
-    kept = opt._solvers.solver.kept
+    kept = _three_samples_with(KeepingLpCriterion(), _KeepingLp).kept
     assert len(kept) == 3
     assert len({id(eta) for eta, _, _ in kept}) == 3
     for _, N, N_then in kept:

@@ -156,6 +156,23 @@ def _assert_near_commanded(result, tolerances):
         assert abs(error) <= tol, (name, d[IDEAL]["value"], d["truth_commanded"]["value"], tol)
 
 
+def _tracked_within(result, amplitude_error, phase_deg):
+    """Assert the body's amplitude error and phase against the command are within the bounds
+    the test's tolerances come from; return the phase bound [rad]."""
+    eps, lead = _tracking(result)
+    assert abs(eps) < amplitude_error and abs(lead) < np.radians(phase_deg), (
+        eps, np.degrees(lead))
+    return np.radians(phase_deg)
+
+
+def _assert_truth_commanded_is(result, hand):
+    """truth_commanded equals the hand values {derivative: value} to 0.2 % (1e-6 absolute for
+    the zeros)."""
+    for name, value in hand.items():
+        assert result.derivatives[name]["truth_commanded"]["value"] == pytest.approx(
+            value, rel=2e-3, abs=1e-6), name
+
+
 def test_forced_yaw_through_the_wires():
     """psi = 0 +- 2 deg at 2 Hz (k = omega b / (2V) = 0.107 on the span, a seventh of the
     servo's 13.6 Hz corner).
@@ -170,7 +187,6 @@ def test_forced_yaw_through_the_wires():
     Cn_beta = cn_beta - (d / b)(cy_beta - CD0),
     Cn_r - Cn_betadot = cn_r - cn_beta 2a / b - (d / b)(CY_r - CY_betadot)."""
     result = _axis_test("yaw", 2.0, 2.0)
-    d = result.derivatives
     k = result.record["reduced_frequency"]
     assert k == pytest.approx(2 * np.pi * 2.0 * 0.51 / (2 * 30.0))
     model, _, cd0, a, dc = _aero_and_geometry(result)
@@ -179,17 +195,14 @@ def test_forced_yaw_through_the_wires():
     hand = {"CY_beta": model.cy_beta, "CY_r_minus_betadot": cy_r,
             "Cn_beta": model.cn_beta - dc / b * (model.cy_beta - cd0),
             "Cn_r_minus_betadot": model.cn_r - model.cn_beta * 2 * a / b - dc / b * cy_r}
-    for name, value in hand.items():
-        assert d[name]["truth_commanded"]["value"] == pytest.approx(value, rel=2e-3), name
+    _assert_truth_commanded_is(result, hand)
     _assert_balance_reads_truth_actual(result)
     # Measured: the body's yaw is 0.11 % over the command's amplitude and leads it by 0.23 deg
     # (delta = 4.1e-3 rad). A lead delta turns the phasor: it moves an out-of-phase
     # derivative by -C_beta delta / k (CY_r: 0.564 x 4.1e-3 / 0.107 = +0.022, +27 %; Cn_r:
     # -0.003, -2.3 %) and an in-phase one by C_beta eps - C_r k delta (< 0.2 %). The bounds
     # eps < 0.3 %, delta < 0.35 deg give the tolerances below (with the sway's ~0.001 in CY_r).
-    eps, lead = _tracking(result)
-    assert abs(eps) < 3e-3 and abs(lead) < np.radians(0.35), (eps, np.degrees(lead))
-    delta = np.radians(0.35)
+    delta = _tracked_within(result, 3e-3, 0.35)
     _assert_near_commanded(result, {
         "Cn_beta": 3e-3 * abs(hand["Cn_beta"]) + abs(hand["Cn_r_minus_betadot"]) * k * delta,
         "CY_beta": 3e-3 * abs(model.cy_beta) + abs(cy_r) * k * delta,
@@ -205,21 +218,16 @@ def test_forced_roll_through_the_wires():
     lift CL0 at alpha = 0, along body z, leans to the model's right (y_w) by phi:
     CY_phi = CL0."""
     result = _axis_test("roll", 2.0, 2.0)
-    d = result.derivatives
     k = result.record["reduced_frequency"]
     model, cl0, _, _, _ = _aero_and_geometry(result)
     hand = {"Cl_phi": 0.0, "Cl_p": model.cl_p, "CY_phi": cl0, "CY_p": 0.0}
-    for name, value in hand.items():
-        assert d[name]["truth_commanded"]["value"] == pytest.approx(
-            value, rel=2e-3, abs=1e-6), name
+    _assert_truth_commanded_is(result, hand)
     _assert_balance_reads_truth_actual(result)
     # Measured: the roll is 0.11 % over the command and leads it by 0.23 deg. The lead moves
     # CY_p by CY_phi delta / k (0.158 x 4.0e-3 / 0.107 = 0.0059, against a truth of 0) and
     # Cl_phi by Cl_p k delta (1.8e-4); the amplitude scales Cl_p and CY_phi by eps. Tolerances
     # from the bounds eps < 0.3 %, delta < 0.35 deg.
-    eps, lead = _tracking(result)
-    assert abs(eps) < 3e-3 and abs(lead) < np.radians(0.35), (eps, np.degrees(lead))
-    delta = np.radians(0.35)
+    delta = _tracked_within(result, 3e-3, 0.35)
     _assert_near_commanded(result, {
         "Cl_phi": abs(model.cl_p) * k * delta,
         "Cl_p": 3e-3 * abs(model.cl_p),
@@ -243,7 +251,6 @@ def test_forced_heave_through_the_wires():
     ahead of A, Cm_alpha = dCm/dalpha - (d / c) CL_alpha; the quasi-steady model has no
     alpha_dot term: CL_alphadot = Cm_alphadot = 0."""
     result = _axis_test("heave", 0.005, 4.7746482927568605)
-    d = result.derivatives
     k = result.record["reduced_frequency"]
     assert k == pytest.approx(0.05)
     model, _, cd0, _, dc = _aero_and_geometry(result)
@@ -253,9 +260,7 @@ def test_forced_heave_through_the_wires():
     hand = {"CL_alpha": cl_alpha,
             "Cm_alpha": (cm_p - cm_m) / (2 * h) - dc / model.chord * cl_alpha,
             "CL_alphadot": 0.0, "Cm_alphadot": 0.0}
-    for name, value in hand.items():
-        assert d[name]["truth_commanded"]["value"] == pytest.approx(
-            value, rel=2e-3, abs=1e-6), name
+    _assert_truth_commanded_is(result, hand)
     _assert_balance_reads_truth_actual(result)
     # Measured: the heave is 0.34 % short of the command and lags it by 0.39 deg; the body
     # also pitches by 1.8e-5 rad (0.4 % of the plunge's alpha). The lag puts CL_alpha
@@ -264,9 +269,7 @@ def test_forced_heave_through_the_wires():
     # 0.08 (the pitch's cm_q adds to Cm_alpha's 0.06). The amplitude and the pitch move
     # CL_alpha and Cm_alpha by 0.7-0.9 %. Tolerances from eps < 0.6 %, delta < 0.5 deg, with
     # 1.5 times the single-axis figure for the pitch the body adds.
-    eps, lead = _tracking(result)
-    assert abs(eps) < 6e-3 and abs(lead) < np.radians(0.5), (eps, np.degrees(lead))
-    delta = np.radians(0.5)
+    delta = _tracked_within(result, 6e-3, 0.5)
     _assert_near_commanded(result, {
         "CL_alpha": 2 * 6e-3 * cl_alpha, "Cm_alpha": 2 * 6e-3 * abs(hand["Cm_alpha"]),
         "CL_alphadot": 1.5 * cl_alpha * delta / k,

@@ -148,12 +148,26 @@ def test_the_closed_loop_converts_and_its_jacobian_is_the_finite_difference():
     np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
 
 
-def test_one_block_evaluated_from_two_threads_gives_each_context_its_own_values():
-    """A System may be evaluated from several threads with different contexts: the blocks'
-    formula buffers are per thread, so no evaluation sees another's numbers."""
+def _in_two_threads(work):
+    """``work(0)`` and ``work(1)`` in two threads at once, switching as often as CPython can."""
     import sys
     import threading
 
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+
+
+def test_one_block_evaluated_from_two_threads_gives_each_context_its_own_values():
+    """A System may be evaluated from several threads with different contexts: the blocks'
+    formula buffers are per thread, so no evaluation sees another's numbers."""
     from cdpr_drake.systems.aircraft import aircraft_state_vector
     from cdpr_drake.systems.wires import ElasticWires
 
@@ -179,16 +193,7 @@ def test_one_block_evaluated_from_two_threads_gives_each_context_its_own_values(
             if not np.array_equal(port.Eval(contexts[k]), expected[k]):
                 wrong[k] += 1
 
-    interval = sys.getswitchinterval()
-    sys.setswitchinterval(1e-6)
-    try:
-        threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-    finally:
-        sys.setswitchinterval(interval)
+    _in_two_threads(work)
     assert wrong == [0, 0]
 
 
@@ -197,8 +202,6 @@ def test_the_tension_block_sampled_from_two_threads_gives_each_context_its_own_v
         criterion, monkeypatch):
     """The tension block solves each thread's samples with its own solver and problem buffers:
     a thread switch between forming a problem and solving it (forced here) changes nothing."""
-    import sys
-    import threading
     import time
 
     from cdpr_drake.model.tension.criteria import PolygonCriterion, StiffnessCriterion
@@ -238,16 +241,7 @@ def test_the_tension_block_sampled_from_two_threads_gives_each_context_its_own_v
                        for i, e in enumerate(expected[k])):
                 wrong[k] += 1
 
-    interval = sys.getswitchinterval()
-    sys.setswitchinterval(1e-6)
-    try:
-        threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-    finally:
-        sys.setswitchinterval(interval)
+    _in_two_threads(work)
     assert wrong == [0, 0]
 
 
