@@ -29,11 +29,12 @@ import numba
 from numba import njit
 from numba.core import caching as _numba_caching
 from numba.core import dispatcher as _numba_dispatcher
+from numba.core import event as numba_event
 
 __all__ = ["compiled", "formula_for", "Scratch", "SplitScratch", "vector_reader",
            "state_values_reader", "threads_for",
            "PARALLEL_MIN_ITEMS", "formula_inputs", "COMPILED_TOGETHER", "compiled_together_stamp",
-           "formula_for_dtype", "dtype_of", "cache_missing", "COMPILE_NOTICE",
+           "formula_for_dtype", "dtype_of", "COMPILE_NOTICE",
            "all_finite", "value_of", "float_values"]
 
 _COMPILED = {}
@@ -43,23 +44,23 @@ COMPILE_NOTICE = "compiling the model formulas, once, ~15 s"
 _notice = {"shown": False}
 
 
-def cache_missing(dispatcher) -> bool:
-    """True when numba's disk cache has no index for ``dispatcher``'s function, or an index
-    older than the function's source file: its first call will compile (seconds) rather than
-    load (for a file of :data:`COMPILED_TOGETHER`, older than the newest of them). One stat per
-    file; False when the dispatcher keeps no disk cache."""
-    try:
-        index = dispatcher._cache._cache_file._index_path
-        source = dispatcher.py_func.__code__.co_filename
-    except AttributeError:  # no disk cache, or a numba that keeps it elsewhere: say nothing
-        return False
-    together = {os.path.normcase(path) for path in COMPILED_TOGETHER}
-    sources = COMPILED_TOGETHER if os.path.normcase(os.path.abspath(source)) in together \
-        else (source,)
-    try:
-        return os.path.getmtime(index) < max(os.path.getmtime(path) for path in sources)
-    except OSError:
-        return True
+class _CompileNotice(numba_event.Listener):
+    """Says :data:`COMPILE_NOTICE` once per process when numba starts compiling a function of
+    the package: a real compilation, which its disk cache could not spare (the first run on a
+    machine, or after a compiled file changed), not a load from that cache."""
+
+    def on_start(self, event):
+        function = getattr(event.data.get("dispatcher"), "py_func", None)
+        module = getattr(function, "__module__", "") or ""
+        if not _notice["shown"] and (module == "cdpr_drake" or module.startswith("cdpr_drake.")):
+            _notice["shown"] = True
+            print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+    def on_end(self, event):
+        pass
+
+
+numba_event.register("numba:compile", _CompileNotice())
 
 #: The line printed (once) when numba has no writable cache directory.
 CACHE_FALLBACK_WARNING = ("cdpr_drake: warning: numba has no writable cache directory "
@@ -158,9 +159,9 @@ def compiled(formula):
     (``njit(cache=True, error_model="numpy")``: a division by zero gives inf or NaN as in
     numpy, never an exception).
 
-    When the disk cache of a formula is missing (:func:`cache_missing`: the first run on a
-    machine, or after formulas.py changed), :data:`COMPILE_NOTICE` goes to stderr once per
-    process, before the compilation starts."""
+    Compiled at its first call; when that compiles rather than loads from numba's disk cache
+    (the first run on a machine, or after formulas.py changed), :data:`COMPILE_NOTICE` goes to
+    stderr once per process, before the compilation starts (:class:`_CompileNotice`)."""
     try:
         return _COMPILED[formula]
     except KeyError:
@@ -175,9 +176,6 @@ def compiled(formula):
 
 def _compile(function):
     _COMPILED[function] = dispatcher = njit(cache=True, error_model="numpy")(function)
-    if not _notice["shown"] and cache_missing(dispatcher):
-        _notice["shown"] = True
-        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
     return dispatcher
 
 
