@@ -46,15 +46,20 @@ _notice = {"shown": False}
 
 class _CompileNotice(numba_event.Listener):
     """Says :data:`COMPILE_NOTICE` once per process when numba starts compiling a function of
-    the package: a real compilation, which its disk cache could not spare (the first run on a
-    machine, or after a compiled file changed), not a load from that cache."""
+    the package for its disk cache: a real compilation, which the cache could not spare (the
+    first run on a machine, or after a compiled file changed), not a load from it. Without a
+    writable cache (every start compiles in memory) :data:`CACHE_FALLBACK_WARNING` says so
+    instead."""
 
     def on_start(self, event):
-        function = getattr(event.data.get("dispatcher"), "py_func", None)
-        module = getattr(function, "__module__", "") or ""
-        if not _notice["shown"] and (module == "cdpr_drake" or module.startswith("cdpr_drake.")):
-            _notice["shown"] = True
-            print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+        dispatcher = event.data.get("dispatcher")
+        module = getattr(getattr(dispatcher, "py_func", None), "__module__", "") or ""
+        if _notice["shown"] or not (module == "cdpr_drake" or module.startswith("cdpr_drake.")):
+            return
+        if isinstance(getattr(dispatcher, "_cache", None), _numba_caching.NullCache):
+            return
+        _notice["shown"] = True
+        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
 
     def on_end(self, event):
         pass
