@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Optional
 
+from cdpr_drake.model.checks import is_finite_number
 from cdpr_drake.model.registry import register_block
 from cdpr_drake.model.tunnel_motions import AXES, ForcedOscillationMotion, PitchPauseMotion
 
@@ -56,19 +57,16 @@ class ForcedOscillation:
     position: Optional[list[float]] = None
 
 
-def _finite(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
 def _check_position(tag, position):
-    if position is not None and (len(position) != 3 or not all(map(_finite, position))):
+    if position is not None and (len(position) != 3
+                                 or not all(map(is_finite_number, position))):
         raise ValueError(f"{tag}.position is {position}; give 3 coordinates [m] or null for "
                          f"the rig's home position")
 
 
 def _validate_pitch_pause(config: PitchPause) -> None:
     alphas = config.alphas_deg
-    if not alphas or not all(map(_finite, alphas)):
+    if not alphas or not all(map(is_finite_number, alphas)):
         raise ValueError(f"PitchPause.alphas_deg is {alphas}; give one or more finite angles "
                          f"of attack [deg]")
     worst = max(alphas, key=abs)
@@ -77,7 +75,7 @@ def _validate_pitch_pause(config: PitchPause) -> None:
                          f"+-{MAX_TEST_ANGLE_DEG:g} deg (roll-pitch-yaw is singular at 90)")
     for name in ("dwell", "transition"):
         value = getattr(config, name)
-        if not (_finite(value) and value > 0):
+        if not (is_finite_number(value) and value > 0):
             raise ValueError(f"PitchPause.{name} is {value!r}; give a time > 0 [s]")
     _check_position("PitchPause", config.position)
 
@@ -86,7 +84,7 @@ def _validate_forced_oscillation(config: ForcedOscillation) -> None:
     if config.axis not in AXES:
         raise ValueError(f"ForcedOscillation.axis is {config.axis!r}; use one of {list(AXES)}")
     for name in ("mean_deg", "mean_m", "amplitude", "frequency_hz", "lead_in"):
-        if not _finite(getattr(config, name)):
+        if not is_finite_number(getattr(config, name)):
             raise ValueError(f"ForcedOscillation.{name} is {getattr(config, name)!r}; give a "
                              f"finite number")
     if not config.amplitude > 0:
