@@ -102,16 +102,23 @@ __all__ = [
 # --------------------------------------------------------------------------
 
 
+def _rows_of_three(value, name, what, shape_note=""):
+    """``value`` as a float (N, 3) array: a single row gives N = 1, an empty value N = 0; any
+    other shape refused, naming ``name`` and asking for ``what`` (+ ``shape_note``)."""
+    a = real_values(value, name, what)
+    if a.size == 0 and a.ndim <= 2:
+        a = a.reshape(0, 3)  # no poses
+    if a.ndim == 1:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"{name} has shape {np.shape(value)}; pass {what}{shape_note}")
+    return a
+
+
 def as_positions(positions) -> np.ndarray:
     """``positions`` as a float (N, 3) array (a single (3,) position gives N = 1)."""
-    p = real_values(positions, "positions", "(N, 3) world coordinates [m] of O'")
-    if p.size == 0 and p.ndim <= 2:
-        p = p.reshape(0, 3)  # no poses
-    if p.ndim == 1:
-        p = p[None, :]
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"positions has shape {np.shape(positions)}; pass (N, 3) world "
-                         f"coordinates [m] of O', one row per pose")
+    p = _rows_of_three(positions, "positions", "(N, 3) world coordinates [m] of O'",
+                       ", one row per pose")
     if not np.all(np.isfinite(p)):
         raise ValueError("positions has non-finite entries; pass finite coordinates [m]")
     bad = np.flatnonzero(~np.all(np.abs(p) <= MAX_POSITION, axis=1))
@@ -127,13 +134,7 @@ def rotations_from_rpy(rpy) -> np.ndarray:
     """(N, 3, 3) rotations R = Rz(yaw) Ry(pitch) Rx(roll) from (N, 3) [roll, pitch, yaw] [rad]
     (pydrake.math.RollPitchYaw's convention, the paper's Eq. 1;
     :func:`cdpr_drake.model.formulas.rpy_rotation`)."""
-    a = real_values(rpy, "rpy", "(N, 3) roll, pitch, yaw [rad]")
-    if a.size == 0 and a.ndim <= 2:
-        a = a.reshape(0, 3)  # no poses
-    if a.ndim == 1:
-        a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(f"rpy has shape {np.shape(rpy)}; pass (N, 3) roll, pitch, yaw [rad]")
+    a = _rows_of_three(rpy, "rpy", "(N, 3) roll, pitch, yaw [rad]")
     if not np.all(np.isfinite(a)):
         raise ValueError("rpy has non-finite entries; pass finite angles [rad]")
     bad = np.flatnonzero(~np.all(np.abs(a) <= MAX_ANGLE, axis=1))
