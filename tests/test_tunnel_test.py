@@ -197,7 +197,7 @@ def test_forced_yaw_through_the_wires():
             "Cn_r_minus_betadot": model.cn_r - model.cn_beta * 2 * a / b - dc / b * cy_r}
     _assert_truth_commanded_is(result, hand)
     _assert_balance_reads_truth_actual(result)
-    # Measured: the body's yaw is 0.11 % over the command's amplitude and leads it by 0.23 deg
+    # The body's yaw runs 0.11 % over the command's amplitude and leads it by 0.23 deg
     # (delta = 4.1e-3 rad). A lead delta turns the phasor: it moves an out-of-phase
     # derivative by -C_beta delta / k (CY_r: 0.564 x 4.1e-3 / 0.107 = +0.022, +27 %; Cn_r:
     # -0.003, -2.3 %) and an in-phase one by C_beta eps - C_r k delta (< 0.2 %). The bounds
@@ -223,7 +223,7 @@ def test_forced_roll_through_the_wires():
     hand = {"Cl_phi": 0.0, "Cl_p": model.cl_p, "CY_phi": cl0, "CY_p": 0.0}
     _assert_truth_commanded_is(result, hand)
     _assert_balance_reads_truth_actual(result)
-    # Measured: the roll is 0.11 % over the command and leads it by 0.23 deg. The lead moves
+    # The roll runs 0.11 % over the command and leads it by 0.23 deg. The lead moves
     # CY_p by CY_phi delta / k (0.158 x 4.0e-3 / 0.107 = 0.0059, against a truth of 0) and
     # Cl_phi by Cl_p k delta (1.8e-4); the amplitude scales Cl_p and CY_phi by eps. Tolerances
     # from the bounds eps < 0.3 %, delta < 0.35 deg.
@@ -262,10 +262,10 @@ def test_forced_heave_through_the_wires():
             "CL_alphadot": 0.0, "Cm_alphadot": 0.0}
     _assert_truth_commanded_is(result, hand)
     _assert_balance_reads_truth_actual(result)
-    # Measured: the heave is 0.34 % short of the command and lags it by 0.39 deg; the body
+    # The heave falls 0.34 % short of the command and lags it by 0.39 deg; the body
     # also pitches by 1.8e-5 rad (0.4 % of the plunge's alpha). The lag puts CL_alpha
     # alpha-hat's out-of-phase load in phase: CL_alphadot moves by CL_alpha delta / k (4.54 x
-    # 6.8e-3 / 0.05 = 0.62; the pitch takes 0.15 of it back, -0.47 measured), Cm_alphadot by
+    # 6.8e-3 / 0.05 = 0.62; the pitch takes 0.15 of it back, -0.47 in the run), Cm_alphadot by
     # 0.08 (the pitch's cm_q adds to Cm_alpha's 0.06). The amplitude and the pitch move
     # CL_alpha and Cm_alpha by 0.7-0.9 %. Tolerances from eps < 0.6 %, delta < 0.5 deg, with
     # 1.5 times the single-axis figure for the pitch the body adds.
