@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from cdpr_drake import bench
+from cdpr_drake.bench.batch_api import batch_benchmark
+from cdpr_drake.bench.tension_solvers import manoeuvre_poses, tension_benchmark
 from cdpr_drake.model.rig import load_rig
 from cdpr_drake.scenario.scenario import load_scenario
 from cdpr_drake.sim.results import Results, signal_columns
@@ -145,7 +147,7 @@ def test_an_unstable_setting_is_reported_not_raised():
 
 
 def test_tension_benchmark_methods_agree():
-    out = bench.tension_benchmark(_tiny(4.0), RIG, n_poses=20, repeats=1)
+    out = tension_benchmark(_tiny(4.0), RIG, n_poses=20, repeats=1)
     assert out["poses"] == 20 and out["feasible_poses"] == 20
     methods = out["methods"]
     assert set(methods) >= {"stiffness_lp", "stiffness_lp_rebuilt", "paper", "polygon",
@@ -160,7 +162,7 @@ def test_tension_benchmark_methods_agree():
 def test_manoeuvre_poses_balance_the_feedforward_wrench():
     from cdpr_drake.model.tension import make_tension_solver
 
-    problems = bench.manoeuvre_poses(_tiny(4.0), RIG, n_poses=5)
+    problems = manoeuvre_poses(_tiny(4.0), RIG, n_poses=5)
     solver = make_tension_solver(RIG)
     for p in problems:
         np.testing.assert_allclose(p.geometry.J @ p.N, 0.0, atol=1e-12)
@@ -174,7 +176,7 @@ def test_manoeuvre_poses_balance_the_feedforward_wrench():
 
 
 def test_batch_benchmark_agreement():
-    out = bench.batch_benchmark(RIG, n=1000, repeats=1, check=50)
+    out = batch_benchmark(RIG, n=1000, repeats=1, check=50)
     assert out["poses"] == 1000 and out["feasibility_method"] == "fourier-motzkin"
     ck = out["check"]
     assert ck["poses"] == 50 and ck["feasibility_agreement"] == 50
